@@ -1,0 +1,79 @@
+data:
+  campaign: raw/simulated
+simulate:
+  profile: paper
+  seed: 0
+  out: raw/simulated
+  manual_miss_rate: 0.01
+  radar_clock_offset_s: 0.0
+  target_clock_offset_s: 0.0
+  duration_scale: 1.0
+ingest: {}
+sync:
+  max_gap_s: 1.0
+  estimate_offset: false
+  offset_search_s: 1.0
+label_gps:
+  range_accuracy_m: 0.3
+  azimuth_accuracy_deg: 1.0
+  elevation_accuracy_deg: 1.0
+  epsilon_m: 1.5
+label_region: {}
+merge_labels:
+  precedence:
+  - manual
+  - auto_gps
+  - region
+characterise:
+  min_returns: 50
+  range_bin_m: 5.0
+  angle_bin_deg: 5.0
+split:
+  block_s: 10.0
+  val_fraction: 0.25
+  seed: 0
+oversample:
+  airplane_fraction: 0.02
+  seed: 0
+  jitter_m: 0.0
+  power_jitter_db: 0.0
+window:
+  length_ms: 200.0
+  points: 256
+  seed: 0
+train:
+  model: one_tnet
+  lr: 0.001
+  batch_size: 32
+  max_epochs: 30
+  patience: 5
+  class_weights: none
+  seed: 0
+  precision: bf16
+  threads: 2
+  compile: false
+baselines:
+  random_forest:
+    n_estimators: 100
+    max_depth: 20
+    min_samples_leaf: 1
+    max_train_points: 300000
+    seed: 0
+  xgboost:
+    n_estimators: 200
+    max_depth: 8
+    learning_rate: 0.1
+    max_train_points: 300000
+    seed: 0
+evaluate:
+  range_bins_m:
+  - 0
+  - 10
+  - 20
+  - 30
+  - 40
+  - 60
+  - 80
+  - 100
+  - 150
+  bev_recording: null

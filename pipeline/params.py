@@ -1,0 +1,183 @@
+"""Typed, validated ``params.yaml``: one section per stage, one clear error per bad key.
+
+Each stage reads its own section: ``load_params().label_gps.epsilon_m``. Unknown keys are
+errors (a typo in a sweep must not silently fall back to a default).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from pipeline.schema import CLASS_NAMES, LABEL_SOURCES
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class DataParams(_Section):
+    campaign: str = "raw/simulated"
+
+
+class SimulateParams(_Section):
+    profile: Literal["paper", "tiny"] = "paper"
+    seed: int = Field(default=0, ge=0)
+    out: str = "raw/simulated"
+    # Fraction of Mini / infrastructure points a careful human labeller misses.
+    manual_miss_rate: float = Field(default=0.01, ge=0.0, le=1.0)
+    # Radar computer clock offset written into campaign.yaml (UTC = stamp + offset).
+    radar_clock_offset_s: float = 0.0
+    # Target (M300) log clock offset injected into the logs, *not* written into
+    # campaign.yaml: what sync.estimate_offset must recover.
+    target_clock_offset_s: float = Field(default=0.0, ge=-5.0, le=5.0)
+    # Scale the profile's flight time (1.0 = the profile as designed); > 0.
+    duration_scale: float = Field(default=1.0, gt=0.0)
+
+
+class IngestParams(_Section):
+    pass
+
+
+class SyncParams(_Section):
+    max_gap_s: float = Field(default=1.0, gt=0.0)
+    estimate_offset: bool = False
+    offset_search_s: float = Field(default=1.0, gt=0.0)
+
+
+class LabelGpsParams(_Section):
+    range_accuracy_m: float = Field(default=0.3, ge=0.0)
+    azimuth_accuracy_deg: float = Field(default=1.0, ge=0.0)
+    elevation_accuracy_deg: float = Field(default=1.0, ge=0.0)
+    epsilon_m: float = Field(default=1.5, ge=0.0)
+
+
+class LabelRegionParams(_Section):
+    pass
+
+
+class MergeLabelsParams(_Section):
+    precedence: list[str] = ["manual", "auto_gps", "region"]
+
+    @field_validator("precedence")
+    @classmethod
+    def _sources(cls, v: list[str]) -> list[str]:
+        allowed = [s for s in LABEL_SOURCES if s != "default"]
+        bad = [s for s in v if s not in allowed]
+        if bad or len(set(v)) != len(v):
+            raise ValueError(f"precedence must list distinct sources from {allowed}, got {v}")
+        return v
+
+
+class CharacteriseParams(_Section):
+    min_returns: int = Field(default=50, ge=1)
+    range_bin_m: float = Field(default=5.0, gt=0.0)
+    angle_bin_deg: float = Field(default=5.0, gt=0.0)
+
+
+class SplitParams(_Section):
+    block_s: float = Field(default=10.0, gt=0.0)
+    val_fraction: float = Field(default=0.25, gt=0.0, lt=1.0)
+    seed: int = Field(default=0, ge=0)
+
+
+class OversampleParams(_Section):
+    airplane_fraction: float = Field(default=0.02, ge=0.0, lt=1.0)
+    seed: int = Field(default=0, ge=0)
+    # Small augmentations of replicated windows (0 disables).
+    jitter_m: float = Field(default=0.0, ge=0.0)
+    power_jitter_db: float = Field(default=0.0, ge=0.0)
+
+
+class WindowParams(_Section):
+    length_ms: float = Field(default=200.0, gt=0.0)
+    points: int = Field(default=256, ge=1)
+    seed: int = Field(default=0, ge=0)
+
+
+class TrainParams(_Section):
+    model: Literal["pointnet", "one_tnet", "one_tnet_half", "no_tnet"] = "one_tnet"
+    lr: float = Field(default=1e-3, gt=0.0)
+    batch_size: int = Field(default=32, ge=1)
+    max_epochs: int = Field(default=30, ge=1)
+    patience: int = Field(default=5, ge=1)
+    class_weights: Literal["none", "inverse_sqrt", "inverse"] = "none"
+    seed: int = Field(default=0, ge=0)
+    precision: Literal["bf16", "fp32"] = "bf16"
+    threads: int = Field(default=2, ge=1)
+    compile: bool = False
+
+
+class RandomForestParams(_Section):
+    n_estimators: int = Field(default=100, ge=1)
+    max_depth: int | None = 20
+    min_samples_leaf: int = Field(default=1, ge=1)
+    max_train_points: int = Field(default=300_000, ge=1)
+    seed: int = Field(default=0, ge=0)
+
+
+class XGBoostParams(_Section):
+    n_estimators: int = Field(default=200, ge=1)
+    max_depth: int = Field(default=8, ge=1)
+    learning_rate: float = Field(default=0.1, gt=0.0)
+    max_train_points: int = Field(default=300_000, ge=1)
+    seed: int = Field(default=0, ge=0)
+
+
+class BaselinesParams(_Section):
+    random_forest: RandomForestParams = RandomForestParams()
+    xgboost: XGBoostParams = XGBoostParams()
+
+
+class EvaluateParams(_Section):
+    range_bins_m: list[float] = [0, 10, 20, 30, 40, 60, 80, 100, 150]
+    bev_recording: str | None = None  # default: the validation recording with most classes
+
+
+class Params(_Section):
+    data: DataParams = DataParams()
+    simulate: SimulateParams = SimulateParams()
+    ingest: IngestParams = IngestParams()
+    sync: SyncParams = SyncParams()
+    label_gps: LabelGpsParams = LabelGpsParams()
+    label_region: LabelRegionParams = LabelRegionParams()
+    merge_labels: MergeLabelsParams = MergeLabelsParams()
+    characterise: CharacteriseParams = CharacteriseParams()
+    split: SplitParams = SplitParams()
+    oversample: OversampleParams = OversampleParams()
+    window: WindowParams = WindowParams()
+    train: TrainParams = TrainParams()
+    baselines: BaselinesParams = BaselinesParams()
+    evaluate: EvaluateParams = EvaluateParams()
+
+
+class ParamsError(ValueError):
+    """params.yaml has an unknown key or a bad value."""
+
+
+def parse_params(raw: dict, source: str = "params.yaml") -> Params:
+    try:
+        return Params.model_validate(raw or {})
+    except ValidationError as exc:
+        parts = []
+        for err in exc.errors():
+            key = ".".join(str(p) for p in err["loc"])
+            got = err.get("input")
+            parts.append(f"`{key}`: {err['msg']} (got {got!r})")
+        raise ParamsError(f"{source}: " + "; ".join(parts)) from None
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    path = Path(path)
+    if not path.is_file():
+        raise ParamsError(f"{path}: missing (run from the repository root)")
+    raw = yaml.safe_load(path.read_text())
+    if raw is not None and not isinstance(raw, dict):
+        raise ParamsError(f"{path}: expected a mapping at the top level")
+    return parse_params(raw or {}, str(path))
+
+
+__all__ = ["Params", "ParamsError", "load_params", "parse_params", "CLASS_NAMES"]
