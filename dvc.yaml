@@ -1,22 +1,54 @@
 # The pipeline (DESIGN.md): simulate -> ingest -> sync -> label_* -> merge_labels
 #   -> split -> oversample -> window -> train* -> evaluate; characterise after merge_labels.
 plots:
-  - dvclive/train/plots/metrics:
-      x: step
-  - Confusion pointnet:
+  - confusion_pointnet:
       template: confusion
+      title: PointNet confusion (all_returns, counts)
       x: predicted
-      y: actual
-      y_label: true class
+      y:
+        reports/plots/confusion_pointnet.csv: actual
       x_label: predicted class
-      title: PointNet confusion (all returns)
-      y:
-        reports/plots/confusion_pointnet.csv: actual
-  - Confusion pointnet (normalised):
+      y_label: true class
+  - confusion_pointnet_normalized:
       template: confusion_normalized
+      title: PointNet confusion (all_returns, row-normalised)
       x: predicted
       y:
         reports/plots/confusion_pointnet.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_random_forest:
+      template: confusion
+      title: Random Forest confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_random_forest.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_random_forest_normalized:
+      template: confusion_normalized
+      title: Random Forest confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_random_forest.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_xgboost:
+      template: confusion
+      title: XGBoost confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_xgboost.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_xgboost_normalized:
+      template: confusion_normalized
+      title: XGBoost confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_xgboost.csv: actual
+      x_label: predicted class
+      y_label: true class
   - reports/figures
 
 stages:
@@ -56,23 +88,32 @@ stages:
     cmd: python -m pipeline.label_gps
     deps:
       - pipeline/label_gps.py
+      - pipeline/gate.py
+      - pipeline/campaign.py
       - processed/sync/points
+      - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
     params:
+      - data
       - label_gps
     outs:
       - processed/labels/gps.parquet
+      - reports/labels/gps.json:
+          cache: false
 
   label_region:
     cmd: python -m pipeline.label_region
     deps:
       - pipeline/label_region.py
+      - pipeline/geo.py
       - processed/sync/points
       - ${data.campaign}
     params:
       - data
     outs:
       - processed/labels/region.parquet
+      - reports/labels/region.json:
+          cache: false
 
   merge_labels:
     cmd: python -m pipeline.merge_labels
@@ -80,6 +121,7 @@ stages:
       - pipeline/merge_labels.py
       - pipeline/label_report.py
       - processed/ingest/points
+      - processed/sync/points
       - processed/labels/gps.parquet
       - processed/labels/region.parquet
       - ${data.campaign}
@@ -105,7 +147,9 @@ stages:
       - processed/labeled/points
       - processed/sync/points
       - processed/ingest/poses
+      - ${data.campaign}/campaign.yaml
     params:
+      - data
       - characterise
     outs:
       - reports/characterisation:
@@ -115,6 +159,7 @@ stages:
     cmd: python -m pipeline.split
     deps:
       - pipeline/split.py
+      - pipeline/window.py
       - processed/labeled/points
     params:
       - split
@@ -147,31 +192,39 @@ stages:
       - window
     outs:
       - processed/windows
+      - reports/data/window.json:
+          cache: false
 
   train:
     cmd: python -m pipeline.train
     deps:
       - pipeline/train.py
       - pipeline/model.py
+      - pipeline/metrics.py
       - processed/windows
     params:
       - train
+      - window
     outs:
       - models/pointnet
+    # dvclive writes these (Live(dvcyaml=None): it never edits this file)
     metrics:
       - dvclive/train/metrics.json:
           cache: false
     plots:
-      - dvclive/train/plots:
+      - dvclive/train/plots/metrics:
+          x: step
           cache: false
 
   train_baselines:
     cmd: python -m pipeline.baselines
     deps:
       - pipeline/baselines.py
+      - pipeline/train.py
       - processed/windows
     params:
       - baselines
+      - window
     outs:
       - models/random_forest
       - models/xgboost
@@ -180,14 +233,25 @@ stages:
     cmd: python -m pipeline.evaluate
     deps:
       - pipeline/evaluate.py
+      - pipeline/metrics.py
+      - pipeline/model_io.py
+      - pipeline/window.py
       - models/pointnet
       - models/random_forest
       - models/xgboost
       - processed/windows
       - processed/labeled/points
+      - reports/labels/dataset.md
+      - reports/labels/quality.md
     params:
       - evaluate
     outs:
+      - reports/comparison.md:
+          cache: false
+      - reports/comparison.csv:
+          cache: false
+      - reports/data/evaluate.json:
+          cache: false
       - reports/pointnet:
           cache: false
       - reports/random_forest:

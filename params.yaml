@@ -28,10 +28,16 @@ characterise:
   min_returns: 50
   range_bin_m: 5.0
   angle_bin_deg: 5.0
+  plot_max_points: 50000
 split:
   block_s: 10.0
   val_fraction: 0.25
   seed: 0
+  guard_windows: 1
+  class_val_min: 0.15
+  class_val_max: 0.35
+  search_candidates: 4096
+  require_stratified: true
 oversample:
   airplane_fraction: 0.02
   seed: 0
@@ -41,6 +47,7 @@ window:
   length_ms: 200.0
   points: 256
   seed: 0
+  scale_percentile: 99.0
 train:
   model: one_tnet
   lr: 0.001
@@ -77,3 +84,4 @@ evaluate:
   - 100
   - 150
   bev_recording: null
+  range_min_support: 20

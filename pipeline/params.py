@@ -76,12 +76,22 @@ class CharacteriseParams(_Section):
     min_returns: int = Field(default=50, ge=1)
     range_bin_m: float = Field(default=5.0, gt=0.0)
     angle_bin_deg: float = Field(default=5.0, gt=0.0)
+    # Most returns of one class drawn in a bird's-eye view (deterministic thinning beyond).
+    plot_max_points: int = Field(default=50_000, ge=1)
 
 
 class SplitParams(_Section):
     block_s: float = Field(default=10.0, gt=0.0)
     val_fraction: float = Field(default=0.25, gt=0.0, lt=1.0)
     seed: int = Field(default=0, ge=0)
+    # Windows of a validation block dropped next to a training block (leak guard).
+    guard_windows: int = Field(default=1, ge=1)
+    # Every class's validation share of its returns must lie in [class_val_min, class_val_max].
+    class_val_min: float = Field(default=0.15, ge=0.0, le=1.0)
+    class_val_max: float = Field(default=0.35, ge=0.0, le=1.0)
+    search_candidates: int = Field(default=4096, ge=1)
+    # false: use the best assignment found even if it misses the bounds (reported).
+    require_stratified: bool = True
 
 
 class OversampleParams(_Section):
@@ -96,6 +106,8 @@ class WindowParams(_Section):
     length_ms: float = Field(default=200.0, gt=0.0)
     points: int = Field(default=256, ge=1)
     seed: int = Field(default=0, ge=0)
+    # Feature scale = this percentile of |value| over the training returns (no shift).
+    scale_percentile: float = Field(default=99.0, gt=0.0, le=100.0)
 
 
 class TrainParams(_Section):
@@ -135,6 +147,9 @@ class BaselinesParams(_Section):
 class EvaluateParams(_Section):
     range_bins_m: list[float] = [0, 10, 20, 30, 40, 60, 80, 100, 150]
     bev_recording: str | None = None  # default: the validation recording with most classes
+    # Range bins with fewer returns of a class than this are drawn hollow and not used to say
+    # how far a class is seen.
+    range_min_support: int = Field(default=20, ge=1)
 
 
 class Params(_Section):

@@ -1,0 +1,133 @@
+"""Benchmark: split + oversample + window together (target < 10 s at paper scale).
+
+    .venv/bin/python bench/bench_dataset.py                     # synthetic, paper scale
+    .venv/bin/python bench/bench_dataset.py --points processed/labeled/points
+
+Runs each stage's main() in a temporary copy (params.yaml + labeled points) and prints the
+wall time of each stage and the total, plus the headline dataset figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+def synthetic_points(out: Path, recordings: int = 12, seconds: float = 600.0, seed: int = 0,
+                     frame_hz: float = 20.0) -> int:
+    """~1.1 M labelled returns, ~2 h, about the paper's class mix, in per-recording parquet."""
+    rng = np.random.default_rng(seed)
+    out.mkdir(parents=True, exist_ok=True)
+    total = 0
+    for r in range(recordings):
+        n_frames = int(seconds * frame_hz)
+        t0 = 1_686_744_000_000_000_000 + r * 10**12
+        stamps = t0 + (np.arange(n_frames) * 1e9 / frame_hz).astype(np.int64) \
+            + rng.integers(0, 2_000_000, n_frames)
+        # active scenes: runs of frames with returns; quiet otherwise
+        seg = np.repeat(rng.random(n_frames // 200 + 1) < 0.30, 200)[:n_frames]
+        lam = np.where(seg, rng.lognormal(2.9, 0.9, n_frames), 0.0)
+        counts = rng.poisson(lam)
+        scene = np.repeat(rng.integers(0, 4, n_frames // 400 + 1), 400)[:n_frames]
+        n = int(counts.sum())
+        frame = np.repeat(np.arange(n_frames), counts)
+        point = (np.arange(n) - np.repeat(np.cumsum(counts) - counts, counts)).astype(np.int32)
+        sc = scene[frame]
+        u = rng.random(n)
+        label = np.zeros(n, dtype=np.int8)
+        label[(sc == 1) & (u < 0.5)] = 1                 # m300 scenes
+        label[(sc == 2) & (u < 0.55)] = 4                # infrastructure scenes
+        label[(sc == 3) & (u < 0.07)] = 3                # mini scenes
+        label[(sc == 0) & (u < 0.02)] = 1
+        # airplane passes: a few 8 s passes in some recordings, ~2 returns per frame
+        if r % 3 == 0:
+            for start in rng.integers(0, n_frames - 200, 2):
+                pf = np.arange(start, start + 160)
+                k = rng.poisson(1.2, pf.size)
+                extra_frame = np.repeat(pf, k)
+                total_extra = extra_frame.size
+                frame = np.concatenate([frame, extra_frame])
+                point = np.concatenate([point, 1000 + np.arange(total_extra, dtype=np.int32)])
+                label = np.concatenate([label, np.full(total_extra, 2, np.int8)])
+                n = frame.size
+        order = np.lexsort((point, frame))
+        frame, point, label = frame[order], point[order], label[order]
+        x = rng.normal(40, 20, n).astype(np.float32)
+        y = rng.normal(0, 15, n).astype(np.float32)
+        z = rng.normal(-5, 5, n).astype(np.float32)
+        moving = (label == 1) | (label == 2) | (label == 3) | (rng.random(n) < 0.15)
+        doppler = np.where(moving, rng.normal(0, 5, n), 0.0).astype(np.float32)
+        power = rng.normal(20, 8, n).astype(np.float32)
+        rec = f"rec_{r:03d}"
+        df = pl.DataFrame({
+            "recording": [rec] * n, "stamp_ns": stamps[frame], "point": point,
+            "x": x, "y": y, "z": z, "doppler": doppler, "power": power,
+            "range_m": np.sqrt(x**2 + y**2 + z**2), "azimuth_deg": np.degrees(np.arctan2(y, x)),
+            "elevation_deg": np.zeros(n, np.float32), "e": x, "n": y, "u": z,
+            "label": label, "label_source": ["default"] * n,
+        }).with_columns(pl.col("range_m", "azimuth_deg").cast(pl.Float32))
+        df.write_parquet(out / f"{rec}.parquet")
+        total += n
+    return total
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", help="an existing processed/labeled/points folder")
+    ap.add_argument("--params", default=str(REPO / "params.yaml"))
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="bench_dataset_"))
+    try:
+        dst = work / "processed/labeled/points"
+        if args.points:
+            dst.parent.mkdir(parents=True)
+            shutil.copytree(Path(args.points).resolve(), dst)
+            print(f"points: {args.points}")
+        else:
+            t = time.perf_counter()
+            n = synthetic_points(dst)
+            print(f"points: synthetic, {n} returns (generated in {time.perf_counter() - t:.1f} s)")
+        shutil.copy(args.params, work / "params.yaml")
+        os.chdir(work)
+        from pipeline import oversample, split, window
+
+        times = {}
+        for name, mod in (("split", split), ("oversample", oversample), ("window", window)):
+            t = time.perf_counter()
+            mod.main()
+            times[name] = time.perf_counter() - t
+        for k, v in times.items():
+            print(f"{k:>10}: {v:6.2f} s")
+        print(f"{'total':>10}: {sum(times.values()):6.2f} s  (target < 10 s)")
+        rep = {n: json.loads((work / f"reports/data/{n}.json").read_text())
+               for n in ("split", "oversample", "window")}
+        s = rep["window"]["samples"]
+        print(f"samples: train {s['train']} val {s['val']} total {s['total_train_val']} "
+              f"(val_all {s['val_all']})")
+        print(f"airplane fraction (train returns before packing): "
+              f"{rep['oversample']['airplane_fraction_before']:.4f} -> "
+              f"{rep['oversample']['airplane_fraction_after']:.4f}; packed "
+              f"{rep['window']['packed_airplane_fraction_train']:.4f}")
+        print("val share per class:",
+              {k: round(v, 3) for k, v in rep["split"]["val_share_per_class"].items() if v})
+        print(f"guard windows: {rep['split']['guard']['windows']}; leaked point_index: "
+              f"{rep['window']['leaked_val_point_index_in_train']}")
+    finally:
+        os.chdir(REPO)
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,158 @@
+"""Benchmark of the three label stages (label_gps, label_region, merge_labels).
+
+    python bench/bench_labels.py --root DIR    # DIR: a repo copy whose processed/ingest,
+                                               # processed/sync and params.yaml are in place
+    python bench/bench_labels.py               # a synthetic paper-size set (~1.2M returns)
+                                               # built under bench/out/labels/
+
+Prints, per stage, the wall time of `python -m pipeline.<stage>` (what `dvc repro` runs,
+interpreter start and imports included) and of the stage's main() alone, and the totals.
+The acceptance target is the three together under 5 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from pipeline.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar  # noqa: E402
+
+STAGES = ("label_gps", "label_region", "merge_labels")
+ORIGIN = (55.6806, -4.1040, 190.0)
+T0 = 1_781_438_400_000_000_000
+
+
+def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100_000) -> None:
+    """A paper-size campaign in processed/ form: ~70 % ground, 14 % M300, 1.6 % Mini, etc."""
+    rng = np.random.default_rng(0)
+    camp = root / "raw" / "bench"
+    for d in ("regions", "labels", "truth"):
+        (camp / d).mkdir(parents=True, exist_ok=True)
+    for d in ("ingest/points", "ingest/poses", "sync/points"):
+        (root / "processed" / d).mkdir(parents=True, exist_ok=True)
+    (camp / "campaign.yaml").write_text(yaml.safe_dump({
+        "name": "bench", "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
+        "radar": {"topic": "/radar/points"},
+        "drones": {"host": {"role": "host", "format": "airdata"},
+                   "m300": {"role": "target", "class": "m300", "format": "airdata",
+                            "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43}}}}))
+    e_ring = np.array([-800, 800, 800, -800, -800.0])
+    n_ring = np.array([300, 300, 700, 700, 300.0])
+    la, lo, _ = enu_to_geodetic(e_ring, n_ring, np.zeros(5), ORIGIN)
+    (camp / "regions" / "circuit.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [list(map(list, zip(lo, la)))]},
+         "properties": {"label": "airplane", "min_height_m": 30, "max_height_m": 400,
+                        "min_abs_doppler_mps": 5}}]}))
+    poses = []
+    for k in range(n_recordings):
+        rec = f"rec{k:02d}"
+        n = per_recording
+        frame = np.arange(n) // 100
+        nf = frame[-1] + 1
+        t_frame = T0 + k * 10**12 + np.arange(nf, dtype=np.int64) * 66_666_667
+        stamp = t_frame[frame]
+        point = (np.arange(n) % 100).astype(np.int32)
+        s = np.linspace(0, 1, nf)
+        m300 = np.stack([40 * np.sin(6 * s), 20 + 60 * s, 30 + 5 * np.cos(3 * s)], 1)
+        cls = rng.choice(5, size=n, p=[0.70, 0.137, 0.0014, 0.016, 0.1456])
+        pos = np.c_[rng.uniform(-150, 150, n), rng.uniform(0, 200, n), rng.normal(0, 0.3, n)]
+        m = cls == 1
+        pos[m] = m300[frame[m]] + rng.normal(0, 0.35, (m.sum(), 3))
+        m = cls == 2
+        pos[m] = np.c_[rng.uniform(-700, 700, m.sum()), rng.uniform(400, 600, m.sum()), rng.uniform(60, 200, m.sum())]
+        m = cls == 3
+        pos[m] = np.c_[rng.uniform(-10, 10, m.sum()), rng.uniform(10, 30, m.sum()), rng.uniform(25, 35, m.sum())]
+        m = cls == 4
+        pos[m, 2] = rng.uniform(0, 8, m.sum())
+        dop = np.where(np.isin(cls, (1, 3)), rng.normal(0, 2, n), 0.0)
+        dop[cls == 2] = rng.choice([-1, 1], (cls == 2).sum()) * rng.uniform(20, 40, (cls == 2).sum())
+        x, y, z = enu_to_radar(pos[:, 0], pos[:, 1], pos[:, 2], 0.0, 0.0, 30.0, 0.0)
+        r, az, el = cartesian_to_polar(x, y, z)
+        f32 = np.float32
+        key = {"recording": [rec] * n, "stamp_ns": stamp, "point": point}
+        pl.DataFrame({**key, "x": x.astype(f32), "y": y.astype(f32), "z": z.astype(f32),
+                      "doppler": dop.astype(f32), "power": rng.uniform(0, 40, n).astype(f32),
+                      "range_m": r.astype(f32), "azimuth_deg": az.astype(f32),
+                      "elevation_deg": el.astype(f32)}).write_parquet(
+            root / f"processed/ingest/points/{rec}.parquet")
+        pl.DataFrame({**key, "t_utc_ns": stamp, "host_e": 0.0, "host_n": 0.0, "host_u": 30.0,
+                      "host_yaw_deg": 0.0, "host_pitch_deg": 0.0, "host_roll_deg": 0.0,
+                      "e": pos[:, 0], "n": pos[:, 1], "u": pos[:, 2], "range_m": r, "doppler": dop,
+                      "m300_e": m300[frame, 0], "m300_n": m300[frame, 1], "m300_u": m300[frame, 2]}).write_parquet(
+            root / f"processed/sync/points/{rec}.parquet")
+        names = np.array(["ground", "m300", "airplane", "mini", "infrastructure"])
+        pl.DataFrame({"stamp_ns": stamp, "point": point, "label": names[cls], "object": names[cls]}).write_parquet(
+            camp / f"truth/{rec}.parquet")
+        man = np.isin(cls, (3, 4))
+        pl.DataFrame({"stamp_ns": stamp[man], "point": point[man], "label": names[cls[man]]}).write_csv(
+            camp / f"labels/{rec}.csv")
+        tp = t_frame[::2]
+        poses += [pl.DataFrame({"drone": "host", "t_utc_ns": tp, "e": 0.0, "n": 0.0, "u": 30.0}),
+                  pl.DataFrame({"drone": "m300", "t_utc_ns": tp, "e": m300[::2, 0], "n": m300[::2, 1],
+                                "u": m300[::2, 2]})]
+    poses = pl.concat(poses)
+    lat, lon, alt = enu_to_geodetic(poses["e"], poses["n"], poses["u"], ORIGIN)
+    poses.with_columns(lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0,
+                       roll_deg=0.0).write_parquet(root / "processed/ingest/poses/poses.parquet")
+    (root / "params.yaml").write_text(yaml.safe_dump({"data": {"campaign": "raw/bench"}}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--root", type=Path, help="repo copy with processed/ingest, processed/sync, params.yaml")
+    ap.add_argument("--repeat", type=int, default=1)
+    args = ap.parse_args()
+    root = args.root
+    if root is None:
+        root = REPO / "bench" / "out" / "labels"
+        if not (root / "params.yaml").exists():
+            print(f"building a synthetic paper-size set in {root} ...", flush=True)
+            build_synthetic(root)
+    root = root.resolve()
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    n = pl.scan_parquet(root / "processed/ingest/points").select(pl.len()).collect().item()
+    print(f"returns: {n}  root: {root}")
+    for rep in range(args.repeat):
+        total = 0.0
+        for stage in STAGES:
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", f"pipeline.{stage}"], cwd=root, env=env, check=True,
+                           stdout=subprocess.DEVNULL)
+            dt = time.perf_counter() - t
+            total += dt
+            print(f"  python -m pipeline.{stage:13s} {dt:6.2f} s")
+        print(f"three label stages (subprocesses, imports included): {total:.2f} s")
+    # the stage bodies alone, in this process (imports already paid)
+    import importlib
+    os.chdir(root)
+    body = 0.0
+    for stage in STAGES:
+        mod = importlib.import_module(f"pipeline.{stage}")
+        t = time.perf_counter()
+        mod.main([])
+        dt = time.perf_counter() - t
+        body += dt
+        print(f"  {stage}.main() {dt:6.2f} s")
+    print(f"three label stages (main() only): {body:.2f} s")
+    q = json.loads((root / "reports/labels/quality.json").read_text())
+    if q.get("truth_available"):
+        for src in ("auto_gps", "region", "manual"):
+            for c, m in q[src].items():
+                print(f"  quality {src:8s} {c:14s} precision {m['precision']} recall {m['recall']}")
+        print(f"  final labels == truth on {q['final']['accuracy']:.4%} of returns")
+
+
+if __name__ == "__main__":
+    main()

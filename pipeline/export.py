@@ -1,0 +1,195 @@
+"""Export a trained model for deployment: ``python -m pipeline.export``.
+
+    python -m pipeline.export --model models/pointnet --format onnx [--out exports/pointnet.onnx]
+
+Writes an ONNX model (opset 18; eval-mode BatchNorm folded into the Linear layers) that takes ``features`` (batch, points, 5) float32, already
+scaled (raw / scale, order x, y, z, power, doppler) and returns ``logits`` (batch, points,
+classes); the batch axis is dynamic. Beside it, ``<out>.json`` holds what an onboard runtime
+needs to feed it (features, scale, window, class names) plus the check against PyTorch that
+the export ran (max |logit difference|, argmax agreement) on random windows.
+
+Only PointNet variants export. The point-wise baselines (random forest, XGBoost) would need
+skl2onnx / onnxmltools, which this project does not install: they are refused with a clear
+error rather than exported half-way.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pipeline.io import write_json
+
+OPSET = 18
+INPUT_NAME, OUTPUT_NAME = "features", "logits"
+BASELINE_KINDS = ("random_forest", "xgboost")
+
+
+class ExportError(ValueError):
+    """The model directory cannot be exported in the requested format."""
+
+
+def torch_module(model_dir: str | Path) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The fp32 PointNet of a model directory (model.pt as train writes it), in eval mode,
+    and its meta.json; a clear error for a baseline or a directory that is not a model."""
+    from pipeline.model import build
+    from pipeline.model_io import read_meta
+
+    model_dir = Path(model_dir)
+    meta = read_meta(model_dir)  # ModelDirError (a ValueError) names what is wrong
+    kind = str(meta["kind"])
+    if kind in BASELINE_KINDS:
+        raise ExportError(
+            f"{model_dir}: {kind!r} is a point-wise baseline; ONNX export is supported for "
+            f"PointNet variants only (a tree ensemble would need skl2onnx/onnxmltools, which "
+            f"this project does not install)")
+    ckpt = torch.load(model_dir / "model.pt", map_location="cpu", weights_only=True)
+    module = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
+    module.load_state_dict(ckpt["state_dict"])
+    return module.float().eval(), meta
+
+
+def _bn_affine(bn: torch.nn.BatchNorm1d) -> tuple[torch.Tensor, torch.Tensor]:
+    """Eval-mode BatchNorm as y = a * x + c."""
+    a = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    return a, bn.bias - a * bn.running_mean
+
+
+@torch.no_grad()
+def fold_batchnorm(module: torch.nn.Module, check_points: int = 64,
+                   in_channels: int = 5) -> torch.nn.Module:
+    """An inference copy with every eval-mode BatchNorm1d folded into the Linear before it.
+
+    Same function (checked on random windows, |diff| <= 1e-4 or an error), fewer passes
+    over the (B*P, 2048) activations, which dominate CPU time after the matmuls."""
+    import copy
+
+    folded = copy.deepcopy(module).float().eval()
+    for seq in [m for m in folded.modules() if isinstance(m, torch.nn.Sequential)]:
+        for i in range(len(seq) - 1):
+            lin, bn = seq[i], seq[i + 1]
+            if isinstance(lin, torch.nn.Linear) and isinstance(bn, torch.nn.BatchNorm1d):
+                a, c = _bn_affine(bn)
+                lin.weight.mul_(a[:, None])
+                lin.bias.copy_(a * lin.bias + c) if lin.bias is not None else None
+                seq[i + 1] = torch.nn.Identity()
+    # PointNetSeg's head: BN(head_local(h) + head_global(g)) -> fold into both halves.
+    hl, hg, hbn = (getattr(folded, n, None) for n in ("head_local", "head_global", "head_bn"))
+    if isinstance(hbn, torch.nn.BatchNorm1d) and isinstance(hl, torch.nn.Linear) \
+            and isinstance(hg, torch.nn.Linear) and hg.bias is None:
+        a, c = _bn_affine(hbn)
+        hl.weight.mul_(a[:, None])
+        hl.bias.copy_(a * hl.bias + c)
+        hg.weight.mul_(a[:, None])
+        folded.head_bn = torch.nn.Identity()
+    x = torch.from_numpy(random_windows(2, check_points, in_channels, seed=123))
+    diff = float((folded(x) - module.float().eval()(x)).abs().max())
+    if not diff <= 1e-4:
+        raise RuntimeError(f"folding BatchNorm changed the logits by {diff:.3g}; the model's "
+                           f"layout is not the one fold_batchnorm knows")
+    return folded
+
+
+def export_onnx(module: torch.nn.Module, out: str | Path, points: int, in_channels: int = 5,
+                opset: int = OPSET, quiet: bool = True) -> Path:
+    """Write ``module`` as ONNX with a dynamic batch axis; returns the path written."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    example = torch.zeros(2, points, in_channels)
+    sink = io.StringIO()
+    # The dynamo exporter narrates every step on stdout; keep the CLI's output readable.
+    with contextlib.redirect_stdout(sink) if quiet else contextlib.nullcontext():
+        program = torch.onnx.export(
+            module.float().eval(), (example,), dynamo=True, opset_version=opset,
+            input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
+            dynamic_shapes=({0: torch.export.Dim("batch", min=1)},), external_data=False)
+        tmp = out.with_name(f".{out.name}.tmp")
+        program.save(str(tmp), external_data=False)
+    tmp.replace(out)
+    return out
+
+
+def onnx_session(path: str | Path, threads: int = 2):
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+def torch_logits(module: torch.nn.Module, features: np.ndarray) -> np.ndarray:
+    with torch.inference_mode():
+        return module(torch.from_numpy(np.ascontiguousarray(features, np.float32))).numpy()
+
+
+def compare(module: torch.nn.Module, session: Any, features: np.ndarray) -> dict[str, Any]:
+    """PyTorch fp32 vs onnxruntime on the same (N, P, C) scaled windows."""
+    ref = torch_logits(module, features)
+    got = session.run([OUTPUT_NAME], {INPUT_NAME: np.ascontiguousarray(features, np.float32)})[0]
+    return {"samples": int(features.shape[0]),
+            "max_abs_logit_diff": float(np.abs(got - ref).max()) if ref.size else 0.0,
+            "argmax_equal_fraction": float((got.argmax(-1) == ref.argmax(-1)).mean())
+            if ref.size else 1.0}
+
+
+def random_windows(n: int, points: int, in_channels: int = 5, seed: int = 0) -> np.ndarray:
+    """Scaled-feature-like windows: unit-scale positions/power, doppler mostly exactly 0."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(0.0, 1.0, (n, points, in_channels)).astype(np.float32)
+    if in_channels >= 5:
+        x[..., 4] *= rng.random((n, points)) < 0.2
+    return x
+
+
+def run(model_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None,
+        opset: int = OPSET) -> dict[str, Any]:
+    if fmt != "onnx":
+        raise ExportError(f"--format {fmt!r}: only 'onnx' is supported")
+    module, meta = torch_module(model_dir)
+    name = str(meta.get("name", Path(model_dir).name))
+    points = int(meta["window"]["points"])
+    in_channels = len(meta.get("features", [])) or 5
+    out = Path(out) if out else Path("exports") / f"{name}.onnx"
+    # BatchNorm folded into the Linear layers: one pass less over every activation.
+    export_onnx(fold_batchnorm(module, in_channels=in_channels), out, points, in_channels, opset)
+    check = compare(module, onnx_session(out), random_windows(16, points, in_channels))
+    info = {"model": name, "kind": meta.get("kind"), "onnx": str(out), "opset": opset,
+            "input": {"name": INPUT_NAME, "shape": ["batch", points, in_channels],
+                      "dtype": "float32", "scaled": "raw / scale"},
+            "output": {"name": OUTPUT_NAME, "shape": ["batch", points,
+                                                      len(meta.get("class_names", []))]},
+            "features": meta.get("features"), "scale": meta.get("scale"),
+            "window": meta.get("window"), "class_names": meta.get("class_names"),
+            "check_random_windows": check}
+    write_json(info, out.with_suffix(".json"))
+    return info
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pipeline.export", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", required=True, help="model directory, e.g. models/pointnet")
+    ap.add_argument("--format", default="onnx", choices=["onnx"])
+    ap.add_argument("--out", default=None, help="output file (default exports/<name>.onnx)")
+    ap.add_argument("--opset", type=int, default=OPSET)
+    args = ap.parse_args(argv)
+    try:
+        info = run(args.model, args.format, args.out, args.opset)
+    except ValueError as exc:  # ExportError, model_io.ModelDirError
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(info, indent=2, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

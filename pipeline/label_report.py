@@ -1,0 +1,135 @@
+"""Reports of merge_labels: the dataset table (the paper's Table 3) and label quality.
+
+Pure functions from the merged frame (``label``, ``label_source``, ``label_<source>``,
+``truth``) to dicts and Markdown. quality.json is a DVC metric: flat enough that
+``dvc exp show`` shows e.g. ``auto_gps.m300.precision`` as a column.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+
+from pipeline.schema import CLASS_DISPLAY, CLASS_NAMES, LABEL_SOURCES, NUM_CLASSES
+
+LABELLERS = tuple(s for s in LABEL_SOURCES if s != "default")
+
+
+def _class_table(labels: np.ndarray, weights: np.ndarray | None = None) -> dict:
+    counts = np.bincount(labels.astype(np.int64), weights=weights, minlength=NUM_CLASSES).astype(np.int64)
+    total = int(counts.sum())
+    return {
+        "returns": total,
+        "classes": {name: {"id": i, "returns": int(counts[i]),
+                           "percent": round(100.0 * counts[i] / total, 2) if total else 0.0}
+                    for i, name in enumerate(CLASS_NAMES)},
+    }
+
+
+def dataset_summary(df: pl.DataFrame) -> dict:
+    """Per-class returns and % in total and per recording, and counts by label source."""
+    summary = {"total": _class_table(df["label"].to_numpy())}
+    per_rec = df.group_by("recording", "label").len()
+    summary["recordings"] = {}
+    for rec in sorted(per_rec["recording"].unique().to_list()):
+        part = per_rec.filter(pl.col("recording") == rec)
+        summary["recordings"][rec] = _class_table(part["label"].to_numpy(), part["len"].to_numpy())
+    per_src = df.group_by("label_source", "label").len()
+    summary["label_sources"], summary["label_sources_by_class"] = {}, {}
+    for s in LABEL_SOURCES:
+        part = per_src.filter(pl.col("label_source") == s)
+        c = np.zeros(NUM_CLASSES, dtype=np.int64)
+        np.add.at(c, part["label"].to_numpy().astype(np.int64), part["len"].to_numpy())
+        summary["label_sources"][s] = int(c.sum())
+        summary["label_sources_by_class"][s] = {name: int(c[i]) for i, name in enumerate(CLASS_NAMES)}
+    return summary
+
+
+def _table_rows(t: dict) -> list[str]:
+    rows = [f"| {CLASS_DISPLAY[n]} | {v['id']} | {v['returns']} | {v['percent']:.2f} |"
+            for n, v in t["classes"].items()]
+    rows.append(f"| Total | | {t['returns']} | 100 |")
+    return rows
+
+
+def dataset_markdown(s: dict) -> str:
+    head = ["| Class | id | Number of returns | % |", "|---|---:|---:|---:|"]
+    lines = ["# Labelled dataset", "", "The paper's Table 3 for this campaign (ids are 0-based "
+             "here; the paper numbers them from 1).", "", "## Total", "", *head,
+             *_table_rows(s["total"]), "", "## Label sources", "",
+             "| source | returns | " + " | ".join(CLASS_NAMES) + " |",
+             "|---|---:|" + "---:|" * NUM_CLASSES]
+    for src, n in s["label_sources"].items():
+        per = s["label_sources_by_class"][src]
+        lines.append(f"| {src} | {n} | " + " | ".join(str(per[c]) for c in CLASS_NAMES) + " |")
+    if "conflicts" in s:
+        lines += ["", "## Conflicts between sources (both label a return, different classes)", "",
+                  "| sources | conflicts | agreements |", "|---|---:|---:|"]
+        for pair, n in s["conflicts"].items():
+            lines.append(f"| {pair.replace('|', ' vs ')} | {n} | {s['agreements'][pair]} |")
+        lines += ["", f"Precedence: {', '.join(s['precedence'])} (then the default class)."]
+    if s.get("returns_without_position") is not None:
+        lines += ["", f"Returns without a synchronised position (e, n, u null): "
+                  f"{s['returns_without_position']}."]
+    lines += ["", "## Per recording", ""]
+    for rec, t in s["recordings"].items():
+        lines += [f"### {rec}", "", *head, *_table_rows(t), ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _prf(pred: np.ndarray, truth: np.ndarray, cls: int) -> dict:
+    p = pred == cls
+    t = truth == cls
+    tp = int((p & t).sum())
+    return {"labelled": int(p.sum()), "truth": int(t.sum()), "true_positive": tp,
+            "precision": round(tp / p.sum(), 5) if p.any() else None,
+            "recall": round(tp / t.sum(), 5) if t.any() else None}
+
+
+def quality_summary(df: pl.DataFrame) -> dict:
+    """Precision/recall of each source against the truth; final-label confusion."""
+    has_truth = df["truth"].is_not_null()
+    scored = df.filter(has_truth)
+    truth = scored["truth"].to_numpy().astype(np.int64)
+    out: dict = {"truth_available": 1, "returns_scored": scored.height,
+                 "returns_without_truth": int((~has_truth).sum())}
+    for s in LABELLERS:
+        col = scored[f"label_{s}"]
+        pred = col.fill_null(-1).to_numpy().astype(np.int64)
+        classes = sorted(set(np.unique(pred[pred >= 0]).tolist()))
+        out[s] = {CLASS_NAMES[c]: _prf(pred, truth, c) for c in classes}
+    final = scored["label"].to_numpy().astype(np.int64)
+    conf = np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
+    np.add.at(conf, (truth, final), 1)
+    out["final"] = {
+        "accuracy": round(float((final == truth).mean()), 5) if truth.size else None,
+        **{name: _prf(final, truth, i) for i, name in enumerate(CLASS_NAMES)},
+    }
+    # Rows are the truth, columns the final label; a list so `dvc exp show` keeps one column.
+    out["confusion"] = {"classes": list(CLASS_NAMES), "rows_truth_cols_final": conf.tolist()}
+    return out
+
+
+def quality_markdown(q: dict) -> str:
+    if not q.get("truth_available"):
+        return "# Label quality\n\nThis campaign has no `truth/` folder: nothing to score.\n"
+    lines = ["# Label quality against the simulator's truth", "",
+             f"Returns scored: {q['returns_scored']} (without truth: {q['returns_without_truth']}).",
+             "", "## Each labelling source", "",
+             "| source | class | labelled | truth | precision | recall |", "|---|---|---:|---:|---:|---:|"]
+    fmt = lambda v: "-" if v is None else f"{v:.4f}"  # noqa: E731
+    for s in LABELLERS:
+        for c, m in q[s].items():
+            lines.append(f"| {s} | {c} | {m['labelled']} | {m['truth']} | {fmt(m['precision'])} | "
+                         f"{fmt(m['recall'])} |")
+    f = q["final"]
+    lines += ["", f"## Final labels: accuracy {fmt(f['accuracy'])}", "",
+              "| class | labelled | truth | precision | recall |", "|---|---:|---:|---:|---:|"]
+    for c in CLASS_NAMES:
+        m = f[c]
+        lines.append(f"| {c} | {m['labelled']} | {m['truth']} | {fmt(m['precision'])} | {fmt(m['recall'])} |")
+    lines += ["", "## Confusion (rows: truth, columns: final label)", "",
+              "| truth \\ final | " + " | ".join(CLASS_NAMES) + " |", "|---|" + "---:|" * NUM_CLASSES]
+    for name, row in zip(CLASS_NAMES, q["confusion"]["rows_truth_cols_final"]):
+        lines.append(f"| {name} | " + " | ".join(str(v) for v in row) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,161 @@
+"""Load any trained model directory (PointNet or a point-wise baseline) behind one interface.
+
+    m = load_model("models/pointnet")
+    proba = m.predict_proba(features_scaled)   # (N, P, 5) float32 -> (N, P, C) float32
+
+Every model directory holds meta.json (name, kind, class_names, features, scale, window) and
+its weights: model.pt (PointNet variants), model.joblib (random_forest), model.ubj (xgboost).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from pipeline.model import VARIANTS
+from pipeline.schema import FEATURES
+
+BASELINE_KINDS = ("random_forest", "xgboost")
+WEIGHTS = {"random_forest": "model.joblib", "xgboost": "model.ubj"}
+META_KEYS = ("name", "kind", "class_names", "features", "scale", "window")
+
+
+class ModelDirError(ValueError):
+    """The path is not a model directory written by train / train_baselines."""
+
+
+@dataclass
+class LoadedModel:
+    name: str
+    kind: str
+    class_names: list[str]
+    features: list[str]
+    scale: np.ndarray
+    window: dict
+    meta: dict
+    _predict: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+
+    def predict_proba(self, features_scaled: np.ndarray) -> np.ndarray:
+        """Class probabilities (N, P, C) float32 for scaled features (N, P, 5)."""
+        x = np.asarray(features_scaled, dtype=np.float32)
+        if x.ndim != 3 or x.shape[2] != len(self.features):
+            raise ValueError(f"model {self.name!r}: features must be (N, P, "
+                             f"{len(self.features)}), got {x.shape}")
+        n, p, _ = x.shape
+        if n == 0:
+            return np.zeros((0, p, len(self.class_names)), np.float32)
+        proba = self._predict(x)
+        return proba.reshape(n, p, len(self.class_names)).astype(np.float32, copy=False)
+
+
+def read_meta(path: Path) -> dict:
+    if not path.is_dir():
+        raise ModelDirError(f"{path}: not a model directory (no such directory)")
+    mp = path / "meta.json"
+    if not mp.is_file():
+        raise ModelDirError(f"{path}: not a model directory (no meta.json; expected the output "
+                            "of the train or train_baselines stage, e.g. models/pointnet)")
+    try:
+        meta = json.loads(mp.read_text())
+    except json.JSONDecodeError as exc:
+        raise ModelDirError(f"{mp}: not valid JSON ({exc})") from None
+    missing = [k for k in META_KEYS if k not in meta]
+    if missing:
+        raise ModelDirError(f"{mp}: missing keys {missing}")
+    if list(meta["features"]) != list(FEATURES):
+        raise ModelDirError(f"{mp}: features {meta['features']} != {list(FEATURES)}")
+    if len(meta["scale"]) != len(FEATURES):
+        raise ModelDirError(f"{mp}: scale must have {len(FEATURES)} values")
+    if meta["kind"] not in (*VARIANTS, *BASELINE_KINDS):
+        raise ModelDirError(f"{mp}: unknown kind {meta['kind']!r}; expected one of "
+                            f"{[*VARIANTS, *BASELINE_KINDS]}")
+    weights = path / ("model.pt" if meta["kind"] in VARIANTS else WEIGHTS[meta["kind"]])
+    if not weights.is_file():
+        raise ModelDirError(f"{path}: meta.json says kind {meta['kind']!r} but {weights.name} "
+                            "is missing")
+    return meta
+
+
+def _pointnet_predict(path: Path, meta: dict, precision: str | None, batch_size: int,
+                      threads: int | None) -> Callable[[np.ndarray], np.ndarray]:
+    import torch
+
+    from pipeline.model import build
+    from pipeline.train import autocast
+
+    ckpt = torch.load(path / "model.pt", map_location="cpu", weights_only=True)
+    if ckpt.get("variant") != meta["kind"]:
+        raise ModelDirError(f"{path}: model.pt holds variant {ckpt.get('variant')!r}, meta.json "
+                            f"says {meta['kind']!r}")
+    model = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
+    model.load_state_dict(ckpt["state_dict"])
+    model.eval()
+    prec = precision or meta.get("precision", "fp32")
+    device = torch.device("cpu")
+
+    def predict(x: np.ndarray) -> np.ndarray:
+        if threads:
+            torch.set_num_threads(threads)
+        out = []
+        with torch.inference_mode():
+            for i in range(0, x.shape[0], batch_size):
+                with autocast(device, prec):
+                    logits = model(torch.from_numpy(x[i:i + batch_size]))
+                out.append(torch.softmax(logits.float(), dim=-1).numpy())
+        return np.concatenate(out)
+
+    return predict
+
+
+def _baseline_predict(path: Path, kind: str, n_classes: int,
+                      chunk: int = 1 << 20) -> Callable[[np.ndarray], np.ndarray]:
+    if kind == "random_forest":
+        import joblib
+
+        rf = joblib.load(path / WEIGHTS[kind])
+
+        def point_proba(x2: np.ndarray) -> np.ndarray:
+            # columns of classes seen in training, mapped into the full class list
+            out = np.zeros((x2.shape[0], n_classes), np.float32)
+            out[:, rf.classes_.astype(int)] = rf.predict_proba(x2)
+            return out
+    else:
+        import xgboost as xgb
+
+        booster = xgb.Booster()
+        booster.load_model(path / WEIGHTS[kind])
+
+        def point_proba(x2: np.ndarray) -> np.ndarray:
+            return booster.inplace_predict(x2).astype(np.float32).reshape(x2.shape[0], n_classes)
+
+    def predict(x: np.ndarray) -> np.ndarray:
+        x2 = x.reshape(-1, x.shape[2])
+        return np.concatenate([point_proba(x2[i:i + chunk]) for i in range(0, x2.shape[0], chunk)])
+
+    return predict
+
+
+def load_model(path: str | Path, precision: str | None = None, batch_size: int = 128,
+               threads: int | None = None) -> LoadedModel:
+    """Load models/<name>/ (PointNet variant, random_forest or xgboost).
+
+    precision: PointNet inference precision (bf16|fp32); default the one it was trained in.
+    """
+    path = Path(path)
+    meta = read_meta(path)
+    kind = meta["kind"]
+    if kind in VARIANTS:
+        predict = _pointnet_predict(path, meta, precision, batch_size, threads)
+    else:
+        predict = _baseline_predict(path, kind, len(meta["class_names"]))
+    return LoadedModel(name=meta["name"], kind=kind, class_names=list(meta["class_names"]),
+                       features=list(meta["features"]),
+                       scale=np.asarray(meta["scale"], dtype=np.float64),
+                       window=dict(meta["window"]), meta=meta, _predict=predict)
+
+
+__all__ = ["LoadedModel", "ModelDirError", "load_model", "read_meta"]

@@ -1,0 +1,3 @@
+from pipeline.simulate.core import main
+
+main()

@@ -1,0 +1,287 @@
+"""Simulate a whole campaign: scenes -> radar returns, flight logs, labels, regions, truth.
+
+``simulate(params, out_dir)`` is the stage's work; ``main()`` (``python -m pipeline.simulate``)
+reads params.yaml, validates everything first, then writes ``simulate.out``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from pipeline.geo import enu_to_geodetic
+from pipeline.io import reset_dir, write_json
+from pipeline.params import ParamsError, SimulateParams, load_params
+from pipeline.schema import CLASS_NAMES
+from pipeline.simulate import scenario as sc
+from pipeline.simulate import writers
+from pipeline.simulate.profiles import PROFILES, RecordingPlan, build_scene
+from pipeline.simulate.radar import FramePoses, Radar, RadarModel, Returns, frame_poses
+
+TOPIC = "/radar/points"
+CAMPAIGN_START = dt.datetime(2026, 6, 14, 9, 30, 0, tzinfo=dt.timezone.utc)
+GAP_S = 300.0  # between recordings: battery swap, re-positioning
+M300_DIMS = {"l": 0.81, "w": 0.67, "h": 0.43}
+AIRPLANE_REGION = dict(e=(-1500.0, 1500.0), n=(sc.RUNWAY_N - 45.0, sc.RUNWAY_N + 28.0),
+                       min_height_m=-5.0, max_height_m=250.0, min_abs_doppler_mps=0.5)
+
+
+class SimulateError(ValueError):
+    """Bad simulate params (reported before anything is written)."""
+
+
+def check_params(p: SimulateParams) -> tuple[RecordingPlan, ...]:
+    if p.profile not in PROFILES:
+        raise SimulateError(f"simulate.profile: unknown profile {p.profile!r}; expected one of {sorted(PROFILES)}")
+    if not p.duration_scale > 0:
+        raise SimulateError(f"simulate.duration_scale: must be > 0, got {p.duration_scale!r}")
+    plans = PROFILES[p.profile]
+    return plans
+
+
+def _utc_ns(t: dt.datetime) -> int:
+    return int(round(t.timestamp())) * 1_000_000_000
+
+
+def _airdata_name(start_ns: int) -> str:
+    t = dt.datetime.fromtimestamp(start_ns / 1e9, dt.timezone.utc)
+    d = t.day
+    suf = "th" if 11 <= d <= 13 else {1: "st", 2: "nd", 3: "rd"}.get(d % 10, "th")
+    h12 = t.hour % 12 or 12
+    ampm = "AM" if t.hour < 12 else "PM"
+    return f"{t:%b}-{d}{suf}-{t.year}-{h12:02d}-{t.minute:02d}-{t.second:02d}{ampm}-Flight-Airdata.csv"
+
+
+def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np.random.Generator,
+               origin, clock_offset_s: float, battery0: float) -> dict:
+    """Airdata CSV columns of one flight: 10 Hz, RTK noise, compass noise, dropouts, pre-lock rows."""
+    t = np.arange(t0, t1, 0.1)
+    n = t.size
+    keep = np.ones(n, bool)
+    for _ in range(int(rng.integers(0, 3))):  # short dropouts of the log stream
+        a = int(rng.integers(int(n * 0.1), int(n * 0.95)))
+        keep[a:a + int(rng.integers(2, 6))] = False
+    t = t[keep]
+    st = track.at(t)
+    e = st["e"] + 0.012 * rng.standard_normal(t.size)
+    nn = st["n"] + 0.012 * rng.standard_normal(t.size)
+    u = st["u"] + 0.02 * rng.standard_normal(t.size)
+    lat, lon, alt = enu_to_geodetic(e, nn, u, origin)
+    heading = np.mod(st["yaw"] + sc._noise_series(rng, t.size, 0.2, 3.0) + 0.08 * rng.standard_normal(t.size),
+                     360.0)
+    pitch = st["pitch"] + 0.08 * rng.standard_normal(t.size)
+    roll = st["roll"] + 0.08 * rng.standard_normal(t.size)
+    # the log's own clock: UTC = log clock + clock_offset_s
+    utc_ns = rec_start_ns + np.round(t * 1e9).astype(np.int64)
+    log_ns = utc_ns - int(round(clock_offset_s * 1e9))
+    ms = np.round((t - t0) * 1000.0).astype(np.int64)
+    secs = log_ns // 1_000_000_000
+    dts = [dt.datetime.fromtimestamp(int(s), dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S") for s in secs]
+    takeoff_u = float(st["u"][0])
+    height = u - takeoff_u
+    ground = sc.terrain_u(st["e"], st["n"])
+    speed = np.sqrt(st["ve"] ** 2 + st["vn"] ** 2)
+    dist = np.hypot(st["e"] - st["e"][0], st["n"] - st["n"][0])
+    step = np.hypot(np.diff(st["e"], prepend=st["e"][0]), np.diff(st["n"], prepend=st["n"][0]))
+    mileage = np.cumsum(step)
+    lock = int(rng.integers(25, 45))  # rows before GPS lock
+    frac = np.arange(t.size) / max(t.size - 1, 1)
+    batt = np.round(battery0 - 35.0 * frac).astype(np.int64)
+    volt = np.round(52.0 - 6.0 * frac, 2)
+    cols: dict = {
+        "time(millisecond)": ms,
+        "datetime(utc)": dts,
+        "latitude": np.round(lat, 9),
+        "longitude": np.round(lon, 9),
+        "height_above_takeoff(meters)": np.round(height, 3),
+        "height_above_ground_at_drone_location(meters)": np.round(u - ground, 2),
+        "ground_elevation_at_drone_location(meters)": np.round(origin[2] + ground, 2),
+        "altitude_above_seaLevel(meters)": np.round(alt, 3),
+        "height_sonar(meters)": np.where(u - ground < 10, np.round(u - ground, 1), 0.0),
+        "speed(m/s)": np.round(speed, 2),
+        "distance(meters)": np.round(dist, 2),
+        "mileage(meters)": np.round(mileage, 2),
+        "satellites": rng.integers(22, 31, t.size),
+        "gpslevel": np.full(t.size, 5),
+        "voltage(v)": volt,
+        "max_altitude(meters)": np.round(np.maximum.accumulate(height), 3),
+        "max_ascent(meters)": np.round(np.maximum.accumulate(height), 3),
+        "max_speed(m/s)": np.round(np.maximum.accumulate(speed), 2),
+        "max_distance(meters)": np.round(np.maximum.accumulate(dist), 2),
+        " xSpeed(m/s)": np.round(st["vn"], 2),
+        " ySpeed(m/s)": np.round(st["ve"], 2),
+        " zSpeed(m/s)": np.round(-st["vu"], 2),
+        " compass_heading(degrees)": np.round(heading, 2),
+        " pitch(degrees)": np.round(pitch, 2),
+        " roll(degrees)": np.round(roll, 2),
+        "isPhoto": np.zeros(t.size, np.int64),
+        "isVideo": np.ones(t.size, np.int64),
+        "gimbal_heading(degrees)": np.round(heading, 1),
+        "gimbal_pitch(degrees)": np.zeros(t.size),
+        "gimbal_roll(degrees)": np.zeros(t.size),
+        "battery_percent": batt,
+        "current(A)": np.round(18.0 + 2.0 * rng.standard_normal(t.size), 2),
+        "battery_temperature(c)": np.round(28.0 + 8.0 * frac, 1),
+        "altitude(meters)": np.round(height, 3),
+        "ascent(meters)": np.round(height, 3),
+        "flycStateRaw": np.full(t.size, 6),
+        "flycState": ["P-GPS"] * t.size,
+        "message": [""] * t.size,
+    }
+    for c in ("rc_elevator", "rc_aileron", "rc_throttle", "rc_rudder"):
+        cols[c] = np.full(t.size, 1024)
+        cols[c + "(percent)"] = np.zeros(t.size)
+    for i in range(6):
+        cols[f"voltageCell{i + 1}"] = np.round(volt / 12.0, 3)
+    # before GPS lock: blank position, then a few zeros
+    for c in ("latitude", "longitude", "altitude_above_seaLevel(meters)"):
+        v = cols[c].astype(object)
+        v[:lock] = None
+        v[lock:lock + 5] = 0.0
+        cols[c] = v.tolist()
+    cols["satellites"][:lock] = rng.integers(4, 9, lock)
+    cols["gpslevel"][:lock] = 0
+    cols["flycState"] = ["Atti"] * lock + ["P-GPS"] * (t.size - lock)
+    return cols
+
+
+def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar_model: RadarModel,
+                       rec_start_ns: int, out: Path, origin) -> dict:
+    rng = np.random.default_rng([p.seed, index])
+    duration = plan.duration_s * p.duration_scale
+    scene = build_scene(plan, duration, rng)
+    period = 1.0 / radar_model.frame_hz
+    t = np.arange(0.0, duration, period)
+    t = t + rng.uniform(-0.0008, 0.0008, t.size)  # radar frame jitter
+    host_at = scene.host.at(t)
+    fp: FramePoses = frame_poses(host_at, t)
+    radar = Radar(radar_model, rng)
+    infra_names = [o.name for o in sc.AIRFIELD]
+    objects = ["ground", "clutter"] + infra_names
+    parts = [radar.ground(fp, 0), radar.infrastructure(fp, 2), radar.false_alarms(fp, 1)]
+    for tg in scene.targets:
+        if tg.obj not in objects:
+            objects.append(tg.obj)
+        parts.append(radar.target(fp, tg, objects.index(tg.obj)))
+    ret: Returns = Returns.concat(parts)
+    order = np.lexsort((ret.range_m, ret.frame))
+    ret = ret.take(order)
+    bounds = np.searchsorted(ret.frame, np.arange(t.size + 1))
+    point = (np.arange(ret.frame.size) - bounds[ret.frame]).astype(np.int32)
+    utc_ns = rec_start_ns + np.round(t * 1e9).astype(np.int64)
+    stamp_frames = utc_ns - int(round(p.radar_clock_offset_s * 1e9))
+    stamp = stamp_frames[ret.frame]
+    cols = {"x": ret.x, "y": ret.y, "z": ret.z, "doppler": ret.doppler, "power": ret.power,
+            "range": ret.range_m, "alpha": ret.az_deg, "beta": ret.el_deg}
+    writers.write_radar_mcap(out / "radar" / f"{plan.name}.mcap", TOPIC, stamp_frames, ret.frame, cols)
+    label_names = np.array(CLASS_NAMES, dtype=object)[ret.label]
+    obj_names = np.array(objects, dtype=object)[ret.obj]
+    writers.write_truth(out / "truth" / f"{plan.name}.parquet", stamp, point, label_names.tolist(),
+                        obj_names.tolist())
+    # manual labels: what a careful labeller marks for the Mini and infrastructure, minus misses
+    manual = np.isin(label_names, ["mini", "infrastructure"])
+    hit = manual & (rng.random(manual.size) >= p.manual_miss_rate)
+    n_manual = int(manual.sum())
+    if n_manual:
+        writers.write_labels_csv(out / "labels" / f"{plan.name}.csv", stamp[hit], point[hit], label_names[hit])
+    # flight logs: the host always, the M300 when it flies (with the injected clock offset)
+    t0, t1 = -scene.log_pre_s, duration + scene.log_post_s
+    logs = {"host": (scene.host, 0.0)}
+    for tg in scene.targets:
+        if tg.logged:
+            logs[tg.obj] = (tg.track, p.target_clock_offset_s)
+    log_rows = {}
+    for drone, (track, off) in logs.items():
+        cols_log = flight_log(track, rec_start_ns, t0, t1, rng, origin, off, float(rng.uniform(90, 100)))
+        log_start_ns = rec_start_ns + int(round(t0 * 1e9)) - int(round(off * 1e9))
+        writers.write_airdata_csv(out / "flightlogs" / drone / _airdata_name(log_start_ns), cols_log)
+        log_rows[drone] = len(cols_log["time(millisecond)"])
+    counts = {c: int((ret.label == i).sum()) for i, c in enumerate(CLASS_NAMES)}
+    win = (stamp - stamp_frames[0]) // 200_000_000
+    true_range = {}
+    for c in ("m300", "mini", "airplane"):
+        m = label_names == c
+        if m.any():
+            true_range[c] = float(np.percentile(ret.range_m[m], 99))
+    med_power = {c: float(np.median(ret.power[label_names == c])) for c in CLASS_NAMES if (label_names == c).any()}
+    return {"recording": plan.name, "kind": plan.kind, "duration_s": duration, "frames": int(t.size),
+            "returns": int(ret.frame.size), "counts": counts, "windows_nonempty": int(np.unique(win).size),
+            "manual_rows": int(hit.sum()), "manual_missed": n_manual - int(hit.sum()),
+            "range_p99_m": true_range, "median_power_db": med_power, "log_rows": log_rows,
+            "start_utc": dt.datetime.fromtimestamp(rec_start_ns / 1e9, dt.timezone.utc).isoformat()}
+
+
+def region_features(origin) -> list[dict]:
+    (e0, e1), (n0, n1) = AIRPLANE_REGION["e"], AIRPLANE_REGION["n"]
+    ce = np.array([e0, e1, e1, e0, e0])
+    cn = np.array([n0, n0, n1, n1, n0])
+    lat, lon, _ = enu_to_geodetic(ce, cn, np.zeros(5), origin)
+    ring = [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lon, lat)]
+    return [{
+        "type": "Feature",
+        "properties": {"name": "circuit-runway-27-09", "label": "airplane",
+                       "min_height_m": AIRPLANE_REGION["min_height_m"],
+                       "max_height_m": AIRPLANE_REGION["max_height_m"],
+                       "min_abs_doppler_mps": AIRPLANE_REGION["min_abs_doppler_mps"]},
+        "geometry": {"type": "Polygon", "coordinates": [ring]},
+    }]
+
+
+def campaign_dict(p: SimulateParams) -> dict:
+    lat, lon, alt = sc.GROUND_STATION
+    return {
+        "name": "strathaven-sim",
+        "ground_station": {"lat_deg": lat, "lon_deg": lon, "alt_m": alt},
+        "altitude_datum": "msl",
+        "radar": {"topic": TOPIC, "mount": {"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0},
+                  "clock_offset_s": float(p.radar_clock_offset_s)},
+        "drones": {
+            "host": {"role": "host", "format": "airdata", "clock_offset_s": 0.0},
+            # the injected target clock offset is deliberately not written here
+            "m300": {"role": "target", "class": "m300", "format": "airdata", "clock_offset_s": 0.0,
+                     "dims_m": dict(M300_DIMS)},
+        },
+    }
+
+
+def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
+    plans = check_params(p)
+    out = reset_dir(out)
+    for d in ("radar", "flightlogs/host", "flightlogs/m300", "labels", "regions", "truth"):
+        (out / d).mkdir(parents=True, exist_ok=True)
+    origin = sc.GROUND_STATION
+    writers.write_campaign_yaml(out / "campaign.yaml", campaign_dict(p))
+    writers.write_geojson(out / "regions" / "airfield_circuit.geojson", region_features(origin))
+    model = RadarModel()
+    start_ns = _utc_ns(CAMPAIGN_START) + 370_000_000
+    recs = []
+    for i, plan in enumerate(tqdm(plans, desc="simulate", unit="rec", disable=not progress)):
+        recs.append(simulate_recording(plan, i, p, model, start_ns, out, origin))
+        start_ns += int(round((plan.duration_s * p.duration_scale + GAP_S) * 1e9)) + 137_000_000 * (i + 1)
+    total = sum(r["returns"] for r in recs)
+    counts = {c: sum(r["counts"][c] for r in recs) for c in CLASS_NAMES}
+    report = {
+        "profile": p.profile, "seed": p.seed, "recordings": recs, "returns": total, "counts": counts,
+        "shares_pct": {c: 100.0 * v / max(total, 1) for c, v in counts.items()},
+        "flight_s": sum(r["duration_s"] for r in recs),
+        "windows_nonempty": sum(r["windows_nonempty"] for r in recs),
+    }
+    write_json(report, out / "simulation.json")
+    return report
+
+
+def main() -> None:
+    try:
+        p = load_params().simulate
+        check_params(p)
+    except (ParamsError, SimulateError) as exc:
+        sys.exit(f"simulate: {exc}")
+    rep = simulate(p, Path(p.out))
+    print(f"simulate: {len(rep['recordings'])} recordings, {rep['returns']} returns, "
+          f"{rep['flight_s']:.0f} s of flight -> {p.out}")
+    for c, v in rep["shares_pct"].items():
+        print(f"  {c:15s} {rep['counts'][c]:8d}  {v:6.2f} %")

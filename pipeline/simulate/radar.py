@@ -1,0 +1,286 @@
+"""An EAGLE-like 4D imaging radar on the host drone: what it detects, frame by frame.
+
+Every candidate scatterer (ground cell, infrastructure scatterer, target scatterer, false
+alarm) goes through the same radar equation:
+
+    SNR_dB = P0 + RCS_dB + G(az, el) - 40 log10(R) + F,     detected when SNR_dB > 0,
+
+with a beam pattern G strongest coplanar with the radar and falling off towards the field of
+view's edges (about 120 deg horizontal, 30 deg vertical), and a log-normal fluctuation F.
+Reported values carry range/angle noise; Doppler is the radial velocity relative to the
+(moving) host, positive when the range increases, quantised; power is the return strength in
+dB (SNR with part of the range loss compensated, as the sensor reports it).
+
+All of it is vectorised over the frames of one recording; frame poses come from the host
+track and pipeline.geo's radar <-> ENU rotation (yaw, pitch and roll as the logs say).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.geo import radar_to_enu_matrix
+from pipeline.schema import CLASS_IDS
+from pipeline.simulate.scenario import Target, ground_texture_db, infra_scatterers, terrain_u
+
+
+@dataclass(frozen=True)
+class RadarModel:
+    frame_hz: float = 20.0
+    az_half_deg: float = 60.0  # hard field-of-view limits
+    el_half_deg: float = 15.0
+    az_3db_deg: float = 42.0  # gain -3 dB at these angles (quadratic in dB)
+    el_3db_deg: float = 8.0
+    p0_db: float = 92.0
+    fluct_db: float = 2.5
+    range_sigma_m: float = 0.06
+    az_sigma_deg: float = 0.30
+    el_sigma_deg: float = 0.40
+    doppler_step_mps: float = 0.1
+    doppler_sigma_mps: float = 0.008
+    power_comp_db_per_decade: float = 20.0  # part of the 40 dB/decade loss the sensor removes
+    power_offset_db: float = -60.0
+    # Ground: constant-gamma clutter with a grazing-angle law and a spatial texture.
+    ground_gamma_db: float = -40.0
+    ground_rays_per_deg2: float = 0.075
+    ground_range_max_m: float = 160.0
+    # False alarms, mostly at long range.
+    false_alarms_per_frame: float = 0.005
+
+
+# Target classes: scatterers per frame, RCS per scatterer (dBsm), box dims (l, w, h).
+TARGET_MODELS: dict[str, tuple[int, float, tuple[float, float, float]]] = {
+    "m300": (12, -18.5, (0.81, 0.67, 0.43)),
+    "mini": (2, -31.0, (0.245, 0.289, 0.056)),
+    "airplane": (4, 2.0, (6.2, 9.45, 2.34)),
+}
+
+
+@dataclass
+class FramePoses:
+    t: np.ndarray  # recording seconds of each frame
+    e: np.ndarray
+    n: np.ndarray
+    u: np.ndarray
+    ve: np.ndarray
+    vn: np.ndarray
+    vu: np.ndarray
+    rot: np.ndarray  # (F, 3, 3) radar -> ENU
+
+
+def frame_poses(host_at: dict[str, np.ndarray], t: np.ndarray, mount=(0.0, 0.0, 0.0)) -> FramePoses:
+    rot = radar_to_enu_matrix(host_at["yaw"], host_at["pitch"], host_at["roll"], mount)
+    return FramePoses(t, host_at["e"], host_at["n"], host_at["u"], host_at["ve"], host_at["vn"],
+                      host_at["vu"], rot)
+
+
+@dataclass
+class Returns:
+    frame: np.ndarray  # frame index
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    doppler: np.ndarray
+    power: np.ndarray
+    range_m: np.ndarray
+    az_deg: np.ndarray
+    el_deg: np.ndarray
+    label: np.ndarray  # class id
+    obj: np.ndarray  # index into the recording's object names
+
+    @staticmethod
+    def concat(parts: list["Returns"]) -> "Returns":
+        return Returns(*[np.concatenate([getattr(p, f) for p in parts]) for f in Returns.__dataclass_fields__])
+
+    def take(self, idx) -> "Returns":
+        return Returns(*[getattr(self, f)[idx] for f in Returns.__dataclass_fields__])
+
+
+def _to_radar(fp: FramePoses, fi, pe, pn, pu):
+    de, dn, du = pe - fp.e[fi], pn - fp.n[fi], pu - fp.u[fi]
+    r = fp.rot
+    x = r[fi, 0, 0] * de + r[fi, 1, 0] * dn + r[fi, 2, 0] * du
+    y = r[fi, 0, 1] * de + r[fi, 1, 1] * dn + r[fi, 2, 1] * du
+    z = r[fi, 0, 2] * de + r[fi, 1, 2] * dn + r[fi, 2, 2] * du
+    return x, y, z
+
+
+class Radar:
+    def __init__(self, model: RadarModel, rng: np.random.Generator):
+        self.m = model
+        self.rng = rng
+
+    def gain_db(self, az, el):
+        m = self.m
+        return -3.0 * (az / m.az_3db_deg) ** 2 - 3.0 * (el / m.el_3db_deg) ** 2
+
+    def _measure(self, fp: FramePoses, fi, pe, pn, pu, ve, vn, vu, rcs_db, label, obj) -> Returns:
+        """Radar equation, detection, measurement noise for candidate scatterers."""
+        m, rng = self.m, self.rng
+        x, y, z = _to_radar(fp, fi, pe, pn, pu)
+        rng_m = np.sqrt(x * x + y * y + z * z)
+        az = np.degrees(np.arctan2(y, x))
+        el = np.degrees(np.arctan2(z, np.hypot(x, y)))
+        inside = (np.abs(az) <= m.az_half_deg) & (np.abs(el) <= m.el_half_deg) & (rng_m > 0.5)
+        snr = (m.p0_db + rcs_db + self.gain_db(az, el) - 40.0 * np.log10(np.maximum(rng_m, 0.5))
+               + m.fluct_db * rng.standard_normal(rng_m.size))
+        det = np.flatnonzero(inside & (snr > 0.0))
+        fi, rng_m, az, el, snr = fi[det], rng_m[det], az[det], el[det], snr[det]
+        # radial velocity relative to the host, positive when the range grows
+        de, dn, du = pe[det] - fp.e[fi], pn[det] - fp.n[fi], pu[det] - fp.u[fi]
+        dist = np.sqrt(de * de + dn * dn + du * du)
+        vr = ((ve[det] - fp.ve[fi]) * de + (vn[det] - fp.vn[fi]) * dn + (vu[det] - fp.vu[fi]) * du) / dist
+        k = det.size
+        r_meas = rng_m + m.range_sigma_m * rng.standard_normal(k)
+        a_meas = az + m.az_sigma_deg * rng.standard_normal(k)
+        e_meas = el + m.el_sigma_deg * rng.standard_normal(k)
+        vr_meas = vr + (m.doppler_sigma_mps + 0.01 * np.abs(vr)) * rng.standard_normal(k)
+        dop = np.round(vr_meas / m.doppler_step_mps) * m.doppler_step_mps
+        dop = dop + 0.0  # no negative zeros
+        power = snr + m.power_comp_db_per_decade * np.log10(rng_m) + m.power_offset_db
+        a, b = np.radians(a_meas), np.radians(e_meas)
+        return Returns(fi.astype(np.int64), r_meas * np.cos(b) * np.cos(a), r_meas * np.cos(b) * np.sin(a),
+                       r_meas * np.sin(b), dop, power, r_meas, a_meas, e_meas,
+                       np.asarray(label[det] if np.ndim(label) else np.full(k, label), np.int8),
+                       np.asarray(obj[det] if np.ndim(obj) else np.full(k, obj), np.int32))
+
+    # -- sources --------------------------------------------------------------------------
+
+    def ground(self, fp: FramePoses, obj_ground: int) -> Returns:
+        """Ground cells hit by the beam: rays through the part of the FoV that meets the terrain."""
+        m, rng = self.m, self.rng
+        nf = fp.t.size
+        agl = fp.u - terrain_u(fp.e, fp.n)
+        # radar elevations that can reach the ground within range: below -asin(h/Rmax) + tilt
+        tilt = np.degrees(np.arccos(np.clip(fp.rot[:, 2, 2], -1, 1)))
+        el_hi = np.minimum(m.el_half_deg, -np.degrees(np.arcsin(np.clip(agl / m.ground_range_max_m, 0, 1)))
+                           + tilt + 0.5)
+        el_lo = -m.el_half_deg
+        span = np.maximum(el_hi - el_lo, 0.0)
+        lam = m.ground_rays_per_deg2 * span * 2 * m.az_half_deg
+        counts = rng.poisson(lam)
+        fi = np.repeat(np.arange(nf), counts)
+        n = fi.size
+        az = rng.uniform(-m.az_half_deg, m.az_half_deg, n)
+        el = el_lo + rng.random(n) * span[fi]
+        a, b = np.radians(az), np.radians(el)
+        vx, vy, vz = np.cos(b) * np.cos(a), np.cos(b) * np.sin(a), np.sin(b)
+        r = fp.rot
+        de = r[fi, 0, 0] * vx + r[fi, 0, 1] * vy + r[fi, 0, 2] * vz
+        dn = r[fi, 1, 0] * vx + r[fi, 1, 1] * vy + r[fi, 1, 2] * vz
+        du = r[fi, 2, 0] * vx + r[fi, 2, 1] * vy + r[fi, 2, 2] * vz
+        down = du < -1e-3
+        fi, de, dn, du = fi[down], de[down], dn[down], du[down]
+        he, hn, hu = fp.e[fi], fp.n[fi], fp.u[fi]
+        tr = (terrain_u(he, hn) - hu) / du
+        for _ in range(2):  # refine the hit on the undulating terrain
+            tr = (terrain_u(he + tr * de, hn + tr * dn) - hu) / du
+        ok = (tr > 0.5) & (tr < m.ground_range_max_m)
+        fi, tr, de, dn, du = fi[ok], tr[ok], de[ok], dn[ok], du[ok]
+        pe, pn = fp.e[fi] + tr * de, fp.n[fi] + tr * dn
+        pu = terrain_u(pe, pn)
+        graz = np.maximum(-du, 0.02)
+        rcs = m.ground_gamma_db + ground_texture_db(pe, pn) + 15.0 * np.log10(graz) + 20.0 * np.log10(tr)
+        zeros = np.zeros(fi.size)
+        return self._measure(fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground)
+
+    def infrastructure(self, fp: FramePoses, obj_offset: int) -> Returns:
+        m, rng = self.m, self.rng
+        oi, se, sn, su, ne, nn, srcs = infra_scatterers()
+        n_obj = int(oi.max()) + 1
+        # coarse culling: (frame, object) pairs whose centre is plausibly in view
+        ce = np.array([se[oi == k].mean() for k in range(n_obj)])
+        cn = np.array([sn[oi == k].mean() for k in range(n_obj)])
+        cu = np.array([su[oi == k].mean() for k in range(n_obj)])
+        ext = np.array([np.ptp(np.stack([se[oi == k], sn[oi == k]]), axis=1).max() for k in range(n_obj)])
+        nf = fp.t.size
+        ff, kk = np.meshgrid(np.arange(nf), np.arange(n_obj), indexing="ij")
+        ff, kk = ff.ravel(), kk.ravel()
+        x, y, z = _to_radar(fp, ff, ce[kk], cn[kk], cu[kk])
+        rr = np.sqrt(x * x + y * y + z * z)
+        half = np.degrees(np.arctan2(ext[kk] / 2, np.maximum(rr, 1.0)))
+        az = np.degrees(np.arctan2(y, x))
+        el = np.degrees(np.arctan2(z, np.hypot(x, y)))
+        keep = (rr < 200.0 + ext[kk] / 2) & (np.abs(az) < m.az_half_deg + half + 2) & \
+               (np.abs(el) < m.el_half_deg + half + 5)
+        ff, kk = ff[keep], kk[keep]
+        order = np.argsort(oi, kind="stable")
+        starts = np.searchsorted(oi[order], np.arange(n_obj))
+        sizes = np.bincount(oi, minlength=n_obj)
+        cnt = sizes[kk]
+        fi = np.repeat(ff, cnt)
+        pair_start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+        within = np.arange(fi.size) - pair_start
+        si = order[np.repeat(starts[kk], cnt) + within]
+        jit = 0.15
+        pe = se[si] + jit * rng.standard_normal(si.size)
+        pn = sn[si] + jit * rng.standard_normal(si.size)
+        pu = su[si] + jit * rng.standard_normal(si.size)
+        # walls face one way: no return from the back, weaker at oblique incidence
+        he, hn = fp.e[fi] - pe, fp.n[fi] - pn
+        hd = np.maximum(np.hypot(he, hn), 1e-6)
+        cos_inc = (ne[si] * he + nn[si] * hn) / hd
+        iso = (ne[si] == 0) & (nn[si] == 0)
+        vis = iso | (cos_inc > 0.05)
+        rcs = srcs[si] + np.where(iso, 0.0, 10.0 * np.log10(np.clip(cos_inc, 0.05, 1.0)))
+        fi, pe, pn, pu, rcs, si = fi[vis], pe[vis], pn[vis], pu[vis], rcs[vis], si[vis]
+        zeros = np.zeros(fi.size)
+        return self._measure(fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["infrastructure"],
+                             obj_offset + oi[si])
+
+    def target(self, fp: FramePoses, tg: Target, obj_index: int) -> Returns:
+        m, rng = self.m, self.rng
+        k_sc, rcs_db, (l, w, h) = TARGET_MODELS[tg.cls]
+        active = np.zeros(fp.t.size, bool)
+        for a, b in tg.intervals:
+            active |= (fp.t >= a) & (fp.t <= b)
+        f_act = np.flatnonzero(active)
+        st = tg.track.at(fp.t[f_act])
+        x, y, z = _to_radar(fp, f_act, st["e"], st["n"], st["u"])
+        rr = np.sqrt(x * x + y * y + z * z)
+        az = np.degrees(np.arctan2(y, x))
+        el = np.degrees(np.arctan2(z, np.hypot(x, y)))
+        near = (np.abs(az) < m.az_half_deg + 10) & (np.abs(el) < m.el_half_deg + 10) & (rr < 400)
+        f_act = f_act[near]
+        st = {k: v[near] for k, v in st.items()}
+        fi = np.repeat(f_act, k_sc)
+        rep = lambda v: np.repeat(v, k_sc)  # noqa: E731
+        yaw = np.radians(rep(st["yaw"]))
+        n = fi.size
+        ol = (rng.random(n) - 0.5) * l
+        ow = (rng.random(n) - 0.5) * w
+        oh = (rng.random(n) - 0.5) * h
+        pe = rep(st["e"]) + ol * np.sin(yaw) - ow * np.cos(yaw)
+        pn = rep(st["n"]) + ol * np.cos(yaw) + ow * np.sin(yaw)
+        pu = rep(st["u"]) + oh
+        rcs = rcs_db + 1.5 * rng.standard_normal(n)
+        return self._measure(fp, fi, pe, pn, pu, rep(st["ve"]), rep(st["vn"]), rep(st["vu"]), rcs,
+                             CLASS_IDS[tg.cls], obj_index)
+
+    def false_alarms(self, fp: FramePoses, obj_clutter: int) -> Returns:
+        """Scattered clutter: sidelobe and multipath detections, mostly at long range."""
+        m, rng = self.m, self.rng
+        nf = fp.t.size
+        counts = rng.poisson(m.false_alarms_per_frame, nf)
+        fi = np.repeat(np.arange(nf), counts).astype(np.int64)
+        k = fi.size
+        r = rng.uniform(50.0, 180.0, k)
+        az = rng.uniform(-m.az_half_deg, m.az_half_deg, k)
+        el = rng.uniform(-m.el_half_deg, m.el_half_deg, k)
+        a, b = np.radians(az), np.radians(el)
+        x, y, z = r * np.cos(b) * np.cos(a), r * np.cos(b) * np.sin(a), r * np.sin(b)
+        # static-like (a far reflector seen through the host's motion) or a ghost with random speed
+        ux, uy, uz = x / r, y / r, z / r
+        rot = fp.rot[fi]
+        ue = rot[:, 0, 0] * ux + rot[:, 0, 1] * uy + rot[:, 0, 2] * uz
+        un = rot[:, 1, 0] * ux + rot[:, 1, 1] * uy + rot[:, 1, 2] * uz
+        uu = rot[:, 2, 0] * ux + rot[:, 2, 1] * uy + rot[:, 2, 2] * uz
+        vr = -(fp.ve[fi] * ue + fp.vn[fi] * un + fp.vu[fi] * uu)
+        ghost = rng.random(k) < 0.3
+        vr = np.where(ghost, rng.uniform(-6.0, 6.0, k), vr)
+        dop = np.round(vr / m.doppler_step_mps) * m.doppler_step_mps + 0.0
+        power = rng.exponential(2.0, k) + m.power_comp_db_per_decade * np.log10(r) + m.power_offset_db
+        return Returns(fi, x, y, z, dop, power, r, az, el, np.full(k, CLASS_IDS["ground"], np.int8),
+                       np.full(k, obj_clutter, np.int32))

@@ -1,0 +1,137 @@
+"""One `dvc repro` of the tiny profile in a temporary git copy of this repository, shared by
+tests/test_e2e.py and tests/test_sweep.py (built once per pytest session).
+
+The copy holds what a fresh clone would: git-tracked files plus files git does not ignore
+(so the test also works before new modules are committed), minus local report outputs.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+SRC = Path(__file__).resolve().parents[1]
+ARTIFACTS = SRC / ".ci-artifacts"
+
+# The tiny profile and a fast training: the point is the plumbing, not the numbers.
+TINY_PARAMS = {
+    ("simulate", "profile"): "tiny",
+    ("train", "max_epochs"): 2,
+    ("train", "patience"): 2,
+    ("baselines", "random_forest", "n_estimators"): 20,
+    ("baselines", "random_forest", "max_train_points"): 20000,
+    ("baselines", "xgboost", "n_estimators"): 20,
+    ("baselines", "xgboost", "max_train_points"): 20000,
+}
+REPRO_TIMEOUT_S = 1200
+
+
+@dataclass
+class E2ERepo:
+    root: Path
+    repro_s: float
+    repro_log: str
+
+
+_CACHE: dict[str, E2ERepo | BaseException] = {}
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    bindir = str(Path(sys.executable).parent)
+    e["PATH"] = bindir + os.pathsep + e.get("PATH", "")
+    e["DVC_NO_ANALYTICS"] = "1"
+    e["PYTHONUNBUFFERED"] = "1"
+    e.setdefault("GIT_AUTHOR_NAME", "e2e")
+    e.setdefault("GIT_AUTHOR_EMAIL", "e2e@example.com")
+    e.setdefault("GIT_COMMITTER_NAME", "e2e")
+    e.setdefault("GIT_COMMITTER_EMAIL", "e2e@example.com")
+    e.pop("VIRTUAL_ENV", None)
+    return e
+
+
+def run(cmd: list[str], cwd: Path, timeout: float = 600, check: bool = True):
+    proc = subprocess.run(cmd, cwd=cwd, env=env(), capture_output=True, text=True,
+                          timeout=timeout)
+    if check and proc.returncode != 0:
+        tail = (proc.stdout + "\n" + proc.stderr)[-4000:]
+        raise AssertionError(f"`{' '.join(cmd)}` failed with {proc.returncode} in {cwd}:\n{tail}")
+    return proc
+
+
+def dvc(*args: str, cwd: Path, timeout: float = 600, check: bool = True):
+    return run([sys.executable, "-m", "dvc", *args], cwd, timeout, check)
+
+
+def source_files() -> list[str]:
+    out = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+                         cwd=SRC, capture_output=True, text=True, check=True).stdout
+    tracked = set(subprocess.run(["git", "ls-files", "-z"], cwd=SRC, capture_output=True,
+                                 text=True, check=True).stdout.split("\0"))
+    files = []
+    for f in sorted(set(out.split("\0")) - {""}):
+        if not (SRC / f).is_file():
+            continue  # deleted in the work tree
+        if f not in tracked and f.startswith(("reports/", ".ci-artifacts/")):
+            continue  # local outputs a fresh clone would not have
+        files.append(f)
+    return files
+
+
+REQUIRED = {("simulate", "profile"), ("train", "max_epochs")}
+
+
+def set_params(path: Path, values: dict) -> None:
+    """Set existing keys only (params.py forbids unknown ones); the tiny profile is required."""
+    params = yaml.safe_load(path.read_text())
+    for keys, value in values.items():
+        d = params
+        for k in keys[:-1]:
+            d = d.get(k) if isinstance(d, dict) else None
+        if not isinstance(d, dict) or keys[-1] not in d:
+            if keys in REQUIRED:
+                raise KeyError(f"{path}: no key {'.'.join(keys)}")
+            continue
+        d[keys[-1]] = value
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def build(base: Path) -> E2ERepo:
+    import time
+
+    root = base / "repo"
+    root.mkdir(parents=True)
+    for f in source_files():
+        dst = root / f
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(SRC / f, dst)
+    set_params(root / "params.yaml", TINY_PARAMS)
+    run(["git", "init", "-q", "-b", "main"], root)
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "-m", "e2e: tiny profile"], root)
+    t0 = time.monotonic()
+    proc = dvc("repro", cwd=root, timeout=REPRO_TIMEOUT_S)
+    repro_s = time.monotonic() - t0
+    # Commit the results so experiments (test_sweep) have a baseline with a dvc.lock.
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "-m", "e2e: dvc repro"], root)
+    return E2ERepo(root, repro_s, proc.stdout + proc.stderr)
+
+
+def e2e_repo(tmp_path_factory) -> E2ERepo:
+    """Build once per session; a failed build fails every test that needs it, once each."""
+    if "repo" not in _CACHE:
+        try:
+            _CACHE["repo"] = build(tmp_path_factory.mktemp("e2e"))
+        except BaseException as exc:  # noqa: BLE001 - re-raised for each dependent test
+            _CACHE["repo"] = exc
+    got = _CACHE["repo"]
+    if isinstance(got, BaseException):
+        raise got
+    return got

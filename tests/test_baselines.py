@@ -1,0 +1,103 @@
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from pipeline import baselines as B
+from pipeline.model_io import load_model
+from pipeline.params import RandomForestParams, XGBoostParams
+from pipeline.schema import FEATURES
+
+MIX = np.random.default_rng(123).standard_normal((5, 5))
+
+
+def toy(n=40, p=32, seed=0):
+    rng = np.random.default_rng(seed)
+    f = rng.standard_normal((n, p, 5)).astype(np.float32)
+    y = (f @ MIX).argmax(-1).astype(np.int8)
+    pi = np.arange(n * p, dtype=np.int64).reshape(n, p)
+    return f, y, pi
+
+
+def test_sample_unique_mask_marks_first_occurrence_per_sample():
+    pi = np.array([[5, 3, 5, 5, 3, 9], [3, 3, 3, 3, 3, 3]])
+    m = B.sample_unique_mask(pi)
+    assert m.tolist() == [[True, True, False, False, False, True], [True] + [False] * 5]
+
+
+def test_training_points_counts_padding_once_and_copies_per_copy():
+    # sample 0: returns 0,1 padded cyclically to 4; sample 1: an oversampled copy of it
+    f = np.arange(2 * 4 * 5, dtype=np.float32).reshape(2, 4, 5)
+    lab = np.array([[2, 0, 2, 0], [2, 0, 2, 0]], np.int8)
+    pi = np.array([[0, 1, 0, 1], [0, 1, 0, 1]])
+    x, y, counts = B.training_points(f, lab, pi, max_points=100, seed=0)
+    assert x.shape == (4, 5) and sorted(y.tolist()) == [0, 0, 2, 2]
+    assert counts["packed_points"] == 8 and counts["rows_unique_per_sample"] == 4
+    x, y, counts = B.training_points(f, lab, pi, max_points=3, seed=0)
+    assert y.size == 3 and counts["rows_used"] == 3
+    x2, y2, _ = B.training_points(f, lab, pi, max_points=3, seed=0)
+    assert np.array_equal(x, x2)  # seeded
+
+
+@pytest.mark.parametrize("kind", ["random_forest", "xgboost"])
+def test_fit_save_load_predict(tmp_path, kind):
+    import joblib
+
+    f, lab, pi = toy()
+    x, y, counts = B.training_points(f, lab, pi, 10_000, 0)
+    if kind == "random_forest":
+        model = B.fit_random_forest(x, y, RandomForestParams(n_estimators=20, max_depth=10))
+        joblib.dump(model, tmp_path / "model.joblib")
+    else:
+        model = B.fit_xgboost(x, y, XGBoostParams(n_estimators=30, max_depth=4))
+        model.save_model(tmp_path / "model.ubj")
+    scaling = {"features": list(FEATURES), "scale": [1.0] * 5}
+    window = {"length_ms": 200.0, "points": 32, "seed": 0}
+    (tmp_path / "meta.json").write_text(json.dumps(B.meta(kind, scaling, window, {}, counts)))
+    m = load_model(tmp_path)
+    assert m.kind == kind and m.name == kind
+    ft, lt, _ = toy(10, 32, 1)
+    proba = m.predict_proba(ft)
+    assert proba.shape == (10, 32, 5) and proba.dtype == np.float32
+    assert np.allclose(proba.sum(-1), 1.0, atol=1e-5)
+    assert (proba.argmax(-1) == lt).mean() > 0.7
+
+
+def test_absent_training_class_keeps_its_column(tmp_path):
+    import joblib
+
+    f, lab, pi = toy()
+    keep = lab.ravel() != 3
+    x = f.reshape(-1, 5)[keep]
+    y = lab.ravel()[keep].astype(np.int64)
+    rf = B.fit_random_forest(x, y, RandomForestParams(n_estimators=5, max_depth=5))
+    joblib.dump(rf, tmp_path / "model.joblib")
+    (tmp_path / "meta.json").write_text(json.dumps(B.meta(
+        "random_forest", {"scale": [1.0] * 5}, {"length_ms": 200.0, "points": 32, "seed": 0},
+        {}, {})))
+    proba = load_model(tmp_path).predict_proba(f[:2])
+    assert proba.shape == (2, 32, 5) and np.all(proba[..., 3] == 0)
+    xb = B.fit_xgboost(x, y, XGBoostParams(n_estimators=3, max_depth=2))
+    assert xb.inplace_predict(x[:4]).shape == (4, 5)
+
+
+def test_stage_main(tmp_path, monkeypatch):
+    d = tmp_path / "processed" / "windows"
+    d.mkdir(parents=True)
+    f, lab, pi = toy(30, 16)
+    np.savez(d / "train.npz", features=f, labels=lab, point_index=pi)
+    (d / "scaling.json").write_text(json.dumps({"features": list(FEATURES), "scale": [2.0] * 5}))
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump({
+        "window": {"points": 16},
+        "baselines": {"random_forest": {"n_estimators": 5, "max_train_points": 200},
+                      "xgboost": {"n_estimators": 5}}}))
+    monkeypatch.chdir(tmp_path)
+    B.main()
+    for kind in ("random_forest", "xgboost"):
+        meta = json.loads((tmp_path / "models" / kind / "meta.json").read_text())
+        assert meta["kind"] == kind and meta["scale"] == [2.0] * 5
+        assert meta["window"]["points"] == 16
+    rf_meta = json.loads((tmp_path / "models/random_forest/meta.json").read_text())
+    assert rf_meta["training_rows"]["rows_used"] == 200
+    assert load_model(tmp_path / "models/xgboost").predict_proba(f[:1]).shape == (1, 16, 5)

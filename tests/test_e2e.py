@@ -1,0 +1,78 @@
+"""End to end: the whole `dvc repro` on the tiny simulated campaign in a temporary git copy.
+
+Writes what it measured to .ci-artifacts/ in this repository, which .ci/run prints.
+"""
+
+import json
+import re
+
+import polars as pl
+import pytest
+
+from _e2e import ARTIFACTS, dvc, e2e_repo
+
+pytestmark = pytest.mark.slow
+
+MODELS = ("pointnet", "random_forest", "xgboost")
+CLASSES = ("ground", "m300", "airplane", "mini", "infrastructure")
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory):
+    return e2e_repo(tmp_path_factory)
+
+
+def test_repro_writes_every_report(repo):
+    root = repo.root
+    mj = json.loads((root / "reports/metrics.json").read_text())
+    assert set(MODELS) <= set(mj)
+    for m in MODELS:
+        for key in ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou"):
+            assert mj[m][key] is None or 0 <= mj[m][key] <= 1, (m, key)
+            assert key in mj[m]["sampled"]
+        assert set(mj[m]["per_class"]) == set(CLASSES)
+        assert mj[m]["accuracy"] is not None
+        pc = pl.read_csv(root / f"reports/{m}/per_class.csv")
+        assert set(pc["protocol"]) == {"all_returns", "sampled"}
+        assert pc.filter(pl.col("protocol") == "all_returns")["class"].to_list() == [
+            *CLASSES, "combined"]
+        md = (root / f"reports/{m}/per_class.md").read_text()
+        assert "Combined" in md and "DJI Mini" in md
+        for fig in (f"confusion_{m}", f"range_recall_{m}"):
+            assert (root / f"reports/figures/{fig}.png").stat().st_size > 10_000, fig
+        conf = pl.read_csv(root / f"reports/plots/confusion_{m}.csv")
+        assert conf.columns == ["actual", "predicted"]
+        assert conf.height == mj[m]["returns"]
+    assert (root / "reports/figures/model_comparison.png").is_file()
+    assert list((root / "reports/figures").glob("bev_*.png"))
+    counts = json.loads((root / "reports/data/evaluate.json").read_text())
+    assert counts["protocols"]["all_returns"]["scored"] == mj["pointnet"]["returns"]
+    report = (root / "reports/report.md").read_text()
+    for target in re.findall(r"\]\(([^)#]+)\)", report):
+        if target.startswith("sweep/"):
+            continue  # written by `python -m pipeline.sweep_report`
+        assert (root / "reports" / target).exists(), f"report.md links to missing {target}"
+
+
+def test_status_is_clean_after_repro(repo):
+    out = dvc("status", cwd=repo.root).stdout
+    assert "up to date" in out, out
+
+
+def test_plots_show_draws_the_confusion_matrices(repo):
+    out = repo.root.parent / "plots_html"  # outside the repo: keep the work tree clean
+    dvc("plots", "show", "-o", str(out), cwd=repo.root)
+    html = (out / "index.html").read_text()
+    assert "confusion_pointnet" in html and "xy_count" in html  # the confusion template
+
+
+def test_writes_ci_artifacts(repo):
+    metrics_md = dvc("metrics", "show", "--md", cwd=repo.root).stdout
+    assert "reports/metrics.json" in metrics_md
+    ARTIFACTS.mkdir(exist_ok=True)
+    (ARTIFACTS / "metrics.md").write_text(
+        f"dvc metrics show --md (tiny profile, dvc repro took {repo.repro_s:.0f} s)\n\n"
+        + metrics_md)
+    (ARTIFACTS / "per_class.md").write_text(
+        (repo.root / "reports/pointnet/per_class.md").read_text()
+        + "\n" + (repo.root / "reports/comparison.md").read_text())

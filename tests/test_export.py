@@ -1,0 +1,123 @@
+"""pipeline.export: ONNX with a dynamic batch axis, checked against PyTorch with onnxruntime."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from pipeline import export as E
+from pipeline.model import build
+from pipeline.schema import CLASS_NAMES, FEATURES
+
+POINTS = 256
+SCALE = [60.0, 40.0, 15.0, 45.0, 8.0]
+REAL_WINDOWS = Path("processed/windows/val.npz")
+
+
+def save_model_dir(path: Path, variant: str, seed: int = 0) -> Path:
+    """A model directory as the train stage writes it, random weights and BN statistics."""
+    torch.manual_seed(seed)
+    net = build(variant)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.normal_(0, 0.2)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.normal_(0, 0.2)
+        if isinstance(m, torch.nn.Linear) and m.out_features in (25, 128 * 128):
+            m.weight.data.normal_(0, 1e-3)  # TNet heads away from the identity
+    path.mkdir(parents=True)
+    torch.save({"variant": variant, "in_channels": 5, "num_classes": 5,
+                "state_dict": net.state_dict()}, path / "model.pt")
+    (path / "meta.json").write_text(json.dumps({
+        "name": path.name, "kind": variant, "class_names": list(CLASS_NAMES),
+        "features": list(FEATURES), "scale": SCALE,
+        "window": {"length_ms": 200.0, "points": POINTS, "seed": 0}, "precision": "fp32"}))
+    return path
+
+
+def windows_to_check(n: int = 48) -> tuple[str, np.ndarray]:
+    """Real validation windows when the dataset exists, else synthetic packed-like windows
+    (few distinct returns repeated by Algorithm 1's cycle, doppler mostly exactly 0)."""
+    if REAL_WINDOWS.is_file():
+        with np.load(REAL_WINDOWS) as z:
+            return "real", z["features"][:n].astype(np.float32)
+    rng = np.random.default_rng(5)
+    base = E.random_windows(n, 7, seed=6)
+    counts = rng.integers(1, 8, n)
+    idx = np.arange(POINTS)[None, :] % counts[:, None]
+    return "synthetic", np.take_along_axis(base, idx[:, :, None], axis=1)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    root = tmp_path_factory.mktemp("export")
+    model_dir = save_model_dir(root / "models" / "one_tnet", "one_tnet")
+    rc = E.main(["--model", str(model_dir), "--format", "onnx", "--out", str(root / "m.onnx")])
+    assert rc == 0
+    module, _ = E.torch_module(model_dir)
+    return root / "m.onnx", module
+
+
+def test_onnx_has_a_dynamic_batch_axis(exported):
+    path, _ = exported
+    graph = onnx.load(str(path)).graph
+    (inp,), (out,) = graph.input, graph.output
+    dims = [d.dim_param or d.dim_value for d in inp.type.tensor_type.shape.dim]
+    assert (inp.name, out.name) == (E.INPUT_NAME, E.OUTPUT_NAME)
+    assert isinstance(dims[0], str) and dims[1:] == [POINTS, 5]
+    info = json.loads(path.with_suffix(".json").read_text())
+    assert info["scale"] == SCALE and info["class_names"] == list(CLASS_NAMES)
+    assert info["check_random_windows"]["max_abs_logit_diff"] <= 1e-4
+
+
+@pytest.mark.parametrize("batch", [1, 5, 64])
+def test_onnxruntime_matches_pytorch_on_random_windows(exported, batch):
+    path, module = exported
+    got = E.compare(module, E.onnx_session(path), E.random_windows(batch, POINTS, seed=batch))
+    assert got["max_abs_logit_diff"] <= 1e-4
+    assert got["argmax_equal_fraction"] == 1.0
+
+
+def test_onnxruntime_matches_pytorch_on_dataset_windows(exported):
+    path, module = exported
+    kind, x = windows_to_check()
+    got = E.compare(module, E.onnx_session(path), x)
+    assert got["samples"] == x.shape[0], kind
+    assert got["max_abs_logit_diff"] <= 1e-4, kind
+    assert got["argmax_equal_fraction"] == 1.0, kind
+
+
+def test_folded_batchnorm_is_the_same_function():
+    torch.manual_seed(1)
+    net = build("pointnet").eval()
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.normal_(0, 0.5)
+            m.running_var.uniform_(0.3, 3.0)
+    folded = E.fold_batchnorm(net)
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in folded.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm1d) for m in net.modules())  # original intact
+    x = torch.from_numpy(E.random_windows(4, 64, seed=2))
+    with torch.inference_mode():
+        assert torch.allclose(folded(x), net(x), atol=1e-4)
+
+
+def test_baselines_and_non_models_are_refused_clearly(tmp_path, capsys):
+    rf = tmp_path / "random_forest"
+    rf.mkdir()
+    (rf / "model.joblib").write_bytes(b"")
+    (rf / "meta.json").write_text(json.dumps({
+        "name": "random_forest", "kind": "random_forest", "class_names": list(CLASS_NAMES),
+        "features": list(FEATURES), "scale": SCALE,
+        "window": {"length_ms": 200.0, "points": POINTS, "seed": 0}}))
+    with pytest.raises(E.ExportError, match="PointNet variants only"):
+        E.run(rf)
+    assert E.main(["--model", str(tmp_path / "nowhere")]) == 2
+    assert "not a model directory" in capsys.readouterr().err
+    assert not list(tmp_path.glob("**/*.onnx"))

@@ -1,0 +1,316 @@
+"""pipeline.predict: labelled MCAP + Parquet from a recording, agreement with evaluate."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from mcap_ros2.writer import Writer as Ros2Writer
+
+from pipeline import predict as P
+from pipeline.radar_mcap import POINTCLOUD2_MSGDEF, RadarFileError
+from pipeline.schema import CLASS_NAMES, FEATURES, KEY
+
+TOPIC = "/radar/points"
+POINTS = 16  # small packed samples so that windows overflow and are split
+LENGTH_MS = 200.0
+
+# A padded driver layout (PCL EIGEN_ALIGN16 style) with the Oculii spellings Doppler/Power.
+POINT_DTYPE = np.dtype({"names": ["x", "y", "z", "Doppler", "Power", "flags"],
+                        "formats": ["<f4", "<f4", "<f4", "<f4", "<f4", "<u2"],
+                        "offsets": [0, 4, 8, 16, 20, 24], "itemsize": 32})
+FIELDS = [{"name": "x", "offset": 0, "datatype": 7, "count": 1},
+          {"name": "y", "offset": 4, "datatype": 7, "count": 1},
+          {"name": "z", "offset": 8, "datatype": 7, "count": 1},
+          {"name": "Doppler", "offset": 16, "datatype": 7, "count": 1},
+          {"name": "Power", "offset": 20, "datatype": 7, "count": 1},
+          {"name": "flags", "offset": 24, "datatype": 4, "count": 1}]
+
+
+class FakeModel:
+    """LoadedModel stand-in whose per-point output depends on the whole sample (like
+    PointNet's global feature), so a different packing would give different labels."""
+
+    name, kind = "fake", "one_tnet"
+    class_names = list(CLASS_NAMES)
+    features = list(FEATURES)
+
+    def __init__(self, scale=(20.0, 20.0, 10.0, 40.0, 5.0), points=POINTS):
+        self.scale = np.asarray(scale, np.float32)
+        self.window = {"length_ms": LENGTH_MS, "points": points, "seed": 0}
+        rng = np.random.default_rng(7)
+        self.w_point = rng.normal(size=(5, 5)).astype(np.float32)
+        self.w_global = rng.normal(size=(5, 5)).astype(np.float32)
+        self.calls = 0
+
+    def predict_proba(self, x: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        z = x @ self.w_point + (x.max(axis=1, keepdims=True) @ self.w_global)
+        z = np.exp(z - z.max(axis=-1, keepdims=True))
+        return (z / z.sum(axis=-1, keepdims=True)).astype(np.float32)
+
+
+def make_frames(seed: int = 0, n_frames: int = 30, t0_ns: int = 1_686_744_000_000_000_000):
+    """Radar frames every 50 ms: variable counts, one crowded window, an empty frame first."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for i in range(n_frames):
+        n = 0 if i == 0 else int(rng.integers(1, 9))
+        if 8 <= i < 12:
+            n = 15  # window 1 (frames 8..11 after the empty first frame): 60 > POINTS returns
+        pts = np.zeros(n, POINT_DTYPE)
+        pts["x"] = rng.uniform(1, 60, n)
+        pts["y"] = rng.uniform(-20, 20, n)
+        pts["z"] = rng.uniform(-5, 5, n)
+        pts["Doppler"] = np.where(rng.random(n) < 0.3, rng.normal(0, 3, n), 0.0)
+        pts["Power"] = rng.uniform(0, 40, n)
+        pts["flags"] = rng.integers(0, 9, n)
+        frames.append((t0_ns + i * 50_000_000, pts))
+    return frames
+
+
+def write_recording(path: Path, frames, fields=FIELDS, topic=TOPIC, other_topic=True) -> Path:
+    with path.open("wb") as fh:
+        w = Ros2Writer(fh)
+        schema = w.register_msgdef("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)
+        other = w.register_msgdef("std_msgs/msg/String", "string data") if other_topic else None
+        for i, (stamp, pts) in enumerate(frames):
+            msg = {"header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
+                              "frame_id": "radar"},
+                   "height": 1, "width": len(pts), "fields": fields, "is_bigendian": False,
+                   "point_step": pts.dtype.itemsize, "row_step": pts.dtype.itemsize * len(pts),
+                   "data": pts.tobytes(), "is_dense": True}
+            # log time a little after the stamp, publish time a little before: both kept
+            w.write_message(topic, schema, msg, log_time=stamp + 1000 + i,
+                            publish_time=stamp - 7, sequence=i)
+            if other is not None and i % 10 == 0:
+                w.write_message("/status", other, {"data": f"frame {i}"}, log_time=stamp + 5)
+        w.finish()
+    return path
+
+
+def read_all(path: Path):
+    """(topic, schema name, log_time, publish_time, sequence, data, decoded) in file order."""
+    dec = DecoderFactory()
+    out = []
+    with path.open("rb") as fh:
+        r = make_reader(fh)
+        for schema, ch, m in r.iter_messages(log_time_order=False):
+            d = dec.decoder_for(ch.message_encoding, schema)(m.data)
+            out.append((ch.topic, schema.name, m.log_time, m.publish_time, m.sequence, m.data, d))
+    return out
+
+
+@pytest.fixture
+def recording(tmp_path: Path) -> tuple[Path, list]:
+    frames = make_frames()
+    # one non-finite return (ingest drops it) and an exact duplicate frame (ingest drops it)
+    frames[5][1]["x"][0] = np.nan
+    frames.insert(7, (frames[6][0], frames[6][1].copy()))
+    return write_recording(tmp_path / "rec-01.mcap", frames), frames
+
+
+def test_predict_writes_labelled_mcap_and_parquet(recording, tmp_path):
+    path, frames = recording
+    model = FakeModel()
+    summary = P.run(path, model, tmp_path / "out.mcap", progress=False)
+    n_in = sum(len(p) for _, p in frames)
+    assert summary["returns_in_file"] == n_in
+    assert summary["label_points"] == n_in
+    assert summary["returns_unclassified_nonfinite"] == 1
+    assert summary["returns_in_duplicate_frames"] == len(frames[6][1])
+    assert summary["returns_classified"] == n_in - 1 - len(frames[6][1])
+
+    src, out = read_all(path), read_all(tmp_path / "out.mcap")
+    copied = [m for m in out if m[0] != f"{TOPIC}/labels"]
+    # every input record unchanged: topic, schema, times, sequence, bytes, order
+    assert [m[:6] for m in copied] == [m[:6] for m in src]
+    labelled = [m for m in out if m[0] == f"{TOPIC}/labels"]
+    radar = [m for m in src if m[0] == TOPIC]
+    assert len(labelled) == len(radar)
+
+    pred = pl.read_parquet(tmp_path / "out.parquet")
+    assert pred.columns[:3] == list(KEY)
+    assert {f"prob_{c}" for c in CLASS_NAMES} <= set(pred.columns)
+    lookup = {(s, p): (lab, c) for s, p, lab, c in
+              pred.select("stamp_ns", "point", "label", "confidence").iter_rows()}
+    n_points_out = 0
+    for (_, _, lt, pt, seq, _, cloud), (_, _, lt0, pt0, seq0, _, orig) in zip(labelled, radar):
+        assert (lt, pt, seq) == (lt0, pt0, seq0)
+        assert cloud.header.stamp.sec == orig.header.stamp.sec
+        names = [f.name for f in cloud.fields]
+        assert names == [f.name for f in orig.fields] + ["confidence", "label"]
+        by = {f.name: f for f in cloud.fields}
+        assert by["label"].datatype == 2 and by["confidence"].datatype == 7
+        n = cloud.width * cloud.height
+        n_points_out += n
+        assert n == orig.width * orig.height
+        raw = np.frombuffer(bytes(cloud.data), np.uint8).reshape(n, cloud.point_step)
+        # the original point bytes are carried over untouched
+        assert raw[:, :orig.point_step].tobytes() == bytes(orig.data)
+        lab = raw[:, by["label"].offset]
+        conf = raw[:, by["confidence"].offset:by["confidence"].offset + 4].copy().view("<f4")[:, 0]
+        assert lab.max(initial=0) < len(CLASS_NAMES)
+        stamp = orig.header.stamp.sec * 10**9 + orig.header.stamp.nanosec
+        xs = np.frombuffer(bytes(orig.data), POINT_DTYPE)["x"]
+        for j in range(n):
+            if np.isfinite(xs[j]):
+                exp_lab, exp_conf = lookup[(stamp, j)]
+                assert (lab[j], conf[j]) == (exp_lab, np.float32(exp_conf))
+            else:
+                assert (lab[j], conf[j]) == (P.UNCLASSIFIED_LABEL, 0.0)
+    assert n_points_out == n_in
+    # confidence is the winning class probability, probabilities sum to 1
+    probs = pred.select([f"prob_{c}" for c in CLASS_NAMES]).to_numpy()
+    assert np.allclose(probs.sum(1), 1, atol=1e-5)
+    assert np.allclose(probs.max(1), pred["confidence"].to_numpy())
+    assert (probs.argmax(1) == pred["label"].to_numpy()).all()
+
+
+def test_crowded_windows_are_split_and_every_return_scored_once(recording):
+    path, _ = recording
+    rec = P.read_recording(path)
+    stamps = rec.points["stamp_ns"].to_numpy()
+    win, rows, valid = P.pack_recording(stamps, rec.points["doppler"].to_numpy(),
+                                        rec.recording, LENGTH_MS, POINTS, 0)
+    n_per_window = np.bincount(win)
+    assert n_per_window.max() > POINTS  # the fixture does overflow a window
+    # every row scored exactly once, and crowded windows use several samples
+    assert np.array_equal(np.sort(rows[valid]), np.arange(rec.points.height))
+    samples_per_window = np.bincount(win[rows[:, 0]])
+    assert (samples_per_window[n_per_window > POINTS] > 1).all()
+    # window ids count from the first *return*, not the first (empty) message
+    assert win[0] == 0 and stamps[0] > rec.stamps_ns[0]
+
+
+def _dataset_from_recording(rec: P.Recording, tmp_path: Path):
+    """The pipeline's own route for the same recording: labeled points -> split windows
+    -> window stage (val_all.npz with `valid`) -> evaluate's labels."""
+    from pipeline.split import window_table
+    from pipeline.window import build_windows, write_npz
+
+    rng = np.random.default_rng(3)
+    pts = rec.points.with_columns(
+        pl.Series("label", rng.integers(0, len(CLASS_NAMES), rec.points.height), dtype=pl.Int8))
+    windows = window_table(pts, LENGTH_MS)
+    windows = windows.with_columns(
+        pl.when(pl.col("window") % 3 == 0).then(pl.lit("train")).otherwise(pl.lit("val"))
+        .alias("split"))
+    train = windows.filter(pl.col("split") == "train").select(
+        "recording", "window", pl.lit(0, pl.Int32).alias("copy"), "n_returns")
+    arrays, scaling, _ = build_windows(pts, windows, train, LENGTH_MS, POINTS, 0, 99.0)
+    write_npz(tmp_path / "val_all.npz", arrays["val_all"])
+    (tmp_path / "labeled").mkdir()
+    pts.write_parquet(tmp_path / "labeled" / f"{rec.recording}.parquet")
+    n_val = int(windows.filter(pl.col("split") == "val")["n_returns"].sum())
+    return np.asarray(scaling["scale"], np.float32), n_val
+
+
+def test_predict_agrees_with_evaluate_on_validation_returns(recording, tmp_path):
+    path, _ = recording
+    rec = P.read_recording(path)
+    scale, n_val = _dataset_from_recording(rec, tmp_path)
+    model = FakeModel(scale=scale)
+    pred = P.predict_returns(rec.points, rec.recording, model, batch_samples=3, progress=False)
+    ref = P.evaluate_labels(model, tmp_path / "val_all.npz", tmp_path / "labeled", rec.recording)
+    assert ref.height == n_val
+    result = P.agreement(pred, ref)
+    assert result == {"reference_returns": n_val, "missing_in_prediction": 0,
+                      "agreeing": n_val, "agreement": 1.0}
+
+
+def test_agreement_counts_disagreements_and_missing_keys():
+    keys = {"recording": ["r"] * 4, "stamp_ns": [1, 1, 2, 3], "point": [0, 1, 0, 0]}
+    ref = pl.DataFrame({**keys, "label": [0, 1, 2, 3]}, schema_overrides={"label": pl.Int8})
+    pred = pl.DataFrame({"recording": ["r"] * 3, "stamp_ns": [1, 1, 2], "point": [0, 1, 0],
+                         "label": [0, 4, 2]}, schema_overrides={"label": pl.Int8})
+    got = P.agreement(pred, ref)
+    assert got == {"reference_returns": 4, "missing_in_prediction": 1, "agreeing": 2,
+                   "agreement": 0.5}
+
+
+def test_a_different_seed_changes_the_packing(recording):
+    """The agreement above is not trivial: the packing depends on the per-window seed."""
+    path, _ = recording
+    rec = P.read_recording(path)
+    args = (rec.points["stamp_ns"].to_numpy(), rec.points["doppler"].to_numpy(), rec.recording,
+            LENGTH_MS, POINTS)
+    _, rows0, _ = P.pack_recording(*args, 0)
+    _, rows1, _ = P.pack_recording(*args, 1)
+    assert not np.array_equal(rows0, rows1)
+
+
+def test_clear_errors_for_bad_recordings(tmp_path):
+    model = FakeModel()
+    txt = tmp_path / "notes.mcap"
+    txt.write_text("not a recording\n")
+    with pytest.raises(RadarFileError, match="not an MCAP file"):
+        P.run(txt, model, tmp_path / "o.mcap", progress=False)
+    good = write_recording(tmp_path / "r.mcap", make_frames(n_frames=4))
+    with pytest.raises(RadarFileError, match=r"no topic '/radar/other'.*topics present"):
+        P.run(good, model, tmp_path / "o.mcap", topic="/radar/other", progress=False)
+    no_doppler = [f for f in FIELDS if f["name"] != "Doppler"]
+    bad = write_recording(tmp_path / "b.mcap", make_frames(n_frames=4), fields=no_doppler)
+    with pytest.raises(RadarFileError, match="no field 'doppler'"):
+        P.run(bad, model, tmp_path / "o.mcap", progress=False)
+    with pytest.raises(RadarFileError, match="no such recording"):
+        P.run(tmp_path / "missing.mcap", model, tmp_path / "o.mcap", progress=False)
+    assert not (tmp_path / "o.mcap").exists()
+
+
+def test_clear_error_for_a_directory_that_is_not_a_model(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    from pipeline.model_io import ModelDirError
+
+    with pytest.raises(ModelDirError, match="not a model directory"):
+        P.load_model_checked(tmp_path / "empty")
+    rec = write_recording(tmp_path / "r.mcap", make_frames(n_frames=4))
+    rc = P.main([str(rec), "--model", str(tmp_path / "empty"), "--out", str(tmp_path / "o.mcap"),
+                 "--no-progress"])
+    assert rc == 2
+    assert "not a model directory" in capsys.readouterr().err
+
+
+def save_pointnet_dir(path: Path, variant: str, scale, points: int, seed: int = 0,
+                      precision: str = "fp32") -> Path:
+    """A model directory as the train stage writes it (model.pt + meta.json), random
+    weights with non-trivial BatchNorm statistics."""
+    import torch
+
+    from pipeline.model import build
+
+    torch.manual_seed(seed)
+    net = build(variant)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.normal_(0, 0.1)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.normal_(0, 0.1)
+    path.mkdir(parents=True)
+    torch.save({"variant": variant, "in_channels": 5, "num_classes": 5,
+                "state_dict": net.state_dict()}, path / "model.pt")
+    (path / "meta.json").write_text(json.dumps({
+        "name": path.name, "kind": variant, "class_names": list(CLASS_NAMES),
+        "features": list(FEATURES), "scale": [float(s) for s in scale],
+        "window": {"length_ms": LENGTH_MS, "points": points, "seed": 0},
+        "precision": precision}))
+    return path
+
+
+def test_cli_with_a_saved_pointnet(recording, tmp_path, capsys):
+    path, frames = recording
+    model_dir = save_pointnet_dir(tmp_path / "models" / "tiny", "no_tnet", FakeModel().scale,
+                                  POINTS)
+    out = tmp_path / "labelled" / "rec-01.labels.mcap"
+    rc = P.main([str(path), "--model", str(model_dir), "--out", str(out), "--no-progress"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["label_points"] == sum(len(p) for _, p in frames)
+    assert summary["label_topic"] == "/radar/points/labels"
+    assert pl.read_parquet(out.with_suffix(".parquet")).height == summary["returns_classified"]

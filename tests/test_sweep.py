@@ -1,0 +1,107 @@
+"""sweep_report: parsing `dvc exp show --json`, and a real two-experiment queue (slow)."""
+
+import json
+import subprocess
+import sys
+import time
+
+import polars as pl
+import pytest
+
+from _e2e import dvc, e2e_repo
+from pipeline import sweep_report as S
+
+
+def exp(name, model, seed, acc, ts, state="success", metrics=True):
+    data = {"rev": name * 4, "timestamp": ts,
+            "params": {"params.yaml": {"data": {"train": {"model": model, "seed": seed}}}},
+            "metrics": {}}
+    if metrics:
+        data["metrics"] = {"reports/metrics.json": {"data": {"pointnet": {
+            "accuracy": acc, "macro_precision": acc - 0.1, "macro_recall": acc - 0.2,
+            "macro_f1": acc - 0.15, "miou": acc - 0.3}}}}
+    return {"revs": [{"rev": name * 4, "name": name, "data": data, "error": None}],
+            "executor": {"state": state}, "name": name}
+
+
+def exp_show():
+    base = {"rev": "b" * 40, "name": "main", "data": {"params": {}, "metrics": {}},
+            "experiments": [
+                exp("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
+                exp("b", "one_tnet", 1, 0.8, "2026-01-01T00:00:02"),
+                exp("c", "no_tnet", 0, 0.7, "2026-01-01T00:00:03"),
+                exp("d", "no_tnet", 0, 0.75, "2026-01-01T00:00:04"),  # rerun of c: newest wins
+                exp("e", "pointnet", 0, 0.6, "2026-01-01T00:00:05"),
+                exp("f", "pointnet", 1, None, "", state="queued", metrics=False),
+            ]}
+    return [{"rev": "workspace", "name": None, "data": {}, "experiments": None}, base]
+
+
+def test_collect_runs_groups_variants_in_paper_order_and_counts_the_rest():
+    runs, counts = S.collect_runs(exp_show())
+    assert runs["variant"].to_list() == ["pointnet", "one_tnet", "one_tnet", "no_tnet"]
+    assert runs.filter(pl.col("variant") == "no_tnet")["accuracy"].to_list() == [0.75]
+    assert counts["experiments"] == 6 and counts["without_metrics"] == 1
+    assert counts["duplicates_dropped"] == 1 and counts["states"]["queued"] == 1
+    summary = S.summarise(runs)
+    one = summary.filter(pl.col("variant") == "one_tnet").row(0, named=True)
+    assert one["runs"] == 2 and one["seeds"] == "0,1"
+    assert one["accuracy_mean"] == pytest.approx(0.85)
+
+
+def test_main_writes_box_plot_and_summary(tmp_path):
+    src = tmp_path / "exp.json"
+    src.write_text(json.dumps(exp_show()))
+    assert S.main(["--json", str(src), "--out", str(tmp_path / "sweep")]) == 0
+    md = (tmp_path / "sweep/summary.md").read_text()
+    assert "One TNet (`one_tnet`) | 2 | 0,1 | 0.850" in md
+    assert (tmp_path / "sweep/boxplot.png").read_bytes()[:4] == b"\x89PNG"
+    assert pl.read_csv(tmp_path / "sweep/runs.csv").height == 4
+
+
+def test_main_fails_clearly_without_finished_experiments(tmp_path, capsys):
+    src = tmp_path / "exp.json"
+    src.write_text(json.dumps([{"rev": "b" * 40, "name": "main", "data": {},
+                                "experiments": None}]))
+    assert S.main(["--json", str(src), "--out", str(tmp_path / "sweep")]) == 1
+    assert "no finished experiments" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory):
+    return e2e_repo(tmp_path_factory)
+
+
+@pytest.mark.slow
+def test_two_experiment_queue_is_found_by_sweep_report(repo):
+    root = repo.root
+    dvc("exp", "run", "--queue", "-S", "train.model=one_tnet,no_tnet", "-S", "train.seed=1",
+        cwd=root)
+    dvc("queue", "start", "-j", "1", cwd=root)
+    deadline = time.monotonic() + 900
+    while True:
+        status = dvc("queue", "status", cwd=root).stdout
+        if not any(s in status for s in ("Queued", "Running")):
+            break
+        if time.monotonic() > deadline:
+            dvc("queue", "kill", "--all", cwd=root, check=False)
+            raise AssertionError(f"queue did not finish in 900 s:\n{status}")
+        time.sleep(3)
+    assert status.count("Success") == 2, status
+    table = dvc("exp", "show", "--md", cwd=root).stdout
+    assert "one_tnet" in table and "no_tnet" in table
+    proc = subprocess.run([sys.executable, "-m", "pipeline.sweep_report", "--out",
+                           str(root.parent / "sweep")], cwd=root, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    runs = pl.read_csv(root.parent / "sweep/runs.csv")
+    assert sorted(runs["variant"].to_list()) == ["no_tnet", "one_tnet"]
+    assert runs["seed"].to_list() == [1, 1]
+    assert (root.parent / "sweep/boxplot.png").is_file()
+    # metrics diff against an experiment with other params names the headline metric
+    name = runs["name"][0]
+    diff = dvc("metrics", "diff", "HEAD", name, "--md", cwd=root).stdout
+    params = dvc("params", "diff", "HEAD", name, "--md", cwd=root).stdout
+    assert "train.seed" in params
+    base = json.loads((root / "reports/metrics.json").read_text())["pointnet"]["accuracy"]
+    if runs["accuracy"][0] != pytest.approx(base, abs=1e-6):
+        assert "pointnet.accuracy" in diff, diff

@@ -1,0 +1,140 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from pipeline import train as T
+from pipeline.model_io import ModelDirError, load_model
+from pipeline.params import TrainParams
+from pipeline.schema import CLASS_NAMES, FEATURES
+
+MIX = np.random.default_rng(123).standard_normal((5, 5))
+
+
+def toy(n=48, p=32, seed=0):
+    """Point-wise separable toy samples: each point's class is argmax of a fixed linear map."""
+    rng = np.random.default_rng(seed)
+    f = rng.standard_normal((n, p, 5)).astype(np.float32)
+    y = (f @ MIX).argmax(-1).astype(np.int8)
+    pi = np.arange(n * p, dtype=np.int64).reshape(n, p)
+    return f, y, pi
+
+
+def samples(seed=0, **kw):
+    f, y, _ = toy(seed=seed, **kw)
+    return T.Samples(f, y.astype(np.int64))
+
+
+def test_loss_falls_on_separable_toy_set():
+    p = TrainParams(model="one_tnet", max_epochs=4, patience=4, batch_size=16, precision="fp32",
+                    lr=3e-3)
+    r = T.fit(samples(0), samples(1), p, progress=False)
+    losses = [h["train_loss"] for h in r.history]
+    assert losses[-1] < 0.7 * losses[0], losses
+    assert r.history[-1]["val_accuracy"] > 0.6
+    assert 1 <= r.best_epoch <= len(r.history)
+
+
+def test_training_is_deterministic_and_keeps_best_epoch():
+    p = TrainParams(model="no_tnet", max_epochs=2, patience=2, batch_size=16, precision="bf16")
+    a = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
+    b = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
+    for k, v in a.model.state_dict().items():
+        assert torch.equal(v, b.model.state_dict()[k]), k
+    best = min(range(len(a.history)), key=lambda i: a.history[i]["val_loss"]) + 1
+    assert a.best_epoch == best
+
+
+def test_early_stopping_with_patience():
+    # lr so high that validation loss cannot keep improving for long
+    p = TrainParams(model="no_tnet", max_epochs=30, patience=1, batch_size=8, lr=0.5)
+    r = T.fit(samples(0, n=16, p=8), samples(1, n=8, p=8), p, progress=False)
+    assert r.stopped_early and len(r.history) < 30
+    assert len(r.history) - r.best_epoch == 1
+
+
+def test_class_weights():
+    y = np.array([0] * 90 + [1] * 10)
+    assert np.allclose(T.class_weights(y, "none"), 1.0)
+    w = T.class_weights(y, "inverse")
+    assert w[1] / w[0] == pytest.approx(9.0)
+    assert T.class_weights(y, "inverse_sqrt")[1] / T.class_weights(y, "inverse_sqrt")[0] == \
+        pytest.approx(3.0)
+    assert w[:2].mean() == pytest.approx(1.0) and np.allclose(w[2:], 1.0)
+    with pytest.raises(ValueError, match="unknown mode"):
+        T.class_weights(y, "balanced")
+
+
+def write_windows(root, n_train=40, n_val=12, p=32):
+    d = root / "processed" / "windows"
+    d.mkdir(parents=True)
+    for name, n, seed in (("train", n_train, 0), ("val", n_val, 1)):
+        f, y, pi = toy(n, p, seed)
+        np.savez(d / f"{name}.npz", features=f, labels=y, point_index=pi,
+                 copy=np.zeros(n, np.int32), recording=np.array(["r"] * n),
+                 window=np.arange(n, dtype=np.int64))
+    (d / "scaling.json").write_text(json.dumps({"features": list(FEATURES),
+                                                "scale": [50.0, 50.0, 10.0, 30.0, 20.0]}))
+
+
+def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_path,
+                                                                            monkeypatch):
+    write_windows(tmp_path)
+    params = {"window": {"length_ms": 200.0, "points": 32, "seed": 0},
+              "train": {"model": "one_tnet", "max_epochs": 2, "patience": 2, "batch_size": 16}}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    (tmp_path / "dvc.yaml").write_text("stages: {}\n")
+    monkeypatch.chdir(tmp_path)
+    T.main()
+    assert (tmp_path / "dvc.yaml").read_text() == "stages: {}\n"
+    assert not (tmp_path / "dvclive" / "train" / "dvc.yaml").exists()
+    metrics = json.loads((tmp_path / "dvclive/train/metrics.json").read_text())
+    assert set(metrics["val"]) >= {"loss", "accuracy", "macro_f1"}
+    assert metrics["best"]["epoch"] in (1, 2)
+    assert (tmp_path / "dvclive/train/plots/metrics/val/loss.tsv").is_file()
+
+    meta = json.loads((tmp_path / "models/pointnet/meta.json").read_text())
+    assert meta["name"] == "pointnet" and meta["kind"] == "one_tnet"
+    assert meta["class_names"] == list(CLASS_NAMES) and meta["features"] == list(FEATURES)
+    assert meta["scale"] == [50.0, 50.0, 10.0, 30.0, 20.0]
+    assert meta["window"] == {"length_ms": 200.0, "points": 32, "seed": 0}
+
+    # model_io round trip: the loaded model predicts like the trained one
+    m = load_model(tmp_path / "models/pointnet", precision="fp32")
+    assert (m.name, m.kind, m.window["points"]) == ("pointnet", "one_tnet", 32)
+    assert m.scale.shape == (5,)
+    f, _, _ = toy(5, 32, 7)
+    proba = m.predict_proba(f)
+    assert proba.shape == (5, 32, 5) and proba.dtype == np.float32
+    assert np.allclose(proba.sum(-1), 1.0, atol=1e-5)
+    ckpt = torch.load(tmp_path / "models/pointnet/model.pt", weights_only=True)
+    from pipeline.model import build
+    net = build("one_tnet")
+    net.load_state_dict(ckpt["state_dict"])
+    with torch.no_grad():
+        ref = torch.softmax(net.eval()(torch.from_numpy(f)), -1).numpy()
+    assert np.allclose(proba, ref, atol=1e-5)
+    assert m.predict_proba(np.zeros((0, 32, 5), np.float32)).shape == (0, 32, 5)
+
+
+def test_load_model_rejects_non_model_dirs(tmp_path):
+    with pytest.raises(ModelDirError, match="not a model directory"):
+        load_model(tmp_path)
+    with pytest.raises(ModelDirError, match="no such directory"):
+        load_model(tmp_path / "nope")
+    (tmp_path / "meta.json").write_text(json.dumps({"name": "x"}))
+    with pytest.raises(ModelDirError, match="missing keys"):
+        load_model(tmp_path)
+
+
+def test_load_samples_is_loud(tmp_path):
+    np.savez(tmp_path / "bad.npz", features=np.zeros((2, 4, 3), np.float32),
+             labels=np.zeros((2, 4), np.int8))
+    with pytest.raises(ValueError, match=r"bad.npz: features must be \(N, P, 5\)"):
+        T.load_samples(tmp_path / "bad.npz")
+    np.savez(tmp_path / "lab.npz", features=np.zeros((2, 4, 5), np.float32),
+             labels=np.full((2, 4), 7, np.int8))
+    with pytest.raises(ValueError, match="labels outside"):
+        T.load_samples(tmp_path / "lab.npz")

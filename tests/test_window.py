@@ -1,0 +1,225 @@
+"""Algorithm 1 packing, per-window RNG, val_all coverage, scaling, npz determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pipeline.oversample import oversample
+from pipeline.params import OversampleParams, SplitParams
+from pipeline.split import split_windows, window_table
+from pipeline.window import (build_windows, first_occurrence, pack_all, pack_many, pack_window,
+                             read_labeled_points, shuffle_order, window_index, window_rng,
+                             write_npz)
+
+P = 256
+
+
+def moving_mask(n: int, m: int, seed: int = 0) -> np.ndarray:
+    mask = np.zeros(n, dtype=bool)
+    mask[np.random.default_rng(seed).choice(n, m, replace=False)] = True
+    return mask
+
+
+# --------------------------------------------------------------------------- Algorithm 1
+
+
+@pytest.mark.parametrize("n,m", [(300, 40), (1000, 0), (400, 400), (600, 300)])
+def test_large_window_keeps_distinct_returns_moving_first(n, m):
+    mask = moving_mask(n, m)
+    idx = pack_window(mask, P, window_rng(0, "rec", 3))
+    assert idx.shape == (P,) and np.unique(idx).size == P
+    k = min(m, P)
+    assert mask[idx[:k]].all() and not mask[idx[k:]].any()
+    if m <= P:  # every moving return is kept
+        assert set(np.flatnonzero(mask)) <= set(idx.tolist())
+
+
+@pytest.mark.parametrize("n,m", [(1, 0), (1, 1), (3, 1), (100, 7), (255, 200), (256, 10), (17, 0)])
+def test_small_window_cycles_with_floor_or_ceil_multiplicity(n, m):
+    mask = moving_mask(n, m)
+    idx = pack_window(mask, P, window_rng(1, "rec", 0))
+    counts = np.bincount(idx, minlength=n)
+    assert set(counts.tolist()) <= {P // n, -(-P // n)} and counts.min() >= 1
+    # take(P, cycle(order)): the first n entries are the order, then it repeats
+    assert np.array_equal(idx, idx[np.arange(P) % n])
+    assert mask[idx[:m]].all() and not mask[idx[m:n]].any()
+
+
+def test_shuffle_is_uniformish_and_moving_first():
+    mask = moving_mask(10, 3)
+    firsts = [shuffle_order(mask, window_rng(0, "r", w))[0] for w in range(300)]
+    assert set(firsts) == set(np.flatnonzero(mask))  # each moving return can come first
+
+
+def test_exact_determinism_per_seed_window_copy():
+    mask = moving_mask(500, 60)
+    a = pack_window(mask, P, window_rng(7, "rec_a", 12, 0))
+    assert np.array_equal(a, pack_window(mask, P, window_rng(7, "rec_a", 12, 0)))
+    for other in (window_rng(8, "rec_a", 12, 0), window_rng(7, "rec_b", 12, 0),
+                  window_rng(7, "rec_a", 13, 0), window_rng(7, "rec_a", 12, 1)):
+        assert not np.array_equal(a, pack_window(mask, P, other))
+    # pinned: the RNG is default_rng([seed, crc32(recording), window, copy])
+    import zlib
+    ref = np.random.default_rng([7, zlib.crc32(b"rec_a"), 12, 0])
+    assert np.array_equal(a, pack_window(mask, P, ref))
+
+
+@pytest.mark.parametrize("n,m", [(100, 10), (256, 3), (257, 0), (700, 50), (900, 300), (1000, 256)])
+def test_pack_all_covers_every_return_once(n, m):
+    mask = moving_mask(n, m)
+    chunks = pack_all(mask, P, window_rng(0, "r", 5))
+    assert np.array_equal(chunks[0], pack_window(mask, P, window_rng(0, "r", 5)))
+    valid = first_occurrence(chunks)
+    assert np.array_equal(np.sort(chunks[valid]), np.arange(n))
+    if n > P and m < P:  # every chunk carries all moving returns first (like training)
+        s = P - m
+        assert chunks.shape[0] == -(-(n - m) // s)
+        for c in chunks:
+            assert set(c[:m].tolist()) == set(np.flatnonzero(mask).tolist())
+            assert np.unique(c).size == P
+    else:
+        assert chunks.shape[0] == max(1, -(-n // P))
+
+
+def test_pack_many_equals_per_window_packing():
+    rng = np.random.default_rng(0)
+    n = np.array([5, 300, 1, 256, 800, 40])
+    starts = np.cumsum(n) - n
+    moving = rng.random(n.sum()) < 0.2
+    keys = np.concatenate([window_rng(3, "rec", w, 0).random(k) for w, k in enumerate(n)])
+    win, rows, valid, chunk = pack_many(starts, n, moving, keys, P, chunked=True)
+    for w, (s, k) in enumerate(zip(starts, n)):
+        expected = pack_all(moving[s:s + k], P, window_rng(3, "rec", w, 0)) + s
+        assert np.array_equal(rows[win == w], expected)
+        assert np.array_equal(valid[win == w], first_occurrence(expected))
+    _, rows0, _, _ = pack_many(starts, n, moving, keys, P, chunked=False)
+    assert np.array_equal(rows0, rows[chunk == 0])
+
+
+def test_window_index_per_recording():
+    stamps = np.array([1_000, 199_999_999 + 1_000, 200_000_000 + 1_000, 1_000_000_001_000])
+    assert window_index(stamps, 200.0).tolist() == [0, 0, 1, 5000]
+    assert window_index(stamps, 200.0, origin_ns=0).tolist() == [0, 1, 1, 5000]
+
+
+# --------------------------------------------------------------------------- the stage core
+
+
+def make_points(n_rec: int = 2, seconds: float = 60.0, seed: int = 0) -> pl.DataFrame:
+    """Labeled points: 20 Hz frames, variable counts, every class, sorted by key."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for r in range(n_rec):
+        n_frames = int(seconds * 20)
+        stamps = 10**18 + r * 10**12 + np.arange(n_frames) * 50_000_000
+        lam = np.repeat(rng.choice([0, 3, 40, 150], n_frames // 10 + 1, p=[0.3, 0.3, 0.3, 0.1]),
+                        10)[:n_frames]  # scenes of 0.5 s
+        counts = rng.poisson(lam)
+        f = np.repeat(np.arange(n_frames), counts)
+        k = f.size
+        label = rng.choice([0, 1, 3, 4], k, p=[0.6, 0.15, 0.1, 0.15]).astype(np.int8)
+        label[(lam[f] == 3) & (rng.random(k) < 0.1)] = 2  # airplane: sparse frames only
+        frames.append(pl.DataFrame({
+            "recording": [f"rec_{r}"] * k, "stamp_ns": stamps[f],
+            "point": (np.arange(k) - np.repeat(np.cumsum(counts) - counts, counts)).astype(np.int32),
+            "x": rng.normal(30, 10, k).astype(np.float32),
+            "y": rng.normal(0, 10, k).astype(np.float32),
+            "z": rng.normal(0, 3, k).astype(np.float32),
+            "doppler": np.where(rng.random(k) < 0.3, rng.normal(0, 4, k), 0).astype(np.float32),
+            "power": rng.normal(15, 5, k).astype(np.float32),
+            "label": label,
+        }))
+    return pl.concat(frames)
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    pts = make_points()
+    sp = SplitParams(block_s=4.0, seed=0, search_candidates=512)
+    wins, _ = split_windows(window_table(pts, 200.0), sp, 200.0)
+    op = OversampleParams(airplane_fraction=0.03, seed=0, jitter_m=0.1, power_jitter_db=0.5)
+    samples, _ = oversample(wins, op)
+    arrays, scaling, report = build_windows(pts, wins, samples, 200.0, P, 0, 99.0)
+    return pts, wins, samples, arrays, scaling, report
+
+
+def test_stage_shapes_metadata_and_no_leak(dataset):
+    pts, wins, samples, arrays, _, report = dataset
+    tr, va, va_all = arrays["train"], arrays["val"], arrays["val_all"]
+    assert tr["features"].shape == (samples.height, P, 5) and tr["features"].dtype == np.float32
+    assert tr["labels"].dtype == np.int8 and tr["point_index"].dtype == np.int64
+    assert np.array_equal(pts["label"].to_numpy()[tr["point_index"]], tr["labels"])
+    n_val = wins.filter(pl.col("split") == "val")
+    assert va["labels"].shape[0] == n_val.height
+    assert not np.isin(va_all["point_index"], tr["point_index"]).any()
+    assert report["leaked_val_point_index_in_train"] == 0
+    # val_all: every validation return scored exactly once
+    scored = va_all["point_index"][va_all["valid"]]
+    assert scored.size == np.unique(scored).size == int(n_val["n_returns"].sum())
+    assert report["samples"]["train"] == samples.height
+
+
+def test_scaling_has_no_shift_and_is_fitted_on_train(dataset):
+    pts, wins, _, arrays, scaling, _ = dataset
+    scale = np.array(scaling["scale"], dtype=np.float32)
+    va = arrays["val"]
+    raw = np.column_stack([pts[c].to_numpy() for c in ("x", "y", "z", "power", "doppler")])
+    np.testing.assert_allclose(va["features"], raw[va["point_index"]] / scale, rtol=1e-6)
+    assert (va["features"][..., 4][raw[va["point_index"], 4] == 0] == 0).all()  # zero stays zero
+    train_rows = np.concatenate([np.arange(s, s + n) for s, n in wins.filter(
+        pl.col("split") == "train").select("row_start", "n_returns").iter_rows()])
+    expected = np.percentile(np.abs(raw[train_rows].astype(np.float64)), 99.0, axis=0)
+    np.testing.assert_allclose(scale, expected, rtol=1e-6)
+
+
+def test_copies_are_repacked_and_jittered(dataset):
+    pts, _, _, arrays, scaling, _ = dataset
+    tr = arrays["train"]
+    copies = tr["copy"] > 0
+    assert copies.any()
+    scale = np.array(scaling["scale"], dtype=np.float32)
+    raw = np.column_stack([pts[c].to_numpy() for c in ("x", "y", "z", "power", "doppler")])
+    diff = tr["features"] * scale - raw[tr["point_index"]]
+    assert np.abs(diff[~copies]).max() < 1e-3        # originals untouched
+    assert np.abs(diff[copies][..., :4]).max() > 0.01  # copies jittered (x, y, z, power)
+    assert np.abs(diff[copies][..., 4]).max() < 1e-3   # Doppler kept: moving stays moving
+
+
+def test_npz_bytes_are_deterministic(tmp_path, dataset):
+    arrays = dataset[3]["val_all"]
+    write_npz(tmp_path / "a.npz", arrays)
+    write_npz(tmp_path / "b.npz", arrays)
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    loaded = np.load(tmp_path / "a.npz")
+    assert loaded["recording"].dtype.kind == "U"
+    assert np.array_equal(loaded["valid"], arrays["valid"])
+
+
+def test_rebuild_is_identical(dataset):
+    pts, wins, samples, arrays, _, _ = dataset
+    again, _, _ = build_windows(pts, wins, samples, 200.0, P, 0, 99.0)
+    for split in arrays:
+        for k in arrays[split]:
+            assert np.array_equal(arrays[split][k], again[split][k]), (split, k)
+    other, _, _ = build_windows(pts, wins, samples, 200.0, P, 1, 99.0)
+    assert not np.array_equal(other["train"]["point_index"], arrays["train"]["point_index"])
+
+
+def test_read_labeled_points_checks_order_and_labels(tmp_path):
+    pts = make_points(n_rec=2, seconds=2.0)
+    d = tmp_path / "points"
+    d.mkdir()
+    for rec, part in pts.partition_by("recording", as_dict=True).items():
+        part.write_parquet(d / f"{rec[0]}.parquet")
+    back = read_labeled_points(d, ["label", "x"])
+    assert back["stamp_ns"].to_list() == pts["stamp_ns"].to_list()
+    bad = pts.filter(pl.col("recording") == "rec_0").reverse()
+    bad.write_parquet(d / "rec_0.parquet")
+    with pytest.raises(ValueError, match="not sorted"):
+        read_labeled_points(d, ["label"])
+    pts.filter(pl.col("recording") == "rec_0").with_columns(
+        pl.lit(9, pl.Int8).alias("label")).write_parquet(d / "rec_0.parquet")
+    with pytest.raises(ValueError, match="class id"):
+        read_labeled_points(d, ["label"])
