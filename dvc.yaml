@@ -56,6 +56,8 @@ stages:
     cmd: python -m pipeline.ingest
     deps:
       - pipeline/ingest.py
+      - pipeline/radar_mcap.py
+      - pipeline/flightlog.py
       - pipeline/campaign.py
       - pipeline/geo.py
       - ${data.campaign}
@@ -72,6 +74,7 @@ stages:
     deps:
       - pipeline/sync.py
       - pipeline/geo.py
+      - pipeline/gate.py
       - processed/ingest/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml

@@ -33,10 +33,11 @@ split:
   block_s: 10.0
   val_fraction: 0.25
   seed: 0
+  min_block_s: 1.0
   guard_windows: 1
   class_val_min: 0.15
   class_val_max: 0.35
-  search_candidates: 4096
+  search_candidates: 1024
   require_stratified: true
 oversample:
   airplane_fraction: 0.02

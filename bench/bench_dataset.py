@@ -103,14 +103,17 @@ def main() -> None:
         os.chdir(work)
         from pipeline import oversample, split, window
 
-        times = {}
+        times, cpu = {}, {}
         for name, mod in (("split", split), ("oversample", oversample), ("window", window)):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             mod.main()
             times[name] = time.perf_counter() - t
-        for k, v in times.items():
-            print(f"{k:>10}: {v:6.2f} s")
-        print(f"{'total':>10}: {sum(times.values()):6.2f} s  (target < 10 s)")
+            cpu[name] = time.process_time() - c
+        # CPU time too: on a shared machine wall time mostly measures the neighbours
+        for k in times:
+            print(f"{k:>10}: {times[k]:6.2f} s wall, {cpu[k]:6.2f} s CPU")
+        print(f"{'total':>10}: {sum(times.values()):6.2f} s wall, {sum(cpu.values()):6.2f} s CPU"
+              f"  (target < 10 s; load average {os.getloadavg()[0]:.1f})")
         rep = {n: json.loads((work / f"reports/data/{n}.json").read_text())
                for n in ("split", "oversample", "window")}
         s = rep["window"]["samples"]

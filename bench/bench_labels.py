@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -125,15 +126,20 @@ def main() -> None:
     n = pl.scan_parquet(root / "processed/ingest/points").select(pl.len()).collect().item()
     print(f"returns: {n}  root: {root}")
     for rep in range(args.repeat):
-        total = 0.0
+        total = cpu_total = 0.0
         for stage in STAGES:
             t = time.perf_counter()
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             subprocess.run([sys.executable, "-m", f"pipeline.{stage}"], cwd=root, env=env, check=True,
                            stdout=subprocess.DEVNULL)
             dt = time.perf_counter() - t
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
             total += dt
-            print(f"  python -m pipeline.{stage:13s} {dt:6.2f} s")
-        print(f"three label stages (subprocesses, imports included): {total:.2f} s")
+            cpu_total += cpu
+            print(f"  python -m pipeline.{stage:13s} {dt:6.2f} s wall  {cpu:6.2f} s cpu")
+        print(f"three label stages (subprocesses, imports included): {total:.2f} s wall, "
+              f"{cpu_total:.2f} s cpu (load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     # the stage bodies alone, in this process (imports already paid)
     import importlib
     os.chdir(root)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from datetime import datetime, timezone
 from pathlib import Path
 
 import matplotlib
@@ -62,7 +63,15 @@ def boundary(angle_deg: np.ndarray, range_m: np.ndarray, bin_deg: float,
     np.maximum.at(max_r, idx[ok], range_m[ok])
     counts = np.bincount(idx[ok], minlength=nb)
     max_r[counts == 0] = np.nan
-    return {"centre_deg": (edges[:-1] + edges[1:]) / 2, "max_range_m": max_r, "returns": counts}
+    # 99th percentile per bin: the boundary without the strongest-fluctuation tail
+    q99 = np.full(nb, np.nan)
+    order = np.argsort(idx[ok], kind="stable")
+    groups = np.split(range_m[ok][order], np.cumsum(counts)[:-1])
+    for k, g in enumerate(groups):     # a loop over angle bins, not points
+        if g.size:
+            q99[k] = np.quantile(g, 0.99)
+    return {"centre_deg": (edges[:-1] + edges[1:]) / 2, "max_range_m": max_r, "q99_range_m": q99,
+            "returns": counts}
 
 
 def extent_by_range(range_m: np.ndarray, angle_deg: np.ndarray, bin_m: float) -> dict:
@@ -95,6 +104,7 @@ def coverage(range_m, azimuth_deg, elevation_deg, power, p: CharacteriseParams) 
     short = r <= SHORT_RANGE_FRACTION * max_r
     out.update({
         "max_range_m": _r(max_r), "range_q99_m": _r(np.quantile(r, 0.99)),
+        "range_q999_m": _r(np.quantile(r, 0.999)),
         "min_range_m": _r(r.min()),
         "azimuth_min_deg": _r(az.min()), "azimuth_max_deg": _r(az.max()),
         "azimuth_extent_deg": _r(np.abs(az).max()),
@@ -112,8 +122,9 @@ def coverage(range_m, azimuth_deg, elevation_deg, power, p: CharacteriseParams) 
         b = boundary(ang, r, p.angle_bin_deg)
         keep = b["returns"] > 0
         out[f"{plane}_boundary"] = [
-            {"angle_deg": _r(c), "max_range_m": _r(m), "returns": int(k)}
-            for c, m, k in zip(b["centre_deg"][keep], b["max_range_m"][keep], b["returns"][keep])]
+            {"angle_deg": _r(c), "max_range_m": _r(m), "q99_range_m": _r(q), "returns": int(k)}
+            for c, m, q, k in zip(b["centre_deg"][keep], b["max_range_m"][keep], b["q99_range_m"][keep],
+                                  b["returns"][keep])]
         x = extent_by_range(r, ang, p.range_bin_m)
         keep = x["returns"] > 0
         out[f"{plane}_extent_by_range"] = [
@@ -150,11 +161,30 @@ def _fan(ax, ang_deg, r, b, colour, label):
     big = r.size > 5000
     ax.scatter(r * np.cos(a), r * np.sin(a), s=2 if big else 8, c=colour, alpha=0.25 if big else 0.7,
                linewidths=0, rasterized=True, label=f"{label} returns")
-    seen = np.isfinite(b["max_range_m"])
-    c = np.radians(b["centre_deg"][seen])
-    m = b["max_range_m"][seen]
-    ax.plot(np.r_[0, m * np.cos(c), 0], np.r_[0, m * np.sin(c), 0], color="k", lw=1.2,
-            label="coverage boundary (max range per bin)")
+    bx, by = boundary_outline(b)
+    ax.plot(bx, by, color="k", lw=1.1, label="coverage boundary (max range per bin)")
+    bx, by = boundary_outline(b, key="q99_range_m")
+    ax.plot(bx, by, color="k", lw=0.9, ls="--", label="99 % of returns per bin within")
+
+
+def boundary_outline(b: dict, arc_points: int = 6, key: str = "max_range_m") -> tuple[np.ndarray, np.ndarray]:
+    """The boundary as drawn: an arc at the max range across each seen bin, closed at the
+    radar (empty bins between seen ones drop to the radar)."""
+    seen = np.flatnonzero(np.isfinite(b[key]))
+    if seen.size == 0:
+        return np.zeros(0), np.zeros(0)
+    half = (b["centre_deg"][1] - b["centre_deg"][0]) / 2 if b["centre_deg"].size > 1 else 0.5
+    ang, rad = [seen[0] * 0.0 + b["centre_deg"][seen[0]] - half], [0.0]
+    for k in range(seen[0], seen[-1] + 1):
+        c, m = b["centre_deg"][k], b[key][k]
+        m = 0.0 if not np.isfinite(m) else m
+        ang += list(np.linspace(c - half, c + half, arc_points))
+        rad += [m] * arc_points
+    ang.append(b["centre_deg"][seen[-1]] + half)
+    rad.append(0.0)
+    a = np.radians(ang)
+    r = np.asarray(rad)
+    return r * np.cos(a), r * np.sin(a)
 
 
 def _legend(ax, **kw):
@@ -188,7 +218,7 @@ def detection_area_figure(data: dict[str, dict], p: CharacteriseParams, path: Pa
             if i == 0 and j == 0:
                 _legend(ax, fontsize=7, loc="lower right")
     fig.suptitle("Detection areas (returns projected on the azimuth and elevation planes)")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.88, wspace=0.35, hspace=0.4)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
@@ -219,7 +249,7 @@ def power_rose_figure(c: str, d: dict, power_edges: np.ndarray, p: CharacteriseP
         ax.set_thetamax(lim)
         ax.set_title(f"{CLASS_DISPLAY[c]}: power by {plane} (% of returns)", fontsize=10)
     axes[1].legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.85, 0.0), title="power")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.04, right=0.9, bottom=0.08, top=0.88, wspace=0.25)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
@@ -238,8 +268,9 @@ def recording_figure(rec: str, pts: pl.DataFrame, host: pl.DataFrame,
             continue
         if sel.size > p.plot_max_points:   # deterministic thinning of the bulk classes
             sel = sel[:: int(np.ceil(sel.size / p.plot_max_points))]
-        ax.scatter(e[sel], n[sel], s=1.5 if c == DEFAULT_CLASS else 3, c=COLOURS[c],
-                   alpha=0.5 if c == DEFAULT_CLASS else 0.8, linewidths=0, rasterized=True,
+        ax.scatter(e[sel], n[sel], s=1.5 if c == DEFAULT_CLASS else 4, c=COLOURS[c],
+                   alpha=0.5 if c == DEFAULT_CLASS else 0.9, linewidths=0, rasterized=True,
+                   zorder=1 if c == DEFAULT_CLASS else 3,
                    label=f"{CLASS_DISPLAY[c]} ({int((lab == i).sum())})")
     in_rec = lambda df: df.filter(pl.col("t_utc_ns").is_between(t0, t1))  # noqa: E731
     h = in_rec(host)
@@ -253,13 +284,13 @@ def recording_figure(rec: str, pts: pl.DataFrame, host: pl.DataFrame,
         if g.height:
             step = max(1, g.height // 40)
             ax.plot(g["e"], g["n"], color="b", lw=0.5, alpha=0.6, zorder=1)
-            ax.scatter(g["e"][::step], g["n"][::step], marker="+", c="b", s=25, zorder=4,
-                       linewidths=0.8, label=f"{name} GPS track")
+            ax.scatter(g["e"][::step], g["n"][::step], marker="+", c="b", s=14, zorder=4,
+                       linewidths=0.6, alpha=0.8, label=f"{name} GPS track")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.grid(alpha=0.3)
-    _legend(ax, fontsize=7, loc="best")
+    _legend(ax, fontsize=7, loc="upper right")
     ax.set_title(f"{rec}: bird's-eye view of the labelled returns")
 
     sec = (t - t0) / 1e9
@@ -274,21 +305,25 @@ def recording_figure(rec: str, pts: pl.DataFrame, host: pl.DataFrame,
         axt.step(edges[:-1], np.where(hcount > 0, hcount, np.nan), where="post", color=COLOURS[c],
                  lw=1.0, label=CLASS_DISPLAY[c])
     axt.set_yscale("log")
-    axt.set_xlabel(f"time since first return (s); t0 = {t0} ns UTC")
+    start = datetime.fromtimestamp(t0 / 1e9, timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+    axt.set_xlabel(f"time since the first return (s), {start} UTC")
     axt.set_ylabel("returns per second")
-    axt.grid(alpha=0.3, which="both")
+    axt.grid(alpha=0.3)
     axr = axt.twinx()
     tgrid = np.linspace(t0, t1, 400)
     for name, tdf in targets.items():
         rr = track_range(tgrid, host, tdf)
         if np.isfinite(rr).any():
             axr.plot((tgrid - t0) / 1e9, rr, "b--", lw=1.0, label=f"{name} GPS range (m)")
-    axr.set_ylabel("GPS target range (m)")
+    if axr.lines:
+        axr.set_ylabel("GPS target range (m)")
+    else:
+        axr.set_axis_off()
     lines = axt.get_legend_handles_labels()
     lines2 = axr.get_legend_handles_labels()
     axt.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="upper right")
     axt.set_title(f"{rec}: returns per second by label, and the GPS target range")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.9, bottom=0.06, top=0.96, hspace=0.22)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return {"duration_s": round((t1 - t0) / 1e9, 2), "peak_returns_per_s": rates}
@@ -300,11 +335,12 @@ def readme(cov: dict, figures: dict) -> str:
              "frame's azimuth (positive left) and elevation (positive up); the coverage boundary is",
              "the largest range seen per angle bin. Short range = within "
              f"{SHORT_RANGE_FRACTION:.0%} of the class's max range.", "",
-             "| class | returns | max range (m) | range q99 (m) | azimuth extent (deg) | "
+             "| class | returns | max range (m) | range q99.9 (m) | range q99 (m) | azimuth extent (deg) | "
              "azimuth at short range (deg) | elevation extent (deg) | elevation at short range (deg) | "
-             "median power (dB) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "median power (dB) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for c, v in cov["classes"].items():
-        lines.append(f"| {CLASS_DISPLAY[c]} | {v['returns']} | {v['max_range_m']} | {v['range_q99_m']} | "
+        lines.append(f"| {CLASS_DISPLAY[c]} | {v['returns']} | {v['max_range_m']} | {v['range_q999_m']} | "
+                     f"{v['range_q99_m']} | "
                      f"{v['azimuth_extent_deg']} | {v['azimuth_extent_short_range_deg']} | "
                      f"{v['elevation_extent_deg']} | {v['elevation_extent_short_range_deg']} | "
                      f"{v['power_db']['median']} |")
@@ -344,7 +380,10 @@ def main(argv: list[str] | None = None) -> None:
     pts = read_table(root / LABELED, columns=[*KEY, "range_m", "azimuth_deg", "elevation_deg", "power",
                                        "e", "n", "label"])
     sync = read_table(root / SYNC_POINTS, columns=[*KEY, "t_utc_ns"])
-    pts = pts.join(sync, on=list(KEY), how="left", maintain_order="left")
+    if sync.select(KEY).equals(pts.select(KEY)):   # the usual case: both in key order
+        pts = pts.with_columns(sync["t_utc_ns"])
+    else:
+        pts = pts.join(sync, on=list(KEY), how="left", maintain_order="left")
     poses = read_table(root / POSES, columns=["drone", "t_utc_ns", "e", "n", "u"]).sort("drone", "t_utc_ns")
     host = poses.filter(pl.col("drone") == campaign.host)
     targets = {d: poses.filter(pl.col("drone") == d) for d in target_drones}

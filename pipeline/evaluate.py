@@ -82,6 +82,7 @@ class Windows:
     point_index: np.ndarray
     scored: np.ndarray  # (N, P) bool
     recording: np.ndarray  # (N,) str
+    window: np.ndarray  # (N,) window id within its recording (-1 when the npz has none)
     source: str = ""
 
     @property
@@ -122,6 +123,8 @@ def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Window
     )
     if recording.shape != (n,):
         raise ValueError(f"{where}: recording must be ({n},), got {recording.shape}")
+    window = np.asarray(arrays["window"]).astype(np.int64) if "window" in arrays else (
+        np.full(n, -1, dtype=np.int64))
     if protocol == "sampled":
         scored = np.ones(labels.shape, dtype=bool)
     elif protocol == "all_returns":
@@ -140,7 +143,7 @@ def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Window
     else:
         raise ValueError(f"unknown protocol {protocol!r}; expected one of {PROTOCOLS}")
     return Windows(protocol, features.astype(np.float32, copy=False), labels.astype(np.int64),
-                   point_index.astype(np.int64), scored, recording, source)
+                   point_index.astype(np.int64), scored, recording, window, source)
 
 
 def load_windows(path: Path, protocol: str) -> Windows:
@@ -257,7 +260,7 @@ def evaluate(
     with at least `label` and `range_m` (and `e`, `n` for the BEV figure).
     """
     if "all_returns" not in windows:
-        raise ValueError("the all_returns protocol (val_all.npz) is required: it gives the headline")
+        raise ValueError("the all_returns protocol (val_all.npz) is required: it is the headline")
     n_points = points.height
     labels_all = points["label"].to_numpy().astype(np.int64)
     counts: dict = {"labeled_points": n_points, "protocols": {}}
@@ -279,7 +282,9 @@ def evaluate(
                 f"{int(w.labels[tuple(i)])}, labeled points {int(labels_all[pi[tuple(i)]])}"
             )
         counts["protocols"][proto] = {
-            "windows": w.n_windows,
+            "samples": w.n_windows,
+            "windows": int(np.unique(np.char.add(np.char.add(w.recording, "/"),
+                                                 w.window.astype(str))).size),
             "slots": int(w.labels.size),
             "scored": int(w.scored.sum()),
             "unique_returns": int(np.unique(pi[w.scored]).size),
@@ -541,10 +546,11 @@ def plot_comparison(df: pl.DataFrame, path: Path) -> None:
                       label=MODEL_DISPLAY.get(r["model"], r["model"]))
         ax.bar_label(bars, fmt="%.2f", fontsize=7, padding=1)
     ax.set_xticks(x, metric_names)
-    ax.set_ylim(0, 1.08)
+    ax.set_ylim(0, 1.2)
+    ax.set_yticks(np.linspace(0, 1, 6))
     ax.set_ylabel("score (P, R, F1, IoU: macro over classes)")
     ax.set_title("Model comparison, all_returns protocol")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper center", ncol=max(n, 1), fontsize=8, frameon=False)
     ax.grid(axis="y", alpha=0.3)
     _save(fig, path)
 
@@ -556,22 +562,26 @@ def plot_range_recall(r: ModelResult, min_support: int, path: Path) -> None:
     centres = (lo + hi) / 2
     fig, (ax, axs) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True,
                                   gridspec_kw={"height_ratios": [2, 1]})
-    for c in CLASS_NAMES:
+    markers = dict(zip(CLASS_NAMES, ("o", "s", "^", "D", "v")))
+    for k, c in enumerate(CLASS_NAMES):
         d = rt.filter(pl.col("class") == c)
         rec = d["recall"].fill_null(np.nan).to_numpy()
         sup = d["support"].to_numpy()
+        x = centres + (k - 2) * 0.012 * (hi[-1] - lo[0])  # overlapping lines stay visible
         solid = np.where(sup >= min_support, rec, np.nan)
-        ax.plot(centres, solid, "o-", color=CLASS_COLOURS[c], label=CLASS_DISPLAY[c],
-                lw=2.2 if c == "mini" else 1.2)
+        ax.plot(x, solid, "-", marker=markers[c], color=CLASS_COLOURS[c], label=CLASS_DISPLAY[c],
+                lw=2.4 if c == "mini" else 1.2, ms=6)
         thin = np.where((sup > 0) & (sup < min_support), rec, np.nan)
-        ax.plot(centres, thin, "o", mfc="none", color=CLASS_COLOURS[c])
+        ax.plot(x, thin, markers[c], mfc="none", color=CLASS_COLOURS[c], ms=6)
         axs.step(np.r_[lo, hi[-1]], np.r_[sup, sup[-1]], where="post", color=CLASS_COLOURS[c])
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("recall")
-    ax.set_title(f"{model_title(r)}: recall by range (all_returns; hollow: < {min_support} returns)")
-    ax.legend(fontsize=8, loc="lower left")
+    ax.set_title(f"{model_title(r)}: recall by range "
+                 f"(all_returns; hollow: < {min_support} returns)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     axs.set_yscale("symlog", linthresh=10)
+    axs.set_ylim(bottom=0)
     axs.set_ylabel("returns")
     axs.set_xlabel("range (m)")
     axs.set_xticks(np.r_[lo, hi[-1]])
@@ -606,7 +616,8 @@ def plot_bev(results: Results, model: str, path: Path) -> None:
     axes[0].set_ylabel("north (m)")
     dropped = results.bev_points.height - bev.height
     fig.suptitle(f"Bird's-eye view of validation recording {results.bev_recording} "
-                 f"({bev.height} returns" + (f"; {dropped} without ENU not drawn" if dropped else "")
+                 f"({bev.height} returns"
+                 + (f"; {dropped} without ENU not drawn" if dropped else "")
                  + ")")
     _save(fig, path)
 
@@ -624,7 +635,9 @@ def report_markdown(results: Results, comparison: pl.DataFrame, p: EvaluateParam
         c = results.counts["protocols"].get(proto)
         if c:
             parts.append(f"- `{proto}`{' (headline)' if proto == 'all_returns' else ''}: "
-                         f"{PROTOCOL_TEXT[proto]}: {c['windows']} windows, {c['scored']} scored.")
+                         f"{PROTOCOL_TEXT[proto]}: {c['windows']} windows in {c['samples']} "
+                         f"samples of {c['slots'] // max(c['samples'], 1)} points, "
+                         f"{c['scored']} returns scored.")
     parts += ["", "## Model comparison (the paper's Fig. 6)", "",
               comparison_markdown(comparison, "all_returns"), "",
               "Protocol `sampled`:", "", comparison_markdown(comparison, "sampled"), "",
@@ -643,6 +656,7 @@ def report_markdown(results: Results, comparison: pl.DataFrame, p: EvaluateParam
         if fig in figures:
             parts += [f"![{name} confusion]({fig})", ""]
     parts += ["## Where does the model stop seeing the Mini?", ""]
+    data_reach = None
     for name, r in results.models.items():
         reach = mini_reach_m(r.range_table, p.range_min_support)
         msg = (f"recalls at least half of the Mini's returns out to {reach:g} m"
@@ -650,7 +664,13 @@ def report_markdown(results: Results, comparison: pl.DataFrame, p: EvaluateParam
                f"never recalls half of the Mini's returns in a range bin with >= "
                f"{p.range_min_support} Mini returns")
         parts.append(f"- {model_title(r)} {msg} ([figure](figures/range_recall_{name}.png)).")
-    parts.append("")
+        mini = r.range_table.filter((pl.col("class") == "mini")
+                                    & (pl.col("support") >= p.range_min_support))
+        data_reach = float(mini["range_hi_m"].max()) if mini.height else None
+    parts += ["", f"Bins hold at least {p.range_min_support} Mini returns out to "
+              f"{data_reach:g} m in the validation data; a model that reaches that far is limited "
+              "by the data, not by what it can see." if data_reach is not None else
+              "", ""]
     if "figures/range_recall_pointnet.png" in figures:
         parts += ["![recall by range](figures/range_recall_pointnet.png)", ""]
     if results.bev_recording is not None:
@@ -671,7 +691,8 @@ def report_markdown(results: Results, comparison: pl.DataFrame, p: EvaluateParam
     parts += ["## More", "",
               "- Sensor characterisation: [characterisation/README.md](characterisation/README.md)",
               "- Stage reports: [data/](data/) (ingest, sync, split, oversample, evaluate counts)",
-              "- Architecture sweep (the paper's Fig. 8): [sweep/summary.md](sweep/summary.md) after "
+              "- Architecture sweep (the paper's Fig. 8): [sweep/summary.md](sweep/summary.md) "
+              "after "
               "`python -m pipeline.sweep_report`",
               "- Confusion plots for `dvc plots show` / `dvc plots diff main`: "
               "[plots/](plots/)", ""]

@@ -2,7 +2,9 @@
 
     python -m pipeline.export --model models/pointnet --format onnx [--out exports/pointnet.onnx]
 
-Writes an ONNX model (opset 18; eval-mode BatchNorm folded into the Linear layers) that takes ``features`` (batch, points, 5) float32, already
+Writes an ONNX model (opset 18) of the deployment forward (InferencePointNet: eval-mode
+BatchNorm folded into the Linear layers, biases of max-pooled layers applied after the max;
+checked equal to the trained module) that takes ``features`` (batch, points, 5) float32, already
 scaled (raw / scale, order x, y, z, power, doppler) and returns ``logits`` (batch, points,
 classes); the batch axis is dynamic. Beside it, ``<out>.json`` holds what an onboard runtime
 needs to feed it (features, scale, window, class names) plus the check against PyTorch that
@@ -57,45 +59,135 @@ def torch_module(model_dir: str | Path) -> tuple[torch.nn.Module, dict[str, Any]
     return module.float().eval(), meta
 
 
-def _bn_affine(bn: torch.nn.BatchNorm1d) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eval-mode BatchNorm as y = a * x + c."""
-    a = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-    return a, bn.bias - a * bn.running_mean
-
-
 @torch.no_grad()
-def fold_batchnorm(module: torch.nn.Module, check_points: int = 64,
-                   in_channels: int = 5) -> torch.nn.Module:
-    """An inference copy with every eval-mode BatchNorm1d folded into the Linear before it.
+def _folded(lin: torch.nn.Linear, bn: torch.nn.Module | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """(W, b) of Linear followed by eval-mode BatchNorm1d (or nothing) as one affine map."""
+    w = lin.weight.detach().float()
+    b = lin.bias.detach().float() if lin.bias is not None else torch.zeros(w.shape[0])
+    if bn is None:
+        return w.clone(), b.clone()
+    a = bn.weight.float() * torch.rsqrt(bn.running_var.float() + bn.eps)
+    return w * a[:, None], (b - bn.running_mean.float()) * a + bn.bias.float()
 
-    Same function (checked on random windows, |diff| <= 1e-4 or an error), fewer passes
-    over the (B*P, 2048) activations, which dominate CPU time after the matmuls."""
-    import copy
 
-    folded = copy.deepcopy(module).float().eval()
-    for seq in [m for m in folded.modules() if isinstance(m, torch.nn.Sequential)]:
-        for i in range(len(seq) - 1):
-            lin, bn = seq[i], seq[i + 1]
-            if isinstance(lin, torch.nn.Linear) and isinstance(bn, torch.nn.BatchNorm1d):
-                a, c = _bn_affine(bn)
-                lin.weight.mul_(a[:, None])
-                lin.bias.copy_(a * lin.bias + c) if lin.bias is not None else None
-                seq[i + 1] = torch.nn.Identity()
-    # PointNetSeg's head: BN(head_local(h) + head_global(g)) -> fold into both halves.
-    hl, hg, hbn = (getattr(folded, n, None) for n in ("head_local", "head_global", "head_bn"))
-    if isinstance(hbn, torch.nn.BatchNorm1d) and isinstance(hl, torch.nn.Linear) \
-            and isinstance(hg, torch.nn.Linear) and hg.bias is None:
-        a, c = _bn_affine(hbn)
-        hl.weight.mul_(a[:, None])
-        hl.bias.copy_(a * hl.bias + c)
-        hg.weight.mul_(a[:, None])
-        folded.head_bn = torch.nn.Identity()
-    x = torch.from_numpy(random_windows(2, check_points, in_channels, seed=123))
-    diff = float((folded(x) - module.float().eval()(x)).abs().max())
-    if not diff <= 1e-4:
-        raise RuntimeError(f"folding BatchNorm changed the logits by {diff:.3g}; the model's "
-                           f"layout is not the one fold_batchnorm knows")
-    return folded
+def mlp_layers(mlp: torch.nn.Module) -> list[tuple[torch.Tensor, torch.Tensor, bool]]:
+    """[(W, b, ReLU follows)] of a PointMLP, BatchNorm folded (both layouts pipeline.model
+    has used: linears/norms/last_relu, and one nn.Sequential of Linear, BN, ReLU)."""
+    if hasattr(mlp, "linears") and hasattr(mlp, "norms"):
+        n = len(mlp.linears)
+        return [(*_folded(lin, bn), i < n - 1 or bool(mlp.last_relu))
+                for i, (lin, bn) in enumerate(zip(mlp.linears, mlp.norms))]
+    mods = [m for m in mlp.modules()
+            if isinstance(m, (torch.nn.Linear, torch.nn.BatchNorm1d, torch.nn.ReLU))]
+    out = []
+    for i, m in enumerate(mods):
+        if isinstance(m, torch.nn.Linear):
+            bn = mods[i + 1] if i + 1 < len(mods) and isinstance(
+                mods[i + 1], torch.nn.BatchNorm1d) else None
+            j = i + 1 + (bn is not None)
+            out.append((*_folded(m, bn), j < len(mods) and isinstance(mods[j], torch.nn.ReLU)))
+    return out
+
+
+class _Layers(torch.nn.Module):
+    """A shared per-point MLP. When its last layer feeds a max over points, that layer's
+    bias (and ReLU) commute with the max and run on (B, C) instead of (B*P, C)."""
+
+    def __init__(self, layers: list[tuple[torch.Tensor, torch.Tensor, bool]],
+                 dtype: torch.dtype):
+        super().__init__()
+        for i, (w, b, _) in enumerate(layers):
+            self.register_buffer(f"w{i}", w.to(dtype).contiguous())
+            self.register_buffer(f"b{i}", b.to(dtype).contiguous())
+        self.relu = [r for _, _, r in layers]
+
+    def forward(self, h: torch.Tensor, pool_points: int | None = None) -> torch.Tensor:
+        n = len(self.relu)
+        for i, r in enumerate(self.relu):
+            w, b = getattr(self, f"w{i}"), getattr(self, f"b{i}")
+            if pool_points is not None and i == n - 1:
+                z = torch.mm(h, w.t()).reshape(-1, pool_points, w.shape[0]).amax(dim=1) + b
+                return torch.relu(z) if r else z
+            h = torch.nn.functional.linear(h, w, b)
+            if r:
+                h = torch.relu(h)
+        return h
+
+
+class InferencePointNet(torch.nn.Module):
+    """Deployment forward of a trained PointNetSeg: the same function (checked on random
+    windows at construction), fewer passes over memory.
+
+    - BatchNorm folded into the Linear layers once (not per call);
+    - bias and ReLU of the max-pooled layers applied after the max, on (B, C);
+    - weights stored once in ``dtype`` (bf16: no per-call weight casts as under autocast);
+    - ``chunk_samples``: the batch runs a few samples at a time so that the (points, 2048)
+      activations stay in cache instead of streaming through DRAM (a Python loop: use
+      None for ONNX export, where the batch axis must stay symbolic).
+    The TNet regressions and the input transform stay in fp32 (tiny, precision-sensitive).
+    """
+
+    def __init__(self, net: torch.nn.Module, dtype: torch.dtype = torch.float32,
+                 chunk_samples: int | None = 4, check: bool = True):
+        super().__init__()
+        net = net.float().eval()
+        self.dtype, self.chunk = dtype, chunk_samples
+        self.num_classes, self.in_channels = net.num_classes, net.in_channels
+        self.tnet_k: dict[str, int] = {}
+        self.tnets = torch.nn.ModuleDict()
+        for name in ("input_tnet", "feature_tnet"):
+            t = getattr(net, name, None)
+            if t is not None:
+                self.tnet_k[name] = int(t.k)
+                self.tnets[name] = torch.nn.ModuleList([
+                    _Layers(mlp_layers(t.mlp), dtype),
+                    _Layers(mlp_layers(t.fc) + [(*_folded(t.out, None), False)],
+                            torch.float32)])
+        self.local = _Layers(mlp_layers(net.local), dtype)
+        self.wide = _Layers(mlp_layers(net.wide), dtype)
+        # BN(head_local(h) + head_global(g)) folded into both halves; ReLU after the sum.
+        wl, bl = _folded(net.head_local, net.head_bn)
+        wg, _ = _folded(net.head_global, net.head_bn)
+        self.head_local = _Layers([(wl, bl, False)], dtype)
+        self.register_buffer("head_global", wg.to(dtype).contiguous())
+        self.head_out = _Layers([(*_folded(net.head_out, None), False)], dtype)
+        if check:
+            x = torch.from_numpy(random_windows(3, 64, self.in_channels, seed=321))
+            with torch.inference_mode():
+                ref, got = net(x), self(x)
+            tol = (1e-4 if dtype == torch.float32 else 5e-2) * max(1.0, float(ref.abs().max()))
+            diff = float((ref - got).abs().max())
+            if not diff <= tol:
+                raise RuntimeError(f"InferencePointNet differs from the trained module by "
+                                   f"{diff:.3g} (> {tol:.3g}): pipeline.model's layout changed?")
+
+    def _transform(self, name: str, x: torch.Tensor) -> torch.Tensor:
+        mlp, fc = self.tnets[name]
+        k = self.tnet_k[name]
+        b, p, c = x.shape
+        g = mlp(x.reshape(b * p, c).to(self.dtype), pool_points=p)
+        m = fc(g.float()).reshape(b, k, k)
+        return m + torch.eye(k, dtype=m.dtype, device=m.device)
+
+    def _forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, p, c = x.shape
+        x = x.float()
+        if "input_tnet" in self.tnets:
+            x = torch.bmm(x, self._transform("input_tnet", x))
+        h = self.local(x.reshape(b * p, c).to(self.dtype))
+        if "feature_tnet" in self.tnets:
+            t = self._transform("feature_tnet", h.reshape(b, p, -1))
+            h = torch.bmm(h.reshape(b, p, -1), t.to(self.dtype)).reshape(b * p, -1)
+        g = self.wide(h, pool_points=p)  # (B, C_global)
+        z = self.head_local(h).reshape(b, p, -1) + (g @ self.head_global.t()).unsqueeze(1)
+        z = torch.relu(z).reshape(b * p, -1)
+        return self.head_out(z).reshape(b, p, self.num_classes).float()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.chunk or x.shape[0] <= self.chunk:
+            return self._forward(x)
+        return torch.cat([self._forward(x[i:i + self.chunk])
+                          for i in range(0, x.shape[0], self.chunk)])
 
 
 def export_onnx(module: torch.nn.Module, out: str | Path, points: int, in_channels: int = 5,
@@ -159,8 +251,9 @@ def run(model_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None,
     points = int(meta["window"]["points"])
     in_channels = len(meta.get("features", [])) or 5
     out = Path(out) if out else Path("exports") / f"{name}.onnx"
-    # BatchNorm folded into the Linear layers: one pass less over every activation.
-    export_onnx(fold_batchnorm(module, in_channels=in_channels), out, points, in_channels, opset)
+    # The deployment forward (BatchNorm folded, pooled biases after the max), fp32.
+    export_onnx(InferencePointNet(module, torch.float32, chunk_samples=None), out, points,
+                in_channels, opset)
     check = compare(module, onnx_session(out), random_windows(16, points, in_channels))
     info = {"model": name, "kind": meta.get("kind"), "onnx": str(out), "opset": opset,
             "input": {"name": INPUT_NAME, "shape": ["batch", points, in_channels],

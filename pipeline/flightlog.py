@@ -48,8 +48,9 @@ DJI_COLUMNS: dict[str, dict[str, float]] = {
     "datetime": {"custom.datetime": 1.0},
     "lat_deg": {"osd.latitude": 1.0, "osd.lalitude": 1.0},  # older releases misspelt it
     "lon_deg": {"osd.longitude": 1.0},
-    "alt_m": {"osd.altitude": 1.0},
-    "height_m": {"osd.height": 1.0},
+    # Unit suffixes as some CSV converters write them; plain names are metres (the contract).
+    "alt_m": {"osd.altitude": 1.0, "osd.altitude [m]": 1.0, "osd.altitude [ft]": FEET_TO_M},
+    "height_m": {"osd.height": 1.0, "osd.height [m]": 1.0, "osd.height [ft]": FEET_TO_M},
     "yaw_deg": {"osd.yaw": 1.0},
     "pitch_deg": {"osd.pitch": 1.0},
     "roll_deg": {"osd.roll": 1.0},

@@ -100,12 +100,21 @@ def radar_to_enu_matrix(yaw_deg, pitch_deg=0.0, roll_deg=0.0, mount=(0.0, 0.0, 0
 def radar_to_enu(x, y, z, host_e, host_n, host_u, yaw_deg, pitch_deg=0.0, roll_deg=0.0,
                  mount=(0.0, 0.0, 0.0)):
     """Radar-frame point(s) (x fwd, y left, z up) -> ENU positions, given the host pose."""
-    rot = radar_to_enu_matrix(yaw_deg, pitch_deg, roll_deg, mount)
-    v = np.stack(np.broadcast_arrays(np.asarray(x, np.float64), np.asarray(y, np.float64),
-                                     np.asarray(z, np.float64)), axis=-1)
-    w = np.einsum("...ij,...j->...i", rot, v)
-    return (w[..., 0] + np.asarray(host_e), w[..., 1] + np.asarray(host_n),
-            w[..., 2] + np.asarray(host_u))
+    # Same rotation as radar_to_enu_matrix, applied component-wise: building (N, 3, 3)
+    # matrices and chaining matmuls costs ~7x more for the ~1e6 returns of a campaign.
+    fixed = ypr_matrix(*mount) @ _FLU_TO_FRD  # radar FLU -> body FRD, one 3x3
+    x, y, z = (np.asarray(a, np.float64) for a in (x, y, z))
+    bx = fixed[0, 0] * x + fixed[0, 1] * y + fixed[0, 2] * z
+    by = fixed[1, 0] * x + fixed[1, 1] * y + fixed[1, 2] * z
+    bz = fixed[2, 0] * x + fixed[2, 1] * y + fixed[2, 2] * z
+    yr, pr, rr = (np.radians(np.asarray(a, np.float64)) for a in (yaw_deg, pitch_deg, roll_deg))
+    cy, sy, cp, sp, cr, sr = np.cos(yr), np.sin(yr), np.cos(pr), np.sin(pr), np.cos(rr), np.sin(rr)
+    # Rows of ypr_matrix (FRD body -> NED) times (bx, by, bz).
+    sp_by_cr_bz = sp * (sr * by + cr * bz)
+    north = cy * (cp * bx + sp_by_cr_bz) - sy * (cr * by - sr * bz)
+    east = sy * (cp * bx + sp_by_cr_bz) + cy * (cr * by - sr * bz)
+    down = -sp * bx + cp * (sr * by + cr * bz)
+    return (east + np.asarray(host_e), north + np.asarray(host_n), -down + np.asarray(host_u))
 
 
 def enu_to_radar(e, n, u, host_e, host_n, host_u, yaw_deg, pitch_deg=0.0, roll_deg=0.0,

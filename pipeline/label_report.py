@@ -77,13 +77,14 @@ def dataset_markdown(s: dict) -> str:
     return "\n".join(lines).rstrip() + "\n"
 
 
-def _prf(pred: np.ndarray, truth: np.ndarray, cls: int) -> dict:
+def _prf(pred: np.ndarray, truth: np.ndarray, cls: int, labelled: bool = True) -> dict:
     p = pred == cls
     t = truth == cls
     tp = int((p & t).sum())
-    return {"labelled": int(p.sum()), "truth": int(t.sum()), "true_positive": tp,
-            "precision": round(tp / p.sum(), 5) if p.any() else None,
-            "recall": round(tp / t.sum(), 5) if t.any() else None}
+    out = {"labelled": int(p.sum())} if labelled else {}
+    out["precision"] = round(tp / p.sum(), 5) if p.any() else None
+    out["recall"] = round(tp / t.sum(), 5) if t.any() else None
+    return out
 
 
 def quality_summary(df: pl.DataFrame) -> dict:
@@ -91,8 +92,11 @@ def quality_summary(df: pl.DataFrame) -> dict:
     has_truth = df["truth"].is_not_null()
     scored = df.filter(has_truth)
     truth = scored["truth"].to_numpy().astype(np.int64)
+    # Only scalars that a user sweeps over are dicts (DVC shows each as a column); the
+    # counts per class and the confusion are lists, which `dvc exp show` leaves out.
     out: dict = {"truth_available": 1, "returns_scored": scored.height,
-                 "returns_without_truth": int((~has_truth).sum())}
+                 "returns_without_truth": int((~has_truth).sum()),
+                 "truth_returns_per_class": np.bincount(truth, minlength=NUM_CLASSES).tolist()}
     for s in LABELLERS:
         col = scored[f"label_{s}"]
         pred = col.fill_null(-1).to_numpy().astype(np.int64)
@@ -103,7 +107,7 @@ def quality_summary(df: pl.DataFrame) -> dict:
     np.add.at(conf, (truth, final), 1)
     out["final"] = {
         "accuracy": round(float((final == truth).mean()), 5) if truth.size else None,
-        **{name: _prf(final, truth, i) for i, name in enumerate(CLASS_NAMES)},
+        **{name: _prf(final, truth, i, labelled=False) for i, name in enumerate(CLASS_NAMES)},
     }
     # Rows are the truth, columns the final label; a list so `dvc exp show` keeps one column.
     out["confusion"] = {"classes": list(CLASS_NAMES), "rows_truth_cols_final": conf.tolist()}
@@ -118,16 +122,18 @@ def quality_markdown(q: dict) -> str:
              "", "## Each labelling source", "",
              "| source | class | labelled | truth | precision | recall |", "|---|---|---:|---:|---:|---:|"]
     fmt = lambda v: "-" if v is None else f"{v:.4f}"  # noqa: E731
+    n_truth = dict(zip(CLASS_NAMES, q["truth_returns_per_class"]))
     for s in LABELLERS:
         for c, m in q[s].items():
-            lines.append(f"| {s} | {c} | {m['labelled']} | {m['truth']} | {fmt(m['precision'])} | "
+            lines.append(f"| {s} | {c} | {m['labelled']} | {n_truth[c]} | {fmt(m['precision'])} | "
                          f"{fmt(m['recall'])} |")
     f = q["final"]
     lines += ["", f"## Final labels: accuracy {fmt(f['accuracy'])}", "",
               "| class | labelled | truth | precision | recall |", "|---|---:|---:|---:|---:|"]
     for c in CLASS_NAMES:
         m = f[c]
-        lines.append(f"| {c} | {m['labelled']} | {m['truth']} | {fmt(m['precision'])} | {fmt(m['recall'])} |")
+        n_final = sum(row[CLASS_NAMES.index(c)] for row in q["confusion"]["rows_truth_cols_final"])
+        lines.append(f"| {c} | {n_final} | {n_truth[c]} | {fmt(m['precision'])} | {fmt(m['recall'])} |")
     lines += ["", "## Confusion (rows: truth, columns: final label)", "",
               "| truth \\ final | " + " | ".join(CLASS_NAMES) + " |", "|---|" + "---:|" * NUM_CLASSES]
     for name, row in zip(CLASS_NAMES, q["confusion"]["rows_truth_cols_final"]):

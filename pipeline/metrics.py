@@ -8,8 +8,9 @@ Conventions (as the paper's per-class table):
   per-class precision, recall and F1 over the classes present in the truth;
 - IoU_c = TP / (TP + FP + FN); mIoU is the mean over classes present in the truth.
 
-A class absent from the truth has undefined recall/IoU (NaN) and is left out of the macro
-means (reported, not silently averaged as 0). Precision of a class never predicted is NaN too.
+A class absent from the truth has undefined recall/F1/IoU (NaN) and is left out of the macro
+means (reported as n/a, not silently averaged as 0). A present class that is never predicted has
+precision 0 (sklearn's zero_division=0): the model missed all of it.
 """
 
 from __future__ import annotations
@@ -77,17 +78,16 @@ def class_metrics(cm: np.ndarray) -> ClassMetrics:
     predicted = cm.sum(axis=0)
     fp = predicted - tp
     fn = support - tp
-    precision = _ratio(tp, predicted)
+    present = support > 0
+    # A present class never predicted has precision 0/0: count it as 0 (sklearn's
+    # zero_division=0), since the model missed every one of its returns.
+    precision = np.where(present & (predicted == 0), 0.0, _ratio(tp, predicted))
     recall = _ratio(tp, support)
     f1 = _ratio(2 * tp, 2 * tp + fp + fn)  # == harmonic mean of P and R where both defined
     f1[(support == 0)] = np.nan
     iou = _ratio(tp, tp + fp + fn)
     iou[(support == 0)] = np.nan
-    present = support > 0
     total = int(cm.sum())
-    # A present class never predicted has precision 0/0: count it as 0 in the macro mean,
-    # as sklearn's zero_division=0 does, since the model missed every one of its returns.
-    precision_for_macro = np.where(present & (predicted == 0), 0.0, precision)
     return ClassMetrics(
         support=support,
         predicted=predicted,
@@ -97,7 +97,7 @@ def class_metrics(cm: np.ndarray) -> ClassMetrics:
         accuracy=recall.copy(),
         iou=iou,
         overall_accuracy=float(tp.sum() / total) if total else float("nan"),
-        macro_precision=_nanmean(precision_for_macro, present),
+        macro_precision=_nanmean(precision, present),
         macro_recall=_nanmean(recall, present),
         macro_f1=_nanmean(f1, present),
         miou=_nanmean(iou, present),

@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 VARIANTS: tuple[str, ...] = ("pointnet", "one_tnet", "one_tnet_half", "no_tnet")
@@ -60,22 +61,47 @@ ARCHS: dict[str, Arch] = {
 
 
 class PointMLP(nn.Module):
-    """Shared per-point MLP as plain matmuls: (N, C_in) -> (N, C_out), Linear + BN + ReLU."""
+    """Shared per-point MLP as plain matmuls: (N, C_in) -> (N, C_out), Linear + BN + ReLU.
+
+    In eval mode each BatchNorm is folded into its Linear (one addmm per layer, no separate
+    normalisation pass over the (N, C) activations).
+    """
 
     def __init__(self, widths: tuple[int, ...], in_channels: int, last_relu: bool = True):
         super().__init__()
-        layers: list[nn.Module] = []
+        self.linears = nn.ModuleList()
+        self.norms = nn.ModuleList()
         c = in_channels
-        for i, w in enumerate(widths):
-            layers += [nn.Linear(c, w), nn.BatchNorm1d(w)]
-            if last_relu or i < len(widths) - 1:
-                layers.append(nn.ReLU(inplace=True))
+        for w in widths:
+            self.linears.append(nn.Linear(c, w))
+            self.norms.append(nn.BatchNorm1d(w))
             c = w
-        self.net = nn.Sequential(*layers)
+        self.last_relu = last_relu
         self.out_channels = c
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+    def _layer(self, i: int, x: torch.Tensor) -> torch.Tensor:
+        lin, bn = self.linears[i], self.norms[i]
+        if self.training or not bn.track_running_stats:
+            return bn(lin(x))
+        s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
+        return F.linear(x, lin.weight * s[:, None], (lin.bias - bn.running_mean) * s + bn.bias)
+
+    def forward(self, x: torch.Tensor, relu_last: bool | None = None) -> torch.Tensor:
+        n = len(self.linears)
+        for i in range(n):
+            x = self._layer(i, x)
+            if i < n - 1 or (self.last_relu if relu_last is None else relu_last):
+                x = torch.relu(x)
+        return x
+
+    def pooled(self, x: torch.Tensor, b: int, p: int) -> torch.Tensor:
+        """Max over each sample's points of the MLP output: (B*P, C_in) -> (B, C_out).
+
+        The last ReLU is applied after the max (equal, as ReLU is monotone): one pass fewer
+        over the widest activations, forward and backward.
+        """
+        g = self.forward(x, relu_last=False).reshape(b, p, -1).max(dim=1).values
+        return torch.relu(g) if self.last_relu else g
 
 
 class TNet(nn.Module):
@@ -93,7 +119,7 @@ class TNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, p, c = x.shape
-        h = self.mlp(x.reshape(b * p, c)).reshape(b, p, -1).max(dim=1).values
+        h = self.mlp.pooled(x.reshape(b * p, c), b, p)
         t = self.out(self.fc(h)) + self.eye
         return t.reshape(b, self.k, self.k)
 
@@ -132,9 +158,17 @@ class PointNetSeg(nn.Module):
         if self.feature_tnet is not None:
             t_feat = self.feature_tnet(h.reshape(b, p, -1))
             h = torch.bmm(h.reshape(b, p, -1), t_feat.to(h.dtype)).reshape(b * p, -1)
-        g = self.wide(h).reshape(b, p, -1).max(dim=1).values  # (B, C_global)
-        z = self.head_local(h).reshape(b, p, -1) + self.head_global(g).unsqueeze(1)
-        z = torch.relu(self.head_bn(z.reshape(b * p, -1)))
+        g = self.wide.pooled(h, b, p)  # (B, C_global)
+        bn = self.head_bn
+        if self.training:
+            z = self.head_local(h).reshape(b, p, -1) + self.head_global(g).unsqueeze(1)
+            z = torch.relu(bn(z.reshape(b * p, -1)))
+        else:  # BN folded into both halves of the split first layer
+            s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
+            z_local = F.linear(h, self.head_local.weight * s[:, None],
+                               (self.head_local.bias - bn.running_mean) * s + bn.bias)
+            z_global = F.linear(g, self.head_global.weight * s[:, None])
+            z = torch.relu(z_local.reshape(b, p, -1) + z_global.unsqueeze(1)).reshape(b * p, -1)
         return self.head_out(z).reshape(b, p, self.num_classes), t_feat
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

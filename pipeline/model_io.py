@@ -38,6 +38,8 @@ class LoadedModel:
     window: dict
     meta: dict
     _predict: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    # PointNet only: the torch module (eval, fp32, forward (B, P, 5) -> logits (B, P, C))
+    module: object | None = field(default=None, repr=False)
 
     def predict_proba(self, features_scaled: np.ndarray) -> np.ndarray:
         """Class probabilities (N, P, C) float32 for scaled features (N, P, 5)."""
@@ -80,35 +82,50 @@ def read_meta(path: Path) -> dict:
     return meta
 
 
-def _pointnet_predict(path: Path, meta: dict, precision: str | None, batch_size: int,
-                      threads: int | None) -> Callable[[np.ndarray], np.ndarray]:
+def load_pointnet_module(path: str | Path):
+    """The trained torch module of a PointNet model dir (eval mode, fp32, on the CPU)."""
     import torch
 
     from pipeline.model import build
-    from pipeline.train import autocast
 
+    path = Path(path)
     ckpt = torch.load(path / "model.pt", map_location="cpu", weights_only=True)
-    if ckpt.get("variant") != meta["kind"]:
-        raise ModelDirError(f"{path}: model.pt holds variant {ckpt.get('variant')!r}, meta.json "
-                            f"says {meta['kind']!r}")
     model = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
     model.load_state_dict(ckpt["state_dict"])
-    model.eval()
+    return ckpt["variant"], model.eval()
+
+
+def _pointnet_predict(path: Path, meta: dict, precision: str | None, batch_size: int,
+                      threads: int | None):
+    import torch
+
+    from pipeline.train import autocast
+
+    variant, model = load_pointnet_module(path)
+    if variant != meta["kind"]:
+        raise ModelDirError(f"{path}: model.pt holds variant {variant!r}, meta.json says "
+                            f"{meta['kind']!r}")
     prec = precision or meta.get("precision", "fp32")
     device = torch.device("cpu")
 
     def predict(x: np.ndarray) -> np.ndarray:
         if threads:
             torch.set_num_threads(threads)
-        out = []
+        n = x.shape[0]
+        out = np.empty((n, x.shape[1], model.num_classes), np.float32)
         with torch.inference_mode():
-            for i in range(0, x.shape[0], batch_size):
+            for i in range(0, n, batch_size):
+                chunk = torch.from_numpy(x[i:i + batch_size])
+                k = chunk.shape[0]
+                if k < batch_size:  # always the same batch shape: results do not depend on
+                    # how the caller batches (same kernels, same summation order per sample)
+                    chunk = torch.cat([chunk, chunk.new_zeros((batch_size - k, *chunk.shape[1:]))])
                 with autocast(device, prec):
-                    logits = model(torch.from_numpy(x[i:i + batch_size]))
-                out.append(torch.softmax(logits.float(), dim=-1).numpy())
-        return np.concatenate(out)
+                    logits = model(chunk)
+                out[i:i + k] = torch.softmax(logits.float(), dim=-1)[:k].numpy()
+        return out
 
-    return predict
+    return predict, model
 
 
 def _baseline_predict(path: Path, kind: str, n_classes: int,
@@ -139,23 +156,26 @@ def _baseline_predict(path: Path, kind: str, n_classes: int,
     return predict
 
 
-def load_model(path: str | Path, precision: str | None = None, batch_size: int = 128,
+def load_model(path: str | Path, precision: str | None = None, batch_size: int = 64,
                threads: int | None = None) -> LoadedModel:
     """Load models/<name>/ (PointNet variant, random_forest or xgboost).
 
     precision: PointNet inference precision (bf16|fp32); default the one it was trained in.
+    batch_size: PointNet samples per forward; every forward has this shape (padded), so a
+    sample's probabilities do not depend on the caller's batching.
     """
     path = Path(path)
     meta = read_meta(path)
     kind = meta["kind"]
+    module = None
     if kind in VARIANTS:
-        predict = _pointnet_predict(path, meta, precision, batch_size, threads)
+        predict, module = _pointnet_predict(path, meta, precision, batch_size, threads)
     else:
         predict = _baseline_predict(path, kind, len(meta["class_names"]))
     return LoadedModel(name=meta["name"], kind=kind, class_names=list(meta["class_names"]),
                        features=list(meta["features"]),
                        scale=np.asarray(meta["scale"], dtype=np.float64),
-                       window=dict(meta["window"]), meta=meta, _predict=predict)
+                       window=dict(meta["window"]), meta=meta, _predict=predict, module=module)
 
 
-__all__ = ["LoadedModel", "ModelDirError", "load_model", "read_meta"]
+__all__ = ["LoadedModel", "ModelDirError", "load_model", "load_pointnet_module", "read_meta"]

@@ -84,12 +84,14 @@ class SplitParams(_Section):
     block_s: float = Field(default=10.0, gt=0.0)
     val_fraction: float = Field(default=0.25, gt=0.0, lt=1.0)
     seed: int = Field(default=0, ge=0)
+    # Shortest block tried when `block_s` blocks cannot be stratified (short campaigns).
+    min_block_s: float = Field(default=1.0, gt=0.0)
     # Windows of a validation block dropped next to a training block (leak guard).
     guard_windows: int = Field(default=1, ge=1)
     # Every class's validation share of its returns must lie in [class_val_min, class_val_max].
     class_val_min: float = Field(default=0.15, ge=0.0, le=1.0)
     class_val_max: float = Field(default=0.35, ge=0.0, le=1.0)
-    search_candidates: int = Field(default=4096, ge=1)
+    search_candidates: int = Field(default=1024, ge=1)
     # false: use the best assignment found even if it misses the bounds (reported).
     require_stratified: bool = True
 

@@ -242,6 +242,7 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
     ros2_decode = DecoderFactory().decoder_for("cdr", schema)
 
     fast = _FastDecoder()
+    last_layout, last_lid = None, None
     stamps: list[int] = []
     counts: list[int] = []
     layout_ids: list[int] = []
@@ -262,13 +263,15 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
                     raise RadarFileError(f"{path}: message {len(stamps)} (log_time {message.log_time}) "
                                          f"is not a decodable PointCloud2: {exc}") from None
             stamp, height, width, layout, row_step, data = dec
-            lid = layouts.get(layout)
+            # The fast decoder hands back the same Layout object while the layout repeats.
+            lid = last_lid if layout is last_layout else layouts.get(layout)
             if lid is None:
                 ref = _decoded_to_tuple(ros2_decode(raw))
                 if ref[:5] != dec[:5] or ref[5] != bytes(data):
                     raise RadarFileError(f"{path}: fast CDR decode disagrees with mcap_ros2 at stamp {stamp}")
                 resolved.append(_resolve_fields(layout, path, stamp))
                 lid = layouts[layout] = len(layouts)
+            last_layout, last_lid = layout, lid
             n = height * width
             need = (height - 1) * row_step + width * layout.point_step if n else 0
             if len(data) < need or (n and row_step < width * layout.point_step):

@@ -1,7 +1,8 @@
 """Stage `split`: whole time blocks to train or validation, stratified, with a guard gap.
 
 Random 200 ms windows would leak near-duplicate neighbours into validation, so each recording
-is cut into contiguous blocks of `split.block_s` seconds (whole windows) and blocks are
+is cut into contiguous blocks of `split.block_s` seconds (whole windows; halved down to
+`split.min_block_s` only when a short campaign cannot be stratified otherwise) and blocks are
 assigned whole. The assignment is a seeded search: many random block orders, each filled
 into validation up to `split.val_fraction` of the returns, scored on how close every class's
 validation share is to `val_fraction` (must lie within [class_val_min, class_val_max], every
@@ -28,7 +29,8 @@ COUNT_COLS = [f"n_{c}" for c in CLASS_NAMES]
 
 
 def window_table(points: pl.DataFrame, length_ms: float) -> pl.DataFrame:
-    """One row per non-empty window: recording, window, start_ns, row_start, n_returns, n_<class>."""
+    """One row per non-empty window: recording, window, start_ns, row_start, n_returns,
+    n_<class>."""
     L = window_length_ns(length_ms)
     pts = points.select("recording", "stamp_ns", "label").with_row_index("row").with_columns(
         window_ids_expr(length_ms).alias("window"),
@@ -120,10 +122,8 @@ def assign_blocks(blocks: dict, vf: float, lo: float, hi: float, seed: int, cand
     return v, info
 
 
-def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
-    """Pure core: window table -> (window table with block and split, report)."""
-    wpb = _windows_per_block(p.block_s, length_ms)
-    g = p.guard_windows
+def _blocks(windows: pl.DataFrame, wpb: int, g: int):
+    """Per-block class counts, guard-region counts (head/tail windows) and adjacency."""
     w = windows.with_columns((pl.col("window") // wpb).alias("block"),
                              (pl.col("window") % wpb).alias("_local"))
     bl = (
@@ -146,16 +146,54 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
         "T": bl.select([f"t_{c}" for c in COUNT_COLS]).to_numpy().astype(np.float64),
         "prev": same_prev, "next": same_next,
     }
-    v, info = assign_blocks(blocks, p.val_fraction, p.class_val_min, p.class_val_max, p.seed,
-                            p.search_candidates)
+    return w, rec, blk, blocks
+
+
+def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
+    """Pure core: window table -> (window table with block and split, report).
+
+    Tries blocks of `block_s`, then halves them (whole windows, not below `min_block_s`)
+    while no stratified assignment exists: short campaigns still split, long ones keep
+    long blocks. The block length used is reported.
+    """
+    wpb_max = _windows_per_block(p.block_s, length_ms)
+    wpb_min = max(1, int(np.ceil(p.min_block_s * 1000.0 / length_ms - 1e-9)))
+    g = p.guard_windows
+    tried = []
+    wpb = wpb_max
+    best = None
+    while True:
+        w, rec, blk, blocks = _blocks(windows, wpb, g)
+        if rec.size >= 2:
+            v, info = assign_blocks(blocks, p.val_fraction, p.class_val_min, p.class_val_max,
+                                    p.seed, p.search_candidates)
+            _, _, frac, _ = _evaluate(v[None, :], blocks, p.val_fraction, p.class_val_min,
+                                      p.class_val_max)
+            block_s = wpb * length_ms / 1000.0
+            tried.append({"block_s": block_s, "blocks": int(rec.size),
+                          "stratified": info["stratified"],
+                          "val_share_per_class": {c: round(float(f), 4)
+                                                  for c, f in zip(CLASS_NAMES, frac[0])}})
+            key = (info["violation"], info["score"])
+            if best is None or key < best[0]:
+                best = (key, wpb, w, rec, blk, blocks, v, info)
+            if info["stratified"]:
+                break
+        if wpb // 2 < wpb_min:
+            break
+        wpb //= 2
+    if best is None:
+        raise ValueError(f"split: fewer than 2 time blocks even at {wpb * length_ms / 1000} s "
+                         "blocks: cannot split")
+    _, wpb, w, rec, blk, blocks, v, info = best
+    info = {**info, "tried": tried}
     if not info["stratified"] and p.require_stratified:
-        _, _, frac, _ = _evaluate(v[None, :], blocks, p.val_fraction, p.class_val_min,
-                                  p.class_val_max)
-        shares = {c: round(float(f), 3) for c, f in zip(CLASS_NAMES, frac[0])}
         raise ValueError(
-            f"split: no assignment of {bl.height} blocks of {p.block_s} s puts every class's "
-            f"validation share within [{p.class_val_min}, {p.class_val_max}] "
-            f"(best found: {shares}); lower split.block_s or set split.require_stratified: false")
+            f"split: no assignment of whole blocks (tried {[t['block_s'] for t in tried]} s) "
+            f"puts every class's validation share within [{p.class_val_min}, "
+            f"{p.class_val_max}] (best found: {tried[-1]['val_share_per_class']}); lower "
+            "split.min_block_s or set split.require_stratified: false")
+    same_prev, same_next = blocks["prev"], blocks["next"]
 
     prev_train = same_prev & np.concatenate([[False], ~v[:-1]])
     next_train = same_next & np.concatenate([~v[1:], [False]])
@@ -173,10 +211,11 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
                 *COUNT_COLS, "window_length_ms")
         .sort(["recording", "window"])
     )
-    return out, _report(out, bl.height, v, wpb, p, info)
+    return out, _report(out, rec.size, v, wpb, p, info, length_ms)
 
 
-def _report(out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: dict) -> dict:
+def _report(out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: dict,
+            length_ms: float) -> dict:
     per = out.group_by("split").agg(pl.len().alias("windows"),
                                     pl.col("n_returns").sum().alias("returns"),
                                     *[pl.col(c).sum() for c in COUNT_COLS])
@@ -202,9 +241,10 @@ def _report(out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: 
                                 if tr["returns_per_class"][c] + va["returns_per_class"][c]
                                 + report["guard"]["returns_per_class"][c] == 0]
     report["blocks"] = {"total": n_blocks, "val": int(v.sum()), "train": int((~v).sum()),
-                        "windows_per_block": wpb}
+                        "windows_per_block": wpb, "block_s": wpb * length_ms / 1000.0}
     report["guard_windows_per_boundary"] = p.guard_windows
-    report["params"] = {"block_s": p.block_s, "val_fraction": p.val_fraction, "seed": p.seed,
+    report["params"] = {"block_s": p.block_s, "min_block_s": p.min_block_s,
+                        "val_fraction": p.val_fraction, "seed": p.seed,
                         "class_val_min": p.class_val_min, "class_val_max": p.class_val_max}
     report["search"] = info
     return report
@@ -220,10 +260,11 @@ def main() -> None:
     reset_dir(OUT_DIR)
     write_parquet(out, f"{OUT_DIR}/windows.parquet")
     write_json(report, REPORT)
-    print(f"split: {report['blocks']['total']} blocks; windows train {report['train']['windows']}"
-          f" val {report['val']['windows']} guard {report['guard']['windows']}; val share per "
-          f"class { {k: (round(x, 3) if x is not None else None) for k, x in report['val_share_per_class'].items()} }")
-
+    shares = {k: (round(x, 3) if x is not None else None)
+              for k, x in report["val_share_per_class"].items()}
+    print(f"split: {report['blocks']['total']} blocks of {report['blocks']['block_s']} s; "
+          f"windows train {report['train']['windows']} val {report['val']['windows']} "
+          f"guard {report['guard']['windows']}; val share per class {shares}")
 
 if __name__ == "__main__":
     main()

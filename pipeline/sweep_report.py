@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -172,7 +173,9 @@ def plot_boxes(runs: pl.DataFrame, path: Path) -> None:
 
 
 def exp_show_json(all_commits: bool = False, cwd: str | None = None) -> list:
-    cmd = ["dvc", "exp", "show", "--json"] + (["-A"] if all_commits else [])
+    # The dvc on PATH, else this interpreter's (a venv used without activating it).
+    dvc = ["dvc"] if shutil.which("dvc") else [sys.executable, "-m", "dvc"]
+    cmd = [*dvc, "exp", "show", "--json"] + (["-A"] if all_commits else [])
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
     if proc.returncode != 0:
         raise RuntimeError(f"`{' '.join(cmd)}` failed ({proc.returncode}): {proc.stderr.strip()}")

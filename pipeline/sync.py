@@ -13,7 +13,9 @@
   labelling gate (pipeline.gate with the label_gps params): each return scores
   max(0, 1 - d^2 / g^2), d its distance to the target's interpolated position, g its gate
   radius. The soft count is continuous in the offset, so a coarse grid (20 ms) followed by
-  two finer grids (2 ms, 0.2 ms) localises its peak well below the 20 ms required.
+  two finer grids (4 ms, 0.5 ms), each on a regular subsample of the candidate returns,
+  localises its peak well below the 20 ms required. A plateau as wide as half the search
+  (hovering target) or too few returns in the gate: not observable, the configured offset stays.
 
     python -m pipeline.sync [--campaign DIR] [--out-root DIR]
 """
@@ -39,6 +41,8 @@ POINT_INPUT_COLUMNS = ["recording", "stamp_ns", "point", "x", "y", "z", "range_m
 # Offset search: fewer in-gate returns than this and the offset is not observable.
 MIN_GATE_RETURNS = 10
 COARSE_STEP_S = 0.02
+COARSE_MAX_RETURNS = 20_000
+REFINE_MAX_RETURNS = 50_000
 
 
 @dataclass
@@ -88,8 +92,12 @@ def _interp(tq_s: np.ndarray, tt_s: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.interp(tq_s, tt_s, v)
 
 
-def interp_position(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: int, t_ref_ns: int):
-    """(e, n, u) of the track at UTC instants t_query_ns, the log's clock + offset_ns; NaN where invalid."""
+def interp_position(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: int, t_ref_ns: int,
+                    weights: np.ndarray | None = None):
+    """(e, n, u) of the track at UTC instants t_query_ns, the log's clock + offset_ns; NaN where invalid.
+
+    The why-not counts weigh each query by ``weights`` (returns per frame) when given.
+    """
     tt = track.t_ns + offset_ns
     valid, outside, gap = bracket(t_query_ns, tt, max_gap_ns)
     out = []
@@ -102,11 +110,13 @@ def interp_position(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_ga
             out.append(a)
     else:
         out = [np.full(len(t_query_ns), np.nan) for _ in range(3)]
-    return out, valid, {"outside_span": int(outside.sum()), "gap": int(gap.sum())}
+    w = np.ones(len(t_query_ns), np.int64) if weights is None else weights
+    return out, valid, {"outside_span": int(w[outside].sum()), "gap": int(w[gap].sum())}
 
 
-def host_pose(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: int, t_ref_ns: int):
-    (e, n, u), valid, why = interp_position(track, t_query_ns, offset_ns, max_gap_ns, t_ref_ns)
+def host_pose(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: int, t_ref_ns: int,
+              weights: np.ndarray | None = None):
+    (e, n, u), valid, why = interp_position(track, t_query_ns, offset_ns, max_gap_ns, t_ref_ns, weights)
     if len(track):
         tq_s = (t_query_ns - t_ref_ns) / 1e9
         tt_s = (track.t_ns + offset_ns - t_ref_ns) / 1e9
@@ -114,20 +124,44 @@ def host_pose(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: 
         pitch = _interp(tq_s, tt_s, track.pitch)
         roll = _interp(tq_s, tt_s, track.roll)
     else:
-        yaw = pitch = roll = np.zeros(len(t_query_ns))
+        yaw, pitch, roll = (np.zeros(len(t_query_ns)) for _ in range(3))
     for a in (yaw, pitch, roll):
         a[~valid] = np.nan
     return {"host_e": e, "host_n": n, "host_u": u, "host_yaw_deg": yaw, "host_pitch_deg": pitch,
             "host_roll_deg": roll}, valid, why
 
 
-def returns_enu(points: pl.DataFrame, host: dict, mount) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def frames_of(stamp_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distinct stamps (frames), each return's frame index, returns per frame (stamps sorted or not)."""
+    if len(stamp_ns) and np.all(stamp_ns[1:] >= stamp_ns[:-1]):
+        change = np.concatenate([[True], stamp_ns[1:] != stamp_ns[:-1]])
+        idx = np.cumsum(change) - 1
+        frames = stamp_ns[change]
+    else:
+        frames, idx = np.unique(stamp_ns, return_inverse=True)
+    return frames, idx, np.bincount(idx, minlength=len(frames)).astype(np.int64)
+
+
+def returns_enu(points: pl.DataFrame, host: dict, mount, frame_idx: np.ndarray | None = None):
+    """Returns' ENU positions; ``host`` per return, or per frame with ``frame_idx`` per return.
+
+    Per frame, one rotation (geo.radar_to_enu_matrix) is built and gathered to the returns:
+    every return of a frame shares its instant, so this does the trigonometry once a frame.
+    """
     x = points["x"].to_numpy().astype(np.float64)
     y = points["y"].to_numpy().astype(np.float64)
     z = points["z"].to_numpy().astype(np.float64)
-    return geo.radar_to_enu(x, y, z, host["host_e"], host["host_n"], host["host_u"],
-                            np.nan_to_num(host["host_yaw_deg"]), np.nan_to_num(host["host_pitch_deg"]),
-                            np.nan_to_num(host["host_roll_deg"]), mount=mount)
+    if frame_idx is None:
+        return geo.radar_to_enu(x, y, z, host["host_e"], host["host_n"], host["host_u"],
+                                np.nan_to_num(host["host_yaw_deg"]), np.nan_to_num(host["host_pitch_deg"]),
+                                np.nan_to_num(host["host_roll_deg"]), mount=mount)
+    rot = geo.radar_to_enu_matrix(np.nan_to_num(host["host_yaw_deg"]), np.nan_to_num(host["host_pitch_deg"]),
+                                  np.nan_to_num(host["host_roll_deg"]), mount)
+    out = []
+    for i, origin in enumerate((host["host_e"], host["host_n"], host["host_u"])):
+        r0, r1, r2 = (np.ascontiguousarray(rot[:, i, j]) for j in range(3))
+        out.append(r0[frame_idx] * x + r1[frame_idx] * y + r2[frame_idx] * z + origin[frame_idx])
+    return tuple(out)
 
 
 def _soft_count(tau_s: float, t_s, e, n, u, g2, tt_s, track: Track, max_gap_s: float) -> tuple[float, int]:
@@ -175,12 +209,18 @@ def estimate_offset(t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarra
         out["reason"] = "no returns near the target track"
         return out
     args = (t_s[near], e[near], n[near], u[near], g[near] ** 2, tt_s, track, max_gap_s)
+    # Regular subsamples: the coarse scan only has to find the peak, and the refinement's
+    # statistical error with 5e4 returns is far below a millisecond.
+    def subsample(limit: int) -> tuple:
+        stride = max(1, int(near.sum()) // limit)
+        return tuple(a[::stride] for a in args[:5]) + args[5:]
+    coarse_args, refine_args = subsample(COARSE_MAX_RETURNS), subsample(REFINE_MAX_RETURNS)
 
-    def scores_on(grid: np.ndarray) -> np.ndarray:
-        return np.array([_soft_count(float(tau), *args)[0] for tau in grid])
+    def scores_on(grid: np.ndarray, a=args) -> np.ndarray:
+        return np.array([_soft_count(float(tau), *a)[0] for tau in grid])
 
     coarse = centre_s + np.arange(-search_s, search_s + COARSE_STEP_S / 2, COARSE_STEP_S)
-    sc = scores_on(coarse)
+    sc = scores_on(coarse, coarse_args)
     k = int(np.argmax(sc))
     best = float(coarse[k])
     # Peak width: the contiguous stretch around the best offset scoring >= 90 % of it. A
@@ -191,11 +231,12 @@ def estimate_offset(t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarra
     width = (hi_k - lo_k) * COARSE_STEP_S
     out["peak_width_s"] = round(width, 4)
     out["coarse_contrast"] = float((sc[k] - sc.min()) / sc[k]) if sc[k] > 0 else 0.0
-    for step in (COARSE_STEP_S / 10, COARSE_STEP_S / 100):
-        lo = max(centre_s - search_s, best - 2 * step * 10)
-        hi = min(centre_s + search_s, best + 2 * step * 10)
+    # Refine: +-2 coarse steps at 4 ms, then +-4 ms at 0.5 ms.
+    for half, step in ((2 * COARSE_STEP_S, 0.004), (0.004, 0.0005)):
+        lo = max(centre_s - search_s, best - half)
+        hi = min(centre_s + search_s, best + half)
         grid = np.arange(lo, hi + step / 2, step)
-        best = float(grid[int(np.argmax(scores_on(grid)))])
+        best = float(grid[int(np.argmax(scores_on(grid, refine_args)))])
     score, in_gate = _soft_count(best, *args)
     score_centre, in_gate_centre = _soft_count(centre_s, *args)
     out.update(soft_count=score, returns_in_gate=in_gate, soft_count_at_centre=score_centre,
@@ -239,12 +280,16 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
                     "host_pitch_roll_logged": tracks[host].pitch_roll_logged,
                     "max_gap_s": p.max_gap_s, "radar_clock_offset_s": campaign.radar.clock_offset_s}
     for f in tqdm(files, desc="sync host", unit="rec"):
-        pts = read_table(f, columns=POINT_INPUT_COLUMNS)
-        t_utc = pts["stamp_ns"].to_numpy() + radar_off_ns
-        hp, valid, why = host_pose(tracks[host], t_utc, host_off_ns, max_gap_ns, t_ref)
-        e, n, u = returns_enu(pts, hp, mount)
-        per_rec[f.stem] = (pts, t_utc, hp, valid, (e, n, u))
+        pts = pl.read_parquet(f, columns=POINT_INPUT_COLUMNS)
+        # Every return of a frame shares its instant: interpolate once per frame, then gather.
+        frames, fidx, per_frame = frames_of(pts["stamp_ns"].to_numpy())
+        t_frame = frames + radar_off_ns
+        hp_f, valid_f, why = host_pose(tracks[host], t_frame, host_off_ns, max_gap_ns, t_ref, per_frame)
+        e, n, u = returns_enu(pts, hp_f, mount, fidx)
+        valid = valid_f[fidx]
+        per_rec[f.stem] = (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u))
         report["recordings"][f.stem] = {"returns": pts.height, "with_host_pose": int(valid.sum()),
+                                        "host_coverage": round(float(valid.mean()), 6) if pts.height else 0.0,
                                         "without_host_pose": why, "targets": {}}
 
     # Offsets: configured, or estimated over all recordings.
@@ -253,8 +298,8 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
         info: dict = {"configured_s": spec.clock_offset_s, "estimate_enabled": p.estimate_offset}
         offset_s = spec.clock_offset_s
         if p.estimate_offset:
-            sel = [(t[v], enu[0][v], enu[1][v], enu[2][v], pts["range_m"].to_numpy()[v])
-                   for pts, t, _, v, enu in per_rec.values()]
+            sel = [(t[fidx][v], enu[0][v], enu[1][v], enu[2][v], pts["range_m"].to_numpy()[v])
+                   for pts, t, fidx, _, _, v, enu in per_rec.values()]
             cat = [np.concatenate([s[i] for s in sel]) for i in range(5)]
             est = estimate_offset(*cat, track=tracks[drone], dims_lwh_m=(spec.dims_m.l, spec.dims_m.w, spec.dims_m.h),
                                   gate_p=gate_p, centre_s=spec.clock_offset_s, search_s=p.offset_search_s,
@@ -268,17 +313,21 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
 
     # Pass 2: target positions and the output tables, in ingest row order.
     out_dir = reset_dir(out_root / "processed/sync/points")
-    for rec, (pts, t_utc, hp, valid, (e, n, u)) in tqdm(per_rec.items(), desc="sync targets", unit="rec"):
-        cols = {"t_utc_ns": t_utc}
-        cols.update(hp)
+    for rec, (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u)) in tqdm(
+            per_rec.items(), desc="sync targets", unit="rec"):
+        cols = {"t_utc_ns": t_frame[fidx]}
+        cols.update({k: v[fidx] for k, v in hp_f.items()})
         cols.update(e=e, n=n, u=u)
         for name in ("e", "n", "u"):
             cols[name] = np.where(valid, cols[name], np.nan)
         for drone in targets:
-            (te, tn, tu), tvalid, why = interp_position(tracks[drone], t_utc, applied[drone], max_gap_ns, t_ref)
-            cols.update({f"{drone}_e": te, f"{drone}_n": tn, f"{drone}_u": tu})
-            report["recordings"][rec]["targets"][drone] = {"with_pose": int(tvalid.sum()),
-                                                           "without_pose": why}
+            (te, tn, tu), tvalid, why = interp_position(tracks[drone], t_frame, applied[drone], max_gap_ns,
+                                                        t_ref, per_frame)
+            cols.update({f"{drone}_e": te[fidx], f"{drone}_n": tn[fidx], f"{drone}_u": tu[fidx]})
+            n_with = int(per_frame[tvalid].sum())
+            report["recordings"][rec]["targets"][drone] = {
+                "with_pose": n_with, "without_pose": why,
+                "coverage": round(n_with / pts.height, 6) if pts.height else 0.0}
         df = pts.select("recording", "stamp_ns", "point").with_columns(
             [pl.Series(k, v, nan_to_null=True) if v.dtype.kind == "f" else pl.Series(k, v)
              for k, v in cols.items()]

@@ -47,7 +47,8 @@ def window_length_ns(length_ms: float) -> int:
     return ns
 
 
-def window_index(stamp_ns: np.ndarray, length_ms: float, origin_ns: int | None = None) -> np.ndarray:
+def window_index(stamp_ns: np.ndarray, length_ms: float,
+                 origin_ns: int | None = None) -> np.ndarray:
     """Window id of each stamp of ONE recording: (stamp - first stamp) // length.
 
     `origin_ns` defaults to the smallest stamp; pass the recording's first stamp when
@@ -188,6 +189,9 @@ def pack_many(
     row_start = np.asarray(row_start, dtype=np.int64)
     n_returns = np.asarray(n_returns, dtype=np.int64)
     total = int(n_returns.sum())
+    if (n_returns <= 0).any():
+        raise ValueError("pack_many: empty window (empty windows are dropped, not packed)")
+    keys = np.asarray(keys)
     if keys.size != total:
         raise ValueError(f"pack_many: {keys.size} keys for {total} returns")
     offsets = np.cumsum(n_returns) - n_returns
@@ -196,7 +200,8 @@ def pack_many(
     static = ~moving[rows]
     order = np.lexsort((keys, static, sample_of_row))  # per window: moving first, then keys
     ordered_rows = rows[order]
-    n_moving = np.bincount(sample_of_row, weights=~static, minlength=n_returns.size).astype(np.int64)
+    n_moving = np.bincount(sample_of_row, weights=~static,
+                           minlength=n_returns.size).astype(np.int64)
     win, pos, valid, chunk = _positions(n_returns, n_moving, points, chunked=chunked)
     return win, ordered_rows[offsets[win][:, None] + pos], valid, chunk
 
@@ -315,7 +320,7 @@ def _sample_arrays(
     out = {
         "features": feats[rows],
         "labels": labels[rows],
-        "point_index": rows.astype(np.int64),
+        "point_index": rows,
         "recording": recs[win].astype(str),
         "window": wins[win].astype(np.int64),
         "start_ns": samples["start_ns"].to_numpy()[win].astype(np.int64),
@@ -379,8 +384,10 @@ def build_windows(
                          f"{SPLIT_WINDOWS} (or stale): {bad.head(3).to_dicts()}")
     ts = ts.sort(["recording", "window", "copy"])
 
-    train, twin = _sample_arrays(ts, feats, labels, moving, seed, n_points, chunked=False)
-    # small augmentations of replicated copies, applied to raw values before scaling
+    # scale once at the source (scaled = raw / scale), then gather
+    feats_scaled = feats / scale
+    train, twin = _sample_arrays(ts, feats_scaled, labels, moving, seed, n_points, chunked=False)
+    # small augmentations of replicated copies: noise in raw units (m, dB), then scaled
     jitter_m = ts["jitter_m"].to_numpy()[twin] if "jitter_m" in ts.columns else np.zeros(twin.size)
     jitter_db = (ts["power_jitter_db"].to_numpy()[twin] if "power_jitter_db" in ts.columns
                  else np.zeros(twin.size))
@@ -391,17 +398,16 @@ def build_windows(
         k = int(aug.sum())
         noise = rng.standard_normal((k, n_points, 4)).astype(np.float32)
         f = train["features"][aug]
-        f[:, :, 0:3] += noise[:, :, 0:3] * jitter_m[aug][:, None, None].astype(np.float32)
-        f[:, :, 3] += noise[:, :, 3] * jitter_db[aug][:, None].astype(np.float32)
+        f[:, :, 0:3] += (noise[:, :, 0:3] * jitter_m[aug][:, None, None].astype(np.float32)
+                         / scale[0:3])
+        f[:, :, 3] += noise[:, :, 3] * jitter_db[aug][:, None].astype(np.float32) / scale[3]
         train["features"][aug] = f
 
-    val_all, _ = _sample_arrays(val, feats, labels, moving, seed, n_points, chunked=True)
+    val_all, _ = _sample_arrays(val, feats_scaled, labels, moving, seed, n_points, chunked=True)
     # chunk 0 of each window is its Algorithm-1 sample (same RNG): that is val.npz
     first_chunk = val_all["chunk"] == 0
     val_s = {k: v[first_chunk] for k, v in val_all.items() if k not in ("valid", "chunk")}
 
-    for arrays in (train, val_s, val_all):
-        arrays["features"] = (arrays["features"] / scale).astype(np.float32)
 
     # leakage check: no validation return may appear in training samples (masks, not unique)
     n_rows = points.height

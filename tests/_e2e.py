@@ -22,6 +22,9 @@ ARTIFACTS = SRC / ".ci-artifacts"
 # The tiny profile and a fast training: the point is the plumbing, not the numbers.
 TINY_PARAMS = {
     ("simulate", "profile"): "tiny",
+    # The tiny campaign is too short for the paper's stratified 10 s blocks.
+    ("split", "block_s"): 2.0,
+    ("split", "require_stratified"): False,
     ("train", "max_epochs"): 2,
     ("train", "patience"): 2,
     ("baselines", "random_forest", "n_estimators"): 20,

@@ -117,7 +117,8 @@ def test_all_returns_scores_every_return_once_and_metrics_are_exact(inputs):
     assert head.metrics.precision[3] == 1.0
     assert head.metrics.recall[0] == 1.0 and head.metrics.precision[0] < 1.0
     # sampled counts every packed slot, repeats included
-    assert res.models["pointnet"].protocols["sampled"].metrics.total == windows["sampled"].labels.size
+    sampled = res.models["pointnet"].protocols["sampled"].metrics
+    assert sampled.total == windows["sampled"].labels.size
     c = res.counts["protocols"]["all_returns"]
     assert c["scored"] == points.height and c["repeats_not_scored"] == c["slots"] - points.height
     # range bins: the Mini is fully seen out to 30 m, never beyond

@@ -93,19 +93,23 @@ def test_onnxruntime_matches_pytorch_on_dataset_windows(exported):
     assert got["argmax_equal_fraction"] == 1.0, kind
 
 
-def test_folded_batchnorm_is_the_same_function():
+@pytest.mark.parametrize("variant", ["pointnet", "no_tnet"])
+def test_inference_forward_is_the_same_function(variant):
     torch.manual_seed(1)
-    net = build("pointnet").eval()
+    net = build(variant).eval()
     for m in net.modules():
         if isinstance(m, torch.nn.BatchNorm1d):
             m.running_mean.normal_(0, 0.5)
             m.running_var.uniform_(0.3, 3.0)
-    folded = E.fold_batchnorm(net)
-    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in folded.modules())
-    assert any(isinstance(m, torch.nn.BatchNorm1d) for m in net.modules())  # original intact
-    x = torch.from_numpy(E.random_windows(4, 64, seed=2))
+    x = torch.from_numpy(E.random_windows(6, 64, seed=2))
     with torch.inference_mode():
-        assert torch.allclose(folded(x), net(x), atol=1e-4)
+        ref = net(x)
+        for chunk in (None, 4):
+            fast = E.InferencePointNet(net, torch.float32, chunk_samples=chunk)
+            assert torch.allclose(fast(x), ref, atol=1e-4)
+        bf16 = E.InferencePointNet(net, torch.bfloat16)(x)
+    assert (bf16.argmax(-1) == ref.argmax(-1)).float().mean() > 0.95
+    assert float((bf16 - ref).abs().max()) < 0.05 * max(1.0, float(ref.abs().max()))
 
 
 def test_baselines_and_non_models_are_refused_clearly(tmp_path, capsys):

@@ -89,6 +89,28 @@ def test_layout_change_mid_recording(tmp_path):
     assert got.equals(_truth_frame(ta + tb))
 
 
+def test_big_endian_and_row_padded_organised_clouds(tmp_path):
+    rng = np.random.default_rng(4)
+    names = ("x", "y", "z", "doppler", "power")
+    pts = {nm: rng.normal(size=6).astype(np.float32) for nm in names}
+    big = pointcloud2_message(T0, pts, point_step=24)
+    rec = np.zeros(6, dtype=np.dtype({"names": list(names), "formats": [">f4"] * 5,
+                                      "offsets": [0, 4, 8, 12, 16], "itemsize": 24}))
+    for nm in names:
+        rec[nm] = pts[nm]
+    big.update(is_bigendian=True, data=rec.tobytes())
+    # An organised 2 x 3 cloud whose rows are padded to 80 bytes (row_step > width * point_step).
+    org = pointcloud2_message(T0 + 10**8, pts, point_step=24)
+    rows = np.frombuffer(org["data"], np.uint8).reshape(2, 72)
+    org.update(height=2, width=3, row_step=80,
+               data=np.concatenate([rows, np.full((2, 8), 0xFF, np.uint8)], axis=1).tobytes())
+    write_pointcloud2_mcap(tmp_path / "r.mcap", [big, org])
+    got = read_radar_mcap(tmp_path / "r.mcap", TOPIC)
+    assert got.n_points.tolist() == [6, 6]
+    for nm in names:
+        assert np.array_equal(got.columns[nm], np.concatenate([pts[nm], pts[nm]]))
+
+
 def test_fast_decoder_agrees_with_mcap_ros2():
     from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
@@ -307,6 +329,14 @@ def test_csv_in_neither_format_lists_expected_headers(tmp_path):
     _dji_csv(tmp_path / "d.csv", [(T0, 55.68, -4.1, 230.0, 10.0)])
     with pytest.raises(FlightLogError, match="looks like a 'dji-log-parser' export"):
         read_flightlog(tmp_path / "d.csv", "airdata")
+
+
+def test_unknown_format_and_empty_log_are_errors(tmp_path):
+    (tmp_path / "e.csv").write_text("")
+    with pytest.raises(FlightLogError, match=r"e\.csv.*empty"):
+        read_flightlog(tmp_path / "e.csv", "airdata")
+    with pytest.raises(FlightLogError, match="unknown flight-log format"):
+        read_flightlog(tmp_path / "e.csv", "litchi")
 
 
 def test_non_monotonic_log_times_sorted_and_reported(tmp_path):

@@ -40,7 +40,8 @@ def test_absent_class_is_nan_and_left_out_of_macro_means():
     p = np.array([0, 0, 0, 0, 0])
     m = M.class_metrics(M.confusion_matrix(y, p, 3))
     assert np.isnan(m.recall[2]) and np.isnan(m.iou[2]) and np.isnan(m.f1[2])
-    assert np.isnan(m.precision[1])  # never predicted
+    assert m.precision[1] == 0.0  # present but never predicted
+    assert np.isnan(m.precision[2])  # absent and never predicted
     assert m.recall[1] == 0 and m.f1[1] == 0
     # macro over the 2 present classes; class 1 precision counts as 0
     assert m.macro_precision == pytest.approx((0.6 + 0.0) / 2)

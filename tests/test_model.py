@@ -32,7 +32,7 @@ def test_one_training_step_shapes_and_grads(variant):
     opt.step()
     after = dict(model.named_parameters())
     # the backbone and head learn from the first step (TNet bodies wait: their last layer is 0)
-    for name in ("local.net.0.weight", "wide.net.0.weight", "head_global.weight",
+    for name in ("local.linears.0.weight", "wide.linears.0.weight", "head_global.weight",
                  "head_out.weight"):
         assert not torch.equal(before[name], after[name]), name
 
@@ -46,6 +46,59 @@ def test_bf16_autocast_forward():
             low = model(x).float()
     assert low.shape == (2, 8, 5)
     assert torch.allclose(ref, low, atol=0.1, rtol=0.1)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_eval_fast_path_matches_plain_batchnorm(variant):
+    # eval mode folds BN into the linears and max-pools before the last ReLU: same function
+    torch.manual_seed(3)
+    model = build(variant)
+    with torch.no_grad():  # non-trivial running statistics and affine parameters
+        for mod in model.modules():
+            if isinstance(mod, torch.nn.BatchNorm1d):
+                mod.running_mean.uniform_(-1, 1)
+                mod.running_var.uniform_(0.5, 2)
+                mod.weight.uniform_(-1.5, 1.5)
+                mod.bias.uniform_(-0.5, 0.5)
+    model.eval()
+    x = torch.randn(3, 24, 5)
+    with torch.no_grad():
+        fast = model(x)
+        ref = _reference_forward(model, x)
+    assert torch.allclose(fast, ref, atol=1e-4), (fast - ref).abs().max()
+
+
+def _reference_forward(model, x):
+    """The textbook network: Linear -> BN(running stats) -> ReLU per layer, concat head."""
+    import torch.nn.functional as F
+
+    def bn(mod, z):
+        return F.batch_norm(z, mod.running_mean, mod.running_var, mod.weight, mod.bias,
+                            False, 0.0, mod.eps)
+
+    def mlp(m, z, relu_last=True):
+        for i, (lin, norm) in enumerate(zip(m.linears, m.norms)):
+            z = bn(norm, lin(z))
+            if i < len(m.linears) - 1 or relu_last:
+                z = torch.relu(z)
+        return z
+
+    def tnet(t, z):
+        b, p, c = z.shape
+        f = mlp(t.mlp, z.reshape(b * p, c)).reshape(b, p, -1).amax(1)
+        return (t.out(mlp(t.fc, f)) + torch.eye(t.k).flatten()).reshape(b, t.k, t.k)
+
+    b, p, c = x.shape
+    if model.input_tnet is not None:
+        x = x @ tnet(model.input_tnet, x)
+    h = mlp(model.local, x.reshape(b * p, c))
+    if model.feature_tnet is not None:
+        h = (h.reshape(b, p, -1) @ tnet(model.feature_tnet, h.reshape(b, p, -1))).reshape(b * p, -1)
+    g = mlp(model.wide, h, relu_last=model.wide.last_relu).reshape(b, p, -1).amax(1)
+    cat = torch.cat([h.reshape(b, p, -1), g[:, None].expand(b, p, g.shape[1])], -1)
+    w = torch.cat([model.head_local.weight, model.head_global.weight], 1)
+    z = torch.relu(bn(model.head_bn, F.linear(cat.reshape(b * p, -1), w, model.head_local.bias)))
+    return model.head_out(z).reshape(b, p, -1)
 
 
 @pytest.mark.parametrize("variant", ["pointnet", "no_tnet"])

@@ -96,7 +96,7 @@ def test_deterministic_from_seed(result):
 def test_unreachable_stratification_is_loud_or_reported():
     pts = make_points(n_rec=1, seconds=20.0)
     wins = window_table(pts, 200.0)
-    p = SplitParams(block_s=10.0, search_candidates=64)  # 2 blocks: bounds unreachable
+    p = SplitParams(block_s=10.0, min_block_s=10.0, search_candidates=64)  # 2 blocks only
     with pytest.raises(ValueError, match="validation share"):
         split_windows(wins, p, 200.0)
     out, report = split_windows(wins, p.model_copy(update={"require_stratified": False}), 200.0)
@@ -108,3 +108,15 @@ def test_block_must_be_whole_windows():
     wins = window_table(make_points(n_rec=1, seconds=5.0), 200.0)
     with pytest.raises(ValueError, match="whole number"):
         split_windows(wins, SplitParams(block_s=1.1), 200.0)
+
+
+def test_short_campaign_falls_back_to_shorter_blocks(result):
+    pts = make_points(n_rec=2, seconds=30.0)
+    out, report = split_windows(window_table(pts, 200.0),
+                                SplitParams(block_s=10.0, search_candidates=512), 200.0)
+    assert report["search"]["stratified"]
+    assert 1.0 <= report["blocks"]["block_s"] < 10.0
+    assert report["search"]["tried"][0]["block_s"] == 10.0
+    assert out["block"].max() == out["window"].max() // report["blocks"]["windows_per_block"]
+    # a long campaign keeps the configured block length
+    assert result[2]["blocks"]["block_s"] == PARAMS.block_s

@@ -75,8 +75,9 @@ def repo(tmp_path_factory):
 @pytest.mark.slow
 def test_two_experiment_queue_is_found_by_sweep_report(repo):
     root = repo.root
+    # Only train and evaluate rerun in each experiment (the rest comes from the cache).
     dvc("exp", "run", "--queue", "-S", "train.model=one_tnet,no_tnet", "-S", "train.seed=1",
-        cwd=root)
+        "-S", "train.max_epochs=1", cwd=root)
     dvc("queue", "start", "-j", "1", cwd=root)
     deadline = time.monotonic() + 900
     while True:

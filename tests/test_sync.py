@@ -209,3 +209,20 @@ def test_sync_end_to_end_with_offset_estimation(tmp_path):
     # Without estimation the configured offset (0) is applied and the returns sit off the track.
     report0 = run_sync(camp, out, SyncParams(max_gap_s=1.0, estimate_offset=False), LabelGpsParams())
     assert report0["offsets"]["m300"]["applied_s"] == 0.0
+
+
+def test_host_without_pitch_roll_is_taken_level_and_frames_share_a_pose():
+    poses = pl.DataFrame({"t_utc_ns": [0, NS], "e": [0.0, 10.0], "n": [0.0, 0.0], "u": [5.0, 5.0],
+                          "yaw_deg": [90.0, 90.0], "pitch_deg": [None, None], "roll_deg": [None, None]},
+                         schema_overrides={"pitch_deg": pl.Float64, "roll_deg": pl.Float64})
+    tr = Track.from_poses(poses)
+    assert not tr.pitch_roll_logged and np.all(tr.pitch == 0)
+    from pipeline.sync import frames_of
+    stamps = np.array([NS // 2, NS // 2, NS // 4, NS // 2], dtype=np.int64)  # unsorted on purpose
+    frames, idx, per_frame = frames_of(stamps)
+    assert frames.tolist() == [NS // 4, NS // 2] and idx.tolist() == [1, 1, 0, 1] and per_frame.tolist() == [1, 3]
+    hp, valid, why = host_pose(tr, frames, 0, NS, 0, per_frame)
+    pts = pl.DataFrame({"x": [1.0, 0.0, 2.0, 0.0], "y": [0.0, 1.0, 0.0, 0.0], "z": [0.0, 0.0, 0.0, 1.0]})
+    e, n, u = returns_enu(pts, hp, (0.0, 0.0, 0.0), idx)
+    # heading east at e = 5 (t = 0.5 s) / 2.5 (t = 0.25 s): forward -> +e, left -> +n, up -> +u
+    assert np.allclose(e, [6.0, 5.0, 4.5, 5.0]) and np.allclose(n, [0, 1, 0, 0]) and np.allclose(u, [5, 5, 5, 6])

@@ -138,3 +138,18 @@ def test_load_samples_is_loud(tmp_path):
              labels=np.full((2, 4), 7, np.int8))
     with pytest.raises(ValueError, match="labels outside"):
         T.load_samples(tmp_path / "lab.npz")
+
+
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
+def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
+    r = T.fit(samples(0, n=8, p=16), samples(1, n=4, p=16),
+              TrainParams(model="no_tnet", max_epochs=1, batch_size=4), progress=False)
+    T.save_model(r, TrainParams(model="no_tnet", precision=precision),
+                 {"scale": [1.0] * 5}, {"length_ms": 200.0, "points": 16, "seed": 0},
+                 tmp_path / "m", 8, 4)
+    m = load_model(tmp_path / "m", batch_size=8)
+    assert m.module is not None and m.meta["precision"] == precision
+    f, _, _ = toy(11, 16, 3)
+    whole = m.predict_proba(f)
+    parts = np.concatenate([m.predict_proba(f[i:i + 3]) for i in range(0, 11, 3)])
+    assert np.array_equal(whole, parts)

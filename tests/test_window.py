@@ -123,7 +123,8 @@ def make_points(n_rec: int = 2, seconds: float = 60.0, seed: int = 0) -> pl.Data
         label[(lam[f] == 3) & (rng.random(k) < 0.1)] = 2  # airplane: sparse frames only
         frames.append(pl.DataFrame({
             "recording": [f"rec_{r}"] * k, "stamp_ns": stamps[f],
-            "point": (np.arange(k) - np.repeat(np.cumsum(counts) - counts, counts)).astype(np.int32),
+            "point": (np.arange(k) - np.repeat(np.cumsum(counts) - counts, counts))
+            .astype(np.int32),
             "x": rng.normal(30, 10, k).astype(np.float32),
             "y": rng.normal(0, 10, k).astype(np.float32),
             "z": rng.normal(0, 3, k).astype(np.float32),

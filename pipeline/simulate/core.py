@@ -59,7 +59,10 @@ def _airdata_name(start_ns: int) -> str:
 def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np.random.Generator,
                origin, clock_offset_s: float, battery0: float) -> dict:
     """Airdata CSV columns of one flight: 10 Hz, RTK noise, compass noise, dropouts, pre-lock rows."""
+    # DJI OSD frames come about every 100 ms with a few ms of jitter (which is also what lets a
+    # reader recover the sub-second UTC from time(millisecond) and the whole-second datetime)
     t = np.arange(t0, t1, 0.1)
+    t = t + rng.uniform(-0.004, 0.004, t.size)
     n = t.size
     keep = np.ones(n, bool)
     for _ in range(int(rng.integers(0, 3))):  # short dropouts of the log stream
@@ -115,7 +118,7 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
         " xSpeed(m/s)": np.round(st["vn"], 2),
         " ySpeed(m/s)": np.round(st["ve"], 2),
         " zSpeed(m/s)": np.round(-st["vu"], 2),
-        " compass_heading(degrees)": np.round(heading, 2),
+        " compass_heading(degrees)": np.mod(np.round(heading, 2), 360.0),
         " pitch(degrees)": np.round(pitch, 2),
         " roll(degrees)": np.round(roll, 2),
         "isPhoto": np.zeros(t.size, np.int64),
@@ -130,7 +133,6 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
         "ascent(meters)": np.round(height, 3),
         "flycStateRaw": np.full(t.size, 6),
         "flycState": ["P-GPS"] * t.size,
-        "message": [""] * t.size,
     }
     for c in ("rc_elevator", "rc_aileron", "rc_throttle", "rc_rudder"):
         cols[c] = np.full(t.size, 1024)
@@ -142,7 +144,7 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
         v = cols[c].astype(object)
         v[:lock] = None
         v[lock:lock + 5] = 0.0
-        cols[c] = v.tolist()
+        cols[c] = [None if x is None else float(x) + 0.0 for x in v.tolist()]
     cols["satellites"][:lock] = rng.integers(4, 9, lock)
     cols["gpslevel"][:lock] = 0
     cols["flycState"] = ["Atti"] * lock + ["P-GPS"] * (t.size - lock)
@@ -208,7 +210,8 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
         if m.any():
             true_range[c] = float(np.percentile(ret.range_m[m], 99))
     med_power = {c: float(np.median(ret.power[label_names == c])) for c in CLASS_NAMES if (label_names == c).any()}
-    return {"recording": plan.name, "kind": plan.kind, "duration_s": duration, "frames": int(t.size),
+    samples = {c: (ret.range_m[label_names == c], ret.power[label_names == c]) for c in ("m300", "mini")}
+    return samples, {"recording": plan.name, "kind": plan.kind, "duration_s": duration, "frames": int(t.size),
             "returns": int(ret.frame.size), "counts": counts, "windows_nonempty": int(np.unique(win).size),
             "manual_rows": int(hit.sum()), "manual_missed": n_manual - int(hit.sum()),
             "range_p99_m": true_range, "median_power_db": med_power, "log_rows": log_rows,
@@ -259,8 +262,13 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     model = RadarModel()
     start_ns = _utc_ns(CAMPAIGN_START) + 370_000_000
     recs = []
+    samples = {"m300": ([], []), "mini": ([], [])}
     for i, plan in enumerate(tqdm(plans, desc="simulate", unit="rec", disable=not progress)):
-        recs.append(simulate_recording(plan, i, p, model, start_ns, out, origin))
+        smp, rec = simulate_recording(plan, i, p, model, start_ns, out, origin)
+        recs.append(rec)
+        for c, (r, pw) in smp.items():
+            samples[c][0].append(r)
+            samples[c][1].append(pw)
         start_ns += int(round((plan.duration_s * p.duration_scale + GAP_S) * 1e9)) + 137_000_000 * (i + 1)
     total = sum(r["returns"] for r in recs)
     counts = {c: sum(r["counts"][c] for r in recs) for c in CLASS_NAMES}
@@ -269,7 +277,13 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
         "shares_pct": {c: 100.0 * v / max(total, 1) for c, v in counts.items()},
         "flight_s": sum(r["duration_s"] for r in recs),
         "windows_nonempty": sum(r["windows_nonempty"] for r in recs),
+        "range_p99_m": {}, "median_power_db": {},
     }
+    for c, (r, pw) in samples.items():
+        r, pw = np.concatenate(r), np.concatenate(pw)
+        if r.size:
+            report["range_p99_m"][c] = float(np.percentile(r, 99))
+            report["median_power_db"][c] = float(np.median(pw))
     write_json(report, out / "simulation.json")
     return report
 
@@ -285,3 +299,5 @@ def main() -> None:
           f"{rep['flight_s']:.0f} s of flight -> {p.out}")
     for c, v in rep["shares_pct"].items():
         print(f"  {c:15s} {rep['counts'][c]:8d}  {v:6.2f} %")
+    print(f"  non-empty 200 ms windows {rep['windows_nonempty']}; range p99 {rep['range_p99_m']}; "
+          f"median power {rep['median_power_db']}")

@@ -88,8 +88,12 @@ def build_scene(plan: RecordingPlan, duration: float, rng: np.random.Generator) 
             if t >= duration:
                 break
             spots.append((t, *spots[-1][1:]))
-            spots.append((t + 4.0, e, n, agl + float(rng.uniform(-3, 3)), yaw + float(rng.uniform(-25, 25))))
-            t += 4.0
+            # the host drifts to a new spot to follow the Mini: static returns get ego-motion Doppler
+            de, dn = rng.uniform(-10, 10, 2)
+            move = float(rng.uniform(5.0, 12.0))
+            spots.append((t + move, e + de, n + dn, agl + float(rng.uniform(-3, 3)),
+                          yaw + float(rng.uniform(-25, 25))))
+            t += move
         host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S)
         hu = float(sc.terrain_u(e, n)) + agl
         wps = sc.mini_flight(rng, (e, n, hu, yaw), 0.0, duration + POST_S)

@@ -53,8 +53,8 @@ class RadarModel:
 # Target classes: scatterers per frame, RCS per scatterer (dBsm), box dims (l, w, h).
 TARGET_MODELS: dict[str, tuple[int, float, tuple[float, float, float]]] = {
     "m300": (12, -18.5, (0.81, 0.67, 0.43)),
-    "mini": (2, -31.0, (0.245, 0.289, 0.056)),
-    "airplane": (4, 2.0, (6.2, 9.45, 2.34)),
+    "mini": (2, -30.0, (0.245, 0.289, 0.056)),
+    "airplane": (5, 2.0, (6.2, 9.45, 2.34)),
 }
 
 

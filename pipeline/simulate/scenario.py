@@ -254,14 +254,6 @@ def _path_times(points: list[tuple[float, float, float]], speed: float, t_start:
     return times, times[-1]
 
 
-def _takeoff_then(rng, pad, first, t_first: float, pre_s: float):
-    """Waypoints from a take-off pad on the ground to the first mission point."""
-    pe, pn = pad
-    pu = float(terrain_u(pe, pn))
-    return [(-pre_s - 5.0, pe, pn, pu, first[3]), (-pre_s + 3.0, pe, pn, pu, first[3]),
-            (t_first, first[0], first[1], first[2], first[3])]
-
-
 def host_hover_track(rng, duration, spots, pre_s, post_s, pad=(-300.0, 30.0), smooth_s=1.2):
     """Host flying between spots [(t, e, n, height_agl, yaw)], hovering where spots repeat.
 
@@ -274,13 +266,6 @@ def host_hover_track(rng, duration, spots, pre_s, post_s, pad=(-300.0, 30.0), sm
             (min(-pre_s + 22.0, first[0] - 1.0), *first[1:])]
     wps = lead + wps + [(duration + post_s + 1.0, *wps[-1][1:])]
     return track_from_waypoints(-pre_s - 5.0, duration + post_s + 1.0, wps, rng, smooth_s=smooth_s)
-
-
-def _hold(spots, t, dur):
-    """Append a hover: same spot at t and t + dur."""
-    last = spots[-1]
-    spots.append((t + dur, *last[1:]))
-    return t + dur
 
 
 def _pattern_points(rng, pattern, r_max):

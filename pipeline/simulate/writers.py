@@ -193,7 +193,12 @@ def write_airdata_csv(path: Path, cols: dict[str, np.ndarray | list]) -> None:
     data = {}
     for name in AIRDATA_HEADER:
         v = cols.get(name)
-        data[name] = pl.Series(name, [None] * n, dtype=pl.String) if v is None else pl.Series(name, v)
+        if v is None:
+            data[name] = pl.Series(name, [None] * n, dtype=pl.String)
+        elif isinstance(v, np.ndarray) and v.dtype.kind == "f":
+            data[name] = pl.Series(name, v + 0.0)  # no "-0.0" in the export
+        else:
+            data[name] = pl.Series(name, v)
     df = pl.DataFrame(data)
     tmp = path.with_suffix(".tmp")
     df.write_csv(tmp, null_value="", line_terminator="\n")
