@@ -53,8 +53,8 @@ train:
   model: one_tnet
   lr: 0.001
   batch_size: 32
-  max_epochs: 30
-  patience: 5
+  max_epochs: 4
+  patience: 2
   class_weights: none
   seed: 0
   precision: bf16

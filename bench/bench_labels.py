@@ -1,7 +1,9 @@
 """Benchmark of the three label stages (label_gps, label_region, merge_labels).
 
-    python bench/bench_labels.py --root DIR    # DIR: a repo copy whose processed/ingest,
-                                               # processed/sync and params.yaml are in place
+    python bench/bench_labels.py --root DIR [--campaign C]
+                                # DIR: where processed/ingest and processed/sync are (an
+                                # --out-root of ingest/sync); params: DIR/params.yaml if
+                                # there, else the repo's; C: the campaign (default: params)
     python bench/bench_labels.py               # a synthetic paper-size set (~1.2M returns)
                                                # built under bench/out/labels/
 
@@ -113,6 +115,7 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", type=Path, help="repo copy with processed/ingest, processed/sync, params.yaml")
+    ap.add_argument("--campaign", type=Path, help="campaign folder (default: data.campaign of the params)")
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
     root = args.root
@@ -123,6 +126,10 @@ def main() -> None:
             build_synthetic(root)
     root = root.resolve()
     env = {**os.environ, "PYTHONPATH": str(REPO)}
+    params = root / "params.yaml" if (root / "params.yaml").exists() else REPO / "params.yaml"
+    cli = ["--out-root", str(root), "--params", str(params)]
+    if args.campaign is not None:
+        cli += ["--campaign", str(args.campaign.resolve())]
     n = pl.scan_parquet(root / "processed/ingest/points").select(pl.len()).collect().item()
     print(f"returns: {n}  root: {root}")
     for rep in range(args.repeat):
@@ -130,8 +137,8 @@ def main() -> None:
         for stage in STAGES:
             t = time.perf_counter()
             r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            subprocess.run([sys.executable, "-m", f"pipeline.{stage}"], cwd=root, env=env, check=True,
-                           stdout=subprocess.DEVNULL)
+            subprocess.run([sys.executable, "-m", f"pipeline.{stage}", *cli], cwd=root, env=env,
+                           check=True, stdout=subprocess.DEVNULL)
             dt = time.perf_counter() - t
             r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -147,7 +154,7 @@ def main() -> None:
     for stage in STAGES:
         mod = importlib.import_module(f"pipeline.{stage}")
         t = time.perf_counter()
-        mod.main([])
+        mod.main(cli)
         dt = time.perf_counter() - t
         body += dt
         print(f"  {stage}.main() {dt:6.2f} s")

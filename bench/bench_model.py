@@ -88,7 +88,10 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # as pipeline.train.setup_torch
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, compile {args.compile}")
+    import os
+
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, compile {args.compile}, "
+          f"load average {os.getloadavg()[0]:.1f} (other jobs share these cores)")
     for name, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32)):
         print(f"matmul peak {name}: {matmul_peak(dt):8.1f} GFLOP/s (2048^3 mm, median)")
     print(f"{'variant':15s} {'params':>9s} {'prec':>5s} {'train step ms':>14s} {'infer win/s':>12s}")
@@ -97,6 +100,7 @@ def main() -> None:
         for prec in args.precisions:
             step_s, wps = bench_variant(v, prec, args.compile, args.steps)
             print(f"{v:15s} {n:9d} {prec:>5s} {step_s * 1e3:14.1f} {wps:12.0f}", flush=True)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
     print("targets: one_tnet bf16 train step <= 200 ms (batch 32 x 256); inference >= 500 win/s "
           "(batch 64, bf16)")
 

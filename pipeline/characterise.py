@@ -28,6 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
 from pipeline.campaign import load_campaign  # noqa: E402
 from pipeline.io import read_table, reset_dir, write_json, write_text  # noqa: E402
@@ -229,8 +230,9 @@ def power_rose_figure(c: str, d: dict, power_edges: np.ndarray, p: CharacteriseP
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.6), subplot_kw={"projection": "polar"})
     cmap = plt.get_cmap("viridis", N_POWER_BANDS)
     band = np.clip(np.digitize(d["pw"], power_edges[1:-1]), 0, N_POWER_BANDS - 1)
+    el_lim = float(min(90.0, 5.0 * np.ceil((np.abs(d["el"]).max(initial=0.0) + 1.0) / 5.0)))
     for ax, plane, ang, lim in ((axes[0], "azimuth", d["az"], 90.0),
-                                (axes[1], "elevation", d["el"], 45.0)):
+                                (axes[1], "elevation", d["el"], max(el_lim, 20.0))):
         edges = np.arange(-lim, lim + p.angle_bin_deg / 2, p.angle_bin_deg)
         width = np.radians(p.angle_bin_deg)
         bottom = np.zeros(edges.size - 1)
@@ -419,7 +421,8 @@ def main(argv: list[str] | None = None) -> None:
     else:
         figures["detection_areas"] = None
     timed = pts.filter(pl.col("t_utc_ns").is_not_null())
-    for (rec,), part in sorted(timed.group_by("recording"), key=lambda kv: kv[0][0]):
+    groups = sorted(timed.group_by("recording"), key=lambda kv: kv[0][0])
+    for (rec,), part in tqdm(groups, desc="characterise recordings", unit="rec"):
         name = f"recording_{rec}.png"
         cov["recordings"][rec] = recording_figure(rec, part, host, targets, p, out / name)
         figures["recordings"][rec] = name

@@ -21,7 +21,9 @@ import argparse
 import contextlib
 import io
 import json
+import logging
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -197,8 +199,13 @@ def export_onnx(module: torch.nn.Module, out: str | Path, points: int, in_channe
     out.parent.mkdir(parents=True, exist_ok=True)
     example = torch.zeros(2, points, in_channels)
     sink = io.StringIO()
-    # The dynamo exporter narrates every step on stdout; keep the CLI's output readable.
-    with contextlib.redirect_stdout(sink) if quiet else contextlib.nullcontext():
+    # The dynamo exporter narrates every step on stdout and warns about torchvision ops this
+    # model does not use; keep the CLI's output readable.
+    logging.getLogger("torch.onnx").setLevel(logging.ERROR if quiet else logging.WARNING)
+    with contextlib.redirect_stdout(sink) if quiet else contextlib.nullcontext(), \
+            warnings.catch_warnings():
+        if quiet:
+            warnings.simplefilter("ignore", FutureWarning)
         program = torch.onnx.export(
             module.float().eval(), (example,), dynamo=True, opset_version=opset,
             input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],

@@ -71,9 +71,12 @@ def dataset_markdown(s: dict) -> str:
     if s.get("returns_without_position") is not None:
         lines += ["", f"Returns without a synchronised position (e, n, u null): "
                   f"{s['returns_without_position']}."]
-    lines += ["", "## Per recording", ""]
+    lines += ["", "## Per recording (returns, and % of the recording)", "",
+              "| recording | returns | " + " | ".join(CLASS_DISPLAY[c] for c in CLASS_NAMES) + " |",
+              "|---|---:|" + "---:|" * NUM_CLASSES]
     for rec, t in s["recordings"].items():
-        lines += [f"### {rec}", "", *head, *_table_rows(t), ""]
+        cells = [f"{v['returns']} ({v['percent']:.1f} %)" for v in t["classes"].values()]
+        lines.append(f"| {rec} | {t['returns']} | " + " | ".join(cells) + " |")
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -228,16 +228,16 @@ def _nullable(name: str, values: np.ndarray) -> pl.Series:
 
 
 def merge_labels(points: pl.DataFrame, sources: dict[str, pl.DataFrame],
-                 p: MergeLabelsParams, truth: pl.DataFrame | None = None
-                 ) -> tuple[pl.DataFrame, dict]:
+                 p: MergeLabelsParams, truth: pl.DataFrame | None = None,
+                 index: KeyIndex | None = None) -> tuple[pl.DataFrame, dict]:
     """Final label per return of ``points`` (sorted by key on output).
 
     ``sources`` maps source name -> key + label (+ optional ``row`` from load_manual_labels).
     Returns the frame with ``label``, ``label_source``, the per-source columns
     ``label_<source>`` (null where the source says nothing; ``truth`` when given), and the
-    conflict counts.
+    conflict counts. ``index``: the KeyIndex of ``points`` when they are already key-sorted.
     """
-    df, index = sort_by_key(points)
+    df, index = (points, index) if index is not None else sort_by_key(points)
     per_source = {}
     for name in SOURCES:
         src = sources.get(name)
@@ -276,12 +276,12 @@ def merge_labels(points: pl.DataFrame, sources: dict[str, pl.DataFrame],
     return df, stats
 
 
-def attach_positions(points: pl.DataFrame, sync: pl.DataFrame) -> pl.DataFrame:
+def attach_positions(points: pl.DataFrame, sync: pl.DataFrame, index: KeyIndex | None = None) -> pl.DataFrame:
     """Add sync's e, n, u to the (key-sorted) ingested returns; null where sync has no row."""
     keys = list(KEY)
     if sync.height == points.height and sync.select(keys).equals(points.select(keys)):
         return points.with_columns(sync.select("e", "n", "u"))   # the usual case: same rows
-    rows = KeyIndex(points.select(keys)).rows(sync)
+    rows = (index or KeyIndex(points.select(keys))).rows(sync)
     if (rows < 0).any():
         raise LabelFileError(f"{SYNC_POINTS}: {int((rows < 0).sum())} rows with keys that match no "
                              f"ingested return (first: {sync.filter(pl.Series(rows < 0)).select(keys).row(0)})")
@@ -312,13 +312,13 @@ def main(argv: list[str] | None = None) -> None:
     campaign_dir = str(args.campaign or params.data.campaign)
     root = args.out_root
     points, index = sort_by_key(read_table(root / INGEST_POINTS, columns=[*KEY, *CARRIED]))
-    sync, _ = sort_by_key(read_table(root / SYNC_POINTS, columns=[*KEY, "e", "n", "u"]))
-    points = attach_positions(points, sync)
+    sync = read_table(root / SYNC_POINTS, columns=[*KEY, "e", "n", "u"])
+    points = attach_positions(points, sync, index)
     manual, manual_stats = load_manual_labels(campaign_dir, index)
     sources = {"auto_gps": read_table(root / GPS_LABELS), "region": read_table(root / REGION_LABELS),
                "manual": manual}
     truth = load_truth(campaign_dir)
-    df, merge_stats = merge_labels(points, sources, params.merge_labels, truth)
+    df, merge_stats = merge_labels(points, sources, params.merge_labels, truth, index)
 
     out_dir = reset_dir(root / OUT_DIR)
     cols = output_columns()

@@ -116,8 +116,8 @@ class TrainParams(_Section):
     model: Literal["pointnet", "one_tnet", "one_tnet_half", "no_tnet"] = "one_tnet"
     lr: float = Field(default=1e-3, gt=0.0)
     batch_size: int = Field(default=32, ge=1)
-    max_epochs: int = Field(default=30, ge=1)
-    patience: int = Field(default=5, ge=1)
+    max_epochs: int = Field(default=4, ge=1)  # paper profile: ~320 steps per epoch
+    patience: int = Field(default=2, ge=1)
     class_weights: Literal["none", "inverse_sqrt", "inverse"] = "none"
     seed: int = Field(default=0, ge=0)
     precision: Literal["bf16", "fp32"] = "bf16"

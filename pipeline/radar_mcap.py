@@ -208,6 +208,22 @@ def _check_container(path: Path, buf: bytes) -> None:
             "refusing to ingest a partial recording")
 
 
+def _scan_channels(path: Path, buf: bytes) -> tuple[dict, dict]:
+    from mcap.records import Channel, Schema
+    from mcap.stream_reader import StreamReader
+
+    channels, schemas = {}, {}
+    try:
+        for record in StreamReader(io.BytesIO(buf), skip_magic=False, emit_chunks=False).records:
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
+    except Exception as exc:  # noqa: BLE001 - any parse failure is a corrupt file
+        raise RadarFileError(f"{path}: corrupt MCAP: {type(exc).__name__}: {exc}") from None
+    return channels, schemas
+
+
 def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
     """Every PointCloud2 on ``topic`` in one MCAP file, as concatenated float32 columns.
 
@@ -223,21 +239,23 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
         summary = reader.get_summary()
     except (McapError, struct.error, ValueError, EOFError) as exc:
         raise RadarFileError(f"{path}: corrupt MCAP summary: {exc}") from None
-    if summary is None:
-        raise RadarFileError(f"{path}: MCAP has no summary section (truncated or written without one)")
-    topics = {ch.topic: ch for ch in summary.channels.values()}
+    if summary is not None:
+        channels, schemas = summary.channels, summary.schemas
+    else:  # legal but rare: no summary section, so scan the records for channels and schemas
+        channels, schemas = _scan_channels(path, buf)
+    topics = {ch.topic: ch for ch in channels.values()}
     if topic not in topics:
         raise RadarFileError(f"{path}: no topic {topic!r} (campaign.yaml radar.topic); "
                              f"topics present: {sorted(topics)}")
     channel = topics[topic]
-    schema = summary.schemas.get(channel.schema_id)
+    schema = schemas.get(channel.schema_id)
     if schema is None or schema.name not in (POINTCLOUD2, "sensor_msgs/PointCloud2") or \
             channel.message_encoding != "cdr":
         raise RadarFileError(
             f"{path}: topic {topic!r} carries {schema.name if schema else None!r} "
             f"({channel.message_encoding}); expected {POINTCLOUD2} (cdr)")
     expected_count = None
-    if summary.statistics is not None:
+    if summary is not None and summary.statistics is not None:
         expected_count = summary.statistics.channel_message_counts.get(channel.id)
     ros2_decode = DecoderFactory().decoder_for("cdr", schema)
 

@@ -111,6 +111,29 @@ def test_big_endian_and_row_padded_organised_clouds(tmp_path):
         assert np.array_equal(got.columns[nm], np.concatenate([pts[nm], pts[nm]]))
 
 
+def test_mcap_without_summary_section_is_read(tmp_path):
+    from mcap.writer import IndexType, Writer
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from pipeline.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+    enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
+    msgs, truth = _frames(5, seed=7)
+    with open(tmp_path / "r.mcap", "wb") as fh:
+        w = Writer(fh, index_types=IndexType.NONE, repeat_channels=False, repeat_schemas=False,
+                   use_chunking=False, use_statistics=False, use_summary_offsets=False)
+        w.start(profile="ros2")
+        sid = w.register_schema(POINTCLOUD2, "ros2msg", POINTCLOUD2_MSGDEF.encode())
+        ch = w.register_channel(TOPIC, "cdr", sid)
+        w.register_channel("/other", "cdr", sid)
+        for m, (stamp, _) in zip(msgs, truth):
+            w.add_message(ch, log_time=stamp, data=enc(m), publish_time=stamp)
+        w.finish()
+    rec = read_radar_mcap(tmp_path / "r.mcap", TOPIC)
+    assert rec.summary_message_count is None and rec.stamp_ns.tolist() == [t[0] for t in truth]
+    with pytest.raises(RadarFileError, match=r"topics present: \['/other', '/radar/points'\]"):
+        read_radar_mcap(tmp_path / "r.mcap", "/nope")
+
+
 def test_fast_decoder_agrees_with_mcap_ros2():
     from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 

@@ -5,8 +5,8 @@ import polars as pl
 import pytest
 
 from pipeline import label_report
-from pipeline.merge_labels import (KeyIndex, LabelFileError, load_manual_labels, load_truth, merge_labels,
-                                   parse_manual_labels)
+from pipeline.merge_labels import (KeyIndex, LabelFileError, attach_positions, load_manual_labels,
+                                   load_truth, merge_labels, parse_manual_labels)
 from pipeline.params import MergeLabelsParams
 from pipeline.schema import KEY_DTYPES
 
@@ -70,7 +70,7 @@ def test_dataset_and_quality_reports():
     assert ds["recordings"]["b"]["classes"]["ground"]["returns"] == 6
     assert ds["label_sources"] == {"default": 10, "auto_gps": 2, "region": 0, "manual": 0}
     md = label_report.dataset_markdown({**ds, **stats})
-    assert "| DJI M300 RTK | 1 | 2 | 16.67 |" in md and "### b" in md
+    assert "| DJI M300 RTK | 1 | 2 | 16.67 |" in md and "| b | 6 | 6 (100.0 %) |" in md
     q = label_report.quality_summary(df)
     assert q["auto_gps"]["m300"]["precision"] == 1.0
     assert q["auto_gps"]["m300"]["recall"] == 0.5
@@ -150,3 +150,17 @@ def test_load_truth(tmp_path):
     pl.DataFrame({"stamp_ns": [0], "point": pl.Series([0], dtype=pl.Int32), "label": ["airplane"],
                   "object": ["airplane"]}).write_parquet(tmp_path / "truth" / "a.parquet")
     assert load_truth(tmp_path).rows() == [("a", 0, 0, 2)]
+
+
+def test_attach_positions_aligned_and_shuffled():
+    pts = ingest().sort("recording", "stamp_ns", "point")
+    sync = pts.select("recording", "stamp_ns", "point").with_columns(
+        e=pl.Series(np.arange(12, dtype=np.float64)), n=pl.lit(1.0), u=pl.lit(2.0))
+    same = attach_positions(pts, sync)
+    assert same["e"].to_list() == list(range(12))
+    # shuffled and one row missing: matched by key, the missing return gets null
+    partial = sync.reverse().filter(pl.col("e") != 5.0)
+    got = attach_positions(pts, partial)
+    assert got["e"].to_list() == [0, 1, 2, 3, 4, None, 6, 7, 8, 9, 10, 11]
+    with pytest.raises(LabelFileError, match="match no ingested return"):
+        attach_positions(pts, sync.with_columns(pl.lit(777, pl.Int64).alias("stamp_ns")))

@@ -206,9 +206,14 @@ def test_sync_end_to_end_with_offset_estimation(tmp_path):
     on_disk = json.loads((out / "reports/data/sync.json").read_text())
     assert on_disk["offsets"]["m300"]["estimate"]["offset_s"] == pytest.approx(injected, abs=0.02)
 
-    # Without estimation the configured offset (0) is applied and the returns sit off the track.
+    # Same inputs and params: byte-identical outputs.
+    first = (out / "processed/sync/points/rec1.parquet").read_bytes()
+    run_sync(camp, out, SyncParams(max_gap_s=1.0, estimate_offset=True, offset_search_s=1.0), LabelGpsParams())
+    assert (out / "processed/sync/points/rec1.parquet").read_bytes() == first
+
+    # Without estimation the configured offset (0) is applied.
     report0 = run_sync(camp, out, SyncParams(max_gap_s=1.0, estimate_offset=False), LabelGpsParams())
-    assert report0["offsets"]["m300"]["applied_s"] == 0.0
+    assert report0["offsets"]["m300"]["applied_s"] == 0.0 and "estimate" not in report0["offsets"]["m300"]
 
 
 def test_host_without_pitch_roll_is_taken_level_and_frames_share_a_pose():

@@ -44,7 +44,7 @@ class RadarModel:
     power_offset_db: float = -60.0
     # Ground: constant-gamma clutter with a grazing-angle law and a spatial texture.
     ground_gamma_db: float = -40.0
-    ground_rays_per_deg2: float = 0.075
+    ground_rays_per_deg2: float = 0.1
     ground_range_max_m: float = 160.0
     # False alarms, mostly at long range.
     false_alarms_per_frame: float = 0.005
@@ -68,6 +68,10 @@ class FramePoses:
     vn: np.ndarray
     vu: np.ndarray
     rot: np.ndarray  # (F, 3, 3) radar -> ENU
+
+    def __post_init__(self):
+        # contiguous copies of the matrix entries: per-point gathers are the hot loop
+        self.rc = [[np.ascontiguousarray(self.rot[:, i, j]) for j in range(3)] for i in range(3)]
 
 
 def frame_poses(host_at: dict[str, np.ndarray], t: np.ndarray, mount=(0.0, 0.0, 0.0)) -> FramePoses:
@@ -100,10 +104,10 @@ class Returns:
 
 def _to_radar(fp: FramePoses, fi, pe, pn, pu):
     de, dn, du = pe - fp.e[fi], pn - fp.n[fi], pu - fp.u[fi]
-    r = fp.rot
-    x = r[fi, 0, 0] * de + r[fi, 1, 0] * dn + r[fi, 2, 0] * du
-    y = r[fi, 0, 1] * de + r[fi, 1, 1] * dn + r[fi, 2, 1] * du
-    z = r[fi, 0, 2] * de + r[fi, 1, 2] * dn + r[fi, 2, 2] * du
+    r = fp.rc
+    x = r[0][0][fi] * de + r[1][0][fi] * dn + r[2][0][fi] * du
+    y = r[0][1][fi] * de + r[1][1][fi] * dn + r[2][1][fi] * du
+    z = r[0][2][fi] * de + r[1][2][fi] * dn + r[2][2][fi] * du
     return x, y, z
 
 
@@ -167,10 +171,10 @@ class Radar:
         el = el_lo + rng.random(n) * span[fi]
         a, b = np.radians(az), np.radians(el)
         vx, vy, vz = np.cos(b) * np.cos(a), np.cos(b) * np.sin(a), np.sin(b)
-        r = fp.rot
-        de = r[fi, 0, 0] * vx + r[fi, 0, 1] * vy + r[fi, 0, 2] * vz
-        dn = r[fi, 1, 0] * vx + r[fi, 1, 1] * vy + r[fi, 1, 2] * vz
-        du = r[fi, 2, 0] * vx + r[fi, 2, 1] * vy + r[fi, 2, 2] * vz
+        r = fp.rc
+        de = r[0][0][fi] * vx + r[0][1][fi] * vy + r[0][2][fi] * vz
+        dn = r[1][0][fi] * vx + r[1][1][fi] * vy + r[1][2][fi] * vz
+        du = r[2][0][fi] * vx + r[2][1][fi] * vy + r[2][2][fi] * vz
         down = du < -1e-3
         fi, de, dn, du = fi[down], de[down], dn[down], du[down]
         he, hn, hu = fp.e[fi], fp.n[fi], fp.u[fi]
@@ -189,26 +193,31 @@ class Radar:
     def infrastructure(self, fp: FramePoses, obj_offset: int) -> Returns:
         m, rng = self.m, self.rng
         oi, se, sn, su, ne, nn, srcs = infra_scatterers()
-        n_obj = int(oi.max()) + 1
-        # coarse culling: (frame, object) pairs whose centre is plausibly in view
-        ce = np.array([se[oi == k].mean() for k in range(n_obj)])
-        cn = np.array([sn[oi == k].mean() for k in range(n_obj)])
-        cu = np.array([su[oi == k].mean() for k in range(n_obj)])
-        ext = np.array([np.ptp(np.stack([se[oi == k], sn[oi == k]]), axis=1).max() for k in range(n_obj)])
+        # coarse culling on 25 m clusters of scatterers (long fences are many clusters):
+        # (frame, cluster) pairs whose centre is plausibly in view
+        cell = np.stack([oi, np.floor(se / 25.0), np.floor(sn / 25.0)], axis=1)
+        _, cl = np.unique(cell, axis=0, return_inverse=True)
+        cl = cl.ravel()
+        n_cl = int(cl.max()) + 1
+        sizes = np.bincount(cl, minlength=n_cl)
+        ce = np.bincount(cl, se, n_cl) / sizes
+        cn = np.bincount(cl, sn, n_cl) / sizes
+        cu = np.bincount(cl, su, n_cl) / sizes
+        ext = np.zeros(n_cl)
+        np.maximum.at(ext, cl, np.sqrt((se - ce[cl]) ** 2 + (sn - cn[cl]) ** 2 + (su - cu[cl]) ** 2))
         nf = fp.t.size
-        ff, kk = np.meshgrid(np.arange(nf), np.arange(n_obj), indexing="ij")
+        ff, kk = np.meshgrid(np.arange(nf), np.arange(n_cl), indexing="ij")
         ff, kk = ff.ravel(), kk.ravel()
         x, y, z = _to_radar(fp, ff, ce[kk], cn[kk], cu[kk])
         rr = np.sqrt(x * x + y * y + z * z)
-        half = np.degrees(np.arctan2(ext[kk] / 2, np.maximum(rr, 1.0)))
+        half = np.degrees(np.arctan2(ext[kk], np.maximum(rr - ext[kk], 1.0)))
         az = np.degrees(np.arctan2(y, x))
         el = np.degrees(np.arctan2(z, np.hypot(x, y)))
-        keep = (rr < 200.0 + ext[kk] / 2) & (np.abs(az) < m.az_half_deg + half + 2) & \
-               (np.abs(el) < m.el_half_deg + half + 5)
+        keep = (rr < 220.0 + ext[kk]) & (np.abs(az) < m.az_half_deg + half + 1) & \
+               (np.abs(el) < m.el_half_deg + half + 1)
         ff, kk = ff[keep], kk[keep]
-        order = np.argsort(oi, kind="stable")
-        starts = np.searchsorted(oi[order], np.arange(n_obj))
-        sizes = np.bincount(oi, minlength=n_obj)
+        order = np.argsort(cl, kind="stable")
+        starts = np.searchsorted(cl[order], np.arange(n_cl))
         cnt = sizes[kk]
         fi = np.repeat(ff, cnt)
         pair_start = np.repeat(np.cumsum(cnt) - cnt, cnt)

@@ -8,8 +8,10 @@ with the intervals in which each target flies.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
+from scipy.signal import fftconvolve
 
 G = 9.81
 DT = 0.01  # internal track resolution (100 Hz)
@@ -66,6 +68,7 @@ AIRFIELD: tuple[InfraObject, ...] = (
 )
 
 
+@lru_cache(maxsize=2)
 def infra_scatterers(objects=AIRFIELD):
     """Fixed scatterer positions of every infrastructure object.
 
@@ -118,6 +121,8 @@ def infra_scatterers(objects=AIRFIELD):
                 out.append((np.full(m, k), pe, pn, terrain_u(pe, pn) + z, np.zeros(m), np.zeros(m),
                             np.full(m, ob.rcs_db)))
     cat = [np.concatenate([o[i] for o in out]) for i in range(7)]
+    # each scatterer's own reflectivity (material, edges, clutter on walls): fixed, not per run
+    cat[6] = cat[6] + 2.0 + np.random.default_rng(20240614).normal(0.0, 3.0, cat[6].size)
     return (cat[0].astype(np.int32), *[c.astype(np.float64) for c in cat[1:]])
 
 
@@ -149,6 +154,7 @@ class Track:
 
 
 def _smooth(x: np.ndarray, sigma_s: float) -> np.ndarray:
+    """Gaussian smoothing along time (edges held), by FFT: tracks are long, kernels wide."""
     if sigma_s <= 0:
         return x
     half = int(4 * sigma_s / DT)
@@ -156,8 +162,8 @@ def _smooth(x: np.ndarray, sigma_s: float) -> np.ndarray:
     k /= k.sum()
     pad = np.concatenate([np.repeat(x[:1], half, 0), x, np.repeat(x[-1:], half, 0)])
     if x.ndim == 1:
-        return np.convolve(pad, k, mode="valid")
-    return np.stack([np.convolve(pad[:, i], k, mode="valid") for i in range(x.shape[1])], axis=1)
+        return fftconvolve(pad, k, mode="valid")
+    return fftconvolve(pad, k[:, None], mode="valid", axes=0)
 
 
 def _noise_series(rng: np.random.Generator, n: int, sigma: float, corr_s: float) -> np.ndarray:
