@@ -86,3 +86,4 @@ evaluate:
   - 150
   bev_recording: null
   range_min_support: 20
+  confusion_plot_max_rows: null

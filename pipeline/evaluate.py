@@ -487,11 +487,37 @@ def mini_reach_m(rt: pl.DataFrame, min_support: int, min_recall: float = 0.5) ->
     return float(ok["range_hi_m"].max()) if ok.height else None
 
 
-def confusion_plot_frame(s: Scored) -> pl.DataFrame:
-    """actual,predicted class names, one row per scored return, sorted (stable diffs)."""
+def thin_counts(cm: np.ndarray, max_rows: int) -> np.ndarray:
+    """Cell counts scaled to sum to about max_rows (largest remainder; every non-empty cell
+    keeps at least one row), so row-normalised plots stay right within 1/max_rows."""
+    total = int(cm.sum())
+    if total <= max_rows:
+        return cm.astype(np.int64)
+    target = cm.astype(np.float64) * max_rows / total
+    out = np.floor(target).astype(np.int64)
+    out[(cm > 0) & (out == 0)] = 1
+    short = max_rows - int(out.sum())
+    if short > 0:
+        frac = np.where(cm > 0, target - np.floor(target), -1.0).ravel()
+        order = np.lexsort((np.arange(frac.size), -frac))[:short]  # ties: lowest cell first
+        flat = out.ravel()  # a view: out changes with it
+        flat[order] += 1
+    return out
+
+
+def confusion_plot_frame(s: Scored, max_rows: int | None = None) -> pl.DataFrame:
+    """actual,predicted class names, one row per scored return, sorted (stable diffs).
+
+    With max_rows (evaluate.confusion_plot_max_rows) and more returns than that, the rows are
+    thinned in proportion per cell: the row-normalised plot stays right, the counts plot is
+    scaled (exact counts are in per_class.md and the PNG).
+    """
     names = np.asarray(CLASS_NAMES)
-    order = np.lexsort((s.y_pred, s.y_true))
-    return pl.DataFrame({"actual": names[s.y_true[order]], "predicted": names[s.y_pred[order]]})
+    counts = s.cm if max_rows is None else thin_counts(s.cm, max_rows)
+    flat = counts.ravel()
+    cells = np.repeat(np.arange(flat.size), flat)
+    return pl.DataFrame({"actual": names[cells // NUM_CLASSES],
+                         "predicted": names[cells % NUM_CLASSES]})
 
 
 # ----------------------------------------------------------------------------- figures
@@ -711,7 +737,7 @@ def write_outputs(results: Results, p: EvaluateParams, root: Path = REPORTS) -> 
         pcf.write_csv(d / "per_class.csv", float_precision=6)
         write_text(per_class_markdown(r) + "\n", d / "per_class.md")
         r.range_table.write_csv(d / "range_recall.csv", float_precision=6)
-        confusion_plot_frame(r.protocols["all_returns"]).write_csv(
+        confusion_plot_frame(r.protocols["all_returns"], p.confusion_plot_max_rows).write_csv(
             plots_dir / f"confusion_{name}.csv")
         plot_confusion(r, figures_dir / f"confusion_{name}.png")
         plot_range_recall(r, p.range_min_support, figures_dir / f"range_recall_{name}.png")

@@ -152,6 +152,9 @@ class EvaluateParams(_Section):
     # Range bins with fewer returns of a class than this are drawn hollow and not used to say
     # how far a class is seen.
     range_min_support: int = Field(default=20, ge=1)
+    # Rows in reports/plots/confusion_<model>.csv: null = one per scored return (the contract);
+    # a number thins the rows in proportion per cell (dvc plots HTML grows ~400 B per row).
+    confusion_plot_max_rows: int | None = Field(default=None, ge=100)
 
 
 class Params(_Section):

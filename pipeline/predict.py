@@ -94,6 +94,7 @@ def read_recording(path: str | Path, topic: str = "/radar/points") -> Recording:
     points, stats = points_table(path.stem, rec)
     return Recording(path.stem, path, topic, rec.stamp_ns, rec.n_points, points, stats)
 
+
 # --------------------------------------------------------------------------------------
 # The pure core: windows -> packed samples -> per-return predictions
 # --------------------------------------------------------------------------------------

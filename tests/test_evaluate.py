@@ -236,3 +236,21 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
     assert set(mj) == set(E.MODEL_NAMES)
     assert (root / "reports" / "report.md").is_file()
     assert (root / "reports" / "figures" / "model_comparison.png").is_file()
+
+
+def test_confusion_plot_rows_one_per_return_or_thinned_in_proportion():
+    cm = np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
+    cm[0, 0], cm[0, 4], cm[3, 3], cm[3, 0], cm[2, 2] = 9000, 600, 300, 97, 3
+    y_true = np.repeat(np.arange(25) // 5, cm.ravel())
+    y_pred = np.repeat(np.arange(25) % 5, cm.ravel())
+    s = E.Scored(cm, None, y_true, y_pred, np.arange(y_true.size))
+    full = E.confusion_plot_frame(s)
+    assert full.height == cm.sum()
+    back = full.group_by("actual", "predicted").len()
+    mini_as_ground = back.filter((pl.col("actual") == "mini") & (pl.col("predicted") == "ground"))
+    assert mini_as_ground["len"][0] == 97
+    thin = E.thin_counts(cm, 1000)
+    assert thin.sum() == 1000 and (thin[cm > 0] >= 1).all() and (thin[cm == 0] == 0).all()
+    np.testing.assert_allclose(thin[0] / thin[0].sum(), cm[0] / cm[0].sum(), atol=2e-3)
+    assert E.confusion_plot_frame(s, 1000).height == 1000
+    assert (E.thin_counts(cm, 10**6) == cm).all()

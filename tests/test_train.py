@@ -29,7 +29,7 @@ def samples(seed=0, **kw):
 
 def test_loss_falls_on_separable_toy_set():
     p = TrainParams(model="one_tnet", max_epochs=4, patience=4, batch_size=16, precision="fp32",
-                    lr=3e-3)
+                    lr=3e-3, threads=1)
     r = T.fit(samples(0), samples(1), p, progress=False)
     losses = [h["train_loss"] for h in r.history]
     assert losses[-1] < 0.7 * losses[0], losses
@@ -38,7 +38,8 @@ def test_loss_falls_on_separable_toy_set():
 
 
 def test_training_is_deterministic_and_keeps_best_epoch():
-    p = TrainParams(model="no_tnet", max_epochs=2, patience=2, batch_size=16, precision="bf16")
+    p = TrainParams(model="no_tnet", max_epochs=2, patience=2, batch_size=16, precision="bf16",
+                    threads=1)
     a = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
     b = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
     for k, v in a.model.state_dict().items():
@@ -49,7 +50,7 @@ def test_training_is_deterministic_and_keeps_best_epoch():
 
 def test_early_stopping_with_patience():
     # lr so high that validation loss cannot keep improving for long
-    p = TrainParams(model="no_tnet", max_epochs=30, patience=1, batch_size=8, lr=0.5)
+    p = TrainParams(model="no_tnet", max_epochs=30, patience=1, batch_size=8, lr=0.5, threads=1)
     r = T.fit(samples(0, n=16, p=8), samples(1, n=8, p=8), p, progress=False)
     assert r.stopped_early and len(r.history) < 30
     assert len(r.history) - r.best_epoch == 1
@@ -83,7 +84,8 @@ def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_p
                                                                             monkeypatch):
     write_windows(tmp_path)
     params = {"window": {"length_ms": 200.0, "points": 32, "seed": 0},
-              "train": {"model": "one_tnet", "max_epochs": 2, "patience": 2, "batch_size": 16}}
+              "train": {"model": "one_tnet", "max_epochs": 2, "patience": 2, "batch_size": 16,
+                        "threads": 1}}
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     (tmp_path / "dvc.yaml").write_text("stages: {}\n")
     monkeypatch.chdir(tmp_path)
@@ -143,7 +145,7 @@ def test_load_samples_is_loud(tmp_path):
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
     r = T.fit(samples(0, n=8, p=16), samples(1, n=4, p=16),
-              TrainParams(model="no_tnet", max_epochs=1, batch_size=4), progress=False)
+              TrainParams(model="no_tnet", max_epochs=1, batch_size=4, threads=1), progress=False)
     T.save_model(r, TrainParams(model="no_tnet", precision=precision),
                  {"scale": [1.0] * 5}, {"length_ms": 200.0, "points": 16, "seed": 0},
                  tmp_path / "m", 8, 4)
