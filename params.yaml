@@ -68,9 +68,9 @@ baselines:
     max_train_points: 300000
     seed: 0
   xgboost:
-    n_estimators: 200
+    n_estimators: 100
     max_depth: 8
-    learning_rate: 0.1
+    learning_rate: 0.2
     max_train_points: 300000
     seed: 0
 evaluate:
@@ -86,4 +86,4 @@ evaluate:
   - 150
   bev_recording: null
   range_min_support: 20
-  confusion_plot_max_rows: null
+  confusion_plot_max_rows: 20000

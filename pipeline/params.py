@@ -134,9 +134,9 @@ class RandomForestParams(_Section):
 
 
 class XGBoostParams(_Section):
-    n_estimators: int = Field(default=200, ge=1)
+    n_estimators: int = Field(default=100, ge=1)
     max_depth: int = Field(default=8, ge=1)
-    learning_rate: float = Field(default=0.1, gt=0.0)
+    learning_rate: float = Field(default=0.2, gt=0.0)
     max_train_points: int = Field(default=300_000, ge=1)
     seed: int = Field(default=0, ge=0)
 
@@ -154,7 +154,7 @@ class EvaluateParams(_Section):
     range_min_support: int = Field(default=20, ge=1)
     # Rows in reports/plots/confusion_<model>.csv: null = one per scored return (the contract);
     # a number thins the rows in proportion per cell (dvc plots HTML grows ~400 B per row).
-    confusion_plot_max_rows: int | None = Field(default=None, ge=100)
+    confusion_plot_max_rows: int | None = Field(default=20000, ge=100)
 
 
 class Params(_Section):

@@ -281,7 +281,7 @@ def main() -> None:
             live.log_metric("val/loss", row["val_loss"])
             live.log_metric("val/accuracy", row["val_accuracy"])
             live.log_metric("val/macro_f1", row["val_macro_f1"])
-            live.log_metric("epoch_s", row["epoch_s"])
+            live.log_metric("epoch_s", row["epoch_s"], plot=False)  # timing: noisy, not a curve
             live.next_step()
 
         result = fit(train, val, p, on_epoch=log, device=device)

@@ -188,7 +188,7 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
     manual = np.isin(label_names, ["mini", "infrastructure"])
     hit = manual & (rng.random(manual.size) >= p.manual_miss_rate)
     n_manual = int(manual.sum())
-    if n_manual:
+    if hit.any():  # labels are optional per recording: no file rather than a header-only one
         writers.write_labels_csv(out / "labels" / f"{plan.name}.csv", stamp[hit], point[hit], label_names[hit])
     # flight logs: the host always, the M300 when it flies (with the injected clock offset)
     t0, t1 = -scene.log_pre_s, duration + scene.log_post_s

@@ -116,7 +116,7 @@ def infra_scatterers(objects=AIRFIELD):
             s = np.arange(-length / 2, length / 2 + 1e-9, ob.spacing_m)
             pe = ob.e + s * np.sin(hd)
             pn = ob.n + s * np.cos(hd)
-            for z in (0.4, h):
+            for z in (0.6 * h, h):  # posts and top rail
                 m = s.size
                 out.append((np.full(m, k), pe, pn, terrain_u(pe, pn) + z, np.zeros(m), np.zeros(m),
                             np.full(m, ob.rcs_db)))

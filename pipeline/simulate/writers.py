@@ -206,8 +206,9 @@ def write_airdata_csv(path: Path, cols: dict[str, np.ndarray | list]) -> None:
 
 
 def write_labels_csv(path: Path, stamp_ns: np.ndarray, point: np.ndarray, label: np.ndarray) -> None:
-    df = pl.DataFrame({"stamp_ns": stamp_ns.astype(np.int64), "point": point.astype(np.int32),
-                       "label": label})
+    df = pl.DataFrame({"stamp_ns": pl.Series(stamp_ns.astype(np.int64), dtype=pl.Int64),
+                       "point": pl.Series(point.astype(np.int32), dtype=pl.Int32),
+                       "label": pl.Series(list(label), dtype=pl.String)})
     tmp = path.with_suffix(".tmp")
     df.write_csv(tmp, line_terminator="\n")
     tmp.replace(path)
