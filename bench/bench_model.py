@@ -20,7 +20,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere
 
-from pipeline.model import VARIANTS, build, count_params, orthogonality_loss, ORTHO_WEIGHT
+from pipeline.model import VARIANTS, build, count_params, orthogonality_loss, ORTHO_WEIGHT  # noqa: E402
+from pipeline.train import keep_freed_memory  # noqa: E402
 
 
 def _autocast(precision: str):
@@ -85,9 +86,13 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=7)
     ap.add_argument("--compile", action="store_true")
+    ap.add_argument("--no-malloc-tuning", action="store_true",
+                    help="leave glibc's mmap threshold alone (train.keep_freed_memory off)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # as pipeline.train.setup_torch
+    if not args.no_malloc_tuning:
+        keep_freed_memory()
     import os
 
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, compile {args.compile}, "

@@ -99,8 +99,9 @@ def _pointnet_predict(path: Path, meta: dict, precision: str | None, batch_size:
                       threads: int | None):
     import torch
 
-    from pipeline.train import autocast
+    from pipeline.train import autocast, keep_freed_memory
 
+    keep_freed_memory()
     variant, model = load_pointnet_module(path)
     if variant != meta["kind"]:
         raise ModelDirError(f"{path}: model.pt holds variant {variant!r}, meta.json says "

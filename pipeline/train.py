@@ -110,7 +110,29 @@ def autocast(device: torch.device, precision: str):
     raise ValueError(f"train.precision: expected bf16 or fp32, got {precision!r}")
 
 
+def keep_freed_memory() -> None:
+    """Stop glibc from handing big freed blocks back to the OS (Linux/glibc only; else no-op).
+
+    By default every activation over the mmap threshold (e.g. 8192 x 2048 bf16 = 32 MB) is
+    unmapped when freed and page-faulted in again on the next step: measured ~78k minor faults
+    per one_tnet training step, ~80 % of them gone with this. Process-wide, harmless elsewhere.
+    """
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    libc.mallopt(m_mmap_threshold, 1 << 30)
+    libc.mallopt(m_trim_threshold, 1 << 30)
+
+
 def setup_torch(threads: int, seed: int) -> None:
+    keep_freed_memory()
     torch.set_num_threads(threads)
     # Tiny gradients make Adam's second moment denormal, and denormals are slow on x86.
     torch.set_flush_denormal(True)

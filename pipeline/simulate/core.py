@@ -57,19 +57,26 @@ def _airdata_name(start_ns: int) -> str:
 
 
 def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np.random.Generator,
-               origin, clock_offset_s: float, battery0: float) -> dict:
+               origin, clock_offset_s: float, battery0: float,
+               latency_range_s: tuple[float, float] = (0.0, 0.0)) -> dict:
     """Airdata CSV columns of one flight: 10 Hz, RTK noise, compass noise, dropouts, pre-lock rows."""
-    # DJI OSD frames come about every 100 ms with a few ms of jitter (which is also what lets a
-    # reader recover the sub-second UTC from time(millisecond) and the whole-second datetime)
-    t = np.arange(t0, t1, 0.1)
-    t = t + rng.uniform(-0.004, 0.004, t.size)
+    # DJI OSD frames come about every 100 ms but the intervals wander (90-110 ms), so the
+    # sample phase drifts across each second: that is what lets a reader pin the sub-second
+    # UTC from time(millisecond) and the whole-second datetime(utc) to a few ms. A fixed 100 ms
+    # grid would leave up to 100 ms of ambiguity.
+    steps = rng.uniform(0.09, 0.11, int((t1 - t0) / 0.09) + 2)
+    t = t0 + np.concatenate([[0.0], np.cumsum(steps)])
+    t = t[t < t1]
     n = t.size
     keep = np.ones(n, bool)
     for _ in range(int(rng.integers(0, 3))):  # short dropouts of the log stream
         a = int(rng.integers(int(n * 0.1), int(n * 0.95)))
         keep[a:a + int(rng.integers(2, 6))] = False
     t = t[keep]
-    st = track.at(t)
+    # The logged fix lags the true position by an unknown, per-flight latency (GNSS solution
+    # age plus OSD pipeline): the error the paper's epsilon margin absorbs.
+    latency_s = float(rng.uniform(*latency_range_s))
+    st = track.at(t - latency_s)
     e = st["e"] + 0.012 * rng.standard_normal(t.size)
     nn = st["n"] + 0.012 * rng.standard_normal(t.size)
     u = st["u"] + 0.02 * rng.standard_normal(t.size)
@@ -198,7 +205,10 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
             logs[tg.obj] = (tg.track, p.target_clock_offset_s)
     log_rows = {}
     for drone, (track, off) in logs.items():
-        cols_log = flight_log(track, rec_start_ns, t0, t1, rng, origin, off, float(rng.uniform(90, 100)))
+        # the host's log feeds the radar pose and the target's log the gate: both lag a little
+        lat = (0.0, 0.03) if drone == "host" else (0.05, 0.25)
+        cols_log = flight_log(track, rec_start_ns, t0, t1, rng, origin, off, float(rng.uniform(90, 100)),
+                              latency_range_s=lat)
         log_start_ns = rec_start_ns + int(round(t0 * 1e9)) - int(round(off * 1e9))
         writers.write_airdata_csv(out / "flightlogs" / drone / _airdata_name(log_start_ns), cols_log)
         log_rows[drone] = len(cols_log["time(millisecond)"])

@@ -50,11 +50,20 @@ class RadarModel:
     false_alarms_per_frame: float = 0.005
 
 
-# Target classes: scatterers per frame, RCS per scatterer (dBsm), box dims (l, w, h).
+# Target classes: scatterers per frame, RCS per scatterer (dBsm), scatterer extent (l, w, h):
+# the airframe with its propellers (the M300's 21-inch props reach past the 810 x 670 mm frame).
 TARGET_MODELS: dict[str, tuple[int, float, tuple[float, float, float]]] = {
-    "m300": (12, -18.5, (0.81, 0.67, 0.43)),
-    "mini": (2, -30.0, (0.245, 0.289, 0.056)),
+    "m300": (12, -18.5, (1.35, 1.25, 0.43)),
+    "mini": (4, -30.0, (0.33, 0.36, 0.056)),
     "airplane": (5, 2.0, (6.2, 9.45, 2.34)),
+}
+# Detection FoV is target dependent (the paper's characterisation): the sensor's processing
+# keeps small, weak targets only near boresight. Half-widths in degrees (azimuth, elevation);
+# the edge is soft (a few degrees of spread).
+TARGET_FOV_DEG: dict[str, tuple[float, float]] = {
+    "m300": (60.0, 15.0),
+    "mini": (30.0, 8.0),
+    "airplane": (60.0, 15.0),
 }
 
 
@@ -120,7 +129,8 @@ class Radar:
         m = self.m
         return -3.0 * (az / m.az_3db_deg) ** 2 - 3.0 * (el / m.el_3db_deg) ** 2
 
-    def _measure(self, fp: FramePoses, fi, pe, pn, pu, ve, vn, vu, rcs_db, label, obj) -> Returns:
+    def _measure(self, fp: FramePoses, fi, pe, pn, pu, ve, vn, vu, rcs_db, label, obj,
+                 fov_deg: tuple[float, float] | None = None) -> Returns:
         """Radar equation, detection, measurement noise for candidate scatterers."""
         m, rng = self.m, self.rng
         x, y, z = _to_radar(fp, fi, pe, pn, pu)
@@ -128,6 +138,9 @@ class Radar:
         az = np.degrees(np.arctan2(y, x))
         el = np.degrees(np.arctan2(z, np.hypot(x, y)))
         inside = (np.abs(az) <= m.az_half_deg) & (np.abs(el) <= m.el_half_deg) & (rng_m > 0.5)
+        if fov_deg is not None:
+            soft = rng.standard_normal((2, rng_m.size))
+            inside &= (np.abs(az) <= fov_deg[0] + 3.0 * soft[0]) & (np.abs(el) <= fov_deg[1] + 1.0 * soft[1])
         snr = (m.p0_db + rcs_db + self.gain_db(az, el) - 40.0 * np.log10(np.maximum(rng_m, 0.5))
                + m.fluct_db * rng.standard_normal(rng_m.size))
         det = np.flatnonzero(inside & (snr > 0.0))
@@ -266,7 +279,7 @@ class Radar:
         pu = rep(st["u"]) + oh
         rcs = rcs_db + 1.5 * rng.standard_normal(n)
         return self._measure(fp, fi, pe, pn, pu, rep(st["ve"]), rep(st["vn"]), rep(st["vu"]), rcs,
-                             CLASS_IDS[tg.cls], obj_index)
+                             CLASS_IDS[tg.cls], obj_index, fov_deg=TARGET_FOV_DEG[tg.cls])
 
     def false_alarms(self, fp: FramePoses, obj_clutter: int) -> Returns:
         """Scattered clutter: sidelobe and multipath detections, mostly at long range."""
