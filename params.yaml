@@ -7,12 +7,15 @@ simulate:
   manual_miss_rate: 0.01
   radar_clock_offset_s: 0.0
   target_clock_offset_s: 0.0
+  target_log_latency_s:
+  - 0.05
+  - 0.25
   duration_scale: 1.0
 ingest: {}
 sync:
   max_gap_s: 1.0
   estimate_offset: false
-  offset_search_s: 1.0
+  offset_search_s: 1.5
 label_gps:
   range_accuracy_m: 0.3
   azimuth_accuracy_deg: 1.0

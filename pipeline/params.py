@@ -34,6 +34,17 @@ class SimulateParams(_Section):
     # Target (M300) log clock offset injected into the logs, *not* written into
     # campaign.yaml: what sync.estimate_offset must recover.
     target_clock_offset_s: float = Field(default=0.0, ge=-5.0, le=5.0)
+    # Per-flight latency of the target's logged GNSS fix, drawn uniformly in [min, max] s.
+    # A constant latency is indistinguishable from a clock offset: sync's estimate recovers
+    # (target_clock_offset_s - latency); simulation.json reports both.
+    target_log_latency_s: tuple[float, float] = (0.05, 0.25)
+
+    @field_validator("target_log_latency_s")
+    @classmethod
+    def _latency_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not (0.0 <= v[0] <= v[1] <= 2.0):
+            raise ValueError(f"expected [min, max] with 0 <= min <= max <= 2, got {list(v)}")
+        return v
     # Scale the profile's flight time (1.0 = the profile as designed); > 0.
     duration_scale: float = Field(default=1.0, gt=0.0)
 
@@ -45,7 +56,7 @@ class IngestParams(_Section):
 class SyncParams(_Section):
     max_gap_s: float = Field(default=1.0, gt=0.0)
     estimate_offset: bool = False
-    offset_search_s: float = Field(default=1.0, gt=0.0)
+    offset_search_s: float = Field(default=1.5, gt=0.0)
 
 
 class LabelGpsParams(_Section):

@@ -231,3 +231,31 @@ def test_host_without_pitch_roll_is_taken_level_and_frames_share_a_pose():
     e, n, u = returns_enu(pts, hp, (0.0, 0.0, 0.0), idx)
     # heading east at e = 5 (t = 0.5 s) / 2.5 (t = 0.25 s): forward -> +e, left -> +n, up -> +u
     assert np.allclose(e, [6.0, 5.0, 4.5, 5.0]) and np.allclose(n, [0, 1, 0, 0]) and np.allclose(u, [5, 5, 5, 6])
+
+
+# --- end to end on the simulator: the clock-offset estimate recovers an injected offset ----
+
+import pytest  # noqa: E402
+
+
+@pytest.mark.parametrize("injected_s,latency_s", [(0.6, 0.0), (-0.95, 0.0), (0.6, 0.2)])
+def test_estimate_offset_recovers_injected_offset_on_simulated_campaign(tmp_path, injected_s, latency_s):
+    """The M300 log carries an injected clock offset (not written to campaign.yaml) and a
+    per-flight fix latency; a constant latency is indistinguishable from a clock offset, so the
+    estimate must find (offset - latency) within 20 ms."""
+    from pipeline.ingest import run_ingest
+    from pipeline.params import parse_params
+    from pipeline.simulate.core import simulate
+    from pipeline.sync import run_sync
+
+    p = parse_params({
+        "simulate": {"profile": "tiny", "target_clock_offset_s": injected_s,
+                     "target_log_latency_s": [latency_s, latency_s]},
+        "sync": {"estimate_offset": True, "offset_search_s": 1.5},
+    })
+    campaign = tmp_path / "simulated"
+    simulate(p.simulate, campaign, progress=False)
+    run_ingest(campaign, tmp_path)
+    report = run_sync(campaign, tmp_path, p.sync, p.label_gps)
+    applied = report["offsets"]["m300"]["applied_s"]
+    assert abs(applied - (injected_s - latency_s)) < 0.020, report["offsets"]["m300"]

@@ -155,7 +155,7 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
     cols["satellites"][:lock] = rng.integers(4, 9, lock)
     cols["gpslevel"][:lock] = 0
     cols["flycState"] = ["Atti"] * lock + ["P-GPS"] * (t.size - lock)
-    return cols
+    return cols, latency_s
 
 
 def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar_model: RadarModel,
@@ -204,11 +204,13 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
         if tg.logged:
             logs[tg.obj] = (tg.track, p.target_clock_offset_s)
     log_rows = {}
+    log_latency = {}
     for drone, (track, off) in logs.items():
         # the host's log feeds the radar pose and the target's log the gate: both lag a little
-        lat = (0.0, 0.03) if drone == "host" else (0.05, 0.25)
-        cols_log = flight_log(track, rec_start_ns, t0, t1, rng, origin, off, float(rng.uniform(90, 100)),
-                              latency_range_s=lat)
+        lat = (0.0, 0.03) if drone == "host" else tuple(p.target_log_latency_s)
+        cols_log, latency_s = flight_log(track, rec_start_ns, t0, t1, rng, origin, off,
+                                         float(rng.uniform(90, 100)), latency_range_s=lat)
+        log_latency[drone] = latency_s
         log_start_ns = rec_start_ns + int(round(t0 * 1e9)) - int(round(off * 1e9))
         writers.write_airdata_csv(out / "flightlogs" / drone / _airdata_name(log_start_ns), cols_log)
         log_rows[drone] = len(cols_log["time(millisecond)"])
@@ -225,6 +227,7 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
             "returns": int(ret.frame.size), "counts": counts, "windows_nonempty": int(np.unique(win).size),
             "manual_rows": int(hit.sum()), "manual_missed": n_manual - int(hit.sum()),
             "range_p99_m": true_range, "median_power_db": med_power, "log_rows": log_rows,
+            "log_latency_s": log_latency,
             "start_utc": dt.datetime.fromtimestamp(rec_start_ns / 1e9, dt.timezone.utc).isoformat()}
 
 
