@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats1", type=int, default=200, help="batch-1 repeats")
     ap.add_argument("--repeats64", type=int, default=20, help="batch-64 repeats")
-    ap.add_argument("--chunk", type=int, default=2, help="deploy_*: samples per pass")
+    ap.add_argument("--chunk", type=int, default=1, help="deploy_*: samples per pass")
     ap.add_argument("--no-onnx", action="store_true")
     ap.add_argument("--json", default=None, help="also write the figures here")
     args = ap.parse_args(argv)
