@@ -17,7 +17,6 @@ Outputs: reports/characterisation/{*.png, coverage.json, README.md}.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
@@ -30,6 +29,7 @@ import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from pipeline.cli import stage_args
 from pipeline.campaign import load_campaign  # noqa: E402
 from pipeline.io import read_table, reset_dir, write_json, write_text  # noqa: E402
 from pipeline.params import CharacteriseParams, load_params  # noqa: E402
@@ -363,17 +363,8 @@ def readme(cov: dict, figures: dict) -> str:
 
 # ---------------------------------------------------------------- stage
 
-def parse_args(argv: list[str] | None, prog: str) -> argparse.Namespace:
-    """The CLI every stage shares (see pipeline/sync.py): defaults are what `dvc repro` runs."""
-    ap = argparse.ArgumentParser(prog=f"python -m pipeline.{prog}", description=__doc__.split("\n")[0])
-    ap.add_argument("--campaign", type=Path, default=None, help="campaign folder (default: params data.campaign)")
-    ap.add_argument("--out-root", type=Path, default=Path("."), help="root for processed/ and reports/")
-    ap.add_argument("--params", type=Path, default=Path("params.yaml"))
-    return ap.parse_args(argv)
-
-
 def main(argv: list[str] | None = None) -> None:
-    args = parse_args(argv, "characterise")
+    args = stage_args(argv, "characterise", __doc__)
     params = load_params(args.params)
     root = args.out_root
     p = params.characterise

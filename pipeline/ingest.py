@@ -19,7 +19,6 @@ the key (recording, stamp_ns, point) could not tell them apart.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +26,7 @@ import polars as pl
 from tqdm import tqdm
 
 from pipeline import geo
+from pipeline.cli import stage_args
 from pipeline.campaign import Campaign, load_campaign
 from pipeline.flightlog import DROP_REASONS, read_flightlog
 from pipeline.io import reset_dir, write_json, write_parquet
@@ -191,11 +191,8 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m pipeline.ingest", description=__doc__.split("\n")[0])
-    ap.add_argument("--campaign", type=Path, default=None, help="campaign folder (default: params data.campaign)")
-    ap.add_argument("--out-root", type=Path, default=Path("."), help="root for processed/ and reports/")
-    args = ap.parse_args(argv)
-    campaign_dir = args.campaign if args.campaign is not None else Path(load_params().data.campaign)
+    args = stage_args(argv, "ingest", __doc__)
+    campaign_dir = args.campaign if args.campaign is not None else Path(load_params(args.params).data.campaign)
     report = run_ingest(campaign_dir, args.out_root)
     t = report["totals"]
     print(f"ingest: {t['recordings']} recordings, {t['frames']} frames, {t['points']} points "

@@ -12,7 +12,6 @@ reports/labels/gps.json (counts).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 
+from pipeline.cli import stage_args
 from pipeline.campaign import Campaign, load_campaign
 from pipeline.gate import gate_radius_m
 from pipeline.io import read_table, write_json, write_parquet
@@ -117,17 +117,8 @@ def empty_labels() -> pl.DataFrame:
     return pl.DataFrame(schema={**KEY_DTYPES, "label": pl.Int8})
 
 
-def parse_args(argv: list[str] | None, prog: str) -> argparse.Namespace:
-    """The CLI every stage shares (see pipeline/sync.py): defaults are what `dvc repro` runs."""
-    ap = argparse.ArgumentParser(prog=f"python -m pipeline.{prog}", description=__doc__.split("\n")[0])
-    ap.add_argument("--campaign", type=Path, default=None, help="campaign folder (default: params data.campaign)")
-    ap.add_argument("--out-root", type=Path, default=Path("."), help="root for processed/ and reports/")
-    ap.add_argument("--params", type=Path, default=Path("params.yaml"))
-    return ap.parse_args(argv)
-
-
 def main(argv: list[str] | None = None) -> None:
-    args = parse_args(argv, "label_gps")
+    args = stage_args(argv, "label_gps", __doc__)
     params = load_params(args.params)
     campaign_dir = str(args.campaign or params.data.campaign)
     root = args.out_root

@@ -19,7 +19,6 @@ features keeps the first and is counted in ``reports/labels/region.json``.
 from __future__ import annotations
 
 import json
-import argparse
 import sys
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -30,6 +29,7 @@ import polars as pl
 import shapely
 from shapely.geometry import shape
 
+from pipeline.cli import stage_args
 from pipeline.campaign import load_campaign
 from pipeline.geo import enu_to_geodetic, geodetic_to_enu
 from pipeline.io import read_table, write_json, write_parquet
@@ -189,17 +189,8 @@ def label_region(points: pl.DataFrame, regions: list[Region],
     return out, stats
 
 
-def parse_args(argv: list[str] | None, prog: str) -> argparse.Namespace:
-    """The CLI every stage shares (see pipeline/sync.py): defaults are what `dvc repro` runs."""
-    ap = argparse.ArgumentParser(prog=f"python -m pipeline.{prog}", description=__doc__.split("\n")[0])
-    ap.add_argument("--campaign", type=Path, default=None, help="campaign folder (default: params data.campaign)")
-    ap.add_argument("--out-root", type=Path, default=Path("."), help="root for processed/ and reports/")
-    ap.add_argument("--params", type=Path, default=Path("params.yaml"))
-    return ap.parse_args(argv)
-
-
 def main(argv: list[str] | None = None) -> None:
-    args = parse_args(argv, "label_region")
+    args = stage_args(argv, "label_region", __doc__)
     params = load_params(args.params)
     campaign_dir = str(args.campaign or params.data.campaign)
     root = args.out_root

@@ -17,7 +17,6 @@ reports/labels/quality.{md,json} (pipeline/label_report.py).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from itertools import combinations
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 import polars as pl
 
 from pipeline import label_report
+from pipeline.cli import stage_args
 from pipeline.io import read_table, reset_dir, write_json, write_parquet, write_text
 from pipeline.params import MergeLabelsParams, load_params
 from pipeline.schema import CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY, KEY_DTYPES, LABEL_SOURCES
@@ -297,17 +297,8 @@ def output_columns() -> list[str]:
     return [*KEY, *CARRIED, "e", "n", "u", "label", "label_source"]
 
 
-def parse_args(argv: list[str] | None, prog: str) -> argparse.Namespace:
-    """The CLI every stage shares (see pipeline/sync.py): defaults are what `dvc repro` runs."""
-    ap = argparse.ArgumentParser(prog=f"python -m pipeline.{prog}", description=__doc__.split("\n")[0])
-    ap.add_argument("--campaign", type=Path, default=None, help="campaign folder (default: params data.campaign)")
-    ap.add_argument("--out-root", type=Path, default=Path("."), help="root for processed/ and reports/")
-    ap.add_argument("--params", type=Path, default=Path("params.yaml"))
-    return ap.parse_args(argv)
-
-
 def main(argv: list[str] | None = None) -> None:
-    args = parse_args(argv, "merge_labels")
+    args = stage_args(argv, "merge_labels", __doc__)
     params = load_params(args.params)
     campaign_dir = str(args.campaign or params.data.campaign)
     root = args.out_root

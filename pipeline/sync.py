@@ -22,7 +22,6 @@
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import polars as pl
 from tqdm import tqdm
 
 from pipeline import geo
+from pipeline.cli import stage_args
 from pipeline.campaign import Campaign, load_campaign
 from pipeline.gate import gate_radius_m
 from pipeline.io import read_table, reset_dir, write_json, write_parquet
@@ -351,11 +351,7 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m pipeline.sync", description=__doc__.split("\n")[0])
-    ap.add_argument("--campaign", type=Path, default=None, help="campaign folder (default: params data.campaign)")
-    ap.add_argument("--out-root", type=Path, default=Path("."), help="root for processed/ and reports/")
-    ap.add_argument("--params", type=Path, default=Path("params.yaml"))
-    args = ap.parse_args(argv)
+    args = stage_args(argv, "sync", __doc__)
     params = load_params(args.params)
     campaign_dir = args.campaign if args.campaign is not None else Path(params.data.campaign)
     report = run_sync(campaign_dir, args.out_root, params.sync, params.label_gps)
