@@ -19,14 +19,13 @@ import yaml
 SRC = Path(__file__).resolve().parents[1]
 ARTIFACTS = SRC / ".ci-artifacts"
 
-# The tiny profile and a fast training: the point is the plumbing, not the numbers.
+# The tiny profile and a short training: the point is the plumbing, but enough steps
+# (~200 samples = 7 steps an epoch) that the CI log shows a PointNet that learnt something.
+# split keeps its defaults: it shortens its blocks itself when a campaign is this short.
 TINY_PARAMS = {
     ("simulate", "profile"): "tiny",
-    # The tiny campaign is too short for the paper's stratified 10 s blocks.
-    ("split", "block_s"): 2.0,
-    ("split", "require_stratified"): False,
-    ("train", "max_epochs"): 2,
-    ("train", "patience"): 2,
+    ("train", "max_epochs"): 20,
+    ("train", "patience"): 5,
     ("baselines", "random_forest", "n_estimators"): 20,
     ("baselines", "random_forest", "max_train_points"): 20000,
     ("baselines", "xgboost", "n_estimators"): 20,
