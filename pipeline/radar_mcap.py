@@ -32,13 +32,16 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 # The full ros2msg definition of PointCloud2 with its dependencies, as `ros2 bag` writes it
 # (used by tests and anything that writes recordings with mcap_ros2.writer).
-POINTCLOUD2_MSGDEF = """std_msgs/Header header
+POINTCLOUD2_MSGDEF = """\
+# This message holds a collection of N-dimensional points, which may
+# contain additional information such as normals, intensity, etc.
+std_msgs/Header header
 uint32 height
 uint32 width
 PointField[] fields
-bool is_bigendian
-uint32 point_step
-uint32 row_step
+bool    is_bigendian
+uint32  point_step
+uint32  row_step
 uint8[] data
 bool is_dense
 ================================================================================
@@ -51,17 +54,17 @@ int32 sec
 uint32 nanosec
 ================================================================================
 MSG: sensor_msgs/PointField
-uint8 INT8=1
-uint8 UINT8=2
-uint8 INT16=3
-uint8 UINT16=4
-uint8 INT32=5
-uint8 UINT32=6
-uint8 FLOAT32=7
-uint8 FLOAT64=8
+uint8 INT8    = 1
+uint8 UINT8   = 2
+uint8 INT16   = 3
+uint8 UINT16  = 4
+uint8 INT32   = 5
+uint8 UINT32  = 6
+uint8 FLOAT32 = 7
+uint8 FLOAT64 = 8
 string name
 uint32 offset
-uint8 datatype
+uint8  datatype
 uint32 count
 """
 

@@ -8,6 +8,7 @@ stages:
     deps:
       - pipeline/simulate
       - pipeline/geo.py
+      - pipeline/radar_mcap.py
       - pipeline/schema.py
       - pipeline/params.py
     params:

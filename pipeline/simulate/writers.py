@@ -20,42 +20,8 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from pipeline.io import write_parquet, write_text
+from pipeline.radar_mcap import POINTCLOUD2_MSGDEF
 
-POINTCLOUD2_SCHEMA = """\
-# This message holds a collection of N-dimensional points, which may
-# contain additional information such as normals, intensity, etc.
-std_msgs/Header header
-uint32 height
-uint32 width
-PointField[] fields
-bool    is_bigendian
-uint32  point_step
-uint32  row_step
-uint8[] data
-bool is_dense
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: sensor_msgs/PointField
-uint8 INT8    = 1
-uint8 UINT8   = 2
-uint8 INT16   = 3
-uint8 UINT16  = 4
-uint8 INT32   = 5
-uint8 UINT32  = 6
-uint8 FLOAT32 = 7
-uint8 FLOAT64 = 8
-string name
-uint32 offset
-uint8  datatype
-uint32 count
-"""
 
 FLOAT32 = 7
 # Padded point struct: xyz in a 16-byte block (as PCL's PointXYZ + EIGEN_ALIGN16), then the
@@ -104,7 +70,7 @@ class PointCloudMcapWriter:
         self._f = open(path, "wb")
         self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
         self._w.start(profile="ros2", library="pipeline.simulate")
-        sid = self._w.register_schema("sensor_msgs/msg/PointCloud2", "ros2msg", POINTCLOUD2_SCHEMA.encode())
+        sid = self._w.register_schema("sensor_msgs/msg/PointCloud2", "ros2msg", POINTCLOUD2_MSGDEF.encode())
         self._ch = self._w.register_channel(topic, "cdr", sid)
         self._head, pos = _pointcloud_parts()
         # Stream position of `height` is `pos`; height, width, then the fields sequence.
