@@ -56,10 +56,10 @@ stages:
     cmd: python -m pipeline.ingest
     deps:
       - pipeline/ingest.py
-      - pipeline/radar_mcap.py
-      - pipeline/flightlog.py
-      - pipeline/campaign.py
-      - pipeline/geo.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/flightlog.py
+      - pipeline/core/campaign.py
+      - pipeline/core/geo.py
       - ${data.campaign}
     params:
       - data
@@ -73,8 +73,8 @@ stages:
     cmd: python -m pipeline.sync
     deps:
       - pipeline/sync.py
-      - pipeline/geo.py
-      - pipeline/gate.py
+      - pipeline/core/geo.py
+      - pipeline/core/gate.py
       - processed/ingest/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -91,8 +91,8 @@ stages:
     cmd: python -m pipeline.label_gps
     deps:
       - pipeline/label_gps.py
-      - pipeline/gate.py
-      - pipeline/campaign.py
+      - pipeline/core/gate.py
+      - pipeline/core/campaign.py
       - processed/sync/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -108,7 +108,7 @@ stages:
     cmd: python -m pipeline.label_region
     deps:
       - pipeline/label_region.py
-      - pipeline/geo.py
+      - pipeline/core/geo.py
       - processed/sync/points
       - ${data.campaign}
     params:
@@ -122,7 +122,7 @@ stages:
     cmd: python -m pipeline.merge_labels
     deps:
       - pipeline/merge_labels.py
-      - pipeline/label_report.py
+      - pipeline/core/label_report.py
       - processed/ingest/points
       - processed/sync/points
       - processed/labels/gps.parquet
@@ -202,8 +202,8 @@ stages:
     cmd: python -m pipeline.train
     deps:
       - pipeline/train.py
-      - pipeline/model.py
-      - pipeline/metrics.py
+      - pipeline/core/model.py
+      - pipeline/core/metrics.py
       - processed/windows
     params:
       - train
@@ -236,8 +236,8 @@ stages:
     cmd: python -m pipeline.evaluate
     deps:
       - pipeline/evaluate.py
-      - pipeline/metrics.py
-      - pipeline/model_io.py
+      - pipeline/core/metrics.py
+      - pipeline/core/model_io.py
       - pipeline/window.py
       - models/pointnet
       - models/random_forest

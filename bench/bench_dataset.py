@@ -25,8 +25,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-def synthetic_points(out: Path, recordings: int = 12, seconds: float = 600.0, seed: int = 0,
-                     frame_hz: float = 20.0) -> int:
+def synthetic_points(
+    out: Path, recordings: int = 12, seconds: float = 600.0, seed: int = 0, frame_hz: float = 20.0
+) -> int:
     """~1.1 M labelled returns, ~2 h, about the paper's class mix, in per-recording parquet."""
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True, exist_ok=True)
@@ -34,8 +35,11 @@ def synthetic_points(out: Path, recordings: int = 12, seconds: float = 600.0, se
     for r in range(recordings):
         n_frames = int(seconds * frame_hz)
         t0 = 1_686_744_000_000_000_000 + r * 10**12
-        stamps = t0 + (np.arange(n_frames) * 1e9 / frame_hz).astype(np.int64) \
+        stamps = (
+            t0
+            + (np.arange(n_frames) * 1e9 / frame_hz).astype(np.int64)
             + rng.integers(0, 2_000_000, n_frames)
+        )
         # active scenes: runs of frames with returns; quiet otherwise
         seg = np.repeat(rng.random(n_frames // 200 + 1) < 0.30, 200)[:n_frames]
         lam = np.where(seg, rng.lognormal(2.9, 0.9, n_frames), 0.0)
@@ -47,9 +51,9 @@ def synthetic_points(out: Path, recordings: int = 12, seconds: float = 600.0, se
         sc = scene[frame]
         u = rng.random(n)
         label = np.zeros(n, dtype=np.int8)
-        label[(sc == 1) & (u < 0.5)] = 1                 # m300 scenes
-        label[(sc == 2) & (u < 0.55)] = 4                # infrastructure scenes
-        label[(sc == 3) & (u < 0.07)] = 3                # mini scenes
+        label[(sc == 1) & (u < 0.5)] = 1  # m300 scenes
+        label[(sc == 2) & (u < 0.55)] = 4  # infrastructure scenes
+        label[(sc == 3) & (u < 0.07)] = 3  # mini scenes
         label[(sc == 0) & (u < 0.02)] = 1
         # airplane passes: a few 8 s passes in some recordings, ~2 returns per frame
         if r % 3 == 0:
@@ -71,13 +75,26 @@ def synthetic_points(out: Path, recordings: int = 12, seconds: float = 600.0, se
         doppler = np.where(moving, rng.normal(0, 5, n), 0.0).astype(np.float32)
         power = rng.normal(20, 8, n).astype(np.float32)
         rec = f"rec_{r:03d}"
-        df = pl.DataFrame({
-            "recording": [rec] * n, "stamp_ns": stamps[frame], "point": point,
-            "x": x, "y": y, "z": z, "doppler": doppler, "power": power,
-            "range_m": np.sqrt(x**2 + y**2 + z**2), "azimuth_deg": np.degrees(np.arctan2(y, x)),
-            "elevation_deg": np.zeros(n, np.float32), "e": x, "n": y, "u": z,
-            "label": label, "label_source": ["default"] * n,
-        }).with_columns(pl.col("range_m", "azimuth_deg").cast(pl.Float32))
+        df = pl.DataFrame(
+            {
+                "recording": [rec] * n,
+                "stamp_ns": stamps[frame],
+                "point": point,
+                "x": x,
+                "y": y,
+                "z": z,
+                "doppler": doppler,
+                "power": power,
+                "range_m": np.sqrt(x**2 + y**2 + z**2),
+                "azimuth_deg": np.degrees(np.arctan2(y, x)),
+                "elevation_deg": np.zeros(n, np.float32),
+                "e": x,
+                "n": y,
+                "u": z,
+                "label": label,
+                "label_source": ["default"] * n,
+            }
+        ).with_columns(pl.col("range_m", "azimuth_deg").cast(pl.Float32))
         df.write_parquet(out / f"{rec}.parquet")
         total += n
     return total
@@ -112,21 +129,33 @@ def main() -> None:
         # CPU time too: on a shared machine wall time mostly measures the neighbours
         for k in times:
             print(f"{k:>10}: {times[k]:6.2f} s wall, {cpu[k]:6.2f} s CPU")
-        print(f"{'total':>10}: {sum(times.values()):6.2f} s wall, {sum(cpu.values()):6.2f} s CPU"
-              f"  (target < 10 s; load average {os.getloadavg()[0]:.1f})")
-        rep = {n: json.loads((work / f"reports/data/{n}.json").read_text())
-               for n in ("split", "oversample", "window")}
+        print(
+            f"{'total':>10}: {sum(times.values()):6.2f} s wall, {sum(cpu.values()):6.2f} s CPU"
+            f"  (target < 10 s; load average {os.getloadavg()[0]:.1f})"
+        )
+        rep = {
+            n: json.loads((work / f"reports/data/{n}.json").read_text())
+            for n in ("split", "oversample", "window")
+        }
         s = rep["window"]["samples"]
-        print(f"samples: train {s['train']} val {s['val']} total {s['total_train_val']} "
-              f"(val_all {s['val_all']})")
-        print(f"airplane fraction (train returns before packing): "
-              f"{rep['oversample']['airplane_fraction_before']:.4f} -> "
-              f"{rep['oversample']['airplane_fraction_after']:.4f}; packed "
-              f"{rep['window']['packed_airplane_fraction_train']:.4f}")
-        print("val share per class:",
-              {k: round(v, 3) for k, v in rep["split"]["val_share_per_class"].items() if v})
-        print(f"guard windows: {rep['split']['guard']['windows']}; leaked point_index: "
-              f"{rep['window']['leaked_val_point_index_in_train']}")
+        print(
+            f"samples: train {s['train']} val {s['val']} total {s['total_train_val']} "
+            f"(val_all {s['val_all']})"
+        )
+        print(
+            f"airplane fraction (train returns before packing): "
+            f"{rep['oversample']['airplane_fraction_before']:.4f} -> "
+            f"{rep['oversample']['airplane_fraction_after']:.4f}; packed "
+            f"{rep['window']['packed_airplane_fraction_train']:.4f}"
+        )
+        print(
+            "val share per class:",
+            {k: round(v, 3) for k, v in rep["split"]["val_share_per_class"].items() if v},
+        )
+        print(
+            f"guard windows: {rep['split']['guard']['windows']}; leaked point_index: "
+            f"{rep['window']['leaked_val_point_index_in_train']}"
+        )
     finally:
         os.chdir(REPO)
         shutil.rmtree(work, ignore_errors=True)

@@ -30,19 +30,21 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline.campaign import load_campaign  # noqa: E402
-from pipeline.params import LabelGpsParams, SyncParams  # noqa: E402
+from pipeline.core.campaign import load_campaign  # noqa: E402
+from pipeline.core.params import LabelGpsParams, SyncParams  # noqa: E402
 
 PAPER = Path("/work/sim_paper/simulated")
 SYNTH = Path("/tmp/ingest_sync_bench/campaign")
 
 
-def make_synthetic(dest: Path, hours: float = 2.0, rate_hz: float = 10.0, points: int = 1_200_000) -> Path:
+def make_synthetic(
+    dest: Path, hours: float = 2.0, rate_hz: float = 10.0, points: int = 1_200_000
+) -> Path:
     """A paper-sized campaign: one MCAP per 20 min, 10 Hz Airdata logs for host and m300."""
     from mcap_ros2.writer import Writer
 
-    from pipeline import geo
-    from pipeline.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF, pointcloud2_message
+    from pipeline.core import geo
+    from pipeline.core.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF, pointcloud2_message
 
     if (dest / "campaign.yaml").is_file():
         return dest
@@ -59,32 +61,60 @@ def make_synthetic(dest: Path, hours: float = 2.0, rate_hz: float = 10.0, points
             schema = w.register_msgdef(POINTCLOUD2, POINTCLOUD2_MSGDEF)
             for i in range(f0, min(f0 + per_file, n_frames)):
                 k = int(per_frame[i])
-                cols = {c: rng.normal(0, 30, k).astype(np.float32) for c in ("x", "y", "z", "doppler", "power")}
+                cols = {
+                    c: rng.normal(0, 30, k).astype(np.float32)
+                    for c in ("x", "y", "z", "doppler", "power")
+                }
                 stamp = t0 + int(i * 1e9 / rate_hz)
-                msg = pointcloud2_message(stamp, cols, offsets={"x": 0, "y": 4, "z": 8, "doppler": 16, "power": 20},
-                                          point_step=48, extra_fields=(("range", 24, 7), ("alpha", 28, 7)))
+                msg = pointcloud2_message(
+                    stamp,
+                    cols,
+                    offsets={"x": 0, "y": 4, "z": 8, "doppler": 16, "power": 20},
+                    point_step=48,
+                    extra_fields=(("range", 24, 7), ("alpha", 28, 7)),
+                )
                 w.write_message("/radar/points", schema, msg, log_time=stamp, publish_time=stamp)
             w.finish()
     t = np.arange(-60, hours * 3600 + 60, 0.1)
     for drone, phase in (("host", 0.0), ("m300", 1.0)):
         (dest / "flightlogs" / drone).mkdir(parents=True, exist_ok=True)
-        e, n, u = 50 * np.cos(0.01 * t + phase), 50 * np.sin(0.013 * t + phase), 40 + 5 * np.sin(0.02 * t)
+        e, n, u = (
+            50 * np.cos(0.01 * t + phase),
+            50 * np.sin(0.013 * t + phase),
+            40 + 5 * np.sin(0.02 * t),
+        )
         lat, lon, alt = geo.enu_to_geodetic(e, n, u, origin)
         ms = np.round((t - t[0]) * 1000).astype(np.int64)
         secs = (t0 + np.round(t * 1e9).astype(np.int64)) // 1_000_000_000
         dts = np.datetime_as_string(secs.astype("datetime64[s]"), unit="s")
         with open(dest / "flightlogs" / drone / "log.csv", "w") as fh:
-            fh.write("time(millisecond),datetime(utc),latitude,longitude,altitude_above_seaLevel(meters),"
-                     " compass_heading(degrees), pitch(degrees), roll(degrees)\n")
+            fh.write(
+                "time(millisecond),datetime(utc),latitude,longitude,altitude_above_seaLevel(meters),"
+                " compass_heading(degrees), pitch(degrees), roll(degrees)\n"
+            )
             for row in zip(ms, dts, lat, lon, alt, np.mod(t * 3, 360), np.sin(t), np.cos(t)):
-                fh.write(f"{row[0]},{row[1].replace('T', ' ')},{row[2]:.9f},{row[3]:.9f},{row[4]:.3f},"
-                         f"{row[5]:.2f},{row[6]:.2f},{row[7]:.2f}\n")
-    (dest / "campaign.yaml").write_text(yaml.safe_dump({
-        "name": "bench-synthetic", "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), origin)),
-        "radar": {"topic": "/radar/points"},
-        "drones": {"host": {"role": "host", "format": "airdata"},
-                   "m300": {"role": "target", "class": "m300", "format": "airdata",
-                            "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43}}}}))
+                fh.write(
+                    f"{row[0]},{row[1].replace('T', ' ')},{row[2]:.9f},{row[3]:.9f},{row[4]:.3f},"
+                    f"{row[5]:.2f},{row[6]:.2f},{row[7]:.2f}\n"
+                )
+    (dest / "campaign.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "name": "bench-synthetic",
+                "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), origin)),
+                "radar": {"topic": "/radar/points"},
+                "drones": {
+                    "host": {"role": "host", "format": "airdata"},
+                    "m300": {
+                        "role": "target",
+                        "class": "m300",
+                        "format": "airdata",
+                        "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
+                    },
+                },
+            }
+        )
+    )
     return dest
 
 
@@ -97,7 +127,9 @@ def _write_like(tables_dir: Path, scratch: Path) -> float:
     t = time.perf_counter()
     for name, tab in tabs:
         # No dictionary encoding: pyarrow's default tries it on every float column (~8x slower).
-        pq.write_table(tab, scratch / name, compression="zstd", compression_level=3, use_dictionary=False)
+        pq.write_table(
+            tab, scratch / name, compression="zstd", compression_level=3, use_dictionary=False
+        )
     return time.perf_counter() - t
 
 
@@ -114,16 +146,22 @@ def floor_ingest(campaign: Path, out: Path, scratch: Path) -> float:
     for f in sorted((campaign / "flightlogs").glob("*/*.csv")):
         pacsv.read_csv(f)
     read_s = time.perf_counter() - t
-    write_s = _write_like(out / "processed/ingest/points", scratch / "p") + \
-        _write_like(out / "processed/ingest/poses", scratch / "q")
-    print(f"  ingest floor: read {read_s:.2f} s (mcap raw iteration, pyarrow csv), write {write_s:.2f} s")
+    write_s = _write_like(out / "processed/ingest/points", scratch / "p") + _write_like(
+        out / "processed/ingest/poses", scratch / "q"
+    )
+    print(
+        f"  ingest floor: read {read_s:.2f} s (mcap raw iteration, pyarrow csv), "
+        f"write {write_s:.2f} s"
+    )
     return read_s + write_s
 
 
 def floor_sync(out: Path, scratch: Path) -> float:
     t = time.perf_counter()
     for f in sorted((out / "processed/ingest/points").glob("*.parquet")):
-        pq.read_table(f, columns=["recording", "stamp_ns", "point", "x", "y", "z", "range_m", "doppler"])
+        pq.read_table(
+            f, columns=["recording", "stamp_ns", "point", "x", "y", "z", "range_m", "doppler"]
+        )
     for f in sorted((out / "processed/ingest/poses").glob("*.parquet")):
         pq.read_table(f)
     read_s = time.perf_counter() - t
@@ -135,7 +173,9 @@ def floor_sync(out: Path, scratch: Path) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--campaign", type=Path, default=None)
-    ap.add_argument("--estimate-offset", action="store_true", help="run sync with estimate_offset: true")
+    ap.add_argument(
+        "--estimate-offset", action="store_true", help="run sync with estimate_offset: true"
+    )
     ap.add_argument("--no-subprocess", action="store_true", help="skip the `python -m` timings")
     ap.add_argument("--repeat", type=int, default=3, help="repetitions (minimum reported)")
     args = ap.parse_args()
@@ -143,14 +183,17 @@ def main() -> None:
     if campaign is None:
         t = time.perf_counter()
         campaign = make_synthetic(SYNTH)
-        print(f"synthetic paper-size campaign at {campaign} (setup {time.perf_counter() - t:.1f} s)")
+        print(
+            f"synthetic paper-size campaign at {campaign} (setup {time.perf_counter() - t:.1f} s)"
+        )
     from pipeline.ingest import run_ingest
     from pipeline.sync import run_sync
 
     with tempfile.TemporaryDirectory(prefix="bench_ingest_sync_") as tmp:
         out, scratch = Path(tmp) / "out", Path(tmp) / "scratch"
         sp = SyncParams(estimate_offset=args.estimate_offset)
-        runs = []  # (ingest, sync, floor ingest, floor sync) per repetition; the minimum is reported
+        # (ingest, sync, floor ingest, floor sync) per repetition; the minimum is reported
+        runs = []
         for _ in range(args.repeat):
             t = time.perf_counter()
             rep = run_ingest(campaign, out)
@@ -158,30 +201,54 @@ def main() -> None:
             t = time.perf_counter()
             srep = run_sync(campaign, out, sp, LabelGpsParams())
             sync_s = time.perf_counter() - t
-            runs.append((ingest_s, sync_s, floor_ingest(campaign, out, scratch), floor_sync(out, scratch)))
+            runs.append(
+                (ingest_s, sync_s, floor_ingest(campaign, out, scratch), floor_sync(out, scratch))
+            )
         ingest_s, sync_s, fi, fs = (min(r[i] for r in runs) for i in range(4))
         print(f"(min of {args.repeat} runs; the machine is shared, so single runs are noisy)")
         tot = rep["totals"]
-        print(f"campaign {campaign}: {tot['recordings']} recordings, {tot['frames']} frames, "
-              f"{tot['points']} points, {tot['log_rows_kept']} log rows")
+        print(
+            f"campaign {campaign}: {tot['recordings']} recordings, {tot['frames']} frames, "
+            f"{tot['points']} points, {tot['log_rows_kept']} log rows"
+        )
         print(f"ingest  {ingest_s:6.2f} s   floor {fi:5.2f} s   ratio {ingest_s / fi:4.2f}")
-        print(f"sync    {sync_s:6.2f} s   floor {fs:5.2f} s   ratio {sync_s / fs:4.2f}"
-              f"   (estimate_offset={args.estimate_offset})")
+        print(
+            f"sync    {sync_s:6.2f} s   floor {fs:5.2f} s   ratio {sync_s / fs:4.2f}"
+            f"   (estimate_offset={args.estimate_offset})"
+        )
         print(f"ingest + sync (in-process) {ingest_s + sync_s:6.2f} s   (target < 10 s)")
         if args.estimate_offset:
             for d, o in srep["offsets"].items():
-                print(f"  offset {d}: applied {o['applied_s']} s, estimate {o.get('estimate', {}).get('offset_s')}")
+                print(
+                    f"  offset {d}: applied {o['applied_s']} s, "
+                    f"estimate {o.get('estimate', {}).get('offset_s')}"
+                )
         if not args.no_subprocess:
             env = dict(os.environ, PYTHONPATH=str(ROOT))
             walls = []
             for stage in ("ingest", "sync"):
                 t = time.perf_counter()
-                subprocess.run([sys.executable, "-m", f"pipeline.{stage}", "--campaign", str(campaign),
-                                "--out-root", str(out)], check=True, cwd=ROOT, env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                subprocess.run(
+                    [
+                        sys.executable,
+                        "-m",
+                        f"pipeline.{stage}",
+                        "--campaign",
+                        str(campaign),
+                        "--out-root",
+                        str(out),
+                    ],
+                    check=True,
+                    cwd=ROOT,
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
                 walls.append(time.perf_counter() - t)
-            print(f"as `python -m` (incl. interpreter start and imports): ingest {walls[0]:.2f} s, "
-                  f"sync {walls[1]:.2f} s, together {sum(walls):.2f} s")
+            print(
+                f"as `python -m` (incl. interpreter start and imports): ingest {walls[0]:.2f} s, "
+                f"sync {walls[1]:.2f} s, together {sum(walls):.2f} s"
+            )
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from pipeline.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar  # noqa: E402
+from pipeline.core.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar  # noqa: E402
 
 STAGES = ("label_gps", "label_region", "merge_labels")
 ORIGIN = (55.6806, -4.1040, 190.0)
@@ -45,19 +45,49 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
         (camp / d).mkdir(parents=True, exist_ok=True)
     for d in ("ingest/points", "ingest/poses", "sync/points"):
         (root / "processed" / d).mkdir(parents=True, exist_ok=True)
-    (camp / "campaign.yaml").write_text(yaml.safe_dump({
-        "name": "bench", "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
-        "radar": {"topic": "/radar/points"},
-        "drones": {"host": {"role": "host", "format": "airdata"},
-                   "m300": {"role": "target", "class": "m300", "format": "airdata",
-                            "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43}}}}))
+    (camp / "campaign.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "name": "bench",
+                "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
+                "radar": {"topic": "/radar/points"},
+                "drones": {
+                    "host": {"role": "host", "format": "airdata"},
+                    "m300": {
+                        "role": "target",
+                        "class": "m300",
+                        "format": "airdata",
+                        "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
+                    },
+                },
+            }
+        )
+    )
     e_ring = np.array([-800, 800, 800, -800, -800.0])
     n_ring = np.array([300, 300, 700, 700, 300.0])
     la, lo, _ = enu_to_geodetic(e_ring, n_ring, np.zeros(5), ORIGIN)
-    (camp / "regions" / "circuit.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [list(map(list, zip(lo, la)))]},
-         "properties": {"label": "airplane", "min_height_m": 30, "max_height_m": 400,
-                        "min_abs_doppler_mps": 5}}]}))
+    (camp / "regions" / "circuit.geojson").write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "geometry": {
+                            "type": "Polygon",
+                            "coordinates": [list(map(list, zip(lo, la)))],
+                        },
+                        "properties": {
+                            "label": "airplane",
+                            "min_height_m": 30,
+                            "max_height_m": 400,
+                            "min_abs_doppler_mps": 5,
+                        },
+                    }
+                ],
+            }
+        )
+    )
     poses = []
     for k in range(n_recordings):
         rec = f"rec{k:02d}"
@@ -74,48 +104,99 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
         m = cls == 1
         pos[m] = m300[frame[m]] + rng.normal(0, 0.35, (m.sum(), 3))
         m = cls == 2
-        pos[m] = np.c_[rng.uniform(-700, 700, m.sum()), rng.uniform(400, 600, m.sum()), rng.uniform(60, 200, m.sum())]
+        pos[m] = np.c_[
+            rng.uniform(-700, 700, m.sum()),
+            rng.uniform(400, 600, m.sum()),
+            rng.uniform(60, 200, m.sum()),
+        ]
         m = cls == 3
-        pos[m] = np.c_[rng.uniform(-10, 10, m.sum()), rng.uniform(10, 30, m.sum()), rng.uniform(25, 35, m.sum())]
+        pos[m] = np.c_[
+            rng.uniform(-10, 10, m.sum()),
+            rng.uniform(10, 30, m.sum()),
+            rng.uniform(25, 35, m.sum()),
+        ]
         m = cls == 4
         pos[m, 2] = rng.uniform(0, 8, m.sum())
         dop = np.where(np.isin(cls, (1, 3)), rng.normal(0, 2, n), 0.0)
-        dop[cls == 2] = rng.choice([-1, 1], (cls == 2).sum()) * rng.uniform(20, 40, (cls == 2).sum())
+        dop[cls == 2] = rng.choice([-1, 1], (cls == 2).sum()) * rng.uniform(
+            20, 40, (cls == 2).sum()
+        )
         x, y, z = enu_to_radar(pos[:, 0], pos[:, 1], pos[:, 2], 0.0, 0.0, 30.0, 0.0)
         r, az, el = cartesian_to_polar(x, y, z)
         f32 = np.float32
         key = {"recording": [rec] * n, "stamp_ns": stamp, "point": point}
-        pl.DataFrame({**key, "x": x.astype(f32), "y": y.astype(f32), "z": z.astype(f32),
-                      "doppler": dop.astype(f32), "power": rng.uniform(0, 40, n).astype(f32),
-                      "range_m": r.astype(f32), "azimuth_deg": az.astype(f32),
-                      "elevation_deg": el.astype(f32)}).write_parquet(
-            root / f"processed/ingest/points/{rec}.parquet")
-        pl.DataFrame({**key, "t_utc_ns": stamp, "host_e": 0.0, "host_n": 0.0, "host_u": 30.0,
-                      "host_yaw_deg": 0.0, "host_pitch_deg": 0.0, "host_roll_deg": 0.0,
-                      "e": pos[:, 0], "n": pos[:, 1], "u": pos[:, 2], "range_m": r, "doppler": dop,
-                      "m300_e": m300[frame, 0], "m300_n": m300[frame, 1], "m300_u": m300[frame, 2]}).write_parquet(
-            root / f"processed/sync/points/{rec}.parquet")
+        pl.DataFrame(
+            {
+                **key,
+                "x": x.astype(f32),
+                "y": y.astype(f32),
+                "z": z.astype(f32),
+                "doppler": dop.astype(f32),
+                "power": rng.uniform(0, 40, n).astype(f32),
+                "range_m": r.astype(f32),
+                "azimuth_deg": az.astype(f32),
+                "elevation_deg": el.astype(f32),
+            }
+        ).write_parquet(root / f"processed/ingest/points/{rec}.parquet")
+        pl.DataFrame(
+            {
+                **key,
+                "t_utc_ns": stamp,
+                "host_e": 0.0,
+                "host_n": 0.0,
+                "host_u": 30.0,
+                "host_yaw_deg": 0.0,
+                "host_pitch_deg": 0.0,
+                "host_roll_deg": 0.0,
+                "e": pos[:, 0],
+                "n": pos[:, 1],
+                "u": pos[:, 2],
+                "range_m": r,
+                "doppler": dop,
+                "m300_e": m300[frame, 0],
+                "m300_n": m300[frame, 1],
+                "m300_u": m300[frame, 2],
+            }
+        ).write_parquet(root / f"processed/sync/points/{rec}.parquet")
         names = np.array(["ground", "m300", "airplane", "mini", "infrastructure"])
-        pl.DataFrame({"stamp_ns": stamp, "point": point, "label": names[cls], "object": names[cls]}).write_parquet(
-            camp / f"truth/{rec}.parquet")
+        pl.DataFrame(
+            {"stamp_ns": stamp, "point": point, "label": names[cls], "object": names[cls]}
+        ).write_parquet(camp / f"truth/{rec}.parquet")
         man = np.isin(cls, (3, 4))
-        pl.DataFrame({"stamp_ns": stamp[man], "point": point[man], "label": names[cls[man]]}).write_csv(
-            camp / f"labels/{rec}.csv")
+        pl.DataFrame(
+            {"stamp_ns": stamp[man], "point": point[man], "label": names[cls[man]]}
+        ).write_csv(camp / f"labels/{rec}.csv")
         tp = t_frame[::2]
-        poses += [pl.DataFrame({"drone": "host", "t_utc_ns": tp, "e": 0.0, "n": 0.0, "u": 30.0}),
-                  pl.DataFrame({"drone": "m300", "t_utc_ns": tp, "e": m300[::2, 0], "n": m300[::2, 1],
-                                "u": m300[::2, 2]})]
+        poses += [
+            pl.DataFrame({"drone": "host", "t_utc_ns": tp, "e": 0.0, "n": 0.0, "u": 30.0}),
+            pl.DataFrame(
+                {
+                    "drone": "m300",
+                    "t_utc_ns": tp,
+                    "e": m300[::2, 0],
+                    "n": m300[::2, 1],
+                    "u": m300[::2, 2],
+                }
+            ),
+        ]
     poses = pl.concat(poses)
     lat, lon, alt = enu_to_geodetic(poses["e"], poses["n"], poses["u"], ORIGIN)
-    poses.with_columns(lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0,
-                       roll_deg=0.0).write_parquet(root / "processed/ingest/poses/poses.parquet")
+    poses.with_columns(
+        lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0
+    ).write_parquet(root / "processed/ingest/poses/poses.parquet")
     (root / "params.yaml").write_text(yaml.safe_dump({"data": {"campaign": "raw/bench"}}))
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--root", type=Path, help="repo copy with processed/ingest, processed/sync, params.yaml")
-    ap.add_argument("--campaign", type=Path, help="campaign folder (default: data.campaign of the params)")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--root", type=Path, help="repo copy with processed/ingest, processed/sync, params.yaml"
+    )
+    ap.add_argument(
+        "--campaign", type=Path, help="campaign folder (default: data.campaign of the params)"
+    )
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
     root = args.root
@@ -132,23 +213,32 @@ def main() -> None:
         cli += ["--campaign", str(args.campaign.resolve())]
     n = pl.scan_parquet(root / "processed/ingest/points").select(pl.len()).collect().item()
     print(f"returns: {n}  root: {root}")
-    for rep in range(args.repeat):
+    for _ in range(args.repeat):
         total = cpu_total = 0.0
         for stage in STAGES:
             t = time.perf_counter()
             r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            subprocess.run([sys.executable, "-m", f"pipeline.{stage}", *cli], cwd=root, env=env,
-                           check=True, stdout=subprocess.DEVNULL)
+            subprocess.run(
+                [sys.executable, "-m", f"pipeline.{stage}", *cli],
+                cwd=root,
+                env=env,
+                check=True,
+                stdout=subprocess.DEVNULL,
+            )
             dt = time.perf_counter() - t
             r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
             total += dt
             cpu_total += cpu
             print(f"  python -m pipeline.{stage:13s} {dt:6.2f} s wall  {cpu:6.2f} s cpu")
-        print(f"three label stages (subprocesses, imports included): {total:.2f} s wall, "
-              f"{cpu_total:.2f} s cpu (load average now {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+        print(
+            f"three label stages (subprocesses, imports included): {total:.2f} s wall, "
+            f"{cpu_total:.2f} s cpu (load average now {os.getloadavg()[0]:.1f} "
+            f"on {os.cpu_count()} cores)"
+        )
     # the stage bodies alone, in this process (imports already paid)
     import importlib
+
     os.chdir(root)
     body = 0.0
     for stage in STAGES:

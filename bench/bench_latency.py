@@ -7,7 +7,7 @@ Per variant (pointnet, one_tnet, one_tnet_half, no_tnet; random weights, eval mo
 batch-64 throughput, with the matmul peak measured in the same run so the figures can be
 read against the machine. Runtimes:
 
-  torch_fp32   the trained module as pipeline.model_io runs it, fp32
+  torch_fp32   the trained module as pipeline.core.model_io runs it, fp32
   torch_bf16   the same under bf16 autocast (model_io's default for bf16-trained models)
   deploy_fp32  pipeline.export.InferencePointNet (BN folded, pooled biases after the max,
                a few samples at a time so activations stay in cache), fp32
@@ -37,9 +37,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from pipeline.core.model import VARIANTS, build, count_params  # noqa: E402
 from pipeline.export import (  # noqa: E402
-    InferencePointNet, export_onnx, onnx_session, random_windows)
-from pipeline.model import VARIANTS, build, count_params  # noqa: E402
+    InferencePointNet,
+    export_onnx,
+    onnx_session,
+    random_windows,
+)
 
 POINTS, CHANNELS = 256, 5
 TARGET_MS, TARGET_WPS = 3.0, 500.0
@@ -77,34 +81,49 @@ def model_flops(module: torch.nn.Module) -> int:
 def runners(module: torch.nn.Module, onnx_path: Path | None, threads: int, chunk: int):
     def plain(mod, bf16_autocast=False):
         def fn(x):
-            with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16,
-                                                        enabled=bf16_autocast):
+            with (
+                torch.inference_mode(),
+                torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_autocast),
+            ):
                 return mod(torch.from_numpy(x))
+
         return fn
 
-    out = {"torch_fp32": plain(module), "torch_bf16": plain(module, True),
-           "deploy_fp32": plain(InferencePointNet(module, torch.float32, chunk)),
-           "deploy_bf16": plain(InferencePointNet(module, torch.bfloat16, chunk))}
+    out = {
+        "torch_fp32": plain(module),
+        "torch_bf16": plain(module, True),
+        "deploy_fp32": plain(InferencePointNet(module, torch.float32, chunk)),
+        "deploy_bf16": plain(InferencePointNet(module, torch.bfloat16, chunk)),
+    }
     if onnx_path is not None:
         sess = onnx_session(onnx_path, threads)
         out["onnxruntime"] = lambda x: sess.run(["logits"], {"features": x})
     return out
 
 
-def bench_variant(variant: str, threads: int, repeats1: int, repeats64: int,
-                  tmp: Path, with_onnx: bool, chunk: int) -> dict:
+def bench_variant(
+    variant: str,
+    threads: int,
+    repeats1: int,
+    repeats64: int,
+    tmp: Path,
+    with_onnx: bool,
+    chunk: int,
+) -> dict:
     torch.manual_seed(0)
     module = build(variant, CHANNELS, 5).eval()
-    onnx_path = (export_onnx(InferencePointNet(module, torch.float32, None),
-                             tmp / f"{variant}.onnx", POINTS) if with_onnx else None)
+    onnx_path = (
+        export_onnx(InferencePointNet(module, torch.float32, None), tmp / f"{variant}.onnx", POINTS)
+        if with_onnx
+        else None
+    )
     x1 = random_windows(1, POINTS, seed=1)
     x64 = random_windows(64, POINTS, seed=2)
-    res = {"params": count_params(module), "flops_per_window": model_flops(module),
-           "runtimes": {}}
+    res = {"params": count_params(module), "flops_per_window": model_flops(module), "runtimes": {}}
     ref = runners(module, None, threads, chunk)["torch_fp32"](x64).numpy()
     for name, fn in runners(module, onnx_path, threads, chunk).items():
-        t1 = timed(lambda: fn(x1), repeats1, 20)
-        t64 = timed(lambda: fn(x64), repeats64, 3)
+        t1 = timed(lambda fn=fn: fn(x1), repeats1, 20)
+        t64 = timed(lambda fn=fn: fn(x64), repeats64, 3)
         med64 = statistics.median(t64)
         out = fn(x64)
         out = out[0] if isinstance(out, list) else out.float().numpy()
@@ -116,16 +135,19 @@ def bench_variant(variant: str, threads: int, repeats1: int, repeats64: int,
             "b1_p10_ms": 1e3 * float(np.percentile(t1, 10)),
             "b1_p90_ms": 1e3 * float(np.percentile(t1, 90)),
             "b64_windows_per_s": 64 / med64,
-            "b64_p10_p90_windows_per_s": [64 / float(np.percentile(t64, 90)),
-                                          64 / float(np.percentile(t64, 10))],
+            "b64_p10_p90_windows_per_s": [
+                64 / float(np.percentile(t64, 90)),
+                64 / float(np.percentile(t64, 10)),
+            ],
             "b64_gflops": res["flops_per_window"] * 64 / med64 / 1e9,
         }
     return res
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats1", type=int, default=200, help="batch-1 repeats")
@@ -137,49 +159,75 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
 
     peak = {"fp32": matmul_peak(torch.float32), "bf16": matmul_peak(torch.bfloat16)}
-    print(f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
-          f"{args.threads} threads")
-    print(f"matmul peak (2048^3, best of 10): fp32 {peak['fp32']:.0f} GFLOP/s, "
-          f"bf16 {peak['bf16']:.0f} GFLOP/s")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
+        f"{args.threads} threads"
+    )
+    print(
+        f"matmul peak (2048^3, best of 10): fp32 {peak['fp32']:.0f} GFLOP/s, "
+        f"bf16 {peak['bf16']:.0f} GFLOP/s"
+    )
     load_before = os.getloadavg()[0]
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for v in args.variants:
-            results[v] = bench_variant(v, args.threads, args.repeats1, args.repeats64,
-                                       Path(tmp), not args.no_onnx, args.chunk)
+            results[v] = bench_variant(
+                v,
+                args.threads,
+                args.repeats1,
+                args.repeats64,
+                Path(tmp),
+                not args.no_onnx,
+                args.chunk,
+            )
     load_after = os.getloadavg()[0]
-    print(f"load average (1 min) before/after: {load_before:.1f}/{load_after:.1f} on "
-          f"{os.cpu_count()} CPUs{'  <- shared CPU: figures are noisy' if max(load_before, load_after) > 1.5 * args.threads else ''}")
-    hdr = (f"{'variant':<14} {'params':>7} {'MFLOP/w':>8} {'runtime':<12} {'b1 ms':>7} "
-           f"{'(p10-p90)':>13} {'best':>6} {'b64 win/s':>10} {'(p10-p90)':>13} {'best':>6} "
-           f"{'GFLOP/s':>8} {'%peak':>6} {'argmax=':>7}")
+    noisy = max(load_before, load_after) > 1.5 * args.threads
+    print(
+        f"load average (1 min) before/after: {load_before:.1f}/{load_after:.1f} on "
+        f"{os.cpu_count()} CPUs"
+        f"{'  <- shared CPU: figures are noisy' if noisy else ''}"
+    )
+    hdr = (
+        f"{'variant':<14} {'params':>7} {'MFLOP/w':>8} {'runtime':<12} {'b1 ms':>7} "
+        f"{'(p10-p90)':>13} {'best':>6} {'b64 win/s':>10} {'(p10-p90)':>13} {'best':>6} "
+        f"{'GFLOP/s':>8} {'%peak':>6} {'argmax=':>7}"
+    )
     print(hdr)
     print("-" * len(hdr))
     for v, r in results.items():
         for name, t in r["runtimes"].items():
             pk = peak["bf16" if name.endswith("bf16") else "fp32"]
-            print(f"{v:<14} {r['params'] / 1e6:>6.2f}M {r['flops_per_window'] / 1e6:>8.0f} "
-                  f"{name:<12} {t['b1_median_ms']:>7.2f} "
-                  f"{t['b1_p10_ms']:>6.2f}-{t['b1_p90_ms']:<6.2f} {t['b1_best_ms']:>6.2f} "
-                  f"{t['b64_windows_per_s']:>10.0f} "
-                  f"{t['b64_p10_p90_windows_per_s'][0]:>6.0f}-"
-                  f"{t['b64_p10_p90_windows_per_s'][1]:<6.0f} "
-                  f"{t['b64_best_windows_per_s']:>6.0f} "
-                  f"{t['b64_gflops']:>8.0f} {100 * t['b64_gflops'] / pk:>5.0f}% "
-                  f"{t['argmax_vs_torch_fp32']:>7.4f}")
+            print(
+                f"{v:<14} {r['params'] / 1e6:>6.2f}M {r['flops_per_window'] / 1e6:>8.0f} "
+                f"{name:<12} {t['b1_median_ms']:>7.2f} "
+                f"{t['b1_p10_ms']:>6.2f}-{t['b1_p90_ms']:<6.2f} {t['b1_best_ms']:>6.2f} "
+                f"{t['b64_windows_per_s']:>10.0f} "
+                f"{t['b64_p10_p90_windows_per_s'][0]:>6.0f}-"
+                f"{t['b64_p10_p90_windows_per_s'][1]:<6.0f} "
+                f"{t['b64_best_windows_per_s']:>6.0f} "
+                f"{t['b64_gflops']:>8.0f} {100 * t['b64_gflops'] / pk:>5.0f}% "
+                f"{t['argmax_vs_torch_fp32']:>7.4f}"
+            )
     if "one_tnet" in results:
         rt = results["one_tnet"]["runtimes"]
         n1 = min(rt, key=lambda k: rt[k]["b1_median_ms"])
         n64 = max(rt, key=lambda k: rt[k]["b64_windows_per_s"])
         best1, best64 = rt[n1]["b1_median_ms"], rt[n64]["b64_windows_per_s"]
-        print(f"one_tnet targets (medians): batch-1 {best1:.2f} ms with {n1} (target <= "
-              f"{TARGET_MS} ms: {'met' if best1 <= TARGET_MS else 'NOT met'}), batch-64 "
-              f"{best64:.0f} windows/s with {n64} (target >= {TARGET_WPS:.0f}: "
-              f"{'met' if best64 >= TARGET_WPS else 'NOT met'}); real-time budget 200 ms/window")
+        print(
+            f"one_tnet targets (medians): batch-1 {best1:.2f} ms with {n1} (target <= "
+            f"{TARGET_MS} ms: {'met' if best1 <= TARGET_MS else 'NOT met'}), batch-64 "
+            f"{best64:.0f} windows/s with {n64} (target >= {TARGET_WPS:.0f}: "
+            f"{'met' if best64 >= TARGET_WPS else 'NOT met'}); real-time budget 200 ms/window"
+        )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"matmul_peak_gflops": peak, "threads": args.threads,
-                                               "results": results}, indent=2, sort_keys=True))
+        Path(args.json).write_text(
+            json.dumps(
+                {"matmul_peak_gflops": peak, "threads": args.threads, "results": results},
+                indent=2,
+                sort_keys=True,
+            )
+        )
     return 0
 
 

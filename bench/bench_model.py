@@ -20,8 +20,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere
 
-from pipeline.model import VARIANTS, build, count_params, orthogonality_loss, ORTHO_WEIGHT  # noqa: E402
-from pipeline.train import keep_freed_memory  # noqa: E402
+from pipeline.core.model import ORTHO_WEIGHT, VARIANTS, build, count_params, orthogonality_loss  # noqa: E402
+from pipeline.core.runtime import keep_freed_memory  # noqa: E402
 
 
 def _autocast(precision: str):
@@ -86,8 +86,11 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=7)
     ap.add_argument("--compile", action="store_true")
-    ap.add_argument("--no-malloc-tuning", action="store_true",
-                    help="leave glibc's mmap threshold alone (train.keep_freed_memory off)")
+    ap.add_argument(
+        "--no-malloc-tuning",
+        action="store_true",
+        help="leave glibc's mmap threshold alone (train.keep_freed_memory off)",
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # as pipeline.train.setup_torch
@@ -95,19 +98,25 @@ def main() -> None:
         keep_freed_memory()
     import os
 
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, compile {args.compile}, "
-          f"load average {os.getloadavg()[0]:.1f} (other jobs share these cores)")
+    print(
+        f"torch {torch.__version__}, threads {torch.get_num_threads()}, compile {args.compile}, "
+        f"load average {os.getloadavg()[0]:.1f} (other jobs share these cores)"
+    )
     for name, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32)):
         print(f"matmul peak {name}: {matmul_peak(dt):8.1f} GFLOP/s (2048^3 mm, median)")
-    print(f"{'variant':15s} {'params':>9s} {'prec':>5s} {'train step ms':>14s} {'infer win/s':>12s}")
+    print(
+        f"{'variant':15s} {'params':>9s} {'prec':>5s} {'train step ms':>14s} {'infer win/s':>12s}"
+    )
     for v in args.variants:
         n = count_params(build(v))
         for prec in args.precisions:
             step_s, wps = bench_variant(v, prec, args.compile, args.steps)
             print(f"{v:15s} {n:9d} {prec:>5s} {step_s * 1e3:14.1f} {wps:12.0f}", flush=True)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
-    print("targets: one_tnet bf16 train step <= 200 ms (batch 32 x 256); inference >= 500 win/s "
-          "(batch 64, bf16)")
+    print(
+        "targets: one_tnet bf16 train step <= 200 ms (batch 32 x 256); inference >= 500 win/s "
+        "(batch 64, bf16)"
+    )
 
 
 if __name__ == "__main__":

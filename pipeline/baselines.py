@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
 
 WINDOWS_DIR = Path("processed/windows")
 MODELS_DIR = Path("models")
@@ -38,8 +38,9 @@ def sample_unique_mask(point_index: np.ndarray) -> np.ndarray:
     return mask
 
 
-def training_points(features: np.ndarray, labels: np.ndarray, point_index: np.ndarray,
-                    max_points: int, seed: int) -> tuple[np.ndarray, np.ndarray, dict]:
+def training_points(
+    features: np.ndarray, labels: np.ndarray, point_index: np.ndarray, max_points: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """Per-point rows (M, 5) float32 and labels (M,) for the baselines, plus counts."""
     mask = sample_unique_mask(point_index)
     x = features[mask]
@@ -50,17 +51,22 @@ def training_points(features: np.ndarray, labels: np.ndarray, point_index: np.nd
         keep = np.sort(rng.choice(y.size, size=max_points, replace=False))
         x, y = x[keep], y[keep]
     counts["rows_used"] = int(y.size)
-    counts["rows_per_class"] = {n: int(c) for n, c in
-                                zip(CLASS_NAMES, np.bincount(y, minlength=NUM_CLASSES))}
+    counts["rows_per_class"] = {
+        n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(y, minlength=NUM_CLASSES))
+    }
     return np.ascontiguousarray(x, dtype=np.float32), y, counts
 
 
 def fit_random_forest(x: np.ndarray, y: np.ndarray, p):
     from sklearn.ensemble import RandomForestClassifier
 
-    rf = RandomForestClassifier(n_estimators=p.n_estimators, max_depth=p.max_depth,
-                                min_samples_leaf=p.min_samples_leaf, n_jobs=N_JOBS,
-                                random_state=p.seed)
+    rf = RandomForestClassifier(
+        n_estimators=p.n_estimators,
+        max_depth=p.max_depth,
+        min_samples_leaf=p.min_samples_leaf,
+        n_jobs=N_JOBS,
+        random_state=p.seed,
+    )
     rf.fit(x, y)
     return rf
 
@@ -70,17 +76,33 @@ def fit_xgboost(x: np.ndarray, y: np.ndarray, p):
 
     # xgb.train with num_class fixed, so a class absent from training keeps its column.
     booster = xgb.train(
-        {"objective": "multi:softprob", "num_class": NUM_CLASSES, "tree_method": "hist",
-         "max_depth": p.max_depth, "eta": p.learning_rate, "nthread": N_JOBS, "seed": p.seed,
-         "eval_metric": "mlogloss"},
-        xgb.DMatrix(x, label=y, nthread=N_JOBS), num_boost_round=p.n_estimators)
+        {
+            "objective": "multi:softprob",
+            "num_class": NUM_CLASSES,
+            "tree_method": "hist",
+            "max_depth": p.max_depth,
+            "eta": p.learning_rate,
+            "nthread": N_JOBS,
+            "seed": p.seed,
+            "eval_metric": "mlogloss",
+        },
+        xgb.DMatrix(x, label=y, nthread=N_JOBS),
+        num_boost_round=p.n_estimators,
+    )
     return booster
 
 
 def meta(name: str, scaling: dict, window: dict, params: dict, counts: dict) -> dict:
-    return {"name": name, "kind": name, "class_names": list(CLASS_NAMES),
-            "features": list(FEATURES), "scale": [float(s) for s in scaling["scale"]],
-            "window": window, "params": params, "training_rows": counts}
+    return {
+        "name": name,
+        "kind": name,
+        "class_names": list(CLASS_NAMES),
+        "features": list(FEATURES),
+        "scale": [float(s) for s in scaling["scale"]],
+        "window": window,
+        "params": params,
+        "training_rows": counts,
+    }
 
 
 def main() -> None:
@@ -88,8 +110,8 @@ def main() -> None:
 
     import joblib
 
-    from pipeline.io import reset_dir, write_json
-    from pipeline.params import load_params
+    from pipeline.core.io import reset_dir, write_json
+    from pipeline.core.params import load_params
     from pipeline.train import load_samples, load_scaling
 
     params = load_params()
@@ -98,20 +120,29 @@ def main() -> None:
     train = load_samples(WINDOWS_DIR / "train.npz")
     if "point_index" not in train.extra:
         raise ValueError(f"{WINDOWS_DIR / 'train.npz'}: no `point_index` array")
-    window = {"length_ms": params.window.length_ms, "points": params.window.points,
-              "seed": params.window.seed}
+    window = {
+        "length_ms": params.window.length_ms,
+        "points": params.window.points,
+        "seed": params.window.seed,
+    }
 
     for name, sub, fit, save in (
-        ("random_forest", p.random_forest, fit_random_forest,
-         lambda m, d: joblib.dump(m, d / "model.joblib", compress=3)),
+        (
+            "random_forest",
+            p.random_forest,
+            fit_random_forest,
+            lambda m, d: joblib.dump(m, d / "model.joblib", compress=3),
+        ),
         ("xgboost", p.xgboost, fit_xgboost, lambda m, d: m.save_model(d / "model.ubj")),
     ):
-        x, y, counts = training_points(train.features, train.labels, train.extra["point_index"],
-                                       sub.max_train_points, sub.seed)
+        x, y, counts = training_points(
+            train.features, train.labels, train.extra["point_index"], sub.max_train_points, sub.seed
+        )
         t0 = time.perf_counter()
         model = fit(x, y, sub)
-        print(f"train_baselines: {name} fitted on {y.size} rows in "
-              f"{time.perf_counter() - t0:.1f} s")
+        print(
+            f"train_baselines: {name} fitted on {y.size} rows in {time.perf_counter() - t0:.1f} s"
+        )
         out = reset_dir(MODELS_DIR / name)
         save(model, out)
         write_json(meta(name, scaling, window, sub.model_dump(), counts), out / "meta.json")

@@ -18,7 +18,7 @@ Outputs: reports/characterisation/{*.png, coverage.json, README.md}.
 from __future__ import annotations
 
 import sys
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import matplotlib
@@ -29,11 +29,11 @@ import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from pipeline.cli import stage_args
-from pipeline.campaign import load_campaign  # noqa: E402
-from pipeline.io import read_table, reset_dir, write_json, write_text  # noqa: E402
-from pipeline.params import CharacteriseParams, load_params  # noqa: E402
-from pipeline.schema import CLASS_DISPLAY, CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY  # noqa: E402
+from pipeline.core.campaign import load_campaign  # noqa: E402
+from pipeline.core.cli import stage_args
+from pipeline.core.io import read_table, reset_dir, write_json, write_text  # noqa: E402
+from pipeline.core.params import CharacteriseParams, load_params  # noqa: E402
+from pipeline.core.schema import CLASS_DISPLAY, CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY  # noqa: E402
 
 LABELED = "processed/labeled/points"
 SYNC_POINTS = "processed/sync/points"
@@ -41,8 +41,13 @@ POSES = "processed/ingest/poses"
 OUT_DIR = "reports/characterisation"
 # Returns closer than this fraction of the class's max range count as "short range".
 SHORT_RANGE_FRACTION = 0.5
-COLOURS = {"ground": "#b0b0b0", "m300": "#d62728", "airplane": "#1f77b4", "mini": "#ff7f0e",
-           "infrastructure": "#2ca02c"}
+COLOURS = {
+    "ground": "#b0b0b0",
+    "m300": "#d62728",
+    "airplane": "#1f77b4",
+    "mini": "#ff7f0e",
+    "infrastructure": "#2ca02c",
+}
 N_POWER_BANDS = 4
 MAX_TRACK_GAP_S = 1.0
 DPI = 90
@@ -50,8 +55,10 @@ DPI = 90
 
 # ---------------------------------------------------------------- pure computations
 
-def boundary(angle_deg: np.ndarray, range_m: np.ndarray, bin_deg: float,
-             lim_deg: float = 90.0) -> dict:
+
+def boundary(
+    angle_deg: np.ndarray, range_m: np.ndarray, bin_deg: float, lim_deg: float = 90.0
+) -> dict:
     """Coverage boundary: the largest range per angle bin (bins of ``bin_deg`` over +-lim).
 
     Returns bin centres, max range (nan where a bin is empty) and return counts per bin.
@@ -68,17 +75,25 @@ def boundary(angle_deg: np.ndarray, range_m: np.ndarray, bin_deg: float,
     q99 = np.full(nb, np.nan)
     order = np.argsort(idx[ok], kind="stable")
     groups = np.split(range_m[ok][order], np.cumsum(counts)[:-1])
-    for k, g in enumerate(groups):     # a loop over angle bins, not points
+    for k, g in enumerate(groups):  # a loop over angle bins, not points
         if g.size:
             q99[k] = np.quantile(g, 0.99)
-    return {"centre_deg": (edges[:-1] + edges[1:]) / 2, "max_range_m": max_r, "q99_range_m": q99,
-            "returns": counts}
+    return {
+        "centre_deg": (edges[:-1] + edges[1:]) / 2,
+        "max_range_m": max_r,
+        "q99_range_m": q99,
+        "returns": counts,
+    }
 
 
 def extent_by_range(range_m: np.ndarray, angle_deg: np.ndarray, bin_m: float) -> dict:
     """Largest |angle| per range bin: how wide the target is seen at each distance."""
     if range_m.size == 0:
-        return {"range_lo_m": np.zeros(0), "max_abs_angle_deg": np.zeros(0), "returns": np.zeros(0, int)}
+        return {
+            "range_lo_m": np.zeros(0),
+            "max_abs_angle_deg": np.zeros(0),
+            "returns": np.zeros(0, int),
+        }
     nb = int(np.floor(range_m.max() / bin_m)) + 1
     idx = np.clip((range_m // bin_m).astype(np.int64), 0, nb - 1)
     ext = np.full(nb, -np.inf)
@@ -103,34 +118,52 @@ def coverage(range_m, azimuth_deg, elevation_deg, power, p: CharacteriseParams) 
         return out
     max_r = float(r.max())
     short = r <= SHORT_RANGE_FRACTION * max_r
-    out.update({
-        "max_range_m": _r(max_r), "range_q99_m": _r(np.quantile(r, 0.99)),
-        "range_q999_m": _r(np.quantile(r, 0.999)),
-        "min_range_m": _r(r.min()),
-        "azimuth_min_deg": _r(az.min()), "azimuth_max_deg": _r(az.max()),
-        "azimuth_extent_deg": _r(np.abs(az).max()),
-        "azimuth_extent_q99_deg": _r(np.quantile(np.abs(az), 0.99)),
-        "azimuth_extent_short_range_deg": _r(np.abs(az[short]).max()) if short.any() else None,
-        "elevation_min_deg": _r(el.min()), "elevation_max_deg": _r(el.max()),
-        "elevation_extent_deg": _r(np.abs(el).max()),
-        "elevation_extent_q99_deg": _r(np.quantile(np.abs(el), 0.99)),
-        "elevation_extent_short_range_deg": _r(np.abs(el[short]).max()) if short.any() else None,
-        "short_range_m": _r(SHORT_RANGE_FRACTION * max_r),
-        "power_db": {"q10": _r(np.quantile(pw, 0.1)), "median": _r(np.median(pw)),
-                     "q90": _r(np.quantile(pw, 0.9))},
-    })
+    out.update(
+        {
+            "max_range_m": _r(max_r),
+            "range_q99_m": _r(np.quantile(r, 0.99)),
+            "range_q999_m": _r(np.quantile(r, 0.999)),
+            "min_range_m": _r(r.min()),
+            "azimuth_min_deg": _r(az.min()),
+            "azimuth_max_deg": _r(az.max()),
+            "azimuth_extent_deg": _r(np.abs(az).max()),
+            "azimuth_extent_q99_deg": _r(np.quantile(np.abs(az), 0.99)),
+            "azimuth_extent_short_range_deg": _r(np.abs(az[short]).max()) if short.any() else None,
+            "elevation_min_deg": _r(el.min()),
+            "elevation_max_deg": _r(el.max()),
+            "elevation_extent_deg": _r(np.abs(el).max()),
+            "elevation_extent_q99_deg": _r(np.quantile(np.abs(el), 0.99)),
+            "elevation_extent_short_range_deg": _r(np.abs(el[short]).max())
+            if short.any()
+            else None,
+            "short_range_m": _r(SHORT_RANGE_FRACTION * max_r),
+            "power_db": {
+                "q10": _r(np.quantile(pw, 0.1)),
+                "median": _r(np.median(pw)),
+                "q90": _r(np.quantile(pw, 0.9)),
+            },
+        }
+    )
     for plane, ang in (("azimuth", az), ("elevation", el)):
         b = boundary(ang, r, p.angle_bin_deg)
         keep = b["returns"] > 0
         out[f"{plane}_boundary"] = [
             {"angle_deg": _r(c), "max_range_m": _r(m), "q99_range_m": _r(q), "returns": int(k)}
-            for c, m, q, k in zip(b["centre_deg"][keep], b["max_range_m"][keep], b["q99_range_m"][keep],
-                                  b["returns"][keep])]
+            for c, m, q, k in zip(
+                b["centre_deg"][keep],
+                b["max_range_m"][keep],
+                b["q99_range_m"][keep],
+                b["returns"][keep],
+            )
+        ]
         x = extent_by_range(r, ang, p.range_bin_m)
         keep = x["returns"] > 0
         out[f"{plane}_extent_by_range"] = [
             {"range_lo_m": _r(lo), "max_abs_angle_deg": _r(m), "returns": int(k)}
-            for lo, m, k in zip(x["range_lo_m"][keep], x["max_abs_angle_deg"][keep], x["returns"][keep])]
+            for lo, m, k in zip(
+                x["range_lo_m"][keep], x["max_abs_angle_deg"][keep], x["returns"][keep]
+            )
+        ]
     return out
 
 
@@ -157,18 +190,29 @@ def track_range(t_ns: np.ndarray, host: pl.DataFrame, target: pl.DataFrame) -> n
 
 # ---------------------------------------------------------------- figures
 
+
 def _fan(ax, ang_deg, r, b, colour, label):
     a = np.radians(ang_deg)
     big = r.size > 5000
-    ax.scatter(r * np.cos(a), r * np.sin(a), s=2 if big else 8, c=colour, alpha=0.25 if big else 0.7,
-               linewidths=0, rasterized=True, label=f"{label} returns")
+    ax.scatter(
+        r * np.cos(a),
+        r * np.sin(a),
+        s=2 if big else 8,
+        c=colour,
+        alpha=0.25 if big else 0.7,
+        linewidths=0,
+        rasterized=True,
+        label=f"{label} returns",
+    )
     bx, by = boundary_outline(b)
     ax.plot(bx, by, color="k", lw=1.1, label="coverage boundary (max range per bin)")
     bx, by = boundary_outline(b, key="q99_range_m")
     ax.plot(bx, by, color="k", lw=0.9, ls="--", label="99 % of returns per bin within")
 
 
-def boundary_outline(b: dict, arc_points: int = 6, key: str = "max_range_m") -> tuple[np.ndarray, np.ndarray]:
+def boundary_outline(
+    b: dict, arc_points: int = 6, key: str = "max_range_m"
+) -> tuple[np.ndarray, np.ndarray]:
     """The boundary as drawn: an arc at the max range across each seen bin, closed at the
     radar (empty bins between seen ones drop to the radar)."""
     seen = np.flatnonzero(np.isfinite(b[key]))
@@ -190,7 +234,7 @@ def boundary_outline(b: dict, arc_points: int = 6, key: str = "max_range_m") -> 
 
 def _legend(ax, **kw):
     leg = ax.legend(**kw)
-    for h in leg.legend_handles:   # readable markers whatever the plotted sizes
+    for h in leg.legend_handles:  # readable markers whatever the plotted sizes
         if hasattr(h, "set_sizes"):
             h.set_sizes([20])
             h.set_alpha(1.0)
@@ -213,8 +257,11 @@ def detection_area_figure(data: dict[str, dict], p: CharacteriseParams, path: Pa
             ax.set_xlabel("forward (m)")
             ax.set_ylabel("left offset (m)" if plane == "azimuth" else "up offset (m)")
             ext = cov[f"{plane}_extent_deg"]
-            ax.set_title(f"{CLASS_DISPLAY[c]}: {plane} plane\nmax range {cov['max_range_m']} m, "
-                         f"|{plane[:2]}| <= {ext} deg", fontsize=9)
+            ax.set_title(
+                f"{CLASS_DISPLAY[c]}: {plane} plane\nmax range {cov['max_range_m']} m, "
+                f"|{plane[:2]}| <= {ext} deg",
+                fontsize=9,
+            )
             ax.grid(alpha=0.3)
             if i == 0 and j == 0:
                 _legend(ax, fontsize=7, loc="lower right")
@@ -224,15 +271,18 @@ def detection_area_figure(data: dict[str, dict], p: CharacteriseParams, path: Pa
     plt.close(fig)
 
 
-def power_rose_figure(c: str, d: dict, power_edges: np.ndarray, p: CharacteriseParams,
-                      path: Path) -> None:
+def power_rose_figure(
+    c: str, d: dict, power_edges: np.ndarray, p: CharacteriseParams, path: Path
+) -> None:
     """Stacked polar histogram of returns per angle bin, stacked by power band."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.6), subplot_kw={"projection": "polar"})
     cmap = plt.get_cmap("viridis", N_POWER_BANDS)
     band = np.clip(np.digitize(d["pw"], power_edges[1:-1]), 0, N_POWER_BANDS - 1)
     el_lim = float(min(90.0, 5.0 * np.ceil((np.abs(d["el"]).max(initial=0.0) + 1.0) / 5.0)))
-    for ax, plane, ang, lim in ((axes[0], "azimuth", d["az"], 90.0),
-                                (axes[1], "elevation", d["el"], max(el_lim, 20.0))):
+    for ax, plane, ang, lim in (
+        (axes[0], "azimuth", d["az"], 90.0),
+        (axes[1], "elevation", d["el"], max(el_lim, 20.0)),
+    ):
         edges = np.arange(-lim, lim + p.angle_bin_deg / 2, p.angle_bin_deg)
         width = np.radians(p.angle_bin_deg)
         bottom = np.zeros(edges.size - 1)
@@ -240,9 +290,16 @@ def power_rose_figure(c: str, d: dict, power_edges: np.ndarray, p: CharacteriseP
         for k in range(N_POWER_BANDS):
             h, _ = np.histogram(ang[band == k], bins=edges)
             frac = 100.0 * h / total
-            ax.bar(np.radians(edges[:-1] + p.angle_bin_deg / 2), frac, width=width, bottom=bottom,
-                   color=cmap(k), edgecolor="white", linewidth=0.3,
-                   label=f"{power_edges[k]:.0f} to {power_edges[k + 1]:.0f} dB")
+            ax.bar(
+                np.radians(edges[:-1] + p.angle_bin_deg / 2),
+                frac,
+                width=width,
+                bottom=bottom,
+                color=cmap(k),
+                edgecolor="white",
+                linewidth=0.3,
+                label=f"{power_edges[k]:.0f} to {power_edges[k + 1]:.0f} dB",
+            )
             bottom += frac
         # azimuth: forward up, positive (left) to the left; elevation: forward right, up up
         ax.set_theta_zero_location("N" if plane == "azimuth" else "E")
@@ -256,8 +313,14 @@ def power_rose_figure(c: str, d: dict, power_edges: np.ndarray, p: CharacteriseP
     plt.close(fig)
 
 
-def recording_figure(rec: str, pts: pl.DataFrame, host: pl.DataFrame,
-                     targets: dict[str, pl.DataFrame], p: CharacteriseParams, path: Path) -> dict:
+def recording_figure(
+    rec: str,
+    pts: pl.DataFrame,
+    host: pl.DataFrame,
+    targets: dict[str, pl.DataFrame],
+    p: CharacteriseParams,
+    path: Path,
+) -> dict:
     """Bird's-eye view (top) and returns/s by class with the targets' GPS range (bottom)."""
     t = pts["t_utc_ns"].to_numpy()
     t0, t1 = int(t.min()), int(t.max())
@@ -268,26 +331,49 @@ def recording_figure(rec: str, pts: pl.DataFrame, host: pl.DataFrame,
         sel = np.flatnonzero((lab == i) & np.isfinite(e))
         if sel.size == 0:
             continue
-        if sel.size > p.plot_max_points:   # deterministic thinning of the bulk classes
+        if sel.size > p.plot_max_points:  # deterministic thinning of the bulk classes
             sel = sel[:: int(np.ceil(sel.size / p.plot_max_points))]
-        ax.scatter(e[sel], n[sel], s=1.5 if c == DEFAULT_CLASS else 4, c=COLOURS[c],
-                   alpha=0.5 if c == DEFAULT_CLASS else 0.9, linewidths=0, rasterized=True,
-                   zorder=1 if c == DEFAULT_CLASS else 3,
-                   label=f"{CLASS_DISPLAY[c]} ({int((lab == i).sum())})")
+        ax.scatter(
+            e[sel],
+            n[sel],
+            s=1.5 if c == DEFAULT_CLASS else 4,
+            c=COLOURS[c],
+            alpha=0.5 if c == DEFAULT_CLASS else 0.9,
+            linewidths=0,
+            rasterized=True,
+            zorder=1 if c == DEFAULT_CLASS else 3,
+            label=f"{CLASS_DISPLAY[c]} ({int((lab == i).sum())})",
+        )
     in_rec = lambda df: df.filter(pl.col("t_utc_ns").is_between(t0, t1))  # noqa: E731
     h = in_rec(host)
     if h.height:
         ax.plot(h["e"], h["n"], color="m", lw=0.8, zorder=1)
         step = max(1, h.height // 15)
-        ax.scatter(h["e"][::step], h["n"][::step], marker="^", c="m", s=30, zorder=5,
-                   label="host (radar) position")
+        ax.scatter(
+            h["e"][::step],
+            h["n"][::step],
+            marker="^",
+            c="m",
+            s=30,
+            zorder=5,
+            label="host (radar) position",
+        )
     for name, tdf in targets.items():
         g = in_rec(tdf)
         if g.height:
             step = max(1, g.height // 40)
             ax.plot(g["e"], g["n"], color="b", lw=0.5, alpha=0.6, zorder=1)
-            ax.scatter(g["e"][::step], g["n"][::step], marker="+", c="b", s=14, zorder=4,
-                       linewidths=0.6, alpha=0.8, label=f"{name} GPS track")
+            ax.scatter(
+                g["e"][::step],
+                g["n"][::step],
+                marker="+",
+                c="b",
+                s=14,
+                zorder=4,
+                linewidths=0.6,
+                alpha=0.8,
+                label=f"{name} GPS track",
+            )
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
@@ -304,10 +390,16 @@ def recording_figure(rec: str, pts: pl.DataFrame, host: pl.DataFrame,
             continue
         hcount, _ = np.histogram(sec[lab == i], bins=edges)
         rates[c] = int(hcount.max())
-        axt.step(edges[:-1], np.where(hcount > 0, hcount, np.nan), where="post", color=COLOURS[c],
-                 lw=1.0, label=CLASS_DISPLAY[c])
+        axt.step(
+            edges[:-1],
+            np.where(hcount > 0, hcount, np.nan),
+            where="post",
+            color=COLOURS[c],
+            lw=1.0,
+            label=CLASS_DISPLAY[c],
+        )
     axt.set_yscale("log")
-    start = datetime.fromtimestamp(t0 / 1e9, timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+    start = datetime.fromtimestamp(t0 / 1e9, UTC).strftime("%Y-%m-%d %H:%M:%S")
     axt.set_xlabel(f"time since the first return (s), {start} UTC")
     axt.set_ylabel("returns per second")
     axt.grid(alpha=0.3)
@@ -332,36 +424,59 @@ def recording_figure(rec: str, pts: pl.DataFrame, host: pl.DataFrame,
 
 
 def readme(cov: dict, figures: dict) -> str:
-    lines = ["# Sensor characterisation", "",
-             "Measured from the labelled returns (the paper's Figures 4 and 5). Angles are the radar",
-             "frame's azimuth (positive left) and elevation (positive up); the coverage boundary is",
-             "the largest range seen per angle bin. Short range = within "
-             f"{SHORT_RANGE_FRACTION:.0%} of the class's max range.", "",
-             "| class | returns | max range (m) | range q99.9 (m) | range q99 (m) | azimuth extent (deg) | "
-             "azimuth at short range (deg) | elevation extent (deg) | elevation at short range (deg) | "
-             "median power (dB) |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "# Sensor characterisation",
+        "",
+        "Measured from the labelled returns (the paper's Figures 4 and 5). Angles are the radar",
+        "frame's azimuth (positive left) and elevation (positive up); the coverage boundary is",
+        "the largest range seen per angle bin. Short range = within "
+        f"{SHORT_RANGE_FRACTION:.0%} of the class's max range.",
+        "",
+        "| class | returns | max range (m) | range q99.9 (m) | range q99 (m) "
+        "| azimuth extent (deg) | "
+        "azimuth at short range (deg) | elevation extent (deg) | elevation at short range (deg) | "
+        "median power (dB) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for c, v in cov["classes"].items():
-        lines.append(f"| {CLASS_DISPLAY[c]} | {v['returns']} | {v['max_range_m']} | {v['range_q999_m']} | "
-                     f"{v['range_q99_m']} | "
-                     f"{v['azimuth_extent_deg']} | {v['azimuth_extent_short_range_deg']} | "
-                     f"{v['elevation_extent_deg']} | {v['elevation_extent_short_range_deg']} | "
-                     f"{v['power_db']['median']} |")
+        lines.append(
+            f"| {CLASS_DISPLAY[c]} | {v['returns']} | {v['max_range_m']} | {v['range_q999_m']} | "
+            f"{v['range_q99_m']} | "
+            f"{v['azimuth_extent_deg']} | {v['azimuth_extent_short_range_deg']} | "
+            f"{v['elevation_extent_deg']} | {v['elevation_extent_short_range_deg']} | "
+            f"{v['power_db']['median']} |"
+        )
     if cov["skipped_classes"]:
-        lines += ["", "Not characterised (fewer than min_returns returns): "
-                  + ", ".join(f"{k} ({v})" for k, v in cov["skipped_classes"].items())]
-    lines += ["", "## Detection areas", "", f"![detection areas]({figures['detection_areas']})", "",
-              "## Power (RCS proxy) by angle", ""]
+        lines += [
+            "",
+            "Not characterised (fewer than min_returns returns): "
+            + ", ".join(f"{k} ({v})" for k, v in cov["skipped_classes"].items()),
+        ]
+    lines += [
+        "",
+        "## Detection areas",
+        "",
+        f"![detection areas]({figures['detection_areas']})",
+        "",
+        "## Power (RCS proxy) by angle",
+        "",
+    ]
     for c, f in figures["power_rose"].items():
         lines += [f"### {CLASS_DISPLAY[c]}", "", f"![power rose {c}]({f})", ""]
-    lines += ["## Recordings: bird's-eye view and returns over time", "",
-              "Look for returns coloured as a target far from its GPS track, or target returns",
-              "left as ground near it (the paper's manual check).", ""]
+    lines += [
+        "## Recordings: bird's-eye view and returns over time",
+        "",
+        "Look for returns coloured as a target far from its GPS track, or target returns",
+        "left as ground near it (the paper's manual check).",
+        "",
+    ]
     for rec, f in figures["recordings"].items():
         lines += [f"### {rec}", "", f"![{rec}]({f})", ""]
     return "\n".join(lines)
 
 
 # ---------------------------------------------------------------- stage
+
 
 def main(argv: list[str] | None = None) -> None:
     args = stage_args(argv, "characterise", __doc__)
@@ -370,14 +485,18 @@ def main(argv: list[str] | None = None) -> None:
     p = params.characterise
     campaign = load_campaign(args.campaign or params.data.campaign)
     target_drones = list(campaign.targets)
-    pts = read_table(root / LABELED, columns=[*KEY, "range_m", "azimuth_deg", "elevation_deg", "power",
-                                       "e", "n", "label"])
+    pts = read_table(
+        root / LABELED,
+        columns=[*KEY, "range_m", "azimuth_deg", "elevation_deg", "power", "e", "n", "label"],
+    )
     sync = read_table(root / SYNC_POINTS, columns=[*KEY, "t_utc_ns"])
-    if sync.select(KEY).equals(pts.select(KEY)):   # the usual case: both in key order
+    if sync.select(KEY).equals(pts.select(KEY)):  # the usual case: both in key order
         pts = pts.with_columns(sync["t_utc_ns"])
     else:
         pts = pts.join(sync, on=list(KEY), how="left", maintain_order="left")
-    poses = read_table(root / POSES, columns=["drone", "t_utc_ns", "e", "n", "u"]).sort("drone", "t_utc_ns")
+    poses = read_table(root / POSES, columns=["drone", "t_utc_ns", "e", "n", "u"]).sort(
+        "drone", "t_utc_ns"
+    )
     host = poses.filter(pl.col("drone") == campaign.host)
     targets = {d: poses.filter(pl.col("drone") == d) for d in target_drones}
 
@@ -388,17 +507,25 @@ def main(argv: list[str] | None = None) -> None:
     data = {}
     for c in classes:
         sel = pts.filter(pl.col("label") == CLASS_IDS[c])
-        d = {"r": sel["range_m"].cast(pl.Float64).to_numpy(),
-             "az": sel["azimuth_deg"].cast(pl.Float64).to_numpy(),
-             "el": sel["elevation_deg"].cast(pl.Float64).to_numpy(),
-             "pw": sel["power"].cast(pl.Float64).to_numpy()}
+        d = {
+            "r": sel["range_m"].cast(pl.Float64).to_numpy(),
+            "az": sel["azimuth_deg"].cast(pl.Float64).to_numpy(),
+            "el": sel["elevation_deg"].cast(pl.Float64).to_numpy(),
+            "pw": sel["power"].cast(pl.Float64).to_numpy(),
+        }
         d["coverage"] = coverage(d["r"], d["az"], d["el"], d["pw"], p)
         data[c] = d
-    cov = {"classes": {c: d["coverage"] for c, d in data.items()},
-           "skipped_classes": {c: int(counts[CLASS_IDS[c]]) for c in CLASS_NAMES
-                               if c != DEFAULT_CLASS and c not in classes},
-           "params": p.model_dump(), "recordings": {},
-           "returns_without_time": int(pts["t_utc_ns"].is_null().sum())}
+    cov = {
+        "classes": {c: d["coverage"] for c, d in data.items()},
+        "skipped_classes": {
+            c: int(counts[CLASS_IDS[c]])
+            for c in CLASS_NAMES
+            if c != DEFAULT_CLASS and c not in classes
+        },
+        "params": p.model_dump(),
+        "recordings": {},
+        "returns_without_time": int(pts["t_utc_ns"].is_null().sum()),
+    }
     figures: dict = {"power_rose": {}, "recordings": {}}
     if data:
         detection_area_figure(data, p, out / "detection_areas.png")
@@ -419,8 +546,11 @@ def main(argv: list[str] | None = None) -> None:
         figures["recordings"][rec] = name
     write_json(cov, out / "coverage.json")
     write_text(readme(cov, figures), out / "README.md")
-    summary = ", ".join(f"{c}: {v['max_range_m']} m, az {v['azimuth_extent_deg']} deg, "
-                        f"el {v['elevation_extent_deg']} deg" for c, v in cov["classes"].items())
+    summary = ", ".join(
+        f"{c}: {v['max_range_m']} m, az {v['azimuth_extent_deg']} deg, "
+        f"el {v['elevation_extent_deg']} deg"
+        for c, v in cov["classes"].items()
+    )
     print(f"characterise: {summary}")
 
 

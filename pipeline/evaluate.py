@@ -27,10 +27,10 @@ import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from pipeline import metrics as M  # noqa: E402
-from pipeline.io import reset_dir, write_json, write_text  # noqa: E402
-from pipeline.params import EvaluateParams, load_params  # noqa: E402
-from pipeline.schema import CLASS_DISPLAY, CLASS_NAMES, FEATURES, NUM_CLASSES  # noqa: E402
+from pipeline.core import metrics as M  # noqa: E402
+from pipeline.core.io import reset_dir, write_json, write_text  # noqa: E402
+from pipeline.core.params import EvaluateParams, load_params  # noqa: E402
+from pipeline.core.schema import CLASS_DISPLAY, CLASS_NAMES, FEATURES, NUM_CLASSES  # noqa: E402
 
 MODEL_NAMES: tuple[str, ...] = ("pointnet", "random_forest", "xgboost")
 MODEL_DISPLAY = {"pointnet": "PointNet", "random_forest": "Random Forest", "xgboost": "XGBoost"}
@@ -57,7 +57,7 @@ MODELS_DIR = Path("models")
 
 
 class Model(Protocol):
-    """What evaluate needs of pipeline.model_io.LoadedModel."""
+    """What evaluate needs of pipeline.core.model_io.LoadedModel."""
 
     name: str
     kind: str
@@ -118,13 +118,18 @@ def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Window
     if labels.size and (labels.min() < 0 or labels.max() >= NUM_CLASSES):
         raise ValueError(f"{where}: labels outside 0..{NUM_CLASSES - 1}")
     n = features.shape[0]
-    recording = np.asarray(arrays["recording"]).astype(str) if "recording" in arrays else (
-        np.full(n, "", dtype=str)
+    recording = (
+        np.asarray(arrays["recording"]).astype(str)
+        if "recording" in arrays
+        else (np.full(n, "", dtype=str))
     )
     if recording.shape != (n,):
         raise ValueError(f"{where}: recording must be ({n},), got {recording.shape}")
-    window = np.asarray(arrays["window"]).astype(np.int64) if "window" in arrays else (
-        np.full(n, -1, dtype=np.int64))
+    window = (
+        np.asarray(arrays["window"]).astype(np.int64)
+        if "window" in arrays
+        else (np.full(n, -1, dtype=np.int64))
+    )
     if protocol == "sampled":
         scored = np.ones(labels.shape, dtype=bool)
     elif protocol == "all_returns":
@@ -142,8 +147,16 @@ def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Window
             scored = first_occurrence(point_index)
     else:
         raise ValueError(f"unknown protocol {protocol!r}; expected one of {PROTOCOLS}")
-    return Windows(protocol, features.astype(np.float32, copy=False), labels.astype(np.int64),
-                   point_index.astype(np.int64), scored, recording, window, source)
+    return Windows(
+        protocol,
+        features.astype(np.float32, copy=False),
+        labels.astype(np.int64),
+        point_index.astype(np.int64),
+        scored,
+        recording,
+        window,
+        source,
+    )
 
 
 def load_windows(path: Path, protocol: str) -> Windows:
@@ -189,8 +202,9 @@ def check_model(model: Model, scale: np.ndarray | None, where: str) -> None:
         raise ValueError(f"{where}: class_names {list(model.class_names)} != {list(CLASS_NAMES)}")
     if list(model.features) != list(FEATURES):
         raise ValueError(f"{where}: features {list(model.features)} != {list(FEATURES)}")
-    if scale is not None and not np.allclose(np.asarray(model.scale, dtype=np.float64), scale,
-                                             rtol=1e-6, atol=0):
+    if scale is not None and not np.allclose(
+        np.asarray(model.scale, dtype=np.float64), scale, rtol=1e-6, atol=0
+    ):
         raise ValueError(
             f"{where}: model scale {np.asarray(model.scale).tolist()} differs from "
             f"processed/windows/scaling.json {scale.tolist()}: model and windows are out of step"
@@ -216,13 +230,15 @@ def range_table(s: Scored, range_m: np.ndarray, edges: list[float]) -> pl.DataFr
     """Per-class recall by range bin (all_returns), long format."""
     rec, sup = M.recall_by_bin(s.y_true, s.y_pred, range_m, np.asarray(edges), NUM_CLASSES)
     nb = len(edges) - 1
-    return pl.DataFrame({
-        "range_lo_m": np.repeat(np.asarray(edges[:-1], dtype=np.float64), NUM_CLASSES),
-        "range_hi_m": np.repeat(np.asarray(edges[1:], dtype=np.float64), NUM_CLASSES),
-        "class": np.tile(np.asarray(CLASS_NAMES), nb),
-        "support": sup.ravel().astype(np.int64),
-        "recall": rec.ravel(),
-    }).with_columns(pl.col("recall").fill_nan(None))
+    return pl.DataFrame(
+        {
+            "range_lo_m": np.repeat(np.asarray(edges[:-1], dtype=np.float64), NUM_CLASSES),
+            "range_hi_m": np.repeat(np.asarray(edges[1:], dtype=np.float64), NUM_CLASSES),
+            "class": np.tile(np.asarray(CLASS_NAMES), nb),
+            "support": sup.ravel().astype(np.int64),
+            "recall": rec.ravel(),
+        }
+    ).with_columns(pl.col("recall").fill_nan(None))
 
 
 def choose_bev_recording(w: Windows, requested: str | None) -> str | None:
@@ -283,16 +299,20 @@ def evaluate(
             )
         counts["protocols"][proto] = {
             "samples": w.n_windows,
-            "windows": int(np.unique(np.char.add(np.char.add(w.recording, "/"),
-                                                 w.window.astype(str))).size),
+            "windows": int(
+                np.unique(np.char.add(np.char.add(w.recording, "/"), w.window.astype(str))).size
+            ),
             "slots": int(w.labels.size),
             "scored": int(w.scored.sum()),
             "unique_returns": int(np.unique(pi[w.scored]).size),
             "repeats_not_scored": int(w.labels.size - w.scored.sum()),
         }
 
-    range_all = points["range_m"].to_numpy().astype(np.float64) if "range_m" in points.columns \
+    range_all = (
+        points["range_m"].to_numpy().astype(np.float64)
+        if "range_m" in points.columns
         else np.full(n_points, np.nan)
+    )
     results: dict[str, ModelResult] = {}
     for name, model in tqdm(models.items(), desc="evaluate", unit="model"):
         check_model(model, scale, f"models/{name}")
@@ -319,8 +339,11 @@ def evaluate(
         sel = (w_all.recording == bev_rec)[:, None] & w_all.scored
         pi_bev = w_all.point_index[sel]
         cols = [c for c in ("e", "n", "u") if c in points.columns]
-        bev = (points.select(pl.col(cols + ["label"]).gather(pi_bev))
-               if {"e", "n"} <= set(cols) else None)
+        bev = (
+            points.select(pl.col(cols + ["label"]).gather(pi_bev))
+            if {"e", "n"} <= set(cols)
+            else None
+        )
         if bev is not None:
             bev = bev.with_columns(pl.Series("point_index", pi_bev))
             for name, r in results.items():
@@ -328,9 +351,16 @@ def evaluate(
                 # The scored returns of this recording, in the same order as pi_bev.
                 pred_by_pi = dict_lookup(head.point_index, head.y_pred, pi_bev)
                 bev = bev.with_columns(pl.Series(f"pred_{name}", pred_by_pi))
-            n_nan = int(bev.select(pl.any_horizontal(pl.col("e").is_null() | pl.col("e").is_nan(),
-                                                     pl.col("n").is_null() | pl.col("n").is_nan())
-                                   ).to_series().sum())
+            n_nan = int(
+                bev.select(
+                    pl.any_horizontal(
+                        pl.col("e").is_null() | pl.col("e").is_nan(),
+                        pl.col("n").is_null() | pl.col("n").is_nan(),
+                    )
+                )
+                .to_series()
+                .sum()
+            )
             counts["bev"] = {"recording": bev_rec, "returns": bev.height, "without_enu": n_nan}
     return Results(results, counts, bev_rec, bev)
 
@@ -360,8 +390,10 @@ def per_class_frame(m: M.ClassMetrics, protocol: str) -> pl.DataFrame:
         "iou": list(m.iou) + [m.miou],
     }
     df = pl.DataFrame(rows, schema_overrides={"support": pl.Int64})
-    return df.with_columns(pl.col(c).cast(pl.Float64).fill_nan(None).round(6)
-                           for c in ("precision", "recall", "f1", "accuracy", "iou"))
+    return df.with_columns(
+        pl.col(c).cast(pl.Float64).fill_nan(None).round(6)
+        for c in ("precision", "recall", "f1", "accuracy", "iou")
+    )
 
 
 def _fmt(v) -> str:
@@ -428,15 +460,24 @@ def comparison_frame(results: Results) -> pl.DataFrame:
             if proto not in r.protocols:
                 continue
             m = r.protocols[proto].metrics
-            rows.append({
-                "model": name, "kind": r.kind, "protocol": proto, "returns": m.total,
-                "accuracy": m.overall_accuracy, "macro_precision": m.macro_precision,
-                "macro_recall": m.macro_recall, "macro_f1": m.macro_f1, "miou": m.miou,
-            })
+            rows.append(
+                {
+                    "model": name,
+                    "kind": r.kind,
+                    "protocol": proto,
+                    "returns": m.total,
+                    "accuracy": m.overall_accuracy,
+                    "macro_precision": m.macro_precision,
+                    "macro_recall": m.macro_recall,
+                    "macro_f1": m.macro_f1,
+                    "miou": m.miou,
+                }
+            )
     df = pl.DataFrame(rows)
-    return df.with_columns(pl.col(c).cast(pl.Float64).fill_nan(None).round(6)
-                           for c in ("accuracy", "macro_precision", "macro_recall", "macro_f1",
-                                     "miou"))
+    return df.with_columns(
+        pl.col(c).cast(pl.Float64).fill_nan(None).round(6)
+        for c in ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou")
+    )
 
 
 def comparison_markdown(df: pl.DataFrame, protocol: str) -> str:
@@ -464,8 +505,11 @@ def metrics_json(results: Results) -> dict:
         if "sampled" in r.protocols:
             sm = r.protocols["sampled"].metrics
             block["sampled"] = {
-                "accuracy": sm.overall_accuracy, "macro_precision": sm.macro_precision,
-                "macro_recall": sm.macro_recall, "macro_f1": sm.macro_f1, "miou": sm.miou,
+                "accuracy": sm.overall_accuracy,
+                "macro_precision": sm.macro_precision,
+                "macro_recall": sm.macro_recall,
+                "macro_f1": sm.macro_f1,
+                "miou": sm.miou,
                 "returns": sm.total,
             }
         out[name] = _round(block)
@@ -482,8 +526,11 @@ def _round(obj):
 
 def mini_reach_m(rt: pl.DataFrame, min_support: int, min_recall: float = 0.5) -> float | None:
     """Upper edge of the farthest range bin where the Mini's recall is >= min_recall."""
-    ok = rt.filter((pl.col("class") == "mini") & (pl.col("support") >= min_support)
-                   & (pl.col("recall") >= min_recall))
+    ok = rt.filter(
+        (pl.col("class") == "mini")
+        & (pl.col("support") >= min_support)
+        & (pl.col("recall") >= min_recall)
+    )
     return float(ok["range_hi_m"].max()) if ok.height else None
 
 
@@ -516,8 +563,9 @@ def confusion_plot_frame(s: Scored, max_rows: int | None = None) -> pl.DataFrame
     counts = s.cm if max_rows is None else thin_counts(s.cm, max_rows)
     flat = counts.ravel()
     cells = np.repeat(np.arange(flat.size), flat)
-    return pl.DataFrame({"actual": names[cells // NUM_CLASSES],
-                         "predicted": names[cells % NUM_CLASSES]})
+    return pl.DataFrame(
+        {"actual": names[cells // NUM_CLASSES], "predicted": names[cells % NUM_CLASSES]}
+    )
 
 
 # ----------------------------------------------------------------------------- figures
@@ -543,8 +591,15 @@ def plot_confusion(r: ModelResult, path: Path) -> None:
         for i in range(NUM_CLASSES):
             for j in range(NUM_CLASSES):
                 dark = shown[i, j] > 0.6 * max(shown.max(), 1e-9)
-                ax.text(j, i, fmt(data[i, j]), ha="center", va="center", fontsize=9,
-                        color="white" if dark else "black")
+                ax.text(
+                    j,
+                    i,
+                    fmt(data[i, j]),
+                    ha="center",
+                    va="center",
+                    fontsize=9,
+                    color="white" if dark else "black",
+                )
         ax.set_xticks(range(NUM_CLASSES), labels, rotation=30, ha="right")
         ax.set_yticks(range(NUM_CLASSES), labels)
         ax.set_xlabel("predicted class")
@@ -568,8 +623,12 @@ def plot_comparison(df: pl.DataFrame, path: Path) -> None:
     x = np.arange(len(metric_cols))
     for k, r in enumerate(d.iter_rows(named=True)):
         vals = [r[c] if r[c] is not None else 0.0 for c in metric_cols]
-        bars = ax.bar(x + (k - (n - 1) / 2) * width, vals, width,
-                      label=MODEL_DISPLAY.get(r["model"], r["model"]))
+        bars = ax.bar(
+            x + (k - (n - 1) / 2) * width,
+            vals,
+            width,
+            label=MODEL_DISPLAY.get(r["model"], r["model"]),
+        )
         ax.bar_label(bars, fmt="%.2f", fontsize=7, padding=1)
     ax.set_xticks(x, metric_names)
     ax.set_ylim(0, 1.2)
@@ -586,8 +645,9 @@ def plot_range_recall(r: ModelResult, min_support: int, path: Path) -> None:
     lo = rt["range_lo_m"].unique(maintain_order=True).to_numpy()
     hi = rt["range_hi_m"].unique(maintain_order=True).to_numpy()
     centres = (lo + hi) / 2
-    fig, (ax, axs) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True,
-                                  gridspec_kw={"height_ratios": [2, 1]})
+    fig, (ax, axs) = plt.subplots(
+        2, 1, figsize=(9, 6.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]}
+    )
     markers = dict(zip(CLASS_NAMES, ("o", "s", "^", "D", "v")))
     for k, c in enumerate(CLASS_NAMES):
         d = rt.filter(pl.col("class") == c)
@@ -595,15 +655,24 @@ def plot_range_recall(r: ModelResult, min_support: int, path: Path) -> None:
         sup = d["support"].to_numpy()
         x = centres + (k - 2) * 0.012 * (hi[-1] - lo[0])  # overlapping lines stay visible
         solid = np.where(sup >= min_support, rec, np.nan)
-        ax.plot(x, solid, "-", marker=markers[c], color=CLASS_COLOURS[c], label=CLASS_DISPLAY[c],
-                lw=2.4 if c == "mini" else 1.2, ms=6)
+        ax.plot(
+            x,
+            solid,
+            "-",
+            marker=markers[c],
+            color=CLASS_COLOURS[c],
+            label=CLASS_DISPLAY[c],
+            lw=2.4 if c == "mini" else 1.2,
+            ms=6,
+        )
         thin = np.where((sup > 0) & (sup < min_support), rec, np.nan)
         ax.plot(x, thin, markers[c], mfc="none", color=CLASS_COLOURS[c], ms=6)
         axs.step(np.r_[lo, hi[-1]], np.r_[sup, sup[-1]], where="post", color=CLASS_COLOURS[c])
     ax.set_ylim(-0.03, 1.03)
     ax.set_ylabel("recall")
-    ax.set_title(f"{model_title(r)}: recall by range "
-                 f"(all_returns; hollow: < {min_support} returns)")
+    ax.set_title(
+        f"{model_title(r)}: recall by range (all_returns; hollow: < {min_support} returns)"
+    )
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(alpha=0.3)
     axs.set_yscale("symlog", linthresh=10)
@@ -617,22 +686,33 @@ def plot_range_recall(r: ModelResult, min_support: int, path: Path) -> None:
 
 def plot_bev(results: Results, model: str, path: Path) -> None:
     """The paper's Fig. 10: labels (left) and predictions (right) in bird's-eye view."""
-    bev = results.bev_points.filter(pl.col("e").is_not_null() & pl.col("n").is_not_null()
-                                    & pl.col("e").is_not_nan() & pl.col("n").is_not_nan())
+    bev = results.bev_points.filter(
+        pl.col("e").is_not_null()
+        & pl.col("n").is_not_null()
+        & pl.col("e").is_not_nan()
+        & pl.col("n").is_not_nan()
+    )
     e, n = bev["e"].to_numpy(), bev["n"].to_numpy()
     fig, axes = plt.subplots(1, 2, figsize=(13, 6.2), sharex=True, sharey=True)
-    for ax, col, title in ((axes[0], "label", "labels"),
-                           (axes[1], f"pred_{model}", f"{MODEL_DISPLAY.get(model, model)} "
-                                                      "predictions")):
+    for ax, col, title in (
+        (axes[0], "label", "labels"),
+        (axes[1], f"pred_{model}", f"{MODEL_DISPLAY.get(model, model)} predictions"),
+    ):
         cls = bev[col].to_numpy()
         for k in range(NUM_CLASSES):  # ground first, rare classes drawn on top
             sel = cls == k
             if not sel.any():
                 continue
             c = CLASS_NAMES[k]
-            ax.scatter(e[sel], n[sel], s=3 if c == "ground" else 9, c=CLASS_COLOURS[c],
-                       label=f"{CLASS_DISPLAY[c]} ({int(sel.sum())})", linewidths=0,
-                       alpha=0.5 if c == "ground" else 0.9)
+            ax.scatter(
+                e[sel],
+                n[sel],
+                s=3 if c == "ground" else 9,
+                c=CLASS_COLOURS[c],
+                label=f"{CLASS_DISPLAY[c]} ({int(sel.sum())})",
+                linewidths=0,
+                alpha=0.5 if c == "ground" else 0.9,
+            )
         ax.plot([0], [0], "k^", ms=4, label="ground station")
         ax.set_title(title)
         ax.set_xlabel("east (m)")
@@ -641,43 +721,70 @@ def plot_bev(results: Results, model: str, path: Path) -> None:
         ax.legend(fontsize=7, loc="best", markerscale=2)
     axes[0].set_ylabel("north (m)")
     dropped = results.bev_points.height - bev.height
-    fig.suptitle(f"Bird's-eye view of validation recording {results.bev_recording} "
-                 f"({bev.height} returns"
-                 + (f"; {dropped} without ENU not drawn" if dropped else "")
-                 + ")")
+    fig.suptitle(
+        f"Bird's-eye view of validation recording {results.bev_recording} "
+        f"({bev.height} returns" + (f"; {dropped} without ENU not drawn" if dropped else "") + ")"
+    )
     _save(fig, path)
 
 
 # ----------------------------------------------------------------------------- writing
 
 
-def report_markdown(results: Results, comparison: pl.DataFrame, p: EvaluateParams,
-                    labels_dir: Path, figures: list[str]) -> str:
-    parts = ["# Results", "",
-             "Start here. Every number below is on the validation split, which `split` keeps apart "
-             "from training in whole time blocks, before any oversampling.", "",
-             "## Protocols", ""]
+def report_markdown(
+    results: Results,
+    comparison: pl.DataFrame,
+    p: EvaluateParams,
+    labels_dir: Path,
+    figures: list[str],
+) -> str:
+    parts = [
+        "# Results",
+        "",
+        "Start here. Every number below is on the validation split, which `split` keeps apart "
+        "from training in whole time blocks, before any oversampling.",
+        "",
+        "## Protocols",
+        "",
+    ]
     for proto in PROTOCOLS:
         c = results.counts["protocols"].get(proto)
         if c:
-            parts.append(f"- `{proto}`{' (headline)' if proto == 'all_returns' else ''}: "
-                         f"{PROTOCOL_TEXT[proto]}: {c['windows']} windows in {c['samples']} "
-                         f"samples of {c['slots'] // max(c['samples'], 1)} points, "
-                         f"{c['scored']} returns scored.")
-    parts += ["", "## Model comparison (the paper's Fig. 6)", "",
-              comparison_markdown(comparison, "all_returns"), "",
-              "Protocol `sampled`:", "", comparison_markdown(comparison, "sampled"), "",
-              "Table: [comparison.csv](comparison.csv) (both protocols).", ""]
+            parts.append(
+                f"- `{proto}`{' (headline)' if proto == 'all_returns' else ''}: "
+                f"{PROTOCOL_TEXT[proto]}: {c['windows']} windows in {c['samples']} "
+                f"samples of {c['slots'] // max(c['samples'], 1)} points, "
+                f"{c['scored']} returns scored."
+            )
+    parts += [
+        "",
+        "## Model comparison (the paper's Fig. 6)",
+        "",
+        comparison_markdown(comparison, "all_returns"),
+        "",
+        "Protocol `sampled`:",
+        "",
+        comparison_markdown(comparison, "sampled"),
+        "",
+        "Table: [comparison.csv](comparison.csv) (both protocols).",
+        "",
+    ]
     if "figures/model_comparison.png" in figures:
         parts += ["![model comparison](figures/model_comparison.png)", ""]
     parts += ["## Per-class performance", ""]
     for name, r in results.models.items():
-        parts += [f"### {model_title(r)}", "",
-                  per_class_markdown_table(per_class_frame(r.protocols["all_returns"].metrics,
-                                                           "all_returns")), "",
-                  f"Both protocols and the confusion counts: [{name}/per_class.md]"
-                  f"({name}/per_class.md), [csv]({name}/per_class.csv); recall by range: "
-                  f"[{name}/range_recall.csv]({name}/range_recall.csv).", ""]
+        parts += [
+            f"### {model_title(r)}",
+            "",
+            per_class_markdown_table(
+                per_class_frame(r.protocols["all_returns"].metrics, "all_returns")
+            ),
+            "",
+            f"Both protocols and the confusion counts: [{name}/per_class.md]"
+            f"({name}/per_class.md), [csv]({name}/per_class.csv); recall by range: "
+            f"[{name}/range_recall.csv]({name}/range_recall.csv).",
+            "",
+        ]
         fig = f"figures/confusion_{name}.png"
         if fig in figures:
             parts += [f"![{name} confusion]({fig})", ""]
@@ -685,18 +792,26 @@ def report_markdown(results: Results, comparison: pl.DataFrame, p: EvaluateParam
     data_reach = None
     for name, r in results.models.items():
         reach = mini_reach_m(r.range_table, p.range_min_support)
-        msg = (f"recalls at least half of the Mini's returns out to {reach:g} m"
-               if reach is not None else
-               f"never recalls half of the Mini's returns in a range bin with >= "
-               f"{p.range_min_support} Mini returns")
+        msg = (
+            f"recalls at least half of the Mini's returns out to {reach:g} m"
+            if reach is not None
+            else f"never recalls half of the Mini's returns in a range bin with >= "
+            f"{p.range_min_support} Mini returns"
+        )
         parts.append(f"- {model_title(r)} {msg} ([figure](figures/range_recall_{name}.png)).")
-        mini = r.range_table.filter((pl.col("class") == "mini")
-                                    & (pl.col("support") >= p.range_min_support))
+        mini = r.range_table.filter(
+            (pl.col("class") == "mini") & (pl.col("support") >= p.range_min_support)
+        )
         data_reach = float(mini["range_hi_m"].max()) if mini.height else None
-    parts += ["", f"Bins hold at least {p.range_min_support} Mini returns out to "
-              f"{data_reach:g} m in the validation data; a model that reaches that far is limited "
-              "by the data, not by what it can see." if data_reach is not None else
-              "", ""]
+    parts += [
+        "",
+        f"Bins hold at least {p.range_min_support} Mini returns out to "
+        f"{data_reach:g} m in the validation data; a model that reaches that far is limited "
+        "by the data, not by what it can see."
+        if data_reach is not None
+        else "",
+        "",
+    ]
     if "figures/range_recall_pointnet.png" in figures:
         parts += ["![recall by range](figures/range_recall_pointnet.png)", ""]
     if results.bev_recording is not None:
@@ -714,14 +829,17 @@ def report_markdown(results: Results, comparison: pl.DataFrame, p: EvaluateParam
             parts += [f"### {title} ([labels/{fname}](labels/{fname}))", "", body, ""]
         else:
             parts += [f"- {title}: labels/{fname} not present.", ""]
-    parts += ["## More", "",
-              "- Sensor characterisation: [characterisation/README.md](characterisation/README.md)",
-              "- Stage reports: [data/](data/) (ingest, sync, split, oversample, evaluate counts)",
-              "- Architecture sweep (the paper's Fig. 8): [sweep/summary.md](sweep/summary.md) "
-              "after "
-              "`python -m pipeline.sweep_report`",
-              "- Confusion plots for `dvc plots show` / `dvc plots diff main`: "
-              "[plots/](plots/)", ""]
+    parts += [
+        "## More",
+        "",
+        "- Sensor characterisation: [characterisation/README.md](characterisation/README.md)",
+        "- Stage reports: [data/](data/) (ingest, sync, split, oversample, evaluate counts)",
+        "- Architecture sweep (the paper's Fig. 8): [sweep/summary.md](sweep/summary.md) "
+        "after "
+        "`python -m pipeline.sweep_report`",
+        "- Confusion plots for `dvc plots show` / `dvc plots diff main`: [plots/](plots/)",
+        "",
+    ]
     return "\n".join(parts)
 
 
@@ -732,13 +850,15 @@ def write_outputs(results: Results, p: EvaluateParams, root: Path = REPORTS) -> 
     comparison = comparison_frame(results)
     for name, r in results.models.items():
         d = reset_dir(root / name)
-        pcf = pl.concat([per_class_frame(r.protocols[pr].metrics, pr)
-                         for pr in PROTOCOLS if pr in r.protocols])
+        pcf = pl.concat(
+            [per_class_frame(r.protocols[pr].metrics, pr) for pr in PROTOCOLS if pr in r.protocols]
+        )
         pcf.write_csv(d / "per_class.csv", float_precision=6)
         write_text(per_class_markdown(r) + "\n", d / "per_class.md")
         r.range_table.write_csv(d / "range_recall.csv", float_precision=6)
         confusion_plot_frame(r.protocols["all_returns"], p.confusion_plot_max_rows).write_csv(
-            plots_dir / f"confusion_{name}.csv")
+            plots_dir / f"confusion_{name}.csv"
+        )
         plot_confusion(r, figures_dir / f"confusion_{name}.png")
         plot_range_recall(r, p.range_min_support, figures_dir / f"range_recall_{name}.png")
         figures += [f"figures/confusion_{name}.png", f"figures/range_recall_{name}.png"]
@@ -748,17 +868,24 @@ def write_outputs(results: Results, p: EvaluateParams, root: Path = REPORTS) -> 
     plot_comparison(comparison, figures_dir / "model_comparison.png")
     figures.append("figures/model_comparison.png")
     comparison.write_csv(root / "comparison.csv", float_precision=6)
-    write_text("# Model comparison\n\n## Protocol `all_returns` (headline)\n\n"
-               + comparison_markdown(comparison, "all_returns")
-               + "\n\n## Protocol `sampled`\n\n" + comparison_markdown(comparison, "sampled")
-               + "\n", root / "comparison.md")
+    write_text(
+        "# Model comparison\n\n## Protocol `all_returns` (headline)\n\n"
+        + comparison_markdown(comparison, "all_returns")
+        + "\n\n## Protocol `sampled`\n\n"
+        + comparison_markdown(comparison, "sampled")
+        + "\n",
+        root / "comparison.md",
+    )
     write_json(metrics_json(results), root / "metrics.json")
     counts = dict(results.counts)
-    counts["mini_reach_m"] = {n: mini_reach_m(r.range_table, p.range_min_support)
-                              for n, r in results.models.items()}
+    counts["mini_reach_m"] = {
+        n: mini_reach_m(r.range_table, p.range_min_support) for n, r in results.models.items()
+    }
     write_json(counts, root / "data" / "evaluate.json")
-    write_text(report_markdown(results, comparison, p, root / "labels", sorted(figures)),
-               root / "report.md")
+    write_text(
+        report_markdown(results, comparison, p, root / "labels", sorted(figures)),
+        root / "report.md",
+    )
 
 
 def read_scale(path: Path) -> np.ndarray | None:
@@ -774,11 +901,12 @@ def read_scale(path: Path) -> np.ndarray | None:
 
 
 def main() -> None:
-    from pipeline.model_io import load_model
+    from pipeline.core.model_io import load_model
 
     p = load_params().evaluate
-    windows = {proto: load_windows(WINDOWS_DIR / PROTOCOL_FILES[proto], proto)
-               for proto in PROTOCOLS}
+    windows = {
+        proto: load_windows(WINDOWS_DIR / PROTOCOL_FILES[proto], proto) for proto in PROTOCOLS
+    }
     missing = [n for n in MODEL_NAMES if not (MODELS_DIR / n).is_dir()]
     if missing:
         raise FileNotFoundError(f"models/: missing {missing} (run train / train_baselines first)")
@@ -791,8 +919,10 @@ def main() -> None:
     write_outputs(results, p)
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics
-        print(f"{name}: all_returns accuracy {m.overall_accuracy:.4f} macro F1 {m.macro_f1:.4f} "
-              f"mIoU {m.miou:.4f} ({m.total} returns)")
+        print(
+            f"{name}: all_returns accuracy {m.overall_accuracy:.4f} macro F1 {m.macro_f1:.4f} "
+            f"mIoU {m.miou:.4f} ({m.total} returns)"
+        )
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from pipeline.io import write_json
+from pipeline.core.io import write_json
 
 OPSET = 18
 INPUT_NAME, OUTPUT_NAME = "features", "logits"
@@ -44,8 +44,8 @@ class ExportError(ValueError):
 def torch_module(model_dir: str | Path) -> tuple[torch.nn.Module, dict[str, Any]]:
     """The fp32 PointNet of a model directory (model.pt as train writes it), in eval mode,
     and its meta.json; a clear error for a baseline or a directory that is not a model."""
-    from pipeline.model import build
-    from pipeline.model_io import read_meta
+    from pipeline.core.model import build
+    from pipeline.core.model_io import read_meta
 
     model_dir = Path(model_dir)
     meta = read_meta(model_dir)  # ModelDirError (a ValueError) names what is wrong
@@ -54,7 +54,8 @@ def torch_module(model_dir: str | Path) -> tuple[torch.nn.Module, dict[str, Any]
         raise ExportError(
             f"{model_dir}: {kind!r} is a point-wise baseline; ONNX export is supported for "
             f"PointNet variants only (a tree ensemble would need skl2onnx/onnxmltools, which "
-            f"this project does not install)")
+            f"this project does not install)"
+        )
     ckpt = torch.load(model_dir / "model.pt", map_location="cpu", weights_only=True)
     module = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
     module.load_state_dict(ckpt["state_dict"])
@@ -73,19 +74,27 @@ def _folded(lin: torch.nn.Linear, bn: torch.nn.Module | None) -> tuple[torch.Ten
 
 
 def mlp_layers(mlp: torch.nn.Module) -> list[tuple[torch.Tensor, torch.Tensor, bool]]:
-    """[(W, b, ReLU follows)] of a PointMLP, BatchNorm folded (both layouts pipeline.model
+    """[(W, b, ReLU follows)] of a PointMLP, BatchNorm folded (both layouts pipeline.core.model
     has used: linears/norms/last_relu, and one nn.Sequential of Linear, BN, ReLU)."""
     if hasattr(mlp, "linears") and hasattr(mlp, "norms"):
         n = len(mlp.linears)
-        return [(*_folded(lin, bn), i < n - 1 or bool(mlp.last_relu))
-                for i, (lin, bn) in enumerate(zip(mlp.linears, mlp.norms))]
-    mods = [m for m in mlp.modules()
-            if isinstance(m, (torch.nn.Linear, torch.nn.BatchNorm1d, torch.nn.ReLU))]
+        return [
+            (*_folded(lin, bn), i < n - 1 or bool(mlp.last_relu))
+            for i, (lin, bn) in enumerate(zip(mlp.linears, mlp.norms))
+        ]
+    mods = [
+        m
+        for m in mlp.modules()
+        if isinstance(m, (torch.nn.Linear, torch.nn.BatchNorm1d, torch.nn.ReLU))
+    ]
     out = []
     for i, m in enumerate(mods):
         if isinstance(m, torch.nn.Linear):
-            bn = mods[i + 1] if i + 1 < len(mods) and isinstance(
-                mods[i + 1], torch.nn.BatchNorm1d) else None
+            bn = (
+                mods[i + 1]
+                if i + 1 < len(mods) and isinstance(mods[i + 1], torch.nn.BatchNorm1d)
+                else None
+            )
             j = i + 1 + (bn is not None)
             out.append((*_folded(m, bn), j < len(mods) and isinstance(mods[j], torch.nn.ReLU)))
     return out
@@ -95,8 +104,7 @@ class _Layers(torch.nn.Module):
     """A shared per-point MLP. When its last layer feeds a max over points, that layer's
     bias (and ReLU) commute with the max and run on (B, C) instead of (B*P, C)."""
 
-    def __init__(self, layers: list[tuple[torch.Tensor, torch.Tensor, bool]],
-                 dtype: torch.dtype):
+    def __init__(self, layers: list[tuple[torch.Tensor, torch.Tensor, bool]], dtype: torch.dtype):
         super().__init__()
         for i, (w, b, _) in enumerate(layers):
             self.register_buffer(f"w{i}", w.to(dtype).contiguous())
@@ -129,8 +137,13 @@ class InferencePointNet(torch.nn.Module):
     The TNet regressions and the input transform stay in fp32 (tiny, precision-sensitive).
     """
 
-    def __init__(self, net: torch.nn.Module, dtype: torch.dtype = torch.float32,
-                 chunk_samples: int | None = 4, check: bool = True):
+    def __init__(
+        self,
+        net: torch.nn.Module,
+        dtype: torch.dtype = torch.float32,
+        chunk_samples: int | None = 4,
+        check: bool = True,
+    ):
         super().__init__()
         net = net.float().eval()
         self.dtype, self.chunk = dtype, chunk_samples
@@ -141,10 +154,12 @@ class InferencePointNet(torch.nn.Module):
             t = getattr(net, name, None)
             if t is not None:
                 self.tnet_k[name] = int(t.k)
-                self.tnets[name] = torch.nn.ModuleList([
-                    _Layers(mlp_layers(t.mlp), dtype),
-                    _Layers(mlp_layers(t.fc) + [(*_folded(t.out, None), False)],
-                            torch.float32)])
+                self.tnets[name] = torch.nn.ModuleList(
+                    [
+                        _Layers(mlp_layers(t.mlp), dtype),
+                        _Layers(mlp_layers(t.fc) + [(*_folded(t.out, None), False)], torch.float32),
+                    ]
+                )
         self.local = _Layers(mlp_layers(net.local), dtype)
         self.wide = _Layers(mlp_layers(net.wide), dtype)
         # BN(head_local(h) + head_global(g)) folded into both halves; ReLU after the sum.
@@ -160,8 +175,10 @@ class InferencePointNet(torch.nn.Module):
             tol = (1e-4 if dtype == torch.float32 else 5e-2) * max(1.0, float(ref.abs().max()))
             diff = float((ref - got).abs().max())
             if not diff <= tol:
-                raise RuntimeError(f"InferencePointNet differs from the trained module by "
-                                   f"{diff:.3g} (> {tol:.3g}): pipeline.model's layout changed?")
+                raise RuntimeError(
+                    f"InferencePointNet differs from the trained module by "
+                    f"{diff:.3g} (> {tol:.3g}): pipeline.core.model's layout changed?"
+                )
 
     def _transform(self, name: str, x: torch.Tensor) -> torch.Tensor:
         mlp, fc = self.tnets[name]
@@ -188,12 +205,19 @@ class InferencePointNet(torch.nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.chunk or x.shape[0] <= self.chunk:
             return self._forward(x)
-        return torch.cat([self._forward(x[i:i + self.chunk])
-                          for i in range(0, x.shape[0], self.chunk)])
+        return torch.cat(
+            [self._forward(x[i : i + self.chunk]) for i in range(0, x.shape[0], self.chunk)]
+        )
 
 
-def export_onnx(module: torch.nn.Module, out: str | Path, points: int, in_channels: int = 5,
-                opset: int = OPSET, quiet: bool = True) -> Path:
+def export_onnx(
+    module: torch.nn.Module,
+    out: str | Path,
+    points: int,
+    in_channels: int = 5,
+    opset: int = OPSET,
+    quiet: bool = True,
+) -> Path:
     """Write ``module`` as ONNX with a dynamic batch axis; returns the path written."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -202,14 +226,22 @@ def export_onnx(module: torch.nn.Module, out: str | Path, points: int, in_channe
     # The dynamo exporter narrates every step on stdout and warns about torchvision ops this
     # model does not use; keep the CLI's output readable.
     logging.getLogger("torch.onnx").setLevel(logging.ERROR if quiet else logging.WARNING)
-    with contextlib.redirect_stdout(sink) if quiet else contextlib.nullcontext(), \
-            warnings.catch_warnings():
+    with (
+        contextlib.redirect_stdout(sink) if quiet else contextlib.nullcontext(),
+        warnings.catch_warnings(),
+    ):
         if quiet:
             warnings.simplefilter("ignore", FutureWarning)
         program = torch.onnx.export(
-            module.float().eval(), (example,), dynamo=True, opset_version=opset,
-            input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
-            dynamic_shapes=({0: torch.export.Dim("batch", min=1)},), external_data=False)
+            module.float().eval(),
+            (example,),
+            dynamo=True,
+            opset_version=opset,
+            input_names=[INPUT_NAME],
+            output_names=[OUTPUT_NAME],
+            dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+            external_data=False,
+        )
         tmp = out.with_name(f".{out.name}.tmp")
         program.save(str(tmp), external_data=False)
     tmp.replace(out)
@@ -234,10 +266,13 @@ def compare(module: torch.nn.Module, session: Any, features: np.ndarray) -> dict
     """PyTorch fp32 vs onnxruntime on the same (N, P, C) scaled windows."""
     ref = torch_logits(module, features)
     got = session.run([OUTPUT_NAME], {INPUT_NAME: np.ascontiguousarray(features, np.float32)})[0]
-    return {"samples": int(features.shape[0]),
-            "max_abs_logit_diff": float(np.abs(got - ref).max()) if ref.size else 0.0,
-            "argmax_equal_fraction": float((got.argmax(-1) == ref.argmax(-1)).mean())
-            if ref.size else 1.0}
+    return {
+        "samples": int(features.shape[0]),
+        "max_abs_logit_diff": float(np.abs(got - ref).max()) if ref.size else 0.0,
+        "argmax_equal_fraction": float((got.argmax(-1) == ref.argmax(-1)).mean())
+        if ref.size
+        else 1.0,
+    }
 
 
 def random_windows(n: int, points: int, in_channels: int = 5, seed: int = 0) -> np.ndarray:
@@ -249,8 +284,9 @@ def random_windows(n: int, points: int, in_channels: int = 5, seed: int = 0) -> 
     return x
 
 
-def run(model_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None,
-        opset: int = OPSET) -> dict[str, Any]:
+def run(
+    model_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None, opset: int = OPSET
+) -> dict[str, Any]:
     if fmt != "onnx":
         raise ExportError(f"--format {fmt!r}: only 'onnx' is supported")
     module, meta = torch_module(model_dir)
@@ -259,24 +295,45 @@ def run(model_dir: str | Path, fmt: str = "onnx", out: str | Path | None = None,
     in_channels = len(meta.get("features", [])) or 5
     out = Path(out) if out else Path("exports") / f"{name}.onnx"
     # The deployment forward (BatchNorm folded, pooled biases after the max), fp32.
-    export_onnx(InferencePointNet(module, torch.float32, chunk_samples=None), out, points,
-                in_channels, opset)
+    export_onnx(
+        InferencePointNet(module, torch.float32, chunk_samples=None),
+        out,
+        points,
+        in_channels,
+        opset,
+    )
     check = compare(module, onnx_session(out), random_windows(16, points, in_channels))
-    info = {"model": name, "kind": meta.get("kind"), "onnx": str(out), "opset": opset,
-            "input": {"name": INPUT_NAME, "shape": ["batch", points, in_channels],
-                      "dtype": "float32", "scaled": "raw / scale"},
-            "output": {"name": OUTPUT_NAME, "shape": ["batch", points,
-                                                      len(meta.get("class_names", []))]},
-            "features": meta.get("features"), "scale": meta.get("scale"),
-            "window": meta.get("window"), "class_names": meta.get("class_names"),
-            "check_random_windows": check}
+    info = {
+        "model": name,
+        "kind": meta.get("kind"),
+        "onnx": str(out),
+        "opset": opset,
+        "input": {
+            "name": INPUT_NAME,
+            "shape": ["batch", points, in_channels],
+            "dtype": "float32",
+            "scaled": "raw / scale",
+        },
+        "output": {
+            "name": OUTPUT_NAME,
+            "shape": ["batch", points, len(meta.get("class_names", []))],
+        },
+        "features": meta.get("features"),
+        "scale": meta.get("scale"),
+        "window": meta.get("window"),
+        "class_names": meta.get("class_names"),
+        "check_random_windows": check,
+    }
     write_json(info, out.with_suffix(".json"))
     return info
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m pipeline.export", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m pipeline.export",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("--model", required=True, help="model directory, e.g. models/pointnet")
     ap.add_argument("--format", default="onnx", choices=["onnx"])
     ap.add_argument("--out", default=None, help="output file (default exports/<name>.onnx)")

@@ -25,16 +25,24 @@ import numpy as np
 import polars as pl
 from tqdm import tqdm
 
-from pipeline import geo
-from pipeline.cli import stage_args
-from pipeline.campaign import Campaign, load_campaign
-from pipeline.flightlog import DROP_REASONS, read_flightlog
-from pipeline.io import reset_dir, write_json, write_parquet
-from pipeline.params import load_params
-from pipeline.radar_mcap import RadarFileError, RadarRecording, read_radar_mcap
-from pipeline.schema import POSE_COLUMNS, RADAR_FIELDS
+from pipeline.core import geo
+from pipeline.core.campaign import Campaign, load_campaign
+from pipeline.core.cli import stage_args
+from pipeline.core.flightlog import DROP_REASONS, read_flightlog
+from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.params import load_params
+from pipeline.core.radar_mcap import RadarFileError, RadarRecording, read_radar_mcap
+from pipeline.core.schema import POSE_COLUMNS, RADAR_FIELDS
 
-POINT_COLUMNS = ("recording", "stamp_ns", "point", *RADAR_FIELDS, "range_m", "azimuth_deg", "elevation_deg")
+POINT_COLUMNS = (
+    "recording",
+    "stamp_ns",
+    "point",
+    *RADAR_FIELDS,
+    "range_m",
+    "azimuth_deg",
+    "elevation_deg",
+)
 POSE_EXTRA = ("height_m", "speed_mps", "log", "log_row")
 
 
@@ -59,12 +67,15 @@ def points_table(recording: str, rec: RadarRecording) -> tuple[pl.DataFrame, dic
             if counts[j] != counts[idx[0]] or not _frames_equal(cols, ref, other):
                 raise RadarFileError(
                     f"{rec.path}: messages {idx[0]} and {j} share header.stamp {int(s)} but carry "
-                    f"different points; the key (recording, stamp_ns, point) cannot tell them apart")
+                    f"different points; the key (recording, stamp_ns, point) cannot tell them apart"
+                )
             keep_msg[j] = False
     dup_points = int(counts[~keep_msg].sum())
 
     point_msg = np.repeat(np.arange(n_msgs), counts)
-    point_idx = (np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(starts, counts)).astype(np.int32)
+    point_idx = (np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(starts, counts)).astype(
+        np.int32
+    )
     xyz_ok = np.isfinite(cols["x"]) & np.isfinite(cols["y"]) & np.isfinite(cols["z"])
     dp_ok = np.isfinite(cols["doppler"]) & np.isfinite(cols["power"])
     from_kept_msg = keep_msg[point_msg]
@@ -78,14 +89,20 @@ def points_table(recording: str, rec: RadarRecording) -> tuple[pl.DataFrame, dic
         stamp_pt, point_idx = stamp_pt[order], point_idx[order]
         data = {k: v[order] for k, v in data.items()}
     rng, az, el = geo.cartesian_to_polar(data["x"], data["y"], data["z"])
-    df = pl.DataFrame({
-        "stamp_ns": stamp_pt.astype(np.int64),
-        "point": point_idx,
-        **data,
-        "range_m": rng.astype(np.float32),
-        "azimuth_deg": az.astype(np.float32),
-        "elevation_deg": el.astype(np.float32),
-    }).with_columns(recording=pl.lit(recording, pl.String)).select(POINT_COLUMNS)
+    df = (
+        pl.DataFrame(
+            {
+                "stamp_ns": stamp_pt.astype(np.int64),
+                "point": point_idx,
+                **data,
+                "range_m": rng.astype(np.float32),
+                "azimuth_deg": az.astype(np.float32),
+                "elevation_deg": el.astype(np.float32),
+            }
+        )
+        .with_columns(recording=pl.lit(recording, pl.String))
+        .select(POINT_COLUMNS)
+    )
     kept_stamps = stamps[keep_msg]
     stats = {
         "file": rec.path.name,
@@ -102,7 +119,9 @@ def points_table(recording: str, rec: RadarRecording) -> tuple[pl.DataFrame, dic
         },
         "stamp_first_ns": int(kept_stamps.min()) if len(kept_stamps) else None,
         "stamp_last_ns": int(kept_stamps.max()) if len(kept_stamps) else None,
-        "duration_s": float((kept_stamps.max() - kept_stamps.min()) / 1e9) if len(kept_stamps) else 0.0,
+        "duration_s": float((kept_stamps.max() - kept_stamps.min()) / 1e9)
+        if len(kept_stamps)
+        else 0.0,
         "field_names": rec.field_names,
         "layouts": rec.layouts,
     }
@@ -110,25 +129,45 @@ def points_table(recording: str, rec: RadarRecording) -> tuple[pl.DataFrame, dic
     return df, stats
 
 
-def poses_table(drone: str, logs: list[tuple[str, pl.DataFrame]], origin) -> tuple[pl.DataFrame, dict]:
+def poses_table(
+    drone: str, logs: list[tuple[str, pl.DataFrame]], origin
+) -> tuple[pl.DataFrame, dict]:
     """Normalised logs of one drone -> one time-sorted table with local ENU (no I/O)."""
     frames = [t.with_columns(log=pl.lit(name)) for name, t in logs]
-    schema = {"t_utc_ns": pl.Int64, "lat_deg": pl.Float64, "lon_deg": pl.Float64, "alt_m": pl.Float64,
-              "height_m": pl.Float64, "yaw_deg": pl.Float64, "pitch_deg": pl.Float64,
-              "roll_deg": pl.Float64, "speed_mps": pl.Float64, "log_row": pl.Int32, "log": pl.String}
+    schema = {
+        "t_utc_ns": pl.Int64,
+        "lat_deg": pl.Float64,
+        "lon_deg": pl.Float64,
+        "alt_m": pl.Float64,
+        "height_m": pl.Float64,
+        "yaw_deg": pl.Float64,
+        "pitch_deg": pl.Float64,
+        "roll_deg": pl.Float64,
+        "speed_mps": pl.Float64,
+        "log_row": pl.Int32,
+        "log": pl.String,
+    }
     df = pl.concat([f.cast(schema) for f in frames]) if frames else pl.DataFrame(schema=schema)
     df = df.sort("t_utc_ns", "log", "log_row")
-    e, n, u = geo.geodetic_to_enu(df["lat_deg"].to_numpy(), df["lon_deg"].to_numpy(),
-                                  df["alt_m"].to_numpy(), origin)
-    df = df.with_columns(drone=pl.lit(drone), e=pl.Series(np.atleast_1d(e)), n=pl.Series(np.atleast_1d(n)),
-                         u=pl.Series(np.atleast_1d(u)))
+    e, n, u = geo.geodetic_to_enu(
+        df["lat_deg"].to_numpy(), df["lon_deg"].to_numpy(), df["alt_m"].to_numpy(), origin
+    )
+    df = df.with_columns(
+        drone=pl.lit(drone),
+        e=pl.Series(np.atleast_1d(e)),
+        n=pl.Series(np.atleast_1d(n)),
+        u=pl.Series(np.atleast_1d(u)),
+    )
     # Two logs of one drone covering the same instants would interleave: count such rows.
     overlap = 0
     if len(logs) > 1 and df.height:
         log_change = (df["log"] != df["log"].shift(1)).fill_null(False)
         overlap = int(log_change.sum()) - (len(logs) - 1)
-    stats = {"rows": df.height, "logs": len(logs),
-             "log_interleavings_beyond_sequential": max(overlap, 0)}
+    stats = {
+        "rows": df.height,
+        "logs": len(logs),
+        "log_interleavings_beyond_sequential": max(overlap, 0),
+    }
     return df.select(*POSE_COLUMNS, *POSE_EXTRA), stats
 
 
@@ -137,12 +176,19 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
     radar_dir = campaign_dir / "radar"
     mcaps = sorted(radar_dir.glob("*.mcap"))
     if not mcaps:
-        raise RadarFileError(f"{radar_dir}: no *.mcap recordings (DATA_FORMATS.md: radar/<recording>.mcap)")
+        raise RadarFileError(
+            f"{radar_dir}: no *.mcap recordings (DATA_FORMATS.md: radar/<recording>.mcap)"
+        )
     points_dir = reset_dir(out_root / "processed/ingest/points")
     poses_dir = reset_dir(out_root / "processed/ingest/poses")
 
-    report: dict = {"campaign": campaign.name, "topic": campaign.radar.topic,
-                    "recordings": {}, "logs": {}, "drones": {}}
+    report: dict = {
+        "campaign": campaign.name,
+        "topic": campaign.radar.topic,
+        "recordings": {},
+        "logs": {},
+        "drones": {},
+    }
     for path in tqdm(mcaps, desc="ingest radar", unit="file"):
         rec = read_radar_mcap(path, campaign.radar.topic)
         df, stats = points_table(path.stem, rec)
@@ -167,8 +213,11 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
         report["drones"][drone] = stats
         report["logs"][drone] = per_log
     declared = set(campaign.drones)
-    undeclared = sorted(p.name for p in logs_root.glob("*") if p.is_dir() and p.name not in declared) \
-        if logs_root.is_dir() else []
+    undeclared = (
+        sorted(p.name for p in logs_root.glob("*") if p.is_dir() and p.name not in declared)
+        if logs_root.is_dir()
+        else []
+    )
     report["undeclared_log_folders_ignored"] = undeclared
 
     recs = report["recordings"].values()
@@ -177,14 +226,19 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
         "frames": sum(r["frames"] for r in recs),
         "points_in_files": sum(r["points_in_file"] for r in recs),
         "points": sum(r["points"] for r in recs),
-        "points_dropped": {k: sum(r["dropped"][k] for r in recs)
-                           for k in ("duplicate_frame", "nonfinite_xyz", "nonfinite_doppler_power")},
+        "points_dropped": {
+            k: sum(r["dropped"][k] for r in recs)
+            for k in ("duplicate_frame", "nonfinite_xyz", "nonfinite_doppler_power")
+        },
         "log_rows": sum(s["rows"] for d in report["logs"].values() for s in d.values()),
         "log_rows_kept": sum(s["rows_kept"] for d in report["logs"].values() for s in d.values()),
-        "log_rows_dropped": {k: sum(s["dropped"][k] for d in report["logs"].values() for s in d.values())
-                             for k in DROP_REASONS},
-        "log_rows_non_monotonic": sum(s["non_monotonic_rows"] for d in report["logs"].values()
-                                      for s in d.values()),
+        "log_rows_dropped": {
+            k: sum(s["dropped"][k] for d in report["logs"].values() for s in d.values())
+            for k in DROP_REASONS
+        },
+        "log_rows_non_monotonic": sum(
+            s["non_monotonic_rows"] for d in report["logs"].values() for s in d.values()
+        ),
     }
     write_json(report, out_root / "reports/data/ingest.json")
     return report
@@ -192,11 +246,15 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     args = stage_args(argv, "ingest", __doc__)
-    campaign_dir = args.campaign if args.campaign is not None else Path(load_params(args.params).data.campaign)
+    campaign_dir = (
+        args.campaign if args.campaign is not None else Path(load_params(args.params).data.campaign)
+    )
     report = run_ingest(campaign_dir, args.out_root)
     t = report["totals"]
-    print(f"ingest: {t['recordings']} recordings, {t['frames']} frames, {t['points']} points "
-          f"({t['points_in_files'] - t['points']} dropped), {t['log_rows_kept']} log rows kept")
+    print(
+        f"ingest: {t['recordings']} recordings, {t['frames']} frames, {t['points']} points "
+        f"({t['points_in_files'] - t['points']} dropped), {t['log_rows_kept']} log rows kept"
+    )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Stage `label_gps`: the paper's GPS auto-labelling (inequality (1)) for every target drone.
 
 A return gets a target's class when its 3D distance to the target's time-synchronised
-GPS position is below ``gate_radius_m`` (pipeline/gate.py). Returns without a
+GPS position is below ``gate_radius_m`` (pipeline/core/gate.py). Returns without a
 synchronised target pose (``<drone>_e`` null) are never labelled here. When a return falls
 inside the gates of two targets, the one it is relatively closer to (distance / gate) wins
 and the case is counted.
@@ -13,18 +13,17 @@ reports/labels/gps.json (counts).
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 from dataclasses import dataclass
 
 import numpy as np
 import polars as pl
 
-from pipeline.cli import stage_args
-from pipeline.campaign import Campaign, load_campaign
-from pipeline.gate import gate_radius_m
-from pipeline.io import read_table, write_json, write_parquet
-from pipeline.params import LabelGpsParams, load_params
-from pipeline.schema import CLASS_IDS, KEY, KEY_DTYPES
+from pipeline.core.campaign import Campaign, load_campaign
+from pipeline.core.cli import stage_args
+from pipeline.core.gate import gate_radius_m
+from pipeline.core.io import read_table, write_json, write_parquet
+from pipeline.core.params import LabelGpsParams, load_params
+from pipeline.core.schema import CLASS_IDS, KEY, KEY_DTYPES
 
 SYNC_POINTS = "processed/sync/points"
 POSES = "processed/ingest/poses"
@@ -60,19 +59,23 @@ def check_target_logs(targets: list[Target], pose_drones: set[str], campaign_dir
             f"{where}campaign.yaml declares role: target drone(s) {missing} but no flight-log rows "
             f"were ingested for them (expected CSV files in "
             f"{', '.join(f'{where}flightlogs/{m}/' for m in missing)}); add the logs or remove "
-            f"the drone from campaign.yaml")
+            f"the drone from campaign.yaml"
+        )
 
 
-def label_gps(points: pl.DataFrame, targets: list[Target], p: LabelGpsParams,
-              source: str = SYNC_POINTS) -> tuple[pl.DataFrame, dict]:
+def label_gps(
+    points: pl.DataFrame, targets: list[Target], p: LabelGpsParams, source: str = SYNC_POINTS
+) -> tuple[pl.DataFrame, dict]:
     """Labels of the returns within a target's gate: (key + label int8 sorted by key, stats)."""
     need = [*KEY, "e", "n", "u", "range_m"]
     for t in targets:
         need += [f"{t.drone}_e", f"{t.drone}_n", f"{t.drone}_u"]
     missing = [c for c in need if c not in points.columns]
     if missing:
-        raise LabelGpsError(f"{source}: missing columns {missing} (expected sync's output with "
-                            f"<drone>_e/_n/_u for every target drone)")
+        raise LabelGpsError(
+            f"{source}: missing columns {missing} (expected sync's output with "
+            f"<drone>_e/_n/_u for every target drone)"
+        )
 
     n = points.height
     e, nn, u, rng = (_f64(points[c]) for c in ("e", "n", "u", "range_m"))
@@ -84,8 +87,14 @@ def label_gps(points: pl.DataFrame, targets: list[Target], p: LabelGpsParams,
         te, tn, tu = (_f64(points[f"{t.drone}_{c}"]) for c in "enu")  # null -> nan
         has_pose = np.isfinite(te) & np.isfinite(tn) & np.isfinite(tu) & np.isfinite(e)
         dist = np.sqrt((e - te) ** 2 + (nn - tn) ** 2 + (u - tu) ** 2)
-        gate = gate_radius_m(rng, t.dims_lwh_m, p.range_accuracy_m, p.azimuth_accuracy_deg,
-                             p.elevation_accuracy_deg, p.epsilon_m)
+        gate = gate_radius_m(
+            rng,
+            t.dims_lwh_m,
+            p.range_accuracy_m,
+            p.azimuth_accuracy_deg,
+            p.elevation_accuracy_deg,
+            p.epsilon_m,
+        )
         with np.errstate(invalid="ignore"):
             inside = has_pose & (dist < gate)
             ratio = np.where(inside, dist / gate, np.inf)
@@ -102,10 +111,13 @@ def label_gps(points: pl.DataFrame, targets: list[Target], p: LabelGpsParams,
     labelled = best_label >= 0
     stats["labelled"] = int(labelled.sum())
     stats["in_several_gates"] = int((n_gated > 1).sum())
-    out = (points.select(KEY).with_columns(label=pl.Series(best_label, dtype=pl.Int8))
-           .filter(pl.Series(labelled))
-           .cast(KEY_DTYPES)
-           .sort(list(KEY)))
+    out = (
+        points.select(KEY)
+        .with_columns(label=pl.Series(best_label, dtype=pl.Int8))
+        .filter(pl.Series(labelled))
+        .cast(KEY_DTYPES)
+        .sort(list(KEY))
+    )
     return out, stats
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -29,12 +29,12 @@ import polars as pl
 import shapely
 from shapely.geometry import shape
 
-from pipeline.cli import stage_args
-from pipeline.campaign import load_campaign
-from pipeline.geo import enu_to_geodetic, geodetic_to_enu
-from pipeline.io import read_table, write_json, write_parquet
-from pipeline.params import load_params
-from pipeline.schema import CLASS_IDS, CLASS_NAMES, KEY, KEY_DTYPES
+from pipeline.core.campaign import load_campaign
+from pipeline.core.cli import stage_args
+from pipeline.core.geo import enu_to_geodetic, geodetic_to_enu
+from pipeline.core.io import read_table, write_json, write_parquet
+from pipeline.core.params import load_params
+from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, KEY, KEY_DTYPES
 
 SYNC_POINTS = "processed/sync/points"
 OUT = "processed/labels/region.parquet"
@@ -48,9 +48,9 @@ class RegionError(ValueError):
 
 @dataclass(frozen=True)
 class Region:
-    source: str            # "<file>#<feature index>"
+    source: str  # "<file>#<feature index>"
     label: int
-    polygon: shapely.Geometry   # lon/lat
+    polygon: shapely.Geometry  # lon/lat
     min_height_m: float
     max_height_m: float
     min_abs_doppler_mps: float | None = None
@@ -66,8 +66,8 @@ def _parse_utc_ns(value, where: str, key: str) -> int | None:
     except ValueError:
         raise RegionError(f"{where}: `{key}` {value!r} is not an ISO 8601 time") from None
     if dt.tzinfo is None:
-        dt = dt.replace(tzinfo=timezone.utc)
-    delta = dt - datetime(1970, 1, 1, tzinfo=timezone.utc)
+        dt = dt.replace(tzinfo=UTC)
+    delta = dt - datetime(1970, 1, 1, tzinfo=UTC)
     return (delta.days * 86_400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1000
 
 
@@ -105,12 +105,16 @@ def parse_regions(doc: dict, file: str) -> list[Region]:
             raise RegionError(f"{where}: malformed polygon coordinates ({exc})") from None
         if poly.is_empty or not poly.is_valid or poly.area <= 0:
             reason = shapely.is_valid_reason(poly) if not poly.is_empty else "empty"
-            raise RegionError(f"{where}: invalid polygon ({reason}); rings must be closed, "
-                              f"non-self-intersecting, in (lon, lat) order")
+            raise RegionError(
+                f"{where}: invalid polygon ({reason}); rings must be closed, "
+                f"non-self-intersecting, in (lon, lat) order"
+            )
         minx, miny, maxx, maxy = poly.bounds
         if minx < -180 or maxx > 180 or miny < -90 or maxy > 90:
-            raise RegionError(f"{where}: coordinates outside lon [-180, 180] / lat [-90, 90]; "
-                              f"GeoJSON positions are (lon, lat)")
+            raise RegionError(
+                f"{where}: coordinates outside lon [-180, 180] / lat [-90, 90]; "
+                f"GeoJSON positions are (lon, lat)"
+            )
         label = props.get("label")
         if label not in CLASS_IDS:
             raise RegionError(f"{where}: `label` {label!r} is not one of {list(CLASS_NAMES)}")
@@ -141,16 +145,22 @@ def load_regions(campaign_dir: str | Path) -> list[Region]:
     return regions
 
 
-def label_region(points: pl.DataFrame, regions: list[Region],
-                 origin: tuple[float, float, float]) -> tuple[pl.DataFrame, dict]:
+def label_region(
+    points: pl.DataFrame, regions: list[Region], origin: tuple[float, float, float]
+) -> tuple[pl.DataFrame, dict]:
     """Key + label (int8, sorted by key) of the returns inside a region; and counts."""
     n = points.height
-    e, nn, u, dop = (points[c].cast(pl.Float64).fill_null(np.nan).to_numpy()
-                     for c in ("e", "n", "u", "doppler"))
+    e, nn, u, dop = (
+        points[c].cast(pl.Float64).fill_null(np.nan).to_numpy() for c in ("e", "n", "u", "doppler")
+    )
     t = points["t_utc_ns"].cast(pl.Int64).to_numpy()
     label = np.full(n, -1, dtype=np.int8)
-    stats: dict = {"returns": n, "returns_without_position": int((~np.isfinite(e)).sum()),
-                   "regions": {}, "in_several_regions": 0}
+    stats: dict = {
+        "returns": n,
+        "returns_without_position": int((~np.isfinite(e)).sum()),
+        "regions": {},
+        "in_several_regions": 0,
+    }
     for r in regions:
         cand = np.isfinite(e) & np.isfinite(nn) & np.isfinite(u)
         if r.min_abs_doppler_mps is not None:
@@ -168,24 +178,40 @@ def label_region(points: pl.DataFrame, regions: list[Region],
         margin = 10.0 + 0.01 * span
         drop = (reach + margin) ** 2 / (2 * EARTH_RADIUS_M) + 10.0
         with np.errstate(invalid="ignore"):
-            cand &= ((e >= ve.min() - margin) & (e <= ve.max() + margin)
-                     & (nn >= vn.min() - margin) & (nn <= vn.max() + margin)
-                     & (u >= r.min_height_m - drop) & (u <= r.max_height_m + drop))
+            cand &= (
+                (e >= ve.min() - margin)
+                & (e <= ve.max() + margin)
+                & (nn >= vn.min() - margin)
+                & (nn <= vn.max() + margin)
+                & (u >= r.min_height_m - drop)
+                & (u <= r.max_height_m + drop)
+            )
         idx = np.flatnonzero(cand)
         lat, lon, alt = enu_to_geodetic(e[idx], nn[idx], u[idx], origin)
         height = alt - origin[2]
-        ok = ((height >= r.min_height_m) & (height <= r.max_height_m)
-              & shapely.contains_xy(r.polygon, lon, lat))
+        ok = (
+            (height >= r.min_height_m)
+            & (height <= r.max_height_m)
+            & shapely.contains_xy(r.polygon, lon, lat)
+        )
         hit = idx[ok]
         already = label[hit] >= 0
         stats["in_several_regions"] += int(already.sum())
         label[hit[~already]] = r.label
-        stats["regions"][r.source] = {"label": CLASS_NAMES[r.label], "inside": int(hit.size),
-                                      "prefilter_candidates": int(idx.size)}
+        stats["regions"][r.source] = {
+            "label": CLASS_NAMES[r.label],
+            "inside": int(hit.size),
+            "prefilter_candidates": int(idx.size),
+        }
     labelled = label >= 0
     stats["labelled"] = int(labelled.sum())
-    out = (points.select(KEY).with_columns(label=pl.Series(label, dtype=pl.Int8))
-           .filter(pl.Series(labelled)).cast(KEY_DTYPES).sort(list(KEY)))
+    out = (
+        points.select(KEY)
+        .with_columns(label=pl.Series(label, dtype=pl.Int8))
+        .filter(pl.Series(labelled))
+        .cast(KEY_DTYPES)
+        .sort(list(KEY))
+    )
     return out, stats
 
 
@@ -201,8 +227,10 @@ def main(argv: list[str] | None = None) -> None:
     stats["files"] = sorted(str(p) for p in Path(campaign_dir, "regions").glob("*.geojson"))
     write_parquet(out, root / OUT)
     write_json(stats, root / REPORT)
-    print(f"label_region: {stats['labelled']} of {stats['returns']} returns labelled by "
-          f"{len(regions)} region(s)")
+    print(
+        f"label_region: {stats['labelled']} of {stats['returns']} returns labelled by "
+        f"{len(regions)} region(s)"
+    )
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ about a second.
 
 Outputs: processed/labeled/points/<recording>.parquet (every ingested return once, sorted
 by key), reports/labels/dataset.{md,json} and, where ``<campaign>/truth/`` exists,
-reports/labels/quality.{md,json} (pipeline/label_report.py).
+reports/labels/quality.{md,json} (pipeline/core/label_report.py).
 """
 
 from __future__ import annotations
@@ -24,11 +24,18 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from pipeline import label_report
-from pipeline.cli import stage_args
-from pipeline.io import read_table, reset_dir, write_json, write_parquet, write_text
-from pipeline.params import MergeLabelsParams, load_params
-from pipeline.schema import CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY, KEY_DTYPES, LABEL_SOURCES
+from pipeline.core import label_report
+from pipeline.core.cli import stage_args
+from pipeline.core.io import read_table, reset_dir, write_json, write_parquet, write_text
+from pipeline.core.params import MergeLabelsParams, load_params
+from pipeline.core.schema import (
+    CLASS_IDS,
+    CLASS_NAMES,
+    DEFAULT_CLASS,
+    KEY,
+    KEY_DTYPES,
+    LABEL_SOURCES,
+)
 
 INGEST_POINTS = "processed/ingest/points"
 SYNC_POINTS = "processed/sync/points"
@@ -37,7 +44,7 @@ REGION_LABELS = "processed/labels/region.parquet"
 OUT_DIR = "processed/labeled/points"
 REPORT_DIR = "reports/labels"
 CARRIED = ("x", "y", "z", "doppler", "power", "range_m", "azimuth_deg", "elevation_deg")
-SOURCES = tuple(s for s in LABEL_SOURCES if s != "default")   # auto_gps, region, manual
+SOURCES = tuple(s for s in LABEL_SOURCES if s != "default")  # auto_gps, region, manual
 MAX_ROWS_SHOWN = 5
 
 
@@ -69,8 +76,10 @@ class KeyIndex:
         for r, (a, b) in self.bounds.items():
             code = self._code(self.stamp[a:b], self.point[a:b], int(self.stamp[a]), self.mult)
             if code.size > 1 and not (np.diff(code) > 0).all():
-                raise ValueError(f"KeyIndex: recording {r!r} is not sorted by (stamp_ns, point) "
-                                 f"or holds duplicate keys")
+                raise ValueError(
+                    f"KeyIndex: recording {r!r} is not sorted by (stamp_ns, point) "
+                    f"or holds duplicate keys"
+                )
             self.codes[r] = code
 
     @staticmethod
@@ -95,7 +104,9 @@ class KeyIndex:
             a, b = self.bounds[r]
             s, p = stamp[idx], point[idx]
             ok = (s >= self.stamp[a]) & (s <= self.stamp[b - 1]) & (p >= 0) & (p < self.mult)
-            code = self._code(np.where(ok, s, self.stamp[a]), np.where(ok, p, 0), int(self.stamp[a]), self.mult)
+            code = self._code(
+                np.where(ok, s, self.stamp[a]), np.where(ok, p, 0), int(self.stamp[a]), self.mult
+            )
             table = self.codes[r]
             pos = np.clip(np.searchsorted(table, code), 0, table.size - 1)
             hit = ok & (table[pos] == code)
@@ -126,8 +137,9 @@ def parse_manual_labels(raw: pl.DataFrame, recording: str, file: str) -> tuple[p
     """
     missing = [c for c in ("stamp_ns", "point", "label") if c not in raw.columns]
     if missing:
-        raise LabelFileError(f"{file}: missing column(s) {missing}; expected header "
-                             f"`stamp_ns,point,label`")
+        raise LabelFileError(
+            f"{file}: missing column(s) {missing}; expected header `stamp_ns,point,label`"
+        )
     df = raw.select("stamp_ns", "point", "label").with_row_index("line", offset=2)
     typed = df.with_columns(
         pl.col("stamp_ns").str.strip_chars().cast(pl.Int64, strict=False).alias("stamp_ns_i"),
@@ -137,28 +149,45 @@ def parse_manual_labels(raw: pl.DataFrame, recording: str, file: str) -> tuple[p
     bad_int = typed.filter(pl.col("stamp_ns_i").is_null() | pl.col("point_i").is_null())
     if bad_int.height:
         first = bad_int.select("stamp_ns", "point", "label").row(0, named=True)
-        raise LabelFileError(f"{file}: line(s) {_rows(bad_int['line'].to_numpy())}: stamp_ns and "
-                             f"point must be integers (first: {first})")
-    unknown = typed.filter(~pl.col("label_s").is_in(list(CLASS_NAMES)) | pl.col("label_s").is_null())
+        raise LabelFileError(
+            f"{file}: line(s) {_rows(bad_int['line'].to_numpy())}: stamp_ns and "
+            f"point must be integers (first: {first})"
+        )
+    unknown = typed.filter(
+        ~pl.col("label_s").is_in(list(CLASS_NAMES)) | pl.col("label_s").is_null()
+    )
     if unknown.height:
         names = unknown["label_s"].unique(maintain_order=True).to_list()[:MAX_ROWS_SHOWN]
-        raise LabelFileError(f"{file}: line(s) {_rows(unknown['line'].to_numpy())}: unknown class "
-                             f"name(s) {names}; expected one of {list(CLASS_NAMES)}")
+        raise LabelFileError(
+            f"{file}: line(s) {_rows(unknown['line'].to_numpy())}: unknown class "
+            f"name(s) {names}; expected one of {list(CLASS_NAMES)}"
+        )
     typed = typed.select(
-        "line", pl.lit(recording).alias("recording"), pl.col("stamp_ns_i").alias("stamp_ns"),
+        "line",
+        pl.lit(recording).alias("recording"),
+        pl.col("stamp_ns_i").alias("stamp_ns"),
         pl.col("point_i").alias("point"),
-        pl.col("label_s").replace_strict(CLASS_IDS, return_dtype=pl.Int8).alias("label"))
+        pl.col("label_s").replace_strict(CLASS_IDS, return_dtype=pl.Int8).alias("label"),
+    )
     per_key = typed.group_by("stamp_ns", "point").agg(
-        pl.col("label").n_unique().alias("n_classes"), pl.col("line"))
+        pl.col("label").n_unique().alias("n_classes"), pl.col("line")
+    )
     clash = per_key.filter(pl.col("n_classes") > 1)
     if clash.height:
         lines = np.sort(clash.explode("line")["line"].to_numpy())
-        raise LabelFileError(f"{file}: line(s) {_rows(lines)}: the same point is labelled with "
-                             f"different classes")
-    out = (typed.unique(["stamp_ns", "point"], keep="first", maintain_order=True)
-           .cast(KEY_DTYPES).sort(list(KEY)))
-    return out, {"rows": raw.height, "labelled": out.height,
-                 "duplicate_rows_same_class": raw.height - out.height}
+        raise LabelFileError(
+            f"{file}: line(s) {_rows(lines)}: the same point is labelled with different classes"
+        )
+    out = (
+        typed.unique(["stamp_ns", "point"], keep="first", maintain_order=True)
+        .cast(KEY_DTYPES)
+        .sort(list(KEY))
+    )
+    return out, {
+        "rows": raw.height,
+        "labelled": out.height,
+        "duplicate_rows_same_class": raw.height - out.height,
+    }
 
 
 def load_manual_labels(campaign_dir: str | Path, index: KeyIndex) -> tuple[pl.DataFrame, dict]:
@@ -171,8 +200,10 @@ def load_manual_labels(campaign_dir: str | Path, index: KeyIndex) -> tuple[pl.Da
         except Exception as exc:  # polars raises ComputeError/NoDataError for broken CSV
             raise LabelFileError(f"{path}: not a readable CSV: {exc}") from None
         if raw.height and recording not in index.bounds:
-            raise LabelFileError(f"{path}: line(s) 2..{raw.height + 1}: no ingested recording "
-                                 f"named {recording!r} (the file stem must be the MCAP stem)")
+            raise LabelFileError(
+                f"{path}: line(s) 2..{raw.height + 1}: no ingested recording "
+                f"named {recording!r} (the file stem must be the MCAP stem)"
+            )
         df, s = parse_manual_labels(raw, recording, str(path))
         rows = index.rows(df)
         if (rows < 0).any():
@@ -181,7 +212,8 @@ def load_manual_labels(campaign_dir: str | Path, index: KeyIndex) -> tuple[pl.Da
             raise LabelFileError(
                 f"{path}: line(s) {_rows(bad['line'].to_numpy())}: key(s) match no ingested "
                 f"return of recording {recording!r} (first: stamp_ns={first['stamp_ns']}, "
-                f"point={first['point']})")
+                f"point={first['point']})"
+            )
         frames.append(df.with_columns(pl.Series("row", rows)))
         stats[recording] = s
     if not frames:
@@ -200,11 +232,18 @@ def load_truth(campaign_dir: str | Path) -> pl.DataFrame | None:
         t = pl.read_parquet(path, columns=["stamp_ns", "point", "label"])
         bad = np.flatnonzero(~t["label"].is_in(list(CLASS_NAMES)).to_numpy())
         if bad.size:
-            raise LabelFileError(f"{path}: rows {_rows(bad)}: unknown class {t['label'][int(bad[0])]!r}; "
-                                 f"expected one of {list(CLASS_NAMES)}")
-        frames.append(t.select(pl.lit(path.stem).alias("recording"), "stamp_ns", "point",
-                               pl.col("label").replace_strict(CLASS_IDS, return_dtype=pl.Int8)
-                               .alias("truth")).cast(KEY_DTYPES))
+            raise LabelFileError(
+                f"{path}: rows {_rows(bad)}: unknown class {t['label'][int(bad[0])]!r}; "
+                f"expected one of {list(CLASS_NAMES)}"
+            )
+        frames.append(
+            t.select(
+                pl.lit(path.stem).alias("recording"),
+                "stamp_ns",
+                "point",
+                pl.col("label").replace_strict(CLASS_IDS, return_dtype=pl.Int8).alias("truth"),
+            ).cast(KEY_DTYPES)
+        )
     return pl.concat(frames)
 
 
@@ -213,8 +252,9 @@ def _scatter(index: KeyIndex, table: pl.DataFrame, column: str, name: str) -> np
     rows = table["row"].to_numpy() if "row" in table.columns else index.rows(table)
     if (rows < 0).any():
         first = table.filter(pl.Series(rows < 0)).select(KEY).row(0)
-        raise LabelFileError(f"{name}: {int((rows < 0).sum())} key(s) match no ingested return "
-                             f"(first: {first})")
+        raise LabelFileError(
+            f"{name}: {int((rows < 0).sum())} key(s) match no ingested return (first: {first})"
+        )
     if np.bincount(rows, minlength=index.n).max(initial=0) > 1:
         raise LabelFileError(f"{name}: duplicated keys")
     out = np.full(index.n, -1, dtype=np.int8)
@@ -227,9 +267,13 @@ def _nullable(name: str, values: np.ndarray) -> pl.Series:
     return pl.select(pl.when(s >= 0).then(s).alias(name)).to_series()
 
 
-def merge_labels(points: pl.DataFrame, sources: dict[str, pl.DataFrame],
-                 p: MergeLabelsParams, truth: pl.DataFrame | None = None,
-                 index: KeyIndex | None = None) -> tuple[pl.DataFrame, dict]:
+def merge_labels(
+    points: pl.DataFrame,
+    sources: dict[str, pl.DataFrame],
+    p: MergeLabelsParams,
+    truth: pl.DataFrame | None = None,
+    index: KeyIndex | None = None,
+) -> tuple[pl.DataFrame, dict]:
     """Final label per return of ``points`` (sorted by key on output).
 
     ``sources`` maps source name -> key + label (+ optional ``row`` from load_manual_labels).
@@ -246,15 +290,18 @@ def merge_labels(points: pl.DataFrame, sources: dict[str, pl.DataFrame],
         else:
             per_source[name] = _scatter(index, src, "label", f"{name} labels")
     final = np.full(df.height, CLASS_IDS[DEFAULT_CLASS], dtype=np.int8)
-    source_code = np.zeros(df.height, dtype=np.int8)          # index into LABEL_SOURCES
-    for s in reversed(p.precedence):                           # highest precedence last
+    source_code = np.zeros(df.height, dtype=np.int8)  # index into LABEL_SOURCES
+    for s in reversed(p.precedence):  # highest precedence last
         has = per_source[s] >= 0
         final[has] = per_source[s][has]
         source_code[has] = LABEL_SOURCES.index(s)
     cols = [_nullable(f"label_{s}", per_source[s]) for s in SOURCES]
-    cols += [pl.Series("label", final, dtype=pl.Int8),
-             pl.Series("label_source", source_code).replace_strict(
-                 dict(enumerate(LABEL_SOURCES)), return_dtype=pl.String)]
+    cols += [
+        pl.Series("label", final, dtype=pl.Int8),
+        pl.Series("label_source", source_code).replace_strict(
+            dict(enumerate(LABEL_SOURCES)), return_dtype=pl.String
+        ),
+    ]
     if truth is not None:
         rows = index.rows(truth)
         t = np.full(df.height, -1, dtype=np.int8)
@@ -269,22 +316,30 @@ def merge_labels(points: pl.DataFrame, sources: dict[str, pl.DataFrame],
         conflicts[f"{a}|{b}"] = int((both & (la != lb)).sum())
         agreements[f"{a}|{b}"] = int((both & (la == lb)).sum())
     unused = {s: int((per_source[s] >= 0).sum()) for s in SOURCES if s not in p.precedence}
-    stats = {"conflicts": conflicts, "agreements": agreements,
-             "labels_of_unused_sources": unused, "precedence": list(p.precedence)}
+    stats = {
+        "conflicts": conflicts,
+        "agreements": agreements,
+        "labels_of_unused_sources": unused,
+        "precedence": list(p.precedence),
+    }
     if truth is not None:
         stats["truth_rows_matching_no_return"] = int((rows < 0).sum())
     return df, stats
 
 
-def attach_positions(points: pl.DataFrame, sync: pl.DataFrame, index: KeyIndex | None = None) -> pl.DataFrame:
+def attach_positions(
+    points: pl.DataFrame, sync: pl.DataFrame, index: KeyIndex | None = None
+) -> pl.DataFrame:
     """Add sync's e, n, u to the (key-sorted) ingested returns; null where sync has no row."""
     keys = list(KEY)
     if sync.height == points.height and sync.select(keys).equals(points.select(keys)):
-        return points.with_columns(sync.select("e", "n", "u"))   # the usual case: same rows
+        return points.with_columns(sync.select("e", "n", "u"))  # the usual case: same rows
     rows = (index or KeyIndex(points.select(keys))).rows(sync)
     if (rows < 0).any():
-        raise LabelFileError(f"{SYNC_POINTS}: {int((rows < 0).sum())} rows with keys that match no "
-                             f"ingested return (first: {sync.filter(pl.Series(rows < 0)).select(keys).row(0)})")
+        raise LabelFileError(
+            f"{SYNC_POINTS}: {int((rows < 0).sum())} rows with keys that match no "
+            f"ingested return (first: {sync.filter(pl.Series(rows < 0)).select(keys).row(0)})"
+        )
     out = {}
     for c in ("e", "n", "u"):
         v = np.full(points.height, np.nan)
@@ -306,8 +361,11 @@ def main(argv: list[str] | None = None) -> None:
     sync = read_table(root / SYNC_POINTS, columns=[*KEY, "e", "n", "u"])
     points = attach_positions(points, sync, index)
     manual, manual_stats = load_manual_labels(campaign_dir, index)
-    sources = {"auto_gps": read_table(root / GPS_LABELS), "region": read_table(root / REGION_LABELS),
-               "manual": manual}
+    sources = {
+        "auto_gps": read_table(root / GPS_LABELS),
+        "region": read_table(root / REGION_LABELS),
+        "manual": manual,
+    }
     truth = load_truth(campaign_dir)
     df, merge_stats = merge_labels(points, sources, params.merge_labels, truth, index)
 
@@ -325,8 +383,10 @@ def main(argv: list[str] | None = None) -> None:
     quality = label_report.quality_summary(df) if truth is not None else {"truth_available": 0}
     write_json(quality, root / REPORT_DIR / "quality.json")
     write_text(label_report.quality_markdown(quality), root / REPORT_DIR / "quality.md")
-    print(f"merge_labels: {df.height} returns, sources {dataset['label_sources']}, "
-          f"conflicts {merge_stats['conflicts']}")
+    print(
+        f"merge_labels: {df.height} returns, sources {dataset['label_sources']}, "
+        f"conflicts {merge_stats['conflicts']}"
+    )
 
 
 if __name__ == "__main__":

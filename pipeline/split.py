@@ -18,10 +18,9 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from pipeline.io import reset_dir, write_json, write_parquet
-from pipeline.schema import CLASS_NAMES, NUM_CLASSES
-from pipeline.window import (LABELED_POINTS, read_labeled_points, window_ids_expr,
-                             window_length_ns)
+from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
+from pipeline.window import LABELED_POINTS, read_labeled_points, window_ids_expr, window_length_ns
 
 OUT_DIR = "processed/split"
 REPORT = "reports/data/split.json"
@@ -32,18 +31,22 @@ def window_table(points: pl.DataFrame, length_ms: float) -> pl.DataFrame:
     """One row per non-empty window: recording, window, start_ns, row_start, n_returns,
     n_<class>."""
     L = window_length_ns(length_ms)
-    pts = points.select("recording", "stamp_ns", "label").with_row_index("row").with_columns(
-        window_ids_expr(length_ms).alias("window"),
-        pl.col("stamp_ns").min().over("recording").alias("origin_ns"))
-    return (
-        pts.group_by(["recording", "window"], maintain_order=True)
-        .agg(
-            (pl.col("origin_ns").first() + pl.col("window").first() * L).alias("start_ns"),
-            pl.col("row").first().cast(pl.Int64).alias("row_start"),
-            pl.len().cast(pl.Int32).alias("n_returns"),
-            *[(pl.col("label") == i).sum().cast(pl.Int32).alias(COUNT_COLS[i])
-              for i in range(NUM_CLASSES)],
+    pts = (
+        points.select("recording", "stamp_ns", "label")
+        .with_row_index("row")
+        .with_columns(
+            window_ids_expr(length_ms).alias("window"),
+            pl.col("stamp_ns").min().over("recording").alias("origin_ns"),
         )
+    )
+    return pts.group_by(["recording", "window"], maintain_order=True).agg(
+        (pl.col("origin_ns").first() + pl.col("window").first() * L).alias("start_ns"),
+        pl.col("row").first().cast(pl.Int64).alias("row_start"),
+        pl.len().cast(pl.Int32).alias("n_returns"),
+        *[
+            (pl.col("label") == i).sum().cast(pl.Int32).alias(COUNT_COLS[i])
+            for i in range(NUM_CLASSES)
+        ],
     )
 
 
@@ -51,8 +54,10 @@ def _windows_per_block(block_s: float, length_ms: float) -> int:
     ratio = block_s * 1000.0 / length_ms
     wpb = int(round(ratio))
     if wpb < 1 or abs(ratio - wpb) > 1e-6:
-        raise ValueError(f"split.block_s={block_s} s is not a whole number of "
-                         f"window.length_ms={length_ms} ms windows")
+        raise ValueError(
+            f"split.block_s={block_s} s is not a whole number of "
+            f"window.length_ms={length_ms} ms windows"
+        )
     return wpb
 
 
@@ -72,13 +77,21 @@ def _evaluate(V: np.ndarray, blocks: dict, vf: float, lo: float, hi: float):
     dev = np.abs(frac - vf)[:, present]
     score = dev.max(axis=1, initial=0.0) + np.abs(overall - vf)
     fp = frac[:, present]
-    violation = (np.clip(lo - fp, 0, None) + np.clip(fp - hi, 0, None)).sum(axis=1) \
-        + ((val[:, present] == 0) | (train[:, present] == 0)).sum(axis=1)
+    violation = (np.clip(lo - fp, 0, None) + np.clip(fp - hi, 0, None)).sum(axis=1) + (
+        (val[:, present] == 0) | (train[:, present] == 0)
+    ).sum(axis=1)
     return score, violation, frac, overall
 
 
-def assign_blocks(blocks: dict, vf: float, lo: float, hi: float, seed: int, candidates: int,
-                  refine_steps: int = 200):
+def assign_blocks(
+    blocks: dict,
+    vf: float,
+    lo: float,
+    hi: float,
+    seed: int,
+    candidates: int,
+    refine_steps: int = 200,
+):
     """Seeded search over block assignments; returns (V (B,) bool, info dict)."""
     C = blocks["C"]
     n_blocks = C.shape[0]
@@ -116,22 +129,35 @@ def assign_blocks(blocks: dict, vf: float, lo: float, hi: float, seed: int, cand
         v, cur = cand[i], float(obj[i])
         flips += 1
     s, vio, frac, overall = _evaluate(v[None, :], blocks, vf, lo, hi)
-    info = {"candidates": candidates, "feasible_candidates": int(feasible.sum()),
-            "refinement_flips": flips, "score": float(s[0]), "violation": float(vio[0]),
-            "stratified": bool(vio[0] == 0)}
+    info = {
+        "candidates": candidates,
+        "feasible_candidates": int(feasible.sum()),
+        "refinement_flips": flips,
+        "score": float(s[0]),
+        "violation": float(vio[0]),
+        "stratified": bool(vio[0] == 0),
+    }
     return v, info
 
 
 def _blocks(windows: pl.DataFrame, wpb: int, g: int):
     """Per-block class counts, guard-region counts (head/tail windows) and adjacency."""
-    w = windows.with_columns((pl.col("window") // wpb).alias("block"),
-                             (pl.col("window") % wpb).alias("_local"))
+    w = windows.with_columns(
+        (pl.col("window") // wpb).alias("block"), (pl.col("window") % wpb).alias("_local")
+    )
     bl = (
         w.group_by(["recording", "block"], maintain_order=True)
-        .agg(*[pl.col(c).sum() for c in COUNT_COLS],
-             *[pl.col(c).filter(pl.col("_local") < g).sum().alias(f"h_{c}") for c in COUNT_COLS],
-             *[pl.col(c).filter((pl.col("_local") >= wpb - g) & (pl.col("_local") >= g)).sum()
-               .alias(f"t_{c}") for c in COUNT_COLS])
+        .agg(
+            *[pl.col(c).sum() for c in COUNT_COLS],
+            *[pl.col(c).filter(pl.col("_local") < g).sum().alias(f"h_{c}") for c in COUNT_COLS],
+            *[
+                pl.col(c)
+                .filter((pl.col("_local") >= wpb - g) & (pl.col("_local") >= g))
+                .sum()
+                .alias(f"t_{c}")
+                for c in COUNT_COLS
+            ],
+        )
         .sort(["recording", "block"])
     )
     rec = bl["recording"].to_numpy()
@@ -144,7 +170,8 @@ def _blocks(windows: pl.DataFrame, wpb: int, g: int):
         "C": bl.select(COUNT_COLS).to_numpy().astype(np.float64),
         "H": bl.select([f"h_{c}" for c in COUNT_COLS]).to_numpy().astype(np.float64),
         "T": bl.select([f"t_{c}" for c in COUNT_COLS]).to_numpy().astype(np.float64),
-        "prev": same_prev, "next": same_next,
+        "prev": same_prev,
+        "next": same_next,
     }
     return w, rec, blk, blocks
 
@@ -165,15 +192,28 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
     while True:
         w, rec, blk, blocks = _blocks(windows, wpb, g)
         if rec.size >= 2:
-            v, info = assign_blocks(blocks, p.val_fraction, p.class_val_min, p.class_val_max,
-                                    p.seed, p.search_candidates)
-            _, _, frac, _ = _evaluate(v[None, :], blocks, p.val_fraction, p.class_val_min,
-                                      p.class_val_max)
+            v, info = assign_blocks(
+                blocks,
+                p.val_fraction,
+                p.class_val_min,
+                p.class_val_max,
+                p.seed,
+                p.search_candidates,
+            )
+            _, _, frac, _ = _evaluate(
+                v[None, :], blocks, p.val_fraction, p.class_val_min, p.class_val_max
+            )
             block_s = wpb * length_ms / 1000.0
-            tried.append({"block_s": block_s, "blocks": int(rec.size),
-                          "stratified": info["stratified"],
-                          "val_share_per_class": {c: round(float(f), 4)
-                                                  for c, f in zip(CLASS_NAMES, frac[0])}})
+            tried.append(
+                {
+                    "block_s": block_s,
+                    "blocks": int(rec.size),
+                    "stratified": info["stratified"],
+                    "val_share_per_class": {
+                        c: round(float(f), 4) for c, f in zip(CLASS_NAMES, frac[0])
+                    },
+                }
+            )
             key = (info["violation"], info["score"])
             if best is None or key < best[0]:
                 best = (key, wpb, w, rec, blk, blocks, v, info)
@@ -183,8 +223,10 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
             break
         wpb //= 2
     if best is None:
-        raise ValueError(f"split: fewer than 2 time blocks even at {wpb * length_ms / 1000} s "
-                         "blocks: cannot split")
+        raise ValueError(
+            f"split: fewer than 2 time blocks even at {wpb * length_ms / 1000} s "
+            "blocks: cannot split"
+        )
     _, wpb, w, rec, blk, blocks, v, info = best
     info = {**info, "tried": tried}
     if not info["stratified"] and p.require_stratified:
@@ -192,40 +234,62 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
             f"split: no assignment of whole blocks (tried {[t['block_s'] for t in tried]} s) "
             f"puts every class's validation share within [{p.class_val_min}, "
             f"{p.class_val_max}] (best found: {tried[-1]['val_share_per_class']}); lower "
-            "split.min_block_s or set split.require_stratified: false")
+            "split.min_block_s or set split.require_stratified: false"
+        )
     same_prev, same_next = blocks["prev"], blocks["next"]
 
     prev_train = same_prev & np.concatenate([[False], ~v[:-1]])
     next_train = same_next & np.concatenate([~v[1:], [False]])
-    bt = pl.DataFrame({"recording": rec, "block": blk, "_val": v, "_pt": prev_train,
-                       "_nt": next_train})
+    bt = pl.DataFrame(
+        {"recording": rec, "block": blk, "_val": v, "_pt": prev_train, "_nt": next_train}
+    )
     out = (
         w.join(bt, on=["recording", "block"], how="left")
         .with_columns(
-            pl.when(~pl.col("_val")).then(pl.lit("train"))
-            .when((pl.col("_pt") & (pl.col("_local") < g))
-                  | (pl.col("_nt") & (pl.col("_local") >= wpb - g)))
-            .then(pl.lit("guard")).otherwise(pl.lit("val")).alias("split"),
-            pl.lit(length_ms, pl.Float64).alias("window_length_ms"))
-        .select("recording", "window", "start_ns", "block", "split", "row_start", "n_returns",
-                *COUNT_COLS, "window_length_ms")
+            pl.when(~pl.col("_val"))
+            .then(pl.lit("train"))
+            .when(
+                (pl.col("_pt") & (pl.col("_local") < g))
+                | (pl.col("_nt") & (pl.col("_local") >= wpb - g))
+            )
+            .then(pl.lit("guard"))
+            .otherwise(pl.lit("val"))
+            .alias("split"),
+            pl.lit(length_ms, pl.Float64).alias("window_length_ms"),
+        )
+        .select(
+            "recording",
+            "window",
+            "start_ns",
+            "block",
+            "split",
+            "row_start",
+            "n_returns",
+            *COUNT_COLS,
+            "window_length_ms",
+        )
         .sort(["recording", "window"])
     )
     return out, _report(out, rec.size, v, wpb, p, info, length_ms)
 
 
-def _report(out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: dict,
-            length_ms: float) -> dict:
-    per = out.group_by("split").agg(pl.len().alias("windows"),
-                                    pl.col("n_returns").sum().alias("returns"),
-                                    *[pl.col(c).sum() for c in COUNT_COLS])
+def _report(
+    out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: dict, length_ms: float
+) -> dict:
+    per = out.group_by("split").agg(
+        pl.len().alias("windows"),
+        pl.col("n_returns").sum().alias("returns"),
+        *[pl.col(c).sum() for c in COUNT_COLS],
+    )
     rows = {r["split"]: r for r in per.to_dicts()}
     report: dict = {}
     for s in ("train", "val", "guard"):
         r = rows.get(s, {})
-        report[s] = {"windows": int(r.get("windows", 0) or 0),
-                     "returns": int(r.get("returns", 0) or 0),
-                     "returns_per_class": {c: int(r.get(f"n_{c}", 0) or 0) for c in CLASS_NAMES}}
+        report[s] = {
+            "windows": int(r.get("windows", 0) or 0),
+            "returns": int(r.get("returns", 0) or 0),
+            "returns_per_class": {c: int(r.get(f"n_{c}", 0) or 0) for c in CLASS_NAMES},
+        }
     per_class_windows = {}
     for s in ("train", "val", "guard"):
         sub = out.filter(pl.col("split") == s)
@@ -233,25 +297,44 @@ def _report(out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: 
         report[s]["windows_with_class"] = per_class_windows[s]
     tr, va = report["train"], report["val"]
     report["val_share_per_class"] = {
-        c: (va["returns_per_class"][c] / (tr["returns_per_class"][c] + va["returns_per_class"][c])
-            if tr["returns_per_class"][c] + va["returns_per_class"][c] else None)
-        for c in CLASS_NAMES}
+        c: (
+            va["returns_per_class"][c] / (tr["returns_per_class"][c] + va["returns_per_class"][c])
+            if tr["returns_per_class"][c] + va["returns_per_class"][c]
+            else None
+        )
+        for c in CLASS_NAMES
+    }
     report["val_share_returns"] = va["returns"] / max(1, tr["returns"] + va["returns"])
-    report["absent_classes"] = [c for c in CLASS_NAMES
-                                if tr["returns_per_class"][c] + va["returns_per_class"][c]
-                                + report["guard"]["returns_per_class"][c] == 0]
-    report["blocks"] = {"total": n_blocks, "val": int(v.sum()), "train": int((~v).sum()),
-                        "windows_per_block": wpb, "block_s": wpb * length_ms / 1000.0}
+    report["absent_classes"] = [
+        c
+        for c in CLASS_NAMES
+        if tr["returns_per_class"][c]
+        + va["returns_per_class"][c]
+        + report["guard"]["returns_per_class"][c]
+        == 0
+    ]
+    report["blocks"] = {
+        "total": n_blocks,
+        "val": int(v.sum()),
+        "train": int((~v).sum()),
+        "windows_per_block": wpb,
+        "block_s": wpb * length_ms / 1000.0,
+    }
     report["guard_windows_per_boundary"] = p.guard_windows
-    report["params"] = {"block_s": p.block_s, "min_block_s": p.min_block_s,
-                        "val_fraction": p.val_fraction, "seed": p.seed,
-                        "class_val_min": p.class_val_min, "class_val_max": p.class_val_max}
+    report["params"] = {
+        "block_s": p.block_s,
+        "min_block_s": p.min_block_s,
+        "val_fraction": p.val_fraction,
+        "seed": p.seed,
+        "class_val_min": p.class_val_min,
+        "class_val_max": p.class_val_max,
+    }
     report["search"] = info
     return report
 
 
 def main() -> None:
-    from pipeline.params import load_params
+    from pipeline.core.params import load_params
 
     params = load_params()
     points = read_labeled_points(LABELED_POINTS, ["label"])
@@ -260,11 +343,16 @@ def main() -> None:
     reset_dir(OUT_DIR)
     write_parquet(out, f"{OUT_DIR}/windows.parquet")
     write_json(report, REPORT)
-    shares = {k: (round(x, 3) if x is not None else None)
-              for k, x in report["val_share_per_class"].items()}
-    print(f"split: {report['blocks']['total']} blocks of {report['blocks']['block_s']} s; "
-          f"windows train {report['train']['windows']} val {report['val']['windows']} "
-          f"guard {report['guard']['windows']}; val share per class {shares}")
+    shares = {
+        k: (round(x, 3) if x is not None else None)
+        for k, x in report["val_share_per_class"].items()
+    }
+    print(
+        f"split: {report['blocks']['total']} blocks of {report['blocks']['block_s']} s; "
+        f"windows train {report['train']['windows']} val {report['val']['windows']} "
+        f"guard {report['guard']['windows']}; val share per class {shares}"
+    )
+
 
 if __name__ == "__main__":
     main()

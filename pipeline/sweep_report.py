@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
 
-from pipeline.io import write_json, write_text  # noqa: E402
+from pipeline.core.io import write_json, write_text  # noqa: E402
 
 VARIANT_ORDER = ("pointnet", "one_tnet", "one_tnet_half", "no_tnet")
 VARIANT_DISPLAY = {
@@ -39,8 +39,12 @@ VARIANT_DISPLAY = {
     "no_tnet": "No TNet",
 }
 METRICS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou")
-BOX_METRICS = {"accuracy": "Accuracy", "macro_precision": "Precision",
-               "macro_recall": "Recall", "macro_f1": "F1-Score"}
+BOX_METRICS = {
+    "accuracy": "Accuracy",
+    "macro_precision": "Precision",
+    "macro_recall": "Recall",
+    "macro_f1": "F1-Score",
+}
 METRICS_FILE = "reports/metrics.json"
 
 
@@ -52,12 +56,17 @@ def _get(d: dict, *keys):
     return d
 
 
-def collect_runs(exp_show: list, model: str = "pointnet", metrics_file: str = METRICS_FILE,
-                 include_baseline: bool = False) -> tuple[pl.DataFrame, dict]:
+def collect_runs(
+    exp_show: list,
+    model: str = "pointnet",
+    metrics_file: str = METRICS_FILE,
+    include_baseline: bool = False,
+) -> tuple[pl.DataFrame, dict]:
     """One row per experiment (name, baseline, variant, seed, state, metrics) + counts."""
     if not isinstance(exp_show, list):
-        raise ValueError("dvc exp show --json: expected a list of commits, got "
-                         f"{type(exp_show).__name__}")
+        raise ValueError(
+            f"dvc exp show --json: expected a list of commits, got {type(exp_show).__name__}"
+        )
     rows: list[dict] = []
     counts = {"experiments": 0, "without_metrics": 0, "states": {}}
 
@@ -94,43 +103,68 @@ def collect_runs(exp_show: list, model: str = "pointnet", metrics_file: str = ME
                 counts["experiments"] += 1
                 add(rev, baseline, state if not rev.get("error") else "failed")
 
-    schema = {"name": pl.String, "rev": pl.String, "baseline": pl.String,
-              "timestamp": pl.String, "state": pl.String, "variant": pl.String,
-              "seed": pl.Int64, **{m: pl.Float64 for m in METRICS}}
+    schema = {
+        "name": pl.String,
+        "rev": pl.String,
+        "baseline": pl.String,
+        "timestamp": pl.String,
+        "state": pl.String,
+        "variant": pl.String,
+        "seed": pl.Int64,
+        **{m: pl.Float64 for m in METRICS},
+    }
     runs = pl.DataFrame(rows, schema=schema)
     done = runs.filter(pl.col("accuracy").is_not_null())
     missing_variant = done.filter(pl.col("variant").is_null())
     if missing_variant.height:
-        raise ValueError(f"experiments without train.model in params.yaml: "
-                         f"{missing_variant['name'].to_list()[:5]}")
+        raise ValueError(
+            f"experiments without train.model in params.yaml: "
+            f"{missing_variant['name'].to_list()[:5]}"
+        )
     # A (variant, seed) run twice on the same baseline counts once (the newest).
-    dedup = (done.sort("timestamp", descending=True)
-             .unique(["baseline", "variant", "seed"], keep="first", maintain_order=True))
+    dedup = done.sort("timestamp", descending=True).unique(
+        ["baseline", "variant", "seed"], keep="first", maintain_order=True
+    )
     counts["duplicates_dropped"] = done.height - dedup.height
     order = {v: i for i, v in enumerate(VARIANT_ORDER)}
-    dedup = (dedup.with_columns(pl.col("variant").replace_strict(order, default=len(order),
-                                                                 return_dtype=pl.Int64)
-                                .alias("_order"))
-             .sort(["_order", "variant", "seed", "name"]).drop("_order"))
+    dedup = (
+        dedup.with_columns(
+            pl.col("variant")
+            .replace_strict(order, default=len(order), return_dtype=pl.Int64)
+            .alias("_order")
+        )
+        .sort(["_order", "variant", "seed", "name"])
+        .drop("_order")
+    )
     counts["runs"] = dedup.height
     return dedup, counts
 
 
 def summarise(runs: pl.DataFrame) -> pl.DataFrame:
-    aggs = [pl.len().alias("runs"),
-            pl.col("seed").sort().cast(pl.String).str.join(",").alias("seeds")]
+    aggs = [
+        pl.len().alias("runs"),
+        pl.col("seed").sort().cast(pl.String).str.join(",").alias("seeds"),
+    ]
     for m in METRICS:
-        aggs += [pl.col(m).mean().alias(f"{m}_mean"), pl.col(m).std().alias(f"{m}_std"),
-                 pl.col(m).min().alias(f"{m}_min"), pl.col(m).max().alias(f"{m}_max")]
+        aggs += [
+            pl.col(m).mean().alias(f"{m}_mean"),
+            pl.col(m).std().alias(f"{m}_std"),
+            pl.col(m).min().alias(f"{m}_min"),
+            pl.col(m).max().alias(f"{m}_max"),
+        ]
     return runs.group_by("variant", maintain_order=True).agg(aggs)
 
 
 def summary_markdown(summary: pl.DataFrame, counts: dict) -> str:
-    lines = ["# Architecture sweep (the paper's Fig. 8)", "",
-             f"{counts['runs']} finished runs from `dvc exp show` (headline protocol "
-             "`all_returns`); mean ± standard deviation over seeds.", "",
-             "| Variant | Runs | Seeds | Accuracy | Precision | Recall | F1-Score | mIoU |",
-             "|---|---:|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "# Architecture sweep (the paper's Fig. 8)",
+        "",
+        f"{counts['runs']} finished runs from `dvc exp show` (headline protocol "
+        "`all_returns`); mean ± standard deviation over seeds.",
+        "",
+        "| Variant | Runs | Seeds | Accuracy | Precision | Recall | F1-Score | mIoU |",
+        "|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
 
     def cell(r, m):
         mean, std = r[f"{m}_mean"], r[f"{m}_std"]
@@ -140,29 +174,48 @@ def summary_markdown(summary: pl.DataFrame, counts: dict) -> str:
 
     for r in summary.iter_rows(named=True):
         name = VARIANT_DISPLAY.get(r["variant"], r["variant"])
-        lines.append(f"| {name} (`{r['variant']}`) | {r['runs']} | {r['seeds']} | "
-                     + " | ".join(cell(r, m) for m in METRICS) + " |")
+        lines.append(
+            f"| {name} (`{r['variant']}`) | {r['runs']} | {r['seeds']} | "
+            + " | ".join(cell(r, m) for m in METRICS)
+            + " |"
+        )
     other = {k: v for k, v in counts["states"].items() if k not in ("success", "baseline")}
-    lines += ["", f"Experiments seen: {counts['experiments']}; without metrics (queued, running "
-              f"or failed): {counts['without_metrics']}"
-              + (f" {other}" if other else "")
-              + f"; duplicate (variant, seed) runs dropped: {counts['duplicates_dropped']}.", "",
-              "![box plot](boxplot.png)", ""]
+    lines += [
+        "",
+        f"Experiments seen: {counts['experiments']}; without metrics (queued, running "
+        f"or failed): {counts['without_metrics']}"
+        + (f" {other}" if other else "")
+        + f"; duplicate (variant, seed) runs dropped: {counts['duplicates_dropped']}.",
+        "",
+        "![box plot](boxplot.png)",
+        "",
+    ]
     return "\n".join(lines)
 
 
 def plot_boxes(runs: pl.DataFrame, path: Path) -> None:
     variants = runs["variant"].unique(maintain_order=True).to_list()
-    fig, axes = plt.subplots(1, len(BOX_METRICS), figsize=(3.4 * len(BOX_METRICS), 4.2),
-                             sharey=False)
+    fig, axes = plt.subplots(
+        1, len(BOX_METRICS), figsize=(3.4 * len(BOX_METRICS), 4.2), sharey=False
+    )
     for ax, (m, title) in zip(axes, BOX_METRICS.items()):
         data = [runs.filter(pl.col("variant") == v)[m].drop_nulls().to_numpy() for v in variants]
         ax.boxplot(data, widths=0.6)
         for k, d in enumerate(data, start=1):  # every seed as a dot over its box
-            ax.plot(np.full(d.size, k) + np.linspace(-0.08, 0.08, d.size), d, "o", ms=3,
-                    color="#1f77b4", alpha=0.7)
-        ax.set_xticks(range(1, len(variants) + 1),
-                      [VARIANT_DISPLAY.get(v, v) for v in variants], rotation=30, ha="right")
+            ax.plot(
+                np.full(d.size, k) + np.linspace(-0.08, 0.08, d.size),
+                d,
+                "o",
+                ms=3,
+                color="#1f77b4",
+                alpha=0.7,
+            )
+        ax.set_xticks(
+            range(1, len(variants) + 1),
+            [VARIANT_DISPLAY.get(v, v) for v in variants],
+            rotation=30,
+            ha="right",
+        )
         ax.set_title(title)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle("PointNet variants over seeds (all_returns protocol)")
@@ -194,23 +247,37 @@ def write_report(runs: pl.DataFrame, counts: dict, out: Path) -> pl.DataFrame:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m pipeline.sweep_report", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--json", type=Path, help="read this `dvc exp show --json` output "
-                    "instead of running dvc")
-    ap.add_argument("-A", "--all-commits", action="store_true",
-                    help="experiments of all commits (dvc exp show -A)")
-    ap.add_argument("--include-baseline", action="store_true",
-                    help="count the baseline commits' own metrics as runs too")
+    ap = argparse.ArgumentParser(
+        prog="python -m pipeline.sweep_report",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--json", type=Path, help="read this `dvc exp show --json` output instead of running dvc"
+    )
+    ap.add_argument(
+        "-A",
+        "--all-commits",
+        action="store_true",
+        help="experiments of all commits (dvc exp show -A)",
+    )
+    ap.add_argument(
+        "--include-baseline",
+        action="store_true",
+        help="count the baseline commits' own metrics as runs too",
+    )
     ap.add_argument("--model", default="pointnet", help="model key in reports/metrics.json")
     ap.add_argument("--out", type=Path, default=Path("reports/sweep"))
     args = ap.parse_args(argv)
     data = json.loads(args.json.read_text()) if args.json else exp_show_json(args.all_commits)
     runs, counts = collect_runs(data, args.model, include_baseline=args.include_baseline)
     if runs.height == 0:
-        print(f"no finished experiments with {METRICS_FILE} metrics "
-              f"(seen {counts['experiments']}: {counts['states']}); run the sweep first "
-              "(see README, 'Sweeps')", file=sys.stderr)
+        print(
+            f"no finished experiments with {METRICS_FILE} metrics "
+            f"(seen {counts['experiments']}: {counts['states']}); run the sweep first "
+            "(see README, 'Sweeps')",
+            file=sys.stderr,
+        )
         return 1
     write_report(runs, counts, args.out)
     print((args.out / "summary.md").read_text())

@@ -10,7 +10,7 @@
   those poses are null and counted in reports/data/sync.json.
 - Offset estimation (beyond the paper): for each target, the offset within
   configured +- sync.offset_search_s that maximises a soft count of returns inside the
-  labelling gate (pipeline.gate with the label_gps params): each return scores
+  labelling gate (pipeline.core.gate with the label_gps params): each return scores
   max(0, 1 - d^2 / g^2), d its distance to the target's interpolated position, g its gate
   radius. The soft count is continuous in the offset, so a coarse grid (20 ms) followed by
   two finer grids (4 ms, 0.5 ms), each on a regular subsample of the candidate returns,
@@ -29,12 +29,12 @@ import numpy as np
 import polars as pl
 from tqdm import tqdm
 
-from pipeline import geo
-from pipeline.cli import stage_args
-from pipeline.campaign import Campaign, load_campaign
-from pipeline.gate import gate_radius_m
-from pipeline.io import read_table, reset_dir, write_json, write_parquet
-from pipeline.params import LabelGpsParams, SyncParams, load_params
+from pipeline.core import geo
+from pipeline.core.campaign import Campaign, load_campaign
+from pipeline.core.cli import stage_args
+from pipeline.core.gate import gate_radius_m
+from pipeline.core.io import read_table, reset_dir, write_json, write_parquet
+from pipeline.core.params import LabelGpsParams, SyncParams, load_params
 
 NS = 1_000_000_000
 POINT_INPUT_COLUMNS = ["recording", "stamp_ns", "point", "x", "y", "z", "range_m", "doppler"]
@@ -59,13 +59,23 @@ class Track:
     pitch_roll_logged: bool
 
     @classmethod
-    def from_poses(cls, poses: pl.DataFrame) -> "Track":
+    def from_poses(cls, poses: pl.DataFrame) -> Track:
         poses = poses.sort("t_utc_ns")
         pr_logged = poses.height > 0 and poses["pitch_deg"].null_count() < poses.height
-        f = {c: poses[c].fill_null(0.0).to_numpy().astype(np.float64)
-             for c in ("e", "n", "u", "yaw_deg", "pitch_deg", "roll_deg")}
-        return cls(poses["t_utc_ns"].to_numpy().astype(np.int64), f["e"], f["n"], f["u"],
-                   f["yaw_deg"], f["pitch_deg"], f["roll_deg"], bool(pr_logged))
+        f = {
+            c: poses[c].fill_null(0.0).to_numpy().astype(np.float64)
+            for c in ("e", "n", "u", "yaw_deg", "pitch_deg", "roll_deg")
+        }
+        return cls(
+            poses["t_utc_ns"].to_numpy().astype(np.int64),
+            f["e"],
+            f["n"],
+            f["u"],
+            f["yaw_deg"],
+            f["pitch_deg"],
+            f["roll_deg"],
+            bool(pr_logged),
+        )
 
     def __len__(self) -> int:
         return len(self.t_ns)
@@ -75,7 +85,11 @@ def bracket(t_query_ns: np.ndarray, t_track_ns: np.ndarray, max_gap_ns: int):
     """Per query: valid mask and why not (outside the span / inside a gap > max_gap)."""
     m = len(t_track_ns)
     if m == 0:
-        return np.zeros(len(t_query_ns), bool), np.ones(len(t_query_ns), bool), np.zeros(len(t_query_ns), bool)
+        return (
+            np.zeros(len(t_query_ns), bool),
+            np.ones(len(t_query_ns), bool),
+            np.zeros(len(t_query_ns), bool),
+        )
     inside = (t_query_ns >= t_track_ns[0]) & (t_query_ns <= t_track_ns[-1])
     if m == 1:
         valid = t_query_ns == t_track_ns[0]
@@ -92,9 +106,15 @@ def _interp(tq_s: np.ndarray, tt_s: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.interp(tq_s, tt_s, v)
 
 
-def interp_position(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: int, t_ref_ns: int,
-                    weights: np.ndarray | None = None):
-    """(e, n, u) of the track at UTC instants t_query_ns, the log's clock + offset_ns; NaN where invalid.
+def interp_position(
+    track: Track,
+    t_query_ns: np.ndarray,
+    offset_ns: int,
+    max_gap_ns: int,
+    t_ref_ns: int,
+    weights: np.ndarray | None = None,
+):
+    """(e, n, u) of the track at UTC instants t_query_ns (log clock + offset_ns); NaN if invalid.
 
     The why-not counts weigh each query by ``weights`` (returns per frame) when given.
     """
@@ -114,9 +134,17 @@ def interp_position(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_ga
     return out, valid, {"outside_span": int(w[outside].sum()), "gap": int(w[gap].sum())}
 
 
-def host_pose(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: int, t_ref_ns: int,
-              weights: np.ndarray | None = None):
-    (e, n, u), valid, why = interp_position(track, t_query_ns, offset_ns, max_gap_ns, t_ref_ns, weights)
+def host_pose(
+    track: Track,
+    t_query_ns: np.ndarray,
+    offset_ns: int,
+    max_gap_ns: int,
+    t_ref_ns: int,
+    weights: np.ndarray | None = None,
+):
+    (e, n, u), valid, why = interp_position(
+        track, t_query_ns, offset_ns, max_gap_ns, t_ref_ns, weights
+    )
     if len(track):
         tq_s = (t_query_ns - t_ref_ns) / 1e9
         tt_s = (track.t_ns + offset_ns - t_ref_ns) / 1e9
@@ -127,12 +155,22 @@ def host_pose(track: Track, t_query_ns: np.ndarray, offset_ns: int, max_gap_ns: 
         yaw, pitch, roll = (np.zeros(len(t_query_ns)) for _ in range(3))
     for a in (yaw, pitch, roll):
         a[~valid] = np.nan
-    return {"host_e": e, "host_n": n, "host_u": u, "host_yaw_deg": yaw, "host_pitch_deg": pitch,
-            "host_roll_deg": roll}, valid, why
+    return (
+        {
+            "host_e": e,
+            "host_n": n,
+            "host_u": u,
+            "host_yaw_deg": yaw,
+            "host_pitch_deg": pitch,
+            "host_roll_deg": roll,
+        },
+        valid,
+        why,
+    )
 
 
 def frames_of(stamp_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distinct stamps (frames), each return's frame index, returns per frame (stamps sorted or not)."""
+    """Distinct stamps (frames), each return's frame index, returns per frame (any stamp order)."""
     if len(stamp_ns) and np.all(stamp_ns[1:] >= stamp_ns[:-1]):
         change = np.concatenate([[True], stamp_ns[1:] != stamp_ns[:-1]])
         idx = np.cumsum(change) - 1
@@ -152,11 +190,24 @@ def returns_enu(points: pl.DataFrame, host: dict, mount, frame_idx: np.ndarray |
     y = points["y"].to_numpy().astype(np.float64)
     z = points["z"].to_numpy().astype(np.float64)
     if frame_idx is None:
-        return geo.radar_to_enu(x, y, z, host["host_e"], host["host_n"], host["host_u"],
-                                np.nan_to_num(host["host_yaw_deg"]), np.nan_to_num(host["host_pitch_deg"]),
-                                np.nan_to_num(host["host_roll_deg"]), mount=mount)
-    rot = geo.radar_to_enu_matrix(np.nan_to_num(host["host_yaw_deg"]), np.nan_to_num(host["host_pitch_deg"]),
-                                  np.nan_to_num(host["host_roll_deg"]), mount)
+        return geo.radar_to_enu(
+            x,
+            y,
+            z,
+            host["host_e"],
+            host["host_n"],
+            host["host_u"],
+            np.nan_to_num(host["host_yaw_deg"]),
+            np.nan_to_num(host["host_pitch_deg"]),
+            np.nan_to_num(host["host_roll_deg"]),
+            mount=mount,
+        )
+    rot = geo.radar_to_enu_matrix(
+        np.nan_to_num(host["host_yaw_deg"]),
+        np.nan_to_num(host["host_pitch_deg"]),
+        np.nan_to_num(host["host_roll_deg"]),
+        mount,
+    )
     out = []
     for i, origin in enumerate((host["host_e"], host["host_n"], host["host_u"])):
         r0, r1, r2 = (np.ascontiguousarray(rot[:, i, j]) for j in range(3))
@@ -164,22 +215,37 @@ def returns_enu(points: pl.DataFrame, host: dict, mount, frame_idx: np.ndarray |
     return tuple(out)
 
 
-def _soft_count(tau_s: float, t_s, e, n, u, g2, tt_s, track: Track, max_gap_s: float) -> tuple[float, int]:
-    """Soft count of returns inside the gate when the target log runs tau_s late (UTC = log + tau)."""
+def _soft_count(
+    tau_s: float, t_s, e, n, u, g2, tt_s, track: Track, max_gap_s: float
+) -> tuple[float, int]:
+    """Soft count of returns inside the gate when the target log runs tau_s late (UTC = log+tau)."""
     q = t_s - tau_s
     m = len(tt_s)
     i1 = np.clip(np.searchsorted(tt_s, q, side="right"), 1, m - 1)
     i0 = i1 - 1
     ok = (q >= tt_s[0]) & (q <= tt_s[-1]) & ((tt_s[i1] - tt_s[i0]) <= max_gap_s)
-    d2 = (np.interp(q, tt_s, track.e) - e) ** 2 + (np.interp(q, tt_s, track.n) - n) ** 2 + \
-        (np.interp(q, tt_s, track.u) - u) ** 2
+    d2 = (
+        (np.interp(q, tt_s, track.e) - e) ** 2
+        + (np.interp(q, tt_s, track.n) - n) ** 2
+        + (np.interp(q, tt_s, track.u) - u) ** 2
+    )
     w = np.where(ok, np.maximum(0.0, 1.0 - d2 / g2), 0.0)
     return float(w.sum()), int((ok & (d2 <= g2)).sum())
 
 
-def estimate_offset(t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarray, range_m: np.ndarray,
-                    track: Track, dims_lwh_m: tuple[float, float, float], gate_p: LabelGpsParams,
-                    centre_s: float, search_s: float, max_gap_s: float) -> dict:
+def estimate_offset(
+    t_ns: np.ndarray,
+    e: np.ndarray,
+    n: np.ndarray,
+    u: np.ndarray,
+    range_m: np.ndarray,
+    track: Track,
+    dims_lwh_m: tuple[float, float, float],
+    gate_p: LabelGpsParams,
+    centre_s: float,
+    search_s: float,
+    max_gap_s: float,
+) -> dict:
     """The target clock offset (s; UTC = log time + offset) best explaining the returns.
 
     Inputs are the returns with a valid host pose: UTC times (ns), ENU positions, ranges.
@@ -192,16 +258,25 @@ def estimate_offset(t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarra
     t_ref = int(track.t_ns[0])
     t_s = (t_ns - t_ref) / 1e9
     tt_s = (track.t_ns - t_ref) / 1e9
-    g = gate_radius_m(range_m, dims_lwh_m, gate_p.range_accuracy_m, gate_p.azimuth_accuracy_deg,
-                      gate_p.elevation_accuracy_deg, gate_p.epsilon_m)
+    g = gate_radius_m(
+        range_m,
+        dims_lwh_m,
+        gate_p.range_accuracy_m,
+        gate_p.azimuth_accuracy_deg,
+        gate_p.elevation_accuracy_deg,
+        gate_p.epsilon_m,
+    )
     # Prefilter: within any offset of the window the target stays within v_max * (search_s + step)
     # of where it is at the centre offset (clamped at the log ends).
     dt = np.diff(tt_s)
     seg = np.sqrt(np.diff(track.e) ** 2 + np.diff(track.n) ** 2 + np.diff(track.u) ** 2)
     v_max = float(np.max(seg / np.maximum(dt, 1e-6))) if len(dt) else 0.0
     q = t_s - centre_s
-    d0 = np.sqrt((np.interp(q, tt_s, track.e) - e) ** 2 + (np.interp(q, tt_s, track.n) - n) ** 2 +
-                 (np.interp(q, tt_s, track.u) - u) ** 2)
+    d0 = np.sqrt(
+        (np.interp(q, tt_s, track.e) - e) ** 2
+        + (np.interp(q, tt_s, track.n) - n) ** 2
+        + (np.interp(q, tt_s, track.u) - u) ** 2
+    )
     near = d0 <= g + v_max * (search_s + COARSE_STEP_S)
     out["candidate_returns"] = int(near.sum())
     out["track_speed_max_mps"] = v_max
@@ -209,11 +284,13 @@ def estimate_offset(t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarra
         out["reason"] = "no returns near the target track"
         return out
     args = (t_s[near], e[near], n[near], u[near], g[near] ** 2, tt_s, track, max_gap_s)
+
     # Regular subsamples: the coarse scan only has to find the peak, and the refinement's
     # statistical error with 5e4 returns is far below a millisecond.
     def subsample(limit: int) -> tuple:
         stride = max(1, int(near.sum()) // limit)
         return tuple(a[::stride] for a in args[:5]) + args[5:]
+
     coarse_args, refine_args = subsample(COARSE_MAX_RETURNS), subsample(REFINE_MAX_RETURNS)
 
     def scores_on(grid: np.ndarray, a=args) -> np.ndarray:
@@ -226,7 +303,7 @@ def estimate_offset(t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarra
     # Peak width: the contiguous stretch around the best offset scoring >= 90 % of it. A
     # hovering or slow target gives a plateau as wide as the search: no information.
     high = sc >= 0.9 * sc[k]
-    lo_k = k - int(np.argmin(high[k::-1])) + 1 if not high[:k + 1].all() else 0
+    lo_k = k - int(np.argmin(high[k::-1])) + 1 if not high[: k + 1].all() else 0
     hi_k = k + int(np.argmin(high[k:])) if not high[k:].all() else len(sc)
     width = (hi_k - lo_k) * COARSE_STEP_S
     out["peak_width_s"] = round(width, 4)
@@ -239,14 +316,20 @@ def estimate_offset(t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u: np.ndarra
         best = float(grid[int(np.argmax(scores_on(grid, refine_args)))])
     score, in_gate = _soft_count(best, *args)
     score_centre, in_gate_centre = _soft_count(centre_s, *args)
-    out.update(soft_count=score, returns_in_gate=in_gate, soft_count_at_centre=score_centre,
-               returns_in_gate_at_centre=in_gate_centre)
+    out.update(
+        soft_count=score,
+        returns_in_gate=in_gate,
+        soft_count_at_centre=score_centre,
+        returns_in_gate_at_centre=in_gate_centre,
+    )
     if in_gate < MIN_GATE_RETURNS:
         out["reason"] = f"fewer than {MIN_GATE_RETURNS} returns in the gate: offset not observable"
         return out
     if width >= search_s or out["coarse_contrast"] < 0.2:
-        out["reason"] = (f"score peak {width:.2f} s wide (contrast {out['coarse_contrast']:.2f}): the target "
-                         "moves too little near the radar; offset not observable")
+        out["reason"] = (
+            f"score peak {width:.2f} s wide (contrast {out['coarse_contrast']:.2f}): the target "
+            "moves too little near the radar; offset not observable"
+        )
         return out
     at_edge = abs(abs(best - centre_s) - search_s) < COARSE_STEP_S / 100
     out["offset_s"] = round(best, 4)
@@ -260,12 +343,16 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
     poses_dir = out_root / "processed/ingest/poses"
     files = sorted(points_dir.glob("*.parquet"))
     if not files:
-        raise FileNotFoundError(f"{points_dir}: no ingested recordings (run the ingest stage first)")
+        raise FileNotFoundError(
+            f"{points_dir}: no ingested recordings (run the ingest stage first)"
+        )
     tracks = {}
     for drone in campaign.drones:
         f = poses_dir / f"{drone}.parquet"
         if not f.is_file():
-            raise FileNotFoundError(f"{f}: no poses for drone {drone!r} (run the ingest stage first)")
+            raise FileNotFoundError(
+                f"{f}: no poses for drone {drone!r} (run the ingest stage first)"
+            )
         tracks[drone] = Track.from_poses(read_table(f))
     host, targets = campaign.host, campaign.targets
     max_gap_ns = int(round(p.max_gap_s * NS))
@@ -276,21 +363,32 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
 
     # Pass 1: host pose and return ENU per recording (kept in memory for the offset search).
     per_rec = {}
-    report: dict = {"recordings": {}, "offsets": {}, "host": host,
-                    "host_pitch_roll_logged": tracks[host].pitch_roll_logged,
-                    "max_gap_s": p.max_gap_s, "radar_clock_offset_s": campaign.radar.clock_offset_s}
+    report: dict = {
+        "recordings": {},
+        "offsets": {},
+        "host": host,
+        "host_pitch_roll_logged": tracks[host].pitch_roll_logged,
+        "max_gap_s": p.max_gap_s,
+        "radar_clock_offset_s": campaign.radar.clock_offset_s,
+    }
     for f in tqdm(files, desc="sync host", unit="rec"):
         pts = pl.read_parquet(f, columns=POINT_INPUT_COLUMNS)
         # Every return of a frame shares its instant: interpolate once per frame, then gather.
         frames, fidx, per_frame = frames_of(pts["stamp_ns"].to_numpy())
         t_frame = frames + radar_off_ns
-        hp_f, valid_f, why = host_pose(tracks[host], t_frame, host_off_ns, max_gap_ns, t_ref, per_frame)
+        hp_f, valid_f, why = host_pose(
+            tracks[host], t_frame, host_off_ns, max_gap_ns, t_ref, per_frame
+        )
         e, n, u = returns_enu(pts, hp_f, mount, fidx)
         valid = valid_f[fidx]
         per_rec[f.stem] = (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u))
-        report["recordings"][f.stem] = {"returns": pts.height, "with_host_pose": int(valid.sum()),
-                                        "host_coverage": round(float(valid.mean()), 6) if pts.height else 0.0,
-                                        "without_host_pose": why, "targets": {}}
+        report["recordings"][f.stem] = {
+            "returns": pts.height,
+            "with_host_pose": int(valid.sum()),
+            "host_coverage": round(float(valid.mean()), 6) if pts.height else 0.0,
+            "without_host_pose": why,
+            "targets": {},
+        }
 
     # Offsets: configured, or estimated over all recordings.
     applied = {}
@@ -298,12 +396,20 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
         info: dict = {"configured_s": spec.clock_offset_s, "estimate_enabled": p.estimate_offset}
         offset_s = spec.clock_offset_s
         if p.estimate_offset:
-            sel = [(t[fidx][v], enu[0][v], enu[1][v], enu[2][v], pts["range_m"].to_numpy()[v])
-                   for pts, t, fidx, _, _, v, enu in per_rec.values()]
+            sel = [
+                (t[fidx][v], enu[0][v], enu[1][v], enu[2][v], pts["range_m"].to_numpy()[v])
+                for pts, t, fidx, _, _, v, enu in per_rec.values()
+            ]
             cat = [np.concatenate([s[i] for s in sel]) for i in range(5)]
-            est = estimate_offset(*cat, track=tracks[drone], dims_lwh_m=(spec.dims_m.l, spec.dims_m.w, spec.dims_m.h),
-                                  gate_p=gate_p, centre_s=spec.clock_offset_s, search_s=p.offset_search_s,
-                                  max_gap_s=p.max_gap_s)
+            est = estimate_offset(
+                *cat,
+                track=tracks[drone],
+                dims_lwh_m=(spec.dims_m.l, spec.dims_m.w, spec.dims_m.h),
+                gate_p=gate_p,
+                centre_s=spec.clock_offset_s,
+                search_s=p.offset_search_s,
+                max_gap_s=p.max_gap_s,
+            )
             info["estimate"] = est
             if est["offset_s"] is not None:
                 offset_s = est["offset_s"]
@@ -314,26 +420,51 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
     # Pass 2: target positions and the output tables, in ingest row order.
     out_dir = reset_dir(out_root / "processed/sync/points")
     for rec, (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u)) in tqdm(
-            per_rec.items(), desc="sync targets", unit="rec"):
+        per_rec.items(), desc="sync targets", unit="rec"
+    ):
         cols = {"t_utc_ns": t_frame[fidx]}
         cols.update({k: v[fidx] for k, v in hp_f.items()})
         cols.update(e=e, n=n, u=u)
         for name in ("e", "n", "u"):
             cols[name] = np.where(valid, cols[name], np.nan)
         for drone in targets:
-            (te, tn, tu), tvalid, why = interp_position(tracks[drone], t_frame, applied[drone], max_gap_ns,
-                                                        t_ref, per_frame)
+            (te, tn, tu), tvalid, why = interp_position(
+                tracks[drone], t_frame, applied[drone], max_gap_ns, t_ref, per_frame
+            )
             cols.update({f"{drone}_e": te[fidx], f"{drone}_n": tn[fidx], f"{drone}_u": tu[fidx]})
             n_with = int(per_frame[tvalid].sum())
             report["recordings"][rec]["targets"][drone] = {
-                "with_pose": n_with, "without_pose": why,
-                "coverage": round(n_with / pts.height, 6) if pts.height else 0.0}
-        df = pts.select("recording", "stamp_ns", "point").with_columns(
-            [pl.Series(k, v, nan_to_null=True) if v.dtype.kind == "f" else pl.Series(k, v)
-             for k, v in cols.items()]
-        ).with_columns(pts["range_m"], pts["doppler"])
-        order = ["recording", "stamp_ns", "point", "t_utc_ns", "host_e", "host_n", "host_u", "host_yaw_deg",
-                 "host_pitch_deg", "host_roll_deg", "e", "n", "u", "range_m", "doppler"]
+                "with_pose": n_with,
+                "without_pose": why,
+                "coverage": round(n_with / pts.height, 6) if pts.height else 0.0,
+            }
+        df = (
+            pts.select("recording", "stamp_ns", "point")
+            .with_columns(
+                [
+                    pl.Series(k, v, nan_to_null=True) if v.dtype.kind == "f" else pl.Series(k, v)
+                    for k, v in cols.items()
+                ]
+            )
+            .with_columns(pts["range_m"], pts["doppler"])
+        )
+        order = [
+            "recording",
+            "stamp_ns",
+            "point",
+            "t_utc_ns",
+            "host_e",
+            "host_n",
+            "host_u",
+            "host_yaw_deg",
+            "host_pitch_deg",
+            "host_roll_deg",
+            "e",
+            "n",
+            "u",
+            "range_m",
+            "doppler",
+        ]
         order += [f"{d}_{c}" for d in targets for c in ("e", "n", "u")]
         write_parquet(df.select(order), out_dir / f"{rec}.parquet")
 
@@ -342,9 +473,13 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
         "returns": sum(r["returns"] for r in recs),
         "with_host_pose": sum(r["with_host_pose"] for r in recs),
         "without_host_pose": sum(r["returns"] - r["with_host_pose"] for r in recs),
-        "targets": {d: {"with_pose": sum(r["targets"][d]["with_pose"] for r in recs),
-                        "without_pose": sum(r["returns"] - r["targets"][d]["with_pose"] for r in recs)}
-                    for d in targets},
+        "targets": {
+            d: {
+                "with_pose": sum(r["targets"][d]["with_pose"] for r in recs),
+                "without_pose": sum(r["returns"] - r["targets"][d]["with_pose"] for r in recs),
+            }
+            for d in targets
+        },
     }
     write_json(report, out_root / "reports/data/sync.json")
     return report
@@ -356,8 +491,10 @@ def main(argv: list[str] | None = None) -> None:
     campaign_dir = args.campaign if args.campaign is not None else Path(params.data.campaign)
     report = run_sync(campaign_dir, args.out_root, params.sync, params.label_gps)
     t = report["totals"]
-    print(f"sync: {t['returns']} returns, {t['without_host_pose']} without host pose; offsets "
-          + ", ".join(f"{d}={o['applied_s']:+.4f}s" for d, o in report["offsets"].items()))
+    print(
+        f"sync: {t['returns']} returns, {t['without_host_pose']} without host pose; offsets "
+        + ", ".join(f"{d}={o['applied_s']:+.4f}s" for d, o in report["offsets"].items())
+    )
 
 
 if __name__ == "__main__":

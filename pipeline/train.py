@@ -14,19 +14,19 @@ import copy
 import json
 import math
 import time
-from contextlib import nullcontext
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
 from torch import nn
 
-from pipeline.metrics import class_metrics, confusion_matrix
-from pipeline.model import ORTHO_WEIGHT, build, count_params, orthogonality_loss
-from pipeline.params import TrainParams
-from pipeline.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.metrics import class_metrics, confusion_matrix
+from pipeline.core.model import ORTHO_WEIGHT, build, count_params, orthogonality_loss
+from pipeline.core.params import TrainParams
+from pipeline.core.runtime import autocast, select_device, setup_torch
+from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
 
 WINDOWS_DIR = Path("processed/windows")
 OUT_DIR = Path("models/pointnet")
@@ -61,12 +61,15 @@ def load_samples(path: str | Path) -> Samples:
     if f.shape[0] == 0:
         raise ValueError(f"{path}: no samples")
     if y.size and (y.min() < 0 or y.max() >= NUM_CLASSES):
-        raise ValueError(f"{path}: labels outside 0..{NUM_CLASSES - 1} "
-                         f"(min {int(y.min())}, max {int(y.max())})")
+        raise ValueError(
+            f"{path}: labels outside 0..{NUM_CLASSES - 1} (min {int(y.min())}, max {int(y.max())})"
+        )
     if not np.isfinite(f).all():
         bad = np.argwhere(~np.isfinite(f))[0]
-        raise ValueError(f"{path}: non-finite feature at sample {bad[0]}, point {bad[1]}, "
-                         f"feature {FEATURES[bad[2]]}")
+        raise ValueError(
+            f"{path}: non-finite feature at sample {bad[0]}, point {bad[1]}, "
+            f"feature {FEATURES[bad[2]]}"
+        )
     return Samples(f.astype(np.float32, copy=False), y.astype(np.int64), arrays)
 
 
@@ -98,63 +101,27 @@ def class_weights(labels: np.ndarray, mode: str) -> np.ndarray:
     return np.where(present, w / w[present].mean(), 1.0)
 
 
-def select_device() -> torch.device:
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-
-
-def autocast(device: torch.device, precision: str):
-    if precision == "bf16":
-        return torch.autocast(device.type, dtype=torch.bfloat16)
-    if precision == "fp32":
-        return nullcontext()
-    raise ValueError(f"train.precision: expected bf16 or fp32, got {precision!r}")
-
-
-def keep_freed_memory() -> None:
-    """Stop glibc from handing big freed blocks back to the OS (Linux/glibc only; else no-op).
-
-    By default every activation over the mmap threshold (e.g. 8192 x 2048 bf16 = 32 MB) is
-    unmapped when freed and page-faulted in again on the next step: measured ~78k minor faults
-    per one_tnet training step, ~80 % of them gone with this. Process-wide, harmless elsewhere.
-    """
-    import ctypes
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
-        return
-    m_trim_threshold, m_mmap_threshold = -1, -3
-    libc.mallopt(m_mmap_threshold, 1 << 30)
-    libc.mallopt(m_trim_threshold, 1 << 30)
-
-
-def setup_torch(threads: int, seed: int) -> None:
-    keep_freed_memory()
-    torch.set_num_threads(threads)
-    # Tiny gradients make Adam's second moment denormal, and denormals are slow on x86.
-    torch.set_flush_denormal(True)
-    torch.manual_seed(seed)
-    torch.use_deterministic_algorithms(True, warn_only=True)
-
-
 @torch.no_grad()
-def predict_logits(model: nn.Module, features: np.ndarray, device: torch.device, precision: str,
-                   batch_size: int = 128) -> torch.Tensor:
+def predict_logits(
+    model: nn.Module,
+    features: np.ndarray,
+    device: torch.device,
+    precision: str,
+    batch_size: int = 128,
+) -> torch.Tensor:
     """Logits (N, P, C) float32 on the CPU, in eval mode, batched."""
     model.eval()
     out = []
     for i in range(0, features.shape[0], batch_size):
-        x = torch.from_numpy(features[i:i + batch_size]).to(device)
+        x = torch.from_numpy(features[i : i + batch_size]).to(device)
         with autocast(device, precision):
             out.append(model(x).float().cpu())
     return torch.cat(out)
 
 
-def evaluate_split(model: nn.Module, s: Samples, loss_fn: nn.Module, device: torch.device,
-                   precision: str) -> dict[str, float]:
+def evaluate_split(
+    model: nn.Module, s: Samples, loss_fn: nn.Module, device: torch.device, precision: str
+) -> dict[str, float]:
     logits = predict_logits(model, s.features, device, precision)
     y = torch.from_numpy(s.labels)
     loss = float(loss_fn(logits.reshape(-1, NUM_CLASSES), y.reshape(-1)))
@@ -171,9 +138,14 @@ class TrainResult:
     stopped_early: bool
 
 
-def fit(train: Samples, val: Samples, p: TrainParams,
-        on_epoch: Callable[[dict[str, float]], None] | None = None,
-        device: torch.device | None = None, progress: bool = True) -> TrainResult:
+def fit(
+    train: Samples,
+    val: Samples,
+    p: TrainParams,
+    on_epoch: Callable[[dict[str, float]], None] | None = None,
+    device: torch.device | None = None,
+    progress: bool = True,
+) -> TrainResult:
     """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O."""
     from tqdm import tqdm
 
@@ -201,10 +173,15 @@ def fit(train: Samples, val: Samples, p: TrainParams,
         order = torch.randperm(n, generator=gen)
         n_batches = math.ceil(n / p.batch_size)
         total, seen = 0.0, 0
-        bar = tqdm(range(n_batches), desc=f"epoch {epoch}/{p.max_epochs}", unit="batch",
-                   disable=not progress, leave=False)
+        bar = tqdm(
+            range(n_batches),
+            desc=f"epoch {epoch}/{p.max_epochs}",
+            unit="batch",
+            disable=not progress,
+            leave=False,
+        )
         for b in bar:
-            idx = order[b * p.batch_size:(b + 1) * p.batch_size]
+            idx = order[b * p.batch_size : (b + 1) * p.batch_size]
             if idx.numel() < 2 and n > 1:  # BatchNorm over the TNet's per-sample FC needs 2
                 continue
             x, y = x_all[idx].to(device), y_all[idx].to(device)
@@ -220,14 +197,22 @@ def fit(train: Samples, val: Samples, p: TrainParams,
             bar.set_postfix(loss=f"{total / seen:.4f}")
         train_s = time.perf_counter() - t0
         v = evaluate_split(model, val, val_loss_fn, device, p.precision)
-        row = {"epoch": epoch, "train_loss": total / max(seen, 1), "val_loss": v["loss"],
-               "val_accuracy": v["accuracy"], "val_macro_f1": v["macro_f1"],
-               "epoch_s": time.perf_counter() - t0, "train_s": train_s}
+        row = {
+            "epoch": epoch,
+            "train_loss": total / max(seen, 1),
+            "val_loss": v["loss"],
+            "val_accuracy": v["accuracy"],
+            "val_macro_f1": v["macro_f1"],
+            "epoch_s": time.perf_counter() - t0,
+            "train_s": train_s,
+        }
         history.append(row)
         if progress:
-            tqdm.write(f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {v['loss']:.4f} "
-                       f"val_acc {v['accuracy']:.4f} val_macro_f1 {v['macro_f1']:.4f} "
-                       f"({row['epoch_s']:.1f} s)")
+            tqdm.write(
+                f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {v['loss']:.4f} "
+                f"val_acc {v['accuracy']:.4f} val_macro_f1 {v['macro_f1']:.4f} "
+                f"({row['epoch_s']:.1f} s)"
+            )
         if on_epoch:
             on_epoch(row)
         if v["loss"] < best_loss:
@@ -247,57 +232,81 @@ def fit(train: Samples, val: Samples, p: TrainParams,
 # ----------------------------------------------------------------------------- artifacts
 
 
-def save_model(result: TrainResult, p: TrainParams, scaling: dict, window: dict,
-               out_dir: str | Path, n_train: int, n_val: int) -> None:
-    from pipeline.io import reset_dir, write_json
+def save_model(
+    result: TrainResult,
+    p: TrainParams,
+    scaling: dict,
+    window: dict,
+    out_dir: str | Path,
+    n_train: int,
+    n_val: int,
+) -> None:
+    from pipeline.core.io import reset_dir, write_json
 
     out = reset_dir(out_dir)
     model = result.model
-    torch.save({"variant": p.model, "in_channels": model.in_channels,
-                "num_classes": model.num_classes,
-                "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}},
-               out / "model.pt")
+    torch.save(
+        {
+            "variant": p.model,
+            "in_channels": model.in_channels,
+            "num_classes": model.num_classes,
+            "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+        },
+        out / "model.pt",
+    )
     best = result.history[result.best_epoch - 1]
-    write_json({
-        "name": "pointnet",
-        "kind": p.model,
-        "class_names": list(CLASS_NAMES),
-        "features": list(FEATURES),
-        "scale": [float(s) for s in scaling["scale"]],
-        "window": window,
-        "precision": p.precision,
-        "parameters": count_params(model),
-        "best_epoch": result.best_epoch,
-        "epochs_run": len(result.history),
-        "stopped_early": result.stopped_early,
-        "best": {k: best[k] for k in ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")},
-        "train_samples": n_train,
-        "val_samples": n_val,
-        "train_params": p.model_dump(),
-    }, out / "meta.json")
+    write_json(
+        {
+            "name": "pointnet",
+            "kind": p.model,
+            "class_names": list(CLASS_NAMES),
+            "features": list(FEATURES),
+            "scale": [float(s) for s in scaling["scale"]],
+            "window": window,
+            "precision": p.precision,
+            "parameters": count_params(model),
+            "best_epoch": result.best_epoch,
+            "epochs_run": len(result.history),
+            "stopped_early": result.stopped_early,
+            "best": {
+                k: best[k] for k in ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
+            },
+            "train_samples": n_train,
+            "val_samples": n_val,
+            "train_params": p.model_dump(),
+        },
+        out / "meta.json",
+    )
 
 
 def main() -> None:
     from dvclive import Live
-
-    from pipeline.params import load_params
+    from pipeline.core.params import load_params
 
     params = load_params()
     p = params.train
     scaling = load_scaling(WINDOWS_DIR / "scaling.json")
     train = load_samples(WINDOWS_DIR / "train.npz")
     val = load_samples(WINDOWS_DIR / "val.npz")
-    window = {"length_ms": params.window.length_ms, "points": params.window.points,
-              "seed": params.window.seed}
+    window = {
+        "length_ms": params.window.length_ms,
+        "points": params.window.points,
+        "seed": params.window.seed,
+    }
     if train.features.shape[1] != window["points"]:
-        raise ValueError(f"{WINDOWS_DIR / 'train.npz'}: {train.features.shape[1]} points per "
-                         f"sample, params window.points = {window['points']} (stale windows?)")
+        raise ValueError(
+            f"{WINDOWS_DIR / 'train.npz'}: {train.features.shape[1]} points per "
+            f"sample, params window.points = {window['points']} (stale windows?)"
+        )
     device = select_device()
-    print(f"train: {p.model} on {device}, {p.precision}, {p.threads} threads; "
-          f"{train.features.shape[0]} train / {val.features.shape[0]} val samples")
+    print(
+        f"train: {p.model} on {device}, {p.precision}, {p.threads} threads; "
+        f"{train.features.shape[0]} train / {val.features.shape[0]} val samples"
+    )
 
     # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.
     with Live(dir=LIVE_DIR, dvcyaml=None, save_dvc_exp=False, report=None) as live:
+
         def log(row: dict[str, float]) -> None:
             live.log_metric("train/loss", row["train_loss"])
             live.log_metric("val/loss", row["val_loss"])
@@ -313,9 +322,11 @@ def main() -> None:
         live.log_metric("best/epoch", result.best_epoch, plot=False)
         live.log_metric("epochs_run", len(result.history), plot=False)
     save_model(result, p, scaling, window, OUT_DIR, train.features.shape[0], val.features.shape[0])
-    print(f"train: best epoch {result.best_epoch} of {len(result.history)}: "
-          f"val_loss {best['val_loss']:.4f} val_acc {best['val_accuracy']:.4f} "
-          f"val_macro_f1 {best['val_macro_f1']:.4f} -> {OUT_DIR}")
+    print(
+        f"train: best epoch {result.best_epoch} of {len(result.history)}: "
+        f"val_loss {best['val_loss']:.4f} val_acc {best['val_accuracy']:.4f} "
+        f"val_macro_f1 {best['val_macro_f1']:.4f} -> {OUT_DIR}"
+    )
 
 
 if __name__ == "__main__":

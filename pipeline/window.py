@@ -25,8 +25,8 @@ import numpy as np
 import polars as pl
 import pyarrow.dataset as pads
 
-from pipeline.io import _tmp_beside, reset_dir, write_json
-from pipeline.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.io import _tmp_beside, reset_dir, write_json
+from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
 
 LABELED_POINTS = "processed/labeled/points"
 SPLIT_WINDOWS = "processed/split/windows.parquet"
@@ -47,8 +47,9 @@ def window_length_ns(length_ms: float) -> int:
     return ns
 
 
-def window_index(stamp_ns: np.ndarray, length_ms: float,
-                 origin_ns: int | None = None) -> np.ndarray:
+def window_index(
+    stamp_ns: np.ndarray, length_ms: float, origin_ns: int | None = None
+) -> np.ndarray:
     """Window id of each stamp of ONE recording: (stamp - first stamp) // length.
 
     `origin_ns` defaults to the smallest stamp; pass the recording's first stamp when
@@ -63,8 +64,10 @@ def window_index(stamp_ns: np.ndarray, length_ms: float,
 
 def window_ids_expr(length_ms: float) -> pl.Expr:
     """Polars expression: window id per row, per recording (frame must hold recording, stamp_ns)."""
-    return ((pl.col("stamp_ns") - pl.col("stamp_ns").min().over("recording"))
-            // window_length_ns(length_ms)).cast(pl.Int64)
+    return (
+        (pl.col("stamp_ns") - pl.col("stamp_ns").min().over("recording"))
+        // window_length_ns(length_ms)
+    ).cast(pl.Int64)
 
 
 def recording_seed(recording: str) -> int:
@@ -200,14 +203,20 @@ def pack_many(
     static = ~moving[rows]
     order = np.lexsort((keys, static, sample_of_row))  # per window: moving first, then keys
     ordered_rows = rows[order]
-    n_moving = np.bincount(sample_of_row, weights=~static,
-                           minlength=n_returns.size).astype(np.int64)
+    n_moving = np.bincount(sample_of_row, weights=~static, minlength=n_returns.size).astype(
+        np.int64
+    )
     win, pos, valid, chunk = _positions(n_returns, n_moving, points, chunked=chunked)
     return win, ordered_rows[offsets[win][:, None] + pos], valid, chunk
 
 
-def draw_keys(seed: int, recordings: np.ndarray, windows: np.ndarray, copies: np.ndarray,
-              n_returns: np.ndarray) -> np.ndarray:
+def draw_keys(
+    seed: int,
+    recordings: np.ndarray,
+    windows: np.ndarray,
+    copies: np.ndarray,
+    n_returns: np.ndarray,
+) -> np.ndarray:
     """Concatenated per-window shuffle keys (one RNG per window: the loop is per window)."""
     crc = {r: recording_seed(r) for r in np.unique(recordings)}
     parts = [
@@ -228,8 +237,9 @@ def labeled_point_files(path: str | Path) -> list[str]:
     ds = pads.dataset(str(path), format="parquet")
     files = list(ds.files)
     if files != sorted(files):
-        raise ValueError(f"{path}: pyarrow lists the files out of sorted order; point_index "
-                         "would be ambiguous")
+        raise ValueError(
+            f"{path}: pyarrow lists the files out of sorted order; point_index would be ambiguous"
+        )
     return files
 
 
@@ -245,29 +255,48 @@ def read_labeled_points(path: str | Path, columns: list[str]) -> pl.DataFrame:
     if rec.null_count() or df["stamp_ns"].null_count():
         raise ValueError(f"{path}: null recording or stamp_ns")
     bad = df.select(
-        ((pl.col("recording") < pl.col("recording").shift(1))
-         | ((pl.col("recording") == pl.col("recording").shift(1))
-            & (pl.col("stamp_ns") < pl.col("stamp_ns").shift(1)))).fill_null(False).arg_true()
+        (
+            (pl.col("recording") < pl.col("recording").shift(1))
+            | (
+                (pl.col("recording") == pl.col("recording").shift(1))
+                & (pl.col("stamp_ns") < pl.col("stamp_ns").shift(1))
+            )
+        )
+        .fill_null(False)
+        .arg_true()
     )
     if bad.height:
         i = int(bad.item(0, 0))
-        raise ValueError(f"{path}: rows not sorted by (recording, stamp_ns) at point_index {i}: "
-                         f"{df.row(i - 1, named=True)} then {df.row(i, named=True)}")
+        raise ValueError(
+            f"{path}: rows not sorted by (recording, stamp_ns) at point_index {i}: "
+            f"{df.row(i - 1, named=True)} then {df.row(i, named=True)}"
+        )
     if "label" in cols:
         lab = df["label"]
         if lab.null_count() or lab.min() < 0 or lab.max() >= NUM_CLASSES:
-            i = int(df.select(((pl.col("label") < 0) | (pl.col("label") >= NUM_CLASSES)
-                               | pl.col("label").is_null()).arg_true()).item(0, 0))
-            raise ValueError(f"{path}: label at point_index {i} is {lab[i]!r}; expected a class "
-                             f"id 0..{NUM_CLASSES - 1} ({', '.join(CLASS_NAMES)})")
+            i = int(
+                df.select(
+                    (
+                        (pl.col("label") < 0)
+                        | (pl.col("label") >= NUM_CLASSES)
+                        | pl.col("label").is_null()
+                    ).arg_true()
+                ).item(0, 0)
+            )
+            raise ValueError(
+                f"{path}: label at point_index {i} is {lab[i]!r}; expected a class "
+                f"id 0..{NUM_CLASSES - 1} ({', '.join(CLASS_NAMES)})"
+            )
     for c in FEATURES:
         if c in cols:
             s = df[c]
             nonfinite = s.is_null() | ~s.cast(pl.Float64).is_finite().fill_null(False)
             if nonfinite.any():
                 i = int(nonfinite.arg_true()[0])
-                raise ValueError(f"{path}: {c} at point_index {i} ({df.row(i, named=True)}) is "
-                                 "null or not finite")
+                raise ValueError(
+                    f"{path}: {c} at point_index {i} ({df.row(i, named=True)}) is "
+                    "null or not finite"
+                )
     return df
 
 
@@ -296,8 +325,9 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.external_attr = 0o644 << 16
                 with zf.open(info, "w", force_zip64=True) as fh:
-                    np.lib.format.write_array(fh, np.ascontiguousarray(arrays[name]),
-                                              allow_pickle=False)
+                    np.lib.format.write_array(
+                        fh, np.ascontiguousarray(arrays[name]), allow_pickle=False
+                    )
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -307,16 +337,22 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def _sample_arrays(
-    samples: pl.DataFrame, feats: np.ndarray, labels: np.ndarray, moving: np.ndarray,
-    seed: int, points: int, chunked: bool,
+    samples: pl.DataFrame,
+    feats: np.ndarray,
+    labels: np.ndarray,
+    moving: np.ndarray,
+    seed: int,
+    points: int,
+    chunked: bool,
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     recs = samples["recording"].to_numpy()
     wins = samples["window"].to_numpy()
     copies = samples["copy"].to_numpy()
     n = samples["n_returns"].to_numpy().astype(np.int64)
     keys = draw_keys(seed, recs, wins, copies, n)
-    win, rows, valid, chunk = pack_many(samples["row_start"].to_numpy(), n, moving, keys,
-                                        points, chunked=chunked)
+    win, rows, valid, chunk = pack_many(
+        samples["row_start"].to_numpy(), n, moving, keys, points, chunked=chunked
+    )
     out = {
         "features": feats[rows],
         "labels": labels[rows],
@@ -334,8 +370,13 @@ def _sample_arrays(
 
 
 def build_windows(
-    points: pl.DataFrame, split_windows: pl.DataFrame, train_samples: pl.DataFrame,
-    length_ms: float, n_points: int, seed: int, scale_percentile: float,
+    points: pl.DataFrame,
+    split_windows: pl.DataFrame,
+    train_samples: pl.DataFrame,
+    length_ms: float,
+    n_points: int,
+    seed: int,
+    scale_percentile: float,
 ) -> tuple[dict[str, dict[str, np.ndarray]], dict, dict]:
     """Pure core: labeled points (point_index order) + split + oversample table -> samples.
 
@@ -344,17 +385,22 @@ def build_windows(
     win = points.select(window_ids_expr(length_ms).alias("window"))["window"]
     pts = points.with_columns(win).with_row_index("row")
     # every windows.parquet row must match the points it was computed from
-    check = (pts.group_by(["recording", "window"], maintain_order=True)
-             .agg(pl.col("row").first().cast(pl.Int64).alias("row_start_pts"),
-                  pl.len().cast(pl.Int64).alias("n_pts")))
+    check = pts.group_by(["recording", "window"], maintain_order=True).agg(
+        pl.col("row").first().cast(pl.Int64).alias("row_start_pts"),
+        pl.len().cast(pl.Int64).alias("n_pts"),
+    )
     joined = split_windows.join(check, on=["recording", "window"], how="full", coalesce=True)
     mismatch = joined.filter(
-        pl.col("row_start").is_null() | pl.col("row_start_pts").is_null()
+        pl.col("row_start").is_null()
+        | pl.col("row_start_pts").is_null()
         | (pl.col("row_start") != pl.col("row_start_pts"))
-        | (pl.col("n_returns") != pl.col("n_pts")))
+        | (pl.col("n_returns") != pl.col("n_pts"))
+    )
     if mismatch.height:
-        raise ValueError(f"{SPLIT_WINDOWS} does not match {LABELED_POINTS} (stale split?): "
-                         f"first mismatching windows {mismatch.head(3).to_dicts()}")
+        raise ValueError(
+            f"{SPLIT_WINDOWS} does not match {LABELED_POINTS} (stale split?): "
+            f"first mismatching windows {mismatch.head(3).to_dicts()}"
+        )
 
     feats = np.column_stack([points[c].to_numpy().astype(np.float32) for c in FEATURES])
     labels = points["label"].to_numpy().astype(np.int8)
@@ -364,24 +410,35 @@ def build_windows(
     train_orig = sw.filter(pl.col("split") == "train")
     val = sw.filter(pl.col("split") == "val")
     if train_orig.height == 0 or val.height == 0:
-        raise ValueError(f"{SPLIT_WINDOWS}: {train_orig.height} train and {val.height} val "
-                         "windows; both splits need windows")
+        raise ValueError(
+            f"{SPLIT_WINDOWS}: {train_orig.height} train and {val.height} val "
+            "windows; both splits need windows"
+        )
 
     # scale: fitted on the (unique) training returns
     n_tr = train_orig["n_returns"].to_numpy().astype(np.int64)
-    tr_rows = np.repeat(train_orig["row_start"].to_numpy() - (np.cumsum(n_tr) - n_tr), n_tr) \
-        + np.arange(int(n_tr.sum()))
+    tr_rows = np.repeat(
+        train_orig["row_start"].to_numpy() - (np.cumsum(n_tr) - n_tr), n_tr
+    ) + np.arange(int(n_tr.sum()))
     scale = fit_scale(feats[tr_rows], scale_percentile)
 
     ts = train_samples.join(
-        split_windows.select("recording", "window", "split", "row_start", "start_ns",
-                             pl.col("n_returns").alias("_n")),
-        on=["recording", "window"], how="left")
-    bad = ts.filter(pl.col("split").is_null() | (pl.col("split") != "train")
-                    | (pl.col("_n") != pl.col("n_returns")))
+        split_windows.select(
+            "recording", "window", "split", "row_start", "start_ns", pl.col("n_returns").alias("_n")
+        ),
+        on=["recording", "window"],
+        how="left",
+    )
+    bad = ts.filter(
+        pl.col("split").is_null()
+        | (pl.col("split") != "train")
+        | (pl.col("_n") != pl.col("n_returns"))
+    )
     if bad.height:
-        raise ValueError(f"{TRAIN_WINDOWS}: samples that are not training windows of "
-                         f"{SPLIT_WINDOWS} (or stale): {bad.head(3).to_dicts()}")
+        raise ValueError(
+            f"{TRAIN_WINDOWS}: samples that are not training windows of "
+            f"{SPLIT_WINDOWS} (or stale): {bad.head(3).to_dicts()}"
+        )
     ts = ts.sort(["recording", "window", "copy"])
 
     # scale once at the source (scaled = raw / scale), then gather
@@ -389,8 +446,11 @@ def build_windows(
     train, twin = _sample_arrays(ts, feats_scaled, labels, moving, seed, n_points, chunked=False)
     # small augmentations of replicated copies: noise in raw units (m, dB), then scaled
     jitter_m = ts["jitter_m"].to_numpy()[twin] if "jitter_m" in ts.columns else np.zeros(twin.size)
-    jitter_db = (ts["power_jitter_db"].to_numpy()[twin] if "power_jitter_db" in ts.columns
-                 else np.zeros(twin.size))
+    jitter_db = (
+        ts["power_jitter_db"].to_numpy()[twin]
+        if "power_jitter_db" in ts.columns
+        else np.zeros(twin.size)
+    )
     aug = (train["copy"] > 0) & ((jitter_m > 0) | (jitter_db > 0))
     if aug.any():
         aug_seed = int(ts["aug_seed"][0]) if "aug_seed" in ts.columns else 0
@@ -398,8 +458,9 @@ def build_windows(
         k = int(aug.sum())
         noise = rng.standard_normal((k, n_points, 4)).astype(np.float32)
         f = train["features"][aug]
-        f[:, :, 0:3] += (noise[:, :, 0:3] * jitter_m[aug][:, None, None].astype(np.float32)
-                         / scale[0:3])
+        f[:, :, 0:3] += (
+            noise[:, :, 0:3] * jitter_m[aug][:, None, None].astype(np.float32) / scale[0:3]
+        )
         f[:, :, 3] += noise[:, :, 3] * jitter_db[aug][:, None].astype(np.float32) / scale[3]
         train["features"][aug] = f
 
@@ -407,7 +468,6 @@ def build_windows(
     # chunk 0 of each window is its Algorithm-1 sample (same RNG): that is val.npz
     first_chunk = val_all["chunk"] == 0
     val_s = {k: v[first_chunk] for k, v in val_all.items() if k not in ("valid", "chunk")}
-
 
     # leakage check: no validation return may appear in training samples (masks, not unique)
     n_rows = points.height
@@ -420,8 +480,10 @@ def build_windows(
     in_train, in_val_all = row_mask(train["point_index"]), row_mask(val_all["point_index"])
     leaked = np.flatnonzero(in_train & in_val_all)
     if leaked.size:
-        raise ValueError(f"{leaked.size} validation point_index values appear in train "
-                         f"(first {leaked[:5].tolist()})")
+        raise ValueError(
+            f"{leaked.size} validation point_index values appear in train "
+            f"(first {leaked[:5].tolist()})"
+        )
     n_val_returns = int(val["n_returns"].sum())
     times_scored = np.bincount(val_all["point_index"][val_all["valid"]], minlength=n_rows)
     scored = int(times_scored.sum())
@@ -438,32 +500,42 @@ def build_windows(
     report = {
         "points": n_points,
         "length_ms": length_ms,
-        "samples": {"train": int(train["labels"].shape[0]), "val": int(val_s["labels"].shape[0]),
-                    "val_all": int(val_all["labels"].shape[0]),
-                    "total_train_val": int(train["labels"].shape[0] + val_s["labels"].shape[0])},
+        "samples": {
+            "train": int(train["labels"].shape[0]),
+            "val": int(val_s["labels"].shape[0]),
+            "val_all": int(val_all["labels"].shape[0]),
+            "total_train_val": int(train["labels"].shape[0] + val_s["labels"].shape[0]),
+        },
         "train_copies": int((train["copy"] > 0).sum()),
         "augmented_samples": int(aug.sum()),
         "packed_returns_per_class": {"train": packed_train, "val": class_counts(val_s["labels"])},
         "packed_airplane_fraction_train": packed_train["airplane"] / tr_total,
         "packed_airplane_fraction_val": class_counts(val_s["labels"])["airplane"]
         / max(1, val_s["labels"].size),
-        "windows_over_points": {"train": int((n_in > n_points).sum()),
-                                "val": int((val["n_returns"].to_numpy() > n_points).sum())},
+        "windows_over_points": {
+            "train": int((n_in > n_points).sum()),
+            "val": int((val["n_returns"].to_numpy() > n_points).sum()),
+        },
         "distinct_returns_in_samples": {
             "train": int(in_train.sum()),
             "val": int(row_mask(val_s["point_index"]).sum()),
-            "val_all": int(in_val_all.sum())},
+            "val_all": int(in_val_all.sum()),
+        },
         "val_returns": n_val_returns,
         "val_all_scored_returns": scored,
         "leaked_val_point_index_in_train": int(leaked.size),
     }
-    scaling = {"features": list(FEATURES), "scale": [float(s) for s in scale],
-               "percentile": scale_percentile, "fitted_on_returns": int(tr_rows.size)}
+    scaling = {
+        "features": list(FEATURES),
+        "scale": [float(s) for s in scale],
+        "percentile": scale_percentile,
+        "fitted_on_returns": int(tr_rows.size),
+    }
     return {"train": train, "val": val_s, "val_all": val_all}, scaling, report
 
 
 def main() -> None:
-    from pipeline.params import load_params
+    from pipeline.core.params import load_params
 
     params = load_params()
     p = params.window
@@ -471,17 +543,22 @@ def main() -> None:
     split_windows = pl.read_parquet(SPLIT_WINDOWS)
     train_samples = pl.read_parquet(TRAIN_WINDOWS)
     if split_windows["window_length_ms"][0] != p.length_ms:
-        raise ValueError(f"{SPLIT_WINDOWS} was cut with window.length_ms="
-                         f"{split_windows['window_length_ms'][0]}, params say {p.length_ms}")
-    arrays, scaling, report = build_windows(points, split_windows, train_samples, p.length_ms,
-                                            p.points, p.seed, p.scale_percentile)
+        raise ValueError(
+            f"{SPLIT_WINDOWS} was cut with window.length_ms="
+            f"{split_windows['window_length_ms'][0]}, params say {p.length_ms}"
+        )
+    arrays, scaling, report = build_windows(
+        points, split_windows, train_samples, p.length_ms, p.points, p.seed, p.scale_percentile
+    )
     out = reset_dir(OUT_DIR)
     for name, arr in arrays.items():
         write_npz(out / f"{name}.npz", arr)
     write_json(scaling, out / "scaling.json")
     write_json(report, REPORT)
-    print(f"window: {report['samples']} samples; packed airplane fraction in train "
-          f"{report['packed_airplane_fraction_train']:.4f}")
+    print(
+        f"window: {report['samples']} samples; packed airplane fraction in train "
+        f"{report['packed_airplane_fraction_train']:.4f}"
+    )
 
 
 if __name__ == "__main__":

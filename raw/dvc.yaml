@@ -6,11 +6,12 @@ stages:
     wdir: ..
     cmd: python -m pipeline.simulate
     deps:
-      - pipeline/simulate
-      - pipeline/geo.py
-      - pipeline/radar_mcap.py
-      - pipeline/schema.py
-      - pipeline/params.py
+      - pipeline/simulate.py
+      - pipeline/core/simulator
+      - pipeline/core/geo.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/schema.py
+      - pipeline/core/params.py
     params:
       - simulate
     outs:

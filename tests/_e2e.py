@@ -59,8 +59,7 @@ def env() -> dict:
 
 
 def run(cmd: list[str], cwd: Path, timeout: float = 600, check: bool = True):
-    proc = subprocess.run(cmd, cwd=cwd, env=env(), capture_output=True, text=True,
-                          timeout=timeout)
+    proc = subprocess.run(cmd, cwd=cwd, env=env(), capture_output=True, text=True, timeout=timeout)
     if check and proc.returncode != 0:
         tail = (proc.stdout + "\n" + proc.stderr)[-4000:]
         raise AssertionError(f"`{' '.join(cmd)}` failed with {proc.returncode} in {cwd}:\n{tail}")
@@ -72,10 +71,18 @@ def dvc(*args: str, cwd: Path, timeout: float = 600, check: bool = True):
 
 
 def source_files() -> list[str]:
-    out = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-                         cwd=SRC, capture_output=True, text=True, check=True).stdout
-    tracked = set(subprocess.run(["git", "ls-files", "-z"], cwd=SRC, capture_output=True,
-                                 text=True, check=True).stdout.split("\0"))
+    out = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=SRC,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    tracked = set(
+        subprocess.run(
+            ["git", "ls-files", "-z"], cwd=SRC, capture_output=True, text=True, check=True
+        ).stdout.split("\0")
+    )
     files = []
     for f in sorted(set(out.split("\0")) - {""}):
         if not (SRC / f).is_file():

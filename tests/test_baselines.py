@@ -5,9 +5,9 @@ import pytest
 import yaml
 
 from pipeline import baselines as B
-from pipeline.model_io import load_model
-from pipeline.params import RandomForestParams, XGBoostParams
-from pipeline.schema import FEATURES
+from pipeline.core.model_io import load_model
+from pipeline.core.params import RandomForestParams, XGBoostParams
+from pipeline.core.schema import FEATURES
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
 
@@ -73,9 +73,17 @@ def test_absent_training_class_keeps_its_column(tmp_path):
     y = lab.ravel()[keep].astype(np.int64)
     rf = B.fit_random_forest(x, y, RandomForestParams(n_estimators=5, max_depth=5))
     joblib.dump(rf, tmp_path / "model.joblib")
-    (tmp_path / "meta.json").write_text(json.dumps(B.meta(
-        "random_forest", {"scale": [1.0] * 5}, {"length_ms": 200.0, "points": 32, "seed": 0},
-        {}, {})))
+    (tmp_path / "meta.json").write_text(
+        json.dumps(
+            B.meta(
+                "random_forest",
+                {"scale": [1.0] * 5},
+                {"length_ms": 200.0, "points": 32, "seed": 0},
+                {},
+                {},
+            )
+        )
+    )
     proba = load_model(tmp_path).predict_proba(f[:2])
     assert proba.shape == (2, 32, 5) and np.all(proba[..., 3] == 0)
     xb = B.fit_xgboost(x, y, XGBoostParams(n_estimators=3, max_depth=2))
@@ -88,10 +96,17 @@ def test_stage_main(tmp_path, monkeypatch):
     f, lab, pi = toy(30, 16)
     np.savez(d / "train.npz", features=f, labels=lab, point_index=pi)
     (d / "scaling.json").write_text(json.dumps({"features": list(FEATURES), "scale": [2.0] * 5}))
-    (tmp_path / "params.yaml").write_text(yaml.safe_dump({
-        "window": {"points": 16},
-        "baselines": {"random_forest": {"n_estimators": 5, "max_train_points": 200},
-                      "xgboost": {"n_estimators": 5}}}))
+    (tmp_path / "params.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "window": {"points": 16},
+                "baselines": {
+                    "random_forest": {"n_estimators": 5, "max_train_points": 200},
+                    "xgboost": {"n_estimators": 5},
+                },
+            }
+        )
+    )
     monkeypatch.chdir(tmp_path)
     B.main()
     for kind in ("random_forest", "xgboost"):

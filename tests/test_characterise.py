@@ -9,9 +9,15 @@ import pytest
 import yaml
 
 from pipeline import characterise, label_gps, label_region, merge_labels
-from pipeline.characterise import boundary, classes_to_characterise, coverage, extent_by_range, track_range
-from pipeline.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar
-from pipeline.params import CharacteriseParams
+from pipeline.characterise import (
+    boundary,
+    classes_to_characterise,
+    coverage,
+    extent_by_range,
+    track_range,
+)
+from pipeline.core.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar
+from pipeline.core.params import CharacteriseParams
 
 P = CharacteriseParams(min_returns=5, range_bin_m=5.0, angle_bin_deg=5.0)
 
@@ -31,14 +37,16 @@ def test_boundary_is_max_range_per_angle_bin():
     b = boundary(ang, rng, 5.0)
     centres = b["centre_deg"]
     for c, m in zip(centres, b["max_range_m"]):
-        in_bin = np.arange(-40, 41)[(np.arange(-40, 41) >= c - 2.5) & (np.arange(-40, 41) < c + 2.5)]
+        in_bin = np.arange(-40, 41)[
+            (np.arange(-40, 41) >= c - 2.5) & (np.arange(-40, 41) < c + 2.5)
+        ]
         if in_bin.size == 0:
             assert np.isnan(m)
         else:
             assert m == 80.0 - np.abs(in_bin).min()
-    assert b["max_range_m"][list(centres).index(2.5)] == 80.0    # bin [0, 5) holds angle 0
-    assert b["max_range_m"][list(centres).index(-2.5)] == 79.0   # bin [-5, 0): -1 deg best
-    assert np.isnan(b["max_range_m"][0])                         # [-90, -85): nothing seen
+    assert b["max_range_m"][list(centres).index(2.5)] == 80.0  # bin [0, 5) holds angle 0
+    assert b["max_range_m"][list(centres).index(-2.5)] == 79.0  # bin [-5, 0): -1 deg best
+    assert np.isnan(b["max_range_m"][0])  # [-90, -85): nothing seen
 
 
 def test_extent_by_range_narrows_with_range():
@@ -46,7 +54,7 @@ def test_extent_by_range_narrows_with_range():
     x = extent_by_range(rng, ang, 5.0)
     lo = list(x["range_lo_m"])
     assert x["max_abs_angle_deg"][lo.index(0.0)] == 40.0
-    assert x["max_abs_angle_deg"][lo.index(75.0)] == 5.0    # r >= 75 only where |a| <= 5
+    assert x["max_abs_angle_deg"][lo.index(75.0)] == 5.0  # r >= 75 only where |a| <= 5
     assert x["max_abs_angle_deg"][lo.index(80.0)] == 0.0
 
 
@@ -72,11 +80,15 @@ def test_classes_to_characterise_skips_ground_and_small_classes():
 
 
 def test_track_range_nan_in_gaps():
-    host = pl.DataFrame({"t_utc_ns": [0, 10**8, 2 * 10**8], "e": [0.0] * 3, "n": [0.0] * 3, "u": [0.0] * 3})
-    tgt = pl.DataFrame({"t_utc_ns": [0, 10**8, 5 * 10**9], "e": [3.0] * 3, "n": [4.0] * 3, "u": [0.0] * 3})
+    host = pl.DataFrame(
+        {"t_utc_ns": [0, 10**8, 2 * 10**8], "e": [0.0] * 3, "n": [0.0] * 3, "u": [0.0] * 3}
+    )
+    tgt = pl.DataFrame(
+        {"t_utc_ns": [0, 10**8, 5 * 10**9], "e": [3.0] * 3, "n": [4.0] * 3, "u": [0.0] * 3}
+    )
     r = track_range(np.array([5 * 10**7, 1.5 * 10**8, 3 * 10**9]), host, tgt)
     assert r[0] == pytest.approx(5.0)
-    assert np.isnan(r[1]) and np.isnan(r[2])   # target log gap > 1 s; beyond the host log
+    assert np.isnan(r[1]) and np.isnan(r[2])  # target log gap > 1 s; beyond the host log
 
 
 # ------------------------------------------------------------------ end to end
@@ -90,74 +102,142 @@ def build_campaign(root, with_target_logs=True):
     (camp / "regions").mkdir(parents=True)
     (camp / "labels").mkdir()
     (camp / "truth").mkdir()
-    (camp / "campaign.yaml").write_text(yaml.safe_dump({
-        "name": "t", "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
-        "radar": {"topic": "/radar/points"},
-        "drones": {"host": {"role": "host", "format": "airdata"},
-                   "m300": {"role": "target", "class": "m300", "format": "airdata",
-                            "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43}}}}))
+    (camp / "campaign.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "name": "t",
+                "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
+                "radar": {"topic": "/radar/points"},
+                "drones": {
+                    "host": {"role": "host", "format": "airdata"},
+                    "m300": {
+                        "role": "target",
+                        "class": "m300",
+                        "format": "airdata",
+                        "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
+                    },
+                },
+            }
+        )
+    )
     rng = np.random.default_rng(0)
-    nf = 100                                   # 10 s at 10 Hz
+    nf = 100  # 10 s at 10 Hz
     t = T0 + np.arange(nf, dtype=np.int64) * 100_000_000
     host = np.array([0.0, 0.0, 30.0])
     m300 = np.stack([np.linspace(-20, 20, nf), np.linspace(30, 60, nf), np.full(nf, 30.0)], 1)
     plane = np.stack([np.linspace(-300, 300, nf), np.full(nf, 400.0), np.full(nf, 80.0)], 1)
     rows = []
     for i in range(nf):
-        pts = [m300[i] + rng.normal(0, 0.3, (3, 3)),
-               np.c_[rng.uniform(-40, 40, (6, 2)) + [0, 50], np.zeros(6)],
-               plane[i] + rng.normal(0, 1.0, (1, 3))]
+        pts = [
+            m300[i] + rng.normal(0, 0.3, (3, 3)),
+            np.c_[rng.uniform(-40, 40, (6, 2)) + [0, 50], np.zeros(6)],
+            plane[i] + rng.normal(0, 1.0, (1, 3)),
+        ]
         truth = ["m300"] * 3 + ["ground"] * 6 + ["airplane"]
         if i % 10 == 0:
             pts.append(np.array([[5.0, 20.0, 25.0]]))
             truth.append("mini")
         p = np.concatenate(pts)
         dop = np.r_[np.full(3, 1.0), np.zeros(6), [-30.0], np.zeros(len(truth) - 10)]
-        rows.append(pl.DataFrame({"stamp_ns": np.full(len(p), t[i]), "point": np.arange(len(p), dtype=np.int32),
-                                  "e": p[:, 0], "n": p[:, 1], "u": p[:, 2], "doppler": dop,
-                                  "truth": truth}))
+        rows.append(
+            pl.DataFrame(
+                {
+                    "stamp_ns": np.full(len(p), t[i]),
+                    "point": np.arange(len(p), dtype=np.int32),
+                    "e": p[:, 0],
+                    "n": p[:, 1],
+                    "u": p[:, 2],
+                    "doppler": dop,
+                    "truth": truth,
+                }
+            )
+        )
     pts = pl.concat(rows).with_columns(pl.lit("rec1").alias("recording"))
     x, y, z = enu_to_radar(pts["e"], pts["n"], pts["u"], *host, 0.0)
     r, az, el = cartesian_to_polar(x, y, z)
     f32 = pl.Float32
     ingest = pts.select("recording", "stamp_ns", "point").with_columns(
-        pl.Series("x", x, f32), pl.Series("y", y, f32), pl.Series("z", z, f32),
+        pl.Series("x", x, f32),
+        pl.Series("y", y, f32),
+        pl.Series("z", z, f32),
         pl.col("stamp_ns").cast(f32).alias("doppler") * 0 + pl.Series(pts["doppler"]).cast(f32),
-        pl.Series("power", rng.uniform(0, 30, pts.height), f32), pl.Series("range_m", r, f32),
-        pl.Series("azimuth_deg", az, f32), pl.Series("elevation_deg", el, f32))
+        pl.Series("power", rng.uniform(0, 30, pts.height), f32),
+        pl.Series("range_m", r, f32),
+        pl.Series("azimuth_deg", az, f32),
+        pl.Series("elevation_deg", el, f32),
+    )
     (root / "processed" / "ingest" / "points").mkdir(parents=True)
     ingest.write_parquet(root / "processed/ingest/points/rec1.parquet")
-    m300_at = pl.DataFrame({"stamp_ns": t, "m300_e": m300[:, 0], "m300_n": m300[:, 1], "m300_u": m300[:, 2]})
-    sync = pts.select("recording", "stamp_ns", "point", "e", "n", "u", "doppler").with_columns(
-        pl.col("stamp_ns").alias("t_utc_ns"), pl.lit(0.0).alias("host_e"), pl.lit(0.0).alias("host_n"),
-        pl.lit(30.0).alias("host_u"), pl.lit(0.0).alias("host_yaw_deg"), pl.lit(0.0).alias("host_pitch_deg"),
-        pl.lit(0.0).alias("host_roll_deg"), pl.Series("range_m", r)).join(m300_at, on="stamp_ns", how="left")
+    m300_at = pl.DataFrame(
+        {"stamp_ns": t, "m300_e": m300[:, 0], "m300_n": m300[:, 1], "m300_u": m300[:, 2]}
+    )
+    sync = (
+        pts.select("recording", "stamp_ns", "point", "e", "n", "u", "doppler")
+        .with_columns(
+            pl.col("stamp_ns").alias("t_utc_ns"),
+            pl.lit(0.0).alias("host_e"),
+            pl.lit(0.0).alias("host_n"),
+            pl.lit(30.0).alias("host_u"),
+            pl.lit(0.0).alias("host_yaw_deg"),
+            pl.lit(0.0).alias("host_pitch_deg"),
+            pl.lit(0.0).alias("host_roll_deg"),
+            pl.Series("range_m", r),
+        )
+        .join(m300_at, on="stamp_ns", how="left")
+    )
     (root / "processed" / "sync" / "points").mkdir(parents=True)
     sync.write_parquet(root / "processed/sync/points/rec1.parquet")
     poses = [pl.DataFrame({"drone": "host", "t_utc_ns": t, "e": 0.0, "n": 0.0, "u": 30.0})]
     if with_target_logs:
-        poses.append(pl.DataFrame({"drone": "m300", "t_utc_ns": t, "e": m300[:, 0], "n": m300[:, 1],
-                                   "u": m300[:, 2]}))
+        poses.append(
+            pl.DataFrame(
+                {"drone": "m300", "t_utc_ns": t, "e": m300[:, 0], "n": m300[:, 1], "u": m300[:, 2]}
+            )
+        )
     poses = pl.concat(poses)
     lat, lon, alt = enu_to_geodetic(poses["e"], poses["n"], poses["u"], ORIGIN)
-    poses = poses.with_columns(lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0)
+    poses = poses.with_columns(
+        lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0
+    )
     (root / "processed" / "ingest" / "poses").mkdir(parents=True)
     poses.write_parquet(root / "processed/ingest/poses/poses.parquet")
     # the airplane circuit: a box around the plane's straight pass, above 50 m, moving
     e_ring = np.array([-350, 350, 350, -350, -350.0])
     n_ring = np.array([350, 350, 450, 450, 350.0])
     la, lo, _ = enu_to_geodetic(e_ring, n_ring, np.zeros(5), ORIGIN)
-    (camp / "regions" / "circuit.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [list(map(list, zip(lo, la)))]},
-         "properties": {"label": "airplane", "min_height_m": 50, "max_height_m": 300,
-                        "min_abs_doppler_mps": 5}}]}))
+    (camp / "regions" / "circuit.geojson").write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "geometry": {
+                            "type": "Polygon",
+                            "coordinates": [list(map(list, zip(lo, la)))],
+                        },
+                        "properties": {
+                            "label": "airplane",
+                            "min_height_m": 50,
+                            "max_height_m": 300,
+                            "min_abs_doppler_mps": 5,
+                        },
+                    }
+                ],
+            }
+        )
+    )
     mini = pts.filter(pl.col("truth") == "mini")
     (camp / "labels" / "rec1.csv").write_text(
-        "stamp_ns,point,label\n" + "".join(f"{s},{p},mini\n" for s, p in zip(mini["stamp_ns"], mini["point"])))
-    pts.select("stamp_ns", "point", pl.col("truth").alias("label"), pl.col("truth").alias("object")).write_parquet(
-        camp / "truth" / "rec1.parquet")
-    (root / "params.yaml").write_text(yaml.safe_dump({"data": {"campaign": "raw/c"},
-                                                      "characterise": {"min_returns": 5}}))
+        "stamp_ns,point,label\n"
+        + "".join(f"{s},{p},mini\n" for s, p in zip(mini["stamp_ns"], mini["point"]))
+    )
+    pts.select(
+        "stamp_ns", "point", pl.col("truth").alias("label"), pl.col("truth").alias("object")
+    ).write_parquet(camp / "truth" / "rec1.parquet")
+    (root / "params.yaml").write_text(
+        yaml.safe_dump({"data": {"campaign": "raw/c"}, "characterise": {"min_returns": 5}})
+    )
     return pts
 
 

@@ -8,7 +8,6 @@ import re
 
 import polars as pl
 import pytest
-
 from _e2e import ARTIFACTS, dvc, e2e_repo
 
 pytestmark = pytest.mark.slow
@@ -35,7 +34,9 @@ def test_repro_writes_every_report(repo):
         pc = pl.read_csv(root / f"reports/{m}/per_class.csv")
         assert set(pc["protocol"]) == {"all_returns", "sampled"}
         assert pc.filter(pl.col("protocol") == "all_returns")["class"].to_list() == [
-            *CLASSES, "combined"]
+            *CLASSES,
+            "combined",
+        ]
         md = (root / f"reports/{m}/per_class.md").read_text()
         assert "Combined" in md and "DJI Mini" in md
         for fig in (f"confusion_{m}", f"range_recall_{m}"):
@@ -72,7 +73,10 @@ def test_writes_ci_artifacts(repo):
     ARTIFACTS.mkdir(exist_ok=True)
     (ARTIFACTS / "metrics.md").write_text(
         f"dvc metrics show --md (tiny profile, dvc repro took {repo.repro_s:.0f} s)\n\n"
-        + metrics_md)
+        + metrics_md
+    )
     (ARTIFACTS / "per_class.md").write_text(
         (repo.root / "reports/pointnet/per_class.md").read_text()
-        + "\n" + (repo.root / "reports/comparison.md").read_text())
+        + "\n"
+        + (repo.root / "reports/comparison.md").read_text()
+    )

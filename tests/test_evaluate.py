@@ -15,8 +15,8 @@ import polars as pl
 import pytest
 
 from pipeline import evaluate as E
-from pipeline.params import EvaluateParams
-from pipeline.schema import CLASS_NAMES, NUM_CLASSES
+from pipeline.core.params import EvaluateParams
+from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
 
 SCALE = np.array([10.0, 10.0, 10.0, 1.0, 1.0])
 P = 8
@@ -47,16 +47,18 @@ def make_points():
     recording = np.r_[np.full(a_labels.size, "rec_a"), np.full(b_labels.size, "rec_b")]
     range_m = rng.uniform(1, 59, n)
     range_m[labels == 3] = np.linspace(2, 58, (labels == 3).sum())  # Mini: 2..58 m
-    return pl.DataFrame({
-        "recording": recording,
-        "stamp_ns": np.arange(n, dtype=np.int64) * 1_000_000,
-        "point": np.zeros(n, dtype=np.int32),
-        "label": labels,
-        "range_m": range_m.astype(np.float32),
-        "e": (range_m * np.cos(np.arange(n))).astype(np.float32),
-        "n": (range_m * np.sin(np.arange(n))).astype(np.float32),
-        "u": np.zeros(n, dtype=np.float32),
-    })
+    return pl.DataFrame(
+        {
+            "recording": recording,
+            "stamp_ns": np.arange(n, dtype=np.int64) * 1_000_000,
+            "point": np.zeros(n, dtype=np.int32),
+            "label": labels,
+            "range_m": range_m.astype(np.float32),
+            "e": (range_m * np.cos(np.arange(n))).astype(np.float32),
+            "n": (range_m * np.sin(np.arange(n))).astype(np.float32),
+            "u": np.zeros(n, dtype=np.float32),
+        }
+    )
 
 
 def pack(points, sampled, seed=0):
@@ -66,7 +68,7 @@ def pack(points, sampled, seed=0):
     for rec in ("rec_a", "rec_b"):
         idx = np.flatnonzero(points["recording"].to_numpy() == rec)
         for start in range(0, idx.size, P):
-            chunk = idx[start:start + P]
+            chunk = idx[start : start + P]
             if sampled:
                 chunk = rng.choice(idx, P)  # repeats allowed, as Algorithm 1 cycles
             else:
@@ -79,10 +81,15 @@ def pack(points, sampled, seed=0):
     feats = np.zeros(pi.shape + (5,), dtype=np.float32)
     feats[..., 0] = rng_m / SCALE[0]
     feats[..., 3] = lab
-    return {"features": feats, "labels": lab, "point_index": pi,
-            "recording": np.array(recs), "window": np.arange(len(recs)),
-            "start_ns": np.zeros(len(recs), dtype=np.int64),
-            "n_returns": np.full(len(recs), P, dtype=np.int32)}
+    return {
+        "features": feats,
+        "labels": lab,
+        "point_index": pi,
+        "recording": np.array(recs),
+        "window": np.arange(len(recs)),
+        "start_ns": np.zeros(len(recs), dtype=np.int64),
+        "n_returns": np.full(len(recs), P, dtype=np.int32),
+    }
 
 
 @pytest.fixture()
@@ -92,8 +99,11 @@ def inputs():
         "all_returns": E.windows_from_arrays(pack(points, False), "all_returns", "val_all.npz"),
         "sampled": E.windows_from_arrays(pack(points, True), "sampled", "val.npz"),
     }
-    models = {"pointnet": FakeModel("pointnet", "one_tnet"),
-              "random_forest": FakeModel("random_forest"), "xgboost": FakeModel("xgboost")}
+    models = {
+        "pointnet": FakeModel("pointnet", "one_tnet"),
+        "random_forest": FakeModel("random_forest"),
+        "xgboost": FakeModel("xgboost"),
+    }
     return points, windows, models
 
 
@@ -145,8 +155,13 @@ def test_metrics_json_holds_every_model_and_class(inputs):
 
 def test_loud_on_labels_that_disagree_with_labeled_points(inputs):
     points, windows, models = inputs
-    bad = points.with_columns(pl.when(pl.int_range(pl.len()) == 5).then(4)
-                              .otherwise(pl.col("label")).cast(pl.Int8).alias("label"))
+    bad = points.with_columns(
+        pl.when(pl.int_range(pl.len()) == 5)
+        .then(4)
+        .otherwise(pl.col("label"))
+        .cast(pl.Int8)
+        .alias("label")
+    )
     with pytest.raises(ValueError, match="labels disagree"):
         E.evaluate(models, windows, bad, PARAMS, SCALE)
     with pytest.raises(ValueError, match="point_index values outside"):
@@ -156,8 +171,9 @@ def test_loud_on_labels_that_disagree_with_labeled_points(inputs):
 def test_loud_on_scale_mismatch_and_double_scoring(inputs):
     points, windows, models = inputs
     with pytest.raises(ValueError, match="scaling.json"):
-        E.evaluate({"pointnet": FakeModel("pointnet", scale=SCALE * 2)}, windows, points, PARAMS,
-                   SCALE)
+        E.evaluate(
+            {"pointnet": FakeModel("pointnet", scale=SCALE * 2)}, windows, points, PARAMS, SCALE
+        )
     arrays = pack(points, False)
     arrays["valid"] = np.ones(arrays["labels"].shape, dtype=bool)  # repeats marked valid
     with pytest.raises(ValueError, match="more than once"):
@@ -180,10 +196,20 @@ def test_outputs_files_links_and_determinism(inputs, tmp_path):
         pc = pl.read_csv(tmp_path / m / "per_class.csv")
         assert pc["protocol"].unique().sort().to_list() == ["all_returns", "sampled"]
         assert pc.filter(pl.col("protocol") == "all_returns")["class"].to_list() == [
-            *CLASS_NAMES, "combined"]
+            *CLASS_NAMES,
+            "combined",
+        ]
         md = (tmp_path / m / "per_class.md").read_text()
-        for name in ("Ground", "DJI M300 RTK", "Airplane", "DJI Mini", "Infrastructure",
-                     "Combined", "`sampled`", "`all_returns`"):
+        for name in (
+            "Ground",
+            "DJI M300 RTK",
+            "Airplane",
+            "DJI Mini",
+            "Infrastructure",
+            "Combined",
+            "`sampled`",
+            "`all_returns`",
+        ):
             assert name in md
         conf = pl.read_csv(tmp_path / "plots" / f"confusion_{m}.csv")
         assert conf.columns == ["actual", "predicted"] and conf.height == points.height
@@ -218,8 +244,9 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
     wdir.mkdir(parents=True)
     np.savez(wdir / "val_all.npz", **pack(points, False))
     np.savez(wdir / "val.npz", **pack(points, True))
-    (wdir / "scaling.json").write_text(json.dumps({"features": ["x", "y", "z", "power", "doppler"],
-                                                   "scale": SCALE.tolist()}))
+    (wdir / "scaling.json").write_text(
+        json.dumps({"features": ["x", "y", "z", "power", "doppler"], "scale": SCALE.tolist()})
+    )
     lp = root / "processed" / "labeled" / "points"
     lp.mkdir(parents=True)
     for rec in ("rec_a", "rec_b"):
@@ -227,9 +254,9 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
     for m in E.MODEL_NAMES:
         (root / "models" / m).mkdir(parents=True)
     (root / "params.yaml").write_text("evaluate:\n  range_bins_m: [0, 20, 40, 60]\n")
-    fake = types.ModuleType("pipeline.model_io")
+    fake = types.ModuleType("pipeline.core.model_io")
     fake.load_model = lambda path: FakeModel(Path(path).name)
-    monkeypatch.setitem(sys.modules, "pipeline.model_io", fake)
+    monkeypatch.setitem(sys.modules, "pipeline.core.model_io", fake)
     monkeypatch.chdir(root)
     E.main()
     mj = json.loads((root / "reports" / "metrics.json").read_text())

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from pipeline import export as E
-from pipeline.model import build
-from pipeline.schema import CLASS_NAMES, FEATURES
+from pipeline.core.model import build
+from pipeline.core.schema import CLASS_NAMES, FEATURES
 
 POINTS = 256
 SCALE = [60.0, 40.0, 15.0, 45.0, 8.0]
@@ -32,12 +32,23 @@ def save_model_dir(path: Path, variant: str, seed: int = 0) -> Path:
         if isinstance(m, torch.nn.Linear) and m.out_features in (25, 128 * 128):
             m.weight.data.normal_(0, 1e-3)  # TNet heads away from the identity
     path.mkdir(parents=True)
-    torch.save({"variant": variant, "in_channels": 5, "num_classes": 5,
-                "state_dict": net.state_dict()}, path / "model.pt")
-    (path / "meta.json").write_text(json.dumps({
-        "name": path.name, "kind": variant, "class_names": list(CLASS_NAMES),
-        "features": list(FEATURES), "scale": SCALE,
-        "window": {"length_ms": 200.0, "points": POINTS, "seed": 0}, "precision": "fp32"}))
+    torch.save(
+        {"variant": variant, "in_channels": 5, "num_classes": 5, "state_dict": net.state_dict()},
+        path / "model.pt",
+    )
+    (path / "meta.json").write_text(
+        json.dumps(
+            {
+                "name": path.name,
+                "kind": variant,
+                "class_names": list(CLASS_NAMES),
+                "features": list(FEATURES),
+                "scale": SCALE,
+                "window": {"length_ms": 200.0, "points": POINTS, "seed": 0},
+                "precision": "fp32",
+            }
+        )
+    )
     return path
 
 
@@ -116,10 +127,18 @@ def test_baselines_and_non_models_are_refused_clearly(tmp_path, capsys):
     rf = tmp_path / "random_forest"
     rf.mkdir()
     (rf / "model.joblib").write_bytes(b"")
-    (rf / "meta.json").write_text(json.dumps({
-        "name": "random_forest", "kind": "random_forest", "class_names": list(CLASS_NAMES),
-        "features": list(FEATURES), "scale": SCALE,
-        "window": {"length_ms": 200.0, "points": POINTS, "seed": 0}}))
+    (rf / "meta.json").write_text(
+        json.dumps(
+            {
+                "name": "random_forest",
+                "kind": "random_forest",
+                "class_names": list(CLASS_NAMES),
+                "features": list(FEATURES),
+                "scale": SCALE,
+                "window": {"length_ms": 200.0, "points": POINTS, "seed": 0},
+            }
+        )
+    )
     with pytest.raises(E.ExportError, match="PointNet variants only"):
         E.run(rf)
     assert E.main(["--model", str(tmp_path / "nowhere")]) == 2

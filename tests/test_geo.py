@@ -1,11 +1,11 @@
-"""Geodesy and frame transforms of pipeline/geo.py against independent computations."""
+"""Geodesy and frame transforms of pipeline/core/geo.py against independent computations."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipeline import geo
+from pipeline.core import geo
 
 ORIGIN = (55.6806, -4.1040, 190.0)
 WGS84_A = 6378137.0
@@ -16,17 +16,26 @@ def _ecef(lat_deg, lon_deg, h_m):
     lat, lon = np.radians(lat_deg), np.radians(lon_deg)
     e2 = WGS84_F * (2 - WGS84_F)
     n = WGS84_A / np.sqrt(1 - e2 * np.sin(lat) ** 2)
-    return np.stack([(n + h_m) * np.cos(lat) * np.cos(lon),
-                     (n + h_m) * np.cos(lat) * np.sin(lon),
-                     (n * (1 - e2) + h_m) * np.sin(lat)], axis=-1)
+    return np.stack(
+        [
+            (n + h_m) * np.cos(lat) * np.cos(lon),
+            (n + h_m) * np.cos(lat) * np.sin(lon),
+            (n * (1 - e2) + h_m) * np.sin(lat),
+        ],
+        axis=-1,
+    )
 
 
 def _enu_independent(lat_deg, lon_deg, h_m, origin):
     lat0, lon0 = np.radians(origin[0]), np.radians(origin[1])
     d = _ecef(lat_deg, lon_deg, h_m) - _ecef(*origin)
-    r = np.array([[-np.sin(lon0), np.cos(lon0), 0.0],
-                  [-np.sin(lat0) * np.cos(lon0), -np.sin(lat0) * np.sin(lon0), np.cos(lat0)],
-                  [np.cos(lat0) * np.cos(lon0), np.cos(lat0) * np.sin(lon0), np.sin(lat0)]])
+    r = np.array(
+        [
+            [-np.sin(lon0), np.cos(lon0), 0.0],
+            [-np.sin(lat0) * np.cos(lon0), -np.sin(lat0) * np.sin(lon0), np.cos(lat0)],
+            [np.cos(lat0) * np.cos(lon0), np.cos(lat0) * np.sin(lon0), np.sin(lat0)],
+        ]
+    )
     return d @ r.T
 
 
@@ -61,27 +70,51 @@ def test_enu_known_directions_and_inverse():
 S2 = np.sqrt(0.5)
 
 
-@pytest.mark.parametrize("yaw,pitch,roll,mount,xyz,expected", [
-    # host yaw 0: forward is north, left is west, up is up
-    (0, 0, 0, (0, 0, 0), (10, 0, 0), (0, 10, 0)),
-    (0, 0, 0, (0, 0, 0), (0, 5, 0), (-5, 0, 0)),
-    (0, 0, 0, (0, 0, 0), (0, 0, 3), (0, 0, 3)),
-    # yaw 90: forward east, left north
-    (90, 0, 0, (0, 0, 0), (10, 0, 0), (10, 0, 0)),
-    (90, 0, 0, (0, 0, 0), (0, 5, 0), (0, 5, 0)),
-    # yaw 225 (south-west): forward SW, left SE
-    (225, 0, 0, (0, 0, 0), (10, 0, 0), (-10 * S2, -10 * S2, 0)),
-    (225, 0, 0, (0, 0, 0), (0, 10, 0), (10 * S2, -10 * S2, 0)),
-    # mount yaw 30 (radar turned right of the nose) on a host heading 90: boresight heading 120
-    (90, 0, 0, (30, 0, 0), (10, 0, 0), (10 * np.sin(np.radians(120)), 10 * np.cos(np.radians(120)), 0)),
-    # host pitch +10 (nose up), heading 0: boresight climbs, body up tilts back (south)
-    (0, 10, 0, (0, 0, 0), (10, 0, 0), (0, 10 * np.cos(np.radians(10)), 10 * np.sin(np.radians(10)))),
-    (0, 10, 0, (0, 0, 0), (0, 0, 1), (0, -np.sin(np.radians(10)), np.cos(np.radians(10)))),
-    # radar mounted pitched 20 deg down on a level host heading 90: boresight east and down
-    (90, 0, 0, (0, -20, 0), (10, 0, 0), (10 * np.cos(np.radians(20)), 0, -10 * np.sin(np.radians(20)))),
-    # roll +30 (right side down), heading 0: the left side (west) rises
-    (0, 0, 30, (0, 0, 0), (0, 1, 0), (-np.cos(np.radians(30)), 0, np.sin(np.radians(30)))),
-])
+@pytest.mark.parametrize(
+    "yaw,pitch,roll,mount,xyz,expected",
+    [
+        # host yaw 0: forward is north, left is west, up is up
+        (0, 0, 0, (0, 0, 0), (10, 0, 0), (0, 10, 0)),
+        (0, 0, 0, (0, 0, 0), (0, 5, 0), (-5, 0, 0)),
+        (0, 0, 0, (0, 0, 0), (0, 0, 3), (0, 0, 3)),
+        # yaw 90: forward east, left north
+        (90, 0, 0, (0, 0, 0), (10, 0, 0), (10, 0, 0)),
+        (90, 0, 0, (0, 0, 0), (0, 5, 0), (0, 5, 0)),
+        # yaw 225 (south-west): forward SW, left SE
+        (225, 0, 0, (0, 0, 0), (10, 0, 0), (-10 * S2, -10 * S2, 0)),
+        (225, 0, 0, (0, 0, 0), (0, 10, 0), (10 * S2, -10 * S2, 0)),
+        # mount yaw 30 (radar turned right of the nose) on a host heading 90: boresight heading 120
+        (
+            90,
+            0,
+            0,
+            (30, 0, 0),
+            (10, 0, 0),
+            (10 * np.sin(np.radians(120)), 10 * np.cos(np.radians(120)), 0),
+        ),
+        # host pitch +10 (nose up), heading 0: boresight climbs, body up tilts back (south)
+        (
+            0,
+            10,
+            0,
+            (0, 0, 0),
+            (10, 0, 0),
+            (0, 10 * np.cos(np.radians(10)), 10 * np.sin(np.radians(10))),
+        ),
+        (0, 10, 0, (0, 0, 0), (0, 0, 1), (0, -np.sin(np.radians(10)), np.cos(np.radians(10)))),
+        # radar mounted pitched 20 deg down on a level host heading 90: boresight east and down
+        (
+            90,
+            0,
+            0,
+            (0, -20, 0),
+            (10, 0, 0),
+            (10 * np.cos(np.radians(20)), 0, -10 * np.sin(np.radians(20))),
+        ),
+        # roll +30 (right side down), heading 0: the left side (west) rises
+        (0, 0, 30, (0, 0, 0), (0, 1, 0), (-np.cos(np.radians(30)), 0, np.sin(np.radians(30)))),
+    ],
+)
 def test_radar_to_enu_hand_worked(yaw, pitch, roll, mount, xyz, expected):
     host = (100.0, -50.0, 30.0)
     e, n, u = geo.radar_to_enu(*xyz, *host, yaw, pitch, roll, mount=mount)
@@ -95,16 +128,20 @@ def test_radar_to_enu_vectorised_and_range_preserved():
     n = 500
     xyz = rng.normal(size=(n, 3)) * 40
     yaw, pitch, roll = rng.uniform(0, 360, n), rng.uniform(-20, 20, n), rng.uniform(-20, 20, n)
-    e, nn, u = geo.radar_to_enu(xyz[:, 0], xyz[:, 1], xyz[:, 2], 0.0, 0.0, 0.0, yaw, pitch, roll,
-                                mount=(12.0, -5.0, 3.0))
-    assert np.allclose(np.sqrt(e ** 2 + nn ** 2 + u ** 2), np.linalg.norm(xyz, axis=1))
-    one = geo.radar_to_enu(*xyz[7], 0.0, 0.0, 0.0, yaw[7], pitch[7], roll[7], mount=(12.0, -5.0, 3.0))
+    e, nn, u = geo.radar_to_enu(
+        xyz[:, 0], xyz[:, 1], xyz[:, 2], 0.0, 0.0, 0.0, yaw, pitch, roll, mount=(12.0, -5.0, 3.0)
+    )
+    assert np.allclose(np.sqrt(e**2 + nn**2 + u**2), np.linalg.norm(xyz, axis=1))
+    one = geo.radar_to_enu(
+        *xyz[7], 0.0, 0.0, 0.0, yaw[7], pitch[7], roll[7], mount=(12.0, -5.0, 3.0)
+    )
     assert np.allclose(one, (e[7], nn[7], u[7]))
 
 
 def test_polar_conventions():
-    r, az, el = geo.cartesian_to_polar(np.array([1.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0]),
-                                       np.array([0.0, 0.0, 1.0]))
+    r, az, el = geo.cartesian_to_polar(
+        np.array([1.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    )
     assert np.allclose(r, [1, 1, np.sqrt(2)])
     assert np.allclose(az, [0, 90, 0])  # positive to the left
     assert np.allclose(el, [0, 0, 45])
@@ -113,7 +150,9 @@ def test_polar_conventions():
 
 
 def test_interp_angle_is_circular():
-    out = geo.interp_angle_deg(np.array([0.5, 1.5]), np.array([0.0, 1.0, 2.0]), np.array([359.0, 1.0, 3.0]))
+    out = geo.interp_angle_deg(
+        np.array([0.5, 1.5]), np.array([0.0, 1.0, 2.0]), np.array([359.0, 1.0, 3.0])
+    )
     assert np.allclose(out, [0.0, 2.0])
     out = geo.interp_angle_deg(np.array([0.25]), np.array([0.0, 1.0]), np.array([10.0, 350.0]))
     assert np.allclose(out, [5.0])

@@ -9,12 +9,24 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.campaign import CampaignError
-from pipeline.flightlog import FEET_TO_M, MPH_TO_MPS, FlightLogError, fit_subsecond_offset, read_flightlog
+from pipeline.core.campaign import CampaignError
+from pipeline.core.flightlog import (
+    FEET_TO_M,
+    MPH_TO_MPS,
+    FlightLogError,
+    fit_subsecond_offset,
+    read_flightlog,
+)
+from pipeline.core.io import read_table
+from pipeline.core.radar_mcap import (
+    RadarFileError,
+    _decoded_to_tuple,
+    _FastDecoder,
+    pointcloud2_message,
+    read_radar_mcap,
+    write_pointcloud2_mcap,
+)
 from pipeline.ingest import POINT_COLUMNS, run_ingest
-from pipeline.io import read_table
-from pipeline.radar_mcap import (RadarFileError, _FastDecoder, _decoded_to_tuple, pointcloud2_message,
-                                 read_radar_mcap, write_pointcloud2_mcap)
 
 T0 = 1_781_431_200_000_000_000  # 2026-06-14T10:00:00Z
 TOPIC = "/radar/points"
@@ -22,11 +34,21 @@ CAMPAIGN = {
     "name": "test",
     "ground_station": {"lat_deg": 55.6806, "lon_deg": -4.1040, "alt_m": 190.0},
     "altitude_datum": "msl",
-    "radar": {"topic": TOPIC, "mount": {"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0},
-              "clock_offset_s": 0.0},
-    "drones": {"host": {"role": "host", "format": "airdata", "clock_offset_s": 0.0},
-               "m300": {"role": "target", "class": "m300", "format": "dji-log-parser", "clock_offset_s": 0.0,
-                        "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43}}},
+    "radar": {
+        "topic": TOPIC,
+        "mount": {"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0},
+        "clock_offset_s": 0.0,
+    },
+    "drones": {
+        "host": {"role": "host", "format": "airdata", "clock_offset_s": 0.0},
+        "m300": {
+            "role": "target",
+            "class": "m300",
+            "format": "dji-log-parser",
+            "clock_offset_s": 0.0,
+            "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
+        },
+    },
 }
 
 
@@ -47,33 +69,52 @@ def _truth_frame(truth, alias=None):
     rows = []
     for stamp, pts in truth:
         k = len(next(iter(pts.values())))
-        rows.append(pl.DataFrame({"stamp_ns": [stamp] * k, "point": np.arange(k, dtype=np.int32),
-                                  **{c: pts[alias.get(c, c)] for c in ("x", "y", "z", "doppler", "power")}},
-                                 schema_overrides={"stamp_ns": pl.Int64}))
+        rows.append(
+            pl.DataFrame(
+                {
+                    "stamp_ns": [stamp] * k,
+                    "point": np.arange(k, dtype=np.int32),
+                    **{c: pts[alias.get(c, c)] for c in ("x", "y", "z", "doppler", "power")},
+                },
+                schema_overrides={"stamp_ns": pl.Int64},
+            )
+        )
     return pl.concat(rows).sort("stamp_ns", "point")
 
 
 # ---------------------------------------------------------------- radar MCAP
 
+
 def test_padded_layout_with_alias_spellings_is_read_exactly(tmp_path):
     # Oculii-style: capitalised Doppler/Power, extra fields, EIGEN_ALIGN16-like padding (step 48).
     names = ("x", "y", "z", "Doppler", "Power")
     offsets = {"x": 0, "y": 4, "z": 8, "Doppler": 20, "Power": 28}
-    msgs, truth = _frames(8, names=names, offsets=offsets, point_step=48,
-                          extra_fields=(("range", 16, 7), ("alpha", 32, 7), ("flags", 40, 4)))
+    msgs, truth = _frames(
+        8,
+        names=names,
+        offsets=offsets,
+        point_step=48,
+        extra_fields=(("range", 16, 7), ("alpha", 32, 7), ("flags", 40, 4)),
+    )
     write_pointcloud2_mcap(tmp_path / "r.mcap", msgs)
     rec = read_radar_mcap(tmp_path / "r.mcap", TOPIC)
     assert rec.field_names == {"x": "x", "y": "y", "z": "z", "doppler": "Doppler", "power": "Power"}
-    got = pl.DataFrame({"stamp_ns": np.repeat(rec.stamp_ns, rec.n_points),
-                        "point": np.concatenate([np.arange(k) for k in rec.n_points]).astype(np.int32),
-                        **rec.columns}).sort("stamp_ns", "point")
+    got = pl.DataFrame(
+        {
+            "stamp_ns": np.repeat(rec.stamp_ns, rec.n_points),
+            "point": np.concatenate([np.arange(k) for k in rec.n_points]).astype(np.int32),
+            **rec.columns,
+        }
+    ).sort("stamp_ns", "point")
     want = _truth_frame(truth, alias={"doppler": "Doppler", "power": "Power"})
     assert got.equals(want)
 
 
 def test_layout_change_mid_recording(tmp_path):
     a, ta = _frames(4, seed=1)
-    b, tb = _frames(4, seed=2, offsets={"x": 8, "y": 0, "z": 4, "doppler": 12, "power": 16}, point_step=24)
+    b, tb = _frames(
+        4, seed=2, offsets={"x": 8, "y": 0, "z": 4, "doppler": 12, "power": 16}, point_step=24
+    )
     for m in b:  # later in time than a
         st = m["header"]["stamp"]
         total = st["sec"] * 10**9 + st["nanosec"] + 10**9
@@ -83,9 +124,13 @@ def test_layout_change_mid_recording(tmp_path):
     write_pointcloud2_mcap(tmp_path / "r.mcap", mixed)
     rec = read_radar_mcap(tmp_path / "r.mcap", TOPIC)
     assert rec.layouts == 2
-    got = pl.DataFrame({"stamp_ns": np.repeat(rec.stamp_ns, rec.n_points),
-                        "point": np.concatenate([np.arange(k) for k in rec.n_points]).astype(np.int32),
-                        **rec.columns}).sort("stamp_ns", "point")
+    got = pl.DataFrame(
+        {
+            "stamp_ns": np.repeat(rec.stamp_ns, rec.n_points),
+            "point": np.concatenate([np.arange(k) for k in rec.n_points]).astype(np.int32),
+            **rec.columns,
+        }
+    ).sort("stamp_ns", "point")
     assert got.equals(_truth_frame(ta + tb))
 
 
@@ -94,16 +139,29 @@ def test_big_endian_and_row_padded_organised_clouds(tmp_path):
     names = ("x", "y", "z", "doppler", "power")
     pts = {nm: rng.normal(size=6).astype(np.float32) for nm in names}
     big = pointcloud2_message(T0, pts, point_step=24)
-    rec = np.zeros(6, dtype=np.dtype({"names": list(names), "formats": [">f4"] * 5,
-                                      "offsets": [0, 4, 8, 12, 16], "itemsize": 24}))
+    rec = np.zeros(
+        6,
+        dtype=np.dtype(
+            {
+                "names": list(names),
+                "formats": [">f4"] * 5,
+                "offsets": [0, 4, 8, 12, 16],
+                "itemsize": 24,
+            }
+        ),
+    )
     for nm in names:
         rec[nm] = pts[nm]
     big.update(is_bigendian=True, data=rec.tobytes())
     # An organised 2 x 3 cloud whose rows are padded to 80 bytes (row_step > width * point_step).
     org = pointcloud2_message(T0 + 10**8, pts, point_step=24)
     rows = np.frombuffer(org["data"], np.uint8).reshape(2, 72)
-    org.update(height=2, width=3, row_step=80,
-               data=np.concatenate([rows, np.full((2, 8), 0xFF, np.uint8)], axis=1).tobytes())
+    org.update(
+        height=2,
+        width=3,
+        row_step=80,
+        data=np.concatenate([rows, np.full((2, 8), 0xFF, np.uint8)], axis=1).tobytes(),
+    )
     write_pointcloud2_mcap(tmp_path / "r.mcap", [big, org])
     got = read_radar_mcap(tmp_path / "r.mcap", TOPIC)
     assert got.n_points.tolist() == [6, 6]
@@ -115,12 +173,20 @@ def test_mcap_without_summary_section_is_read(tmp_path):
     from mcap.writer import IndexType, Writer
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from pipeline.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+    from pipeline.core.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+
     enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
     msgs, truth = _frames(5, seed=7)
     with open(tmp_path / "r.mcap", "wb") as fh:
-        w = Writer(fh, index_types=IndexType.NONE, repeat_channels=False, repeat_schemas=False,
-                   use_chunking=False, use_statistics=False, use_summary_offsets=False)
+        w = Writer(
+            fh,
+            index_types=IndexType.NONE,
+            repeat_channels=False,
+            repeat_schemas=False,
+            use_chunking=False,
+            use_statistics=False,
+            use_summary_offsets=False,
+        )
         w.start(profile="ros2")
         sid = w.register_schema(POINTCLOUD2, "ros2msg", POINTCLOUD2_MSGDEF.encode())
         ch = w.register_channel(TOPIC, "cdr", sid)
@@ -137,16 +203,21 @@ def test_mcap_without_summary_section_is_read(tmp_path):
 def test_fast_decoder_agrees_with_mcap_ros2():
     from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-    from pipeline.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+    from pipeline.core.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+
     enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
     dec = generate_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
     fast = _FastDecoder()
     rng = np.random.default_rng(3)
     for frame_id in ("", "r", "ra", "rad", "radar_link"):  # every string-length alignment
         for k in (0, 1, 5):
-            pts = {nm: rng.normal(size=k).astype(np.float32) for nm in ("x", "y", "z", "power", "doppler")}
-            msg = pointcloud2_message(T0 + k, pts, frame_id=frame_id, extra_fields=(("flags", 20, 4),),
-                                      point_step=32)
+            pts = {
+                nm: rng.normal(size=k).astype(np.float32)
+                for nm in ("x", "y", "z", "power", "doppler")
+            }
+            msg = pointcloud2_message(
+                T0 + k, pts, frame_id=frame_id, extra_fields=(("flags", 20, 4),), point_step=32
+            )
             buf = enc(msg)
             assert fast.decode(buf) == _decoded_to_tuple(dec(buf))
 
@@ -158,17 +229,22 @@ def test_accounting_rows_equal_points_in_files(tmp_path):
     total = 0
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+
     for f in sorted((camp / "radar").glob("*.mcap")):
         with open(f, "rb") as fh:
-            for *_, m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            for *_, m in make_reader(
+                fh, decoder_factories=[DecoderFactory()]
+            ).iter_decoded_messages():
                 total += m.width * m.height
     assert pts.height == total == report["totals"]["points_in_files"] == report["totals"]["points"]
     assert tuple(pts.columns) == POINT_COLUMNS
     assert pts.schema["stamp_ns"] == pl.Int64 and pts.schema["point"] == pl.Int32
     assert all(pts.schema[c] == pl.Float32 for c in POINT_COLUMNS[3:])
-    for rec, part in pts.group_by("recording"):
+    for _, part in pts.group_by("recording"):
         assert part.equals(part.sort("stamp_ns", "point"))
-    r = np.sqrt(pts["x"].to_numpy().astype(float) ** 2 + pts["y"].to_numpy() ** 2 + pts["z"].to_numpy() ** 2)
+    r = np.sqrt(
+        pts["x"].to_numpy().astype(float) ** 2 + pts["y"].to_numpy() ** 2 + pts["z"].to_numpy() ** 2
+    )
     assert np.allclose(pts["range_m"].to_numpy(), r, rtol=1e-5)
     assert set(report["recordings"]) == {"rec_a", "rec_b"}
     assert report["recordings"]["rec_a"]["frames"] == 6
@@ -198,8 +274,12 @@ def test_campaign_missing_key(tmp_path):
 
 def test_missing_topic_lists_topics_present(tmp_path):
     msgs, _ = _frames(2)
-    write_pointcloud2_mcap(tmp_path / "r.mcap", msgs, topic="/oculii/points", extra_topics=("/other",))
-    with pytest.raises(RadarFileError, match=r"r\.mcap.*no topic '/radar/points'.*\['/oculii/points', '/other'\]"):
+    write_pointcloud2_mcap(
+        tmp_path / "r.mcap", msgs, topic="/oculii/points", extra_topics=("/other",)
+    )
+    with pytest.raises(
+        RadarFileError, match=r"r\.mcap.*no topic '/radar/points'.*\['/oculii/points', '/other'\]"
+    ):
         read_radar_mcap(tmp_path / "r.mcap", TOPIC)
 
 
@@ -225,7 +305,7 @@ def test_corrupt_mcap_is_an_error_naming_the_file(tmp_path):
     write_pointcloud2_mcap(tmp_path / "r.mcap", msgs)
     data = bytearray((tmp_path / "r.mcap").read_bytes())
     mid = len(data) // 3
-    data[mid:mid + 16] = bytes(16)  # zero a stretch inside the compressed chunk
+    data[mid : mid + 16] = bytes(16)  # zero a stretch inside the compressed chunk
     (tmp_path / "bad.mcap").write_bytes(bytes(data))
     with pytest.raises(RadarFileError, match=r"bad\.mcap.*corrupt"):
         read_radar_mcap(tmp_path / "bad.mcap", TOPIC)
@@ -241,7 +321,11 @@ def test_nonfinite_coordinates_dropped_and_counted(tmp_path):
     out = read_table(tmp_path / "out/processed/ingest/points")
     assert out["point"].to_list() == [0, 2, 4]  # keys keep the message index
     stats = report["recordings"]["rec"]
-    assert stats["dropped"] == {"duplicate_frame": 0, "nonfinite_xyz": 2, "nonfinite_doppler_power": 1}
+    assert stats["dropped"] == {
+        "duplicate_frame": 0,
+        "nonfinite_xyz": 2,
+        "nonfinite_doppler_power": 1,
+    }
     assert stats["points"] + 3 == stats["points_in_file"] == 6
 
 
@@ -266,27 +350,43 @@ def test_duplicate_stamps_exact_repeat_dropped_differing_is_error(tmp_path):
 
 # ---------------------------------------------------------------- flight logs
 
+
 def _airdata_csv(path, t0_ns, n=50, imperial=False, jitter_ms=0, seed=0, leading_rows_no_fix=0):
     rng = np.random.default_rng(seed)
     unit = "feet" if imperial else "meters"
     spd = "mph" if imperial else "m/s"
-    lines = [f"time(millisecond),datetime(utc), latitude, longitude,height_above_takeoff({unit}),"
-             f"altitude_above_seaLevel({unit}), speed({spd}), compass_heading(degrees), pitch(degrees),"
-             f" roll(degrees),isPhoto"]
+    lines = [
+        f"time(millisecond),datetime(utc), latitude, longitude,height_above_takeoff({unit}),"
+        f"altitude_above_seaLevel({unit}), speed({spd}), compass_heading(degrees), pitch(degrees),"
+        f" roll(degrees),isPhoto"
+    ]
     tms = np.arange(n) * 100 + (rng.integers(-jitter_ms, jitter_ms + 1, n) if jitter_ms else 0)
     tms = np.maximum.accumulate(np.maximum(tms, 0))
     truth = []
     for i, ms in enumerate(tms):
         t = t0_ns + int(ms) * 1_000_000
-        dt = np.datetime64(t // 10**9 * 10**9, "ns").astype("datetime64[s]").item().strftime("%Y-%m-%d %H:%M:%S")
-        lat, lon, alt, hgt, v = 55.6806 + i * 1e-6, -4.104 + i * 2e-6, 230.0 + i * 0.1, 40.0 + i * 0.1, 5.0
+        dt = (
+            np.datetime64(t // 10**9 * 10**9, "ns")
+            .astype("datetime64[s]")
+            .item()
+            .strftime("%Y-%m-%d %H:%M:%S")
+        )
+        lat, lon, alt, hgt, v = (
+            55.6806 + i * 1e-6,
+            -4.104 + i * 2e-6,
+            230.0 + i * 0.1,
+            40.0 + i * 0.1,
+            5.0,
+        )
         if i < leading_rows_no_fix:
             lines.append(f"{ms},{dt},{'' if i % 2 else 0},{'' if i % 2 else 0},0,,0,0,0,0,0")
             continue
         k = (1 / FEET_TO_M) if imperial else 1.0
         kv = (1 / MPH_TO_MPS) if imperial else 1.0
-        lines.append(f"{ms},{dt},{lat:.8f},{lon:.8f},{hgt * k:.4f},{alt * k:.4f},{v * kv:.4f},"
-                     f"{(350 + i) % 360},1.5,-2.0,0")
+        lines.append(
+            f"{ms},{dt},{lat:.8f},{lon:.8f},{hgt * k:.4f},{alt * k:.4f},{v * kv:.4f},"
+            f"{(350 + i) % 360},1.5,-2.0,0"
+        )
         truth.append((t, lat, lon, alt, hgt, v, (350 + i) % 360))
     path.write_text("\n".join(lines) + "\n")
     return truth
@@ -294,9 +394,17 @@ def _airdata_csv(path, t0_ns, n=50, imperial=False, jitter_ms=0, seed=0, leading
 
 def _dji_csv(path, rows, legacy=False):
     lat_name = "OSD.lalitude" if legacy else "OSD.latitude"
-    lines = [f"CUSTOM.dateTime,{lat_name},OSD.longitude,OSD.height,OSD.altitude,OSD.yaw,OSD.pitch,OSD.roll"]
+    lines = [
+        f"CUSTOM.dateTime,{lat_name},OSD.longitude,OSD.height,OSD.altitude,OSD.yaw,OSD.pitch,OSD.roll"
+    ]
     for t, lat, lon, alt, yaw in rows:
-        iso = np.datetime64(t, "ns").astype("datetime64[ms]").item().strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+        iso = (
+            np.datetime64(t, "ns")
+            .astype("datetime64[ms]")
+            .item()
+            .strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3]
+            + "Z"
+        )
         lines.append(f"{iso},{lat},{lon},{alt - 190:.3f},{alt:.3f},{yaw},0.5,0.25")
     path.write_text("\n".join(lines) + "\n")
 
@@ -304,8 +412,9 @@ def _dji_csv(path, rows, legacy=False):
 @pytest.mark.parametrize("imperial", [False, True])
 def test_airdata_metric_and_imperial(tmp_path, imperial):
     t0 = T0 + 437_000_000
-    truth = _airdata_csv(tmp_path / "a.csv", t0, n=40, imperial=imperial, jitter_ms=7, seed=1,
-                         leading_rows_no_fix=4)
+    truth = _airdata_csv(
+        tmp_path / "a.csv", t0, n=40, imperial=imperial, jitter_ms=7, seed=1, leading_rows_no_fix=4
+    )
     log = read_flightlog(tmp_path / "a.csv", "airdata")
     tab = log.table
     assert log.stats["units"] == ("imperial" if imperial else "metric")
@@ -333,19 +442,26 @@ def test_subsecond_fit_is_robust_and_narrows_with_jitter():
 
 
 def test_dji_log_parser_and_legacy_header(tmp_path):
-    rows = [(T0 + i * 100_000_000 + 7_000_000, 55.68 + i * 1e-6, -4.1, 230.0 + i, -170.0 + i) for i in range(20)]
+    rows = [
+        (T0 + i * 100_000_000 + 7_000_000, 55.68 + i * 1e-6, -4.1, 230.0 + i, -170.0 + i)
+        for i in range(20)
+    ]
     for legacy in (False, True):
         _dji_csv(tmp_path / "d.csv", rows, legacy=legacy)
         log = read_flightlog(tmp_path / "d.csv", "dji-log-parser")
         assert log.table["t_utc_ns"].to_list() == [r[0] for r in rows]  # ms precision kept
         assert np.allclose(log.table["lat_deg"].to_numpy(), [r[1] for r in rows])
-        assert np.allclose(log.table["yaw_deg"].to_numpy(), [(r[4]) % 360 for r in rows])  # -170 -> 190
+        assert np.allclose(
+            log.table["yaw_deg"].to_numpy(), [(r[4]) % 360 for r in rows]
+        )  # -170 -> 190
         assert log.table["height_m"][0] == pytest.approx(40.0)
 
 
 def test_csv_in_neither_format_lists_expected_headers(tmp_path):
     (tmp_path / "x.csv").write_text("timestamp,lat,lon,alt\n1,2,3,4\n")
-    with pytest.raises(FlightLogError, match=r"x\.csv.*not a 'airdata'.*time\(millisecond\).*Headers present"):
+    with pytest.raises(
+        FlightLogError, match=r"x\.csv.*not a 'airdata'.*time\(millisecond\).*Headers present"
+    ):
         read_flightlog(tmp_path / "x.csv", "airdata")
     with pytest.raises(FlightLogError, match=r"custom\.datetime"):
         read_flightlog(tmp_path / "x.csv", "dji-log-parser")
@@ -393,6 +509,7 @@ def test_log_rows_without_fix_or_nonfinite_dropped_by_reason(tmp_path):
 
 # ---------------------------------------------------------------- helpers
 
+
 def _write_campaign(tmp_path, radar=None):
     camp = tmp_path / "camp"
     (camp / "radar").mkdir(parents=True, exist_ok=True)
@@ -404,6 +521,8 @@ def _write_campaign(tmp_path, radar=None):
     for drone in ("host", "m300"):
         (camp / "flightlogs" / drone).mkdir(parents=True, exist_ok=True)
     _airdata_csv(camp / "flightlogs/host/host.csv", T0 - 2 * 10**9, n=60, leading_rows_no_fix=2)
-    _dji_csv(camp / "flightlogs/m300/m300.csv",
-             [(T0 + i * 100_000_000, 55.681 + i * 1e-6, -4.103, 220.0, 90.0) for i in range(30)])
+    _dji_csv(
+        camp / "flightlogs/m300/m300.csv",
+        [(T0 + i * 100_000_000, 55.681 + i * 1e-6, -4.103, 220.0, 90.0) for i in range(30)],
+    )
     return camp

@@ -2,29 +2,38 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.gate import gate_radius_m
+from pipeline.core.gate import gate_radius_m
+from pipeline.core.params import LabelGpsParams
 from pipeline.label_gps import LabelGpsError, Target, check_target_logs, label_gps
-from pipeline.params import LabelGpsParams
 
 M300 = Target("m300", 1, (0.81, 0.67, 0.43))
 OTHER = Target("other", 3, (0.25, 0.29, 0.06))
-P = LabelGpsParams(range_accuracy_m=0.3, azimuth_accuracy_deg=1.0, elevation_accuracy_deg=1.0,
-                   epsilon_m=1.5)
+P = LabelGpsParams(
+    range_accuracy_m=0.3, azimuth_accuracy_deg=1.0, elevation_accuracy_deg=1.0, epsilon_m=1.5
+)
 
 
 def frame(offsets_m, range_m=30.0, target_cols=("m300",), pose_null=()):
     """Returns at `offsets_m` east of a target hovering at (0, 30, 10)."""
     n = len(offsets_m)
-    df = pl.DataFrame({
-        "recording": ["r"] * n, "stamp_ns": np.arange(n, dtype=np.int64) * 1000,
-        "point": np.zeros(n, dtype=np.int32),
-        "e": np.asarray(offsets_m, dtype=np.float32), "n": np.full(n, 30.0, np.float32),
-        "u": np.full(n, 10.0, np.float32), "range_m": np.full(n, range_m, np.float32),
-    })
+    df = pl.DataFrame(
+        {
+            "recording": ["r"] * n,
+            "stamp_ns": np.arange(n, dtype=np.int64) * 1000,
+            "point": np.zeros(n, dtype=np.int32),
+            "e": np.asarray(offsets_m, dtype=np.float32),
+            "n": np.full(n, 30.0, np.float32),
+            "u": np.full(n, 10.0, np.float32),
+            "range_m": np.full(n, range_m, np.float32),
+        }
+    )
     for d in target_cols:
         te = [None if i in pose_null else 0.0 for i in range(n)]
-        df = df.with_columns(pl.Series(f"{d}_e", te, dtype=pl.Float64),
-                             pl.lit(30.0).alias(f"{d}_n"), pl.lit(10.0).alias(f"{d}_u"))
+        df = df.with_columns(
+            pl.Series(f"{d}_e", te, dtype=pl.Float64),
+            pl.lit(30.0).alias(f"{d}_n"),
+            pl.lit(10.0).alias(f"{d}_u"),
+        )
     return df
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.geo import enu_to_geodetic
+from pipeline.core.geo import enu_to_geodetic
 from pipeline.label_region import RegionError, label_region, load_regions, parse_regions
 
 ORIGIN = (55.6806, -4.1040, 190.0)
@@ -19,8 +19,11 @@ def square_lonlat(e0, n0, e1, n1):
 
 
 def feature(ring, label="airplane", lo=20.0, hi=200.0, **extra):
-    return {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]},
-            "properties": {"label": label, "min_height_m": lo, "max_height_m": hi, **extra}}
+    return {
+        "type": "Feature",
+        "geometry": {"type": "Polygon", "coordinates": [ring]},
+        "properties": {"label": label, "min_height_m": lo, "max_height_m": hi, **extra},
+    }
 
 
 def fc(*features):
@@ -30,23 +33,32 @@ def fc(*features):
 def points(rows):
     e, n, u, dop, dt_s = (np.array(c, float) for c in zip(*rows))
     k = len(rows)
-    return pl.DataFrame({
-        "recording": ["r"] * k, "stamp_ns": np.arange(k, dtype=np.int64),
-        "point": np.zeros(k, np.int32), "t_utc_ns": (T0 + dt_s * 1e9).astype(np.int64),
-        "e": e.astype(np.float32), "n": n.astype(np.float32), "u": u.astype(np.float32),
-        "doppler": dop.astype(np.float32)})
+    return pl.DataFrame(
+        {
+            "recording": ["r"] * k,
+            "stamp_ns": np.arange(k, dtype=np.int64),
+            "point": np.zeros(k, np.int32),
+            "t_utc_ns": (T0 + dt_s * 1e9).astype(np.int64),
+            "e": e.astype(np.float32),
+            "n": n.astype(np.float32),
+            "u": u.astype(np.float32),
+            "doppler": dop.astype(np.float32),
+        }
+    )
 
 
 def test_inside_polygon_and_height_band():
     regions = parse_regions(fc(feature(square_lonlat(100, 100, 300, 300))), "a.geojson")
-    df = points([
-        (200, 200, 50, 0, 0),     # inside
-        (99, 200, 50, 0, 0),      # just west of the polygon
-        (200, 301, 50, 0, 0),     # just north
-        (200, 200, 10, 0, 0),     # below min_height_m
-        (200, 200, 250, 0, 0),    # above max_height_m
-        (101, 299, 21, 0, 0),     # inside near a corner, just above the floor
-    ])
+    df = points(
+        [
+            (200, 200, 50, 0, 0),  # inside
+            (99, 200, 50, 0, 0),  # just west of the polygon
+            (200, 301, 50, 0, 0),  # just north
+            (200, 200, 10, 0, 0),  # below min_height_m
+            (200, 200, 250, 0, 0),  # above max_height_m
+            (101, 299, 21, 0, 0),  # inside near a corner, just above the floor
+        ]
+    )
     out, stats = label_region(df, regions, ORIGIN)
     assert out["stamp_ns"].to_list() == [0, 5]
     assert out["label"].to_list() == [2, 2] and out["label"].dtype == pl.Int8
@@ -64,23 +76,31 @@ def test_height_is_relative_to_ground_station_altitude_not_tangent_plane():
 
 def test_doppler_and_time_window():
     ring = square_lonlat(0, 0, 100, 100)
-    f = feature(ring, min_abs_doppler_mps=5.0, start_utc="2026-06-14T12:00:10Z",
-                end_utc="2026-06-14T12:00:20.5Z")
+    f = feature(
+        ring,
+        min_abs_doppler_mps=5.0,
+        start_utc="2026-06-14T12:00:10Z",
+        end_utc="2026-06-14T12:00:20.5Z",
+    )
     regions = parse_regions(fc(f), "a.geojson")
-    df = points([
-        (50, 50, 50, -6.0, 15),   # moving (approaching), in time
-        (50, 50, 50, 2.0, 15),    # too slow
-        (50, 50, 50, 6.0, 5),     # before start
-        (50, 50, 50, 6.0, 20.4),  # in time
-        (50, 50, 50, 6.0, 21),    # after end
-    ])
+    df = points(
+        [
+            (50, 50, 50, -6.0, 15),  # moving (approaching), in time
+            (50, 50, 50, 2.0, 15),  # too slow
+            (50, 50, 50, 6.0, 5),  # before start
+            (50, 50, 50, 6.0, 20.4),  # in time
+            (50, 50, 50, 6.0, 21),  # after end
+        ]
+    )
     out, _ = label_region(df, regions, ORIGIN)
     assert out["stamp_ns"].to_list() == [0, 3]
 
 
 def test_overlapping_features_first_wins_and_counted():
     ring = square_lonlat(0, 0, 100, 100)
-    regions = parse_regions(fc(feature(ring, "airplane"), feature(ring, "infrastructure")), "a.geojson")
+    regions = parse_regions(
+        fc(feature(ring, "airplane"), feature(ring, "infrastructure")), "a.geojson"
+    )
     out, stats = label_region(points([(50, 50, 50, 0, 0)]), regions, ORIGIN)
     assert out["label"].to_list() == [2]
     assert stats["in_several_regions"] == 1
@@ -89,18 +109,24 @@ def test_overlapping_features_first_wins_and_counted():
 def test_null_positions_are_not_labelled():
     regions = parse_regions(fc(feature(square_lonlat(0, 0, 100, 100))), "a.geojson")
     df = points([(50, 50, 50, 0, 0), (50, 50, 50, 0, 0)]).with_columns(
-        pl.when(pl.col("stamp_ns") == 1).then(None).otherwise(pl.col("e")).alias("e"))
+        pl.when(pl.col("stamp_ns") == 1).then(None).otherwise(pl.col("e")).alias("e")
+    )
     out, stats = label_region(df, regions, ORIGIN)
     assert out["stamp_ns"].to_list() == [0] and stats["returns_without_position"] == 1
 
 
 def test_invalid_polygon_names_file_and_feature():
     good = feature(square_lonlat(0, 0, 100, 100))
-    bowtie = feature([[-4.10, 55.68], [-4.09, 55.69], [-4.10, 55.69], [-4.09, 55.68], [-4.10, 55.68]])
+    bowtie = feature(
+        [[-4.10, 55.68], [-4.09, 55.69], [-4.10, 55.69], [-4.09, 55.68], [-4.10, 55.68]]
+    )
     with pytest.raises(RegionError, match=r"regions/bad\.geojson: feature 1: invalid polygon"):
         parse_regions(fc(good, bowtie), "regions/bad.geojson")
-    point = {"type": "Feature", "geometry": {"type": "Point", "coordinates": [-4.1, 55.68]},
-             "properties": {"label": "airplane", "min_height_m": 0, "max_height_m": 1}}
+    point = {
+        "type": "Feature",
+        "geometry": {"type": "Point", "coordinates": [-4.1, 55.68]},
+        "properties": {"label": "airplane", "min_height_m": 0, "max_height_m": 1},
+    }
     with pytest.raises(RegionError, match=r"bad\.geojson: feature 0: geometry must be a Polygon"):
         parse_regions(fc(point), "regions/bad.geojson")
     open_ring = feature([[-4.10, 55.68], [-4.09, 55.69]])
@@ -110,7 +136,9 @@ def test_invalid_polygon_names_file_and_feature():
 
 def test_min_height_above_max_names_file_and_feature():
     ring = square_lonlat(0, 0, 100, 100)
-    with pytest.raises(RegionError, match=r"c\.geojson: feature 2: min_height_m \(300.0\) > max_height_m"):
+    with pytest.raises(
+        RegionError, match=r"c\.geojson: feature 2: min_height_m \(300.0\) > max_height_m"
+    ):
         parse_regions(fc(feature(ring), feature(ring), feature(ring, lo=300, hi=100)), "c.geojson")
 
 

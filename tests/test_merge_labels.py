@@ -4,27 +4,42 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline import label_report
-from pipeline.merge_labels import (KeyIndex, LabelFileError, attach_positions, load_manual_labels,
-                                   load_truth, merge_labels, parse_manual_labels)
-from pipeline.params import MergeLabelsParams
-from pipeline.schema import KEY_DTYPES
+from pipeline.core import label_report
+from pipeline.core.params import MergeLabelsParams
+from pipeline.core.schema import KEY_DTYPES
+from pipeline.merge_labels import (
+    KeyIndex,
+    LabelFileError,
+    attach_positions,
+    load_manual_labels,
+    load_truth,
+    merge_labels,
+    parse_manual_labels,
+)
 
 
 def ingest(recs=("a", "b"), n=6):
     frames = []
     for r in recs:
-        frames.append(pl.DataFrame({
-            "recording": [r] * n, "stamp_ns": np.repeat(np.arange(n // 2, dtype=np.int64) * 100, 2),
-            "point": np.tile(np.arange(2, dtype=np.int32), n // 2),
-            "x": np.arange(n, dtype=np.float32), "doppler": np.zeros(n, np.float32)}))
+        frames.append(
+            pl.DataFrame(
+                {
+                    "recording": [r] * n,
+                    "stamp_ns": np.repeat(np.arange(n // 2, dtype=np.int64) * 100, 2),
+                    "point": np.tile(np.arange(2, dtype=np.int32), n // 2),
+                    "x": np.arange(n, dtype=np.float32),
+                    "doppler": np.zeros(n, np.float32),
+                }
+            )
+        )
     # shuffled on purpose: the merge sorts by key
     return pl.concat(frames[::-1]).cast(KEY_DTYPES)
 
 
 def labels(rows):
-    return pl.DataFrame(rows, schema=["recording", "stamp_ns", "point", "label"], orient="row").cast(
-        {**KEY_DTYPES, "label": pl.Int8})
+    return pl.DataFrame(
+        rows, schema=["recording", "stamp_ns", "point", "label"], orient="row"
+    ).cast({**KEY_DTYPES, "label": pl.Int8})
 
 
 def test_every_return_once_precedence_and_conflicts():
@@ -32,15 +47,20 @@ def test_every_return_once_precedence_and_conflicts():
     gps = labels([("a", 0, 0, 1), ("a", 0, 1, 1), ("b", 100, 1, 1)])
     region = labels([("a", 0, 1, 2), ("a", 100, 0, 2)])
     manual = labels([("a", 0, 1, 3), ("b", 100, 1, 1)])
-    df, stats = merge_labels(pts, {"auto_gps": gps, "region": region, "manual": manual},
-                             MergeLabelsParams())
+    df, stats = merge_labels(
+        pts, {"auto_gps": gps, "region": region, "manual": manual}, MergeLabelsParams()
+    )
     assert df.height == pts.height
     assert df.select("recording", "stamp_ns", "point").is_duplicated().sum() == 0
-    assert df["recording"].to_list() == ["a"] * 6 + ["b"] * 6   # sorted by key
-    got = {(r, s, p): (lab, src) for r, s, p, lab, src in
-           df.select("recording", "stamp_ns", "point", "label", "label_source").iter_rows()}
+    assert df["recording"].to_list() == ["a"] * 6 + ["b"] * 6  # sorted by key
+    got = {
+        (r, s, p): (lab, src)
+        for r, s, p, lab, src in df.select(
+            "recording", "stamp_ns", "point", "label", "label_source"
+        ).iter_rows()
+    }
     assert got[("a", 0, 0)] == (1, "auto_gps")
-    assert got[("a", 0, 1)] == (3, "manual")      # manual beats auto_gps and region
+    assert got[("a", 0, 1)] == (3, "manual")  # manual beats auto_gps and region
     assert got[("a", 100, 0)] == (2, "region")
     assert got[("a", 200, 1)] == (0, "default")
     assert got[("b", 100, 1)] == (1, "manual")
@@ -48,8 +68,11 @@ def test_every_return_once_precedence_and_conflicts():
     assert stats["agreements"]["auto_gps|manual"] == 1
 
     # region before auto_gps; manual left out -> not used, its labels counted
-    df2, stats2 = merge_labels(pts, {"auto_gps": gps, "region": region, "manual": manual},
-                               MergeLabelsParams(precedence=["region", "auto_gps"]))
+    df2, stats2 = merge_labels(
+        pts,
+        {"auto_gps": gps, "region": region, "manual": manual},
+        MergeLabelsParams(precedence=["region", "auto_gps"]),
+    )
     got2 = dict(zip(zip(df2["recording"], df2["stamp_ns"], df2["point"]), df2["label"]))
     assert got2[("a", 0, 1)] == 2 and got2[("b", 100, 1)] == 1
     assert stats2["labels_of_unused_sources"] == {"manual": 2}
@@ -58,11 +81,17 @@ def test_every_return_once_precedence_and_conflicts():
 def test_dataset_and_quality_reports():
     pts = ingest()
     gps = labels([("a", 0, 0, 1), ("a", 0, 1, 1)])
-    truth = labels([(r, s, p, 0) for r, s, p in pts.select("recording", "stamp_ns", "point").iter_rows()])
+    truth = labels(
+        [(r, s, p, 0) for r, s, p in pts.select("recording", "stamp_ns", "point").iter_rows()]
+    )
     truth = truth.with_columns(
-        pl.when((pl.col("recording") == "a") & (pl.col("stamp_ns") == 0)).then(pl.lit(1, pl.Int8))
-        .when((pl.col("recording") == "a") & (pl.col("stamp_ns") == 100)).then(pl.lit(1, pl.Int8))
-        .otherwise(pl.col("label")).alias("truth")).drop("label")
+        pl.when((pl.col("recording") == "a") & (pl.col("stamp_ns") == 0))
+        .then(pl.lit(1, pl.Int8))
+        .when((pl.col("recording") == "a") & (pl.col("stamp_ns") == 100))
+        .then(pl.lit(1, pl.Int8))
+        .otherwise(pl.col("label"))
+        .alias("truth")
+    ).drop("label")
     df, stats = merge_labels(pts, {"auto_gps": gps}, MergeLabelsParams(), truth)
     ds = label_report.dataset_summary(df)
     assert ds["total"]["returns"] == 12
@@ -81,7 +110,9 @@ def test_dataset_and_quality_reports():
 
 
 def index_of(recs=("a",)):
-    return KeyIndex(ingest(recs).sort("recording", "stamp_ns", "point").select("recording", "stamp_ns", "point"))
+    return KeyIndex(
+        ingest(recs).sort("recording", "stamp_ns", "point").select("recording", "stamp_ns", "point")
+    )
 
 
 def write_labels(tmp_path, name, text):
@@ -91,44 +122,75 @@ def write_labels(tmp_path, name, text):
 
 def test_key_index_rows():
     idx = index_of(("a", "b"))
-    other = pl.DataFrame({"recording": ["b", "a", "a", "zz", "a"], "stamp_ns": [0, 200, 999, 0, 100],
-                          "point": [1, 0, 0, 0, 5]})
+    other = pl.DataFrame(
+        {
+            "recording": ["b", "a", "a", "zz", "a"],
+            "stamp_ns": [0, 200, 999, 0, 100],
+            "point": [1, 0, 0, 0, 5],
+        }
+    )
     assert idx.rows(other).tolist() == [7, 4, -1, -1, -1]
 
 
 def test_manual_labels_valid_file_dedupes_same_class():
-    raw = pl.DataFrame({"stamp_ns": ["0", "0", "100"], "point": ["1", "1", "0"],
-                        "label": ["mini", "mini", "infrastructure"]})
+    raw = pl.DataFrame(
+        {
+            "stamp_ns": ["0", "0", "100"],
+            "point": ["1", "1", "0"],
+            "label": ["mini", "mini", "infrastructure"],
+        }
+    )
     df, s = parse_manual_labels(raw, "a", "labels/a.csv")
     assert df["label"].to_list() == [3, 4] and s["duplicate_rows_same_class"] == 1
 
 
 def test_manual_unknown_class_names_file_and_lines():
-    raw = pl.DataFrame({"stamp_ns": ["0", "0", "100"], "point": ["0", "1", "0"],
-                        "label": ["mini", "drone", "tree"]})
-    with pytest.raises(LabelFileError, match=r"labels/a\.csv: line\(s\) 3, 4: unknown class.*'drone'"):
+    raw = pl.DataFrame(
+        {
+            "stamp_ns": ["0", "0", "100"],
+            "point": ["0", "1", "0"],
+            "label": ["mini", "drone", "tree"],
+        }
+    )
+    with pytest.raises(
+        LabelFileError, match=r"labels/a\.csv: line\(s\) 3, 4: unknown class.*'drone'"
+    ):
         parse_manual_labels(raw, "a", "labels/a.csv")
 
 
 def test_manual_key_matching_no_return(tmp_path):
     write_labels(tmp_path, "a.csv", "stamp_ns,point,label\n0,0,mini\n999,0,mini\n100,7,mini\n")
-    with pytest.raises(LabelFileError, match=r"a\.csv: line\(s\) 3, 4: key\(s\) match no ingested "
-                                             r"return.*stamp_ns=999, point=0"):
+    with pytest.raises(
+        LabelFileError,
+        match=r"a\.csv: line\(s\) 3, 4: key\(s\) match no ingested "
+        r"return.*stamp_ns=999, point=0",
+    ):
         load_manual_labels(tmp_path, index_of())
 
 
 def test_manual_point_labelled_twice_with_different_classes():
-    raw = pl.DataFrame({"stamp_ns": ["0", "100", "0"], "point": ["1", "0", "1"],
-                        "label": ["mini", "mini", "ground"]})
-    with pytest.raises(LabelFileError, match=r"a\.csv: line\(s\) 2, 4: the same point is labelled "
-                                             r"with different classes"):
+    raw = pl.DataFrame(
+        {
+            "stamp_ns": ["0", "100", "0"],
+            "point": ["1", "0", "1"],
+            "label": ["mini", "mini", "ground"],
+        }
+    )
+    with pytest.raises(
+        LabelFileError,
+        match=r"a\.csv: line\(s\) 2, 4: the same point is labelled "
+        r"with different classes",
+    ):
         parse_manual_labels(raw, "a", "labels/a.csv")
 
 
 def test_manual_non_integer_and_missing_column():
     with pytest.raises(LabelFileError, match=r"line\(s\) 2: stamp_ns and point must be integers"):
-        parse_manual_labels(pl.DataFrame({"stamp_ns": ["x"], "point": ["0"], "label": ["mini"]}),
-                            "a", "labels/a.csv")
+        parse_manual_labels(
+            pl.DataFrame({"stamp_ns": ["x"], "point": ["0"], "label": ["mini"]}),
+            "a",
+            "labels/a.csv",
+        )
     with pytest.raises(LabelFileError, match=r"missing column\(s\) \['label'\]"):
         parse_manual_labels(pl.DataFrame({"stamp_ns": ["0"], "point": ["0"]}), "a", "l.csv")
 
@@ -136,26 +198,38 @@ def test_manual_non_integer_and_missing_column():
 def test_load_manual_labels_from_folder(tmp_path):
     write_labels(tmp_path, "b.csv", "stamp_ns,point,label\n100,1,mini\n0,0,ground\n")
     df, stats = load_manual_labels(tmp_path, index_of(("a", "b")))
-    assert df.select("recording", "stamp_ns", "point", "label").rows() == [("b", 0, 0, 0), ("b", 100, 1, 3)]
+    assert df.select("recording", "stamp_ns", "point", "label").rows() == [
+        ("b", 0, 0, 0),
+        ("b", 100, 1, 3),
+    ]
     assert df["row"].to_list() == [6, 9]
     assert stats["b"]["labelled"] == 2
     write_labels(tmp_path, "zzz.csv", "stamp_ns,point,label\n0,0,mini\n")
-    with pytest.raises(LabelFileError, match=r"zzz\.csv: line\(s\) 2\.\.2: no ingested recording named 'zzz'"):
+    with pytest.raises(
+        LabelFileError, match=r"zzz\.csv: line\(s\) 2\.\.2: no ingested recording named 'zzz'"
+    ):
         load_manual_labels(tmp_path, index_of(("a", "b")))
 
 
 def test_load_truth(tmp_path):
     assert load_truth(tmp_path) is None
     (tmp_path / "truth").mkdir()
-    pl.DataFrame({"stamp_ns": [0], "point": pl.Series([0], dtype=pl.Int32), "label": ["airplane"],
-                  "object": ["airplane"]}).write_parquet(tmp_path / "truth" / "a.parquet")
+    pl.DataFrame(
+        {
+            "stamp_ns": [0],
+            "point": pl.Series([0], dtype=pl.Int32),
+            "label": ["airplane"],
+            "object": ["airplane"],
+        }
+    ).write_parquet(tmp_path / "truth" / "a.parquet")
     assert load_truth(tmp_path).rows() == [("a", 0, 0, 2)]
 
 
 def test_attach_positions_aligned_and_shuffled():
     pts = ingest().sort("recording", "stamp_ns", "point")
     sync = pts.select("recording", "stamp_ns", "point").with_columns(
-        e=pl.Series(np.arange(12, dtype=np.float64)), n=pl.lit(1.0), u=pl.lit(2.0))
+        e=pl.Series(np.arange(12, dtype=np.float64)), n=pl.lit(1.0), u=pl.lit(2.0)
+    )
     same = attach_positions(pts, sync)
     assert same["e"].to_list() == list(range(12))
     # shuffled and one row missing: matched by key, the missing return gets null

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pipeline import metrics as M
+from pipeline.core import metrics as M
 
 
 def test_confusion_rows_are_truth_columns_are_predictions():
@@ -52,8 +52,14 @@ def test_absent_class_is_nan_and_left_out_of_macro_means():
 def test_headline_block_has_contract_keys():
     m = M.class_metrics(M.confusion_matrix(np.array([0, 1]), np.array([0, 1]), 2))
     h = M.headline(m, ("a", "b"))
-    assert set(h) == {"accuracy", "macro_precision", "macro_recall", "macro_f1", "miou",
-                      "per_class"}
+    assert set(h) == {
+        "accuracy",
+        "macro_precision",
+        "macro_recall",
+        "macro_f1",
+        "miou",
+        "per_class",
+    }
     assert set(h["per_class"]["a"]) == {"precision", "recall", "f1", "iou"}
     assert h["accuracy"] == 1.0
 

@@ -1,8 +1,14 @@
 import pytest
 import torch
 
-from pipeline.model import (PAPER_PARAMS, VARIANTS, build, count_params, orthogonality_loss,
-                            ORTHO_WEIGHT)
+from pipeline.core.model import (
+    ORTHO_WEIGHT,
+    PAPER_PARAMS,
+    VARIANTS,
+    build,
+    count_params,
+    orthogonality_loss,
+)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -32,8 +38,12 @@ def test_one_training_step_shapes_and_grads(variant):
     opt.step()
     after = dict(model.named_parameters())
     # the backbone and head learn from the first step (TNet bodies wait: their last layer is 0)
-    for name in ("local.linears.0.weight", "wide.linears.0.weight", "head_global.weight",
-                 "head_out.weight"):
+    for name in (
+        "local.linears.0.weight",
+        "wide.linears.0.weight",
+        "head_global.weight",
+        "head_out.weight",
+    ):
         assert not torch.equal(before[name], after[name]), name
 
 
@@ -73,8 +83,9 @@ def _reference_forward(model, x):
     import torch.nn.functional as F
 
     def bn(mod, z):
-        return F.batch_norm(z, mod.running_mean, mod.running_var, mod.weight, mod.bias,
-                            False, 0.0, mod.eps)
+        return F.batch_norm(
+            z, mod.running_mean, mod.running_var, mod.weight, mod.bias, False, 0.0, mod.eps
+        )
 
     def mlp(m, z, relu_last=True):
         for i, (lin, norm) in enumerate(zip(m.linears, m.norms)):

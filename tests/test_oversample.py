@@ -6,20 +6,26 @@ import numpy as np
 import polars as pl
 import pytest
 
+from pipeline.core.params import OversampleParams
+from pipeline.core.schema import CLASS_NAMES
 from pipeline.oversample import oversample
-from pipeline.params import OversampleParams
-from pipeline.schema import CLASS_NAMES
 
 
 def make_windows(seed: int = 0, n: int = 400) -> pl.DataFrame:
     rng = np.random.default_rng(seed)
     counts = {f"n_{c}": rng.poisson(20, n).astype(np.int32) for c in CLASS_NAMES}
     counts["n_airplane"] = np.where(rng.random(n) < 0.05, rng.integers(1, 6, n), 0).astype(np.int32)
-    df = pl.DataFrame({"recording": ["r"] * n, "window": np.arange(n, dtype=np.int64),
-                       "split": rng.choice(["train", "val", "guard"], n, p=[0.7, 0.25, 0.05]),
-                       **counts})
-    return df.with_columns(pl.sum_horizontal([f"n_{c}" for c in CLASS_NAMES])
-                           .cast(pl.Int32).alias("n_returns"))
+    df = pl.DataFrame(
+        {
+            "recording": ["r"] * n,
+            "window": np.arange(n, dtype=np.int64),
+            "split": rng.choice(["train", "val", "guard"], n, p=[0.7, 0.25, 0.05]),
+            **counts,
+        }
+    )
+    return df.with_columns(
+        pl.sum_horizontal([f"n_{c}" for c in CLASS_NAMES]).cast(pl.Int32).alias("n_returns")
+    )
 
 
 P = OversampleParams(airplane_fraction=0.02, seed=0, jitter_m=0.05, power_jitter_db=0.3)
@@ -61,8 +67,9 @@ def test_copies_numbered_and_augmented_only():
     for copies in per["copy"]:
         assert copies.to_list() == list(range(len(copies)))
     assert (samples.filter(pl.col("copy") == 0)["jitter_m"] == 0).all()
-    np.testing.assert_allclose(samples.filter(pl.col("copy") > 0)["jitter_m"].to_numpy(), 0.05,
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        samples.filter(pl.col("copy") > 0)["jitter_m"].to_numpy(), 0.05, rtol=1e-6
+    )
 
 
 def test_deterministic_and_seeded():

@@ -13,23 +13,30 @@ from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from pipeline import predict as P
-from pipeline.radar_mcap import POINTCLOUD2_MSGDEF, RadarFileError
-from pipeline.schema import CLASS_NAMES, FEATURES, KEY
+from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF, RadarFileError
+from pipeline.core.schema import CLASS_NAMES, FEATURES, KEY
 
 TOPIC = "/radar/points"
 POINTS = 16  # small packed samples so that windows overflow and are split
 LENGTH_MS = 200.0
 
 # A padded driver layout (PCL EIGEN_ALIGN16 style) with the Oculii spellings Doppler/Power.
-POINT_DTYPE = np.dtype({"names": ["x", "y", "z", "Doppler", "Power", "flags"],
-                        "formats": ["<f4", "<f4", "<f4", "<f4", "<f4", "<u2"],
-                        "offsets": [0, 4, 8, 16, 20, 24], "itemsize": 32})
-FIELDS = [{"name": "x", "offset": 0, "datatype": 7, "count": 1},
-          {"name": "y", "offset": 4, "datatype": 7, "count": 1},
-          {"name": "z", "offset": 8, "datatype": 7, "count": 1},
-          {"name": "Doppler", "offset": 16, "datatype": 7, "count": 1},
-          {"name": "Power", "offset": 20, "datatype": 7, "count": 1},
-          {"name": "flags", "offset": 24, "datatype": 4, "count": 1}]
+POINT_DTYPE = np.dtype(
+    {
+        "names": ["x", "y", "z", "Doppler", "Power", "flags"],
+        "formats": ["<f4", "<f4", "<f4", "<f4", "<f4", "<u2"],
+        "offsets": [0, 4, 8, 16, 20, 24],
+        "itemsize": 32,
+    }
+)
+FIELDS = [
+    {"name": "x", "offset": 0, "datatype": 7, "count": 1},
+    {"name": "y", "offset": 4, "datatype": 7, "count": 1},
+    {"name": "z", "offset": 8, "datatype": 7, "count": 1},
+    {"name": "Doppler", "offset": 16, "datatype": 7, "count": 1},
+    {"name": "Power", "offset": 20, "datatype": 7, "count": 1},
+    {"name": "flags", "offset": 24, "datatype": 4, "count": 1},
+]
 
 
 class FakeModel:
@@ -80,14 +87,24 @@ def write_recording(path: Path, frames, fields=FIELDS, topic=TOPIC, other_topic=
         schema = w.register_msgdef("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)
         other = w.register_msgdef("std_msgs/msg/String", "string data") if other_topic else None
         for i, (stamp, pts) in enumerate(frames):
-            msg = {"header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
-                              "frame_id": "radar"},
-                   "height": 1, "width": len(pts), "fields": fields, "is_bigendian": False,
-                   "point_step": pts.dtype.itemsize, "row_step": pts.dtype.itemsize * len(pts),
-                   "data": pts.tobytes(), "is_dense": True}
+            msg = {
+                "header": {
+                    "stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
+                    "frame_id": "radar",
+                },
+                "height": 1,
+                "width": len(pts),
+                "fields": fields,
+                "is_bigendian": False,
+                "point_step": pts.dtype.itemsize,
+                "row_step": pts.dtype.itemsize * len(pts),
+                "data": pts.tobytes(),
+                "is_dense": True,
+            }
             # log time a little after the stamp, publish time a little before: both kept
-            w.write_message(topic, schema, msg, log_time=stamp + 1000 + i,
-                            publish_time=stamp - 7, sequence=i)
+            w.write_message(
+                topic, schema, msg, log_time=stamp + 1000 + i, publish_time=stamp - 7, sequence=i
+            )
             if other is not None and i % 10 == 0:
                 w.write_message("/status", other, {"data": f"frame {i}"}, log_time=stamp + 5)
         w.finish()
@@ -137,8 +154,10 @@ def test_predict_writes_labelled_mcap_and_parquet(recording, tmp_path):
     pred = pl.read_parquet(tmp_path / "out.parquet")
     assert pred.columns[:3] == list(KEY)
     assert {f"prob_{c}" for c in CLASS_NAMES} <= set(pred.columns)
-    lookup = {(s, p): (lab, c) for s, p, lab, c in
-              pred.select("stamp_ns", "point", "label", "confidence").iter_rows()}
+    lookup = {
+        (s, p): (lab, c)
+        for s, p, lab, c in pred.select("stamp_ns", "point", "label", "confidence").iter_rows()
+    }
     n_points_out = 0
     for (_, _, lt, pt, seq, _, cloud), (_, _, lt0, pt0, seq0, _, orig) in zip(labelled, radar):
         assert (lt, pt, seq) == (lt0, pt0, seq0)
@@ -152,9 +171,11 @@ def test_predict_writes_labelled_mcap_and_parquet(recording, tmp_path):
         assert n == orig.width * orig.height
         raw = np.frombuffer(bytes(cloud.data), np.uint8).reshape(n, cloud.point_step)
         # the original point bytes are carried over untouched
-        assert raw[:, :orig.point_step].tobytes() == bytes(orig.data)
+        assert raw[:, : orig.point_step].tobytes() == bytes(orig.data)
         lab = raw[:, by["label"].offset]
-        conf = raw[:, by["confidence"].offset:by["confidence"].offset + 4].copy().view("<f4")[:, 0]
+        conf = (
+            raw[:, by["confidence"].offset : by["confidence"].offset + 4].copy().view("<f4")[:, 0]
+        )
         assert lab.max(initial=0) < len(CLASS_NAMES)
         stamp = orig.header.stamp.sec * 10**9 + orig.header.stamp.nanosec
         xs = np.frombuffer(bytes(orig.data), POINT_DTYPE)["x"]
@@ -176,8 +197,9 @@ def test_crowded_windows_are_split_and_every_return_scored_once(recording):
     path, _ = recording
     rec = P.read_recording(path)
     stamps = rec.points["stamp_ns"].to_numpy()
-    win, rows, valid = P.pack_recording(stamps, rec.points["doppler"].to_numpy(),
-                                        rec.recording, LENGTH_MS, POINTS, 0)
+    win, rows, valid = P.pack_recording(
+        stamps, rec.points["doppler"].to_numpy(), rec.recording, LENGTH_MS, POINTS, 0
+    )
     n_per_window = np.bincount(win)
     assert n_per_window.max() > POINTS  # the fixture does overflow a window
     # every row scored exactly once, and crowded windows use several samples
@@ -196,13 +218,18 @@ def _dataset_from_recording(rec: P.Recording, tmp_path: Path):
 
     rng = np.random.default_rng(3)
     pts = rec.points.with_columns(
-        pl.Series("label", rng.integers(0, len(CLASS_NAMES), rec.points.height), dtype=pl.Int8))
+        pl.Series("label", rng.integers(0, len(CLASS_NAMES), rec.points.height), dtype=pl.Int8)
+    )
     windows = window_table(pts, LENGTH_MS)
     windows = windows.with_columns(
-        pl.when(pl.col("window") % 3 == 0).then(pl.lit("train")).otherwise(pl.lit("val"))
-        .alias("split"))
+        pl.when(pl.col("window") % 3 == 0)
+        .then(pl.lit("train"))
+        .otherwise(pl.lit("val"))
+        .alias("split")
+    )
     train = windows.filter(pl.col("split") == "train").select(
-        "recording", "window", pl.lit(0, pl.Int32).alias("copy"), "n_returns")
+        "recording", "window", pl.lit(0, pl.Int32).alias("copy"), "n_returns"
+    )
     arrays, scaling, _ = build_windows(pts, windows, train, LENGTH_MS, POINTS, 0, 99.0)
     write_npz(tmp_path / "val_all.npz", arrays["val_all"])
     (tmp_path / "labeled").mkdir()
@@ -220,26 +247,41 @@ def test_predict_agrees_with_evaluate_on_validation_returns(recording, tmp_path)
     ref = P.evaluate_labels(model, tmp_path / "val_all.npz", tmp_path / "labeled", rec.recording)
     assert ref.height == n_val
     result = P.agreement(pred, ref)
-    assert result == {"reference_returns": n_val, "missing_in_prediction": 0,
-                      "agreeing": n_val, "agreement": 1.0}
+    assert result == {
+        "reference_returns": n_val,
+        "missing_in_prediction": 0,
+        "agreeing": n_val,
+        "agreement": 1.0,
+    }
 
 
 def test_agreement_counts_disagreements_and_missing_keys():
     keys = {"recording": ["r"] * 4, "stamp_ns": [1, 1, 2, 3], "point": [0, 1, 0, 0]}
     ref = pl.DataFrame({**keys, "label": [0, 1, 2, 3]}, schema_overrides={"label": pl.Int8})
-    pred = pl.DataFrame({"recording": ["r"] * 3, "stamp_ns": [1, 1, 2], "point": [0, 1, 0],
-                         "label": [0, 4, 2]}, schema_overrides={"label": pl.Int8})
+    pred = pl.DataFrame(
+        {"recording": ["r"] * 3, "stamp_ns": [1, 1, 2], "point": [0, 1, 0], "label": [0, 4, 2]},
+        schema_overrides={"label": pl.Int8},
+    )
     got = P.agreement(pred, ref)
-    assert got == {"reference_returns": 4, "missing_in_prediction": 1, "agreeing": 2,
-                   "agreement": 0.5}
+    assert got == {
+        "reference_returns": 4,
+        "missing_in_prediction": 1,
+        "agreeing": 2,
+        "agreement": 0.5,
+    }
 
 
 def test_a_different_seed_changes_the_packing(recording):
     """The agreement above is not trivial: the packing depends on the per-window seed."""
     path, _ = recording
     rec = P.read_recording(path)
-    args = (rec.points["stamp_ns"].to_numpy(), rec.points["doppler"].to_numpy(), rec.recording,
-            LENGTH_MS, POINTS)
+    args = (
+        rec.points["stamp_ns"].to_numpy(),
+        rec.points["doppler"].to_numpy(),
+        rec.recording,
+        LENGTH_MS,
+        POINTS,
+    )
     _, rows0, _ = P.pack_recording(*args, 0)
     _, rows1, _ = P.pack_recording(*args, 1)
     assert not np.array_equal(rows0, rows1)
@@ -265,24 +307,33 @@ def test_clear_errors_for_bad_recordings(tmp_path):
 
 def test_clear_error_for_a_directory_that_is_not_a_model(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
-    from pipeline.model_io import ModelDirError
+    from pipeline.core.model_io import ModelDirError
 
     with pytest.raises(ModelDirError, match="not a model directory"):
         P.load_model_checked(tmp_path / "empty")
     rec = write_recording(tmp_path / "r.mcap", make_frames(n_frames=4))
-    rc = P.main([str(rec), "--model", str(tmp_path / "empty"), "--out", str(tmp_path / "o.mcap"),
-                 "--no-progress"])
+    rc = P.main(
+        [
+            str(rec),
+            "--model",
+            str(tmp_path / "empty"),
+            "--out",
+            str(tmp_path / "o.mcap"),
+            "--no-progress",
+        ]
+    )
     assert rc == 2
     assert "not a model directory" in capsys.readouterr().err
 
 
-def save_pointnet_dir(path: Path, variant: str, scale, points: int, seed: int = 0,
-                      precision: str = "fp32") -> Path:
+def save_pointnet_dir(
+    path: Path, variant: str, scale, points: int, seed: int = 0, precision: str = "fp32"
+) -> Path:
     """A model directory as the train stage writes it (model.pt + meta.json), random
     weights with non-trivial BatchNorm statistics."""
     import torch
 
-    from pipeline.model import build
+    from pipeline.core.model import build
 
     torch.manual_seed(seed)
     net = build(variant)
@@ -293,20 +344,31 @@ def save_pointnet_dir(path: Path, variant: str, scale, points: int, seed: int = 
             m.weight.data.uniform_(0.5, 1.5)
             m.bias.data.normal_(0, 0.1)
     path.mkdir(parents=True)
-    torch.save({"variant": variant, "in_channels": 5, "num_classes": 5,
-                "state_dict": net.state_dict()}, path / "model.pt")
-    (path / "meta.json").write_text(json.dumps({
-        "name": path.name, "kind": variant, "class_names": list(CLASS_NAMES),
-        "features": list(FEATURES), "scale": [float(s) for s in scale],
-        "window": {"length_ms": LENGTH_MS, "points": points, "seed": 0},
-        "precision": precision}))
+    torch.save(
+        {"variant": variant, "in_channels": 5, "num_classes": 5, "state_dict": net.state_dict()},
+        path / "model.pt",
+    )
+    (path / "meta.json").write_text(
+        json.dumps(
+            {
+                "name": path.name,
+                "kind": variant,
+                "class_names": list(CLASS_NAMES),
+                "features": list(FEATURES),
+                "scale": [float(s) for s in scale],
+                "window": {"length_ms": LENGTH_MS, "points": points, "seed": 0},
+                "precision": precision,
+            }
+        )
+    )
     return path
 
 
 def test_cli_with_a_saved_pointnet(recording, tmp_path, capsys):
     path, frames = recording
-    model_dir = save_pointnet_dir(tmp_path / "models" / "tiny", "no_tnet", FakeModel().scale,
-                                  POINTS)
+    model_dir = save_pointnet_dir(
+        tmp_path / "models" / "tiny", "no_tnet", FakeModel().scale, POINTS
+    )
     out = tmp_path / "labelled" / "rec-01.labels.mcap"
     rc = P.main([str(path), "--model", str(model_dir), "--out", str(out), "--no-progress"])
     assert rc == 0

@@ -16,10 +16,10 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline.campaign import load_campaign
-from pipeline.params import ParamsError, SimulateParams, parse_params
-from pipeline.schema import CLASS_NAMES
-from pipeline.simulate import simulate
+from pipeline.core.campaign import load_campaign
+from pipeline.core.params import ParamsError, SimulateParams, parse_params
+from pipeline.core.schema import CLASS_NAMES
+from pipeline.core.simulator.simulation import simulate
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -43,8 +43,13 @@ ROS_FLOAT32 = 7
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("sim") / "simulated"
-    rep = simulate(SimulateParams(profile="tiny", seed=3, radar_clock_offset_s=0.25,
-                                  target_clock_offset_s=0.4), out, progress=False)
+    rep = simulate(
+        SimulateParams(
+            profile="tiny", seed=3, radar_clock_offset_s=0.25, target_clock_offset_s=0.4
+        ),
+        out,
+        progress=False,
+    )
     return out, rep
 
 
@@ -60,17 +65,32 @@ def read_radar(path: Path):
             assert all(fields[k].datatype == ROS_FLOAT32 and fields[k].count == 1 for k in fields)
             assert msg.height == 1 and msg.row_step == msg.point_step * msg.width
             assert msg.point_step > 4 * len(fields)  # padded layout, as real drivers write it
-            dtype = np.dtype({"names": list(fields), "formats": ["<f4"] * len(fields),
-                              "offsets": [fl.offset for fl in fields.values()], "itemsize": msg.point_step})
+            dtype = np.dtype(
+                {
+                    "names": list(fields),
+                    "formats": ["<f4"] * len(fields),
+                    "offsets": [fl.offset for fl in fields.values()],
+                    "itemsize": msg.point_step,
+                }
+            )
             arr = np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width)
-            stamps.append(np.full(msg.width, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                                  np.int64))
+            stamps.append(
+                np.full(
+                    msg.width,
+                    msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                    np.int64,
+                )
+            )
             points.append(np.arange(msg.width, dtype=np.int32))
             for k in cols:
                 cols[k].append(arr[k])
             names = set(fields)
-    return (np.concatenate(stamps), np.concatenate(points), {k: np.concatenate(v) for k, v in cols.items()},
-            names)
+    return (
+        np.concatenate(stamps),
+        np.concatenate(points),
+        {k: np.concatenate(v) for k, v in cols.items()},
+        names,
+    )
 
 
 def test_campaign_yaml_loads_and_hides_target_offset(tiny):
@@ -82,7 +102,9 @@ def test_campaign_yaml_loads_and_hides_target_offset(tiny):
     assert camp.radar.topic == "/radar/points" and camp.radar.clock_offset_s == 0.25
     assert camp.drones["m300"].clock_offset_s == 0.0  # the injected 0.4 s is not written
     gs = camp.ground_station
-    assert abs(gs.lat_deg - 55.6806) < 0.01 and abs(gs.lon_deg + 4.104) < 0.01 and 180 < gs.alt_m < 200
+    assert (
+        abs(gs.lat_deg - 55.6806) < 0.01 and abs(gs.lon_deg + 4.104) < 0.01 and 180 < gs.alt_m < 200
+    )
 
 
 def test_radar_mcap_matches_truth(tiny):
@@ -91,7 +113,12 @@ def test_radar_mcap_matches_truth(tiny):
         stamp, point, c, names = read_radar(mcap_path)
         assert {"x", "y", "z", "doppler", "power", "range", "alpha", "beta"} <= names
         truth = pl.read_parquet(out / "truth" / f"{mcap_path.stem}.parquet")
-        assert truth.schema == {"stamp_ns": pl.Int64, "point": pl.Int32, "label": pl.String, "object": pl.String}
+        assert truth.schema == {
+            "stamp_ns": pl.Int64,
+            "point": pl.Int32,
+            "label": pl.String,
+            "object": pl.String,
+        }
         assert np.array_equal(truth["stamp_ns"].to_numpy(), stamp)
         assert np.array_equal(truth["point"].to_numpy(), point)
         assert set(truth["label"].unique()) <= set(CLASS_NAMES)
@@ -146,14 +173,24 @@ def test_airdata_logs_real_format(tiny):
 
 def test_labels_regions_and_tiny_statistics(tiny):
     out, rep = tiny
-    truth = pl.concat([pl.read_parquet(p).with_columns(recording=pl.lit(p.stem))
-                       for p in sorted((out / "truth").glob("*.parquet"))])
+    truth = pl.concat(
+        [
+            pl.read_parquet(p).with_columns(recording=pl.lit(p.stem))
+            for p in sorted((out / "truth").glob("*.parquet"))
+        ]
+    )
     counts = truth.group_by("label").len()
     assert set(counts["label"]) == set(CLASS_NAMES)  # every class present
     assert rep["flight_s"] <= 60.0
     # manual labels: a subset of the Mini/infrastructure truth, with the right names
-    labels = pl.concat([pl.read_csv(p, schema={"stamp_ns": pl.Int64, "point": pl.Int32, "label": pl.String})
-                        .with_columns(recording=pl.lit(p.stem)) for p in sorted((out / "labels").glob("*.csv"))])
+    labels = pl.concat(
+        [
+            pl.read_csv(
+                p, schema={"stamp_ns": pl.Int64, "point": pl.Int32, "label": pl.String}
+            ).with_columns(recording=pl.lit(p.stem))
+            for p in sorted((out / "labels").glob("*.csv"))
+        ]
+    )
     j = labels.join(truth, on=["recording", "stamp_ns", "point"], how="left", suffix="_truth")
     assert j["label_truth"].null_count() == 0 and (j["label"] == j["label_truth"]).all()
     manual_truth = truth.filter(pl.col("label").is_in(["mini", "infrastructure"])).height
@@ -178,12 +215,20 @@ def test_labels_regions_and_tiny_statistics(tiny):
 def test_same_seed_same_bytes(tiny, tmp_path):
     out, _ = tiny
     again = tmp_path / "again"
-    simulate(SimulateParams(profile="tiny", seed=3, radar_clock_offset_s=0.25, target_clock_offset_s=0.4),
-             again, progress=False)
+    simulate(
+        SimulateParams(
+            profile="tiny", seed=3, radar_clock_offset_s=0.25, target_clock_offset_s=0.4
+        ),
+        again,
+        progress=False,
+    )
 
     def digests(root: Path) -> dict[str, str]:
-        return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-                for p in sorted(root.rglob("*")) if p.is_file()}
+        return {
+            str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*"))
+            if p.is_file()
+        }
 
     assert digests(out) == digests(again)
     other = tmp_path / "other"
@@ -191,14 +236,24 @@ def test_same_seed_same_bytes(tiny, tmp_path):
     assert digests(other)["radar/tiny01_mixed.mcap"] != digests(out)["radar/tiny01_mixed.mcap"]
 
 
-@pytest.mark.parametrize("bad, key", [({"profile": "huge"}, "simulate.profile"),
-                                      ({"duration_scale": -1.0}, "simulate.duration_scale")])
+@pytest.mark.parametrize(
+    "bad, key",
+    [
+        ({"profile": "huge"}, "simulate.profile"),
+        ({"duration_scale": -1.0}, "simulate.duration_scale"),
+    ],
+)
 def test_bad_params_fail_before_writing(tmp_path, bad, key):
     with pytest.raises(ParamsError, match=key):
         parse_params({"simulate": bad})
     out = tmp_path / "never"
     (tmp_path / "params.yaml").write_text(yaml.safe_dump({"simulate": {**bad, "out": str(out)}}))
-    res = subprocess.run([sys.executable, "-m", "pipeline.simulate"], cwd=tmp_path, capture_output=True,
-                         text=True, env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+    res = subprocess.run(
+        [sys.executable, "-m", "pipeline.simulate"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+    )
     assert res.returncode != 0 and key in res.stderr
     assert not out.exists()

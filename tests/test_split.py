@@ -6,8 +6,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.params import SplitParams
-from pipeline.schema import CLASS_NAMES
+from pipeline.core.params import SplitParams
+from pipeline.core.schema import CLASS_NAMES
 from pipeline.split import split_windows, window_table
 
 
@@ -22,11 +22,18 @@ def make_points(seed: int = 0, n_rec: int = 3, seconds: float = 120.0) -> pl.Dat
         scene = np.repeat(rng.integers(0, 5, n_frames // 80 + 1), 80)[:n_frames]
         f = np.repeat(np.arange(n_frames), counts)
         label = np.where(rng.random(f.size) < 0.4, scene[f], 0).astype(np.int8)
-        parts.append(pl.DataFrame({
-            "recording": [f"flight_{r}"] * f.size, "stamp_ns": stamps[f],
-            "point": (np.arange(f.size) - np.repeat(np.cumsum(counts) - counts, counts))
-            .astype(np.int32),
-            "label": label}))
+        parts.append(
+            pl.DataFrame(
+                {
+                    "recording": [f"flight_{r}"] * f.size,
+                    "stamp_ns": stamps[f],
+                    "point": (
+                        np.arange(f.size) - np.repeat(np.cumsum(counts) - counts, counts)
+                    ).astype(np.int32),
+                    "label": label,
+                }
+            )
+        )
     return pl.concat(parts)
 
 
@@ -42,23 +49,35 @@ def result():
 def test_window_table_counts(result):
     pts, out, _ = result
     assert int(out["n_returns"].sum()) == pts.height
-    assert out.select([f"n_{c}" for c in CLASS_NAMES]).sum_horizontal().to_list() \
+    assert (
+        out.select([f"n_{c}" for c in CLASS_NAMES]).sum_horizontal().to_list()
         == out["n_returns"].to_list()
+    )
     first = pts.group_by("recording").agg(pl.col("stamp_ns").min().alias("t0"))
     chk = out.join(first, on="recording")
     assert ((chk["start_ns"] - chk["t0"]) == chk["window"] * 200_000_000).all()
     # row_start points at the window's first row in point_index order
-    rows = pts.with_row_index("row").with_columns(
-        ((pl.col("stamp_ns") - pl.col("stamp_ns").min().over("recording")) // 200_000_000)
-        .alias("window")).group_by(["recording", "window"]).agg(pl.col("row").min())
+    rows = (
+        pts.with_row_index("row")
+        .with_columns(
+            (
+                (pl.col("stamp_ns") - pl.col("stamp_ns").min().over("recording")) // 200_000_000
+            ).alias("window")
+        )
+        .group_by(["recording", "window"])
+        .agg(pl.col("row").min())
+    )
     j = out.join(rows, on=["recording", "window"])
     assert (j["row"].cast(pl.Int64) == j["row_start"]).all()
 
 
 def test_blocks_are_whole_and_every_class_is_stratified(result):
     _, out, report = result
-    per_block = out.filter(pl.col("split") != "guard").group_by(["recording", "block"]).agg(
-        pl.col("split").n_unique())
+    per_block = (
+        out.filter(pl.col("split") != "guard")
+        .group_by(["recording", "block"])
+        .agg(pl.col("split").n_unique())
+    )
     assert (per_block["split"] == 1).all()  # a block never mixes train and val
     for c in CLASS_NAMES:
         share = report["val_share_per_class"][c]
@@ -88,8 +107,7 @@ def test_deterministic_from_seed(result):
     pts, out, _ = result
     again, _ = split_windows(window_table(pts, 200.0), PARAMS, 200.0)
     assert again.equals(out)
-    other, _ = split_windows(window_table(pts, 200.0),
-                             PARAMS.model_copy(update={"seed": 4}), 200.0)
+    other, _ = split_windows(window_table(pts, 200.0), PARAMS.model_copy(update={"seed": 4}), 200.0)
     assert not other["split"].equals(out["split"])
 
 
@@ -112,8 +130,9 @@ def test_block_must_be_whole_windows():
 
 def test_short_campaign_falls_back_to_shorter_blocks(result):
     pts = make_points(n_rec=2, seconds=30.0)
-    out, report = split_windows(window_table(pts, 200.0),
-                                SplitParams(block_s=10.0, search_candidates=512), 200.0)
+    out, report = split_windows(
+        window_table(pts, 200.0), SplitParams(block_s=10.0, search_candidates=512), 200.0
+    )
     assert report["search"]["stratified"]
     assert 1.0 <= report["blocks"]["block_s"] < 10.0
     assert report["search"]["tried"][0]["block_s"] == 10.0

@@ -7,33 +7,53 @@ import time
 
 import polars as pl
 import pytest
-
 from _e2e import dvc, e2e_repo
+
 from pipeline import sweep_report as S
 
 
 def exp(name, model, seed, acc, ts, state="success", metrics=True):
-    data = {"rev": name * 4, "timestamp": ts,
-            "params": {"params.yaml": {"data": {"train": {"model": model, "seed": seed}}}},
-            "metrics": {}}
+    data = {
+        "rev": name * 4,
+        "timestamp": ts,
+        "params": {"params.yaml": {"data": {"train": {"model": model, "seed": seed}}}},
+        "metrics": {},
+    }
     if metrics:
-        data["metrics"] = {"reports/metrics.json": {"data": {"pointnet": {
-            "accuracy": acc, "macro_precision": acc - 0.1, "macro_recall": acc - 0.2,
-            "macro_f1": acc - 0.15, "miou": acc - 0.3}}}}
-    return {"revs": [{"rev": name * 4, "name": name, "data": data, "error": None}],
-            "executor": {"state": state}, "name": name}
+        data["metrics"] = {
+            "reports/metrics.json": {
+                "data": {
+                    "pointnet": {
+                        "accuracy": acc,
+                        "macro_precision": acc - 0.1,
+                        "macro_recall": acc - 0.2,
+                        "macro_f1": acc - 0.15,
+                        "miou": acc - 0.3,
+                    }
+                }
+            }
+        }
+    return {
+        "revs": [{"rev": name * 4, "name": name, "data": data, "error": None}],
+        "executor": {"state": state},
+        "name": name,
+    }
 
 
 def exp_show():
-    base = {"rev": "b" * 40, "name": "main", "data": {"params": {}, "metrics": {}},
-            "experiments": [
-                exp("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
-                exp("b", "one_tnet", 1, 0.8, "2026-01-01T00:00:02"),
-                exp("c", "no_tnet", 0, 0.7, "2026-01-01T00:00:03"),
-                exp("d", "no_tnet", 0, 0.75, "2026-01-01T00:00:04"),  # rerun of c: newest wins
-                exp("e", "pointnet", 0, 0.6, "2026-01-01T00:00:05"),
-                exp("f", "pointnet", 1, None, "", state="queued", metrics=False),
-            ]}
+    base = {
+        "rev": "b" * 40,
+        "name": "main",
+        "data": {"params": {}, "metrics": {}},
+        "experiments": [
+            exp("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
+            exp("b", "one_tnet", 1, 0.8, "2026-01-01T00:00:02"),
+            exp("c", "no_tnet", 0, 0.7, "2026-01-01T00:00:03"),
+            exp("d", "no_tnet", 0, 0.75, "2026-01-01T00:00:04"),  # rerun of c: newest wins
+            exp("e", "pointnet", 0, 0.6, "2026-01-01T00:00:05"),
+            exp("f", "pointnet", 1, None, "", state="queued", metrics=False),
+        ],
+    }
     return [{"rev": "workspace", "name": None, "data": {}, "experiments": None}, base]
 
 
@@ -61,8 +81,7 @@ def test_main_writes_box_plot_and_summary(tmp_path):
 
 def test_main_fails_clearly_without_finished_experiments(tmp_path, capsys):
     src = tmp_path / "exp.json"
-    src.write_text(json.dumps([{"rev": "b" * 40, "name": "main", "data": {},
-                                "experiments": None}]))
+    src.write_text(json.dumps([{"rev": "b" * 40, "name": "main", "data": {}, "experiments": None}]))
     assert S.main(["--json", str(src), "--out", str(tmp_path / "sweep")]) == 1
     assert "no finished experiments" in capsys.readouterr().err
 
@@ -76,8 +95,18 @@ def repo(tmp_path_factory):
 def test_two_experiment_queue_is_found_by_sweep_report(repo):
     root = repo.root
     # Only train and evaluate rerun in each experiment (the rest comes from the cache).
-    dvc("exp", "run", "--queue", "-S", "train.model=one_tnet,no_tnet", "-S", "train.seed=1",
-        "-S", "train.max_epochs=1", cwd=root)
+    dvc(
+        "exp",
+        "run",
+        "--queue",
+        "-S",
+        "train.model=one_tnet,no_tnet",
+        "-S",
+        "train.seed=1",
+        "-S",
+        "train.max_epochs=1",
+        cwd=root,
+    )
     dvc("queue", "start", "-j", "1", cwd=root)
     deadline = time.monotonic() + 900
     while True:
@@ -91,8 +120,12 @@ def test_two_experiment_queue_is_found_by_sweep_report(repo):
     assert status.count("Success") == 2, status
     table = dvc("exp", "show", "--md", cwd=root).stdout
     assert "one_tnet" in table and "no_tnet" in table
-    proc = subprocess.run([sys.executable, "-m", "pipeline.sweep_report", "--out",
-                           str(root.parent / "sweep")], cwd=root, capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline.sweep_report", "--out", str(root.parent / "sweep")],
+        cwd=root,
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     runs = pl.read_csv(root.parent / "sweep/runs.csv")
     assert sorted(runs["variant"].to_list()) == ["no_tnet", "one_tnet"]

@@ -6,9 +6,9 @@ import torch
 import yaml
 
 from pipeline import train as T
-from pipeline.model_io import ModelDirError, load_model
-from pipeline.params import TrainParams
-from pipeline.schema import CLASS_NAMES, FEATURES
+from pipeline.core.model_io import ModelDirError, load_model
+from pipeline.core.params import TrainParams
+from pipeline.core.schema import CLASS_NAMES, FEATURES
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
 
@@ -28,8 +28,15 @@ def samples(seed=0, **kw):
 
 
 def test_loss_falls_on_separable_toy_set():
-    p = TrainParams(model="one_tnet", max_epochs=4, patience=4, batch_size=16, precision="fp32",
-                    lr=3e-3, threads=1)
+    p = TrainParams(
+        model="one_tnet",
+        max_epochs=4,
+        patience=4,
+        batch_size=16,
+        precision="fp32",
+        lr=3e-3,
+        threads=1,
+    )
     r = T.fit(samples(0), samples(1), p, progress=False)
     losses = [h["train_loss"] for h in r.history]
     assert losses[-1] < 0.7 * losses[0], losses
@@ -38,8 +45,9 @@ def test_loss_falls_on_separable_toy_set():
 
 
 def test_training_is_deterministic_and_keeps_best_epoch():
-    p = TrainParams(model="no_tnet", max_epochs=2, patience=2, batch_size=16, precision="bf16",
-                    threads=1)
+    p = TrainParams(
+        model="no_tnet", max_epochs=2, patience=2, batch_size=16, precision="bf16", threads=1
+    )
     a = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
     b = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
     for k, v in a.model.state_dict().items():
@@ -61,8 +69,9 @@ def test_class_weights():
     assert np.allclose(T.class_weights(y, "none"), 1.0)
     w = T.class_weights(y, "inverse")
     assert w[1] / w[0] == pytest.approx(9.0)
-    assert T.class_weights(y, "inverse_sqrt")[1] / T.class_weights(y, "inverse_sqrt")[0] == \
-        pytest.approx(3.0)
+    assert T.class_weights(y, "inverse_sqrt")[1] / T.class_weights(y, "inverse_sqrt")[
+        0
+    ] == pytest.approx(3.0)
     assert w[:2].mean() == pytest.approx(1.0) and np.allclose(w[2:], 1.0)
     with pytest.raises(ValueError, match="unknown mode"):
         T.class_weights(y, "balanced")
@@ -73,19 +82,32 @@ def write_windows(root, n_train=40, n_val=12, p=32):
     d.mkdir(parents=True)
     for name, n, seed in (("train", n_train, 0), ("val", n_val, 1)):
         f, y, pi = toy(n, p, seed)
-        np.savez(d / f"{name}.npz", features=f, labels=y, point_index=pi,
-                 copy=np.zeros(n, np.int32), recording=np.array(["r"] * n),
-                 window=np.arange(n, dtype=np.int64))
-    (d / "scaling.json").write_text(json.dumps({"features": list(FEATURES),
-                                                "scale": [50.0, 50.0, 10.0, 30.0, 20.0]}))
+        np.savez(
+            d / f"{name}.npz",
+            features=f,
+            labels=y,
+            point_index=pi,
+            copy=np.zeros(n, np.int32),
+            recording=np.array(["r"] * n),
+            window=np.arange(n, dtype=np.int64),
+        )
+    (d / "scaling.json").write_text(
+        json.dumps({"features": list(FEATURES), "scale": [50.0, 50.0, 10.0, 30.0, 20.0]})
+    )
 
 
-def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_path,
-                                                                            monkeypatch):
+def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_path, monkeypatch):
     write_windows(tmp_path)
-    params = {"window": {"length_ms": 200.0, "points": 32, "seed": 0},
-              "train": {"model": "one_tnet", "max_epochs": 2, "patience": 2, "batch_size": 16,
-                        "threads": 1}}
+    params = {
+        "window": {"length_ms": 200.0, "points": 32, "seed": 0},
+        "train": {
+            "model": "one_tnet",
+            "max_epochs": 2,
+            "patience": 2,
+            "batch_size": 16,
+            "threads": 1,
+        },
+    }
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     (tmp_path / "dvc.yaml").write_text("stages: {}\n")
     monkeypatch.chdir(tmp_path)
@@ -112,7 +134,8 @@ def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_p
     assert proba.shape == (5, 32, 5) and proba.dtype == np.float32
     assert np.allclose(proba.sum(-1), 1.0, atol=1e-5)
     ckpt = torch.load(tmp_path / "models/pointnet/model.pt", weights_only=True)
-    from pipeline.model import build
+    from pipeline.core.model import build
+
     net = build("one_tnet")
     net.load_state_dict(ckpt["state_dict"])
     with torch.no_grad():
@@ -132,26 +155,42 @@ def test_load_model_rejects_non_model_dirs(tmp_path):
 
 
 def test_load_samples_is_loud(tmp_path):
-    np.savez(tmp_path / "bad.npz", features=np.zeros((2, 4, 3), np.float32),
-             labels=np.zeros((2, 4), np.int8))
+    np.savez(
+        tmp_path / "bad.npz",
+        features=np.zeros((2, 4, 3), np.float32),
+        labels=np.zeros((2, 4), np.int8),
+    )
     with pytest.raises(ValueError, match=r"bad.npz: features must be \(N, P, 5\)"):
         T.load_samples(tmp_path / "bad.npz")
-    np.savez(tmp_path / "lab.npz", features=np.zeros((2, 4, 5), np.float32),
-             labels=np.full((2, 4), 7, np.int8))
+    np.savez(
+        tmp_path / "lab.npz",
+        features=np.zeros((2, 4, 5), np.float32),
+        labels=np.full((2, 4), 7, np.int8),
+    )
     with pytest.raises(ValueError, match="labels outside"):
         T.load_samples(tmp_path / "lab.npz")
 
 
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
-    r = T.fit(samples(0, n=8, p=16), samples(1, n=4, p=16),
-              TrainParams(model="no_tnet", max_epochs=1, batch_size=4, threads=1), progress=False)
-    T.save_model(r, TrainParams(model="no_tnet", precision=precision),
-                 {"scale": [1.0] * 5}, {"length_ms": 200.0, "points": 16, "seed": 0},
-                 tmp_path / "m", 8, 4)
+    r = T.fit(
+        samples(0, n=8, p=16),
+        samples(1, n=4, p=16),
+        TrainParams(model="no_tnet", max_epochs=1, batch_size=4, threads=1),
+        progress=False,
+    )
+    T.save_model(
+        r,
+        TrainParams(model="no_tnet", precision=precision),
+        {"scale": [1.0] * 5},
+        {"length_ms": 200.0, "points": 16, "seed": 0},
+        tmp_path / "m",
+        8,
+        4,
+    )
     m = load_model(tmp_path / "m", batch_size=8)
     assert m.module is not None and m.meta["precision"] == precision
     f, _, _ = toy(11, 16, 3)
     whole = m.predict_proba(f)
-    parts = np.concatenate([m.predict_proba(f[i:i + 3]) for i in range(0, 11, 3)])
+    parts = np.concatenate([m.predict_proba(f[i : i + 3]) for i in range(0, 11, 3)])
     assert np.array_equal(whole, parts)

@@ -6,12 +6,21 @@ import numpy as np
 import polars as pl
 import pytest
 
+from pipeline.core.params import OversampleParams, SplitParams
 from pipeline.oversample import oversample
-from pipeline.params import OversampleParams, SplitParams
 from pipeline.split import split_windows, window_table
-from pipeline.window import (build_windows, first_occurrence, pack_all, pack_many, pack_window,
-                             read_labeled_points, shuffle_order, window_index, window_rng,
-                             write_npz)
+from pipeline.window import (
+    build_windows,
+    first_occurrence,
+    pack_all,
+    pack_many,
+    pack_window,
+    read_labeled_points,
+    shuffle_order,
+    window_index,
+    window_rng,
+    write_npz,
+)
 
 P = 256
 
@@ -57,11 +66,16 @@ def test_exact_determinism_per_seed_window_copy():
     mask = moving_mask(500, 60)
     a = pack_window(mask, P, window_rng(7, "rec_a", 12, 0))
     assert np.array_equal(a, pack_window(mask, P, window_rng(7, "rec_a", 12, 0)))
-    for other in (window_rng(8, "rec_a", 12, 0), window_rng(7, "rec_b", 12, 0),
-                  window_rng(7, "rec_a", 13, 0), window_rng(7, "rec_a", 12, 1)):
+    for other in (
+        window_rng(8, "rec_a", 12, 0),
+        window_rng(7, "rec_b", 12, 0),
+        window_rng(7, "rec_a", 13, 0),
+        window_rng(7, "rec_a", 12, 1),
+    ):
         assert not np.array_equal(a, pack_window(mask, P, other))
     # pinned: the RNG is default_rng([seed, crc32(recording), window, copy])
     import zlib
+
     ref = np.random.default_rng([7, zlib.crc32(b"rec_a"), 12, 0])
     assert np.array_equal(a, pack_window(mask, P, ref))
 
@@ -91,7 +105,7 @@ def test_pack_many_equals_per_window_packing():
     keys = np.concatenate([window_rng(3, "rec", w, 0).random(k) for w, k in enumerate(n)])
     win, rows, valid, chunk = pack_many(starts, n, moving, keys, P, chunked=True)
     for w, (s, k) in enumerate(zip(starts, n)):
-        expected = pack_all(moving[s:s + k], P, window_rng(3, "rec", w, 0)) + s
+        expected = pack_all(moving[s : s + k], P, window_rng(3, "rec", w, 0)) + s
         assert np.array_equal(rows[win == w], expected)
         assert np.array_equal(valid[win == w], first_occurrence(expected))
     _, rows0, _, _ = pack_many(starts, n, moving, keys, P, chunked=False)
@@ -114,24 +128,33 @@ def make_points(n_rec: int = 2, seconds: float = 60.0, seed: int = 0) -> pl.Data
     for r in range(n_rec):
         n_frames = int(seconds * 20)
         stamps = 10**18 + r * 10**12 + np.arange(n_frames) * 50_000_000
-        lam = np.repeat(rng.choice([0, 3, 40, 150], n_frames // 10 + 1, p=[0.3, 0.3, 0.3, 0.1]),
-                        10)[:n_frames]  # scenes of 0.5 s
+        lam = np.repeat(
+            rng.choice([0, 3, 40, 150], n_frames // 10 + 1, p=[0.3, 0.3, 0.3, 0.1]), 10
+        )[:n_frames]  # scenes of 0.5 s
         counts = rng.poisson(lam)
         f = np.repeat(np.arange(n_frames), counts)
         k = f.size
         label = rng.choice([0, 1, 3, 4], k, p=[0.6, 0.15, 0.1, 0.15]).astype(np.int8)
         label[(lam[f] == 3) & (rng.random(k) < 0.1)] = 2  # airplane: sparse frames only
-        frames.append(pl.DataFrame({
-            "recording": [f"rec_{r}"] * k, "stamp_ns": stamps[f],
-            "point": (np.arange(k) - np.repeat(np.cumsum(counts) - counts, counts))
-            .astype(np.int32),
-            "x": rng.normal(30, 10, k).astype(np.float32),
-            "y": rng.normal(0, 10, k).astype(np.float32),
-            "z": rng.normal(0, 3, k).astype(np.float32),
-            "doppler": np.where(rng.random(k) < 0.3, rng.normal(0, 4, k), 0).astype(np.float32),
-            "power": rng.normal(15, 5, k).astype(np.float32),
-            "label": label,
-        }))
+        frames.append(
+            pl.DataFrame(
+                {
+                    "recording": [f"rec_{r}"] * k,
+                    "stamp_ns": stamps[f],
+                    "point": (np.arange(k) - np.repeat(np.cumsum(counts) - counts, counts)).astype(
+                        np.int32
+                    ),
+                    "x": rng.normal(30, 10, k).astype(np.float32),
+                    "y": rng.normal(0, 10, k).astype(np.float32),
+                    "z": rng.normal(0, 3, k).astype(np.float32),
+                    "doppler": np.where(rng.random(k) < 0.3, rng.normal(0, 4, k), 0).astype(
+                        np.float32
+                    ),
+                    "power": rng.normal(15, 5, k).astype(np.float32),
+                    "label": label,
+                }
+            )
+        )
     return pl.concat(frames)
 
 
@@ -169,8 +192,14 @@ def test_scaling_has_no_shift_and_is_fitted_on_train(dataset):
     raw = np.column_stack([pts[c].to_numpy() for c in ("x", "y", "z", "power", "doppler")])
     np.testing.assert_allclose(va["features"], raw[va["point_index"]] / scale, rtol=1e-6)
     assert (va["features"][..., 4][raw[va["point_index"], 4] == 0] == 0).all()  # zero stays zero
-    train_rows = np.concatenate([np.arange(s, s + n) for s, n in wins.filter(
-        pl.col("split") == "train").select("row_start", "n_returns").iter_rows()])
+    train_rows = np.concatenate(
+        [
+            np.arange(s, s + n)
+            for s, n in wins.filter(pl.col("split") == "train")
+            .select("row_start", "n_returns")
+            .iter_rows()
+        ]
+    )
     expected = np.percentile(np.abs(raw[train_rows].astype(np.float64)), 99.0, axis=0)
     np.testing.assert_allclose(scale, expected, rtol=1e-6)
 
@@ -183,9 +212,9 @@ def test_copies_are_repacked_and_jittered(dataset):
     scale = np.array(scaling["scale"], dtype=np.float32)
     raw = np.column_stack([pts[c].to_numpy() for c in ("x", "y", "z", "power", "doppler")])
     diff = tr["features"] * scale - raw[tr["point_index"]]
-    assert np.abs(diff[~copies]).max() < 1e-3        # originals untouched
+    assert np.abs(diff[~copies]).max() < 1e-3  # originals untouched
     assert np.abs(diff[copies][..., :4]).max() > 0.01  # copies jittered (x, y, z, power)
-    assert np.abs(diff[copies][..., 4]).max() < 1e-3   # Doppler kept: moving stays moving
+    assert np.abs(diff[copies][..., 4]).max() < 1e-3  # Doppler kept: moving stays moving
 
 
 def test_npz_bytes_are_deterministic(tmp_path, dataset):
@@ -221,6 +250,7 @@ def test_read_labeled_points_checks_order_and_labels(tmp_path):
     with pytest.raises(ValueError, match="not sorted"):
         read_labeled_points(d, ["label"])
     pts.filter(pl.col("recording") == "rec_0").with_columns(
-        pl.lit(9, pl.Int8).alias("label")).write_parquet(d / "rec_0.parquet")
+        pl.lit(9, pl.Int8).alias("label")
+    ).write_parquet(d / "rec_0.parquet")
     with pytest.raises(ValueError, match="class id"):
         read_labeled_points(d, ["label"])

@@ -10,19 +10,26 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from pipeline.schema import CLASS_DISPLAY, CLASS_NAMES, LABEL_SOURCES, NUM_CLASSES
+from pipeline.core.schema import CLASS_DISPLAY, CLASS_NAMES, LABEL_SOURCES, NUM_CLASSES
 
 LABELLERS = tuple(s for s in LABEL_SOURCES if s != "default")
 
 
 def _class_table(labels: np.ndarray, weights: np.ndarray | None = None) -> dict:
-    counts = np.bincount(labels.astype(np.int64), weights=weights, minlength=NUM_CLASSES).astype(np.int64)
+    counts = np.bincount(labels.astype(np.int64), weights=weights, minlength=NUM_CLASSES).astype(
+        np.int64
+    )
     total = int(counts.sum())
     return {
         "returns": total,
-        "classes": {name: {"id": i, "returns": int(counts[i]),
-                           "percent": round(100.0 * counts[i] / total, 2) if total else 0.0}
-                    for i, name in enumerate(CLASS_NAMES)},
+        "classes": {
+            name: {
+                "id": i,
+                "returns": int(counts[i]),
+                "percent": round(100.0 * counts[i] / total, 2) if total else 0.0,
+            }
+            for i, name in enumerate(CLASS_NAMES)
+        },
     }
 
 
@@ -41,39 +48,66 @@ def dataset_summary(df: pl.DataFrame) -> dict:
         c = np.zeros(NUM_CLASSES, dtype=np.int64)
         np.add.at(c, part["label"].to_numpy().astype(np.int64), part["len"].to_numpy())
         summary["label_sources"][s] = int(c.sum())
-        summary["label_sources_by_class"][s] = {name: int(c[i]) for i, name in enumerate(CLASS_NAMES)}
+        summary["label_sources_by_class"][s] = {
+            name: int(c[i]) for i, name in enumerate(CLASS_NAMES)
+        }
     return summary
 
 
 def _table_rows(t: dict) -> list[str]:
-    rows = [f"| {CLASS_DISPLAY[n]} | {v['id']} | {v['returns']} | {v['percent']:.2f} |"
-            for n, v in t["classes"].items()]
+    rows = [
+        f"| {CLASS_DISPLAY[n]} | {v['id']} | {v['returns']} | {v['percent']:.2f} |"
+        for n, v in t["classes"].items()
+    ]
     rows.append(f"| Total | | {t['returns']} | 100 |")
     return rows
 
 
 def dataset_markdown(s: dict) -> str:
     head = ["| Class | id | Number of returns | % |", "|---|---:|---:|---:|"]
-    lines = ["# Labelled dataset", "", "The paper's Table 3 for this campaign (ids are 0-based "
-             "here; the paper numbers them from 1).", "", "## Total", "", *head,
-             *_table_rows(s["total"]), "", "## Label sources", "",
-             "| source | returns | " + " | ".join(CLASS_NAMES) + " |",
-             "|---|---:|" + "---:|" * NUM_CLASSES]
+    lines = [
+        "# Labelled dataset",
+        "",
+        "The paper's Table 3 for this campaign (ids are 0-based "
+        "here; the paper numbers them from 1).",
+        "",
+        "## Total",
+        "",
+        *head,
+        *_table_rows(s["total"]),
+        "",
+        "## Label sources",
+        "",
+        "| source | returns | " + " | ".join(CLASS_NAMES) + " |",
+        "|---|---:|" + "---:|" * NUM_CLASSES,
+    ]
     for src, n in s["label_sources"].items():
         per = s["label_sources_by_class"][src]
         lines.append(f"| {src} | {n} | " + " | ".join(str(per[c]) for c in CLASS_NAMES) + " |")
     if "conflicts" in s:
-        lines += ["", "## Conflicts between sources (both label a return, different classes)", "",
-                  "| sources | conflicts | agreements |", "|---|---:|---:|"]
+        lines += [
+            "",
+            "## Conflicts between sources (both label a return, different classes)",
+            "",
+            "| sources | conflicts | agreements |",
+            "|---|---:|---:|",
+        ]
         for pair, n in s["conflicts"].items():
             lines.append(f"| {pair.replace('|', ' vs ')} | {n} | {s['agreements'][pair]} |")
         lines += ["", f"Precedence: {', '.join(s['precedence'])} (then the default class)."]
     if s.get("returns_without_position") is not None:
-        lines += ["", f"Returns without a synchronised position (e, n, u null): "
-                  f"{s['returns_without_position']}."]
-    lines += ["", "## Per recording (returns, and % of the recording)", "",
-              "| recording | returns | " + " | ".join(CLASS_DISPLAY[c] for c in CLASS_NAMES) + " |",
-              "|---|---:|" + "---:|" * NUM_CLASSES]
+        lines += [
+            "",
+            f"Returns without a synchronised position (e, n, u null): "
+            f"{s['returns_without_position']}.",
+        ]
+    lines += [
+        "",
+        "## Per recording (returns, and % of the recording)",
+        "",
+        "| recording | returns | " + " | ".join(CLASS_DISPLAY[c] for c in CLASS_NAMES) + " |",
+        "|---|---:|" + "---:|" * NUM_CLASSES,
+    ]
     for rec, t in s["recordings"].items():
         cells = [f"{v['returns']} ({v['percent']:.1f} %)" for v in t["classes"].values()]
         lines.append(f"| {rec} | {t['returns']} | " + " | ".join(cells) + " |")
@@ -97,9 +131,12 @@ def quality_summary(df: pl.DataFrame) -> dict:
     truth = scored["truth"].to_numpy().astype(np.int64)
     # Only scalars that a user sweeps over are dicts (DVC shows each as a column); the
     # counts per class and the confusion are lists, which `dvc exp show` leaves out.
-    out: dict = {"truth_available": 1, "returns_scored": scored.height,
-                 "returns_without_truth": int((~has_truth).sum()),
-                 "truth_returns_per_class": np.bincount(truth, minlength=NUM_CLASSES).tolist()}
+    out: dict = {
+        "truth_available": 1,
+        "returns_scored": scored.height,
+        "returns_without_truth": int((~has_truth).sum()),
+        "truth_returns_per_class": np.bincount(truth, minlength=NUM_CLASSES).tolist(),
+    }
     for s in LABELLERS:
         col = scored[f"label_{s}"]
         pred = col.fill_null(-1).to_numpy().astype(np.int64)
@@ -120,25 +157,45 @@ def quality_summary(df: pl.DataFrame) -> dict:
 def quality_markdown(q: dict) -> str:
     if not q.get("truth_available"):
         return "# Label quality\n\nThis campaign has no `truth/` folder: nothing to score.\n"
-    lines = ["# Label quality against the simulator's truth", "",
-             f"Returns scored: {q['returns_scored']} (without truth: {q['returns_without_truth']}).",
-             "", "## Each labelling source", "",
-             "| source | class | labelled | truth | precision | recall |", "|---|---|---:|---:|---:|---:|"]
+    lines = [
+        "# Label quality against the simulator's truth",
+        "",
+        f"Returns scored: {q['returns_scored']} (without truth: {q['returns_without_truth']}).",
+        "",
+        "## Each labelling source",
+        "",
+        "| source | class | labelled | truth | precision | recall |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
     fmt = lambda v: "-" if v is None else f"{v:.4f}"  # noqa: E731
     n_truth = dict(zip(CLASS_NAMES, q["truth_returns_per_class"]))
     for s in LABELLERS:
         for c, m in q[s].items():
-            lines.append(f"| {s} | {c} | {m['labelled']} | {n_truth[c]} | {fmt(m['precision'])} | "
-                         f"{fmt(m['recall'])} |")
+            lines.append(
+                f"| {s} | {c} | {m['labelled']} | {n_truth[c]} | {fmt(m['precision'])} | "
+                f"{fmt(m['recall'])} |"
+            )
     f = q["final"]
-    lines += ["", f"## Final labels: accuracy {fmt(f['accuracy'])}", "",
-              "| class | labelled | truth | precision | recall |", "|---|---:|---:|---:|---:|"]
+    lines += [
+        "",
+        f"## Final labels: accuracy {fmt(f['accuracy'])}",
+        "",
+        "| class | labelled | truth | precision | recall |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for c in CLASS_NAMES:
         m = f[c]
         n_final = sum(row[CLASS_NAMES.index(c)] for row in q["confusion"]["rows_truth_cols_final"])
-        lines.append(f"| {c} | {n_final} | {n_truth[c]} | {fmt(m['precision'])} | {fmt(m['recall'])} |")
-    lines += ["", "## Confusion (rows: truth, columns: final label)", "",
-              "| truth \\ final | " + " | ".join(CLASS_NAMES) + " |", "|---|" + "---:|" * NUM_CLASSES]
+        lines.append(
+            f"| {c} | {n_final} | {n_truth[c]} | {fmt(m['precision'])} | {fmt(m['recall'])} |"
+        )
+    lines += [
+        "",
+        "## Confusion (rows: truth, columns: final label)",
+        "",
+        "| truth \\ final | " + " | ".join(CLASS_NAMES) + " |",
+        "|---|" + "---:|" * NUM_CLASSES,
+    ]
     for name, row in zip(CLASS_NAMES, q["confusion"]["rows_truth_cols_final"]):
         lines.append(f"| {name} | " + " | ".join(str(v) for v in row) + " |")
     return "\n".join(lines) + "\n"

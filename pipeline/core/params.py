@@ -12,7 +12,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from pipeline.schema import CLASS_NAMES, LABEL_SOURCES
+from pipeline.core.schema import CLASS_NAMES, LABEL_SOURCES
 
 
 class _Section(BaseModel):
@@ -45,6 +45,7 @@ class SimulateParams(_Section):
         if not (0.0 <= v[0] <= v[1] <= 2.0):
             raise ValueError(f"expected [min, max] with 0 <= min <= max <= 2, got {list(v)}")
         return v
+
     # Scale the profile's flight time (1.0 = the profile as designed); > 0.
     duration_scale: float = Field(default=1.0, gt=0.0)
 

@@ -25,7 +25,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline.schema import RADAR_FIELD_ALIASES, RADAR_FIELDS
+from pipeline.core.schema import RADAR_FIELD_ALIASES, RADAR_FIELDS
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -70,8 +70,16 @@ uint32 count
 
 # PointField.datatype -> numpy scalar type.
 _POINTFIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
-_POINTFIELD_NAMES = {1: "INT8", 2: "UINT8", 3: "INT16", 4: "UINT16", 5: "INT32", 6: "UINT32",
-                     7: "FLOAT32", 8: "FLOAT64"}
+_POINTFIELD_NAMES = {
+    1: "INT8",
+    2: "UINT8",
+    3: "INT16",
+    4: "UINT16",
+    5: "INT32",
+    6: "UINT32",
+    7: "FLOAT32",
+    8: "FLOAT64",
+}
 # Required fields must be floating point (the contract says FLOAT32; FLOAT64 is accepted).
 _FLOAT_TYPES = (7, 8)
 
@@ -94,8 +102,8 @@ class RadarRecording:
     """Every point of one recording, in file message order (not yet sorted)."""
 
     path: Path
-    stamp_ns: np.ndarray            # (M,) int64, one per message
-    n_points: np.ndarray            # (M,) int64, width * height per message
+    stamp_ns: np.ndarray  # (M,) int64, one per message
+    n_points: np.ndarray  # (M,) int64, width * height per message
     columns: dict[str, np.ndarray]  # RADAR_FIELDS -> (N,) float32, messages concatenated
     field_names: dict[str, str] = field(default_factory=dict)  # contract name -> name found
     layouts: int = 0
@@ -134,7 +142,7 @@ class _FastDecoder:
             fields = []
             for _ in range(nfields):
                 (slen,) = struct.unpack_from(e + "I", buf, pos)
-                name = buf[pos + 4:pos + 4 + slen].rstrip(b"\x00").decode("utf-8")
+                name = buf[pos + 4 : pos + 4 + slen].rstrip(b"\x00").decode("utf-8")
                 pos = _pad4(pos + 4 + slen)
                 (offset,) = struct.unpack_from(e + "I", buf, pos)
                 datatype = buf[pos + 4]
@@ -153,16 +161,21 @@ class _FastDecoder:
         row_step, dlen = struct.unpack_from(e + "II", buf, pos)
         pos += 8
         if pos + dlen > len(buf):
-            raise ValueError(f"data array of {dlen} bytes runs past the end of the message "
-                             f"({len(buf) - pos} bytes left)")
-        data = buf[pos:pos + dlen]
+            raise ValueError(
+                f"data array of {dlen} bytes runs past the end of the message "
+                f"({len(buf) - pos} bytes left)"
+            )
+        data = buf[pos : pos + dlen]
         return sec * 1_000_000_000 + nsec, int(height), int(width), layout, int(row_step), data
 
 
 def _decoded_to_tuple(msg):
     """Same tuple as _FastDecoder.decode, from an mcap_ros2 decoded PointCloud2."""
-    layout = Layout(tuple((f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields),
-                    bool(msg.is_bigendian), int(msg.point_step))
+    layout = Layout(
+        tuple((f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields),
+        bool(msg.is_bigendian),
+        int(msg.point_step),
+    )
     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
     return stamp, int(msg.height), int(msg.width), layout, int(msg.row_step), bytes(msg.data)
 
@@ -177,29 +190,35 @@ def _resolve_fields(layout: Layout, path: Path, stamp_ns: int) -> dict[str, tupl
         if not found:
             raise RadarFileError(
                 f"{path}: PointCloud2 at stamp {stamp_ns} has no field {want!r} "
-                f"(accepted spellings {list(RADAR_FIELD_ALIASES[want])}); fields present: {present}")
+                f"(accepted spellings {list(RADAR_FIELD_ALIASES[want])}); fields present: {present}"
+            )
         name, offset, datatype, count = by_name[found[0]]
         if datatype not in _FLOAT_TYPES or count != 1:
             raise RadarFileError(
-                f"{path}: field {name!r} at stamp {stamp_ns} is {_POINTFIELD_NAMES.get(datatype, datatype)}"
-                f" x{count}; expected one FLOAT32")
+                f"{path}: field {name!r} at stamp {stamp_ns} is "
+                f"{_POINTFIELD_NAMES.get(datatype, datatype)}"
+                f" x{count}; expected one FLOAT32"
+            )
         size = np.dtype(_POINTFIELD_DTYPES[datatype]).itemsize
         if offset + size > layout.point_step:
             raise RadarFileError(
                 f"{path}: field {name!r} at offset {offset} does not fit point_step "
-                f"{layout.point_step} (stamp {stamp_ns})")
+                f"{layout.point_step} (stamp {stamp_ns})"
+            )
         out[want] = (name, offset, datatype)
     return out
 
 
 def _struct_dtype(layout: Layout, resolved: dict[str, tuple[str, int, int]]) -> np.dtype:
     order = ">" if layout.is_bigendian else "<"
-    return np.dtype({
-        "names": list(resolved),
-        "formats": [order + _POINTFIELD_DTYPES[dt] for _, _, dt in resolved.values()],
-        "offsets": [off for _, off, _ in resolved.values()],
-        "itemsize": layout.point_step,
-    })
+    return np.dtype(
+        {
+            "names": list(resolved),
+            "formats": [order + _POINTFIELD_DTYPES[dt] for _, _, dt in resolved.values()],
+            "offsets": [off for _, off, _ in resolved.values()],
+            "itemsize": layout.point_step,
+        }
+    )
 
 
 def _check_container(path: Path, buf: bytes) -> None:
@@ -208,7 +227,8 @@ def _check_container(path: Path, buf: bytes) -> None:
     if len(buf) < 2 * len(MCAP_MAGIC) + 20 or not buf.endswith(MCAP_MAGIC):
         raise RadarFileError(
             f"{path}: truncated or corrupt MCAP ({len(buf)} bytes, no closing magic/footer); "
-            "refusing to ingest a partial recording")
+            "refusing to ingest a partial recording"
+        )
 
 
 def _scan_channels(path: Path, buf: bytes) -> tuple[dict, dict]:
@@ -238,7 +258,9 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
     buf = path.read_bytes()
     _check_container(path, buf)
     try:
-        reader = make_reader(io.BytesIO(buf), validate_crcs=True, decoder_factories=[DecoderFactory()])
+        reader = make_reader(
+            io.BytesIO(buf), validate_crcs=True, decoder_factories=[DecoderFactory()]
+        )
         summary = reader.get_summary()
     except (McapError, struct.error, ValueError, EOFError) as exc:
         raise RadarFileError(f"{path}: corrupt MCAP summary: {exc}") from None
@@ -248,15 +270,21 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
         channels, schemas = _scan_channels(path, buf)
     topics = {ch.topic: ch for ch in channels.values()}
     if topic not in topics:
-        raise RadarFileError(f"{path}: no topic {topic!r} (campaign.yaml radar.topic); "
-                             f"topics present: {sorted(topics)}")
+        raise RadarFileError(
+            f"{path}: no topic {topic!r} (campaign.yaml radar.topic); "
+            f"topics present: {sorted(topics)}"
+        )
     channel = topics[topic]
     schema = schemas.get(channel.schema_id)
-    if schema is None or schema.name not in (POINTCLOUD2, "sensor_msgs/PointCloud2") or \
-            channel.message_encoding != "cdr":
+    if (
+        schema is None
+        or schema.name not in (POINTCLOUD2, "sensor_msgs/PointCloud2")
+        or channel.message_encoding != "cdr"
+    ):
         raise RadarFileError(
             f"{path}: topic {topic!r} carries {schema.name if schema else None!r} "
-            f"({channel.message_encoding}); expected {POINTCLOUD2} (cdr)")
+            f"({channel.message_encoding}); expected {POINTCLOUD2} (cdr)"
+        )
     expected_count = None
     if summary is not None and summary.statistics is not None:
         expected_count = summary.statistics.channel_message_counts.get(channel.id)
@@ -281,15 +309,19 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
                 try:
                     dec = _decoded_to_tuple(ros2_decode(raw))
                 except Exception as exc:  # noqa: BLE001 - any decoder failure is a corrupt message
-                    raise RadarFileError(f"{path}: message {len(stamps)} (log_time {message.log_time}) "
-                                         f"is not a decodable PointCloud2: {exc}") from None
+                    raise RadarFileError(
+                        f"{path}: message {len(stamps)} (log_time {message.log_time}) "
+                        f"is not a decodable PointCloud2: {exc}"
+                    ) from None
             stamp, height, width, layout, row_step, data = dec
             # The fast decoder hands back the same Layout object while the layout repeats.
             lid = last_lid if layout is last_layout else layouts.get(layout)
             if lid is None:
                 ref = _decoded_to_tuple(ros2_decode(raw))
                 if ref[:5] != dec[:5] or ref[5] != bytes(data):
-                    raise RadarFileError(f"{path}: fast CDR decode disagrees with mcap_ros2 at stamp {stamp}")
+                    raise RadarFileError(
+                        f"{path}: fast CDR decode disagrees with mcap_ros2 at stamp {stamp}"
+                    )
                 resolved.append(_resolve_fields(layout, path, stamp))
                 lid = layouts[layout] = len(layouts)
             last_layout, last_lid = layout, lid
@@ -299,13 +331,16 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
                 raise RadarFileError(
                     f"{path}: PointCloud2 at stamp {stamp} has {len(data)} data bytes, expected "
                     f"{need} (height {height} x width {width}, point_step {layout.point_step}, "
-                    f"row_step {row_step}): corrupt message")
+                    f"row_step {row_step}): corrupt message"
+                )
             if height > 1 and row_step != width * layout.point_step:
                 # Rows padded beyond width * point_step: keep each row's points only.
                 row_bytes = width * layout.point_step
-                data = b"".join([data[r * row_step:r * row_step + row_bytes] for r in range(height)])
+                data = b"".join(
+                    [data[r * row_step : r * row_step + row_bytes] for r in range(height)]
+                )
             elif len(data) != n * layout.point_step:
-                data = data[:n * layout.point_step]
+                data = data[: n * layout.point_step]
             stamps.append(stamp)
             counts.append(n)
             layout_ids.append(lid)
@@ -313,14 +348,18 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
     except RadarFileError:
         raise
     except (McapError, struct.error, ValueError, EOFError, KeyError) as exc:
-        raise RadarFileError(f"{path}: corrupt MCAP after {len(stamps)} messages: "
-                             f"{type(exc).__name__}: {exc}") from None
+        raise RadarFileError(
+            f"{path}: corrupt MCAP after {len(stamps)} messages: {type(exc).__name__}: {exc}"
+        ) from None
     except Exception as exc:  # zstd/lz4 decompression errors have library-specific types
-        raise RadarFileError(f"{path}: corrupt MCAP after {len(stamps)} messages: "
-                             f"{type(exc).__name__}: {exc}") from None
+        raise RadarFileError(
+            f"{path}: corrupt MCAP after {len(stamps)} messages: {type(exc).__name__}: {exc}"
+        ) from None
     if expected_count is not None and expected_count != len(stamps):
-        raise RadarFileError(f"{path}: read {len(stamps)} messages on {topic!r} but the summary "
-                             f"says {expected_count}: corrupt or truncated recording")
+        raise RadarFileError(
+            f"{path}: read {len(stamps)} messages on {topic!r} but the summary "
+            f"says {expected_count}: corrupt or truncated recording"
+        )
 
     stamp_arr = np.asarray(stamps, dtype=np.int64)
     count_arr = np.asarray(counts, dtype=np.int64)
@@ -337,22 +376,35 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
             dest = slice(None)
         else:
             c = count_arr[members]
-            dest = np.repeat(starts[members] - np.concatenate([[0], np.cumsum(c)[:-1]]), c) + \
-                np.arange(int(c.sum()))
+            dest = np.repeat(
+                starts[members] - np.concatenate([[0], np.cumsum(c)[:-1]]), c
+            ) + np.arange(int(c.sum()))
         for name in RADAR_FIELDS:
             columns[name][dest] = view[name]
     field_names = {}
     for r in resolved:
         for want, (found, _, _) in r.items():
             field_names.setdefault(want, found)
-    return RadarRecording(path=path, stamp_ns=stamp_arr, n_points=count_arr, columns=columns,
-                          field_names=field_names, layouts=len(layouts),
-                          summary_message_count=expected_count)
+    return RadarRecording(
+        path=path,
+        stamp_ns=stamp_arr,
+        n_points=count_arr,
+        columns=columns,
+        field_names=field_names,
+        layouts=len(layouts),
+        summary_message_count=expected_count,
+    )
 
 
-def pointcloud2_message(stamp_ns: int, points: dict[str, np.ndarray], *, point_step: int | None = None,
-                        offsets: dict[str, int] | None = None, frame_id: str = "radar",
-                        extra_fields: tuple[tuple[str, int, int], ...] = ()) -> dict:
+def pointcloud2_message(
+    stamp_ns: int,
+    points: dict[str, np.ndarray],
+    *,
+    point_step: int | None = None,
+    offsets: dict[str, int] | None = None,
+    frame_id: str = "radar",
+    extra_fields: tuple[tuple[str, int, int], ...] = (),
+) -> dict:
     """A PointCloud2 message dict for mcap_ros2.writer from float32 columns (tests, simulators).
 
     ``offsets`` defaults to packed float32 fields in the order given; ``point_step`` defaults
@@ -364,23 +416,47 @@ def pointcloud2_message(stamp_ns: int, points: dict[str, np.ndarray], *, point_s
         offsets = {nm: 4 * i for i, nm in enumerate(names)}
     size = max([offsets[nm] + 4 for nm in names] + [o + 8 for _, o, _ in extra_fields] + [0])
     step = point_step or size
-    rec = np.zeros(n, dtype=np.dtype({"names": names, "formats": ["<f4"] * len(names),
-                                      "offsets": [offsets[nm] for nm in names], "itemsize": step}))
+    rec = np.zeros(
+        n,
+        dtype=np.dtype(
+            {
+                "names": names,
+                "formats": ["<f4"] * len(names),
+                "offsets": [offsets[nm] for nm in names],
+                "itemsize": step,
+            }
+        ),
+    )
     for nm in names:
         rec[nm] = points[nm]
     fields = [{"name": nm, "offset": offsets[nm], "datatype": 7, "count": 1} for nm in names]
     fields += [{"name": nm, "offset": o, "datatype": dt, "count": 1} for nm, o, dt in extra_fields]
     fields.sort(key=lambda f: f["offset"])
     return {
-        "header": {"stamp": {"sec": int(stamp_ns // 1_000_000_000), "nanosec": int(stamp_ns % 1_000_000_000)},
-                   "frame_id": frame_id},
-        "height": 1, "width": int(n), "fields": fields, "is_bigendian": False,
-        "point_step": int(step), "row_step": int(step * n), "data": rec.tobytes(), "is_dense": True,
+        "header": {
+            "stamp": {
+                "sec": int(stamp_ns // 1_000_000_000),
+                "nanosec": int(stamp_ns % 1_000_000_000),
+            },
+            "frame_id": frame_id,
+        },
+        "height": 1,
+        "width": int(n),
+        "fields": fields,
+        "is_bigendian": False,
+        "point_step": int(step),
+        "row_step": int(step * n),
+        "data": rec.tobytes(),
+        "is_dense": True,
     }
 
 
-def write_pointcloud2_mcap(path: str | Path, messages: list[dict], topic: str = "/radar/points",
-                           extra_topics: tuple[str, ...] = ()) -> None:
+def write_pointcloud2_mcap(
+    path: str | Path,
+    messages: list[dict],
+    topic: str = "/radar/points",
+    extra_topics: tuple[str, ...] = (),
+) -> None:
     """Write PointCloud2 message dicts (see pointcloud2_message) to an MCAP file with mcap_ros2."""
     from mcap_ros2.writer import Writer
 
@@ -388,7 +464,9 @@ def write_pointcloud2_mcap(path: str | Path, messages: list[dict], topic: str = 
         writer = Writer(fh)
         schema = writer.register_msgdef(POINTCLOUD2, POINTCLOUD2_MSGDEF)
         for msg in messages:
-            stamp = msg["header"]["stamp"]["sec"] * 1_000_000_000 + msg["header"]["stamp"]["nanosec"]
+            stamp = (
+                msg["header"]["stamp"]["sec"] * 1_000_000_000 + msg["header"]["stamp"]["nanosec"]
+            )
             writer.write_message(topic, schema, msg, log_time=stamp, publish_time=stamp)
             for other in extra_topics:
                 writer.write_message(other, schema, msg, log_time=stamp, publish_time=stamp)

@@ -48,8 +48,17 @@ FEATURES: tuple[str, ...] = ("x", "y", "z", "power", "doppler")
 
 # processed/ingest/poses columns.
 POSE_COLUMNS: tuple[str, ...] = (
-    "drone", "t_utc_ns", "lat_deg", "lon_deg", "alt_m",
-    "yaw_deg", "pitch_deg", "roll_deg", "e", "n", "u",
+    "drone",
+    "t_utc_ns",
+    "lat_deg",
+    "lon_deg",
+    "alt_m",
+    "yaw_deg",
+    "pitch_deg",
+    "roll_deg",
+    "e",
+    "n",
+    "u",
 )
 
 

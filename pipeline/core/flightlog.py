@@ -39,8 +39,12 @@ AIRDATA_COLUMNS: dict[str, dict[str, float]] = {
     "yaw_deg": {"compass_heading(degrees)": 1.0},
     "pitch_deg": {"pitch(degrees)": 1.0},
     "roll_deg": {"roll(degrees)": 1.0},
-    "speed_mps": {"speed(m/s)": 1.0, "speed(mph)": MPH_TO_MPS, "speed(kph)": KPH_TO_MPS,
-                  "speed(km/h)": KPH_TO_MPS},
+    "speed_mps": {
+        "speed(m/s)": 1.0,
+        "speed(mph)": MPH_TO_MPS,
+        "speed(kph)": KPH_TO_MPS,
+        "speed(km/h)": KPH_TO_MPS,
+    },
 }
 AIRDATA_REQUIRED = ("time_ms", "datetime", "lat_deg", "lon_deg", "alt_m", "yaw_deg")
 
@@ -57,18 +61,57 @@ DJI_COLUMNS: dict[str, dict[str, float]] = {
 }
 DJI_REQUIRED = ("datetime", "lat_deg", "lon_deg", "alt_m", "yaw_deg")
 
-FORMATS = {"airdata": (AIRDATA_COLUMNS, AIRDATA_REQUIRED), "dji-log-parser": (DJI_COLUMNS, DJI_REQUIRED)}
+FORMATS = {
+    "airdata": (AIRDATA_COLUMNS, AIRDATA_REQUIRED),
+    "dji-log-parser": (DJI_COLUMNS, DJI_REQUIRED),
+}
 
-NUMERIC = ("lat_deg", "lon_deg", "alt_m", "height_m", "yaw_deg", "pitch_deg", "roll_deg", "speed_mps")
-OUTPUT_COLUMNS = ("t_utc_ns", "lat_deg", "lon_deg", "alt_m", "height_m", "yaw_deg", "pitch_deg",
-                  "roll_deg", "speed_mps", "log_row")
-DROP_REASONS = ("no_time", "no_gps_fix", "nonfinite", "out_of_range", "no_altitude", "no_heading",
-                "duplicate_time")
+NUMERIC = (
+    "lat_deg",
+    "lon_deg",
+    "alt_m",
+    "height_m",
+    "yaw_deg",
+    "pitch_deg",
+    "roll_deg",
+    "speed_mps",
+)
+OUTPUT_COLUMNS = (
+    "t_utc_ns",
+    "lat_deg",
+    "lon_deg",
+    "alt_m",
+    "height_m",
+    "yaw_deg",
+    "pitch_deg",
+    "roll_deg",
+    "speed_mps",
+    "log_row",
+)
+DROP_REASONS = (
+    "no_time",
+    "no_gps_fix",
+    "nonfinite",
+    "out_of_range",
+    "no_altitude",
+    "no_heading",
+    "duplicate_time",
+)
 
-_AIRDATA_DATETIME_FORMATS = ("%Y-%m-%d %H:%M:%S", "%Y-%m-%dT%H:%M:%S", "%Y-%m-%dT%H:%M:%SZ",
-                             "%Y/%m/%d %H:%M:%S", "%Y-%m-%d %H:%M:%S%.f")
-_DJI_DATETIME_FORMATS = ("%Y-%m-%dT%H:%M:%S%.fZ", "%Y-%m-%dT%H:%M:%SZ", "%Y-%m-%dT%H:%M:%S%.f",
-                         "%Y-%m-%d %H:%M:%S%.f", "%Y-%m-%dT%H:%M:%S%.f%:z")
+_AIRDATA_DATETIME_FORMATS = (
+    "%Y-%m-%d %H:%M:%S",
+    "%Y-%m-%dT%H:%M:%S",
+    "%Y-%m-%dT%H:%M:%SZ",
+    "%Y/%m/%d %H:%M:%S",
+    "%Y-%m-%d %H:%M:%S%.f",
+)
+_DJI_DATETIME_FORMATS = (
+    "%Y-%m-%dT%H:%M:%S%.fZ",
+    "%Y-%m-%dT%H:%M:%SZ",
+    "%Y-%m-%dT%H:%M:%S%.f",
+    "%Y-%m-%d %H:%M:%S%.f",
+    "%Y-%m-%dT%H:%M:%S%.f%:z",
+)
 
 
 class FlightLogError(ValueError):
@@ -87,7 +130,9 @@ def _norm(header: str) -> str:
     return header.strip().lstrip("\ufeff").strip().lower()
 
 
-def _match_columns(headers: list[str], fmt: str, path: Path) -> tuple[dict[str, str], dict[str, float]]:
+def _match_columns(
+    headers: list[str], fmt: str, path: Path
+) -> tuple[dict[str, str], dict[str, float]]:
     """Canonical name -> header as written in the file, plus unit factors; loud when unmatched."""
     spec, required = FORMATS[fmt]
     by_norm = {}
@@ -105,12 +150,17 @@ def _match_columns(headers: list[str], fmt: str, path: Path) -> tuple[dict[str, 
         other = next(f for f in FORMATS if f != fmt)
         o_spec, o_req = FORMATS[other]
         looks_other = all(any(n in by_norm for n in o_spec[c]) for c in o_req)
-        hint = f"; it looks like a {other!r} export: check `format` in campaign.yaml" if looks_other else ""
+        hint = (
+            f"; it looks like a {other!r} export: check `format` in campaign.yaml"
+            if looks_other
+            else ""
+        )
         shown = [h.strip() for h in headers[:25]] + (["..."] if len(headers) > 25 else [])
         raise FlightLogError(
             f"{path}: not a {fmt!r} flight log: missing {[list(spec[c]) for c in missing]}. "
             f"Expected headers (any spelling listed, whitespace ignored): {expected}{hint}. "
-            f"Headers present: {shown}")
+            f"Headers present: {shown}"
+        )
     return found, factors
 
 
@@ -121,8 +171,9 @@ def _to_float(raw: pl.DataFrame, canon: str, header: str, path: Path) -> pl.Seri
     bad = s.is_not_null() & out.is_null()
     if bad.any():
         i = int(bad.arg_true()[0])
-        raise FlightLogError(f"{path}: column {header.strip()!r} line {i + 2}: "
-                             f"{s[i]!r} is not a number")
+        raise FlightLogError(
+            f"{path}: column {header.strip()!r} line {i + 2}: {s[i]!r} is not a number"
+        )
     return out
 
 
@@ -141,8 +192,10 @@ def _parse_datetime(s: pl.Series, formats: tuple[str, ...], header: str, path: P
     bad = s.is_not_null() & best.is_null()
     if bad.any():
         i = int(bad.arg_true()[0])
-        raise FlightLogError(f"{path}: column {header.strip()!r} line {i + 2}: {s[i]!r} is not "
-                             f"a UTC date-time in a known format ({list(formats)})")
+        raise FlightLogError(
+            f"{path}: column {header.strip()!r} line {i + 2}: {s[i]!r} is not "
+            f"a UTC date-time in a known format ({list(formats)})"
+        )
     return best.cast(pl.Int64)
 
 
@@ -162,12 +215,16 @@ def fit_subsecond_offset(datetime_s_ns: np.ndarray, time_ms_ns: np.ndarray) -> t
     a, b = int(coords[order][k]), int(coords[order][k + 1])
     t0 = a + (b - a) // 2
     consistent = (lo <= t0) & (t0 < hi)
-    return t0, {"uncertainty_ms": (b - a) / 1e6, "rows_fitted": int(len(lo)),
-                "rows_inconsistent_with_datetime": int((~consistent).sum())}
+    return t0, {
+        "uncertainty_ms": (b - a) / 1e6,
+        "rows_fitted": int(len(lo)),
+        "rows_inconsistent_with_datetime": int((~consistent).sum()),
+    }
 
 
-def normalise(raw: pl.DataFrame, fmt: str, path: Path, columns: dict[str, str],
-              factors: dict[str, float]) -> tuple[pl.DataFrame, dict]:
+def normalise(
+    raw: pl.DataFrame, fmt: str, path: Path, columns: dict[str, str], factors: dict[str, float]
+) -> tuple[pl.DataFrame, dict]:
     """Raw string columns (canonical names) -> the normalised table and its stats. No I/O."""
     n_total = raw.height
     cols: dict[str, pl.Series] = {}
@@ -177,7 +234,9 @@ def normalise(raw: pl.DataFrame, fmt: str, path: Path, columns: dict[str, str],
         else:
             cols[canon] = pl.Series(canon, [None] * n_total, dtype=pl.Float64)
     if fmt == "airdata":
-        dt_ns = _parse_datetime(raw["datetime"], _AIRDATA_DATETIME_FORMATS, columns["datetime"], path)
+        dt_ns = _parse_datetime(
+            raw["datetime"], _AIRDATA_DATETIME_FORMATS, columns["datetime"], path
+        )
         tms = _to_float(raw, "time_ms", columns["time_ms"], path)
         time_ok = dt_ns.is_not_null() & tms.is_not_null() & tms.is_finite()
     else:
@@ -185,21 +244,37 @@ def normalise(raw: pl.DataFrame, fmt: str, path: Path, columns: dict[str, str],
         tms = None
         time_ok = dt_ns.is_not_null()
     df = pl.DataFrame(cols).with_columns(
-        log_row=pl.int_range(n_total, dtype=pl.Int32), _time_ok=time_ok,
-        _dt_ns=dt_ns, _tms_ns=(tms * 1e6).round().cast(pl.Int64, strict=False) if tms is not None
-        else pl.lit(None, pl.Int64))
+        log_row=pl.int_range(n_total, dtype=pl.Int32),
+        _time_ok=time_ok,
+        _dt_ns=dt_ns,
+        _tms_ns=(tms * 1e6).round().cast(pl.Int64, strict=False)
+        if tms is not None
+        else pl.lit(None, pl.Int64),
+    )
 
     lat, lon = pl.col("lat_deg"), pl.col("lon_deg")
-    finite = pl.all_horizontal([pl.col(c).is_finite() | pl.col(c).is_null()
-                                for c in ("lat_deg", "lon_deg", "alt_m", "yaw_deg", "pitch_deg", "roll_deg")])
+    finite = pl.all_horizontal(
+        [
+            pl.col(c).is_finite() | pl.col(c).is_null()
+            for c in ("lat_deg", "lon_deg", "alt_m", "yaw_deg", "pitch_deg", "roll_deg")
+        ]
+    )
     # First matching reason wins, in DROP_REASONS order.
-    reason = (pl.when(~pl.col("_time_ok")).then(pl.lit("no_time"))
-              .when(lat.is_null() | lon.is_null() | ((lat == 0) & (lon == 0))).then(pl.lit("no_gps_fix"))
-              .when(~finite).then(pl.lit("nonfinite"))
-              .when((lat.abs() > 90) | (lon.abs() > 180)).then(pl.lit("out_of_range"))
-              .when(pl.col("alt_m").is_null()).then(pl.lit("no_altitude"))
-              .when(pl.col("yaw_deg").is_null()).then(pl.lit("no_heading"))
-              .otherwise(pl.lit(None, pl.String)))
+    reason = (
+        pl.when(~pl.col("_time_ok"))
+        .then(pl.lit("no_time"))
+        .when(lat.is_null() | lon.is_null() | ((lat == 0) & (lon == 0)))
+        .then(pl.lit("no_gps_fix"))
+        .when(~finite)
+        .then(pl.lit("nonfinite"))
+        .when((lat.abs() > 90) | (lon.abs() > 180))
+        .then(pl.lit("out_of_range"))
+        .when(pl.col("alt_m").is_null())
+        .then(pl.lit("no_altitude"))
+        .when(pl.col("yaw_deg").is_null())
+        .then(pl.lit("no_heading"))
+        .otherwise(pl.lit(None, pl.String))
+    )
     df = df.with_columns(_reason=reason)
     dropped = {r: 0 for r in DROP_REASONS}
     for r, n in df["_reason"].drop_nulls().value_counts().iter_rows():
@@ -240,7 +315,9 @@ def read_flightlog(path: str | Path, fmt: str) -> FlightLog:
     """Read one CSV export (``fmt`` airdata or dji-log-parser); see the module doc."""
     path = Path(path)
     if fmt not in FORMATS:
-        raise FlightLogError(f"{path}: unknown flight-log format {fmt!r}; expected one of {list(FORMATS)}")
+        raise FlightLogError(
+            f"{path}: unknown flight-log format {fmt!r}; expected one of {list(FORMATS)}"
+        )
     with path.open(newline="", encoding="utf-8-sig") as fh:
         headers = next(csv.reader(fh), None)
     if not headers:
@@ -248,13 +325,20 @@ def read_flightlog(path: str | Path, fmt: str) -> FlightLog:
     columns, factors = _match_columns(headers, fmt, path)
     index = {h: i for i, h in reversed(list(enumerate(headers)))}
     try:
-        raw = pl.read_csv(path, infer_schema=False, columns=[index[h] for h in columns.values()],
-                          new_columns=None, encoding="utf8-lossy", truncate_ragged_lines=False)
+        raw = pl.read_csv(
+            path,
+            infer_schema=False,
+            columns=[index[h] for h in columns.values()],
+            new_columns=None,
+            encoding="utf8-lossy",
+            truncate_ragged_lines=False,
+        )
     except pl.exceptions.PolarsError as exc:
         raise FlightLogError(f"{path}: unreadable CSV: {exc}") from None
     # Columns come back in file order: rename them by header back to canonical names.
     rename = {h: c for c, h in columns.items()}
-    raw = raw.rename({h: rename[h.lstrip("\ufeff")] if h.lstrip("\ufeff") in rename else h
-                      for h in raw.columns})
+    raw = raw.rename(
+        {h: rename[h.lstrip("\ufeff")] if h.lstrip("\ufeff") in rename else h for h in raw.columns}
+    )
     table, stats = normalise(raw, fmt, path, columns, factors)
     return FlightLog(path=path, format=fmt, table=table, stats=stats)

@@ -8,7 +8,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from pipeline.schema import CLASS_NAMES
+from pipeline.core.schema import CLASS_NAMES
 
 
 class _Strict(BaseModel):
@@ -56,7 +56,7 @@ class Drone(_Strict):
     dims_m: Dims | None = None
 
     @model_validator(mode="after")
-    def _target_fields(self) -> "Drone":
+    def _target_fields(self) -> Drone:
         if self.role == "target":
             if self.class_ is None or self.dims_m is None:
                 raise ValueError("a role: target drone needs `class` and `dims_m`")
@@ -73,7 +73,7 @@ class Campaign(_Strict):
     drones: dict[str, Drone]
 
     @model_validator(mode="after")
-    def _one_host(self) -> "Campaign":
+    def _one_host(self) -> Campaign:
         hosts = [k for k, d in self.drones.items() if d.role == "host"]
         if len(hosts) != 1:
             raise ValueError(f"exactly one drone must have role: host, found {hosts}")
@@ -96,13 +96,17 @@ def load_campaign(campaign_dir: str | Path) -> Campaign:
     """Read ``<campaign_dir>/campaign.yaml``; errors name the file and the bad key."""
     path = Path(campaign_dir) / "campaign.yaml"
     if not path.is_file():
-        raise CampaignError(f"{path}: missing; every campaign needs a campaign.yaml (see DATA_FORMATS.md)")
+        raise CampaignError(
+            f"{path}: missing; every campaign needs a campaign.yaml (see DATA_FORMATS.md)"
+        )
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise CampaignError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
-        raise CampaignError(f"{path}: expected a mapping at the top level, got {type(raw).__name__}")
+        raise CampaignError(
+            f"{path}: expected a mapping at the top level, got {type(raw).__name__}"
+        )
     try:
         return Campaign.model_validate(raw)
     except ValidationError as exc:

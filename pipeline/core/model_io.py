@@ -10,14 +10,14 @@ its weights: model.pt (PointNet variants), model.joblib (random_forest), model.u
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from pipeline.model import VARIANTS
-from pipeline.schema import FEATURES
+from pipeline.core.model import VARIANTS
+from pipeline.core.schema import FEATURES
 
 BASELINE_KINDS = ("random_forest", "xgboost")
 WEIGHTS = {"random_forest": "model.joblib", "xgboost": "model.ubj"}
@@ -45,8 +45,9 @@ class LoadedModel:
         """Class probabilities (N, P, C) float32 for scaled features (N, P, 5)."""
         x = np.asarray(features_scaled, dtype=np.float32)
         if x.ndim != 3 or x.shape[2] != len(self.features):
-            raise ValueError(f"model {self.name!r}: features must be (N, P, "
-                             f"{len(self.features)}), got {x.shape}")
+            raise ValueError(
+                f"model {self.name!r}: features must be (N, P, {len(self.features)}), got {x.shape}"
+            )
         n, p, _ = x.shape
         if n == 0:
             return np.zeros((0, p, len(self.class_names)), np.float32)
@@ -59,8 +60,10 @@ def read_meta(path: Path) -> dict:
         raise ModelDirError(f"{path}: not a model directory (no such directory)")
     mp = path / "meta.json"
     if not mp.is_file():
-        raise ModelDirError(f"{path}: not a model directory (no meta.json; expected the output "
-                            "of the train or train_baselines stage, e.g. models/pointnet)")
+        raise ModelDirError(
+            f"{path}: not a model directory (no meta.json; expected the output "
+            "of the train or train_baselines stage, e.g. models/pointnet)"
+        )
     try:
         meta = json.loads(mp.read_text())
     except json.JSONDecodeError as exc:
@@ -73,12 +76,14 @@ def read_meta(path: Path) -> dict:
     if len(meta["scale"]) != len(FEATURES):
         raise ModelDirError(f"{mp}: scale must have {len(FEATURES)} values")
     if meta["kind"] not in (*VARIANTS, *BASELINE_KINDS):
-        raise ModelDirError(f"{mp}: unknown kind {meta['kind']!r}; expected one of "
-                            f"{[*VARIANTS, *BASELINE_KINDS]}")
+        raise ModelDirError(
+            f"{mp}: unknown kind {meta['kind']!r}; expected one of {[*VARIANTS, *BASELINE_KINDS]}"
+        )
     weights = path / ("model.pt" if meta["kind"] in VARIANTS else WEIGHTS[meta["kind"]])
     if not weights.is_file():
-        raise ModelDirError(f"{path}: meta.json says kind {meta['kind']!r} but {weights.name} "
-                            "is missing")
+        raise ModelDirError(
+            f"{path}: meta.json says kind {meta['kind']!r} but {weights.name} is missing"
+        )
     return meta
 
 
@@ -86,7 +91,7 @@ def load_pointnet_module(path: str | Path):
     """The trained torch module of a PointNet model dir (eval mode, fp32, on the CPU)."""
     import torch
 
-    from pipeline.model import build
+    from pipeline.core.model import build
 
     path = Path(path)
     ckpt = torch.load(path / "model.pt", map_location="cpu", weights_only=True)
@@ -95,17 +100,19 @@ def load_pointnet_module(path: str | Path):
     return ckpt["variant"], model.eval()
 
 
-def _pointnet_predict(path: Path, meta: dict, precision: str | None, batch_size: int,
-                      threads: int | None):
+def _pointnet_predict(
+    path: Path, meta: dict, precision: str | None, batch_size: int, threads: int | None
+):
     import torch
 
-    from pipeline.train import autocast, keep_freed_memory
+    from pipeline.core.runtime import autocast, keep_freed_memory
 
     keep_freed_memory()
     variant, model = load_pointnet_module(path)
     if variant != meta["kind"]:
-        raise ModelDirError(f"{path}: model.pt holds variant {variant!r}, meta.json says "
-                            f"{meta['kind']!r}")
+        raise ModelDirError(
+            f"{path}: model.pt holds variant {variant!r}, meta.json says {meta['kind']!r}"
+        )
     prec = precision or meta.get("precision", "fp32")
     device = torch.device("cpu")
 
@@ -116,21 +123,22 @@ def _pointnet_predict(path: Path, meta: dict, precision: str | None, batch_size:
         out = np.empty((n, x.shape[1], model.num_classes), np.float32)
         with torch.inference_mode():
             for i in range(0, n, batch_size):
-                chunk = torch.from_numpy(x[i:i + batch_size])
+                chunk = torch.from_numpy(x[i : i + batch_size])
                 k = chunk.shape[0]
                 if k < batch_size:  # always the same batch shape: results do not depend on
                     # how the caller batches (same kernels, same summation order per sample)
                     chunk = torch.cat([chunk, chunk.new_zeros((batch_size - k, *chunk.shape[1:]))])
                 with autocast(device, prec):
                     logits = model(chunk)
-                out[i:i + k] = torch.softmax(logits.float(), dim=-1)[:k].numpy()
+                out[i : i + k] = torch.softmax(logits.float(), dim=-1)[:k].numpy()
         return out
 
     return predict, model
 
 
-def _baseline_predict(path: Path, kind: str, n_classes: int,
-                      chunk: int = 1 << 20) -> Callable[[np.ndarray], np.ndarray]:
+def _baseline_predict(
+    path: Path, kind: str, n_classes: int, chunk: int = 1 << 20
+) -> Callable[[np.ndarray], np.ndarray]:
     if kind == "random_forest":
         import joblib
 
@@ -152,13 +160,16 @@ def _baseline_predict(path: Path, kind: str, n_classes: int,
 
     def predict(x: np.ndarray) -> np.ndarray:
         x2 = x.reshape(-1, x.shape[2])
-        return np.concatenate([point_proba(x2[i:i + chunk]) for i in range(0, x2.shape[0], chunk)])
+        return np.concatenate(
+            [point_proba(x2[i : i + chunk]) for i in range(0, x2.shape[0], chunk)]
+        )
 
     return predict
 
 
-def load_model(path: str | Path, precision: str | None = None, batch_size: int = 64,
-               threads: int | None = None) -> LoadedModel:
+def load_model(
+    path: str | Path, precision: str | None = None, batch_size: int = 64, threads: int | None = None
+) -> LoadedModel:
     """Load models/<name>/ (PointNet variant, random_forest or xgboost).
 
     precision: PointNet inference precision (bf16|fp32); default the one it was trained in.
@@ -173,10 +184,17 @@ def load_model(path: str | Path, precision: str | None = None, batch_size: int =
         predict, module = _pointnet_predict(path, meta, precision, batch_size, threads)
     else:
         predict = _baseline_predict(path, kind, len(meta["class_names"]))
-    return LoadedModel(name=meta["name"], kind=kind, class_names=list(meta["class_names"]),
-                       features=list(meta["features"]),
-                       scale=np.asarray(meta["scale"], dtype=np.float64),
-                       window=dict(meta["window"]), meta=meta, _predict=predict, module=module)
+    return LoadedModel(
+        name=meta["name"],
+        kind=kind,
+        class_names=list(meta["class_names"]),
+        features=list(meta["features"]),
+        scale=np.asarray(meta["scale"], dtype=np.float64),
+        window=dict(meta["window"]),
+        meta=meta,
+        _predict=predict,
+        module=module,
+    )
 
 
 __all__ = ["LoadedModel", "ModelDirError", "load_model", "load_pointnet_module", "read_meta"]

@@ -12,7 +12,7 @@ Reported values carry range/angle noise; Doppler is the radial velocity relative
 dB (SNR with part of the range loss compensated, as the sensor reports it).
 
 All of it is vectorised over the frames of one recording; frame poses come from the host
-track and pipeline.geo's radar <-> ENU rotation (yaw, pitch and roll as the logs say).
+track and pipeline.core.geo's radar <-> ENU rotation (yaw, pitch and roll as the logs say).
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.geo import radar_to_enu_matrix
-from pipeline.schema import CLASS_IDS
-from pipeline.simulate.scenario import Target, ground_texture_db, infra_scatterers, terrain_u
+from pipeline.core.geo import radar_to_enu_matrix
+from pipeline.core.schema import CLASS_IDS
+from pipeline.core.simulator.scenario import Target, ground_texture_db, infra_scatterers, terrain_u
 
 
 @dataclass(frozen=True)
@@ -85,8 +85,16 @@ class FramePoses:
 
 def frame_poses(host_at: dict[str, np.ndarray], t: np.ndarray, mount=(0.0, 0.0, 0.0)) -> FramePoses:
     rot = radar_to_enu_matrix(host_at["yaw"], host_at["pitch"], host_at["roll"], mount)
-    return FramePoses(t, host_at["e"], host_at["n"], host_at["u"], host_at["ve"], host_at["vn"],
-                      host_at["vu"], rot)
+    return FramePoses(
+        t,
+        host_at["e"],
+        host_at["n"],
+        host_at["u"],
+        host_at["ve"],
+        host_at["vn"],
+        host_at["vu"],
+        rot,
+    )
 
 
 @dataclass
@@ -104,10 +112,12 @@ class Returns:
     obj: np.ndarray  # index into the recording's object names
 
     @staticmethod
-    def concat(parts: list["Returns"]) -> "Returns":
-        return Returns(*[np.concatenate([getattr(p, f) for p in parts]) for f in Returns.__dataclass_fields__])
+    def concat(parts: list[Returns]) -> Returns:
+        return Returns(
+            *[np.concatenate([getattr(p, f) for p in parts]) for f in Returns.__dataclass_fields__]
+        )
 
-    def take(self, idx) -> "Returns":
+    def take(self, idx) -> Returns:
         return Returns(*[getattr(self, f)[idx] for f in Returns.__dataclass_fields__])
 
 
@@ -129,8 +139,21 @@ class Radar:
         m = self.m
         return -3.0 * (az / m.az_3db_deg) ** 2 - 3.0 * (el / m.el_3db_deg) ** 2
 
-    def _measure(self, fp: FramePoses, fi, pe, pn, pu, ve, vn, vu, rcs_db, label, obj,
-                 fov_deg: tuple[float, float] | None = None) -> Returns:
+    def _measure(
+        self,
+        fp: FramePoses,
+        fi,
+        pe,
+        pn,
+        pu,
+        ve,
+        vn,
+        vu,
+        rcs_db,
+        label,
+        obj,
+        fov_deg: tuple[float, float] | None = None,
+    ) -> Returns:
         """Radar equation, detection, measurement noise for candidate scatterers."""
         m, rng = self.m, self.rng
         x, y, z = _to_radar(fp, fi, pe, pn, pu)
@@ -140,15 +163,24 @@ class Radar:
         inside = (np.abs(az) <= m.az_half_deg) & (np.abs(el) <= m.el_half_deg) & (rng_m > 0.5)
         if fov_deg is not None:
             soft = rng.standard_normal((2, rng_m.size))
-            inside &= (np.abs(az) <= fov_deg[0] + 3.0 * soft[0]) & (np.abs(el) <= fov_deg[1] + 1.0 * soft[1])
-        snr = (m.p0_db + rcs_db + self.gain_db(az, el) - 40.0 * np.log10(np.maximum(rng_m, 0.5))
-               + m.fluct_db * rng.standard_normal(rng_m.size))
+            inside &= (np.abs(az) <= fov_deg[0] + 3.0 * soft[0]) & (
+                np.abs(el) <= fov_deg[1] + 1.0 * soft[1]
+            )
+        snr = (
+            m.p0_db
+            + rcs_db
+            + self.gain_db(az, el)
+            - 40.0 * np.log10(np.maximum(rng_m, 0.5))
+            + m.fluct_db * rng.standard_normal(rng_m.size)
+        )
         det = np.flatnonzero(inside & (snr > 0.0))
         fi, rng_m, az, el, snr = fi[det], rng_m[det], az[det], el[det], snr[det]
         # radial velocity relative to the host, positive when the range grows
         de, dn, du = pe[det] - fp.e[fi], pn[det] - fp.n[fi], pu[det] - fp.u[fi]
         dist = np.sqrt(de * de + dn * dn + du * du)
-        vr = ((ve[det] - fp.ve[fi]) * de + (vn[det] - fp.vn[fi]) * dn + (vu[det] - fp.vu[fi]) * du) / dist
+        vr = (
+            (ve[det] - fp.ve[fi]) * de + (vn[det] - fp.vn[fi]) * dn + (vu[det] - fp.vu[fi]) * du
+        ) / dist
         k = det.size
         r_meas = rng_m + m.range_sigma_m * rng.standard_normal(k)
         a_meas = az + m.az_sigma_deg * rng.standard_normal(k)
@@ -158,10 +190,19 @@ class Radar:
         dop = dop + 0.0  # no negative zeros
         power = snr + m.power_comp_db_per_decade * np.log10(rng_m) + m.power_offset_db
         a, b = np.radians(a_meas), np.radians(e_meas)
-        return Returns(fi.astype(np.int64), r_meas * np.cos(b) * np.cos(a), r_meas * np.cos(b) * np.sin(a),
-                       r_meas * np.sin(b), dop, power, r_meas, a_meas, e_meas,
-                       np.asarray(label[det] if np.ndim(label) else np.full(k, label), np.int8),
-                       np.asarray(obj[det] if np.ndim(obj) else np.full(k, obj), np.int32))
+        return Returns(
+            fi.astype(np.int64),
+            r_meas * np.cos(b) * np.cos(a),
+            r_meas * np.cos(b) * np.sin(a),
+            r_meas * np.sin(b),
+            dop,
+            power,
+            r_meas,
+            a_meas,
+            e_meas,
+            np.asarray(label[det] if np.ndim(label) else np.full(k, label), np.int8),
+            np.asarray(obj[det] if np.ndim(obj) else np.full(k, obj), np.int32),
+        )
 
     # -- sources --------------------------------------------------------------------------
 
@@ -172,8 +213,10 @@ class Radar:
         agl = fp.u - terrain_u(fp.e, fp.n)
         # radar elevations that can reach the ground within range: below -asin(h/Rmax) + tilt
         tilt = np.degrees(np.arccos(np.clip(fp.rot[:, 2, 2], -1, 1)))
-        el_hi = np.minimum(m.el_half_deg, -np.degrees(np.arcsin(np.clip(agl / m.ground_range_max_m, 0, 1)))
-                           + tilt + 0.5)
+        el_hi = np.minimum(
+            m.el_half_deg,
+            -np.degrees(np.arcsin(np.clip(agl / m.ground_range_max_m, 0, 1))) + tilt + 0.5,
+        )
         el_lo = -m.el_half_deg
         span = np.maximum(el_hi - el_lo, 0.0)
         lam = m.ground_rays_per_deg2 * span * 2 * m.az_half_deg
@@ -199,9 +242,16 @@ class Radar:
         pe, pn = fp.e[fi] + tr * de, fp.n[fi] + tr * dn
         pu = terrain_u(pe, pn)
         graz = np.maximum(-du, 0.02)
-        rcs = m.ground_gamma_db + ground_texture_db(pe, pn) + 15.0 * np.log10(graz) + 20.0 * np.log10(tr)
+        rcs = (
+            m.ground_gamma_db
+            + ground_texture_db(pe, pn)
+            + 15.0 * np.log10(graz)
+            + 20.0 * np.log10(tr)
+        )
         zeros = np.zeros(fi.size)
-        return self._measure(fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground)
+        return self._measure(
+            fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground
+        )
 
     def infrastructure(self, fp: FramePoses, obj_offset: int) -> Returns:
         m, rng = self.m, self.rng
@@ -217,7 +267,9 @@ class Radar:
         cn = np.bincount(cl, sn, n_cl) / sizes
         cu = np.bincount(cl, su, n_cl) / sizes
         ext = np.zeros(n_cl)
-        np.maximum.at(ext, cl, np.sqrt((se - ce[cl]) ** 2 + (sn - cn[cl]) ** 2 + (su - cu[cl]) ** 2))
+        np.maximum.at(
+            ext, cl, np.sqrt((se - ce[cl]) ** 2 + (sn - cn[cl]) ** 2 + (su - cu[cl]) ** 2)
+        )
         nf = fp.t.size
         ff, kk = np.meshgrid(np.arange(nf), np.arange(n_cl), indexing="ij")
         ff, kk = ff.ravel(), kk.ravel()
@@ -226,8 +278,11 @@ class Radar:
         half = np.degrees(np.arctan2(ext[kk], np.maximum(rr - ext[kk], 1.0)))
         az = np.degrees(np.arctan2(y, x))
         el = np.degrees(np.arctan2(z, np.hypot(x, y)))
-        keep = (rr < 220.0 + ext[kk]) & (np.abs(az) < m.az_half_deg + half + 1) & \
-               (np.abs(el) < m.el_half_deg + half + 1)
+        keep = (
+            (rr < 220.0 + ext[kk])
+            & (np.abs(az) < m.az_half_deg + half + 1)
+            & (np.abs(el) < m.el_half_deg + half + 1)
+        )
         ff, kk = ff[keep], kk[keep]
         order = np.argsort(cl, kind="stable")
         starts = np.searchsorted(cl[order], np.arange(n_cl))
@@ -249,8 +304,19 @@ class Radar:
         rcs = srcs[si] + np.where(iso, 0.0, 10.0 * np.log10(np.clip(cos_inc, 0.05, 1.0)))
         fi, pe, pn, pu, rcs, si = fi[vis], pe[vis], pn[vis], pu[vis], rcs[vis], si[vis]
         zeros = np.zeros(fi.size)
-        return self._measure(fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["infrastructure"],
-                             obj_offset + oi[si])
+        return self._measure(
+            fp,
+            fi,
+            pe,
+            pn,
+            pu,
+            zeros,
+            zeros,
+            zeros,
+            rcs,
+            CLASS_IDS["infrastructure"],
+            obj_offset + oi[si],
+        )
 
     def target(self, fp: FramePoses, tg: Target, obj_index: int) -> Returns:
         m, rng = self.m, self.rng
@@ -278,8 +344,20 @@ class Radar:
         pn = rep(st["n"]) + ol * np.cos(yaw) + ow * np.sin(yaw)
         pu = rep(st["u"]) + oh
         rcs = rcs_db + 1.5 * rng.standard_normal(n)
-        return self._measure(fp, fi, pe, pn, pu, rep(st["ve"]), rep(st["vn"]), rep(st["vu"]), rcs,
-                             CLASS_IDS[tg.cls], obj_index, fov_deg=TARGET_FOV_DEG[tg.cls])
+        return self._measure(
+            fp,
+            fi,
+            pe,
+            pn,
+            pu,
+            rep(st["ve"]),
+            rep(st["vn"]),
+            rep(st["vu"]),
+            rcs,
+            CLASS_IDS[tg.cls],
+            obj_index,
+            fov_deg=TARGET_FOV_DEG[tg.cls],
+        )
 
     def false_alarms(self, fp: FramePoses, obj_clutter: int) -> Returns:
         """Scattered clutter: sidelobe and multipath detections, mostly at long range."""
@@ -303,6 +381,19 @@ class Radar:
         ghost = rng.random(k) < 0.3
         vr = np.where(ghost, rng.uniform(-6.0, 6.0, k), vr)
         dop = np.round(vr / m.doppler_step_mps) * m.doppler_step_mps + 0.0
-        power = rng.exponential(2.0, k) + m.power_comp_db_per_decade * np.log10(r) + m.power_offset_db
-        return Returns(fi, x, y, z, dop, power, r, az, el, np.full(k, CLASS_IDS["ground"], np.int8),
-                       np.full(k, obj_clutter, np.int32))
+        power = (
+            rng.exponential(2.0, k) + m.power_comp_db_per_decade * np.log10(r) + m.power_offset_db
+        )
+        return Returns(
+            fi,
+            x,
+            y,
+            z,
+            dop,
+            power,
+            r,
+            az,
+            el,
+            np.full(k, CLASS_IDS["ground"], np.int8),
+            np.full(k, obj_clutter, np.int32),
+        )

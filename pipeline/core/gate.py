@@ -5,9 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def gate_radius_m(range_m, dims_lwh_m: tuple[float, float, float], range_accuracy_m: float,
-                  azimuth_accuracy_deg: float, elevation_accuracy_deg: float,
-                  epsilon_m: float) -> np.ndarray:
+def gate_radius_m(
+    range_m,
+    dims_lwh_m: tuple[float, float, float],
+    range_accuracy_m: float,
+    azimuth_accuracy_deg: float,
+    elevation_accuracy_deg: float,
+    epsilon_m: float,
+) -> np.ndarray:
     """Largest distance between a return and the target's GPS position still labelled target.
 
     sqrt((l/2 + R_ac)^2 + (w/2 + R sin a_ac)^2 + (h/2 + R sin b_ac)^2) + epsilon,
@@ -17,4 +22,7 @@ def gate_radius_m(range_m, dims_lwh_m: tuple[float, float, float], range_accurac
     r = np.asarray(range_m, dtype=np.float64)
     sa = np.sin(np.radians(azimuth_accuracy_deg))
     sb = np.sin(np.radians(elevation_accuracy_deg))
-    return np.sqrt((l / 2 + range_accuracy_m) ** 2 + (w / 2 + r * sa) ** 2 + (h / 2 + r * sb) ** 2) + epsilon_m
+    return (
+        np.sqrt((l / 2 + range_accuracy_m) ** 2 + (w / 2 + r * sa) ** 2 + (h / 2 + r * sb) ** 2)
+        + epsilon_m
+    )

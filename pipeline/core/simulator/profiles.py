@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.simulate import scenario as sc
+from pipeline.core.simulator import scenario as sc
 
 
 @dataclass(frozen=True)
@@ -23,24 +23,40 @@ class RecordingPlan:
 
 
 PAPER: tuple[RecordingPlan, ...] = (
-    RecordingPlan("rec01_m300_zigzag", "m300", 1100, dict(pattern="zigzag", host=(-330, 40, 48, 290))),
-    RecordingPlan("rec02_m300_radial", "m300", 1000, dict(pattern="radial", host=(-300, 120, 52, 330))),
-    RecordingPlan("rec03_m300_vertical", "m300", 1000, dict(pattern="vertical", host=(-350, 0, 55, 270))),
+    RecordingPlan(
+        "rec01_m300_zigzag", "m300", 1100, dict(pattern="zigzag", host=(-330, 40, 48, 290))
+    ),
+    RecordingPlan(
+        "rec02_m300_radial", "m300", 1000, dict(pattern="radial", host=(-300, 120, 52, 330))
+    ),
+    RecordingPlan(
+        "rec03_m300_vertical", "m300", 1000, dict(pattern="vertical", host=(-350, 0, 55, 270))
+    ),
     RecordingPlan("rec04_mini_manual", "mini", 200, dict(host=(-300, 100, 12, 300))),
     RecordingPlan("rec05_buildings_low", "low", 170, dict(route="a")),
     RecordingPlan("rec06_circuit_27", "circuit", 210, dict(host=(220, -60, 15, 250), direction=1)),
-    RecordingPlan("rec07_m300_zigzag", "m300", 1100, dict(pattern="zigzag", host=(-280, 160, 42, 0))),
+    RecordingPlan(
+        "rec07_m300_zigzag", "m300", 1100, dict(pattern="zigzag", host=(-280, 160, 42, 0))
+    ),
     RecordingPlan("rec08_mixed", "mixed", 250, dict(host=(-20, 10, 12, 45))),
     RecordingPlan("rec09_mini_buildings", "mini", 180, dict(host=(-40, 20, 9, 60))),
     RecordingPlan("rec10_furniture_low", "low", 170, dict(route="b")),
-    RecordingPlan("rec11_m300_radial", "m300", 1100, dict(pattern="radial", host=(-360, 80, 45, 250))),
-    RecordingPlan("rec12_circuit_09", "circuit", 210, dict(host=(-150, -70, 20, 110), direction=-1)),
+    RecordingPlan(
+        "rec11_m300_radial", "m300", 1100, dict(pattern="radial", host=(-360, 80, 45, 250))
+    ),
+    RecordingPlan(
+        "rec12_circuit_09", "circuit", 210, dict(host=(-150, -70, 20, 110), direction=-1)
+    ),
 )
 
 TINY: tuple[RecordingPlan, ...] = (
     RecordingPlan("tiny01_mixed", "mixed", 30, dict(host=(-20, 10, 10, 45), m300_r_max=45.0)),
-    RecordingPlan("tiny02_circuit", "circuit", 24, dict(host=(220, -60, 15, 250), direction=1,
-                                                        first_pass_s=-22.0)),
+    RecordingPlan(
+        "tiny02_circuit",
+        "circuit",
+        24,
+        dict(host=(220, -60, 15, 250), direction=1, first_pass_s=-22.0),
+    ),
 )
 
 PROFILES: dict[str, tuple[RecordingPlan, ...]] = {"paper": PAPER, "tiny": TINY}
@@ -68,17 +84,40 @@ def build_scene(plan: RecordingPlan, duration: float, rng: np.random.Generator) 
                 break
             spots.append((t_next, *spots[-1][1:]))
             de, dn = rng.uniform(-15, 15, 2)
-            spots.append((t_next + 12.0, e + de, n + dn, agl + float(rng.uniform(-5, 5)),
-                          yaw + float(rng.uniform(-20, 20))))
+            spots.append(
+                (
+                    t_next + 12.0,
+                    e + de,
+                    n + dn,
+                    agl + float(rng.uniform(-5, 5)),
+                    yaw + float(rng.uniform(-20, 20)),
+                )
+            )
             t = t_next + 12.0
         host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S)
         hu = float(sc.terrain_u(e, n)) + agl
-        wps = sc.m300_mission(rng, (e, n, hu, yaw), 0.0, duration, v["pattern"], PRE_S,
-                              r_max=float(v.get("m300_r_max", 150.0)), min_agl=8.0)
-        m300 = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0)
-        return sc.Scene(plan.name, kind, duration, host,
-                        [sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True)],
-                        PRE_S, POST_S)
+        wps = sc.m300_mission(
+            rng,
+            (e, n, hu, yaw),
+            0.0,
+            duration,
+            v["pattern"],
+            PRE_S,
+            r_max=float(v.get("m300_r_max", 150.0)),
+            min_agl=8.0,
+        )
+        m300 = sc.track_from_waypoints(
+            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0
+        )
+        return sc.Scene(
+            plan.name,
+            kind,
+            duration,
+            host,
+            [sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True)],
+            PRE_S,
+            POST_S,
+        )
     if kind == "mini":
         e, n, agl, yaw = _host_pose(v)
         spots = [(0.0, e, n, agl, yaw)]
@@ -88,22 +127,45 @@ def build_scene(plan: RecordingPlan, duration: float, rng: np.random.Generator) 
             if t >= duration:
                 break
             spots.append((t, *spots[-1][1:]))
-            # the host drifts to a new spot to follow the Mini: static returns get ego-motion Doppler
+            # the host drifts to a new spot to follow the Mini: static returns get
+            # ego-motion Doppler
             de, dn = rng.uniform(-10, 10, 2)
             move = float(rng.uniform(5.0, 12.0))
-            spots.append((t + move, e + de, n + dn, agl + float(rng.uniform(-3, 3)),
-                          yaw + float(rng.uniform(-25, 25))))
+            spots.append(
+                (
+                    t + move,
+                    e + de,
+                    n + dn,
+                    agl + float(rng.uniform(-3, 3)),
+                    yaw + float(rng.uniform(-25, 25)),
+                )
+            )
             t += move
         host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S)
         hu = float(sc.terrain_u(e, n)) + agl
         wps = sc.mini_flight(rng, (e, n, hu, yaw), 0.0, duration + POST_S)
-        mini = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6,
-                                       wander_m=0.05)
-        return sc.Scene(plan.name, kind, duration, host, [sc.Target("mini", "mini", mini, [(0.0, duration)])],
-                        PRE_S, POST_S)
+        mini = sc.track_from_waypoints(
+            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
+        )
+        return sc.Scene(
+            plan.name,
+            kind,
+            duration,
+            host,
+            [sc.Target("mini", "mini", mini, [(0.0, duration)])],
+            PRE_S,
+            POST_S,
+        )
     if kind == "low":
-        host = sc.host_hover_track(rng, duration, _low_route(rng, duration, v["route"]), PRE_S, POST_S,
-                                   pad=(-60.0, 0.0), smooth_s=1.5)
+        host = sc.host_hover_track(
+            rng,
+            duration,
+            _low_route(rng, duration, v["route"]),
+            PRE_S,
+            POST_S,
+            pad=(-60.0, 0.0),
+            smooth_s=1.5,
+        )
         return sc.Scene(plan.name, kind, duration, host, [], PRE_S, POST_S)
     if kind == "circuit":
         e, n, agl, yaw = _host_pose(v)
@@ -114,39 +176,85 @@ def build_scene(plan: RecordingPlan, duration: float, rng: np.random.Generator) 
         k = 0
         while t < duration:
             wps, t_end = sc.airplane_pass(rng, t, int(v["direction"]))
-            tr = sc.track_from_waypoints(wps[0][0], wps[-1][0], wps, rng, smooth_s=1.5, wander_m=0.0,
-                                         aircraft=True)
+            tr = sc.track_from_waypoints(
+                wps[0][0], wps[-1][0], wps, rng, smooth_s=1.5, wander_m=0.0, aircraft=True
+            )
             targets.append(sc.Target("airplane", "airplane", tr, [(wps[0][0], wps[-1][0])]))
             k += 1
             t = t_end + float(rng.uniform(60.0, 100.0))  # downwind and base legs, out of view
         return sc.Scene(plan.name, kind, duration, host, targets, PRE_S, POST_S)
     if kind == "mixed":
         e, n, agl, yaw = _host_pose(v)
-        spots = [(0.0, e, n, agl, yaw), (duration * 0.5, e, n, agl, yaw),
-                 (duration * 0.5 + 6.0, e + 5.0, n + 3.0, agl + 1.5, yaw - 10.0)]
+        spots = [
+            (0.0, e, n, agl, yaw),
+            (duration * 0.5, e, n, agl, yaw),
+            (duration * 0.5 + 6.0, e + 5.0, n + 3.0, agl + 1.5, yaw - 10.0),
+        ]
         host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S, pad=(e - 20.0, n - 10.0))
         hu = float(sc.terrain_u(e, n)) + agl
         r_max = float(v.get("m300_r_max", 60.0))
-        wps = sc.m300_mission(rng, (e, n, hu, yaw), -8.0, duration, "radial", PRE_S, r_max=r_max,
-                              min_agl=9.0, lead_s=2.0, hold_s=None)
-        m300 = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0)
+        wps = sc.m300_mission(
+            rng,
+            (e, n, hu, yaw),
+            -8.0,
+            duration,
+            "radial",
+            PRE_S,
+            r_max=r_max,
+            min_agl=9.0,
+            lead_s=2.0,
+            hold_s=None,
+        )
+        m300 = sc.track_from_waypoints(
+            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0
+        )
         wps = sc.mini_flight(rng, (e, n, hu, yaw + 25.0), -5.0, duration + POST_S, r_hi=36.0)
-        mini = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6,
-                                       wander_m=0.05)
-        return sc.Scene(plan.name, kind, duration, host,
-                        [sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True),
-                         sc.Target("mini", "mini", mini, [(0.0, duration)])], PRE_S, POST_S)
+        mini = sc.track_from_waypoints(
+            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
+        )
+        return sc.Scene(
+            plan.name,
+            kind,
+            duration,
+            host,
+            [
+                sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True),
+                sc.Target("mini", "mini", mini, [(0.0, duration)]),
+            ],
+            PRE_S,
+            POST_S,
+        )
     raise ValueError(f"unknown scene kind {kind!r} in recording {plan.name}")
 
 
 def _low_route(rng, duration, route):
     """Low flying at the buildings / airfield furniture: slow legs, hovers, looking north/east."""
     if route == "a":
-        legs = [(-60, 5, 8, 30), (-20, 30, 3, 40), (10, 45, 14, 50), (30, 55, 5, 20), (0, 60, 18, 0),
-                (-30, 50, 6, 350), (-10, 20, 3, 60), (40, 25, 10, 80), (80, 20, 16, 40), (20, 10, 4, 30)]
+        legs = [
+            (-60, 5, 8, 30),
+            (-20, 30, 3, 40),
+            (10, 45, 14, 50),
+            (30, 55, 5, 20),
+            (0, 60, 18, 0),
+            (-30, 50, 6, 350),
+            (-10, 20, 3, 60),
+            (40, 25, 10, 80),
+            (80, 20, 16, 40),
+            (20, 10, 4, 30),
+        ]
     else:
-        legs = [(120, 0, 12, 20), (140, 10, 4, 350), (100, 30, 3, 60), (60, 40, 16, 20), (-80, 35, 6, 70),
-                (-150, 40, 10, 40), (-200, 60, 3, 60), (-100, 20, 18, 30), (0, 10, 5, 10), (50, 15, 9, 45)]
+        legs = [
+            (120, 0, 12, 20),
+            (140, 10, 4, 350),
+            (100, 30, 3, 60),
+            (60, 40, 16, 20),
+            (-80, 35, 6, 70),
+            (-150, 40, 10, 40),
+            (-200, 60, 3, 60),
+            (-100, 20, 18, 30),
+            (0, 10, 5, 10),
+            (50, 15, 9, 45),
+        ]
     spots = []
     t = 0.0
     i = 0

@@ -36,7 +36,8 @@ def _topocentric(lat0_deg: float, lon0_deg: float, h0_m: float) -> Transformer:
     pipeline = (
         "+proj=pipeline "
         "+step +proj=cart +ellps=WGS84 "
-        f"+step +proj=topocentric +ellps=WGS84 +lat_0={lat0_deg!r} +lon_0={lon0_deg!r} +h_0={h0_m!r}"
+        f"+step +proj=topocentric +ellps=WGS84 +lat_0={lat0_deg!r} +lon_0={lon0_deg!r} "
+        f"+h_0={h0_m!r}"
     )
     return Transformer.from_pipeline(pipeline)
 
@@ -97,8 +98,9 @@ def radar_to_enu_matrix(yaw_deg, pitch_deg=0.0, roll_deg=0.0, mount=(0.0, 0.0, 0
     return _NED_TO_ENU @ host @ mnt @ _FLU_TO_FRD
 
 
-def radar_to_enu(x, y, z, host_e, host_n, host_u, yaw_deg, pitch_deg=0.0, roll_deg=0.0,
-                 mount=(0.0, 0.0, 0.0)):
+def radar_to_enu(
+    x, y, z, host_e, host_n, host_u, yaw_deg, pitch_deg=0.0, roll_deg=0.0, mount=(0.0, 0.0, 0.0)
+):
     """Radar-frame point(s) (x fwd, y left, z up) -> ENU positions, given the host pose."""
     # Same rotation as radar_to_enu_matrix, applied component-wise: building (N, 3, 3)
     # matrices and chaining matmuls costs ~7x more for the ~1e6 returns of a campaign.
@@ -117,13 +119,19 @@ def radar_to_enu(x, y, z, host_e, host_n, host_u, yaw_deg, pitch_deg=0.0, roll_d
     return (east + np.asarray(host_e), north + np.asarray(host_n), -down + np.asarray(host_u))
 
 
-def enu_to_radar(e, n, u, host_e, host_n, host_u, yaw_deg, pitch_deg=0.0, roll_deg=0.0,
-                 mount=(0.0, 0.0, 0.0)):
+def enu_to_radar(
+    e, n, u, host_e, host_n, host_u, yaw_deg, pitch_deg=0.0, roll_deg=0.0, mount=(0.0, 0.0, 0.0)
+):
     """ENU position(s) -> radar frame (x fwd, y left, z up), the inverse of radar_to_enu."""
     rot = radar_to_enu_matrix(yaw_deg, pitch_deg, roll_deg, mount)
-    d = np.stack(np.broadcast_arrays(np.asarray(e, np.float64) - host_e,
-                                     np.asarray(n, np.float64) - host_n,
-                                     np.asarray(u, np.float64) - host_u), axis=-1)
+    d = np.stack(
+        np.broadcast_arrays(
+            np.asarray(e, np.float64) - host_e,
+            np.asarray(n, np.float64) - host_n,
+            np.asarray(u, np.float64) - host_u,
+        ),
+        axis=-1,
+    )
     v = np.einsum("...ji,...j->...i", rot, d)  # transpose: rotations are orthonormal
     return v[..., 0], v[..., 1], v[..., 2]
 

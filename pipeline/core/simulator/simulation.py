@@ -1,33 +1,37 @@
 """Simulate a whole campaign: scenes -> radar returns, flight logs, labels, regions, truth.
 
-``simulate(params, out_dir)`` is the stage's work; ``main()`` (``python -m pipeline.simulate``)
-reads params.yaml, validates everything first, then writes ``simulate.out``.
+``simulate(params, out_dir)`` is the stage's work; the stage shell ``python -m pipeline.simulate``
+reads params.yaml, validates everything first, then calls it.
 """
 
 from __future__ import annotations
 
 import datetime as dt
-import sys
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from pipeline.geo import enu_to_geodetic
-from pipeline.io import reset_dir, write_json
-from pipeline.params import ParamsError, SimulateParams, load_params
-from pipeline.schema import CLASS_NAMES
-from pipeline.simulate import scenario as sc
-from pipeline.simulate import writers
-from pipeline.simulate.profiles import PROFILES, RecordingPlan, build_scene
-from pipeline.simulate.radar import FramePoses, Radar, RadarModel, Returns, frame_poses
+from pipeline.core.geo import enu_to_geodetic
+from pipeline.core.io import reset_dir, write_json
+from pipeline.core.params import SimulateParams
+from pipeline.core.schema import CLASS_NAMES
+from pipeline.core.simulator import scenario as sc
+from pipeline.core.simulator import writers
+from pipeline.core.simulator.profiles import PROFILES, RecordingPlan, build_scene
+from pipeline.core.simulator.radar import FramePoses, Radar, RadarModel, Returns, frame_poses
 
 TOPIC = "/radar/points"
-CAMPAIGN_START = dt.datetime(2026, 6, 14, 9, 30, 0, tzinfo=dt.timezone.utc)
+CAMPAIGN_START = dt.datetime(2026, 6, 14, 9, 30, 0, tzinfo=dt.UTC)
 GAP_S = 300.0  # between recordings: battery swap, re-positioning
 M300_DIMS = {"l": 0.81, "w": 0.67, "h": 0.43}
-AIRPLANE_REGION = dict(e=(-1500.0, 1500.0), n=(sc.RUNWAY_N - 45.0, sc.RUNWAY_N + 28.0),
-                       min_height_m=-5.0, max_height_m=250.0, min_abs_doppler_mps=0.5)
+AIRPLANE_REGION = dict(
+    e=(-1500.0, 1500.0),
+    n=(sc.RUNWAY_N - 45.0, sc.RUNWAY_N + 28.0),
+    min_height_m=-5.0,
+    max_height_m=250.0,
+    min_abs_doppler_mps=0.5,
+)
 
 
 class SimulateError(ValueError):
@@ -36,7 +40,9 @@ class SimulateError(ValueError):
 
 def check_params(p: SimulateParams) -> tuple[RecordingPlan, ...]:
     if p.profile not in PROFILES:
-        raise SimulateError(f"simulate.profile: unknown profile {p.profile!r}; expected one of {sorted(PROFILES)}")
+        raise SimulateError(
+            f"simulate.profile: unknown profile {p.profile!r}; expected one of {sorted(PROFILES)}"
+        )
     if not p.duration_scale > 0:
         raise SimulateError(f"simulate.duration_scale: must be > 0, got {p.duration_scale!r}")
     plans = PROFILES[p.profile]
@@ -48,18 +54,28 @@ def _utc_ns(t: dt.datetime) -> int:
 
 
 def _airdata_name(start_ns: int) -> str:
-    t = dt.datetime.fromtimestamp(start_ns / 1e9, dt.timezone.utc)
+    t = dt.datetime.fromtimestamp(start_ns / 1e9, dt.UTC)
     d = t.day
     suf = "th" if 11 <= d <= 13 else {1: "st", 2: "nd", 3: "rd"}.get(d % 10, "th")
     h12 = t.hour % 12 or 12
     ampm = "AM" if t.hour < 12 else "PM"
-    return f"{t:%b}-{d}{suf}-{t.year}-{h12:02d}-{t.minute:02d}-{t.second:02d}{ampm}-Flight-Airdata.csv"
+    return (
+        f"{t:%b}-{d}{suf}-{t.year}-{h12:02d}-{t.minute:02d}-{t.second:02d}{ampm}-Flight-Airdata.csv"
+    )
 
 
-def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np.random.Generator,
-               origin, clock_offset_s: float, battery0: float,
-               latency_range_s: tuple[float, float] = (0.0, 0.0)) -> dict:
-    """Airdata CSV columns of one flight: 10 Hz, RTK noise, compass noise, dropouts, pre-lock rows."""
+def flight_log(
+    track: sc.Track,
+    rec_start_ns: int,
+    t0: float,
+    t1: float,
+    rng: np.random.Generator,
+    origin,
+    clock_offset_s: float,
+    battery0: float,
+    latency_range_s: tuple[float, float] = (0.0, 0.0),
+) -> dict:
+    """Airdata CSV columns of one flight: 10 Hz, RTK, compass noise, dropouts, pre-lock rows."""
     # DJI OSD frames come about every 100 ms but the intervals wander (90-110 ms), so the
     # sample phase drifts across each second: that is what lets a reader pin the sub-second
     # UTC from time(millisecond) and the whole-second datetime(utc) to a few ms. A fixed 100 ms
@@ -71,7 +87,7 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
     keep = np.ones(n, bool)
     for _ in range(int(rng.integers(0, 3))):  # short dropouts of the log stream
         a = int(rng.integers(int(n * 0.1), int(n * 0.95)))
-        keep[a:a + int(rng.integers(2, 6))] = False
+        keep[a : a + int(rng.integers(2, 6))] = False
     t = t[keep]
     # The logged fix lags the true position by an unknown, per-flight latency (GNSS solution
     # age plus OSD pipeline): the error the paper's epsilon margin absorbs.
@@ -81,8 +97,10 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
     nn = st["n"] + 0.012 * rng.standard_normal(t.size)
     u = st["u"] + 0.02 * rng.standard_normal(t.size)
     lat, lon, alt = enu_to_geodetic(e, nn, u, origin)
-    heading = np.mod(st["yaw"] + sc._noise_series(rng, t.size, 0.2, 3.0) + 0.08 * rng.standard_normal(t.size),
-                     360.0)
+    heading = np.mod(
+        st["yaw"] + sc._noise_series(rng, t.size, 0.2, 3.0) + 0.08 * rng.standard_normal(t.size),
+        360.0,
+    )
     pitch = st["pitch"] + 0.08 * rng.standard_normal(t.size)
     roll = st["roll"] + 0.08 * rng.standard_normal(t.size)
     # the log's own clock: UTC = log clock + clock_offset_s
@@ -90,7 +108,7 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
     log_ns = utc_ns - int(round(clock_offset_s * 1e9))
     ms = np.round((t - t0) * 1000.0).astype(np.int64)
     secs = log_ns // 1_000_000_000
-    dts = [dt.datetime.fromtimestamp(int(s), dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S") for s in secs]
+    dts = [dt.datetime.fromtimestamp(int(s), dt.UTC).strftime("%Y-%m-%d %H:%M:%S") for s in secs]
     takeoff_u = float(st["u"][0])
     height = u - takeoff_u
     ground = sc.terrain_u(st["e"], st["n"])
@@ -150,7 +168,7 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
     for c in ("latitude", "longitude", "altitude_above_seaLevel(meters)"):
         v = cols[c].astype(object)
         v[:lock] = None
-        v[lock:lock + 5] = 0.0
+        v[lock : lock + 5] = 0.0
         cols[c] = [None if x is None else float(x) + 0.0 for x in v.tolist()]
     cols["satellites"][:lock] = rng.integers(4, 9, lock)
     cols["gpslevel"][:lock] = 0
@@ -158,8 +176,15 @@ def flight_log(track: sc.Track, rec_start_ns: int, t0: float, t1: float, rng: np
     return cols, latency_s
 
 
-def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar_model: RadarModel,
-                       rec_start_ns: int, out: Path, origin) -> dict:
+def simulate_recording(
+    plan: RecordingPlan,
+    index: int,
+    p: SimulateParams,
+    radar_model: RadarModel,
+    rec_start_ns: int,
+    out: Path,
+    origin,
+) -> dict:
     rng = np.random.default_rng([p.seed, index])
     duration = plan.duration_s * p.duration_scale
     scene = build_scene(plan, duration, rng)
@@ -184,19 +209,36 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
     utc_ns = rec_start_ns + np.round(t * 1e9).astype(np.int64)
     stamp_frames = utc_ns - int(round(p.radar_clock_offset_s * 1e9))
     stamp = stamp_frames[ret.frame]
-    cols = {"x": ret.x, "y": ret.y, "z": ret.z, "doppler": ret.doppler, "power": ret.power,
-            "range": ret.range_m, "alpha": ret.az_deg, "beta": ret.el_deg}
-    writers.write_radar_mcap(out / "radar" / f"{plan.name}.mcap", TOPIC, stamp_frames, ret.frame, cols)
+    cols = {
+        "x": ret.x,
+        "y": ret.y,
+        "z": ret.z,
+        "doppler": ret.doppler,
+        "power": ret.power,
+        "range": ret.range_m,
+        "alpha": ret.az_deg,
+        "beta": ret.el_deg,
+    }
+    writers.write_radar_mcap(
+        out / "radar" / f"{plan.name}.mcap", TOPIC, stamp_frames, ret.frame, cols
+    )
     label_names = np.array(CLASS_NAMES, dtype=object)[ret.label]
     obj_names = np.array(objects, dtype=object)[ret.obj]
-    writers.write_truth(out / "truth" / f"{plan.name}.parquet", stamp, point, label_names.tolist(),
-                        obj_names.tolist())
+    writers.write_truth(
+        out / "truth" / f"{plan.name}.parquet",
+        stamp,
+        point,
+        label_names.tolist(),
+        obj_names.tolist(),
+    )
     # manual labels: what a careful labeller marks for the Mini and infrastructure, minus misses
     manual = np.isin(label_names, ["mini", "infrastructure"])
     hit = manual & (rng.random(manual.size) >= p.manual_miss_rate)
     n_manual = int(manual.sum())
     if hit.any():  # labels are optional per recording: no file rather than a header-only one
-        writers.write_labels_csv(out / "labels" / f"{plan.name}.csv", stamp[hit], point[hit], label_names[hit])
+        writers.write_labels_csv(
+            out / "labels" / f"{plan.name}.csv", stamp[hit], point[hit], label_names[hit]
+        )
     # flight logs: the host always, the M300 when it flies (with the injected clock offset)
     t0, t1 = -scene.log_pre_s, duration + scene.log_post_s
     logs = {"host": (scene.host, 0.0)}
@@ -208,11 +250,22 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
     for drone, (track, off) in logs.items():
         # the host's log feeds the radar pose and the target's log the gate: both lag a little
         lat = (0.0, 0.03) if drone == "host" else tuple(p.target_log_latency_s)
-        cols_log, latency_s = flight_log(track, rec_start_ns, t0, t1, rng, origin, off,
-                                         float(rng.uniform(90, 100)), latency_range_s=lat)
+        cols_log, latency_s = flight_log(
+            track,
+            rec_start_ns,
+            t0,
+            t1,
+            rng,
+            origin,
+            off,
+            float(rng.uniform(90, 100)),
+            latency_range_s=lat,
+        )
         log_latency[drone] = latency_s
         log_start_ns = rec_start_ns + int(round(t0 * 1e9)) - int(round(off * 1e9))
-        writers.write_airdata_csv(out / "flightlogs" / drone / _airdata_name(log_start_ns), cols_log)
+        writers.write_airdata_csv(
+            out / "flightlogs" / drone / _airdata_name(log_start_ns), cols_log
+        )
         log_rows[drone] = len(cols_log["time(millisecond)"])
     counts = {c: int((ret.label == i).sum()) for i, c in enumerate(CLASS_NAMES)}
     win = (stamp - stamp_frames[0]) // 200_000_000
@@ -221,14 +274,30 @@ def simulate_recording(plan: RecordingPlan, index: int, p: SimulateParams, radar
         m = label_names == c
         if m.any():
             true_range[c] = float(np.percentile(ret.range_m[m], 99))
-    med_power = {c: float(np.median(ret.power[label_names == c])) for c in CLASS_NAMES if (label_names == c).any()}
-    samples = {c: (ret.range_m[label_names == c], ret.power[label_names == c]) for c in ("m300", "mini")}
-    return samples, {"recording": plan.name, "kind": plan.kind, "duration_s": duration, "frames": int(t.size),
-            "returns": int(ret.frame.size), "counts": counts, "windows_nonempty": int(np.unique(win).size),
-            "manual_rows": int(hit.sum()), "manual_missed": n_manual - int(hit.sum()),
-            "range_p99_m": true_range, "median_power_db": med_power, "log_rows": log_rows,
-            "log_latency_s": log_latency,
-            "start_utc": dt.datetime.fromtimestamp(rec_start_ns / 1e9, dt.timezone.utc).isoformat()}
+    med_power = {
+        c: float(np.median(ret.power[label_names == c]))
+        for c in CLASS_NAMES
+        if (label_names == c).any()
+    }
+    samples = {
+        c: (ret.range_m[label_names == c], ret.power[label_names == c]) for c in ("m300", "mini")
+    }
+    return samples, {
+        "recording": plan.name,
+        "kind": plan.kind,
+        "duration_s": duration,
+        "frames": int(t.size),
+        "returns": int(ret.frame.size),
+        "counts": counts,
+        "windows_nonempty": int(np.unique(win).size),
+        "manual_rows": int(hit.sum()),
+        "manual_missed": n_manual - int(hit.sum()),
+        "range_p99_m": true_range,
+        "median_power_db": med_power,
+        "log_rows": log_rows,
+        "log_latency_s": log_latency,
+        "start_utc": dt.datetime.fromtimestamp(rec_start_ns / 1e9, dt.UTC).isoformat(),
+    }
 
 
 def region_features(origin) -> list[dict]:
@@ -237,14 +306,19 @@ def region_features(origin) -> list[dict]:
     cn = np.array([n0, n0, n1, n1, n0])
     lat, lon, _ = enu_to_geodetic(ce, cn, np.zeros(5), origin)
     ring = [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lon, lat)]
-    return [{
-        "type": "Feature",
-        "properties": {"name": "circuit-runway-27-09", "label": "airplane",
-                       "min_height_m": AIRPLANE_REGION["min_height_m"],
-                       "max_height_m": AIRPLANE_REGION["max_height_m"],
-                       "min_abs_doppler_mps": AIRPLANE_REGION["min_abs_doppler_mps"]},
-        "geometry": {"type": "Polygon", "coordinates": [ring]},
-    }]
+    return [
+        {
+            "type": "Feature",
+            "properties": {
+                "name": "circuit-runway-27-09",
+                "label": "airplane",
+                "min_height_m": AIRPLANE_REGION["min_height_m"],
+                "max_height_m": AIRPLANE_REGION["max_height_m"],
+                "min_abs_doppler_mps": AIRPLANE_REGION["min_abs_doppler_mps"],
+            },
+            "geometry": {"type": "Polygon", "coordinates": [ring]},
+        }
+    ]
 
 
 def campaign_dict(p: SimulateParams) -> dict:
@@ -253,13 +327,21 @@ def campaign_dict(p: SimulateParams) -> dict:
         "name": "strathaven-sim",
         "ground_station": {"lat_deg": lat, "lon_deg": lon, "alt_m": alt},
         "altitude_datum": "msl",
-        "radar": {"topic": TOPIC, "mount": {"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0},
-                  "clock_offset_s": float(p.radar_clock_offset_s)},
+        "radar": {
+            "topic": TOPIC,
+            "mount": {"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0},
+            "clock_offset_s": float(p.radar_clock_offset_s),
+        },
         "drones": {
             "host": {"role": "host", "format": "airdata", "clock_offset_s": 0.0},
             # the injected target clock offset is deliberately not written here
-            "m300": {"role": "target", "class": "m300", "format": "airdata", "clock_offset_s": 0.0,
-                     "dims_m": dict(M300_DIMS)},
+            "m300": {
+                "role": "target",
+                "class": "m300",
+                "format": "airdata",
+                "clock_offset_s": 0.0,
+                "dims_m": dict(M300_DIMS),
+            },
         },
     }
 
@@ -282,15 +364,22 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
         for c, (r, pw) in smp.items():
             samples[c][0].append(r)
             samples[c][1].append(pw)
-        start_ns += int(round((plan.duration_s * p.duration_scale + GAP_S) * 1e9)) + 137_000_000 * (i + 1)
+        start_ns += int(round((plan.duration_s * p.duration_scale + GAP_S) * 1e9)) + 137_000_000 * (
+            i + 1
+        )
     total = sum(r["returns"] for r in recs)
     counts = {c: sum(r["counts"][c] for r in recs) for c in CLASS_NAMES}
     report = {
-        "profile": p.profile, "seed": p.seed, "recordings": recs, "returns": total, "counts": counts,
+        "profile": p.profile,
+        "seed": p.seed,
+        "recordings": recs,
+        "returns": total,
+        "counts": counts,
         "shares_pct": {c: 100.0 * v / max(total, 1) for c, v in counts.items()},
         "flight_s": sum(r["duration_s"] for r in recs),
         "windows_nonempty": sum(r["windows_nonempty"] for r in recs),
-        "range_p99_m": {}, "median_power_db": {},
+        "range_p99_m": {},
+        "median_power_db": {},
     }
     for c, (r, pw) in samples.items():
         r, pw = np.concatenate(r), np.concatenate(pw)
@@ -299,18 +388,3 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
             report["median_power_db"][c] = float(np.median(pw))
     write_json(report, out / "simulation.json")
     return report
-
-
-def main() -> None:
-    try:
-        p = load_params().simulate
-        check_params(p)
-    except (ParamsError, SimulateError) as exc:
-        sys.exit(f"simulate: {exc}")
-    rep = simulate(p, Path(p.out))
-    print(f"simulate: {len(rep['recordings'])} recordings, {rep['returns']} returns, "
-          f"{rep['flight_s']:.0f} s of flight -> {p.out}")
-    for c, v in rep["shares_pct"].items():
-        print(f"  {c:15s} {rep['counts'][c]:8d}  {v:6.2f} %")
-    print(f"  non-empty 200 ms windows {rep['windows_nonempty']}; range p99 {rep['range_p99_m']}; "
-          f"median power {rep['median_power_db']}")

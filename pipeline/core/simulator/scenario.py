@@ -1,6 +1,6 @@
 """The simulated world: Strathaven airfield, flight tracks, and scenes like the paper's campaign.
 
-Positions are local ENU metres about the ground station (pipeline.geo); times are seconds from
+Positions are local ENU metres about the ground station (pipeline.core.geo); times are seconds from
 the start of a recording. A scene is a host track plus target tracks (M300, Mini, airplane)
 with the intervals in which each target flies.
 """
@@ -34,8 +34,11 @@ def ground_texture_db(e, n):
     """Spatial reflectivity pattern of the ground (grass, tracks, tarmac patches), dB."""
     e = np.asarray(e, np.float64)
     n = np.asarray(n, np.float64)
-    t = (3.0 * np.sin(e / 13.0 + 0.7) * np.cos(n / 11.0 - 0.3)
-         + 2.5 * np.sin((e + 1.7 * n) / 29.0) + 1.5 * np.cos((e - n) / 7.3))
+    t = (
+        3.0 * np.sin(e / 13.0 + 0.7) * np.cos(n / 11.0 - 0.3)
+        + 2.5 * np.sin((e + 1.7 * n) / 29.0)
+        + 1.5 * np.cos((e - n) / 7.3)
+    )
     runway = np.abs(n - RUNWAY_N) < 12.0
     return t - 4.0 * runway  # the mown runway strip reflects less
 
@@ -46,7 +49,9 @@ class InfraObject:
     kind: str  # box | pole | line
     e: float
     n: float
-    size: tuple[float, float, float]  # box: (l along heading, w, h); pole: (radius, 0, h); line: (length, 0, h)
+    size: tuple[
+        float, float, float
+    ]  # box: (l along heading, w, h); pole: (radius, 0, h); line: (length, 0, h)
     heading_deg: float = 0.0  # box/line orientation, compass
     rcs_db: float = -12.0  # per scatterer
     spacing_m: float = 3.0
@@ -84,10 +89,12 @@ def infra_scatterers(objects=AIRFIELD):
             fwd = np.array([np.sin(hd), np.cos(hd)])
             left = np.array([-np.cos(hd), np.sin(hd)])
             heights = np.arange(0.5, h + 1e-9, ob.spacing_m)
-            for sign, axis, half_len, other, half_other in ((1, fwd, l / 2, left, w / 2),
-                                                            (-1, fwd, l / 2, left, w / 2),
-                                                            (1, left, w / 2, fwd, l / 2),
-                                                            (-1, left, w / 2, fwd, l / 2)):
+            for sign, axis, half_len, other, half_other in (
+                (1, fwd, l / 2, left, w / 2),
+                (-1, fwd, l / 2, left, w / 2),
+                (1, left, w / 2, fwd, l / 2),
+                (-1, left, w / 2, fwd, l / 2),
+            ):
                 # wall perpendicular to `axis`, at +-half_len along it, spanning `other`
                 s = np.arange(-half_other, half_other + 1e-9, ob.spacing_m)
                 ss, hh = np.meshgrid(s, heights, indexing="ij")
@@ -95,21 +102,48 @@ def infra_scatterers(objects=AIRFIELD):
                 pe = c[0] + ss.ravel() * other[0]
                 pn = c[1] + ss.ravel() * other[1]
                 m = pe.size
-                out.append((np.full(m, k), pe, pn, base + hh.ravel(), np.full(m, sign * axis[0]),
-                            np.full(m, sign * axis[1]), np.full(m, ob.rcs_db)))
+                out.append(
+                    (
+                        np.full(m, k),
+                        pe,
+                        pn,
+                        base + hh.ravel(),
+                        np.full(m, sign * axis[0]),
+                        np.full(m, sign * axis[1]),
+                        np.full(m, ob.rcs_db),
+                    )
+                )
             # roof edges and corners: strong, isotropic
             corners = [(sx * l / 2, sy * w / 2) for sx in (-1, 1) for sy in (-1, 1)]
             ce = np.array([ob.e + a * fwd[0] + b * left[0] for a, b in corners])
             cn = np.array([ob.n + a * fwd[1] + b * left[1] for a, b in corners])
             for z in (h, h * 0.5, 0.3):
-                out.append((np.full(4, k), ce, cn, np.full(4, base + z), np.zeros(4), np.zeros(4),
-                            np.full(4, ob.rcs_db + 6.0)))
+                out.append(
+                    (
+                        np.full(4, k),
+                        ce,
+                        cn,
+                        np.full(4, base + z),
+                        np.zeros(4),
+                        np.zeros(4),
+                        np.full(4, ob.rcs_db + 6.0),
+                    )
+                )
         elif ob.kind == "pole":
             r, _, h = ob.size
             z = np.arange(0.3, h + 1e-9, ob.spacing_m)
             m = z.size
-            out.append((np.full(m, k), np.full(m, ob.e), np.full(m, ob.n), base + z, np.zeros(m),
-                        np.zeros(m), np.full(m, ob.rcs_db)))
+            out.append(
+                (
+                    np.full(m, k),
+                    np.full(m, ob.e),
+                    np.full(m, ob.n),
+                    base + z,
+                    np.zeros(m),
+                    np.zeros(m),
+                    np.full(m, ob.rcs_db),
+                )
+            )
         elif ob.kind == "line":
             length, _, h = ob.size
             hd = np.radians(ob.heading_deg)
@@ -118,8 +152,17 @@ def infra_scatterers(objects=AIRFIELD):
             pn = ob.n + s * np.cos(hd)
             for z in (0.6 * h, h):  # posts and top rail
                 m = s.size
-                out.append((np.full(m, k), pe, pn, terrain_u(pe, pn) + z, np.zeros(m), np.zeros(m),
-                            np.full(m, ob.rcs_db)))
+                out.append(
+                    (
+                        np.full(m, k),
+                        pe,
+                        pn,
+                        terrain_u(pe, pn) + z,
+                        np.zeros(m),
+                        np.zeros(m),
+                        np.full(m, ob.rcs_db),
+                    )
+                )
     cat = [np.concatenate([o[i] for o in out]) for i in range(7)]
     # each scatterer's own reflectivity (material, edges, clutter on walls): fixed, not per run
     cat[6] = cat[6] + 2.0 + np.random.default_rng(20240614).normal(0.0, 3.0, cat[6].size)
@@ -174,10 +217,17 @@ def _noise_series(rng: np.random.Generator, n: int, sigma: float, corr_s: float)
     return s * (sigma / sd) if sd > 0 else s
 
 
-def track_from_waypoints(t0: float, t1: float, wps: list[tuple[float, float, float, float, float]],
-                         rng: np.random.Generator, smooth_s: float = 0.8, tilt_per_mps: float = 1.0,
-                         wind_tilt_deg: float = 0.15, wander_m: float = 0.02,
-                         aircraft: bool = False) -> Track:
+def track_from_waypoints(
+    t0: float,
+    t1: float,
+    wps: list[tuple[float, float, float, float, float]],
+    rng: np.random.Generator,
+    smooth_s: float = 0.8,
+    tilt_per_mps: float = 1.0,
+    wind_tilt_deg: float = 0.15,
+    wander_m: float = 0.02,
+    aircraft: bool = False,
+) -> Track:
     """Track through (t, e, n, u, yaw_deg) waypoints, linear between them, smoothed.
 
     Multirotor attitude follows from the motion: pitch nose-down to accelerate forward and to
@@ -223,8 +273,11 @@ def polar_offset(host_e, host_n, host_u, yaw_deg, r, az_deg, dz):
     a = np.radians(az_deg)
     fe, fn = np.sin(ps), np.cos(ps)
     le, ln = -np.cos(ps), np.sin(ps)
-    return (host_e + r * np.cos(a) * fe + r * np.sin(a) * le,
-            host_n + r * np.cos(a) * fn + r * np.sin(a) * ln, host_u + dz)
+    return (
+        host_e + r * np.cos(a) * fe + r * np.sin(a) * le,
+        host_n + r * np.cos(a) * fn + r * np.sin(a) * ln,
+        host_u + dz,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -251,8 +304,9 @@ class Scene:
     log_post_s: float = 10.0
 
 
-def _path_times(points: list[tuple[float, float, float]], speed: float, t_start: float,
-                pause_s: float = 0.0) -> tuple[list[float], float]:
+def _path_times(
+    points: list[tuple[float, float, float]], speed: float, t_start: float, pause_s: float = 0.0
+) -> tuple[list[float], float]:
     times = [t_start]
     for a, b in zip(points[:-1], points[1:]):
         d = float(np.linalg.norm(np.subtract(b, a)))
@@ -268,8 +322,11 @@ def host_hover_track(rng, duration, spots, pre_s, post_s, pad=(-300.0, 30.0), sm
     wps = [(t, e, n, float(terrain_u(e, n)) + agl, yaw) for t, e, n, agl, yaw in spots]
     pu = float(terrain_u(*pad))
     first = wps[0]
-    lead = [(-pre_s - 5.0, pad[0], pad[1], pu, first[4]), (-pre_s + 3.0, pad[0], pad[1], pu, first[4]),
-            (min(-pre_s + 22.0, first[0] - 1.0), *first[1:])]
+    lead = [
+        (-pre_s - 5.0, pad[0], pad[1], pu, first[4]),
+        (-pre_s + 3.0, pad[0], pad[1], pu, first[4]),
+        (min(-pre_s + 22.0, first[0] - 1.0), *first[1:]),
+    ]
     wps = lead + wps + [(duration + post_s + 1.0, *wps[-1][1:])]
     return track_from_waypoints(-pre_s - 5.0, duration + post_s + 1.0, wps, rng, smooth_s=smooth_s)
 
@@ -295,10 +352,19 @@ def _pattern_points(rng, pattern, r_max):
     elif pattern == "radial":
         for az in rng.permutation(np.arange(-55.0, 56.0, 11.0)):
             dz = float(rng.uniform(-10.0, 10.0))
-            pts += [(8.0, float(az), dz * 0.2), (r_max, float(az), dz),
-                    (10.0, float(az + rng.uniform(-5, 5)), dz * 0.5)]
+            pts += [
+                (8.0, float(az), dz * 0.2),
+                (r_max, float(az), dz),
+                (10.0, float(az + rng.uniform(-5, 5)), dz * 0.5),
+            ]
             if rng.random() < 0.6:  # exit the volume sideways, come back in
-                pts.append((float(rng.uniform(30, 90)), float(np.sign(az + 1e-9) * rng.uniform(70, 100)), dz))
+                pts.append(
+                    (
+                        float(rng.uniform(30, 90)),
+                        float(np.sign(az + 1e-9) * rng.uniform(70, 100)),
+                        dz,
+                    )
+                )
     elif pattern == "vertical":
         dr = float(rng.choice([4.0, 5.0]))
         r = float(rng.uniform(8.0, 12.0))
@@ -315,8 +381,20 @@ def _pattern_points(rng, pattern, r_max):
     return pts
 
 
-def m300_mission(rng, host_pose, t0, t1, pattern, pre_s, speed=None, r_max=118.0, min_agl=8.0,
-                 lead_s=10.0, run_s=(150.0, 300.0), hold_s=(250.0, 450.0)):
+def m300_mission(
+    rng,
+    host_pose,
+    t0,
+    t1,
+    pattern,
+    pre_s,
+    speed=None,
+    r_max=118.0,
+    min_agl=8.0,
+    lead_s=10.0,
+    run_s=(150.0, 300.0),
+    hold_s=(250.0, 450.0),
+):
     """M300 waypoint mission in the host's frame ('zigzag' | 'radial' | 'vertical'), repeated
     with new parameters until the interval [t0, t1] is filled. Returns (t, e, n, u, yaw) waypoints,
     starting on the take-off pad ``pre_s`` before the recording."""
@@ -329,14 +407,16 @@ def m300_mission(rng, host_pose, t0, t1, pattern, pre_s, speed=None, r_max=118.0
     while t <= t1:
         pts = _pattern_points(rng, pattern, r_max)
         enu = [polar_offset(he, hn, hu, hyaw, r, az, dz) for r, az, dz in pts]
-        enu = [(float(e), float(n), max(float(u), float(terrain_u(e, n)) + min_agl)) for e, n, u in enu]
+        enu = [
+            (float(e), float(n), max(float(u), float(terrain_u(e, n)) + min_agl)) for e, n, u in enu
+        ]
         if hold_s is not None:
             # one run of the mission: a contiguous part of the pattern, then back to the hold
             seg = np.linalg.norm(np.diff(np.array(enu), axis=0), axis=1)
             budget = speed * float(rng.uniform(*run_s))
             i0 = int(rng.integers(0, max(len(enu) - 2, 1)))
             i1 = i0 + 1 + int(np.searchsorted(np.cumsum(seg[i0:]), budget))
-            enu = enu[i0:i1 + 1]
+            enu = enu[i0 : i1 + 1]
         if wps:
             d = float(np.linalg.norm(np.subtract(enu[0], wps[-1][1:4])))
             t = wps[-1][0] + d / speed + 1.0
@@ -351,8 +431,11 @@ def m300_mission(rng, host_pose, t0, t1, pattern, pre_s, speed=None, r_max=118.0
     pad = polar_offset(he, hn, 0.0, hyaw, 6.0, 120.0, 0.0)
     pad = (float(pad[0]), float(pad[1]))
     pu = float(terrain_u(*pad))
-    start = [(-pre_s - 5.0, pad[0], pad[1], pu), (-pre_s + 2.0, pad[0], pad[1], pu),
-             (-pre_s + 12.0, pad[0], pad[1], hu)]
+    start = [
+        (-pre_s - 5.0, pad[0], pad[1], pu),
+        (-pre_s + 2.0, pad[0], pad[1], pu),
+        (-pre_s + 12.0, pad[0], pad[1], hu),
+    ]
     if wps[0][0] - 1.0 > -pre_s + 12.0:
         start.append((wps[0][0] - 1.0 - min(8.0, wps[0][0] + pre_s - 13.0), pad[0], pad[1], hu))
     wps = start + wps
@@ -361,7 +444,11 @@ def m300_mission(rng, host_pose, t0, t1, pattern, pre_s, speed=None, r_max=118.0
     for i, w in enumerate(wps):
         j = min(i + 1, len(wps) - 1)
         de, dn = wps[j][1] - w[1], wps[j][2] - w[2]
-        yaw = float(np.degrees(np.arctan2(de, dn))) % 360.0 if np.hypot(de, dn) > 1 else (out[-1][4] if out else 0.0)
+        yaw = (
+            float(np.degrees(np.arctan2(de, dn))) % 360.0
+            if np.hypot(de, dn) > 1
+            else (out[-1][4] if out else 0.0)
+        )
         out.append((w[0], w[1], w[2], w[3], yaw))
     return out
 
@@ -403,13 +490,21 @@ def airplane_pass(rng, t_start: float, direction: int):
     e_lo = e_td - direction * float(rng.uniform(150.0, 300.0))  # end of the ground roll / low pass
     e_app = e_td + direction * 1100.0
     h_td = 0.0 if touch else float(rng.uniform(3.0, 8.0))
-    pts = [(e_app, RUNWAY_N + lat + direction * 20, 1100.0 * np.tan(glide) + h_td, v_app),
-           (e_td, RUNWAY_N + lat * 0.3, h_td + 0.9, v_roll),
-           (e_lo, RUNWAY_N + lat * 0.2, h_td + 0.9, v_climb)]
+    pts = [
+        (e_app, RUNWAY_N + lat + direction * 20, 1100.0 * np.tan(glide) + h_td, v_app),
+        (e_td, RUNWAY_N + lat * 0.3, h_td + 0.9, v_roll),
+        (e_lo, RUNWAY_N + lat * 0.2, h_td + 0.9, v_climb),
+    ]
     e_out = e_lo - direction * 1100.0
     climb = np.radians(float(rng.uniform(5.0, 9.0)))
-    pts.append((e_out, RUNWAY_N + lat * 0.5 - direction * float(rng.uniform(0, 60)),
-                1100.0 * np.tan(climb), v_climb))
+    pts.append(
+        (
+            e_out,
+            RUNWAY_N + lat * 0.5 - direction * float(rng.uniform(0, 60)),
+            1100.0 * np.tan(climb),
+            v_climb,
+        )
+    )
     wps = []
     t = t_start
     for i, (e, n, h, v) in enumerate(pts):

@@ -34,7 +34,10 @@ from torch import nn
 VARIANTS: tuple[str, ...] = ("pointnet", "one_tnet", "one_tnet_half", "no_tnet")
 # Paper's parameter counts (Arroyo et al. 2024, Sec. "PointNet architecture optimization").
 PAPER_PARAMS: dict[str, float] = {
-    "pointnet": 7.5e6, "one_tnet": 2.3e6, "one_tnet_half": 1.25e6, "no_tnet": 1.5e6,
+    "pointnet": 7.5e6,
+    "one_tnet": 2.3e6,
+    "one_tnet_half": 1.25e6,
+    "no_tnet": 1.5e6,
 }
 # Weight of the feature-transform orthogonality regulariser (PointNet's 0.001).
 ORTHO_WEIGHT = 1e-3
@@ -54,8 +57,9 @@ class Arch:
 ARCHS: dict[str, Arch] = {
     "pointnet": Arch(input_tnet=True, feature_tnet=True),
     "one_tnet": Arch(input_tnet=True, feature_tnet=False),
-    "one_tnet_half": Arch(input_tnet=True, feature_tnet=False, wide=(512, 1024),
-                          tnet_mlp=(64, 128, 512)),
+    "one_tnet_half": Arch(
+        input_tnet=True, feature_tnet=False, wide=(512, 1024), tnet_mlp=(64, 128, 512)
+    ),
     "no_tnet": Arch(input_tnet=False, feature_tnet=False),
 }
 
@@ -132,12 +136,14 @@ class PointNetSeg(nn.Module):
         self.arch = arch
         self.in_channels = in_channels
         self.num_classes = num_classes
-        self.input_tnet = (TNet(in_channels, in_channels, arch.tnet_mlp, arch.tnet_fc)
-                           if arch.input_tnet else None)
+        self.input_tnet = (
+            TNet(in_channels, in_channels, arch.tnet_mlp, arch.tnet_fc) if arch.input_tnet else None
+        )
         self.local = PointMLP(arch.local, in_channels)
         c_local = self.local.out_channels
-        self.feature_tnet = (TNet(c_local, c_local, arch.tnet_mlp, arch.tnet_fc)
-                             if arch.feature_tnet else None)
+        self.feature_tnet = (
+            TNet(c_local, c_local, arch.tnet_mlp, arch.tnet_fc) if arch.feature_tnet else None
+        )
         # No ReLU after the last wide layer (as pointnet.pytorch): max-pool of the BN output.
         self.wide = PointMLP(arch.wide, c_local, last_relu=False)
         # First head layer on concat(local, global), split so the global half runs per sample.
@@ -150,7 +156,9 @@ class PointNetSeg(nn.Module):
         """Logits and the feature transform (for the orthogonality regulariser; None without)."""
         b, p, c = x.shape
         if c != self.in_channels:
-            raise ValueError(f"expected {self.in_channels} input features, got shape {tuple(x.shape)}")
+            raise ValueError(
+                f"expected {self.in_channels} input features, got shape {tuple(x.shape)}"
+            )
         if self.input_tnet is not None:
             x = torch.bmm(x, self.input_tnet(x).to(x.dtype))
         h = self.local(x.reshape(b * p, c))
@@ -165,8 +173,11 @@ class PointNetSeg(nn.Module):
             z = torch.relu(bn(z.reshape(b * p, -1)))
         else:  # BN folded into both halves of the split first layer
             s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
-            z_local = F.linear(h, self.head_local.weight * s[:, None],
-                               (self.head_local.bias - bn.running_mean) * s + bn.bias)
+            z_local = F.linear(
+                h,
+                self.head_local.weight * s[:, None],
+                (self.head_local.bias - bn.running_mean) * s + bn.bias,
+            )
             z_global = F.linear(g, self.head_global.weight * s[:, None])
             z = torch.relu(z_local.reshape(b, p, -1) + z_global.unsqueeze(1)).reshape(b * p, -1)
         return self.head_out(z).reshape(b, p, self.num_classes), t_feat
@@ -194,5 +205,15 @@ def count_params(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
-__all__ = ["VARIANTS", "PAPER_PARAMS", "ORTHO_WEIGHT", "ARCHS", "Arch", "PointNetSeg", "TNet",
-           "build", "count_params", "orthogonality_loss"]
+__all__ = [
+    "VARIANTS",
+    "PAPER_PARAMS",
+    "ORTHO_WEIGHT",
+    "ARCHS",
+    "Arch",
+    "PointNetSeg",
+    "TNet",
+    "build",
+    "count_params",
+    "orthogonality_loss",
+]

@@ -19,24 +19,31 @@ import polars as pl
 import yaml
 from mcap.writer import CompressionType, Writer
 
-from pipeline.io import write_parquet, write_text
-from pipeline.radar_mcap import POINTCLOUD2_MSGDEF
-
+from pipeline.core.io import write_parquet, write_text
+from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF
 
 FLOAT32 = 7
 # Padded point struct: xyz in a 16-byte block (as PCL's PointXYZ + EIGEN_ALIGN16), then the
 # radar fields, the whole struct padded to a multiple of 16 bytes.
 POINT_FIELDS: tuple[tuple[str, int], ...] = (
-    ("x", 0), ("y", 4), ("z", 8),
-    ("doppler", 16), ("power", 20), ("range", 24), ("alpha", 28), ("beta", 32),
+    ("x", 0),
+    ("y", 4),
+    ("z", 8),
+    ("doppler", 16),
+    ("power", 20),
+    ("range", 24),
+    ("alpha", 28),
+    ("beta", 32),
 )
 POINT_STEP = 48
-POINT_DTYPE = np.dtype({
-    "names": [n for n, _ in POINT_FIELDS],
-    "formats": ["<f4"] * len(POINT_FIELDS),
-    "offsets": [o for _, o in POINT_FIELDS],
-    "itemsize": POINT_STEP,
-})
+POINT_DTYPE = np.dtype(
+    {
+        "names": [n for n, _ in POINT_FIELDS],
+        "formats": ["<f4"] * len(POINT_FIELDS),
+        "offsets": [o for _, o in POINT_FIELDS],
+        "itemsize": POINT_STEP,
+    }
+)
 FRAME_ID = "radar"
 
 
@@ -70,7 +77,9 @@ class PointCloudMcapWriter:
         self._f = open(path, "wb")
         self._w = Writer(self._f, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
         self._w.start(profile="ros2", library="pipeline.simulate")
-        sid = self._w.register_schema("sensor_msgs/msg/PointCloud2", "ros2msg", POINTCLOUD2_MSGDEF.encode())
+        sid = self._w.register_schema(
+            "sensor_msgs/msg/PointCloud2", "ros2msg", POINTCLOUD2_MSGDEF.encode()
+        )
         self._ch = self._w.register_channel(topic, "cdr", sid)
         self._head, pos = _pointcloud_parts()
         # Stream position of `height` is `pos`; height, width, then the fields sequence.
@@ -102,18 +111,25 @@ class PointCloudMcapWriter:
         n = len(points)
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
         data = points.tobytes()
-        msg = b"".join((
-            b"\x00\x01\x00\x00",
-            struct.pack("<iI", sec, nsec),
-            self._head,
-            struct.pack("<II", 1, n),
-            self._fields,
-            struct.pack("<III", POINT_STEP, POINT_STEP * n, len(data)),
-            data,
-            b"\x01",  # is_dense
-        ))
-        self._w.add_message(self._ch, log_time=int(stamp_ns), data=msg, publish_time=int(stamp_ns),
-                            sequence=self._seq)
+        msg = b"".join(
+            (
+                b"\x00\x01\x00\x00",
+                struct.pack("<iI", sec, nsec),
+                self._head,
+                struct.pack("<II", 1, n),
+                self._fields,
+                struct.pack("<III", POINT_STEP, POINT_STEP * n, len(data)),
+                data,
+                b"\x01",  # is_dense
+            )
+        )
+        self._w.add_message(
+            self._ch,
+            log_time=int(stamp_ns),
+            data=msg,
+            publish_time=int(stamp_ns),
+            sequence=self._seq,
+        )
         self._seq += 1
 
     def close(self) -> None:
@@ -121,8 +137,13 @@ class PointCloudMcapWriter:
         self._f.close()
 
 
-def write_radar_mcap(path: Path, topic: str, frame_stamps_ns: np.ndarray, frame_of_point: np.ndarray,
-                     cols: dict[str, np.ndarray]) -> None:
+def write_radar_mcap(
+    path: Path,
+    topic: str,
+    frame_stamps_ns: np.ndarray,
+    frame_of_point: np.ndarray,
+    cols: dict[str, np.ndarray],
+) -> None:
     """Write every frame (empty ones too) of one recording; points sorted by frame already."""
     pts = np.zeros(len(frame_of_point), dtype=POINT_DTYPE)
     for name, _ in POINT_FIELDS:
@@ -131,24 +152,64 @@ def write_radar_mcap(path: Path, topic: str, frame_stamps_ns: np.ndarray, frame_
     w = PointCloudMcapWriter(path, topic)
     try:
         for k, stamp in enumerate(frame_stamps_ns.tolist()):
-            w.write(stamp, pts[bounds[k]:bounds[k + 1]])
+            w.write(stamp, pts[bounds[k] : bounds[k + 1]])
     finally:
         w.close()
 
 
 # The Airdata CSV export header (metric), as real exports spell it, leading spaces included.
 AIRDATA_HEADER: tuple[str, ...] = (
-    "time(millisecond)", "datetime(utc)", "latitude", "longitude", "height_above_takeoff(meters)",
-    "height_above_ground_at_drone_location(meters)", "ground_elevation_at_drone_location(meters)",
-    "altitude_above_seaLevel(meters)", "height_sonar(meters)", "speed(m/s)", "distance(meters)",
-    "mileage(meters)", "satellites", "gpslevel", "voltage(v)", "max_altitude(meters)",
-    "max_ascent(meters)", "max_speed(m/s)", "max_distance(meters)", " xSpeed(m/s)", " ySpeed(m/s)",
-    " zSpeed(m/s)", " compass_heading(degrees)", " pitch(degrees)", " roll(degrees)", "isPhoto",
-    "isVideo", "rc_elevator", "rc_aileron", "rc_throttle", "rc_rudder", "rc_elevator(percent)",
-    "rc_aileron(percent)", "rc_throttle(percent)", "rc_rudder(percent)", "gimbal_heading(degrees)",
-    "gimbal_pitch(degrees)", "gimbal_roll(degrees)", "battery_percent", "voltageCell1",
-    "voltageCell2", "voltageCell3", "voltageCell4", "voltageCell5", "voltageCell6", "current(A)",
-    "battery_temperature(c)", "altitude(meters)", "ascent(meters)", "flycStateRaw", "flycState",
+    "time(millisecond)",
+    "datetime(utc)",
+    "latitude",
+    "longitude",
+    "height_above_takeoff(meters)",
+    "height_above_ground_at_drone_location(meters)",
+    "ground_elevation_at_drone_location(meters)",
+    "altitude_above_seaLevel(meters)",
+    "height_sonar(meters)",
+    "speed(m/s)",
+    "distance(meters)",
+    "mileage(meters)",
+    "satellites",
+    "gpslevel",
+    "voltage(v)",
+    "max_altitude(meters)",
+    "max_ascent(meters)",
+    "max_speed(m/s)",
+    "max_distance(meters)",
+    " xSpeed(m/s)",
+    " ySpeed(m/s)",
+    " zSpeed(m/s)",
+    " compass_heading(degrees)",
+    " pitch(degrees)",
+    " roll(degrees)",
+    "isPhoto",
+    "isVideo",
+    "rc_elevator",
+    "rc_aileron",
+    "rc_throttle",
+    "rc_rudder",
+    "rc_elevator(percent)",
+    "rc_aileron(percent)",
+    "rc_throttle(percent)",
+    "rc_rudder(percent)",
+    "gimbal_heading(degrees)",
+    "gimbal_pitch(degrees)",
+    "gimbal_roll(degrees)",
+    "battery_percent",
+    "voltageCell1",
+    "voltageCell2",
+    "voltageCell3",
+    "voltageCell4",
+    "voltageCell5",
+    "voltageCell6",
+    "current(A)",
+    "battery_temperature(c)",
+    "altitude(meters)",
+    "ascent(meters)",
+    "flycStateRaw",
+    "flycState",
     "message",
 )
 
@@ -171,22 +232,30 @@ def write_airdata_csv(path: Path, cols: dict[str, np.ndarray | list]) -> None:
     tmp.replace(path)
 
 
-def write_labels_csv(path: Path, stamp_ns: np.ndarray, point: np.ndarray, label: np.ndarray) -> None:
-    df = pl.DataFrame({"stamp_ns": pl.Series(stamp_ns.astype(np.int64), dtype=pl.Int64),
-                       "point": pl.Series(point.astype(np.int32), dtype=pl.Int32),
-                       "label": pl.Series(list(label), dtype=pl.String)})
+def write_labels_csv(
+    path: Path, stamp_ns: np.ndarray, point: np.ndarray, label: np.ndarray
+) -> None:
+    df = pl.DataFrame(
+        {
+            "stamp_ns": pl.Series(stamp_ns.astype(np.int64), dtype=pl.Int64),
+            "point": pl.Series(point.astype(np.int32), dtype=pl.Int32),
+            "label": pl.Series(list(label), dtype=pl.String),
+        }
+    )
     tmp = path.with_suffix(".tmp")
     df.write_csv(tmp, line_terminator="\n")
     tmp.replace(path)
 
 
 def write_truth(path: Path, stamp_ns, point, label, obj) -> None:
-    df = pl.DataFrame({
-        "stamp_ns": pl.Series(np.asarray(stamp_ns, np.int64), dtype=pl.Int64),
-        "point": pl.Series(np.asarray(point, np.int32), dtype=pl.Int32),
-        "label": pl.Series(label, dtype=pl.String),
-        "object": pl.Series(obj, dtype=pl.String),
-    })
+    df = pl.DataFrame(
+        {
+            "stamp_ns": pl.Series(np.asarray(stamp_ns, np.int64), dtype=pl.Int64),
+            "point": pl.Series(np.asarray(point, np.int32), dtype=pl.Int32),
+            "label": pl.Series(label, dtype=pl.String),
+            "object": pl.Series(obj, dtype=pl.String),
+        }
+    )
     write_parquet(df, path)
 
 

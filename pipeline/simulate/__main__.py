@@ -1,3 +1,0 @@
-from pipeline.simulate.core import main
-
-main()
