@@ -33,7 +33,14 @@ from pipeline.core.campaign import load_campaign  # noqa: E402
 from pipeline.core.cli import stage_args
 from pipeline.core.io import read_table, reset_dir, write_json, write_text  # noqa: E402
 from pipeline.core.params import CharacteriseParams, load_params  # noqa: E402
-from pipeline.core.schema import CLASS_DISPLAY, CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY  # noqa: E402
+from pipeline.core.schema import (  # noqa: E402
+    CLASS_COLOURS,
+    CLASS_DISPLAY,
+    CLASS_IDS,
+    CLASS_NAMES,
+    DEFAULT_CLASS,
+    KEY,
+)
 
 LABELED = "processed/labeled/points"
 SYNC_POINTS = "processed/sync/points"
@@ -41,13 +48,6 @@ POSES = "processed/ingest/poses"
 OUT_DIR = "reports/characterisation"
 # Returns closer than this fraction of the class's max range count as "short range".
 SHORT_RANGE_FRACTION = 0.5
-COLOURS = {
-    "ground": "#b0b0b0",
-    "m300": "#d62728",
-    "airplane": "#1f77b4",
-    "mini": "#ff7f0e",
-    "infrastructure": "#2ca02c",
-}
 N_POWER_BANDS = 4
 MAX_TRACK_GAP_S = 1.0
 DPI = 90
@@ -251,7 +251,7 @@ def detection_area_figure(data: dict[str, dict], p: CharacteriseParams, path: Pa
         for i, (plane, ang) in enumerate((("azimuth", d["az"]), ("elevation", d["el"]))):
             ax = axes[i, j]
             b = boundary(ang, d["r"], p.angle_bin_deg)
-            _fan(ax, ang, d["r"], b, COLOURS[c], CLASS_DISPLAY[c])
+            _fan(ax, ang, d["r"], b, CLASS_COLOURS[c], CLASS_DISPLAY[c])
             ax.scatter([0], [0], marker="^", c="m", s=40, zorder=5, label="radar")
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_xlabel("forward (m)")
@@ -337,7 +337,7 @@ def recording_figure(
             e[sel],
             n[sel],
             s=1.5 if c == DEFAULT_CLASS else 4,
-            c=COLOURS[c],
+            c=CLASS_COLOURS[c],
             alpha=0.5 if c == DEFAULT_CLASS else 0.9,
             linewidths=0,
             rasterized=True,
@@ -394,7 +394,7 @@ def recording_figure(
             edges[:-1],
             np.where(hcount > 0, hcount, np.nan),
             where="post",
-            color=COLOURS[c],
+            color=CLASS_COLOURS[c],
             lw=1.0,
             label=CLASS_DISPLAY[c],
         )

@@ -30,7 +30,7 @@ from tqdm import tqdm  # noqa: E402
 from pipeline.core import metrics as M  # noqa: E402
 from pipeline.core.io import reset_dir, write_json, write_text  # noqa: E402
 from pipeline.core.params import EvaluateParams, load_params  # noqa: E402
-from pipeline.core.schema import CLASS_DISPLAY, CLASS_NAMES, FEATURES, NUM_CLASSES  # noqa: E402
+from pipeline.core.schema import CLASS_COLOURS, CLASS_DISPLAY, CLASS_NAMES, FEATURES, NUM_CLASSES  # noqa: E402
 
 MODEL_NAMES: tuple[str, ...] = ("pointnet", "random_forest", "xgboost")
 MODEL_DISPLAY = {"pointnet": "PointNet", "random_forest": "Random Forest", "xgboost": "XGBoost"}
@@ -39,14 +39,6 @@ PROTOCOL_FILES = {"all_returns": "val_all.npz", "sampled": "val.npz"}
 PROTOCOL_TEXT = {
     "all_returns": "every validation return scored once (val_all.npz)",
     "sampled": "the packed points of each window, as the paper (val.npz; repeats count)",
-}
-# Fixed class colours shared by every figure (ground grey, infrastructure brown).
-CLASS_COLOURS = {
-    "ground": "#9e9e9e",
-    "m300": "#1f77b4",
-    "airplane": "#d62728",
-    "mini": "#ff7f0e",
-    "infrastructure": "#8c564b",
 }
 WINDOW_KEYS = ("features", "labels", "point_index")
 

@@ -21,6 +21,23 @@ CLASS_DISPLAY: dict[str, str] = {
     "infrastructure": "Infrastructure",
 }
 
+# Fixed class colours (hex sRGB) for every figure, table and review export: a class looks the
+# same everywhere (ground grey, infrastructure brown).
+CLASS_COLOURS: dict[str, str] = {
+    "ground": "#9e9e9e",
+    "m300": "#1f77b4",
+    "airplane": "#d62728",
+    "mini": "#ff7f0e",
+    "infrastructure": "#8c564b",
+}
+
+
+def class_rgb(name: str) -> tuple[int, int, int]:
+    """A class colour as 8-bit (r, g, b)."""
+    h = CLASS_COLOURS[name].lstrip("#")
+    return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)
+
+
 # Label sources, in the order they are reported.
 LABEL_SOURCES: tuple[str, ...] = ("default", "auto_gps", "region", "manual")
 
