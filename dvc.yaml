@@ -81,7 +81,7 @@ stages:
     params:
       - data
       - sync
-      - label_gps
+      - gate
     outs:
       - processed/sync/points
       - reports/data/sync.json:
@@ -98,7 +98,7 @@ stages:
       - ${data.campaign}/campaign.yaml
     params:
       - data
-      - label_gps
+      - gate
     outs:
       - processed/labels/gps.parquet
       - reports/labels/gps.json:

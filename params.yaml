@@ -16,7 +16,7 @@ sync:
   max_gap_s: 1.0
   estimate_offset: false
   offset_search_s: 1.5
-label_gps:
+gate:
   range_accuracy_m: 0.3
   azimuth_accuracy_deg: 1.0
   elevation_accuracy_deg: 1.0

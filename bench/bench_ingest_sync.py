@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pipeline.core.campaign import load_campaign  # noqa: E402
-from pipeline.core.params import LabelGpsParams, SyncParams  # noqa: E402
+from pipeline.core.params import GateParams, SyncParams  # noqa: E402
 
 PAPER = Path("/work/sim_paper/simulated")
 SYNTH = Path("/tmp/ingest_sync_bench/campaign")
@@ -199,7 +199,7 @@ def main() -> None:
             rep = run_ingest(campaign, out)
             ingest_s = time.perf_counter() - t
             t = time.perf_counter()
-            srep = run_sync(campaign, out, sp, LabelGpsParams())
+            srep = run_sync(campaign, out, sp, GateParams())
             sync_s = time.perf_counter() - t
             runs.append(
                 (ingest_s, sync_s, floor_ingest(campaign, out, scratch), floor_sync(out, scratch))

@@ -27,10 +27,9 @@ from tqdm import tqdm
 
 from pipeline.core import geo
 from pipeline.core.campaign import Campaign, load_campaign
-from pipeline.core.cli import stage_args
+from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.flightlog import DROP_REASONS, read_flightlog
 from pipeline.core.io import reset_dir, write_json, write_parquet
-from pipeline.core.params import load_params
 from pipeline.core.radar_mcap import RadarFileError, RadarRecording, read_radar_mcap
 from pipeline.core.schema import POSE_COLUMNS, RADAR_FIELDS
 
@@ -244,17 +243,17 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
     return report
 
 
-def main(argv: list[str] | None = None) -> None:
-    args = stage_args(argv, "ingest", __doc__)
-    campaign_dir = (
-        args.campaign if args.campaign is not None else Path(load_params(args.params).data.campaign)
-    )
-    report = run_ingest(campaign_dir, args.out_root)
+def run(ctx: StageContext) -> None:
+    report = run_ingest(ctx.campaign, ctx.root)
     t = report["totals"]
     print(
         f"ingest: {t['recordings']} recordings, {t['frames']} frames, {t['points']} points "
         f"({t['points_in_files'] - t['points']} dropped), {t['log_rows_kept']} log rows kept"
     )
+
+
+def main(argv: list[str] | None = None) -> None:
+    stage_main("ingest", __doc__, run, argv, uses_campaign=True)
 
 
 if __name__ == "__main__":

@@ -1,152 +1,41 @@
 """Stage `label_gps`: the paper's GPS auto-labelling (inequality (1)) for every target drone.
 
-A return gets a target's class when its 3D distance to the target's time-synchronised
-GPS position is below ``gate_radius_m`` (pipeline/core/gate.py). Returns without a
-synchronised target pose (``<drone>_e`` null) are never labelled here. When a return falls
-inside the gates of two targets, the one it is relatively closer to (distance / gate) wins
-and the case is counted.
+A return gets a target's class when its 3D distance to the target's time-synchronised GPS
+position is below the gate radius (pipeline.core.gate, params `gate`); pipeline.core.gps_labels
+does the work.
 
-Output: processed/labels/gps.parquet (key + label int8, one row per labelled return),
+Outputs: processed/labels/gps.parquet (key + label int8, one row per labelled return),
 reports/labels/gps.json (counts).
 """
 
 from __future__ import annotations
 
-import sys
-from dataclasses import dataclass
-
-import numpy as np
-import polars as pl
-
-from pipeline.core.campaign import Campaign, load_campaign
-from pipeline.core.cli import stage_args
-from pipeline.core.gate import gate_radius_m
+from pipeline.core import paths
+from pipeline.core.campaign import load_campaign
+from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.gps_labels import check_target_logs, label_gps, targets_from_campaign
 from pipeline.core.io import read_table, write_json, write_parquet
-from pipeline.core.params import LabelGpsParams, load_params
-from pipeline.core.schema import CLASS_IDS, KEY, KEY_DTYPES
-
-SYNC_POINTS = "processed/sync/points"
-POSES = "processed/ingest/poses"
-OUT = "processed/labels/gps.parquet"
-REPORT = "reports/labels/gps.json"
+from pipeline.core.schema import KEY
 
 
-class LabelGpsError(ValueError):
-    """Inputs that do not let label_gps do its job (missing target logs, missing columns)."""
-
-
-@dataclass(frozen=True)
-class Target:
-    drone: str
-    class_id: int
-    dims_lwh_m: tuple[float, float, float]
-
-
-def targets_from_campaign(campaign: Campaign) -> list[Target]:
-    """The campaign's role: target drones, in campaign.yaml order."""
-    return [
-        Target(name, CLASS_IDS[d.class_], (d.dims_m.l, d.dims_m.w, d.dims_m.h))
-        for name, d in campaign.targets.items()
-    ]
-
-
-def check_target_logs(targets: list[Target], pose_drones: set[str], campaign_dir: str = "") -> None:
-    """A target declared in campaign.yaml must have flight-log rows in processed/ingest/poses."""
-    missing = [t.drone for t in targets if t.drone not in pose_drones]
-    if missing:
-        where = f"{campaign_dir}/" if campaign_dir else ""
-        raise LabelGpsError(
-            f"{where}campaign.yaml declares role: target drone(s) {missing} but no flight-log rows "
-            f"were ingested for them (expected CSV files in "
-            f"{', '.join(f'{where}flightlogs/{m}/' for m in missing)}); add the logs or remove "
-            f"the drone from campaign.yaml"
-        )
-
-
-def label_gps(
-    points: pl.DataFrame, targets: list[Target], p: LabelGpsParams, source: str = SYNC_POINTS
-) -> tuple[pl.DataFrame, dict]:
-    """Labels of the returns within a target's gate: (key + label int8 sorted by key, stats)."""
-    need = [*KEY, "e", "n", "u", "range_m"]
-    for t in targets:
-        need += [f"{t.drone}_e", f"{t.drone}_n", f"{t.drone}_u"]
-    missing = [c for c in need if c not in points.columns]
-    if missing:
-        raise LabelGpsError(
-            f"{source}: missing columns {missing} (expected sync's output with "
-            f"<drone>_e/_n/_u for every target drone)"
-        )
-
-    n = points.height
-    e, nn, u, rng = (_f64(points[c]) for c in ("e", "n", "u", "range_m"))
-    best_ratio = np.full(n, np.inf)
-    best_label = np.full(n, -1, dtype=np.int8)
-    n_gated = np.zeros(n, dtype=np.int16)
-    stats: dict = {"returns": n, "targets": {}}
-    for t in targets:
-        te, tn, tu = (_f64(points[f"{t.drone}_{c}"]) for c in "enu")  # null -> nan
-        has_pose = np.isfinite(te) & np.isfinite(tn) & np.isfinite(tu) & np.isfinite(e)
-        dist = np.sqrt((e - te) ** 2 + (nn - tn) ** 2 + (u - tu) ** 2)
-        gate = gate_radius_m(
-            rng,
-            t.dims_lwh_m,
-            p.range_accuracy_m,
-            p.azimuth_accuracy_deg,
-            p.elevation_accuracy_deg,
-            p.epsilon_m,
-        )
-        with np.errstate(invalid="ignore"):
-            inside = has_pose & (dist < gate)
-            ratio = np.where(inside, dist / gate, np.inf)
-        n_gated += inside
-        better = ratio < best_ratio
-        best_ratio = np.where(better, ratio, best_ratio)
-        best_label = np.where(better, np.int8(t.class_id), best_label)
-        stats["targets"][t.drone] = {
-            "class_id": t.class_id,
-            "returns_with_pose": int(has_pose.sum()),
-            "returns_without_pose": int(n - has_pose.sum()),
-            "labelled": int(inside.sum()),
-        }
-    labelled = best_label >= 0
-    stats["labelled"] = int(labelled.sum())
-    stats["in_several_gates"] = int((n_gated > 1).sum())
-    out = (
-        points.select(KEY)
-        .with_columns(label=pl.Series(best_label, dtype=pl.Int8))
-        .filter(pl.Series(labelled))
-        .cast(KEY_DTYPES)
-        .sort(list(KEY))
-    )
-    return out, stats
-
-
-def _f64(s: pl.Series) -> np.ndarray:
-    return s.cast(pl.Float64).fill_null(np.nan).to_numpy()
-
-
-def empty_labels() -> pl.DataFrame:
-    return pl.DataFrame(schema={**KEY_DTYPES, "label": pl.Int8})
-
-
-def main(argv: list[str] | None = None) -> None:
-    args = stage_args(argv, "label_gps", __doc__)
-    params = load_params(args.params)
-    campaign_dir = str(args.campaign or params.data.campaign)
-    root = args.out_root
-    campaign = load_campaign(campaign_dir)
-    targets = targets_from_campaign(campaign)
-    pose_drones = set(read_table(root / POSES, columns=["drone"])["drone"].unique().to_list())
-    check_target_logs(targets, pose_drones, campaign_dir)
+def run(ctx: StageContext) -> None:
+    campaign_dir = str(ctx.campaign)
+    targets = targets_from_campaign(load_campaign(campaign_dir))
+    poses = read_table(ctx.path(paths.INGEST_POSES), columns=["drone"])
+    check_target_logs(targets, set(poses["drone"].unique().to_list()), campaign_dir)
     cols = [*KEY, "e", "n", "u", "range_m"] + [f"{t.drone}_{c}" for t in targets for c in "enu"]
-    points = read_table(root / SYNC_POINTS, columns=cols)
-    out, stats = label_gps(points, targets, params.label_gps)
-    stats["params"] = params.label_gps.model_dump()
-    write_parquet(out, root / OUT)
-    write_json(stats, root / REPORT)
+    points = read_table(ctx.path(paths.SYNC_POINTS), columns=cols)
+    out, stats = label_gps(points, targets, ctx.params.gate)
+    stats["params"] = ctx.params.gate.model_dump()
+    write_parquet(out, ctx.path(paths.GPS_LABELS))
+    write_json(stats, ctx.path(paths.GPS_REPORT))
     per_target = ", ".join(f"{k}: {v['labelled']}" for k, v in stats["targets"].items())
     print(f"label_gps: {stats['labelled']} of {stats['returns']} returns labelled ({per_target})")
 
 
+def main(argv: list[str] | None = None) -> None:
+    stage_main("label_gps", __doc__, run, argv, uses_campaign=True)
+
+
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

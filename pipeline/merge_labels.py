@@ -1,375 +1,47 @@
 """Stage `merge_labels`: one final label per ingested return.
 
-Sources: ``manual`` (``<campaign>/labels/<recording>.csv``, validated per the contract),
-``auto_gps`` (label_gps) and ``region`` (label_region); ``merge_labels.precedence`` says
-which wins; a return no source labels keeps the default class ``ground`` with source
-``default``. A source left out of the precedence list is not used (its labels are counted).
-Two sources disagreeing on a return is a conflict, counted per pair of sources.
+Sources: ``manual`` (``<campaign>/labels/<recording>.csv``), ``auto_gps`` (label_gps) and
+``region`` (label_region); ``merge_labels.precedence`` says which wins; a return no source
+labels keeps the default class ``ground`` (source ``default``). Two sources disagreeing on a
+return is a conflict, counted per pair of sources. The work is pipeline.core.merge.
 
-Every table is matched to the ingested returns through ``KeyIndex`` (row numbers by binary
-search on the sorted keys) rather than hash joins: the stage handles a million returns in
-about a second.
-
-Outputs: processed/labeled/points/<recording>.parquet (every ingested return once, sorted
-by key), reports/labels/dataset.{md,json} and, where ``<campaign>/truth/`` exists,
-reports/labels/quality.{md,json} (pipeline/core/label_report.py).
+Outputs: processed/labeled/points/<recording>.parquet (every ingested return once, sorted by
+key), reports/labels/dataset.{md,json} and, where ``<campaign>/truth/`` exists,
+reports/labels/quality.{md,json}.
 """
 
 from __future__ import annotations
 
-import sys
-from itertools import combinations
-from pathlib import Path
-
-import numpy as np
-import polars as pl
-
-from pipeline.core import label_report
-from pipeline.core.cli import stage_args
+from pipeline.core import label_report, paths
+from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import read_table, reset_dir, write_json, write_parquet, write_text
-from pipeline.core.params import MergeLabelsParams, load_params
-from pipeline.core.schema import (
-    CLASS_IDS,
-    CLASS_NAMES,
-    DEFAULT_CLASS,
-    KEY,
-    KEY_DTYPES,
-    LABEL_SOURCES,
+from pipeline.core.merge import (
+    CARRIED,
+    attach_positions,
+    load_manual_labels,
+    load_truth,
+    merge_labels,
+    output_columns,
+    sort_by_key,
 )
-
-INGEST_POINTS = "processed/ingest/points"
-SYNC_POINTS = "processed/sync/points"
-GPS_LABELS = "processed/labels/gps.parquet"
-REGION_LABELS = "processed/labels/region.parquet"
-OUT_DIR = "processed/labeled/points"
-REPORT_DIR = "reports/labels"
-CARRIED = ("x", "y", "z", "doppler", "power", "range_m", "azimuth_deg", "elevation_deg")
-SOURCES = tuple(s for s in LABEL_SOURCES if s != "default")  # auto_gps, region, manual
-MAX_ROWS_SHOWN = 5
+from pipeline.core.schema import KEY
 
 
-class LabelFileError(ValueError):
-    """A labels/*.csv, truth/*.parquet or label table that does not follow the contract."""
-
-
-class KeyIndex:
-    """Row numbers of keys in a key-sorted table of returns, by binary search.
-
-    Within a recording, (stamp_ns - first stamp) * M + point is strictly increasing in key
-    order (M = 1 + the largest point index), so one ``np.searchsorted`` per recording
-    finds every key.
-    """
-
-    def __init__(self, keys: pl.DataFrame):
-        rec = keys["recording"]
-        self.n = keys.height
-        self.stamp = keys["stamp_ns"].cast(pl.Int64).to_numpy()
-        self.point = keys["point"].cast(pl.Int64).to_numpy()
-        change = np.flatnonzero(rec.ne(rec.shift(1)).fill_null(True).to_numpy())
-        ends = np.r_[change[1:], self.n]
-        self.recordings = rec.gather(change).to_list()
-        if self.recordings != sorted(set(self.recordings)):
-            raise ValueError("KeyIndex needs a table sorted by key (recording, stamp_ns, point)")
-        self.bounds = {r: (int(a), int(b)) for r, a, b in zip(self.recordings, change, ends)}
-        self.mult = int(self.point.max()) + 1 if self.n else 1
-        self.codes = {}
-        for r, (a, b) in self.bounds.items():
-            code = self._code(self.stamp[a:b], self.point[a:b], int(self.stamp[a]), self.mult)
-            if code.size > 1 and not (np.diff(code) > 0).all():
-                raise ValueError(
-                    f"KeyIndex: recording {r!r} is not sorted by (stamp_ns, point) "
-                    f"or holds duplicate keys"
-                )
-            self.codes[r] = code
-
-    @staticmethod
-    def _code(stamp: np.ndarray, point: np.ndarray, s0: int, mult: int) -> np.ndarray:
-        rel = stamp - s0
-        if rel.size and int(rel.max()) >= (2**62) // mult:
-            raise ValueError("KeyIndex: recording too long for the packed key")
-        return rel * mult + point
-
-    def rows(self, other: pl.DataFrame) -> np.ndarray:
-        """Row number of each key of ``other`` (-1 where no return has that key)."""
-        out = np.full(other.height, -1, dtype=np.int64)
-        if other.height == 0:
-            return out
-        stamp = other["stamp_ns"].cast(pl.Int64).to_numpy()
-        point = other["point"].cast(pl.Int64).to_numpy()
-        rec = other["recording"]
-        for r in rec.unique().to_list():
-            if r not in self.bounds:
-                continue
-            idx = np.flatnonzero((rec == r).to_numpy())
-            a, b = self.bounds[r]
-            s, p = stamp[idx], point[idx]
-            ok = (s >= self.stamp[a]) & (s <= self.stamp[b - 1]) & (p >= 0) & (p < self.mult)
-            code = self._code(
-                np.where(ok, s, self.stamp[a]), np.where(ok, p, 0), int(self.stamp[a]), self.mult
-            )
-            table = self.codes[r]
-            pos = np.clip(np.searchsorted(table, code), 0, table.size - 1)
-            hit = ok & (table[pos] == code)
-            out[idx[hit]] = a + pos[hit]
-        return out
-
-
-def sort_by_key(df: pl.DataFrame) -> tuple[pl.DataFrame, KeyIndex]:
-    """``df`` sorted by key (no work when it already is) and its KeyIndex."""
-    try:
-        return df, KeyIndex(df.select(KEY))
-    except ValueError:
-        df = df.sort(list(KEY))
-        return df, KeyIndex(df.select(KEY))
-
-
-def _rows(lines: np.ndarray) -> str:
-    shown = ", ".join(str(int(v)) for v in lines[:MAX_ROWS_SHOWN])
-    more = f" (and {lines.size - MAX_ROWS_SHOWN} more)" if lines.size > MAX_ROWS_SHOWN else ""
-    return f"{shown}{more}"
-
-
-def parse_manual_labels(raw: pl.DataFrame, recording: str, file: str) -> tuple[pl.DataFrame, dict]:
-    """Validate one manual label file read as strings: key + label (int8) + CSV line, and counts.
-
-    Errors name the file and the first offending CSV lines (line 1 is the header). Whether
-    the keys match returns is checked against the ingested returns by ``load_manual_labels``.
-    """
-    missing = [c for c in ("stamp_ns", "point", "label") if c not in raw.columns]
-    if missing:
-        raise LabelFileError(
-            f"{file}: missing column(s) {missing}; expected header `stamp_ns,point,label`"
-        )
-    df = raw.select("stamp_ns", "point", "label").with_row_index("line", offset=2)
-    typed = df.with_columns(
-        pl.col("stamp_ns").str.strip_chars().cast(pl.Int64, strict=False).alias("stamp_ns_i"),
-        pl.col("point").str.strip_chars().cast(pl.Int32, strict=False).alias("point_i"),
-        pl.col("label").str.strip_chars().alias("label_s"),
-    )
-    bad_int = typed.filter(pl.col("stamp_ns_i").is_null() | pl.col("point_i").is_null())
-    if bad_int.height:
-        first = bad_int.select("stamp_ns", "point", "label").row(0, named=True)
-        raise LabelFileError(
-            f"{file}: line(s) {_rows(bad_int['line'].to_numpy())}: stamp_ns and "
-            f"point must be integers (first: {first})"
-        )
-    unknown = typed.filter(
-        ~pl.col("label_s").is_in(list(CLASS_NAMES)) | pl.col("label_s").is_null()
-    )
-    if unknown.height:
-        names = unknown["label_s"].unique(maintain_order=True).to_list()[:MAX_ROWS_SHOWN]
-        raise LabelFileError(
-            f"{file}: line(s) {_rows(unknown['line'].to_numpy())}: unknown class "
-            f"name(s) {names}; expected one of {list(CLASS_NAMES)}"
-        )
-    typed = typed.select(
-        "line",
-        pl.lit(recording).alias("recording"),
-        pl.col("stamp_ns_i").alias("stamp_ns"),
-        pl.col("point_i").alias("point"),
-        pl.col("label_s").replace_strict(CLASS_IDS, return_dtype=pl.Int8).alias("label"),
-    )
-    per_key = typed.group_by("stamp_ns", "point").agg(
-        pl.col("label").n_unique().alias("n_classes"), pl.col("line")
-    )
-    clash = per_key.filter(pl.col("n_classes") > 1)
-    if clash.height:
-        lines = np.sort(clash.explode("line")["line"].to_numpy())
-        raise LabelFileError(
-            f"{file}: line(s) {_rows(lines)}: the same point is labelled with different classes"
-        )
-    out = (
-        typed.unique(["stamp_ns", "point"], keep="first", maintain_order=True)
-        .cast(KEY_DTYPES)
-        .sort(list(KEY))
-    )
-    return out, {
-        "rows": raw.height,
-        "labelled": out.height,
-        "duplicate_rows_same_class": raw.height - out.height,
-    }
-
-
-def load_manual_labels(campaign_dir: str | Path, index: KeyIndex) -> tuple[pl.DataFrame, dict]:
-    """Every labels/*.csv of the campaign, validated, as key + label + row (in ``index``)."""
-    frames, stats = [], {}
-    for path in sorted(Path(campaign_dir, "labels").glob("*.csv")):
-        recording = path.stem
-        try:
-            raw = pl.read_csv(path, infer_schema=False)
-        except Exception as exc:  # polars raises ComputeError/NoDataError for broken CSV
-            raise LabelFileError(f"{path}: not a readable CSV: {exc}") from None
-        if raw.height and recording not in index.bounds:
-            raise LabelFileError(
-                f"{path}: line(s) 2..{raw.height + 1}: no ingested recording "
-                f"named {recording!r} (the file stem must be the MCAP stem)"
-            )
-        df, s = parse_manual_labels(raw, recording, str(path))
-        rows = index.rows(df)
-        if (rows < 0).any():
-            bad = df.filter(pl.Series(rows < 0)).sort("line")
-            first = bad.row(0, named=True)
-            raise LabelFileError(
-                f"{path}: line(s) {_rows(bad['line'].to_numpy())}: key(s) match no ingested "
-                f"return of recording {recording!r} (first: stamp_ns={first['stamp_ns']}, "
-                f"point={first['point']})"
-            )
-        frames.append(df.with_columns(pl.Series("row", rows)))
-        stats[recording] = s
-    if not frames:
-        return pl.DataFrame(schema={**KEY_DTYPES, "label": pl.Int8, "row": pl.Int64}), stats
-    return pl.concat(frames, how="vertical_relaxed").drop("line"), stats
-
-
-def load_truth(campaign_dir: str | Path) -> pl.DataFrame | None:
-    """truth/<recording>.parquet as key + truth (int8), or None when the campaign has none."""
-    folder = Path(campaign_dir, "truth")
-    files = sorted(folder.glob("*.parquet")) if folder.is_dir() else []
-    if not files:
-        return None
-    frames = []
-    for path in files:
-        t = pl.read_parquet(path, columns=["stamp_ns", "point", "label"])
-        bad = np.flatnonzero(~t["label"].is_in(list(CLASS_NAMES)).to_numpy())
-        if bad.size:
-            raise LabelFileError(
-                f"{path}: rows {_rows(bad)}: unknown class {t['label'][int(bad[0])]!r}; "
-                f"expected one of {list(CLASS_NAMES)}"
-            )
-        frames.append(
-            t.select(
-                pl.lit(path.stem).alias("recording"),
-                "stamp_ns",
-                "point",
-                pl.col("label").replace_strict(CLASS_IDS, return_dtype=pl.Int8).alias("truth"),
-            ).cast(KEY_DTYPES)
-        )
-    return pl.concat(frames)
-
-
-def _scatter(index: KeyIndex, table: pl.DataFrame, column: str, name: str) -> np.ndarray:
-    """``table[column]`` placed at its keys' rows (-1 elsewhere); every key must be a return."""
-    rows = table["row"].to_numpy() if "row" in table.columns else index.rows(table)
-    if (rows < 0).any():
-        first = table.filter(pl.Series(rows < 0)).select(KEY).row(0)
-        raise LabelFileError(
-            f"{name}: {int((rows < 0).sum())} key(s) match no ingested return (first: {first})"
-        )
-    if np.bincount(rows, minlength=index.n).max(initial=0) > 1:
-        raise LabelFileError(f"{name}: duplicated keys")
-    out = np.full(index.n, -1, dtype=np.int8)
-    out[rows] = table[column].cast(pl.Int8).to_numpy()
-    return out
-
-
-def _nullable(name: str, values: np.ndarray) -> pl.Series:
-    s = pl.Series(name, values, dtype=pl.Int8)
-    return pl.select(pl.when(s >= 0).then(s).alias(name)).to_series()
-
-
-def merge_labels(
-    points: pl.DataFrame,
-    sources: dict[str, pl.DataFrame],
-    p: MergeLabelsParams,
-    truth: pl.DataFrame | None = None,
-    index: KeyIndex | None = None,
-) -> tuple[pl.DataFrame, dict]:
-    """Final label per return of ``points`` (sorted by key on output).
-
-    ``sources`` maps source name -> key + label (+ optional ``row`` from load_manual_labels).
-    Returns the frame with ``label``, ``label_source``, the per-source columns
-    ``label_<source>`` (null where the source says nothing; ``truth`` when given), and the
-    conflict counts. ``index``: the KeyIndex of ``points`` when they are already key-sorted.
-    """
-    df, index = (points, index) if index is not None else sort_by_key(points)
-    per_source = {}
-    for name in SOURCES:
-        src = sources.get(name)
-        if src is None or src.height == 0:
-            per_source[name] = np.full(df.height, -1, dtype=np.int8)
-        else:
-            per_source[name] = _scatter(index, src, "label", f"{name} labels")
-    final = np.full(df.height, CLASS_IDS[DEFAULT_CLASS], dtype=np.int8)
-    source_code = np.zeros(df.height, dtype=np.int8)  # index into LABEL_SOURCES
-    for s in reversed(p.precedence):  # highest precedence last
-        has = per_source[s] >= 0
-        final[has] = per_source[s][has]
-        source_code[has] = LABEL_SOURCES.index(s)
-    cols = [_nullable(f"label_{s}", per_source[s]) for s in SOURCES]
-    cols += [
-        pl.Series("label", final, dtype=pl.Int8),
-        pl.Series("label_source", source_code).replace_strict(
-            dict(enumerate(LABEL_SOURCES)), return_dtype=pl.String
-        ),
-    ]
-    if truth is not None:
-        rows = index.rows(truth)
-        t = np.full(df.height, -1, dtype=np.int8)
-        t[rows[rows >= 0]] = truth["truth"].to_numpy()[rows >= 0]
-        cols.append(_nullable("truth", t))
-    df = df.with_columns(cols)
-
-    conflicts, agreements = {}, {}
-    for a, b in combinations(SOURCES, 2):
-        la, lb = per_source[a], per_source[b]
-        both = (la >= 0) & (lb >= 0)
-        conflicts[f"{a}|{b}"] = int((both & (la != lb)).sum())
-        agreements[f"{a}|{b}"] = int((both & (la == lb)).sum())
-    unused = {s: int((per_source[s] >= 0).sum()) for s in SOURCES if s not in p.precedence}
-    stats = {
-        "conflicts": conflicts,
-        "agreements": agreements,
-        "labels_of_unused_sources": unused,
-        "precedence": list(p.precedence),
-    }
-    if truth is not None:
-        stats["truth_rows_matching_no_return"] = int((rows < 0).sum())
-    return df, stats
-
-
-def attach_positions(
-    points: pl.DataFrame, sync: pl.DataFrame, index: KeyIndex | None = None
-) -> pl.DataFrame:
-    """Add sync's e, n, u to the (key-sorted) ingested returns; null where sync has no row."""
-    keys = list(KEY)
-    if sync.height == points.height and sync.select(keys).equals(points.select(keys)):
-        return points.with_columns(sync.select("e", "n", "u"))  # the usual case: same rows
-    rows = (index or KeyIndex(points.select(keys))).rows(sync)
-    if (rows < 0).any():
-        raise LabelFileError(
-            f"{SYNC_POINTS}: {int((rows < 0).sum())} rows with keys that match no "
-            f"ingested return (first: {sync.filter(pl.Series(rows < 0)).select(keys).row(0)})"
-        )
-    out = {}
-    for c in ("e", "n", "u"):
-        v = np.full(points.height, np.nan)
-        v[rows] = sync[c].cast(pl.Float64).fill_null(np.nan).to_numpy()
-        out[c] = pl.Series(c, v).fill_nan(None).cast(sync.schema[c])
-    return points.with_columns(**out)
-
-
-def output_columns() -> list[str]:
-    return [*KEY, *CARRIED, "e", "n", "u", "label", "label_source"]
-
-
-def main(argv: list[str] | None = None) -> None:
-    args = stage_args(argv, "merge_labels", __doc__)
-    params = load_params(args.params)
-    campaign_dir = str(args.campaign or params.data.campaign)
-    root = args.out_root
-    points, index = sort_by_key(read_table(root / INGEST_POINTS, columns=[*KEY, *CARRIED]))
-    sync = read_table(root / SYNC_POINTS, columns=[*KEY, "e", "n", "u"])
+def run(ctx: StageContext) -> None:
+    params, campaign_dir = ctx.params, str(ctx.campaign)
+    points, index = sort_by_key(read_table(ctx.path(paths.INGEST_POINTS), columns=[*KEY, *CARRIED]))
+    sync = read_table(ctx.path(paths.SYNC_POINTS), columns=[*KEY, "e", "n", "u"])
     points = attach_positions(points, sync, index)
     manual, manual_stats = load_manual_labels(campaign_dir, index)
     sources = {
-        "auto_gps": read_table(root / GPS_LABELS),
-        "region": read_table(root / REGION_LABELS),
+        "auto_gps": read_table(ctx.path(paths.GPS_LABELS)),
+        "region": read_table(ctx.path(paths.REGION_LABELS)),
         "manual": manual,
     }
     truth = load_truth(campaign_dir)
     df, merge_stats = merge_labels(points, sources, params.merge_labels, truth, index)
 
-    out_dir = reset_dir(root / OUT_DIR)
+    out_dir = reset_dir(ctx.path(paths.LABELED_POINTS))
     cols = output_columns()
     for rec, (a, b) in index.bounds.items():
         write_parquet(df.slice(a, b - a).select(cols), out_dir / f"{rec}.parquet")
@@ -378,16 +50,20 @@ def main(argv: list[str] | None = None) -> None:
     dataset.update(merge_stats)
     dataset["manual_files"] = manual_stats
     dataset["returns_without_position"] = int(df["e"].is_null().sum())
-    write_json(dataset, root / REPORT_DIR / "dataset.json")
-    write_text(label_report.dataset_markdown(dataset), root / REPORT_DIR / "dataset.md")
+    write_json(dataset, ctx.path(paths.DATASET_JSON))
+    write_text(label_report.dataset_markdown(dataset), ctx.path(paths.DATASET_MD))
     quality = label_report.quality_summary(df) if truth is not None else {"truth_available": 0}
-    write_json(quality, root / REPORT_DIR / "quality.json")
-    write_text(label_report.quality_markdown(quality), root / REPORT_DIR / "quality.md")
+    write_json(quality, ctx.path(paths.QUALITY_JSON))
+    write_text(label_report.quality_markdown(quality), ctx.path(paths.QUALITY_MD))
     print(
         f"merge_labels: {df.height} returns, sources {dataset['label_sources']}, "
         f"conflicts {merge_stats['conflicts']}"
     )
 
 
+def main(argv: list[str] | None = None) -> None:
+    stage_main("merge_labels", __doc__, run, argv, uses_campaign=True)
+
+
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main()

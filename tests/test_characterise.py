@@ -2,6 +2,7 @@
 characterisation end to end on a small synthetic campaign (no simulator needed)."""
 
 import json
+import re
 
 import numpy as np
 import polars as pl
@@ -9,7 +10,7 @@ import pytest
 import yaml
 
 from pipeline import characterise, label_gps, label_region, merge_labels
-from pipeline.characterise import (
+from pipeline.core.characterisation import (
     boundary,
     classes_to_characterise,
     coverage,
@@ -270,8 +271,12 @@ def test_label_stages_and_characterise_end_to_end(tmp_path, monkeypatch):
     assert "recording_rec1.png" in open("reports/characterisation/README.md").read()
 
 
-def test_label_gps_target_without_logs_fails_naming_it(tmp_path, monkeypatch):
+def test_label_gps_target_without_logs_fails_naming_it(tmp_path, monkeypatch, capsys):
     build_campaign(tmp_path, with_target_logs=False)
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(label_gps.LabelGpsError, match=r"\['m300'\].*raw/c/flightlogs/m300/"):
+    with pytest.raises(SystemExit) as exc:
         label_gps.main([])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("label_gps: ") and "Traceback" not in err
+    assert re.search(r"\['m300'\].*raw/c/flightlogs/m300/", err), err

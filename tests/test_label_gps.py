@@ -3,12 +3,12 @@ import polars as pl
 import pytest
 
 from pipeline.core.gate import gate_radius_m
-from pipeline.core.params import LabelGpsParams
-from pipeline.label_gps import LabelGpsError, Target, check_target_logs, label_gps
+from pipeline.core.gps_labels import LabelGpsError, Target, check_target_logs, label_gps
+from pipeline.core.params import GateParams
 
 M300 = Target("m300", 1, (0.81, 0.67, 0.43))
 OTHER = Target("other", 3, (0.25, 0.29, 0.06))
-P = LabelGpsParams(
+P = GateParams(
     range_accuracy_m=0.3, azimuth_accuracy_deg=1.0, elevation_accuracy_deg=1.0, epsilon_m=1.5
 )
 
@@ -49,7 +49,7 @@ def test_gate_boundary_inside_and_outside():
 def test_epsilon_widens_gate():
     df = frame([3.5])
     assert label_gps(df, [M300], P)[0].height == 0
-    wide = LabelGpsParams(epsilon_m=3.0)
+    wide = GateParams(epsilon_m=3.0)
     assert label_gps(df, [M300], wide)[0].height == 1
 
 

@@ -5,9 +5,7 @@ import polars as pl
 import pytest
 
 from pipeline.core import label_report
-from pipeline.core.params import MergeLabelsParams
-from pipeline.core.schema import KEY_DTYPES
-from pipeline.merge_labels import (
+from pipeline.core.merge import (
     KeyIndex,
     LabelFileError,
     attach_positions,
@@ -16,6 +14,8 @@ from pipeline.merge_labels import (
     merge_labels,
     parse_manual_labels,
 )
+from pipeline.core.params import MergeLabelsParams
+from pipeline.core.schema import KEY_DTYPES
 
 
 def ingest(recs=("a", "b"), n=6):

@@ -11,18 +11,18 @@ import yaml
 
 from pipeline.core import geo
 from pipeline.core.io import read_table
-from pipeline.core.params import LabelGpsParams, SyncParams
+from pipeline.core.params import GateParams, SyncParams
 from pipeline.core.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
-from pipeline.ingest import run_ingest
-from pipeline.sync import (
+from pipeline.core.synchronise import (
     Track,
     bracket,
     estimate_offset,
     host_pose,
     interp_position,
     returns_enu,
-    run_sync,
 )
+from pipeline.ingest import run_ingest
+from pipeline.sync import run_sync
 
 T0 = 1_781_431_200_000_000_000
 NS = 1_000_000_000
@@ -173,7 +173,7 @@ def test_estimate_offset_recovers_injected_offset_within_20ms(injected_s):
         rng_m,
         target,
         DIMS,
-        LabelGpsParams(),
+        GateParams(),
         centre_s=0.0,
         search_s=1.0,
         max_gap_s=1.0,
@@ -215,7 +215,7 @@ def test_estimate_offset_hovering_target_is_not_observable():
         *_returns(frames, host),
         still,
         DIMS,
-        LabelGpsParams(),
+        GateParams(),
         centre_s=0.1,
         search_s=1.0,
         max_gap_s=1.0,
@@ -307,7 +307,7 @@ def test_sync_end_to_end_with_offset_estimation(tmp_path):
         camp,
         out,
         SyncParams(max_gap_s=1.0, estimate_offset=True, offset_search_s=1.0),
-        LabelGpsParams(),
+        GateParams(),
     )
     est = report["offsets"]["m300"]
     assert abs(est["applied_s"] - injected) < 0.02, est
@@ -345,14 +345,12 @@ def test_sync_end_to_end_with_offset_estimation(tmp_path):
         camp,
         out,
         SyncParams(max_gap_s=1.0, estimate_offset=True, offset_search_s=1.0),
-        LabelGpsParams(),
+        GateParams(),
     )
     assert (out / "processed/sync/points/rec1.parquet").read_bytes() == first
 
     # Without estimation the configured offset (0) is applied.
-    report0 = run_sync(
-        camp, out, SyncParams(max_gap_s=1.0, estimate_offset=False), LabelGpsParams()
-    )
+    report0 = run_sync(camp, out, SyncParams(max_gap_s=1.0, estimate_offset=False), GateParams())
     assert (
         report0["offsets"]["m300"]["applied_s"] == 0.0
         and "estimate" not in report0["offsets"]["m300"]
@@ -374,7 +372,7 @@ def test_host_without_pitch_roll_is_taken_level_and_frames_share_a_pose():
     )
     tr = Track.from_poses(poses)
     assert not tr.pitch_roll_logged and np.all(tr.pitch == 0)
-    from pipeline.sync import frames_of
+    from pipeline.core.synchronise import frames_of
 
     stamps = np.array([NS // 2, NS // 2, NS // 4, NS // 2], dtype=np.int64)  # unsorted on purpose
     frames, idx, per_frame = frames_of(stamps)
@@ -426,6 +424,6 @@ def test_estimate_offset_recovers_injected_offset_on_simulated_campaign(
     campaign = tmp_path / "simulated"
     simulate(p.simulate, campaign, progress=False)
     run_ingest(campaign, tmp_path)
-    report = run_sync(campaign, tmp_path, p.sync, p.label_gps)
+    report = run_sync(campaign, tmp_path, p.sync, p.gate)
     applied = report["offsets"]["m300"]["applied_s"]
     assert abs(applied - (injected_s - latency_s)) < 0.020, report["offsets"]["m300"]

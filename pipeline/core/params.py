@@ -1,6 +1,6 @@
 """Typed, validated ``params.yaml``: one section per stage, one clear error per bad key.
 
-Each stage reads its own section: ``load_params().label_gps.epsilon_m``. Unknown keys are
+Each stage reads its own section: ``load_params().gate.epsilon_m``. Unknown keys are
 errors (a typo in a sweep must not silently fall back to a default).
 """
 
@@ -60,7 +60,9 @@ class SyncParams(_Section):
     offset_search_s: float = Field(default=1.5, gt=0.0)
 
 
-class LabelGpsParams(_Section):
+class GateParams(_Section):
+    """The GPS gate (the paper's inequality 1), shared by label_gps and sync's offset search."""
+
     range_accuracy_m: float = Field(default=0.3, ge=0.0)
     azimuth_accuracy_deg: float = Field(default=1.0, ge=0.0)
     elevation_accuracy_deg: float = Field(default=1.0, ge=0.0)
@@ -174,7 +176,7 @@ class Params(_Section):
     simulate: SimulateParams = SimulateParams()
     ingest: IngestParams = IngestParams()
     sync: SyncParams = SyncParams()
-    label_gps: LabelGpsParams = LabelGpsParams()
+    gate: GateParams = GateParams()
     label_region: LabelRegionParams = LabelRegionParams()
     merge_labels: MergeLabelsParams = MergeLabelsParams()
     characterise: CharacteriseParams = CharacteriseParams()

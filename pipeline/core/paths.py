@@ -1,0 +1,70 @@
+"""Every path the pipeline reads or writes, named once, relative to the run's root.
+
+Stages join them to their root (``ctx.path(paths.LABELED_POINTS)``); dvc.yaml spells the same
+strings, and tests/test_architecture.py checks that each stage's `outs` in dvc.yaml are exactly
+STAGE_OUTPUTS[stage] and its data `deps` exactly STAGE_INPUTS[stage] (plus the campaign).
+"""
+
+from __future__ import annotations
+
+# ingest
+INGEST_POINTS = "processed/ingest/points"
+INGEST_POSES = "processed/ingest/poses"
+INGEST_REPORT = "reports/data/ingest.json"
+# sync
+SYNC_POINTS = "processed/sync/points"
+SYNC_REPORT = "reports/data/sync.json"
+# labelling
+GPS_LABELS = "processed/labels/gps.parquet"
+GPS_REPORT = "reports/labels/gps.json"
+REGION_LABELS = "processed/labels/region.parquet"
+REGION_REPORT = "reports/labels/region.json"
+LABELED_POINTS = "processed/labeled/points"
+LABEL_REPORTS = "reports/labels"
+DATASET_MD = "reports/labels/dataset.md"
+DATASET_JSON = "reports/labels/dataset.json"
+QUALITY_MD = "reports/labels/quality.md"
+QUALITY_JSON = "reports/labels/quality.json"
+CHARACTERISATION = "reports/characterisation"
+# dataset
+SPLIT_DIR = "processed/split"
+SPLIT_WINDOWS = "processed/split/windows.parquet"
+SPLIT_REPORT = "reports/data/split.json"
+OVERSAMPLE_DIR = "processed/oversample"
+TRAIN_WINDOWS = "processed/oversample/train_windows.parquet"
+OVERSAMPLE_REPORT = "reports/data/oversample.json"
+WINDOWS_DIR = "processed/windows"
+WINDOWS_META = "processed/windows/meta.json"  # window parameters + feature scale
+WINDOWS_TRAIN = "processed/windows/train.npz"
+WINDOWS_VAL = "processed/windows/val.npz"
+WINDOWS_VAL_ALL = "processed/windows/val_all.npz"
+WINDOW_REPORT = "reports/data/window.json"
+# models
+MODELS_DIR = "models"
+POINTNET_DIR = "models/pointnet"
+RANDOM_FOREST_DIR = "models/random_forest"
+XGBOOST_DIR = "models/xgboost"
+TRAIN_LIVE_DIR = "dvclive/train"
+TRAIN_METRICS = "dvclive/train/metrics.json"
+TRAIN_PLOTS = "dvclive/train/plots/metrics"
+TRAIN_LOG = "logs/train.json"  # timings: untracked, never an output
+# evaluation
+REPORTS = "reports"
+METRICS = "reports/metrics.json"
+COMPARISON_MD = "reports/comparison.md"
+COMPARISON_CSV = "reports/comparison.csv"
+EVALUATE_REPORT = "reports/data/evaluate.json"
+FIGURES = "reports/figures"
+PLOTS = "reports/plots"
+REPORT_MD = "reports/report.md"
+SWEEP_DIR = "reports/sweep"
+
+
+def model_dir(name: str) -> str:
+    """models/<name>: a trained model directory (meta.json + weights)."""
+    return f"{MODELS_DIR}/{name}"
+
+
+def model_report_dir(name: str) -> str:
+    """reports/<name>: one model's per-class tables and figures."""
+    return f"{REPORTS}/{name}"
