@@ -60,9 +60,9 @@ train:
   patience: 2
   class_weights: none
   seed: 0
-  precision: bf16
+  precision: auto
   threads: 2
-  compile: false
+  compile: true
 baselines:
   random_forest:
     n_estimators: 100

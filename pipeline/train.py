@@ -23,10 +23,11 @@ import torch
 from torch import nn
 
 from pipeline.core.metrics import class_metrics, confusion_matrix
-from pipeline.core.model import ORTHO_WEIGHT, build, count_params, orthogonality_loss
+from pipeline.core.model import build, count_params
 from pipeline.core.params import TrainParams
-from pipeline.core.runtime import autocast, select_device, setup_torch
+from pipeline.core.runtime import autocast, resolve_precision, select_device, setup_torch
 from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.train_step import EpochBatches, TrainStep
 
 WINDOWS_DIR = Path("processed/windows")
 OUT_DIR = Path("models/pointnet")
@@ -151,50 +152,41 @@ def fit(
 
     device = device or select_device()
     setup_torch(p.threads, p.seed)
+    precision = resolve_precision(p.precision, device)
     model = build(p.model, in_channels=train.features.shape[2], num_classes=NUM_CLASSES).to(device)
-    forward = model.forward_with_transform
-    if p.compile:
-        forward = torch.compile(forward)
     opt = torch.optim.Adam(model.parameters(), lr=p.lr, fused=True)
     weight = torch.tensor(class_weights(train.labels, p.class_weights), dtype=torch.float32)
     loss_fn = nn.CrossEntropyLoss(weight=weight.to(device))
     val_loss_fn = nn.CrossEntropyLoss(weight=weight)  # logits come back on the CPU
+    step = TrainStep(model, opt, loss_fn, precision, p.batch_size, compile=p.compile)
 
-    x_all = torch.from_numpy(train.features)
-    y_all = torch.from_numpy(train.labels)
-    n = x_all.shape[0]
     gen = torch.Generator().manual_seed(p.seed)
+    batches = EpochBatches(
+        torch.from_numpy(train.features), torch.from_numpy(train.labels), p.batch_size, gen, device
+    )
     history: list[dict[str, float]] = []
     best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
     stopped_early = False
     for epoch in range(1, p.max_epochs + 1):
         model.train()
         t0 = time.perf_counter()
-        order = torch.randperm(n, generator=gen)
-        n_batches = math.ceil(n / p.batch_size)
-        total, seen = 0.0, 0
+        total = torch.zeros((), dtype=torch.float64)
+        seen = 0
         bar = tqdm(
-            range(n_batches),
+            batches.epoch(),
+            total=len(batches),
             desc=f"epoch {epoch}/{p.max_epochs}",
             unit="batch",
             disable=not progress,
             leave=False,
         )
-        for b in bar:
-            idx = order[b * p.batch_size : (b + 1) * p.batch_size]
-            if idx.numel() < 2 and n > 1:  # BatchNorm over the TNet's per-sample FC needs 2
-                continue
-            x, y = x_all[idx].to(device), y_all[idx].to(device)
-            opt.zero_grad(set_to_none=True)
-            with autocast(device, p.precision):
-                logits, t_feat = forward(x)
-            loss = loss_fn(logits.float().reshape(-1, NUM_CLASSES), y.reshape(-1))
-            loss = loss + ORTHO_WEIGHT * orthogonality_loss(t_feat)
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * idx.numel()
-            seen += idx.numel()
-            bar.set_postfix(loss=f"{total / seen:.4f}")
+        for i, (x, y) in enumerate(bar):
+            loss = step(x, y)
+            total += loss.double() * x.shape[0]
+            seen += x.shape[0]
+            if progress and i % 20 == 0:
+                bar.set_postfix(loss=f"{float(total) / seen:.4f}", refresh=False)
+        total = float(total)
         train_s = time.perf_counter() - t0
         v = evaluate_split(model, val, val_loss_fn, device, p.precision)
         row = {
@@ -205,13 +197,21 @@ def fit(
             "val_macro_f1": v["macro_f1"],
             "epoch_s": time.perf_counter() - t0,
             "train_s": train_s,
+            "compile_s": step.compile_s if epoch == 1 else 0.0,
+            "compiled": float(step.compiled),
         }
         history.append(row)
         if progress:
             tqdm.write(
                 f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {v['loss']:.4f} "
                 f"val_acc {v['accuracy']:.4f} val_macro_f1 {v['macro_f1']:.4f} "
-                f"({row['epoch_s']:.1f} s)"
+                f"({row['epoch_s']:.1f} s"
+                + (
+                    f", of which compile {step.compile_s:.1f} s"
+                    if epoch == 1 and step.compiled
+                    else ""
+                )
+                + ")"
             )
         if on_epoch:
             on_epoch(row)

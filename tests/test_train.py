@@ -36,6 +36,7 @@ def test_loss_falls_on_separable_toy_set():
         precision="fp32",
         lr=3e-3,
         threads=1,
+        compile=False,
     )
     r = T.fit(samples(0), samples(1), p, progress=False)
     losses = [h["train_loss"] for h in r.history]
@@ -46,7 +47,13 @@ def test_loss_falls_on_separable_toy_set():
 
 def test_training_is_deterministic_and_keeps_best_epoch():
     p = TrainParams(
-        model="no_tnet", max_epochs=2, patience=2, batch_size=16, precision="bf16", threads=1
+        model="no_tnet",
+        max_epochs=2,
+        patience=2,
+        batch_size=16,
+        precision="bf16",
+        threads=1,
+        compile=False,
     )
     a = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
     b = T.fit(samples(0, n=20, p=16), samples(1, n=8, p=16), p, progress=False)
@@ -58,7 +65,9 @@ def test_training_is_deterministic_and_keeps_best_epoch():
 
 def test_early_stopping_with_patience():
     # lr so high that validation loss cannot keep improving for long
-    p = TrainParams(model="no_tnet", max_epochs=30, patience=1, batch_size=8, lr=0.5, threads=1)
+    p = TrainParams(
+        model="no_tnet", max_epochs=30, patience=1, batch_size=8, lr=0.5, threads=1, compile=False
+    )
     r = T.fit(samples(0, n=16, p=8), samples(1, n=8, p=8), p, progress=False)
     assert r.stopped_early and len(r.history) < 30
     assert len(r.history) - r.best_epoch == 1
@@ -176,7 +185,7 @@ def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
     r = T.fit(
         samples(0, n=8, p=16),
         samples(1, n=4, p=16),
-        TrainParams(model="no_tnet", max_epochs=1, batch_size=4, threads=1),
+        TrainParams(model="no_tnet", max_epochs=1, batch_size=4, threads=1, compile=False),
         progress=False,
     )
     T.save_model(

@@ -103,36 +103,42 @@ def load_pointnet_module(path: str | Path):
 def _pointnet_predict(
     path: Path, meta: dict, precision: str | None, batch_size: int, threads: int | None
 ):
+    """The deployment forward (pipeline.core.deploy.InferencePointNet) of a model dir.
+
+    Every sample runs on its own (chunk of one sample, the same kernels and summation
+    order whatever the caller's batching), so its probabilities do not depend on which
+    other samples share the call and no padding is computed. Precision ``auto`` (the
+    default for a model trained in ``auto``/bf16) is bf16 only on native-bf16 hardware.
+    """
     import torch
 
-    from pipeline.core.runtime import autocast, keep_freed_memory
+    from pipeline.core.deploy import InferencePointNet
+    from pipeline.core.runtime import keep_freed_memory, resolve_precision, set_threads
 
     keep_freed_memory()
+    set_threads(threads)
     variant, model = load_pointnet_module(path)
     if variant != meta["kind"]:
         raise ModelDirError(
             f"{path}: model.pt holds variant {variant!r}, meta.json says {meta['kind']!r}"
         )
-    prec = precision or meta.get("precision", "fp32")
-    device = torch.device("cpu")
+    requested = precision or meta.get("precision", "fp32")
+    if requested == "bf16" and precision is None:
+        requested = "auto"  # trained in bf16: infer in bf16 only where that is fast
+    prec = resolve_precision(requested)
+    dtype = torch.bfloat16 if prec == "bf16" else torch.float32
+    deploy = InferencePointNet(model, dtype, chunk_samples=1)
 
     def predict(x: np.ndarray) -> np.ndarray:
-        if threads:
-            torch.set_num_threads(threads)
         n = x.shape[0]
         out = np.empty((n, x.shape[1], model.num_classes), np.float32)
         with torch.inference_mode():
             for i in range(0, n, batch_size):
-                chunk = torch.from_numpy(x[i : i + batch_size])
-                k = chunk.shape[0]
-                if k < batch_size:  # always the same batch shape: results do not depend on
-                    # how the caller batches (same kernels, same summation order per sample)
-                    chunk = torch.cat([chunk, chunk.new_zeros((batch_size - k, *chunk.shape[1:]))])
-                with autocast(device, prec):
-                    logits = model(chunk)
-                out[i : i + k] = torch.softmax(logits.float(), dim=-1)[:k].numpy()
+                chunk = torch.from_numpy(np.ascontiguousarray(x[i : i + batch_size]))
+                out[i : i + chunk.shape[0]] = torch.softmax(deploy(chunk), dim=-1).numpy()
         return out
 
+    predict.precision = prec  # type: ignore[attr-defined]
     return predict, model
 
 
@@ -172,8 +178,9 @@ def load_model(
 ) -> LoadedModel:
     """Load models/<name>/ (PointNet variant, random_forest or xgboost).
 
-    precision: PointNet inference precision (bf16|fp32); default the one it was trained in.
-    batch_size: PointNet samples per forward; every forward has this shape (padded), so a
+    precision: PointNet inference precision (auto|bf16|fp32); default the one it was trained
+    in, where a bf16-trained model runs ``auto`` (bf16 on AMX/AVX512-BF16 CPUs, else fp32).
+    batch_size: PointNet samples per Python call; each sample runs on its own inside it, so a
     sample's probabilities do not depend on the caller's batching.
     """
     path = Path(path)

@@ -134,9 +134,10 @@ class TrainParams(_Section):
     patience: int = Field(default=2, ge=1)
     class_weights: Literal["none", "inverse_sqrt", "inverse"] = "none"
     seed: int = Field(default=0, ge=0)
-    precision: Literal["bf16", "fp32"] = "bf16"
+    # auto: bf16 where the CPU has AMX/AVX512-BF16 (or CUDA), else fp32 (core.runtime)
+    precision: Literal["auto", "bf16", "fp32"] = "auto"
     threads: int = Field(default=2, ge=1)
-    compile: bool = False
+    compile: bool = True  # torch.compile the training step; falls back to eager on failure
 
 
 class RandomForestParams(_Section):

@@ -1,22 +1,69 @@
-"""Where and how torch runs: device, autocast precision, threads, allocator, determinism."""
+"""Where and how torch runs: device, autocast precision, threads, allocator, determinism,
+torch.compile with a clean fallback.
+
+Precision ``auto`` (the default of ``train.precision``) is bf16 where the CPU multiplies bf16
+natively (AMX or AVX512-BF16; on CUDA always) and fp32 elsewhere: on an AVX-512 CPU without
+those units (e.g. Skylake-SP) oneDNN emulates bf16 and a bf16 matmul runs 3-6x *slower* than
+fp32 (measured: 20-36 vs 120-190 GFLOP/s on 2 such cores), so bf16 there only costs time.
+"""
 
 from __future__ import annotations
 
+import functools
+import os
+import sys
+import time
+from collections.abc import Callable
 from contextlib import nullcontext
+from pathlib import Path
 
 import torch
+
+PRECISIONS = ("auto", "bf16", "fp32")
 
 
 def select_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
+@functools.lru_cache(maxsize=1)
+def cpu_flags() -> frozenset[str]:
+    """The CPU feature flags of /proc/cpuinfo (empty where there is none, e.g. macOS)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return frozenset()
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return frozenset(line.split(":", 1)[1].split())
+    return frozenset()
+
+
+def native_bf16(device: torch.device | None = None) -> bool:
+    """True where bf16 matmuls run on bf16 hardware: CUDA, or a CPU with AMX-BF16 or
+    AVX512-BF16 (env RADAR_NATIVE_BF16=0/1 overrides, e.g. for tests)."""
+    env = os.environ.get("RADAR_NATIVE_BF16")
+    if env in ("0", "1"):
+        return env == "1"
+    if device is not None and device.type == "cuda":
+        return True
+    return bool({"amx_bf16", "avx512_bf16"} & cpu_flags())
+
+
+def resolve_precision(precision: str, device: torch.device | None = None) -> str:
+    """bf16 | fp32 for a requested precision (auto -> bf16 only on native-bf16 hardware)."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: expected one of {list(PRECISIONS)}, got {precision!r}")
+    if precision == "auto":
+        return "bf16" if native_bf16(device) else "fp32"
+    return precision
+
+
 def autocast(device: torch.device, precision: str):
+    precision = resolve_precision(precision, device)
     if precision == "bf16":
         return torch.autocast(device.type, dtype=torch.bfloat16)
-    if precision == "fp32":
-        return nullcontext()
-    raise ValueError(f"train.precision: expected bf16 or fp32, got {precision!r}")
+    return nullcontext()
 
 
 def keep_freed_memory() -> None:
@@ -27,7 +74,6 @@ def keep_freed_memory() -> None:
     per one_tnet training step, ~80 % of them gone with this. Process-wide, harmless elsewhere.
     """
     import ctypes
-    import sys
 
     if not sys.platform.startswith("linux"):
         return
@@ -40,10 +86,85 @@ def keep_freed_memory() -> None:
     libc.mallopt(m_trim_threshold, 1 << 30)
 
 
+_THREADS_SET: int | None = None
+
+
+def set_threads(threads: int | None) -> None:
+    """Set torch's intra-op thread count once per process (a no-op when already that
+    number: calling torch.set_num_threads per batch rebuilds the OpenMP pool's state)."""
+    global _THREADS_SET
+    if not threads or threads == _THREADS_SET:
+        return
+    if torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
+    _THREADS_SET = threads
+
+
 def setup_torch(threads: int, seed: int) -> None:
     keep_freed_memory()
-    torch.set_num_threads(threads)
+    set_threads(threads)
     # Tiny gradients make Adam's second moment denormal, and denormals are slow on x86.
     torch.set_flush_denormal(True)
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+class Compiled:
+    """``torch.compile(fn)`` that falls back to ``fn`` (eager) on any compile/run failure.
+
+    The first call per input signature compiles; its wall time is added to
+    ``compile_s`` (the cost the caller must count). After a failure the reason is kept in
+    ``error`` and every later call runs eagerly. ``enabled=False`` is plain eager.
+    """
+
+    def __init__(self, fn: Callable, enabled: bool = True, name: str = "", **options):
+        self.eager = fn
+        self.name = name or getattr(fn, "__qualname__", "fn")
+        self.enabled = enabled
+        self.error: str | None = None
+        self.compile_s = 0.0
+        self._seen: set = set()
+        self._fn = torch.compile(fn, **options) if enabled else fn
+
+    @property
+    def active(self) -> bool:
+        return self.enabled and self.error is None
+
+    def __call__(self, *args, **kwargs):
+        if not self.active:
+            return self.eager(*args, **kwargs)
+        sig = (
+            torch.is_grad_enabled(),
+            torch.is_inference_mode_enabled(),
+            torch.is_autocast_enabled("cpu"),
+            *(tuple(a.shape) if isinstance(a, torch.Tensor) else type(a) for a in args),
+        )
+        first = sig not in self._seen
+        t0 = time.perf_counter()
+        try:
+            out = self._fn(*args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - any compiler failure: run eagerly
+            self.error = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
+            print(
+                f"torch.compile of {self.name} failed ({self.error}); running eagerly",
+                file=sys.stderr,
+            )
+            return self.eager(*args, **kwargs)
+        if first:
+            self._seen.add(sig)
+            self.compile_s += time.perf_counter() - t0
+        return out
+
+
+__all__ = [
+    "PRECISIONS",
+    "Compiled",
+    "autocast",
+    "cpu_flags",
+    "keep_freed_memory",
+    "native_bf16",
+    "resolve_precision",
+    "select_device",
+    "set_threads",
+    "setup_torch",
+]
