@@ -324,11 +324,16 @@ def write_labelled_mcap(
     and add ``label_topic``: one labelled PointCloud2 per radar message, same times.
 
     ``label``/``confidence``: per return in the reader's message order."""
+    import struct
+
     from mcap.reader import make_reader
     from mcap.writer import Writer
     from mcap_ros2._dynamic import serialize_dynamic
     from mcap_ros2.decoder import DecoderFactory
 
+    from pipeline.core.cloud_cdr import LabelledCloudEncoder
+
+    fast = LabelledCloudEncoder(labelled_layout)
     src = rec.path
     offsets = np.r_[0, np.cumsum(rec.counts)]
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -398,19 +403,32 @@ def write_labelled_mcap(
                     encode[schema.id] = serialize_dynamic(schema.name, schema.data.decode())[
                         schema.name
                     ]
-                msg = decode[schema.id](message.data)
                 a, b = int(offsets[k]), int(offsets[k + 1])
-                stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-                if stamp != rec.stamps_ns[k] or b - a != int(msg.width) * int(msg.height):
+                # Fast path: the labelled CDR written directly (same bytes); else decode,
+                # build the cloud and encode it with mcap_ros2 (the reference path).
+                payload = fast.encode(message.data, label[a:b], confidence[a:b])
+                if payload is not None:
+                    (sec, nsec) = struct.unpack_from("<iI", message.data, 4)
+                    stamp, count = sec * 1_000_000_000 + nsec, b - a
+                else:
+                    msg = decode[schema.id](message.data)
+                    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(
+                        msg.header.stamp.nanosec
+                    )
+                    count = int(msg.width) * int(msg.height)
+                    if count == b - a:
+                        payload = encode[schema.id](
+                            labelled_cloud(msg, label[a:b], confidence[a:b])
+                        )
+                if stamp != rec.stamps_ns[k] or b - a != count:
                     raise RuntimeError(
                         f"{src}: radar message {k} differs between the read and "
                         f"the write pass (file changed?)"
                     )
-                cloud = labelled_cloud(msg, label[a:b], confidence[a:b])
                 writer.add_message(
                     label_channel,
                     message.log_time,
-                    encode[schema.id](cloud),
+                    payload,
                     message.publish_time,
                     message.sequence,
                 )

@@ -1,0 +1,226 @@
+"""The speed paths (issue 18) compute what the plain code computes.
+
+Tolerances: fp32 paths that only reorder float operations (BN folding, compiled kernels,
+bias after the max) agree to 1e-4 relative to the logit scale; exact paths (amax vs max,
+the labelled CDR bytes, the batches) are compared for equality.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from mcap_ros2._dynamic import serialize_dynamic
+from mcap_ros2.decoder import DecoderFactory
+
+from pipeline.core import runtime
+from pipeline.core import train_step as TS
+from pipeline.core.cloud_cdr import LabelledCloudEncoder
+from pipeline.core.deploy import InferencePointNet, random_windows
+from pipeline.core.model import Arch, PointNetSeg, build
+from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF
+
+FP32_TOL = 1e-4
+
+TINY = Arch(
+    input_tnet=True,
+    feature_tnet=True,
+    local=(16, 32, 32),
+    wide=(32, 64),
+    tnet_mlp=(16, 32, 64),
+    tnet_fc=(32, 32),
+    head=32,
+)
+
+
+def _trained_like(model: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
+    """Non-trivial BN statistics and TNet outputs, as after training."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.running_mean.normal_(0, 0.5, generator=g)
+                m.running_var.uniform_(0.5, 2.0, generator=g)
+                m.weight.uniform_(0.5, 1.5, generator=g)
+                m.bias.normal_(0, 0.2, generator=g)
+        for name, p in model.named_parameters():
+            if name.endswith("out.weight") and "tnet" in name:
+                p.normal_(0, 0.01, generator=g)
+    return model.eval()
+
+
+# ----------------------------------------------------------------------------- model
+
+
+@pytest.mark.parametrize("variant", ["pointnet", "one_tnet"])
+def test_pooling_without_grad_equals_pooling_with_grad(variant):
+    """amax (no grad) and max (grad) give the same global feature: identical logits."""
+    torch.manual_seed(0)
+    model = _trained_like(build(variant))
+    x = torch.from_numpy(random_windows(2, 32, seed=1))
+    with torch.no_grad():
+        fast = model(x)
+    slow = model(x).detach()  # grad enabled: the max(dim=1) path
+    assert torch.equal(fast, slow)
+
+
+def test_global_half_of_first_head_layer_runs_once_per_sample():
+    model = build("one_tnet")
+    rows = {}
+
+    def hook(name):
+        def fn(module, inputs, output):
+            rows[name] = tuple(inputs[0].shape)
+
+        return fn
+
+    model.head_global.register_forward_hook(hook("g"))
+    model.head_local.register_forward_hook(hook("l"))
+    model.train()
+    model(torch.randn(3, 16, 5))
+    assert rows["g"] == (3, 2048)  # B rows, not B*P
+    assert rows["l"] == (3 * 16, 128)
+
+
+@pytest.mark.parametrize("variant", ["pointnet", "one_tnet", "no_tnet"])
+def test_deployment_forward_equals_module(variant):
+    torch.manual_seed(1)
+    model = _trained_like(build(variant))
+    x = torch.from_numpy(random_windows(5, 48, seed=2))
+    with torch.inference_mode():
+        ref = model(x)
+        for chunk in (None, 1, 2):
+            got = InferencePointNet(model, torch.float32, chunk_samples=chunk)(x)
+            scale = max(1.0, float(ref.abs().max()))
+            assert float((got - ref).abs().max()) <= FP32_TOL * scale, chunk
+
+
+# ----------------------------------------------------------------------------- precision
+
+
+def test_precision_auto_follows_native_bf16(monkeypatch):
+    monkeypatch.setenv("RADAR_NATIVE_BF16", "1")
+    assert runtime.resolve_precision("auto") == "bf16"
+    monkeypatch.setenv("RADAR_NATIVE_BF16", "0")
+    assert runtime.resolve_precision("auto") == "fp32"
+    assert runtime.resolve_precision("bf16") == "bf16"
+    assert runtime.resolve_precision("fp32") == "fp32"
+    with pytest.raises(ValueError, match="precision"):
+        runtime.resolve_precision("fp16")
+
+
+# ----------------------------------------------------------------------------- training
+
+
+def _step_fixture(seed: int = 0):
+    torch.manual_seed(seed)
+    model = PointNetSeg(TINY)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
+    loss_fn = torch.nn.CrossEntropyLoss()
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(4, 16, 5, generator=g)
+    y = torch.randint(0, 5, (4, 16), generator=g)
+    return model, opt, loss_fn, x, y
+
+
+def test_epoch_batches_are_the_old_indexing():
+    x = torch.arange(11 * 2 * 5, dtype=torch.float32).reshape(11, 2, 5)
+    y = torch.arange(11 * 2).reshape(11, 2)
+    b = TS.EpochBatches(x, y, 4, torch.Generator().manual_seed(3), torch.device("cpu"))
+    ref_gen = torch.Generator().manual_seed(3)
+    for _ in range(2):  # two epochs: the generator advances the same way
+        order = torch.randperm(11, generator=ref_gen)
+        want = [order[i : i + 4] for i in range(0, 11, 4)]
+        got = [(xb.clone(), yb.clone()) for xb, yb in b.epoch()]
+        assert len(got) == len(want) == len(b)
+        for (xb, yb), idx in zip(got, want):
+            assert torch.equal(xb, x[idx]) and torch.equal(yb, y[idx])
+
+
+def test_epoch_batches_skip_a_last_batch_of_one():
+    x, y = torch.zeros(9, 2, 5), torch.zeros(9, 2, dtype=torch.long)
+    b = TS.EpochBatches(x, y, 4, torch.Generator().manual_seed(0), torch.device("cpu"))
+    assert [xb.shape[0] for xb, _ in b.epoch()] == [4, 4]
+
+
+def test_compile_failure_falls_back_to_eager(monkeypatch, capsys):
+    def broken(fn, **kw):
+        def run(*a, **k):
+            raise RuntimeError("inductor exploded")
+
+        return run
+
+    monkeypatch.setattr(TS.torch, "compile", broken)
+    model, opt, loss_fn, x, y = _step_fixture()
+    step = TS.TrainStep(model, opt, loss_fn, "fp32", batch_size=4, compile=True)
+    ref_model, ref_opt, _, _, _ = _step_fixture()
+    ref = TS.TrainStep(ref_model, ref_opt, loss_fn, "fp32", batch_size=4, compile=False)
+    assert torch.equal(step(x, y), ref(x, y))
+    assert not step.compiled and "inductor exploded" in step.error
+    assert "training eagerly" in capsys.readouterr().err
+    for a, b in zip(model.parameters(), ref_model.parameters()):
+        assert torch.equal(a, b)
+
+
+def test_compiled_step_equals_eager_step():
+    """Three optimiser steps, compiled vs eager, fp32: same losses and weights within 1e-4
+    (inductor reorders float sums; nothing else differs). Partial batches run eagerly."""
+    model_c, opt_c, loss_fn, x, y = _step_fixture()
+    model_e, opt_e, _, _, _ = _step_fixture()
+    comp = TS.TrainStep(model_c, opt_c, loss_fn, "fp32", batch_size=4, compile=True)
+    eager = TS.TrainStep(model_e, opt_e, loss_fn, "fp32", batch_size=4, compile=False)
+    model_c.train(), model_e.train()
+    for i in range(3):
+        lc, le = comp(x, y), eager(x, y)
+        assert abs(float(lc) - float(le)) <= FP32_TOL * max(1.0, abs(float(le))), i
+    assert comp.compiled and comp.compile_s > 0
+    lc, le = comp(x[:3], y[:3]), eager(x[:3], y[:3])  # partial batch: eager, no recompile
+    assert abs(float(lc) - float(le)) <= FP32_TOL * max(1.0, abs(float(le)))
+    for (name, a), b in zip(model_c.named_parameters(), model_e.parameters()):
+        assert float((a - b).abs().max()) <= FP32_TOL, name
+
+
+# ----------------------------------------------------------------------------- predict I/O
+
+FIELDS = [
+    {"name": "x", "offset": 0, "datatype": 7, "count": 1},
+    {"name": "y", "offset": 4, "datatype": 7, "count": 1},
+    {"name": "z", "offset": 8, "datatype": 7, "count": 1},
+    {"name": "Doppler", "offset": 16, "datatype": 7, "count": 1},
+    {"name": "Power", "offset": 20, "datatype": 7, "count": 1},
+    {"name": "flags", "offset": 24, "datatype": 4, "count": 1},
+]
+
+
+@pytest.mark.parametrize("n,frame_id,step", [(5, "radar", 32), (0, "radar", 32), (3, "r", 26)])
+def test_labelled_cloud_cdr_equals_mcap_ros2_encoding(n, frame_id, step):
+    from pipeline import predict as P
+
+    enc = serialize_dynamic("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)[
+        "sensor_msgs/msg/PointCloud2"
+    ]
+    rng = np.random.default_rng(n)
+    data = rng.integers(0, 255, n * step, dtype=np.uint8).tobytes()
+    msg = {
+        "header": {"stamp": {"sec": 1686744000, "nanosec": 12345}, "frame_id": frame_id},
+        "height": 1,
+        "width": n,
+        "fields": FIELDS,
+        "is_bigendian": False,
+        "point_step": step,
+        "row_step": step * n,
+        "data": data,
+        "is_dense": True,
+    }
+    raw = enc(msg)
+    label = rng.integers(0, 5, n).astype(np.uint8)
+    conf = rng.random(n).astype(np.float32)
+
+    class _Schema:
+        id, name, encoding = 1, "sensor_msgs/msg/PointCloud2", "ros2msg"
+        data = POINTCLOUD2_MSGDEF.encode()
+
+    decoded = DecoderFactory().decoder_for("cdr", _Schema())(raw)
+    want = enc(P.labelled_cloud(decoded, label, conf))
+    got = LabelledCloudEncoder(P.labelled_layout).encode(raw, label, conf)
+    assert got == want
