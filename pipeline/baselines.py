@@ -1,151 +1,55 @@
 """Stage `train_baselines`: the paper's point-wise baselines, Random Forest and XGBoost.
 
 Both see each return's own 5 features (x, y, z, power, doppler, scaled as for PointNet) and
-nothing of its window. Training rows are the returns of the packed training samples
-(processed/windows/train.npz), each counted once per sample it is packed in:
-- a return repeated inside one sample by Algorithm 1's cyclic padding counts once, because that
-  repetition is an artefact of the fixed tensor size (a lone return in a sparse window would
-  otherwise weigh 256 times as much as a return in a full window);
-- a return in several samples (the oversampled copies of airplane windows, possibly jittered)
-  counts once per copy, so the baselines get the same class balance after oversampling as
-  PointNet does.
-A seeded uniform subsample caps the rows at `max_train_points` for speed.
+nothing of its window; training rows are the returns of the packed training samples, each
+counted once per sample (pipeline.core.baselines). Models are saved in formats that run no code
+on load: the Random Forest with skops, XGBoost as UBJSON.
 
-Outputs: models/random_forest/{model.joblib, meta.json}, models/xgboost/{model.ubj, meta.json}.
+Outputs: models/random_forest/{model.skops, meta.json}, models/xgboost/{model.ubj, meta.json}.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+import time
 
-import numpy as np
-
-from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
-
-WINDOWS_DIR = Path("processed/windows")
-MODELS_DIR = Path("models")
-N_JOBS = 2
-
-
-def sample_unique_mask(point_index: np.ndarray) -> np.ndarray:
-    """(N, P) bool: True at the first occurrence of each point_index within its sample."""
-    order = np.argsort(point_index, axis=1, kind="stable")
-    srt = np.take_along_axis(point_index, order, axis=1)
-    first_sorted = np.ones_like(srt, dtype=bool)
-    first_sorted[:, 1:] = srt[:, 1:] != srt[:, :-1]
-    mask = np.zeros_like(first_sorted)
-    np.put_along_axis(mask, order, first_sorted, axis=1)
-    return mask
+from pipeline.core import paths
+from pipeline.core.baselines import FITTERS, baseline_meta, training_points
+from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.model_io import save_baseline
+from pipeline.core.registry import BASELINES
+from pipeline.core.samples import load_samples, load_window_meta
 
 
-def training_points(
-    features: np.ndarray, labels: np.ndarray, point_index: np.ndarray, max_points: int, seed: int
-) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Per-point rows (M, 5) float32 and labels (M,) for the baselines, plus counts."""
-    mask = sample_unique_mask(point_index)
-    x = features[mask]
-    y = labels[mask].astype(np.int64)
-    counts = {"packed_points": int(labels.size), "rows_unique_per_sample": int(y.size)}
-    if y.size > max_points:
-        rng = np.random.default_rng(seed)
-        keep = np.sort(rng.choice(y.size, size=max_points, replace=False))
-        x, y = x[keep], y[keep]
-    counts["rows_used"] = int(y.size)
-    counts["rows_per_class"] = {
-        n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(y, minlength=NUM_CLASSES))
-    }
-    return np.ascontiguousarray(x, dtype=np.float32), y, counts
-
-
-def fit_random_forest(x: np.ndarray, y: np.ndarray, p):
-    from sklearn.ensemble import RandomForestClassifier
-
-    rf = RandomForestClassifier(
-        n_estimators=p.n_estimators,
-        max_depth=p.max_depth,
-        min_samples_leaf=p.min_samples_leaf,
-        n_jobs=N_JOBS,
-        random_state=p.seed,
-    )
-    rf.fit(x, y)
-    return rf
-
-
-def fit_xgboost(x: np.ndarray, y: np.ndarray, p):
-    import xgboost as xgb
-
-    # xgb.train with num_class fixed, so a class absent from training keeps its column.
-    booster = xgb.train(
-        {
-            "objective": "multi:softprob",
-            "num_class": NUM_CLASSES,
-            "tree_method": "hist",
-            "max_depth": p.max_depth,
-            "eta": p.learning_rate,
-            "nthread": N_JOBS,
-            "seed": p.seed,
-            "eval_metric": "mlogloss",
-        },
-        xgb.DMatrix(x, label=y, nthread=N_JOBS),
-        num_boost_round=p.n_estimators,
-    )
-    return booster
-
-
-def meta(name: str, scaling: dict, window: dict, params: dict, counts: dict) -> dict:
-    return {
-        "name": name,
-        "kind": name,
-        "class_names": list(CLASS_NAMES),
-        "features": list(FEATURES),
-        "scale": [float(s) for s in scaling["scale"]],
-        "window": window,
-        "params": params,
-        "training_rows": counts,
-    }
-
-
-def main() -> None:
-    import time
-
-    import joblib
-
-    from pipeline.core.io import reset_dir, write_json
-    from pipeline.core.params import load_params
-    from pipeline.train import load_samples, load_scaling
-
-    params = load_params()
-    p = params.baselines
-    scaling = load_scaling(WINDOWS_DIR / "scaling.json")
-    train = load_samples(WINDOWS_DIR / "train.npz")
+def run(ctx: StageContext) -> None:
+    meta = load_window_meta(ctx.path(paths.WINDOWS_META))
+    train_path = ctx.path(paths.WINDOWS_TRAIN)
+    train = load_samples(train_path)
     if "point_index" not in train.extra:
-        raise ValueError(f"{WINDOWS_DIR / 'train.npz'}: no `point_index` array")
-    window = {
-        "length_ms": params.window.length_ms,
-        "points": params.window.points,
-        "seed": params.window.seed,
-    }
-
-    for name, sub, fit, save in (
-        (
-            "random_forest",
-            p.random_forest,
-            fit_random_forest,
-            lambda m, d: joblib.dump(m, d / "model.joblib", compress=3),
-        ),
-        ("xgboost", p.xgboost, fit_xgboost, lambda m, d: m.save_model(d / "model.ubj")),
-    ):
+        raise ValueError(f"{train_path}: no `point_index` array (rerun the window stage)")
+    for name in BASELINES:
+        sub = getattr(ctx.params.baselines, name)
         x, y, counts = training_points(
-            train.features, train.labels, train.extra["point_index"], sub.max_train_points, sub.seed
+            train.features,
+            train.labels,
+            train.extra["point_index"],
+            sub.max_train_points,
+            sub.seed,
         )
         t0 = time.perf_counter()
-        model = fit(x, y, sub)
+        model = FITTERS[name](x, y, sub)
         print(
             f"train_baselines: {name} fitted on {y.size} rows in {time.perf_counter() - t0:.1f} s"
         )
-        out = reset_dir(MODELS_DIR / name)
-        save(model, out)
-        write_json(meta(name, scaling, window, sub.model_dump(), counts), out / "meta.json")
+        save_baseline(
+            name,
+            model,
+            baseline_meta(name, meta, sub.model_dump(), counts),
+            ctx.path(paths.model_dir(name)),
+        )
+
+
+def main(argv: list[str] | None = None) -> None:
+    stage_main("train_baselines", __doc__, run, argv)
 
 
 if __name__ == "__main__":

@@ -17,12 +17,10 @@ error rather than exported half-way.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import json
 import logging
-import sys
 import warnings
 from pathlib import Path
 from typing import Any
@@ -30,11 +28,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 from pipeline.core.io import write_json
+from pipeline.core.registry import BASELINES
 
 OPSET = 18
 INPUT_NAME, OUTPUT_NAME = "features", "logits"
-BASELINE_KINDS = ("random_forest", "xgboost")
 
 
 class ExportError(ValueError):
@@ -50,7 +49,7 @@ def torch_module(model_dir: str | Path) -> tuple[torch.nn.Module, dict[str, Any]
     model_dir = Path(model_dir)
     meta = read_meta(model_dir)  # ModelDirError (a ValueError) names what is wrong
     kind = str(meta["kind"])
-    if kind in BASELINE_KINDS:
+    if kind in BASELINES:
         raise ExportError(
             f"{model_dir}: {kind!r} is a point-wise baseline; ONNX export is supported for "
             f"PointNet variants only (a tree ensemble would need skl2onnx/onnxmltools, which "
@@ -329,23 +328,19 @@ def run(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m pipeline.export",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    ap = parser("export", __doc__)
     ap.add_argument("--model", required=True, help="model directory, e.g. models/pointnet")
     ap.add_argument("--format", default="onnx", choices=["onnx"])
     ap.add_argument("--out", default=None, help="output file (default exports/<name>.onnx)")
     ap.add_argument("--opset", type=int, default=OPSET)
+    add_debug(ap)
     args = ap.parse_args(argv)
-    try:
+
+    def go() -> None:
         info = run(args.model, args.format, args.out, args.opset)
-    except ValueError as exc:  # ExportError, model_io.ModelDirError
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(info, indent=2, sort_keys=True))
-    return 0
+        print(json.dumps(info, indent=2, sort_keys=True))
+
+    return run_guarded("export", go, debug_enabled(args))
 
 
 if __name__ == "__main__":

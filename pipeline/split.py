@@ -1,348 +1,30 @@
 """Stage `split`: whole time blocks to train or validation, stratified, with a guard gap.
 
-Random 200 ms windows would leak near-duplicate neighbours into validation, so each recording
-is cut into contiguous blocks of `split.block_s` seconds (whole windows; halved down to
-`split.min_block_s` only when a short campaign cannot be stratified otherwise) and blocks are
-assigned whole. The assignment is a seeded search: many random block orders, each filled
-into validation up to `split.val_fraction` of the returns, scored on how close every class's
-validation share is to `val_fraction` (must lie within [class_val_min, class_val_max], every
-class in both splits), then refined by single-block flips. Between a training block and a
-validation block, the `guard_windows` windows of the validation block next to the boundary are
-excluded ("guard") and counted.
+Each recording is cut into contiguous blocks of `split.block_s` seconds (whole windows) and
+blocks are assigned whole by a seeded search for a stratified 75/25 split with every class in
+both; the validation windows next to a training block are a guard gap, dropped and counted
+(pipeline.core.splitting).
 
 Outputs: processed/split/windows.parquet (one row per non-empty window), reports/data/split.json.
 """
 
 from __future__ import annotations
 
-import numpy as np
-import polars as pl
-
+from pipeline.core import paths
+from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import reset_dir, write_json, write_parquet
-from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
-from pipeline.window import LABELED_POINTS, read_labeled_points, window_ids_expr, window_length_ns
-
-OUT_DIR = "processed/split"
-REPORT = "reports/data/split.json"
-COUNT_COLS = [f"n_{c}" for c in CLASS_NAMES]
+from pipeline.core.points import read_labeled_points
+from pipeline.core.splitting import split_windows, window_table
 
 
-def window_table(points: pl.DataFrame, length_ms: float) -> pl.DataFrame:
-    """One row per non-empty window: recording, window, start_ns, row_start, n_returns,
-    n_<class>."""
-    L = window_length_ns(length_ms)
-    pts = (
-        points.select("recording", "stamp_ns", "label")
-        .with_row_index("row")
-        .with_columns(
-            window_ids_expr(length_ms).alias("window"),
-            pl.col("stamp_ns").min().over("recording").alias("origin_ns"),
-        )
-    )
-    return pts.group_by(["recording", "window"], maintain_order=True).agg(
-        (pl.col("origin_ns").first() + pl.col("window").first() * L).alias("start_ns"),
-        pl.col("row").first().cast(pl.Int64).alias("row_start"),
-        pl.len().cast(pl.Int32).alias("n_returns"),
-        *[
-            (pl.col("label") == i).sum().cast(pl.Int32).alias(COUNT_COLS[i])
-            for i in range(NUM_CLASSES)
-        ],
-    )
-
-
-def _windows_per_block(block_s: float, length_ms: float) -> int:
-    ratio = block_s * 1000.0 / length_ms
-    wpb = int(round(ratio))
-    if wpb < 1 or abs(ratio - wpb) > 1e-6:
-        raise ValueError(
-            f"split.block_s={block_s} s is not a whole number of "
-            f"window.length_ms={length_ms} ms windows"
-        )
-    return wpb
-
-
-def _evaluate(V: np.ndarray, blocks: dict, vf: float, lo: float, hi: float):
-    """Score candidate assignments V (K, B) bool (True = validation), guards included."""
-    Vf = V.astype(np.float64)
-    prev_train = np.zeros_like(V)
-    prev_train[:, 1:] = blocks["prev"][1:] & ~V[:, :-1]
-    next_train = np.zeros_like(V)
-    next_train[:, :-1] = blocks["next"][:-1] & ~V[:, 1:]
-    val = Vf @ blocks["C"] - (V & prev_train) @ blocks["H"] - (V & next_train) @ blocks["T"]
-    train = (1.0 - Vf) @ blocks["C"]
-    present = blocks["C"].sum(axis=0) > 0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.where(val + train > 0, val / (val + train), 0.0)
-    overall = val.sum(axis=1) / np.maximum((val + train).sum(axis=1), 1)
-    dev = np.abs(frac - vf)[:, present]
-    score = dev.max(axis=1, initial=0.0) + np.abs(overall - vf)
-    fp = frac[:, present]
-    violation = (np.clip(lo - fp, 0, None) + np.clip(fp - hi, 0, None)).sum(axis=1) + (
-        (val[:, present] == 0) | (train[:, present] == 0)
-    ).sum(axis=1)
-    return score, violation, frac, overall
-
-
-def assign_blocks(
-    blocks: dict,
-    vf: float,
-    lo: float,
-    hi: float,
-    seed: int,
-    candidates: int,
-    refine_steps: int = 200,
-):
-    """Seeded search over block assignments; returns (V (B,) bool, info dict)."""
-    C = blocks["C"]
-    n_blocks = C.shape[0]
-    if n_blocks < 2:
-        raise ValueError(f"only {n_blocks} time block(s): cannot split; lower split.block_s")
-    tot = C.sum(axis=1)
-    rng = np.random.default_rng(seed)
-    order = np.argsort(rng.random((candidates, n_blocks)), axis=1)
-    sorted_tot = tot[order]
-    before = np.cumsum(sorted_tot, axis=1) - sorted_tot
-    take = before + sorted_tot / 2 < vf * tot.sum()  # fill validation to about val_fraction
-    take[:, 0] = True  # both splits non-empty
-    take[:, -1] = False
-    V = np.zeros((candidates, n_blocks), dtype=bool)
-    np.put_along_axis(V, order, take, axis=1)
-    score, violation, _, _ = _evaluate(V, blocks, vf, lo, hi)
-    feasible = violation == 0
-    objective = violation * 10.0 + score
-    best = int(np.argmin(objective))  # first minimum: deterministic
-    v = V[best].copy()
-    cur = float(objective[best])
-    # refinement: best single-block flip while it improves
-    flips = 0
-    eye = np.eye(n_blocks, dtype=bool)
-    for _ in range(refine_steps):
-        cand = v[None, :] ^ eye
-        cand = cand[cand.any(axis=1) & ~cand.all(axis=1)]
-        if cand.shape[0] == 0:
-            break
-        s, vio, _, _ = _evaluate(cand, blocks, vf, lo, hi)
-        obj = vio * 10.0 + s
-        i = int(np.argmin(obj))
-        if obj[i] >= cur - 1e-12:
-            break
-        v, cur = cand[i], float(obj[i])
-        flips += 1
-    s, vio, frac, overall = _evaluate(v[None, :], blocks, vf, lo, hi)
-    info = {
-        "candidates": candidates,
-        "feasible_candidates": int(feasible.sum()),
-        "refinement_flips": flips,
-        "score": float(s[0]),
-        "violation": float(vio[0]),
-        "stratified": bool(vio[0] == 0),
-    }
-    return v, info
-
-
-def _blocks(windows: pl.DataFrame, wpb: int, g: int):
-    """Per-block class counts, guard-region counts (head/tail windows) and adjacency."""
-    w = windows.with_columns(
-        (pl.col("window") // wpb).alias("block"), (pl.col("window") % wpb).alias("_local")
-    )
-    bl = (
-        w.group_by(["recording", "block"], maintain_order=True)
-        .agg(
-            *[pl.col(c).sum() for c in COUNT_COLS],
-            *[pl.col(c).filter(pl.col("_local") < g).sum().alias(f"h_{c}") for c in COUNT_COLS],
-            *[
-                pl.col(c)
-                .filter((pl.col("_local") >= wpb - g) & (pl.col("_local") >= g))
-                .sum()
-                .alias(f"t_{c}")
-                for c in COUNT_COLS
-            ],
-        )
-        .sort(["recording", "block"])
-    )
-    rec = bl["recording"].to_numpy()
-    blk = bl["block"].to_numpy()
-    same_prev = np.zeros(bl.height, dtype=bool)
-    same_prev[1:] = (rec[1:] == rec[:-1]) & (blk[1:] == blk[:-1] + 1)
-    same_next = np.zeros(bl.height, dtype=bool)
-    same_next[:-1] = same_prev[1:]
-    blocks = {
-        "C": bl.select(COUNT_COLS).to_numpy().astype(np.float64),
-        "H": bl.select([f"h_{c}" for c in COUNT_COLS]).to_numpy().astype(np.float64),
-        "T": bl.select([f"t_{c}" for c in COUNT_COLS]).to_numpy().astype(np.float64),
-        "prev": same_prev,
-        "next": same_next,
-    }
-    return w, rec, blk, blocks
-
-
-def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
-    """Pure core: window table -> (window table with block and split, report).
-
-    Tries blocks of `block_s`, then halves them (whole windows, not below `min_block_s`)
-    while no stratified assignment exists: short campaigns still split, long ones keep
-    long blocks. The block length used is reported.
-    """
-    wpb_max = _windows_per_block(p.block_s, length_ms)
-    wpb_min = max(1, int(np.ceil(p.min_block_s * 1000.0 / length_ms - 1e-9)))
-    g = p.guard_windows
-    tried = []
-    wpb = wpb_max
-    best = None
-    while True:
-        w, rec, blk, blocks = _blocks(windows, wpb, g)
-        if rec.size >= 2:
-            v, info = assign_blocks(
-                blocks,
-                p.val_fraction,
-                p.class_val_min,
-                p.class_val_max,
-                p.seed,
-                p.search_candidates,
-            )
-            _, _, frac, _ = _evaluate(
-                v[None, :], blocks, p.val_fraction, p.class_val_min, p.class_val_max
-            )
-            block_s = wpb * length_ms / 1000.0
-            tried.append(
-                {
-                    "block_s": block_s,
-                    "blocks": int(rec.size),
-                    "stratified": info["stratified"],
-                    "val_share_per_class": {
-                        c: round(float(f), 4) for c, f in zip(CLASS_NAMES, frac[0])
-                    },
-                }
-            )
-            key = (info["violation"], info["score"])
-            if best is None or key < best[0]:
-                best = (key, wpb, w, rec, blk, blocks, v, info)
-            if info["stratified"]:
-                break
-        if wpb // 2 < wpb_min:
-            break
-        wpb //= 2
-    if best is None:
-        raise ValueError(
-            f"split: fewer than 2 time blocks even at {wpb * length_ms / 1000} s "
-            "blocks: cannot split"
-        )
-    _, wpb, w, rec, blk, blocks, v, info = best
-    info = {**info, "tried": tried}
-    if not info["stratified"] and p.require_stratified:
-        raise ValueError(
-            f"split: no assignment of whole blocks (tried {[t['block_s'] for t in tried]} s) "
-            f"puts every class's validation share within [{p.class_val_min}, "
-            f"{p.class_val_max}] (best found: {tried[-1]['val_share_per_class']}); lower "
-            "split.min_block_s or set split.require_stratified: false"
-        )
-    same_prev, same_next = blocks["prev"], blocks["next"]
-
-    prev_train = same_prev & np.concatenate([[False], ~v[:-1]])
-    next_train = same_next & np.concatenate([~v[1:], [False]])
-    bt = pl.DataFrame(
-        {"recording": rec, "block": blk, "_val": v, "_pt": prev_train, "_nt": next_train}
-    )
-    out = (
-        w.join(bt, on=["recording", "block"], how="left")
-        .with_columns(
-            pl.when(~pl.col("_val"))
-            .then(pl.lit("train"))
-            .when(
-                (pl.col("_pt") & (pl.col("_local") < g))
-                | (pl.col("_nt") & (pl.col("_local") >= wpb - g))
-            )
-            .then(pl.lit("guard"))
-            .otherwise(pl.lit("val"))
-            .alias("split"),
-            pl.lit(length_ms, pl.Float64).alias("window_length_ms"),
-        )
-        .select(
-            "recording",
-            "window",
-            "start_ns",
-            "block",
-            "split",
-            "row_start",
-            "n_returns",
-            *COUNT_COLS,
-            "window_length_ms",
-        )
-        .sort(["recording", "window"])
-    )
-    return out, _report(out, rec.size, v, wpb, p, info, length_ms)
-
-
-def _report(
-    out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: dict, length_ms: float
-) -> dict:
-    per = out.group_by("split").agg(
-        pl.len().alias("windows"),
-        pl.col("n_returns").sum().alias("returns"),
-        *[pl.col(c).sum() for c in COUNT_COLS],
-    )
-    rows = {r["split"]: r for r in per.to_dicts()}
-    report: dict = {}
-    for s in ("train", "val", "guard"):
-        r = rows.get(s, {})
-        report[s] = {
-            "windows": int(r.get("windows", 0) or 0),
-            "returns": int(r.get("returns", 0) or 0),
-            "returns_per_class": {c: int(r.get(f"n_{c}", 0) or 0) for c in CLASS_NAMES},
-        }
-    per_class_windows = {}
-    for s in ("train", "val", "guard"):
-        sub = out.filter(pl.col("split") == s)
-        per_class_windows[s] = {c: int((sub[f"n_{c}"] > 0).sum()) for c in CLASS_NAMES}
-        report[s]["windows_with_class"] = per_class_windows[s]
-    tr, va = report["train"], report["val"]
-    report["val_share_per_class"] = {
-        c: (
-            va["returns_per_class"][c] / (tr["returns_per_class"][c] + va["returns_per_class"][c])
-            if tr["returns_per_class"][c] + va["returns_per_class"][c]
-            else None
-        )
-        for c in CLASS_NAMES
-    }
-    report["val_share_returns"] = va["returns"] / max(1, tr["returns"] + va["returns"])
-    report["absent_classes"] = [
-        c
-        for c in CLASS_NAMES
-        if tr["returns_per_class"][c]
-        + va["returns_per_class"][c]
-        + report["guard"]["returns_per_class"][c]
-        == 0
-    ]
-    report["blocks"] = {
-        "total": n_blocks,
-        "val": int(v.sum()),
-        "train": int((~v).sum()),
-        "windows_per_block": wpb,
-        "block_s": wpb * length_ms / 1000.0,
-    }
-    report["guard_windows_per_boundary"] = p.guard_windows
-    report["params"] = {
-        "block_s": p.block_s,
-        "min_block_s": p.min_block_s,
-        "val_fraction": p.val_fraction,
-        "seed": p.seed,
-        "class_val_min": p.class_val_min,
-        "class_val_max": p.class_val_max,
-    }
-    report["search"] = info
-    return report
-
-
-def main() -> None:
-    from pipeline.core.params import load_params
-
-    params = load_params()
-    points = read_labeled_points(LABELED_POINTS, ["label"])
+def run(ctx: StageContext) -> None:
+    params = ctx.params
+    points = read_labeled_points(ctx.path(paths.LABELED_POINTS), ["label"])
     windows = window_table(points, params.window.length_ms)
     out, report = split_windows(windows, params.split, params.window.length_ms)
-    reset_dir(OUT_DIR)
-    write_parquet(out, f"{OUT_DIR}/windows.parquet")
-    write_json(report, REPORT)
+    reset_dir(ctx.path(paths.SPLIT_DIR))
+    write_parquet(out, ctx.path(paths.SPLIT_WINDOWS))
+    write_json(report, ctx.path(paths.SPLIT_REPORT))
     shares = {
         k: (round(x, 3) if x is not None else None)
         for k, x in report["val_share_per_class"].items()
@@ -352,6 +34,10 @@ def main() -> None:
         f"windows train {report['train']['windows']} val {report['val']['windows']} "
         f"guard {report['guard']['windows']}; val share per class {shares}"
     )
+
+
+def main(argv: list[str] | None = None) -> None:
+    stage_main("split", __doc__, run, argv)
 
 
 if __name__ == "__main__":

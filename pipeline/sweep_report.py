@@ -15,7 +15,6 @@ Experiments without metrics (queued, running, failed) are counted, not plotted.
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import subprocess
@@ -29,15 +28,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
 
+from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded  # noqa: E402
 from pipeline.core.io import write_json, write_text  # noqa: E402
+from pipeline.core.registry import POINTNET_VARIANTS, VARIANT_DISPLAY  # noqa: E402
 
-VARIANT_ORDER = ("pointnet", "one_tnet", "one_tnet_half", "no_tnet")
-VARIANT_DISPLAY = {
-    "pointnet": "PointNet",
-    "one_tnet": "One TNet",
-    "one_tnet_half": "One TNet, half width",
-    "no_tnet": "No TNet",
-}
 METRICS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou")
 BOX_METRICS = {
     "accuracy": "Accuracy",
@@ -126,7 +120,7 @@ def collect_runs(
         ["baseline", "variant", "seed"], keep="first", maintain_order=True
     )
     counts["duplicates_dropped"] = done.height - dedup.height
-    order = {v: i for i, v in enumerate(VARIANT_ORDER)}
+    order = {v: i for i, v in enumerate(POINTNET_VARIANTS)}
     dedup = (
         dedup.with_columns(
             pl.col("variant")
@@ -247,11 +241,7 @@ def write_report(runs: pl.DataFrame, counts: dict, out: Path) -> pl.DataFrame:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m pipeline.sweep_report",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    ap = parser("sweep_report", __doc__)
     ap.add_argument(
         "--json", type=Path, help="read this `dvc exp show --json` output instead of running dvc"
     )
@@ -268,7 +258,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--model", default="pointnet", help="model key in reports/metrics.json")
     ap.add_argument("--out", type=Path, default=Path("reports/sweep"))
+    add_debug(ap)
     args = ap.parse_args(argv)
+    return run_guarded("sweep_report", lambda: _report(args), debug_enabled(args))
+
+
+def _report(args) -> int:
     data = json.loads(args.json.read_text()) if args.json else exp_show_json(args.all_commits)
     runs, counts = collect_runs(data, args.model, include_baseline=args.include_baseline)
     if runs.height == 0:

@@ -1,332 +1,87 @@
 """Stage `train`: fit the PointNet segmentation model on the packed windows.
 
 Adam (lr `train.lr`), batches of `train.batch_size` samples, up to `train.max_epochs` epochs,
-early stopping when the validation loss has not improved for `train.patience` epochs; the
-best epoch's weights are kept. bf16 autocast on CPU (AMX) or fp32 (`train.precision`);
-CUDA when present. Per-epoch metrics go to dvclive (dvclive/train); dvc.yaml declares them.
+early stopping when the validation loss has not improved for `train.patience` epochs; the best
+epoch's weights are kept (pipeline.core.training). bf16 autocast on CPU (AMX) or fp32
+(`train.precision`); CUDA when present. Window parameters and feature scale come from the
+windows' meta.json and are copied into the model directory.
 
-Outputs: models/pointnet/{model.pt, meta.json}; dvclive/train/{metrics.json, plots/}.
+Outputs: models/pointnet/{model.pt, meta.json}; dvclive/train/{metrics.json, plots/} (per-epoch
+metrics, no timings); logs/train.json (timings, untracked).
 """
 
 from __future__ import annotations
 
-import copy
-import json
-import math
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
+from dvclive import Live
+from pipeline.core import paths
+from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.io import write_json
+from pipeline.core.model_io import save_pointnet
+from pipeline.core.runtime import select_device
+from pipeline.core.samples import load_samples, load_window_meta
+from pipeline.core.training import fit
 
-import numpy as np
-import torch
-from torch import nn
-
-from pipeline.core.metrics import class_metrics, confusion_matrix
-from pipeline.core.model import ORTHO_WEIGHT, build, count_params, orthogonality_loss
-from pipeline.core.params import TrainParams
-from pipeline.core.runtime import autocast, select_device, setup_torch
-from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
-
-WINDOWS_DIR = Path("processed/windows")
-OUT_DIR = Path("models/pointnet")
-LIVE_DIR = "dvclive/train"
+BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
 
 
-# ----------------------------------------------------------------------------- inputs
-
-
-@dataclass
-class Samples:
-    features: np.ndarray  # (N, P, 5) float32, scaled
-    labels: np.ndarray  # (N, P) int8 class ids
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
-
-
-def load_samples(path: str | Path) -> Samples:
-    """Read a processed/windows npz and check the arrays train needs."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
-    for key in ("features", "labels"):
-        if key not in arrays:
-            raise ValueError(f"{path}: no `{key}` array (has {sorted(arrays)})")
-    f, y = arrays.pop("features"), arrays.pop("labels")
-    if f.ndim != 3 or f.shape[2] != len(FEATURES):
-        raise ValueError(f"{path}: features must be (N, P, {len(FEATURES)}), got {f.shape}")
-    if y.shape != f.shape[:2]:
-        raise ValueError(f"{path}: labels {y.shape} do not match features {f.shape}")
-    if f.shape[0] == 0:
-        raise ValueError(f"{path}: no samples")
-    if y.size and (y.min() < 0 or y.max() >= NUM_CLASSES):
+def run(ctx: StageContext) -> None:
+    p = ctx.params.train
+    meta = load_window_meta(ctx.path(paths.WINDOWS_META))
+    train = load_samples(ctx.path(paths.WINDOWS_TRAIN))
+    val = load_samples(ctx.path(paths.WINDOWS_VAL))
+    if train.features.shape[1] != meta.points:
         raise ValueError(
-            f"{path}: labels outside 0..{NUM_CLASSES - 1} (min {int(y.min())}, max {int(y.max())})"
-        )
-    if not np.isfinite(f).all():
-        bad = np.argwhere(~np.isfinite(f))[0]
-        raise ValueError(
-            f"{path}: non-finite feature at sample {bad[0]}, point {bad[1]}, "
-            f"feature {FEATURES[bad[2]]}"
-        )
-    return Samples(f.astype(np.float32, copy=False), y.astype(np.int64), arrays)
-
-
-def load_scaling(path: str | Path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
-    s = json.loads(path.read_text())
-    if list(s.get("features", [])) != list(FEATURES):
-        raise ValueError(f"{path}: features {s.get('features')} != {list(FEATURES)}")
-    if len(s.get("scale", [])) != len(FEATURES):
-        raise ValueError(f"{path}: scale must have {len(FEATURES)} values, got {s.get('scale')}")
-    return s
-
-
-# ----------------------------------------------------------------------------- core
-
-
-def class_weights(labels: np.ndarray, mode: str) -> np.ndarray:
-    """Per-class loss weights from training label counts, mean 1 over present classes."""
-    if mode not in ("none", "inverse", "inverse_sqrt"):
-        raise ValueError(f"train.class_weights: unknown mode {mode!r}")
-    if mode == "none":
-        return np.ones(NUM_CLASSES)
-    counts = np.bincount(labels.ravel(), minlength=NUM_CLASSES).astype(np.float64)
-    present = counts > 0
-    inv = counts.sum() / np.where(present, counts, 1.0)
-    w = np.where(present, inv if mode == "inverse" else np.sqrt(inv), 1.0)
-    return np.where(present, w / w[present].mean(), 1.0)
-
-
-@torch.no_grad()
-def predict_logits(
-    model: nn.Module,
-    features: np.ndarray,
-    device: torch.device,
-    precision: str,
-    batch_size: int = 128,
-) -> torch.Tensor:
-    """Logits (N, P, C) float32 on the CPU, in eval mode, batched."""
-    model.eval()
-    out = []
-    for i in range(0, features.shape[0], batch_size):
-        x = torch.from_numpy(features[i : i + batch_size]).to(device)
-        with autocast(device, precision):
-            out.append(model(x).float().cpu())
-    return torch.cat(out)
-
-
-def evaluate_split(
-    model: nn.Module, s: Samples, loss_fn: nn.Module, device: torch.device, precision: str
-) -> dict[str, float]:
-    logits = predict_logits(model, s.features, device, precision)
-    y = torch.from_numpy(s.labels)
-    loss = float(loss_fn(logits.reshape(-1, NUM_CLASSES), y.reshape(-1)))
-    pred = logits.argmax(-1).numpy()
-    m = class_metrics(confusion_matrix(s.labels, pred, NUM_CLASSES))
-    return {"loss": loss, "accuracy": m.overall_accuracy, "macro_f1": m.macro_f1}
-
-
-@dataclass
-class TrainResult:
-    model: nn.Module  # with the best epoch's weights
-    history: list[dict[str, float]]
-    best_epoch: int  # 1-based
-    stopped_early: bool
-
-
-def fit(
-    train: Samples,
-    val: Samples,
-    p: TrainParams,
-    on_epoch: Callable[[dict[str, float]], None] | None = None,
-    device: torch.device | None = None,
-    progress: bool = True,
-) -> TrainResult:
-    """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O."""
-    from tqdm import tqdm
-
-    device = device or select_device()
-    setup_torch(p.threads, p.seed)
-    model = build(p.model, in_channels=train.features.shape[2], num_classes=NUM_CLASSES).to(device)
-    forward = model.forward_with_transform
-    if p.compile:
-        forward = torch.compile(forward)
-    opt = torch.optim.Adam(model.parameters(), lr=p.lr, fused=True)
-    weight = torch.tensor(class_weights(train.labels, p.class_weights), dtype=torch.float32)
-    loss_fn = nn.CrossEntropyLoss(weight=weight.to(device))
-    val_loss_fn = nn.CrossEntropyLoss(weight=weight)  # logits come back on the CPU
-
-    x_all = torch.from_numpy(train.features)
-    y_all = torch.from_numpy(train.labels)
-    n = x_all.shape[0]
-    gen = torch.Generator().manual_seed(p.seed)
-    history: list[dict[str, float]] = []
-    best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
-    stopped_early = False
-    for epoch in range(1, p.max_epochs + 1):
-        model.train()
-        t0 = time.perf_counter()
-        order = torch.randperm(n, generator=gen)
-        n_batches = math.ceil(n / p.batch_size)
-        total, seen = 0.0, 0
-        bar = tqdm(
-            range(n_batches),
-            desc=f"epoch {epoch}/{p.max_epochs}",
-            unit="batch",
-            disable=not progress,
-            leave=False,
-        )
-        for b in bar:
-            idx = order[b * p.batch_size : (b + 1) * p.batch_size]
-            if idx.numel() < 2 and n > 1:  # BatchNorm over the TNet's per-sample FC needs 2
-                continue
-            x, y = x_all[idx].to(device), y_all[idx].to(device)
-            opt.zero_grad(set_to_none=True)
-            with autocast(device, p.precision):
-                logits, t_feat = forward(x)
-            loss = loss_fn(logits.float().reshape(-1, NUM_CLASSES), y.reshape(-1))
-            loss = loss + ORTHO_WEIGHT * orthogonality_loss(t_feat)
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * idx.numel()
-            seen += idx.numel()
-            bar.set_postfix(loss=f"{total / seen:.4f}")
-        train_s = time.perf_counter() - t0
-        v = evaluate_split(model, val, val_loss_fn, device, p.precision)
-        row = {
-            "epoch": epoch,
-            "train_loss": total / max(seen, 1),
-            "val_loss": v["loss"],
-            "val_accuracy": v["accuracy"],
-            "val_macro_f1": v["macro_f1"],
-            "epoch_s": time.perf_counter() - t0,
-            "train_s": train_s,
-        }
-        history.append(row)
-        if progress:
-            tqdm.write(
-                f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {v['loss']:.4f} "
-                f"val_acc {v['accuracy']:.4f} val_macro_f1 {v['macro_f1']:.4f} "
-                f"({row['epoch_s']:.1f} s)"
-            )
-        if on_epoch:
-            on_epoch(row)
-        if v["loss"] < best_loss:
-            best_loss, best_epoch, bad_epochs = v["loss"], epoch, 0
-            best_state = copy.deepcopy(model.state_dict())
-        else:
-            bad_epochs += 1
-            if bad_epochs >= p.patience:
-                stopped_early = epoch < p.max_epochs
-                break
-    if best_state is not None:
-        model.load_state_dict(best_state)
-    model.eval()
-    return TrainResult(model.cpu(), history, best_epoch, stopped_early)
-
-
-# ----------------------------------------------------------------------------- artifacts
-
-
-def save_model(
-    result: TrainResult,
-    p: TrainParams,
-    scaling: dict,
-    window: dict,
-    out_dir: str | Path,
-    n_train: int,
-    n_val: int,
-) -> None:
-    from pipeline.core.io import reset_dir, write_json
-
-    out = reset_dir(out_dir)
-    model = result.model
-    torch.save(
-        {
-            "variant": p.model,
-            "in_channels": model.in_channels,
-            "num_classes": model.num_classes,
-            "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
-        },
-        out / "model.pt",
-    )
-    best = result.history[result.best_epoch - 1]
-    write_json(
-        {
-            "name": "pointnet",
-            "kind": p.model,
-            "class_names": list(CLASS_NAMES),
-            "features": list(FEATURES),
-            "scale": [float(s) for s in scaling["scale"]],
-            "window": window,
-            "precision": p.precision,
-            "parameters": count_params(model),
-            "best_epoch": result.best_epoch,
-            "epochs_run": len(result.history),
-            "stopped_early": result.stopped_early,
-            "best": {
-                k: best[k] for k in ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
-            },
-            "train_samples": n_train,
-            "val_samples": n_val,
-            "train_params": p.model_dump(),
-        },
-        out / "meta.json",
-    )
-
-
-def main() -> None:
-    from dvclive import Live
-    from pipeline.core.params import load_params
-
-    params = load_params()
-    p = params.train
-    scaling = load_scaling(WINDOWS_DIR / "scaling.json")
-    train = load_samples(WINDOWS_DIR / "train.npz")
-    val = load_samples(WINDOWS_DIR / "val.npz")
-    window = {
-        "length_ms": params.window.length_ms,
-        "points": params.window.points,
-        "seed": params.window.seed,
-    }
-    if train.features.shape[1] != window["points"]:
-        raise ValueError(
-            f"{WINDOWS_DIR / 'train.npz'}: {train.features.shape[1]} points per "
-            f"sample, params window.points = {window['points']} (stale windows?)"
+            f"{ctx.path(paths.WINDOWS_TRAIN)}: {train.features.shape[1]} points per sample, "
+            f"{ctx.path(paths.WINDOWS_META)} says {meta.points} (rerun the window stage)"
         )
     device = select_device()
     print(
         f"train: {p.model} on {device}, {p.precision}, {p.threads} threads; "
         f"{train.features.shape[0]} train / {val.features.shape[0]} val samples"
     )
-
     # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.
-    with Live(dir=LIVE_DIR, dvcyaml=None, save_dvc_exp=False, report=None) as live:
+    # No wall-clock figure goes to dvclive: its files are tracked outputs (dvc.lock).
+    live_dir = ctx.path(paths.TRAIN_LIVE_DIR)
+    with Live(dir=str(live_dir), dvcyaml=None, save_dvc_exp=False, report=None) as live:
 
         def log(row: dict[str, float]) -> None:
             live.log_metric("train/loss", row["train_loss"])
             live.log_metric("val/loss", row["val_loss"])
             live.log_metric("val/accuracy", row["val_accuracy"])
             live.log_metric("val/macro_f1", row["val_macro_f1"])
-            live.log_metric("epoch_s", row["epoch_s"], plot=False)  # timing: noisy, not a curve
             live.next_step()
 
         result = fit(train, val, p, on_epoch=log, device=device)
         best = result.history[result.best_epoch - 1]
-        for k in ("train_loss", "val_loss", "val_accuracy", "val_macro_f1"):
+        for k in BEST_KEYS:
             live.log_metric(f"best/{k}", best[k], plot=False)
         live.log_metric("best/epoch", result.best_epoch, plot=False)
         live.log_metric("epochs_run", len(result.history), plot=False)
-    save_model(result, p, scaling, window, OUT_DIR, train.features.shape[0], val.features.shape[0])
+    out_dir = ctx.path(paths.POINTNET_DIR)
+    save_pointnet(
+        result.model,
+        p,
+        meta,
+        out_dir,
+        {
+            "best_epoch": result.best_epoch,
+            "epochs_run": len(result.history),
+            "stopped_early": result.stopped_early,
+            "best": {k: best[k] for k in BEST_KEYS},
+            "train_samples": train.features.shape[0],
+            "val_samples": val.features.shape[0],
+        },
+    )
+    write_json({"device": str(device), "history": result.history}, ctx.path(paths.TRAIN_LOG))
     print(
         f"train: best epoch {result.best_epoch} of {len(result.history)}: "
         f"val_loss {best['val_loss']:.4f} val_acc {best['val_accuracy']:.4f} "
-        f"val_macro_f1 {best['val_macro_f1']:.4f} -> {OUT_DIR}"
+        f"val_macro_f1 {best['val_macro_f1']:.4f} -> {out_dir}"
     )
+
+
+def main(argv: list[str] | None = None) -> None:
+    stage_main("train", __doc__, run, argv)
 
 
 if __name__ == "__main__":

@@ -3,11 +3,19 @@ import json
 import numpy as np
 import pytest
 import yaml
+from conftest import window_meta
 
 from pipeline import baselines as B
-from pipeline.core.model_io import load_model
+from pipeline.core import paths
+from pipeline.core.baselines import (
+    baseline_meta,
+    fit_random_forest,
+    fit_xgboost,
+    sample_unique_mask,
+)
+from pipeline.core.model_io import load_model, save_baseline
 from pipeline.core.params import RandomForestParams, XGBoostParams
-from pipeline.core.schema import FEATURES
+from pipeline.core.samples import write_window_meta
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
 
@@ -22,7 +30,7 @@ def toy(n=40, p=32, seed=0):
 
 def test_sample_unique_mask_marks_first_occurrence_per_sample():
     pi = np.array([[5, 3, 5, 5, 3, 9], [3, 3, 3, 3, 3, 3]])
-    m = B.sample_unique_mask(pi)
+    m = sample_unique_mask(pi)
     assert m.tolist() == [[True, True, False, False, False, True], [True] + [False] * 5]
 
 
@@ -42,20 +50,15 @@ def test_training_points_counts_padding_once_and_copies_per_copy():
 
 @pytest.mark.parametrize("kind", ["random_forest", "xgboost"])
 def test_fit_save_load_predict(tmp_path, kind):
-    import joblib
-
     f, lab, pi = toy()
     x, y, counts = B.training_points(f, lab, pi, 10_000, 0)
     if kind == "random_forest":
-        model = B.fit_random_forest(x, y, RandomForestParams(n_estimators=20, max_depth=10))
-        joblib.dump(model, tmp_path / "model.joblib")
+        model = fit_random_forest(x, y, RandomForestParams(n_estimators=20, max_depth=10))
     else:
-        model = B.fit_xgboost(x, y, XGBoostParams(n_estimators=30, max_depth=4))
-        model.save_model(tmp_path / "model.ubj")
-    scaling = {"features": list(FEATURES), "scale": [1.0] * 5}
-    window = {"length_ms": 200.0, "points": 32, "seed": 0}
-    (tmp_path / "meta.json").write_text(json.dumps(B.meta(kind, scaling, window, {}, counts)))
-    m = load_model(tmp_path)
+        model = fit_xgboost(x, y, XGBoostParams(n_estimators=30, max_depth=4))
+    save_baseline(kind, model, baseline_meta(kind, window_meta(32), {}, counts), tmp_path / "m")
+    assert not list((tmp_path / "m").glob("*.joblib"))  # nothing that unpickles
+    m = load_model(tmp_path / "m")
     assert m.kind == kind and m.name == kind
     ft, lt, _ = toy(10, 32, 1)
     proba = m.predict_proba(ft)
@@ -65,28 +68,17 @@ def test_fit_save_load_predict(tmp_path, kind):
 
 
 def test_absent_training_class_keeps_its_column(tmp_path):
-    import joblib
-
     f, lab, pi = toy()
     keep = lab.ravel() != 3
     x = f.reshape(-1, 5)[keep]
     y = lab.ravel()[keep].astype(np.int64)
-    rf = B.fit_random_forest(x, y, RandomForestParams(n_estimators=5, max_depth=5))
-    joblib.dump(rf, tmp_path / "model.joblib")
-    (tmp_path / "meta.json").write_text(
-        json.dumps(
-            B.meta(
-                "random_forest",
-                {"scale": [1.0] * 5},
-                {"length_ms": 200.0, "points": 32, "seed": 0},
-                {},
-                {},
-            )
-        )
+    rf = fit_random_forest(x, y, RandomForestParams(n_estimators=5, max_depth=5))
+    save_baseline(
+        "random_forest", rf, baseline_meta("random_forest", window_meta(32), {}, {}), tmp_path / "m"
     )
-    proba = load_model(tmp_path).predict_proba(f[:2])
+    proba = load_model(tmp_path / "m").predict_proba(f[:2])
     assert proba.shape == (2, 32, 5) and np.all(proba[..., 3] == 0)
-    xb = B.fit_xgboost(x, y, XGBoostParams(n_estimators=3, max_depth=2))
+    xb = fit_xgboost(x, y, XGBoostParams(n_estimators=3, max_depth=2))
     assert xb.inplace_predict(x[:4]).shape == (4, 5)
 
 
@@ -95,7 +87,7 @@ def test_stage_main(tmp_path, monkeypatch):
     d.mkdir(parents=True)
     f, lab, pi = toy(30, 16)
     np.savez(d / "train.npz", features=f, labels=lab, point_index=pi)
-    (d / "scaling.json").write_text(json.dumps({"features": list(FEATURES), "scale": [2.0] * 5}))
+    write_window_meta(window_meta(16, (2.0,) * 5), tmp_path / paths.WINDOWS_META)
     (tmp_path / "params.yaml").write_text(
         yaml.safe_dump(
             {
@@ -108,7 +100,7 @@ def test_stage_main(tmp_path, monkeypatch):
         )
     )
     monkeypatch.chdir(tmp_path)
-    B.main()
+    B.main([])
     for kind in ("random_forest", "xgboost"):
         meta = json.loads((tmp_path / "models" / kind / "meta.json").read_text())
         assert meta["kind"] == kind and meta["scale"] == [2.0] * 5

@@ -6,20 +6,25 @@ Mini beyond 30 m (calls it ground): so every expected number is known in closed 
 
 import json
 import re
-import sys
-import types
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 import pytest
+from conftest import window_meta
 
 from pipeline import evaluate as E
+from pipeline.core import paths
+from pipeline.core.evaluation import Scored, thin_counts
+from pipeline.core.packing import first_occurrence
 from pipeline.core.params import EvaluateParams
+from pipeline.core.registry import EVALUATED_MODELS
+from pipeline.core.samples import windows_from_arrays, write_window_meta
 from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
 
 SCALE = np.array([10.0, 10.0, 10.0, 1.0, 1.0])
 P = 8
+META = window_meta(P, SCALE)
 
 
 class FakeModel:
@@ -96,8 +101,8 @@ def pack(points, sampled, seed=0):
 def inputs():
     points = make_points()
     windows = {
-        "all_returns": E.windows_from_arrays(pack(points, False), "all_returns", "val_all.npz"),
-        "sampled": E.windows_from_arrays(pack(points, True), "sampled", "val.npz"),
+        "all_returns": windows_from_arrays(pack(points, False), "all_returns", "val_all.npz"),
+        "sampled": windows_from_arrays(pack(points, True), "sampled", "val.npz"),
     }
     models = {
         "pointnet": FakeModel("pointnet", "one_tnet"),
@@ -112,12 +117,12 @@ PARAMS = EvaluateParams(range_bins_m=[0, 10, 20, 30, 40, 60], range_min_support=
 
 def test_first_occurrence_scores_each_return_once():
     pi = np.array([[3, 1, 3], [1, 2, 0]])
-    assert E.first_occurrence(pi).tolist() == [[True, True, False], [False, True, True]]
+    assert first_occurrence(pi).tolist() == [[True, True, False], [False, True, True]]
 
 
 def test_all_returns_scores_every_return_once_and_metrics_are_exact(inputs):
     points, windows, models = inputs
-    res = E.evaluate(models, windows, points, PARAMS, SCALE)
+    res = E.evaluate(models, windows, points, PARAMS, META)
     head = res.models["pointnet"].protocols["all_returns"]
     assert head.metrics.total == points.height
     assert np.unique(head.point_index).size == points.height
@@ -142,7 +147,7 @@ def test_all_returns_scores_every_return_once_and_metrics_are_exact(inputs):
 
 def test_metrics_json_holds_every_model_and_class(inputs):
     points, windows, models = inputs
-    mj = E.metrics_json(E.evaluate(models, windows, points, PARAMS, SCALE))
+    mj = E.metrics_json(E.evaluate(models, windows, points, PARAMS, META))
     assert set(mj) == {"pointnet", "random_forest", "xgboost"}
     for block in mj.values():
         for key in ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou"):
@@ -163,30 +168,30 @@ def test_loud_on_labels_that_disagree_with_labeled_points(inputs):
         .alias("label")
     )
     with pytest.raises(ValueError, match="labels disagree"):
-        E.evaluate(models, windows, bad, PARAMS, SCALE)
+        E.evaluate(models, windows, bad, PARAMS, META)
     with pytest.raises(ValueError, match="point_index values outside"):
-        E.evaluate(models, windows, points.head(50), PARAMS, SCALE)
+        E.evaluate(models, windows, points.head(50), PARAMS, META)
 
 
 def test_loud_on_scale_mismatch_and_double_scoring(inputs):
     points, windows, models = inputs
-    with pytest.raises(ValueError, match="scaling.json"):
+    with pytest.raises(ValueError, match="meta.json scale"):
         E.evaluate(
-            {"pointnet": FakeModel("pointnet", scale=SCALE * 2)}, windows, points, PARAMS, SCALE
+            {"pointnet": FakeModel("pointnet", scale=SCALE * 2)}, windows, points, PARAMS, META
         )
     arrays = pack(points, False)
     arrays["valid"] = np.ones(arrays["labels"].shape, dtype=bool)  # repeats marked valid
     with pytest.raises(ValueError, match="more than once"):
-        E.windows_from_arrays(arrays, "all_returns", "val_all.npz")
+        windows_from_arrays(arrays, "all_returns", "val_all.npz")
     with pytest.raises(ValueError, match="missing arrays"):
-        E.windows_from_arrays({"features": arrays["features"]}, "sampled", "val.npz")
+        windows_from_arrays({"features": arrays["features"]}, "sampled", "val.npz")
     with pytest.raises(ValueError, match="bev_recording"):
-        E.evaluate(models, windows, points, EvaluateParams(bev_recording="nope"), SCALE)
+        E.evaluate(models, windows, points, EvaluateParams(bev_recording="nope"), META)
 
 
 def test_outputs_files_links_and_determinism(inputs, tmp_path):
     points, windows, models = inputs
-    res = E.evaluate(models, windows, points, PARAMS, SCALE)
+    res = E.evaluate(models, windows, points, PARAMS, META)
     labels_dir = tmp_path / "labels"
     labels_dir.mkdir(parents=True)
     (labels_dir / "dataset.md").write_text("# Dataset\n\n| class | returns |\n|---|---|\n")
@@ -244,23 +249,19 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
     wdir.mkdir(parents=True)
     np.savez(wdir / "val_all.npz", **pack(points, False))
     np.savez(wdir / "val.npz", **pack(points, True))
-    (wdir / "scaling.json").write_text(
-        json.dumps({"features": ["x", "y", "z", "power", "doppler"], "scale": SCALE.tolist()})
-    )
+    write_window_meta(META, root / paths.WINDOWS_META)
     lp = root / "processed" / "labeled" / "points"
     lp.mkdir(parents=True)
     for rec in ("rec_a", "rec_b"):
         points.filter(pl.col("recording") == rec).write_parquet(lp / f"{rec}.parquet")
-    for m in E.MODEL_NAMES:
+    for m in EVALUATED_MODELS:
         (root / "models" / m).mkdir(parents=True)
     (root / "params.yaml").write_text("evaluate:\n  range_bins_m: [0, 20, 40, 60]\n")
-    fake = types.ModuleType("pipeline.core.model_io")
-    fake.load_model = lambda path: FakeModel(Path(path).name)
-    monkeypatch.setitem(sys.modules, "pipeline.core.model_io", fake)
+    monkeypatch.setattr(E, "load_model", lambda path: FakeModel(Path(path).name))
     monkeypatch.chdir(root)
-    E.main()
+    E.main([])
     mj = json.loads((root / "reports" / "metrics.json").read_text())
-    assert set(mj) == set(E.MODEL_NAMES)
+    assert set(mj) == set(EVALUATED_MODELS)
     assert (root / "reports" / "report.md").is_file()
     assert (root / "reports" / "figures" / "model_comparison.png").is_file()
 
@@ -270,14 +271,14 @@ def test_confusion_plot_rows_one_per_return_or_thinned_in_proportion():
     cm[0, 0], cm[0, 4], cm[3, 3], cm[3, 0], cm[2, 2] = 9000, 600, 300, 97, 3
     y_true = np.repeat(np.arange(25) // 5, cm.ravel())
     y_pred = np.repeat(np.arange(25) % 5, cm.ravel())
-    s = E.Scored(cm, None, y_true, y_pred, np.arange(y_true.size))
+    s = Scored(cm, None, y_true, y_pred, np.arange(y_true.size))
     full = E.confusion_plot_frame(s)
     assert full.height == cm.sum()
     back = full.group_by("actual", "predicted").len()
     mini_as_ground = back.filter((pl.col("actual") == "mini") & (pl.col("predicted") == "ground"))
     assert mini_as_ground["len"][0] == 97
-    thin = E.thin_counts(cm, 1000)
+    thin = thin_counts(cm, 1000)
     assert thin.sum() == 1000 and (thin[cm > 0] >= 1).all() and (thin[cm == 0] == 0).all()
     np.testing.assert_allclose(thin[0] / thin[0].sum(), cm[0] / cm[0].sum(), atol=2e-3)
     assert E.confusion_plot_frame(s, 1000).height == 1000
-    assert (E.thin_counts(cm, 10**6) == cm).all()
+    assert (thin_counts(cm, 10**6) == cm).all()

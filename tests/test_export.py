@@ -9,6 +9,7 @@ import numpy as np
 import onnx
 import pytest
 import torch
+from conftest import save_pointnet_dir
 
 from pipeline import export as E
 from pipeline.core.model import build
@@ -20,36 +21,8 @@ REAL_WINDOWS = Path("processed/windows/val.npz")
 
 
 def save_model_dir(path: Path, variant: str, seed: int = 0) -> Path:
-    """A model directory as the train stage writes it, random weights and BN statistics."""
-    torch.manual_seed(seed)
-    net = build(variant)
-    for m in net.modules():
-        if isinstance(m, torch.nn.BatchNorm1d):
-            m.running_mean.normal_(0, 0.2)
-            m.running_var.uniform_(0.5, 2.0)
-            m.weight.data.uniform_(0.5, 1.5)
-            m.bias.data.normal_(0, 0.2)
-        if isinstance(m, torch.nn.Linear) and m.out_features in (25, 128 * 128):
-            m.weight.data.normal_(0, 1e-3)  # TNet heads away from the identity
-    path.mkdir(parents=True)
-    torch.save(
-        {"variant": variant, "in_channels": 5, "num_classes": 5, "state_dict": net.state_dict()},
-        path / "model.pt",
-    )
-    (path / "meta.json").write_text(
-        json.dumps(
-            {
-                "name": path.name,
-                "kind": variant,
-                "class_names": list(CLASS_NAMES),
-                "features": list(FEATURES),
-                "scale": SCALE,
-                "window": {"length_ms": 200.0, "points": POINTS, "seed": 0},
-                "precision": "fp32",
-            }
-        )
-    )
-    return path
+    """A model directory as the train stage writes it, TNet heads away from the identity."""
+    return save_pointnet_dir(path, variant, SCALE, POINTS, seed=seed, tnet_head_std=1e-3)
 
 
 def windows_to_check(n: int = 48) -> tuple[str, np.ndarray]:
@@ -126,7 +99,7 @@ def test_inference_forward_is_the_same_function(variant):
 def test_baselines_and_non_models_are_refused_clearly(tmp_path, capsys):
     rf = tmp_path / "random_forest"
     rf.mkdir()
-    (rf / "model.joblib").write_bytes(b"")
+    (rf / "model.skops").write_bytes(b"")
     (rf / "meta.json").write_text(
         json.dumps(
             {

@@ -8,11 +8,13 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+from conftest import save_pointnet_dir
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from pipeline import predict as P
+from pipeline.core.inference import UNCLASSIFIED_LABEL, pack_recording
 from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF, RadarFileError
 from pipeline.core.schema import CLASS_NAMES, FEATURES, KEY
 
@@ -184,7 +186,7 @@ def test_predict_writes_labelled_mcap_and_parquet(recording, tmp_path):
                 exp_lab, exp_conf = lookup[(stamp, j)]
                 assert (lab[j], conf[j]) == (exp_lab, np.float32(exp_conf))
             else:
-                assert (lab[j], conf[j]) == (P.UNCLASSIFIED_LABEL, 0.0)
+                assert (lab[j], conf[j]) == (UNCLASSIFIED_LABEL, 0.0)
     assert n_points_out == n_in
     # confidence is the winning class probability, probabilities sum to 1
     probs = pred.select([f"prob_{c}" for c in CLASS_NAMES]).to_numpy()
@@ -197,7 +199,7 @@ def test_crowded_windows_are_split_and_every_return_scored_once(recording):
     path, _ = recording
     rec = P.read_recording(path)
     stamps = rec.points["stamp_ns"].to_numpy()
-    win, rows, valid = P.pack_recording(
+    win, rows, valid = pack_recording(
         stamps, rec.points["doppler"].to_numpy(), rec.recording, LENGTH_MS, POINTS, 0
     )
     n_per_window = np.bincount(win)
@@ -213,8 +215,9 @@ def test_crowded_windows_are_split_and_every_return_scored_once(recording):
 def _dataset_from_recording(rec: P.Recording, tmp_path: Path):
     """The pipeline's own route for the same recording: labeled points -> split windows
     -> window stage (val_all.npz with `valid`) -> evaluate's labels."""
-    from pipeline.split import window_table
-    from pipeline.window import build_windows, write_npz
+    from pipeline.core.io import write_npz
+    from pipeline.core.splitting import window_table
+    from pipeline.core.windows import build_windows
 
     rng = np.random.default_rng(3)
     pts = rec.points.with_columns(
@@ -282,8 +285,8 @@ def test_a_different_seed_changes_the_packing(recording):
         LENGTH_MS,
         POINTS,
     )
-    _, rows0, _ = P.pack_recording(*args, 0)
-    _, rows1, _ = P.pack_recording(*args, 1)
+    _, rows0, _ = pack_recording(*args, 0)
+    _, rows1, _ = pack_recording(*args, 1)
     assert not np.array_equal(rows0, rows1)
 
 
@@ -324,44 +327,6 @@ def test_clear_error_for_a_directory_that_is_not_a_model(tmp_path, capsys):
     )
     assert rc == 2
     assert "not a model directory" in capsys.readouterr().err
-
-
-def save_pointnet_dir(
-    path: Path, variant: str, scale, points: int, seed: int = 0, precision: str = "fp32"
-) -> Path:
-    """A model directory as the train stage writes it (model.pt + meta.json), random
-    weights with non-trivial BatchNorm statistics."""
-    import torch
-
-    from pipeline.core.model import build
-
-    torch.manual_seed(seed)
-    net = build(variant)
-    for m in net.modules():
-        if isinstance(m, torch.nn.BatchNorm1d):
-            m.running_mean.normal_(0, 0.1)
-            m.running_var.uniform_(0.5, 2.0)
-            m.weight.data.uniform_(0.5, 1.5)
-            m.bias.data.normal_(0, 0.1)
-    path.mkdir(parents=True)
-    torch.save(
-        {"variant": variant, "in_channels": 5, "num_classes": 5, "state_dict": net.state_dict()},
-        path / "model.pt",
-    )
-    (path / "meta.json").write_text(
-        json.dumps(
-            {
-                "name": path.name,
-                "kind": variant,
-                "class_names": list(CLASS_NAMES),
-                "features": list(FEATURES),
-                "scale": [float(s) for s in scale],
-                "window": {"length_ms": LENGTH_MS, "points": points, "seed": 0},
-                "precision": precision,
-            }
-        )
-    )
-    return path
 
 
 def test_cli_with_a_saved_pointnet(recording, tmp_path, capsys):

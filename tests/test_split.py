@@ -8,7 +8,7 @@ import pytest
 
 from pipeline.core.params import SplitParams
 from pipeline.core.schema import CLASS_NAMES
-from pipeline.split import split_windows, window_table
+from pipeline.core.splitting import split_windows, window_table
 
 
 def make_points(seed: int = 0, n_rec: int = 3, seconds: float = 120.0) -> pl.DataFrame:

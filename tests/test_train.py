@@ -4,11 +4,15 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from conftest import window_meta
 
 from pipeline import train as T
-from pipeline.core.model_io import ModelDirError, load_model
+from pipeline.core import paths
+from pipeline.core.model_io import ModelDirError, load_model, save_pointnet
 from pipeline.core.params import TrainParams
+from pipeline.core.samples import Samples, write_window_meta
 from pipeline.core.schema import CLASS_NAMES, FEATURES
+from pipeline.core.training import class_weights
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
 
@@ -24,7 +28,7 @@ def toy(n=48, p=32, seed=0):
 
 def samples(seed=0, **kw):
     f, y, _ = toy(seed=seed, **kw)
-    return T.Samples(f, y.astype(np.int64))
+    return Samples(f, y.astype(np.int64))
 
 
 def test_loss_falls_on_separable_toy_set():
@@ -66,15 +70,15 @@ def test_early_stopping_with_patience():
 
 def test_class_weights():
     y = np.array([0] * 90 + [1] * 10)
-    assert np.allclose(T.class_weights(y, "none"), 1.0)
-    w = T.class_weights(y, "inverse")
+    assert np.allclose(class_weights(y, "none"), 1.0)
+    w = class_weights(y, "inverse")
     assert w[1] / w[0] == pytest.approx(9.0)
-    assert T.class_weights(y, "inverse_sqrt")[1] / T.class_weights(y, "inverse_sqrt")[
+    assert class_weights(y, "inverse_sqrt")[1] / class_weights(y, "inverse_sqrt")[
         0
     ] == pytest.approx(3.0)
     assert w[:2].mean() == pytest.approx(1.0) and np.allclose(w[2:], 1.0)
     with pytest.raises(ValueError, match="unknown mode"):
-        T.class_weights(y, "balanced")
+        class_weights(y, "balanced")
 
 
 def write_windows(root, n_train=40, n_val=12, p=32):
@@ -91,9 +95,7 @@ def write_windows(root, n_train=40, n_val=12, p=32):
             recording=np.array(["r"] * n),
             window=np.arange(n, dtype=np.int64),
         )
-    (d / "scaling.json").write_text(
-        json.dumps({"features": list(FEATURES), "scale": [50.0, 50.0, 10.0, 30.0, 20.0]})
-    )
+    write_window_meta(window_meta(p, (50.0, 50.0, 10.0, 30.0, 20.0)), root / paths.WINDOWS_META)
 
 
 def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_path, monkeypatch):
@@ -111,7 +113,7 @@ def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_p
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     (tmp_path / "dvc.yaml").write_text("stages: {}\n")
     monkeypatch.chdir(tmp_path)
-    T.main()
+    T.main([])
     assert (tmp_path / "dvc.yaml").read_text() == "stages: {}\n"
     assert not (tmp_path / "dvclive" / "train" / "dvc.yaml").exists()
     metrics = json.loads((tmp_path / "dvclive/train/metrics.json").read_text())
@@ -179,14 +181,12 @@ def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
         TrainParams(model="no_tnet", max_epochs=1, batch_size=4, threads=1),
         progress=False,
     )
-    T.save_model(
-        r,
+    save_pointnet(
+        r.model,
         TrainParams(model="no_tnet", precision=precision),
-        {"scale": [1.0] * 5},
-        {"length_ms": 200.0, "points": 16, "seed": 0},
+        window_meta(16),
         tmp_path / "m",
-        8,
-        4,
+        {"train_samples": 8, "val_samples": 4},
     )
     m = load_model(tmp_path / "m", batch_size=8)
     assert m.module is not None and m.meta["precision"] == precision

@@ -6,21 +6,21 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core.params import OversampleParams, SplitParams
-from pipeline.oversample import oversample
-from pipeline.split import split_windows, window_table
-from pipeline.window import (
-    build_windows,
+from pipeline.core.io import write_npz
+from pipeline.core.oversampling import oversample
+from pipeline.core.packing import (
     first_occurrence,
     pack_all,
     pack_many,
     pack_window,
-    read_labeled_points,
     shuffle_order,
     window_index,
     window_rng,
-    write_npz,
 )
+from pipeline.core.params import OversampleParams, SplitParams
+from pipeline.core.points import read_labeled_points
+from pipeline.core.splitting import split_windows, window_table
+from pipeline.core.windows import build_windows
 
 P = 256
 

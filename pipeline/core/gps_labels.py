@@ -1,4 +1,4 @@
-"""Stage `label_gps`: the paper's GPS auto-labelling (inequality (1)) for every target drone.
+"""GPS auto-labelling (stage `label_gps`): the paper's inequality (1) for every target drone.
 
 A return gets a target's class when its 3D distance to the target's time-synchronised
 GPS position is below ``gate_radius_m`` (pipeline/core/gate.py). Returns without a

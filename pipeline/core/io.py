@@ -6,6 +6,7 @@ import json
 import os
 import shutil
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -83,3 +84,21 @@ def reset_dir(path: str | Path) -> Path:
         shutil.rmtree(path)
     path.mkdir(parents=True)
     return path
+
+
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """Uncompressed .npz (np.load-able) with fixed zip timestamps: byte-identical reruns."""
+    path = Path(path)
+    tmp = _tmp_beside(path)
+    try:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+            for name in sorted(arrays):
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.external_attr = 0o644 << 16
+                with zf.open(info, "w", force_zip64=True) as fh:
+                    np.lib.format.write_array(
+                        fh, np.ascontiguousarray(arrays[name]), allow_pickle=False
+                    )
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)

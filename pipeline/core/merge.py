@@ -1,4 +1,4 @@
-"""Stage `merge_labels`: one final label per ingested return.
+"""Label merging (stage `merge_labels`): one final label per ingested return.
 
 Sources: ``manual`` (``<campaign>/labels/<recording>.csv``, validated per the contract),
 ``auto_gps`` (label_gps) and ``region`` (label_region); ``merge_labels.precedence`` says

@@ -31,7 +31,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-VARIANTS: tuple[str, ...] = ("pointnet", "one_tnet", "one_tnet_half", "no_tnet")
+from pipeline.core.registry import POINTNET_VARIANTS
+
+VARIANTS: tuple[str, ...] = POINTNET_VARIANTS
 # Paper's parameter counts (Arroyo et al. 2024, Sec. "PointNet architecture optimization").
 PAPER_PARAMS: dict[str, float] = {
     "pointnet": 7.5e6,

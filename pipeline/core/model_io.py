@@ -4,7 +4,9 @@
     proba = m.predict_proba(features_scaled)   # (N, P, 5) float32 -> (N, P, C) float32
 
 Every model directory holds meta.json (name, kind, class_names, features, scale, window) and
-its weights: model.pt (PointNet variants), model.joblib (random_forest), model.ubj (xgboost).
+its weights: model.pt (PointNet variants, loaded weights-only), model.skops (random_forest,
+loaded with an explicit type allowlist) or model.ubj (xgboost). Loading a directory someone
+else wrote runs none of their code: no pickle anywhere.
 """
 
 from __future__ import annotations
@@ -16,11 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.core.model import VARIANTS
-from pipeline.core.schema import FEATURES
+from pipeline.core.io import reset_dir, write_json
+from pipeline.core.params import TrainParams
+from pipeline.core.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
+from pipeline.core.samples import WindowMeta
+from pipeline.core.schema import CLASS_NAMES, FEATURES
 
-BASELINE_KINDS = ("random_forest", "xgboost")
-WEIGHTS = {"random_forest": "model.joblib", "xgboost": "model.ubj"}
+# The only types a Random Forest file may hold beyond skops' defaults.
+RANDOM_FOREST_TYPES = ["sklearn.tree._tree.Tree"]
 META_KEYS = ("name", "kind", "class_names", "features", "scale", "window")
 
 
@@ -75,16 +80,48 @@ def read_meta(path: Path) -> dict:
         raise ModelDirError(f"{mp}: features {meta['features']} != {list(FEATURES)}")
     if len(meta["scale"]) != len(FEATURES):
         raise ModelDirError(f"{mp}: scale must have {len(FEATURES)} values")
-    if meta["kind"] not in (*VARIANTS, *BASELINE_KINDS):
+    if meta["kind"] not in WEIGHTS_FILE:
         raise ModelDirError(
-            f"{mp}: unknown kind {meta['kind']!r}; expected one of {[*VARIANTS, *BASELINE_KINDS]}"
+            f"{mp}: unknown kind {meta['kind']!r}; expected one of {list(WEIGHTS_FILE)}"
         )
-    weights = path / ("model.pt" if meta["kind"] in VARIANTS else WEIGHTS[meta["kind"]])
+    weights = path / WEIGHTS_FILE[meta["kind"]]
     if not weights.is_file():
         raise ModelDirError(
             f"{path}: meta.json says kind {meta['kind']!r} but {weights.name} is missing"
         )
     return meta
+
+
+def load_random_forest(path: Path):
+    """A Random Forest from a skops file; any type outside the allowlist is refused."""
+    import skops.io as sio
+
+    try:
+        untrusted = sio.get_untrusted_types(file=path)
+    except Exception as exc:  # noqa: BLE001 - skops raises zip, JSON and key errors alike
+        raise ModelDirError(f"{path}: not a skops model file ({exc})") from None
+    unexpected = sorted(set(untrusted) - set(RANDOM_FOREST_TYPES))
+    if unexpected:
+        raise ModelDirError(
+            f"{path}: refuses to load types {unexpected} (a Random Forest holds only "
+            f"scikit-learn trees); the file was not written by train_baselines"
+        )
+    return sio.load(path, trusted=RANDOM_FOREST_TYPES)
+
+
+def save_baseline(name: str, model, meta: dict, out_dir: str | Path) -> None:
+    """Write models/<baseline>: the weights (skops or UBJSON: no pickle) and meta.json."""
+    if name not in BASELINES:
+        raise ValueError(f"unknown baseline {name!r}; expected one of {list(BASELINES)}")
+    out = reset_dir(out_dir)
+    weights = out / WEIGHTS_FILE[name]
+    if name == "random_forest":
+        import skops.io as sio
+
+        sio.dump(model, weights)
+    else:
+        model.save_model(weights)
+    write_json(meta, out / "meta.json")
 
 
 def load_pointnet_module(path: str | Path):
@@ -94,8 +131,15 @@ def load_pointnet_module(path: str | Path):
     from pipeline.core.model import build
 
     path = Path(path)
-    ckpt = torch.load(path / "model.pt", map_location="cpu", weights_only=True)
-    model = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
+    try:  # weights only: a pickled object in the file is refused, never run
+        ckpt = torch.load(path / "model.pt", map_location="cpu", weights_only=True)
+        variant, in_ch, n_cls = ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"]
+    except Exception as exc:  # noqa: BLE001 - UnpicklingError, zip and key errors alike
+        raise ModelDirError(
+            f"{path / 'model.pt'}: not a PointNet checkpoint written by train "
+            f"(weights-only load refused it: {str(exc).splitlines()[0]})"
+        ) from None
+    model = build(variant, in_ch, n_cls)
     model.load_state_dict(ckpt["state_dict"])
     return ckpt["variant"], model.eval()
 
@@ -140,9 +184,7 @@ def _baseline_predict(
     path: Path, kind: str, n_classes: int, chunk: int = 1 << 20
 ) -> Callable[[np.ndarray], np.ndarray]:
     if kind == "random_forest":
-        import joblib
-
-        rf = joblib.load(path / WEIGHTS[kind])
+        rf = load_random_forest(path / WEIGHTS_FILE[kind])
 
         def point_proba(x2: np.ndarray) -> np.ndarray:
             # columns of classes seen in training, mapped into the full class list
@@ -153,7 +195,7 @@ def _baseline_predict(
         import xgboost as xgb
 
         booster = xgb.Booster()
-        booster.load_model(path / WEIGHTS[kind])
+        booster.load_model(path / WEIGHTS_FILE[kind])
 
         def point_proba(x2: np.ndarray) -> np.ndarray:
             return booster.inplace_predict(x2).astype(np.float32).reshape(x2.shape[0], n_classes)
@@ -180,7 +222,7 @@ def load_model(
     meta = read_meta(path)
     kind = meta["kind"]
     module = None
-    if kind in VARIANTS:
+    if kind in POINTNET_VARIANTS:
         predict, module = _pointnet_predict(path, meta, precision, batch_size, threads)
     else:
         predict = _baseline_predict(path, kind, len(meta["class_names"]))
@@ -198,3 +240,38 @@ def load_model(
 
 
 __all__ = ["LoadedModel", "ModelDirError", "load_model", "load_pointnet_module", "read_meta"]
+
+
+def save_pointnet(
+    model, p: TrainParams, meta: WindowMeta, out_dir: str | Path, summary: dict
+) -> None:
+    """Write models/pointnet: model.pt (weights only) and meta.json (what it needs to run)."""
+    import torch
+
+    from pipeline.core.model import count_params
+
+    out = reset_dir(out_dir)
+    torch.save(
+        {
+            "variant": p.model,
+            "in_channels": model.in_channels,
+            "num_classes": model.num_classes,
+            "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+        },
+        out / "model.pt",
+    )
+    write_json(
+        {
+            "name": "pointnet",
+            "kind": p.model,
+            "class_names": list(CLASS_NAMES),
+            "features": list(FEATURES),
+            "scale": [float(s) for s in meta.scale],
+            "window": meta.window(),
+            "precision": p.precision,
+            "parameters": count_params(model),
+            **summary,
+            "train_params": p.model_dump(),
+        },
+        out / "meta.json",
+    )

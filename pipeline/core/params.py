@@ -12,6 +12,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from pipeline.core.registry import POINTNET_VARIANTS
 from pipeline.core.schema import CLASS_NAMES, LABEL_SOURCES
 
 
@@ -127,7 +128,7 @@ class WindowParams(_Section):
 
 
 class TrainParams(_Section):
-    model: Literal["pointnet", "one_tnet", "one_tnet_half", "no_tnet"] = "one_tnet"
+    model: Literal[POINTNET_VARIANTS] = "one_tnet"
     lr: float = Field(default=1e-3, gt=0.0)
     batch_size: int = Field(default=32, ge=1)
     max_epochs: int = Field(default=4, ge=1)  # paper profile: ~320 steps per epoch

@@ -1,4 +1,4 @@
-"""Stage `label_region`: polygon-region labelling (the paper's airplane circuit areas).
+"""Region labelling (stage `label_region`) (the paper's airplane circuit areas).
 
 Each Feature of ``<campaign>/regions/*.geojson`` labels the returns inside its Polygon,
 between ``min_height_m`` and ``max_height_m`` above the ground station altitude, with

@@ -1,4 +1,4 @@
-"""Stage `sync`: each radar return at its own UTC instant, with host and target poses.
+"""Synchronisation (stage `sync`): each radar return at its UTC instant, with drone poses.
 
 - t_utc_ns = stamp_ns + radar.clock_offset_s; a drone's log time t maps to UTC t + its
   clock_offset_s (campaign.yaml), or the estimated offset for targets when

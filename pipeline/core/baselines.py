@@ -1,0 +1,106 @@
+"""The paper's point-wise baselines, Random Forest and XGBoost (stage `train_baselines`).
+
+Both see each return's own 5 features (x, y, z, power, doppler, scaled as for PointNet) and
+nothing of its window. Training rows are the returns of the packed training samples
+(processed/windows/train.npz), each counted once per sample it is packed in:
+- a return repeated inside one sample by Algorithm 1's cyclic padding counts once, because that
+  repetition is an artefact of the fixed tensor size (a lone return in a sparse window would
+  otherwise weigh 256 times as much as a return in a full window);
+- a return in several samples (the oversampled copies of airplane windows, possibly jittered)
+  counts once per copy, so the baselines get the same class balance after oversampling as
+  PointNet does.
+A seeded uniform subsample caps the rows at `max_train_points` for speed.
+
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.core.samples import WindowMeta
+from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+
+N_JOBS = 2
+
+
+def sample_unique_mask(point_index: np.ndarray) -> np.ndarray:
+    """(N, P) bool: True at the first occurrence of each point_index within its sample."""
+    order = np.argsort(point_index, axis=1, kind="stable")
+    srt = np.take_along_axis(point_index, order, axis=1)
+    first_sorted = np.ones_like(srt, dtype=bool)
+    first_sorted[:, 1:] = srt[:, 1:] != srt[:, :-1]
+    mask = np.zeros_like(first_sorted)
+    np.put_along_axis(mask, order, first_sorted, axis=1)
+    return mask
+
+
+def training_points(
+    features: np.ndarray, labels: np.ndarray, point_index: np.ndarray, max_points: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Per-point rows (M, 5) float32 and labels (M,) for the baselines, plus counts."""
+    mask = sample_unique_mask(point_index)
+    x = features[mask]
+    y = labels[mask].astype(np.int64)
+    counts = {"packed_points": int(labels.size), "rows_unique_per_sample": int(y.size)}
+    if y.size > max_points:
+        rng = np.random.default_rng(seed)
+        keep = np.sort(rng.choice(y.size, size=max_points, replace=False))
+        x, y = x[keep], y[keep]
+    counts["rows_used"] = int(y.size)
+    counts["rows_per_class"] = {
+        n: int(c) for n, c in zip(CLASS_NAMES, np.bincount(y, minlength=NUM_CLASSES))
+    }
+    return np.ascontiguousarray(x, dtype=np.float32), y, counts
+
+
+def fit_random_forest(x: np.ndarray, y: np.ndarray, p):
+    from sklearn.ensemble import RandomForestClassifier
+
+    rf = RandomForestClassifier(
+        n_estimators=p.n_estimators,
+        max_depth=p.max_depth,
+        min_samples_leaf=p.min_samples_leaf,
+        n_jobs=N_JOBS,
+        random_state=p.seed,
+    )
+    rf.fit(x, y)
+    return rf
+
+
+def fit_xgboost(x: np.ndarray, y: np.ndarray, p):
+    import xgboost as xgb
+
+    # xgb.train with num_class fixed, so a class absent from training keeps its column.
+    booster = xgb.train(
+        {
+            "objective": "multi:softprob",
+            "num_class": NUM_CLASSES,
+            "tree_method": "hist",
+            "max_depth": p.max_depth,
+            "eta": p.learning_rate,
+            "nthread": N_JOBS,
+            "seed": p.seed,
+            "eval_metric": "mlogloss",
+        },
+        xgb.DMatrix(x, label=y, nthread=N_JOBS),
+        num_boost_round=p.n_estimators,
+    )
+    return booster
+
+
+def baseline_meta(name: str, meta: WindowMeta, params: dict, counts: dict) -> dict:
+    """meta.json of a baseline model directory (window and scale copied from the windows)."""
+    return {
+        "name": name,
+        "kind": name,
+        "class_names": list(CLASS_NAMES),
+        "features": list(FEATURES),
+        "scale": [float(s) for s in meta.scale],
+        "window": meta.window(),
+        "params": params,
+        "training_rows": counts,
+    }
+
+
+# Fit function of each baseline in core.registry.BASELINES.
+FITTERS = {"random_forest": fit_random_forest, "xgboost": fit_xgboost}

@@ -1,0 +1,274 @@
+"""Scoring trained models on the validation windows: the evaluate stage's core.
+
+Two protocols (core.samples.PROTOCOLS), both reported and named everywhere:
+- `all_returns` (headline): every validation return scored once;
+- `sampled`: the packed points of each window exactly as the paper scores them (Algorithm 1
+  cycles returns, so a return may count more than once).
+Tables are written by core.report_tables, figures by core.figures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+
+from pipeline.core import metrics as M
+from pipeline.core.params import EvaluateParams
+from pipeline.core.progress import progress
+from pipeline.core.samples import Model, WindowMeta, Windows, check_model, predict_labels
+from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
+
+
+@dataclass
+class Scored:
+    """One model under one protocol."""
+
+    cm: np.ndarray
+    metrics: M.ClassMetrics
+    y_true: np.ndarray  # scored returns only, flat
+    y_pred: np.ndarray
+    point_index: np.ndarray
+
+
+@dataclass
+class ModelResult:
+    name: str
+    kind: str
+    protocols: dict[str, Scored]
+    range_table: pl.DataFrame | None = None
+
+
+@dataclass
+class Results:
+    models: dict[str, ModelResult]
+    counts: dict = field(default_factory=dict)
+    bev_recording: str | None = None
+    bev_points: pl.DataFrame | None = None  # e, n, label for the BEV recording's scored returns
+
+
+def score(w: Windows, pred: np.ndarray) -> Scored:
+    y_true = w.labels[w.scored]
+    y_pred = pred[w.scored]
+    cm = M.confusion_matrix(y_true, y_pred, NUM_CLASSES)
+    return Scored(cm, M.class_metrics(cm), y_true, y_pred, w.point_index[w.scored])
+
+
+def range_table(s: Scored, range_m: np.ndarray, edges: list[float]) -> pl.DataFrame:
+    """Per-class recall by range bin (all_returns), long format."""
+    rec, sup = M.recall_by_bin(s.y_true, s.y_pred, range_m, np.asarray(edges), NUM_CLASSES)
+    nb = len(edges) - 1
+    return pl.DataFrame(
+        {
+            "range_lo_m": np.repeat(np.asarray(edges[:-1], dtype=np.float64), NUM_CLASSES),
+            "range_hi_m": np.repeat(np.asarray(edges[1:], dtype=np.float64), NUM_CLASSES),
+            "class": np.tile(np.asarray(CLASS_NAMES), nb),
+            "support": sup.ravel().astype(np.int64),
+            "recall": rec.ravel(),
+        }
+    ).with_columns(pl.col("recall").fill_nan(None))
+
+
+def choose_bev_recording(w: Windows, requested: str | None) -> str | None:
+    """The requested recording, else the validation recording whose labels hold most classes."""
+    recs = w.recording
+    if requested is not None:
+        if requested not in set(recs.tolist()):
+            raise ValueError(
+                f"evaluate.bev_recording={requested!r} is not a validation recording; "
+                f"validation holds {sorted(set(recs.tolist()))}"
+            )
+        return requested
+    if recs.size == 0 or (recs == "").all():
+        return None
+    best = None
+    for rec in sorted(set(recs.tolist())):
+        sel = (recs == rec)[:, None] & w.scored
+        labels = w.labels[sel]
+        key = (np.unique(labels).size, int(labels.size))
+        if best is None or key > best[0]:
+            best = (key, rec)
+    return best[1]
+
+
+def evaluate(
+    models: dict[str, Model],
+    windows: dict[str, Windows],
+    points: pl.DataFrame,
+    p: EvaluateParams,
+    meta: WindowMeta | None = None,
+) -> Results:
+    """The pure core: predictions, confusion matrices, per-class metrics, range bins, BEV data.
+
+    `points` is processed/labeled/points in its global row order (row number == point_index),
+    with at least `label` and `range_m` (and `e`, `n` for the BEV figure).
+    """
+    if "all_returns" not in windows:
+        raise ValueError("the all_returns protocol (val_all.npz) is required: it is the headline")
+    n_points = points.height
+    labels_all = points["label"].to_numpy().astype(np.int64)
+    counts: dict = {"labeled_points": n_points, "protocols": {}}
+    for proto, w in windows.items():
+        pi = w.point_index
+        bad = (pi < 0) | (pi >= n_points)
+        if bad.any():
+            raise ValueError(
+                f"{w.source or proto}: {int(bad.sum())} point_index values outside "
+                f"0..{n_points - 1} (processed/labeled/points has {n_points} rows); first "
+                f"{int(pi[bad][0])}"
+            )
+        mismatch = labels_all[pi] != w.labels
+        if mismatch.any():
+            i = np.argwhere(mismatch)[0]
+            raise ValueError(
+                f"{w.source or proto}: {int(mismatch.sum())} labels disagree with "
+                f"processed/labeled/points; first at window {i[0]} slot {i[1]}: npz label "
+                f"{int(w.labels[tuple(i)])}, labeled points {int(labels_all[pi[tuple(i)]])}"
+            )
+        counts["protocols"][proto] = {
+            "samples": w.n_windows,
+            "windows": int(
+                np.unique(np.char.add(np.char.add(w.recording, "/"), w.window.astype(str))).size
+            ),
+            "slots": int(w.labels.size),
+            "scored": int(w.scored.sum()),
+            "unique_returns": int(np.unique(pi[w.scored]).size),
+            "repeats_not_scored": int(w.labels.size - w.scored.sum()),
+        }
+
+    range_all = (
+        points["range_m"].to_numpy().astype(np.float64)
+        if "range_m" in points.columns
+        else np.full(n_points, np.nan)
+    )
+    results: dict[str, ModelResult] = {}
+    for name, model in progress(list(models.items()), desc="evaluate", unit="model"):
+        check_model(model, meta, f"models/{name}")
+        scored: dict[str, Scored] = {}
+        for proto, w in windows.items():
+            pred = predict_labels(model, w.features, f"models/{name} on {w.source or proto}")
+            scored[proto] = score(w, pred)
+        head = scored["all_returns"]
+        rt = range_table(head, range_all[head.point_index], p.range_bins_m)
+        results[name] = ModelResult(name, getattr(model, "kind", name), scored, rt)
+
+    w_all = windows["all_returns"]
+    r_scored = range_all[w_all.point_index[w_all.scored]]
+    lo, hi = p.range_bins_m[0], p.range_bins_m[-1]
+    binned = int(((r_scored >= lo) & (r_scored < hi)).sum())
+    counts["range_bins"] = {
+        "edges_m": list(p.range_bins_m),
+        "binned": binned,
+        "outside_bins_or_no_range": int(r_scored.size - binned),
+    }
+    bev_rec = choose_bev_recording(w_all, p.bev_recording)
+    bev = None
+    if bev_rec is not None:
+        sel = (w_all.recording == bev_rec)[:, None] & w_all.scored
+        pi_bev = w_all.point_index[sel]
+        cols = [c for c in ("e", "n", "u") if c in points.columns]
+        bev = (
+            points.select(pl.col(cols + ["label"]).gather(pi_bev))
+            if {"e", "n"} <= set(cols)
+            else None
+        )
+        if bev is not None:
+            bev = bev.with_columns(pl.Series("point_index", pi_bev))
+            for name, r in results.items():
+                head = r.protocols["all_returns"]
+                # The scored returns of this recording, in the same order as pi_bev.
+                pred_by_pi = dict_lookup(head.point_index, head.y_pred, pi_bev)
+                bev = bev.with_columns(pl.Series(f"pred_{name}", pred_by_pi))
+            n_nan = int(
+                bev.select(
+                    pl.any_horizontal(
+                        pl.col("e").is_null() | pl.col("e").is_nan(),
+                        pl.col("n").is_null() | pl.col("n").is_nan(),
+                    )
+                )
+                .to_series()
+                .sum()
+            )
+            counts["bev"] = {"recording": bev_rec, "returns": bev.height, "without_enu": n_nan}
+    return Results(results, counts, bev_rec, bev)
+
+
+def dict_lookup(keys: np.ndarray, values: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """values[keys == q] for each q (keys unique), vectorised through a sort."""
+    order = np.argsort(keys, kind="stable")
+    pos = np.searchsorted(keys[order], query)
+    if pos.size and (pos.max() >= keys.size or not np.array_equal(keys[order][pos], query)):
+        raise ValueError("lookup: some query keys are not among the scored returns")
+    return values[order][pos]
+
+
+def mini_reach_m(rt: pl.DataFrame, min_support: int, min_recall: float = 0.5) -> float | None:
+    """Upper edge of the farthest range bin where the Mini's recall is >= min_recall."""
+    ok = rt.filter(
+        (pl.col("class") == "mini")
+        & (pl.col("support") >= min_support)
+        & (pl.col("recall") >= min_recall)
+    )
+    return float(ok["range_hi_m"].max()) if ok.height else None
+
+
+def thin_counts(cm: np.ndarray, max_rows: int) -> np.ndarray:
+    """Cell counts scaled to sum to about max_rows (largest remainder; every non-empty cell
+    keeps at least one row), so row-normalised plots stay right within 1/max_rows."""
+    total = int(cm.sum())
+    if total <= max_rows:
+        return cm.astype(np.int64)
+    target = cm.astype(np.float64) * max_rows / total
+    out = np.floor(target).astype(np.int64)
+    out[(cm > 0) & (out == 0)] = 1
+    short = max_rows - int(out.sum())
+    if short > 0:
+        frac = np.where(cm > 0, target - np.floor(target), -1.0).ravel()
+        order = np.lexsort((np.arange(frac.size), -frac))[:short]  # ties: lowest cell first
+        flat = out.ravel()  # a view: out changes with it
+        flat[order] += 1
+    return out
+
+
+def confusion_plot_frame(s: Scored, max_rows: int | None = None) -> pl.DataFrame:
+    """actual,predicted class names, one row per scored return, sorted (stable diffs).
+
+    With max_rows (evaluate.confusion_plot_max_rows) and more returns than that, the rows are
+    thinned in proportion per cell: the row-normalised plot stays right, the counts plot is
+    scaled (exact counts are in per_class.md and the PNG).
+    """
+    names = np.asarray(CLASS_NAMES)
+    counts = s.cm if max_rows is None else thin_counts(s.cm, max_rows)
+    flat = counts.ravel()
+    cells = np.repeat(np.arange(flat.size), flat)
+    return pl.DataFrame(
+        {"actual": names[cells // NUM_CLASSES], "predicted": names[cells % NUM_CLASSES]}
+    )
+
+
+def metrics_json(results: Results) -> dict:
+    out = {}
+    for name, r in results.models.items():
+        block = M.headline(r.protocols["all_returns"].metrics, CLASS_NAMES)
+        block["returns"] = r.protocols["all_returns"].metrics.total
+        if "sampled" in r.protocols:
+            sm = r.protocols["sampled"].metrics
+            block["sampled"] = {
+                "accuracy": sm.overall_accuracy,
+                "macro_precision": sm.macro_precision,
+                "macro_recall": sm.macro_recall,
+                "macro_f1": sm.macro_f1,
+                "miou": sm.miou,
+                "returns": sm.total,
+            }
+        out[name] = _round(block)
+    return out
+
+
+def _round(obj):
+    if isinstance(obj, dict):
+        return {k: _round(v) for k, v in obj.items()}
+    if isinstance(obj, float):
+        return round(obj, 6) if np.isfinite(obj) else None
+    return obj

@@ -1,0 +1,85 @@
+"""The labelled points table (processed/labeled/points), read in point_index order.
+
+point_index is the global row number over the sorted per-recording files: windows, models and
+reports refer to returns by it, so every reader goes through `read_labeled_points`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import polars as pl
+import pyarrow.dataset as pads
+
+from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+
+
+def labeled_point_files(path: str | Path) -> list[str]:
+    """The labeled-points files in the order that defines point_index (sorted)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such table (run merge_labels first)")
+    ds = pads.dataset(str(path), format="parquet")
+    files = list(ds.files)
+    if files != sorted(files):
+        raise ValueError(
+            f"{path}: pyarrow lists the files out of sorted order; point_index would be ambiguous"
+        )
+    return files
+
+
+def read_labeled_points(path: str | Path, columns: list[str]) -> pl.DataFrame:
+    """Read processed/labeled/points (global row order = point_index) and check its order."""
+    files = labeled_point_files(path)
+    cols = list(dict.fromkeys(["recording", "stamp_ns", *columns]))
+    table = pads.dataset(files, format="parquet").to_table(columns=cols)
+    df = pl.from_arrow(table)
+    if df.height == 0:
+        raise ValueError(f"{path}: no returns")
+    rec = df["recording"]
+    if rec.null_count() or df["stamp_ns"].null_count():
+        raise ValueError(f"{path}: null recording or stamp_ns")
+    bad = df.select(
+        (
+            (pl.col("recording") < pl.col("recording").shift(1))
+            | (
+                (pl.col("recording") == pl.col("recording").shift(1))
+                & (pl.col("stamp_ns") < pl.col("stamp_ns").shift(1))
+            )
+        )
+        .fill_null(False)
+        .arg_true()
+    )
+    if bad.height:
+        i = int(bad.item(0, 0))
+        raise ValueError(
+            f"{path}: rows not sorted by (recording, stamp_ns) at point_index {i}: "
+            f"{df.row(i - 1, named=True)} then {df.row(i, named=True)}"
+        )
+    if "label" in cols:
+        lab = df["label"]
+        if lab.null_count() or lab.min() < 0 or lab.max() >= NUM_CLASSES:
+            i = int(
+                df.select(
+                    (
+                        (pl.col("label") < 0)
+                        | (pl.col("label") >= NUM_CLASSES)
+                        | pl.col("label").is_null()
+                    ).arg_true()
+                ).item(0, 0)
+            )
+            raise ValueError(
+                f"{path}: label at point_index {i} is {lab[i]!r}; expected a class "
+                f"id 0..{NUM_CLASSES - 1} ({', '.join(CLASS_NAMES)})"
+            )
+    for c in FEATURES:
+        if c in cols:
+            s = df[c]
+            nonfinite = s.is_null() | ~s.cast(pl.Float64).is_finite().fill_null(False)
+            if nonfinite.any():
+                i = int(nonfinite.arg_true()[0])
+                raise ValueError(
+                    f"{path}: {c} at point_index {i} ({df.row(i, named=True)}) is "
+                    "null or not finite"
+                )
+    return df

@@ -1,0 +1,239 @@
+"""Packed samples and what travels with them: window parameters, feature scale, the model API.
+
+- `WindowMeta`: written by the window stage beside its samples (processed/windows/meta.json)
+  and copied into every model directory, so nothing downstream reads `window.*` from params.
+- `Samples` (training) and `Windows` (one evaluation protocol) load the .npz files.
+- `Model`: what every trained model offers (PointNet variants and point-wise baselines alike).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from pipeline.core.io import write_json
+from pipeline.core.packing import first_occurrence
+from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+
+PROTOCOLS: tuple[str, ...] = ("all_returns", "sampled")
+WINDOW_KEYS = ("features", "labels", "point_index")
+
+
+@dataclass(frozen=True)
+class WindowMeta:
+    """How the samples were cut and scaled."""
+
+    length_ms: float
+    points: int
+    seed: int
+    features: tuple[str, ...]
+    scale: tuple[float, ...]  # scaled feature = raw / scale
+    scale_percentile: float
+    fitted_on_returns: int
+
+    def window(self) -> dict:
+        """The window parameters as model directories record them."""
+        return {"length_ms": self.length_ms, "points": self.points, "seed": self.seed}
+
+    def scale_array(self) -> np.ndarray:
+        return np.asarray(self.scale, dtype=np.float32)
+
+
+def write_window_meta(meta: WindowMeta, path: str | Path) -> None:
+    d = asdict(meta)
+    d["features"], d["scale"] = list(meta.features), [float(s) for s in meta.scale]
+    write_json(d, path)
+
+
+def load_window_meta(path: str | Path) -> WindowMeta:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
+    try:
+        d = json.loads(path.read_text())
+        meta = WindowMeta(
+            length_ms=float(d["length_ms"]),
+            points=int(d["points"]),
+            seed=int(d["seed"]),
+            features=tuple(d["features"]),
+            scale=tuple(float(s) for s in d["scale"]),
+            scale_percentile=float(d["scale_percentile"]),
+            fitted_on_returns=int(d["fitted_on_returns"]),
+        )
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a window meta file ({exc!r}; rerun `window`)") from None
+    if list(meta.features) != list(FEATURES):
+        raise ValueError(f"{path}: features {list(meta.features)} != {list(FEATURES)}")
+    if len(meta.scale) != len(FEATURES):
+        raise ValueError(f"{path}: scale must have {len(FEATURES)} values, got {meta.scale}")
+    return meta
+
+
+@dataclass
+class Samples:
+    features: np.ndarray  # (N, P, 5) float32, scaled
+    labels: np.ndarray  # (N, P) int8 class ids
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def load_samples(path: str | Path) -> Samples:
+    """Read a processed/windows npz and check the arrays train needs."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    for key in ("features", "labels"):
+        if key not in arrays:
+            raise ValueError(f"{path}: no `{key}` array (has {sorted(arrays)})")
+    f, y = arrays.pop("features"), arrays.pop("labels")
+    if f.ndim != 3 or f.shape[2] != len(FEATURES):
+        raise ValueError(f"{path}: features must be (N, P, {len(FEATURES)}), got {f.shape}")
+    if y.shape != f.shape[:2]:
+        raise ValueError(f"{path}: labels {y.shape} do not match features {f.shape}")
+    if f.shape[0] == 0:
+        raise ValueError(f"{path}: no samples")
+    if y.size and (y.min() < 0 or y.max() >= NUM_CLASSES):
+        raise ValueError(
+            f"{path}: labels outside 0..{NUM_CLASSES - 1} (min {int(y.min())}, max {int(y.max())})"
+        )
+    if not np.isfinite(f).all():
+        bad = np.argwhere(~np.isfinite(f))[0]
+        raise ValueError(
+            f"{path}: non-finite feature at sample {bad[0]}, point {bad[1]}, "
+            f"feature {FEATURES[bad[2]]}"
+        )
+    return Samples(f.astype(np.float32, copy=False), y.astype(np.int64), arrays)
+
+
+class Model(Protocol):
+    """What evaluate needs of pipeline.core.model_io.LoadedModel."""
+
+    name: str
+    kind: str
+    class_names: list[str]
+    features: list[str]
+    scale: np.ndarray
+    window: dict
+
+    def predict_proba(self, features: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class Windows:
+    """One protocol's windows: arrays (N, P[, 5]) plus the mask of returns that are scored."""
+
+    protocol: str
+    features: np.ndarray
+    labels: np.ndarray
+    point_index: np.ndarray
+    scored: np.ndarray  # (N, P) bool
+    recording: np.ndarray  # (N,) str
+    window: np.ndarray  # (N,) window id within its recording (-1 when the npz has none)
+    source: str = ""
+
+    @property
+    def n_windows(self) -> int:
+        return int(self.labels.shape[0])
+
+
+def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Windows:
+    """Validate one npz's arrays and build the scored mask of its protocol."""
+    where = source or protocol
+    missing = [k for k in WINDOW_KEYS if k not in arrays]
+    if missing:
+        raise ValueError(f"{where}: missing arrays {missing}; has {sorted(arrays)}")
+    features = np.asarray(arrays["features"])
+    labels = np.asarray(arrays["labels"])
+    point_index = np.asarray(arrays["point_index"])
+    if features.ndim != 3 or features.shape[2] != len(FEATURES):
+        raise ValueError(f"{where}: features must be (N, P, {len(FEATURES)}), got {features.shape}")
+    if labels.shape != features.shape[:2] or point_index.shape != features.shape[:2]:
+        raise ValueError(
+            f"{where}: labels {labels.shape} and point_index {point_index.shape} must both be "
+            f"{features.shape[:2]} (features' N, P)"
+        )
+    if labels.size and (labels.min() < 0 or labels.max() >= NUM_CLASSES):
+        raise ValueError(f"{where}: labels outside 0..{NUM_CLASSES - 1}")
+    n = features.shape[0]
+    recording = (
+        np.asarray(arrays["recording"]).astype(str)
+        if "recording" in arrays
+        else (np.full(n, "", dtype=str))
+    )
+    if recording.shape != (n,):
+        raise ValueError(f"{where}: recording must be ({n},), got {recording.shape}")
+    window = (
+        np.asarray(arrays["window"]).astype(np.int64)
+        if "window" in arrays
+        else (np.full(n, -1, dtype=np.int64))
+    )
+    if protocol == "sampled":
+        scored = np.ones(labels.shape, dtype=bool)
+    elif protocol == "all_returns":
+        if "valid" in arrays:
+            scored = np.asarray(arrays["valid"]).astype(bool)
+            if scored.shape != labels.shape:
+                raise ValueError(f"{where}: valid must be {labels.shape}, got {scored.shape}")
+            pi = point_index[scored]
+            if np.unique(pi).size != pi.size:
+                raise ValueError(
+                    f"{where}: `valid` marks {pi.size - np.unique(pi).size} returns more than once;"
+                    " all_returns must score each return once"
+                )
+        else:
+            scored = first_occurrence(point_index)
+    else:
+        raise ValueError(f"unknown protocol {protocol!r}; expected one of {PROTOCOLS}")
+    return Windows(
+        protocol,
+        features.astype(np.float32, copy=False),
+        labels.astype(np.int64),
+        point_index.astype(np.int64),
+        scored,
+        recording,
+        window,
+        source,
+    )
+
+
+def load_windows(path: Path, protocol: str) -> Windows:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    return windows_from_arrays(arrays, protocol, str(path))
+
+
+def check_model(model: Model, meta: WindowMeta | None, where: str) -> None:
+    """A model fits these samples: same classes, features, scale and window parameters."""
+    if list(model.class_names) != list(CLASS_NAMES):
+        raise ValueError(f"{where}: class_names {list(model.class_names)} != {list(CLASS_NAMES)}")
+    if list(model.features) != list(FEATURES):
+        raise ValueError(f"{where}: features {list(model.features)} != {list(FEATURES)}")
+    if meta is None:
+        return
+    scale = np.asarray(meta.scale, dtype=np.float64)
+    if not np.allclose(np.asarray(model.scale, dtype=np.float64), scale, rtol=1e-6, atol=0):
+        raise ValueError(
+            f"{where}: model scale {np.asarray(model.scale).tolist()} differs from the windows' "
+            f"meta.json scale {scale.tolist()}: model and windows are out of step (retrain)"
+        )
+    window = {k: model.window.get(k) for k in ("length_ms", "points", "seed")}
+    if window != meta.window():
+        raise ValueError(
+            f"{where}: model window {window} differs from the windows' meta.json "
+            f"{meta.window()}: model and windows are out of step (retrain)"
+        )
+
+
+def predict_labels(model: Model, features: np.ndarray, where: str = "") -> np.ndarray:
+    proba = np.asarray(model.predict_proba(features))
+    expected = features.shape[:2] + (NUM_CLASSES,)
+    if proba.shape != expected:
+        raise ValueError(f"{where}: predict_proba returned {proba.shape}, expected {expected}")
+    return proba.argmax(axis=-1).astype(np.int64)

@@ -1,0 +1,111 @@
+"""Shared test builders: window files, model directories, the real-data folder.
+
+Tests build what they need with these instead of copying the layout the stages write.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.core import paths
+from pipeline.core.io import write_json
+from pipeline.core.samples import WindowMeta, write_window_meta
+from pipeline.core.schema import CLASS_NAMES, FEATURES
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def window_meta(points: int = 32, scale=(1.0,) * 5, length_ms: float = 200.0) -> WindowMeta:
+    """The meta.json the window stage writes, for samples cut with these settings."""
+    return WindowMeta(
+        length_ms=length_ms,
+        points=points,
+        seed=0,
+        features=tuple(FEATURES),
+        scale=tuple(float(s) for s in scale),
+        scale_percentile=99.0,
+        fitted_on_returns=0,
+    )
+
+
+def write_windows_dir(root: Path, arrays: dict[str, dict], meta: WindowMeta) -> Path:
+    """processed/windows under `root`: one .npz per entry of `arrays` plus meta.json."""
+    d = root / paths.WINDOWS_DIR
+    d.mkdir(parents=True, exist_ok=True)
+    for name, arr in arrays.items():
+        np.savez(d / f"{name}.npz", **arr)
+    write_window_meta(meta, root / paths.WINDOWS_META)
+    return d
+
+
+def save_pointnet_dir(
+    path: Path,
+    variant: str,
+    scale,
+    points: int,
+    seed: int = 0,
+    precision: str = "fp32",
+    length_ms: float = 200.0,
+    tnet_head_std: float | None = None,
+) -> Path:
+    """A model directory as the train stage writes it (model.pt + meta.json): random weights
+    with non-trivial BatchNorm statistics (and TNet heads moved off the identity if asked)."""
+    import torch
+
+    from pipeline.core.model import build
+
+    torch.manual_seed(seed)
+    net = build(variant)
+    for m in net.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.running_mean.normal_(0, 0.1)
+            m.running_var.uniform_(0.5, 2.0)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.normal_(0, 0.1)
+        if (
+            tnet_head_std is not None
+            and isinstance(m, torch.nn.Linear)
+            and m.out_features in (25, 128 * 128)
+        ):
+            m.weight.data.normal_(0, tnet_head_std)
+    path.mkdir(parents=True)
+    torch.save(
+        {"variant": variant, "in_channels": 5, "num_classes": 5, "state_dict": net.state_dict()},
+        path / "model.pt",
+    )
+    write_json(
+        {
+            "name": path.name,
+            "kind": variant,
+            "class_names": list(CLASS_NAMES),
+            "features": list(FEATURES),
+            "scale": [float(s) for s in scale],
+            "window": {"length_ms": length_ms, "points": points, "seed": 0},
+            "precision": precision,
+        },
+        path / "meta.json",
+    )
+    return path
+
+
+def realdata_dir() -> Path | None:
+    """../shared/realdata (real files made by other people), or None where it is absent."""
+    candidates = [os.environ.get("RADAR_REALDATA"), REPO.parent / "shared" / "realdata"]
+    candidates.append(Path("/work/shared/realdata"))
+    for c in candidates:
+        if c and Path(c).is_dir():
+            return Path(c)
+    return None
+
+
+@pytest.fixture
+def realdata() -> Path:
+    """The real-data folder; the test is skipped cleanly where it is absent."""
+    d = realdata_dir()
+    if d is None:
+        pytest.skip("../shared/realdata is absent (real files are not part of a clone)")
+    return d

@@ -1,0 +1,70 @@
+"""Model directories from someone else run none of their code when loaded."""
+
+import pickle
+
+import numpy as np
+import pytest
+from conftest import save_pointnet_dir, window_meta
+
+from pipeline.core.baselines import baseline_meta, fit_random_forest
+from pipeline.core.model_io import ModelDirError, load_model, save_baseline
+from pipeline.core.params import RandomForestParams
+
+
+class Payload:
+    """Unpickling this object would run a command that leaves a marker file."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        import os
+
+        return (os.system, (f"touch {self.marker}",))
+
+
+def _rf_dir(tmp_path):
+    rng = np.random.default_rng(0)
+    rf = fit_random_forest(
+        rng.standard_normal((200, 5)).astype(np.float32),
+        rng.integers(0, 5, 200),
+        RandomForestParams(n_estimators=3, max_depth=3),
+    )
+    d = tmp_path / "random_forest"
+    save_baseline("random_forest", rf, baseline_meta("random_forest", window_meta(8), {}, {}), d)
+    return d
+
+
+def test_random_forest_round_trips_through_skops(tmp_path):
+    d = _rf_dir(tmp_path)
+    assert (d / "model.skops").is_file()
+    proba = load_model(d).predict_proba(np.zeros((2, 8, 5), np.float32))
+    assert proba.shape == (2, 8, 5) and np.allclose(proba.sum(-1), 1.0)
+
+
+def test_pickle_payload_in_a_random_forest_file_is_refused_and_not_run(tmp_path):
+    d = _rf_dir(tmp_path)
+    marker = tmp_path / "ran"
+    (d / "model.skops").write_bytes(pickle.dumps(Payload(marker)))
+    with pytest.raises(ModelDirError, match="not a skops model file"):
+        load_model(d)
+    assert not marker.exists()
+
+
+def test_skops_file_with_an_unexpected_type_is_refused(tmp_path):
+    import skops.io as sio
+
+    d = _rf_dir(tmp_path)
+    sio.dump({"model": Payload(tmp_path / "ran")}, d / "model.skops")
+    with pytest.raises(ModelDirError, match="refuses to load types"):
+        load_model(d)
+    assert not (tmp_path / "ran").exists()
+
+
+def test_pickle_payload_in_a_pointnet_checkpoint_is_refused_and_not_run(tmp_path):
+    d = save_pointnet_dir(tmp_path / "pointnet", "no_tnet", [1.0] * 5, 8)
+    marker = tmp_path / "ran"
+    (d / "model.pt").write_bytes(pickle.dumps(Payload(marker)))
+    with pytest.raises(ModelDirError, match="weights-only load refused"):
+        load_model(d)
+    assert not marker.exists()
