@@ -55,11 +55,16 @@ stages:
   ingest:
     cmd: python -m pipeline.ingest
     deps:
-      - pipeline/ingest.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/flightlog.py
       - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/flightlog.py
       - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/ingest.py
       - ${data.campaign}
     params:
       - data
@@ -72,9 +77,17 @@ stages:
   sync:
     cmd: python -m pipeline.sync
     deps:
-      - pipeline/sync.py
-      - pipeline/core/geo.py
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
       - pipeline/core/gate.py
+      - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/synchronise.py
+      - pipeline/sync.py
       - processed/ingest/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -90,9 +103,16 @@ stages:
   label_gps:
     cmd: python -m pipeline.label_gps
     deps:
-      - pipeline/label_gps.py
-      - pipeline/core/gate.py
       - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/gate.py
+      - pipeline/core/gps_labels.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/label_gps.py
       - processed/sync/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -107,8 +127,16 @@ stages:
   label_region:
     cmd: python -m pipeline.label_region
     deps:
-      - pipeline/label_region.py
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
       - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/regions.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/label_region.py
       - processed/sync/points
       - ${data.campaign}
     params:
@@ -121,8 +149,15 @@ stages:
   merge_labels:
     cmd: python -m pipeline.merge_labels
     deps:
-      - pipeline/merge_labels.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
       - pipeline/core/label_report.py
+      - pipeline/core/merge.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/merge_labels.py
       - processed/ingest/points
       - processed/sync/points
       - processed/labels/gps.parquet
@@ -147,6 +182,16 @@ stages:
     cmd: python -m pipeline.characterise
     deps:
       - pipeline/characterise.py
+      - pipeline/core/campaign.py
+      - pipeline/core/characterisation.py
+      - pipeline/core/cli.py
+      - pipeline/core/figures/characterisation.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
       - processed/labeled/points
       - processed/sync/points
       - processed/ingest/poses
@@ -161,8 +206,16 @@ stages:
   split:
     cmd: python -m pipeline.split
     deps:
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/splitting.py
       - pipeline/split.py
-      - pipeline/window.py
       - processed/labeled/points
     params:
       - split
@@ -175,6 +228,13 @@ stages:
   oversample:
     cmd: python -m pipeline.oversample
     deps:
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/oversampling.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
       - pipeline/oversample.py
       - processed/split
     params:
@@ -187,6 +247,16 @@ stages:
   window:
     cmd: python -m pipeline.window
     deps:
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/core/windows.py
       - pipeline/window.py
       - processed/labeled/points
       - processed/split
@@ -201,13 +271,23 @@ stages:
   train:
     cmd: python -m pipeline.train
     deps:
-      - pipeline/train.py
-      - pipeline/core/model.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
       - pipeline/core/metrics.py
+      - pipeline/core/model.py
+      - pipeline/core/model_io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/core/training.py
+      - pipeline/train.py
       - processed/windows
     params:
       - train
-      - window
     outs:
       - models/pointnet
     # dvclive writes these (Live(dvcyaml=None): it never edits this file)
@@ -223,11 +303,21 @@ stages:
     cmd: python -m pipeline.baselines
     deps:
       - pipeline/baselines.py
-      - pipeline/train.py
+      - pipeline/core/baselines.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/model.py
+      - pipeline/core/model_io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
       - processed/windows
     params:
       - baselines
-      - window
     outs:
       - models/random_forest
       - models/xgboost
@@ -235,10 +325,24 @@ stages:
   evaluate:
     cmd: python -m pipeline.evaluate
     deps:
-      - pipeline/evaluate.py
+      - pipeline/core/cli.py
+      - pipeline/core/evaluation.py
+      - pipeline/core/figures/evaluation.py
+      - pipeline/core/io.py
       - pipeline/core/metrics.py
+      - pipeline/core/model.py
       - pipeline/core/model_io.py
-      - pipeline/window.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/report_tables.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/evaluate.py
       - models/pointnet
       - models/random_forest
       - models/xgboost

@@ -20,7 +20,11 @@ from pipeline.core import paths
 from pipeline.core.campaign import load_campaign
 from pipeline.core.characterisation import N_POWER_BANDS, classes_to_characterise, coverage, readme
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.figures import detection_area_figure, power_rose_figure, recording_figure
+from pipeline.core.figures.characterisation import (
+    detection_area_figure,
+    power_rose_figure,
+    recording_figure,
+)
 from pipeline.core.io import read_table, reset_dir, write_json, write_text
 from pipeline.core.progress import progress
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY

@@ -27,7 +27,12 @@ from pipeline.core.evaluation import (
     metrics_json,
     mini_reach_m,
 )
-from pipeline.core.figures import plot_bev, plot_comparison, plot_confusion, plot_range_recall
+from pipeline.core.figures.evaluation import (
+    plot_bev,
+    plot_comparison,
+    plot_confusion,
+    plot_range_recall,
+)
 from pipeline.core.io import reset_dir, write_json, write_text
 from pipeline.core.model_io import load_model
 from pipeline.core.params import EvaluateParams

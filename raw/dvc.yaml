@@ -6,12 +6,15 @@ stages:
     wdir: ..
     cmd: python -m pipeline.simulate
     deps:
+      - pipeline/core/cli.py
+      - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
       - pipeline/simulate.py
       - pipeline/core/simulator
-      - pipeline/core/geo.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/schema.py
-      - pipeline/core/params.py
     params:
       - simulate
     outs:

@@ -1,0 +1,195 @@
+"""The house rules, checked: stages sit above the core and never import each other, and every
+DVC stage depends on exactly the project modules it runs (so `dvc status` cannot say "up to
+date" while an output is stale), on exactly the params sections it reads, and names its
+paths as pipeline.core.paths does.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pipeline.core import paths
+from pipeline.core.registry import EVALUATED_MODELS
+
+REPO = Path(__file__).resolve().parents[1]
+PKG = REPO / "pipeline"
+CORE = PKG / "core"
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(REPO).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def module_file(name: str) -> Path | None:
+    base = REPO / Path(*name.split("."))
+    if base.with_suffix(".py").is_file():
+        return base.with_suffix(".py")
+    if (base / "__init__.py").is_file():
+        return base / "__init__.py"
+    return None
+
+
+MODULES = {module_name(p): p for p in PKG.rglob("*.py")}
+STAGES = sorted(n for n, p in MODULES.items() if p.parent == PKG and p.name != "__init__.py")
+
+
+def imports_of(name: str) -> set[str]:
+    """Project modules imported anywhere in a module (functions included)."""
+    path = MODULES[name]
+    tree = ast.parse(path.read_text())
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            # `from pipeline.core import paths` imports the module pipeline.core.paths
+            targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+        else:
+            continue
+        for t in targets:
+            if t.startswith("pipeline") and t in MODULES:
+                found.add(t)
+    found.discard(name)
+    return found
+
+
+def closure(name: str) -> set[str]:
+    seen, todo = set(), [name]
+    while todo:
+        m = todo.pop()
+        if m in seen:
+            continue
+        seen.add(m)
+        todo.extend(imports_of(m))
+    return seen
+
+
+def code_files(modules: set[str]) -> set[str]:
+    """Files of the modules; a package's __init__ holds no code (checked below)."""
+    return {str(MODULES[m].relative_to(REPO)) for m in modules if MODULES[m].name != "__init__.py"}
+
+
+def test_package_inits_hold_no_code():
+    for path in MODULES.values():
+        if path.name != "__init__.py":
+            continue
+        body = ast.parse(path.read_text()).body
+        code = [
+            n
+            for n in body
+            if not (isinstance(n, (ast.Expr, ast.Assign)) and isinstance(n.value, ast.Constant))
+        ]
+        assert not code, f"{path}: an __init__ holds only a docstring and constants (deps skip it)"
+
+
+def test_core_never_imports_a_stage():
+    for name in MODULES:
+        if name.startswith("pipeline.core"):
+            stages = {m for m in imports_of(name) if m in STAGES}
+            assert not stages, f"{name} (core) imports stage module(s) {sorted(stages)}"
+
+
+def test_no_stage_imports_another_stage():
+    for name in STAGES:
+        sideways = {m for m in imports_of(name) if m in STAGES}
+        assert not sideways, f"stage {name} imports stage module(s) {sorted(sideways)}"
+
+
+def _dvc_stages() -> dict[str, dict]:
+    stages = {}
+    for f in (REPO / "dvc.yaml", REPO / "raw" / "dvc.yaml"):
+        for name, st in yaml.safe_load(f.read_text())["stages"].items():
+            stages[name] = st
+    return stages
+
+
+DVC_STAGES = _dvc_stages()
+
+
+def _stage_module(st: dict) -> str:
+    m = re.match(r"python -m (pipeline\.[a-z_]+)", st["cmd"])
+    assert m, f"stage command {st['cmd']!r} does not run `python -m pipeline.<stage>`"
+    return m.group(1)
+
+
+def _expand(deps: list[str]) -> set[str]:
+    out = set()
+    for d in deps:
+        p = REPO / d
+        if p.is_dir():
+            out |= {str(f.relative_to(REPO)) for f in p.rglob("*.py") if f.name != "__init__.py"}
+        else:
+            out.add(d)
+    return out
+
+
+@pytest.mark.parametrize("stage", sorted(DVC_STAGES))
+def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
+    st = DVC_STAGES[stage]
+    want = code_files(closure(_stage_module(st)))
+    listed = _expand([d for d in st.get("deps", []) if d.startswith("pipeline/")])
+    missing, extra = sorted(want - listed), sorted(listed - want)
+    assert not missing and not extra, (
+        f"dvc.yaml stage {stage}: code deps out of step with its imports.\n"
+        f"missing: {missing}\nnot used: {extra}\nthe list:\n"
+        + "\n".join(f"      - {f}" for f in sorted(want))
+    )
+
+
+PATH_VALUES = {v for k, v in vars(paths).items() if k.isupper() and isinstance(v, str)}
+PATH_VALUES |= {f(m) for m in EVALUATED_MODELS for f in (paths.model_dir, paths.model_report_dir)}
+
+
+@pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate"}))
+def test_dvc_paths_are_the_ones_core_paths_names(stage):
+    st = DVC_STAGES[stage]
+    outs = []
+    for key in ("outs", "metrics", "plots"):
+        for o in st.get(key, []):
+            outs.append(next(iter(o)) if isinstance(o, dict) else o)
+    data_deps = [
+        d for d in st.get("deps", []) if not d.startswith(("pipeline/", "${data.campaign}"))
+    ]
+    unknown = sorted(p for p in outs + data_deps if p not in PATH_VALUES)
+    assert not unknown, (
+        f"dvc.yaml stage {stage}: paths not named in pipeline/core/paths.py: {unknown}"
+    )
+
+
+def _sections_read(name: str) -> set[str]:
+    """Top-level params sections a stage shell reads: `<...>.params.<section>`."""
+    tree = ast.parse(MODULES[name].read_text())
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute):
+            v = node.value
+            if (isinstance(v, ast.Attribute) and v.attr == "params") or (
+                isinstance(v, ast.Name) and v.id == "params"
+            ):
+                found.add(node.attr)
+        if isinstance(node, ast.keyword) and node.arg == "uses_campaign":
+            if isinstance(node.value, ast.Constant) and node.value.value:
+                found.add("data")
+    return found
+
+
+@pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate"}))
+def test_dvc_params_are_the_sections_the_stage_reads(stage):
+    st = DVC_STAGES[stage]
+    listed = {p.split(".")[0] for p in st.get("params", [])}
+    read = _sections_read(_stage_module(st))
+    assert listed == read, f"dvc.yaml stage {stage}: params {sorted(listed)}, reads {sorted(read)}"
