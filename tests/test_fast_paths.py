@@ -194,7 +194,7 @@ FIELDS = [
 
 @pytest.mark.parametrize("n,frame_id,step", [(5, "radar", 32), (0, "radar", 32), (3, "r", 26)])
 def test_labelled_cloud_cdr_equals_mcap_ros2_encoding(n, frame_id, step):
-    from pipeline import predict as P
+    from pipeline.core import labelled_mcap as P
 
     enc = serialize_dynamic("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)[
         "sensor_msgs/msg/PointCloud2"
