@@ -272,6 +272,7 @@ stages:
     cmd: python -m pipeline.train
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/deploy.py
       - pipeline/core/io.py
       - pipeline/core/metrics.py
       - pipeline/core/model.py
@@ -283,6 +284,7 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - pipeline/core/train_step.py
       - pipeline/core/training.py
       - pipeline/train.py
       - processed/windows
@@ -305,6 +307,7 @@ stages:
       - pipeline/baselines.py
       - pipeline/core/baselines.py
       - pipeline/core/cli.py
+      - pipeline/core/deploy.py
       - pipeline/core/io.py
       - pipeline/core/model.py
       - pipeline/core/model_io.py
@@ -326,6 +329,7 @@ stages:
     cmd: python -m pipeline.evaluate
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/deploy.py
       - pipeline/core/evaluation.py
       - pipeline/core/figures/evaluation.py
       - pipeline/core/io.py
