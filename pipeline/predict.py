@@ -1,6 +1,12 @@
 """Label a new radar recording with a trained model: ``python -m pipeline.predict``.
 
     python -m pipeline.predict RECORDING.mcap --model models/pointnet --out OUT.mcap
+    python -m pipeline.predict RECORDING.mcap --model models/pointnet --follow
+
+``--follow`` labels the recording while it is being written (or, if complete, as fast as it
+reads): one line per 200 ms window as soon as the next window's first frame arrives, with
+the end-to-end latency (closing frame read -> labels ready: decode, clean, pack, infer); at
+the end a JSON summary with the latency percentiles. Labels equal the batch mode's.
 
 Reads a radar recording in the contract's format (DATA_FORMATS.md, "Radar"; no flight logs
 needed), cuts it into the model's windows, packs every window with the dataset's own packing
@@ -121,11 +127,56 @@ def run(
     }
 
 
+def follow(
+    recording_path: str | Path, model: Model, topic: str = "/radar/points", idle_s: float = 2.0
+) -> dict[str, Any]:
+    """--follow: print one line per window as it closes; returns the latency summary."""
+    import numpy as np
+
+    from pipeline.core.follow import follow_recording
+    from pipeline.ingest import points_table
+
+    lat, returns, n = [], 0, 0
+    for w in follow_recording(recording_path, model, points_table, topic, idle_s):
+        counts = " ".join(f"{c}={k}" for c, k in w.label_counts.items() if k)
+        print(
+            f"window {w.window:5d}: {w.returns:4d} returns in {w.frames} frames, "
+            f"{w.latency_ms:6.2f} ms  {counts}",
+            flush=True,
+        )
+        lat.append(w.latency_ms)
+        returns += w.returns
+        n += 1
+    q = np.percentile(lat, [50, 90, 99]) if lat else [float("nan")] * 3
+    return {
+        "recording": Path(recording_path).stem,
+        "windows": n,
+        "returns_classified": returns,
+        "latency_ms": {
+            "p50": float(q[0]),
+            "p90": float(q[1]),
+            "p99": float(q[2]),
+            "max": float(max(lat)) if lat else float("nan"),
+        },
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = parser("predict", __doc__)
     ap.add_argument("recording", help="radar recording (.mcap, PointCloud2 in CDR)")
     ap.add_argument("--model", required=True, help="model directory, e.g. models/pointnet")
-    ap.add_argument("--out", required=True, help="output MCAP")
+    ap.add_argument("--out", default=None, help="output MCAP (required unless --follow)")
+    ap.add_argument(
+        "--follow",
+        action="store_true",
+        help="label the recording window by window as it grows; print per-window latency",
+    )
+    ap.add_argument(
+        "--idle-s",
+        type=float,
+        default=2.0,
+        help="--follow: stop after this many seconds without new bytes (default %(default)s)",
+    )
     ap.add_argument("--topic", default="/radar/points", help="radar topic (default %(default)s)")
     ap.add_argument("--label-topic", default=None, help="new topic (default <topic>/labels)")
     ap.add_argument("--parquet", default=None, help="predictions table (default OUT.parquet)")
@@ -143,6 +194,11 @@ def main(argv: list[str] | None = None) -> int:
 
     def go() -> None:
         model = load_model_checked(args.model)
+        if args.follow:
+            print(json.dumps(follow(args.recording, model, args.topic, args.idle_s), indent=2))
+            return
+        if not args.out:
+            raise PredictInputError("--out is required (or pass --follow)")
         summary = run(
             args.recording,
             model,

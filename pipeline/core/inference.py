@@ -37,14 +37,17 @@ def pack_recording(
     length_ms: float,
     points: int,
     seed: int,
+    origin_ns: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every window of one key-sorted recording packed as the window stage packs val_all.
 
     Returns (window id per row, rows (S, points) row indices, valid (S, points)): the same
     RNG per window (window.draw_keys: seed, recording, window, copy 0), the same Algorithm-1
-    order and chunking (window.pack_many, chunked), so ``valid`` scores each row once."""
+    order and chunking (window.pack_many, chunked), so ``valid`` scores each row once.
+    ``origin_ns``: the recording's first return stamp when ``stamps_ns`` is only part of it
+    (follow mode: one window at a time); default the first of ``stamps_ns``."""
     n = stamps_ns.size
-    win = window_index(stamps_ns, length_ms)
+    win = window_index(stamps_ns, length_ms, origin_ns)
     if n == 0:
         return win, np.zeros((0, points), np.int64), np.zeros((0, points), bool)
     starts = np.flatnonzero(np.r_[True, win[1:] != win[:-1]])
@@ -65,8 +68,11 @@ def predict_returns(
     model: Model,
     batch_samples: int = 4096,
     progress: bool = True,
+    origin_ns: int | None = None,
 ) -> pl.DataFrame:
     """Classify every return of one recording (the pure core: no I/O).
+
+    ``origin_ns``: see pack_recording (follow mode passes the recording's first stamp).
 
     ``points``: stamp_ns, point and the model's features (raw, unscaled), sorted by
     (stamp_ns, point) as ingest writes them. Returns key + window + label (int8) +
@@ -101,7 +107,13 @@ def predict_returns(
             )
 
     win, rows, valid = pack_recording(
-        stamps, points["doppler"].to_numpy(), recording, length_ms, n_points, seed
+        stamps,
+        points["doppler"].to_numpy(),
+        recording,
+        length_ms,
+        n_points,
+        seed,
+        origin_ns=origin_ns,
     )
     x_scaled = (points.select(feats).to_numpy().astype(np.float32) / scale).astype(np.float32)
     probs = np.full((points.height, len(class_names)), np.nan, np.float32)
