@@ -341,3 +341,35 @@ def test_cli_with_a_saved_pointnet(recording, tmp_path, capsys):
     assert summary["label_points"] == sum(len(p) for _, p in frames)
     assert summary["label_topic"] == "/radar/points/labels"
     assert pl.read_parquet(out.with_suffix(".parquet")).height == summary["returns_classified"]
+
+
+def test_follow_labels_equal_batch_labels(recording, tmp_path):
+    """Window by window as the file is read (the growing-file path): the same returns, the
+    same windows and the same labels as the batch run (cleaning, origin, per-window seed)."""
+    from pipeline.core.follow import follow_recording
+    from pipeline.ingest import points_table
+
+    path, _ = recording
+    model = FakeModel()
+    batch = P.run(path, model, tmp_path / "out.mcap", progress=False)
+    ref = pl.read_parquet(batch["parquet"]).sort(*KEY)
+    wins = list(follow_recording(path, model, points_table, idle_s=0.2))
+    assert [w.window for w in wins] == sorted({w.window for w in wins})  # in order, once each
+    got = pl.concat([w.labels for w in wins if w.returns]).sort(*KEY)
+    cols = [*KEY, "window", "label", "confidence"]
+    assert got.select(cols).equals(ref.select(cols))
+    assert all(w.latency_ms >= 0 for w in wins)
+
+
+def test_cli_follow_prints_a_line_per_window(recording, tmp_path, capsys):
+    path, _ = recording
+    model_dir = save_pointnet_dir(
+        tmp_path / "models" / "tiny", "no_tnet", FakeModel().scale, POINTS
+    )
+    rc = P.main([str(path), "--model", str(model_dir), "--follow", "--idle-s", "0.2"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if ln.startswith("window ")]
+    summary = json.loads(out[out.index("{") :])
+    assert len(lines) == summary["windows"] > 0
+    assert summary["latency_ms"]["max"] >= summary["latency_ms"]["p50"] >= 0
