@@ -9,12 +9,19 @@ read against the machine. Runtimes:
 
   torch_fp32   the trained module as pipeline.core.model_io runs it, fp32
   torch_bf16   the same under bf16 autocast (model_io's default for bf16-trained models)
-  deploy_fp32  pipeline.export.InferencePointNet (BN folded, pooled biases after the max,
-               a few samples at a time so activations stay in cache), fp32
-  deploy_bf16  the same with bf16 weights and activations
-  onnxruntime  the exported ONNX graph (python -m pipeline.export), fp32, CPU provider
- Real-time budget: one window per 200 ms. Targets for one_tnet on the 2-core
-development machine: batch-1 <= 3 ms, >= 500 windows/s at batch 64.
+  deploy_fp32  pipeline.core.deploy.InferencePointNet (BN folded, pooled biases after the
+               max, a few samples at a time so activations stay in cache), fp32 (what
+               model_io, predict and evaluate run on a CPU without native bf16)
+  deploy_bf16  the same with bf16 weights and activations (model_io's choice on AMX CPUs)
+  onnxruntime  the exported ONNX graph (python -m pipeline.export), fp32, CPU provider,
+               all graph optimisations, no thread spinning (core.deploy.onnx_session)
+  ort_spin     the same with spinning worker threads (lowest latency on an idle machine)
+  ort_int8     dynamic int8 quantisation of the same graph (onnxruntime.quantization);
+               its argmax agreement with torch fp32 is the accuracy check
+ Real-time budget: one window per 200 ms. Targets for one_tnet (issue 18, on the AMX
+machine it was written for): batch-1 <= 1.2 ms, >= 1200 windows/s at batch 64; the
+arithmetic floor is FLOPs / peak (printed: the fraction of the peak is what compares
+across machines).
 
 The CPU may be shared (other jobs running): medians over many repeats damp that, and the
 spread (p10-p90) is printed so a noisy run shows itself.
@@ -37,16 +44,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from pipeline.core.deploy import InferencePointNet, onnx_session, random_windows  # noqa: E402
 from pipeline.core.model import VARIANTS, build, count_params  # noqa: E402
-from pipeline.export import (  # noqa: E402
-    InferencePointNet,
-    export_onnx,
-    onnx_session,
-    random_windows,
-)
+from pipeline.export import export_onnx  # noqa: E402
 
 POINTS, CHANNELS = 256, 5
-TARGET_MS, TARGET_WPS = 3.0, 500.0
+TARGET_MS, TARGET_WPS = 1.2, 1200.0
 
 
 def timed(fn, repeats: int, warmup: int) -> list[float]:
@@ -98,6 +101,18 @@ def runners(module: torch.nn.Module, onnx_path: Path | None, threads: int, chunk
     if onnx_path is not None:
         sess = onnx_session(onnx_path, threads)
         out["onnxruntime"] = lambda x: sess.run(["logits"], {"features": x})
+        spin = onnx_session(onnx_path, threads, spinning=True)
+        out["ort_spin"] = lambda x: spin.run(["logits"], {"features": x})
+        int8 = onnx_path.with_name(onnx_path.stem + ".int8.onnx")
+        if not int8.exists():
+            import logging
+
+            from onnxruntime.quantization import QuantType, quantize_dynamic
+
+            logging.getLogger().setLevel(logging.ERROR)  # its "run pre-processing" hint
+            quantize_dynamic(str(onnx_path), str(int8), weight_type=QuantType.QInt8)
+        q = onnx_session(int8, threads)
+        out["ort_int8"] = lambda x: q.run(["logits"], {"features": x})
     return out
 
 
@@ -148,15 +163,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="+", default=["one_tnet"], choices=list(VARIANTS))
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--repeats1", type=int, default=200, help="batch-1 repeats")
-    ap.add_argument("--repeats64", type=int, default=20, help="batch-64 repeats")
-    ap.add_argument("--chunk", type=int, default=1, help="deploy_*: samples per pass")
+    ap.add_argument("--repeats1", type=int, default=50, help="batch-1 repeats")
+    ap.add_argument("--repeats64", type=int, default=5, help="batch-64 repeats")
+    ap.add_argument("--chunk", type=int, default=4, help="deploy_*: samples per pass")
     ap.add_argument("--no-onnx", action="store_true")
     ap.add_argument("--json", default=None, help="also write the figures here")
     args = ap.parse_args(argv)
-    torch.set_num_threads(args.threads)
+    from pipeline.core.runtime import keep_freed_memory, set_threads
+
+    keep_freed_memory()  # as model_io
+    set_threads(args.threads)
 
     peak = {"fp32": matmul_peak(torch.float32), "bf16": matmul_peak(torch.bfloat16)}
     print(
@@ -190,13 +208,13 @@ def main(argv: list[str] | None = None) -> int:
     hdr = (
         f"{'variant':<14} {'params':>7} {'MFLOP/w':>8} {'runtime':<12} {'b1 ms':>7} "
         f"{'(p10-p90)':>13} {'best':>6} {'b64 win/s':>10} {'(p10-p90)':>13} {'best':>6} "
-        f"{'GFLOP/s':>8} {'%peak':>6} {'argmax=':>7}"
+        f"{'GFLOP/s':>8} {'%peak':>6} {'b1 %peak':>8} {'argmax=':>7}"
     )
     print(hdr)
     print("-" * len(hdr))
     for v, r in results.items():
         for name, t in r["runtimes"].items():
-            pk = peak["bf16" if name.endswith("bf16") else "fp32"]
+            pk = peak["bf16" if name.endswith("bf16") else "fp32"]  # int8: vs fp32 too
             print(
                 f"{v:<14} {r['params'] / 1e6:>6.2f}M {r['flops_per_window'] / 1e6:>8.0f} "
                 f"{name:<12} {t['b1_median_ms']:>7.2f} "
@@ -206,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{t['b64_p10_p90_windows_per_s'][1]:<6.0f} "
                 f"{t['b64_best_windows_per_s']:>6.0f} "
                 f"{t['b64_gflops']:>8.0f} {100 * t['b64_gflops'] / pk:>5.0f}% "
+                f"{100 * r['flops_per_window'] / (t['b1_best_ms'] * 1e6) / pk:>7.0f}% "
                 f"{t['argmax_vs_torch_fp32']:>7.4f}"
             )
     if "one_tnet" in results:
@@ -218,6 +237,12 @@ def main(argv: list[str] | None = None) -> int:
             f"{TARGET_MS} ms: {'met' if best1 <= TARGET_MS else 'NOT met'}), batch-64 "
             f"{best64:.0f} windows/s with {n64} (target >= {TARGET_WPS:.0f}: "
             f"{'met' if best64 >= TARGET_WPS else 'NOT met'}); real-time budget 200 ms/window"
+        )
+        fl = results["one_tnet"]["flops_per_window"]
+        print(
+            f"one_tnet arithmetic floor at this machine's peak: batch-1 "
+            f"{fl / peak['fp32'] / 1e6:.2f} ms fp32 / {fl / peak['bf16'] / 1e6:.2f} ms bf16; "
+            f"batch-64 {peak['fp32'] * 1e9 / fl:.0f} / {peak['bf16'] * 1e9 / fl:.0f} windows/s"
         )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -1,122 +1,157 @@
-"""Print PointNet training-step time and inference throughput per variant and precision.
+"""The train stage's own step (data loading, forward, loss, backward, Adam), per variant.
 
-    .venv/bin/python bench/bench_model.py [--variants one_tnet ...] [--threads 2] [--compile]
+    .venv/bin/python bench/bench_model.py [--variants one_tnet pointnet] [--precision auto]
+                                          [--modes eager compiled] [--steps 5] [--threads 2]
 
-Also measures this machine's bf16/fp32 matmul peak in the same run, so the figures can be
-judged against it (the CPU is shared with other jobs: compare figures from one run only).
-Targets: one_tnet training step (batch 32, 256 points) <= 200 ms in bf16; inference
->= 500 windows/s at batch 64 in bf16.
+Runs exactly what pipeline.core.training.fit runs per step (core.train_step: EpochBatches
+gathering batch 32 x 256 points into reused buffers, TrainStep: forward + cross-entropy +
+feature-transform regulariser, compiled or eager, backward, fused Adam) on random windows,
+and prints per variant and mode: the step time (min of --steps after warm-up: the CPU may
+be shared), the compile time (first compiled step, counted separately), the step's FLOPs
+(torch's counter, forward + backward), the GFLOP/s reached and the fraction of this
+machine's matmul peak measured in the same run for the precision used, and the inference
+throughput of the deployment forward at batch 64.
+
+Precision ``auto`` is what the train stage uses: bf16 on AMX/AVX512-BF16 CPUs, else fp32
+(where bf16 is emulated and 3-6x slower than fp32; pass --precision bf16 to see it).
+Targets (issue 18, on the AMX machine it was written for): step <= 100 ms (one_tnet),
+<= 150 ms (pointnet); the arithmetic floor is FLOPs / peak, printed as "floor ms".
+About 60 s on a quiet 2-core machine with the defaults (two compilations).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
-from contextlib import nullcontext
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere
 
-from pipeline.core.model import ORTHO_WEIGHT, VARIANTS, build, count_params, orthogonality_loss  # noqa: E402
-from pipeline.core.runtime import keep_freed_memory  # noqa: E402
+from pipeline.core.deploy import InferencePointNet  # noqa: E402
+from pipeline.core.model import VARIANTS, build, count_params  # noqa: E402
+from pipeline.core.runtime import (  # noqa: E402
+    autocast,
+    native_bf16,
+    resolve_precision,
+    setup_torch,
+)
+from pipeline.core.train_step import EpochBatches, TrainStep  # noqa: E402
 
-
-def _autocast(precision: str):
-    return torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
-
-
-def _best_of(fn, repeats: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    times.sort()
-    return times[len(times) // 2]  # median: robust to other jobs on the shared cores
+BATCH, POINTS, CHANNELS, CLASSES = 32, 256, 5, 5
+TARGET_MS = {"one_tnet": 100.0, "pointnet": 150.0}
 
 
 def matmul_peak(dtype: torch.dtype, n: int = 2048, repeats: int = 5) -> float:
-    a = torch.randn(n, n, dtype=dtype)
-    b = torch.randn(n, n, dtype=dtype)
-    t = _best_of(lambda: torch.mm(a, b), repeats)
-    return 2 * n**3 / t / 1e9
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    torch.mm(a, b)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        torch.mm(a, b)
+        best = min(best, time.perf_counter() - t0)
+    return 2 * n**3 / best / 1e9
 
 
-def bench_variant(variant: str, precision: str, compile_: bool, steps: int) -> tuple[float, float]:
+def step_flops(variant: str, precision: str) -> int:
+    """Forward + backward FLOPs of one training step (torch's counter: matmuls)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    model = build(variant).train()
+    x = torch.randn(BATCH, POINTS, CHANNELS)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        with autocast(torch.device("cpu"), precision):
+            logits, _ = model.forward_with_transform(x)
+        logits.float().sum().backward()
+    return int(counter.get_total_flops())
+
+
+def bench_step(variant: str, precision: str, compiled: bool, steps: int) -> dict:
     torch.manual_seed(0)
-    model = build(variant)
-    fwd = torch.compile(model.forward_with_transform) if compile_ else model.forward_with_transform
+    n = BATCH * (steps + 3)
+    x = torch.randn(n, POINTS, CHANNELS)
+    y = torch.randint(0, CLASSES, (n, POINTS))
+    model = build(variant).train()
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
-    x = torch.randn(32, 256, 5)
-    y = torch.randint(0, 5, (32, 256))
-    loss_fn = torch.nn.CrossEntropyLoss()
-
-    def train_step():
-        opt.zero_grad(set_to_none=True)
-        with _autocast(precision):
-            logits, t_feat = fwd(x)
-        loss = loss_fn(logits.float().reshape(-1, 5), y.reshape(-1))
-        loss = loss + ORTHO_WEIGHT * orthogonality_loss(t_feat)
-        loss.backward()
-        opt.step()
-
-    model.train()
-    step_s = _best_of(train_step, steps)
-
+    step = TrainStep(model, opt, torch.nn.CrossEntropyLoss(), precision, BATCH, compile=compiled)
+    batches = EpochBatches(x, y, BATCH, torch.Generator().manual_seed(0), torch.device("cpu"))
+    times = []
+    it = batches.epoch()
+    for i in range(steps + 2):
+        t0 = time.perf_counter()
+        xb, yb = next(it)  # the data loading is part of the step
+        float(step(xb, yb))
+        if i >= 2:  # after the compiling step and one warm-up step
+            times.append(time.perf_counter() - t0)
     model.eval()
-    xi = torch.randn(64, 256, 5)
-
-    def infer():
-        with torch.inference_mode(), _autocast(precision):
-            fwd(xi)
-
-    infer_s = _best_of(infer, steps)
-    return step_s, 64 / infer_s
+    dep = InferencePointNet(model, torch.bfloat16 if precision == "bf16" else torch.float32, 4)
+    xi = torch.randn(64, POINTS, CHANNELS)
+    with torch.inference_mode():
+        dep(xi)
+        t_inf = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            dep(xi)
+            t_inf = min(t_inf, time.perf_counter() - t0)
+    return {
+        "step_s": min(times),
+        "compile_s": step.compile_s,
+        "compiled": step.compiled,
+        "error": step.error,
+        "infer_wps": 64 / t_inf,
+    }
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
-    ap.add_argument("--precisions", nargs="+", default=["bf16", "fp32"], choices=["bf16", "fp32"])
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--variants", nargs="+", default=["one_tnet", "pointnet"], choices=VARIANTS)
+    ap.add_argument("--precision", default="auto", choices=["auto", "bf16", "fp32"])
+    ap.add_argument("--modes", nargs="+", default=["eager", "compiled"])
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--steps", type=int, default=7)
-    ap.add_argument("--compile", action="store_true")
-    ap.add_argument(
-        "--no-malloc-tuning",
-        action="store_true",
-        help="leave glibc's mmap threshold alone (train.keep_freed_memory off)",
-    )
+    ap.add_argument("--steps", type=int, default=5)
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)  # as pipeline.train.setup_torch
-    if not args.no_malloc_tuning:
-        keep_freed_memory()
-    import os
-
+    setup_torch(args.threads, 0)  # threads once, flush denormals, malloc tuning: as train
+    prec = resolve_precision(args.precision)
+    peak = {"bf16": matmul_peak(torch.bfloat16), "fp32": matmul_peak(torch.float32)}
     print(
-        f"torch {torch.__version__}, threads {torch.get_num_threads()}, compile {args.compile}, "
-        f"load average {os.getloadavg()[0]:.1f} (other jobs share these cores)"
+        f"torch {torch.__version__}, threads {torch.get_num_threads()}, native bf16 "
+        f"{native_bf16()}, precision {args.precision} -> {prec}; load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (figures noisy when > threads)"
     )
-    for name, dt in (("bf16", torch.bfloat16), ("fp32", torch.float32)):
-        print(f"matmul peak {name}: {matmul_peak(dt):8.1f} GFLOP/s (2048^3 mm, median)")
     print(
-        f"{'variant':15s} {'params':>9s} {'prec':>5s} {'train step ms':>14s} {'infer win/s':>12s}"
+        f"matmul peak (2048^3, best of 5): bf16 {peak['bf16']:.0f} GFLOP/s, "
+        f"fp32 {peak['fp32']:.0f} GFLOP/s"
     )
+    hdr = (
+        f"{'variant':<9} {'params':>9} {'mode':<8} {'step ms':>8} {'floor ms':>8} "
+        f"{'GFLOP/s':>8} {'%peak':>6} {'compile s':>9} {'infer b64 w/s':>13}"
+    )
+    print(hdr)
+    print("-" * len(hdr))
     for v in args.variants:
-        n = count_params(build(v))
-        for prec in args.precisions:
-            step_s, wps = bench_variant(v, prec, args.compile, args.steps)
-            print(f"{v:15s} {n:9d} {prec:>5s} {step_s * 1e3:14.1f} {wps:12.0f}", flush=True)
-    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+        flops = step_flops(v, prec)
+        for mode in args.modes:
+            r = bench_step(v, prec, mode == "compiled", args.steps)
+            gf = flops / r["step_s"] / 1e9
+            note = "" if mode == "eager" or r["compiled"] else f"  (fell back: {r['error']})"
+            print(
+                f"{v:<9} {count_params(build(v)):>9d} {mode:<8} {r['step_s'] * 1e3:>8.1f} "
+                f"{flops / peak[prec] / 1e6:>8.1f} {gf:>8.0f} {100 * gf / peak[prec]:>5.0f}% "
+                f"{r['compile_s']:>9.1f} {r['infer_wps']:>13.0f}{note}",
+                flush=True,
+            )
     print(
-        "targets: one_tnet bf16 train step <= 200 ms (batch 32 x 256); inference >= 500 win/s "
-        "(batch 64, bf16)"
+        f"step = batch {BATCH} x {POINTS} points: gather + forward + loss + backward + Adam; "
+        f"floor = step FLOPs / {prec} peak; targets (AMX machine, bf16): "
+        + ", ".join(f"{k} <= {t:.0f} ms" for k, t in TARGET_MS.items())
     )
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
