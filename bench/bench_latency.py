@@ -50,6 +50,7 @@ from pipeline.export import export_onnx  # noqa: E402
 
 POINTS, CHANNELS = 256, 5
 TARGET_MS, TARGET_WPS = 1.2, 1200.0
+COMPILED = False
 
 
 def timed(fn, repeats: int, warmup: int) -> list[float]:
@@ -98,6 +99,9 @@ def runners(module: torch.nn.Module, onnx_path: Path | None, threads: int, chunk
         "deploy_fp32": plain(InferencePointNet(module, torch.float32, chunk)),
         "deploy_bf16": plain(InferencePointNet(module, torch.bfloat16, chunk)),
     }
+    if COMPILED:  # --compiled: the deployment forward under torch.compile as well
+        for dt, name in ((torch.float32, "compiled_fp32"), (torch.bfloat16, "compiled_bf16")):
+            out[name] = plain(torch.compile(InferencePointNet(module, dt, None), dynamic=False))
     if onnx_path is not None:
         sess = onnx_session(onnx_path, threads)
         out["onnxruntime"] = lambda x: sess.run(["logits"], {"features": x})
@@ -169,8 +173,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats64", type=int, default=5, help="batch-64 repeats")
     ap.add_argument("--chunk", type=int, default=4, help="deploy_*: samples per pass")
     ap.add_argument("--no-onnx", action="store_true")
+    ap.add_argument(
+        "--compiled",
+        action="store_true",
+        help="also time torch.compile of the deployment forward (compiles per batch size; "
+        "measured no faster than eager on an AVX-512 CPU without AMX)",
+    )
     ap.add_argument("--json", default=None, help="also write the figures here")
     args = ap.parse_args(argv)
+    global COMPILED
+    COMPILED = args.compiled
     from pipeline.core.runtime import keep_freed_memory, set_threads
 
     keep_freed_memory()  # as model_io
