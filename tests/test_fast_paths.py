@@ -113,9 +113,14 @@ def test_precision_auto_follows_native_bf16(monkeypatch):
 
 
 def _step_fixture(seed: int = 0):
+    """SGD, not Adam: Adam divides by the gradient's own scale, so it turns the rounding
+    noise of a gradient that is zero in exact arithmetic (a Linear bias before a training
+    BatchNorm; the TNet body while its zero-initialised last layer is ~0) into ~lr-sized
+    steps, and compiled vs eager weights would differ by ~lr whatever the kernels. SGD keeps
+    a rounding difference a rounding difference."""
     torch.manual_seed(seed)
     model = PointNetSeg(TINY)
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
+    opt = torch.optim.SGD(model.parameters(), lr=0.1)
     loss_fn = torch.nn.CrossEntropyLoss()
     g = torch.Generator().manual_seed(seed)
     x = torch.randn(4, 16, 5, generator=g)
@@ -163,8 +168,9 @@ def test_compile_failure_falls_back_to_eager(monkeypatch, capsys):
 
 
 def test_compiled_step_equals_eager_step():
-    """Three optimiser steps, compiled vs eager, fp32: same losses and weights within 1e-4
-    (inductor reorders float sums; nothing else differs). Partial batches run eagerly."""
+    """Three optimiser steps, compiled vs eager, fp32: same losses, weights and outputs
+    within 1e-4 (inductor reorders float sums; nothing else differs). Partial batches run
+    eagerly."""
     model_c, opt_c, loss_fn, x, y = _step_fixture()
     model_e, opt_e, _, _, _ = _step_fixture()
     comp = TS.TrainStep(model_c, opt_c, loss_fn, "fp32", batch_size=4, compile=True)
@@ -178,6 +184,11 @@ def test_compiled_step_equals_eager_step():
     assert abs(float(lc) - float(le)) <= FP32_TOL * max(1.0, abs(float(le)))
     for (name, a), b in zip(model_c.named_parameters(), model_e.parameters()):
         assert float((a - b).abs().max()) <= FP32_TOL, name
+    with torch.no_grad():
+        for mode in ("train", "eval"):
+            getattr(model_c, mode)(), getattr(model_e, mode)()
+            oc, oe = model_c(x), model_e(x)
+            assert float((oc - oe).abs().max()) <= FP32_TOL * max(1.0, float(oe.abs().max()))
 
 
 # ----------------------------------------------------------------------------- predict I/O
