@@ -17,7 +17,7 @@ from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import write_json
 from pipeline.core.model_io import save_pointnet
-from pipeline.core.runtime import select_device
+from pipeline.core.runtime import resolve_precision, select_device
 from pipeline.core.samples import load_samples, load_window_meta
 from pipeline.core.training import fit
 
@@ -36,7 +36,8 @@ def run(ctx: StageContext) -> None:
         )
     device = select_device()
     print(
-        f"train: {p.model} on {device}, {p.precision}, {p.threads} threads; "
+        f"train: {p.model} on {device}, precision {p.precision} -> "
+        f"{resolve_precision(p.precision, device)}, compile {p.compile}, {p.threads} threads; "
         f"{train.features.shape[0]} train / {val.features.shape[0]} val samples"
     )
     # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.

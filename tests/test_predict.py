@@ -373,3 +373,56 @@ def test_cli_follow_prints_a_line_per_window(recording, tmp_path, capsys):
     summary = json.loads(out[out.index("{") :])
     assert len(lines) == summary["windows"] > 0
     assert summary["latency_ms"]["max"] >= summary["latency_ms"]["p50"] >= 0
+
+
+def test_follow_labels_a_growing_file_before_it_is_finished(tmp_path):
+    """A recorder thread appends frames (unchunked MCAP, flushed per frame); the follower
+    labels windows while the file is still growing, and all of them by the end."""
+    import threading
+    import time
+
+    from mcap.writer import Writer
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from pipeline.core.follow import follow_recording
+    from pipeline.ingest import points_table
+
+    frames = make_frames(n_frames=30)
+    path = tmp_path / "growing.mcap"
+    done = {}
+    name = "sensor_msgs/msg/PointCloud2"
+    encode = serialize_dynamic(name, POINTCLOUD2_MSGDEF)[name]
+
+    def record():
+        with path.open("wb") as fh:
+            w = Writer(fh, use_chunking=False)
+            w.start(profile="ros2", library="test")
+            ch = w.register_channel(TOPIC, "cdr", w.register_schema(name, "ros2msg", b"x"))
+            for stamp, pts in frames:
+                msg = {
+                    "header": {"stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9}},
+                    "height": 1,
+                    "width": len(pts),
+                    "fields": FIELDS,
+                    "is_bigendian": False,
+                    "point_step": pts.dtype.itemsize,
+                    "row_step": pts.dtype.itemsize * len(pts),
+                    "data": pts.tobytes(),
+                    "is_dense": True,
+                }
+                w.add_message(ch, log_time=stamp, data=encode(msg), publish_time=stamp)
+                fh.flush()
+                time.sleep(0.05)  # the radar's 20 Hz
+            done["at"] = time.perf_counter()
+            w.finish()
+
+    th = threading.Thread(target=record)
+    th.start()
+    seen = []
+    for w in follow_recording(path, FakeModel(), points_table, idle_s=1.0):
+        seen.append((w.window, time.perf_counter()))
+    th.join()
+    # windows were labelled while the file grew (not all at the end)
+    assert sum(t < done["at"] for _, t in seen) >= 2
+    windows = [w for w, _ in seen]
+    assert windows == sorted(set(windows)) and len(windows) >= 5
