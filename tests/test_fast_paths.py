@@ -235,3 +235,26 @@ def test_labelled_cloud_cdr_equals_mcap_ros2_encoding(n, frame_id, step):
     want = enc(P.labelled_cloud(decoded, label, conf))
     got = LabelledCloudEncoder(P.labelled_layout).encode(raw, label, conf)
     assert got == want
+
+
+@pytest.mark.parametrize("variant", ["pointnet", "one_tnet"])
+def test_model_io_on_distinct_points_equals_the_module_on_the_packed_sample(tmp_path, variant):
+    """model_io runs each packed sample on its distinct points (Algorithm 1 repeats returns
+    to fill 256): the probabilities of every point equal the plain module's on the whole
+    packed sample (fp32, 1e-5), for repeated and all-distinct samples alike."""
+    from conftest import save_pointnet_dir
+
+    from pipeline.core.model_io import load_model, load_pointnet_module
+
+    d = save_pointnet_dir(tmp_path / "m", variant, (1.0,) * 5, 32, tnet_head_std=0.01)
+    m = load_model(d, precision="fp32")
+    _, module = load_pointnet_module(d)
+    rng = np.random.default_rng(0)
+    distinct = random_windows(3, 32, seed=4)
+    repeated = distinct.copy()  # 10 distinct returns, then repeats of them (Algorithm 1)
+    repeated[:, 10:] = distinct[np.arange(3)[:, None], rng.integers(0, 10, (3, 22))]
+    for x in (distinct, repeated):
+        with torch.inference_mode():
+            ref = torch.softmax(module(torch.from_numpy(x)), -1).numpy()
+        got = m.predict_proba(x)
+        assert np.abs(got - ref).max() <= 1e-5

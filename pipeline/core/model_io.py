@@ -149,10 +149,11 @@ def _pointnet_predict(
 ):
     """The deployment forward (pipeline.core.deploy.InferencePointNet) of a model dir.
 
-    Every sample runs on its own (chunk of one sample, the same kernels and summation
-    order whatever the caller's batching), so its probabilities do not depend on which
-    other samples share the call and no padding is computed. Precision ``auto`` (the
-    default for a model trained in ``auto``/bf16) is bf16 only on native-bf16 hardware.
+    Every sample runs on its own, on its distinct points only (the same kernels and
+    summation order whatever the caller's batching), so its probabilities do not depend on
+    which other samples share the call and no padding or repeated point is computed.
+    Precision ``auto`` (the default for a model trained in ``auto``/bf16) is bf16 only on
+    native-bf16 hardware. ``batch_size`` is kept for the interface (no longer used).
     """
     import torch
 
@@ -177,9 +178,15 @@ def _pointnet_predict(
         n = x.shape[0]
         out = np.empty((n, x.shape[1], model.num_classes), np.float32)
         with torch.inference_mode():
-            for i in range(0, n, batch_size):
-                chunk = torch.from_numpy(np.ascontiguousarray(x[i : i + batch_size]))
-                out[i : i + chunk.shape[0]] = torch.softmax(deploy(chunk), dim=-1).numpy()
+            for i in range(n):
+                # A packed window repeats returns to fill its points (Algorithm 1: ~94 distinct
+                # of 256 in a typical window). PointNet's outputs are per point plus a max over
+                # the points, and a max over a multiset equals the max over its set, so the
+                # distinct points give every point's logits exactly: the same function on a
+                # ~2.7x smaller matrix (tests/test_fast_paths.py checks it).
+                u, inv = np.unique(x[i], axis=0, return_inverse=True)
+                logits = deploy(torch.from_numpy(np.ascontiguousarray(u))[None])[0]
+                out[i] = torch.softmax(logits, dim=-1).numpy()[inv.reshape(-1)]
         return out
 
     predict.precision = prec  # type: ignore[attr-defined]
@@ -222,8 +229,8 @@ def load_model(
 
     precision: PointNet inference precision (auto|bf16|fp32); default the one it was trained
     in, where a bf16-trained model runs ``auto`` (bf16 on AMX/AVX512-BF16 CPUs, else fp32).
-    batch_size: PointNet samples per Python call; each sample runs on its own inside it, so a
-    sample's probabilities do not depend on the caller's batching.
+    batch_size: kept for compatibility; each PointNet sample runs on its own (its distinct
+    points), so a sample's probabilities do not depend on the caller's batching.
     """
     path = Path(path)
     meta = read_meta(path)
