@@ -128,6 +128,8 @@ def bench_batch(rec_path: Path, mdir: Path, out: Path) -> dict:
         out = inner(x)
         net["s"] += time.perf_counter() - t1
         net["samples"] += x.shape[0]
+        # model_io runs each sample on its distinct points: count them (outside the timing)
+        net["points"] = net.get("points", 0) + sum(len(np.unique(s, axis=0)) for s in x)
         return out
 
     model._predict = timed_predict
@@ -154,6 +156,7 @@ def bench_batch(rec_path: Path, mdir: Path, out: Path) -> dict:
     return {
         "times": t,
         "samples": net["samples"],
+        "distinct_points": net.get("points", 0),
         "returns": pred.height,
         "windows": int(pred["window"].n_unique()),
         "precision": precision,
@@ -260,13 +263,16 @@ def main(argv: list[str] | None = None) -> int:
         t = r["times"]
         print(
             f"predict on {args.duration:.0f} s: {int(counts.sum())} returns, {len(stamps)} frames, "
-            f"{r['windows']} windows, {r['samples']} packed samples, {args.variant} "
-            f"{r['precision']}"
+            f"{r['windows']} windows, {r['samples']} packed samples of 256 points "
+            f"({r['distinct_points']} distinct points computed), {args.variant} {r['precision']}"
         )
         for k, v in t.items():
             print(f"  {k:<28s} {v * 1e3:9.1f} ms")
         pk = peak[r["precision"]] if r["precision"] in peak else peak["fp32"]
-        gf = flops * r["samples"] / max(t["network"], 1e-9) / 1e9
+        # FLOPs done: per-point layers on the distinct points (FLOPs ~ points; the per-sample
+        # TNet FC and head parts are < 1 %), so flops(256) * distinct / 256
+        done = flops * r["distinct_points"] / 256
+        gf = done / max(t["network"], 1e-9) / 1e9
         print(
             f"  network: {flops / 1e6:.0f} MFLOP/window, {gf:.0f} GFLOP/s = "
             f"{100 * gf / pk:.0f}% of "
