@@ -203,3 +203,14 @@ def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
     whole = m.predict_proba(f)
     parts = np.concatenate([m.predict_proba(f[i : i + 3]) for i in range(0, 11, 3)])
     assert np.array_equal(whole, parts)
+
+
+def test_short_runs_are_not_compiled(capsys):
+    """compile: true, but 2 epochs x 2 batches cannot earn a compilation back: eager."""
+    from pipeline.core.training import COMPILE_MIN_STEPS
+
+    p = TrainParams(model="no_tnet", max_epochs=2, batch_size=8, threads=1, compile=True)
+    r = T.fit(samples(0, n=16, p=8), samples(1, n=8, p=8), p, progress=True)
+    assert 2 * 2 < COMPILE_MIN_STEPS
+    assert all(h["compiled"] == 0.0 and h["compile_s"] == 0.0 for h in r.history)
+    assert "running eagerly" in capsys.readouterr().out

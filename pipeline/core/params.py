@@ -138,7 +138,8 @@ class TrainParams(_Section):
     # auto: bf16 where the CPU has AMX/AVX512-BF16 (or CUDA), else fp32 (core.runtime)
     precision: Literal["auto", "bf16", "fp32"] = "auto"
     threads: int = Field(default=2, ge=1)
-    compile: bool = True  # torch.compile the training step; falls back to eager on failure
+    # torch.compile the training step (runs of >= 500 steps); falls back to eager on failure
+    compile: bool = True
 
 
 class RandomForestParams(_Section):

@@ -29,6 +29,10 @@ from pipeline.core.samples import Samples
 from pipeline.core.schema import NUM_CLASSES
 from pipeline.core.train_step import EpochBatches, TrainStep
 
+# torch.compile costs 30-70 s on 2 cores (measured; more under load) and saves ~25 % (fp32,
+# no AMX) to ~50 % (bf16 on AMX) of a ~0.2-0.8 s step: it pays off after a few hundred steps.
+COMPILE_MIN_STEPS = 500
+
 # ----------------------------------------------------------------------------- inputs
 
 
@@ -104,13 +108,19 @@ def fit(
     weight = torch.tensor(class_weights(train.labels, p.class_weights), dtype=torch.float32)
     loss_fn = nn.CrossEntropyLoss(weight=weight.to(device))
     val_loss_fn = nn.CrossEntropyLoss(weight=weight)  # logits come back on the CPU
-    # forward + loss compiled (fallback: eager), backward, fused Adam (pipeline.core.train_step)
-    step = TrainStep(model, opt, loss_fn, precision, p.batch_size, compile=p.compile)
-
     gen = torch.Generator().manual_seed(p.seed)
     batches = EpochBatches(
         torch.from_numpy(train.features), torch.from_numpy(train.labels), p.batch_size, gen, device
     )
+    # forward + loss compiled (fallback: eager), backward, fused Adam (pipeline.core.train_step);
+    # a run too short to earn the compile time back stays eager
+    use_compile = p.compile and len(batches) * p.max_epochs >= COMPILE_MIN_STEPS
+    if p.compile and not use_compile and progress:
+        print(
+            f"train: {len(batches) * p.max_epochs} steps at most < {COMPILE_MIN_STEPS}: "
+            f"not worth a torch.compile, running eagerly"
+        )
+    step = TrainStep(model, opt, loss_fn, precision, p.batch_size, compile=use_compile)
     history: list[dict[str, float]] = []
     best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
     stopped_early = False
