@@ -18,7 +18,6 @@ is known to be complete) to its labels being ready: decode, clean, pack, infer.
 
 from __future__ import annotations
 
-import io
 import struct
 import time
 from collections.abc import Callable, Iterator
@@ -40,15 +39,16 @@ from pipeline.core.radar_mcap import (
 )
 
 
-class _TailFile(io.RawIOBase):
-    """Read-only view of a growing file: ``read(n)`` waits until n bytes are there."""
+class _TailFile:
+    """Read-only view of a growing file: ``read(n)`` waits until n bytes are there.
+
+    Deliberately not an io.RawIOBase: mcap's StreamReader wraps those in a BufferedReader,
+    whose 8 KiB read-ahead would wait for several frames more (measured: ~200 ms of added
+    latency at 20 Hz); a plain object gets each record's exact length asked for."""
 
     def __init__(self, path: Path, poll_s: float, idle_s: float):
         self._f = open(path, "rb")  # noqa: SIM115 - closed in close()
         self._poll, self._idle = poll_s, idle_s
-
-    def readable(self) -> bool:
-        return True
 
     def read(self, n: int = -1) -> bytes:
         if n is None or n < 0:
@@ -67,14 +67,8 @@ class _TailFile(io.RawIOBase):
             waited += self._poll
         return bytes(out)
 
-    def readinto(self, b) -> int:
-        data = self.read(len(b))
-        b[: len(data)] = data
-        return len(data)
-
     def close(self) -> None:
         self._f.close()
-        super().close()
 
 
 @dataclass
