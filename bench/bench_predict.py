@@ -128,8 +128,10 @@ def bench_batch(rec_path: Path, mdir: Path, out: Path) -> dict:
         out = inner(x)
         net["s"] += time.perf_counter() - t1
         net["samples"] += x.shape[0]
-        # model_io runs each sample on its distinct points: count them (outside the timing)
+        # model_io runs each sample on its distinct points: count them (not timed as any phase)
+        t2 = time.perf_counter()
         net["points"] = net.get("points", 0) + sum(len(np.unique(s, axis=0)) for s in x)
+        net["count_s"] = net.get("count_s", 0.0) + time.perf_counter() - t2
         return out
 
     model._predict = timed_predict
@@ -139,7 +141,7 @@ def bench_batch(rec_path: Path, mdir: Path, out: Path) -> dict:
     t["read (decode + clean)"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     pred = predict_returns(rec.points, rec.recording, model, progress=False)
-    t_pr = time.perf_counter() - t0
+    t_pr = time.perf_counter() - t0 - net.get("count_s", 0.0)
     t["pack + scale"] = t_pr - net["s"]
     t["network"] = net["s"]
     t0 = time.perf_counter()
@@ -151,7 +153,7 @@ def bench_batch(rec_path: Path, mdir: Path, out: Path) -> dict:
     t0 = time.perf_counter()
     write_parquet(pred, out.with_suffix(".parquet"))
     t["write Parquet"] = time.perf_counter() - t0
-    t["total (without model load)"] = time.perf_counter() - t_all
+    t["total (without model load)"] = time.perf_counter() - t_all - net.get("count_s", 0.0)
     precision = getattr(inner, "precision", "?")
     return {
         "times": t,
