@@ -1,54 +1,7 @@
 # The pipeline (DESIGN.md): simulate -> ingest -> sync -> label_* -> merge_labels
 #   -> split -> oversample -> window -> train* -> evaluate; characterise after merge_labels.
 plots:
-  - confusion_pointnet:
-      template: confusion
-      title: PointNet confusion (all_returns, counts)
-      x: predicted
-      y:
-        reports/plots/confusion_pointnet.csv: actual
-      x_label: predicted class
-      y_label: true class
-  - confusion_pointnet_normalized:
-      template: confusion_normalized
-      title: PointNet confusion (all_returns, row-normalised)
-      x: predicted
-      y:
-        reports/plots/confusion_pointnet.csv: actual
-      x_label: predicted class
-      y_label: true class
-  - confusion_random_forest:
-      template: confusion
-      title: Random Forest confusion (all_returns, counts)
-      x: predicted
-      y:
-        reports/plots/confusion_random_forest.csv: actual
-      x_label: predicted class
-      y_label: true class
-  - confusion_random_forest_normalized:
-      template: confusion_normalized
-      title: Random Forest confusion (all_returns, row-normalised)
-      x: predicted
-      y:
-        reports/plots/confusion_random_forest.csv: actual
-      x_label: predicted class
-      y_label: true class
-  - confusion_xgboost:
-      template: confusion
-      title: XGBoost confusion (all_returns, counts)
-      x: predicted
-      y:
-        reports/plots/confusion_xgboost.csv: actual
-      x_label: predicted class
-      y_label: true class
-  - confusion_xgboost_normalized:
-      template: confusion_normalized
-      title: XGBoost confusion (all_returns, row-normalised)
-      x: predicted
-      y:
-        reports/plots/confusion_xgboost.csv: actual
-      x_label: predicted class
-      y_label: true class
+  # reports/plots/confusion_<model>.csv: one definition for every model (below, in evaluate)
   - reports/figures
 
 stages:
@@ -367,10 +320,16 @@ stages:
           cache: false
       - reports/figures:
           cache: false
-      - reports/plots:
-          cache: false
       - reports/report.md:
           cache: false
+    plots:
+      - reports/plots:
+          cache: false
+          template: confusion_normalized
+          x: predicted
+          y: actual
+          x_label: predicted class
+          y_label: true class
     metrics:
       - reports/metrics.json:
           cache: false
