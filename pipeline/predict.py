@@ -28,6 +28,7 @@ from typing import Any
 
 import polars as pl
 
+from pipeline.core import paths
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 from pipeline.core.inference import (
     PredictInputError,
@@ -135,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         help="also compare with evaluate's labels on this recording's validation "
         "returns (needs processed/windows/val_all.npz, processed/labeled/points)",
     )
-    ap.add_argument("--val-all", default="processed/windows/val_all.npz")
-    ap.add_argument("--labeled-points", default="processed/labeled/points")
+    ap.add_argument("--val-all", default=paths.WINDOWS_VAL_ALL)
+    ap.add_argument("--labeled-points", default=paths.LABELED_POINTS)
     ap.add_argument("--no-progress", action="store_true")
     add_debug(ap)
     args = ap.parse_args(argv)

@@ -28,6 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
 
+from pipeline.core import paths  # noqa: E402
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded  # noqa: E402
 from pipeline.core.io import write_json, write_text  # noqa: E402
 from pipeline.core.registry import POINTNET_VARIANTS, VARIANT_DISPLAY  # noqa: E402
@@ -39,7 +40,7 @@ BOX_METRICS = {
     "macro_recall": "Recall",
     "macro_f1": "F1-Score",
 }
-METRICS_FILE = "reports/metrics.json"
+METRICS_FILE = paths.METRICS
 
 
 def _get(d: dict, *keys):
@@ -257,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         help="count the baseline commits' own metrics as runs too",
     )
     ap.add_argument("--model", default="pointnet", help="model key in reports/metrics.json")
-    ap.add_argument("--out", type=Path, default=Path("reports/sweep"))
+    ap.add_argument("--out", type=Path, default=Path(paths.SWEEP_DIR))
     add_debug(ap)
     args = ap.parse_args(argv)
     return run_guarded("sweep_report", lambda: _report(args), debug_enabled(args))

@@ -15,6 +15,7 @@ import numpy as np
 import polars as pl
 
 from pipeline.core import metrics as M
+from pipeline.core import paths
 from pipeline.core.params import EvaluateParams
 from pipeline.core.progress import progress
 from pipeline.core.samples import Model, WindowMeta, Windows, check_model, predict_labels
@@ -123,7 +124,7 @@ def evaluate(
             i = np.argwhere(mismatch)[0]
             raise ValueError(
                 f"{w.source or proto}: {int(mismatch.sum())} labels disagree with "
-                f"processed/labeled/points; first at window {i[0]} slot {i[1]}: npz label "
+                f"{paths.LABELED_POINTS}; first at window {i[0]} slot {i[1]}: npz label "
                 f"{int(w.labels[tuple(i)])}, labeled points {int(labels_all[pi[tuple(i)]])}"
             )
         counts["protocols"][proto] = {
@@ -144,10 +145,12 @@ def evaluate(
     )
     results: dict[str, ModelResult] = {}
     for name, model in progress(list(models.items()), desc="evaluate", unit="model"):
-        check_model(model, meta, f"models/{name}")
+        check_model(model, meta, paths.model_dir(name))
         scored: dict[str, Scored] = {}
         for proto, w in windows.items():
-            pred = predict_labels(model, w.features, f"models/{name} on {w.source or proto}")
+            pred = predict_labels(
+                model, w.features, f"{paths.model_dir(name)} on {w.source or proto}"
+            )
             scored[proto] = score(w, pred)
         head = scored["all_returns"]
         rt = range_table(head, range_all[head.point_index], p.range_bins_m)
