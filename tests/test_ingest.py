@@ -134,7 +134,7 @@ def test_layout_change_mid_recording(tmp_path):
     assert got.equals(_truth_frame(ta + tb))
 
 
-def test_big_endian_and_row_padded_organised_clouds(tmp_path):
+def test_row_padded_organised_clouds_read_big_endian_refused(tmp_path):
     rng = np.random.default_rng(4)
     names = ("x", "y", "z", "doppler", "power")
     pts = {nm: rng.normal(size=6).astype(np.float32) for nm in names}
@@ -162,11 +162,15 @@ def test_big_endian_and_row_padded_organised_clouds(tmp_path):
         row_step=80,
         data=np.concatenate([rows, np.full((2, 8), 0xFF, np.uint8)], axis=1).tobytes(),
     )
-    write_pointcloud2_mcap(tmp_path / "r.mcap", [big, org])
+    write_pointcloud2_mcap(tmp_path / "r.mcap", [org])
     got = read_radar_mcap(tmp_path / "r.mcap", TOPIC)
-    assert got.n_points.tolist() == [6, 6]
+    assert got.n_points.tolist() == [6]
     for nm in names:
-        assert np.array_equal(got.columns[nm], np.concatenate([pts[nm], pts[nm]]))
+        assert np.array_equal(got.columns[nm], pts[nm])
+    # Issue 13: big-endian point data is refused with a clear message (no driver writes it).
+    write_pointcloud2_mcap(tmp_path / "big.mcap", [big, org])
+    with pytest.raises(RadarFileError, match=r"big\.mcap.*big-endian.*only little-endian"):
+        read_radar_mcap(tmp_path / "big.mcap", TOPIC)
 
 
 def test_mcap_without_summary_section_is_read(tmp_path):

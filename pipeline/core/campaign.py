@@ -8,7 +8,8 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from pipeline.core.schema import CLASS_NAMES
+from pipeline.core.radar_layouts import PRESETS, effective_power_kind
+from pipeline.core.schema import CLASS_NAMES, RADAR_FIELDS
 
 
 class _Strict(BaseModel):
@@ -39,6 +40,33 @@ class Radar(_Strict):
     topic: str
     mount: Mount = Mount()
     clock_offset_s: float = 0.0
+    # The recording's field names (DATA_FORMATS.md, "Radar field mapping"): a named driver
+    # layout, explicit names overriding it, what the power field measures, the Doppler sign
+    # convention and where each frame's time comes from.
+    preset: str | None = None
+    fields: dict[str, str] | None = None
+    power_kind: Literal["power_db", "rcs_dbsm", "snr_db"] | None = None
+    doppler_sign: Literal[1, -1] = 1
+    stamp: Literal["header", "log_time"] = "header"
+
+    @model_validator(mode="after")
+    def _mapping(self) -> Radar:
+        if self.preset is not None and self.preset not in PRESETS:
+            raise ValueError(
+                f"preset {self.preset!r} is not a known driver layout; expected one of "
+                f"{list(PRESETS)} (or name the fields with `fields`)"
+            )
+        unknown = sorted(set(self.fields or {}) - set(RADAR_FIELDS))
+        if unknown:
+            raise ValueError(
+                f"fields: {unknown} are not contract fields; the keys are the contract's names "
+                f"{list(RADAR_FIELDS)}, the values the recording's PointField names"
+            )
+        return self
+
+    @property
+    def effective_power_kind(self) -> str:
+        return effective_power_kind(self.preset, self.fields, self.power_kind)
 
 
 class Dims(_Strict):

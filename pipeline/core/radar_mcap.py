@@ -25,7 +25,15 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline.core.schema import RADAR_FIELD_ALIASES, RADAR_FIELDS
+from pipeline.core.radar_layouts import (
+    WHY_DOPPLER,
+    Mapping,
+    effective_power_kind,
+    suggest,
+    velocity_candidates,
+    wanted_names,
+)
+from pipeline.core.schema import RADAR_FIELDS
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -80,8 +88,9 @@ _POINTFIELD_NAMES = {
     7: "FLOAT32",
     8: "FLOAT64",
 }
-# Required fields must be floating point (the contract says FLOAT32; FLOAT64 is accepted).
-_FLOAT_TYPES = (7, 8)
+# Frames stamped before this are a driver without a clock (stamp 0, or the 1970 epoch).
+MIN_STAMP_NS = 1_262_304_000 * 1_000_000_000  # 2010-01-01T00:00:00Z
+DEFAULT_MAX_STAMP_SKEW_S = 5.0
 
 
 class RadarFileError(ValueError):
@@ -108,6 +117,9 @@ class RadarRecording:
     field_names: dict[str, str] = field(default_factory=dict)  # contract name -> name found
     layouts: int = 0
     summary_message_count: int | None = None
+    log_time_ns: np.ndarray | None = None  # (M,) int64, the recorder's time of each message
+    layouts_found: list[dict] = field(default_factory=list)  # point_step, fields, frames
+    mapping: dict = field(default_factory=dict)  # Mapping.as_dict() of what was used
 
 
 def _pad4(pos: int) -> int:
@@ -180,24 +192,44 @@ def _decoded_to_tuple(msg):
     return stamp, int(msg.height), int(msg.width), layout, int(msg.row_step), bytes(msg.data)
 
 
-def _resolve_fields(layout: Layout, path: Path, stamp_ns: int) -> dict[str, tuple[str, int, int]]:
-    """Contract field name -> (name found, offset, datatype); loud when one is missing."""
+def layout_description(layout: Layout) -> list[str]:
+    """``name:TYPE@offset`` for every field (``xN`` when count > 1), in offset order."""
+    out = []
+    for name, offset, datatype, count in sorted(layout.fields, key=lambda f: f[1]):
+        t = _POINTFIELD_NAMES.get(datatype, f"datatype {datatype}")
+        out.append(f"{name}:{t}@{offset}" + (f"x{count}" if count != 1 else ""))
+    return out
+
+
+def _resolve_fields(
+    layout: Layout, path: Path, stamp_ns: int, want: dict[str, tuple[str, ...]]
+) -> dict[str, tuple[str, int, int]]:
+    """Contract field -> (name found, offset, datatype); loud when one is missing or unusable."""
     by_name = {f[0]: f for f in layout.fields}
-    present = [f"{f[0]}:{_POINTFIELD_NAMES.get(f[2], f[2])}@{f[1]}" for f in layout.fields]
-    out = {}
-    for want in RADAR_FIELDS:
-        found = [a for a in RADAR_FIELD_ALIASES[want] if a in by_name]
+    present = layout_description(layout)
+    if layout.is_bigendian:
+        raise RadarFileError(
+            f"{path}: PointCloud2 at stamp {stamp_ns} is big-endian (is_bigendian: true); only "
+            f"little-endian point data is supported (every ROS 2 radar driver publishes it); "
+            f"fields present: {present}"
+        )
+    out, missing = {}, []
+    for want_name in RADAR_FIELDS:
+        found = [a for a in want[want_name] if a in by_name]
         if not found:
-            raise RadarFileError(
-                f"{path}: PointCloud2 at stamp {stamp_ns} has no field {want!r} "
-                f"(accepted spellings {list(RADAR_FIELD_ALIASES[want])}); fields present: {present}"
-            )
+            missing.append(want_name)
+            continue
         name, offset, datatype, count = by_name[found[0]]
-        if datatype not in _FLOAT_TYPES or count != 1:
+        if datatype not in _POINTFIELD_DTYPES:
             raise RadarFileError(
-                f"{path}: field {name!r} at stamp {stamp_ns} is "
-                f"{_POINTFIELD_NAMES.get(datatype, datatype)}"
-                f" x{count}; expected one FLOAT32"
+                f"{path}: field {name!r} at stamp {stamp_ns} has datatype {datatype}, not a "
+                f"PointField type (1 INT8 .. 8 FLOAT64); fields present: {present}"
+            )
+        if count != 1:
+            raise RadarFileError(
+                f"{path}: field {name!r} at stamp {stamp_ns} has count {count}; the "
+                f"{want_name!r} field must be one {_POINTFIELD_NAMES[datatype]} per point "
+                f"(count 1); fields present: {present}"
             )
         size = np.dtype(_POINTFIELD_DTYPES[datatype]).itemsize
         if offset + size > layout.point_step:
@@ -205,16 +237,30 @@ def _resolve_fields(layout: Layout, path: Path, stamp_ns: int) -> dict[str, tupl
                 f"{path}: field {name!r} at offset {offset} does not fit point_step "
                 f"{layout.point_step} (stamp {stamp_ns})"
             )
-        out[want] = (name, offset, datatype)
+        out[want_name] = (name, offset, datatype)
+    if missing:
+        names = [f[0] for f in layout.fields]
+        if "doppler" in missing and not velocity_candidates(names):
+            raise RadarFileError(
+                f"{path}: PointCloud2 at stamp {stamp_ns} carries no radial velocity "
+                f"(fields present: {present}); this layout (e.g. the official TI mmWave "
+                f"pcl XYZI) cannot be used: {WHY_DOPPLER}. If a field does hold the radial "
+                "velocity, name it in campaign.yaml `radar.fields: {doppler: <name>}`"
+            )
+        accepted = {m: list(want[m]) for m in missing}
+        raise RadarFileError(
+            f"{path}: PointCloud2 at stamp {stamp_ns} has no field "
+            + ", ".join(repr(m) for m in missing)
+            + f" (looked for {accepted}); fields present: {present}; {suggest(names)}"
+        )
     return out
 
 
 def _struct_dtype(layout: Layout, resolved: dict[str, tuple[str, int, int]]) -> np.dtype:
-    order = ">" if layout.is_bigendian else "<"
     return np.dtype(
         {
             "names": list(resolved),
-            "formats": [order + _POINTFIELD_DTYPES[dt] for _, _, dt in resolved.values()],
+            "formats": ["<" + _POINTFIELD_DTYPES[dt] for _, _, dt in resolved.values()],
             "offsets": [off for _, off, _ in resolved.values()],
             "itemsize": layout.point_step,
         }
@@ -247,14 +293,63 @@ def _scan_channels(path: Path, buf: bytes) -> tuple[dict, dict]:
     return channels, schemas
 
 
-def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
+def _iso(ns: int) -> str:
+    return str(np.datetime64(int(ns), "ns")) + "Z"
+
+
+def check_stamps(path: Path, stamps: np.ndarray, log_times: np.ndarray, max_skew_s: float) -> None:
+    """Header stamps that are 0, before 2010 or more than ``max_skew_s`` from log_time: error."""
+    if not len(stamps):
+        return
+    skew = np.abs(stamps - log_times)
+    early = stamps < MIN_STAMP_NS
+    far = skew > int(round(max_skew_s * 1e9))
+    bad = np.flatnonzero(early | far)
+    if not bad.size:
+        return
+    i = int(bad[0])
+    st, lt = int(stamps[i]), int(log_times[i])
+    if st == 0:
+        why = "header.stamp is 0 (the driver set no time)"
+    elif early[i]:
+        why = "header.stamp is before 2010 (the driver's clock was not set)"
+    else:
+        why = (
+            f"header.stamp is {(st - lt) / 1e9:+.3f} s from the MCAP log_time, more than "
+            f"ingest.max_stamp_skew_s = {max_skew_s:g} s"
+        )
+    raise RadarFileError(
+        f"{path}: recording {path.stem!r} frame {i}: {why}: header.stamp {st} ({_iso(st)}), "
+        f"log_time {lt} ({_iso(lt)}); {bad.size} of {len(stamps)} frames are so. If the "
+        "recorder's time is right, set `radar.stamp: log_time` in campaign.yaml"
+    )
+
+
+def read_radar_mcap(
+    path: str | Path,
+    topic: str,
+    radar=None,
+    *,
+    max_stamp_skew_s: float = DEFAULT_MAX_STAMP_SKEW_S,
+) -> RadarRecording:
     """Every PointCloud2 on ``topic`` in one MCAP file, as concatenated float32 columns.
 
-    Loud on: a missing topic (lists the topics present), a wrong message type, a missing or
-    non-float field (lists the fields present), data shorter than width*height*point_step,
-    and a truncated or corrupt file (never a silently shorter table).
+    ``radar`` is campaign.yaml's ``radar`` section (campaign.Radar; None: the defaults): its
+    ``preset`` / ``fields`` name the recording's fields, ``doppler_sign`` flips the Doppler,
+    ``stamp`` says whether frames are timed by header.stamp (checked against log_time) or by
+    the MCAP log_time. Any numeric PointField type is cast to float32.
+
+    Loud on: a missing topic (lists the topics present), a wrong message type, a missing
+    field (lists the fields present and the preset or mapping that fits), a layout without a
+    radial velocity, count > 1, big-endian data, a bad stamp, data shorter than
+    width*height*point_step, and a truncated or corrupt file (never a silently shorter table).
     """
     path = Path(path)
+    preset = getattr(radar, "preset", None)
+    fields_map = getattr(radar, "fields", None)
+    want = wanted_names(preset, fields_map)
+    doppler_sign = int(getattr(radar, "doppler_sign", 1))
+    stamp_mode = getattr(radar, "stamp", "header")
     buf = path.read_bytes()
     _check_container(path, buf)
     try:
@@ -293,6 +388,7 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
     fast = _FastDecoder()
     last_layout, last_lid = None, None
     stamps: list[int] = []
+    log_times: list[int] = []
     counts: list[int] = []
     layout_ids: list[int] = []
     chunks: list[bytes] = []
@@ -322,7 +418,7 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
                     raise RadarFileError(
                         f"{path}: fast CDR decode disagrees with mcap_ros2 at stamp {stamp}"
                     )
-                resolved.append(_resolve_fields(layout, path, stamp))
+                resolved.append(_resolve_fields(layout, path, stamp, want))
                 lid = layouts[layout] = len(layouts)
             last_layout, last_lid = layout, lid
             n = height * width
@@ -342,6 +438,7 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
             elif len(data) != n * layout.point_step:
                 data = data[: n * layout.point_step]
             stamps.append(stamp)
+            log_times.append(message.log_time)
             counts.append(n)
             layout_ids.append(lid)
             chunks.append(data)
@@ -362,6 +459,12 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
         )
 
     stamp_arr = np.asarray(stamps, dtype=np.int64)
+    log_arr = np.asarray(log_times, dtype=np.int64)
+    if stamp_mode == "log_time":
+        check_stamps(path, log_arr, log_arr, max_stamp_skew_s)  # 0 / pre-2010 recorder times
+        stamp_arr = log_arr.copy()
+    else:
+        check_stamps(path, stamp_arr, log_arr, max_stamp_skew_s)
     count_arr = np.asarray(counts, dtype=np.int64)
     lid_arr = np.asarray(layout_ids, dtype=np.int64)
     total = int(count_arr.sum())
@@ -380,11 +483,28 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
                 starts[members] - np.concatenate([[0], np.cumsum(c)[:-1]]), c
             ) + np.arange(int(c.sum()))
         for name in RADAR_FIELDS:
-            columns[name][dest] = view[name]
+            columns[name][dest] = view[name]  # any numeric PointField type -> float32
+    if doppler_sign == -1:
+        np.negative(columns["doppler"], out=columns["doppler"])
     field_names = {}
     for r in resolved:
         for want, (found, _, _) in r.items():
             field_names.setdefault(want, found)
+    found = [
+        {
+            "point_step": layout.point_step,
+            "fields": layout_description(layout),
+            "frames": int((lid_arr == lid).sum()),
+        }
+        for layout, lid in layouts.items()
+    ]
+    mapping = Mapping(
+        fields=field_names,
+        preset=preset,
+        power_kind=effective_power_kind(preset, fields_map, getattr(radar, "power_kind", None)),
+        doppler_sign=doppler_sign,
+        stamp=stamp_mode,
+    )
     return RadarRecording(
         path=path,
         stamp_ns=stamp_arr,
@@ -393,6 +513,9 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
         field_names=field_names,
         layouts=len(layouts),
         summary_message_count=expected_count,
+        log_time_ns=log_arr,
+        layouts_found=found,
+        mapping=mapping.as_dict(),
     )
 
 
@@ -471,3 +594,45 @@ def write_pointcloud2_mcap(
             for other in extra_topics:
                 writer.write_message(other, schema, msg, log_time=stamp, publish_time=stamp)
         writer.finish()
+
+
+def pointcloud2_from_layout(
+    stamp_ns: int,
+    fields: list[tuple[str, int, int]],
+    point_step: int,
+    values: dict[str, np.ndarray],
+    *,
+    frame_id: str = "radar",
+) -> dict:
+    """A PointCloud2 message dict with exactly the layout given: (name, offset, datatype) per
+    field, any PointField datatype, packed or padded; fields absent from ``values`` stay zero.
+    """
+    n = len(next(iter(values.values()))) if values else 0
+    dt = np.dtype(
+        {
+            "names": [f[0] for f in fields],
+            "formats": ["<" + _POINTFIELD_DTYPES[f[2]] for f in fields],
+            "offsets": [f[1] for f in fields],
+            "itemsize": point_step,
+        }
+    )
+    rec = np.zeros(n, dtype=dt)
+    for name, v in values.items():
+        rec[name] = v
+    return {
+        "header": {
+            "stamp": {
+                "sec": int(stamp_ns // 1_000_000_000),
+                "nanosec": int(stamp_ns % 1_000_000_000),
+            },
+            "frame_id": frame_id,
+        },
+        "height": 1,
+        "width": int(n),
+        "fields": [{"name": f[0], "offset": f[1], "datatype": f[2], "count": 1} for f in fields],
+        "is_bigendian": False,
+        "point_step": int(point_step),
+        "row_step": int(point_step * n),
+        "data": rec.tobytes(),
+        "is_dense": True,
+    }
