@@ -17,6 +17,7 @@ stays ~100 ms, jittered sampling narrows it.
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,7 +47,7 @@ AIRDATA_COLUMNS: dict[str, dict[str, float]] = {
         "speed(km/h)": KPH_TO_MPS,
     },
 }
-AIRDATA_REQUIRED = ("time_ms", "datetime", "lat_deg", "lon_deg", "alt_m", "yaw_deg")
+AIRDATA_REQUIRED = ("time_ms", "datetime", "lat_deg", "lon_deg", "alt_m")
 
 DJI_COLUMNS: dict[str, dict[str, float]] = {
     "datetime": {"custom.datetime": 1.0},
@@ -58,8 +59,14 @@ DJI_COLUMNS: dict[str, dict[str, float]] = {
     "yaw_deg": {"osd.yaw": 1.0},
     "pitch_deg": {"osd.pitch": 1.0},
     "roll_deg": {"osd.roll": 1.0},
+    # Velocity components (m/s; x north, y east, z down): speed_mps is their horizontal norm,
+    # as Airdata's speed column is.
+    "vx_mps": {"osd.xspeed": 1.0},
+    "vy_mps": {"osd.yspeed": 1.0},
 }
-DJI_REQUIRED = ("datetime", "lat_deg", "lon_deg", "alt_m", "yaw_deg")
+DJI_REQUIRED = ("datetime", "lat_deg", "lon_deg", "alt_m")
+# Only the host's attitude is used (sync); a target needs time and position only.
+HOST_REQUIRED = ("yaw_deg",)
 
 FORMATS = {
     "airdata": (AIRDATA_COLUMNS, AIRDATA_REQUIRED),
@@ -96,15 +103,20 @@ DROP_REASONS = (
     "no_altitude",
     "no_heading",
     "duplicate_time",
+    "truncated_last_row",
 )
+# dji-log-parser stamps frames before its first CUSTOM record with its default date (1970);
+# any date before this is "no time".
+MIN_LOG_TIME_NS = 1_262_304_000 * 1_000_000_000  # 2010-01-01T00:00:00Z
 
 _AIRDATA_DATETIME_FORMATS = (
     "%Y-%m-%d %H:%M:%S",
     "%Y-%m-%dT%H:%M:%S",
     "%Y-%m-%dT%H:%M:%SZ",
-    "%Y/%m/%d %H:%M:%S",
     "%Y-%m-%d %H:%M:%S%.f",
+    "%m/%d/%Y %I:%M:%S %p",  # the Airdata app's 12-hour form
 )
+_AIRDATA_FORMATS_SHOWN = "ISO `YYYY-MM-DD HH:MM:SS` or 12-hour `MM/DD/YYYY hh:mm:ss AM/PM`"
 _DJI_DATETIME_FORMATS = (
     "%Y-%m-%dT%H:%M:%S%.fZ",
     "%Y-%m-%dT%H:%M:%SZ",
@@ -131,10 +143,12 @@ def _norm(header: str) -> str:
 
 
 def _match_columns(
-    headers: list[str], fmt: str, path: Path
+    headers: list[str], fmt: str, path: Path, role: str = "host"
 ) -> tuple[dict[str, str], dict[str, float]]:
     """Canonical name -> header as written in the file, plus unit factors; loud when unmatched."""
     spec, required = FORMATS[fmt]
+    if role == "host":
+        required = (*required, *HOST_REQUIRED)
     by_norm = {}
     for h in headers:
         by_norm.setdefault(_norm(h), h)
@@ -145,6 +159,12 @@ def _match_columns(
                 found[canon], factors[canon] = by_norm[name], factor
                 break
     missing = [c for c in required if c not in found]
+    if missing and "yaw_deg" in missing and len(missing) == 1:
+        raise FlightLogError(
+            f"{path}: the host's log needs its heading {list(spec['yaw_deg'])} (sync turns "
+            f"radar returns into the world frame with it); a target needs only time and "
+            f"position. Headers present: {[h.strip() for h in headers[:25]]}"
+        )
     if missing:
         expected = {c: list(spec[c]) for c in required}
         other = next(f for f in FORMATS if f != fmt)
@@ -177,7 +197,9 @@ def _to_float(raw: pl.DataFrame, canon: str, header: str, path: Path) -> pl.Seri
     return out
 
 
-def _parse_datetime(s: pl.Series, formats: tuple[str, ...], header: str, path: Path) -> pl.Series:
+def _parse_datetime(
+    s: pl.Series, formats: tuple[str, ...], header: str, path: Path, shown: str | None = None
+) -> pl.Series:
     s = s.str.strip_chars().replace("", None)
     best, best_n = None, -1
     for f in formats:
@@ -194,7 +216,7 @@ def _parse_datetime(s: pl.Series, formats: tuple[str, ...], header: str, path: P
         i = int(bad.arg_true()[0])
         raise FlightLogError(
             f"{path}: column {header.strip()!r} line {i + 2}: {s[i]!r} is not "
-            f"a UTC date-time in a known format ({list(formats)})"
+            f"a UTC date-time in a known format ({shown or list(formats)})"
         )
     return best.cast(pl.Int64)
 
@@ -223,7 +245,12 @@ def fit_subsecond_offset(datetime_s_ns: np.ndarray, time_ms_ns: np.ndarray) -> t
 
 
 def normalise(
-    raw: pl.DataFrame, fmt: str, path: Path, columns: dict[str, str], factors: dict[str, float]
+    raw: pl.DataFrame,
+    fmt: str,
+    path: Path,
+    columns: dict[str, str],
+    factors: dict[str, float],
+    role: str = "host",
 ) -> tuple[pl.DataFrame, dict]:
     """Raw string columns (canonical names) -> the normalised table and its stats. No I/O."""
     n_total = raw.height
@@ -233,16 +260,29 @@ def normalise(
             cols[canon] = _to_float(raw, canon, columns[canon], path) * factors[canon]
         else:
             cols[canon] = pl.Series(canon, [None] * n_total, dtype=pl.Float64)
+    if "speed_mps" not in columns and "vx_mps" in columns and "vy_mps" in columns:
+        vx = _to_float(raw, "vx_mps", columns["vx_mps"], path)
+        vy = _to_float(raw, "vy_mps", columns["vy_mps"], path)
+        cols["speed_mps"] = (vx**2 + vy**2).sqrt().alias("speed_mps")
     if fmt == "airdata":
         dt_ns = _parse_datetime(
-            raw["datetime"], _AIRDATA_DATETIME_FORMATS, columns["datetime"], path
+            raw["datetime"],
+            _AIRDATA_DATETIME_FORMATS,
+            columns["datetime"],
+            path,
+            _AIRDATA_FORMATS_SHOWN,
         )
         tms = _to_float(raw, "time_ms", columns["time_ms"], path)
-        time_ok = dt_ns.is_not_null() & tms.is_not_null() & tms.is_finite()
+        time_ok = (
+            dt_ns.is_not_null()
+            & (dt_ns >= MIN_LOG_TIME_NS).fill_null(False)
+            & tms.is_not_null()
+            & tms.is_finite()
+        )
     else:
         dt_ns = _parse_datetime(raw["datetime"], _DJI_DATETIME_FORMATS, columns["datetime"], path)
         tms = None
-        time_ok = dt_ns.is_not_null()
+        time_ok = dt_ns.is_not_null() & (dt_ns >= MIN_LOG_TIME_NS).fill_null(False)
     df = pl.DataFrame(cols).with_columns(
         log_row=pl.int_range(n_total, dtype=pl.Int32),
         _time_ok=time_ok,
@@ -271,7 +311,7 @@ def normalise(
         .then(pl.lit("out_of_range"))
         .when(pl.col("alt_m").is_null())
         .then(pl.lit("no_altitude"))
-        .when(pl.col("yaw_deg").is_null())
+        .when(pl.col("yaw_deg").is_null() & pl.lit(role == "host"))
         .then(pl.lit("no_heading"))
         .otherwise(pl.lit(None, pl.String))
     )
@@ -311,26 +351,63 @@ def normalise(
     return table, stats
 
 
-def read_flightlog(path: str | Path, fmt: str) -> FlightLog:
-    """Read one CSV export (``fmt`` airdata or dji-log-parser); see the module doc."""
+def _decode(path: Path, data: bytes) -> str:
+    """The file as text (UTF-8, BOM accepted); a binary or mis-encoded file is a domain error."""
+    if b"\x00" in data[:65536]:
+        raise FlightLogError(
+            f"{path}: holds NUL bytes: a binary file, not a CSV flight log (every *.csv in a "
+            "drone's log folder is read as its export; move other files out)"
+        )
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise FlightLogError(
+            f"{path}: line {line}: byte 0x{data[exc.start]:02x} at offset {exc.start} is not "
+            "UTF-8: not a text CSV export (binary, or saved in another encoding: re-export "
+            "or save it as UTF-8)"
+        ) from None
+
+
+def _cut_ragged_last_row(text: str, n_fields: int) -> tuple[str, int]:
+    """Drop a last row cut mid-way (no final newline and fewer fields than the header)."""
+    if not text or text.endswith(("\n", "\r")):
+        return text, 0
+    start = max(text.rfind("\n"), text.rfind("\r")) + 1
+    if start == 0:  # the header itself is the last line
+        return text, 0
+    last = next(csv.reader([text[start:]]), [])
+    if len(last) < n_fields:
+        return text[:start], 1
+    return text, 0
+
+
+def read_flightlog(path: str | Path, fmt: str, role: str = "host") -> FlightLog:
+    """Read one CSV export (``fmt`` airdata or dji-log-parser); see the module doc.
+
+    ``role`` host requires the heading; a target needs only time and position. A last row
+    cut mid-way (a log whose copy was interrupted) is dropped and counted as
+    ``truncated_last_row``; a header-only file gives an empty table (``stats["rows"]`` 0:
+    the caller warns, or refuses it for the host).
+    """
     path = Path(path)
     if fmt not in FORMATS:
         raise FlightLogError(
             f"{path}: unknown flight-log format {fmt!r}; expected one of {list(FORMATS)}"
         )
-    with path.open(newline="", encoding="utf-8-sig") as fh:
-        headers = next(csv.reader(fh), None)
+    text = _decode(path, path.read_bytes())
+    headers = next(csv.reader(io.StringIO(text)), None)
     if not headers:
         raise FlightLogError(f"{path}: empty file; expected a {fmt!r} CSV with a header row")
-    columns, factors = _match_columns(headers, fmt, path)
+    columns, factors = _match_columns(headers, fmt, path, role)
+    text, cut = _cut_ragged_last_row(text, len(headers))
     index = {h: i for i, h in reversed(list(enumerate(headers)))}
     try:
         raw = pl.read_csv(
-            path,
+            io.BytesIO(text.encode("utf-8")),
             infer_schema=False,
             columns=[index[h] for h in columns.values()],
             new_columns=None,
-            encoding="utf8-lossy",
             truncate_ragged_lines=False,
         )
     except pl.exceptions.PolarsError as exc:
@@ -340,5 +417,9 @@ def read_flightlog(path: str | Path, fmt: str) -> FlightLog:
     raw = raw.rename(
         {h: rename[h.lstrip("\ufeff")] if h.lstrip("\ufeff") in rename else h for h in raw.columns}
     )
-    table, stats = normalise(raw, fmt, path, columns, factors)
+    table, stats = normalise(raw, fmt, path, columns, factors, role)
+    if cut:
+        stats["rows"] += cut
+        stats["dropped"]["truncated_last_row"] = cut
+        stats["rows_dropped"] += cut
     return FlightLog(path=path, format=fmt, table=table, stats=stats)
