@@ -18,131 +18,28 @@ features keeps the first and is counted in ``reports/labels/region.json``.
 
 from __future__ import annotations
 
-import json
 import sys
-from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 import shapely
-from shapely.geometry import shape
 
 from pipeline.core.campaign import load_campaign
 from pipeline.core.cli import stage_args
 from pipeline.core.geo import enu_to_geodetic, geodetic_to_enu
 from pipeline.core.io import read_table, write_json, write_parquet
+from pipeline.core.labels_io import (  # the GeoJSON reader lives in core (issue 13)
+    Region,
+    load_regions,
+)
 from pipeline.core.params import load_params
-from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, KEY, KEY_DTYPES
+from pipeline.core.schema import CLASS_NAMES, KEY, KEY_DTYPES
 
 SYNC_POINTS = "processed/sync/points"
 OUT = "processed/labels/region.parquet"
 REPORT = "reports/labels/region.json"
 EARTH_RADIUS_M = 6_371_000.0
-
-
-class RegionError(ValueError):
-    """A regions/*.geojson file that does not follow the contract."""
-
-
-@dataclass(frozen=True)
-class Region:
-    source: str  # "<file>#<feature index>"
-    label: int
-    polygon: shapely.Geometry  # lon/lat
-    min_height_m: float
-    max_height_m: float
-    min_abs_doppler_mps: float | None = None
-    start_utc_ns: int | None = None
-    end_utc_ns: int | None = None
-
-
-def _parse_utc_ns(value, where: str, key: str) -> int | None:
-    if value is None:
-        return None
-    try:
-        dt = datetime.fromisoformat(str(value).replace("Z", "+00:00"))
-    except ValueError:
-        raise RegionError(f"{where}: `{key}` {value!r} is not an ISO 8601 time") from None
-    if dt.tzinfo is None:
-        dt = dt.replace(tzinfo=UTC)
-    delta = dt - datetime(1970, 1, 1, tzinfo=UTC)
-    return (delta.days * 86_400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1000
-
-
-def _number(props: dict, key: str, where: str, required: bool) -> float | None:
-    v = props.get(key)
-    if v is None:
-        if required:
-            raise RegionError(f"{where}: property `{key}` is required (a number)")
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-        raise RegionError(f"{where}: property `{key}` must be a finite number, got {v!r}")
-    return float(v)
-
-
-def parse_regions(doc: dict, file: str) -> list[Region]:
-    """Validate one GeoJSON FeatureCollection; errors name the file and the feature index."""
-    if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
-        raise RegionError(f"{file}: expected a GeoJSON FeatureCollection")
-    feats = doc.get("features")
-    if not isinstance(feats, list):
-        raise RegionError(f"{file}: `features` must be a list")
-    regions = []
-    for i, feat in enumerate(feats):
-        where = f"{file}: feature {i}"
-        if not isinstance(feat, dict) or feat.get("type") != "Feature":
-            raise RegionError(f"{where}: expected a GeoJSON Feature")
-        props = feat.get("properties") or {}
-        geom = feat.get("geometry")
-        if not isinstance(geom, dict) or geom.get("type") not in ("Polygon", "MultiPolygon"):
-            got = geom.get("type") if isinstance(geom, dict) else geom
-            raise RegionError(f"{where}: geometry must be a Polygon (or MultiPolygon), got {got!r}")
-        try:
-            poly = shape(geom)
-        except Exception as exc:  # shapely raises several types for malformed rings
-            raise RegionError(f"{where}: malformed polygon coordinates ({exc})") from None
-        if poly.is_empty or not poly.is_valid or poly.area <= 0:
-            reason = shapely.is_valid_reason(poly) if not poly.is_empty else "empty"
-            raise RegionError(
-                f"{where}: invalid polygon ({reason}); rings must be closed, "
-                f"non-self-intersecting, in (lon, lat) order"
-            )
-        minx, miny, maxx, maxy = poly.bounds
-        if minx < -180 or maxx > 180 or miny < -90 or maxy > 90:
-            raise RegionError(
-                f"{where}: coordinates outside lon [-180, 180] / lat [-90, 90]; "
-                f"GeoJSON positions are (lon, lat)"
-            )
-        label = props.get("label")
-        if label not in CLASS_IDS:
-            raise RegionError(f"{where}: `label` {label!r} is not one of {list(CLASS_NAMES)}")
-        lo = _number(props, "min_height_m", where, required=True)
-        hi = _number(props, "max_height_m", where, required=True)
-        if lo > hi:
-            raise RegionError(f"{where}: min_height_m ({lo}) > max_height_m ({hi})")
-        dop = _number(props, "min_abs_doppler_mps", where, required=False)
-        if dop is not None and dop < 0:
-            raise RegionError(f"{where}: min_abs_doppler_mps must be >= 0, got {dop}")
-        t0 = _parse_utc_ns(props.get("start_utc"), where, "start_utc")
-        t1 = _parse_utc_ns(props.get("end_utc"), where, "end_utc")
-        if t0 is not None and t1 is not None and t0 > t1:
-            raise RegionError(f"{where}: start_utc is after end_utc")
-        shapely.prepare(poly)
-        regions.append(Region(f"{file}#{i}", CLASS_IDS[label], poly, lo, hi, dop, t0, t1))
-    return regions
-
-
-def load_regions(campaign_dir: str | Path) -> list[Region]:
-    regions = []
-    for path in sorted(Path(campaign_dir, "regions").glob("*.geojson")):
-        try:
-            doc = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise RegionError(f"{path}: not valid JSON: {exc}") from None
-        regions += parse_regions(doc, str(path))
-    return regions
 
 
 def label_region(

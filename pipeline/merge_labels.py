@@ -27,6 +27,12 @@ import polars as pl
 from pipeline.core import label_report
 from pipeline.core.cli import stage_args
 from pipeline.core.io import read_table, reset_dir, write_json, write_parquet, write_text
+from pipeline.core.labels_io import (  # the label-CSV reader lives in core (issue 13)
+    LabelFileError,
+    _rows,
+    parse_manual_labels,
+    read_label_csv,
+)
 from pipeline.core.params import MergeLabelsParams, load_params
 from pipeline.core.schema import (
     CLASS_IDS,
@@ -45,11 +51,6 @@ OUT_DIR = "processed/labeled/points"
 REPORT_DIR = "reports/labels"
 CARRIED = ("x", "y", "z", "doppler", "power", "range_m", "azimuth_deg", "elevation_deg")
 SOURCES = tuple(s for s in LABEL_SOURCES if s != "default")  # auto_gps, region, manual
-MAX_ROWS_SHOWN = 5
-
-
-class LabelFileError(ValueError):
-    """A labels/*.csv, truth/*.parquet or label table that does not follow the contract."""
 
 
 class KeyIndex:
@@ -123,82 +124,12 @@ def sort_by_key(df: pl.DataFrame) -> tuple[pl.DataFrame, KeyIndex]:
         return df, KeyIndex(df.select(KEY))
 
 
-def _rows(lines: np.ndarray) -> str:
-    shown = ", ".join(str(int(v)) for v in lines[:MAX_ROWS_SHOWN])
-    more = f" (and {lines.size - MAX_ROWS_SHOWN} more)" if lines.size > MAX_ROWS_SHOWN else ""
-    return f"{shown}{more}"
-
-
-def parse_manual_labels(raw: pl.DataFrame, recording: str, file: str) -> tuple[pl.DataFrame, dict]:
-    """Validate one manual label file read as strings: key + label (int8) + CSV line, and counts.
-
-    Errors name the file and the first offending CSV lines (line 1 is the header). Whether
-    the keys match returns is checked against the ingested returns by ``load_manual_labels``.
-    """
-    missing = [c for c in ("stamp_ns", "point", "label") if c not in raw.columns]
-    if missing:
-        raise LabelFileError(
-            f"{file}: missing column(s) {missing}; expected header `stamp_ns,point,label`"
-        )
-    df = raw.select("stamp_ns", "point", "label").with_row_index("line", offset=2)
-    typed = df.with_columns(
-        pl.col("stamp_ns").str.strip_chars().cast(pl.Int64, strict=False).alias("stamp_ns_i"),
-        pl.col("point").str.strip_chars().cast(pl.Int32, strict=False).alias("point_i"),
-        pl.col("label").str.strip_chars().alias("label_s"),
-    )
-    bad_int = typed.filter(pl.col("stamp_ns_i").is_null() | pl.col("point_i").is_null())
-    if bad_int.height:
-        first = bad_int.select("stamp_ns", "point", "label").row(0, named=True)
-        raise LabelFileError(
-            f"{file}: line(s) {_rows(bad_int['line'].to_numpy())}: stamp_ns and "
-            f"point must be integers (first: {first})"
-        )
-    unknown = typed.filter(
-        ~pl.col("label_s").is_in(list(CLASS_NAMES)) | pl.col("label_s").is_null()
-    )
-    if unknown.height:
-        names = unknown["label_s"].unique(maintain_order=True).to_list()[:MAX_ROWS_SHOWN]
-        raise LabelFileError(
-            f"{file}: line(s) {_rows(unknown['line'].to_numpy())}: unknown class "
-            f"name(s) {names}; expected one of {list(CLASS_NAMES)}"
-        )
-    typed = typed.select(
-        "line",
-        pl.lit(recording).alias("recording"),
-        pl.col("stamp_ns_i").alias("stamp_ns"),
-        pl.col("point_i").alias("point"),
-        pl.col("label_s").replace_strict(CLASS_IDS, return_dtype=pl.Int8).alias("label"),
-    )
-    per_key = typed.group_by("stamp_ns", "point").agg(
-        pl.col("label").n_unique().alias("n_classes"), pl.col("line")
-    )
-    clash = per_key.filter(pl.col("n_classes") > 1)
-    if clash.height:
-        lines = np.sort(clash.explode("line")["line"].to_numpy())
-        raise LabelFileError(
-            f"{file}: line(s) {_rows(lines)}: the same point is labelled with different classes"
-        )
-    out = (
-        typed.unique(["stamp_ns", "point"], keep="first", maintain_order=True)
-        .cast(KEY_DTYPES)
-        .sort(list(KEY))
-    )
-    return out, {
-        "rows": raw.height,
-        "labelled": out.height,
-        "duplicate_rows_same_class": raw.height - out.height,
-    }
-
-
 def load_manual_labels(campaign_dir: str | Path, index: KeyIndex) -> tuple[pl.DataFrame, dict]:
     """Every labels/*.csv of the campaign, validated, as key + label + row (in ``index``)."""
     frames, stats = [], {}
     for path in sorted(Path(campaign_dir, "labels").glob("*.csv")):
         recording = path.stem
-        try:
-            raw = pl.read_csv(path, infer_schema=False)
-        except Exception as exc:  # polars raises ComputeError/NoDataError for broken CSV
-            raise LabelFileError(f"{path}: not a readable CSV: {exc}") from None
+        raw = read_label_csv(path)
         if raw.height and recording not in index.bounds:
             raise LabelFileError(
                 f"{path}: line(s) 2..{raw.height + 1}: no ingested recording "

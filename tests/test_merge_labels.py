@@ -5,16 +5,15 @@ import polars as pl
 import pytest
 
 from pipeline.core import label_report
+from pipeline.core.labels_io import LabelFileError, parse_manual_labels
 from pipeline.core.params import MergeLabelsParams
 from pipeline.core.schema import KEY_DTYPES
 from pipeline.merge_labels import (
     KeyIndex,
-    LabelFileError,
     attach_positions,
     load_manual_labels,
     load_truth,
     merge_labels,
-    parse_manual_labels,
 )
 
 
