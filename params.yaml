@@ -11,7 +11,8 @@ simulate:
   - 0.05
   - 0.25
   duration_scale: 1.0
-ingest: {}
+ingest:
+  max_stamp_skew_s: 5.0
 sync:
   max_gap_s: 1.0
   estimate_offset: false

@@ -51,7 +51,9 @@ class SimulateParams(_Section):
 
 
 class IngestParams(_Section):
-    pass
+    # A frame whose header.stamp is further than this from its MCAP log_time is an error
+    # (unless campaign.yaml says `radar.stamp: log_time`).
+    max_stamp_skew_s: float = Field(default=5.0, gt=0.0)
 
 
 class SyncParams(_Section):
