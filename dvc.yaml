@@ -56,13 +56,18 @@ stages:
     cmd: python -m pipeline.ingest
     deps:
       - pipeline/ingest.py
+      - pipeline/core/ingestion.py
+      - pipeline/core/doctor.py
       - pipeline/core/radar_mcap.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/flightlog.py
+      - pipeline/core/labels_io.py
       - pipeline/core/campaign.py
       - pipeline/core/geo.py
       - ${data.campaign}
     params:
       - data
+      - ingest
     outs:
       - processed/ingest/points
       - processed/ingest/poses

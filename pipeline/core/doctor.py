@@ -321,14 +321,23 @@ def check_overlaps(ex: Examination) -> None:
                 lo, hi = s["t_first_utc_ns"] / NS + off, s["t_last_utc_ns"] / NS + off
                 tot += max(0.0, min(b, hi) - max(a, lo))
             per[drone] = round(tot, 3)
-            if tot == 0.0 and ex.logs.get(drone):
-                level = "error" if drone == c.host else "warning"
+            if tot == 0.0 and drone == c.host and ex.logs.get(drone):
                 ex.add(
-                    level,
+                    "error",
                     ex.campaign_dir / "radar" / info["file"],
-                    f"no overlap with {drone!r}'s logs (check the date, clock_offset_s)",
+                    f"no overlap with the host {drone!r}'s logs: its returns get no pose "
+                    "(check the log dates and clock_offset_s)",
                 )
         ex.overlaps[name] = per
+    for drone, logs in ex.logs.items():
+        if drone != c.host and logs and ex.overlaps:
+            if all(per.get(drone, 0.0) == 0.0 for per in ex.overlaps.values()):
+                ex.add(
+                    "warning",
+                    ex.campaign_dir / "flightlogs" / drone,
+                    f"target {drone!r}'s logs overlap no recording: it gets no auto labels "
+                    "(check the log dates and clock_offset_s)",
+                )
 
 
 def check_labels(ex: Examination) -> None:
