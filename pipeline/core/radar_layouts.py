@@ -12,6 +12,7 @@ fits a layout, for the missing-field error and the campaign doctor.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from pipeline.core.schema import RADAR_FIELD_ALIASES, RADAR_FIELDS
@@ -128,12 +129,14 @@ def fitting_presets(names: set[str]) -> list[str]:
 
 
 def velocity_candidates(names: list[str]) -> list[str]:
+    """Field names that may hold a radial velocity (ground-relative ones excluded)."""
     out = []
     for n in names:
         low = n.lower()
         if "ground" in low:  # Provizio's ground-relative velocity is not the radial one
             continue
-        if low in _VELOCITY_HINTS or any(
+        tokens = set(re.split(r"[^a-z0-9]+", low))
+        if tokens & set(_VELOCITY_HINTS) or any(
             h in low for h in ("doppler", "velocity", "speed", "radial")
         ):
             out.append(n)

@@ -1,0 +1,32 @@
+"""Shared test helpers: where the real-world samples are (../shared/realdata)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+FIXTURES = REPO / "tests" / "fixtures"
+
+
+def realdata_dir() -> Path | None:
+    """RADAR_REALDATA if set, else <repo>/../shared/realdata, else /work/shared/realdata."""
+    candidates = []
+    if os.environ.get("RADAR_REALDATA"):
+        candidates.append(Path(os.environ["RADAR_REALDATA"]))
+    candidates += [REPO.parent / "shared" / "realdata", Path("/work/shared/realdata")]
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return None
+
+
+@pytest.fixture
+def realdata() -> Path:
+    """The real-world samples folder; the test is skipped cleanly when it is absent."""
+    d = realdata_dir()
+    if d is None:
+        pytest.skip("../shared/realdata is absent (set RADAR_REALDATA to point at it)")
+    return d
