@@ -12,11 +12,11 @@ FIXTURES = REPO / "tests" / "fixtures"
 
 
 def realdata_dir() -> Path | None:
-    """RADAR_REALDATA if set, else <repo>/../shared/realdata, else /work/shared/realdata."""
-    candidates = []
+    """RADAR_REALDATA if set (only it), else <repo>/../shared/realdata or /work/shared/realdata."""
     if os.environ.get("RADAR_REALDATA"):
-        candidates.append(Path(os.environ["RADAR_REALDATA"]))
-    candidates += [REPO.parent / "shared" / "realdata", Path("/work/shared/realdata")]
+        candidates = [Path(os.environ["RADAR_REALDATA"])]
+    else:
+        candidates = [REPO.parent / "shared" / "realdata", Path("/work/shared/realdata")]
     for c in candidates:
         if c.is_dir():
             return c
