@@ -186,7 +186,7 @@ def main() -> None:
         print(
             f"synthetic paper-size campaign at {campaign} (setup {time.perf_counter() - t:.1f} s)"
         )
-    from pipeline.ingest import run_ingest
+    from pipeline.core.ingestion import run_ingest
     from pipeline.sync import run_sync
 
     with tempfile.TemporaryDirectory(prefix="bench_ingest_sync_") as tmp:

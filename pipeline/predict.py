@@ -78,17 +78,18 @@ class Recording:
     stats: dict[str, Any]
 
 
-def read_recording(path: str | Path, topic: str = "/radar/points") -> Recording:
+def read_recording(path: str | Path, topic: str = "/radar/points", radar=None) -> Recording:
     """Read and clean a recording exactly as the ingest stage does (same reader, same drops:
     exact duplicate frames and non-finite returns), so windows and packing match the dataset.
+    ``radar``: a campaign.yaml radar section (field mapping, see DATA_FORMATS.md), or None.
     Raises RadarFileError naming the file for a recording in the wrong format."""
+    from pipeline.core.ingestion import points_table
     from pipeline.core.radar_mcap import read_radar_mcap
-    from pipeline.ingest import points_table
 
     path = Path(path)
     if not path.is_file():
         raise RadarFileError(f"{path}: no such recording file")
-    rec = read_radar_mcap(path, topic)
+    rec = read_radar_mcap(path, topic, radar)
     if rec.stamp_ns.size == 0:
         raise RadarFileError(f"{path}: topic {topic!r} has no messages")
     points, stats = points_table(path.stem, rec)

@@ -322,8 +322,8 @@ def normalise(
     kept = df.filter(pl.col("_reason").is_null())
 
     stats: dict = {"format": fmt, "rows": n_total}
+    stats["units"] = "imperial" if factors.get("alt_m") == FEET_TO_M else "metric"
     if fmt == "airdata":
-        stats["units"] = "imperial" if factors.get("alt_m") == FEET_TO_M else "metric"
         if kept.height:
             # Whole seconds of datetime(utc) as ns; the fit recovers the sub-second part.
             t0, fit = fit_subsecond_offset(kept["_dt_ns"].to_numpy(), kept["_tms_ns"].to_numpy())
