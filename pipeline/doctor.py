@@ -10,7 +10,7 @@ stage would estimate; the label and region files validated. Each finding is ok, 
 error; the exit status is 1 on any error, 0 otherwise. `--init` writes a campaign.yaml for a
 folder of recordings and logs (topic, preset and log formats detected; FILL_ME placeholders
 for what only you know). The same checks run at the start of `ingest`. The work is
-pipeline.core.doctor.
+pipeline.core.doctor (and pipeline.core.doctor_offsets).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from pathlib import Path
 
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 from pipeline.core.doctor import examine, scaffold
+from pipeline.core.doctor_offsets import estimate_offsets
 from pipeline.core.params import load_params
 
 
@@ -55,11 +56,9 @@ def main(argv: list[str] | None = None) -> None:
             from pipeline.core.params import Params
 
             params = Params()
-        ex = examine(
-            args.campaign,
-            max_stamp_skew_s=skew,
-            offsets_params=params if args.estimate_offsets else None,
-        )
+        ex = examine(args.campaign, max_stamp_skew_s=skew)
+        if args.estimate_offsets and not ex.errors:
+            estimate_offsets(ex, params)
         print(json.dumps(ex.to_json(), indent=1) if args.json else ex.render())
         return 1 if ex.errors else 0
 

@@ -17,6 +17,7 @@ from test_radar_layouts import _recording
 
 from pipeline.core.campaign import CampaignError
 from pipeline.core.doctor import PLACEHOLDER, examine, scaffold
+from pipeline.core.doctor_offsets import estimate_offsets
 from pipeline.core.ingestion import power_kind_mismatch, power_kind_of, run_ingest
 from pipeline.core.params import Params
 
@@ -159,7 +160,8 @@ def test_no_overlap_with_the_host_is_an_error(tmp_path):
 
 def test_estimate_offsets_reports_what_sync_would_estimate(tmp_path):
     camp = _write_campaign(tmp_path)
-    ex = examine(camp, offsets_params=Params())
+    ex = examine(camp)
+    estimate_offsets(ex, Params())
     assert set(ex.offsets) == {"m300"} and "estimate" in ex.offsets["m300"]
     proc = _doctor(camp, "--estimate-offsets")
     assert "clock offsets the sync stage would estimate" in proc.stdout

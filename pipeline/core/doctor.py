@@ -4,7 +4,9 @@
 schema); the folders; every radar recording (duration, frames, returns, topic, the layout
 found and the mapping used, timestamps); every drone's logs (format, units, time span, rate,
 dropped rows by reason; a header-only log, a drone without logs); the overlap of every
-recording with each drone's logs; the label and region files. Each finding is ``ok``,
+recording with each drone's logs; the label and region files (the clock offsets the sync
+stage would estimate: pipeline.core.doctor_offsets, kept apart so that ingest, which runs
+these checks, does not depend on the sync code). Each finding is ``ok``,
 ``warning`` or ``error``. ``preflight`` runs the same checks except reading the recordings
 (ingest reads them itself, through the same reader and with the same messages) and raises
 ``CampaignError`` with the doctor's message on any error: a bad campaign fails at the start
@@ -378,40 +380,13 @@ def load_regions_file(path: Path):
     return parse_regions(doc, str(path))
 
 
-def estimate_offsets(ex: Examination, params) -> None:
-    """The target clock offsets sync would estimate, from in-memory ingest tables."""
-    from pipeline.core import ingestion
-    from pipeline.core.synchronise import Track, synchronise
-
-    c = ex.campaign
-    if not ex.recordings or c.host not in ex.logs or not ex.logs[c.host]:
-        ex.add("warning", "--estimate-offsets", "needs readable recordings and host logs")
-        return
-    origin = c.ground_station.origin
-    tracks = {}
-    for drone, logs in ex.logs.items():
-        df, _ = ingestion.poses_table(drone, [(lg.path.name, lg.table) for lg in logs], origin)
-        tracks[drone] = Track.from_poses(df)
-    tables = {name: ingestion.points_table(name, rec)[0] for name, rec in ex.recordings.items()}
-    p = params.sync.model_copy(update={"estimate_offset": True})
-    rep = synchronise(c, tracks, tables, p, params.gate, lambda *_: None)
-    ex.offsets = rep["offsets"]
-    for d, info in ex.offsets.items():
-        est = info.get("estimate", {})
-        if est.get("offset_s") is None:
-            ex.add("warning", f"offset {d}", f"not observable: {est.get('reason')}")
-        else:
-            ex.add("ok", f"offset {d}", f"estimated {est['offset_s']:+.3f} s")
-
-
 def examine(
     campaign_dir: str | Path,
     *,
     max_stamp_skew_s: float = DEFAULT_MAX_STAMP_SKEW_S,
     read_recordings: bool = True,
-    offsets_params=None,
 ) -> Examination:
-    """Every check; ``offsets_params`` (a Params) also estimates the target clock offsets."""
+    """Every check (the clock offsets: pipeline.core.doctor_offsets.estimate_offsets)."""
     ex = Examination(Path(campaign_dir))
     if not ex.campaign_dir.is_dir():
         ex.add("error", ex.campaign_dir, "no such campaign folder")
@@ -426,8 +401,6 @@ def examine(
     check_logs(ex)
     check_overlaps(ex)
     check_labels(ex)
-    if offsets_params is not None and not ex.errors:
-        estimate_offsets(ex, offsets_params)
     return ex
 
 

@@ -1,9 +1,4 @@
-"""Every figure the pipeline draws (matplotlib, Agg), in the class colours of core.schema.
-
-Characterisation (the paper's Figures 4 and 5: detection areas, power roses, per-recording
-bird's-eye views and timelines) and evaluation (confusion matrices, model comparison, recall
-by range, bird's-eye view of predictions).
-"""
+"""Figures of stage `characterise` (the paper's Figures 4 and 5)."""
 
 from __future__ import annotations
 
