@@ -17,6 +17,7 @@ from pipeline.core.flightlog import (
     fit_subsecond_offset,
     read_flightlog,
 )
+from pipeline.core.ingestion import POINT_COLUMNS, run_ingest
 from pipeline.core.io import read_table
 from pipeline.core.radar_mcap import (
     RadarFileError,
@@ -26,7 +27,6 @@ from pipeline.core.radar_mcap import (
     read_radar_mcap,
     write_pointcloud2_mcap,
 )
-from pipeline.core.ingestion import POINT_COLUMNS, run_ingest
 
 T0 = 1_781_431_200_000_000_000  # 2026-06-14T10:00:00Z
 TOPIC = "/radar/points"
