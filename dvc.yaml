@@ -10,10 +10,16 @@ stages:
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/doctor.py
       - pipeline/core/flightlog.py
       - pipeline/core/geo.py
+      - pipeline/core/ingestion.py
       - pipeline/core/io.py
+      - pipeline/core/labels_io.py
       - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/radar_mcap.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
@@ -21,6 +27,7 @@ stages:
       - ${data.campaign}
     params:
       - data
+      - ingest
     outs:
       - processed/ingest/points
       - processed/ingest/poses
@@ -37,6 +44,7 @@ stages:
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/core/synchronise.py
@@ -63,6 +71,7 @@ stages:
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/label_gps.py
@@ -84,8 +93,10 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
+      - pipeline/core/labels_io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/regions.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
@@ -105,6 +116,7 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/io.py
       - pipeline/core/label_report.py
+      - pipeline/core/labels_io.py
       - pipeline/core/merge.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
@@ -143,6 +155,7 @@ stages:
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - processed/labeled/points

@@ -10,6 +10,7 @@ stages:
       - pipeline/core/geo.py
       - pipeline/core/io.py
       - pipeline/core/params.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/radar_mcap.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py

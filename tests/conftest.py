@@ -17,6 +17,7 @@ from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import CLASS_NAMES, FEATURES
 
 REPO = Path(__file__).resolve().parents[1]
+FIXTURES = REPO / "tests" / "fixtures"  # small copies of real files (tests/fixtures/realdata)
 
 
 def window_meta(points: int = 32, scale=(1.0,) * 5, length_ms: float = 200.0) -> WindowMeta:
