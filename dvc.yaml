@@ -52,9 +52,29 @@ plots:
   - reports/figures
 
 stages:
+  # Runs before every other stage (each depends on its output) and fails on a bad params.yaml
+  # or campaign.yaml before DVC removes any stage's outputs. Its output never changes while
+  # the inputs are valid (pipeline/check_params.py); raw/dvc.yaml's check_params comes first.
+  check_inputs:
+    cmd: python -m pipeline.check_params
+    deps:
+      - pipeline/check_params.py
+      - pipeline/core/params.py
+      - pipeline/core/campaign.py
+      - reports/checks/params.json
+      - ${data.campaign}/campaign.yaml
+      - ${data.campaign}/radar
+    params:
+      - data
+      - evaluate
+    outs:
+      - reports/checks/inputs.json:
+          cache: false
+
   ingest:
     cmd: python -m pipeline.ingest
     deps:
+      - reports/checks/inputs.json
       - pipeline/ingest.py
       - pipeline/core/radar_mcap.py
       - pipeline/core/flightlog.py
@@ -72,6 +92,7 @@ stages:
   sync:
     cmd: python -m pipeline.sync
     deps:
+      - reports/checks/inputs.json
       - pipeline/sync.py
       - pipeline/core/geo.py
       - pipeline/core/gate.py
@@ -90,6 +111,7 @@ stages:
   label_gps:
     cmd: python -m pipeline.label_gps
     deps:
+      - reports/checks/inputs.json
       - pipeline/label_gps.py
       - pipeline/core/gate.py
       - pipeline/core/campaign.py
@@ -107,6 +129,7 @@ stages:
   label_region:
     cmd: python -m pipeline.label_region
     deps:
+      - reports/checks/inputs.json
       - pipeline/label_region.py
       - pipeline/core/geo.py
       - processed/sync/points
@@ -121,6 +144,7 @@ stages:
   merge_labels:
     cmd: python -m pipeline.merge_labels
     deps:
+      - reports/checks/inputs.json
       - pipeline/merge_labels.py
       - pipeline/core/label_report.py
       - processed/ingest/points
@@ -146,6 +170,7 @@ stages:
   characterise:
     cmd: python -m pipeline.characterise
     deps:
+      - reports/checks/inputs.json
       - pipeline/characterise.py
       - processed/labeled/points
       - processed/sync/points
@@ -161,6 +186,7 @@ stages:
   split:
     cmd: python -m pipeline.split
     deps:
+      - reports/checks/inputs.json
       - pipeline/split.py
       - pipeline/window.py
       - processed/labeled/points
@@ -175,6 +201,7 @@ stages:
   oversample:
     cmd: python -m pipeline.oversample
     deps:
+      - reports/checks/inputs.json
       - pipeline/oversample.py
       - processed/split
     params:
@@ -187,6 +214,7 @@ stages:
   window:
     cmd: python -m pipeline.window
     deps:
+      - reports/checks/inputs.json
       - pipeline/window.py
       - processed/labeled/points
       - processed/split
@@ -201,6 +229,7 @@ stages:
   train:
     cmd: python -m pipeline.train
     deps:
+      - reports/checks/inputs.json
       - pipeline/train.py
       - pipeline/core/model.py
       - pipeline/core/metrics.py
@@ -222,6 +251,7 @@ stages:
   train_baselines:
     cmd: python -m pipeline.baselines
     deps:
+      - reports/checks/inputs.json
       - pipeline/baselines.py
       - pipeline/train.py
       - processed/windows
@@ -235,6 +265,7 @@ stages:
   evaluate:
     cmd: python -m pipeline.evaluate
     deps:
+      - reports/checks/inputs.json
       - pipeline/evaluate.py
       - pipeline/core/metrics.py
       - pipeline/core/model_io.py

@@ -2,10 +2,25 @@
 # `data.campaign` is its output (the default). With a real campaign (`dvc add raw/<name>`)
 # nothing upstream of `ingest` is the simulator, and it never runs.
 stages:
+  # Validates the whole params.yaml (every section, unknown ones included) before any stage
+  # runs: every stage depends on its output, directly or through check_inputs (dvc.yaml).
+  check_params:
+    wdir: ..
+    cmd: python -m pipeline.check_params --no-campaign
+    deps:
+      - pipeline/check_params.py
+      - pipeline/core/params.py
+    params:
+      - params.yaml:
+    outs:
+      - reports/checks/params.json:
+          cache: false
+
   simulate:
     wdir: ..
     cmd: python -m pipeline.simulate
     deps:
+      - reports/checks/params.json
       - pipeline/simulate.py
       - pipeline/core/simulator
       - pipeline/core/geo.py

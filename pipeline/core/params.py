@@ -10,13 +10,30 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from pipeline.core.schema import CLASS_NAMES, LABEL_SOURCES
 
+# Bump when a check is added that can reject a params.yaml the previous version accepted:
+# check_params writes it into its (otherwise constant) output.
+SCHEMA_VERSION = 2
+
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: `points: true` is not 1 and `max_epochs: "4"` is not 4; an int is still a float.
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+def _min_le_max(lo_name: str, lo, hi_name: str, hi) -> None:
+    if lo is not None and hi is not None and lo > hi:
+        raise ValueError(f"`{lo_name}` ({lo}) must be <= `{hi_name}` ({hi})")
 
 
 class DataParams(_Section):
@@ -37,11 +54,21 @@ class SimulateParams(_Section):
     # Per-flight latency of the target's logged GNSS fix, drawn uniformly in [min, max] s.
     # A constant latency is indistinguishable from a clock offset: sync's estimate recovers
     # (target_clock_offset_s - latency); simulation.json reports both.
-    target_log_latency_s: tuple[float, float] = (0.05, 0.25)
+    # (strict=False: YAML gives a list, not a tuple; booleans are refused below.)
+    target_log_latency_s: tuple[float, float] = Field(default=(0.05, 0.25), strict=False)
+
+    @field_validator("target_log_latency_s", mode="before")
+    @classmethod
+    def _latency_numbers(cls, v):
+        if isinstance(v, (list, tuple)) and any(isinstance(x, (bool, str)) for x in v):
+            raise ValueError(f"expected two numbers [min, max], got {list(v)}")
+        return v
 
     @field_validator("target_log_latency_s")
     @classmethod
     def _latency_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if v[0] > v[1]:
+            raise ValueError(f"min ({v[0]}) must be <= max ({v[1]}), got {list(v)}")
         if not (0.0 <= v[0] <= v[1] <= 2.0):
             raise ValueError(f"expected [min, max] with 0 <= min <= max <= 2, got {list(v)}")
         return v
@@ -107,6 +134,17 @@ class SplitParams(_Section):
     # false: use the best assignment found even if it misses the bounds (reported).
     require_stratified: bool = True
 
+    @model_validator(mode="after")
+    def _bounds(self) -> SplitParams:
+        _min_le_max("class_val_min", self.class_val_min, "class_val_max", self.class_val_max)
+        if self.min_block_s > self.block_s:
+            raise ValueError(
+                f"`min_block_s` ({self.min_block_s}) must be <= `block_s` ({self.block_s}): "
+                "blocks start at block_s and are shortened down to min_block_s only when a "
+                "short campaign cannot be stratified; lower min_block_s or raise block_s"
+            )
+        return self
+
 
 class OversampleParams(_Section):
     airplane_fraction: float = Field(default=0.02, ge=0.0, lt=1.0)
@@ -139,7 +177,7 @@ class TrainParams(_Section):
 
 class RandomForestParams(_Section):
     n_estimators: int = Field(default=100, ge=1)
-    max_depth: int | None = 20
+    max_depth: int | None = Field(default=20, ge=1)  # null: grow until leaves are pure
     min_samples_leaf: int = Field(default=1, ge=1)
     max_train_points: int = Field(default=300_000, ge=1)
     seed: int = Field(default=0, ge=0)
@@ -167,6 +205,22 @@ class EvaluateParams(_Section):
     # Rows in reports/plots/confusion_<model>.csv: null = one per scored return (the contract);
     # a number thins the rows in proportion per cell (dvc plots HTML grows ~400 B per row).
     confusion_plot_max_rows: int | None = Field(default=20000, ge=100)
+
+    @field_validator("range_bins_m")
+    @classmethod
+    def _bins(cls, v: list[float]) -> list[float]:
+        if len(v) < 2:
+            raise ValueError(f"expected at least 2 bin edges, got {v}")
+        if v[0] < 0:
+            raise ValueError(f"bin edges are ranges in metres, >= 0; got {v}")
+        bad = [i for i in range(1, len(v)) if not v[i] > v[i - 1]]
+        if bad:
+            i = bad[0]
+            raise ValueError(
+                f"bin edges must be strictly increasing: edge {i} ({v[i]}) is not greater "
+                f"than edge {i - 1} ({v[i - 1]}); got {v}"
+            )
+        return v
 
 
 class Params(_Section):
@@ -198,7 +252,11 @@ def parse_params(raw: dict, source: str = "params.yaml") -> Params:
         for err in exc.errors():
             key = ".".join(str(p) for p in err["loc"])
             got = err.get("input")
-            parts.append(f"`{key}`: {err['msg']} (got {got!r})")
+            msg = err["msg"].removeprefix("Value error, ")
+            if isinstance(got, dict):  # a check across a section's keys: the message says it
+                parts.append(f"`{key}`: {msg}")
+            else:
+                parts.append(f"`{key}`: {msg} (got {got!r})")
         raise ParamsError(f"{source}: " + "; ".join(parts)) from None
 
 
@@ -212,4 +270,37 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     return parse_params(raw or {}, str(path))
 
 
-__all__ = ["Params", "ParamsError", "load_params", "parse_params", "CLASS_NAMES"]
+__all__ = [
+    "SCHEMA_VERSION",
+    "Params",
+    "ParamsError",
+    "check_against_campaign",
+    "load_params",
+    "parse_params",
+    "CLASS_NAMES",
+]
+
+
+def check_against_campaign(params: Params, campaign_dir: str | Path | None = None) -> dict:
+    """Validate the campaign's campaign.yaml and the params that name things in it.
+
+    Returns a short summary (the campaign's name and recordings); raises ``CampaignError``
+    for a bad campaign.yaml and ``ParamsError`` for a name that does not exist.
+    """
+    from pipeline.core.campaign import load_campaign
+
+    campaign_dir = Path(campaign_dir if campaign_dir is not None else params.data.campaign)
+    if not campaign_dir.is_dir():
+        raise ParamsError(
+            f"params.yaml: `data.campaign`: {str(campaign_dir)!r} is not a folder "
+            "(a campaign folder holds campaign.yaml, radar/, flightlogs/; DATA_FORMATS.md)"
+        )
+    campaign = load_campaign(campaign_dir)
+    recordings = sorted(p.stem for p in (campaign_dir / "radar").glob("*.mcap"))
+    bev = params.evaluate.bev_recording
+    if bev is not None and bev not in recordings:
+        raise ParamsError(
+            f"params.yaml: `evaluate.bev_recording`: {bev!r} is not a recording of "
+            f"{campaign_dir} (its radar/*.mcap: {recordings}); use one of them or null"
+        )
+    return {"campaign": campaign.name, "recordings": len(recordings)}
