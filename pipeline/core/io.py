@@ -1,11 +1,22 @@
-"""Small I/O helpers shared by the stages: atomic, deterministic writes and table reads."""
+"""Small I/O helpers shared by the stages: atomic, deterministic writes and table reads.
+
+Outputs are complete or absent. A file is written beside its final name and renamed into
+place; a folder output is written into a temporary sibling (`output_dir`) that gets a
+manifest (`_manifest.json`: files, rows, content hash) last and is then renamed into place.
+Readers of a folder output (`read_table`, `check_complete`) refuse a folder whose manifest is
+missing or does not match, naming the stage to rerun. Temporary names start with a dot and
+end in `.tmp` / `.old` (ignored by git and DVC, see .gitignore and .dvcignore).
+"""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import secrets
 import shutil
-import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -15,10 +26,15 @@ import pyarrow.dataset as pads
 
 
 def _tmp_beside(path: Path) -> Path:
+    """A new empty file beside `path`, created with the umask's mode (not mkstemp's 0600)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
+    while True:
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return tmp
+        except FileExistsError:
+            continue
 
 
 def write_parquet(df: pl.DataFrame, path: str | Path) -> None:
@@ -67,11 +83,181 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def read_table(path: str | Path, columns: list[str] | None = None) -> pl.DataFrame:
-    """Read a Parquet file or a folder of Parquet files (pyarrow dataset) into polars."""
+MANIFEST = "_manifest.json"
+MANIFEST_VERSION = 1
+
+# The stage that writes each folder output (path relative to the output root): named in the
+# message when a reader finds the folder incomplete. tests/test_io_atomic.py checks it
+# against dvc.yaml.
+OUTPUT_STAGES: dict[str, str] = {
+    "processed/ingest/points": "ingest",
+    "processed/ingest/poses": "ingest",
+    "processed/sync/points": "sync",
+    "processed/labeled/points": "merge_labels",
+    "processed/split": "split",
+    "processed/oversample": "oversample",
+    "processed/windows": "window",
+    "models/pointnet": "train",
+    "models/random_forest": "train_baselines",
+    "models/xgboost": "train_baselines",
+    "raw/simulated": "simulate",
+    "reports/characterisation": "characterise",
+    "reports/figures": "evaluate",
+    "reports/plots": "evaluate",
+    "reports/pointnet": "evaluate",
+    "reports/random_forest": "evaluate",
+    "reports/xgboost": "evaluate",
+}
+
+
+class IncompleteOutputError(ValueError):
+    """A folder output without a valid manifest: its stage was killed or never finished."""
+
+
+def stage_for(path: str | Path) -> str | None:
+    """The stage that writes folder output `path` (matched on its last components)."""
+    parts = Path(path).parts
+    for key, stage in OUTPUT_STAGES.items():
+        k = Path(key).parts
+        if tuple(parts[-len(k) :]) == k:
+            return stage
+    return None
+
+
+def _rerun_hint(path: Path, stage: str | None) -> str:
+    stage = stage or stage_for(path)
+    if stage is None:
+        return "rerun the stage that writes it"
+    return f"rerun the `{stage}` stage (`dvc repro {stage}`)"
+
+
+def _file_entry(f: Path) -> dict:
+    h = hashlib.sha256()
+    with open(f, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    entry: dict[str, Any] = {"bytes": f.stat().st_size, "sha256": h.hexdigest()}
+    if f.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        entry["rows"] = pq.read_metadata(f).num_rows
+    return entry
+
+
+def _listing(folder: Path) -> list[Path]:
+    return sorted(
+        p for p in folder.rglob("*") if p.is_file() and p.relative_to(folder).as_posix() != MANIFEST
+    )
+
+
+def write_manifest(folder: str | Path, stage: str) -> dict:
+    """Write `folder/_manifest.json` describing every file in it (deterministic bytes)."""
+    folder = Path(folder)
+    files = {p.relative_to(folder).as_posix(): _file_entry(p) for p in _listing(folder)}
+    content = hashlib.sha256()
+    for name, e in files.items():
+        content.update(f"{name}\0{e['sha256']}\n".encode())
+    manifest = {
+        "manifest_version": MANIFEST_VERSION,
+        "stage": stage,
+        "files": files,
+        "rows": sum(e.get("rows", 0) for e in files.values()),
+        "content_sha256": content.hexdigest(),
+    }
+    write_json(manifest, folder / MANIFEST)
+    return manifest
+
+
+def check_complete(
+    folder: str | Path, stage: str | None = None, verify_hashes: bool = False
+) -> dict:
+    """Return the manifest of a complete folder output; raise IncompleteOutputError otherwise.
+
+    Checks that the manifest exists and lists exactly the folder's files with their sizes
+    (cheap); `verify_hashes` also rehashes every file.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: missing; {_rerun_hint(folder, stage)}")
+    mpath = folder / MANIFEST
+    if not mpath.is_file():
+        raise IncompleteOutputError(
+            f"{folder}: incomplete output (no {MANIFEST}: its stage was interrupted or "
+            f"predates manifests); {_rerun_hint(folder, stage)}"
+        )
+    try:
+        manifest = json.loads(mpath.read_text())
+        listed = manifest["files"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise IncompleteOutputError(
+            f"{mpath}: unreadable manifest ({exc}); {_rerun_hint(folder, stage)}"
+        ) from None
+    present = {p.relative_to(folder).as_posix(): p for p in _listing(folder)}
+    missing = sorted(set(listed) - set(present))
+    extra = sorted(set(present) - set(listed))
+    wrong = sorted(
+        n for n in set(listed) & set(present) if present[n].stat().st_size != listed[n]["bytes"]
+    )
+    if verify_hashes and not (missing or wrong):
+        wrong = sorted(
+            n for n in listed if _file_entry(present[n])["sha256"] != listed[n]["sha256"]
+        )
+    if missing or extra or wrong:
+        what = "; ".join(
+            f"{label}: {names[:5]}{' ...' if len(names) > 5 else ''}"
+            for label, names in (("missing", missing), ("not listed", extra), ("changed", wrong))
+            if names
+        )
+        raise IncompleteOutputError(
+            f"{folder}: does not match its {MANIFEST} ({what}); {_rerun_hint(folder, stage)}"
+        )
+    return manifest
+
+
+def _clear(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif path.exists() or path.is_symlink():
+        path.unlink()
+
+
+@contextmanager
+def output_dir(path: str | Path, stage: str) -> Iterator[Path]:
+    """Write a folder output atomically: yields an empty temporary sibling to fill.
+
+    On success the manifest is written last and the sibling renamed into place (the old
+    output, if any, is moved aside first and then removed); on any error the sibling is
+    removed and the old output stays. A kill at any moment leaves the old complete output,
+    or (between the two renames) none, never a partial one under the final name.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.parent / f".{path.name}.tmp"
+    old = path.parent / f".{path.name}.old"
+    _clear(tmp)  # a killed run's leftovers
+    _clear(old)
+    tmp.mkdir()  # the umask's mode (mkdtemp would give 0700)
+    try:
+        yield tmp
+        write_manifest(tmp, stage)
+        if path.exists() or path.is_symlink():
+            os.replace(path, old)
+        os.replace(tmp, path)
+    except BaseException:
+        _clear(tmp)
+        raise
+    _clear(old)
+
+
+def read_table(
+    path: str | Path, columns: list[str] | None = None, stage: str | None = None
+) -> pl.DataFrame:
+    """Read a Parquet file or a complete folder output of Parquet files into polars."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"{path}: no such table (run the stage that writes it first)")
+        raise FileNotFoundError(f"{path}: no such table; {_rerun_hint(path, stage)}")
+    if path.is_dir():
+        check_complete(path, stage)
     ds = pads.dataset(str(path), format="parquet")
     return pl.from_arrow(ds.to_table(columns=columns))
 
