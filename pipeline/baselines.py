@@ -110,12 +110,13 @@ def main() -> None:
 
     import joblib
 
-    from pipeline.core.io import reset_dir, write_json
+    from pipeline.core.io import check_complete, output_dir, write_json
     from pipeline.core.params import load_params
     from pipeline.train import load_samples, load_scaling
 
     params = load_params()
     p = params.baselines
+    check_complete(WINDOWS_DIR, "window")
     scaling = load_scaling(WINDOWS_DIR / "scaling.json")
     train = load_samples(WINDOWS_DIR / "train.npz")
     if "point_index" not in train.extra:
@@ -143,9 +144,9 @@ def main() -> None:
         print(
             f"train_baselines: {name} fitted on {y.size} rows in {time.perf_counter() - t0:.1f} s"
         )
-        out = reset_dir(MODELS_DIR / name)
-        save(model, out)
-        write_json(meta(name, scaling, window, sub.model_dump(), counts), out / "meta.json")
+        with output_dir(MODELS_DIR / name, "train_baselines") as out:
+            save(model, out)
+            write_json(meta(name, scaling, window, sub.model_dump(), counts), out / "meta.json")
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from tqdm import tqdm  # noqa: E402
 
 from pipeline.core.campaign import load_campaign  # noqa: E402
 from pipeline.core.cli import stage_args
-from pipeline.core.io import read_table, reset_dir, write_json, write_text  # noqa: E402
+from pipeline.core.io import begin_output, commit_output, read_table, write_json, write_text  # noqa: E402
 from pipeline.core.params import CharacteriseParams, load_params  # noqa: E402
 from pipeline.core.schema import (  # noqa: E402
     CLASS_COLOURS,
@@ -500,7 +500,7 @@ def main(argv: list[str] | None = None) -> None:
     host = poses.filter(pl.col("drone") == campaign.host)
     targets = {d: poses.filter(pl.col("drone") == d) for d in target_drones}
 
-    out = reset_dir(root / OUT_DIR)
+    out = begin_output(root / OUT_DIR)  # renamed into place once complete (core.io)
     labels = pts["label"].to_numpy()
     classes = classes_to_characterise(labels, p.min_returns)
     counts = np.bincount(labels.astype(np.int64), minlength=len(CLASS_NAMES))
@@ -546,6 +546,7 @@ def main(argv: list[str] | None = None) -> None:
         figures["recordings"][rec] = name
     write_json(cov, out / "coverage.json")
     write_text(readme(cov, figures), out / "README.md")
+    commit_output(root / OUT_DIR, "characterise")
     summary = ", ".join(
         f"{c}: {v['max_range_m']} m, az {v['azimuth_extent_deg']} deg, "
         f"el {v['elevation_extent_deg']} deg"

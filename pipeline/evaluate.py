@@ -15,6 +15,7 @@ reports/data/evaluate.json (counts: windows, scored returns, duplicates, ...).
 from __future__ import annotations
 
 import json
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -28,7 +29,7 @@ import polars as pl  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from pipeline.core import metrics as M  # noqa: E402
-from pipeline.core.io import reset_dir, write_json, write_text  # noqa: E402
+from pipeline.core.io import check_complete, output_dir, write_json, write_text  # noqa: E402
 from pipeline.core.params import EvaluateParams, load_params  # noqa: E402
 from pipeline.core.schema import CLASS_COLOURS, CLASS_DISPLAY, CLASS_NAMES, FEATURES, NUM_CLASSES  # noqa: E402
 
@@ -836,12 +837,27 @@ def report_markdown(
 
 
 def write_outputs(results: Results, p: EvaluateParams, root: Path = REPORTS) -> None:
-    figures_dir = reset_dir(root / "figures")
-    plots_dir = reset_dir(root / "plots")
+    """Every report folder is written beside its final name and renamed into place at the end
+    (core.io.output_dir); figures/ and plots/ carry no manifest (DVC renders them as plots)."""
+    with ExitStack() as stack:
+        figures_dir = stack.enter_context(output_dir(root / "figures", "evaluate", manifest=False))
+        plots_dir = stack.enter_context(output_dir(root / "plots", "evaluate", manifest=False))
+        dirs = {n: stack.enter_context(output_dir(root / n, "evaluate")) for n in results.models}
+        _write_outputs(results, p, root, figures_dir, plots_dir, dirs)
+
+
+def _write_outputs(
+    results: Results,
+    p: EvaluateParams,
+    root: Path,
+    figures_dir: Path,
+    plots_dir: Path,
+    dirs: dict[str, Path],
+) -> None:
     figures: list[str] = []
     comparison = comparison_frame(results)
     for name, r in results.models.items():
-        d = reset_dir(root / name)
+        d = dirs[name]
         pcf = pl.concat(
             [per_class_frame(r.protocols[pr].metrics, pr) for pr in PROTOCOLS if pr in r.protocols]
         )
@@ -896,12 +912,15 @@ def main() -> None:
     from pipeline.core.model_io import load_model
 
     p = load_params().evaluate
+    check_complete(WINDOWS_DIR, "window")
     windows = {
         proto: load_windows(WINDOWS_DIR / PROTOCOL_FILES[proto], proto) for proto in PROTOCOLS
     }
     missing = [n for n in MODEL_NAMES if not (MODELS_DIR / n).is_dir()]
     if missing:
         raise FileNotFoundError(f"models/: missing {missing} (run train / train_baselines first)")
+    for n in MODEL_NAMES:
+        check_complete(MODELS_DIR / n)  # the message names train / train_baselines
     models = {n: load_model(MODELS_DIR / n) for n in MODEL_NAMES}
     # The same reader as the window stage: its row order defines point_index.
     from pipeline.window import read_labeled_points

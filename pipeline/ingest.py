@@ -29,7 +29,7 @@ from pipeline.core import geo
 from pipeline.core.campaign import Campaign, load_campaign
 from pipeline.core.cli import stage_args
 from pipeline.core.flightlog import DROP_REASONS, read_flightlog
-from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.io import begin_output, commit_output, write_json, write_parquet
 from pipeline.core.params import load_params
 from pipeline.core.radar_mcap import RadarFileError, RadarRecording, read_radar_mcap
 from pipeline.core.schema import POSE_COLUMNS, RADAR_FIELDS
@@ -179,8 +179,9 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
         raise RadarFileError(
             f"{radar_dir}: no *.mcap recordings (DATA_FORMATS.md: radar/<recording>.mcap)"
         )
-    points_dir = reset_dir(out_root / "processed/ingest/points")
-    poses_dir = reset_dir(out_root / "processed/ingest/poses")
+    # Written beside their final names, renamed into place once complete (core.io).
+    points_dir = begin_output(out_root / "processed/ingest/points")
+    poses_dir = begin_output(out_root / "processed/ingest/poses")
 
     report: dict = {
         "campaign": campaign.name,
@@ -219,6 +220,8 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
         else []
     )
     report["undeclared_log_folders_ignored"] = undeclared
+    commit_output(out_root / "processed/ingest/points", "ingest")
+    commit_output(out_root / "processed/ingest/poses", "ingest")
 
     recs = report["recordings"].values()
     report["totals"] = {

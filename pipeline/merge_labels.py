@@ -26,7 +26,7 @@ import polars as pl
 
 from pipeline.core import label_report
 from pipeline.core.cli import stage_args
-from pipeline.core.io import read_table, reset_dir, write_json, write_parquet, write_text
+from pipeline.core.io import output_dir, read_table, write_json, write_parquet, write_text
 from pipeline.core.params import MergeLabelsParams, load_params
 from pipeline.core.schema import (
     CLASS_IDS,
@@ -369,10 +369,10 @@ def main(argv: list[str] | None = None) -> None:
     truth = load_truth(campaign_dir)
     df, merge_stats = merge_labels(points, sources, params.merge_labels, truth, index)
 
-    out_dir = reset_dir(root / OUT_DIR)
     cols = output_columns()
-    for rec, (a, b) in index.bounds.items():
-        write_parquet(df.slice(a, b - a).select(cols), out_dir / f"{rec}.parquet")
+    with output_dir(root / OUT_DIR, "merge_labels") as out_dir:
+        for rec, (a, b) in index.bounds.items():
+            write_parquet(df.slice(a, b - a).select(cols), out_dir / f"{rec}.parquet")
 
     dataset = label_report.dataset_summary(df)
     dataset.update(merge_stats)

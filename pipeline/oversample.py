@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.io import output_dir, output_file, write_json, write_parquet
 
 SPLIT_WINDOWS = "processed/split/windows.parquet"
 OUT_DIR = "processed/oversample"
@@ -122,10 +122,10 @@ def main() -> None:
     from pipeline.core.params import load_params
 
     p = load_params().oversample
-    windows = pl.read_parquet(SPLIT_WINDOWS)
+    windows = pl.read_parquet(output_file(SPLIT_WINDOWS, "split"))
     samples, report = oversample(windows, p)
-    reset_dir(OUT_DIR)
-    write_parquet(samples, f"{OUT_DIR}/train_windows.parquet")
+    with output_dir(OUT_DIR, "oversample") as tmp:
+        write_parquet(samples, tmp / "train_windows.parquet")
     write_json(report, REPORT)
     print(
         f"oversample: airplane fraction {report['airplane_fraction_before']:.4f} -> "

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
-from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.io import output_dir, write_json, write_parquet
 from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
 from pipeline.window import LABELED_POINTS, read_labeled_points, window_ids_expr, window_length_ns
 
@@ -340,8 +340,8 @@ def main() -> None:
     points = read_labeled_points(LABELED_POINTS, ["label"])
     windows = window_table(points, params.window.length_ms)
     out, report = split_windows(windows, params.split, params.window.length_ms)
-    reset_dir(OUT_DIR)
-    write_parquet(out, f"{OUT_DIR}/windows.parquet")
+    with output_dir(OUT_DIR, "split") as tmp:
+        write_parquet(out, tmp / "windows.parquet")
     write_json(report, REPORT)
     shares = {
         k: (round(x, 3) if x is not None else None)

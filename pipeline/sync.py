@@ -33,7 +33,14 @@ from pipeline.core import geo
 from pipeline.core.campaign import Campaign, load_campaign
 from pipeline.core.cli import stage_args
 from pipeline.core.gate import gate_radius_m
-from pipeline.core.io import read_table, reset_dir, write_json, write_parquet
+from pipeline.core.io import (
+    begin_output,
+    check_complete,
+    commit_output,
+    read_table,
+    write_json,
+    write_parquet,
+)
 from pipeline.core.params import LabelGpsParams, SyncParams, load_params
 
 NS = 1_000_000_000
@@ -341,6 +348,8 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
     campaign: Campaign = load_campaign(campaign_dir)
     points_dir = out_root / "processed/ingest/points"
     poses_dir = out_root / "processed/ingest/poses"
+    check_complete(points_dir, "ingest")
+    check_complete(poses_dir, "ingest")
     files = sorted(points_dir.glob("*.parquet"))
     if not files:
         raise FileNotFoundError(
@@ -418,7 +427,7 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
         report["offsets"][drone] = info
 
     # Pass 2: target positions and the output tables, in ingest row order.
-    out_dir = reset_dir(out_root / "processed/sync/points")
+    out_dir = begin_output(out_root / "processed/sync/points")  # renamed into place below
     for rec, (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u)) in tqdm(
         per_rec.items(), desc="sync targets", unit="rec"
     ):
@@ -467,6 +476,7 @@ def run_sync(campaign_dir: Path, out_root: Path, p: SyncParams, gate_p: LabelGps
         ]
         order += [f"{d}_{c}" for d in targets for c in ("e", "n", "u")]
         write_parquet(df.select(order), out_dir / f"{rec}.parquet")
+    commit_output(out_root / "processed/sync/points", "sync")
 
     recs = report["recordings"].values()
     report["totals"] = {

@@ -241,9 +241,13 @@ def save_model(
     n_train: int,
     n_val: int,
 ) -> None:
-    from pipeline.core.io import reset_dir, write_json
+    from pipeline.core.io import output_dir, write_json
 
-    out = reset_dir(out_dir)
+    with output_dir(out_dir, "train") as out:
+        _write_model(result, p, scaling, window, out, n_train, n_val, write_json)
+
+
+def _write_model(result, p, scaling, window, out: Path, n_train, n_val, write_json) -> None:
     model = result.model
     torch.save(
         {
@@ -281,10 +285,12 @@ def save_model(
 
 def main() -> None:
     from dvclive import Live
+    from pipeline.core.io import check_complete
     from pipeline.core.params import load_params
 
     params = load_params()
     p = params.train
+    check_complete(WINDOWS_DIR, "window")
     scaling = load_scaling(WINDOWS_DIR / "scaling.json")
     train = load_samples(WINDOWS_DIR / "train.npz")
     val = load_samples(WINDOWS_DIR / "val.npz")

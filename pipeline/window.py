@@ -25,7 +25,7 @@ import numpy as np
 import polars as pl
 import pyarrow.dataset as pads
 
-from pipeline.core.io import _tmp_beside, reset_dir, write_json
+from pipeline.core.io import _tmp_beside, check_complete, output_dir, output_file, write_json
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
 
 LABELED_POINTS = "processed/labeled/points"
@@ -232,8 +232,7 @@ def draw_keys(
 def labeled_point_files(path: str | Path) -> list[str]:
     """The labeled-points files in the order that defines point_index (sorted)."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such table (run merge_labels first)")
+    check_complete(path, "merge_labels")
     ds = pads.dataset(str(path), format="parquet")
     files = list(ds.files)
     if files != sorted(files):
@@ -540,8 +539,8 @@ def main() -> None:
     params = load_params()
     p = params.window
     points = read_labeled_points(LABELED_POINTS, ["label", *FEATURES])
-    split_windows = pl.read_parquet(SPLIT_WINDOWS)
-    train_samples = pl.read_parquet(TRAIN_WINDOWS)
+    split_windows = pl.read_parquet(output_file(SPLIT_WINDOWS, "split"))
+    train_samples = pl.read_parquet(output_file(TRAIN_WINDOWS, "oversample"))
     if split_windows["window_length_ms"][0] != p.length_ms:
         raise ValueError(
             f"{SPLIT_WINDOWS} was cut with window.length_ms="
@@ -550,10 +549,10 @@ def main() -> None:
     arrays, scaling, report = build_windows(
         points, split_windows, train_samples, p.length_ms, p.points, p.seed, p.scale_percentile
     )
-    out = reset_dir(OUT_DIR)
-    for name, arr in arrays.items():
-        write_npz(out / f"{name}.npz", arr)
-    write_json(scaling, out / "scaling.json")
+    with output_dir(OUT_DIR, "window") as out:
+        for name, arr in arrays.items():
+            write_npz(out / f"{name}.npz", arr)
+        write_json(scaling, out / "scaling.json")
     write_json(report, REPORT)
     print(
         f"window: {report['samples']} samples; packed airplane fraction in train "

@@ -214,6 +214,15 @@ def check_complete(
     return manifest
 
 
+def output_file(path: str | Path, stage: str | None = None) -> Path:
+    """`path`, a file inside a folder output, once that folder is checked complete."""
+    path = Path(path)
+    check_complete(path.parent, stage)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing; {_rerun_hint(path.parent, stage)}")
+    return path
+
+
 def _clear(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path)
@@ -221,32 +230,59 @@ def _clear(path: Path) -> None:
         path.unlink()
 
 
-@contextmanager
-def output_dir(path: str | Path, stage: str) -> Iterator[Path]:
-    """Write a folder output atomically: yields an empty temporary sibling to fill.
+def _siblings(path: Path) -> tuple[Path, Path]:
+    return path.parent / f".{path.name}.tmp", path.parent / f".{path.name}.old"
 
-    On success the manifest is written last and the sibling renamed into place (the old
-    output, if any, is moved aside first and then removed); on any error the sibling is
-    removed and the old output stays. A kill at any moment leaves the old complete output,
-    or (between the two renames) none, never a partial one under the final name.
+
+def begin_output(path: str | Path) -> Path:
+    """Start writing folder output `path`: returns its empty temporary sibling to fill.
+
+    The old output stays untouched until `commit_output`. Leftovers of a killed run are
+    cleared here. Prefer the `output_dir` context manager; this pair is for stages whose
+    writes are spread over a long function.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.tmp"
-    old = path.parent / f".{path.name}.old"
-    _clear(tmp)  # a killed run's leftovers
+    tmp, old = _siblings(path)
+    _clear(tmp)
     _clear(old)
     tmp.mkdir()  # the umask's mode (mkdtemp would give 0700)
+    return tmp
+
+
+def commit_output(path: str | Path, stage: str, manifest: bool = True) -> None:
+    """Finish `begin_output(path)`: write the manifest last, then rename into place.
+
+    The old output (if any) is moved aside first and removed after: a kill at any moment
+    leaves the old complete output or (between the two renames) none, never a partial one.
+    `manifest=False` only for folders DVC renders as plots (a JSON file there is a plot).
+    """
+    path = Path(path)
+    tmp, old = _siblings(path)
+    if manifest:
+        write_manifest(tmp, stage)
+    if path.exists() or path.is_symlink():
+        os.replace(path, old)
+    os.replace(tmp, path)
+    _clear(old)
+
+
+def abandon_output(path: str | Path) -> None:
+    """Remove the temporary sibling of `path` (the old output stays)."""
+    _clear(_siblings(Path(path))[0])
+
+
+@contextmanager
+def output_dir(path: str | Path, stage: str, manifest: bool = True) -> Iterator[Path]:
+    """Write a folder output atomically: yields an empty temporary sibling to fill, commits
+    it on success (`commit_output`), removes it on any error (the old output stays)."""
+    tmp = begin_output(path)
     try:
         yield tmp
-        write_manifest(tmp, stage)
-        if path.exists() or path.is_symlink():
-            os.replace(path, old)
-        os.replace(tmp, path)
+        commit_output(path, stage, manifest)
     except BaseException:
-        _clear(tmp)
+        abandon_output(path)
         raise
-    _clear(old)
 
 
 def read_table(

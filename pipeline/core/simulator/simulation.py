@@ -13,7 +13,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pipeline.core.geo import enu_to_geodetic
-from pipeline.core.io import reset_dir, write_json
+from pipeline.core.io import begin_output, commit_output, write_json
 from pipeline.core.params import SimulateParams
 from pipeline.core.schema import CLASS_NAMES
 from pipeline.core.simulator import scenario as sc
@@ -348,7 +348,10 @@ def campaign_dict(p: SimulateParams) -> dict:
 
 def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     plans = check_params(p)
-    out = reset_dir(out)
+    final = out
+    # Written beside its final name, renamed into place once complete (core.io). No manifest:
+    # the campaign folder follows DATA_FORMATS.md byte for byte, as a real campaign does.
+    out = begin_output(final)
     for d in ("radar", "flightlogs/host", "flightlogs/m300", "labels", "regions", "truth"):
         (out / d).mkdir(parents=True, exist_ok=True)
     origin = sc.GROUND_STATION
@@ -387,4 +390,5 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
             report["range_p99_m"][c] = float(np.percentile(r, 99))
             report["median_power_db"][c] = float(np.median(pw))
     write_json(report, out / "simulation.json")
+    commit_output(final, "simulate", manifest=False)
     return report
