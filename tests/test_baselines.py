@@ -5,6 +5,7 @@ import pytest
 import yaml
 
 from pipeline import baselines as B
+from pipeline.core.io import write_manifest
 from pipeline.core.model_io import load_model
 from pipeline.core.params import RandomForestParams, XGBoostParams
 from pipeline.core.schema import FEATURES
@@ -96,6 +97,7 @@ def test_stage_main(tmp_path, monkeypatch):
     f, lab, pi = toy(30, 16)
     np.savez(d / "train.npz", features=f, labels=lab, point_index=pi)
     (d / "scaling.json").write_text(json.dumps({"features": list(FEATURES), "scale": [2.0] * 5}))
+    write_manifest(d, "window")  # what the window stage leaves: a complete folder output
     (tmp_path / "params.yaml").write_text(
         yaml.safe_dump(
             {

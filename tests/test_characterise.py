@@ -17,6 +17,7 @@ from pipeline.characterise import (
     track_range,
 )
 from pipeline.core.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar
+from pipeline.core.io import write_manifest
 from pipeline.core.params import CharacteriseParams
 
 P = CharacteriseParams(min_returns=5, range_bin_m=5.0, angle_bin_deg=5.0)
@@ -168,6 +169,7 @@ def build_campaign(root, with_target_logs=True):
     )
     (root / "processed" / "ingest" / "points").mkdir(parents=True)
     ingest.write_parquet(root / "processed/ingest/points/rec1.parquet")
+    write_manifest(root / "processed/ingest/points", "ingest")
     m300_at = pl.DataFrame(
         {"stamp_ns": t, "m300_e": m300[:, 0], "m300_n": m300[:, 1], "m300_u": m300[:, 2]}
     )
@@ -187,6 +189,7 @@ def build_campaign(root, with_target_logs=True):
     )
     (root / "processed" / "sync" / "points").mkdir(parents=True)
     sync.write_parquet(root / "processed/sync/points/rec1.parquet")
+    write_manifest(root / "processed/sync/points", "sync")
     poses = [pl.DataFrame({"drone": "host", "t_utc_ns": t, "e": 0.0, "n": 0.0, "u": 30.0})]
     if with_target_logs:
         poses.append(
@@ -201,6 +204,7 @@ def build_campaign(root, with_target_logs=True):
     )
     (root / "processed" / "ingest" / "poses").mkdir(parents=True)
     poses.write_parquet(root / "processed/ingest/poses/poses.parquet")
+    write_manifest(root / "processed/ingest/poses", "ingest")
     # the airplane circuit: a box around the plane's straight pass, above 50 m, moving
     e_ring = np.array([-350, 350, 350, -350, -350.0])
     n_ring = np.array([350, 350, 450, 450, 350.0])

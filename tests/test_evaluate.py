@@ -15,6 +15,7 @@ import polars as pl
 import pytest
 
 from pipeline import evaluate as E
+from pipeline.core.io import write_manifest
 from pipeline.core.params import EvaluateParams
 from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
 
@@ -253,6 +254,9 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
         points.filter(pl.col("recording") == rec).write_parquet(lp / f"{rec}.parquet")
     for m in E.MODEL_NAMES:
         (root / "models" / m).mkdir(parents=True)
+        write_manifest(root / "models" / m, "train")
+    write_manifest(wdir, "window")  # complete folder outputs, as the stages leave them
+    write_manifest(lp, "merge_labels")
     (root / "params.yaml").write_text("evaluate:\n  range_bins_m: [0, 20, 40, 60]\n")
     fake = types.ModuleType("pipeline.core.model_io")
     fake.load_model = lambda path: FakeModel(Path(path).name)

@@ -6,6 +6,7 @@ import torch
 import yaml
 
 from pipeline import train as T
+from pipeline.core.io import write_manifest
 from pipeline.core.model_io import ModelDirError, load_model
 from pipeline.core.params import TrainParams
 from pipeline.core.schema import CLASS_NAMES, FEATURES
@@ -94,6 +95,7 @@ def write_windows(root, n_train=40, n_val=12, p=32):
     (d / "scaling.json").write_text(
         json.dumps({"features": list(FEATURES), "scale": [50.0, 50.0, 10.0, 30.0, 20.0]})
     )
+    write_manifest(d, "window")  # what the window stage leaves: a complete folder output
 
 
 def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_path, monkeypatch):

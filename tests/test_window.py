@@ -6,6 +6,7 @@ import numpy as np
 import polars as pl
 import pytest
 
+from pipeline.core.io import write_manifest
 from pipeline.core.params import OversampleParams, SplitParams
 from pipeline.oversample import oversample
 from pipeline.split import split_windows, window_table
@@ -243,14 +244,17 @@ def test_read_labeled_points_checks_order_and_labels(tmp_path):
     d.mkdir()
     for rec, part in pts.partition_by("recording", as_dict=True).items():
         part.write_parquet(d / f"{rec[0]}.parquet")
+    write_manifest(d, "merge_labels")
     back = read_labeled_points(d, ["label", "x"])
     assert back["stamp_ns"].to_list() == pts["stamp_ns"].to_list()
     bad = pts.filter(pl.col("recording") == "rec_0").reverse()
     bad.write_parquet(d / "rec_0.parquet")
+    write_manifest(d, "merge_labels")
     with pytest.raises(ValueError, match="not sorted"):
         read_labeled_points(d, ["label"])
     pts.filter(pl.col("recording") == "rec_0").with_columns(
         pl.lit(9, pl.Int8).alias("label")
     ).write_parquet(d / "rec_0.parquet")
+    write_manifest(d, "merge_labels")
     with pytest.raises(ValueError, match="class id"):
         read_labeled_points(d, ["label"])
