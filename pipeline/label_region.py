@@ -138,7 +138,9 @@ def load_regions(campaign_dir: str | Path) -> list[Region]:
     regions = []
     for path in sorted(Path(campaign_dir, "regions").glob("*.geojson")):
         try:
-            doc = json.loads(path.read_text())
+            doc = json.loads(path.read_bytes().decode("utf-8-sig"))
+        except UnicodeDecodeError as exc:
+            raise RegionError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
         except json.JSONDecodeError as exc:
             raise RegionError(f"{path}: not valid JSON: {exc}") from None
         regions += parse_regions(doc, str(path))

@@ -318,8 +318,14 @@ def read_flightlog(path: str | Path, fmt: str) -> FlightLog:
         raise FlightLogError(
             f"{path}: unknown flight-log format {fmt!r}; expected one of {list(FORMATS)}"
         )
-    with path.open(newline="", encoding="utf-8-sig") as fh:
-        headers = next(csv.reader(fh), None)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            headers = next(csv.reader(fh), None)
+    except UnicodeDecodeError as exc:
+        raise FlightLogError(
+            f"{path}: not a UTF-8 text CSV (byte {exc.start} of the header line: "
+            f"{exc.reason}); expected a {fmt!r} CSV export"
+        ) from None
     if not headers:
         raise FlightLogError(f"{path}: empty file; expected a {fmt!r} CSV with a header row")
     columns, factors = _match_columns(headers, fmt, path)

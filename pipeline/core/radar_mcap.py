@@ -288,7 +288,13 @@ def read_radar_mcap(path: str | Path, topic: str) -> RadarRecording:
     expected_count = None
     if summary is not None and summary.statistics is not None:
         expected_count = summary.statistics.channel_message_counts.get(channel.id)
-    ros2_decode = DecoderFactory().decoder_for("cdr", schema)
+    try:
+        ros2_decode = DecoderFactory().decoder_for("cdr", schema)
+    except Exception as exc:  # noqa: BLE001 - mcap_ros2's msgdef parser has many error types
+        raise RadarFileError(
+            f"{path}: the schema of topic {topic!r} is not a valid ROS 2 message definition "
+            f"(corrupt file?): {type(exc).__name__}: {exc}"
+        ) from None
 
     fast = _FastDecoder()
     last_layout, last_lid = None, None
