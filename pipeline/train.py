@@ -147,7 +147,8 @@ def fit(
     progress: bool = True,
 ) -> TrainResult:
     """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O."""
-    from tqdm import tqdm
+    from pipeline.core.progress import progress as progress_bar
+    from pipeline.core.progress import write as progress_write
 
     device = device or select_device()
     setup_torch(p.threads, p.seed)
@@ -173,7 +174,7 @@ def fit(
         order = torch.randperm(n, generator=gen)
         n_batches = math.ceil(n / p.batch_size)
         total, seen = 0.0, 0
-        bar = tqdm(
+        bar = progress_bar(
             range(n_batches),
             desc=f"epoch {epoch}/{p.max_epochs}",
             unit="batch",
@@ -208,7 +209,7 @@ def fit(
         }
         history.append(row)
         if progress:
-            tqdm.write(
+            progress_write(
                 f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {v['loss']:.4f} "
                 f"val_acc {v['accuracy']:.4f} val_macro_f1 {v['macro_f1']:.4f} "
                 f"({row['epoch_s']:.1f} s)"

@@ -72,8 +72,68 @@ def test_valid_params_change_reruns_only_what_depends_on_them(repo):
     _edit(repo, lambda p: p["evaluate"].update(range_min_support=21))
     proc = dvc("repro", "--dry", cwd=repo)
     ran = {
-        line.split("'")[1]
-        for line in proc.stdout.splitlines()
-        if line.startswith("Running stage")
+        line.split("'")[1] for line in proc.stdout.splitlines() if line.startswith("Running stage")
     }
     assert "evaluate" in ran and "train" not in ran and "simulate" not in ran, proc.stdout
+
+
+_KILL_MERGE = """
+import os, signal, sys
+import pipeline.merge_labels as m
+real, n = m.write_parquet, [0]
+def write_then_die(df, path):
+    if n[0] == 3:
+        os.kill(os.getpid(), signal.SIGKILL)  # no cleanup: what a kill -9 or an OOM does
+    n[0] += 1
+    real(df, path)
+m.write_parquet = write_then_die
+m.main([])
+"""
+
+
+def _python(repo: Path, code: str):
+    import subprocess
+    import sys
+
+    from _e2e import env
+
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=repo, env=env(), capture_output=True, text=True
+    )
+
+
+def test_killed_merge_labels_leaves_the_old_output_or_none(repo):
+    out = repo / "processed/labeled/points"
+    before = _digest(out)
+    assert len(before) > 3
+    # 1. With an old output: the kill leaves it complete and untouched.
+    proc = _python(repo, _KILL_MERGE)
+    assert proc.returncode == -9, proc.stderr
+    assert _digest(out) == before
+    assert (out.parent / ".points.tmp").is_dir()  # the killed run's temporary sibling
+    # 2. Without one (a first run): the kill leaves none, and split refuses naming the stage.
+    shutil.rmtree(out)
+    proc = _python(repo, _KILL_MERGE)
+    assert proc.returncode == -9, proc.stderr
+    assert not out.exists()
+    proc = _python(repo, "import pipeline.split as s; s.main()")
+    assert proc.returncode != 0
+    assert "processed/labeled/points" in proc.stderr and "merge_labels" in proc.stderr
+    # 3. DVC recovers without --force; the stray sibling is ignored.
+    dvc("checkout", cwd=repo)
+    assert _digest(out) == before
+    assert "up to date" in dvc("status", cwd=repo).stdout.lower()
+
+
+def test_a_partial_folder_without_manifest_is_refused(repo):
+    """What the pre-manifest writer left after a kill: 3 of the files and no manifest."""
+    out = repo / "processed/labeled/points"
+    files = sorted(p for p in out.iterdir() if p.suffix == ".parquet")
+    (out / "_manifest.json").unlink()
+    for f in files[3:]:
+        f.unlink()
+    proc = _python(repo, "import pipeline.split as s; s.main()")
+    assert proc.returncode != 0
+    assert "incomplete output" in proc.stderr and "`merge_labels` stage" in proc.stderr
+    dvc("checkout", cwd=repo)  # no --force needed
+    assert (out / "_manifest.json").is_file()

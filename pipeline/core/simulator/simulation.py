@@ -10,11 +10,11 @@ import datetime as dt
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from pipeline.core.geo import enu_to_geodetic
 from pipeline.core.io import begin_output, commit_output, write_json
 from pipeline.core.params import SimulateParams
+from pipeline.core.progress import progress as progress_lines
 from pipeline.core.schema import CLASS_NAMES
 from pipeline.core.simulator import scenario as sc
 from pipeline.core.simulator import writers
@@ -361,7 +361,9 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     start_ns = _utc_ns(CAMPAIGN_START) + 370_000_000
     recs = []
     samples = {"m300": ([], []), "mini": ([], [])}
-    for i, plan in enumerate(tqdm(plans, desc="simulate", unit="rec", disable=not progress)):
+    for i, plan in enumerate(
+        progress_lines(plans, desc="simulate", unit="rec", disable=not progress)
+    ):
         smp, rec = simulate_recording(plan, i, p, model, start_ns, out, origin)
         recs.append(rec)
         for c, (r, pw) in smp.items():

@@ -1,0 +1,54 @@
+"""core.progress: quiet logs (issue 17): plain periodic lines off a terminal, slow bars on one."""
+
+from __future__ import annotations
+
+import io
+
+from pipeline.core.progress import TTY_INTERVAL_S, progress
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_off_a_terminal_one_line_at_the_end_of_a_fast_loop():
+    out = io.StringIO()
+    bar = progress(range(1000), desc="epoch 1/4", unit="batch", stream=out)
+    for _ in bar:
+        bar.set_postfix(loss="0.1234")
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("epoch 1/4: 1000/1000 batch in ") and "loss=0.1234 done" in lines[0]
+    assert "\r" not in out.getvalue()
+
+
+def test_off_a_terminal_periodic_lines_and_nothing_when_not_leaving():
+    out = io.StringIO()
+    assert list(progress(range(5), desc="x", stream=out, interval_s=0.0, leave=False)) == [
+        0,
+        1,
+        2,
+        3,
+        4,
+    ]
+    assert len(out.getvalue().splitlines()) == 5
+    quiet = io.StringIO()
+    list(progress(range(5), desc="x", stream=quiet, leave=False))
+    assert quiet.getvalue() == ""
+
+
+def test_disabled_prints_nothing():
+    out = _Tty()
+    assert list(progress(range(3), stream=out, disable=True)) == [0, 1, 2]
+    assert out.getvalue() == ""
+
+
+def test_on_a_terminal_a_tqdm_bar_that_redraws_at_most_every_few_seconds():
+    out = _Tty()
+    bar = progress(range(20000), desc="sim", stream=out)
+    assert bar._bar is not None and bar._bar.mininterval == TTY_INTERVAL_S >= 2.0
+    for _ in bar:
+        bar.set_postfix(loss=1.0)
+    # a fast loop: the first draw and the final one, not one per iteration
+    assert out.getvalue().count("\r") <= 4
