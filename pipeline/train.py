@@ -178,7 +178,7 @@ def fit(
             range(n_batches),
             desc=f"epoch {epoch}/{p.max_epochs}",
             unit="batch",
-            disable=not progress,
+            enabled=progress,
             leave=False,
         )
         for b in bar:

@@ -1,9 +1,14 @@
-"""Progress that keeps logs small: a tqdm bar on a terminal, plain periodic lines elsewhere.
+"""Progress for long work: a live bar on a terminal, a few plain lines in a log.
 
-On a terminal the bar redraws at most every `TTY_INTERVAL_S` seconds (tqdm's mininterval;
-postfix updates do not force a redraw). Written to a file or a pipe (`dvc repro > log`, CI)
-there is no bar at all: one plain line every `LOG_INTERVAL_S` seconds while the loop runs,
-and one at its end when `leave` is true. `RADAR_PROGRESS_S` overrides the plain interval.
+tqdm redraws on every step by default, which fills a CI or `dvc repro` log with carriage
+returns. Here the bar refreshes at most every `interval_s` seconds on a terminal (postfix
+updates do not force a redraw); elsewhere (a pipe, a file, CI) one plain line is printed every
+`interval_s` seconds and one at the end (unless `leave=False`). `RADAR_PROGRESS_S` overrides
+the default interval.
+
+    for x in progress(items, desc="simulate", unit="rec"): ...
+    bar = progress(range(n), desc="epoch 1", unit="batch", leave=False)
+    for b in bar: bar.set_postfix(loss=...)
 """
 
 from __future__ import annotations
@@ -14,84 +19,81 @@ import time
 from collections.abc import Iterable, Iterator
 from typing import IO, Any
 
-TTY_INTERVAL_S = 2.0
-LOG_INTERVAL_S = 30.0
+INTERVAL_S = 5.0
 
 
-def _is_tty(stream: IO) -> bool:
+def on_terminal(stream: IO | None = None) -> bool:
+    stream = stream if stream is not None else sys.stderr
     try:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
         return False
 
 
+def default_interval_s() -> float:
+    env = os.environ.get("RADAR_PROGRESS_S")
+    return float(env) if env else INTERVAL_S
+
+
 class progress:  # noqa: N801 - used like tqdm: `for x in progress(xs, desc=...)`
+    """Iterate `items`, showing progress as the output allows."""
+
     def __init__(
         self,
-        iterable: Iterable,
+        items: Iterable,
         desc: str = "",
         unit: str = "it",
         total: int | None = None,
-        leave: bool = True,
-        disable: bool = False,
-        stream: IO | None = None,
         interval_s: float | None = None,
+        enabled: bool = True,
+        leave: bool = True,
+        stream: IO | None = None,
     ):
-        self.iterable = iterable
-        self.desc, self.unit, self.leave, self.disable = desc, unit, leave, disable
+        self.items = items
+        self.desc, self.unit, self.enabled, self.leave = desc, unit, enabled, leave
         self.stream = stream if stream is not None else sys.stderr
-        if total is None and hasattr(iterable, "__len__"):
-            total = len(iterable)  # type: ignore[arg-type]
+        if total is None and hasattr(items, "__len__"):
+            total = len(items)  # type: ignore[arg-type]
         self.total = total
+        self.interval_s = default_interval_s() if interval_s is None else interval_s
         self.n = 0
         self.postfix: dict[str, Any] = {}
-        self.tty = _is_tty(self.stream)
-        env = os.environ.get("RADAR_PROGRESS_S")
-        self.interval_s = (
-            interval_s if interval_s is not None else float(env) if env else LOG_INTERVAL_S
-        )
         self._bar = None
-        if self.tty and not disable:
+        if enabled and on_terminal(self.stream):
             from tqdm import tqdm
 
             self._bar = tqdm(
-                iterable,
+                items,
                 desc=desc,
                 unit=unit,
                 total=total,
                 leave=leave,
                 file=self.stream,
-                mininterval=TTY_INTERVAL_S,
+                mininterval=self.interval_s,
             )
 
     def __iter__(self) -> Iterator:
         if self._bar is not None:
             yield from self._bar
             return
-        if self.disable:
-            yield from self.iterable
+        if not self.enabled:
+            yield from self.items
             return
-        t0 = last = time.monotonic()
-        for item in self.iterable:
+        start = last = time.monotonic()
+        for item in self.items:
             yield item
             self.n += 1
             now = time.monotonic()
             if now - last >= self.interval_s:
                 last = now
-                self._line(now - t0)
+                self._line(f"({now - start:.0f} s)")
         if self.leave:
-            self._line(time.monotonic() - t0, done=True)
+            self._line(f"done in {time.monotonic() - start:.1f} s")
 
-    def _line(self, elapsed: float, done: bool = False) -> None:
-        of = f"/{self.total}" if self.total is not None else ""
-        rate = f", {self.n / elapsed:.2f} {self.unit}/s" if elapsed > 0 else ""
+    def _line(self, when: str) -> None:
+        of = f"/{self.total}" if self.total else ""
         post = "".join(f", {k}={v}" for k, v in self.postfix.items())
-        state = "done" if done else "..."
-        print(
-            f"{self.desc}: {self.n}{of} {self.unit} in {elapsed:.0f} s{rate}{post} {state}",
-            file=self.stream,
-            flush=True,
-        )
+        print(f"{self.desc}: {self.n}{of} {self.unit}{post} {when}", file=self.stream, flush=True)
 
     def set_postfix(self, **kw: Any) -> None:
         if self._bar is not None:
@@ -99,22 +101,11 @@ class progress:  # noqa: N801 - used like tqdm: `for x in progress(xs, desc=...)
         else:
             self.postfix = kw
 
-    def write(self, msg: str) -> None:
-        """Print a line without breaking a bar (tqdm.write on a terminal)."""
-        if self._bar is not None:
-            self._bar.write(msg, file=self.stream)
-        else:
-            print(msg, file=self.stream, flush=True)
-
-    def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-
 
 def write(msg: str, stream: IO | None = None) -> None:
-    """Print one line; tqdm.write when a bar may be on screen."""
+    """Print one line without breaking a bar that may be on screen (tqdm.write)."""
     stream = stream if stream is not None else sys.stderr
-    if _is_tty(stream):
+    if on_terminal(stream):
         from tqdm import tqdm
 
         tqdm.write(msg, file=stream)

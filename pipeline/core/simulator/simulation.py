@@ -361,9 +361,7 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     start_ns = _utc_ns(CAMPAIGN_START) + 370_000_000
     recs = []
     samples = {"m300": ([], []), "mini": ([], [])}
-    for i, plan in enumerate(
-        progress_lines(plans, desc="simulate", unit="rec", disable=not progress)
-    ):
+    for i, plan in enumerate(progress_lines(plans, desc="simulate", unit="rec", enabled=progress)):
         smp, rec = simulate_recording(plan, i, p, model, start_ns, out, origin)
         recs.append(rec)
         for c, (r, pw) in smp.items():
