@@ -19,11 +19,11 @@ import pytest
 from test_ingest import T0, TOPIC, _airdata_csv, _dji_csv, _frames
 
 from pipeline.core.flightlog import FlightLogError, read_flightlog
+from pipeline.core.merge import KeyIndex, LabelFileError, load_manual_labels
 from pipeline.core.radar_mcap import RadarFileError, read_radar_mcap, write_pointcloud2_mcap
+from pipeline.core.regions import RegionError, load_regions
 from pipeline.core.simulator.simulation import region_features
 from pipeline.core.simulator.writers import write_geojson
-from pipeline.label_region import RegionError, load_regions
-from pipeline.merge_labels import KeyIndex, LabelFileError, load_manual_labels
 
 N_PER_READER = 150  # 5 readers x 150 = 750 corruptions
 # Outcomes printed but not (yet) failing the test: a flight log cut mid-row keeps its cut
