@@ -12,50 +12,44 @@ output is the same bytes whenever the inputs are valid, so it never makes anothe
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
-from pipeline.core.campaign import CampaignError
+from pipeline.core import paths
+from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import write_json
-from pipeline.core.params import SCHEMA_VERSION, ParamsError, check_against_campaign, load_params
+from pipeline.core.params import SCHEMA_VERSION, check_against_campaign
 
-PARAMS_OK = Path("reports/checks/params.json")
-INPUTS_OK = Path("reports/checks/inputs.json")
+PARAMS_OK = paths.CHECK_PARAMS
+INPUTS_OK = paths.CHECK_INPUTS
 
 
-def run(params_path: Path, out_root: Path, campaign: Path | None, with_campaign: bool) -> Path:
-    params = load_params(params_path)
-    if not with_campaign:
-        out = out_root / PARAMS_OK
+def run(ctx: StageContext) -> None:
+    # ctx.params is params.yaml parsed and validated (stage_main); a bad key never gets here.
+    if ctx.args.no_campaign:
+        out = ctx.path(PARAMS_OK)
         write_json({"check": "params.yaml", "ok": True, "schema_version": SCHEMA_VERSION}, out)
-        return out
-    check_against_campaign(params, campaign)
-    out = out_root / INPUTS_OK
-    write_json(
-        {"check": "params.yaml + campaign", "ok": True, "schema_version": SCHEMA_VERSION}, out
-    )
-    return out
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(
-        prog="python -m pipeline.check_params", description=__doc__.strip().split("\n")[0]
-    )
-    ap.add_argument("--params", type=Path, default=Path("params.yaml"), help="params file")
-    ap.add_argument("--out-root", type=Path, default=Path("."), help="root for reports/")
-    ap.add_argument("--campaign", type=Path, default=None, help="default: data.campaign")
-    ap.add_argument(
-        "--no-campaign", action="store_true", help="check params.yaml only (before simulate)"
-    )
-    args = ap.parse_args(argv)
-    try:
-        out = run(args.params, args.out_root, args.campaign, not args.no_campaign)
-    except (ParamsError, CampaignError) as exc:
-        print(f"check_params: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    else:
+        check_against_campaign(ctx.params, ctx.campaign)
+        out = ctx.path(INPUTS_OK)
+        write_json(
+            {"check": "params.yaml + campaign", "ok": True, "schema_version": SCHEMA_VERSION},
+            out,
+        )
     print(f"check_params: ok -> {out}")
 
 
+def main(argv: list[str] | None = None) -> None:
+    stage_main(
+        "check_params",
+        __doc__,
+        run,
+        argv,
+        uses_campaign=True,
+        add_arguments=lambda ap: ap.add_argument(
+            "--no-campaign", action="store_true", help="check params.yaml only (before simulate)"
+        ),
+    )
+
+
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -7,6 +7,9 @@ STAGE_OUTPUTS[stage] and its data `deps` exactly STAGE_INPUTS[stage] (plus the c
 
 from __future__ import annotations
 
+# checks (every stage depends on CHECK_INPUTS, which depends on CHECK_PARAMS)
+CHECK_PARAMS = "reports/checks/params.json"
+CHECK_INPUTS = "reports/checks/inputs.json"
 # ingest
 INGEST_POINTS = "processed/ingest/points"
 INGEST_POSES = "processed/ingest/poses"
