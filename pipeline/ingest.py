@@ -23,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-from tqdm import tqdm
 
 from pipeline.core import geo
 from pipeline.core.campaign import Campaign, load_campaign
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.flightlog import DROP_REASONS, read_flightlog
 from pipeline.core.io import begin_output, commit_output, write_json, write_parquet
+from pipeline.core.progress import progress
 from pipeline.core.radar_mcap import RadarFileError, RadarRecording, read_radar_mcap
 from pipeline.core.schema import POSE_COLUMNS, RADAR_FIELDS
 
@@ -189,7 +189,7 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
         "logs": {},
         "drones": {},
     }
-    for path in tqdm(mcaps, desc="ingest radar", unit="file"):
+    for path in progress(mcaps, desc="ingest radar", unit="file"):
         rec = read_radar_mcap(path, campaign.radar.topic)
         df, stats = points_table(path.stem, rec)
         write_parquet(df, points_dir / f"{path.stem}.parquet")
@@ -200,7 +200,7 @@ def run_ingest(campaign_dir: Path, out_root: Path) -> dict:
     for drone, spec in campaign.drones.items():
         files = sorted((logs_root / drone).glob("*.csv"))
         logs, per_log = [], {}
-        for f in tqdm(files, desc=f"ingest logs {drone}", unit="file", leave=False):
+        for f in progress(files, desc=f"ingest logs {drone}", unit="file", leave=False):
             log = read_flightlog(f, spec.format)
             logs.append((f.name, log.table))
             per_log[f.name] = log.stats

@@ -27,12 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import polars as pl
-from tqdm import tqdm
 
 from pipeline.core import geo
 from pipeline.core.campaign import Campaign
 from pipeline.core.gate import gate_radius_m
 from pipeline.core.params import GateParams, SyncParams
+from pipeline.core.progress import progress
 
 NS = 1_000_000_000
 POINT_INPUT_COLUMNS = ["recording", "stamp_ns", "point", "x", "y", "z", "range_m", "doppler"]
@@ -365,7 +365,7 @@ def synchronise(
         "max_gap_s": p.max_gap_s,
         "radar_clock_offset_s": campaign.radar.clock_offset_s,
     }
-    for name in tqdm(sorted(recordings), desc="sync host", unit="rec"):
+    for name in progress(sorted(recordings), desc="sync host", unit="rec"):
         pts = recordings[name]
         # Every return of a frame shares its instant: interpolate once per frame, then gather.
         frames, fidx, per_frame = frames_of(pts["stamp_ns"].to_numpy())
@@ -412,7 +412,7 @@ def synchronise(
         report["offsets"][drone] = info
 
     # Pass 2: target positions and the output tables, in ingest row order.
-    for rec, (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u)) in tqdm(
+    for rec, (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u)) in progress(
         per_rec.items(), desc="sync targets", unit="rec"
     ):
         cols = {"t_utc_ns": t_frame[fidx]}
