@@ -151,3 +151,27 @@ def test_output_stages_match_dvc_yaml():
                 outs[o if isinstance(o, str) else next(iter(o))] = name
     for path, stage in io.OUTPUT_STAGES.items():
         assert outs.get(path) == stage, path
+
+
+def test_ingest_on_a_truncated_mcap_leaves_the_old_points_or_none(tmp_path):
+    from test_ingest import _frames, _write_campaign
+
+    from pipeline.core.radar_mcap import RadarFileError, write_pointcloud2_mcap
+    from pipeline.ingest import run_ingest
+
+    camp = _write_campaign(tmp_path)
+    out = tmp_path / "out"
+    run_ingest(camp, out)
+    points = out / "processed/ingest/points"
+    before = {p.name: p.read_bytes() for p in points.iterdir()}
+    assert "_manifest.json" in before and (out / "processed/ingest/poses" / MANIFEST).is_file()
+    write_pointcloud2_mcap(camp / "radar/rec_c.mcap", _frames(8, seed=12)[0])
+    data = (camp / "radar/rec_c.mcap").read_bytes()
+    (camp / "radar/rec_c.mcap").write_bytes(data[: len(data) // 2])
+    with pytest.raises(RadarFileError, match="rec_c.mcap"):
+        run_ingest(camp, out)
+    assert {p.name: p.read_bytes() for p in points.iterdir()} == before  # rec_a, rec_b: old
+    fresh = tmp_path / "fresh"
+    with pytest.raises(RadarFileError):
+        run_ingest(camp, fresh)
+    assert not (fresh / "processed/ingest/points").exists()  # none, not the ones before it
