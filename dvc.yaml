@@ -58,10 +58,16 @@ stages:
   check_inputs:
     cmd: python -m pipeline.check_params
     deps:
-      - pipeline/check_params.py
-      - pipeline/core/params.py
-      - pipeline/core/campaign.py
       - reports/checks/params.json
+      - pipeline/check_params.py
+      - pipeline/core/campaign.py
+      - pipeline/core/checks.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
       - ${data.campaign}/campaign.yaml
       - ${data.campaign}/radar
     params:
@@ -75,11 +81,17 @@ stages:
     cmd: python -m pipeline.ingest
     deps:
       - reports/checks/inputs.json
-      - pipeline/ingest.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/flightlog.py
       - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/flightlog.py
       - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/ingest.py
       - ${data.campaign}
     params:
       - data
@@ -93,9 +105,18 @@ stages:
     cmd: python -m pipeline.sync
     deps:
       - reports/checks/inputs.json
-      - pipeline/sync.py
-      - pipeline/core/geo.py
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
       - pipeline/core/gate.py
+      - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/synchronise.py
+      - pipeline/sync.py
       - processed/ingest/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -112,9 +133,16 @@ stages:
     cmd: python -m pipeline.label_gps
     deps:
       - reports/checks/inputs.json
-      - pipeline/label_gps.py
-      - pipeline/core/gate.py
       - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/gate.py
+      - pipeline/core/gps_labels.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/label_gps.py
       - processed/sync/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -130,8 +158,16 @@ stages:
     cmd: python -m pipeline.label_region
     deps:
       - reports/checks/inputs.json
-      - pipeline/label_region.py
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
       - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/regions.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/label_region.py
       - processed/sync/points
       - ${data.campaign}
     params:
@@ -145,8 +181,15 @@ stages:
     cmd: python -m pipeline.merge_labels
     deps:
       - reports/checks/inputs.json
-      - pipeline/merge_labels.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
       - pipeline/core/label_report.py
+      - pipeline/core/merge.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/merge_labels.py
       - processed/ingest/points
       - processed/sync/points
       - processed/labels/gps.parquet
@@ -172,6 +215,16 @@ stages:
     deps:
       - reports/checks/inputs.json
       - pipeline/characterise.py
+      - pipeline/core/campaign.py
+      - pipeline/core/characterisation.py
+      - pipeline/core/cli.py
+      - pipeline/core/figures/characterisation.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
       - processed/labeled/points
       - processed/sync/points
       - processed/ingest/poses
@@ -187,8 +240,16 @@ stages:
     cmd: python -m pipeline.split
     deps:
       - reports/checks/inputs.json
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/splitting.py
       - pipeline/split.py
-      - pipeline/window.py
       - processed/labeled/points
     params:
       - split
@@ -202,6 +263,13 @@ stages:
     cmd: python -m pipeline.oversample
     deps:
       - reports/checks/inputs.json
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/oversampling.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
       - pipeline/oversample.py
       - processed/split
     params:
@@ -215,6 +283,16 @@ stages:
     cmd: python -m pipeline.window
     deps:
       - reports/checks/inputs.json
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/core/windows.py
       - pipeline/window.py
       - processed/labeled/points
       - processed/split
@@ -230,13 +308,24 @@ stages:
     cmd: python -m pipeline.train
     deps:
       - reports/checks/inputs.json
-      - pipeline/train.py
-      - pipeline/core/model.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
       - pipeline/core/metrics.py
+      - pipeline/core/model.py
+      - pipeline/core/model_io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/core/training.py
+      - pipeline/train.py
       - processed/windows
     params:
       - train
-      - window
     outs:
       - models/pointnet
     # dvclive writes these (Live(dvcyaml=None): it never edits this file)
@@ -253,11 +342,21 @@ stages:
     deps:
       - reports/checks/inputs.json
       - pipeline/baselines.py
-      - pipeline/train.py
+      - pipeline/core/baselines.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/model.py
+      - pipeline/core/model_io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
       - processed/windows
     params:
       - baselines
-      - window
     outs:
       - models/random_forest
       - models/xgboost
@@ -266,10 +365,24 @@ stages:
     cmd: python -m pipeline.evaluate
     deps:
       - reports/checks/inputs.json
-      - pipeline/evaluate.py
+      - pipeline/core/cli.py
+      - pipeline/core/evaluation.py
+      - pipeline/core/figures/evaluation.py
+      - pipeline/core/io.py
       - pipeline/core/metrics.py
+      - pipeline/core/model.py
       - pipeline/core/model_io.py
-      - pipeline/window.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/report_tables.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/evaluate.py
       - models/pointnet
       - models/random_forest
       - models/xgboost

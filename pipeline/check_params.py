@@ -15,9 +15,10 @@ from __future__ import annotations
 import sys
 
 from pipeline.core import paths
+from pipeline.core.checks import check_against_campaign
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import write_json
-from pipeline.core.params import SCHEMA_VERSION, check_against_campaign
+from pipeline.core.params import SCHEMA_VERSION
 
 PARAMS_OK = paths.CHECK_PARAMS
 INPUTS_OK = paths.CHECK_INPUTS
@@ -29,7 +30,7 @@ def run(ctx: StageContext) -> None:
         out = ctx.path(PARAMS_OK)
         write_json({"check": "params.yaml", "ok": True, "schema_version": SCHEMA_VERSION}, out)
     else:
-        check_against_campaign(ctx.params, ctx.campaign)
+        check_against_campaign(ctx.campaign, ctx.params.evaluate.bev_recording)
         out = ctx.path(INPUTS_OK)
         write_json(
             {"check": "params.yaml + campaign", "ok": True, "schema_version": SCHEMA_VERSION},

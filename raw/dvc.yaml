@@ -9,7 +9,14 @@ stages:
     cmd: python -m pipeline.check_params --no-campaign
     deps:
       - pipeline/check_params.py
+      - pipeline/core/campaign.py
+      - pipeline/core/checks.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
       - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
     params:
       - params.yaml:
     outs:
@@ -21,12 +28,16 @@ stages:
     cmd: python -m pipeline.simulate
     deps:
       - reports/checks/params.json
-      - pipeline/simulate.py
-      - pipeline/core/simulator
+      - pipeline/core/cli.py
       - pipeline/core/geo.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/schema.py
+      - pipeline/core/io.py
       - pipeline/core/params.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/simulator
+      - pipeline/simulate.py
     params:
       - simulate
     outs:

@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pipeline.core.params import ParamsError, check_against_campaign, parse_params
+from pipeline.core.checks import check_against_campaign
+from pipeline.core.params import ParamsError, parse_params
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -142,11 +143,12 @@ def _campaign(tmp_path: Path) -> Path:
 
 def test_bev_recording_must_name_a_recording(tmp_path):
     c = _campaign(tmp_path)
-    ok = parse_params(_params(evaluate__bev_recording="rec_a"))
-    assert check_against_campaign(ok, c)["recordings"] == 1
-    bad = parse_params(_params(evaluate__bev_recording="rec_b"))
+    assert check_against_campaign(c, "rec_a")["recordings"] == 1
+    assert check_against_campaign(c, None)["campaign"] == "t"
     with pytest.raises(ParamsError, match="rec_b.*rec_a"):
-        check_against_campaign(bad, c)
+        check_against_campaign(c, "rec_b")
+    with pytest.raises(ParamsError, match="data.campaign"):
+        check_against_campaign(tmp_path / "nope")
 
 
 def test_bad_campaign_yaml_fails(tmp_path):
@@ -155,7 +157,7 @@ def test_bad_campaign_yaml_fails(tmp_path):
     c = _campaign(tmp_path)
     (c / "campaign.yaml").write_text("name: t\n")
     with pytest.raises(CampaignError, match="campaign.yaml"):
-        check_against_campaign(parse_params(_params()), c)
+        check_against_campaign(c)
 
 
 def _check(tmp_path, *args) -> subprocess.CompletedProcess:

@@ -19,6 +19,7 @@ from pydantic import (
     model_validator,
 )
 
+from pipeline.core.registry import POINTNET_VARIANTS
 from pipeline.core.schema import CLASS_NAMES, LABEL_SOURCES
 
 # Bump when a check is added that can reject a params.yaml the previous version accepted:
@@ -165,7 +166,7 @@ class WindowParams(_Section):
 
 
 class TrainParams(_Section):
-    model: Literal["pointnet", "one_tnet", "one_tnet_half", "no_tnet"] = "one_tnet"
+    model: Literal[POINTNET_VARIANTS] = "one_tnet"
     lr: float = Field(default=1e-3, gt=0.0)
     batch_size: int = Field(default=32, ge=1)
     max_epochs: int = Field(default=4, ge=1)  # paper profile: ~320 steps per epoch
@@ -276,33 +277,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "Params",
     "ParamsError",
-    "check_against_campaign",
     "load_params",
     "parse_params",
     "CLASS_NAMES",
 ]
-
-
-def check_against_campaign(params: Params, campaign_dir: str | Path | None = None) -> dict:
-    """Validate the campaign's campaign.yaml and the params that name things in it.
-
-    Returns a short summary (the campaign's name and recordings); raises ``CampaignError``
-    for a bad campaign.yaml and ``ParamsError`` for a name that does not exist.
-    """
-    from pipeline.core.campaign import load_campaign
-
-    campaign_dir = Path(campaign_dir if campaign_dir is not None else params.data.campaign)
-    if not campaign_dir.is_dir():
-        raise ParamsError(
-            f"params.yaml: `data.campaign`: {str(campaign_dir)!r} is not a folder "
-            "(a campaign folder holds campaign.yaml, radar/, flightlogs/; DATA_FORMATS.md)"
-        )
-    campaign = load_campaign(campaign_dir)
-    recordings = sorted(p.stem for p in (campaign_dir / "radar").glob("*.mcap"))
-    bev = params.evaluate.bev_recording
-    if bev is not None and bev not in recordings:
-        raise ParamsError(
-            f"params.yaml: `evaluate.bev_recording`: {bev!r} is not a recording of "
-            f"{campaign_dir} (its radar/*.mcap: {recordings}); use one of them or null"
-        )
-    return {"campaign": campaign.name, "recordings": len(recordings)}
