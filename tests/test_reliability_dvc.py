@@ -9,21 +9,45 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import dvc, e2e_repo
+from _e2e import REPRO_TIMEOUT_S, SRC, TINY_PARAMS, dvc, run, set_params, source_files
 
 pytestmark = pytest.mark.slow
 
 
+# The tiny profile with the shortest training: what matters here is that every output exists.
+QUICK_PARAMS = {
+    **TINY_PARAMS,
+    ("train", "max_epochs"): 1,
+    ("train", "patience"): 1,
+    ("baselines", "random_forest", "n_estimators"): 3,
+    ("baselines", "xgboost", "n_estimators"): 3,
+}
+
+
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    return e2e_repo(tmp_path_factory)
+def built(tmp_path_factory) -> Path:
+    """A git copy of the repository with every output built (`dvc repro`, committed)."""
+    root = tmp_path_factory.mktemp("reliability") / "repo"
+    root.mkdir()
+    for f in source_files():
+        dst = root / f
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(SRC / f, dst)
+    set_params(root / "params.yaml", QUICK_PARAMS)
+    run(["git", "init", "-q", "-b", "main"], root)
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "-m", "tiny profile"], root)
+    dvc("repro", cwd=root, timeout=REPRO_TIMEOUT_S)
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "-m", "dvc repro"], root)
+    return root
 
 
 @pytest.fixture()
 def repo(built, tmp_path) -> Path:
     """A private copy (git, DVC cache and every output) that a test may break."""
     dst = tmp_path / "repo"
-    shutil.copytree(built.root, dst, symlinks=True)
+    shutil.copytree(built, dst, symlinks=True)
     return dst
 
 
