@@ -26,7 +26,14 @@ QUICK_PARAMS = {
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> Path:
-    """A git copy of the repository with every output built (`dvc repro`, committed)."""
+    """A git copy of the repository with every output built (`dvc repro`, committed).
+
+    RADAR_RELIABILITY_REPO=<a repo this fixture built before> reuses it (tests copy it)."""
+    import os
+
+    reuse = os.environ.get("RADAR_RELIABILITY_REPO")
+    if reuse:
+        return Path(reuse)
     root = tmp_path_factory.mktemp("reliability") / "repo"
     root.mkdir()
     for f in source_files():
@@ -106,7 +113,7 @@ import os, signal, sys
 import pipeline.merge_labels as m
 real, n = m.write_parquet, [0]
 def write_then_die(df, path):
-    if n[0] == 3:
+    if n[0] == 1:  # after the first recording's file (the tiny campaign has 2)
         os.kill(os.getpid(), signal.SIGKILL)  # no cleanup: what a kill -9 or an OOM does
     n[0] += 1
     real(df, path)
@@ -129,7 +136,7 @@ def _python(repo: Path, code: str):
 def test_killed_merge_labels_leaves_the_old_output_or_none(repo):
     out = repo / "processed/labeled/points"
     before = _digest(out)
-    assert len(before) > 3
+    assert len(before) >= 3  # 2 recordings + _manifest.json
     # 1. With an old output: the kill leaves it complete and untouched.
     proc = _python(repo, _KILL_MERGE)
     assert proc.returncode == -9, proc.stderr
@@ -150,11 +157,11 @@ def test_killed_merge_labels_leaves_the_old_output_or_none(repo):
 
 
 def test_a_partial_folder_without_manifest_is_refused(repo):
-    """What the pre-manifest writer left after a kill: 3 of the files and no manifest."""
+    """What the pre-manifest writer left after a kill: some of the files and no manifest."""
     out = repo / "processed/labeled/points"
     files = sorted(p for p in out.iterdir() if p.suffix == ".parquet")
     (out / "_manifest.json").unlink()
-    for f in files[3:]:
+    for f in files[1:]:
         f.unlink()
     proc = _python(repo, "import pipeline.split as s; s.main()")
     assert proc.returncode != 0
