@@ -87,6 +87,7 @@ stages:
       - pipeline/core/geo.py
       - pipeline/core/io.py
       - pipeline/core/params.py
+      - pipeline/core/paths.py
       - pipeline/core/progress.py
       - pipeline/core/radar_mcap.py
       - pipeline/core/registry.py

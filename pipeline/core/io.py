@@ -25,6 +25,9 @@ import numpy as np
 import polars as pl
 import pyarrow.dataset as pads
 
+from pipeline.core import paths
+from pipeline.core.registry import EVALUATED_MODELS
+
 
 def _tmp_beside(path: Path) -> Path:
     """A new empty file beside `path`, created with the umask's mode (not mkstemp's 0600)."""
@@ -91,23 +94,21 @@ MANIFEST_VERSION = 1
 # message when a reader finds the folder incomplete. tests/test_io_atomic.py checks it
 # against dvc.yaml.
 OUTPUT_STAGES: dict[str, str] = {
-    "processed/ingest/points": "ingest",
-    "processed/ingest/poses": "ingest",
-    "processed/sync/points": "sync",
-    "processed/labeled/points": "merge_labels",
-    "processed/split": "split",
-    "processed/oversample": "oversample",
-    "processed/windows": "window",
-    "models/pointnet": "train",
-    "models/random_forest": "train_baselines",
-    "models/xgboost": "train_baselines",
+    paths.INGEST_POINTS: "ingest",
+    paths.INGEST_POSES: "ingest",
+    paths.SYNC_POINTS: "sync",
+    paths.LABELED_POINTS: "merge_labels",
+    paths.SPLIT_DIR: "split",
+    paths.OVERSAMPLE_DIR: "oversample",
+    paths.WINDOWS_DIR: "window",
+    paths.POINTNET_DIR: "train",
+    paths.RANDOM_FOREST_DIR: "train_baselines",
+    paths.XGBOOST_DIR: "train_baselines",
     "raw/simulated": "simulate",
-    "reports/characterisation": "characterise",
-    "reports/figures": "evaluate",
-    "reports/plots": "evaluate",
-    "reports/pointnet": "evaluate",
-    "reports/random_forest": "evaluate",
-    "reports/xgboost": "evaluate",
+    paths.CHARACTERISATION: "characterise",
+    paths.FIGURES: "evaluate",
+    paths.PLOTS: "evaluate",
+    **{paths.model_report_dir(m): "evaluate" for m in EVALUATED_MODELS},
 }
 
 
