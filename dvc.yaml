@@ -1,10 +1,83 @@
 # The pipeline (DESIGN.md): simulate -> ingest -> sync -> label_* -> merge_labels
 #   -> split -> oversample -> window -> train* -> evaluate; characterise after merge_labels.
 plots:
-  # reports/plots/confusion_<model>.csv: one definition for every model (below, in evaluate)
+  - confusion_pointnet:
+      template: confusion
+      title: PointNet confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_pointnet.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_pointnet_normalized:
+      template: confusion_normalized
+      title: PointNet confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_pointnet.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_random_forest:
+      template: confusion
+      title: Random Forest confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_random_forest.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_random_forest_normalized:
+      template: confusion_normalized
+      title: Random Forest confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_random_forest.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_xgboost:
+      template: confusion
+      title: XGBoost confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_xgboost.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_xgboost_normalized:
+      template: confusion_normalized
+      title: XGBoost confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_xgboost.csv: actual
+      x_label: predicted class
+      y_label: true class
   - reports/figures
 
 stages:
+  # Runs before every other stage (each depends on its output) and fails on a bad params.yaml
+  # or campaign.yaml before DVC removes any stage's outputs. Its output never changes while
+  # the inputs are valid (pipeline/check_params.py); raw/dvc.yaml's check_params comes first.
+  check_inputs:
+    cmd: python -m pipeline.check_params
+    deps:
+      - pipeline/check_params.py
+      - pipeline/core/campaign.py
+      - pipeline/core/checks.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - reports/checks/params.json
+      - ${data.campaign}/campaign.yaml
+      - ${data.campaign}/radar
+    params:
+      - data
+      - evaluate
+    outs:
+      - reports/checks/inputs.json:
+          cache: false
+
   ingest:
     cmd: python -m pipeline.ingest
     deps:
@@ -24,6 +97,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/ingest.py
+      - reports/checks/inputs.json
       - ${data.campaign}
     params:
       - data
@@ -44,11 +118,13 @@ stages:
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/progress.py
       - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/core/synchronise.py
       - pipeline/sync.py
+      - reports/checks/inputs.json
       - processed/ingest/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -75,6 +151,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/label_gps.py
+      - reports/checks/inputs.json
       - processed/sync/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -101,6 +178,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/label_region.py
+      - reports/checks/inputs.json
       - processed/sync/points
       - ${data.campaign}
     params:
@@ -123,6 +201,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/merge_labels.py
+      - reports/checks/inputs.json
       - processed/ingest/points
       - processed/sync/points
       - processed/labels/gps.parquet
@@ -158,6 +237,7 @@ stages:
       - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
+      - reports/checks/inputs.json
       - processed/labeled/points
       - processed/sync/points
       - processed/ingest/poses
@@ -182,6 +262,7 @@ stages:
       - pipeline/core/schema.py
       - pipeline/core/splitting.py
       - pipeline/split.py
+      - reports/checks/inputs.json
       - processed/labeled/points
     params:
       - split
@@ -202,6 +283,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/oversample.py
+      - reports/checks/inputs.json
       - processed/split
     params:
       - oversample
@@ -224,6 +306,7 @@ stages:
       - pipeline/core/schema.py
       - pipeline/core/windows.py
       - pipeline/window.py
+      - reports/checks/inputs.json
       - processed/labeled/points
       - processed/split
       - processed/oversample
@@ -245,12 +328,14 @@ stages:
       - pipeline/core/packing.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/progress.py
       - pipeline/core/registry.py
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
       - pipeline/core/training.py
       - pipeline/train.py
+      - reports/checks/inputs.json
       - processed/windows
     params:
       - train
@@ -281,6 +366,7 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - reports/checks/inputs.json
       - processed/windows
     params:
       - baselines
@@ -309,6 +395,7 @@ stages:
       - pipeline/core/samples.py
       - pipeline/core/schema.py
       - pipeline/evaluate.py
+      - reports/checks/inputs.json
       - models/pointnet
       - models/random_forest
       - models/xgboost
@@ -333,16 +420,10 @@ stages:
           cache: false
       - reports/figures:
           cache: false
-      - reports/report.md:
-          cache: false
-    plots:
       - reports/plots:
           cache: false
-          template: confusion_normalized
-          x: predicted
-          y: actual
-          x_label: predicted class
-          y_label: true class
+      - reports/report.md:
+          cache: false
     metrics:
       - reports/metrics.json:
           cache: false

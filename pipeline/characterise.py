@@ -25,7 +25,7 @@ from pipeline.core.figures.characterisation import (
     power_rose_figure,
     recording_figure,
 )
-from pipeline.core.io import read_table, reset_dir, write_json, write_text
+from pipeline.core.io import begin_output, commit_output, read_table, write_json, write_text
 from pipeline.core.progress import progress
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY
 
@@ -49,7 +49,7 @@ def run(ctx: StageContext) -> None:
     host = poses.filter(pl.col("drone") == campaign.host)
     targets = {d: poses.filter(pl.col("drone") == d) for d in target_drones}
 
-    out = reset_dir(ctx.path(paths.CHARACTERISATION))
+    out = begin_output(ctx.path(paths.CHARACTERISATION))  # renamed into place once complete
     labels = pts["label"].to_numpy()
     classes = classes_to_characterise(labels, p.min_returns)
     counts = np.bincount(labels.astype(np.int64), minlength=len(CLASS_NAMES))
@@ -95,6 +95,7 @@ def run(ctx: StageContext) -> None:
         figures["recordings"][rec] = name
     write_json(cov, out / "coverage.json")
     write_text(readme(cov, figures), out / "README.md")
+    commit_output(ctx.path(paths.CHARACTERISATION), "characterise")
     summary = ", ".join(
         f"{c}: {v['max_range_m']} m, az {v['azimuth_extent_deg']} deg, "
         f"el {v['elevation_extent_deg']} deg"

@@ -14,6 +14,7 @@ reports/data/evaluate.json (counts: windows, scored returns, duplicates, ...).
 
 from __future__ import annotations
 
+from contextlib import ExitStack
 from pathlib import Path
 
 import polars as pl
@@ -33,7 +34,7 @@ from pipeline.core.figures.evaluation import (
     plot_confusion,
     plot_range_recall,
 )
-from pipeline.core.io import reset_dir, write_json, write_text
+from pipeline.core.io import check_complete, output_dir, write_json, write_text
 from pipeline.core.model_io import load_model
 from pipeline.core.params import EvaluateParams
 from pipeline.core.points import read_labeled_points
@@ -51,12 +52,27 @@ PROTOCOL_FILES = {"all_returns": paths.WINDOWS_VAL_ALL, "sampled": paths.WINDOWS
 
 
 def write_outputs(results: Results, p: EvaluateParams, root: Path) -> None:
-    figures_dir = reset_dir(root / "figures")
-    plots_dir = reset_dir(root / "plots")
+    """Every report folder is written beside its final name and renamed into place at the end
+    (core.io.output_dir); figures/ and plots/ carry no manifest (DVC renders them as plots)."""
+    with ExitStack() as stack:
+        figures_dir = stack.enter_context(output_dir(root / "figures", "evaluate", manifest=False))
+        plots_dir = stack.enter_context(output_dir(root / "plots", "evaluate", manifest=False))
+        dirs = {n: stack.enter_context(output_dir(root / n, "evaluate")) for n in results.models}
+        _write_outputs(results, p, root, figures_dir, plots_dir, dirs)
+
+
+def _write_outputs(
+    results: Results,
+    p: EvaluateParams,
+    root: Path,
+    figures_dir: Path,
+    plots_dir: Path,
+    dirs: dict[str, Path],
+) -> None:
     figures: list[str] = []
     comparison = comparison_frame(results)
     for name, r in results.models.items():
-        d = reset_dir(root / name)
+        d = dirs[name]
         pcf = pl.concat(
             [per_class_frame(r.protocols[pr].metrics, pr) for pr in PROTOCOLS if pr in r.protocols]
         )
@@ -97,6 +113,7 @@ def write_outputs(results: Results, p: EvaluateParams, root: Path) -> None:
 
 def run(ctx: StageContext) -> None:
     p = ctx.params.evaluate
+    check_complete(ctx.path(paths.WINDOWS_DIR), "window")
     windows = {proto: load_windows(ctx.path(PROTOCOL_FILES[proto]), proto) for proto in PROTOCOLS}
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     model_dirs = {n: ctx.path(paths.model_dir(n)) for n in EVALUATED_MODELS}
@@ -105,6 +122,8 @@ def run(ctx: StageContext) -> None:
         raise FileNotFoundError(
             f"{ctx.path(paths.MODELS_DIR)}: missing {missing} (run train / train_baselines first)"
         )
+    for d in model_dirs.values():
+        check_complete(d)  # the message names train / train_baselines
     models = {n: load_model(d) for n, d in model_dirs.items()}
     # The same reader as the window stage: its row order defines point_index.
     points = read_labeled_points(

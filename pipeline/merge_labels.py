@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from pipeline.core import label_report, paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import read_table, reset_dir, write_json, write_parquet, write_text
+from pipeline.core.io import output_dir, read_table, write_json, write_parquet, write_text
 from pipeline.core.merge import (
     CARRIED,
     attach_positions,
@@ -41,10 +41,10 @@ def run(ctx: StageContext) -> None:
     truth = load_truth(campaign_dir)
     df, merge_stats = merge_labels(points, sources, params.merge_labels, truth, index)
 
-    out_dir = reset_dir(ctx.path(paths.LABELED_POINTS))
     cols = output_columns()
-    for rec, (a, b) in index.bounds.items():
-        write_parquet(df.slice(a, b - a).select(cols), out_dir / f"{rec}.parquet")
+    with output_dir(ctx.path(paths.LABELED_POINTS), "merge_labels") as out_dir:
+        for rec, (a, b) in index.bounds.items():
+            write_parquet(df.slice(a, b - a).select(cols), out_dir / f"{rec}.parquet")
 
     dataset = label_report.dataset_summary(df)
     dataset.update(merge_stats)

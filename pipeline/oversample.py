@@ -11,19 +11,21 @@ reports/data/oversample.json.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.io import output_dir, output_file, write_json, write_parquet
 from pipeline.core.oversampling import oversample
 
 
 def run(ctx: StageContext) -> None:
-    windows = pl.read_parquet(ctx.path(paths.SPLIT_WINDOWS))
+    windows = pl.read_parquet(output_file(ctx.path(paths.SPLIT_WINDOWS), "split"))
     samples, report = oversample(windows, ctx.params.oversample)
-    reset_dir(ctx.path(paths.OVERSAMPLE_DIR))
-    write_parquet(samples, ctx.path(paths.TRAIN_WINDOWS))
+    with output_dir(ctx.path(paths.OVERSAMPLE_DIR), "oversample") as tmp:
+        write_parquet(samples, tmp / Path(paths.TRAIN_WINDOWS).name)
     write_json(report, ctx.path(paths.OVERSAMPLE_REPORT))
     print(
         f"oversample: airplane fraction {report['airplane_fraction_before']:.4f} -> "

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pipeline.core import paths
-from pipeline.core.io import write_json
+from pipeline.core.io import write_json, write_manifest
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import CLASS_NAMES, FEATURES
 
@@ -40,6 +40,7 @@ def write_windows_dir(root: Path, arrays: dict[str, dict], meta: WindowMeta) -> 
     for name, arr in arrays.items():
         np.savez(d / f"{name}.npz", **arr)
     write_window_meta(meta, root / paths.WINDOWS_META)
+    write_manifest(d, "window")  # complete, as the window stage leaves it
     return d
 
 

@@ -187,7 +187,9 @@ def _sections_read(name: str) -> set[str]:
     return found
 
 
-@pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate"}))
+# raw/dvc.yaml's check_params tracks every key of params.yaml (`- params.yaml:`): its job is
+# to fail on any bad or unknown key before a stage runs (tests/test_check_params.py).
+@pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate", "check_params"}))
 def test_dvc_params_are_the_sections_the_stage_reads(stage):
     st = DVC_STAGES[stage]
     listed = {p.split(".")[0] for p in st.get("params", [])}

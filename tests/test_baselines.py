@@ -13,6 +13,7 @@ from pipeline.core.baselines import (
     fit_xgboost,
     sample_unique_mask,
 )
+from pipeline.core.io import write_manifest
 from pipeline.core.model_io import load_model, save_baseline
 from pipeline.core.params import RandomForestParams, XGBoostParams
 from pipeline.core.samples import write_window_meta
@@ -88,6 +89,7 @@ def test_stage_main(tmp_path, monkeypatch):
     f, lab, pi = toy(30, 16)
     np.savez(d / "train.npz", features=f, labels=lab, point_index=pi)
     write_window_meta(window_meta(16, (2.0,) * 5), tmp_path / paths.WINDOWS_META)
+    write_manifest(d, "window")  # what the window stage leaves: a complete folder output
     (tmp_path / "params.yaml").write_text(
         yaml.safe_dump(
             {

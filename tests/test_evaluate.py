@@ -16,6 +16,7 @@ from conftest import window_meta
 from pipeline import evaluate as E
 from pipeline.core import paths
 from pipeline.core.evaluation import Scored, thin_counts
+from pipeline.core.io import write_manifest
 from pipeline.core.packing import first_occurrence
 from pipeline.core.params import EvaluateParams
 from pipeline.core.registry import EVALUATED_MODELS
@@ -256,6 +257,9 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
         points.filter(pl.col("recording") == rec).write_parquet(lp / f"{rec}.parquet")
     for m in EVALUATED_MODELS:
         (root / "models" / m).mkdir(parents=True)
+        write_manifest(root / "models" / m, "train")
+    write_manifest(wdir, "window")  # complete folder outputs, as the stages leave them
+    write_manifest(lp, "merge_labels")
     (root / "params.yaml").write_text("evaluate:\n  range_bins_m: [0, 20, 40, 60]\n")
     monkeypatch.setattr(E, "load_model", lambda path: FakeModel(Path(path).name))
     monkeypatch.chdir(root)

@@ -8,6 +8,7 @@ from conftest import window_meta
 
 from pipeline import train as T
 from pipeline.core import paths
+from pipeline.core.io import write_manifest
 from pipeline.core.model_io import ModelDirError, load_model, save_pointnet
 from pipeline.core.params import TrainParams
 from pipeline.core.samples import Samples, write_window_meta
@@ -96,6 +97,7 @@ def write_windows(root, n_train=40, n_val=12, p=32):
             window=np.arange(n, dtype=np.int64),
         )
     write_window_meta(window_meta(p, (50.0, 50.0, 10.0, 30.0, 20.0)), root / paths.WINDOWS_META)
+    write_manifest(d, "window")  # what the window stage leaves: a complete folder output
 
 
 def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_path, monkeypatch):

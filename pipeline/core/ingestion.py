@@ -23,7 +23,7 @@ import polars as pl
 from pipeline.core import doctor, geo, paths
 from pipeline.core.campaign import Campaign
 from pipeline.core.flightlog import DROP_REASONS
-from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.io import begin_output, commit_output, write_json, write_parquet
 from pipeline.core.progress import progress
 from pipeline.core.radar_layouts import POWER_KINDS
 from pipeline.core.radar_mcap import (
@@ -181,8 +181,9 @@ def run_ingest(
     exam = doctor.preflight(campaign_dir)  # a bad campaign fails here, with the doctor's message
     campaign: Campaign = exam.campaign
     mcaps = sorted((campaign_dir / "radar").glob("*.mcap"))
-    points_dir = reset_dir(out_root / paths.INGEST_POINTS)
-    poses_dir = reset_dir(out_root / paths.INGEST_POSES)
+    # Written beside their final names, renamed into place once complete (core.io).
+    points_dir = begin_output(out_root / paths.INGEST_POINTS)
+    poses_dir = begin_output(out_root / paths.INGEST_POSES)
     warnings = [f.line() for f in exam.warnings]
 
     report: dict = {
@@ -230,6 +231,8 @@ def run_ingest(
         else []
     )
     report["undeclared_log_folders_ignored"] = undeclared
+    commit_output(out_root / paths.INGEST_POINTS, "ingest")
+    commit_output(out_root / paths.INGEST_POSES, "ingest")
 
     recs = report["recordings"].values()
     report["totals"] = {

@@ -10,11 +10,11 @@ import datetime as dt
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from pipeline.core.geo import enu_to_geodetic
-from pipeline.core.io import reset_dir, write_json
+from pipeline.core.io import begin_output, commit_output, write_json
 from pipeline.core.params import SimulateParams
+from pipeline.core.progress import progress as progress_lines
 from pipeline.core.schema import CLASS_NAMES
 from pipeline.core.simulator import scenario as sc
 from pipeline.core.simulator import writers
@@ -348,7 +348,10 @@ def campaign_dict(p: SimulateParams) -> dict:
 
 def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     plans = check_params(p)
-    out = reset_dir(out)
+    final = out
+    # Written beside its final name, renamed into place once complete (core.io). No manifest:
+    # the campaign folder follows DATA_FORMATS.md byte for byte, as a real campaign does.
+    out = begin_output(final)
     for d in ("radar", "flightlogs/host", "flightlogs/m300", "labels", "regions", "truth"):
         (out / d).mkdir(parents=True, exist_ok=True)
     origin = sc.GROUND_STATION
@@ -358,7 +361,7 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     start_ns = _utc_ns(CAMPAIGN_START) + 370_000_000
     recs = []
     samples = {"m300": ([], []), "mini": ([], [])}
-    for i, plan in enumerate(tqdm(plans, desc="simulate", unit="rec", disable=not progress)):
+    for i, plan in enumerate(progress_lines(plans, desc="simulate", unit="rec", enabled=progress)):
         smp, rec = simulate_recording(plan, i, p, model, start_ns, out, origin)
         recs.append(rec)
         for c, (r, pw) in smp.items():
@@ -387,4 +390,5 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
             report["range_p99_m"][c] = float(np.percentile(r, 99))
             report["median_power_db"][c] = float(np.median(pw))
     write_json(report, out / "simulation.json")
+    commit_output(final, "simulate", manifest=False)
     return report

@@ -1,0 +1,170 @@
+"""DVC-level reliability (issue 17) on a copy of the tiny end-to-end repository: a bad
+params.yaml stops `dvc repro` before any stage's outputs are removed."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+from _e2e import REPRO_TIMEOUT_S, SRC, TINY_PARAMS, dvc, run, set_params, source_files
+
+pytestmark = pytest.mark.slow
+
+
+# The tiny profile with the shortest training: what matters here is that every output exists.
+QUICK_PARAMS = {
+    **TINY_PARAMS,
+    ("train", "max_epochs"): 1,
+    ("train", "patience"): 1,
+    ("baselines", "random_forest", "n_estimators"): 3,
+    ("baselines", "xgboost", "n_estimators"): 3,
+}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> Path:
+    """A git copy of the repository with every output built (`dvc repro`, committed).
+
+    RADAR_RELIABILITY_REPO=<a repo this fixture built before> reuses it (tests copy it)."""
+    import os
+
+    reuse = os.environ.get("RADAR_RELIABILITY_REPO")
+    if reuse:
+        return Path(reuse)
+    root = tmp_path_factory.mktemp("reliability") / "repo"
+    root.mkdir()
+    for f in source_files():
+        dst = root / f
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(SRC / f, dst)
+    set_params(root / "params.yaml", QUICK_PARAMS)
+    run(["git", "init", "-q", "-b", "main"], root)
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "-m", "tiny profile"], root)
+    dvc("repro", cwd=root, timeout=REPRO_TIMEOUT_S)
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "-m", "dvc repro"], root)
+    return root
+
+
+@pytest.fixture()
+def repo(built, tmp_path) -> Path:
+    """A private copy (git, DVC cache and every output) that a test may break."""
+    dst = tmp_path / "repo"
+    shutil.copytree(built, dst, symlinks=True)
+    return dst
+
+
+def _digest(folder: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+def _edit(root: Path, edit) -> None:
+    path = root / "params.yaml"
+    params = yaml.safe_load(path.read_text())
+    edit(params)
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+@pytest.mark.parametrize(
+    "edit, keeps, message",
+    [
+        (lambda p: p["train"].update(lerning_rate=0.01), ["models", "dvclive"], "lerning_rate"),
+        (lambda p: p["split"].update(val_fraction=1.5), ["processed/oversample"], "val_fraction"),
+        (lambda p: p.update(trian={"max_epochs": 1}), ["models", "dvclive"], "trian"),
+        (
+            lambda p: p["evaluate"].update(bev_recording="no_such_recording"),
+            ["models", "reports/pointnet"],
+            "no_such_recording",
+        ),
+    ],
+    ids=["train-typo", "val-fraction", "top-level-typo", "bev-recording"],
+)
+def test_bad_params_stop_repro_before_outputs_are_removed(repo, edit, keeps, message):
+    before = {k: _digest(repo / k) for k in keeps}
+    assert all(before.values())
+    _edit(repo, edit)
+    proc = dvc("repro", cwd=repo, check=False)
+    log = proc.stdout + proc.stderr
+    assert proc.returncode != 0, log
+    assert message in log
+    for k in keeps:
+        assert _digest(repo / k) == before[k], f"{k} changed:\n{log[-3000:]}"
+
+
+def test_valid_params_change_reruns_only_what_depends_on_them(repo):
+    _edit(repo, lambda p: p["evaluate"].update(range_min_support=21))
+    proc = dvc("repro", "--dry", cwd=repo)
+    ran = {
+        line.split("'")[1] for line in proc.stdout.splitlines() if line.startswith("Running stage")
+    }
+    assert "evaluate" in ran and "train" not in ran and "simulate" not in ran, proc.stdout
+
+
+_KILL_MERGE = """
+import os, signal, sys
+import pipeline.merge_labels as m
+real, n = m.write_parquet, [0]
+def write_then_die(df, path):
+    if n[0] == 1:  # after the first recording's file (the tiny campaign has 2)
+        os.kill(os.getpid(), signal.SIGKILL)  # no cleanup: what a kill -9 or an OOM does
+    n[0] += 1
+    real(df, path)
+m.write_parquet = write_then_die
+m.main([])
+"""
+
+
+def _python(repo: Path, code: str):
+    import subprocess
+    import sys
+
+    from _e2e import env
+
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=repo, env=env(), capture_output=True, text=True
+    )
+
+
+def test_killed_merge_labels_leaves_the_old_output_or_none(repo):
+    out = repo / "processed/labeled/points"
+    before = _digest(out)
+    assert len(before) >= 3  # 2 recordings + _manifest.json
+    # 1. With an old output: the kill leaves it complete and untouched.
+    proc = _python(repo, _KILL_MERGE)
+    assert proc.returncode == -9, proc.stderr
+    assert _digest(out) == before
+    assert (out.parent / ".points.tmp").is_dir()  # the killed run's temporary sibling
+    # 2. Without one (a first run): the kill leaves none, and split refuses naming the stage.
+    shutil.rmtree(out)
+    proc = _python(repo, _KILL_MERGE)
+    assert proc.returncode == -9, proc.stderr
+    assert not out.exists()
+    proc = _python(repo, "import pipeline.split as s; s.main()")
+    assert proc.returncode != 0
+    assert "processed/labeled/points" in proc.stderr and "merge_labels" in proc.stderr
+    # 3. DVC recovers without --force; the stray sibling is ignored.
+    dvc("checkout", cwd=repo)
+    assert _digest(out) == before
+    assert "up to date" in dvc("status", cwd=repo).stdout.lower()
+
+
+def test_a_partial_folder_without_manifest_is_refused(repo):
+    """What the pre-manifest writer left after a kill: some of the files and no manifest."""
+    out = repo / "processed/labeled/points"
+    files = sorted(p for p in out.iterdir() if p.suffix == ".parquet")
+    (out / "_manifest.json").unlink()
+    for f in files[1:]:
+        f.unlink()
+    proc = _python(repo, "import pipeline.split as s; s.main()")
+    assert proc.returncode != 0
+    assert "incomplete output" in proc.stderr and "`merge_labels` stage" in proc.stderr
+    dvc("checkout", cwd=repo)  # no --force needed
+    assert (out / "_manifest.json").is_file()
