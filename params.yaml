@@ -24,6 +24,7 @@ label_gps:
 label_region: {}
 merge_labels:
   precedence:
+  - manual_box
   - manual
   - auto_gps
   - region

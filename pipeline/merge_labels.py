@@ -1,9 +1,12 @@
 """Stage `merge_labels`: one final label per ingested return.
 
 Sources: ``manual`` (``<campaign>/labels/<recording>.csv``, validated per the contract),
-``auto_gps`` (label_gps) and ``region`` (label_region); ``merge_labels.precedence`` says
-which wins; a return no source labels keeps the default class ``ground`` with source
-``default``. A source left out of the precedence list is not used (its labels are counted).
+``manual_box`` (``<campaign>/labels/<recording>.boxes.yaml``, pipeline/core/boxes.py: every
+return inside a box during its interval; per-box counts in dataset.json, a box labelling
+nothing is a warning), ``auto_gps`` (label_gps) and ``region`` (label_region);
+``merge_labels.precedence`` says which wins; a return no source labels keeps the default
+class ``ground`` with source ``default``. A source left out of the precedence list is not
+used (its labels are counted).
 Two sources disagreeing on a return is a conflict, counted per pair of sources.
 
 Every table is matched to the ingested returns through ``KeyIndex`` (row numbers by binary
@@ -25,6 +28,7 @@ import numpy as np
 import polars as pl
 
 from pipeline.core import label_report
+from pipeline.core.boxes import box_labels, load_campaign_boxes
 from pipeline.core.cli import stage_args
 from pipeline.core.io import read_table, reset_dir, write_json, write_parquet, write_text
 from pipeline.core.params import MergeLabelsParams, load_params
@@ -44,7 +48,7 @@ REGION_LABELS = "processed/labels/region.parquet"
 OUT_DIR = "processed/labeled/points"
 REPORT_DIR = "reports/labels"
 CARRIED = ("x", "y", "z", "doppler", "power", "range_m", "azimuth_deg", "elevation_deg")
-SOURCES = tuple(s for s in LABEL_SOURCES if s != "default")  # auto_gps, region, manual
+SOURCES = tuple(s for s in LABEL_SOURCES if s != "default")  # auto_gps, region, manual, box
 MAX_ROWS_SHOWN = 5
 
 
@@ -358,13 +362,20 @@ def main(argv: list[str] | None = None) -> None:
     campaign_dir = str(args.campaign or params.data.campaign)
     root = args.out_root
     points, index = sort_by_key(read_table(root / INGEST_POINTS, columns=[*KEY, *CARRIED]))
-    sync = read_table(root / SYNC_POINTS, columns=[*KEY, "e", "n", "u"])
+    sync = read_table(root / SYNC_POINTS, columns=[*KEY, "t_utc_ns", "e", "n", "u"])
     points = attach_positions(points, sync, index)
     manual, manual_stats = load_manual_labels(campaign_dir, index)
+    boxes, box_paths = load_campaign_boxes(campaign_dir)
+    boxed = points.filter(pl.col("recording").is_in(list(boxes)))
+    boxed = boxed.join(sync.select(*KEY, "t_utc_ns"), on=list(KEY), how="left")
+    manual_box, box_stats, box_warnings = box_labels(boxed, boxes, box_paths)
+    for w in box_warnings:
+        print(f"warning: {w}", file=sys.stderr)
     sources = {
         "auto_gps": read_table(root / GPS_LABELS),
         "region": read_table(root / REGION_LABELS),
         "manual": manual,
+        "manual_box": manual_box,
     }
     truth = load_truth(campaign_dir)
     df, merge_stats = merge_labels(points, sources, params.merge_labels, truth, index)
@@ -377,6 +388,8 @@ def main(argv: list[str] | None = None) -> None:
     dataset = label_report.dataset_summary(df)
     dataset.update(merge_stats)
     dataset["manual_files"] = manual_stats
+    dataset["manual_box_files"] = box_stats
+    dataset["warnings"] = box_warnings
     dataset["returns_without_position"] = int(df["e"].is_null().sum())
     write_json(dataset, root / REPORT_DIR / "dataset.json")
     write_text(label_report.dataset_markdown(dataset), root / REPORT_DIR / "dataset.md")

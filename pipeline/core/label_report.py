@@ -95,6 +95,21 @@ def dataset_markdown(s: dict) -> str:
         for pair, n in s["conflicts"].items():
             lines.append(f"| {pair.replace('|', ' vs ')} | {n} | {s['agreements'][pair]} |")
         lines += ["", f"Precedence: {', '.join(s['precedence'])} (then the default class)."]
+    if s.get("manual_box_files"):
+        lines += [
+            "",
+            "## Manual boxes (labels/<recording>.boxes.yaml)",
+            "",
+            "| recording | box | class | frame | returns labelled | inside | overridden |",
+            "|---|---:|---|---|---:|---:|---:|",
+        ]
+        for rec, f in s["manual_box_files"].items():
+            for b in f["boxes"]:
+                lines.append(
+                    f"| {rec} | {b['box']} | {b['class']} | {b['frame']} | {b['returns']} | "
+                    f"{b['inside']} | {b['overridden']} |"
+                )
+        lines += ["", *[f"Warning: {w}" for w in s.get("warnings", [])]]
     if s.get("returns_without_position") is not None:
         lines += [
             "",

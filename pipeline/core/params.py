@@ -72,7 +72,8 @@ class LabelRegionParams(_Section):
 
 
 class MergeLabelsParams(_Section):
-    precedence: list[str] = ["manual", "auto_gps", "region"]
+    # manual_box first: boxes are the reviewer's corrections (README "Reviewing labels").
+    precedence: list[str] = ["manual_box", "manual", "auto_gps", "region"]
 
     @field_validator("precedence")
     @classmethod

@@ -39,7 +39,8 @@ def class_rgb(name: str) -> tuple[int, int, int]:
 
 
 # Label sources, in the order they are reported.
-LABEL_SOURCES: tuple[str, ...] = ("default", "auto_gps", "region", "manual")
+# `manual_box`: labels/<recording>.boxes.yaml (pipeline/core/boxes.py).
+LABEL_SOURCES: tuple[str, ...] = ("default", "auto_gps", "region", "manual", "manual_box")
 
 # The key that identifies every point from ingest to report.
 KEY: tuple[str, ...] = ("recording", "stamp_ns", "point")
