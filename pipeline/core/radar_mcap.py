@@ -405,23 +405,35 @@ def pointcloud2_message(
     frame_id: str = "radar",
     extra_fields: tuple[tuple[str, int, int], ...] = (),
 ) -> dict:
-    """A PointCloud2 message dict for mcap_ros2.writer from float32 columns (tests, simulators).
+    """A PointCloud2 message dict for the CDR encoder (mcap_ros2) from columns.
 
-    ``offsets`` defaults to packed float32 fields in the order given; ``point_step`` defaults
-    to the packed size. ``extra_fields`` are (name, offset, datatype) declared but left zero.
+    Floating-point columns are written as FLOAT32; integer columns (uint8, uint32, ...) keep
+    their type. ``offsets`` defaults to the columns packed in the order given, each aligned to
+    its size; ``point_step`` defaults to that size rounded up to 4 bytes. ``extra_fields`` are
+    (name, offset, datatype) declared but left zero.
     """
     names = list(points)
     n = len(next(iter(points.values()))) if points else 0
+    fmt = {}
+    for nm in names:
+        kind = np.asarray(points[nm]).dtype
+        fmt[nm] = "<f4" if kind.kind == "f" else "<" + kind.str[1:]
     if offsets is None:
-        offsets = {nm: 4 * i for i, nm in enumerate(names)}
-    size = max([offsets[nm] + 4 for nm in names] + [o + 8 for _, o, _ in extra_fields] + [0])
-    step = point_step or size
+        offsets, pos = {}, 0
+        for nm in names:
+            size = np.dtype(fmt[nm]).itemsize
+            pos += -pos % size
+            offsets[nm] = pos
+            pos += size
+    ends = [offsets[nm] + np.dtype(fmt[nm]).itemsize for nm in names]
+    size = max(ends + [o + 8 for _, o, _ in extra_fields] + [0])
+    step = point_step or size + (-size % 4)
     rec = np.zeros(
         n,
         dtype=np.dtype(
             {
                 "names": names,
-                "formats": ["<f4"] * len(names),
+                "formats": [fmt[nm] for nm in names],
                 "offsets": [offsets[nm] for nm in names],
                 "itemsize": step,
             }
@@ -429,7 +441,11 @@ def pointcloud2_message(
     )
     for nm in names:
         rec[nm] = points[nm]
-    fields = [{"name": nm, "offset": offsets[nm], "datatype": 7, "count": 1} for nm in names]
+    datatype = {v: k for k, v in _POINTFIELD_DTYPES.items()}
+    fields = [
+        {"name": nm, "offset": offsets[nm], "datatype": datatype[fmt[nm][1:]], "count": 1}
+        for nm in names
+    ]
     fields += [{"name": nm, "offset": o, "datatype": dt, "count": 1} for nm, o, dt in extra_fields]
     fields.sort(key=lambda f: f["offset"])
     return {
