@@ -64,8 +64,25 @@ def test_every_return_once_precedence_and_conflicts():
     assert got[("a", 100, 0)] == (2, "region")
     assert got[("a", 200, 1)] == (0, "default")
     assert got[("b", 100, 1)] == (1, "manual")
-    assert stats["conflicts"] == {"auto_gps|region": 1, "auto_gps|manual": 1, "region|manual": 1}
+    assert stats["conflicts"] == {
+        "auto_gps|region": 1,
+        "auto_gps|manual": 1,
+        "region|manual": 1,
+        "auto_gps|manual_box": 0,
+        "region|manual_box": 0,
+        "manual|manual_box": 0,
+    }
     assert stats["agreements"]["auto_gps|manual"] == 1
+
+    # a box (manual_box) beats the per-point manual label by default
+    boxed = labels([("a", 0, 1, 4)])
+    df_b, stats_b = merge_labels(
+        pts, {"auto_gps": gps, "manual": manual, "manual_box": boxed}, MergeLabelsParams()
+    )
+    got_b = dict(zip(zip(df_b["recording"], df_b["stamp_ns"], df_b["point"]), df_b["label"]))
+    assert got_b[("a", 0, 1)] == 4 and stats_b["conflicts"]["manual|manual_box"] == 1
+    src_b = df_b.filter((pl.col("recording") == "a") & (pl.col("stamp_ns") == 0))
+    assert src_b["label_source"].to_list() == ["auto_gps", "manual_box"]
 
     # region before auto_gps; manual left out -> not used, its labels counted
     df2, stats2 = merge_labels(
@@ -75,7 +92,7 @@ def test_every_return_once_precedence_and_conflicts():
     )
     got2 = dict(zip(zip(df2["recording"], df2["stamp_ns"], df2["point"]), df2["label"]))
     assert got2[("a", 0, 1)] == 2 and got2[("b", 100, 1)] == 1
-    assert stats2["labels_of_unused_sources"] == {"manual": 2}
+    assert stats2["labels_of_unused_sources"] == {"manual": 2, "manual_box": 0}
 
 
 def test_dataset_and_quality_reports():
@@ -97,7 +114,13 @@ def test_dataset_and_quality_reports():
     assert ds["total"]["returns"] == 12
     assert ds["total"]["classes"]["m300"] == {"id": 1, "returns": 2, "percent": 16.67}
     assert ds["recordings"]["b"]["classes"]["ground"]["returns"] == 6
-    assert ds["label_sources"] == {"default": 10, "auto_gps": 2, "region": 0, "manual": 0}
+    assert ds["label_sources"] == {
+        "default": 10,
+        "auto_gps": 2,
+        "region": 0,
+        "manual": 0,
+        "manual_box": 0,
+    }
     md = label_report.dataset_markdown({**ds, **stats})
     assert "| DJI M300 RTK | 1 | 2 | 16.67 |" in md and "| b | 6 | 6 (100.0 %) |" in md
     q = label_report.quality_summary(df)
