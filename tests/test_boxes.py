@@ -206,5 +206,7 @@ def test_merge_labels_box_file_errors_and_warnings(tiny_run, tmp_path, capsys):
     ds = json.loads((run.root / "reports/labels/dataset.json").read_text())
     assert ds["warnings"] and ds["manual_box_files"]["tiny02_circuit"]["labelled"] == 0
     f.write_text("- class: mini\n  frame: enu\n")
-    with pytest.raises(B.BoxFileError, match=f"{f}: box 0: missing key"):
+    with pytest.raises(SystemExit) as exc:  # the stage CLI: one line naming file and box
         run.stage("merge_labels")
+    assert exc.value.code == 2
+    assert f"{f}: box 0: missing key(s) ['t_start'" in capsys.readouterr().err
