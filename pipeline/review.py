@@ -31,6 +31,7 @@ from pipeline.core.campaign import CampaignError
 from pipeline.core.io import write_json
 from pipeline.core.model_io import ModelDirError
 from pipeline.core.params import ParamsError, load_params
+from pipeline.core.regions import RegionError
 
 
 def _predict(points: pl.DataFrame, recording: str, model_dir: str) -> tuple[pl.DataFrame, str]:
@@ -123,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
         CampaignError,
         ModelDirError,
         ParamsError,
+        RegionError,
         FileNotFoundError,
     ) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -44,6 +44,7 @@ from pipeline.core import geo
 from pipeline.core.boxes import Box
 from pipeline.core.campaign import Campaign
 from pipeline.core.radar_mcap import POINTCLOUD2, pointcloud2_message
+from pipeline.core.regions import Region
 from pipeline.core.schema import (
     CLASS_COLOURS,
     CLASS_IDS,
@@ -85,7 +86,7 @@ class ReviewInputs:
     gps: pl.DataFrame | None = None  # key + label (auto_gps)
     poses: pl.DataFrame | None = None  # processed/ingest/poses (log clock)
     offsets_s: dict[str, float] = field(default_factory=dict)  # drone -> applied offset
-    regions: list[dict] = field(default_factory=list)  # GeoJSON features
+    regions: list[Region] = field(default_factory=list)  # pipeline.core.regions
     boxes: list[Box] = field(default_factory=list)
     model_name: str | None = None
 
@@ -279,56 +280,72 @@ def _entity(t_ns: int, frame: str, eid: str, **prims) -> dict:
     return e
 
 
-def region_entities(features: list[dict], campaign: Campaign, t_ns: int) -> list[dict]:
-    """Each region polygon as a LINE_LOOP at its min and max height plus vertical edges."""
+def region_entities(regions: list[Region], campaign: Campaign, t_ns: int) -> list[dict]:
+    """Each region (pipeline.core.regions) as LINE_LOOPs at its min and max height (relative
+    to the ground station, as label_region tests them) plus vertical edges, and its name."""
     origin = campaign.ground_station.origin
     ident = fx.pose((0, 0, 0), (0, 0, 0, 1))
     out = []
-    for i, f in enumerate(features):
-        props = f.get("properties") or {}
-        geom = f.get("geometry") or {}
-        if geom.get("type") != "Polygon":
-            continue
-        ring = np.asarray(geom["coordinates"][0], np.float64)
-        e, n, _ = geo.geodetic_to_enu(ring[:, 1], ring[:, 0], np.full(len(ring), origin[2]), origin)
-        lo = float(props.get("min_height_m", 0.0))
-        hi = float(props.get("max_height_m", lo))
-        label = props.get("label", "ground")
-        c = fx.colour(class_rgb(label) if label in CLASS_IDS else (255, 255, 255))
-        loops = [[{"x": float(a), "y": float(b), "z": z} for a, b in zip(e, n)] for z in (lo, hi)]
-        verticals = [
-            p for a, b in zip(e, n) for p in ({"x": a, "y": b, "z": lo}, {"x": a, "y": b, "z": hi})
-        ]
-        lines = [
-            {
-                "type": t,
-                "pose": ident,
-                "thickness": 2.0,
-                "scale_invariant": True,
-                "points": pts,
-                "color": c,
-                "colors": [],
-                "indices": [],
-            }
-            for t, pts in (
-                (1, loops[0]),
-                (1, loops[1]),
-                (2, [{k: float(v) for k, v in p.items()} for p in verticals]),
+    for reg in regions:
+        polys = getattr(reg.polygon, "geoms", [reg.polygon])
+        c = fx.colour(tuple(int(v) for v in CLASS_RGB[reg.label]))
+        lo, hi = float(reg.min_height_m), float(reg.max_height_m)
+        lines, first = [], None
+        for poly in polys:
+            ring = np.asarray(poly.exterior.coords, np.float64)
+            e, n, _ = geo.geodetic_to_enu(
+                ring[:, 1], ring[:, 0], np.full(len(ring), origin[2]), origin
             )
-        ]
-        name = str(props.get("name", f"region-{i}"))
-        texts = [
-            {
-                "pose": fx.pose((float(e[0]), float(n[0]), hi), (0, 0, 0, 1)),
-                "billboard": True,
-                "font_size": 14.0,
-                "scale_invariant": True,
-                "color": c,
-                "text": f"{name} ({label})",
-            }
-        ]
-        out.append(_entity(t_ns, MAP, f"region/{name}", lines=lines, texts=texts))
+            first = first or (float(e[0]), float(n[0]))
+            loops = [
+                [{"x": float(a), "y": float(b), "z": z} for a, b in zip(e, n)] for z in (lo, hi)
+            ]
+            verticals = [
+                {"x": float(a), "y": float(b), "z": z} for a, b in zip(e, n) for z in (lo, hi)
+            ]
+            lines += [
+                {
+                    "type": kind,
+                    "pose": ident,
+                    "thickness": 2.0,
+                    "scale_invariant": True,
+                    "points": pts,
+                    "color": c,
+                    "colors": [],
+                    "indices": [],
+                }
+                for kind, pts in ((1, loops[0]), (1, loops[1]), (2, verticals))
+            ]
+        text = {
+            "pose": fx.pose((*first, hi), (0, 0, 0, 1)),
+            "billboard": True,
+            "font_size": 14.0,
+            "scale_invariant": True,
+            "color": c,
+            "text": f"{reg.source} ({CLASS_NAMES[reg.label]})",
+        }
+        out.append(_entity(t_ns, MAP, f"region/{reg.source}", lines=lines, texts=[text]))
     return out
+
+
+def regions_geojson(regions: list[Region]) -> str:
+    """The regions as one GeoJSON FeatureCollection (lon/lat) for the Map panel."""
+    import shapely
+
+    feats = [
+        {
+            "type": "Feature",
+            "geometry": json.loads(shapely.to_geojson(reg.polygon)),
+            "properties": {
+                "name": reg.source,
+                "label": CLASS_NAMES[reg.label],
+                "min_height_m": reg.min_height_m,
+                "max_height_m": reg.max_height_m,
+            },
+        }
+        for reg in regions
+    ]
+    return json.dumps({"type": "FeatureCollection", "features": feats}, sort_keys=True)
 
 
 def box_entity(box: Box, t0_ns: int) -> tuple[int, dict]:
@@ -441,8 +458,7 @@ def write_review(
             "/review/regions",
             {"deletions": [], "entities": region_entities(inp.regions, inp.campaign, t0)},
         )
-        fc = {"type": "FeatureCollection", "features": inp.regions}
-        add(t0, "/review/regions_geojson", {"geojson": json.dumps(fc, sort_keys=True)})
+        add(t0, "/review/regions_geojson", {"geojson": regions_geojson(inp.regions)})
     for box in inp.boxes:
         if box.t_end_ns >= t0 and box.t_start_ns <= t1:
             t, msg = box_entity(box, t0)
@@ -688,6 +704,7 @@ def load_inputs(
     from pipeline.core.boxes import box_files, load_boxes
     from pipeline.core.campaign import load_campaign
     from pipeline.core.io import read_table
+    from pipeline.core.regions import load_regions
 
     recording_path, root, campaign_dir = Path(recording_path), Path(root), Path(campaign_dir)
     if not recording_path.is_file():
@@ -728,16 +745,7 @@ def load_inputs(
     if (root / SYNC_REPORT).is_file():
         applied = json.loads((root / SYNC_REPORT).read_text()).get("offsets", {})
         offsets.update({d: float(o["applied_s"]) for d, o in applied.items() if "applied_s" in o})
-    regions = []
-    for f in sorted((campaign_dir / "regions").glob("*.geojson")):
-        try:
-            doc = json.loads(f.read_text())
-        except json.JSONDecodeError as exc:
-            raise ReviewInputError(f"{f}: not valid JSON: {exc}") from None
-        regions += [
-            dict(feat, properties={**(feat.get("properties") or {}), "file": f.name})
-            for feat in doc.get("features", [])
-        ]
+    regions = load_regions(campaign_dir)
     boxes = []
     bf = box_files(campaign_dir).get(rec)
     if bf is not None:
