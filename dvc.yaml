@@ -123,6 +123,7 @@ stages:
     deps:
       - pipeline/merge_labels.py
       - pipeline/core/label_report.py
+      - pipeline/core/boxes.py
       - processed/ingest/points
       - processed/sync/points
       - processed/labels/gps.parquet
