@@ -151,6 +151,9 @@ def review_queue(
 ) -> pl.DataFrame:
     """Time intervals ranked by disagreement (most first), only those with any.
 
+    Intervals are ``interval_s`` long and start on multiples of it in UTC; ``t_start_s``
+    counts from the first interval's start.
+
     Counts per interval: ``label_vs_model`` (final label != prediction), ``gps_vs_model``
     (the GPS labeller and the model disagree about a GPS-labelled class: GPS labels it and the
     model says otherwise, or the model says it and GPS does not), ``low_confidence``
@@ -159,8 +162,8 @@ def review_queue(
     n = len(t_utc_ns)
     if n == 0:
         return pl.DataFrame()
-    t0 = int(t_utc_ns.min())
     step = int(round(interval_s * NS))
+    t0 = int(t_utc_ns.min()) // step * step  # intervals start on multiples of interval_s (UTC)
     b = (t_utc_ns - t0) // step
     nb = int(b.max()) + 1
     label, pred, truth, gps = r["label"], r["pred"], r["truth"], r["gps"]
