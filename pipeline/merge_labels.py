@@ -4,8 +4,9 @@ Sources: ``manual`` (``<campaign>/labels/<recording>.csv``), ``manual_box``
 (``<campaign>/labels/<recording>.boxes.yaml``, pipeline.core.boxes: every return inside a box
 during its interval; per-box counts in dataset.json, a box labelling nothing is a warning),
 ``auto_gps`` (label_gps) and ``region`` (label_region); ``merge_labels.precedence`` says which
-wins; a return no source labels keeps the default class ``ground`` (source ``default``). Two sources disagreeing on a
-return is a conflict, counted per pair of sources. The work is pipeline.core.merge.
+wins; a return no source labels keeps the default class ``ground`` (source ``default``). Two
+sources disagreeing on a return is a conflict, counted per pair of sources. The work is
+pipeline.core.merge.
 
 Outputs: processed/labeled/points/<recording>.parquet (every ingested return once, sorted by
 key), reports/labels/dataset.{md,json} and, where ``<campaign>/truth/`` exists,
