@@ -253,6 +253,44 @@ def test_cli_with_a_model_and_clear_errors(tiny_run, tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     assert s["messages"]["/review/predictions"] == s["frames"]
     assert s["messages"]["/review/rates/predictions"] > 0
+    # --model classifies exactly as pipeline.predict does: same labels as its Parquet.
+    import pipeline.predict as P
+
+    pq = tmp_path / "pred.parquet"
+    assert (
+        P.main(
+            [
+                args[0],
+                "--model",
+                str(model),
+                "--out",
+                str(tmp_path / "p.mcap"),
+                "--parquet",
+                str(pq),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    capsys.readouterr()
+    via_parquet = tmp_path / "via_parquet.mcap"
+    rc = R.main(
+        [
+            args[0],
+            "--out",
+            str(via_parquet),
+            *common,
+            "--predictions",
+            str(pq),
+            "--queue-dir",
+            str(tmp_path / "q2"),
+        ]
+    )
+    assert rc == 0
+    capsys.readouterr()
+    a = [bytes(m.data) for _, m in read_back(out)[2]["/review/predictions"]]
+    b = [bytes(m.data) for _, m in read_back(via_parquet)[2]["/review/predictions"]]
+    assert a == b
     # No pipeline outputs under --root: one line naming the missing table.
     rc = R.main([*args, "--campaign", str(tiny_run.campaign), "--root", str(tmp_path / "none")])
     assert rc == 2

@@ -250,6 +250,7 @@ def layout(
     map_center: tuple[float, float],
     plot_series: list[tuple[str, str, str]],
     camera_distance_m: float = 150.0,
+    map_colours: dict[str, str] | None = None,
 ) -> dict:
     """A three-panel layout: 3D (left), Map over a Plot (right).
 
@@ -294,7 +295,7 @@ def layout(
         "layer": "map",
         "disabledTopics": [],
         "followTopic": "",
-        "topicColors": {},
+        "topicColors": dict(map_colours or {}),
         "topicConfig": {t: {"visible": True} for t in map_topics},
     }
     plot = {

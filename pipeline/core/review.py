@@ -676,7 +676,14 @@ def review_layout(summary: dict, campaign: Campaign, has_pred: bool, has_truth: 
     map_topics = [f"/gps/{d}" for d in summary["gps_drones"]]
     if "/review/regions_geojson" in topics:
         map_topics.append("/review/regions_geojson")
-    return fx.layout(three_d, BODY, map_topics, (gs.lat_deg, gs.lon_deg), series)
+    classes = {d: spec.class_ for d, spec in campaign.targets.items()}
+    colours = {
+        f"/gps/{d}": CLASS_COLOURS[classes[d]] if classes.get(d) else "#ffffff"
+        for d in summary["gps_drones"]
+    }
+    return fx.layout(
+        three_d, BODY, map_topics, (gs.lat_deg, gs.lon_deg), series, map_colours=colours
+    )
 
 
 # --------------------------------------------------------------------------------------
