@@ -12,8 +12,8 @@ a plot of returns per second by class) and the review queue
 It reads the pipeline's outputs for the recording under ``--root`` (processed/labeled/points,
 processed/sync/points, processed/labels/gps.parquet, processed/ingest/poses): run
 ``dvc repro merge_labels`` first. Predictions: ``--model`` classifies the returns with the
-trained model (pipeline.core.model_io.load_model and predict's packing), or ``--predictions``
-reads the Parquet ``pipeline.predict`` wrote.
+trained model (pipeline.core.model_io.load_model, pipeline.core.inference's packing), or
+``--predictions`` reads the Parquet ``pipeline.predict`` wrote.
 """
 
 from __future__ import annotations
@@ -35,12 +35,10 @@ from pipeline.core.regions import RegionError
 
 
 def _predict(points: pl.DataFrame, recording: str, model_dir: str) -> tuple[pl.DataFrame, str]:
-    """Classify the recording's returns with a trained model, packed exactly as predict does."""
+    """Classify the recording's returns with a trained model, packed exactly as predict does
+    (pipeline.core.inference.predict_returns: the window stage's packing and seeds)."""
+    from pipeline.core.inference import predict_returns
     from pipeline.core.model_io import load_model
-
-    # predict's packing (pipeline/predict.py) is moving into core (issue 12); until then
-    # this is the one call into it, so nothing of it is copied here.
-    from pipeline.predict import predict_returns
 
     model = load_model(Path(model_dir))
     feats = points.select("recording", "stamp_ns", "point", *model.features)

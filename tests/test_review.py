@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+from conftest import save_pointnet_dir
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -238,8 +239,6 @@ def test_same_inputs_same_bytes(tiny_run, written, tmp_path):
 
 
 def test_cli_with_a_model_and_clear_errors(tiny_run, tmp_path, capsys):
-    from test_predict import save_pointnet_dir
-
     from pipeline.core.schema import FEATURES
 
     model = save_pointnet_dir(tmp_path / "models" / "m", "no_tnet", [20, 20, 10, 40, 5], 64)
