@@ -149,6 +149,7 @@ stages:
   merge_labels:
     cmd: python -m pipeline.merge_labels
     deps:
+      - pipeline/core/boxes.py
       - pipeline/core/cli.py
       - pipeline/core/io.py
       - pipeline/core/label_report.py
