@@ -73,7 +73,7 @@ def run(
     lay = review.review_layout(summary, inp.campaign, inp.predictions is not None, has_truth)
     layout_path = out.with_suffix(".layout.json")
     write_json(lay, layout_path)
-    qdir = Path(queue_dir) if queue_dir is not None else Path(root) / "reports" / "review"
+    qdir = Path(queue_dir) if queue_dir is not None else Path(root) / review.REVIEW_DIR
     md, csv, n_intervals = review.write_queue(inp, qdir, threshold, interval_s)
     return {
         **summary,

@@ -40,7 +40,7 @@ import numpy as np
 import polars as pl
 
 from pipeline.core import foxglove as fx
-from pipeline.core import geo
+from pipeline.core import geo, paths
 from pipeline.core.boxes import Box
 from pipeline.core.campaign import Campaign
 from pipeline.core.radar_mcap import POINTCLOUD2, pointcloud2_message
@@ -690,11 +690,12 @@ def review_layout(summary: dict, campaign: Campaign, has_pred: bool, has_truth: 
 # Inputs from a pipeline run
 # --------------------------------------------------------------------------------------
 
-LABELED = "processed/labeled/points"
-SYNC = "processed/sync/points"
-GPS_LABELS = "processed/labels/gps.parquet"
-POSES = "processed/ingest/poses"
-SYNC_REPORT = "reports/data/sync.json"
+LABELED = paths.LABELED_POINTS
+SYNC = paths.SYNC_POINTS
+GPS_LABELS = paths.GPS_LABELS
+POSES = paths.INGEST_POSES
+SYNC_REPORT = paths.SYNC_REPORT
+REVIEW_DIR = "reports/review"  # the review queue (not a DVC output)
 HOST_COLUMNS = ("host_e", "host_n", "host_u", "host_yaw_deg", "host_pitch_deg", "host_roll_deg")
 
 
