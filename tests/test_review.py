@@ -108,6 +108,7 @@ def test_round_trip_tf_colours_counts(tiny_run, written):
     )
     frames = lab["stamp_ns"].unique(maintain_order=True)
     assert len(msgs["/review/labels"]) == len(frames) == summary["frames"]
+    assert summary["frames_in_file"] >= summary["frames"]  # empty frames carry no returns
 
     # TF tree map -> body -> radar resolves; it puts each return where sync put it.
     ((_, static),) = msgs["/tf_static"]
@@ -295,5 +296,9 @@ def test_cli_with_a_model_and_clear_errors(tiny_run, tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert "processed/labeled/points/tiny02_circuit.parquet: missing" in err
+    bad = tmp_path / "tiny02_circuit.mcap"
+    bad.write_bytes(b"not an mcap")
+    rc = R.main([str(bad), "--out", str(out), *common])
+    assert rc == 2 and f"{bad}: not a readable MCAP" in capsys.readouterr().err
     rc = R.main([*args, *common, "--model", str(tmp_path)])
     assert rc == 2 and "not a model directory" in capsys.readouterr().err

@@ -89,6 +89,7 @@ class ReviewInputs:
     regions: list[Region] = field(default_factory=list)  # pipeline.core.regions
     boxes: list[Box] = field(default_factory=list)
     model_name: str | None = None
+    frames_in_file: int | None = None  # radar messages in the MCAP (empty/duplicate ones too)
 
 
 def _gather(points: pl.DataFrame, table: pl.DataFrame | None, cols: dict[str, str]):
@@ -634,6 +635,7 @@ def write_review(
     return {
         "recording": inp.recording,
         "frames": int(len(starts)),
+        "frames_in_file": inp.frames_in_file,
         "frames_without_host_pose": int((~valid).sum()),
         "returns": int(pts.height),
         "labels_per_class": {c: int((label == i).sum()) for i, c in enumerate(CLASS_NAMES)},
@@ -699,6 +701,29 @@ REVIEW_DIR = "reports/review"  # the review queue (not a DVC output)
 HOST_COLUMNS = ("host_e", "host_n", "host_u", "host_yaw_deg", "host_pitch_deg", "host_roll_deg")
 
 
+def radar_frames_in_file(path: Path, topic: str) -> int | None:
+    """Messages on the radar topic by the MCAP's summary (None without statistics); a clear
+    error for a file that is not an MCAP or has no such topic."""
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as fh:
+            summary = make_reader(fh).get_summary()
+    except Exception as exc:  # noqa: BLE001 - any reader failure: not a usable MCAP
+        raise ReviewInputError(
+            f"{path}: not a readable MCAP ({type(exc).__name__}: {exc})"
+        ) from None
+    if summary is None:
+        return None
+    chans = {c.topic: c.id for c in summary.channels.values()}
+    if topic not in chans:
+        raise ReviewInputError(
+            f"{path}: no topic {topic!r} (campaign.yaml radar.topic); topics: {sorted(chans)}"
+        )
+    stats = summary.statistics
+    return None if stats is None else int(stats.channel_message_counts.get(chans[topic], 0))
+
+
 def load_inputs(
     recording_path: str | Path,
     campaign_dir: str | Path,
@@ -722,6 +747,7 @@ def load_inputs(
         raise ReviewInputError(f"{recording_path}: no such recording file")
     rec = recording_path.stem
     campaign = load_campaign(campaign_dir)
+    frames_in_file = radar_frames_in_file(recording_path, campaign.radar.topic)
     files = {"labels": root / LABELED / f"{rec}.parquet", "sync": root / SYNC / f"{rec}.parquet"}
     for what, f in files.items():
         if not f.is_file():
@@ -775,6 +801,7 @@ def load_inputs(
         regions=regions,
         boxes=boxes,
         model_name=model_name,
+        frames_in_file=frames_in_file,
     )
 
 
