@@ -25,6 +25,7 @@ gate:
 label_region: {}
 merge_labels:
   precedence:
+  - manual_box
   - manual
   - auto_gps
   - region

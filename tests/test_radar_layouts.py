@@ -322,7 +322,9 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
         check=True,
     ).stdout.split("\0")
     for f in files:
-        if f and f.startswith(("pipeline/", "dvc.yaml", "raw/dvc.yaml", "params.yaml", "pyproject")):
+        if f and f.startswith(
+            ("pipeline/", "dvc.yaml", "raw/dvc.yaml", "params.yaml", "pyproject")
+        ):
             (repo / f).parent.mkdir(parents=True, exist_ok=True)
             (repo / f).write_bytes((REPO / f).read_bytes())
     camp, frames = _campaign(repo, "smartmicro_umrr", {"preset": "smartmicro_umrr"})
