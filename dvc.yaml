@@ -302,12 +302,14 @@ stages:
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/points.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
       - pipeline/core/windows.py
       - pipeline/window.py
       - reports/checks/inputs.json
+      - reports/data/ingest.json
       - processed/labeled/points
       - processed/split
       - processed/oversample

@@ -19,6 +19,7 @@ from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import output_dir, output_file, write_json, write_npz
 from pipeline.core.points import read_labeled_points
+from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import FEATURES
 from pipeline.core.windows import build_windows
@@ -50,6 +51,7 @@ def run(ctx: StageContext) -> None:
             scale=tuple(scaling["scale"]),
             scale_percentile=scaling["percentile"],
             fitted_on_returns=scaling["fitted_on_returns"],
+            power_kind=power_kind_of(ctx.path(paths.INGEST_REPORT)),
         )
         write_window_meta(meta, out / Path(paths.WINDOWS_META).name)
     write_json(report, ctx.path(paths.WINDOW_REPORT))

@@ -18,8 +18,9 @@ from test_radar_layouts import _recording
 from pipeline.core.campaign import CampaignError
 from pipeline.core.doctor import PLACEHOLDER, examine, scaffold
 from pipeline.core.doctor_offsets import estimate_offsets
-from pipeline.core.ingestion import power_kind_mismatch, power_kind_of, run_ingest
+from pipeline.core.ingestion import run_ingest
 from pipeline.core.params import Params
+from pipeline.core.radar_layouts import power_kind_mismatch, power_kind_of
 
 
 def _doctor(*args):

@@ -97,6 +97,7 @@ def baseline_meta(name: str, meta: WindowMeta, params: dict, counts: dict) -> di
         "features": list(FEATURES),
         "scale": [float(s) for s in meta.scale],
         "window": meta.window(),
+        "power_kind": meta.power_kind,
         "params": params,
         "training_rows": counts,
     }

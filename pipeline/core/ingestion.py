@@ -25,7 +25,6 @@ from pipeline.core.campaign import Campaign
 from pipeline.core.flightlog import DROP_REASONS
 from pipeline.core.io import begin_output, commit_output, write_json, write_parquet
 from pipeline.core.progress import progress
-from pipeline.core.radar_layouts import POWER_KINDS
 from pipeline.core.radar_mcap import (
     DEFAULT_MAX_STAMP_SKEW_S,
     RadarFileError,
@@ -257,32 +256,3 @@ def run_ingest(
     report["warnings"] = warnings
     write_json(report, out_root / paths.INGEST_REPORT)
     return report
-
-
-# ---------------------------------------------------------------- power_kind hook
-# HOOK for the lead (issue 13): the models' meta.json should carry the campaign's power_kind,
-# and predict should warn when a model meets another kind. train / train_baselines:
-#     meta["power_kind"] = power_kind_of(ctx.path(paths.INGEST_REPORT))
-# predict (after loading the model's meta and ingesting the campaign to predict on):
-#     msg = power_kind_mismatch(meta.get("power_kind"), power_kind_of(<its ingest.json>))
-#     if msg: print(f"predict: warning: {msg}")
-
-
-def power_kind_of(ingest_report: str | Path) -> str:
-    """What the power feature measures in an ingested campaign (power_db when not recorded)."""
-    import json
-
-    data = json.loads(Path(ingest_report).read_text())
-    return data.get("power_kind") or "power_db"
-
-
-def power_kind_mismatch(model_kind: str | None, data_kind: str | None) -> str | None:
-    """A warning when a model trained on one power kind is asked to predict on another."""
-    model_kind, data_kind = model_kind or "power_db", data_kind or "power_db"
-    if model_kind == data_kind:
-        return None
-    return (
-        f"the model was trained on power_kind {model_kind!r} ({POWER_KINDS[model_kind]}) but "
-        f"this campaign's power field is {data_kind!r} ({POWER_KINDS[data_kind]}): the power "
-        "feature means something else, expect worse predictions"
-    )

@@ -270,6 +270,7 @@ def save_pointnet(
                 "features": list(FEATURES),
                 "scale": [float(s) for s in meta.scale],
                 "window": meta.window(),
+                "power_kind": meta.power_kind,
                 "precision": p.precision,
                 "parameters": count_params(model),
                 **summary,

@@ -12,8 +12,10 @@ fits a layout, for the missing-field error and the campaign doctor.
 
 from __future__ import annotations
 
+import json
 import re
 from dataclasses import dataclass
+from pathlib import Path
 
 from pipeline.core.schema import RADAR_FIELD_ALIASES, RADAR_FIELDS
 
@@ -169,4 +171,24 @@ def suggest(names: list[str]) -> str:
     return (
         f"name them in campaign.yaml `radar.fields` (contract fields {list(RADAR_FIELDS)}) "
         f"or use a preset ({', '.join(PRESETS)})"
+    )
+
+
+# What a model was trained on travels with it (window meta -> model meta.json); predict warns
+# when it meets another kind.
+def power_kind_of(ingest_report: str | Path) -> str:
+    """What the power feature measures in an ingested campaign (power_db when not recorded)."""
+    data = json.loads(Path(ingest_report).read_text())
+    return data.get("power_kind") or "power_db"
+
+
+def power_kind_mismatch(model_kind: str | None, data_kind: str | None) -> str | None:
+    """A warning when a model trained on one power kind is asked to predict on another."""
+    model_kind, data_kind = model_kind or "power_db", data_kind or "power_db"
+    if model_kind == data_kind:
+        return None
+    return (
+        f"the model was trained on power_kind {model_kind!r} ({POWER_KINDS[model_kind]}) but "
+        f"this campaign's power field is {data_kind!r} ({POWER_KINDS[data_kind]}): the power "
+        "feature means something else, expect worse predictions"
     )

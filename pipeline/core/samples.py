@@ -34,6 +34,8 @@ class WindowMeta:
     scale: tuple[float, ...]  # scaled feature = raw / scale
     scale_percentile: float
     fitted_on_returns: int
+    # What the power feature measures (campaign radar.power_kind, from ingest's report).
+    power_kind: str = "power_db"
 
     def window(self) -> dict:
         """The window parameters as model directories record them."""
@@ -63,6 +65,7 @@ def load_window_meta(path: str | Path) -> WindowMeta:
             scale=tuple(float(s) for s in d["scale"]),
             scale_percentile=float(d["scale_percentile"]),
             fitted_on_returns=int(d["fitted_on_returns"]),
+            power_kind=str(d.get("power_kind", "power_db")),
         )
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a window meta file ({exc!r}; rerun `window`)") from None
