@@ -52,22 +52,56 @@ plots:
   - reports/figures
 
 stages:
+  # Runs before every other stage (each depends on its output) and fails on a bad params.yaml
+  # or campaign.yaml before DVC removes any stage's outputs. Its output never changes while
+  # the inputs are valid (pipeline/check_params.py); raw/dvc.yaml's check_params comes first.
+  check_inputs:
+    cmd: python -m pipeline.check_params
+    deps:
+      - pipeline/check_params.py
+      - pipeline/core/campaign.py
+      - pipeline/core/checks.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - reports/checks/params.json
+      - ${data.campaign}/campaign.yaml
+      - ${data.campaign}/radar
+    params:
+      - data
+      - evaluate
+    outs:
+      - reports/checks/inputs.json:
+          cache: false
+
   ingest:
     cmd: python -m pipeline.ingest
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/doctor.py
       - pipeline/core/flightlog.py
       - pipeline/core/geo.py
+      - pipeline/core/ingestion.py
       - pipeline/core/io.py
+      - pipeline/core/labels_io.py
       - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/radar_mcap.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/ingest.py
+      - reports/checks/inputs.json
       - ${data.campaign}
     params:
       - data
+      - ingest
     outs:
       - processed/ingest/points
       - processed/ingest/poses
@@ -84,10 +118,13 @@ stages:
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/core/synchronise.py
       - pipeline/sync.py
+      - reports/checks/inputs.json
       - processed/ingest/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -110,9 +147,11 @@ stages:
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/label_gps.py
+      - reports/checks/inputs.json
       - processed/sync/points
       - processed/ingest/poses
       - ${data.campaign}/campaign.yaml
@@ -131,12 +170,15 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
+      - pipeline/core/labels_io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/regions.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/label_region.py
+      - reports/checks/inputs.json
       - processed/sync/points
       - ${data.campaign}
     params:
@@ -149,15 +191,18 @@ stages:
   merge_labels:
     cmd: python -m pipeline.merge_labels
     deps:
+      - pipeline/core/boxes.py
       - pipeline/core/cli.py
       - pipeline/core/io.py
       - pipeline/core/label_report.py
+      - pipeline/core/labels_io.py
       - pipeline/core/merge.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/merge_labels.py
+      - reports/checks/inputs.json
       - processed/ingest/points
       - processed/sync/points
       - processed/labels/gps.parquet
@@ -190,8 +235,10 @@ stages:
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
+      - reports/checks/inputs.json
       - processed/labeled/points
       - processed/sync/points
       - processed/ingest/poses
@@ -216,6 +263,7 @@ stages:
       - pipeline/core/schema.py
       - pipeline/core/splitting.py
       - pipeline/split.py
+      - reports/checks/inputs.json
       - processed/labeled/points
     params:
       - split
@@ -236,6 +284,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/oversample.py
+      - reports/checks/inputs.json
       - processed/split
     params:
       - oversample
@@ -253,11 +302,14 @@ stages:
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/points.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
       - pipeline/core/windows.py
       - pipeline/window.py
+      - reports/checks/inputs.json
+      - reports/data/ingest.json
       - processed/labeled/points
       - processed/split
       - processed/oversample
@@ -280,6 +332,7 @@ stages:
       - pipeline/core/packing.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/progress.py
       - pipeline/core/registry.py
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
@@ -287,6 +340,7 @@ stages:
       - pipeline/core/train_step.py
       - pipeline/core/training.py
       - pipeline/train.py
+      - reports/checks/inputs.json
       - processed/windows
     params:
       - train
@@ -318,6 +372,7 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - reports/checks/inputs.json
       - processed/windows
     params:
       - baselines
@@ -347,6 +402,7 @@ stages:
       - pipeline/core/samples.py
       - pipeline/core/schema.py
       - pipeline/evaluate.py
+      - reports/checks/inputs.json
       - models/pointnet
       - models/random_forest
       - models/xgboost

@@ -15,12 +15,14 @@ import time
 from pipeline.core import paths
 from pipeline.core.baselines import FITTERS, baseline_meta, training_points
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.io import check_complete
 from pipeline.core.model_io import save_baseline
 from pipeline.core.registry import BASELINES
 from pipeline.core.samples import load_samples, load_window_meta
 
 
 def run(ctx: StageContext) -> None:
+    check_complete(ctx.path(paths.WINDOWS_DIR), "window")
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     train_path = ctx.path(paths.WINDOWS_TRAIN)
     train = load_samples(train_path)

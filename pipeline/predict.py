@@ -34,6 +34,7 @@ from typing import Any
 
 import polars as pl
 
+from pipeline.core import paths
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 from pipeline.core.inference import (
     PredictInputError,
@@ -53,16 +54,17 @@ from pipeline.core.samples import Model
 # --------------------------------------------------------------------------------------
 
 
-def read_recording(path: str | Path, topic: str = "/radar/points") -> Recording:
+def read_recording(path: str | Path, topic: str = "/radar/points", radar=None) -> Recording:
     """Read and clean a recording exactly as the ingest stage does (same reader, same drops:
     exact duplicate frames and non-finite returns), so windows and packing match the dataset.
+    ``radar``: a campaign.yaml radar section (field mapping, see DATA_FORMATS.md), or None.
     Raises RadarFileError naming the file for a recording in the wrong format."""
-    from pipeline.ingest import points_table
+    from pipeline.core.ingestion import points_table
 
     path = Path(path)
     if not path.is_file():
         raise RadarFileError(f"{path}: no such recording file")
-    rec = read_radar_mcap(path, topic)
+    rec = read_radar_mcap(path, topic, radar)
     if rec.stamp_ns.size == 0:
         raise RadarFileError(f"{path}: topic {topic!r} has no messages")
     points, stats = points_table(path.stem, rec)
@@ -186,8 +188,8 @@ def main(argv: list[str] | None = None) -> int:
         help="also compare with evaluate's labels on this recording's validation "
         "returns (needs processed/windows/val_all.npz, processed/labeled/points)",
     )
-    ap.add_argument("--val-all", default="processed/windows/val_all.npz")
-    ap.add_argument("--labeled-points", default="processed/labeled/points")
+    ap.add_argument("--val-all", default=paths.WINDOWS_VAL_ALL)
+    ap.add_argument("--labeled-points", default=paths.LABELED_POINTS)
     ap.add_argument("--no-progress", action="store_true")
     add_debug(ap)
     args = ap.parse_args(argv)

@@ -10,9 +10,11 @@ Outputs: processed/split/windows.parquet (one row per non-empty window), reports
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import reset_dir, write_json, write_parquet
+from pipeline.core.io import output_dir, write_json, write_parquet
 from pipeline.core.points import read_labeled_points
 from pipeline.core.splitting import split_windows, window_table
 
@@ -22,8 +24,8 @@ def run(ctx: StageContext) -> None:
     points = read_labeled_points(ctx.path(paths.LABELED_POINTS), ["label"])
     windows = window_table(points, params.window.length_ms)
     out, report = split_windows(windows, params.split, params.window.length_ms)
-    reset_dir(ctx.path(paths.SPLIT_DIR))
-    write_parquet(out, ctx.path(paths.SPLIT_WINDOWS))
+    with output_dir(ctx.path(paths.SPLIT_DIR), "split") as tmp:
+        write_parquet(out, tmp / Path(paths.SPLIT_WINDOWS).name)
     write_json(report, ctx.path(paths.SPLIT_REPORT))
     shares = {
         k: (round(x, 3) if x is not None else None)

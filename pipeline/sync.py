@@ -18,7 +18,14 @@ import polars as pl
 from pipeline.core import paths
 from pipeline.core.campaign import load_campaign
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import read_table, reset_dir, write_json, write_parquet
+from pipeline.core.io import (
+    begin_output,
+    check_complete,
+    commit_output,
+    read_table,
+    write_json,
+    write_parquet,
+)
 from pipeline.core.params import GateParams, SyncParams
 from pipeline.core.synchronise import POINT_INPUT_COLUMNS, Track, synchronise
 
@@ -28,6 +35,8 @@ def run_sync(campaign_dir: Path, root: Path, p: SyncParams, gate_p: GateParams) 
     campaign = load_campaign(campaign_dir)
     points_dir = root / paths.INGEST_POINTS
     poses_dir = root / paths.INGEST_POSES
+    check_complete(points_dir, "ingest")
+    check_complete(poses_dir, "ingest")
     files = sorted(points_dir.glob("*.parquet"))
     if not files:
         raise FileNotFoundError(
@@ -42,12 +51,13 @@ def run_sync(campaign_dir: Path, root: Path, p: SyncParams, gate_p: GateParams) 
             )
         tracks[drone] = Track.from_poses(read_table(f))
     recordings = {f.stem: pl.read_parquet(f, columns=POINT_INPUT_COLUMNS) for f in files}
-    out_dir = reset_dir(root / paths.SYNC_POINTS)
+    out_dir = begin_output(root / paths.SYNC_POINTS)  # renamed into place once complete
 
     def emit(recording: str, table) -> None:
         write_parquet(table, out_dir / f"{recording}.parquet")
 
     report = synchronise(campaign, tracks, recordings, p, gate_p, emit)
+    commit_output(root / paths.SYNC_POINTS, "sync")
     write_json(report, root / paths.SYNC_REPORT)
     return report
 

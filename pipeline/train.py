@@ -15,7 +15,7 @@ from __future__ import annotations
 from dvclive import Live
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import write_json
+from pipeline.core.io import check_complete, write_json
 from pipeline.core.model_io import save_pointnet
 from pipeline.core.runtime import resolve_precision, select_device
 from pipeline.core.samples import load_samples, load_window_meta
@@ -26,6 +26,7 @@ BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
 
 def run(ctx: StageContext) -> None:
     p = ctx.params.train
+    check_complete(ctx.path(paths.WINDOWS_DIR), "window")
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     train = load_samples(ctx.path(paths.WINDOWS_TRAIN))
     val = load_samples(ctx.path(paths.WINDOWS_VAL))

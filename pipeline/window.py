@@ -11,12 +11,15 @@ Outputs: processed/windows/{train,val,val_all}.npz and meta.json; reports/data/w
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import reset_dir, write_json, write_npz
+from pipeline.core.io import output_dir, output_file, write_json, write_npz
 from pipeline.core.points import read_labeled_points
+from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import FEATURES
 from pipeline.core.windows import build_windows
@@ -26,8 +29,8 @@ def run(ctx: StageContext) -> None:
     p = ctx.params.window
     split_path = ctx.path(paths.SPLIT_WINDOWS)
     points = read_labeled_points(ctx.path(paths.LABELED_POINTS), ["label", *FEATURES])
-    split_windows = pl.read_parquet(split_path)
-    train_samples = pl.read_parquet(ctx.path(paths.TRAIN_WINDOWS))
+    split_windows = pl.read_parquet(output_file(split_path, "split"))
+    train_samples = pl.read_parquet(output_file(ctx.path(paths.TRAIN_WINDOWS), "oversample"))
     if split_windows["window_length_ms"][0] != p.length_ms:
         raise ValueError(
             f"{split_path} was cut with window.length_ms="
@@ -37,19 +40,20 @@ def run(ctx: StageContext) -> None:
     arrays, scaling, report = build_windows(
         points, split_windows, train_samples, p.length_ms, p.points, p.seed, p.scale_percentile
     )
-    out = reset_dir(ctx.path(paths.WINDOWS_DIR))
-    for name, arr in arrays.items():
-        write_npz(out / f"{name}.npz", arr)
-    meta = WindowMeta(
-        length_ms=p.length_ms,
-        points=p.points,
-        seed=p.seed,
-        features=tuple(scaling["features"]),
-        scale=tuple(scaling["scale"]),
-        scale_percentile=scaling["percentile"],
-        fitted_on_returns=scaling["fitted_on_returns"],
-    )
-    write_window_meta(meta, ctx.path(paths.WINDOWS_META))
+    with output_dir(ctx.path(paths.WINDOWS_DIR), "window") as out:
+        for name, arr in arrays.items():
+            write_npz(out / f"{name}.npz", arr)
+        meta = WindowMeta(
+            length_ms=p.length_ms,
+            points=p.points,
+            seed=p.seed,
+            features=tuple(scaling["features"]),
+            scale=tuple(scaling["scale"]),
+            scale_percentile=scaling["percentile"],
+            fitted_on_returns=scaling["fitted_on_returns"],
+            power_kind=power_kind_of(ctx.path(paths.INGEST_REPORT)),
+        )
+        write_window_meta(meta, out / Path(paths.WINDOWS_META).name)
     write_json(report, ctx.path(paths.WINDOW_REPORT))
     print(
         f"window: {report['samples']} samples; packed airplane fraction in train "

@@ -2,6 +2,28 @@
 # `data.campaign` is its output (the default). With a real campaign (`dvc add raw/<name>`)
 # nothing upstream of `ingest` is the simulator, and it never runs.
 stages:
+  # Validates the whole params.yaml (every section, unknown ones included) before any stage
+  # runs: every stage depends on its output, directly or through check_inputs (dvc.yaml).
+  check_params:
+    wdir: ..
+    cmd: python -m pipeline.check_params --no-campaign
+    deps:
+      - pipeline/check_params.py
+      - pipeline/core/campaign.py
+      - pipeline/core/checks.py
+      - pipeline/core/cli.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/radar_layouts.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+    params:
+      - params.yaml:
+    outs:
+      - reports/checks/params.json:
+          cache: false
+
   simulate:
     wdir: ..
     cmd: python -m pipeline.simulate
@@ -10,11 +32,15 @@ stages:
       - pipeline/core/geo.py
       - pipeline/core/io.py
       - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
       - pipeline/core/radar_mcap.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - pipeline/simulate.py
       - pipeline/core/simulator
+      - reports/checks/params.json
     params:
       - simulate
     outs:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.core.io import reset_dir, write_json
+from pipeline.core.io import output_dir, write_json
 from pipeline.core.params import TrainParams
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.samples import WindowMeta
@@ -113,15 +113,15 @@ def save_baseline(name: str, model, meta: dict, out_dir: str | Path) -> None:
     """Write models/<baseline>: the weights (skops or UBJSON: no pickle) and meta.json."""
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; expected one of {list(BASELINES)}")
-    out = reset_dir(out_dir)
-    weights = out / WEIGHTS_FILE[name]
-    if name == "random_forest":
-        import skops.io as sio
+    with output_dir(out_dir, "train_baselines") as out:
+        weights = out / WEIGHTS_FILE[name]
+        if name == "random_forest":
+            import skops.io as sio
 
-        sio.dump(model, weights)
-    else:
-        model.save_model(weights)
-    write_json(meta, out / "meta.json")
+            sio.dump(model, weights)
+        else:
+            model.save_model(weights)
+        write_json(meta, out / "meta.json")
 
 
 def load_pointnet_module(path: str | Path):
@@ -264,28 +264,31 @@ def save_pointnet(
 
     from pipeline.core.model import count_params
 
-    out = reset_dir(out_dir)
-    torch.save(
-        {
-            "variant": p.model,
-            "in_channels": model.in_channels,
-            "num_classes": model.num_classes,
-            "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
-        },
-        out / "model.pt",
-    )
-    write_json(
-        {
-            "name": "pointnet",
-            "kind": p.model,
-            "class_names": list(CLASS_NAMES),
-            "features": list(FEATURES),
-            "scale": [float(s) for s in meta.scale],
-            "window": meta.window(),
-            "precision": p.precision,
-            "parameters": count_params(model),
-            **summary,
-            "train_params": p.model_dump(),
-        },
-        out / "meta.json",
-    )
+    with output_dir(out_dir, "train") as out:
+        torch.save(
+            {
+                "variant": p.model,
+                "in_channels": model.in_channels,
+                "num_classes": model.num_classes,
+                "state_dict": {
+                    k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()
+                },
+            },
+            out / "model.pt",
+        )
+        write_json(
+            {
+                "name": "pointnet",
+                "kind": p.model,
+                "class_names": list(CLASS_NAMES),
+                "features": list(FEATURES),
+                "scale": [float(s) for s in meta.scale],
+                "window": meta.window(),
+                "power_kind": meta.power_kind,
+                "precision": p.precision,
+                "parameters": count_params(model),
+                **summary,
+                "train_params": p.model_dump(),
+            },
+            out / "meta.json",
+        )

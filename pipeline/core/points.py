@@ -11,14 +11,14 @@ from pathlib import Path
 import polars as pl
 import pyarrow.dataset as pads
 
+from pipeline.core.io import check_complete
 from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
 
 
 def labeled_point_files(path: str | Path) -> list[str]:
     """The labeled-points files in the order that defines point_index (sorted)."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such table (run merge_labels first)")
+    check_complete(path, "merge_labels")  # refuses a missing or incomplete folder
     ds = pads.dataset(str(path), format="parquet")
     files = list(ds.files)
     if files != sorted(files):

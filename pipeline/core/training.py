@@ -98,7 +98,8 @@ def fit(
     progress: bool = True,
 ) -> TrainResult:
     """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O."""
-    from tqdm import tqdm
+    from pipeline.core.progress import progress as progress_bar
+    from pipeline.core.progress import write as progress_write
 
     device = device or select_device()
     setup_torch(p.threads, p.seed)
@@ -129,12 +130,12 @@ def fit(
         t0 = time.perf_counter()
         total = torch.zeros((), dtype=torch.float64)
         seen = 0
-        bar = tqdm(
+        bar = progress_bar(
             batches.epoch(),
             total=len(batches),
             desc=f"epoch {epoch}/{p.max_epochs}",
             unit="batch",
-            disable=not progress,
+            enabled=progress,
             leave=False,
         )
         for i, (x, y) in enumerate(bar):
@@ -142,7 +143,7 @@ def fit(
             total += loss.double() * x.shape[0]
             seen += x.shape[0]
             if progress and i % 20 == 0:
-                bar.set_postfix(loss=f"{float(total) / seen:.4f}", refresh=False)
+                bar.set_postfix(loss=f"{float(total) / seen:.4f}")
         total = float(total)
         train_s = time.perf_counter() - t0
         v = evaluate_split(model, val, val_loss_fn, device, p.precision)
@@ -159,7 +160,7 @@ def fit(
         }
         history.append(row)
         if progress:
-            tqdm.write(
+            progress_write(
                 f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {v['loss']:.4f} "
                 f"val_acc {v['accuracy']:.4f} val_macro_f1 {v['macro_f1']:.4f} "
                 f"({row['epoch_s']:.1f} s"
