@@ -1,5 +1,4 @@
-"""Where and how torch runs: device, autocast precision, threads, allocator, determinism,
-torch.compile with a clean fallback.
+"""Where and how torch runs: device, autocast precision, threads, allocator, determinism.
 
 Precision ``auto`` (the default of ``train.precision``) is bf16 where the CPU multiplies bf16
 natively (AMX or AVX512-BF16; on CUDA always) and fp32 elsewhere: on an AVX-512 CPU without
@@ -12,8 +11,6 @@ from __future__ import annotations
 import functools
 import os
 import sys
-import time
-from collections.abc import Callable
 from contextlib import nullcontext
 from pathlib import Path
 
@@ -109,56 +106,8 @@ def setup_torch(threads: int, seed: int) -> None:
     torch.use_deterministic_algorithms(True, warn_only=True)
 
 
-class Compiled:
-    """``torch.compile(fn)`` that falls back to ``fn`` (eager) on any compile/run failure.
-
-    The first call per input signature compiles; its wall time is added to
-    ``compile_s`` (the cost the caller must count). After a failure the reason is kept in
-    ``error`` and every later call runs eagerly. ``enabled=False`` is plain eager.
-    """
-
-    def __init__(self, fn: Callable, enabled: bool = True, name: str = "", **options):
-        self.eager = fn
-        self.name = name or getattr(fn, "__qualname__", "fn")
-        self.enabled = enabled
-        self.error: str | None = None
-        self.compile_s = 0.0
-        self._seen: set = set()
-        self._fn = torch.compile(fn, **options) if enabled else fn
-
-    @property
-    def active(self) -> bool:
-        return self.enabled and self.error is None
-
-    def __call__(self, *args, **kwargs):
-        if not self.active:
-            return self.eager(*args, **kwargs)
-        sig = (
-            torch.is_grad_enabled(),
-            torch.is_inference_mode_enabled(),
-            torch.is_autocast_enabled("cpu"),
-            *(tuple(a.shape) if isinstance(a, torch.Tensor) else type(a) for a in args),
-        )
-        first = sig not in self._seen
-        t0 = time.perf_counter()
-        try:
-            out = self._fn(*args, **kwargs)
-        except Exception as exc:  # noqa: BLE001 - any compiler failure: run eagerly
-            self.error = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
-            print(
-                f"torch.compile of {self.name} failed ({self.error}); running eagerly",
-                file=sys.stderr,
-            )
-            return self.eager(*args, **kwargs)
-        if first:
-            self._seen.add(sig)
-            self.compile_s += time.perf_counter() - t0
-        return out
-
-
 __all__ = [
     "PRECISIONS",
-    "Compiled",
     "autocast",
     "cpu_flags",
     "keep_freed_memory",
