@@ -171,7 +171,7 @@ def bench_follow(stamps, counts, cols, model, tmp: Path, follow_s: float) -> lis
     from mcap_ros2._dynamic import serialize_dynamic
 
     from pipeline.core.follow import FollowLabeller, tail_messages
-    from pipeline.ingest import points_table
+    from pipeline.core.ingestion import points_table
 
     n_frames = min(len(stamps), int(round(follow_s * 1e9 / FRAME_NS)))
     path = tmp / "growing.mcap"

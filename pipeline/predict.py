@@ -136,7 +136,7 @@ def follow(
     import numpy as np
 
     from pipeline.core.follow import follow_recording
-    from pipeline.ingest import points_table
+    from pipeline.core.ingestion import points_table
 
     lat, returns, n = [], 0, 0
     for w in follow_recording(recording_path, model, points_table, topic, idle_s):

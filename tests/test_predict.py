@@ -347,7 +347,7 @@ def test_follow_labels_equal_batch_labels(recording, tmp_path):
     """Window by window as the file is read (the growing-file path): the same returns, the
     same windows and the same labels as the batch run (cleaning, origin, per-window seed)."""
     from pipeline.core.follow import follow_recording
-    from pipeline.ingest import points_table
+    from pipeline.core.ingestion import points_table
 
     path, _ = recording
     model = FakeModel()
@@ -385,7 +385,7 @@ def test_follow_labels_a_growing_file_before_it_is_finished(tmp_path):
     from mcap_ros2._dynamic import serialize_dynamic
 
     from pipeline.core.follow import follow_recording
-    from pipeline.ingest import points_table
+    from pipeline.core.ingestion import points_table
 
     frames = make_frames(n_frames=30)
     path = tmp_path / "growing.mcap"

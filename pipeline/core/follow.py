@@ -29,6 +29,7 @@ import polars as pl
 
 from pipeline.core.inference import _window_params, predict_returns
 from pipeline.core.packing import window_length_ns
+from pipeline.core.radar_layouts import wanted_names
 from pipeline.core.radar_mcap import (
     RADAR_FIELDS,
     Layout,
@@ -95,6 +96,9 @@ def tail_messages(
     channel_id = None
     dec = _FastDecoder()
     dtypes: dict[Layout, np.dtype] = {}
+    # The contract's default field names and aliases (campaign.yaml's radar preset / field
+    # mapping / doppler_sign / stamp mode are not applied in follow mode).
+    want = wanted_names(None, None)
     try:
         reader = StreamReader(fh, skip_magic=False)
         try:
@@ -112,9 +116,8 @@ def tail_messages(
                     stamp, height, width, layout, row_step, data = out
                     dt = dtypes.get(layout)
                     if dt is None:
-                        dt = dtypes[layout] = _struct_dtype(
-                            layout, _resolve_fields(layout, path, stamp)
-                        )
+                        resolved = _resolve_fields(layout, path, stamp, want)
+                        dt = dtypes[layout] = _struct_dtype(layout, resolved)
                     n = height * width
                     view = np.frombuffer(data, dt, count=n) if n else np.zeros(0, dt)
                     cols = {k: view[k].astype(np.float32) for k in RADAR_FIELDS}
