@@ -281,9 +281,11 @@ def main(argv: list[str] | None = None) -> int:
             f"the {r['precision']} matmul peak; non-network share "
             f"{100 * (1 - t['network'] / t['total (without model load)']):.0f}% of the wall"
         )
+        wall = t["total (without model load)"] * 250.0 / args.duration
+        scaled = f" (scaled from {args.duration:.0f} s)" if args.duration != 250 else ""
         print(
-            f"  target <= 3 s wall for 250 s: {t['total (without model load)']:.2f} s "
-            f"({'met' if t['total (without model load)'] <= 3.0 else 'NOT met'})"
+            f"  target <= 3 s wall for 250 s: {wall:.2f} s{scaled} "
+            f"({'met' if wall <= 3.0 else 'NOT met'})"
         )
         if args.follow_s > 0:
             lat = bench_follow(stamps, counts, cols, r["model"], tmp, args.follow_s)
