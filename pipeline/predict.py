@@ -29,12 +29,14 @@ window stage's ``valid`` mask uses for evaluation.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
 import polars as pl
 
 from pipeline.core import paths
+from pipeline.core.campaign import load_campaign
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 from pipeline.core.inference import (
     PredictInputError,
@@ -46,6 +48,7 @@ from pipeline.core.inference import (
 from pipeline.core.io import write_parquet
 from pipeline.core.labelled_mcap import labels_in_message_order, write_labelled_mcap
 from pipeline.core.model_io import load_model
+from pipeline.core.radar_layouts import power_kind_mismatch
 from pipeline.core.radar_mcap import RadarFileError, read_radar_mcap
 from pipeline.core.samples import Model
 
@@ -90,8 +93,12 @@ def run(
     label_topic: str | None = None,
     parquet: str | Path | None = None,
     progress: bool = True,
+    radar=None,
 ) -> dict[str, Any]:
-    """Read, classify, write the labelled MCAP and the Parquet; returns the summary."""
+    """Read, classify, write the labelled MCAP and the Parquet; returns the summary.
+
+    ``radar``: the campaign.yaml radar section of the recording's campaign (field mapping and
+    power kind), or None for the contract's default layout."""
     recording_path, out = Path(recording_path), Path(out)
     if out.suffix != ".mcap":
         raise PredictInputError(f"{out}: --out must name an .mcap file")
@@ -99,7 +106,7 @@ def run(
         raise PredictInputError(f"{out}: --out must differ from the input recording")
     label_topic = label_topic or f"{topic.rstrip('/')}/labels"
     parquet = Path(parquet) if parquet else out.with_suffix(".parquet")
-    rec = read_recording(recording_path, topic)
+    rec = read_recording(recording_path, topic, radar)
     pred = predict_returns(rec.points, rec.recording, model, progress=progress)
     label, conf, unclassified = labels_in_message_order(rec.stamps_ns, rec.counts, pred)
     summary = {
@@ -179,7 +186,14 @@ def main(argv: list[str] | None = None) -> int:
         default=2.0,
         help="--follow: stop after this many seconds without new bytes (default %(default)s)",
     )
-    ap.add_argument("--topic", default="/radar/points", help="radar topic (default %(default)s)")
+    ap.add_argument(
+        "--campaign",
+        type=Path,
+        default=None,
+        help="campaign folder of the recording: its campaign.yaml radar section (topic, field "
+        "mapping, power_kind) is used (default: the contract's default layout)",
+    )
+    ap.add_argument("--topic", default=None, help="radar topic (default: the campaign's)")
     ap.add_argument("--label-topic", default=None, help="new topic (default <topic>/labels)")
     ap.add_argument("--parquet", default=None, help="predictions table (default OUT.parquet)")
     ap.add_argument(
@@ -196,8 +210,19 @@ def main(argv: list[str] | None = None) -> int:
 
     def go() -> None:
         model = load_model_checked(args.model)
+        radar = load_campaign(args.campaign).radar if args.campaign else None
+        topic = args.topic or (radar.topic if radar else "/radar/points")
+        data_kind = radar.effective_power_kind if radar else "power_db"
+        warning = power_kind_mismatch(getattr(model, "meta", {}).get("power_kind"), data_kind)
+        if warning:
+            print(f"predict: warning: {warning}", file=sys.stderr)
         if args.follow:
-            print(json.dumps(follow(args.recording, model, args.topic, args.idle_s), indent=2))
+            if radar is not None and (radar.preset or radar.fields):
+                raise PredictInputError(
+                    "--follow reads the contract's default field names; a campaign with a "
+                    "radar preset or field mapping needs the batch mode (drop --follow)"
+                )
+            print(json.dumps(follow(args.recording, model, topic, args.idle_s), indent=2))
             return
         if not args.out:
             raise PredictInputError("--out is required (or pass --follow)")
@@ -205,10 +230,11 @@ def main(argv: list[str] | None = None) -> int:
             args.recording,
             model,
             args.out,
-            args.topic,
+            topic,
             args.label_topic,
             args.parquet,
             progress=not args.no_progress,
+            radar=radar,
         )
         if args.check_evaluate:
             ref = evaluate_labels(model, args.val_all, args.labeled_points, summary["recording"])
@@ -216,7 +242,6 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(summary, indent=2, sort_keys=True))
 
     return run_guarded("predict", go, debug_enabled(args))
-    return 0
 
 
 if __name__ == "__main__":

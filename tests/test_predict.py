@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+import yaml
 from conftest import save_pointnet_dir
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -426,3 +427,25 @@ def test_follow_labels_a_growing_file_before_it_is_finished(tmp_path):
     assert sum(t < done["at"] for _, t in seen) >= 2
     windows = [w for w, _ in seen]
     assert windows == sorted(set(windows)) and len(windows) >= 5
+
+
+def test_cli_warns_when_the_campaign_power_kind_differs_from_the_model(recording, tmp_path, capsys):
+    """The model was trained on power in dB (meta.json power_kind); a campaign whose radar
+    reports an SNR must say that the power feature means something else."""
+    from pipeline.core.params import SimulateParams
+    from pipeline.core.simulator.simulation import campaign_dict
+
+    path, frames = recording
+    model_dir = save_pointnet_dir(tmp_path / "models" / "m", "no_tnet", FakeModel().scale, POINTS)
+    camp = campaign_dict(SimulateParams())
+    camp["radar"]["topic"] = TOPIC
+    camp["radar"]["power_kind"] = "snr_db"
+    (tmp_path / "camp").mkdir()
+    (tmp_path / "camp" / "campaign.yaml").write_text(yaml.safe_dump(camp))
+    out = tmp_path / "o.mcap"
+    argv = [str(path), "--model", str(model_dir), "--out", str(out), "--no-progress"]
+    assert P.main([*argv, "--campaign", str(tmp_path / "camp")]) == 0
+    err = capsys.readouterr().err
+    assert "predict: warning:" in err and "'power_db'" in err and "'snr_db'" in err
+    assert P.main(argv) == 0  # the contract's default layout: power in dB, no warning
+    assert "warning" not in capsys.readouterr().err
