@@ -37,7 +37,7 @@ from pipeline.core.deploy import (  # noqa: F401  (re-exported: export's public 
     onnx_session,
     random_windows,
 )
-from pipeline.core.io import write_json
+from pipeline.core.io import atomic_file, write_json
 from pipeline.core.registry import BASELINES
 
 OPSET = 18
@@ -101,9 +101,8 @@ def export_onnx(
             dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
             external_data=False,
         )
-        tmp = out.with_name(f".{out.name}.tmp")
-        program.save(str(tmp), external_data=False)
-    tmp.replace(out)
+        with atomic_file(out) as tmp:
+            program.save(str(tmp), external_data=False)
     return out
 
 

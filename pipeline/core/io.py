@@ -41,36 +41,35 @@ def _tmp_beside(path: Path) -> Path:
             continue
 
 
-def write_parquet(df: pl.DataFrame, path: str | Path) -> None:
-    """Write a Parquet file atomically; identical frames give identical bytes."""
+@contextmanager
+def atomic_file(path: str | Path) -> Iterator[Path]:
+    """Write a file atomically: yields a temporary path beside `path` (the umask's mode) that
+    replaces `path` when the block ends without an error; removed otherwise. Every writer of
+    the pipeline goes through this, so a killed writer never leaves a half-written file."""
     path = Path(path)
     tmp = _tmp_beside(path)
     try:
-        df.write_parquet(tmp, compression="zstd", compression_level=3, statistics=True)
+        yield tmp
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_parquet(df: pl.DataFrame, path: str | Path) -> None:
+    """Write a Parquet file atomically; identical frames give identical bytes."""
+    with atomic_file(path) as tmp:
+        df.write_parquet(tmp, compression="zstd", compression_level=3, statistics=True)
 
 
 def write_json(obj: Any, path: str | Path) -> None:
     """Write JSON atomically with sorted keys (stable diffs, byte-identical reruns)."""
-    path = Path(path)
-    tmp = _tmp_beside(path)
-    try:
+    with atomic_file(path) as tmp:
         tmp.write_text(json.dumps(_jsonable(obj), indent=2, sort_keys=True) + "\n")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def write_text(text: str, path: str | Path) -> None:
-    path = Path(path)
-    tmp = _tmp_beside(path)
-    try:
+    with atomic_file(path) as tmp:
         tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -311,17 +310,14 @@ def reset_dir(path: str | Path) -> Path:
 
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     """Uncompressed .npz (np.load-able) with fixed zip timestamps: byte-identical reruns."""
-    path = Path(path)
-    tmp = _tmp_beside(path)
-    try:
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
-            for name in sorted(arrays):
-                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-                info.external_attr = 0o644 << 16
-                with zf.open(info, "w", force_zip64=True) as fh:
-                    np.lib.format.write_array(
-                        fh, np.ascontiguousarray(arrays[name]), allow_pickle=False
-                    )
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with (
+        atomic_file(path) as tmp,
+        zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf,
+    ):
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(
+                    fh, np.ascontiguousarray(arrays[name]), allow_pickle=False
+                )

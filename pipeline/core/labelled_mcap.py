@@ -15,6 +15,7 @@ import polars as pl
 
 from pipeline.core.cloud_cdr import LabelledCloudEncoder
 from pipeline.core.inference import UNCLASSIFIED_LABEL, PredictInputError, Recording
+from pipeline.core.io import atomic_file
 from pipeline.core.progress import progress as show_progress
 
 # sensor_msgs/PointField datatypes.
@@ -134,10 +135,8 @@ def write_labelled_mcap(
     fast = LabelledCloudEncoder(labelled_layout)
     src = rec.path
     offsets = np.r_[0, np.cumsum(rec.counts)]
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dst.with_name(f".{dst.name}.tmp")
     n_in = n_labelled = points_out = 0
-    try:
+    with atomic_file(dst) as tmp:
         with src.open("rb") as fin, tmp.open("wb") as fout:
             reader = make_reader(fin)
             summary = reader.get_summary()
@@ -241,7 +240,4 @@ def write_labelled_mcap(
                 )
             writer.add_metadata("radar-hazard-seg/predict", metadata)
             writer.finish()
-        tmp.replace(dst)
-    finally:
-        tmp.unlink(missing_ok=True)
     return {"messages_copied": n_in, "label_messages": n_labelled, "label_points": points_out}

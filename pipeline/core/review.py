@@ -41,10 +41,11 @@ import polars as pl
 
 from pipeline.core import foxglove as fx
 from pipeline.core import geo, paths
-from pipeline.core.boxes import Box
-from pipeline.core.campaign import Campaign
+from pipeline.core.boxes import Box, box_files, load_boxes
+from pipeline.core.campaign import Campaign, load_campaign
+from pipeline.core.io import atomic_file, read_table, write_text
 from pipeline.core.radar_mcap import POINTCLOUD2, pointcloud2_message
-from pipeline.core.regions import Region
+from pipeline.core.regions import Region, load_regions
 from pipeline.core.schema import (
     CLASS_COLOURS,
     CLASS_IDS,
@@ -514,10 +515,8 @@ def write_review(
                 )
     events.sort(key=lambda ev: (ev[0], ev[1]))
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
     counts: dict[str, int] = {}
-    try:
+    with atomic_file(out) as tmp:
         with tmp.open("wb") as fh:
             w = fx.Ros2McapWriter(fh, library)
             w.channel("/radar/points", POINTCLOUD2)
@@ -629,9 +628,6 @@ def write_review(
                 },
             )
             w.finish()
-        tmp.replace(out)
-    finally:
-        tmp.unlink(missing_ok=True)
     return {
         "recording": inp.recording,
         "frames": int(len(starts)),
@@ -737,11 +733,6 @@ def load_inputs(
     same as the MCAP's minus what ingest dropped and counted), UTC times and host poses from
     processed/sync/points, GPS labels from processed/labels/gps.parquet, flight-log rows from
     processed/ingest/poses (clock offsets as sync applied them: reports/data/sync.json)."""
-    from pipeline.core.boxes import box_files, load_boxes
-    from pipeline.core.campaign import load_campaign
-    from pipeline.core.io import read_table
-    from pipeline.core.regions import load_regions
-
     recording_path, root, campaign_dir = Path(recording_path), Path(root), Path(campaign_dir)
     if not recording_path.is_file():
         raise ReviewInputError(f"{recording_path}: no such recording file")
@@ -809,8 +800,6 @@ def write_queue(
     inp: ReviewInputs, out_dir: Path, threshold: float, interval_s: float
 ) -> tuple[Path, Path, int]:
     """reports/review/<recording>.md|csv."""
-    from pipeline.core.io import write_text
-
     r = per_return(inp, threshold)
     gps_classes = tuple(
         sorted({CLASS_IDS[d.class_] for d in inp.campaign.targets.values() if d.class_})
@@ -825,8 +814,6 @@ def write_queue(
     }
     md, csv = out_dir / f"{inp.recording}.md", out_dir / f"{inp.recording}.csv"
     write_text(queue_markdown(inp.recording, q, meta), md)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = csv.with_name(f".{csv.name}.tmp")
-    q.write_csv(tmp, line_terminator="\n")
-    tmp.replace(csv)
+    with atomic_file(csv) as tmp:
+        q.write_csv(tmp, line_terminator="\n")
     return md, csv, q.height

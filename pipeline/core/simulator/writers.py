@@ -19,7 +19,7 @@ import polars as pl
 import yaml
 from mcap.writer import CompressionType, Writer
 
-from pipeline.core.io import write_parquet, write_text
+from pipeline.core.io import atomic_file, write_parquet, write_text
 from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF
 
 FLOAT32 = 7
@@ -227,9 +227,8 @@ def write_airdata_csv(path: Path, cols: dict[str, np.ndarray | list]) -> None:
         else:
             data[name] = pl.Series(name, v)
     df = pl.DataFrame(data)
-    tmp = path.with_suffix(".tmp")
-    df.write_csv(tmp, null_value="", line_terminator="\n")
-    tmp.replace(path)
+    with atomic_file(path) as tmp:
+        df.write_csv(tmp, null_value="", line_terminator="\n")
 
 
 def write_labels_csv(
@@ -242,9 +241,8 @@ def write_labels_csv(
             "label": pl.Series(list(label), dtype=pl.String),
         }
     )
-    tmp = path.with_suffix(".tmp")
-    df.write_csv(tmp, line_terminator="\n")
-    tmp.replace(path)
+    with atomic_file(path) as tmp:
+        df.write_csv(tmp, line_terminator="\n")
 
 
 def write_truth(path: Path, stamp_ns, point, label, obj) -> None:
