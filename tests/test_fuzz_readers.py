@@ -29,7 +29,7 @@ N_PER_READER = 150  # 5 readers x 150 = 750 corruptions
 # Outcomes printed but not (yet) failing the test: a flight log cut mid-row keeps its cut
 # row. The flight-log work of issue 17 (item 4: ragged last row dropped and counted) fixes
 # it; then empty this set.
-KNOWN_OPEN = {"BUG:ragged-row-kept"}
+KNOWN_OPEN: set[str] = set()  # every outcome must be a result or a domain error
 ORIGIN = (55.6806, -4.1040, 190.0)
 DOMAIN_ERRORS = (RadarFileError, FlightLogError, RegionError, LabelFileError)
 

@@ -370,13 +370,13 @@ def _decode(path: Path, data: bytes) -> str:
 
 
 def _cut_ragged_last_row(text: str, n_fields: int) -> tuple[str, int]:
-    """Drop a last row cut mid-way (no final newline and fewer fields than the header)."""
-    if not text or text.endswith(("\n", "\r")):
+    """Drop a last row with fewer fields than the header (a log cut mid-row, with or without
+    a final newline); returns the text and the number of rows dropped (0 or 1)."""
+    body = text.rstrip("\r\n")
+    start = max(body.rfind("\n"), body.rfind("\r")) + 1
+    if not body or start == 0:  # empty, or the header itself is the last line
         return text, 0
-    start = max(text.rfind("\n"), text.rfind("\r")) + 1
-    if start == 0:  # the header itself is the last line
-        return text, 0
-    last = next(csv.reader([text[start:]]), [])
+    last = next(csv.reader([body[start:]]), [])
     if len(last) < n_fields:
         return text[:start], 1
     return text, 0
