@@ -311,6 +311,7 @@ stages:
       - reports/checks/inputs.json
       - reports/data/ingest.json
       - processed/labeled/points
+      - processed/sync/points
       - processed/split
       - processed/oversample
     params:

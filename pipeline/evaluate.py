@@ -46,6 +46,7 @@ from pipeline.core.report_tables import (
     per_class_markdown,
     report_markdown,
 )
+from pipeline.core.features import load_extra_meta
 from pipeline.core.samples import PROTOCOLS, load_window_meta, load_windows
 
 PROTOCOL_FILES = {"all_returns": paths.WINDOWS_VAL_ALL, "sampled": paths.WINDOWS_VAL}
@@ -129,7 +130,8 @@ def run(ctx: StageContext) -> None:
     points = read_labeled_points(
         ctx.path(paths.LABELED_POINTS), ["label", "range_m", "e", "n", "u"]
     )
-    results = evaluate(models, windows, points, p, meta)
+    extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
+    results = evaluate(models, windows, points, p, meta, extra_meta)
     write_outputs(results, p, ctx.path(paths.REPORTS))
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics

@@ -48,9 +48,11 @@ from pipeline.core.inference import (
 from pipeline.core.io import write_parquet
 from pipeline.core.labelled_mcap import labels_in_message_order, write_labelled_mcap
 from pipeline.core.model_io import load_model
+from pipeline.core.pose_features import PoseNeededError, add_model_inputs
 from pipeline.core.radar_layouts import power_kind_mismatch
 from pipeline.core.radar_mcap import RadarFileError, read_radar_mcap
 from pipeline.core.samples import Model
+from pipeline.core.schema import FEATURES
 
 # --------------------------------------------------------------------------------------
 # Reading the recording
@@ -94,6 +96,7 @@ def run(
     parquet: str | Path | None = None,
     progress: bool = True,
     radar=None,
+    campaign_dir: str | Path | None = None,
 ) -> dict[str, Any]:
     """Read, classify, write the labelled MCAP and the Parquet; returns the summary.
 
@@ -107,7 +110,13 @@ def run(
     label_topic = label_topic or f"{topic.rstrip('/')}/labels"
     parquet = Path(parquet) if parquet else out.with_suffix(".parquet")
     rec = read_recording(recording_path, topic, radar)
-    pred = predict_returns(rec.points, rec.recording, model, progress=progress)
+    # a model trained with train.features beyond the paper's: derive them (pose features from
+    # the campaign's host flight log, or a PredictInputError saying the model needs one)
+    try:
+        inputs = add_model_inputs(rec.points, rec.recording, model, campaign_dir)
+    except PoseNeededError as exc:
+        raise PredictInputError(str(exc)) from None
+    pred = predict_returns(inputs, rec.recording, model, progress=progress)
     label, conf, unclassified = labels_in_message_order(rec.stamps_ns, rec.counts, pred)
     summary = {
         "recording": rec.recording,
@@ -191,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         default=None,
         help="campaign folder of the recording: its campaign.yaml radar section (topic, field "
-        "mapping, power_kind) is used (default: the contract's default layout)",
+        "mapping, power_kind) is used (default: the contract's default layout); a model "
+        "with pose features (height, ego_doppler) needs it for the host's flight log",
     )
     ap.add_argument("--topic", default=None, help="radar topic (default: the campaign's)")
     ap.add_argument("--label-topic", default=None, help="new topic (default <topic>/labels)")
@@ -217,6 +227,11 @@ def main(argv: list[str] | None = None) -> int:
         if warning:
             print(f"predict: warning: {warning}", file=sys.stderr)
         if args.follow:
+            if list(model.features) != list(FEATURES):
+                raise PredictInputError(
+                    f"--follow supports models on the paper's features {list(FEATURES)}; "
+                    f"this one uses {list(model.features)} (drop --follow)"
+                )
             if radar is not None and (radar.preset or radar.fields):
                 raise PredictInputError(
                     "--follow reads the contract's default field names; a campaign with a "
@@ -235,6 +250,7 @@ def main(argv: list[str] | None = None) -> int:
             args.parquet,
             progress=not args.no_progress,
             radar=radar,
+            campaign_dir=args.campaign,
         )
         if args.check_evaluate:
             ref = evaluate_labels(model, args.val_all, args.labeled_points, summary["recording"])

@@ -56,8 +56,14 @@ def collect_runs(
     model: str = "pointnet",
     metrics_file: str = METRICS_FILE,
     include_baseline: bool = False,
+    group_of=None,
+    order: list[str] | None = None,
 ) -> tuple[pl.DataFrame, dict]:
-    """One row per experiment (name, baseline, variant, seed, state, metrics) + counts."""
+    """One row per experiment (name, baseline, variant, group, seed, state, metrics) + counts.
+
+    ``group``: what the summary groups over: the variant (train.model), or
+    ``group_of(name, params)`` (the ablation runner: the row an experiment belongs to; None
+    leaves the experiment out, counted as `other_experiments`), ordered by ``order``."""
     if not isinstance(exp_show, list):
         raise ValueError(
             f"dvc exp show --json: expected a list of commits, got {type(exp_show).__name__}"
@@ -79,6 +85,10 @@ def collect_runs(
             "variant": _get(params, "train", "model"),
             "seed": _get(params, "train", "seed"),
         }
+        row["group"] = row["variant"] if group_of is None else group_of(row["name"], params)
+        if row["group"] is None:
+            counts["other_experiments"] = counts.get("other_experiments", 0) + 1
+            return
         for m in METRICS:
             v = block.get(m) if isinstance(block, dict) else None
             row[m] = float(v) if isinstance(v, (int, float)) else None
@@ -105,6 +115,7 @@ def collect_runs(
         "timestamp": pl.String,
         "state": pl.String,
         "variant": pl.String,
+        "group": pl.String,
         "seed": pl.Int64,
         **{m: pl.Float64 for m in METRICS},
     }
@@ -118,24 +129,25 @@ def collect_runs(
         )
     # A (variant, seed) run twice on the same baseline counts once (the newest).
     dedup = done.sort("timestamp", descending=True).unique(
-        ["baseline", "variant", "seed"], keep="first", maintain_order=True
+        ["baseline", "group", "seed"], keep="first", maintain_order=True
     )
     counts["duplicates_dropped"] = done.height - dedup.height
-    order = {v: i for i, v in enumerate(POINTNET_VARIANTS)}
+    order = {v: i for i, v in enumerate(order or POINTNET_VARIANTS)}
     dedup = (
         dedup.with_columns(
-            pl.col("variant")
+            pl.col("group")
             .replace_strict(order, default=len(order), return_dtype=pl.Int64)
             .alias("_order")
         )
-        .sort(["_order", "variant", "seed", "name"])
+        .sort(["_order", "group", "seed", "name"])
         .drop("_order")
     )
     counts["runs"] = dedup.height
     return dedup, counts
 
 
-def summarise(runs: pl.DataFrame) -> pl.DataFrame:
+def summarise(runs: pl.DataFrame, label: str = "variant") -> pl.DataFrame:
+    """Per group (the column named ``label``): runs, seeds, mean/std/min/max per metric."""
     aggs = [
         pl.len().alias("runs"),
         pl.col("seed").sort().cast(pl.String).str.join(",").alias("seeds"),
@@ -147,17 +159,25 @@ def summarise(runs: pl.DataFrame) -> pl.DataFrame:
             pl.col(m).min().alias(f"{m}_min"),
             pl.col(m).max().alias(f"{m}_max"),
         ]
-    return runs.group_by("variant", maintain_order=True).agg(aggs)
+    return runs.group_by(pl.col("group").alias(label), maintain_order=True).agg(aggs)
 
 
-def summary_markdown(summary: pl.DataFrame, counts: dict) -> str:
+def summary_markdown(
+    summary: pl.DataFrame,
+    counts: dict,
+    title: str = "Architecture sweep (the paper's Fig. 8)",
+    column: str = "Variant",
+    describe=None,
+    note: str = "",
+) -> str:
     lines = [
-        "# Architecture sweep (the paper's Fig. 8)",
+        f"# {title}",
         "",
         f"{counts['runs']} finished runs from `dvc exp show` (headline protocol "
         "`all_returns`); mean ± standard deviation over seeds.",
+        *([ "", note] if note else []),
         "",
-        "| Variant | Runs | Seeds | Accuracy | Precision | Recall | F1-Score | mIoU |",
+        f"| {column} | Runs | Seeds | Accuracy | Precision | Recall | F1-Score | mIoU |",
         "|---|---:|---|---:|---:|---:|---:|---:|",
     ]
 
@@ -168,9 +188,10 @@ def summary_markdown(summary: pl.DataFrame, counts: dict) -> str:
         return f"{mean:.3f} ± {std:.3f}" if std is not None else f"{mean:.3f}"
 
     for r in summary.iter_rows(named=True):
-        name = VARIANT_DISPLAY.get(r["variant"], r["variant"])
+        g = next(iter(r.values()))  # the group column comes first
+        name = describe(g) if describe else f"{VARIANT_DISPLAY.get(g, g)} (`{g}`)"
         lines.append(
-            f"| {name} (`{r['variant']}`) | {r['runs']} | {r['seeds']} | "
+            f"| {name} | {r['runs']} | {r['seeds']} | "
             + " | ".join(cell(r, m) for m in METRICS)
             + " |"
         )
@@ -180,7 +201,13 @@ def summary_markdown(summary: pl.DataFrame, counts: dict) -> str:
         f"Experiments seen: {counts['experiments']}; without metrics (queued, running "
         f"or failed): {counts['without_metrics']}"
         + (f" {other}" if other else "")
-        + f"; duplicate (variant, seed) runs dropped: {counts['duplicates_dropped']}.",
+        + f"; duplicate ({column.lower()}, seed) runs dropped: {counts['duplicates_dropped']}"
+        + (
+            f"; other experiments ignored: {counts['other_experiments']}"
+            if counts.get("other_experiments")
+            else ""
+        )
+        + ".",
         "",
         "![box plot](boxplot.png)",
         "",
@@ -188,13 +215,17 @@ def summary_markdown(summary: pl.DataFrame, counts: dict) -> str:
     return "\n".join(lines)
 
 
-def plot_boxes(runs: pl.DataFrame, path: Path) -> None:
-    variants = runs["variant"].unique(maintain_order=True).to_list()
+def plot_boxes(
+    runs: pl.DataFrame,
+    path: Path,
+    title: str = "PointNet variants over seeds (all_returns protocol)",
+) -> None:
+    variants = runs["group"].unique(maintain_order=True).to_list()
     fig, axes = plt.subplots(
         1, len(BOX_METRICS), figsize=(3.4 * len(BOX_METRICS), 4.2), sharey=False
     )
     for ax, (m, title) in zip(axes, BOX_METRICS.items()):
-        data = [runs.filter(pl.col("variant") == v)[m].drop_nulls().to_numpy() for v in variants]
+        data = [runs.filter(pl.col("group") == v)[m].drop_nulls().to_numpy() for v in variants]
         ax.boxplot(data, widths=0.6)
         for k, d in enumerate(data, start=1):  # every seed as a dot over its box
             ax.plot(
@@ -213,7 +244,7 @@ def plot_boxes(runs: pl.DataFrame, path: Path) -> None:
         )
         ax.set_title(title)
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle("PointNet variants over seeds (all_returns protocol)")
+    fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, metadata={"Software": None})
@@ -230,14 +261,26 @@ def exp_show_json(all_commits: bool = False, cwd: str | None = None) -> list:
     return json.loads(proc.stdout)
 
 
-def write_report(runs: pl.DataFrame, counts: dict, out: Path) -> pl.DataFrame:
+def write_report(
+    runs: pl.DataFrame,
+    counts: dict,
+    out: Path,
+    markdown=None,
+    plot_title: str | None = None,
+    label: str = "variant",
+) -> pl.DataFrame:
+    """runs.csv, summary.csv, summary.md (``markdown(summary, counts)``, default the
+    architecture sweep's), counts.json, boxplot.png."""
     out.mkdir(parents=True, exist_ok=True)
-    summary = summarise(runs)
+    summary = summarise(runs, label)
     runs.write_csv(out / "runs.csv", float_precision=6)
     summary.write_csv(out / "summary.csv", float_precision=6)
-    write_text(summary_markdown(summary, counts), out / "summary.md")
+    write_text((markdown or summary_markdown)(summary, counts), out / "summary.md")
     write_json(counts, out / "counts.json")
-    plot_boxes(runs, out / "boxplot.png")
+    if plot_title:
+        plot_boxes(runs, out / "boxplot.png", plot_title)
+    else:
+        plot_boxes(runs, out / "boxplot.png")
     return summary
 
 

@@ -15,10 +15,18 @@ from __future__ import annotations
 from dvclive import Live
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.features import (
+    input_scale,
+    load_extra,
+    load_extra_meta,
+    resolve_features,
+    select_inputs,
+)
 from pipeline.core.io import check_complete, write_json
 from pipeline.core.model_io import save_pointnet
 from pipeline.core.runtime import resolve_precision, select_device
 from pipeline.core.samples import load_samples, load_window_meta
+from pipeline.core.schema import FEATURES
 from pipeline.core.training import fit
 
 BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
@@ -35,11 +43,21 @@ def run(ctx: StageContext) -> None:
             f"{ctx.path(paths.WINDOWS_TRAIN)}: {train.features.shape[1]} points per sample, "
             f"{ctx.path(paths.WINDOWS_META)} says {meta.points} (rerun the window stage)"
         )
+    # train.features (pipeline.core.features): the paper's five, or with the window stage's
+    # extra inputs (<split>_extra.npz); the model's in_channels and meta.json follow
+    features = resolve_features(p.features)
+    extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
+    scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
+    for s, npz in ((train, paths.WINDOWS_TRAIN), (val, paths.WINDOWS_VAL)):
+        extra = load_extra(ctx.path(npz))[0] if features != FEATURES else None
+        s.features = select_inputs(s.features, extra, features, str(ctx.path(npz)))
+        s.names, s.scale = features, tuple(scale)
     device = select_device()
     print(
         f"train: {p.model} on {device}, precision {p.precision} -> "
         f"{resolve_precision(p.precision, device)}, compile {p.compile}, {p.threads} threads; "
-        f"{train.features.shape[0]} train / {val.features.shape[0]} val samples"
+        f"{train.features.shape[0]} train / {val.features.shape[0]} val samples; "
+        f"features {list(features)}"
     )
     # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.
     # No wall-clock figure goes to dvclive: its files are tracked outputs (dvc.lock).
@@ -73,6 +91,8 @@ def run(ctx: StageContext) -> None:
             "train_samples": train.features.shape[0],
             "val_samples": val.features.shape[0],
         },
+        features=features,
+        scale=scale,
     )
     write_json({"device": str(device), "history": result.history}, ctx.path(paths.TRAIN_LOG))
     print(

@@ -6,7 +6,12 @@ scaled by the `window.scale_percentile` percentile of |value| over the training 
 The window parameters and the feature scale travel with the data in meta.json: train,
 train_baselines, evaluate and predict read them from there.
 
-Outputs: processed/windows/{train,val,val_all}.npz and meta.json; reports/data/window.json.
+Extra inputs (pipeline.core.features: height, ego_doppler, range, time_in_window, from the
+labelled points and processed/sync/points) go to processed/windows/<split>_extra.npz and
+extra_meta.json: the paper's arrays and meta.json keep their bytes; `train.features` picks.
+
+Outputs: processed/windows/{train,val,val_all}.npz, {train,val,val_all}_extra.npz, meta.json,
+extra_meta.json; reports/data/window.json.
 """
 
 from __future__ import annotations
@@ -17,7 +22,8 @@ import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import output_dir, output_file, write_json, write_npz
+from pipeline.core.features import POSE_COLUMNS, window_extras
+from pipeline.core.io import check_complete, output_dir, output_file, write_json, write_npz
 from pipeline.core.points import read_labeled_points
 from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
@@ -28,7 +34,7 @@ from pipeline.core.windows import build_windows
 def run(ctx: StageContext) -> None:
     p = ctx.params.window
     split_path = ctx.path(paths.SPLIT_WINDOWS)
-    points = read_labeled_points(ctx.path(paths.LABELED_POINTS), ["label", *FEATURES])
+    points = read_labeled_points(ctx.path(paths.LABELED_POINTS), ["point", "label", *FEATURES])
     split_windows = pl.read_parquet(output_file(split_path, "split"))
     train_samples = pl.read_parquet(output_file(ctx.path(paths.TRAIN_WINDOWS), "oversample"))
     if split_windows["window_length_ms"][0] != p.length_ms:
@@ -40,9 +46,29 @@ def run(ctx: StageContext) -> None:
     arrays, scaling, report = build_windows(
         points, split_windows, train_samples, p.length_ms, p.points, p.seed, p.scale_percentile
     )
+    sync_dir = ctx.path(paths.SYNC_POINTS)
+    check_complete(sync_dir, "sync")
+    pose = pl.read_parquet(
+        sorted(sync_dir.glob("*.parquet")), columns=["recording", "stamp_ns", "point", *POSE_COLUMNS]
+    )
+    with_pose = (
+        points.with_row_index("_row")
+        .join(pose, on=["recording", "stamp_ns", "point"], how="left")
+        .sort("_row")
+    )
+    if with_pose.height != points.height:
+        raise ValueError(f"{sync_dir}: keys repeat; rerun the sync stage")
+    extras, extra_meta = window_extras(
+        with_pose, split_windows, arrays, p.length_ms, p.scale_percentile
+    )
+    report["extra_features"] = {
+        k: extra_meta[k] for k in ("features", "returns", "without_pose", "scale")
+    }
     with output_dir(ctx.path(paths.WINDOWS_DIR), "window") as out:
         for name, arr in arrays.items():
             write_npz(out / f"{name}.npz", arr)
+            write_npz(out / f"{name}_extra.npz", extras[name])
+        write_json(extra_meta, out / Path(paths.WINDOWS_EXTRA_META).name)
         meta = WindowMeta(
             length_ms=p.length_ms,
             points=p.points,

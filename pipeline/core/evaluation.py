@@ -99,6 +99,7 @@ def evaluate(
     points: pl.DataFrame,
     p: EvaluateParams,
     meta: WindowMeta | None = None,
+    extra_meta: dict | None = None,
 ) -> Results:
     """The pure core: predictions, confusion matrices, per-class metrics, range bins, BEV data.
 
@@ -145,11 +146,13 @@ def evaluate(
     )
     results: dict[str, ModelResult] = {}
     for name, model in progress(list(models.items()), desc="evaluate", unit="model"):
-        check_model(model, meta, paths.model_dir(name))
+        check_model(model, meta, paths.model_dir(name), extra_meta)
         scored: dict[str, Scored] = {}
         for proto, w in windows.items():
             pred = predict_labels(
-                model, w.features, f"{paths.model_dir(name)} on {w.source or proto}"
+                model,
+                w.inputs(model.features),
+                f"{paths.model_dir(name)} on {w.source or proto}",
             )
             scored[proto] = score(w, pred)
         head = scored["all_returns"]

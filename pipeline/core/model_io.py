@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.core.io import output_dir, write_json
-from pipeline.core.params import TrainParams
+from pipeline.core.features import resolve_features
+from pipeline.core.params import TrainParams, train_params_dump
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.samples import WindowMeta
 from pipeline.core.schema import CLASS_NAMES, FEATURES
@@ -76,10 +77,12 @@ def read_meta(path: Path) -> dict:
     missing = [k for k in META_KEYS if k not in meta]
     if missing:
         raise ModelDirError(f"{mp}: missing keys {missing}")
-    if list(meta["features"]) != list(FEATURES):
-        raise ModelDirError(f"{mp}: features {meta['features']} != {list(FEATURES)}")
-    if len(meta["scale"]) != len(FEATURES):
-        raise ModelDirError(f"{mp}: scale must have {len(FEATURES)} values")
+    try:
+        feats = resolve_features(list(meta["features"]))
+    except ValueError as exc:
+        raise ModelDirError(f"{mp}: features: {exc}") from None
+    if len(meta["scale"]) != len(feats):
+        raise ModelDirError(f"{mp}: scale must have {len(feats)} values (one per feature)")
     if meta["kind"] not in WEIGHTS_FILE:
         raise ModelDirError(
             f"{mp}: unknown kind {meta['kind']!r}; expected one of {list(WEIGHTS_FILE)}"
@@ -257,7 +260,13 @@ __all__ = ["LoadedModel", "ModelDirError", "load_model", "load_pointnet_module",
 
 
 def save_pointnet(
-    model, p: TrainParams, meta: WindowMeta, out_dir: str | Path, summary: dict
+    model,
+    p: TrainParams,
+    meta: WindowMeta,
+    out_dir: str | Path,
+    summary: dict,
+    features: tuple[str, ...] = FEATURES,
+    scale: list[float] | None = None,
 ) -> None:
     """Write models/pointnet: model.pt (weights only) and meta.json (what it needs to run)."""
     import torch
@@ -281,14 +290,14 @@ def save_pointnet(
                 "name": "pointnet",
                 "kind": p.model,
                 "class_names": list(CLASS_NAMES),
-                "features": list(FEATURES),
-                "scale": [float(s) for s in meta.scale],
+                "features": list(features),
+                "scale": [float(s) for s in (meta.scale if scale is None else scale)],
                 "window": meta.window(),
                 "power_kind": meta.power_kind,
                 "precision": p.precision,
                 "parameters": count_params(model),
                 **summary,
-                "train_params": p.model_dump(),
+                "train_params": train_params_dump(p),
             },
             out / "meta.json",
         )

@@ -181,6 +181,52 @@ class TrainParams(_Section):
     threads: int = Field(default=2, ge=1)
     # torch.compile the training step (runs of >= 500 steps); falls back to eager on failure
     compile: bool = True
+    # Issue 15 (each default = the behaviour before it; pipeline.core.features / augment):
+    # model inputs: a set name (features.FEATURE_SETS: paper, paper+height, paper+ego_doppler,
+    # paper+range, paper+time, all) or a list of names from features.ALL_FEATURES
+    features: str | list[str] = "paper"
+    # class-balanced sampling of samples: each epoch draws N samples with replacement,
+    # P(sample) ~ mean class weight of its returns (none: every sample once, shuffled)
+    sampling: Literal["none", "inverse_sqrt", "inverse"] = "none"
+    # augmentation of training batches (seeded): rotation about the radar's z axis by a
+    # uniform angle in +-aug_rotate_deg, Gaussian jitter of x, y, z (metres), return dropout
+    aug_rotate_deg: float = Field(default=0.0, ge=0.0, le=180.0)
+    aug_jitter_m: float = Field(default=0.0, ge=0.0)
+    aug_dropout: float = Field(default=0.0, ge=0.0, lt=1.0)
+    # learning-rate schedule over max_epochs (per step): constant | cosine | onecycle
+    lr_schedule: Literal["constant", "cosine", "onecycle"] = "constant"
+
+    @field_validator("features")
+    @classmethod
+    def _known_features(cls, v):
+        from pipeline.core.features import resolve_features
+
+        resolve_features(v)
+        return v
+
+    @model_validator(mode="after")
+    def _rotation_needs_paper_xy(self) -> TrainParams:
+        from pipeline.core.features import resolve_features
+
+        feats = resolve_features(self.features)
+        if self.aug_rotate_deg > 0 and not {"x", "y"} <= set(feats):
+            raise ValueError("`aug_rotate_deg` > 0 rotates x and y: `features` must include both")
+        return self
+
+
+# Keys added by issue 15: left out of a model's meta.json `train_params` while at their
+# defaults, so the default model directory keeps its bytes.
+TRAIN_KEYS_V15 = ("features", "sampling", "aug_rotate_deg", "aug_jitter_m", "aug_dropout",
+                  "lr_schedule")
+
+
+def train_params_dump(p: TrainParams) -> dict:
+    d = p.model_dump()
+    default = TrainParams()
+    for k in TRAIN_KEYS_V15:
+        if d[k] == getattr(default, k):
+            d.pop(k)
+    return d
 
 
 class RandomForestParams(_Section):

@@ -7,6 +7,8 @@ STAGE_OUTPUTS[stage] and its data `deps` exactly STAGE_INPUTS[stage] (plus the c
 
 from __future__ import annotations
 
+from pathlib import Path
+
 # checks (every stage depends on CHECK_INPUTS, which depends on CHECK_PARAMS)
 CHECK_PARAMS = "reports/checks/params.json"
 CHECK_INPUTS = "reports/checks/inputs.json"
@@ -41,6 +43,14 @@ WINDOWS_META = "processed/windows/meta.json"  # window parameters + feature scal
 WINDOWS_TRAIN = "processed/windows/train.npz"
 WINDOWS_VAL = "processed/windows/val.npz"
 WINDOWS_VAL_ALL = "processed/windows/val_all.npz"
+# Extra per-point inputs (pipeline.core.features), one file beside each split's npz.
+WINDOWS_EXTRA_META = "processed/windows/extra_meta.json"
+
+
+def windows_extra(npz: str | Path) -> Path:
+    """processed/windows/<split>.npz -> its extra inputs <split>_extra.npz."""
+    npz = Path(npz)
+    return npz.with_name(f"{npz.stem}_extra.npz")
 WINDOW_REPORT = "reports/data/window.json"
 # models
 MODELS_DIR = "models"
@@ -61,6 +71,7 @@ FIGURES = "reports/figures"
 PLOTS = "reports/plots"
 REPORT_MD = "reports/report.md"
 SWEEP_DIR = "reports/sweep"
+ABLATION_DIR = "reports/ablation"  # pipeline.ablation (issue 15)
 
 
 def model_dir(name: str) -> str:

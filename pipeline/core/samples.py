@@ -81,6 +81,9 @@ class Samples:
     features: np.ndarray  # (N, P, 5) float32, scaled
     labels: np.ndarray  # (N, P) int8 class ids
     extra: dict[str, np.ndarray] = field(default_factory=dict)
+    # the input channels (`train.features`) and their scales (None: the paper's, unknown)
+    names: tuple[str, ...] = FEATURES
+    scale: tuple[float, ...] | None = None
 
 
 def load_samples(path: str | Path) -> Samples:
@@ -138,6 +141,13 @@ class Windows:
     recording: np.ndarray  # (N,) str
     window: np.ndarray  # (N,) window id within its recording (-1 when the npz has none)
     source: str = ""
+    extra: np.ndarray | None = None  # (N, P, 4) scaled extra inputs (<split>_extra.npz)
+
+    def inputs(self, features) -> np.ndarray:
+        """The model inputs for `features` (pipeline.core.features.select_inputs)."""
+        from pipeline.core.features import select_inputs
+
+        return select_inputs(self.features, self.extra, features, self.source)
 
     @property
     def n_windows(self) -> int:
@@ -207,20 +217,35 @@ def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Window
 def load_windows(path: Path, protocol: str) -> Windows:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
+    from pipeline.core.features import load_extra
+
     with np.load(path, allow_pickle=False) as npz:
         arrays = {k: npz[k] for k in npz.files}
-    return windows_from_arrays(arrays, protocol, str(path))
+    w = windows_from_arrays(arrays, protocol, str(path))
+    w.extra, _ = load_extra(path)
+    return w
 
 
-def check_model(model: Model, meta: WindowMeta | None, where: str) -> None:
-    """A model fits these samples: same classes, features, scale and window parameters."""
+def check_model(
+    model: Model, meta: WindowMeta | None, where: str, extra_meta: dict | None = None
+) -> None:
+    """A model fits these samples: same classes, features, scale and window parameters.
+
+    The model's features are the paper's or any of pipeline.core.features.ALL_FEATURES
+    (`train.features`); ``extra_meta`` (processed/windows/extra_meta.json) scales the extras."""
+    from pipeline.core.features import input_scale, resolve_features
+
     if list(model.class_names) != list(CLASS_NAMES):
         raise ValueError(f"{where}: class_names {list(model.class_names)} != {list(CLASS_NAMES)}")
-    if list(model.features) != list(FEATURES):
-        raise ValueError(f"{where}: features {list(model.features)} != {list(FEATURES)}")
+    try:
+        resolve_features(list(model.features))
+    except ValueError as exc:
+        raise ValueError(f"{where}: model features: {exc}") from None
     if meta is None:
         return
-    scale = np.asarray(meta.scale, dtype=np.float64)
+    scale = np.asarray(
+        input_scale(meta.scale, (extra_meta or {}).get("scale"), model.features), np.float64
+    )
     if not np.allclose(np.asarray(model.scale, dtype=np.float64), scale, rtol=1e-6, atol=0):
         raise ValueError(
             f"{where}: model scale {np.asarray(model.scale).tolist()} differs from the windows' "

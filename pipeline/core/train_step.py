@@ -48,10 +48,14 @@ class EpochBatches:
     def __len__(self) -> int:
         return -(-self.n // self.bs)
 
+    def order(self) -> torch.Tensor:
+        """The epoch's sample order (pipeline.core.augment overrides it for sampling)."""
+        return torch.randperm(self.n, generator=self.gen)
+
     def epoch(self) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
         """One epoch: a fresh permutation; batches smaller than ``min_batch`` are skipped
         (BatchNorm over the TNet's per-sample FC needs 2 samples), as before."""
-        order = torch.randperm(self.n, generator=self.gen)
+        order = self.order()
         for b0 in range(0, self.n, self.bs):
             idx = order[b0 : b0 + self.bs]
             k = idx.numel()

@@ -21,13 +21,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from pipeline.core.augment import Augment, make_batches, make_scheduler
 from pipeline.core.metrics import class_metrics, confusion_matrix
 from pipeline.core.model import build
 from pipeline.core.params import TrainParams
 from pipeline.core.runtime import autocast, resolve_precision, select_device, setup_torch
 from pipeline.core.samples import Samples
 from pipeline.core.schema import NUM_CLASSES
-from pipeline.core.train_step import EpochBatches, TrainStep
+from pipeline.core.train_step import TrainStep
 
 # torch.compile costs 30-70 s on 2 cores (measured; more under load) and saves ~25 % (fp32,
 # no AMX) to ~50 % (bf16 on AMX) of a ~0.2-0.8 s step: it pays off after a few hundred steps.
@@ -110,9 +111,13 @@ def fit(
     loss_fn = nn.CrossEntropyLoss(weight=weight.to(device))
     val_loss_fn = nn.CrossEntropyLoss(weight=weight)  # logits come back on the CPU
     gen = torch.Generator().manual_seed(p.seed)
-    batches = EpochBatches(
-        torch.from_numpy(train.features), torch.from_numpy(train.labels), p.batch_size, gen, device
+    # train.sampling / aug_* / lr_schedule (pipeline.core.augment; defaults: as before)
+    batches = make_batches(
+        p, torch.from_numpy(train.features), torch.from_numpy(train.labels), train.labels, gen,
+        device,
     )
+    augment = Augment(p, train.names, train.scale or [1.0] * len(train.names), p.seed)
+    scheduler = make_scheduler(p, opt, len(batches) * p.max_epochs)
     # forward + loss compiled (fallback: eager), backward, fused Adam (pipeline.core.train_step);
     # a run too short to earn the compile time back stays eager
     use_compile = p.compile and len(batches) * p.max_epochs >= COMPILE_MIN_STEPS
@@ -139,7 +144,10 @@ def fit(
             leave=False,
         )
         for i, (x, y) in enumerate(bar):
+            x, y = augment(x, y)
             loss = step(x, y)
+            if scheduler is not None:
+                scheduler.step()
             total += loss.double() * x.shape[0]
             seen += x.shape[0]
             if progress and i % 20 == 0:

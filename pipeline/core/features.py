@@ -1,0 +1,264 @@
+"""Model input features beyond the paper's five (`train.features`, issue 15).
+
+The paper's input is x, y, z, power, doppler in the radar frame (`schema.FEATURES`, the set
+`paper`). The derived per-point inputs here are what radar engineers add:
+
+- `height`: the return's height above the ground station, metres: `u` of the synchronised
+  ENU position (processed/sync/points; needs the host pose).
+- `ego_doppler`: the Doppler with the host's own motion removed, m/s. A static object seen
+  from a host moving with velocity v (ENU) has radial velocity ``-v . r_hat`` (r_hat the unit
+  vector host -> return; DATA_FORMATS.md: positive when the range grows, the simulator's
+  ``(v_obj - v_host) . r_hat``), so ``ego_doppler = doppler + v . r_hat`` reads ~0 for static
+  returns while the host moves and the target's own radial velocity otherwise. v is the
+  derivative of the host's interpolated track at each frame (central differences over the
+  recording's frames, one-sided at its ends); needs the host pose.
+- `range`: sqrt(x^2 + y^2 + z^2), metres (radar frame, no pose needed).
+- `time_in_window`: seconds since the start of the return's window (window stage's windows:
+  (stamp - first stamp of the recording) // length), no pose needed.
+
+Returns without a host pose (sync's nulls, counted in reports/data/sync.json) get
+`height` 0 and `ego_doppler` = `doppler` (no compensation possible); they are counted
+(`without_pose`) in reports/data/window.json.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from pipeline.core.packing import window_length_ns
+from pipeline.core.schema import FEATURES
+
+EXTRA_FEATURES: tuple[str, ...] = ("height", "ego_doppler", "range", "time_in_window")
+POSE_FEATURES: frozenset[str] = frozenset({"height", "ego_doppler"})
+ALL_FEATURES: tuple[str, ...] = FEATURES + EXTRA_FEATURES
+# Columns of processed/sync/points the pose features need.
+POSE_COLUMNS: tuple[str, ...] = ("t_utc_ns", "host_e", "host_n", "host_u", "e", "n", "u")
+
+FEATURE_SETS: dict[str, tuple[str, ...]] = {
+    "paper": FEATURES,
+    "paper+height": FEATURES + ("height",),
+    "paper+ego_doppler": FEATURES + ("ego_doppler",),
+    "paper+range": FEATURES + ("range",),
+    "paper+time": FEATURES + ("time_in_window",),
+    "all": ALL_FEATURES,
+}
+
+
+def resolve_features(spec: str | list[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """A set name (FEATURE_SETS) or a list of feature names -> the ordered feature tuple."""
+    if isinstance(spec, str):
+        if spec not in FEATURE_SETS:
+            raise ValueError(
+                f"train.features: unknown feature set {spec!r}; expected one of "
+                f"{list(FEATURE_SETS)} or a list of names from {list(ALL_FEATURES)}"
+            )
+        return FEATURE_SETS[spec]
+    names = tuple(spec)
+    unknown = [n for n in names if n not in ALL_FEATURES]
+    if unknown or not names:
+        raise ValueError(
+            f"train.features: unknown feature names {unknown} (or an empty list); "
+            f"expected names from {list(ALL_FEATURES)}"
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"train.features: {list(names)} names a feature twice")
+    return names
+
+
+def needs_pose(features) -> list[str]:
+    return [f for f in features if f in POSE_FEATURES]
+
+
+def host_velocity(
+    recording: np.ndarray, t_ns: np.ndarray, host_e: np.ndarray, host_n, host_u
+) -> np.ndarray:
+    """Host velocity (k, 3) m/s per frame row: rows sorted by (recording, t), one per frame.
+
+    Central differences of the host position over neighbouring frames of the same recording
+    (one-sided at the recording's ends); NaN where a neighbour has no pose."""
+    k = t_ns.size
+    pos = np.column_stack([host_e, host_n, host_u]).astype(np.float64)
+    t = t_ns.astype(np.int64)
+    if k < 2:
+        return np.full((k, 3), np.nan)
+    same_prev = np.r_[False, recording[1:] == recording[:-1]]
+    same_next = np.r_[recording[:-1] == recording[1:], False]
+    i = np.arange(k)
+    lo = np.where(same_prev, i - 1, i)
+    hi = np.where(same_next, i + 1, i)
+    dt = (t[hi] - t[lo]) / 1e9
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v = (pos[hi] - pos[lo]) / dt[:, None]
+    v[dt <= 0] = np.nan
+    return v
+
+
+def derived_features(
+    points: pl.DataFrame, length_ms: float, origin_ns: dict[str, int] | None = None
+) -> tuple[dict[str, np.ndarray], dict]:
+    """Every EXTRA_FEATURES column (float32) for a table of returns, same row order.
+
+    ``points``: recording, stamp_ns, x, y, z, doppler and, for the pose features, POSE_COLUMNS
+    (processed/sync/points; nulls where there is no host pose). Without the pose columns the
+    pose features are absent from the result. ``origin_ns``: per recording, the stamp its
+    windows count from (default: its first stamp in ``points``).
+    Returns (name -> array, report with `returns` and `without_pose`).
+    """
+    x, y, z = (points[c].to_numpy().astype(np.float64) for c in ("x", "y", "z"))
+    out: dict[str, np.ndarray] = {"range": np.sqrt(x * x + y * y + z * z).astype(np.float32)}
+    rec = points["recording"]
+    stamp = points["stamp_ns"].to_numpy().astype(np.int64)
+    if origin_ns is None:
+        first = points.select(pl.col("stamp_ns").min().over("recording"))["stamp_ns"].to_numpy()
+    else:
+        first = rec.replace_strict(origin_ns, return_dtype=pl.Int64).to_numpy()
+    length_ns = window_length_ns(length_ms)
+    start = first + ((stamp - first) // length_ns) * length_ns
+    out["time_in_window"] = ((stamp - start) / 1e9).astype(np.float32)
+    report = {"returns": points.height, "without_pose": 0}
+    if all(c in points.columns for c in POSE_COLUMNS):
+        pose = points.select(
+            "recording", *[pl.col(c).cast(pl.Float64) for c in POSE_COLUMNS[1:]], "t_utc_ns"
+        ).with_row_index("_row")
+        frames = (
+            pose.group_by("recording", "t_utc_ns", maintain_order=True)
+            .agg(pl.col("host_e", "host_n", "host_u").first())
+            .sort("recording", "t_utc_ns")
+        )
+        v = host_velocity(
+            frames["recording"].to_numpy(),
+            frames["t_utc_ns"].to_numpy(),
+            *(frames[c].fill_null(np.nan).to_numpy() for c in ("host_e", "host_n", "host_u")),
+        )
+        frames = frames.select("recording", "t_utc_ns").with_columns(
+            pl.Series("_ve", v[:, 0]), pl.Series("_vn", v[:, 1]), pl.Series("_vu", v[:, 2])
+        )
+        joined = pose.join(frames, on=["recording", "t_utc_ns"], how="left").sort("_row")
+        num = [*POSE_COLUMNS[1:], "_ve", "_vn", "_vu"]
+        g = {c: joined[c].fill_null(np.nan).to_numpy() for c in num}
+        d = np.column_stack([g["e"] - g["host_e"], g["n"] - g["host_n"], g["u"] - g["host_u"]])
+        dist = np.linalg.norm(d, axis=1)
+        vel = np.column_stack([g["_ve"], g["_vn"], g["_vu"]])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v_r = np.einsum("ij,ij->i", vel, d) / dist
+        doppler = points["doppler"].to_numpy().astype(np.float64)
+        ok = np.isfinite(v_r) & np.isfinite(g["u"])
+        out["height"] = np.where(ok, g["u"], 0.0).astype(np.float32)
+        out["ego_doppler"] = np.where(ok, doppler + np.nan_to_num(v_r), doppler).astype(
+            np.float32
+        )
+        report["without_pose"] = int((~ok).sum())
+    return out, report
+
+
+def train_rows(split_windows: pl.DataFrame) -> np.ndarray:
+    """Rows (point_index) of every training return: the returns the scales are fitted on."""
+    tr = split_windows.filter(pl.col("split") == "train")
+    n = tr["n_returns"].to_numpy().astype(np.int64)
+    starts = tr["row_start"].to_numpy().astype(np.int64)
+    return np.repeat(starts - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+
+
+def window_extras(
+    points: pl.DataFrame,
+    split_windows: pl.DataFrame,
+    arrays: dict[str, dict[str, np.ndarray]],
+    length_ms: float,
+    scale_percentile: float,
+) -> tuple[dict[str, dict[str, np.ndarray]], dict]:
+    """The window stage's extra inputs: per split, `extra` (N, P, len(EXTRA_FEATURES))
+    float32, scaled like the paper's features (raw / scale, the training returns'
+    percentile of |value|), gathered through each split's point_index.
+
+    ``points``: processed/labeled/points rows (point_index order) joined with the sync
+    stage's POSE_COLUMNS. Returns ({split: {"extra": array}}, meta for extra_meta.json)."""
+    from pipeline.core.windows import fit_scale
+
+    cols, report = derived_features(points, length_ms)
+    missing = [f for f in EXTRA_FEATURES if f not in cols]
+    if missing:
+        raise ValueError(f"window: pose columns {list(POSE_COLUMNS)} missing for {missing}")
+    raw = np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32)
+    rows = train_rows(split_windows)
+    scale = fit_scale(raw[rows], scale_percentile)
+    scaled = raw / scale
+    out = {name: {"extra": scaled[a["point_index"]]} for name, a in arrays.items()}
+    meta = {
+        "features": list(EXTRA_FEATURES),
+        "scale": [float(s) for s in scale],
+        "percentile": scale_percentile,
+        "fitted_on_returns": int(rows.size),
+        "returns": report["returns"],
+        "without_pose": report["without_pose"],
+    }
+    return out, meta
+
+
+# --------------------------------------------------------------------------- model inputs
+
+
+def load_extra(npz: str | Path) -> tuple[np.ndarray | None, Path]:
+    """The `extra` array of a split's <split>_extra.npz, or None when the file is absent."""
+    path = Path(npz)
+    path = path.with_name(f"{path.stem}_extra.npz")
+    if not path.is_file():
+        return None, path
+    with np.load(path, allow_pickle=False) as z:
+        if "extra" not in z.files:
+            raise ValueError(f"{path}: no `extra` array (has {z.files}; rerun `window`)")
+        return z["extra"], path
+
+
+def load_extra_meta(path: str | Path) -> dict | None:
+    path = Path(path)
+    if not path.is_file():
+        return None
+    d = json.loads(path.read_text())
+    if list(d.get("features", [])) != list(EXTRA_FEATURES) or len(d.get("scale", [])) != len(
+        EXTRA_FEATURES
+    ):
+        raise ValueError(
+            f"{path}: features {d.get('features')} / scale {d.get('scale')} do not match "
+            f"{list(EXTRA_FEATURES)} (rerun `window`)"
+        )
+    return d
+
+
+def input_scale(paper_scale, extra_scale, features) -> list[float]:
+    """The scale of each of `features` (paper's from meta.json, the others' from
+    extra_meta.json), in the order of `features`."""
+    by_name = dict(zip(FEATURES, [float(s) for s in paper_scale]))
+    if extra_scale is not None:
+        by_name.update(zip(EXTRA_FEATURES, [float(s) for s in extra_scale]))
+    missing = [f for f in features if f not in by_name]
+    if missing:
+        raise ValueError(f"no scale for features {missing} (rerun `window`)")
+    return [by_name[f] for f in features]
+
+
+def select_inputs(
+    paper: np.ndarray, extra: np.ndarray | None, features, where: str = ""
+) -> np.ndarray:
+    """(N, P, len(features)) float32 from the paper's (N, P, 5) and the extra (N, P, 4)
+    arrays (both scaled). The paper set returns ``paper`` itself (no copy)."""
+    features = tuple(features)
+    if features == FEATURES:
+        return paper
+    chans = []
+    for f in features:
+        if f in FEATURES:
+            chans.append(paper[:, :, FEATURES.index(f)])
+        else:
+            if extra is None:
+                raise ValueError(
+                    f"{where}: feature {f!r} needs the window stage's extra inputs "
+                    "(<split>_extra.npz); rerun `window`"
+                )
+            if extra.shape[:2] != paper.shape[:2]:
+                raise ValueError(f"{where}: extra {extra.shape} does not match {paper.shape}")
+            chans.append(extra[:, :, EXTRA_FEATURES.index(f)])
+    return np.ascontiguousarray(np.stack(chans, axis=-1), dtype=np.float32)
