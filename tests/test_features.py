@@ -1,0 +1,278 @@
+"""Issue 15 inputs: derived features (ego-motion compensation, height, range, time in window),
+feature sets, the window stage's extra arrays (paper arrays unchanged), model inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pipeline.core import geo
+from pipeline.core.features import (
+    ALL_FEATURES,
+    EXTRA_FEATURES,
+    FEATURE_SETS,
+    derived_features,
+    host_velocity,
+    input_scale,
+    resolve_features,
+    select_inputs,
+    window_extras,
+)
+from pipeline.core.params import ParamsError, TrainParams, load_params, train_params_dump
+from pipeline.core.schema import FEATURES
+from pipeline.core.simulator.radar import Radar, RadarModel, frame_poses
+
+NS = 1_000_000_000
+T0 = 1_781_431_200_000_000_000
+
+
+def _table(stamp_ns, x, y, z, doppler, host, e, n, u, recording="rec"):
+    k = len(x)
+    return pl.DataFrame(
+        {
+            "recording": [recording] * k,
+            "stamp_ns": np.asarray(stamp_ns, np.int64),
+            "point": np.zeros(k, np.int32),
+            "x": np.asarray(x, np.float32),
+            "y": np.asarray(y, np.float32),
+            "z": np.asarray(z, np.float32),
+            "doppler": np.asarray(doppler, np.float32),
+            "t_utc_ns": np.asarray(stamp_ns, np.int64),
+            "host_e": host[0],
+            "host_n": host[1],
+            "host_u": host[2],
+            "e": e,
+            "n": n,
+            "u": u,
+        }
+    )
+
+
+def simulated_pass(speed=6.0, heading_deg=30.0, seconds=2.0, target_v=(0.0, 0.0, 0.0)):
+    """The frozen simulator's radar model on a host flying straight at `speed` m/s (heading
+    `heading_deg`, radar looking along it), static scatterers ahead (label 0) and one target
+    (label 1) moving with `target_v`; returns the radar's detections as sync would table them."""
+    f = int(seconds * 20)
+    t = np.arange(f) / 20.0
+    h = np.radians(heading_deg)
+    ve, vn = speed * np.sin(h), speed * np.cos(h)
+    host = {
+        "e": ve * t,
+        "n": vn * t,
+        "u": np.full(f, 30.0),
+        "ve": np.full(f, ve),
+        "vn": np.full(f, vn),
+        "vu": np.zeros(f),
+        "yaw": np.full(f, heading_deg),
+        "pitch": np.zeros(f),
+        "roll": np.zeros(f),
+    }
+    fp = frame_poses(host, t)
+    rng = np.random.default_rng(0)
+    # static scatterers 20..80 m ahead, +-20 m aside, near the host's height
+    m = 200
+    fwd, side = rng.uniform(20, 80, m), rng.uniform(-20, 20, m)
+    se = fwd * np.sin(h) + side * np.cos(h)
+    sn = fwd * np.cos(h) - side * np.sin(h)
+    su = rng.uniform(25, 35, m)
+    fi = np.repeat(np.arange(f), m + 1)
+    tv = np.asarray(target_v, float)
+    te = 50 * np.sin(h) + tv[0] * t
+    tn = 50 * np.cos(h) + tv[1] * t
+    tu = 30.0 + tv[2] * t
+    pe = np.concatenate([np.r_[se, te[i]] for i in range(f)])
+    pn = np.concatenate([np.r_[sn, tn[i]] for i in range(f)])
+    pu = np.concatenate([np.r_[su, tu[i]] for i in range(f)])
+    obj_v = np.tile(np.r_[np.zeros(m), 1.0], f)
+    k = pe.size
+    radar = Radar(RadarModel(), np.random.default_rng(1))
+    ret = radar._measure(
+        fp,
+        fi,
+        pe,
+        pn,
+        pu,
+        obj_v * tv[0],
+        obj_v * tv[1],
+        obj_v * tv[2],
+        np.full(k, 30.0),
+        np.tile(np.r_[np.zeros(m, np.int64), 1], f),
+        np.zeros(k, np.int64),
+    )
+    label = np.tile(np.r_[np.zeros(m, np.int64), 1], f)
+    # which candidate each detection was: _measure keeps candidate order within `det`
+    frame = ret.frame
+    stamp = T0 + np.round(t[frame] * NS).astype(np.int64)
+    e, n, u = geo.radar_to_enu(
+        ret.x, ret.y, ret.z, fp.e[frame], fp.n[frame], fp.u[frame],
+        np.full(frame.size, heading_deg), np.zeros(frame.size), np.zeros(frame.size),
+    )  # fmt: skip
+    tab = _table(
+        stamp, ret.x, ret.y, ret.z, ret.doppler,
+        (fp.e[frame], fp.n[frame], fp.u[frame]), e, n, u,
+    )  # fmt: skip
+    return tab, ret, label, fi
+
+
+def test_ego_doppler_is_about_zero_for_static_returns_of_the_simulated_radar():
+    tab, ret, _, _ = simulated_pass(speed=6.0)
+    cols, report = derived_features(tab, 200.0)
+    static = np.abs(tab["doppler"].to_numpy()) > 0  # every detection here is static but one
+    assert report["without_pose"] == 0
+    # raw Doppler of static returns: about -6 m/s (host closing in); compensated: ~0
+    assert np.median(tab["doppler"].to_numpy()) < -4.0
+    ego = cols["ego_doppler"]
+    assert np.percentile(np.abs(ego[static]), 95) < 0.15  # quantisation 0.1 + noise
+    assert np.abs(ego).mean() < 0.1
+
+
+def test_ego_doppler_keeps_a_moving_targets_own_radial_velocity():
+    h = np.radians(30.0)
+    # the target flies towards the host at 4 m/s while the host closes in at 5 m/s
+    tab, ret, _, _ = simulated_pass(speed=5.0, target_v=(-4 * np.sin(h), -4 * np.cos(h), 0.0))
+    cols, _ = derived_features(tab, 200.0)
+    target = np.asarray(ret.label) == 1
+    assert target.sum() >= 10
+    d, ego = tab["doppler"].to_numpy(), cols["ego_doppler"]
+    assert np.median(d[target]) == pytest.approx(-9.0, abs=0.3)
+    assert np.median(ego[target]) == pytest.approx(-4.0, abs=0.3)
+    assert np.median(np.abs(ego[~target])) < 0.1
+
+
+def test_host_velocity_constant_motion_and_recording_boundaries():
+    t = T0 + np.arange(5) * 50_000_000
+    rec = np.array(["a", "a", "a", "b", "b"])
+    e = np.array([0.0, 0.5, 1.0, 100.0, 99.0])
+    v = host_velocity(rec, np.r_[t[:3], t[:2]], e, np.zeros(5), np.zeros(5))
+    np.testing.assert_allclose(v[:3, 0], 10.0)
+    np.testing.assert_allclose(v[3:, 0], -20.0)  # its own recording only, one-sided
+    np.testing.assert_allclose(v[:, 1:], 0.0)
+
+
+def test_synthetic_host_motion_compensation_exact():
+    # host at 8 m/s north; static points: doppler = -v . r_hat (DATA_FORMATS sign)
+    f = 10
+    t = T0 + np.arange(f) * 50_000_000
+    hn = 8.0 * np.arange(f) * 0.05
+    pts_e, pts_n, pts_u = np.array([10.0, 0.0, -5.0]), np.array([40.0, 60.0, 30.0]), np.zeros(3)
+    rows = []
+    for i in range(f):
+        d = np.column_stack([pts_e, pts_n - hn[i], pts_u - 20.0])
+        r_hat = d / np.linalg.norm(d, axis=1, keepdims=True)
+        dop = -(r_hat @ np.array([0.0, 8.0, 0.0]))
+        rows.append((np.full(3, t[i]), d, dop, np.full(3, hn[i])))
+    stamp = np.concatenate([r[0] for r in rows])
+    d = np.concatenate([r[1] for r in rows])
+    dop = np.concatenate([r[2] for r in rows])
+    hn_r = np.concatenate([r[3] for r in rows])
+    k = stamp.size
+    tab = _table(
+        stamp, d[:, 0], d[:, 1], d[:, 2], dop,
+        (np.zeros(k), hn_r, np.full(k, 20.0)), d[:, 0], d[:, 1] + hn_r, d[:, 2] + 20.0,
+    )  # fmt: skip
+    cols, _ = derived_features(tab, 200.0)
+    np.testing.assert_allclose(cols["ego_doppler"], 0.0, atol=1e-5)
+    np.testing.assert_allclose(cols["height"], 0.0, atol=1e-5)  # u of the points
+    np.testing.assert_allclose(cols["range"], np.linalg.norm(d, axis=1), rtol=1e-6)
+
+
+def test_height_range_and_time_in_window():
+    stamp = T0 + np.array([0, 50, 199, 200, 450]) * 1_000_000
+    tab = _table(
+        stamp, [3, 0, 1, 0, 2], [4, 0, 2, 0, 3], [0, 5, 2, 1, 6], [0, 1, 0, 0, 0],
+        (np.zeros(5), np.zeros(5), np.full(5, 30.0)),
+        np.ones(5), np.ones(5), np.array([12.5, -3.0, 0.0, 7.0, np.nan]),
+    )  # fmt: skip
+    cols, report = derived_features(tab, 200.0)
+    np.testing.assert_allclose(cols["range"], [5, 5, 3, 1, 7], rtol=1e-6)
+    np.testing.assert_allclose(cols["time_in_window"], [0, 0.05, 0.199, 0.0, 0.05], atol=1e-6)
+    # no pose for the last return: height 0, ego_doppler = doppler, counted
+    np.testing.assert_allclose(cols["height"], [12.5, -3.0, 0.0, 7.0, 0.0])
+    assert report["without_pose"] == 1
+    # windows count from the recording's first stamp, or an explicit origin (follow mode)
+    cols2, _ = derived_features(tab, 200.0, origin_ns={"rec": int(T0 - 100_000_000)})
+    np.testing.assert_allclose(cols2["time_in_window"], [0.1, 0.15, 0.099, 0.1, 0.15], atol=1e-6)
+
+
+def test_feature_sets_and_params():
+    assert resolve_features("paper") == FEATURES
+    assert resolve_features("all") == ALL_FEATURES
+    assert resolve_features(["x", "y", "z", "ego_doppler"]) == ("x", "y", "z", "ego_doppler")
+    for name in FEATURE_SETS:
+        assert TrainParams(features=name).features == name
+    with pytest.raises(ValueError, match="unknown feature set"):
+        TrainParams(features="paper+speed")
+    with pytest.raises(ValueError, match="twice"):
+        TrainParams(features=["x", "x"])
+    with pytest.raises(ValueError, match="must include both"):
+        TrainParams(features=["z", "power", "doppler"], aug_rotate_deg=10.0)
+    # the default model meta keeps its train_params (the new keys are left out at defaults)
+    assert set(train_params_dump(TrainParams())) == {
+        "model", "lr", "batch_size", "max_epochs", "patience", "class_weights", "seed",
+        "precision", "threads", "compile",
+    }  # fmt: skip
+    assert train_params_dump(TrainParams(features="all"))["features"] == "all"
+
+
+def test_params_yaml_rejects_a_bad_feature_set(tmp_path):
+    import yaml
+
+    p = yaml.safe_load(open("params.yaml"))
+    p["train"]["features"] = "paper+nothing"
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(p))
+    with pytest.raises(ParamsError, match="train.*features"):
+        load_params(tmp_path / "params.yaml")
+
+
+def test_select_inputs_and_scales():
+    paper = np.arange(2 * 3 * 5, dtype=np.float32).reshape(2, 3, 5)
+    extra = -np.arange(2 * 3 * 4, dtype=np.float32).reshape(2, 3, 4)
+    assert select_inputs(paper, None, FEATURES) is paper
+    x = select_inputs(paper, extra, ("x", "ego_doppler", "doppler"))
+    np.testing.assert_array_equal(x[..., 0], paper[..., 0])
+    np.testing.assert_array_equal(x[..., 1], extra[..., 1])
+    np.testing.assert_array_equal(x[..., 2], paper[..., 4])
+    with pytest.raises(ValueError, match="extra inputs"):
+        select_inputs(paper, None, ("x", "range"))
+    assert input_scale([1, 2, 3, 4, 5], [6, 7, 8, 9], ("range", "x")) == [8.0, 1.0]
+
+
+def test_window_extras_follow_point_index_and_scale_on_train():
+    from test_window import make_points
+
+    from pipeline.core.oversampling import oversample
+    from pipeline.core.params import OversampleParams, SplitParams
+    from pipeline.core.splitting import split_windows, window_table
+    from pipeline.core.windows import build_windows
+
+    pts = make_points(seconds=20.0)
+    wins, _ = split_windows(window_table(pts, 200.0), SplitParams(block_s=4.0, seed=0), 200.0)
+    samples, _ = oversample(wins, OversampleParams(airplane_fraction=0.03, seed=0))
+    arrays, _, _ = build_windows(pts, wins, samples, 200.0, 32, 0, 99.0)
+    k = pts.height
+    rng = np.random.default_rng(0)
+    with_pose = pts.with_columns(
+        t_utc_ns=pl.col("stamp_ns"),
+        host_e=pl.lit(0.0),
+        host_n=pl.lit(0.0),
+        host_u=pl.lit(40.0),
+        e=pl.Series(rng.normal(0, 20, k)),
+        n=pl.Series(rng.normal(30, 10, k)),
+        u=pl.Series(rng.normal(0, 5, k)),
+    )
+    extras, meta = window_extras(with_pose, wins, arrays, 200.0, 99.0)
+    assert meta["features"] == list(EXTRA_FEATURES) and meta["without_pose"] == 0
+    cols, _ = derived_features(with_pose, 200.0)
+    scale = np.asarray(meta["scale"], np.float32)
+    for name, a in arrays.items():
+        ex = extras[name]["extra"]
+        assert ex.shape == a["features"].shape[:2] + (4,) and ex.dtype == np.float32
+        pi = a["point_index"]
+        np.testing.assert_allclose(ex[..., 2] * scale[2], cols["range"][pi], rtol=1e-5)
+        np.testing.assert_allclose(ex[..., 0] * scale[0], cols["height"][pi], rtol=1e-5)
+    # the paper's arrays are not touched (build_windows is the same call as before)
+    again, _, _ = build_windows(pts, wins, samples, 200.0, 32, 0, 99.0)
+    for name in arrays:
+        for key in arrays[name]:
+            np.testing.assert_array_equal(arrays[name][key], again[name][key])
