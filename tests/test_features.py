@@ -276,3 +276,118 @@ def test_window_extras_follow_point_index_and_scale_on_train():
     for name in arrays:
         for key in arrays[name]:
             np.testing.assert_array_equal(arrays[name][key], again[name][key])
+
+
+# ---------------------------------------------------------------- predict with extra features
+
+
+def _campaign_with_host_log(tmp_path):
+    import yaml
+    from test_sync import ORIGIN, _dji_csv, host_state
+
+    from pipeline.core.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
+
+    camp = tmp_path / "camp"
+    for d in ("radar", "flightlogs/host"):
+        (camp / d).mkdir(parents=True)
+    (camp / "campaign.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "name": "features-test",
+                "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
+                "radar": {"topic": "/radar/points", "mount": {}, "clock_offset_s": 0.0},
+                "drones": {"host": {"role": "host", "format": "dji-log-parser"}},
+            }
+        )
+    )
+    _dji_csv(camp / "flightlogs/host/h.csv", np.round(np.arange(0, 20, 0.1), 3), host_state)
+    g = np.random.default_rng(0)
+    msgs = []
+    for i in range(40):
+        k = int(g.integers(3, 12))
+        msgs.append(
+            pointcloud2_message(
+                T0 + NS + i * 50_000_000,
+                {
+                    "x": g.uniform(5, 60, k),
+                    "y": g.uniform(-20, 20, k),
+                    "z": g.uniform(-5, 5, k),
+                    "doppler": np.where(g.random(k) < 0.3, g.normal(0, 3, k), 0.0),
+                    "power": g.uniform(0, 40, k),
+                },
+            )
+        )
+    write_pointcloud2_mcap(camp / "radar/rec1.mcap", msgs)
+    return camp
+
+
+def _trained_model_dir(tmp_path, features):
+    from pipeline.core.model_io import save_pointnet
+    from pipeline.core.samples import Samples, WindowMeta
+    from pipeline.core.training import fit
+
+    g = np.random.default_rng(0)
+    c = len(features)
+    tr = Samples(g.normal(0, 1, (16, 16, c)).astype(np.float32), g.integers(0, 5, (16, 16)))
+    va = Samples(g.normal(0, 1, (8, 16, c)).astype(np.float32), g.integers(0, 5, (8, 16)))
+    p = TrainParams(
+        model="no_tnet", max_epochs=1, batch_size=8, threads=1, compile=False, precision="fp32",
+        features=list(features),
+    )  # fmt: skip
+    tr.names, tr.scale = tuple(features), tuple([10.0] * c)
+    result = fit(tr, va, p, progress=False)
+    meta = WindowMeta(200.0, 16, 0, FEATURES, (20.0, 20.0, 10.0, 40.0, 5.0), 99.0, 100)
+    scale = input_scale(meta.scale, [30.0, 5.0, 60.0, 0.2], features)
+    out = tmp_path / "models" / "pointnet"
+    save_pointnet(result.model, p, meta, out, {}, features=tuple(features), scale=scale)
+    return out
+
+
+def test_a_model_with_extra_features_predicts_with_a_flight_log_and_refuses_without(
+    tmp_path, capsys
+):
+    import json
+
+    from pipeline import predict as P
+    from pipeline.core.model_io import load_model
+
+    camp = _campaign_with_host_log(tmp_path)
+    model_dir = _trained_model_dir(tmp_path, ALL_FEATURES)
+    m = load_model(model_dir)
+    assert m.features == list(ALL_FEATURES) and m.scale.size == 9
+    rec, out = camp / "radar/rec1.mcap", tmp_path / "out" / "rec1.labels.mcap"
+    args = [str(rec), "--model", str(model_dir), "--out", str(out), "--no-progress"]
+    rc = P.main(args)
+    err = capsys.readouterr().err
+    assert rc == 2 and "pose features" in err and "--campaign" in err and not out.exists()
+    rc = P.main([*args, "--campaign", str(camp)])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0 and summary["returns_classified"] == summary["returns_in_file"] > 0
+    pred = pl.read_parquet(out.with_suffix(".parquet"))
+    assert pred.height == summary["returns_classified"]
+    # the derived inputs equal the sync stage's ENU, computed from the same flight log
+    from pipeline.core.pose_features import add_model_inputs
+
+    points = P.read_recording(rec).points
+    inputs = add_model_inputs(points, "rec1", m, camp)
+    assert inputs["u"].null_count() == 0
+    np.testing.assert_allclose(inputs["height"].to_numpy(), inputs["u"].to_numpy(), atol=1e-4)
+    # a model on range and time only (no pose) needs no campaign
+    model2 = _trained_model_dir(tmp_path / "b", FEATURES + ("range", "time_in_window"))
+    out2 = tmp_path / "out2" / "rec1.labels.mcap"
+    rc = P.main([str(rec), "--model", str(model2), "--out", str(out2), "--no-progress"])
+    assert rc == 0, capsys.readouterr().err
+
+
+def test_a_campaign_whose_host_log_misses_the_recording_is_refused(tmp_path):
+    from pipeline import predict as P
+    from pipeline.core.pose_features import PoseNeededError, add_model_inputs
+
+    camp = _campaign_with_host_log(tmp_path)
+    model_dir = _trained_model_dir(tmp_path, FEATURES + ("height",))
+    from pipeline.core.model_io import load_model
+
+    points = P.read_recording(camp / "radar/rec1.mcap").points
+    shifted = points.with_columns(pl.col("stamp_ns") + 3600 * NS)
+    with pytest.raises(PoseNeededError, match="do not cover"):
+        add_model_inputs(shifted, "rec1", load_model(model_dir), camp)
