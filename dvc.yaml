@@ -62,6 +62,7 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
@@ -84,6 +85,7 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/doctor.py
+      - pipeline/core/features.py
       - pipeline/core/flightlog.py
       - pipeline/core/geo.py
       - pipeline/core/ingestion.py
@@ -113,6 +115,7 @@ stages:
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/gate.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
@@ -142,6 +145,7 @@ stages:
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/gate.py
       - pipeline/core/gps_labels.py
       - pipeline/core/io.py
@@ -168,6 +172,7 @@ stages:
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
       - pipeline/core/labels_io.py
@@ -193,6 +198,7 @@ stages:
     deps:
       - pipeline/core/boxes.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/label_report.py
       - pipeline/core/labels_io.py
@@ -230,6 +236,7 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/characterisation.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/figures/characterisation.py
       - pipeline/core/io.py
       - pipeline/core/params.py
@@ -254,6 +261,7 @@ stages:
     cmd: python -m pipeline.split
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/packing.py
       - pipeline/core/params.py
@@ -277,6 +285,7 @@ stages:
     cmd: python -m pipeline.oversample
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/oversampling.py
       - pipeline/core/params.py
@@ -297,6 +306,7 @@ stages:
     cmd: python -m pipeline.window
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/packing.py
       - pipeline/core/params.py
@@ -324,8 +334,10 @@ stages:
   train:
     cmd: python -m pipeline.train
     deps:
+      - pipeline/core/augment.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/metrics.py
       - pipeline/core/model.py
@@ -363,6 +375,7 @@ stages:
       - pipeline/core/baselines.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/model.py
       - pipeline/core/model_io.py
@@ -387,6 +400,7 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
       - pipeline/core/evaluation.py
+      - pipeline/core/features.py
       - pipeline/core/figures/evaluation.py
       - pipeline/core/io.py
       - pipeline/core/metrics.py

@@ -73,7 +73,7 @@ def commands(rows: list[str], seeds: list[int], extra: list[str]) -> list[list[s
 
 
 def markdown(note: str = ""):
-    from pipeline.sweep_report import summary_markdown
+    from pipeline.core.sweep import summary_markdown
 
     def describe(row: str) -> str:
         overrides, what = ROWS.get(row, ({}, row))
@@ -91,7 +91,7 @@ def markdown(note: str = ""):
 
 
 def report(exp_show: list, out: Path, note: str = "") -> int:
-    from pipeline.sweep_report import collect_runs, write_report
+    from pipeline.core.sweep import collect_runs, write_report
 
     runs, counts = collect_runs(exp_show, group_of=row_of, order=list(ROWS))
     if runs.height == 0:
@@ -144,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
                 if not args.dry_run:
                     subprocess.run(cmd, check=True)
             return 0
-        from pipeline.sweep_report import exp_show_json
+        from pipeline.core.sweep import exp_show_json
 
         data = json.loads(args.json.read_text()) if args.json else exp_show_json(args.all_commits)
         return report(data, args.out, args.note)

@@ -28,6 +28,7 @@ from pipeline.core.evaluation import (
     metrics_json,
     mini_reach_m,
 )
+from pipeline.core.features import load_extra_meta
 from pipeline.core.figures.evaluation import (
     plot_bev,
     plot_comparison,
@@ -46,7 +47,6 @@ from pipeline.core.report_tables import (
     per_class_markdown,
     report_markdown,
 )
-from pipeline.core.features import load_extra_meta
 from pipeline.core.samples import PROTOCOLS, load_window_meta, load_windows
 
 PROTOCOL_FILES = {"all_returns": paths.WINDOWS_VAL_ALL, "sampled": paths.WINDOWS_VAL}

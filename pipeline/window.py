@@ -22,13 +22,13 @@ import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.features import POSE_COLUMNS, window_extras
+from pipeline.core.features import POSE_COLUMNS
 from pipeline.core.io import check_complete, output_dir, output_file, write_json, write_npz
 from pipeline.core.points import read_labeled_points
 from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import FEATURES
-from pipeline.core.windows import build_windows
+from pipeline.core.windows import build_windows, window_extras
 
 
 def run(ctx: StageContext) -> None:
@@ -49,7 +49,8 @@ def run(ctx: StageContext) -> None:
     sync_dir = ctx.path(paths.SYNC_POINTS)
     check_complete(sync_dir, "sync")
     pose = pl.read_parquet(
-        sorted(sync_dir.glob("*.parquet")), columns=["recording", "stamp_ns", "point", *POSE_COLUMNS]
+        sorted(sync_dir.glob("*.parquet")),
+        columns=["recording", "stamp_ns", "point", *POSE_COLUMNS],
     )
     with_pose = (
         points.with_row_index("_row")

@@ -12,6 +12,7 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
@@ -29,6 +30,7 @@ stages:
     cmd: python -m pipeline.simulate
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
       - pipeline/core/params.py

@@ -17,11 +17,11 @@ from pipeline.core.features import (
     input_scale,
     resolve_features,
     select_inputs,
-    window_extras,
 )
 from pipeline.core.params import ParamsError, TrainParams, load_params, train_params_dump
 from pipeline.core.schema import FEATURES
 from pipeline.core.simulator.radar import Radar, RadarModel, frame_poses
+from pipeline.core.windows import window_extras
 
 NS = 1_000_000_000
 T0 = 1_781_431_200_000_000_000

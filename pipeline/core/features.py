@@ -29,7 +29,6 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from pipeline.core.packing import window_length_ns
 from pipeline.core.schema import FEATURES
 
 EXTRA_FEATURES: tuple[str, ...] = ("height", "ego_doppler", "range", "time_in_window")
@@ -116,7 +115,7 @@ def derived_features(
         first = points.select(pl.col("stamp_ns").min().over("recording"))["stamp_ns"].to_numpy()
     else:
         first = rec.replace_strict(origin_ns, return_dtype=pl.Int64).to_numpy()
-    length_ns = window_length_ns(length_ms)
+    length_ns = int(round(length_ms * 1e6))  # packing.window_length_ns
     start = first + ((stamp - first) // length_ns) * length_ns
     out["time_in_window"] = ((stamp - start) / 1e9).astype(np.float32)
     report = {"returns": points.height, "without_pose": 0}
@@ -148,54 +147,9 @@ def derived_features(
         doppler = points["doppler"].to_numpy().astype(np.float64)
         ok = np.isfinite(v_r) & np.isfinite(g["u"])
         out["height"] = np.where(ok, g["u"], 0.0).astype(np.float32)
-        out["ego_doppler"] = np.where(ok, doppler + np.nan_to_num(v_r), doppler).astype(
-            np.float32
-        )
+        out["ego_doppler"] = np.where(ok, doppler + np.nan_to_num(v_r), doppler).astype(np.float32)
         report["without_pose"] = int((~ok).sum())
     return out, report
-
-
-def train_rows(split_windows: pl.DataFrame) -> np.ndarray:
-    """Rows (point_index) of every training return: the returns the scales are fitted on."""
-    tr = split_windows.filter(pl.col("split") == "train")
-    n = tr["n_returns"].to_numpy().astype(np.int64)
-    starts = tr["row_start"].to_numpy().astype(np.int64)
-    return np.repeat(starts - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
-
-
-def window_extras(
-    points: pl.DataFrame,
-    split_windows: pl.DataFrame,
-    arrays: dict[str, dict[str, np.ndarray]],
-    length_ms: float,
-    scale_percentile: float,
-) -> tuple[dict[str, dict[str, np.ndarray]], dict]:
-    """The window stage's extra inputs: per split, `extra` (N, P, len(EXTRA_FEATURES))
-    float32, scaled like the paper's features (raw / scale, the training returns'
-    percentile of |value|), gathered through each split's point_index.
-
-    ``points``: processed/labeled/points rows (point_index order) joined with the sync
-    stage's POSE_COLUMNS. Returns ({split: {"extra": array}}, meta for extra_meta.json)."""
-    from pipeline.core.windows import fit_scale
-
-    cols, report = derived_features(points, length_ms)
-    missing = [f for f in EXTRA_FEATURES if f not in cols]
-    if missing:
-        raise ValueError(f"window: pose columns {list(POSE_COLUMNS)} missing for {missing}")
-    raw = np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32)
-    rows = train_rows(split_windows)
-    scale = fit_scale(raw[rows], scale_percentile)
-    scaled = raw / scale
-    out = {name: {"extra": scaled[a["point_index"]]} for name, a in arrays.items()}
-    meta = {
-        "features": list(EXTRA_FEATURES),
-        "scale": [float(s) for s in scale],
-        "percentile": scale_percentile,
-        "fitted_on_returns": int(rows.size),
-        "returns": report["returns"],
-        "without_pose": report["without_pose"],
-    }
-    return out, meta
 
 
 # --------------------------------------------------------------------------- model inputs

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.core.io import output_dir, write_json
 from pipeline.core.features import resolve_features
+from pipeline.core.io import output_dir, write_json
 from pipeline.core.params import TrainParams, train_params_dump
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.samples import WindowMeta

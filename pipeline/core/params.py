@@ -216,8 +216,14 @@ class TrainParams(_Section):
 
 # Keys added by issue 15: left out of a model's meta.json `train_params` while at their
 # defaults, so the default model directory keeps its bytes.
-TRAIN_KEYS_V15 = ("features", "sampling", "aug_rotate_deg", "aug_jitter_m", "aug_dropout",
-                  "lr_schedule")
+TRAIN_KEYS_V15 = (
+    "features",
+    "sampling",
+    "aug_rotate_deg",
+    "aug_jitter_m",
+    "aug_dropout",
+    "lr_schedule",
+)
 
 
 def train_params_dump(p: TrainParams) -> dict:

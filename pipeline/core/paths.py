@@ -51,6 +51,8 @@ def windows_extra(npz: str | Path) -> Path:
     """processed/windows/<split>.npz -> its extra inputs <split>_extra.npz."""
     npz = Path(npz)
     return npz.with_name(f"{npz.stem}_extra.npz")
+
+
 WINDOW_REPORT = "reports/data/window.json"
 # models
 MODELS_DIR = "models"

@@ -113,7 +113,11 @@ def fit(
     gen = torch.Generator().manual_seed(p.seed)
     # train.sampling / aug_* / lr_schedule (pipeline.core.augment; defaults: as before)
     batches = make_batches(
-        p, torch.from_numpy(train.features), torch.from_numpy(train.labels), train.labels, gen,
+        p,
+        torch.from_numpy(train.features),
+        torch.from_numpy(train.labels),
+        train.labels,
+        gen,
         device,
     )
     augment = Augment(p, train.names, train.scale or [1.0] * len(train.names), p.seed)

@@ -13,6 +13,7 @@ import numpy as np
 import polars as pl
 
 from pipeline.core import paths
+from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
 from pipeline.core.packing import draw_keys, pack_many, window_ids_expr
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
 
@@ -242,3 +243,47 @@ def build_windows(
         "fitted_on_returns": int(tr_rows.size),
     }
     return {"train": train, "val": val_s, "val_all": val_all}, scaling, report
+
+
+# --------------------------------------------------------------------------- extra inputs
+
+
+def train_rows(split_windows: pl.DataFrame) -> np.ndarray:
+    """Rows (point_index) of every training return: the returns the scales are fitted on."""
+    tr = split_windows.filter(pl.col("split") == "train")
+    n = tr["n_returns"].to_numpy().astype(np.int64)
+    starts = tr["row_start"].to_numpy().astype(np.int64)
+    return np.repeat(starts - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
+
+
+def window_extras(
+    points: pl.DataFrame,
+    split_windows: pl.DataFrame,
+    arrays: dict[str, dict[str, np.ndarray]],
+    length_ms: float,
+    scale_percentile: float,
+) -> tuple[dict[str, dict[str, np.ndarray]], dict]:
+    """The window stage's extra inputs: per split, `extra` (N, P, len(EXTRA_FEATURES))
+    float32, scaled like the paper's features (raw / scale, the training returns'
+    percentile of |value|), gathered through each split's point_index.
+
+    ``points``: processed/labeled/points rows (point_index order) joined with the sync
+    stage's POSE_COLUMNS. Returns ({split: {"extra": array}}, meta for extra_meta.json)."""
+    cols, report = derived_features(points, length_ms)
+    missing = [f for f in EXTRA_FEATURES if f not in cols]
+    if missing:
+        raise ValueError(f"window: pose columns {list(POSE_COLUMNS)} missing for {missing}")
+    raw = np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32)
+    rows = train_rows(split_windows)
+    scale = fit_scale(raw[rows], scale_percentile)
+    scaled = raw / scale
+    out = {name: {"extra": scaled[a["point_index"]]} for name, a in arrays.items()}
+    meta = {
+        "features": list(EXTRA_FEATURES),
+        "scale": [float(s) for s in scale],
+        "percentile": scale_percentile,
+        "fitted_on_returns": int(rows.size),
+        "returns": report["returns"],
+        "without_pose": report["without_pose"],
+    }
+    return out, meta
