@@ -9,8 +9,19 @@ on (the `paper` row changes nothing: it is the reference). Experiments are named
 ``abl-<row>-s<seed>``; the report groups them by that name, so rows that share
 train.model and train.seed are told apart. `--rows` picks rows, `-S key=value` adds an
 override to every row (e.g. a smaller setting: ``-S simulate.duration_scale=0.2``).
-`queue --dry-run` prints the commands. The report reuses pipeline.sweep_report (runs.csv,
+`queue --dry-run` prints the commands. The report reuses pipeline.core.sweep (runs.csv,
 summary.csv, summary.md, counts.json, boxplot.png) under reports/ablation/.
+
+Without DVC experiments (a quick look on a machine under load):
+
+    python -m pipeline.ablation direct --root . --seeds 0 --json logs/ablation_direct.json
+    python -m pipeline.ablation report --json logs/ablation_direct.json
+
+`direct` trains each row in this process on ROOT's processed/windows (the train stage's
+core, pipeline.core.training.fit, with params.yaml's `train` section plus the row's
+overrides) and scores it as evaluate's headline protocol does (`all_returns`: every
+validation return of val_all.npz once, pipeline.core.evaluation.score); it writes the
+results in `dvc exp show --json`'s shape, so `report` reads both alike.
 """
 
 from __future__ import annotations
@@ -72,6 +83,87 @@ def commands(rows: list[str], seeds: list[int], extra: list[str]) -> list[list[s
     return out
 
 
+def _row_params(base: dict, overrides: dict, seed: int) -> dict:
+    train = dict(base)
+    for k, v in {**overrides, "train.seed": seed}.items():
+        section, key = k.split(".", 1)
+        if section != "train":
+            raise ValueError(f"direct: only train.* overrides can run without DVC, got {k!r}")
+        train[key] = v
+    return train
+
+
+def run_direct(root: Path, params_path: Path, rows: list[str], seeds: list[int]) -> list:
+    """Train and score every (row, seed) on ROOT's windows; `dvc exp show --json`'s shape."""
+    import time
+
+    import numpy as np
+    import torch
+
+    from pipeline.core.evaluation import score
+    from pipeline.core.features import (
+        input_scale,
+        load_extra,
+        load_extra_meta,
+        resolve_features,
+        select_inputs,
+    )
+    from pipeline.core.metrics import headline
+    from pipeline.core.params import TrainParams, load_params
+    from pipeline.core.samples import load_samples, load_window_meta, load_windows
+    from pipeline.core.schema import CLASS_NAMES
+    from pipeline.core.training import fit, predict_logits
+
+    params = load_params(params_path)
+    base = params.train.model_dump()
+    meta = load_window_meta(root / paths.WINDOWS_META)
+    extra_meta = load_extra_meta(root / paths.WINDOWS_EXTRA_META)
+    val_all = load_windows(root / paths.WINDOWS_VAL_ALL, "all_returns")
+    experiments = []
+    for row in rows:
+        for seed in seeds:
+            p = TrainParams(**_row_params(base, ROWS[row][0], seed))
+            feats = resolve_features(p.features)
+            scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), feats)
+            sets = {}
+            for split, npz in (("train", paths.WINDOWS_TRAIN), ("val", paths.WINDOWS_VAL)):
+                s = load_samples(root / npz)
+                s.features = select_inputs(s.features, load_extra(root / npz)[0], feats, npz)
+                s.names, s.scale = feats, tuple(scale)
+                sets[split] = s
+            t0 = time.process_time()
+            result = fit(sets["train"], sets["val"], p, progress=False)
+            cpu_s = time.process_time() - t0
+            logits = predict_logits(
+                result.model, val_all.inputs(feats), torch.device("cpu"), "fp32"
+            )
+            pred = logits.argmax(-1).numpy().astype(np.int64)
+            m = headline(score(val_all, pred).metrics, CLASS_NAMES)
+            name = experiment_name(row, seed)
+            print(
+                f"{name}: accuracy {m['accuracy']:.4f} macro_f1 {m['macro_f1']:.4f} "
+                f"epochs {len(result.history)} (best {result.best_epoch}), "
+                f"train CPU {cpu_s:.0f} s",
+                flush=True,
+            )
+            data = {
+                "rev": name,
+                "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                "params": {"params.yaml": {"data": {"train": p.model_dump()}}},
+                "metrics": {paths.METRICS: {"data": {"pointnet": m}}},
+                "direct": {
+                    "epochs_run": len(result.history),
+                    "best_epoch": result.best_epoch,
+                    "train_cpu_s": cpu_s,
+                },
+            }
+            experiments.append(
+                {"name": name, "executor": {"state": "success"},
+                 "revs": [{"rev": name, "name": name, "data": data, "error": None}]}
+            )  # fmt: skip
+    return [{"rev": "direct", "name": f"direct:{root}", "data": {}, "experiments": experiments}]
+
+
 def markdown(note: str = ""):
     from pipeline.core.sweep import summary_markdown
 
@@ -122,6 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     q.add_argument("--seeds", default="0,1,2", help="comma-separated train.seed values")
     q.add_argument("-S", dest="sets", action="append", default=[], help="extra override")
     q.add_argument("--dry-run", action="store_true", help="print the commands only")
+    d = sub.add_parser("direct", help="train + score each row here, without DVC")
+    d.add_argument("--root", type=Path, default=Path("."), help="holds processed/windows")
+    d.add_argument("--params", type=Path, default=Path("params.yaml"))
+    d.add_argument("--rows", default=",".join(ROWS))
+    d.add_argument("--seeds", default="0")
+    d.add_argument("--json", type=Path, required=True, help="write the results here")
     r = sub.add_parser("report", help="write reports/ablation from `dvc exp show --json`")
     r.add_argument("--json", type=Path, help="read this `dvc exp show --json` output instead")
     r.add_argument("--out", type=Path, default=Path(paths.ABLATION_DIR))
@@ -133,12 +231,18 @@ def main(argv: list[str] | None = None) -> int:
     def go() -> int:
         import json
 
-        if args.cmd == "queue":
+        if args.cmd in ("queue", "direct"):
             rows = [x for x in args.rows.split(",") if x]
             unknown = [x for x in rows if x not in ROWS]
             if unknown:
                 raise ValueError(f"--rows: unknown rows {unknown}; expected some of {list(ROWS)}")
             seeds = [int(x) for x in args.seeds.split(",") if x]
+        if args.cmd == "direct":
+            data = run_direct(args.root, args.params, rows, seeds)
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(data, indent=1))
+            return 0
+        if args.cmd == "queue":
             for cmd in commands(rows, seeds, args.sets):
                 print(" ".join(cmd), flush=True)
                 if not args.dry_run:

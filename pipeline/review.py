@@ -28,6 +28,7 @@ import polars as pl
 from pipeline.core import review
 from pipeline.core.boxes import BoxFileError
 from pipeline.core.campaign import CampaignError
+from pipeline.core.features import EXTRA_FEATURES, derived_features
 from pipeline.core.io import write_json
 from pipeline.core.model_io import ModelDirError
 from pipeline.core.params import ParamsError, load_params
@@ -41,6 +42,10 @@ def _predict(points: pl.DataFrame, recording: str, model_dir: str) -> tuple[pl.D
     from pipeline.core.model_io import load_model
 
     model = load_model(Path(model_dir))
+    extra = [f for f in model.features if f in EXTRA_FEATURES]
+    if extra:  # train.features beyond the paper's: from the labelled + synchronised points
+        cols, _ = derived_features(points, float(model.window["length_ms"]))
+        points = points.with_columns([pl.Series(f, cols[f]) for f in extra])
     feats = points.select("recording", "stamp_ns", "point", *model.features)
     return predict_returns(feats, recording, model, progress=False), model.name
 

@@ -184,7 +184,7 @@ def evaluate_labels(
             f"{val_all}: no validation samples of recording {recording!r} "
             f"(it has {sorted(set(w.recording.tolist()))})"
         )
-    pred = predict_labels(model, w.features[keep], str(val_all))
+    pred = predict_labels(model, w.inputs(model.features)[keep], str(val_all))
     scored = w.scored[keep]
     import pyarrow.dataset as pads
 
