@@ -1,9 +1,10 @@
 """Stage `train_baselines`: the paper's point-wise baselines, Random Forest and XGBoost.
 
-Both see each return's own 5 features (x, y, z, power, doppler, scaled as for PointNet) and
-nothing of its window; training rows are the returns of the packed training samples, each
-counted once per sample (pipeline.core.baselines). Models are saved in formats that run no code
-on load: the Random Forest with skops, XGBoost as UBJSON.
+Both see each return's own 5 features (x, y, z, power, doppler, scaled as for PointNet; or
+`baselines.features`, as train.features) and nothing of its window; training rows are the
+returns of the packed training samples, each counted once per sample
+(pipeline.core.baselines). Models are saved in formats that run no code on load: the Random
+Forest with skops, XGBoost as UBJSON.
 
 Outputs: models/random_forest/{model.skops, meta.json}, models/xgboost/{model.ubj, meta.json}.
 """
@@ -15,10 +16,18 @@ import time
 from pipeline.core import paths
 from pipeline.core.baselines import FITTERS, baseline_meta, training_points
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.features import (
+    input_scale,
+    load_extra,
+    load_extra_meta,
+    resolve_features,
+    select_inputs,
+)
 from pipeline.core.io import check_complete
 from pipeline.core.model_io import save_baseline
 from pipeline.core.registry import BASELINES
 from pipeline.core.samples import load_samples, load_window_meta
+from pipeline.core.schema import FEATURES
 
 
 def run(ctx: StageContext) -> None:
@@ -28,6 +37,15 @@ def run(ctx: StageContext) -> None:
     train = load_samples(train_path)
     if "point_index" not in train.extra:
         raise ValueError(f"{train_path}: no `point_index` array (rerun the window stage)")
+    # baselines.features (default the paper's five, as before; pipeline.core.features)
+    features = resolve_features(ctx.params.baselines.features)
+    scale = None
+    if features != FEATURES:
+        extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
+        scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
+        train.features = select_inputs(
+            train.features, load_extra(train_path)[0], features, str(train_path)
+        )
     for name in BASELINES:
         sub = getattr(ctx.params.baselines, name)
         x, y, counts = training_points(
@@ -45,7 +63,7 @@ def run(ctx: StageContext) -> None:
         save_baseline(
             name,
             model,
-            baseline_meta(name, meta, sub.model_dump(), counts),
+            baseline_meta(name, meta, sub.model_dump(), counts, features, scale),
             ctx.path(paths.model_dir(name)),
         )
 

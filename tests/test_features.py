@@ -213,6 +213,11 @@ def test_feature_sets_and_params():
         "precision", "threads", "compile",
     }  # fmt: skip
     assert train_params_dump(TrainParams(features="all"))["features"] == "all"
+    from pipeline.core.params import BaselinesParams
+
+    assert BaselinesParams().features == "paper"  # the baselines stay on the paper's inputs
+    with pytest.raises(ValueError, match="unknown feature set"):
+        BaselinesParams(features="bogus")
 
 
 def test_params_yaml_rejects_a_bad_feature_set(tmp_path):

@@ -88,14 +88,22 @@ def fit_xgboost(x: np.ndarray, y: np.ndarray, p):
     return booster
 
 
-def baseline_meta(name: str, meta: WindowMeta, params: dict, counts: dict) -> dict:
-    """meta.json of a baseline model directory (window and scale copied from the windows)."""
+def baseline_meta(
+    name: str,
+    meta: WindowMeta,
+    params: dict,
+    counts: dict,
+    features: tuple[str, ...] = FEATURES,
+    scale: list[float] | None = None,
+) -> dict:
+    """meta.json of a baseline model directory (window and scale copied from the windows;
+    `baselines.features` beyond the paper's: their names and scales)."""
     return {
         "name": name,
         "kind": name,
         "class_names": list(CLASS_NAMES),
-        "features": list(FEATURES),
-        "scale": [float(s) for s in meta.scale],
+        "features": list(features),
+        "scale": [float(s) for s in (meta.scale if scale is None else scale)],
         "window": meta.window(),
         "power_kind": meta.power_kind,
         "params": params,

@@ -254,6 +254,16 @@ class XGBoostParams(_Section):
 class BaselinesParams(_Section):
     random_forest: RandomForestParams = RandomForestParams()
     xgboost: XGBoostParams = XGBoostParams()
+    # the baselines' inputs (as train.features; issue 15): the paper's five unless set
+    features: str | list[str] = "paper"
+
+    @field_validator("features")
+    @classmethod
+    def _known_features(cls, v):
+        from pipeline.core.features import resolve_features
+
+        resolve_features(v)
+        return v
 
 
 class EvaluateParams(_Section):
