@@ -134,8 +134,30 @@ def test_short_campaign_falls_back_to_shorter_blocks(result):
         window_table(pts, 200.0), SplitParams(block_s=10.0, search_candidates=512), 200.0
     )
     assert report["search"]["stratified"]
-    assert 1.0 <= report["blocks"]["block_s"] < 10.0
-    assert report["search"]["tried"][0]["block_s"] == 10.0
-    assert out["block"].max() == out["window"].max() // report["blocks"]["windows_per_block"]
-    # a long campaign keeps the configured block length
-    assert result[2]["blocks"]["block_s"] == PARAMS.block_s
+    for recording, r in report["recordings"].items():
+        assert 1.0 <= r["block_s"] < 10.0
+        assert r["tried_block_s"][0] == 10.0
+        part = out.filter(pl.col("recording") == recording)
+        assert part["block"].max() == part["window"].max() // r["windows_per_block"]
+    # a recording that can be stratified with the configured block length keeps it
+    long_report = result[2]
+    kept = [r for r in long_report["recordings"].values() if r["tried_block_s"] == [PARAMS.block_s]]
+    assert kept and all(r["block_s"] == PARAMS.block_s and r["stratified"] for r in kept)
+
+
+def test_adding_or_removing_a_recording_moves_no_other_window(result):
+    """The split is stable as a campaign grows: each recording's assignment is seeded by a
+    hash of split.seed and its name and depends only on its own windows."""
+    pts, out, _ = result
+    more = pl.concat([pts, make_points(seed=7, n_rec=1).with_columns(recording=pl.lit("new"))])
+    grown, report = split_windows(window_table(more, 200.0), PARAMS, 200.0)
+    assert "new" in report["recordings"]
+    old = grown.filter(pl.col("recording") != "new")
+    assert old.select("recording", "window", "split").equals(
+        out.select("recording", "window", "split")
+    )
+    fewer = pts.filter(pl.col("recording") != "flight_0")
+    shrunk, _ = split_windows(window_table(fewer, 200.0), PARAMS, 200.0)
+    assert shrunk.select("recording", "window", "split").equals(
+        out.filter(pl.col("recording") != "flight_0").select("recording", "window", "split")
+    )

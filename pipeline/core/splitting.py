@@ -2,11 +2,13 @@
 
 Random 200 ms windows would leak near-duplicate neighbours into validation, so each recording
 is cut into contiguous blocks of `split.block_s` seconds (whole windows; halved down to
-`split.min_block_s` only when a short campaign cannot be stratified otherwise) and blocks are
-assigned whole. The assignment is a seeded search: many random block orders, each filled
-into validation up to `split.val_fraction` of the returns, scored on how close every class's
-validation share is to `val_fraction` (must lie within [class_val_min, class_val_max], every
-class in both splits), then refined by single-block flips. Between a training block and a
+`split.min_block_s` only when that recording cannot be stratified otherwise) and blocks are
+assigned whole. Each recording is assigned on its own, seeded by a hash of `split.seed` and
+its name, so adding or removing a flight never moves another flight's windows. The
+assignment is a seeded search: many random block orders, each filled into validation up to
+`split.val_fraction` of the returns, scored on how close every class's validation share is to
+`val_fraction` (must lie within [class_val_min, class_val_max], every class in both splits),
+then refined by single-block flips; the campaign as a whole must then meet the same bounds. Between a training block and a
 validation block, the `guard_windows` windows of the validation block next to the boundary are
 excluded ("guard") and counted.
 
@@ -14,6 +16,8 @@ Outputs: processed/split/windows.parquet (one row per non-empty window), reports
 """
 
 from __future__ import annotations
+
+import hashlib
 
 import numpy as np
 import polars as pl
@@ -173,13 +177,16 @@ def _blocks(windows: pl.DataFrame, wpb: int, g: int):
     return w, rec, blk, blocks
 
 
-def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
-    """Pure core: window table -> (window table with block and split, report).
+def recording_seed(seed: int, recording: str) -> int:
+    """A recording's own search seed: a hash of `split.seed` and its name, so a recording's
+    assignment depends on nothing but its own windows (adding a flight moves no old window)."""
+    digest = hashlib.sha256(f"{seed}\x00{recording}".encode()).digest()
+    return int.from_bytes(digest[:8], "little")
 
-    Tries blocks of `block_s`, then halves them (whole windows, not below `min_block_s`)
-    while no stratified assignment exists: short campaigns still split, long ones keep
-    long blocks. The block length used is reported.
-    """
+
+def _split_recording(windows: pl.DataFrame, p, length_ms: float, seed: int):
+    """One recording: blocks of `block_s`, halved (not below `min_block_s`) while the
+    recording's own assignment is not stratified; the best assignment found is kept."""
     wpb_max = _windows_per_block(p.block_s, length_ms)
     wpb_min = max(1, int(np.ceil(p.min_block_s * 1000.0 / length_ms - 1e-9)))
     g = p.guard_windows
@@ -194,23 +201,10 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
                 p.val_fraction,
                 p.class_val_min,
                 p.class_val_max,
-                p.seed,
+                seed,
                 p.search_candidates,
             )
-            _, _, frac, _ = _evaluate(
-                v[None, :], blocks, p.val_fraction, p.class_val_min, p.class_val_max
-            )
-            block_s = wpb * length_ms / 1000.0
-            tried.append(
-                {
-                    "block_s": block_s,
-                    "blocks": int(rec.size),
-                    "stratified": info["stratified"],
-                    "val_share_per_class": {
-                        c: round(float(f), 4) for c, f in zip(CLASS_NAMES, frac[0])
-                    },
-                }
-            )
+            tried.append({"block_s": wpb * length_ms / 1000.0, "stratified": info["stratified"]})
             key = (info["violation"], info["score"])
             if best is None or key < best[0]:
                 best = (key, wpb, w, rec, blk, blocks, v, info)
@@ -220,40 +214,63 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
             break
         wpb //= 2
     if best is None:
-        raise ValueError(
-            f"split: fewer than 2 time blocks even at {wpb * length_ms / 1000} s "
-            "blocks: cannot split"
-        )
+        # a recording shorter than two of the smallest blocks goes whole, by its hash
+        w, rec, blk, blocks = _blocks(windows, wpb, g)
+        v = np.full(rec.size, (seed >> 11) / 2.0**53 < p.val_fraction)
+        info = {"stratified": False, "violation": float("nan"), "score": float("nan")}
+        tried.append({"block_s": wpb * length_ms / 1000.0, "stratified": False, "whole": True})
+        best = (None, wpb, w, rec, blk, blocks, v, info)
     _, wpb, w, rec, blk, blocks, v, info = best
-    info = {**info, "tried": tried}
-    if not info["stratified"] and p.require_stratified:
-        raise ValueError(
-            f"split: no assignment of whole blocks (tried {[t['block_s'] for t in tried]} s) "
-            f"puts every class's validation share within [{p.class_val_min}, "
-            f"{p.class_val_max}] (best found: {tried[-1]['val_share_per_class']}); lower "
-            "split.min_block_s or set split.require_stratified: false"
-        )
-    same_prev, same_next = blocks["prev"], blocks["next"]
-
-    prev_train = same_prev & np.concatenate([[False], ~v[:-1]])
-    next_train = same_next & np.concatenate([~v[1:], [False]])
+    prev_train = blocks["prev"] & np.concatenate([[False], ~v[:-1]])
+    next_train = blocks["next"] & np.concatenate([~v[1:], [False]])
     bt = pl.DataFrame(
         {"recording": rec, "block": blk, "_val": v, "_pt": prev_train, "_nt": next_train}
     )
-    out = (
-        w.join(bt, on=["recording", "block"], how="left")
-        .with_columns(
-            pl.when(~pl.col("_val"))
-            .then(pl.lit("train"))
-            .when(
-                (pl.col("_pt") & (pl.col("_local") < g))
-                | (pl.col("_nt") & (pl.col("_local") >= wpb - g))
-            )
-            .then(pl.lit("guard"))
-            .otherwise(pl.lit("val"))
-            .alias("split"),
-            pl.lit(length_ms, pl.Float64).alias("window_length_ms"),
+    out = w.join(bt, on=["recording", "block"], how="left").with_columns(
+        pl.when(~pl.col("_val"))
+        .then(pl.lit("train"))
+        .when(
+            (pl.col("_pt") & (pl.col("_local") < g))
+            | (pl.col("_nt") & (pl.col("_local") >= wpb - g))
         )
+        .then(pl.lit("guard"))
+        .otherwise(pl.lit("val"))
+        .alias("split"),
+        pl.lit(length_ms, pl.Float64).alias("window_length_ms"),
+    )
+    summary = {
+        "block_s": wpb * length_ms / 1000.0,
+        "blocks": int(rec.size),
+        "val_blocks": int(v.sum()),
+        "windows_per_block": wpb,
+        "stratified": bool(info["stratified"]),
+        "tried_block_s": [t["block_s"] for t in tried],
+    }
+    return out, summary
+
+
+def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
+    """Pure core: window table -> (window table with block and split, report).
+
+    Each recording is split on its own (seeded by `recording_seed`): blocks of `block_s`,
+    halved (whole windows, not below `min_block_s`) while that recording cannot be stratified,
+    so short recordings still split and long ones keep long blocks. The campaign is then
+    checked as a whole: every class's validation share within [class_val_min, class_val_max].
+    """
+    parts, per_recording = [], {}
+    for recording in sorted(windows["recording"].unique().to_list()):
+        part, summary = _split_recording(
+            windows.filter(pl.col("recording") == recording),
+            p,
+            length_ms,
+            recording_seed(p.seed, recording),
+        )
+        parts.append(part)
+        per_recording[recording] = summary
+    if not parts:
+        raise ValueError("split: no windows to split")
+    out = (
+        pl.concat(parts)
         .select(
             "recording",
             "window",
@@ -267,12 +284,18 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
         )
         .sort(["recording", "window"])
     )
-    return out, _report(out, rec.size, v, wpb, p, info, length_ms)
+    report = _report(out, per_recording, p)
+    if not report["search"]["stratified"] and p.require_stratified:
+        raise ValueError(
+            "split: the per-recording block assignments do not put every class's validation "
+            f"share within [{p.class_val_min}, {p.class_val_max}] with the class in both "
+            f"splits (got {report['val_share_per_class']}); lower split.min_block_s or set "
+            "split.require_stratified: false"
+        )
+    return out, report
 
 
-def _report(
-    out: pl.DataFrame, n_blocks: int, v: np.ndarray, wpb: int, p, info: dict, length_ms: float
-) -> dict:
+def _report(out: pl.DataFrame, per_recording: dict, p) -> dict:
     per = out.group_by("split").agg(
         pl.len().alias("windows"),
         pl.col("n_returns").sum().alias("returns"),
@@ -310,12 +333,14 @@ def _report(
         + report["guard"]["returns_per_class"][c]
         == 0
     ]
+    blocks_total = sum(r["blocks"] for r in per_recording.values())
+    blocks_val = sum(r["val_blocks"] for r in per_recording.values())
+    block_lengths = sorted({r["block_s"] for r in per_recording.values()})
     report["blocks"] = {
-        "total": n_blocks,
-        "val": int(v.sum()),
-        "train": int((~v).sum()),
-        "windows_per_block": wpb,
-        "block_s": wpb * length_ms / 1000.0,
+        "total": blocks_total,
+        "val": blocks_val,
+        "train": blocks_total - blocks_val,
+        "block_s": block_lengths,  # the lengths used; each recording's in "recordings"
     }
     report["guard_windows_per_boundary"] = p.guard_windows
     report["params"] = {
@@ -326,5 +351,18 @@ def _report(
         "class_val_min": p.class_val_min,
         "class_val_max": p.class_val_max,
     }
-    report["search"] = info
+    present = [c for c in CLASS_NAMES if c not in report["absent_classes"]]
+    shares = report["val_share_per_class"]
+    report["search"] = {
+        "method": "per_recording",
+        "candidates": p.search_candidates,
+        "stratified": all(
+            tr["returns_per_class"][c] > 0
+            and va["returns_per_class"][c] > 0
+            and p.class_val_min <= shares[c] <= p.class_val_max
+            for c in present
+        ),
+        "recordings_stratified": sum(r["stratified"] for r in per_recording.values()),
+    }
+    report["recordings"] = per_recording
     return report
