@@ -8,7 +8,7 @@ import re
 
 import polars as pl
 import pytest
-from _e2e import ARTIFACTS, dvc, e2e_repo
+from _e2e import ARTIFACTS, dvc, e2e_repo, run
 
 pytestmark = pytest.mark.slow
 
@@ -58,6 +58,25 @@ def test_repro_writes_every_report(repo):
 def test_status_is_clean_after_repro(repo):
     out = dvc("status", cwd=repo.root).stdout
     assert "up to date" in out, out
+
+
+def test_a_second_clone_pulls_from_a_remote_with_nothing_to_redo(repo, tmp_path):
+    """Sharing through a DVC remote (a local directory here; S3 in real use, README): one
+    clone pushes, another pulls and has nothing to rerun."""
+    remote = tmp_path / "remote"
+    # --local: the remote lives in .dvc/config.local (git-ignored), the shared repo stays as is
+    dvc("remote", "add", "--local", "-d", "shared", str(remote), cwd=repo.root)
+    dvc("push", cwd=repo.root)
+    assert any(remote.rglob("*")), "dvc push wrote nothing to the remote"
+    clone = tmp_path / "clone"
+    run(["git", "clone", "-q", str(repo.root), str(clone)], tmp_path)
+    dvc("remote", "add", "--local", "-d", "shared", str(remote), cwd=clone)
+    dvc("pull", cwd=clone)
+    assert (clone / "models/pointnet/model.pt").is_file()
+    status = dvc("status", cwd=clone).stdout
+    assert "up to date" in status, status
+    proc = dvc("repro", cwd=clone)
+    assert "Running stage" not in proc.stdout, proc.stdout[-3000:]
 
 
 def test_plots_show_draws_the_confusion_matrices(repo):
