@@ -257,3 +257,16 @@ def test_bad_params_fail_before_writing(tmp_path, bad, key):
     )
     assert res.returncode != 0 and key in res.stderr
     assert not out.exists()
+
+
+def test_x10_profile_is_ten_sorties_of_the_paper_campaign():
+    from collections import Counter
+
+    from pipeline.core.simulator.profiles import PAPER, PROFILES
+
+    x10 = PROFILES["x10"]
+    assert len({p.name for p in x10}) == len(x10) == 10 * len(PAPER)
+    assert Counter(p.kind for p in x10) == Counter(
+        {k: 10 * n for k, n in Counter(p.kind for p in PAPER).items()}
+    )
+    assert sum(p.duration_s for p in x10) == 10 * sum(p.duration_s for p in PAPER)

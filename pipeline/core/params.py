@@ -42,7 +42,7 @@ class DataParams(_Section):
 
 
 class SimulateParams(_Section):
-    profile: Literal["paper", "tiny"] = "paper"
+    profile: Literal["paper", "tiny", "x10"] = "paper"
     seed: int = Field(default=0, ge=0)
     out: str = "raw/simulated"
     # Fraction of Mini / infrastructure points a careful human labeller misses.

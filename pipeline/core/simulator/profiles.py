@@ -3,6 +3,8 @@
 `paper`: the paper's campaign (about 2 h of flight in a dozen recordings: M300 waypoint
 missions, Mini flights, low passes at the buildings, airplanes on the circuit, mixed scenes).
 `tiny`: under a minute of flight with every class, for tests and CI.
+`x10`: ten sorties of the paper's campaign (about 20 h, about 11 M returns; the same scene
+mix, new tracks and clutter per recording), for the scale benchmark (bench/bench_scale.py).
 """
 
 from __future__ import annotations
@@ -59,7 +61,15 @@ TINY: tuple[RecordingPlan, ...] = (
     ),
 )
 
-PROFILES: dict[str, tuple[RecordingPlan, ...]] = {"paper": PAPER, "tiny": TINY}
+# Sortie k repeats the paper's plans under new names; every recording draws its own random
+# stream (seeded by simulate.seed and its index), so tracks and clutter differ per sortie.
+X10: tuple[RecordingPlan, ...] = tuple(
+    RecordingPlan(f"s{k:02d}_{plan.name}", plan.kind, plan.duration_s, plan.variant)
+    for k in range(1, 11)
+    for plan in PAPER
+)
+
+PROFILES: dict[str, tuple[RecordingPlan, ...]] = {"paper": PAPER, "tiny": TINY, "x10": X10}
 
 PRE_S = 30.0  # log time before the recording starts (take-off, climb)
 POST_S = 10.0
