@@ -5,6 +5,7 @@ Writes what it measured to .ci-artifacts/ in this repository, which .ci/run prin
 
 import json
 import re
+import sys
 
 import polars as pl
 import pytest
@@ -77,6 +78,23 @@ def test_a_second_clone_pulls_from_a_remote_with_nothing_to_redo(repo, tmp_path)
     assert "up to date" in status, status
     proc = dvc("repro", cwd=clone)
     assert "Running stage" not in proc.stdout, proc.stdout[-3000:]
+
+
+def test_backfill_in_a_fresh_clone_gives_what_dvc_repro_gave(repo, tmp_path):
+    """pipeline.backfill runs the stale stages side by side and `dvc commit`s them: a fresh
+    clone backfilled up to `split` records the same outputs as the built repo's dvc repro."""
+    import yaml
+
+    clone = tmp_path / "clone"
+    run(["git", "clone", "-q", str(repo.root), str(clone)], tmp_path)
+    proc = run([sys.executable, "-m", "pipeline.backfill", "-j", "2", "split"], clone)
+    # label_gps and label_region (and per-recording stages) ran side by side in one round
+    assert re.search(r"round \d+: ([2-9]|\d\d+) stage\(s\) at once", proc.stdout), proc.stdout
+    assert "up to date" in dvc("status", "split", cwd=clone).stdout
+    want = yaml.safe_load((repo.root / "dvc.lock").read_text())["stages"]
+    got = yaml.safe_load((clone / "dvc.lock").read_text())["stages"]
+    for stage in ("ingest", "sync", "label_gps", "label_region", "merge_labels", "split"):
+        assert got[stage]["outs"] == want[stage]["outs"], stage
 
 
 def test_plots_show_draws_the_confusion_matrices(repo):
