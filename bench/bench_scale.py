@@ -1,0 +1,255 @@
+"""Cost of the data stages as the campaign grows: `paper` against `x10` in one run.
+
+    .venv/bin/python bench/bench_scale.py                       # paper and x10 (about 1 h here)
+    .venv/bin/python bench/bench_scale.py --profiles tiny,paper # a quick look
+    .venv/bin/python bench/bench_scale.py --no-absorb           # skip the new-recording run
+
+For each profile, in a temporary git copy of this repository: `dvc repro` of every stage up to
+`window` (raw/dvc.yaml:simulate included), one stage at a time (`dvc repro -s`), each measured
+as a child process with os.wait4: wall time, CPU time (user + system) and peak resident
+memory (the largest of dvc and the stage command it runs). Foreach items (`sync@rec01`, ...)
+are summed per stage (peak: the largest item). Then the ratio of the last profile to the
+first, against the targets (time at most 11x; peak RSS at most 3 GB on x10, 1.5 GB on paper).
+
+Absorbing a new recording (last profile): its last recording is held out of the first run
+(its MCAP and label files moved aside), then put back: the timed `dvc repro window` that
+follows is compared with the same stages on a campaign of that recording alone (target: at
+most 1.5x).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+LAST_DATA_STAGE = "window"
+GB = 1024**3
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    e["PATH"] = f"{BIN}{os.pathsep}{e.get('PATH', '')}"
+    e["DVC_NO_ANALYTICS"] = "1"
+    for k, v in (("GIT_AUTHOR_NAME", "bench"), ("GIT_AUTHOR_EMAIL", "bench@example.com")):
+        e.setdefault(k, v)
+        e.setdefault(k.replace("AUTHOR", "COMMITTER"), v)
+    return e
+
+
+def measured(cmd: list[str], cwd: Path) -> tuple[float, float, int, str]:
+    """(wall s, CPU s, peak RSS bytes, output) of cmd and the children it waited for."""
+    t0 = time.monotonic()
+    with tempfile.TemporaryFile("w+") as out:
+        proc = subprocess.Popen(cmd, cwd=cwd, env=env(), stdout=out, stderr=subprocess.STDOUT)
+        _, status, ru = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        wall = time.monotonic() - t0
+        out.seek(0)
+        text = out.read()
+    if proc.returncode != 0:
+        raise SystemExit(f"`{' '.join(cmd)}` failed in {cwd}:\n{text[-3000:]}")
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss * 1024, text
+
+
+def run(cmd: list[str], cwd: Path) -> str:
+    return measured(cmd, cwd)[3]
+
+
+def dvc(*args: str) -> list[str]:
+    return [sys.executable, "-m", "dvc", *args]
+
+
+def copy_repo(dst: Path) -> Path:
+    files = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split("\0")
+    for f in files:
+        if f and (REPO / f).is_file() and not f.startswith(("reports/", ".ci-artifacts/")):
+            (dst / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / f, dst / f)
+    return dst
+
+
+def set_param(root: Path, dotted: str, value) -> None:
+    path = root / "params.yaml"
+    params = yaml.safe_load(path.read_text())
+    d = params
+    *head, last = dotted.split(".")
+    for k in head:
+        d = d[k]
+    d[last] = value
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def refresh_recording_list(root: Path) -> None:
+    """Per-recording stages iterate over params.yaml's recording list: refresh it from the
+    campaign when the pipeline has one (pipeline/recordings.py)."""
+    if (root / "pipeline" / "recordings.py").is_file():
+        run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+
+
+def commit(root: Path, message: str) -> None:
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "--allow-empty", "-m", message], root)
+
+
+def stage_order(root: Path) -> list[str]:
+    text = run(dvc("repro", "--dry", LAST_DATA_STAGE), root)
+    return re.findall(r"Running stage '([^']+)'", text)
+
+
+def group(address: str) -> str:
+    return address.split(":")[-1].split("@")[0]
+
+
+def repro_each(root: Path, stages: list[str]) -> dict[str, dict]:
+    per: dict[str, dict] = {}
+    for s in stages:
+        wall, cpu, rss, _ = measured(dvc("repro", "-s", s), root)
+        g = per.setdefault(group(s), {"wall": 0.0, "cpu": 0.0, "rss": 0, "items": 0})
+        g["wall"] += wall
+        g["cpu"] += cpu
+        g["rss"] = max(g["rss"], rss)
+        g["items"] += 1
+        print(f"  {s}: {wall:.1f} s wall, {cpu:.1f} s CPU, {rss / GB:.2f} GB", flush=True)
+    return per
+
+
+def recording_files(campaign: Path, recording: str) -> list[Path]:
+    return [
+        f
+        for d in ("radar", "labels")
+        if (campaign / d).is_dir()
+        for f in (campaign / d).iterdir()
+        if f.name.split(".")[0] == recording
+    ]
+
+
+def bench_profile(profile: str, base: Path, absorb: bool) -> dict:
+    root = copy_repo(base / profile / "repo")
+    set_param(root, "simulate.profile", profile)
+    run(["git", "init", "-q", "-b", "main"], root)
+    commit(root, f"bench: {profile}")
+    print(f"[{profile}] simulate", flush=True)
+    sim = measured(dvc("repro", "raw/dvc.yaml:simulate"), root)
+    campaign = root / "raw" / "simulated"
+    held: list[Path] = []
+    held_out = None
+    if absorb:
+        held_out = sorted(p.stem for p in (campaign / "radar").glob("*.mcap"))[-1]
+        aside = base / profile / "held_out"
+        aside.mkdir()
+        for f in recording_files(campaign, held_out):
+            held.append(f)
+            shutil.move(f, aside / f.name)
+        # the campaign folder is simulate's output: stop DVC from restoring the held-out file
+        run(dvc("commit", "-f", "raw/dvc.yaml:simulate"), root)
+    refresh_recording_list(root)
+    commit(root, "bench: recordings")
+    stages = [s for s in stage_order(root) if not s.endswith("simulate")]
+    print(f"[{profile}] {len(stages)} stages to {LAST_DATA_STAGE}", flush=True)
+    per = {"simulate": {"wall": sim[0], "cpu": sim[1], "rss": sim[2], "items": 1}}
+    per.update(repro_each(root, stages))
+    result = {"per_stage": per}
+    if absorb and held:
+        aside = base / profile / "held_out"
+        for f in held:
+            shutil.move(aside / f.name, f)
+        run(dvc("commit", "-f", "raw/dvc.yaml:simulate"), root)
+        refresh_recording_list(root)
+        commit(root, f"bench: add {held_out}")
+        wall, cpu, rss, text = measured(dvc("repro", LAST_DATA_STAGE), root)
+        ran = re.findall(r"Running stage '([^']+)'", text)
+        alone = bench_alone(base / profile, campaign, held_out)
+        result["absorb"] = {
+            "recording": held_out,
+            "wall": wall,
+            "cpu": cpu,
+            "rss": rss,
+            "stages_run": ran,
+            "alone_wall": alone,
+        }
+    return result
+
+
+def bench_alone(base: Path, campaign: Path, recording: str) -> float:
+    """Wall time of the data stages on a campaign of that one recording (no simulate)."""
+    root = copy_repo(base / "alone")
+    single = root / "raw" / "single"
+    shutil.copytree(campaign, single, ignore=shutil.ignore_patterns("radar", "labels"))
+    for d in ("radar", "labels"):
+        (single / d).mkdir(exist_ok=True)
+        for f in recording_files(campaign, recording):
+            if f.parent.name == d:
+                shutil.copy2(f, single / d / f.name)
+    set_param(root, "data.campaign", "raw/single")
+    run(["git", "init", "-q", "-b", "main"], root)
+    refresh_recording_list(root)
+    commit(root, "bench: one recording")
+    return measured(dvc("repro", LAST_DATA_STAGE), root)[0]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--profiles", default="paper,x10")
+    ap.add_argument("--no-absorb", action="store_true")
+    ap.add_argument("--keep", type=Path, default=None, help="work here and keep the copies")
+    a = ap.parse_args()
+    profiles = a.profiles.split(",")
+    base = a.keep or Path(tempfile.mkdtemp(prefix="bench_scale_"))
+    base.mkdir(parents=True, exist_ok=True)
+    try:
+        results = {
+            p: bench_profile(p, base, absorb=not a.no_absorb and p == profiles[-1])
+            for p in profiles
+        }
+    finally:
+        if a.keep is None:
+            shutil.rmtree(base, ignore_errors=True)
+    first, last = profiles[0], profiles[-1]
+    print(f"\nper stage: wall s / CPU s / peak RSS GB; ratio {last}/{first}")
+    print(f"{'stage':<16}" + "".join(f"{p:>24}" for p in profiles) + f"{'ratio (time, RSS)':>20}")
+    for s in results[last]["per_stage"]:
+        row = f"{s:<16}"
+        for p in profiles:
+            r = results[p]["per_stage"].get(s)
+            row += f"{r['wall']:>9.1f}{r['cpu']:>8.1f}{r['rss'] / GB:>7.2f}" if r else f"{'-':>24}"
+        a0, a1 = results[first]["per_stage"].get(s), results[last]["per_stage"][s]
+        if a0:
+            row += f"{a1['wall'] / max(a0['wall'], 1e-9):>12.1f}x{a1['rss'] / a0['rss']:>7.1f}x"
+        print(row)
+    tot = {p: sum(r["wall"] for r in results[p]["per_stage"].values()) for p in profiles}
+    peak = {p: max(r["rss"] for r in results[p]["per_stage"].values()) for p in profiles}
+    print(
+        "total wall: "
+        + ", ".join(f"{p} {tot[p]:.0f} s" for p in profiles)
+        + f"; ratio {tot[last] / tot[first]:.1f}x (target <= 11x)"
+    )
+    print("peak RSS: " + ", ".join(f"{p} {peak[p] / GB:.2f} GB" for p in profiles))
+    ab = results[last].get("absorb")
+    if ab:
+        print(
+            f"absorbing {ab['recording']} into {last}: {ab['wall']:.1f} s wall "
+            f"({len(ab['stages_run'])} stages ran: {', '.join(ab['stages_run'])}); that "
+            f"recording alone: {ab['alone_wall']:.1f} s; ratio "
+            f"{ab['wall'] / ab['alone_wall']:.2f}x (target <= 1.5x)"
+        )
+
+
+if __name__ == "__main__":
+    main()
