@@ -396,3 +396,13 @@ def test_a_campaign_whose_host_log_misses_the_recording_is_refused(tmp_path):
     shifted = points.with_columns(pl.col("stamp_ns") + 3600 * NS)
     with pytest.raises(PoseNeededError, match="do not cover"):
         add_model_inputs(shifted, "rec1", load_model(model_dir), camp)
+
+
+def test_export_follows_the_models_feature_list(tmp_path):
+    from pipeline import export as E
+
+    model_dir = _trained_model_dir(tmp_path, ALL_FEATURES)
+    info = E.run(model_dir, out=tmp_path / "exports" / "pointnet.onnx")
+    assert info["input"]["shape"] == ["batch", 16, 9]
+    assert info["features"] == list(ALL_FEATURES) and len(info["scale"]) == 9
+    assert info["check_random_windows"]["samples"] == 16
