@@ -20,6 +20,7 @@ most 1.5x).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import re
 import shutil
@@ -109,8 +110,15 @@ def commit(root: Path, message: str) -> None:
 
 
 def stage_order(root: Path) -> list[str]:
-    text = run(dvc("repro", "--dry", LAST_DATA_STAGE), root)
-    return re.findall(r"Running stage '([^']+)'", text)
+    """The stages `window` needs, each after what it depends on (DVC's graph)."""
+    import networkx as nx
+    from dvc.repo import Repo
+
+    with contextlib.chdir(root), Repo(".") as repo:  # addresses are relative to the cwd
+        graph = repo.index.graph  # an edge from each stage to the stages it depends on
+        target = next(s for s in graph.nodes if s.addressing == LAST_DATA_STAGE)
+        needed = nx.descendants(graph, target) | {target}
+        return [s.addressing for s in reversed(list(nx.topological_sort(graph))) if s in needed]
 
 
 def group(address: str) -> str:

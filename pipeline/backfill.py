@@ -20,6 +20,7 @@ With Ray every worker must see this repository at the same path (a shared file s
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -45,6 +46,7 @@ def main(argv: list[str] | None = None) -> None:
         from dvc.repo import Repo
 
         root = args.root.resolve()
+        os.chdir(root)  # DVC's stage addresses are relative to the working directory
         with Repo(str(root)) as repo:
             scope = in_scope(repo, args.targets)
         rounds = ran = 0
