@@ -65,6 +65,8 @@ train:
   precision: auto
   threads: 2
   compile: true
+  devices: 1
+  nodes: 1
 baselines:
   random_forest:
     n_estimators: 100

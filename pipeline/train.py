@@ -6,14 +6,26 @@ epoch's weights are kept (pipeline.core.training). bf16 autocast on CPU (AMX) or
 (`train.precision`); CUDA when present. Window parameters and feature scale come from the
 windows' meta.json and are copied into the model directory.
 
+`train.devices` x `train.nodes` > 1: the stage re-executes itself under `torch.distributed.run`
+(`torchrun --nproc-per-node N -m pipeline.train` works directly too): DistributedDataParallel,
+gloo on CPU, NCCL on CUDA; rank 0 writes every output (pipeline.core.distributed).
+After every epoch the state is checkpointed (models/pointnet.checkpoint.pt, outside the DVC
+outputs): a killed run resumes from it when the stage runs again with the same params, data
+and code, and ends with the same model; the checkpoint is removed once the model is written
+(pipeline.core.checkpoint).
+
 Outputs: models/pointnet/{model.pt, meta.json}; dvclive/train/{metrics.json, plots/} (per-epoch
 metrics, no timings); logs/train.json (timings, untracked).
 """
 
 from __future__ import annotations
 
+import os
+from contextlib import nullcontext
+
 from dvclive import Live
-from pipeline.core import paths
+from pipeline.core import distributed, paths
+from pipeline.core.checkpoint import Checkpoint, run_key
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import check_complete, write_json
 from pipeline.core.model_io import save_pointnet
@@ -24,9 +36,29 @@ from pipeline.core.training import fit
 BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
 
 
+def stage_argv(ctx: StageContext) -> list[str]:
+    """This stage's command line, for the ranks torchrun starts."""
+    argv = ["--params", str(ctx.args.params), "--out-root", str(ctx.args.out_root)]
+    return argv + (["--debug"] if ctx.args.debug else [])
+
+
 def run(ctx: StageContext) -> None:
     p = ctx.params.train
-    check_complete(ctx.path(paths.WINDOWS_DIR), "window")
+    cmd = distributed.relaunch_command(p.devices, p.nodes, stage_argv(ctx))
+    if cmd is not None:  # devices x nodes > 1: become torchrun (same pid for DVC)
+        print(f"train: {p.devices} process(es) x {p.nodes} node(s): {' '.join(cmd)}", flush=True)
+        os.execv(cmd[0], cmd)
+    replica = distributed.init()  # None: one process, no torchrun
+    try:
+        _run(ctx, replica)
+    finally:
+        distributed.shutdown()
+
+
+def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
+    p = ctx.params.train
+    main = replica is None or replica.is_main
+    inputs = check_complete(ctx.path(paths.WINDOWS_DIR), "window")["content_sha256"]
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     train = load_samples(ctx.path(paths.WINDOWS_TRAIN))
     val = load_samples(ctx.path(paths.WINDOWS_VAL))
@@ -35,16 +67,26 @@ def run(ctx: StageContext) -> None:
             f"{ctx.path(paths.WINDOWS_TRAIN)}: {train.features.shape[1]} points per sample, "
             f"{ctx.path(paths.WINDOWS_META)} says {meta.points} (rerun the window stage)"
         )
-    device = select_device()
-    print(
-        f"train: {p.model} on {device}, precision {p.precision} -> "
-        f"{resolve_precision(p.precision, device)}, compile {p.compile}, {p.threads} threads; "
-        f"{train.features.shape[0]} train / {val.features.shape[0]} val samples"
-    )
+    device = replica.device if replica else select_device()
+    world = replica.world if replica else 1
+    threads = distributed.thread_share(p.threads)
+    if main:
+        print(
+            f"train: {p.model} on {device}, precision {p.precision} -> "
+            f"{resolve_precision(p.precision, device)}, compile {p.compile}, {threads} threads"
+            + (f" x {world} processes ({replica.backend})" if replica else "")
+            + f"; {train.features.shape[0]} train / {val.features.shape[0]} val samples"
+        )
+    ckpt = Checkpoint(ctx.path(paths.TRAIN_CHECKPOINT), run_key(p.model_dump(), inputs, world))
     # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.
     # No wall-clock figure goes to dvclive: its files are tracked outputs (dvc.lock).
     live_dir = ctx.path(paths.TRAIN_LIVE_DIR)
-    with Live(dir=str(live_dir), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+    live_ctx = (
+        Live(dir=str(live_dir), dvcyaml=None, save_dvc_exp=False, report=None)
+        if main
+        else nullcontext()  # only rank 0 writes
+    )
+    with live_ctx as live:
 
         def log(row: dict[str, float]) -> None:
             live.log_metric("train/loss", row["train_loss"])
@@ -53,7 +95,12 @@ def run(ctx: StageContext) -> None:
             live.log_metric("val/macro_f1", row["val_macro_f1"])
             live.next_step()
 
-        result = fit(train, val, p, on_epoch=log, device=device)
+        result = fit(
+            train, val, p, on_epoch=log if main else None, device=device, checkpoint=ckpt,
+            replica=replica,
+        )
+        if not main:
+            return
         best = result.history[result.best_epoch - 1]
         for k in BEST_KEYS:
             live.log_metric(f"best/{k}", best[k], plot=False)
@@ -74,7 +121,17 @@ def run(ctx: StageContext) -> None:
             "val_samples": val.features.shape[0],
         },
     )
-    write_json({"device": str(device), "history": result.history}, ctx.path(paths.TRAIN_LOG))
+    write_json(
+        {
+            "device": str(device),
+            "processes": world,
+            "threads": threads,
+            "checkpoint": ckpt.note,
+            "history": result.history,
+        },
+        ctx.path(paths.TRAIN_LOG),
+    )
+    ckpt.remove()  # the model is written: nothing to resume
     print(
         f"train: best epoch {result.best_epoch} of {len(result.history)}: "
         f"val_loss {best['val_loss']:.4f} val_acc {best['val_accuracy']:.4f} "

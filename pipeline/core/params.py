@@ -181,6 +181,21 @@ class TrainParams(_Section):
     threads: int = Field(default=2, ge=1)
     # torch.compile the training step (runs of >= 500 steps); falls back to eager on failure
     compile: bool = True
+    # processes per node (GPUs on CUDA) and nodes: > 1 in all runs DistributedDataParallel
+    # under torchrun (core.distributed); batch_size is the global batch, split over them
+    devices: int = Field(default=1, ge=1)
+    nodes: int = Field(default=1, ge=1)
+
+    @model_validator(mode="after")
+    def _world(self) -> TrainParams:
+        world = self.devices * self.nodes
+        if world > 1 and (self.batch_size % world or self.batch_size // world < 2):
+            raise ValueError(
+                f"`batch_size` ({self.batch_size}) is the global batch, split over "
+                f"`devices` x `nodes` = {world} processes: it must be a multiple of {world} "
+                f"with at least 2 samples per process (BatchNorm), e.g. {2 * world}"
+            )
+        return self
 
 
 class RandomForestParams(_Section):

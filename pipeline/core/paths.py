@@ -51,6 +51,8 @@ TRAIN_LIVE_DIR = "dvclive/train"
 TRAIN_METRICS = "dvclive/train/metrics.json"
 TRAIN_PLOTS = "dvclive/train/plots/metrics"
 TRAIN_LOG = "logs/train.json"  # timings: untracked, never an output
+# the train stage's resume state: outside every DVC output (git-ignored), removed on success
+TRAIN_CHECKPOINT = "models/pointnet.checkpoint.pt"
 # evaluation
 REPORTS = "reports"
 METRICS = "reports/metrics.json"

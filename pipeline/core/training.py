@@ -21,6 +21,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from pipeline.core import distributed
+from pipeline.core.checkpoint import Checkpoint, resume, save_epoch
 from pipeline.core.metrics import class_metrics, confusion_matrix
 from pipeline.core.model import build
 from pipeline.core.params import TrainParams
@@ -96,13 +98,20 @@ def fit(
     on_epoch: Callable[[dict[str, float]], None] | None = None,
     device: torch.device | None = None,
     progress: bool = True,
+    checkpoint: Checkpoint | None = None,
+    replica: distributed.Replica | None = None,
 ) -> TrainResult:
-    """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O."""
+    """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O but the
+    checkpoint's (core.checkpoint: resumed from when it matches, written every epoch).
+
+    `replica`: this rank of a distributed run (core.distributed), None for one process;
+    `on_epoch` is called for every epoch, restored ones included."""
     from pipeline.core.progress import progress as progress_bar
     from pipeline.core.progress import write as progress_write
 
-    device = device or select_device()
-    setup_torch(p.threads, p.seed)
+    device = device or (replica.device if replica else select_device())
+    progress = progress and (replica is None or replica.is_main)
+    setup_torch(distributed.thread_share(p.threads), p.seed)
     precision = resolve_precision(p.precision, device)
     model = build(p.model, in_channels=train.features.shape[2], num_classes=NUM_CLASSES).to(device)
     opt = torch.optim.Adam(model.parameters(), lr=p.lr, fused=True)
@@ -110,22 +119,45 @@ def fit(
     loss_fn = nn.CrossEntropyLoss(weight=weight.to(device))
     val_loss_fn = nn.CrossEntropyLoss(weight=weight)  # logits come back on the CPU
     gen = torch.Generator().manual_seed(p.seed)
-    batches = EpochBatches(
-        torch.from_numpy(train.features), torch.from_numpy(train.labels), p.batch_size, gen, device
-    )
+    tensors = (torch.from_numpy(train.features), torch.from_numpy(train.labels))
+    if replica is None:
+        batches = EpochBatches(*tensors, p.batch_size, gen, device)
+    else:  # this rank's share of every global batch; DDP all-reduces the gradients
+        batches = distributed.ShardedEpochBatches(*tensors, p.batch_size, gen, device, replica)
     # forward + loss compiled (fallback: eager), backward, fused Adam (pipeline.core.train_step);
     # a run too short to earn the compile time back stays eager
     use_compile = p.compile and len(batches) * p.max_epochs >= COMPILE_MIN_STEPS
-    if p.compile and not use_compile and progress:
+    if use_compile and replica is not None:
+        # a compiler failure on one rank only would leave the others waiting in an all-reduce
+        use_compile = False
+        if progress:
+            print("train: several processes: the step runs eagerly (no torch.compile)")
+    if p.compile and len(batches) * p.max_epochs < COMPILE_MIN_STEPS and progress:
         print(
             f"train: {len(batches) * p.max_epochs} steps at most < {COMPILE_MIN_STEPS}: "
             f"not worth a torch.compile, running eagerly"
         )
-    step = TrainStep(model, opt, loss_fn, precision, p.batch_size, compile=use_compile)
+    net = model if replica is None else distributed.DataParallelNet(model, replica)
+    step = TrainStep(net, opt, loss_fn, precision, batches.bs, compile=use_compile)
     history: list[dict[str, float]] = []
     best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
-    stopped_early = False
-    for epoch in range(1, p.max_epochs + 1):
+    stopped_early = stop = False
+    stateful = {"model": model, "optimizer": opt}  # everything else with a state_dict too
+    loop = resume(checkpoint, replica, stateful, gen)
+    if loop is not None:
+        history, best_loss, best_epoch = loop["history"], loop["best_loss"], loop["best_epoch"]
+        best_state, bad_epochs, stop = loop["best_state"], loop["bad_epochs"], loop["stop"]
+        stopped_early = loop["stopped_early"]
+        if progress:
+            print(f"train: {checkpoint.note}")
+        for row in history:
+            if on_epoch:
+                on_epoch(row)
+    elif checkpoint is not None and progress:
+        print(f"train: {checkpoint.note}")
+    for epoch in range(len(history) + 1, p.max_epochs + 1):
+        if stop:
+            break
         model.train()
         t0 = time.perf_counter()
         total = torch.zeros((), dtype=torch.float64)
@@ -144,9 +176,18 @@ def fit(
             seen += x.shape[0]
             if progress and i % 20 == 0:
                 bar.set_postfix(loss=f"{float(total) / seen:.4f}")
-        total = float(total)
-        train_s = time.perf_counter() - t0
-        v = evaluate_split(model, val, val_loss_fn, device, p.precision)
+        if replica is None:
+            total = float(total)
+            train_s = time.perf_counter() - t0
+            v = evaluate_split(model, val, val_loss_fn, device, p.precision)
+        else:  # global train loss; rank 0's BatchNorm statistics; validation in shards
+            total, seen = distributed.all_sum([float(total), seen], replica)
+            train_s = time.perf_counter() - t0
+            distributed.sync_buffers(model, replica)
+            v = distributed.evaluate_sharded(
+                model, val.features, val.labels, weight, replica, p.precision, predict_logits,
+                NUM_CLASSES,
+            )
         row = {
             "epoch": epoch,
             "train_loss": total / max(seen, 1),
@@ -174,9 +215,24 @@ def fit(
             best_state = copy.deepcopy(model.state_dict())
         else:
             bad_epochs += 1
-            if bad_epochs >= p.patience:
-                stopped_early = epoch < p.max_epochs
-                break
+        stop = bad_epochs >= p.patience
+        stopped_early = stop and epoch < p.max_epochs
+        save_epoch(
+            checkpoint,
+            replica,
+            epoch,
+            stateful,
+            gen,
+            {
+                "history": history,
+                "best_loss": best_loss,
+                "best_epoch": best_epoch,
+                "best_state": best_state,
+                "bad_epochs": bad_epochs,
+                "stop": stop,
+                "stopped_early": stopped_early,
+            },
+        )
     if best_state is not None:
         model.load_state_dict(best_state)
     model.eval()
