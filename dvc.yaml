@@ -321,10 +321,13 @@ stages:
           cache: false
 
   train:
+    # train.devices x train.nodes > 1: it re-executes itself under torch.distributed.run
     cmd: python -m pipeline.train
     deps:
+      - pipeline/core/checkpoint.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
+      - pipeline/core/distributed.py
       - pipeline/core/io.py
       - pipeline/core/metrics.py
       - pipeline/core/model.py

@@ -96,7 +96,12 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
             live.next_step()
 
         result = fit(
-            train, val, p, on_epoch=log if main else None, device=device, checkpoint=ckpt,
+            train,
+            val,
+            p,
+            on_epoch=log if main else None,
+            device=device,
+            checkpoint=ckpt,
             replica=replica,
         )
         if not main:

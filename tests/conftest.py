@@ -162,3 +162,30 @@ def tiny_run(tmp_path_factory) -> TinyRun:
     for s in LABEL_STAGES:
         run.stage(s)
     return run
+
+
+WINDOW_STAGES = ("split", "oversample", "window")
+
+
+@pytest.fixture(scope="session")
+def tiny_windows(tiny_run, tmp_path_factory) -> Path:
+    """A --out-root holding the tiny campaign's processed/windows (split, oversample, window
+    run on a private copy of `tiny_run`)."""
+    import importlib
+
+    run = tiny_run.copy(tmp_path_factory.mktemp("tiny_windows"))
+    for s in WINDOW_STAGES:
+        mod = importlib.import_module(f"pipeline.{s}")
+        mod.main(["--out-root", str(run.root), "--params", str(REPO / "params.yaml")])
+    return run.root
+
+
+def write_window_subset(root: Path, src_root: Path, n_train: int, n_val: int) -> Path:
+    """processed/windows under `root`: the first n_train / n_val samples of `src_root`'s."""
+    from pipeline.core.samples import load_window_meta
+
+    arrays = {}
+    for name, n in (("train", n_train), ("val", n_val)):
+        with np.load(src_root / paths.WINDOWS_DIR / f"{name}.npz") as z:
+            arrays[name] = {k: z[k][:n] for k in z.files}
+    return write_windows_dir(root, arrays, load_window_meta(src_root / paths.WINDOWS_META))

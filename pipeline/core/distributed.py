@@ -334,8 +334,11 @@ def evaluate_sharded(
     dist.all_reduce(cmt)
     m = class_metrics(cmt.cpu().numpy())
     num, den = (float(v) for v in sums.cpu())
-    return {"loss": num / den if den else float("nan"), "accuracy": m.overall_accuracy,
-            "macro_f1": m.macro_f1}
+    return {
+        "loss": num / den if den else float("nan"),
+        "accuracy": m.overall_accuracy,
+        "macro_f1": m.macro_f1,
+    }
 
 
 __all__ = [

@@ -185,7 +185,13 @@ def fit(
             train_s = time.perf_counter() - t0
             distributed.sync_buffers(model, replica)
             v = distributed.evaluate_sharded(
-                model, val.features, val.labels, weight, replica, p.precision, predict_logits,
+                model,
+                val.features,
+                val.labels,
+                weight,
+                replica,
+                p.precision,
+                predict_logits,
                 NUM_CLASSES,
             )
         row = {

@@ -1,0 +1,202 @@
+"""Training on several processes (core.distributed): sharding, launcher, thread shares, and
+two gloo processes on the tiny profile against one process."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from conftest import REPO, write_window_subset
+
+from pipeline.core import distributed as D
+from pipeline.core import paths
+from pipeline.core.params import ParamsError, parse_params
+from pipeline.core.train_step import EpochBatches
+
+
+def replica(rank: int, world: int) -> D.Replica:
+    return D.Replica(rank, world, rank, world, torch.device("cpu"), "gloo")
+
+
+@pytest.mark.parametrize("n,bs,world", [(23, 6, 2), (23, 6, 3), (40, 8, 2), (5, 4, 2)])
+def test_ranks_split_every_one_process_batch_disjointly(n, bs, world):
+    x = torch.arange(n, dtype=torch.float32).reshape(n, 1)
+    y = torch.arange(n, dtype=torch.int64).reshape(n, 1)
+    one = EpochBatches(x, y, bs, torch.Generator().manual_seed(3), torch.device("cpu"))
+    ranks = [
+        D.ShardedEpochBatches(
+            x, y, bs, torch.Generator().manual_seed(3), torch.device("cpu"), replica(r, world)
+        )
+        for r in range(world)
+    ]
+    for _ in range(2):  # two epochs: the generators stay in step
+        single = [xb[:, 0].clone() for xb, _ in one.epoch()]
+        shards = [[xb[:, 0].clone() for xb, _ in b.epoch()] for b in ranks]
+        assert all(len(s) == len(shards[0]) for s in shards)
+        trained = []
+        for step, parts in enumerate(zip(*shards, strict=True)):
+            merged = torch.cat(parts)
+            assert len(set(merged.tolist())) == merged.numel()  # disjoint
+            # rank r holds the r-th slice of the one-process batch of this step
+            assert torch.equal(merged, single[step][: merged.numel()])
+            trained += merged.tolist()
+        assert ranks[0].left_out == n - len(trained) < n
+        assert len(ranks[0]) == len(one)
+
+
+def test_batch_size_must_split_over_the_processes():
+    with pytest.raises(ValueError, match="does not split over 3"):
+        D.ShardedEpochBatches(
+            torch.zeros(8, 1),
+            torch.zeros(8, 1),
+            8,
+            torch.Generator(),
+            torch.device("cpu"),
+            replica(0, 3),
+        )
+    ok = parse_params({"train": {"devices": 2, "batch_size": 32}})
+    assert ok.train.devices == 2 and ok.train.nodes == 1
+    for bad in ({"devices": 2, "batch_size": 31}, {"devices": 2, "nodes": 2, "batch_size": 4}):
+        with pytest.raises(ParamsError, match="global batch"):
+            parse_params({"train": bad})
+    for bad in ({"devices": 0}, {"nodes": 0}, {"devices": True}):
+        with pytest.raises(ParamsError, match="train"):
+            parse_params({"train": bad})
+    assert parse_params({"train": {"batch_size": 1}}).train.batch_size == 1  # one process
+
+
+def test_relaunch_command_and_launch_checks():
+    argv = ["--params", "p.yaml", "--out-root", "."]
+    assert D.relaunch_command(1, 1, argv, env={}) is None
+    assert D.relaunch_command(2, 1, argv, env={"WORLD_SIZE": "2"}) is None  # already a rank
+    cmd = D.relaunch_command(2, 1, argv, env={})
+    assert cmd[:3] == [sys.executable, "-m", "torch.distributed.run"]
+    assert "--nproc-per-node=2" in cmd and "--nnodes=1" in cmd and "--standalone" in cmd
+    assert cmd[-6:] == ["-m", "pipeline.train", *argv]
+    with pytest.raises(ValueError, match="PET_RDZV_ENDPOINT"):
+        D.relaunch_command(1, 2, argv, env={})
+    cmd = D.relaunch_command(1, 2, argv, env={"PET_RDZV_ENDPOINT": "node0:29400"})
+    assert "--rdzv-backend=c10d" in cmd and "--nnodes=2" in cmd and "--standalone" not in cmd
+    assert not any("node0" in c for c in cmd)  # torchrun reads it from the environment
+    with pytest.raises(ValueError, match="2 CUDA device"):
+        D.check_launch(4, 1, {}, cuda_devices=2)
+    D.check_launch(2, 1, {}, cuda_devices=2)
+
+
+def test_thread_share_per_rank_and_queue_worker(tmp_path):
+    assert D.thread_share(2, env={}) == 2  # a lone run: train.threads as it is
+    ranks = {"WORLD_SIZE": "2", "LOCAL_WORLD_SIZE": "2"}
+    assert D.thread_share(2, env=ranks) == 1 and D.thread_share(8, env=ranks) == 4
+    assert D.thread_share(1, env=ranks) == 1
+    assert D.thread_share(4, env={"PIPELINE_WORKERS": "2"}) == 2
+    assert D.thread_share(2, env={**ranks, "PIPELINE_WORKERS": "2"}) == 1
+    with pytest.raises(ValueError, match="PIPELINE_WORKERS"):
+        D.thread_share(2, env={"PIPELINE_WORKERS": "two"})
+    # a queued DVC experiment: count the repository's live `dvc exp queue-worker` processes
+    celery = tmp_path / ".dvc/tmp/exps/celery"
+    celery.mkdir(parents=True)
+    queued = {"DVC_EXP_NAME": "exp-1", "DVC_ROOT": str(tmp_path)}
+    assert D.queue_workers(queued) == 1
+    workers = [
+        subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "queue-worker"])
+        for _ in range(2)
+    ]
+    try:
+        for i, w in enumerate(workers, 1):
+            (celery / f"dvc-exp-worker-{i}.pid").write_text(str(w.pid))
+        (celery / "dvc-exp-worker-3.pid").write_text(str(os.getpid()))  # not a worker
+        (celery / "dvc-exp-worker-4.pid").write_text("999999999")  # gone
+        assert D.queue_workers(queued) == 2
+        assert D.thread_share(2, env=queued) == 1
+        assert D.thread_share(2, env={"DVC_ROOT": str(tmp_path)}) == 2  # not a queued run
+    finally:
+        for w in workers:
+            w.kill()
+            w.wait()
+
+
+# ----------------------------------------------------------------------------- two processes
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    e["PYTHONPATH"] = str(REPO) + os.pathsep + e.get("PYTHONPATH", "")
+    for k in (*D.TORCHRUN_ENV, D.WORKERS_ENV, "DVC_EXP_NAME"):
+        e.pop(k, None)
+    return e
+
+
+def train_in(root: Path, train: dict) -> float:
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["train"].update(train)
+    (root / "params.yaml").write_text(yaml.safe_dump(params))
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline.train", "--params", "params.yaml", "--out-root", "."],
+        cwd=root,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
+    return time.monotonic() - t0
+
+
+def weights(root: Path) -> dict[str, torch.Tensor]:
+    return torch.load(root / paths.POINTNET_DIR / "model.pt", weights_only=True)["state_dict"]
+
+
+SMALL = {"max_epochs": 1, "batch_size": 16, "precision": "fp32", "compile": False, "threads": 2}
+
+
+@pytest.mark.slow
+def test_two_gloo_processes_match_one_process(tiny_windows, tmp_path):
+    """One epoch on 64 tiny-profile samples (slow: ~50-100 s on the loaded 2-core machine):
+    one process vs two gloo processes (1 thread each) started by the stage's own launcher
+    (train.devices: 2)."""
+    roots = {}
+    for name, extra in (("one", {}), ("two", {"devices": 2})):
+        roots[name] = tmp_path / name
+        write_window_subset(roots[name], tiny_windows, 64, 24)
+        wall = train_in(roots[name], {**SMALL, **extra})
+        log = json.loads((roots[name] / paths.TRAIN_LOG).read_text())
+        print(
+            f"{name}: {log['processes']} process(es) x {log['threads']} thread(s): epoch "
+            f"{log['history'][0]['epoch_s']:.1f} s (train {log['history'][0]['train_s']:.1f} s), "
+            f"stage {wall:.1f} s"
+        )
+    one, two = (json.loads((roots[n] / paths.TRAIN_METRICS).read_text()) for n in ("one", "two"))
+    log2 = json.loads((roots["two"] / paths.TRAIN_LOG).read_text())
+    assert log2["processes"] == 2 and log2["threads"] == 1
+    # rank 0 alone wrote the outputs; no checkpoint is left behind
+    assert sorted(p.name for p in (roots["two"] / paths.POINTNET_DIR).iterdir()) == [
+        "_manifest.json",
+        "meta.json",
+        "model.pt",
+    ]
+    assert not (roots["two"] / paths.TRAIN_CHECKPOINT).exists()
+    diffs = {k: abs(one["val"][k] - two["val"][k]) for k in ("loss", "accuracy", "macro_f1")}
+    diffs["train_loss"] = abs(one["train"]["loss"] - two["train"]["loss"])
+    w1, w2 = weights(roots["one"]), weights(roots["two"])
+    assert w1.keys() == w2.keys()
+    keys = [k for k in w1 if w1[k].is_floating_point()]
+    flat1 = torch.cat([w1[k].double().ravel() for k in keys])
+    flat2 = torch.cat([w2[k].double().ravel() for k in keys])
+    rel = float((flat1 - flat2).norm() / flat1.norm())
+    print(f"one vs two processes: |diff| {diffs}; relative weight difference {rel:.3g}")
+    # Not bit-equal (each rank's BatchNorm sees half a batch, one sample of the epoch's last
+    # batch is left out when it does not split): the tolerance measured on this set is
+    # |val loss diff| ~0.02, accuracy diff ~0.003, weights ~1 % apart.
+    assert diffs["loss"] < 0.1 and diffs["train_loss"] < 0.1
+    assert diffs["accuracy"] < 0.05
+    assert rel < 0.1
+    assert np.isfinite(list(diffs.values())).all()
