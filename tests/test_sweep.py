@@ -93,6 +93,8 @@ def repo(tmp_path_factory):
 
 @pytest.mark.slow
 def test_two_experiment_queue_is_found_by_sweep_report(repo):
+    """Two experiments queued and run at once (`dvc queue start -j 2`): both finish, each
+    training with its share of train.threads (2 threads / 2 queue workers = 1)."""
     root = repo.root
     # Only train and evaluate rerun in each experiment (the rest comes from the cache).
     dvc(
@@ -107,7 +109,7 @@ def test_two_experiment_queue_is_found_by_sweep_report(repo):
         "train.max_epochs=1",
         cwd=root,
     )
-    dvc("queue", "start", "-j", "1", cwd=root)
+    dvc("queue", "start", "-j", "2", cwd=root)
     deadline = time.monotonic() + 900
     while True:
         status = dvc("queue", "status", cwd=root).stdout
@@ -118,6 +120,10 @@ def test_two_experiment_queue_is_found_by_sweep_report(repo):
             raise AssertionError(f"queue did not finish in 900 s:\n{status}")
         time.sleep(3)
     assert status.count("Success") == 2, status
+    names = [line.split()[1] for line in status.splitlines() if "Success" in line]
+    for name in names:  # the train stage says how many threads it got
+        log = dvc("queue", "logs", name, cwd=root).stdout
+        assert "1 threads" in log, log[-3000:]
     table = dvc("exp", "show", "--md", cwd=root).stdout
     assert "one_tnet" in table and "no_tnet" in table
     proc = subprocess.run(
