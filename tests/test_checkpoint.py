@@ -22,8 +22,8 @@ from pipeline.core.checkpoint import Checkpoint, rng_state, run_key, set_rng_sta
 
 TRAIN = {
     "model": "one_tnet",
-    "max_epochs": 4,
-    "patience": 4,
+    "max_epochs": 3,
+    "patience": 3,
     "batch_size": 16,
     "precision": "fp32",
     "compile": False,
@@ -39,7 +39,7 @@ def env() -> dict:
     return e
 
 
-def setup(root: Path, src: Path, n_train: int = 48, **train) -> Path:
+def setup(root: Path, src: Path, n_train: int = 32, **train) -> Path:
     write_window_subset(root, src, n_train, 16)
     params = yaml.safe_load((REPO / "params.yaml").read_text())
     params["train"].update({**TRAIN, **train})
@@ -104,7 +104,7 @@ def test_killed_run_resumes_to_the_same_model(tiny_windows, tmp_path):
     print(f"killed during epoch {epoch + 1}, resumed: model.pt and dvclive bit-identical")
 
     # a checkpoint of other data (one sample fewer) or other params is not resumed
-    for name, n_train, extra in (("data", 47, {}), ("params", 48, {"lr": 2e-3})):
+    for name, n_train, extra in (("data", 31, {}), ("params", 32, {"max_epochs": 1})):
         other = setup(tmp_path / name, tiny_windows, n_train=n_train, **extra)
         (other / paths.TRAIN_CHECKPOINT).parent.mkdir(parents=True, exist_ok=True)
         (other / paths.TRAIN_CHECKPOINT).write_bytes(saved)

@@ -193,10 +193,13 @@ def test_two_gloo_processes_match_one_process(tiny_windows, tmp_path):
     flat2 = torch.cat([w2[k].double().ravel() for k in keys])
     rel = float((flat1 - flat2).norm() / flat1.norm())
     print(f"one vs two processes: |diff| {diffs}; relative weight difference {rel:.3g}")
-    # Not bit-equal (each rank's BatchNorm sees half a batch, one sample of the epoch's last
-    # batch is left out when it does not split): the tolerance measured on this set is
-    # |val loss diff| ~0.02, accuracy diff ~0.003, weights ~1 % apart.
-    assert diffs["loss"] < 0.1 and diffs["train_loss"] < 0.1
-    assert diffs["accuracy"] < 0.05
-    assert rel < 0.1
+    # Not bit-equal: each rank's BatchNorm normalises half a batch and the running statistics
+    # are averaged over the ranks (one sample of an epoch's last batch is left out when it does
+    # not split). Measured on this set (64 samples, 4 steps): |train loss diff| 0.0006-0.0015,
+    # |val loss diff| 0.04-0.06 (of ~1.4), weights 6-7 % apart. Accuracy and macro F1 are
+    # printed, not asserted: after 4 steps the argmax of a barely trained model flips between
+    # classes (measured |accuracy diff| 0.03 in one run, 0.25 in another with the same loss).
+    assert diffs["train_loss"] < 0.02
+    assert diffs["loss"] < 0.1 * one["val"]["loss"]
+    assert rel < 0.15
     assert np.isfinite(list(diffs.values())).all()

@@ -13,9 +13,12 @@
   does not split evenly, the remainder (< world samples, a different one every epoch) is left
   out and counted (``left_out``). Validation is scored in contiguous shards and the loss sums
   and confusion matrix are all-reduced, so every rank takes the same early-stopping decision.
-- BatchNorm statistics: DDP broadcasts rank 0's buffers at every forward; after each epoch
-  ``sync_buffers`` does it once more so that validation, the checkpoint and the saved model
-  use rank 0's statistics on every rank.
+- BatchNorm statistics: each rank updates its running statistics from its own slice during
+  the epoch (DDP's per-forward broadcast of rank 0's buffers is off); ``sync_buffers``
+  averages them over the ranks after each epoch, before validation and the checkpoint. The
+  running mean's update is linear, so the average equals the running mean one process keeps
+  over whole batches (given the same weights); the running variance misses the spread between
+  the slices' means (slightly lower).
 - Threads: each rank gets ``train.threads // LOCAL_WORLD_SIZE`` (at least 1), further divided
   by the number of DVC queue workers running at once (``queue_workers``): ``PIPELINE_WORKERS``
   when set, else the live ``dvc exp queue-worker`` processes of the repository that queued the
@@ -271,18 +274,25 @@ class DataParallelNet:
         from torch.nn.parallel import DistributedDataParallel
 
         ids = [replica.device.index] if replica.device.type == "cuda" else None
-        self.ddp = DistributedDataParallel(_WithTransform(net), device_ids=ids)
+        self.ddp = DistributedDataParallel(
+            _WithTransform(net), device_ids=ids, broadcast_buffers=False
+        )
 
     def forward_with_transform(self, x: torch.Tensor):
         return self.ddp(x)
 
 
 def sync_buffers(net: nn.Module, replica: Replica) -> None:
-    """Give every rank rank 0's buffers (BatchNorm running statistics)."""
+    """Average the floating-point buffers (BatchNorm running statistics) over the ranks;
+    integer ones (batches tracked) are the same on every rank and are broadcast from rank 0."""
     import torch.distributed as dist
 
     for b in net.buffers():
-        dist.broadcast(b, 0)
+        if b.is_floating_point():
+            dist.all_reduce(b)
+            b.div_(replica.world)
+        else:
+            dist.broadcast(b, 0)
 
 
 def all_sum(values: Sequence[float], replica: Replica) -> list[float]:

@@ -180,7 +180,7 @@ def fit(
             total = float(total)
             train_s = time.perf_counter() - t0
             v = evaluate_split(model, val, val_loss_fn, device, p.precision)
-        else:  # global train loss; rank 0's BatchNorm statistics; validation in shards
+        else:  # global train loss; BatchNorm statistics averaged; validation in shards
             total, seen = distributed.all_sum([float(total), seen], replica)
             train_s = time.perf_counter() - t0
             distributed.sync_buffers(model, replica)
