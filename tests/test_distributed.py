@@ -86,6 +86,11 @@ def test_relaunch_command_and_launch_checks():
     cmd = D.relaunch_command(1, 2, argv, env={"PET_RDZV_ENDPOINT": "node0:29400"})
     assert "--rdzv-backend=c10d" in cmd and "--nnodes=2" in cmd and "--standalone" not in cmd
     assert not any("node0" in c for c in cmd)  # torchrun reads it from the environment
+    static = {"PET_RDZV_BACKEND": "static", "PET_MASTER_ADDR": "node0"}
+    with pytest.raises(ValueError, match="PET_NODE_RANK"):
+        D.relaunch_command(1, 2, argv, env=static)
+    cmd = D.relaunch_command(1, 2, argv, env={**static, "PET_NODE_RANK": "1"})
+    assert not any(c.startswith("--rdzv-backend") for c in cmd)
     with pytest.raises(ValueError, match="2 CUDA device"):
         D.check_launch(4, 1, {}, cuda_devices=2)
     D.check_launch(2, 1, {}, cuda_devices=2)

@@ -46,7 +46,9 @@ WORKERS_ENV = "PIPELINE_WORKERS"
 # torchrun reads every option from PET_<OPTION> as well; these name the c10d rendezvous.
 RDZV_ENDPOINT_ENV = "PET_RDZV_ENDPOINT"
 RDZV_ID_ENV = "PET_RDZV_ID"
+RDZV_BACKEND_ENV = "PET_RDZV_BACKEND"
 NODE_RANK_ENV = "PET_NODE_RANK"
+MASTER_ADDR_ENV = "PET_MASTER_ADDR"
 
 
 @dataclass(frozen=True)
@@ -139,8 +141,8 @@ def relaunch_command(
     check_launch(devices, nodes, env)
     if nodes == 1:
         cmd.append("--standalone")
-    else:
-        cmd.append("--rdzv-backend=c10d")
+    elif not env.get(RDZV_BACKEND_ENV):
+        cmd.append("--rdzv-backend=c10d")  # PET_RDZV_BACKEND=static picks node ranks by hand
     return [*cmd, "-m", "pipeline.train", *stage_argv]
 
 
@@ -161,7 +163,14 @@ def check_launch(
             f"params.yaml: `train.devices` is {devices} but this machine has "
             f"{os.cpu_count()} CPU cores (one gloo process per core at most)"
         )
-    if nodes > 1 and not env.get(RDZV_ENDPOINT_ENV):
+    if nodes > 1 and env.get(RDZV_BACKEND_ENV) == "static":
+        missing = [k for k in (MASTER_ADDR_ENV, NODE_RANK_ENV) if not env.get(k)]
+        if missing:
+            raise ValueError(
+                f"params.yaml: `train.nodes` is {nodes} with {RDZV_BACKEND_ENV}=static: set "
+                f"{' and '.join(missing)} on every node (node rank 0 writes the outputs)"
+            )
+    elif nodes > 1 and not env.get(RDZV_ENDPOINT_ENV):
         raise ValueError(
             f"params.yaml: `train.nodes` is {nodes}: set {RDZV_ENDPOINT_ENV}=host:port (a "
             f"node every node reaches; optionally {RDZV_ID_ENV}=<job id>) on every node "
