@@ -14,7 +14,7 @@
   out and counted (``left_out``). Validation is scored in contiguous shards and the loss sums
   and confusion matrix are all-reduced, so every rank takes the same early-stopping decision.
 - BatchNorm statistics: each rank updates its running statistics from its own slice during
-  the epoch (DDP's per-forward broadcast of rank 0's buffers is off); ``sync_buffers``
+  the epoch (DDP's per-forward sync of rank 0's buffers is off); ``sync_buffers``
   averages them over the ranks after each epoch, before validation and the checkpoint. The
   running mean's update is linear, so the average equals the running mean one process keeps
   over whole batches (given the same weights); the running variance misses the spread between
@@ -284,7 +284,7 @@ class DataParallelNet:
 
         ids = [replica.device.index] if replica.device.type == "cuda" else None
         self.ddp = DistributedDataParallel(
-            _WithTransform(net), device_ids=ids, broadcast_buffers=False
+            _WithTransform(net), device_ids=ids, forward_sync_buffers=False
         )
 
     def forward_with_transform(self, x: torch.Tensor):
