@@ -50,10 +50,11 @@ def run(root: Path, train: dict) -> dict:
 
 
 def weights(root: Path):
+    """The trained parameters (BatchNorm running statistics left out) as one vector."""
     import torch
 
     sd = torch.load(root / "models/pointnet/model.pt", weights_only=True)["state_dict"]
-    keys = [k for k in sd if sd[k].is_floating_point()]
+    keys = [k for k in sd if sd[k].is_floating_point() and "running_" not in k]
     return torch.cat([sd[k].double().ravel() for k in keys])
 
 
@@ -102,7 +103,7 @@ def main() -> None:
             f"|d acc| {abs(a['val_accuracy'] - b['val_accuracy']):.4f}, "
             f"|d macro F1| {abs(a['val_macro_f1'] - b['val_macro_f1']):.4f}, "
             f"|d train loss| {abs(a['train_loss'] - b['train_loss']):.4f}, "
-            f"relative weight distance {w:.4f}"
+            f"relative parameter distance {w:.4f}"
         )
     print(f"load average {os.getloadavg()}")
 

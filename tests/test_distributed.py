@@ -193,11 +193,11 @@ def test_two_gloo_processes_match_one_process(tiny_windows, tmp_path):
     diffs["train_loss"] = abs(one["train"]["loss"] - two["train"]["loss"])
     w1, w2 = weights(roots["one"]), weights(roots["two"])
     assert w1.keys() == w2.keys()
-    keys = [k for k in w1 if w1[k].is_floating_point()]
+    keys = [k for k in w1 if w1[k].is_floating_point() and "running_" not in k]  # parameters
     flat1 = torch.cat([w1[k].double().ravel() for k in keys])
     flat2 = torch.cat([w2[k].double().ravel() for k in keys])
     rel = float((flat1 - flat2).norm() / flat1.norm())
-    print(f"one vs two processes: |diff| {diffs}; relative weight difference {rel:.3g}")
+    print(f"one vs two processes: |diff| {diffs}; relative parameter difference {rel:.3g}")
     # Not bit-equal: each rank's BatchNorm normalises half a batch and the running statistics
     # are averaged over the ranks (one sample of an epoch's last batch is left out when it does
     # not split). Measured on this set (64 samples, 4 steps): |train loss diff| 0.0006-0.0015,
