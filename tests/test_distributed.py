@@ -117,6 +117,10 @@ def test_thread_share_per_rank_and_queue_worker(tmp_path):
     try:
         for i, w in enumerate(workers, 1):
             (celery / f"dvc-exp-worker-{i}.pid").write_text(str(w.pid))
+            deadline = time.monotonic() + 30  # until the child has exec'ed its command line
+            while b"queue-worker" not in Path(f"/proc/{w.pid}/cmdline").read_bytes():
+                assert time.monotonic() < deadline
+                time.sleep(0.01)
         (celery / "dvc-exp-worker-3.pid").write_text(str(os.getpid()))  # not a worker
         (celery / "dvc-exp-worker-4.pid").write_text("999999999")  # gone
         assert D.queue_workers(queued) == 2
