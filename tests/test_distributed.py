@@ -204,10 +204,11 @@ def test_two_gloo_processes_match_one_process(tiny_windows, tmp_path):
     print(f"one vs two processes: |diff| {diffs}; relative parameter difference {rel:.3g}")
     # Not bit-equal: each rank's BatchNorm normalises half a batch and the running statistics
     # are averaged over the ranks (one sample of an epoch's last batch is left out when it does
-    # not split). Measured on this set (64 samples, 4 steps): |train loss diff| 0.0006-0.0015,
-    # |val loss diff| 0.04-0.06 (of ~1.4), weights 6-7 % apart. Accuracy and macro F1 are
-    # printed, not asserted: after 4 steps the argmax of a barely trained model flips between
-    # classes (measured |accuracy diff| 0.03 in one run, 0.25 in another with the same loss).
+    # not split). Measured on this set (64 samples, 4 steps, BatchNorm statistics averaged):
+    # |train loss diff| 0.0015, |val loss diff| 0.043 (of ~1.4), parameters 4.2 % apart.
+    # Accuracy and macro F1 are printed, not asserted: after 4 steps the argmax of a barely
+    # trained model flips between classes (|accuracy diff| 0.25 at that val loss diff; 0.03
+    # with rank 0's statistics broadcast instead of averaged).
     assert diffs["train_loss"] < 0.02
     assert diffs["loss"] < 0.1 * one["val"]["loss"]
     assert rel < 0.15
