@@ -85,6 +85,12 @@ class Augment:
         self.scale = torch.as_tensor(np.asarray(scale, np.float32))
         self.gen = torch.Generator().manual_seed(int(seed) * 65536 + AUG_SEED_TAG)
 
+    def state_dict(self) -> dict:
+        return {"generator": self.gen.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.gen.set_state(state["generator"])
+
     @property
     def active(self) -> bool:
         return self.rot > 0 or self.jit > 0 or self.drop > 0

@@ -213,8 +213,30 @@ class TrainParams(_Section):
             raise ValueError("`aug_rotate_deg` > 0 rotates x and y: `features` must include both")
         return self
 
+    # processes per node (GPUs on CUDA) and nodes: > 1 in all runs DistributedDataParallel
+    # under torchrun (core.distributed); batch_size is the global batch, split over them
+    devices: int = Field(default=1, ge=1)
+    nodes: int = Field(default=1, ge=1)
 
-# Keys added by issue 15: left out of a model's meta.json `train_params` while at their
+    @model_validator(mode="after")
+    def _world(self) -> TrainParams:
+        world = self.devices * self.nodes
+        if world > 1 and (self.batch_size % world or self.batch_size // world < 2):
+            raise ValueError(
+                f"`batch_size` ({self.batch_size}) is the global batch, split over "
+                f"`devices` x `nodes` = {world} processes: it must be a multiple of {world} "
+                f"with at least 2 samples per process (BatchNorm), e.g. {2 * world}"
+            )
+        if world > 1 and self.sampling != "none":
+            raise ValueError(
+                f"`sampling: {self.sampling}` runs in one process only (the ranks' shares of a "
+                "batch come from one shuffled permutation); use `class_weights` for a "
+                "class-balanced loss with several processes"
+            )
+        return self
+
+
+# Keys added by issues 14 and 15: left out of a model's meta.json `train_params` while at their
 # defaults, so the default model directory keeps its bytes.
 TRAIN_KEYS_V15 = (
     "features",
@@ -223,6 +245,8 @@ TRAIN_KEYS_V15 = (
     "aug_jitter_m",
     "aug_dropout",
     "lr_schedule",
+    "devices",  # issue 14 (distributed training): one process by default
+    "nodes",
 )
 
 

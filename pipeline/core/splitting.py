@@ -8,9 +8,9 @@ its name, so adding or removing a flight never moves another flight's windows. T
 assignment is a seeded search: many random block orders, each filled into validation up to
 `split.val_fraction` of the returns, scored on how close every class's validation share is to
 `val_fraction` (must lie within [class_val_min, class_val_max], every class in both splits),
-then refined by single-block flips; the campaign as a whole must then meet the same bounds. Between a training block and a
-validation block, the `guard_windows` windows of the validation block next to the boundary are
-excluded ("guard") and counted.
+then refined by single-block flips; the campaign as a whole must then meet the same bounds.
+Between a training block and a validation block, the `guard_windows` windows of the
+validation block next to the boundary are excluded ("guard") and counted.
 
 Outputs: processed/split/windows.parquet (one row per non-empty window), reports/data/split.json.
 """
