@@ -66,6 +66,7 @@ stages:
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/radar_layouts.py
+      - pipeline/core/recordings.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - reports/checks/params.json
@@ -78,9 +79,14 @@ stages:
       - reports/checks/inputs.json:
           cache: false
 
-  ingest:
-    cmd: python -m pipeline.ingest
+  # ingest -> merge_labels run per recording (`foreach` over params.yaml data.recordings,
+  # which check_inputs compares with the campaign's radar/ folder): adding, changing or
+  # removing one recording reruns only its own <stage>@<recording> stages, then the cheap
+  # campaign-wide *_report stages that assemble the folders' manifests and the reports.
+  ingest_logs:
+    cmd: python -m pipeline.ingest --logs
     deps:
+      - pipeline/core/boxes.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/doctor.py
@@ -103,13 +109,76 @@ stages:
       - data
       - ingest
     outs:
-      - processed/ingest/points
       - processed/ingest/poses
+      - processed/ingest/inputs
+      - processed/ingest/logs.json
+
+  ingest:
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.ingest --recording ${item}
+      deps:
+        - pipeline/core/boxes.py
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/doctor.py
+        - pipeline/core/flightlog.py
+        - pipeline/core/geo.py
+        - pipeline/core/ingestion.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/radar_mcap.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/ingest.py
+        - reports/checks/inputs.json
+        - ${data.campaign}/campaign.yaml
+        - ${data.campaign}/radar/${item}.mcap
+      params:
+        - data.campaign
+        - ingest
+      outs:
+        - processed/ingest/points/${item}.parquet
+        - processed/stats/ingest/${item}.json
+
+  ingest_report:
+    cmd: python -m pipeline.ingest --report
+    deps:
+      - pipeline/core/boxes.py
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/doctor.py
+      - pipeline/core/flightlog.py
+      - pipeline/core/geo.py
+      - pipeline/core/ingestion.py
+      - pipeline/core/io.py
+      - pipeline/core/labels_io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/ingest.py
+      - reports/checks/inputs.json
+      - processed/stats/ingest
+      - processed/ingest/logs.json
+      - ${data.campaign}/campaign.yaml
+    params:
+      - data
+      - ingest
+    outs:
+      - processed/ingest/points/_manifest.json
       - reports/data/ingest.json:
           cache: false
 
-  sync:
-    cmd: python -m pipeline.sync
+  sync_offsets:
+    cmd: python -m pipeline.sync --offsets
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
@@ -133,12 +202,97 @@ stages:
       - sync
       - gate
     outs:
-      - processed/sync/points
+      - processed/sync/offsets.json
+
+  sync:
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.sync --recording ${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/gate.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/core/synchronise.py
+        - pipeline/sync.py
+        - reports/checks/inputs.json
+        - processed/ingest/points/${item}.parquet
+        - processed/ingest/poses
+        - processed/sync/offsets.json
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+        - sync
+        - gate
+      outs:
+        - processed/sync/points/${item}.parquet
+        - processed/stats/sync/${item}.json
+
+  sync_report:
+    cmd: python -m pipeline.sync --report
+    deps:
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/gate.py
+      - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/synchronise.py
+      - pipeline/sync.py
+      - reports/checks/inputs.json
+      - processed/stats/sync
+      - processed/sync/offsets.json
+      - ${data.campaign}/campaign.yaml
+    params:
+      - data
+      - sync
+      - gate
+    outs:
+      - processed/sync/points/_manifest.json
       - reports/data/sync.json:
           cache: false
 
   label_gps:
-    cmd: python -m pipeline.label_gps
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.label_gps --recording ${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/gate.py
+        - pipeline/core/gps_labels.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_gps.py
+        - reports/checks/inputs.json
+        - processed/sync/points/${item}.parquet
+        - processed/ingest/poses
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+        - gate
+      outs:
+        - processed/labels/gps/${item}.parquet
+        - processed/stats/label_gps/${item}.json
+
+  label_gps_report:
+    cmd: python -m pipeline.label_gps --report
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
@@ -152,8 +306,8 @@ stages:
       - pipeline/core/schema.py
       - pipeline/label_gps.py
       - reports/checks/inputs.json
-      - processed/sync/points
-      - processed/ingest/poses
+      - processed/labels/gps
+      - processed/stats/label_gps
       - ${data.campaign}/campaign.yaml
     params:
       - data
@@ -164,7 +318,34 @@ stages:
           cache: false
 
   label_region:
-    cmd: python -m pipeline.label_region
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.label_region --recording ${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/regions.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_region.py
+        - reports/checks/inputs.json
+        - processed/sync/points/${item}.parquet
+        - processed/ingest/inputs/${item}.json
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+      outs:
+        - processed/labels/region/${item}.parquet
+        - processed/stats/label_region/${item}.json
+
+  label_region_report:
+    cmd: python -m pipeline.label_region --report
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
@@ -179,8 +360,9 @@ stages:
       - pipeline/core/schema.py
       - pipeline/label_region.py
       - reports/checks/inputs.json
-      - processed/sync/points
-      - ${data.campaign}
+      - processed/labels/region
+      - processed/stats/label_region
+      - ${data.campaign}/campaign.yaml
     params:
       - data
     outs:
@@ -189,7 +371,37 @@ stages:
           cache: false
 
   merge_labels:
-    cmd: python -m pipeline.merge_labels
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.merge_labels --recording ${item}
+      deps:
+        - pipeline/core/boxes.py
+        - pipeline/core/cli.py
+        - pipeline/core/io.py
+        - pipeline/core/label_report.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/merge.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/merge_labels.py
+        - reports/checks/inputs.json
+        - processed/ingest/points/${item}.parquet
+        - processed/sync/points/${item}.parquet
+        - processed/labels/gps/${item}.parquet
+        - processed/labels/region/${item}.parquet
+        - processed/ingest/inputs/${item}.json
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+        - merge_labels
+      outs:
+        - processed/labeled/points/${item}.parquet
+        - processed/stats/merge_labels/${item}.json
+
+  merge_labels_report:
+    cmd: python -m pipeline.merge_labels --report
     deps:
       - pipeline/core/boxes.py
       - pipeline/core/cli.py
@@ -203,16 +415,13 @@ stages:
       - pipeline/core/schema.py
       - pipeline/merge_labels.py
       - reports/checks/inputs.json
-      - processed/ingest/points
-      - processed/sync/points
-      - processed/labels/gps.parquet
-      - processed/labels/region.parquet
+      - processed/stats/merge_labels
       - ${data.campaign}
     params:
       - data
       - merge_labels
     outs:
-      - processed/labeled/points
+      - processed/labeled/points/_manifest.json
       - reports/labels/dataset.md:
           cache: false
       - reports/labels/dataset.json:

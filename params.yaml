@@ -1,5 +1,18 @@
 data:
   campaign: raw/simulated
+  recordings:
+  - rec01_m300_zigzag
+  - rec02_m300_radial
+  - rec03_m300_vertical
+  - rec04_mini_manual
+  - rec05_buildings_low
+  - rec06_circuit_27
+  - rec07_m300_zigzag
+  - rec08_mixed
+  - rec09_mini_buildings
+  - rec10_furniture_low
+  - rec11_m300_radial
+  - rec12_circuit_09
 simulate:
   profile: paper
   seed: 0

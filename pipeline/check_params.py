@@ -30,7 +30,9 @@ def run(ctx: StageContext) -> None:
         out = ctx.path(PARAMS_OK)
         write_json({"check": "params.yaml", "ok": True, "schema_version": SCHEMA_VERSION}, out)
     else:
-        check_against_campaign(ctx.campaign, ctx.params.evaluate.bev_recording)
+        check_against_campaign(
+            ctx.campaign, ctx.params.evaluate.bev_recording, list(ctx.params.data.recordings)
+        )
         out = ctx.path(INPUTS_OK)
         write_json(
             {"check": "params.yaml + campaign", "ok": True, "schema_version": SCHEMA_VERSION},

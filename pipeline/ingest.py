@@ -9,8 +9,15 @@ Outputs (DATA_FORMATS.md):
 - reports/data/ingest.json: per recording frames, points, time span, drops, the layout found
   and the mapping used; per log rows kept and dropped by reason; the power_kind; warnings.
 
-The campaign doctor's checks (python -m pipeline.doctor) run first: a bad campaign fails
-before anything is written. The work is pipeline.core.ingestion.
+dvc.yaml runs it in three parts, so that a new recording costs only its own share:
+
+    python -m pipeline.ingest --logs               # ingest_logs: doctor checks, poses, digests
+    python -m pipeline.ingest --recording NAME     # ingest@NAME: one recording's points
+    python -m pipeline.ingest --report             # ingest_report: ingest.json, the manifest
+
+Without a flag it does all of it at once (the same bytes). The campaign doctor's checks
+(python -m pipeline.doctor) run first: a bad campaign fails before anything is written. The
+work is pipeline.core.ingestion.
 
     python -m pipeline.ingest [--campaign DIR] [--out-root DIR] [--params FILE]
 """
@@ -19,12 +26,17 @@ from __future__ import annotations
 
 import sys
 
-from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.ingestion import POINT_COLUMNS, run_ingest  # noqa: F401 - tests use them
+from pipeline.core.cli import StageContext, add_part_arguments, stage_main
+from pipeline.core.ingestion import (  # noqa: F401 - tests use them
+    POINT_COLUMNS,
+    ingest_one,
+    run_ingest,
+    run_ingest_logs,
+    run_ingest_report,
+)
 
 
-def run(ctx: StageContext) -> None:
-    report = run_ingest(ctx.campaign, ctx.root, ctx.params.ingest.max_stamp_skew_s)
+def _print_report(report: dict) -> None:
     t = report["totals"]
     if report["warnings"]:
         print("ingest: warnings:\n  " + "\n  ".join(report["warnings"]), file=sys.stderr)
@@ -35,8 +47,31 @@ def run(ctx: StageContext) -> None:
     )
 
 
+def run(ctx: StageContext) -> None:
+    skew = ctx.params.ingest.max_stamp_skew_s
+    recordings = list(ctx.params.data.recordings)
+    if ctx.args.recording:
+        s = ingest_one(ctx.campaign, ctx.root, ctx.args.recording, skew)
+        print(f"ingest@{ctx.args.recording}: {s['frames']} frames, {s['points']} points")
+    elif ctx.args.logs:
+        part = run_ingest_logs(ctx.campaign, ctx.root, recordings)
+        rows = sum(d["rows"] for d in part["drones"].values())
+        print(f"ingest_logs: {len(part['drones'])} drones, {rows} pose rows")
+    elif ctx.args.report:
+        _print_report(run_ingest_report(ctx.campaign, ctx.root, recordings))
+    else:
+        _print_report(run_ingest(ctx.campaign, ctx.root, skew))
+
+
 def main(argv: list[str] | None = None) -> None:
-    stage_main("ingest", __doc__, run, argv, uses_campaign=True)
+    stage_main(
+        "ingest",
+        __doc__,
+        run,
+        argv,
+        uses_campaign=True,
+        add_arguments=lambda ap: add_part_arguments(ap, ("logs", "the flight logs (ingest_logs)")),
+    )
 
 
 if __name__ == "__main__":

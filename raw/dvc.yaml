@@ -16,6 +16,7 @@ stages:
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/radar_layouts.py
+      - pipeline/core/recordings.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
     params:

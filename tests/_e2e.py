@@ -122,11 +122,17 @@ def build(base: Path) -> E2ERepo:
         shutil.copy2(SRC / f, dst)
     set_params(root / "params.yaml", TINY_PARAMS)
     run(["git", "init", "-q", "-b", "main"], root)
+    t0 = time.monotonic()
+    # The tiny campaign's recordings replace the paper's in data.recordings (dvc.yaml's
+    # per-recording stages iterate over it): simulate first, then the fixing command.
+    sim = dvc("repro", "raw/dvc.yaml:simulate", cwd=root, timeout=REPRO_TIMEOUT_S)
+    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
     run(["git", "add", "-A"], root)
     run(["git", "commit", "-q", "-m", "e2e: tiny profile"], root)
-    t0 = time.monotonic()
     proc = dvc("repro", cwd=root, timeout=REPRO_TIMEOUT_S)
     repro_s = time.monotonic() - t0
+    proc.stdout = sim.stdout + proc.stdout
+    proc.stderr = sim.stderr + proc.stderr
     # Commit the results so experiments (test_sweep) have a baseline with a dvc.lock.
     run(["git", "add", "-A"], root)
     run(["git", "commit", "-q", "-m", "e2e: dvc repro"], root)

@@ -110,14 +110,38 @@ def test_no_stage_imports_another_stage():
 
 
 def _dvc_stages() -> dict[str, dict]:
+    """Every stage of both dvc.yaml files; a `foreach` stage as its `do` body (one entry for
+    all its <name>@<recording> stages), with `foreach` kept beside it."""
     stages = {}
     for f in (REPO / "dvc.yaml", REPO / "raw" / "dvc.yaml"):
         for name, st in yaml.safe_load(f.read_text())["stages"].items():
+            if "foreach" in st:
+                st = {**st["do"], "foreach": st["foreach"]}
             stages[name] = st
     return stages
 
 
 DVC_STAGES = _dvc_stages()
+PER_RECORDING = sorted(n for n, st in DVC_STAGES.items() if "foreach" in st)
+
+
+def test_per_recording_stages_iterate_over_the_recording_list():
+    # The list is params.yaml's (DVC needs it at parse time); a per-recording stage must not
+    # track the whole `data` section, which holds the list: a new recording would rerun all.
+    assert PER_RECORDING == ["ingest", "label_gps", "label_region", "merge_labels", "sync"]
+    for name in PER_RECORDING:
+        st = DVC_STAGES[name]
+        assert st["foreach"] == "${data.recordings}", name
+        assert "--recording ${item}" in st["cmd"], name
+        assert "data" not in st.get("params", []), f"{name}: tracks the recording list"
+        assert all("${item}" in o for o in st["outs"]), f"{name}: an output not per recording"
+        own = [d for d in st["deps"] if "${item}" in d]
+        assert own, f"{name}: depends on no per-recording input"
+        # No whole-folder dependency on a folder the per-recording stages fill.
+        per_rec_dirs = {
+            o.rsplit("/", 1)[0] for other in PER_RECORDING for o in DVC_STAGES[other]["outs"]
+        }
+        assert not per_rec_dirs & set(st["deps"]), f"{name}: depends on a whole folder"
 
 
 def _stage_module(st: dict) -> str:
@@ -164,7 +188,10 @@ def test_dvc_paths_are_the_ones_core_paths_names(stage):
     data_deps = [
         d for d in st.get("deps", []) if not d.startswith(("pipeline/", "${data.campaign}"))
     ]
-    unknown = sorted(p for p in outs + data_deps if p not in PATH_VALUES)
+    # a per-recording path is a *_FILE template of paths.py, `${item}` as `{recording}`
+    unknown = sorted(
+        p for p in outs + data_deps if p.replace("${item}", "{recording}") not in PATH_VALUES
+    )
     assert not unknown, (
         f"dvc.yaml stage {stage}: paths not named in pipeline/core/paths.py: {unknown}"
     )

@@ -127,7 +127,7 @@ def test_readers_refuse_an_incomplete_folder_naming_the_stage(tmp_path, damage):
     else:
         f = out / "rec01.parquet"
         f.write_bytes(f.read_bytes()[:-10])
-    with pytest.raises(IncompleteOutputError, match=r"`merge_labels` stage \(`dvc repro"):
+    with pytest.raises(IncompleteOutputError, match=r"`merge_labels_report` stage \(`dvc repro"):
         read_table(out)
 
 
@@ -150,7 +150,8 @@ def test_output_stages_match_dvc_yaml():
             for o in stage.get("outs", []):
                 outs[o if isinstance(o, str) else next(iter(o))] = name
     for path, stage in io.OUTPUT_STAGES.items():
-        assert outs.get(path) == stage, path
+        # a folder of per-recording files: the stage that writes its manifest (its *_report)
+        assert outs.get(path, outs.get(f"{path}/{io.MANIFEST}")) == stage, path
 
 
 def test_ingest_on_a_truncated_mcap_leaves_the_old_points_or_none(tmp_path):

@@ -9,11 +9,16 @@ from pathlib import Path
 
 from pipeline.core.campaign import load_campaign
 from pipeline.core.params import ParamsError
+from pipeline.core.recordings import check_recordings
 
 
-def check_against_campaign(campaign_dir: str | Path, bev_recording: str | None = None) -> dict:
+def check_against_campaign(
+    campaign_dir: str | Path,
+    bev_recording: str | None = None,
+    listed: list[str] | None = None,
+) -> dict:
     """Validate the campaign's campaign.yaml and the params that name things in it
-    (`data.campaign`, `evaluate.bev_recording`).
+    (`data.campaign`, `evaluate.bev_recording`, `data.recordings` unless ``listed`` is None).
 
     Returns a short summary (the campaign's name and recordings); raises ``CampaignError``
     for a bad campaign.yaml and ``ParamsError`` for a name that does not exist.
@@ -26,6 +31,8 @@ def check_against_campaign(campaign_dir: str | Path, bev_recording: str | None =
         )
     campaign = load_campaign(campaign_dir)
     recordings = sorted(p.stem for p in (campaign_dir / "radar").glob("*.mcap"))
+    if listed is not None:
+        check_recordings(listed, campaign_dir)
     bev = bev_recording
     if bev is not None and bev not in recordings:
         raise ParamsError(

@@ -90,6 +90,19 @@ def run_guarded(name: str, fn: Callable[[], int | None], debug: bool) -> int:
     return int(rc or 0)
 
 
+def add_part_arguments(ap: argparse.ArgumentParser, extra: tuple[str, str] | None = None) -> None:
+    """The flags of a stage that dvc.yaml runs per recording (`foreach`) and then once for
+    the campaign-wide report: `--recording NAME` or `--report` (or `extra`: a campaign-wide
+    first part, `--logs` for ingest, `--offsets` for sync)."""
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--recording", metavar="NAME", help="this recording's share only (NAME@)")
+    g.add_argument(
+        "--report", action="store_true", help="the campaign-wide report from every recording's"
+    )
+    if extra is not None:
+        g.add_argument(f"--{extra[0]}", action="store_true", help=extra[1])
+
+
 def stage_main(
     stage: str,
     doc: str | None,

@@ -15,15 +15,25 @@ the key (recording, stamp_ns, point) could not tell them apart.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 
 from pipeline.core import doctor, geo, paths
-from pipeline.core.campaign import Campaign
+from pipeline.core.campaign import Campaign, load_campaign
 from pipeline.core.flightlog import DROP_REASONS
-from pipeline.core.io import begin_output, commit_output, write_json, write_parquet
+from pipeline.core.io import (
+    begin_output,
+    commit_output,
+    file_entry,
+    finish_folder,
+    output_dir,
+    read_stats,
+    write_json,
+    write_parquet,
+)
 from pipeline.core.progress import progress
 from pipeline.core.radar_mcap import (
     DEFAULT_MAX_STAMP_SKEW_S,
@@ -170,21 +180,36 @@ def poses_table(
     return df.select(*POSE_COLUMNS, *POSE_EXTRA), stats
 
 
-def run_ingest(
-    campaign_dir: Path,
-    out_root: Path,
-    max_stamp_skew_s: float = DEFAULT_MAX_STAMP_SKEW_S,
-) -> dict:
-    """Ingest one campaign into ``out_root``; the campaign doctor's checks run first."""
-    campaign_dir = Path(campaign_dir)
-    exam = doctor.preflight(campaign_dir)  # a bad campaign fails here, with the doctor's message
+def _logs_part(exam, campaign_dir: Path) -> tuple[dict, dict[str, pl.DataFrame]]:
+    """The flight-log half of the ingest report, and each drone's poses table."""
     campaign: Campaign = exam.campaign
-    mcaps = sorted((campaign_dir / "radar").glob("*.mcap"))
-    # Written beside their final names, renamed into place once complete (core.io).
-    points_dir = begin_output(out_root / paths.INGEST_POINTS)
-    poses_dir = begin_output(out_root / paths.INGEST_POSES)
-    warnings = [f.line() for f in exam.warnings]
+    part: dict = {"logs": {}, "drones": {}}
+    poses = {}
+    origin = campaign.ground_station.origin
+    logs_root = campaign_dir / "flightlogs"
+    for drone, spec in campaign.drones.items():
+        logs = [(log.path.name, log.table) for log in exam.logs.get(drone, [])]
+        per_log = {log.path.name: log.stats for log in exam.logs.get(drone, [])}
+        df, stats = poses_table(drone, logs, origin)
+        poses[drone] = df
+        stats["role"] = spec.role
+        stats["format"] = spec.format
+        if not logs:
+            stats["warning"] = f"no logs in {logs_root / drone}: this drone gets no poses"
+        part["drones"][drone] = stats
+        part["logs"][drone] = per_log
+    declared = set(campaign.drones)
+    part["undeclared_log_folders_ignored"] = (
+        sorted(p.name for p in logs_root.glob("*") if p.is_dir() and p.name not in declared)
+        if logs_root.is_dir()
+        else []
+    )
+    part["warnings"] = [f.line() for f in exam.warnings]
+    return part, poses
 
+
+def assemble_report(campaign: Campaign, recordings: dict[str, dict], logs_part: dict) -> dict:
+    """reports/data/ingest.json from the per-recording stats and the flight-log half."""
     report: dict = {
         "campaign": campaign.name,
         "topic": campaign.radar.topic,
@@ -196,43 +221,11 @@ def run_ingest(
             "doppler_sign": campaign.radar.doppler_sign,
             "stamp": campaign.radar.stamp,
         },
-        "recordings": {},
-        "logs": {},
-        "drones": {},
+        "recordings": dict(recordings),
+        "logs": logs_part["logs"],
+        "drones": logs_part["drones"],
+        "undeclared_log_folders_ignored": logs_part["undeclared_log_folders_ignored"],
     }
-    for path in progress(mcaps, desc="ingest radar", unit="file"):
-        rec = read_radar_mcap(
-            path, campaign.radar.topic, campaign.radar, max_stamp_skew_s=max_stamp_skew_s
-        )
-        df, stats = points_table(path.stem, rec)
-        stats["layouts_found"] = rec.layouts_found
-        stats["mapping"] = rec.mapping
-        write_parquet(df, points_dir / f"{path.stem}.parquet")
-        report["recordings"][path.stem] = stats
-
-    origin = campaign.ground_station.origin
-    logs_root = campaign_dir / "flightlogs"
-    for drone, spec in campaign.drones.items():
-        logs = [(log.path.name, log.table) for log in exam.logs.get(drone, [])]
-        per_log = {log.path.name: log.stats for log in exam.logs.get(drone, [])}
-        df, stats = poses_table(drone, logs, origin)
-        write_parquet(df, poses_dir / f"{drone}.parquet")
-        stats["role"] = spec.role
-        stats["format"] = spec.format
-        if not logs:
-            stats["warning"] = f"no logs in {logs_root / drone}: this drone gets no poses"
-        report["drones"][drone] = stats
-        report["logs"][drone] = per_log
-    declared = set(campaign.drones)
-    undeclared = (
-        sorted(p.name for p in logs_root.glob("*") if p.is_dir() and p.name not in declared)
-        if logs_root.is_dir()
-        else []
-    )
-    report["undeclared_log_folders_ignored"] = undeclared
-    commit_output(out_root / paths.INGEST_POINTS, "ingest")
-    commit_output(out_root / paths.INGEST_POSES, "ingest")
-
     recs = report["recordings"].values()
     report["totals"] = {
         "recordings": len(report["recordings"]),
@@ -253,6 +246,130 @@ def run_ingest(
             s["non_monotonic_rows"] for d in report["logs"].values() for s in d.values()
         ),
     }
-    report["warnings"] = warnings
+    report["warnings"] = list(logs_part["warnings"])
+    return report
+
+
+def read_recording(campaign: Campaign, path: Path, max_stamp_skew_s: float):
+    """One MCAP -> (points table, its stats for ingest.json)."""
+    rec = read_radar_mcap(
+        path, campaign.radar.topic, campaign.radar, max_stamp_skew_s=max_stamp_skew_s
+    )
+    df, stats = points_table(path.stem, rec)
+    stats["layouts_found"] = rec.layouts_found
+    stats["mapping"] = rec.mapping
+    return df, stats
+
+
+def run_ingest(
+    campaign_dir: Path,
+    out_root: Path,
+    max_stamp_skew_s: float = DEFAULT_MAX_STAMP_SKEW_S,
+) -> dict:
+    """Ingest one campaign into ``out_root`` in one go (the per-recording stages of dvc.yaml
+    give the same bytes); the campaign doctor's checks run first."""
+    campaign_dir = Path(campaign_dir)
+    exam = doctor.preflight(campaign_dir)  # a bad campaign fails here, with the doctor's message
+    campaign: Campaign = exam.campaign
+    mcaps = sorted((campaign_dir / "radar").glob("*.mcap"))
+    # Written beside their final names, renamed into place once complete (core.io).
+    points_dir = begin_output(out_root / paths.INGEST_POINTS)
+    poses_dir = begin_output(out_root / paths.INGEST_POSES)
+    recordings = {}
+    for path in progress(mcaps, desc="ingest radar", unit="file"):
+        df, stats = read_recording(campaign, path, max_stamp_skew_s)
+        write_parquet(df, points_dir / f"{path.stem}.parquet")
+        recordings[path.stem] = stats
+    logs_part, poses = _logs_part(exam, campaign_dir)
+    for drone, df in poses.items():
+        write_parquet(df, poses_dir / f"{drone}.parquet")
+    commit_output(out_root / paths.INGEST_POINTS, "ingest")
+    commit_output(out_root / paths.INGEST_POSES, "ingest")
+    report = assemble_report(campaign, recordings, logs_part)
+    write_json(report, out_root / paths.INGEST_REPORT)
+    return report
+
+
+# ------------------------------------------------------------- per recording (dvc.yaml)
+
+
+def _sha256(path: Path) -> str:
+    return file_entry(path)["sha256"]
+
+
+def label_inputs(campaign_dir: Path, recording: str) -> dict:
+    """What a recording's labelling stages read from the campaign besides its MCAP, as
+    hashes: label_region@ and merge_labels@ depend on this digest (a file that may not exist
+    cannot be a DVC dependency), so a new or changed label file reruns only its recording."""
+    from pipeline.core.boxes import box_files
+
+    def h(p: Path) -> str | None:
+        return _sha256(p) if p.is_file() else None
+
+    boxes = box_files(campaign_dir).get(recording)
+    return {
+        "recording": recording,
+        "campaign.yaml": h(campaign_dir / "campaign.yaml"),
+        "labels_csv": h(campaign_dir / "labels" / f"{recording}.csv"),
+        "labels_boxes": h(Path(boxes)) if boxes is not None else None,
+        "truth": h(campaign_dir / "truth" / f"{recording}.parquet"),
+        "regions": {
+            p.name: _sha256(p) for p in sorted((campaign_dir / "regions").glob("*.geojson"))
+        },
+    }
+
+
+def run_ingest_logs(campaign_dir: Path, out_root: Path, recordings: list[str]) -> dict:
+    """Stage ingest_logs: the doctor's checks, every drone's poses (processed/ingest/poses),
+    the flight-log half of ingest.json and each recording's label-input digest."""
+    campaign_dir = Path(campaign_dir)
+    exam = doctor.preflight(campaign_dir)
+    logs_part, poses = _logs_part(exam, campaign_dir)
+    with output_dir(out_root / paths.INGEST_POSES, "ingest") as poses_dir:
+        for drone, df in poses.items():
+            write_parquet(df, poses_dir / f"{drone}.parquet")
+    with output_dir(out_root / paths.CAMPAIGN_INPUTS, "ingest_logs", manifest=False) as d:
+        for rec in recordings:
+            write_json(label_inputs(campaign_dir, rec), d / f"{rec}.json")
+    write_json(logs_part, out_root / paths.INGEST_LOGS_REPORT)
+    return logs_part
+
+
+def ingest_one(campaign_dir: Path, out_root: Path, recording: str, max_stamp_skew_s: float) -> dict:
+    """Stage ingest@<recording>: its points file and its stats (with the file's manifest
+    entry, for ingest_report)."""
+    campaign_dir = Path(campaign_dir)
+    campaign = load_campaign(campaign_dir)
+    path = campaign_dir / "radar" / f"{recording}.mcap"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{path}: no such recording (params.yaml `data.recordings` lists {recording!r}; "
+            "`python -m pipeline.recordings --write` sets the list from the campaign)"
+        )
+    df, stats = read_recording(campaign, path, max_stamp_skew_s)
+    out = out_root / paths.per_recording(paths.INGEST_POINTS_FILE, recording)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_parquet(df, out)
+    write_json(
+        {"stats": stats, "file": file_entry(out)},
+        out_root / paths.per_recording(paths.INGEST_STATS_FILE, recording),
+    )
+    return stats
+
+
+def run_ingest_report(campaign_dir: Path, out_root: Path, recordings: list[str]) -> dict:
+    """Stage ingest_report: reports/data/ingest.json and the points folder's manifest."""
+    campaign = load_campaign(campaign_dir)
+    per = read_stats(out_root, paths.INGEST_STATS_FILE, recordings, "ingest")
+    finish_folder(
+        out_root,
+        paths.INGEST_POINTS,
+        paths.INGEST_STATS,
+        recordings,
+        "ingest",
+        {r: s["file"] for r, s in per.items()},
+    )
+    logs_part = json.loads((out_root / paths.INGEST_LOGS_REPORT).read_text())
+    report = assemble_report(campaign, {r: s["stats"] for r, s in per.items()}, logs_part)
     write_json(report, out_root / paths.INGEST_REPORT)
     return report

@@ -92,11 +92,13 @@ MANIFEST_VERSION = 1
 # The stage that writes each folder output (path relative to the output root): named in the
 # message when a reader finds the folder incomplete. tests/test_io_atomic.py checks it
 # against dvc.yaml.
+# A folder of per-recording files (dvc.yaml's foreach stages) is complete once its *_report
+# stage wrote the manifest: that stage is named.
 OUTPUT_STAGES: dict[str, str] = {
-    paths.INGEST_POINTS: "ingest",
-    paths.INGEST_POSES: "ingest",
-    paths.SYNC_POINTS: "sync",
-    paths.LABELED_POINTS: "merge_labels",
+    paths.INGEST_POINTS: "ingest_report",
+    paths.INGEST_POSES: "ingest_logs",
+    paths.SYNC_POINTS: "sync_report",
+    paths.LABELED_POINTS: "merge_labels_report",
     paths.SPLIT_DIR: "split",
     paths.OVERSAMPLE_DIR: "oversample",
     paths.WINDOWS_DIR: "window",
@@ -151,10 +153,34 @@ def _listing(folder: Path) -> list[Path]:
     )
 
 
-def write_manifest(folder: str | Path, stage: str) -> dict:
-    """Write `folder/_manifest.json` describing every file in it (deterministic bytes)."""
+def file_entry(path: str | Path) -> dict:
+    """A file's manifest entry (bytes, sha256, Parquet rows): per-recording stages record the
+    entry of the file they wrote, their campaign-wide report stage assembles the manifest."""
+    return _file_entry(Path(path))
+
+
+def write_manifest(folder: str | Path, stage: str, entries: dict[str, dict] | None = None) -> dict:
+    """Write `folder/_manifest.json` describing every file in it (deterministic bytes).
+
+    ``entries`` (name -> file_entry, written by per-recording stages) saves rehashing: each
+    must describe a file present with that size, and no other file may be present."""
     folder = Path(folder)
-    files = {p.relative_to(folder).as_posix(): _file_entry(p) for p in _listing(folder)}
+    if entries is None:
+        files = {p.relative_to(folder).as_posix(): _file_entry(p) for p in _listing(folder)}
+    else:
+        present = {p.relative_to(folder).as_posix(): p for p in _listing(folder)}
+        bad = sorted(
+            n
+            for n, e in entries.items()
+            if n not in present or present[n].stat().st_size != e["bytes"]
+        )
+        extra = sorted(set(present) - set(entries))
+        if bad or extra:
+            raise IncompleteOutputError(
+                f"{folder}: per-recording files out of step with their stats (changed or "
+                f"missing: {bad[:5]}; unexpected: {extra[:5]}); rerun `dvc repro`"
+            )
+        files = {n: entries[n] for n in sorted(entries)}
     content = hashlib.sha256()
     for name, e in files.items():
         content.update(f"{name}\0{e['sha256']}\n".encode())
@@ -167,6 +193,44 @@ def write_manifest(folder: str | Path, stage: str) -> dict:
     }
     write_json(manifest, folder / MANIFEST)
     return manifest
+
+
+def prune_folder(folder: str | Path, keep: set[str], suffix: str) -> list[str]:
+    """Remove `folder/<name><suffix>` files whose name is not in ``keep``: the per-recording
+    files of a recording taken off `data.recordings` (DVC leaves a removed stage's outputs
+    behind). Returns the names removed."""
+    folder = Path(folder)
+    gone = []
+    if folder.is_dir():
+        for f in sorted(folder.glob(f"*{suffix}")):
+            name = f.name[: -len(suffix)]
+            if f.is_file() and f.name != MANIFEST and name not in keep:
+                f.unlink()
+                gone.append(name)
+    return gone
+
+
+def read_stats(out_root: Path, template: str, recordings: list[str], stage: str) -> dict:
+    """Each recording's stats JSON of a per-recording stage (in name order)."""
+    out = {}
+    for rec in sorted(recordings):
+        f = out_root / paths.per_recording(template, rec)
+        if not f.is_file():
+            raise FileNotFoundError(f"{f}: missing; rerun `dvc repro {stage}@{rec}`")
+        out[rec] = json.loads(f.read_text())
+    return out
+
+
+def finish_folder(
+    out_root: Path, folder: str, stats_folder: str, recordings: list[str], stage: str, entries
+) -> None:
+    """Prune a per-recording folder (and its stats) to `recordings`, write its manifest."""
+    keep = set(recordings)
+    for name in prune_folder(out_root / folder, keep, ".parquet"):
+        print(f"{stage}: removed {folder}/{name}.parquet (not in data.recordings)")
+    prune_folder(out_root / stats_folder, keep, ".json")
+    (out_root / folder).mkdir(parents=True, exist_ok=True)
+    write_manifest(out_root / folder, stage, {f"{r}.parquet": e for r, e in entries.items()})
 
 
 def check_complete(

@@ -54,6 +54,114 @@ def dataset_summary(df: pl.DataFrame) -> dict:
     return summary
 
 
+def dataset_counts(df: pl.DataFrame) -> dict:
+    """What dataset_summary needs, as additive counts (merge_labels@<recording> writes one
+    per recording, merge_labels_report sums them: ``add_counts``)."""
+    per_rec = df.group_by("recording", "label").len()
+    recs = {}
+    for rec in sorted(per_rec["recording"].unique().to_list()):
+        part = per_rec.filter(pl.col("recording") == rec)
+        c = np.zeros(NUM_CLASSES, dtype=np.int64)
+        np.add.at(c, part["label"].to_numpy().astype(np.int64), part["len"].to_numpy())
+        recs[rec] = c.tolist()
+    per_src = df.group_by("label_source", "label").len()
+    sources = {}
+    for s in LABEL_SOURCES:
+        part = per_src.filter(pl.col("label_source") == s)
+        c = np.zeros(NUM_CLASSES, dtype=np.int64)
+        np.add.at(c, part["label"].to_numpy().astype(np.int64), part["len"].to_numpy())
+        sources[s] = c.tolist()
+    return {"recordings": recs, "label_sources": sources}
+
+
+def dataset_from_counts(counts: dict) -> dict:
+    """dataset_summary from (summed) dataset_counts: the same dict."""
+    classes = np.arange(NUM_CLASSES)
+    recs = counts["recordings"]
+    total = np.sum([recs[r] for r in recs], axis=0) if recs else np.zeros(NUM_CLASSES)
+    summary = {"total": _class_table(classes, np.asarray(total, dtype=np.float64))}
+    summary["recordings"] = {
+        r: _class_table(classes, np.asarray(recs[r], dtype=np.float64)) for r in sorted(recs)
+    }
+    summary["label_sources"], summary["label_sources_by_class"] = {}, {}
+    for s in LABEL_SOURCES:
+        c = counts["label_sources"][s]
+        summary["label_sources"][s] = int(sum(c))
+        summary["label_sources_by_class"][s] = {
+            name: int(c[i]) for i, name in enumerate(CLASS_NAMES)
+        }
+    return summary
+
+
+def quality_counts(df: pl.DataFrame) -> dict:
+    """What quality_summary needs, as additive counts: per labeller a (pred + 1) x truth
+    table (row 0: no label), the final labels' confusion, the returns without truth."""
+    has_truth = df["truth"].is_not_null()
+    scored = df.filter(has_truth)
+    truth = scored["truth"].to_numpy().astype(np.int64)
+    out: dict = {"returns_without_truth": int((~has_truth).sum()), "sources": {}}
+    for s in LABELLERS:
+        pred = scored[f"label_{s}"].fill_null(-1).to_numpy().astype(np.int64)
+        t = np.zeros((NUM_CLASSES + 1, NUM_CLASSES), dtype=np.int64)
+        np.add.at(t, (pred + 1, truth), 1)
+        out["sources"][s] = t.tolist()
+    final = scored["label"].to_numpy().astype(np.int64)
+    conf = np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
+    np.add.at(conf, (truth, final), 1)
+    out["final"] = conf.tolist()
+    return out
+
+
+def add_counts(a, b):
+    """Element-wise sum of two nested count structures (dicts of lists of ints)."""
+    if isinstance(a, dict):
+        return {k: add_counts(a[k], b[k]) if k in b else a[k] for k in a} | {
+            k: v for k, v in b.items() if k not in a
+        }
+    if isinstance(a, list):
+        return [add_counts(x, y) for x, y in zip(a, b, strict=True)]
+    return a + b
+
+
+def _prf_counts(table: np.ndarray, truth_n: np.ndarray, cls: int, labelled: bool) -> dict:
+    """_prf from a pred x truth count table (rows: predicted class ids)."""
+    p_n = int(table[cls].sum())
+    tp = int(table[cls, cls])
+    out = {"labelled": p_n} if labelled else {}
+    # np.float64's round, as _prf's (it may differ from Python's in the last digit)
+    out["precision"] = round(np.float64(tp) / np.int64(p_n), 5) if p_n else None
+    out["recall"] = round(np.float64(tp) / np.int64(truth_n[cls]), 5) if truth_n[cls] else None
+    return out
+
+
+def quality_from_counts(counts: dict) -> dict:
+    """quality_summary from (summed) quality_counts: the same dict."""
+    conf = np.asarray(counts["final"], dtype=np.int64).reshape(NUM_CLASSES, NUM_CLASSES)
+    truth_n = conf.sum(axis=1)
+    n = int(truth_n.sum())
+    out: dict = {
+        "truth_available": 1,
+        "returns_scored": n,
+        "returns_without_truth": int(counts["returns_without_truth"]),
+        "truth_returns_per_class": truth_n.tolist(),
+    }
+    for s in LABELLERS:
+        t = np.asarray(counts["sources"][s], dtype=np.int64).reshape(NUM_CLASSES + 1, NUM_CLASSES)
+        labelled = t[1:]
+        classes = [c for c in range(NUM_CLASSES) if labelled[c].sum() > 0]
+        out[s] = {CLASS_NAMES[c]: _prf_counts(labelled, truth_n, c, True) for c in classes}
+    final_t = conf.T  # rows: final label, columns: truth
+    out["final"] = {
+        "accuracy": round(int(np.trace(conf)) / n, 5) if n else None,
+        **{
+            name: _prf_counts(final_t, truth_n, i, labelled=False)
+            for i, name in enumerate(CLASS_NAMES)
+        },
+    }
+    out["confusion"] = {"classes": list(CLASS_NAMES), "rows_truth_cols_final": conf.tolist()}
+    return out
+
+
 def _table_rows(t: dict) -> list[str]:
     rows = [
         f"| {CLASS_DISPLAY[n]} | {v['id']} | {v['returns']} | {v['percent']:.2f} |"

@@ -116,11 +116,16 @@ def sort_by_key(df: pl.DataFrame) -> tuple[pl.DataFrame, KeyIndex]:
         return df, KeyIndex(df.select(KEY))
 
 
-def load_manual_labels(campaign_dir: str | Path, index: KeyIndex) -> tuple[pl.DataFrame, dict]:
-    """Every labels/*.csv of the campaign, validated, as key + label + row (in ``index``)."""
+def load_manual_labels(
+    campaign_dir: str | Path, index: KeyIndex, only: set[str] | None = None
+) -> tuple[pl.DataFrame, dict]:
+    """Every labels/*.csv of the campaign (of the recordings in ``only`` when given),
+    validated, as key + label + row (in ``index``)."""
     frames, stats = [], {}
     for path in sorted(Path(campaign_dir, "labels").glob("*.csv")):
         recording = path.stem
+        if only is not None and recording not in only:
+            continue
         raw = read_label_csv(path)
         if raw.height and recording not in index.bounds:
             raise LabelFileError(
@@ -144,12 +149,22 @@ def load_manual_labels(campaign_dir: str | Path, index: KeyIndex) -> tuple[pl.Da
     return pl.concat(frames, how="vertical_relaxed").drop("line"), stats
 
 
-def load_truth(campaign_dir: str | Path) -> pl.DataFrame | None:
-    """truth/<recording>.parquet as key + truth (int8), or None when the campaign has none."""
+def truth_files(campaign_dir: str | Path) -> list[Path]:
     folder = Path(campaign_dir, "truth")
-    files = sorted(folder.glob("*.parquet")) if folder.is_dir() else []
+    return sorted(folder.glob("*.parquet")) if folder.is_dir() else []
+
+
+def load_truth(campaign_dir: str | Path, only: set[str] | None = None) -> pl.DataFrame | None:
+    """truth/<recording>.parquet as key + truth (int8), or None when the campaign has none;
+    with ``only``, the files of those recordings (an empty table when the campaign has truth
+    but not for them)."""
+    files = truth_files(campaign_dir)
     if not files:
         return None
+    if only is not None:
+        files = [f for f in files if f.stem in only]
+        if not files:
+            return pl.DataFrame(schema={**KEY_DTYPES, "truth": pl.Int8})
     frames = []
     for path in files:
         t = pl.read_parquet(path, columns=["stamp_ns", "point", "label"])
@@ -273,3 +288,38 @@ def attach_positions(
 
 def output_columns() -> list[str]:
     return [*KEY, *CARRIED, "e", "n", "u", "label", "label_source"]
+
+
+def unlisted_label_files(campaign_dir: str | Path, recordings: list[str]) -> dict:
+    """The checks merge_labels makes of label files naming no ingested recording, for the
+    campaign-wide report of the per-recording stages: a labels/<name>.csv with rows or a
+    boxes file with boxes is an error; an empty one is counted (manual stats); each truth
+    file's rows count as matching no return."""
+    from pipeline.core.boxes import BOX_SUFFIX, BoxFileError, load_campaign_boxes
+
+    listed = set(recordings)
+    manual = {}
+    for path in sorted(Path(campaign_dir, "labels").glob("*.csv")):
+        if path.stem in listed:
+            continue
+        raw = read_label_csv(path)
+        if raw.height:
+            raise LabelFileError(
+                f"{path}: line(s) 2..{raw.height + 1}: no ingested recording "
+                f"named {path.stem!r} (the file stem must be the MCAP stem)"
+            )
+        manual[path.stem] = parse_manual_labels(raw, path.stem, str(path))[1]
+    boxes, files = load_campaign_boxes(campaign_dir)
+    for rec, bx in sorted(boxes.items()):
+        if rec not in listed and bx:
+            where = str(files.get(rec, f"labels/{rec}{BOX_SUFFIX}"))
+            raise BoxFileError(
+                f"{where}: no ingested recording named {rec!r} (the file name must be "
+                f"<MCAP stem>{BOX_SUFFIX}); recordings: {sorted(listed)}"
+            )
+    truth_rows = sum(
+        pl.read_parquet(f, columns=["label"]).height
+        for f in truth_files(campaign_dir)
+        if f.stem not in listed
+    )
+    return {"manual": manual, "truth_rows": truth_rows}

@@ -39,6 +39,11 @@ def _min_le_max(lo_name: str, lo, hi_name: str, hi) -> None:
 
 class DataParams(_Section):
     campaign: str = "raw/simulated"
+    # The campaign's recordings (radar/<name>.mcap stems), sorted: dvc.yaml's per-recording
+    # stages iterate over this list (`foreach`), so it must be known when DVC parses dvc.yaml,
+    # before the campaign exists. check_inputs refuses a list that disagrees with radar/;
+    # `python -m pipeline.recordings --write` rewrites it from the campaign.
+    recordings: list[str] = Field(default_factory=list)
 
 
 class SimulateParams(_Section):

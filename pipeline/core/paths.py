@@ -10,19 +10,46 @@ from __future__ import annotations
 # checks (every stage depends on CHECK_INPUTS, which depends on CHECK_PARAMS)
 CHECK_PARAMS = "reports/checks/params.json"
 CHECK_INPUTS = "reports/checks/inputs.json"
+# Per-recording outputs (dvc.yaml's foreach stages write one file each; `{recording}` is
+# dvc.yaml's `${item}`): the folders above them hold one file per recording plus the
+# _manifest.json that the campaign-wide *_report stage writes once every recording is in.
 # ingest
 INGEST_POINTS = "processed/ingest/points"
+INGEST_POINTS_FILE = "processed/ingest/points/{recording}.parquet"
+INGEST_POINTS_MANIFEST = "processed/ingest/points/_manifest.json"
+INGEST_STATS = "processed/stats/ingest"
+INGEST_STATS_FILE = "processed/stats/ingest/{recording}.json"
 INGEST_POSES = "processed/ingest/poses"
+INGEST_LOGS_REPORT = "processed/ingest/logs.json"  # ingest_logs: logs, drones, warnings
+CAMPAIGN_INPUTS = "processed/ingest/inputs"  # per recording: digest of its label inputs
+CAMPAIGN_INPUTS_FILE = "processed/ingest/inputs/{recording}.json"
 INGEST_REPORT = "reports/data/ingest.json"
 # sync
+SYNC_OFFSETS = "processed/sync/offsets.json"
 SYNC_POINTS = "processed/sync/points"
+SYNC_POINTS_FILE = "processed/sync/points/{recording}.parquet"
+SYNC_POINTS_MANIFEST = "processed/sync/points/_manifest.json"
+SYNC_STATS = "processed/stats/sync"
+SYNC_STATS_FILE = "processed/stats/sync/{recording}.json"
 SYNC_REPORT = "reports/data/sync.json"
 # labelling
 GPS_LABELS = "processed/labels/gps.parquet"
+GPS_LABELS_DIR = "processed/labels/gps"
+GPS_LABELS_FILE = "processed/labels/gps/{recording}.parquet"
+GPS_STATS = "processed/stats/label_gps"
+GPS_STATS_FILE = "processed/stats/label_gps/{recording}.json"
 GPS_REPORT = "reports/labels/gps.json"
 REGION_LABELS = "processed/labels/region.parquet"
+REGION_LABELS_DIR = "processed/labels/region"
+REGION_LABELS_FILE = "processed/labels/region/{recording}.parquet"
+REGION_STATS = "processed/stats/label_region"
+REGION_STATS_FILE = "processed/stats/label_region/{recording}.json"
 REGION_REPORT = "reports/labels/region.json"
 LABELED_POINTS = "processed/labeled/points"
+LABELED_POINTS_FILE = "processed/labeled/points/{recording}.parquet"
+LABELED_POINTS_MANIFEST = "processed/labeled/points/_manifest.json"
+MERGE_STATS = "processed/stats/merge_labels"
+MERGE_STATS_FILE = "processed/stats/merge_labels/{recording}.json"
 LABEL_REPORTS = "reports/labels"
 DATASET_MD = "reports/labels/dataset.md"
 DATASET_JSON = "reports/labels/dataset.json"
@@ -71,3 +98,8 @@ def model_dir(name: str) -> str:
 def model_report_dir(name: str) -> str:
     """reports/<name>: one model's per-class tables and figures."""
     return f"{REPORTS}/{name}"
+
+
+def per_recording(template: str, recording: str) -> str:
+    """A per-recording path (a `*_FILE` template above) for one recording."""
+    return template.format(recording=recording)

@@ -342,11 +342,14 @@ def synchronise(
     p: SyncParams,
     gate_p: GateParams,
     emit: Callable[[str, pl.DataFrame], None],
+    offsets: dict[str, dict] | None = None,
 ) -> dict:
     """Synchronise every recording (ingested points, POINT_INPUT_COLUMNS) with the drones' tracks.
 
     Calls emit(recording, table) once per recording, in name order, with its sync table;
-    returns the report.
+    returns the report. ``offsets`` (the report's ``offsets``, from a campaign-wide
+    `sync_offsets` run) replaces the estimation: dvc.yaml's sync@<recording> syncs one
+    recording with the offsets estimated over the whole campaign.
     """
     host, targets = campaign.host, campaign.targets
     max_gap_ns = int(round(p.max_gap_s * NS))
@@ -387,6 +390,10 @@ def synchronise(
     # Offsets: configured, or estimated over all recordings.
     applied = {}
     for drone, spec in targets.items():
+        if offsets is not None:
+            report["offsets"][drone] = offsets[drone]
+            applied[drone] = int(round(offsets[drone]["applied_s"] * NS))
+            continue
         info: dict = {"configured_s": spec.clock_offset_s, "estimate_enabled": p.estimate_offset}
         offset_s = spec.clock_offset_s
         if p.estimate_offset:
@@ -461,8 +468,14 @@ def synchronise(
         order += [f"{d}_{c}" for d in targets for c in ("e", "n", "u")]
         emit(rec, df.select(order))
 
-    recs = report["recordings"].values()
-    report["totals"] = {
+    report["totals"] = sync_totals(report["recordings"], list(targets))
+    return report
+
+
+def sync_totals(recordings: dict[str, dict], targets: list[str]) -> dict:
+    """The report's totals from its per-recording entries."""
+    recs = recordings.values()
+    return {
         "returns": sum(r["returns"] for r in recs),
         "with_host_pose": sum(r["with_host_pose"] for r in recs),
         "without_host_pose": sum(r["returns"] - r["with_host_pose"] for r in recs),
@@ -474,4 +487,15 @@ def synchronise(
             for d in targets
         },
     }
-    return report
+
+
+def configured_offsets(campaign: Campaign, p: SyncParams) -> dict[str, dict]:
+    """The report's ``offsets`` without estimation (each target's configured offset)."""
+    return {
+        drone: {
+            "configured_s": spec.clock_offset_s,
+            "estimate_enabled": p.estimate_offset,
+            "applied_s": spec.clock_offset_s,
+        }
+        for drone, spec in campaign.targets.items()
+    }
