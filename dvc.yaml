@@ -416,6 +416,11 @@ stages:
       - pipeline/merge_labels.py
       - reports/checks/inputs.json
       - processed/stats/merge_labels
+      # not read: they order the other reports before it, so that `dvc repro window` (or
+      # any stage after merge_labels) brings every report of the data stages up to date
+      - processed/sync/points/_manifest.json
+      - processed/labels/gps.parquet
+      - processed/labels/region.parquet
       - ${data.campaign}
     params:
       - data

@@ -111,6 +111,19 @@ def set_params(path: Path, values: dict) -> None:
     path.write_text(yaml.safe_dump(params, sort_keys=False))
 
 
+def init_repo(root: Path, params: dict):
+    """params set, git init, the campaign simulated and its recordings set in params.yaml
+    (`python -m pipeline.recordings --write`: dvc.yaml's per-recording stages iterate over
+    data.recordings, the paper's by default), committed. Returns the simulate run."""
+    set_params(root / "params.yaml", params)
+    run(["git", "init", "-q", "-b", "main"], root)
+    sim = dvc("repro", "raw/dvc.yaml:simulate", cwd=root, timeout=REPRO_TIMEOUT_S)
+    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+    run(["git", "add", "-A"], root)
+    run(["git", "commit", "-q", "-m", "tiny profile"], root)
+    return sim
+
+
 def build(base: Path) -> E2ERepo:
     import time
 
@@ -120,15 +133,8 @@ def build(base: Path) -> E2ERepo:
         dst = root / f
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(SRC / f, dst)
-    set_params(root / "params.yaml", TINY_PARAMS)
-    run(["git", "init", "-q", "-b", "main"], root)
     t0 = time.monotonic()
-    # The tiny campaign's recordings replace the paper's in data.recordings (dvc.yaml's
-    # per-recording stages iterate over it): simulate first, then the fixing command.
-    sim = dvc("repro", "raw/dvc.yaml:simulate", cwd=root, timeout=REPRO_TIMEOUT_S)
-    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
-    run(["git", "add", "-A"], root)
-    run(["git", "commit", "-q", "-m", "e2e: tiny profile"], root)
+    sim = init_repo(root, TINY_PARAMS)
     proc = dvc("repro", cwd=root, timeout=REPRO_TIMEOUT_S)
     repro_s = time.monotonic() - t0
     proc.stdout = sim.stdout + proc.stdout

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import REPRO_TIMEOUT_S, SRC, TINY_PARAMS, dvc, run, set_params, source_files
+from _e2e import REPRO_TIMEOUT_S, SRC, TINY_PARAMS, dvc, init_repo, run, source_files
 
 pytestmark = pytest.mark.slow
 
@@ -40,10 +40,7 @@ def built(tmp_path_factory) -> Path:
         dst = root / f
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(SRC / f, dst)
-    set_params(root / "params.yaml", QUICK_PARAMS)
-    run(["git", "init", "-q", "-b", "main"], root)
-    run(["git", "add", "-A"], root)
-    run(["git", "commit", "-q", "-m", "tiny profile"], root)
+    init_repo(root, QUICK_PARAMS)
     dvc("repro", cwd=root, timeout=REPRO_TIMEOUT_S)
     run(["git", "add", "-A"], root)
     run(["git", "commit", "-q", "-m", "dvc repro"], root)
@@ -165,6 +162,6 @@ def test_a_partial_folder_without_manifest_is_refused(repo):
         f.unlink()
     proc = _python(repo, "import pipeline.split as s; s.main()")
     assert proc.returncode != 0
-    assert "incomplete output" in proc.stderr and "`merge_labels` stage" in proc.stderr
+    assert "incomplete output" in proc.stderr and "`merge_labels_report` stage" in proc.stderr
     dvc("checkout", cwd=repo)  # no --force needed
     assert (out / "_manifest.json").is_file()

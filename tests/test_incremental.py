@@ -1,0 +1,131 @@
+"""A campaign that grows flight by flight (issue 14, item 1): after a full `dvc repro` of the
+tiny profile, adding one recording reruns only that recording's per-recording stages and the
+campaign-wide steps; removing it again gives back the reports of before, byte for byte.
+
+Runs in a copy of the e2e repository (tests/_e2e.py). There the campaign is made a DVC-tracked
+folder (`dvc add`), as a real campaign is: raw/dvc.yaml's `simulate` would otherwise rewrite
+it. The README's "Adding a flight" is the recipe followed here.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from _e2e import dvc, e2e_repo, run
+
+pytestmark = pytest.mark.slow
+
+PER_RECORDING = ("ingest", "sync", "label_gps", "label_region", "merge_labels")
+# What a new recording may rerun besides its own stages: the checks, the campaign-wide steps
+# (cheap: logs, offsets, the reports that sum per-recording counts) and what follows them.
+CAMPAIGN_WIDE = {
+    "raw/dvc.yaml:check_params",
+    "check_inputs",
+    "ingest_logs",
+    "ingest_report",
+    "sync_offsets",
+    "sync_report",
+    "label_gps_report",
+    "label_region_report",
+    "merge_labels_report",
+    "split",
+    "oversample",
+    "window",
+}
+NEW = "tiny03_copy"
+
+
+def ran(log: str) -> list[str]:
+    return re.findall(r"Running stage '([^']+)'", log)
+
+
+def status_stages(root: Path) -> set[str]:
+    out = dvc("status", cwd=root).stdout
+    return {m.group(1) for m in re.finditer(r"^(\S[^\s:]*(?::\S+)?):\s*$", out, re.M)}
+
+
+@pytest.fixture(scope="module")
+def grown(tmp_path_factory):
+    base = e2e_repo(tmp_path_factory).root
+    root = tmp_path_factory.mktemp("incremental") / "repo"
+    shutil.copytree(base, root, symlinks=True)
+    # The campaign as a real one: a dvc-added folder, no simulate stage (nothing reruns).
+    raw = yaml.safe_load((root / "raw/dvc.yaml").read_text())
+    del raw["stages"]["simulate"]
+    (root / "raw/dvc.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    dvc("add", "raw/simulated", cwd=root)
+    before = ran(dvc("repro", "window", cwd=root).stdout)
+    assert [s for s in before if "@" in s] == [], before
+    snap = {p: (root / p).read_bytes() for p in SNAPSHOT}
+    # Add a flight: a copy of a recording under a new name (same times: the logs cover it).
+    radar = root / "raw/simulated/radar"
+    shutil.copy2(radar / "tiny01_mixed.mcap", radar / f"{NEW}.mcap")
+    dvc("add", "raw/simulated", cwd=root)
+    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+    status = status_stages(root)
+    t0 = time.monotonic()
+    log = dvc("repro", "window", cwd=root).stdout
+    absorb_s = time.monotonic() - t0
+    print(f"absorbing one new recording (dvc repro window): {absorb_s:.1f} s")
+    return root, status, ran(log), snap
+
+
+SNAPSHOT = (
+    "reports/data/ingest.json",
+    "reports/data/sync.json",
+    "reports/labels/gps.json",
+    "reports/labels/region.json",
+    "reports/labels/dataset.json",
+    "reports/labels/dataset.md",
+    "reports/labels/quality.json",
+    "processed/ingest/points/_manifest.json",
+    "processed/sync/points/_manifest.json",
+    "processed/labeled/points/_manifest.json",
+    "processed/labels/gps.parquet",
+)
+
+
+def test_status_names_only_the_new_recordings_stages(grown):
+    _, status, _, _ = grown
+    per_rec = {s for s in status if "@" in s}
+    assert per_rec, status
+    assert {s.split("@")[1] for s in per_rec} == {NEW}, status
+    assert status - per_rec <= CAMPAIGN_WIDE, status
+
+
+def test_repro_runs_the_new_recordings_share_and_the_campaign_wide_steps(grown):
+    _, _, stages, _ = grown
+    assert sorted(s for s in stages if "@" in s) == sorted(f"{s}@{NEW}" for s in PER_RECORDING)
+    assert set(s for s in stages if "@" not in s) <= CAMPAIGN_WIDE, stages
+
+
+def test_the_new_recording_is_in_the_reports(grown):
+    import json
+
+    root, _, _, _ = grown
+    ingest = json.loads((root / "reports/data/ingest.json").read_text())
+    assert NEW in ingest["recordings"]
+    same = ingest["recordings"][NEW]
+    assert same["points"] == ingest["recordings"]["tiny01_mixed"]["points"]
+    dataset = json.loads((root / "reports/labels/dataset.json").read_text())
+    assert NEW in dataset["recordings"]
+    assert (root / f"processed/labeled/points/{NEW}.parquet").is_file()
+
+
+def test_removing_it_again_gives_back_the_reports_of_before(grown):
+    root, _, _, snap = grown
+    (root / f"raw/simulated/radar/{NEW}.mcap").unlink()
+    dvc("add", "raw/simulated", cwd=root)
+    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+    stages = ran(dvc("repro", "window", cwd=root).stdout)
+    assert [s for s in stages if "@" in s] == [], stages
+    for p, data in snap.items():
+        assert (root / p).read_bytes() == data, p
+    assert not (root / f"processed/labeled/points/{NEW}.parquet").exists()
+    assert not (root / f"processed/stats/ingest/{NEW}.json").exists()

@@ -1,0 +1,147 @@
+"""The per-recording pipeline's pieces (issue 14, item 1) that need no DVC run: the recording
+list of params.yaml against the campaign, its in-place rewrite, and the campaign-wide reports
+assembled from per-recording counts (the same dicts as from the whole campaign's frame)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+import yaml
+
+from pipeline.core import label_report
+from pipeline.core.checks import check_against_campaign
+from pipeline.core.params import ParamsError
+from pipeline.core.recordings import FIX_COMMAND, check_recordings, set_recordings_text
+from pipeline.core.schema import LABEL_SOURCES, NUM_CLASSES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _campaign(tmp_path: Path, names: list[str]) -> Path:
+    c = tmp_path / "camp"
+    (c / "radar").mkdir(parents=True)
+    for n in names:
+        (c / "radar" / f"{n}.mcap").write_bytes(b"")
+    return c
+
+
+def test_a_list_that_disagrees_with_the_campaign_is_refused_naming_both_sides(tmp_path):
+    c = _campaign(tmp_path, ["rec_a", "rec_b", "rec_new"])
+    assert check_recordings(["rec_a", "rec_b", "rec_new"], c) == ["rec_a", "rec_b", "rec_new"]
+    with pytest.raises(ParamsError) as e:
+        check_recordings(["rec_a", "rec_b", "rec_gone"], c)
+    msg = str(e.value)
+    assert "rec_new" in msg and "rec_gone" in msg and FIX_COMMAND in msg
+    with pytest.raises(ParamsError, match="sorted"):
+        check_recordings(["rec_b", "rec_a", "rec_new"], c)
+    with pytest.raises(ParamsError, match="more than once"):
+        check_recordings(["rec_a", "rec_a", "rec_b", "rec_new"], c)
+
+
+def test_a_recording_name_must_be_a_plain_name(tmp_path):
+    c = _campaign(tmp_path, ["rec a"])
+    with pytest.raises(ParamsError, match="plain names"):
+        check_recordings(["rec a"], c)
+
+
+def test_check_inputs_checks_the_list(tmp_path):
+    from test_check_params import _campaign as campaign_with_rec_a
+
+    c = campaign_with_rec_a(tmp_path)
+    check_against_campaign(c, None, ["rec_a"])
+    with pytest.raises(ParamsError, match="rec_b"):
+        check_against_campaign(c, None, ["rec_a", "rec_b"])
+
+
+PARAMS = """\
+# a comment that stays
+data:
+  campaign: raw/x   # where
+  recordings:
+  - old_1
+  - old_2
+simulate:
+  profile: tiny
+  seed: 0
+"""
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        PARAMS,
+        PARAMS.replace("  recordings:\n  - old_1\n  - old_2\n", ""),
+        PARAMS.replace("  recordings:\n  - old_1\n  - old_2\n", "  recordings: [old_1]\n"),
+        PARAMS.replace("  - old_1\n  - old_2\n", "    - old_1\n    - old_2\n"),
+        "simulate:\n  profile: tiny\n",
+    ],
+    ids=["block", "absent", "flow", "indented-items", "no-data-section"],
+)
+def test_the_list_is_rewritten_in_place_leaving_every_other_line(text):
+    out = set_recordings_text(text, ["a", "b"])
+    assert yaml.safe_load(out)["data"]["recordings"] == ["a", "b"]
+    keep = [ln for ln in text.splitlines() if "old_" not in ln and "recordings" not in ln]
+    got = [ln for ln in out.splitlines() if ln.strip() not in ("- a", "- b", "recordings:")]
+    if "data:" not in text:
+        got = [ln for ln in got if ln != "data:"]
+    assert got == keep
+    assert set_recordings_text(out, ["a", "b"]) == out
+
+
+def test_the_command_writes_the_campaigns_list(tmp_path):
+    c = _campaign(tmp_path, ["rec_b", "rec_a"])
+    params = tmp_path / "params.yaml"
+    params.write_text(f"data:\n  campaign: {c}\n  recordings: []\n")
+    env = {"PYTHONPATH": str(ROOT), "PATH": str(Path(sys.executable).parent)}
+    cmd = [sys.executable, "-m", "pipeline.recordings", "--params", str(params)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    assert proc.returncode == 1 and "+ rec_a" in proc.stdout
+    proc = subprocess.run([*cmd, "--write"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert params.read_text() == f"data:\n  campaign: {c}\n  recordings:\n  - rec_a\n  - rec_b\n"
+    assert subprocess.run(cmd, capture_output=True, env=env).returncode == 0
+
+
+def _frame(n: int, seed: int, recs=("r1", "r2", "r3")) -> pl.DataFrame:
+    rng = np.random.default_rng(seed)
+
+    def maybe(p):
+        v = rng.integers(0, NUM_CLASSES, n)
+        return pl.Series(np.where(rng.random(n) < p, v, -1)).cast(pl.Int8).replace(-1, None)
+
+    df = pl.DataFrame(
+        {
+            "recording": rng.choice(list(recs), n),
+            "label": rng.integers(0, NUM_CLASSES, n).astype(np.int8),
+            "label_source": rng.choice(list(LABEL_SOURCES[:-1]), n),
+            "truth": maybe(0.9),
+            **{
+                f"label_{s}": maybe(0.3 if s != "manual_box" else 0.0)
+                for s in label_report.LABELLERS
+            },
+        }
+    )
+    return df.sort("recording")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reports_from_summed_counts_equal_the_whole_campaigns(seed):
+    df = _frame(5000, seed)
+    parts = [df.filter(pl.col("recording") == r) for r in ("r1", "r2", "r3")]
+    dc = {"recordings": {}, "label_sources": {s: [0] * NUM_CLASSES for s in LABEL_SOURCES}}
+    qc = None
+    for p in parts:
+        dc = label_report.add_counts(dc, label_report.dataset_counts(p))
+        c = label_report.quality_counts(p)
+        qc = c if qc is None else label_report.add_counts(qc, c)
+    assert label_report.dataset_from_counts(dc) == label_report.dataset_summary(df)
+    assert label_report.quality_from_counts(qc) == label_report.quality_summary(df)
+    q = label_report.quality_from_counts(qc)
+    assert label_report.quality_markdown(q) == label_report.quality_markdown(
+        label_report.quality_summary(df)
+    )
