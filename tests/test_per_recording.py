@@ -1,0 +1,114 @@
+"""The per-recording parts of the data stages (dvc.yaml's foreach stages and their *_report
+stages) give the same bytes as the whole-campaign runs (issue 14, item 1), on the tiny
+simulated campaign; with sync.estimate_offset too. No DVC here: tests/test_incremental.py
+runs the same through `dvc repro`."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import REPO
+
+from pipeline.core.recordings import campaign_recordings, set_recordings_text
+
+PARTS = {  # stage -> the commands of dvc.yaml, in DAG order (`{}`: each recording)
+    "ingest": [["--logs"], ["--recording", "{}"], ["--report"]],
+    "sync": [["--offsets"], ["--recording", "{}"], ["--report"]],
+    "label_gps": [["--recording", "{}"], ["--report"]],
+    "label_region": [["--recording", "{}"], ["--report"]],
+    "merge_labels": [["--recording", "{}"], ["--report"]],
+}
+# Written only by the per-recording parts (their inputs to the *_report stages).
+PER_RECORDING_ONLY = (
+    "processed/stats/",
+    "processed/ingest/inputs/",
+    "processed/ingest/logs.json",
+    "processed/sync/offsets.json",
+    "processed/labels/gps/",
+    "processed/labels/region/",
+)
+
+
+def _params(tmp_path: Path, campaign: Path, **sync) -> Path:
+    text = (REPO / "params.yaml").read_text()
+    text = set_recordings_text(text, campaign_recordings(campaign))
+    params = yaml.safe_load(text)
+    params["data"]["campaign"] = str(campaign)
+    params["sync"].update(sync)
+    out = tmp_path / "params.yaml"
+    out.write_text(yaml.safe_dump(params, sort_keys=False))
+    return out
+
+
+def _run(stage: str, args: list[str], campaign: Path, root: Path, params: Path) -> None:
+    mod = importlib.import_module(f"pipeline.{stage}")
+    mod.main([*args, "--campaign", str(campaign), "--out-root", str(root), "--params", str(params)])
+
+
+def _per_recording(campaign: Path, root: Path, params: Path, stages=tuple(PARTS)) -> None:
+    for stage in stages:
+        for part in PARTS[stage]:
+            recs = campaign_recordings(campaign) if "{}" in part else [None]
+            for rec in recs:
+                _run(stage, [a.format(rec) for a in part], campaign, root, params)
+
+
+def _digests(root: Path) -> dict[str, str]:
+    out = {}
+    for top in ("processed", "reports"):
+        for f in sorted((root / top).rglob("*")):
+            rel = f.relative_to(root).as_posix()
+            if f.is_file() and not rel.startswith(PER_RECORDING_ONLY):
+                out[rel] = hashlib.sha256(f.read_bytes()).hexdigest()
+    return out
+
+
+def test_per_recording_parts_give_the_whole_campaigns_bytes(tiny_run, tmp_path):
+    params = _params(tmp_path, tiny_run.campaign)
+    root = tmp_path / "out"
+    _per_recording(tiny_run.campaign, root, params)
+    want, got = _digests(tiny_run.root), _digests(root)
+    assert sorted(got) == sorted(want)
+    assert [f for f in want if want[f] != got[f]] == []
+    # each recording's stats carry the manifest entry of its file
+    assert (root / "processed/stats/ingest").is_dir()
+
+
+@pytest.mark.parametrize("estimate", [True])
+def test_sync_with_estimated_offsets_matches_the_whole_campaign(tiny_run, tmp_path, estimate):
+    params = _params(tmp_path, tiny_run.campaign, estimate_offset=estimate)
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    for root in (whole, parts):
+        _run("ingest", [], tiny_run.campaign, root, params)
+    _run("sync", [], tiny_run.campaign, whole, params)
+    _per_recording(tiny_run.campaign, parts, params, ("sync",))
+    for rel in (
+        "reports/data/sync.json",
+        *(f"processed/sync/points/{r}.parquet" for r in campaign_recordings(tiny_run.campaign)),
+        "processed/sync/points/_manifest.json",
+    ):
+        assert (whole / rel).read_bytes() == (parts / rel).read_bytes(), rel
+
+
+def test_a_recording_taken_off_the_list_is_pruned_from_the_folders(tiny_run, tmp_path):
+    params = _params(tmp_path, tiny_run.campaign)
+    root = tmp_path / "out"
+    _per_recording(tiny_run.campaign, root, params)
+    recs = campaign_recordings(tiny_run.campaign)
+    camp = tmp_path / "camp"
+    import shutil
+
+    shutil.copytree(tiny_run.campaign, camp)
+    (camp / "radar" / f"{recs[-1]}.mcap").unlink()
+    params = _params(tmp_path, camp)
+    for stage in PARTS:
+        _run(stage, ["--report"], camp, root, params)
+    for folder in ("processed/ingest/points", "processed/sync/points", "processed/labeled/points"):
+        names = sorted(p.name for p in (root / folder).iterdir())
+        assert names == ["_manifest.json", *(f"{r}.parquet" for r in recs[:-1])], folder
+    ingest = yaml.safe_load((root / "reports/data/ingest.json").read_text())
+    assert sorted(ingest["recordings"]) == recs[:-1]
