@@ -196,6 +196,7 @@ stages:
       - reports/checks/inputs.json
       - processed/ingest/points
       - processed/ingest/poses
+      - processed/stats/ingest
       - ${data.campaign}/campaign.yaml
     params:
       - data
@@ -203,6 +204,7 @@ stages:
       - gate
     outs:
       - processed/sync/offsets.json
+      - processed/sync/poses
 
   sync:
     foreach: ${data.recordings}
@@ -224,7 +226,7 @@ stages:
         - pipeline/sync.py
         - reports/checks/inputs.json
         - processed/ingest/points/${item}.parquet
-        - processed/ingest/poses
+        - processed/sync/poses/${item}.parquet
         - processed/sync/offsets.json
         - ${data.campaign}/campaign.yaml
       params:
@@ -282,7 +284,6 @@ stages:
         - pipeline/label_gps.py
         - reports/checks/inputs.json
         - processed/sync/points/${item}.parquet
-        - processed/ingest/poses
         - ${data.campaign}/campaign.yaml
       params:
         - data.campaign
@@ -308,6 +309,7 @@ stages:
       - reports/checks/inputs.json
       - processed/labels/gps
       - processed/stats/label_gps
+      - processed/ingest/logs.json
       - ${data.campaign}/campaign.yaml
     params:
       - data

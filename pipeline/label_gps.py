@@ -31,11 +31,12 @@ from pipeline.core.io import prune_folder, read_stats, read_table, write_json, w
 from pipeline.core.schema import KEY
 
 
-def _label(ctx: StageContext, points_path: Path):
+def _label(ctx: StageContext, points_path: Path, check: bool = True):
     campaign_dir = str(ctx.campaign)
     targets = targets_from_campaign(load_campaign(campaign_dir))
-    poses = read_table(ctx.path(paths.INGEST_POSES), columns=["drone"])
-    check_target_logs(targets, set(poses["drone"].unique().to_list()), campaign_dir)
+    if check:  # per recording, label_gps_report checks (its poses may be a slice)
+        poses = read_table(ctx.path(paths.INGEST_POSES), columns=["drone"])
+        check_target_logs(targets, set(poses["drone"].unique().to_list()), campaign_dir)
     cols = [*KEY, "e", "n", "u", "range_m"] + [f"{t.drone}_{c}" for t in targets for c in "enu"]
     points = read_table(points_path, columns=cols)
     out, stats = label_gps(points, targets, ctx.params.gate)
@@ -63,13 +64,19 @@ def sum_stats(per: list[dict]) -> dict:
 def run(ctx: StageContext) -> None:
     rec = ctx.args.recording
     if rec:
-        out, stats = _label(ctx, ctx.path(paths.per_recording(paths.SYNC_POINTS_FILE, rec)))
+        out, stats = _label(
+            ctx, ctx.path(paths.per_recording(paths.SYNC_POINTS_FILE, rec)), check=False
+        )
         write_parquet(out, ctx.path(paths.per_recording(paths.GPS_LABELS_FILE, rec)))
         write_json(stats, ctx.path(paths.per_recording(paths.GPS_STATS_FILE, rec)))
         _print(stats, f"label_gps@{rec}")
         return
     if ctx.args.report:
         recordings = list(ctx.params.data.recordings)
+        logs = json.loads(ctx.path(paths.INGEST_LOGS_REPORT).read_text())
+        with_rows = {d for d, s in logs["drones"].items() if s["rows"]}
+        campaign = load_campaign(str(ctx.campaign))
+        check_target_logs(targets_from_campaign(campaign), with_rows, str(ctx.campaign))
         per = read_stats(ctx.root, paths.GPS_STATS_FILE, recordings, "label_gps")
         for name in prune_folder(ctx.path(paths.GPS_LABELS_DIR), set(recordings), ".parquet"):
             print(f"label_gps_report: removed {paths.GPS_LABELS_DIR}/{name}.parquet")

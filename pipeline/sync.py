@@ -35,6 +35,7 @@ from pipeline.core.io import (
     commit_output,
     file_entry,
     finish_folder,
+    output_dir,
     read_stats,
     read_table,
     write_json,
@@ -45,8 +46,10 @@ from pipeline.core.synchronise import (
     POINT_INPUT_COLUMNS,
     Track,
     configured_offsets,
+    pose_slice,
     sync_totals,
     synchronise,
+    tracks_from_slice,
 )
 
 
@@ -97,8 +100,11 @@ def _header(report: dict) -> dict:
     return {k: report[k] for k in keys}
 
 
-def run_sync_offsets(campaign_dir: Path, root: Path, p: SyncParams, gate_p: GateParams) -> dict:
-    """Stage sync_offsets: the offsets every recording's sync applies (SYNC_OFFSETS)."""
+def run_sync_offsets(
+    campaign_dir: Path, root: Path, p: SyncParams, gate_p: GateParams, recordings: list[str]
+) -> dict:
+    """Stage sync_offsets: the offsets every recording's sync applies (SYNC_OFFSETS) and
+    each recording's slice of the poses (SYNC_POSES)."""
     campaign = load_campaign(campaign_dir)
     tracks = _tracks(campaign, root)
     if p.estimate_offset:  # estimated over every recording, as run_sync does
@@ -113,6 +119,14 @@ def run_sync_offsets(campaign_dir: Path, root: Path, p: SyncParams, gate_p: Gate
             )
         )
     write_json(head, root / paths.SYNC_OFFSETS)
+    # Each recording's slice of the poses (its span, the offsets applied): sync@<recording>
+    # depends on it, so a flight log that no recording's span touches reruns none of them.
+    with output_dir(root / paths.SYNC_POSES, "sync_offsets", manifest=False) as d:
+        for rec in recordings:
+            s = json.loads((root / paths.per_recording(paths.INGEST_STATS_FILE, rec)).read_text())
+            first, last = s["stats"]["stamp_first_ns"], s["stats"]["stamp_last_ns"]
+            table = pose_slice(campaign, tracks, head["offsets"], first, last)
+            write_parquet(table, d / f"{rec}.parquet")
     return head
 
 
@@ -121,8 +135,11 @@ def sync_one(
 ) -> dict:
     """Stage sync@<recording>: one recording with the campaign's offsets."""
     campaign = load_campaign(campaign_dir)
-    tracks = _tracks(campaign, root)
     head = json.loads((root / paths.SYNC_OFFSETS).read_text())
+    poses = root / paths.per_recording(paths.SYNC_POSES_FILE, recording)
+    if not poses.is_file():
+        raise FileNotFoundError(f"{poses}: missing; rerun `dvc repro sync_offsets`")
+    tracks, t_ref = tracks_from_slice(pl.read_parquet(poses), [campaign.host, *campaign.targets])
     src = root / paths.per_recording(paths.INGEST_POINTS_FILE, recording)
     if not src.is_file():
         raise FileNotFoundError(f"{src}: missing; rerun `dvc repro ingest@{recording}`")
@@ -137,6 +154,7 @@ def sync_one(
         gate_p,
         lambda _rec, table: write_parquet(table, out),
         head["offsets"],
+        t_ref,
     )
     stats = report["recordings"][recording]
     write_json(
@@ -168,7 +186,8 @@ def run_sync_report(campaign_dir: Path, root: Path, recordings: list[str]) -> di
 def run(ctx: StageContext) -> None:
     args, p, gate_p = ctx.args, ctx.params.sync, ctx.params.gate
     if args.offsets:
-        head = run_sync_offsets(ctx.campaign, ctx.root, p, gate_p)
+        recordings = list(ctx.params.data.recordings)
+        head = run_sync_offsets(ctx.campaign, ctx.root, p, gate_p, recordings)
         print(
             "sync_offsets: "
             + ", ".join(f"{d}={o['applied_s']:+.4f}s" for d, o in head["offsets"].items())

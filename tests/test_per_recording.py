@@ -28,6 +28,7 @@ PER_RECORDING_ONLY = (
     "processed/ingest/inputs/",
     "processed/ingest/logs.json",
     "processed/sync/offsets.json",
+    "processed/sync/poses/",
     "processed/labels/gps/",
     "processed/labels/region/",
 )
@@ -82,10 +83,9 @@ def test_per_recording_parts_give_the_whole_campaigns_bytes(tiny_run, tmp_path):
 def test_sync_with_estimated_offsets_matches_the_whole_campaign(tiny_run, tmp_path, estimate):
     params = _params(tmp_path, tiny_run.campaign, estimate_offset=estimate)
     whole, parts = tmp_path / "whole", tmp_path / "parts"
-    for root in (whole, parts):
-        _run("ingest", [], tiny_run.campaign, root, params)
+    _run("ingest", [], tiny_run.campaign, whole, params)
     _run("sync", [], tiny_run.campaign, whole, params)
-    _per_recording(tiny_run.campaign, parts, params, ("sync",))
+    _per_recording(tiny_run.campaign, parts, params, ("ingest", "sync"))
     for rel in (
         "reports/data/sync.json",
         *(f"processed/sync/points/{r}.parquet" for r in campaign_recordings(tiny_run.campaign)),
@@ -112,3 +112,40 @@ def test_a_recording_taken_off_the_list_is_pruned_from_the_folders(tiny_run, tmp
         assert names == ["_manifest.json", *(f"{r}.parquet" for r in recs[:-1])], folder
     ingest = yaml.safe_load((root / "reports/data/ingest.json").read_text())
     assert sorted(ingest["recordings"]) == recs[:-1]
+
+
+def test_a_later_flight_log_leaves_an_earlier_recordings_pose_slice_unchanged(tiny_run):
+    """The slice a recording's sync reads (sync_offsets) is cut to its span: rows appended
+    after it (a new flight later in the day) do not change its bytes, so DVC reruns nothing."""
+    import json
+
+    import numpy as np
+
+    from pipeline.core.campaign import load_campaign
+    from pipeline.core.io import read_table
+    from pipeline.core.synchronise import Track, pose_slice
+
+    campaign = load_campaign(tiny_run.campaign)
+    root = tiny_run.root
+    tracks = {
+        d: Track.from_poses(read_table(root / f"processed/ingest/poses/{d}.parquet"))
+        for d in campaign.drones
+    }
+    head = json.loads((root / "reports/data/sync.json").read_text())
+    ingest = json.loads((root / "reports/data/ingest.json").read_text())["recordings"]
+    first = min(ingest, key=lambda r: ingest[r]["stamp_last_ns"])
+    span = ingest[first]["stamp_first_ns"], ingest[first]["stamp_last_ns"]
+    before = pose_slice(campaign, tracks, head["offsets"], *span)
+    assert 0 < before.height < sum(len(t) for t in tracks.values())
+
+    def later(t: Track) -> Track:  # one hour more of the same flight, an hour later
+        shift = int(t.t_ns[-1] - t.t_ns[0]) + 3_600_000_000_000
+        cat = lambda a, b: np.concatenate([a, b])  # noqa: E731
+        return Track(
+            cat(t.t_ns, t.t_ns + shift),
+            *(cat(getattr(t, c), getattr(t, c)) for c in ("e", "n", "u", "yaw", "pitch", "roll")),
+            t.pitch_roll_logged,
+        )
+
+    grown = {d: later(t) for d, t in tracks.items()}
+    assert pose_slice(campaign, grown, head["offsets"], *span).equals(before)

@@ -26,6 +26,8 @@ CAMPAIGN_INPUTS_FILE = "processed/ingest/inputs/{recording}.json"
 INGEST_REPORT = "reports/data/ingest.json"
 # sync
 SYNC_OFFSETS = "processed/sync/offsets.json"
+SYNC_POSES = "processed/sync/poses"  # per recording: the poses its sync reads
+SYNC_POSES_FILE = "processed/sync/poses/{recording}.parquet"
 SYNC_POINTS = "processed/sync/points"
 SYNC_POINTS_FILE = "processed/sync/points/{recording}.parquet"
 SYNC_POINTS_MANIFEST = "processed/sync/points/_manifest.json"

@@ -55,6 +55,9 @@ class Track:
     pitch: np.ndarray
     roll: np.ndarray
     pitch_roll_logged: bool
+    # np.unwrap of the whole track's yaw (radians): a slice of a track (`pose_slice`) carries
+    # the whole track's values, so that its yaw interpolates to the same bits.
+    yaw_unwrapped: np.ndarray | None = None
 
     @classmethod
     def from_poses(cls, poses: pl.DataFrame) -> Track:
@@ -146,7 +149,10 @@ def host_pose(
     if len(track):
         tq_s = (t_query_ns - t_ref_ns) / 1e9
         tt_s = (track.t_ns + offset_ns - t_ref_ns) / 1e9
-        yaw = geo.interp_angle_deg(tq_s, tt_s, track.yaw)
+        if track.yaw_unwrapped is None:
+            yaw = geo.interp_angle_deg(tq_s, tt_s, track.yaw)
+        else:  # the same as interp_angle_deg on the whole track
+            yaw = geo.wrap_deg(np.degrees(np.interp(tq_s, tt_s, track.yaw_unwrapped)))
         pitch = _interp(tq_s, tt_s, track.pitch)
         roll = _interp(tq_s, tt_s, track.roll)
     else:
@@ -343,13 +349,15 @@ def synchronise(
     gate_p: GateParams,
     emit: Callable[[str, pl.DataFrame], None],
     offsets: dict[str, dict] | None = None,
+    t_ref_ns: int | None = None,
 ) -> dict:
     """Synchronise every recording (ingested points, POINT_INPUT_COLUMNS) with the drones' tracks.
 
     Calls emit(recording, table) once per recording, in name order, with its sync table;
     returns the report. ``offsets`` (the report's ``offsets``, from a campaign-wide
     `sync_offsets` run) replaces the estimation: dvc.yaml's sync@<recording> syncs one
-    recording with the offsets estimated over the whole campaign.
+    recording with the offsets estimated over the whole campaign, on `pose_slice` tracks
+    whose ``t_ref_ns`` (the whole host track's first instant) is given.
     """
     host, targets = campaign.host, campaign.targets
     max_gap_ns = int(round(p.max_gap_s * NS))
@@ -357,6 +365,8 @@ def synchronise(
     host_off_ns = int(round(campaign.drones[host].clock_offset_s * NS))
     mount = campaign.radar.mount.ypr
     t_ref = int(tracks[host].t_ns[0]) if len(tracks[host]) else 0
+    if t_ref_ns is not None:
+        t_ref = t_ref_ns
 
     # Pass 1: host pose and return ENU per recording (kept in memory for the offset search).
     per_rec = {}
@@ -499,3 +509,78 @@ def configured_offsets(campaign: Campaign, p: SyncParams) -> dict[str, dict]:
         }
         for drone, spec in campaign.targets.items()
     }
+
+
+SLICE_COLUMNS = ("drone", "t_ns", "e", "n", "u", "yaw", "pitch", "roll", "yaw_unwrapped")
+
+
+def slice_bounds(t_ns: np.ndarray, q_min: int, q_max: int) -> tuple[int, int]:
+    """Rows [a, b) of a time-sorted track that bracket every instant in [q_min, q_max]: the
+    last row at or before q_min to the first at or after q_max (clipped to the track). The
+    interpolation (`bracket`, np.interp) of any instant in the span is then the same on the
+    slice as on the whole track, to the bit; so is the reason an instant has no pose."""
+    m = len(t_ns)
+    if m == 0:
+        return 0, 0
+    a = int(np.clip(np.searchsorted(t_ns, q_min, side="right") - 1, 0, m - 1))
+    b = int(np.clip(np.searchsorted(t_ns, q_max, side="left"), 0, m - 1)) + 1
+    return a, max(b, a + 1)
+
+
+def pose_slice(
+    campaign: Campaign,
+    tracks: dict[str, Track],
+    offsets: dict[str, dict],
+    stamp_first_ns: int | None,
+    stamp_last_ns: int | None,
+) -> pl.DataFrame:
+    """The host's and the targets' poses that one recording's sync reads (its frames' span,
+    each drone's offset applied): a new flight log elsewhere in time leaves it unchanged.
+    Carries the whole track's unwrapped yaw and the host track's first instant (t_ref_ns)."""
+    radar_off = int(round(campaign.radar.clock_offset_s * NS))
+    host = campaign.host
+    off = {host: int(round(campaign.drones[host].clock_offset_s * NS))}
+    off.update({d: int(round(o["applied_s"] * NS)) for d, o in offsets.items()})
+    t_ref = int(tracks[host].t_ns[0]) if len(tracks[host]) else 0
+    frames = []
+    for drone in [host, *campaign.targets]:
+        tr = tracks[drone]
+        if stamp_first_ns is None or not len(tr):
+            a, b = 0, 0
+        else:
+            tt = tr.t_ns + off[drone]
+            a, b = slice_bounds(tt, stamp_first_ns + radar_off, stamp_last_ns + radar_off)
+        unwrapped = np.unwrap(np.radians(tr.yaw)) if len(tr) else tr.yaw
+        cols = {
+            "t_ns": tr.t_ns[a:b],
+            "e": tr.e[a:b],
+            "n": tr.n[a:b],
+            "u": tr.u[a:b],
+            "yaw": tr.yaw[a:b],
+            "pitch": tr.pitch[a:b],
+            "roll": tr.roll[a:b],
+            "yaw_unwrapped": unwrapped[a:b],
+        }
+        frames.append(pl.DataFrame(cols).with_columns(drone=pl.lit(drone), t_ref_ns=pl.lit(t_ref)))
+    return pl.concat(frames).select(*SLICE_COLUMNS, "t_ref_ns")
+
+
+def tracks_from_slice(table: pl.DataFrame, drones: list[str]) -> tuple[dict[str, Track], int]:
+    """`pose_slice`'s table -> each drone's Track (with its unwrapped yaw) and t_ref_ns."""
+    tracks = {}
+    for d in drones:
+        part = table.filter(pl.col("drone") == d)
+        f = {c: part[c].to_numpy().astype(np.float64) for c in SLICE_COLUMNS[2:]}
+        tracks[d] = Track(
+            part["t_ns"].to_numpy().astype(np.int64),
+            f["e"],
+            f["n"],
+            f["u"],
+            f["yaw"],
+            f["pitch"],
+            f["roll"],
+            False,  # the campaign's value is in sync_offsets' header
+            f["yaw_unwrapped"],
+        )
+    t_ref = int(table["t_ref_ns"][0]) if table.height else 0
+    return tracks, t_ref
