@@ -2,14 +2,15 @@
 tiny profile, adding one recording reruns only that recording's per-recording stages and the
 campaign-wide steps; removing it again gives back the reports of before, byte for byte.
 
-Runs in a copy of the e2e repository (tests/_e2e.py). There the campaign is made a DVC-tracked
-folder (`dvc add`), as a real campaign is: raw/dvc.yaml's `simulate` would otherwise rewrite
-it. The README's "Adding a flight" is the recipe followed here.
+Runs in a temporary git copy (as tests/_e2e.py), up to `window`. There the campaign is made a
+DVC-tracked folder (`dvc add`), as a real campaign is: raw/dvc.yaml's `simulate` would
+otherwise rewrite it. The README's "Adding a flight" is the recipe followed here.
 """
 
 from __future__ import annotations
 
 import re
+import resource
 import shutil
 import sys
 import time
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import dvc, e2e_repo, run
+from _e2e import REPRO_TIMEOUT_S, SRC, TINY_PARAMS, dvc, init_repo, run, source_files
 
 pytestmark = pytest.mark.slow
 
@@ -50,30 +51,44 @@ def status_stages(root: Path) -> set[str]:
     return {m.group(1) for m in re.finditer(r"^(\S[^\s:]*(?::\S+)?):\s*$", out, re.M)}
 
 
+def _timed(root: Path, *args: str) -> tuple[str, float, float]:
+    """`dvc <args>`: its stdout, wall seconds, CPU seconds of the processes it ran."""
+    r0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.monotonic()
+    out = dvc(*args, cwd=root, timeout=REPRO_TIMEOUT_S).stdout
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return out, time.monotonic() - t0, cpu
+
+
 @pytest.fixture(scope="module")
 def grown(tmp_path_factory):
-    base = e2e_repo(tmp_path_factory).root
     root = tmp_path_factory.mktemp("incremental") / "repo"
-    shutil.copytree(base, root, symlinks=True)
-    # The campaign as a real one: a dvc-added folder, no simulate stage (nothing reruns).
+    for f in source_files():
+        dst = root / f
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(SRC / f, dst)
+    init_repo(root, TINY_PARAMS)
+    # The campaign as a real one: a dvc-added folder, no simulate stage.
     raw = yaml.safe_load((root / "raw/dvc.yaml").read_text())
     del raw["stages"]["simulate"]
     (root / "raw/dvc.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     dvc("add", "raw/simulated", cwd=root)
-    before = ran(dvc("repro", "window", cwd=root).stdout)
-    assert [s for s in before if "@" in s] == [], before
+    # Up to `window`: the data stages (training is not what this is about).
+    _, full_s, full_cpu = _timed(root, "repro", "window")
     snap = {p: (root / p).read_bytes() for p in SNAPSHOT}
+    never_ran = status_stages(root)  # after `window`: train, evaluate, characterise
     # Add a flight: a copy of a recording under a new name (same times: the logs cover it).
     radar = root / "raw/simulated/radar"
     shutil.copy2(radar / "tiny01_mixed.mcap", radar / f"{NEW}.mcap")
     dvc("add", "raw/simulated", cwd=root)
     run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
     status = status_stages(root)
-    t0 = time.monotonic()
-    log = dvc("repro", "window", cwd=root).stdout
-    absorb_s = time.monotonic() - t0
-    print(f"absorbing one new recording (dvc repro window): {absorb_s:.1f} s")
-    return root, status, ran(log), snap
+    log, absorb_s, absorb_cpu = _timed(root, "repro", "window")
+    print(
+        f"\ntiny, dvc repro window: from scratch {full_s:.1f} s wall ({full_cpu:.1f} s CPU); "
+        f"absorbing one new recording {absorb_s:.1f} s wall ({absorb_cpu:.1f} s CPU)"
+    )
+    return root, status - never_ran, ran(log), snap
 
 
 SNAPSHOT = (
