@@ -93,7 +93,11 @@ def test_backfill_in_a_fresh_clone_gives_what_dvc_repro_gave(repo, tmp_path):
     assert "up to date" in dvc("status", "split", cwd=clone).stdout
     want = yaml.safe_load((repo.root / "dvc.lock").read_text())["stages"]
     got = yaml.safe_load((clone / "dvc.lock").read_text())["stages"]
-    for stage in ("ingest", "sync", "label_gps", "label_region", "merge_labels", "split"):
+    groups = ("ingest", "sync", "label_gps", "label_region", "merge_labels", "split")
+    # per-recording stages (`ingest@<rec>`) and their campaign-wide steps (`ingest_report`)
+    names = [s for s in want if any(s == g or s.startswith((f"{g}@", f"{g}_")) for g in groups)]
+    assert {s.split("@")[0] for s in names} >= set(groups), names
+    for stage in names:
         assert got[stage]["outs"] == want[stage]["outs"], stage
 
 
