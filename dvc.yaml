@@ -124,6 +124,7 @@ stages:
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
         - pipeline/core/doctor.py
+        - pipeline/core/features.py
         - pipeline/core/flightlog.py
         - pipeline/core/geo.py
         - pipeline/core/ingestion.py
@@ -154,6 +155,7 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/doctor.py
+      - pipeline/core/features.py
       - pipeline/core/flightlog.py
       - pipeline/core/geo.py
       - pipeline/core/ingestion.py
@@ -216,6 +218,7 @@ stages:
       deps:
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/gate.py
         - pipeline/core/geo.py
         - pipeline/core/io.py
@@ -245,6 +248,7 @@ stages:
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/gate.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
@@ -276,6 +280,7 @@ stages:
       deps:
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/gate.py
         - pipeline/core/gps_labels.py
         - pipeline/core/io.py
@@ -330,6 +335,7 @@ stages:
       deps:
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/geo.py
         - pipeline/core/io.py
         - pipeline/core/labels_io.py
@@ -384,6 +390,7 @@ stages:
       deps:
         - pipeline/core/boxes.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/io.py
         - pipeline/core/label_report.py
         - pipeline/core/labels_io.py
