@@ -311,7 +311,7 @@ def test_ingest_command_line_on_an_ars548_campaign(tmp_path):
 
 
 def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
-    """`dvc repro ingest` in a temporary copy of the repository (git-tracked files only)."""
+    """`dvc repro ingest_report` in a temporary copy of the repository (git-tracked files only)."""
     pytest.importorskip("dvc")
     repo = tmp_path / "repo"
     files = subprocess.run(
@@ -330,13 +330,14 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
     camp, frames = _campaign(repo, "smartmicro_umrr", {"preset": "smartmicro_umrr"})
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["data"]["campaign"] = "camp"
+    params["data"]["recordings"] = ["rec"]  # what `python -m pipeline.recordings --write` sets
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = _env()
     env["PYTHONPATH"] = str(repo)
     for cmd in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
         subprocess.run(cmd, cwd=repo, check=True, env=env, capture_output=True)
     proc = subprocess.run(
-        [sys.executable, "-m", "dvc", "repro", "ingest"],
+        [sys.executable, "-m", "dvc", "repro", "ingest_report"],  # ingest@rec, then the report
         cwd=repo,
         env=env,
         capture_output=True,

@@ -148,8 +148,14 @@ def _file_entry(f: Path) -> dict:
 
 
 def _listing(folder: Path) -> list[Path]:
+    """The folder's data files: not the manifest, not hidden files (DVC writes a .gitignore
+    into a folder whose files are outputs of per-recording stages)."""
     return sorted(
-        p for p in folder.rglob("*") if p.is_file() and p.relative_to(folder).as_posix() != MANIFEST
+        p
+        for p in folder.rglob("*")
+        if p.is_file()
+        and p.relative_to(folder).as_posix() != MANIFEST
+        and not any(part.startswith(".") for part in p.relative_to(folder).parts)
     )
 
 
