@@ -410,6 +410,7 @@ stages:
       - processed/labeled/points
       - reports/labels/dataset.md
       - reports/labels/quality.md
+      - reports/generalisation/metrics.json
     params:
       - evaluate
     outs:
@@ -433,4 +434,228 @@ stages:
           cache: false
     metrics:
       - reports/metrics.json:
+          cache: false
+
+  # Unseen flights (README "Unseen flights"): per seed of generalise.seeds, a campaign
+  # simulated with that seed and labelled by the unchanged stage modules (--campaign,
+  # --out-root); `generalise` scores the trained models on every return of each.
+  generalise_simulate:
+    foreach: ${generalise.seeds}
+    do:
+      cmd: python -m pipeline.generalise_simulate --seed ${item}
+      deps:
+        - pipeline/core/cli.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/radar_mcap.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/generalise_simulate.py
+        - pipeline/core/simulator
+        - reports/checks/inputs.json
+      params:
+        - simulate.profile
+        - simulate.manual_miss_rate
+        - simulate.radar_clock_offset_s
+        - simulate.target_clock_offset_s
+        - simulate.target_log_latency_s
+        - simulate.duration_scale
+        - generalise.duration_scale
+      outs:
+        - raw/generalise/seed${item}
+
+  generalise_ingest:
+    foreach: ${generalise.seeds}
+    do:
+      cmd: python -m pipeline.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/doctor.py
+        - pipeline/core/flightlog.py
+        - pipeline/core/geo.py
+        - pipeline/core/ingestion.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/radar_mcap.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/ingest.py
+        - reports/checks/inputs.json
+        - raw/generalise/seed${item}
+      params:
+        - data
+        - ingest
+      outs:
+        - processed/generalise/seed${item}/processed/ingest/points
+        - processed/generalise/seed${item}/processed/ingest/poses
+        - processed/generalise/seed${item}/reports/data/ingest.json:
+            cache: false
+
+  generalise_sync:
+    foreach: ${generalise.seeds}
+    do:
+      cmd: python -m pipeline.sync --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/gate.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/core/synchronise.py
+        - pipeline/sync.py
+        - reports/checks/inputs.json
+        - processed/generalise/seed${item}/processed/ingest/points
+        - processed/generalise/seed${item}/processed/ingest/poses
+        - raw/generalise/seed${item}/campaign.yaml
+      params:
+        - data
+        - sync
+        - gate
+      outs:
+        - processed/generalise/seed${item}/processed/sync/points
+        - processed/generalise/seed${item}/reports/data/sync.json:
+            cache: false
+
+  generalise_label_gps:
+    foreach: ${generalise.seeds}
+    do:
+      cmd: python -m pipeline.label_gps --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/gate.py
+        - pipeline/core/gps_labels.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_gps.py
+        - reports/checks/inputs.json
+        - processed/generalise/seed${item}/processed/sync/points
+        - processed/generalise/seed${item}/processed/ingest/poses
+        - raw/generalise/seed${item}/campaign.yaml
+      params:
+        - data
+        - gate
+      outs:
+        - processed/generalise/seed${item}/processed/labels/gps.parquet
+        - processed/generalise/seed${item}/reports/labels/gps.json:
+            cache: false
+
+  generalise_label_region:
+    foreach: ${generalise.seeds}
+    do:
+      cmd: python -m pipeline.label_region --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/regions.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_region.py
+        - reports/checks/inputs.json
+        - processed/generalise/seed${item}/processed/sync/points
+        - raw/generalise/seed${item}
+      params:
+        - data
+      outs:
+        - processed/generalise/seed${item}/processed/labels/region.parquet
+        - processed/generalise/seed${item}/reports/labels/region.json:
+            cache: false
+
+  generalise_merge_labels:
+    foreach: ${generalise.seeds}
+    do:
+      cmd: python -m pipeline.merge_labels --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      deps:
+        - pipeline/core/boxes.py
+        - pipeline/core/cli.py
+        - pipeline/core/io.py
+        - pipeline/core/label_report.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/merge.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/merge_labels.py
+        - reports/checks/inputs.json
+        - processed/generalise/seed${item}/processed/ingest/points
+        - processed/generalise/seed${item}/processed/sync/points
+        - processed/generalise/seed${item}/processed/labels/gps.parquet
+        - processed/generalise/seed${item}/processed/labels/region.parquet
+        - raw/generalise/seed${item}
+      params:
+        - data
+        - merge_labels
+      outs:
+        - processed/generalise/seed${item}/processed/labeled/points
+        - processed/generalise/seed${item}/reports/labels/dataset.md:
+            cache: false
+        - processed/generalise/seed${item}/reports/labels/dataset.json:
+            cache: false
+        - processed/generalise/seed${item}/reports/labels/quality.md:
+            cache: false
+        - processed/generalise/seed${item}/reports/labels/quality.json:
+            cache: false
+
+  generalise:
+    cmd: python -m pipeline.generalise
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/deploy.py
+      - pipeline/core/evaluation.py
+      - pipeline/core/figures/evaluation.py
+      - pipeline/core/generalisation.py
+      - pipeline/core/inference.py
+      - pipeline/core/io.py
+      - pipeline/core/metrics.py
+      - pipeline/core/model.py
+      - pipeline/core/model_io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/report_tables.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/generalise.py
+      - reports/checks/inputs.json
+      - models/pointnet
+      - models/random_forest
+      - models/xgboost
+      - processed/windows/meta.json
+      - processed/generalise
+    params:
+      - generalise
+      - simulate.profile
+      - simulate.duration_scale
+    outs:
+      - reports/generalisation:
           cache: false

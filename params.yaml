@@ -92,3 +92,8 @@ evaluate:
   bev_recording: null
   range_min_support: 20
   confusion_plot_max_rows: 20000
+generalise:
+  seeds:
+  - 1
+  - 2
+  duration_scale: 0.5

@@ -25,6 +25,7 @@ from pipeline.core.evaluation import (
     Results,
     confusion_plot_frame,
     evaluate,
+    generalisation_blocks,
     metrics_json,
     mini_reach_m,
 )
@@ -51,14 +52,16 @@ from pipeline.core.samples import PROTOCOLS, load_window_meta, load_windows
 PROTOCOL_FILES = {"all_returns": paths.WINDOWS_VAL_ALL, "sampled": paths.WINDOWS_VAL}
 
 
-def write_outputs(results: Results, p: EvaluateParams, root: Path) -> None:
+def write_outputs(
+    results: Results, p: EvaluateParams, root: Path, generalisation: dict | None = None
+) -> None:
     """Every report folder is written beside its final name and renamed into place at the end
     (core.io.output_dir); figures/ and plots/ carry no manifest (DVC renders them as plots)."""
     with ExitStack() as stack:
         figures_dir = stack.enter_context(output_dir(root / "figures", "evaluate", manifest=False))
         plots_dir = stack.enter_context(output_dir(root / "plots", "evaluate", manifest=False))
         dirs = {n: stack.enter_context(output_dir(root / n, "evaluate")) for n in results.models}
-        _write_outputs(results, p, root, figures_dir, plots_dir, dirs)
+        _write_outputs(results, p, root, figures_dir, plots_dir, dirs, generalisation)
 
 
 def _write_outputs(
@@ -68,6 +71,7 @@ def _write_outputs(
     figures_dir: Path,
     plots_dir: Path,
     dirs: dict[str, Path],
+    generalisation: dict | None = None,
 ) -> None:
     figures: list[str] = []
     comparison = comparison_frame(results)
@@ -99,14 +103,14 @@ def _write_outputs(
         + "\n",
         root / "comparison.md",
     )
-    write_json(metrics_json(results), root / "metrics.json")
+    write_json(metrics_json(results, generalisation), root / "metrics.json")
     counts = dict(results.counts)
     counts["mini_reach_m"] = {
         n: mini_reach_m(r.range_table, p.range_min_support) for n, r in results.models.items()
     }
     write_json(counts, root / "data" / "evaluate.json")
     write_text(
-        report_markdown(results, comparison, p, root / "labels", sorted(figures)),
+        report_markdown(results, comparison, p, root / "labels", sorted(figures), generalisation),
         root / "report.md",
     )
 
@@ -122,15 +126,17 @@ def run(ctx: StageContext) -> None:
         raise FileNotFoundError(
             f"{ctx.path(paths.MODELS_DIR)}: missing {missing} (run train / train_baselines first)"
         )
-    for d in model_dirs.values():
-        check_complete(d)  # the message names train / train_baselines
+    # the message names train / train_baselines
+    hashes = {n: check_complete(d)["content_sha256"] for n, d in model_dirs.items()}
+    # protocol `generalisation` (stage generalise: unseen campaigns), when it has run
+    generalisation = generalisation_blocks(ctx.path(paths.GENERALISATION_METRICS), hashes)
     models = {n: load_model(d) for n, d in model_dirs.items()}
     # The same reader as the window stage: its row order defines point_index.
     points = read_labeled_points(
         ctx.path(paths.LABELED_POINTS), ["label", "range_m", "e", "n", "u"]
     )
     results = evaluate(models, windows, points, p, meta)
-    write_outputs(results, p, ctx.path(paths.REPORTS))
+    write_outputs(results, p, ctx.path(paths.REPORTS), generalisation)
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics
         print(

@@ -113,7 +113,7 @@ def _dvc_stages() -> dict[str, dict]:
     stages = {}
     for f in (REPO / "dvc.yaml", REPO / "raw" / "dvc.yaml"):
         for name, st in yaml.safe_load(f.read_text())["stages"].items():
-            stages[name] = st
+            stages[name] = st.get("do", st)  # a foreach stage: its template
     return stages
 
 
@@ -152,6 +152,11 @@ def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
 
 PATH_VALUES = {v for k, v in vars(paths).items() if k.isupper() and isinstance(v, str)}
 PATH_VALUES |= {f(m) for m in EVALUATED_MODELS for f in (paths.model_dir, paths.model_report_dir)}
+# the generalise_* foreach stages: the unseen campaign, and the paths above under its root
+PATH_VALUES |= {paths.generalise_campaign("${item}")} | {
+    f"{paths.generalise_campaign('${item}')}/campaign.yaml"
+}
+PATH_VALUES |= {f"{paths.generalise_root('${item}')}/{v}" for v in PATH_VALUES}
 
 
 @pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate"}))

@@ -195,7 +195,7 @@ def test_every_stage_depends_on_the_checks():
     root = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
     for name, stage in root.items():
         if name != "check_inputs":
-            assert "reports/checks/inputs.json" in stage["deps"], name
+            assert "reports/checks/inputs.json" in stage.get("do", stage)["deps"], name
     assert "reports/checks/params.json" in root["check_inputs"]["deps"]
     raw = yaml.safe_load((ROOT / "raw/dvc.yaml").read_text())["stages"]
     assert raw["check_params"]["params"] == [{"params.yaml": None}]

@@ -9,7 +9,9 @@ Tables are written by core.report_tables, figures by core.figures.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import polars as pl
@@ -250,7 +252,37 @@ def confusion_plot_frame(s: Scored, max_rows: int | None = None) -> pl.DataFrame
     )
 
 
-def metrics_json(results: Results) -> dict:
+GENERALISATION_KEYS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou", "returns")
+
+
+def generalisation_blocks(path: Path, model_hashes: dict[str, str]) -> dict | None:
+    """Per model, the pooled headline of the `generalise` stage's metrics.json (protocol
+    `generalisation`: unseen campaigns), or None where the file is absent. Numbers of other
+    models (a model directory's content hash differs) are refused, never mixed in."""
+    if not path.is_file():
+        return None
+    try:
+        g = json.loads(path.read_text())
+        blocks = {}
+        for name, want in model_hashes.items():
+            entry = g["models"].get(name)
+            if entry is None:
+                continue
+            if entry["model_sha256"] != want:
+                raise ValueError(
+                    f"{path}: scored {paths.model_dir(name)} with content hash "
+                    f"{entry['model_sha256'][:12]}, the model now has {want[:12]}: rerun "
+                    "`generalise` (dvc repro) before evaluate"
+                )
+            pooled = entry["pooled"]
+            blocks[name] = {k: pooled[k] for k in GENERALISATION_KEYS}
+            blocks[name]["seeds"] = list(g["seeds"])
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{path}: not the generalise stage's metrics.json ({exc!r})") from None
+    return blocks
+
+
+def metrics_json(results: Results, generalisation: dict | None = None) -> dict:
     out = {}
     for name, r in results.models.items():
         block = M.headline(r.protocols["all_returns"].metrics, CLASS_NAMES)
@@ -265,6 +297,8 @@ def metrics_json(results: Results) -> dict:
                 "miou": sm.miou,
                 "returns": sm.total,
             }
+        if generalisation and name in generalisation:
+            block["generalisation"] = generalisation[name]
         out[name] = _round(block)
     return out
 

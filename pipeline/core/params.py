@@ -231,6 +231,22 @@ class EvaluateParams(_Section):
         return v
 
 
+class GeneraliseParams(_Section):
+    """Unseen flights: the trained models scored, without retraining, on campaigns simulated
+    with these seeds (same `simulate` profile and settings, flight time scaled)."""
+
+    seeds: list[int] = Field(default=[1, 2], min_length=1)
+    # Scales the unseen campaigns' flight time on top of simulate.duration_scale (cost bound).
+    duration_scale: float = Field(default=0.5, gt=0.0)
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, v: list[int]) -> list[int]:
+        if any(s < 0 for s in v) or len(set(v)) != len(v):
+            raise ValueError(f"expected distinct seeds >= 0, got {v}")
+        return v
+
+
 class Params(_Section):
     data: DataParams = DataParams()
     simulate: SimulateParams = SimulateParams()
@@ -246,6 +262,17 @@ class Params(_Section):
     train: TrainParams = TrainParams()
     baselines: BaselinesParams = BaselinesParams()
     evaluate: EvaluateParams = EvaluateParams()
+    generalise: GeneraliseParams = GeneraliseParams()
+
+    @model_validator(mode="after")
+    def _unseen_seeds(self) -> Params:
+        if self.simulate.seed in self.generalise.seeds:
+            raise ValueError(
+                f"`generalise.seeds` {self.generalise.seeds} holds `simulate.seed` "
+                f"({self.simulate.seed}): that campaign is the training campaign, not an "
+                "unseen one; pick other seeds"
+            )
+        return self
 
 
 class ParamsError(ValueError):
@@ -261,7 +288,9 @@ def parse_params(raw: dict, source: str = "params.yaml") -> Params:
             key = ".".join(str(p) for p in err["loc"])
             got = err.get("input")
             msg = err["msg"].removeprefix("Value error, ")
-            if isinstance(got, dict):  # a check across a section's keys: the message says it
+            if isinstance(got, dict) and not key:  # a check across sections: msg says it
+                parts.append(msg)
+            elif isinstance(got, dict):  # a check across a section's keys: the message says it
                 parts.append(f"`{key}`: {msg}")
             else:
                 parts.append(f"`{key}`: {msg} (got {got!r})")

@@ -61,6 +61,16 @@ FIGURES = "reports/figures"
 PLOTS = "reports/plots"
 REPORT_MD = "reports/report.md"
 SWEEP_DIR = "reports/sweep"
+# unseen flights (stages generalise_*): campaigns simulated with generalise.seeds, each run
+# through the labelling chain with --campaign generalise_campaign(seed) and --out-root
+# generalise_root(seed) (so its outputs are generalise_root(seed)/<the paths above>)
+GENERALISE_RAW = "raw/generalise"
+GENERALISE_DIR = "processed/generalise"
+GENERALISATION = "reports/generalisation"
+GENERALISATION_METRICS = "reports/generalisation/metrics.json"
+# leave-flights-out cross-validation (python -m pipeline.crossval; not a DVC stage)
+CROSSVAL_WORK = "processed/crossval"
+CROSSVAL_DIR = "reports/crossval"
 
 
 def model_dir(name: str) -> str:
@@ -71,3 +81,13 @@ def model_dir(name: str) -> str:
 def model_report_dir(name: str) -> str:
     """reports/<name>: one model's per-class tables and figures."""
     return f"{REPORTS}/{name}"
+
+
+def generalise_campaign(seed: int | str) -> str:
+    """raw/generalise/seed<N>: the unseen campaign simulated with seed N."""
+    return f"{GENERALISE_RAW}/seed{seed}"
+
+
+def generalise_root(seed: int | str) -> str:
+    """processed/generalise/seed<N>: the --out-root of seed N's labelling chain."""
+    return f"{GENERALISE_DIR}/seed{seed}"

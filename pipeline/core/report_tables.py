@@ -150,6 +150,7 @@ def report_markdown(
     p: EvaluateParams,
     labels_dir: Path,
     figures: list[str],
+    generalisation: dict | None = None,
 ) -> str:
     parts = [
         "# Results",
@@ -184,6 +185,7 @@ def report_markdown(
     ]
     if "figures/model_comparison.png" in figures:
         parts += ["![model comparison](figures/model_comparison.png)", ""]
+    parts += generalisation_markdown(results, generalisation)
     parts += ["## Per-class performance", ""]
     for name, r in results.models.items():
         parts += [
@@ -254,3 +256,35 @@ def report_markdown(
         "",
     ]
     return "\n".join(parts)
+
+
+def generalisation_markdown(results: Results, generalisation: dict | None) -> list[str]:
+    """report.md's section on unseen flights: validation beside the pooled unseen numbers."""
+    parts = ["## Unseen flights (protocol `generalisation`)", ""]
+    if not generalisation:
+        return parts + [
+            "Not run here (no generalisation/metrics.json): `dvc repro generalise` scores the "
+            "models on campaigns simulated with other seeds.",
+            "",
+        ]
+    seeds = next(iter(generalisation.values()))["seeds"]
+    parts += [
+        f"The same models, not retrained, on every return of campaigns simulated with seeds "
+        f"{seeds} (new tracks, new clutter), pooled over the seeds. Per seed, per class and "
+        "the confusion matrices: [generalisation/report.md](generalisation/report.md).",
+        "",
+        "| Model | Accuracy (validation) | Accuracy (unseen) | F1 macro (validation) | "
+        "F1 macro (unseen) | mIoU (unseen) | Returns (unseen) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, r in results.models.items():
+        g = generalisation.get(name)
+        if g is None:
+            continue
+        m = r.protocols["all_returns"].metrics
+        parts.append(
+            f"| {model_title(r)} | {_fmt(m.overall_accuracy)} | {_fmt(g['accuracy'])} | "
+            f"{_fmt(m.macro_f1)} | {_fmt(g['macro_f1'])} | {_fmt(g['miou'])} | "
+            f"{g['returns']} |"
+        )
+    return parts + [""]

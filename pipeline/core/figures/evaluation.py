@@ -29,8 +29,8 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_confusion(r: ModelResult, path: Path) -> None:
-    s = r.protocols["all_returns"]
+def plot_confusion(r: ModelResult, path: Path, protocol: str = "all_returns") -> None:
+    s = r.protocols[protocol]
     labels = [CLASS_DISPLAY[c] for c in CLASS_NAMES]
     norm = M.normalise_rows(s.cm)
     fig, axes = plt.subplots(1, 2, figsize=(13.5, 5.4), gridspec_kw={"wspace": 0.35})
@@ -60,7 +60,7 @@ def plot_confusion(r: ModelResult, path: Path) -> None:
         ax.set_title(title)
         if ax is axes[1]:
             fig.colorbar(im, ax=ax, fraction=0.046)
-    fig.suptitle(f"{model_title(r)}: confusion matrix, all_returns ({s.metrics.total} returns)")
+    fig.suptitle(f"{model_title(r)}: confusion matrix, {protocol} ({s.metrics.total} returns)")
     _save(fig, path)
 
 

@@ -1,0 +1,298 @@
+"""Unseen flights: the trained models scored, without retraining, on other campaigns.
+
+The `generalise` stage's core. Each unseen campaign (simulated with one of
+`generalise.seeds`, labelled by the unchanged chain ingest .. merge_labels) is cut into the
+model's windows and packed exactly as the window stage packs `val_all` (core.inference's
+`pack_recording`: same RNG per window, same Algorithm-1 order and chunking), with the window
+parameters and the feature scale of processed/windows/meta.json, which every model directory
+carries too (checked equal). Nothing is refitted on the unseen campaign. Every return of
+the campaign is scored exactly once (the `valid` mask); the counts are checked and reported.
+
+Pooled numbers are one confusion matrix summed over the seeds (every return of every unseen
+campaign counted once), not a mean of per-seed metrics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import polars as pl
+
+from pipeline.core import metrics as M
+from pipeline.core.evaluation import ModelResult, Scored, _round, score
+from pipeline.core.inference import pack_recording
+from pipeline.core.report_tables import (
+    confusion_markdown,
+    model_title,
+    per_class_frame,
+    per_class_markdown_table,
+)
+from pipeline.core.samples import (
+    Model,
+    WindowMeta,
+    Windows,
+    check_model,
+    predict_labels,
+    windows_from_arrays,
+)
+from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
+
+PROTOCOL = "generalisation"
+POOLED = "pooled"
+
+
+def campaign_key(seed: int) -> str:
+    return f"seed{seed}"
+
+
+def all_returns_windows(points: pl.DataFrame, meta: WindowMeta, source: str = "") -> Windows:
+    """Every return of a labelled campaign packed into the model's windows (all_returns).
+
+    `points`: processed/labeled/points in point_index order (core.points), with `label` and
+    the model's features (raw). Features are scaled by `meta.scale` (the training scale).
+    """
+    missing = [c for c in ("label", "doppler", *meta.features) if c not in points.columns]
+    if missing:
+        raise ValueError(f"{source}: labelled points lack columns {missing}")
+    feats = points.select(list(meta.features)).to_numpy().astype(np.float32)
+    feats_scaled = feats / meta.scale_array()
+    labels = points["label"].to_numpy().astype(np.int64)
+    stamps = points["stamp_ns"].to_numpy()
+    doppler = points["doppler"].to_numpy()
+    # one slice of rows per recording (read_labeled_points checked the sort order)
+    rec = points["recording"].to_numpy()
+    starts = np.flatnonzero(np.r_[True, rec[1:] != rec[:-1]])
+    ends = np.r_[starts[1:], rec.size]
+    rows_l, valid_l, recs_l, wins_l = [], [], [], []
+    for a, b in zip(starts, ends):
+        win, rows, valid = pack_recording(
+            stamps[a:b], doppler[a:b], str(rec[a]), meta.length_ms, meta.points, meta.seed
+        )
+        # the window of each sample: its first row's window (every row of a sample is in it)
+        rows_l.append(rows + a)
+        valid_l.append(valid)
+        recs_l.append(np.full(rows.shape[0], str(rec[a])))
+        wins_l.append(win[rows[:, 0]])
+    rows = np.concatenate(rows_l)
+    arrays = {
+        "features": feats_scaled[rows],
+        "labels": labels[rows],
+        "point_index": rows,
+        "valid": np.concatenate(valid_l),
+        "recording": np.concatenate(recs_l),
+        "window": np.concatenate(wins_l),
+    }
+    return windows_from_arrays(arrays, "all_returns", source)
+
+
+def coverage(w: Windows, n_points: int, where: str) -> dict:
+    """The counts that show every return scored exactly once (raises if not)."""
+    pi = w.point_index[w.scored]
+    times = np.bincount(pi, minlength=n_points)
+    counts = {
+        "labeled_points": int(n_points),
+        "windows": int(
+            np.unique(np.char.add(np.char.add(w.recording, "/"), w.window.astype(str))).size
+        ),
+        "samples": w.n_windows,
+        "slots": int(w.labels.size),
+        "scored": int(pi.size),
+        "unique_returns": int((times > 0).sum()),
+        "never_scored": int((times == 0).sum()),
+        "scored_twice_or_more": int((times > 1).sum()),
+        "repeats_not_scored": int(w.labels.size - pi.size),
+    }
+    if counts["never_scored"] or counts["scored_twice_or_more"] or pi.size != n_points:
+        raise AssertionError(f"{where}: not every return scored exactly once: {counts}")
+    return counts
+
+
+@dataclass
+class CampaignScores:
+    seed: int
+    counts: dict
+    scored: dict[str, Scored]  # model name -> scores on every return
+
+
+def score_campaign(
+    models: dict[str, Model],
+    points: pl.DataFrame,
+    meta: WindowMeta,
+    seed: int,
+    where: str,
+) -> CampaignScores:
+    """Pack every return of one unseen campaign and score every model on it."""
+    w = all_returns_windows(points, meta, where)
+    counts = coverage(w, points.height, where)
+    scored = {}
+    for name, model in models.items():
+        check_model(model, meta, name)  # the model's own scale and window = the meta's
+        pred = predict_labels(model, w.features, f"{name} on {where}")
+        scored[name] = score(w, pred)
+    return CampaignScores(seed, counts, scored)
+
+
+def pooled_cm(campaigns: list[CampaignScores], name: str) -> np.ndarray:
+    return np.sum([c.scored[name].cm for c in campaigns], axis=0).astype(np.int64)
+
+
+def _block(m: M.ClassMetrics, cm: np.ndarray) -> dict:
+    block = M.headline(m, CLASS_NAMES)
+    block["returns"] = m.total
+    block["confusion"] = cm.astype(np.int64).tolist()
+    return block
+
+
+def metrics_dict(
+    campaigns: list[CampaignScores],
+    kinds: dict[str, str],
+    model_hashes: dict[str, str],
+    meta: WindowMeta,
+    setup: dict,
+) -> dict:
+    """reports/generalisation/metrics.json: per model, pooled and per seed (with confusion)."""
+    out: dict = {
+        "protocol": PROTOCOL,
+        "seeds": [c.seed for c in campaigns],
+        **setup,
+        "window": meta.window(),
+        "scale": [float(s) for s in meta.scale],
+        "counts": {campaign_key(c.seed): c.counts for c in campaigns},
+        "models": {},
+    }
+    for name in kinds:
+        entry: dict = {"kind": kinds[name], "model_sha256": model_hashes[name]}
+        cm = pooled_cm(campaigns, name)
+        entry[POOLED] = _block(M.class_metrics(cm), cm)
+        for c in campaigns:
+            s = c.scored[name]
+            entry[campaign_key(c.seed)] = _block(s.metrics, s.cm)
+        out["models"][name] = entry
+    return _round(out)
+
+
+def per_class_table(campaigns: list[CampaignScores], names: list[str]) -> pl.DataFrame:
+    """model, campaign (seed<N> | pooled) + the per-class table with its Combined row."""
+    parts = []
+    for name in names:
+        cms = [(campaign_key(c.seed), c.scored[name].cm) for c in campaigns]
+        cms.append((POOLED, pooled_cm(campaigns, name)))
+        for key, cm in cms:
+            df = per_class_frame(M.class_metrics(cm), PROTOCOL)
+            parts.append(
+                df.with_columns(pl.lit(name).alias("model"), pl.lit(key).alias("campaign"))
+            )
+    df = pl.concat(parts)
+    return df.select(
+        "model", "campaign", *[c for c in df.columns if c not in ("model", "campaign")]
+    )
+
+
+def result_for_figure(name: str, kind: str, cm: np.ndarray, label: str) -> ModelResult:
+    """A ModelResult holding one confusion matrix under protocol `label` (for the figures)."""
+    empty = np.zeros(0, np.int64)
+    s = Scored(cm, M.class_metrics(cm), empty, empty, empty)
+    return ModelResult(name, kind, {label: s})
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None or not np.isfinite(v) else f"{v:.3f}"
+
+
+def report_markdown(
+    campaigns: list[CampaignScores],
+    kinds: dict[str, str],
+    setup: dict,
+    meta: WindowMeta,
+    figures: dict[tuple[str, str], str],
+) -> str:
+    """reports/generalisation/report.md (the validation numbers beside these are in
+    reports/report.md, which evaluate writes after this stage)."""
+    seeds = [c.seed for c in campaigns]
+    lines = [
+        "# Unseen flights (protocol `generalisation`)",
+        "",
+        f"The trained models scored, without retraining, on {len(seeds)} campaign(s) simulated "
+        f"with seeds {seeds} (profile `{setup['profile']}`, flight time x"
+        f"{setup['duration_scale']:g} of the profile: new tracks, new clutter), labelled by the "
+        "same chain as the training campaign (ingest, sync, label_gps, label_region, "
+        "merge_labels). Every return of every unseen campaign is scored exactly once "
+        "(all_returns packing, as `val_all`), with the window parameters "
+        f"({meta.length_ms:g} ms, {meta.points} points, seed {meta.seed}) and the feature "
+        f"scale ({', '.join(f'{f} {s:.4g}' for f, s in zip(meta.features, meta.scale))}) "
+        "the models were trained with (processed/windows/meta.json = each model's meta.json); "
+        "nothing is refitted on the unseen data. Pooled = one confusion matrix summed over the "
+        "seeds.",
+        "",
+        "## Headline (pooled)",
+        "",
+        "| Model | Accuracy | Precision (macro) | Recall (macro) | F1 (macro) | mIoU | Returns |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, kind in kinds.items():
+        cm = pooled_cm(campaigns, name)
+        m = M.class_metrics(cm)
+        title = model_title(result_for_figure(name, kind, cm, POOLED))
+        row = (
+            f"| {title} | {_fmt(m.overall_accuracy)} | {_fmt(m.macro_precision)} | "
+            f"{_fmt(m.macro_recall)} | {_fmt(m.macro_f1)} | {_fmt(m.miou)} | {m.total} |"
+        )
+        lines.append(row)
+    lines += [
+        "",
+        "## Per seed",
+        "",
+        "| Model | Campaign | Accuracy | F1 (macro) | mIoU | "
+        + " | ".join(f"F1 {c}" for c in CLASS_NAMES)
+        + " | Returns |",
+        "|---|---|---:|---:|---:|" + "---:|" * NUM_CLASSES + "---:|",
+    ]
+    for name in kinds:
+        for c in campaigns:
+            m = c.scored[name].metrics
+            lines.append(
+                f"| {name} | {campaign_key(c.seed)} | {_fmt(m.overall_accuracy)} | "
+                f"{_fmt(m.macro_f1)} | {_fmt(m.miou)} | "
+                + " | ".join(_fmt(float(v)) for v in m.f1)
+                + f" | {m.total} |"
+            )
+    lines += [
+        "",
+        "## Returns scored (each exactly once)",
+        "",
+        "| Campaign | Labelled returns | Windows | Samples | Scored | Never scored | "
+        "Scored twice | Repeats (not scored) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for c in campaigns:
+        k = c.counts
+        lines.append(
+            f"| {campaign_key(c.seed)} | {k['labeled_points']} | {k['windows']} | "
+            f"{k['samples']} | {k['scored']} | {k['never_scored']} | "
+            f"{k['scored_twice_or_more']} | {k['repeats_not_scored']} |"
+        )
+    lines += ["", "## Per class (pooled)", ""]
+    for name, kind in kinds.items():
+        cm = pooled_cm(campaigns, name)
+        r = result_for_figure(name, kind, cm, POOLED)
+        lines += [
+            f"### {model_title(r)}",
+            "",
+            per_class_markdown_table(per_class_frame(M.class_metrics(cm), PROTOCOL)),
+            "",
+            "Confusion matrix (returns, pooled):",
+            "",
+            confusion_markdown(cm),
+            "",
+        ]
+        for key in [POOLED] + [campaign_key(s) for s in seeds]:
+            fig = figures.get((name, key))
+            if fig:
+                lines += [f"![{name} {key}]({fig})", ""]
+    lines += [
+        "Tables: [per_class.csv](per_class.csv) (every model x seed and pooled), "
+        "[metrics.json](metrics.json) (with the confusion matrices).",
+        "",
+    ]
+    return "\n".join(lines)
