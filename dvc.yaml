@@ -438,7 +438,8 @@ stages:
 
   # Unseen flights (README "Unseen flights"): per seed of generalise.seeds, a campaign
   # simulated with that seed and labelled by the unchanged stage modules (--campaign,
-  # --out-root); `generalise` scores the trained models on every return of each.
+  # --out-root); `generalise` scores the trained models on every return of each. Their
+  # reports are cached outs: under processed/ git never holds them.
   generalise_simulate:
     foreach: ${generalise.seeds}
     do:
@@ -497,8 +498,7 @@ stages:
       outs:
         - processed/generalise/seed${item}/processed/ingest/points
         - processed/generalise/seed${item}/processed/ingest/poses
-        - processed/generalise/seed${item}/reports/data/ingest.json:
-            cache: false
+        - processed/generalise/seed${item}/reports/data/ingest.json
 
   generalise_sync:
     foreach: ${generalise.seeds}
@@ -528,8 +528,7 @@ stages:
         - gate
       outs:
         - processed/generalise/seed${item}/processed/sync/points
-        - processed/generalise/seed${item}/reports/data/sync.json:
-            cache: false
+        - processed/generalise/seed${item}/reports/data/sync.json
 
   generalise_label_gps:
     foreach: ${generalise.seeds}
@@ -556,8 +555,7 @@ stages:
         - gate
       outs:
         - processed/generalise/seed${item}/processed/labels/gps.parquet
-        - processed/generalise/seed${item}/reports/labels/gps.json:
-            cache: false
+        - processed/generalise/seed${item}/reports/labels/gps.json
 
   generalise_label_region:
     foreach: ${generalise.seeds}
@@ -583,8 +581,7 @@ stages:
         - data
       outs:
         - processed/generalise/seed${item}/processed/labels/region.parquet
-        - processed/generalise/seed${item}/reports/labels/region.json:
-            cache: false
+        - processed/generalise/seed${item}/reports/labels/region.json
 
   generalise_merge_labels:
     foreach: ${generalise.seeds}
@@ -613,14 +610,10 @@ stages:
         - merge_labels
       outs:
         - processed/generalise/seed${item}/processed/labeled/points
-        - processed/generalise/seed${item}/reports/labels/dataset.md:
-            cache: false
-        - processed/generalise/seed${item}/reports/labels/dataset.json:
-            cache: false
-        - processed/generalise/seed${item}/reports/labels/quality.md:
-            cache: false
-        - processed/generalise/seed${item}/reports/labels/quality.json:
-            cache: false
+        - processed/generalise/seed${item}/reports/labels/dataset.md
+        - processed/generalise/seed${item}/reports/labels/dataset.json
+        - processed/generalise/seed${item}/reports/labels/quality.md
+        - processed/generalise/seed${item}/reports/labels/quality.json
 
   generalise:
     cmd: python -m pipeline.generalise

@@ -8,6 +8,7 @@ import re
 
 import polars as pl
 import pytest
+import yaml
 from _e2e import ARTIFACTS, dvc, e2e_repo, run
 
 pytestmark = pytest.mark.slow
@@ -53,6 +54,29 @@ def test_repro_writes_every_report(repo):
         if target.startswith("sweep/"):
             continue  # written by `python -m pipeline.sweep_report`
         assert (root / "reports" / target).exists(), f"report.md links to missing {target}"
+
+
+def test_repro_scores_the_unseen_flights(repo):
+    """Protocol `generalisation`: campaigns simulated with generalise.seeds, every return
+    scored once, the pooled numbers in reports/metrics.json and linked from report.md."""
+    root = repo.root
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    seeds = params["generalise"]["seeds"]
+    gm = json.loads((root / "reports/generalisation/metrics.json").read_text())
+    assert gm["seeds"] == seeds and gm["profile"] == "tiny"
+    mj = json.loads((root / "reports/metrics.json").read_text())
+    for seed in seeds:
+        c = gm["counts"][f"seed{seed}"]
+        ingested = json.loads(
+            (root / f"processed/generalise/seed{seed}/reports/data/ingest.json").read_text()
+        )["totals"]["points"]
+        assert c["scored"] == c["unique_returns"] == c["labeled_points"] == ingested > 0
+    for m in MODELS:
+        g = mj[m]["generalisation"]
+        assert g["seeds"] == seeds
+        assert g["returns"] == sum(gm["counts"][f"seed{s}"]["scored"] for s in seeds)
+        assert g["accuracy"] == gm["models"][m]["pooled"]["accuracy"]
+    assert "generalisation/report.md" in (root / "reports/report.md").read_text()
 
 
 def test_status_is_clean_after_repro(repo):

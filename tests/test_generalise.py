@@ -1,0 +1,337 @@
+"""Unseen flights: the generalise_* chain on the tiny profile (stage modules in process), the
+pooled numbers, the model's scale, every return scored once; and the crossval folds."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+import yaml
+from conftest import LABEL_STAGES, REPO, save_pointnet_dir, window_meta
+
+from pipeline.core import metrics as M
+from pipeline.core import paths
+from pipeline.core.baselines import FITTERS, baseline_meta
+from pipeline.core.crossval import assign_folds, fold_split, read_groups
+from pipeline.core.evaluation import generalisation_blocks, metrics_json
+from pipeline.core.generalisation import all_returns_windows, coverage
+from pipeline.core.io import check_complete, write_manifest
+from pipeline.core.model_io import save_baseline
+from pipeline.core.params import BaselinesParams, ParamsError, parse_params
+from pipeline.core.points import read_labeled_points
+from pipeline.core.registry import EVALUATED_MODELS
+from pipeline.core.samples import write_window_meta
+from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.splitting import window_table
+from pipeline.core.windows import fit_scale
+
+SEEDS = (1, 2)
+# A scale no unseen campaign would fit: the test sees it used, not refitted.
+SCALE = (111.0, 55.0, 22.0, 33.0, 7.5)
+POINTS = 64
+
+
+def _main(module: str, *argv) -> None:
+    importlib.import_module(f"pipeline.{module}").main([str(a) for a in argv])
+
+
+def _models(root: Path) -> None:
+    """processed/windows/meta.json and the three model directories, all with SCALE."""
+    meta = window_meta(points=POINTS, scale=SCALE)
+    wdir = root / paths.WINDOWS_DIR
+    wdir.mkdir(parents=True)
+    write_window_meta(meta, root / paths.WINDOWS_META)
+    write_manifest(wdir, "window")
+    d = save_pointnet_dir(root / paths.POINTNET_DIR, "one_tnet", SCALE, POINTS)
+    write_manifest(d, "train")
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 5)).astype(np.float32)
+    y = np.arange(400) % NUM_CLASSES
+    bp = BaselinesParams().model_copy(
+        update={
+            "random_forest": BaselinesParams().random_forest.model_copy(update={"n_estimators": 3}),
+            "xgboost": BaselinesParams().xgboost.model_copy(update={"n_estimators": 3}),
+        }
+    )
+    for name in ("random_forest", "xgboost"):
+        sub = getattr(bp, name)
+        save_baseline(
+            name,
+            FITTERS[name](x, y, sub),
+            baseline_meta(name, meta, sub.model_dump(), {}),
+            root / paths.model_dir(name),
+        )
+
+
+@pytest.fixture(scope="module")
+def gen(tmp_path_factory):
+    """The generalise chain for seeds 1 and 2 of the tiny profile, then the generalise stage."""
+    root = tmp_path_factory.mktemp("generalise")
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["simulate"]["profile"] = "tiny"
+    params["generalise"] = {"seeds": list(SEEDS), "duration_scale": 0.5}
+    pfile = root / "params.yaml"
+    pfile.write_text(yaml.safe_dump(params, sort_keys=False))
+    for seed in SEEDS:
+        _main("generalise_simulate", "--seed", seed, "--params", pfile, "--out-root", root)
+        for stage in LABEL_STAGES:
+            _main(
+                stage,
+                "--campaign",
+                root / paths.generalise_campaign(seed),
+                "--out-root",
+                root / paths.generalise_root(seed),
+                "--params",
+                pfile,
+            )
+    _models(root)
+    _main("generalise", "--params", pfile, "--out-root", root)
+    out = root / paths.GENERALISATION
+    return root, pfile, json.loads((out / "metrics.json").read_text())
+
+
+def _points(root: Path, seed: int) -> pl.DataFrame:
+    lp = root / paths.generalise_root(seed) / paths.LABELED_POINTS
+    return read_labeled_points(lp, ["label", *FEATURES])
+
+
+def test_unseen_campaigns_are_new_flights_of_the_same_profile(gen):
+    root, _, mj = gen
+    a, b = (root / paths.generalise_campaign(s) for s in SEEDS)
+    recs_a = sorted(p.name for p in (a / "radar").glob("*.mcap"))
+    assert recs_a == sorted(p.name for p in (b / "radar").glob("*.mcap"))  # same profile
+    assert recs_a == ["tiny01_mixed.mcap", "tiny02_circuit.mcap"]
+    assert (a / "radar" / recs_a[0]).read_bytes() != (b / "radar" / recs_a[0]).read_bytes()
+    assert mj["seeds"] == list(SEEDS) and mj["profile"] == "tiny" and mj["duration_scale"] == 0.5
+
+
+def test_every_return_of_each_unseen_campaign_is_scored_exactly_once(gen):
+    root, _, mj = gen
+    total = 0
+    for seed in SEEDS:
+        c = mj["counts"][f"seed{seed}"]
+        ingested = json.loads(
+            (root / paths.generalise_root(seed) / paths.INGEST_REPORT).read_text()
+        )["totals"]["points"]
+        n = _points(root, seed).height
+        assert c["labeled_points"] == c["ingested_returns"] == ingested == n > 0
+        assert c["scored"] == c["unique_returns"] == n
+        assert c["never_scored"] == 0 and c["scored_twice_or_more"] == 0
+        assert c["slots"] == c["scored"] + c["repeats_not_scored"]
+        assert c["samples"] >= c["windows"] > 0
+        for name in EVALUATED_MODELS:
+            block = mj["models"][name][f"seed{seed}"]
+            assert block["returns"] == n == int(np.sum(block["confusion"]))
+            # the confusion rows are the labelled classes of every return
+            labels = _points(root, seed)["label"].to_numpy()
+            np.testing.assert_array_equal(
+                np.sum(block["confusion"], axis=1), np.bincount(labels, minlength=NUM_CLASSES)
+            )
+        total += n
+    for name in EVALUATED_MODELS:
+        assert mj["models"][name]["pooled"]["returns"] == total
+
+
+def test_pooled_metrics_equal_the_confusion_summed_over_seeds(gen):
+    root, _, mj = gen
+    pc = pl.read_csv(root / paths.GENERALISATION / "per_class.csv")
+    for name in EVALUATED_MODELS:
+        m = mj["models"][name]
+        cm = sum(np.asarray(m[f"seed{s}"]["confusion"]) for s in SEEDS)
+        np.testing.assert_array_equal(np.asarray(m["pooled"]["confusion"]), cm)
+        want = M.class_metrics(cm)
+        p = m["pooled"]
+        assert p["accuracy"] == pytest.approx(np.trace(cm) / cm.sum(), abs=1e-6)
+        assert p["macro_f1"] == pytest.approx(want.macro_f1, abs=1e-6)
+        assert p["miou"] == pytest.approx(want.miou, abs=1e-6)
+        for i, c in enumerate(CLASS_NAMES):
+            f1 = p["per_class"][c]["f1"]
+            ok = f1 is None and np.isnan(want.f1[i])
+            assert ok or f1 == pytest.approx(want.f1[i], abs=1e-6), (name, c)
+        # per_class.csv: the pooled support is the sum of the seeds' supports
+        rows = pc.filter(pl.col("model") == name)
+        sup = {
+            k: rows.filter(pl.col("campaign") == k)["support"].to_numpy()
+            for k in ("pooled", *[f"seed{s}" for s in SEEDS])
+        }
+        np.testing.assert_array_equal(sup["pooled"], sum(sup[f"seed{s}"] for s in SEEDS))
+        acc = rows.filter((pl.col("campaign") == "pooled") & (pl.col("class") == "combined"))
+        assert acc["accuracy"][0] == pytest.approx(p["accuracy"], abs=1e-6)
+
+
+def test_the_models_scale_is_used_not_refitted(gen):
+    root, _, mj = gen
+    assert mj["scale"] == list(SCALE) and mj["window"]["points"] == POINTS
+    points = _points(root, SEEDS[0])
+    raw = points.select(FEATURES).to_numpy().astype(np.float32)
+    assert not np.allclose(fit_scale(raw, 99.0), SCALE, rtol=0.05)  # refitting would differ
+    meta = window_meta(points=POINTS, scale=SCALE)
+    w = all_returns_windows(points, meta, "seed1")
+    counts = coverage(w, points.height, "seed1")
+    assert counts["scored"] == points.height
+    np.testing.assert_allclose(
+        w.features[w.scored] * np.asarray(SCALE, np.float32), raw[w.point_index[w.scored]], 1e-5
+    )
+
+
+def test_a_model_with_another_scale_is_refused(gen, tmp_path):
+    root, pfile, _ = gen
+    import shutil
+
+    copy = tmp_path / "root"
+    shutil.copytree(root, copy, symlinks=True)
+    d = copy / paths.POINTNET_DIR
+    shutil.rmtree(d)
+    write_manifest(save_pointnet_dir(d, "one_tnet", (1.0,) * 5, POINTS), "train")
+    with pytest.raises(SystemExit) as e:
+        _main("generalise", "--params", pfile, "--out-root", copy)
+    assert e.value.code == 2
+
+
+def test_report_links_and_evaluate_takes_the_pooled_block(gen):
+    root, _, mj = gen
+    out = root / paths.GENERALISATION
+    check_complete(out, "generalise")
+    report = (out / "report.md").read_text()
+    for target in re.findall(r"\]\(([^)#]+)\)", report):
+        assert (out / target).is_file(), target
+    for name in EVALUATED_MODELS:
+        for key in ("pooled", *[f"seed{s}" for s in SEEDS]):
+            assert (out / f"figures/confusion_{name}_{key}.png").stat().st_size > 10_000
+    hashes = {n: check_complete(root / paths.model_dir(n))["content_sha256"] for n in mj["models"]}
+    blocks = generalisation_blocks(root / paths.GENERALISATION_METRICS, hashes)
+    assert blocks["pointnet"]["accuracy"] == mj["models"]["pointnet"]["pooled"]["accuracy"]
+    assert blocks["pointnet"]["seeds"] == list(SEEDS)
+    with pytest.raises(ValueError, match="rerun `generalise`"):
+        generalisation_blocks(root / paths.GENERALISATION_METRICS, {**hashes, "xgboost": "0" * 64})
+    assert generalisation_blocks(root / "nowhere.json", hashes) is None
+
+    class _R:  # the shape metrics_json reads
+        def __init__(self, m):
+            self.protocols = {"all_returns": type("S", (), {"metrics": m})()}
+
+    m = M.class_metrics(np.eye(NUM_CLASSES, dtype=np.int64))
+    results = type("Res", (), {"models": {n: _R(m) for n in EVALUATED_MODELS}})()
+    mj2 = metrics_json(results, blocks)
+    assert (
+        mj2["pointnet"]["generalisation"]["returns"]
+        == mj["models"]["pointnet"]["pooled"]["returns"]
+    )
+
+
+def test_rerun_gives_the_same_bytes(gen):
+    root, pfile, _ = gen
+    out = root / paths.GENERALISATION
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    _main("generalise", "--params", pfile, "--out-root", root)
+    after = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    assert before.keys() == after.keys()
+    assert [str(p) for p in before if before[p] != after[p]] == []
+
+
+def test_params_refuse_the_training_seed_and_duplicates():
+    with pytest.raises(ParamsError, match="simulate.seed"):
+        parse_params({"simulate": {"seed": 1}, "generalise": {"seeds": [1, 2]}})
+    with pytest.raises(ParamsError, match="distinct"):
+        parse_params({"generalise": {"seeds": [1, 1]}})
+    with pytest.raises(ParamsError, match="duration_scale"):
+        parse_params({"generalise": {"duration_scale": 0}})
+    assert parse_params({}).generalise.seeds == [1, 2]
+
+
+def test_simulate_refuses_a_seed_not_in_the_params(tmp_path):
+    with pytest.raises(SystemExit) as e:
+        _main("generalise_simulate", "--seed", 7, "--out-root", tmp_path)
+    assert e.value.code == 2
+    assert not (tmp_path / "raw").exists()
+
+
+# --------------------------------------------------------------------------- crossval folds
+
+
+def _windows(counts: dict[str, list[int]]) -> pl.DataFrame:
+    rows = []
+    for rec, c in counts.items():
+        rows.append({"recording": rec, **{f"n_{k}": v for k, v in zip(CLASS_NAMES, c)}})
+    return pl.DataFrame(rows)
+
+
+def test_folds_are_whole_flights_balanced_and_deterministic():
+    w = _windows(
+        {
+            "a": [100, 50, 0, 0, 10],
+            "b": [100, 0, 5, 0, 10],
+            "c": [100, 50, 0, 8, 10],
+            "d": [100, 0, 5, 8, 10],
+            "e": [100, 50, 0, 0, 10],
+        }
+    )
+    f = assign_folds(w, 2)
+    assert f == assign_folds(w, 2) and set(f) == set("abcde") and set(f.values()) == {0, 1}
+    # the rare classes (airplane in b, d; mini in c, d) end up on both sides where they can
+    assert f["b"] != f["d"] or f["c"] != f["d"]
+    for k in (2, 3, 5):
+        assert set(assign_folds(w, k).values()) == set(range(k))
+    with pytest.raises(ValueError, match="folds"):
+        assign_folds(w, 6)
+    split = fold_split(w, f, 0)
+    val = set(split.filter(pl.col("split") == "val")["recording"])
+    assert val == {r for r, k in f.items() if k == 0}
+
+
+def test_groups_file_keeps_a_group_in_one_fold(tmp_path):
+    w = _windows({r: [10, 1, 1, 1, 1] for r in "abcd"})
+    g = tmp_path / "groups.yaml"
+    g.write_text("day1: [a, b]\nday2: [c]\nday3: [d]\n")
+    groups = read_groups(g, list("abcd"))
+    f = assign_folds(w, 3, groups)
+    assert f["a"] == f["b"] and len(set(f.values())) == 3
+    g.write_text("day1: [a, b]\nday2: [c]\n")
+    with pytest.raises(ValueError, match="in no group"):
+        read_groups(g, list("abcd"))
+
+
+@pytest.mark.slow
+def test_crossval_runs_two_folds_on_tiny(tiny_run, tmp_path):
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["simulate"]["profile"] = "tiny"
+    pfile = tmp_path / "params.yaml"
+    pfile.write_text(yaml.safe_dump(params, sort_keys=False))
+    work, out = tmp_path / "work", tmp_path / "crossval"
+    sets = [
+        "train.max_epochs=1",
+        "baselines.random_forest.n_estimators=5",
+        "baselines.xgboost.n_estimators=5",
+        "oversample.airplane_fraction=0.0",
+    ]
+    argv = ["--folds", 2, "--params", pfile, "--out-root", tiny_run.root]
+    argv += ["--work", work, "--out", out]
+    for s in sets:
+        argv += ["--set", s]
+    _main("crossval", *argv)
+    check_complete(out, "crossval")
+    runs = pl.read_csv(out / "runs.csv")
+    assert runs.height == 2 * len(EVALUATED_MODELS)
+    assert sorted(set(runs["fold"])) == [0, 1]
+    folds = json.loads((out / "folds.json").read_text())["folds"]
+    labeled = read_labeled_points(tiny_run.root / paths.LABELED_POINTS, ["label"])
+    assert set(folds) == set(window_table(labeled, 200.0)["recording"])
+    # each fold scores every return of its validation recordings, once
+    per_rec = labeled.group_by("recording").len()
+    for fold in (0, 1):
+        recs = [r for r, k in folds.items() if k == fold]
+        want = int(per_rec.filter(pl.col("recording").is_in(recs))["len"].sum())
+        got = runs.filter((pl.col("fold") == fold) & (pl.col("model") == "pointnet"))
+        assert got["returns"][0] == want
+    summary = (out / "summary.md").read_text()
+    assert "| pointnet | accuracy | 2 |" in summary
+    s = pl.read_csv(out / "summary.csv")
+    acc = s.filter((pl.col("model") == "pointnet") & (pl.col("metric") == "accuracy"))
+    v = runs.filter(pl.col("model") == "pointnet")["accuracy"].to_numpy()
+    assert acc["mean"][0] == pytest.approx(v.mean(), abs=1e-6)
+    assert acc["std"][0] == pytest.approx(v.std(ddof=1), abs=1e-6)
