@@ -96,4 +96,4 @@ generalise:
   seeds:
   - 1
   - 2
-  duration_scale: 0.5
+  duration_scale: 0.25

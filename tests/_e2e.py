@@ -30,6 +30,8 @@ TINY_PARAMS = {
     ("baselines", "random_forest", "max_train_points"): 20000,
     ("baselines", "xgboost", "n_estimators"): 20,
     ("baselines", "xgboost", "max_train_points"): 20000,
+    # the unseen campaigns (generalise_*) at the tiny profile's full length: every class
+    ("generalise", "duration_scale"): 1.0,
 }
 REPRO_TIMEOUT_S = 1200
 

@@ -237,7 +237,7 @@ class GeneraliseParams(_Section):
 
     seeds: list[int] = Field(default=[1, 2], min_length=1)
     # Scales the unseen campaigns' flight time on top of simulate.duration_scale (cost bound).
-    duration_scale: float = Field(default=0.5, gt=0.0)
+    duration_scale: float = Field(default=0.25, gt=0.0)
 
     @field_validator("seeds")
     @classmethod
