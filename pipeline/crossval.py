@@ -36,6 +36,7 @@ from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.crossval import (
     assign_folds,
     fold_split,
+    missing_training_classes,
     read_groups,
     run_rows,
     split_report,
@@ -48,6 +49,10 @@ from pipeline.core.points import read_labeled_points
 from pipeline.core.splitting import window_table
 
 FOLD_STAGES = ("oversample", "window", "train", "baselines", "evaluate")
+
+
+class CrossvalError(ValueError):
+    """A fold cannot be trained as asked, or one of its stages failed (one line, exit 2)."""
 
 
 def _set(params: dict, assignment: str) -> None:
@@ -70,7 +75,7 @@ def _run_stage(stage: str, root: Path, params_file: Path) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         tail = (proc.stdout + proc.stderr).strip()[-2000:]
-        raise RuntimeError(f"crossval: `{' '.join(cmd)}` failed ({proc.returncode}):\n{tail}")
+        raise CrossvalError(f"crossval: `{' '.join(cmd)}` failed ({proc.returncode}):\n{tail}")
 
 
 def run(ctx: StageContext) -> None:
@@ -85,6 +90,17 @@ def run(ctx: StageContext) -> None:
     recordings = sorted(windows["recording"].unique().to_list())
     groups = read_groups(a.groups, recordings) if a.groups else None
     folds = assign_folds(windows, a.folds, groups)
+    missing = {f: c for f, c in missing_training_classes(windows, folds).items() if c}
+    if missing and not a.allow_missing_classes:
+        raise CrossvalError(
+            "crossval: the training flights of some folds lack a class of the campaign "
+            + "; ".join(
+                f"fold {f} (validation {[r for r, k in folds.items() if k == f]}): {c}"
+                for f, c in missing.items()
+            )
+            + ": use fewer folds or --groups, or --allow-missing-classes (with "
+            "--set oversample.airplane_fraction=0 when airplane is the one missing)"
+        )
     work = ctx.path(a.work)
     rows = []
     t_all = time.monotonic()
@@ -133,6 +149,11 @@ def _args(ap: argparse.ArgumentParser) -> None:
         "--set", action="append", metavar="KEY=VALUE", help="override a param (repeatable)"
     )
     ap.add_argument("--groups", type=Path, default=None, help="YAML: group -> [recordings]")
+    ap.add_argument(
+        "--allow-missing-classes",
+        action="store_true",
+        help="train folds whose training flights lack a class of the campaign",
+    )
     ap.add_argument("--work", default=paths.CROSSVAL_WORK, help="folds' roots (under --out-root)")
     ap.add_argument("--out", default=paths.CROSSVAL_DIR, help="report folder (under --out-root)")
 

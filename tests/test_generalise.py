@@ -17,7 +17,12 @@ from conftest import LABEL_STAGES, REPO, save_pointnet_dir, window_meta
 from pipeline.core import metrics as M
 from pipeline.core import paths
 from pipeline.core.baselines import FITTERS, baseline_meta
-from pipeline.core.crossval import assign_folds, fold_split, read_groups
+from pipeline.core.crossval import (
+    assign_folds,
+    fold_split,
+    missing_training_classes,
+    read_groups,
+)
 from pipeline.core.evaluation import generalisation_blocks, metrics_json
 from pipeline.core.generalisation import all_returns_windows, coverage
 from pipeline.core.io import check_complete, write_manifest
@@ -279,6 +284,12 @@ def test_folds_are_whole_flights_balanced_and_deterministic():
         assert set(assign_folds(w, k).values()) == set(range(k))
     with pytest.raises(ValueError, match="folds"):
         assign_folds(w, 6)
+    assert all(not c for c in missing_training_classes(w, f).values())
+    # b, d hold the airplane, a, c, e the M300: either side alone lacks the other's class
+    assert missing_training_classes(w, {"a": 0, "b": 1, "c": 0, "d": 1, "e": 0}) == {
+        0: ["m300"],
+        1: ["airplane"],
+    }
     split = fold_split(w, f, 0)
     val = set(split.filter(pl.col("split") == "val")["recording"])
     assert val == {r for r, k in f.items() if k == 0}
@@ -313,7 +324,11 @@ def test_crossval_runs_two_folds_on_tiny(tiny_run, tmp_path):
     argv += ["--work", work, "--out", out]
     for s in sets:
         argv += ["--set", s]
-    _main("crossval", *argv)
+    # tiny has two flights; only the circuit holds the airplane: refused before any training
+    with pytest.raises(SystemExit) as e:
+        _main("crossval", *argv)
+    assert e.value.code == 2 and not work.exists()
+    _main("crossval", *argv, "--allow-missing-classes")
     check_complete(out, "crossval")
     runs = pl.read_csv(out / "runs.csv")
     assert runs.height == 2 * len(EVALUATED_MODELS)

@@ -79,6 +79,19 @@ def assign_folds(windows: pl.DataFrame, k: int, groups: dict[str, str] | None = 
     return {r: group_fold[group_of[r]] for r in sorted(recs)}
 
 
+def missing_training_classes(windows: pl.DataFrame, folds: dict[str, int]) -> dict[int, list]:
+    """Per fold, the campaign's classes its training recordings do not hold (empty: none)."""
+    per_rec = windows.group_by("recording").agg(pl.col(c).sum() for c in COUNT_COLS)
+    present = [c for c in COUNT_COLS if per_rec[c].sum() > 0]
+    out = {}
+    for fold in sorted(set(folds.values())):
+        train = per_rec.filter(
+            ~pl.col("recording").is_in([r for r, f in folds.items() if f == fold])
+        )
+        out[fold] = [c[2:] for c in present if train[c].sum() == 0]
+    return out
+
+
 def fold_split(windows: pl.DataFrame, folds: dict[str, int], fold: int) -> pl.DataFrame:
     """The split stage's table for one fold: fold's recordings `val`, the others `train`.
 
