@@ -62,10 +62,12 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/radar_layouts.py
+      - pipeline/core/recordings.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - reports/checks/params.json
@@ -78,12 +80,18 @@ stages:
       - reports/checks/inputs.json:
           cache: false
 
-  ingest:
-    cmd: python -m pipeline.ingest
+  # ingest -> merge_labels run per recording (`foreach` over params.yaml data.recordings,
+  # which check_inputs compares with the campaign's radar/ folder): adding, changing or
+  # removing one recording reruns only its own <stage>@<recording> stages, then the cheap
+  # campaign-wide *_report stages that assemble the folders' manifests and the reports.
+  ingest_logs:
+    cmd: python -m pipeline.ingest --logs
     deps:
+      - pipeline/core/boxes.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/doctor.py
+      - pipeline/core/features.py
       - pipeline/core/flightlog.py
       - pipeline/core/geo.py
       - pipeline/core/ingestion.py
@@ -103,16 +111,82 @@ stages:
       - data
       - ingest
     outs:
-      - processed/ingest/points
       - processed/ingest/poses
+      - processed/ingest/inputs
+      - processed/ingest/logs.json
+
+  ingest:
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.ingest --recording ${item}
+      deps:
+        - pipeline/core/boxes.py
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/doctor.py
+        - pipeline/core/features.py
+        - pipeline/core/flightlog.py
+        - pipeline/core/geo.py
+        - pipeline/core/ingestion.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/radar_mcap.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/ingest.py
+        - reports/checks/inputs.json
+        - ${data.campaign}/campaign.yaml
+        - ${data.campaign}/radar/${item}.mcap
+      params:
+        - data.campaign
+        - ingest
+      outs:
+        - processed/ingest/points/${item}.parquet
+        - processed/stats/ingest/${item}.json
+
+  ingest_report:
+    cmd: python -m pipeline.ingest --report
+    deps:
+      - pipeline/core/boxes.py
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/doctor.py
+      - pipeline/core/features.py
+      - pipeline/core/flightlog.py
+      - pipeline/core/geo.py
+      - pipeline/core/ingestion.py
+      - pipeline/core/io.py
+      - pipeline/core/labels_io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
+      - pipeline/core/radar_mcap.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/ingest.py
+      - reports/checks/inputs.json
+      - processed/stats/ingest
+      - processed/ingest/logs.json
+      - ${data.campaign}/campaign.yaml
+    params:
+      - data
+      - ingest
+    outs:
+      - processed/ingest/points/_manifest.json
       - reports/data/ingest.json:
           cache: false
 
-  sync:
-    cmd: python -m pipeline.sync
+  sync_offsets:
+    cmd: python -m pipeline.sync --offsets
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/gate.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
@@ -127,21 +201,111 @@ stages:
       - reports/checks/inputs.json
       - processed/ingest/points
       - processed/ingest/poses
+      - processed/stats/ingest
       - ${data.campaign}/campaign.yaml
     params:
       - data
       - sync
       - gate
     outs:
-      - processed/sync/points
+      - processed/sync/offsets.json
+      - processed/sync/poses
+
+  sync:
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.sync --recording ${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/gate.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/core/synchronise.py
+        - pipeline/sync.py
+        - reports/checks/inputs.json
+        - processed/ingest/points/${item}.parquet
+        - processed/sync/poses/${item}.parquet
+        - processed/sync/offsets.json
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+        - sync
+        - gate
+      outs:
+        - processed/sync/points/${item}.parquet
+        - processed/stats/sync/${item}.json
+
+  sync_report:
+    cmd: python -m pipeline.sync --report
+    deps:
+      - pipeline/core/campaign.py
+      - pipeline/core/cli.py
+      - pipeline/core/features.py
+      - pipeline/core/gate.py
+      - pipeline/core/geo.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/radar_layouts.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/synchronise.py
+      - pipeline/sync.py
+      - reports/checks/inputs.json
+      - processed/stats/sync
+      - processed/sync/offsets.json
+      - ${data.campaign}/campaign.yaml
+    params:
+      - data
+      - sync
+      - gate
+    outs:
+      - processed/sync/points/_manifest.json
       - reports/data/sync.json:
           cache: false
 
   label_gps:
-    cmd: python -m pipeline.label_gps
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.label_gps --recording ${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/gate.py
+        - pipeline/core/gps_labels.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_gps.py
+        - reports/checks/inputs.json
+        - processed/sync/points/${item}.parquet
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+        - gate
+      outs:
+        - processed/labels/gps/${item}.parquet
+        - processed/stats/label_gps/${item}.json
+
+  label_gps_report:
+    cmd: python -m pipeline.label_gps --report
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/gate.py
       - pipeline/core/gps_labels.py
       - pipeline/core/io.py
@@ -152,8 +316,9 @@ stages:
       - pipeline/core/schema.py
       - pipeline/label_gps.py
       - reports/checks/inputs.json
-      - processed/sync/points
-      - processed/ingest/poses
+      - processed/labels/gps
+      - processed/stats/label_gps
+      - processed/ingest/logs.json
       - ${data.campaign}/campaign.yaml
     params:
       - data
@@ -164,10 +329,39 @@ stages:
           cache: false
 
   label_region:
-    cmd: python -m pipeline.label_region
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.label_region --recording ${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/regions.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_region.py
+        - reports/checks/inputs.json
+        - processed/sync/points/${item}.parquet
+        - processed/ingest/inputs/${item}.json
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+      outs:
+        - processed/labels/region/${item}.parquet
+        - processed/stats/label_region/${item}.json
+
+  label_region_report:
+    cmd: python -m pipeline.label_region --report
     deps:
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
       - pipeline/core/labels_io.py
@@ -179,8 +373,9 @@ stages:
       - pipeline/core/schema.py
       - pipeline/label_region.py
       - reports/checks/inputs.json
-      - processed/sync/points
-      - ${data.campaign}
+      - processed/labels/region
+      - processed/stats/label_region
+      - ${data.campaign}/campaign.yaml
     params:
       - data
     outs:
@@ -189,10 +384,42 @@ stages:
           cache: false
 
   merge_labels:
-    cmd: python -m pipeline.merge_labels
+    foreach: ${data.recordings}
+    do:
+      cmd: python -m pipeline.merge_labels --recording ${item}
+      deps:
+        - pipeline/core/boxes.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/io.py
+        - pipeline/core/label_report.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/merge.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/merge_labels.py
+        - reports/checks/inputs.json
+        - processed/ingest/points/${item}.parquet
+        - processed/sync/points/${item}.parquet
+        - processed/labels/gps/${item}.parquet
+        - processed/labels/region/${item}.parquet
+        - processed/ingest/inputs/${item}.json
+        - ${data.campaign}/campaign.yaml
+      params:
+        - data.campaign
+        - merge_labels
+      outs:
+        - processed/labeled/points/${item}.parquet
+        - processed/stats/merge_labels/${item}.json
+
+  merge_labels_report:
+    cmd: python -m pipeline.merge_labels --report
     deps:
       - pipeline/core/boxes.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/label_report.py
       - pipeline/core/labels_io.py
@@ -203,8 +430,10 @@ stages:
       - pipeline/core/schema.py
       - pipeline/merge_labels.py
       - reports/checks/inputs.json
-      - processed/ingest/points
-      - processed/sync/points
+      - processed/stats/merge_labels
+      # not read: they order the other reports before it, so that `dvc repro window` (or
+      # any stage after merge_labels) brings every report of the data stages up to date
+      - processed/sync/points/_manifest.json
       - processed/labels/gps.parquet
       - processed/labels/region.parquet
       - ${data.campaign}
@@ -212,7 +441,7 @@ stages:
       - data
       - merge_labels
     outs:
-      - processed/labeled/points
+      - processed/labeled/points/_manifest.json
       - reports/labels/dataset.md:
           cache: false
       - reports/labels/dataset.json:
@@ -230,6 +459,7 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/characterisation.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/figures/characterisation.py
       - pipeline/core/io.py
       - pipeline/core/params.py
@@ -254,6 +484,7 @@ stages:
     cmd: python -m pipeline.split
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/packing.py
       - pipeline/core/params.py
@@ -277,6 +508,7 @@ stages:
     cmd: python -m pipeline.oversample
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/oversampling.py
       - pipeline/core/params.py
@@ -297,6 +529,7 @@ stages:
     cmd: python -m pipeline.window
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/packing.py
       - pipeline/core/params.py
@@ -311,6 +544,7 @@ stages:
       - reports/checks/inputs.json
       - reports/data/ingest.json
       - processed/labeled/points
+      - processed/sync/points
       - processed/split
       - processed/oversample
     params:
@@ -321,10 +555,15 @@ stages:
           cache: false
 
   train:
+    # train.devices x train.nodes > 1: it re-executes itself under torch.distributed.run
     cmd: python -m pipeline.train
     deps:
+      - pipeline/core/augment.py
+      - pipeline/core/checkpoint.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
+      - pipeline/core/distributed.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/metrics.py
       - pipeline/core/model.py
@@ -362,6 +601,7 @@ stages:
       - pipeline/core/baselines.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/model.py
       - pipeline/core/model_io.py
@@ -386,6 +626,7 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
       - pipeline/core/evaluation.py
+      - pipeline/core/features.py
       - pipeline/core/figures/evaluation.py
       - pipeline/core/io.py
       - pipeline/core/metrics.py
@@ -446,6 +687,7 @@ stages:
       cmd: python -m pipeline.generalise_simulate --seed ${item}
       deps:
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/geo.py
         - pipeline/core/io.py
         - pipeline/core/params.py
@@ -474,9 +716,11 @@ stages:
     do:
       cmd: python -m pipeline.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
+        - pipeline/core/boxes.py
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
         - pipeline/core/doctor.py
+        - pipeline/core/features.py
         - pipeline/core/flightlog.py
         - pipeline/core/geo.py
         - pipeline/core/ingestion.py
@@ -507,6 +751,7 @@ stages:
       deps:
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/gate.py
         - pipeline/core/geo.py
         - pipeline/core/io.py
@@ -537,6 +782,7 @@ stages:
       deps:
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/gate.py
         - pipeline/core/gps_labels.py
         - pipeline/core/io.py
@@ -564,6 +810,7 @@ stages:
       deps:
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/geo.py
         - pipeline/core/io.py
         - pipeline/core/labels_io.py
@@ -590,6 +837,7 @@ stages:
       deps:
         - pipeline/core/boxes.py
         - pipeline/core/cli.py
+        - pipeline/core/features.py
         - pipeline/core/io.py
         - pipeline/core/label_report.py
         - pipeline/core/labels_io.py
@@ -621,6 +869,7 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
       - pipeline/core/evaluation.py
+      - pipeline/core/features.py
       - pipeline/core/figures/evaluation.py
       - pipeline/core/generalisation.py
       - pipeline/core/inference.py

@@ -29,6 +29,7 @@ from pipeline.core.evaluation import (
     metrics_json,
     mini_reach_m,
 )
+from pipeline.core.features import load_extra_meta
 from pipeline.core.figures.evaluation import (
     plot_bev,
     plot_comparison,
@@ -135,7 +136,8 @@ def run(ctx: StageContext) -> None:
     points = read_labeled_points(
         ctx.path(paths.LABELED_POINTS), ["label", "range_m", "e", "n", "u"]
     )
-    results = evaluate(models, windows, points, p, meta)
+    extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
+    results = evaluate(models, windows, points, p, meta, extra_meta)
     write_outputs(results, p, ctx.path(paths.REPORTS), generalisation)
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics

@@ -12,10 +12,12 @@ stages:
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
       - pipeline/core/radar_layouts.py
+      - pipeline/core/recordings.py
       - pipeline/core/registry.py
       - pipeline/core/schema.py
     params:
@@ -29,6 +31,7 @@ stages:
     cmd: python -m pipeline.simulate
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/features.py
       - pipeline/core/geo.py
       - pipeline/core/io.py
       - pipeline/core/params.py

@@ -39,6 +39,11 @@ def _min_le_max(lo_name: str, lo, hi_name: str, hi) -> None:
 
 class DataParams(_Section):
     campaign: str = "raw/simulated"
+    # The campaign's recordings (radar/<name>.mcap stems), sorted: dvc.yaml's per-recording
+    # stages iterate over this list (`foreach`), so it must be known when DVC parses dvc.yaml,
+    # before the campaign exists. check_inputs refuses a list that disagrees with radar/;
+    # `python -m pipeline.recordings --write` rewrites it from the campaign.
+    recordings: list[str] = Field(default_factory=list)
 
 
 class SimulateParams(_Section):
@@ -181,6 +186,82 @@ class TrainParams(_Section):
     threads: int = Field(default=2, ge=1)
     # torch.compile the training step (runs of >= 500 steps); falls back to eager on failure
     compile: bool = True
+    # Issue 15 (each default = the behaviour before it; pipeline.core.features / augment):
+    # model inputs: a set name (features.FEATURE_SETS: paper, paper+height, paper+ego_doppler,
+    # paper+range, paper+time, all) or a list of names from features.ALL_FEATURES
+    features: str | list[str] = "paper"
+    # class-balanced sampling of samples: each epoch draws N samples with replacement,
+    # P(sample) ~ mean class weight of its returns (none: every sample once, shuffled)
+    sampling: Literal["none", "inverse_sqrt", "inverse"] = "none"
+    # augmentation of training batches (seeded): rotation about the radar's z axis by a
+    # uniform angle in +-aug_rotate_deg, Gaussian jitter of x, y, z (metres), return dropout
+    aug_rotate_deg: float = Field(default=0.0, ge=0.0, le=180.0)
+    aug_jitter_m: float = Field(default=0.0, ge=0.0)
+    aug_dropout: float = Field(default=0.0, ge=0.0, lt=1.0)
+    # learning-rate schedule over max_epochs (per step): constant | cosine | onecycle
+    lr_schedule: Literal["constant", "cosine", "onecycle"] = "constant"
+
+    @field_validator("features")
+    @classmethod
+    def _known_features(cls, v):
+        from pipeline.core.features import resolve_features
+
+        resolve_features(v)
+        return v
+
+    @model_validator(mode="after")
+    def _rotation_needs_paper_xy(self) -> TrainParams:
+        from pipeline.core.features import resolve_features
+
+        feats = resolve_features(self.features)
+        if self.aug_rotate_deg > 0 and not {"x", "y"} <= set(feats):
+            raise ValueError("`aug_rotate_deg` > 0 rotates x and y: `features` must include both")
+        return self
+
+    # processes per node (GPUs on CUDA) and nodes: > 1 in all runs DistributedDataParallel
+    # under torchrun (core.distributed); batch_size is the global batch, split over them
+    devices: int = Field(default=1, ge=1)
+    nodes: int = Field(default=1, ge=1)
+
+    @model_validator(mode="after")
+    def _world(self) -> TrainParams:
+        world = self.devices * self.nodes
+        if world > 1 and (self.batch_size % world or self.batch_size // world < 2):
+            raise ValueError(
+                f"`batch_size` ({self.batch_size}) is the global batch, split over "
+                f"`devices` x `nodes` = {world} processes: it must be a multiple of {world} "
+                f"with at least 2 samples per process (BatchNorm), e.g. {2 * world}"
+            )
+        if world > 1 and self.sampling != "none":
+            raise ValueError(
+                f"`sampling: {self.sampling}` runs in one process only (the ranks' shares of a "
+                "batch come from one shuffled permutation); use `class_weights` for a "
+                "class-balanced loss with several processes"
+            )
+        return self
+
+
+# Keys added by issues 14 and 15: left out of a model's meta.json `train_params` while at their
+# defaults, so the default model directory keeps its bytes.
+TRAIN_KEYS_V15 = (
+    "features",
+    "sampling",
+    "aug_rotate_deg",
+    "aug_jitter_m",
+    "aug_dropout",
+    "lr_schedule",
+    "devices",  # issue 14 (distributed training): one process by default
+    "nodes",
+)
+
+
+def train_params_dump(p: TrainParams) -> dict:
+    d = p.model_dump()
+    default = TrainParams()
+    for k in TRAIN_KEYS_V15:
+        if d[k] == getattr(default, k):
+            d.pop(k)
+    return d
 
 
 class RandomForestParams(_Section):
@@ -202,6 +283,16 @@ class XGBoostParams(_Section):
 class BaselinesParams(_Section):
     random_forest: RandomForestParams = RandomForestParams()
     xgboost: XGBoostParams = XGBoostParams()
+    # the baselines' inputs (as train.features; issue 15): the paper's five unless set
+    features: str | list[str] = "paper"
+
+    @field_validator("features")
+    @classmethod
+    def _known_features(cls, v):
+        from pipeline.core.features import resolve_features
+
+        resolve_features(v)
+        return v
 
 
 class EvaluateParams(_Section):

@@ -7,22 +7,53 @@ STAGE_OUTPUTS[stage] and its data `deps` exactly STAGE_INPUTS[stage] (plus the c
 
 from __future__ import annotations
 
+from pathlib import Path
+
 # checks (every stage depends on CHECK_INPUTS, which depends on CHECK_PARAMS)
 CHECK_PARAMS = "reports/checks/params.json"
 CHECK_INPUTS = "reports/checks/inputs.json"
+# Per-recording outputs (dvc.yaml's foreach stages write one file each; `{recording}` is
+# dvc.yaml's `${item}`): the folders above them hold one file per recording plus the
+# _manifest.json that the campaign-wide *_report stage writes once every recording is in.
 # ingest
 INGEST_POINTS = "processed/ingest/points"
+INGEST_POINTS_FILE = "processed/ingest/points/{recording}.parquet"
+INGEST_POINTS_MANIFEST = "processed/ingest/points/_manifest.json"
+INGEST_STATS = "processed/stats/ingest"
+INGEST_STATS_FILE = "processed/stats/ingest/{recording}.json"
 INGEST_POSES = "processed/ingest/poses"
+INGEST_LOGS_REPORT = "processed/ingest/logs.json"  # ingest_logs: logs, drones, warnings
+CAMPAIGN_INPUTS = "processed/ingest/inputs"  # per recording: digest of its label inputs
+CAMPAIGN_INPUTS_FILE = "processed/ingest/inputs/{recording}.json"
 INGEST_REPORT = "reports/data/ingest.json"
 # sync
+SYNC_OFFSETS = "processed/sync/offsets.json"
+SYNC_POSES = "processed/sync/poses"  # per recording: the poses its sync reads
+SYNC_POSES_FILE = "processed/sync/poses/{recording}.parquet"
 SYNC_POINTS = "processed/sync/points"
+SYNC_POINTS_FILE = "processed/sync/points/{recording}.parquet"
+SYNC_POINTS_MANIFEST = "processed/sync/points/_manifest.json"
+SYNC_STATS = "processed/stats/sync"
+SYNC_STATS_FILE = "processed/stats/sync/{recording}.json"
 SYNC_REPORT = "reports/data/sync.json"
 # labelling
 GPS_LABELS = "processed/labels/gps.parquet"
+GPS_LABELS_DIR = "processed/labels/gps"
+GPS_LABELS_FILE = "processed/labels/gps/{recording}.parquet"
+GPS_STATS = "processed/stats/label_gps"
+GPS_STATS_FILE = "processed/stats/label_gps/{recording}.json"
 GPS_REPORT = "reports/labels/gps.json"
 REGION_LABELS = "processed/labels/region.parquet"
+REGION_LABELS_DIR = "processed/labels/region"
+REGION_LABELS_FILE = "processed/labels/region/{recording}.parquet"
+REGION_STATS = "processed/stats/label_region"
+REGION_STATS_FILE = "processed/stats/label_region/{recording}.json"
 REGION_REPORT = "reports/labels/region.json"
 LABELED_POINTS = "processed/labeled/points"
+LABELED_POINTS_FILE = "processed/labeled/points/{recording}.parquet"
+LABELED_POINTS_MANIFEST = "processed/labeled/points/_manifest.json"
+MERGE_STATS = "processed/stats/merge_labels"
+MERGE_STATS_FILE = "processed/stats/merge_labels/{recording}.json"
 LABEL_REPORTS = "reports/labels"
 DATASET_MD = "reports/labels/dataset.md"
 DATASET_JSON = "reports/labels/dataset.json"
@@ -41,6 +72,16 @@ WINDOWS_META = "processed/windows/meta.json"  # window parameters + feature scal
 WINDOWS_TRAIN = "processed/windows/train.npz"
 WINDOWS_VAL = "processed/windows/val.npz"
 WINDOWS_VAL_ALL = "processed/windows/val_all.npz"
+# Extra per-point inputs (pipeline.core.features), one file beside each split's npz.
+WINDOWS_EXTRA_META = "processed/windows/extra_meta.json"
+
+
+def windows_extra(npz: str | Path) -> Path:
+    """processed/windows/<split>.npz -> its extra inputs <split>_extra.npz."""
+    npz = Path(npz)
+    return npz.with_name(f"{npz.stem}_extra.npz")
+
+
 WINDOW_REPORT = "reports/data/window.json"
 # models
 MODELS_DIR = "models"
@@ -51,6 +92,8 @@ TRAIN_LIVE_DIR = "dvclive/train"
 TRAIN_METRICS = "dvclive/train/metrics.json"
 TRAIN_PLOTS = "dvclive/train/plots/metrics"
 TRAIN_LOG = "logs/train.json"  # timings: untracked, never an output
+# the train stage's resume state: outside every DVC output (git-ignored), removed on success
+TRAIN_CHECKPOINT = "models/pointnet.checkpoint.pt"
 # evaluation
 REPORTS = "reports"
 METRICS = "reports/metrics.json"
@@ -71,6 +114,7 @@ GENERALISATION_METRICS = "reports/generalisation/metrics.json"
 # leave-flights-out cross-validation (python -m pipeline.crossval; not a DVC stage)
 CROSSVAL_WORK = "processed/crossval"
 CROSSVAL_DIR = "reports/crossval"
+ABLATION_DIR = "reports/ablation"  # pipeline.ablation (issue 15)
 
 
 def model_dir(name: str) -> str:
@@ -91,3 +135,8 @@ def generalise_campaign(seed: int | str) -> str:
 def generalise_root(seed: int | str) -> str:
     """processed/generalise/seed<N>: the --out-root of seed N's labelling chain."""
     return f"{GENERALISE_DIR}/seed{seed}"
+
+
+def per_recording(template: str, recording: str) -> str:
+    """A per-recording path (a `*_FILE` template above) for one recording."""
+    return template.format(recording=recording)
