@@ -122,7 +122,9 @@ def _dvc_stages() -> dict[str, dict]:
 
 
 DVC_STAGES = _dvc_stages()
-PER_RECORDING = sorted(n for n, st in DVC_STAGES.items() if "foreach" in st)
+PER_RECORDING = sorted(
+    n for n, st in DVC_STAGES.items() if st.get("foreach") == "${data.recordings}"
+)
 
 
 def test_per_recording_stages_iterate_over_the_recording_list():
@@ -176,6 +178,12 @@ def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
 
 PATH_VALUES = {v for k, v in vars(paths).items() if k.isupper() and isinstance(v, str)}
 PATH_VALUES |= {f(m) for m in EVALUATED_MODELS for f in (paths.model_dir, paths.model_report_dir)}
+# the generalise_* foreach stages (over generalise.seeds): the unseen campaign, and the paths
+# above under its root (`${item}` reads as `{recording}` in the check below)
+PATH_VALUES |= {paths.generalise_campaign("{recording}")} | {
+    f"{paths.generalise_campaign('{recording}')}/campaign.yaml"
+}
+PATH_VALUES |= {f"{paths.generalise_root('{recording}')}/{v}" for v in PATH_VALUES}
 
 
 @pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate"}))
