@@ -109,6 +109,13 @@ def run(ctx: StageContext) -> None:
         root = reset_dir(work / f"fold{fold}")
         (root / paths.LABELED_POINTS).parent.mkdir(parents=True)
         os.symlink(labeled.resolve(), root / paths.LABELED_POINTS, target_is_directory=True)
+        # the window stage also reads the synchronised points (the extra, pose-based inputs)
+        (root / paths.SYNC_POINTS).parent.mkdir(parents=True, exist_ok=True)
+        os.symlink(
+            ctx.path(paths.SYNC_POINTS).resolve(),
+            root / paths.SYNC_POINTS,
+            target_is_directory=True,
+        )
         ingest_report = ctx.path(paths.INGEST_REPORT)
         (root / paths.INGEST_REPORT).parent.mkdir(parents=True)
         shutil.copyfile(ingest_report, root / paths.INGEST_REPORT)  # power_kind, for window
