@@ -18,7 +18,7 @@ from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
 def labeled_point_files(path: str | Path) -> list[str]:
     """The labeled-points files in the order that defines point_index (sorted)."""
     path = Path(path)
-    check_complete(path, "merge_labels")  # refuses a missing or incomplete folder
+    check_complete(path)  # refuses a missing or incomplete folder, naming merge_labels_report
     ds = pads.dataset(str(path), format="parquet")
     files = list(ds.files)
     if files != sorted(files):
