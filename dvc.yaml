@@ -71,6 +71,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/schema.py
       - reports/checks/params.json
+      - recordings/stages.template.yaml
       - ${data.campaign}/campaign.yaml
       - ${data.campaign}/radar
     params:
@@ -80,10 +81,11 @@ stages:
       - reports/checks/inputs.json:
           cache: false
 
-  # ingest -> merge_labels run per recording (`foreach` over params.yaml data.recordings,
-  # which check_inputs compares with the campaign's radar/ folder): adding, changing or
-  # removing one recording reruns only its own <stage>@<recording> stages, then the cheap
-  # campaign-wide *_report stages that assemble the folders' manifests and the reports.
+  # ingest -> merge_labels run per recording, in recordings/<recording>/dvc.yaml (written from
+  # recordings/stages.template.yaml for each recording of params.yaml data.recordings, which
+  # check_inputs compares with the campaign's radar/ folder): adding, changing or removing one
+  # recording reruns only its own stages, then the cheap campaign-wide steps here (ingest_logs,
+  # sync_offsets, the *_report stages that assemble the folders' manifests and the reports).
   ingest_logs:
     cmd: python -m pipeline.ingest --logs
     deps:
@@ -114,39 +116,6 @@ stages:
       - processed/ingest/poses
       - processed/ingest/inputs
       - processed/ingest/logs.json
-
-  ingest:
-    foreach: ${data.recordings}
-    do:
-      cmd: python -m pipeline.ingest --recording ${item}
-      deps:
-        - pipeline/core/boxes.py
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/doctor.py
-        - pipeline/core/features.py
-        - pipeline/core/flightlog.py
-        - pipeline/core/geo.py
-        - pipeline/core/ingestion.py
-        - pipeline/core/io.py
-        - pipeline/core/labels_io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/progress.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/radar_mcap.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/ingest.py
-        - reports/checks/inputs.json
-        - ${data.campaign}/campaign.yaml
-        - ${data.campaign}/radar/${item}.mcap
-      params:
-        - data.campaign
-        - ingest
-      outs:
-        - processed/ingest/points/${item}.parquet
-        - processed/stats/ingest/${item}.json
 
   ingest_report:
     cmd: python -m pipeline.ingest --report
@@ -211,38 +180,6 @@ stages:
       - processed/sync/offsets.json
       - processed/sync/poses
 
-  sync:
-    foreach: ${data.recordings}
-    do:
-      cmd: python -m pipeline.sync --recording ${item}
-      deps:
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/gate.py
-        - pipeline/core/geo.py
-        - pipeline/core/io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/progress.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/core/synchronise.py
-        - pipeline/sync.py
-        - reports/checks/inputs.json
-        - processed/ingest/points/${item}.parquet
-        - processed/sync/poses/${item}.parquet
-        - processed/sync/offsets.json
-        - ${data.campaign}/campaign.yaml
-      params:
-        - data.campaign
-        - sync
-        - gate
-      outs:
-        - processed/sync/points/${item}.parquet
-        - processed/stats/sync/${item}.json
-
   sync_report:
     cmd: python -m pipeline.sync --report
     deps:
@@ -273,33 +210,6 @@ stages:
       - reports/data/sync.json:
           cache: false
 
-  label_gps:
-    foreach: ${data.recordings}
-    do:
-      cmd: python -m pipeline.label_gps --recording ${item}
-      deps:
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/gate.py
-        - pipeline/core/gps_labels.py
-        - pipeline/core/io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/label_gps.py
-        - reports/checks/inputs.json
-        - processed/sync/points/${item}.parquet
-        - ${data.campaign}/campaign.yaml
-      params:
-        - data.campaign
-        - gate
-      outs:
-        - processed/labels/gps/${item}.parquet
-        - processed/stats/label_gps/${item}.json
-
   label_gps_report:
     cmd: python -m pipeline.label_gps --report
     deps:
@@ -328,34 +238,6 @@ stages:
       - reports/labels/gps.json:
           cache: false
 
-  label_region:
-    foreach: ${data.recordings}
-    do:
-      cmd: python -m pipeline.label_region --recording ${item}
-      deps:
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/geo.py
-        - pipeline/core/io.py
-        - pipeline/core/labels_io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/regions.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/label_region.py
-        - reports/checks/inputs.json
-        - processed/sync/points/${item}.parquet
-        - processed/ingest/inputs/${item}.json
-        - ${data.campaign}/campaign.yaml
-      params:
-        - data.campaign
-      outs:
-        - processed/labels/region/${item}.parquet
-        - processed/stats/label_region/${item}.json
-
   label_region_report:
     cmd: python -m pipeline.label_region --report
     deps:
@@ -382,37 +264,6 @@ stages:
       - processed/labels/region.parquet
       - reports/labels/region.json:
           cache: false
-
-  merge_labels:
-    foreach: ${data.recordings}
-    do:
-      cmd: python -m pipeline.merge_labels --recording ${item}
-      deps:
-        - pipeline/core/boxes.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/io.py
-        - pipeline/core/label_report.py
-        - pipeline/core/labels_io.py
-        - pipeline/core/merge.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/merge_labels.py
-        - reports/checks/inputs.json
-        - processed/ingest/points/${item}.parquet
-        - processed/sync/points/${item}.parquet
-        - processed/labels/gps/${item}.parquet
-        - processed/labels/region/${item}.parquet
-        - processed/ingest/inputs/${item}.json
-        - ${data.campaign}/campaign.yaml
-      params:
-        - data.campaign
-        - merge_labels
-      outs:
-        - processed/labeled/points/${item}.parquet
-        - processed/stats/merge_labels/${item}.json
 
   merge_labels_report:
     cmd: python -m pipeline.merge_labels --report

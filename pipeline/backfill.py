@@ -1,7 +1,8 @@
 """Run the stale per-recording stages side by side, then hand the rest to `dvc repro`.
 
 `dvc repro` runs one stage at a time. After adding many recordings (or on a fresh clone),
-most of the work is per recording (`ingest_radar@<rec>`, `sync@<rec>`, ...) and independent:
+most of the work is per recording (`recordings/<rec>/dvc.yaml:ingest`, `...:sync`, ...) and
+independent:
 
     python -m pipeline.backfill                    # local processes, one per core
     python -m pipeline.backfill -j 8               # 8 at once (each gets cores/8 threads)
@@ -32,7 +33,9 @@ from pipeline.core.executor import EXECUTORS, Job, run_jobs
 
 def main(argv: list[str] | None = None) -> None:
     ap = parser("backfill", __doc__)
-    ap.add_argument("targets", nargs="*", help="stages (or foreach groups) to bring up to date")
+    ap.add_argument(
+        "targets", nargs="*", help="stages to bring up to date (`sync`: every recording's)"
+    )
     ap.add_argument("--executor", choices=EXECUTORS, default="local")
     ap.add_argument("-j", "--jobs", type=int, default=None, help="jobs at once (default: cores)")
     ap.add_argument("--cores", type=int, default=None, help="cores to share (default: all)")

@@ -19,6 +19,7 @@ from pipeline.core.checks import check_against_campaign
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import write_json
 from pipeline.core.params import SCHEMA_VERSION
+from pipeline.core.recordings import check_recording_stages
 
 PARAMS_OK = paths.CHECK_PARAMS
 INPUTS_OK = paths.CHECK_INPUTS
@@ -30,9 +31,9 @@ def run(ctx: StageContext) -> None:
         out = ctx.path(PARAMS_OK)
         write_json({"check": "params.yaml", "ok": True, "schema_version": SCHEMA_VERSION}, out)
     else:
-        check_against_campaign(
-            ctx.campaign, ctx.params.evaluate.bev_recording, list(ctx.params.data.recordings)
-        )
+        listed = list(ctx.params.data.recordings)
+        check_against_campaign(ctx.campaign, ctx.params.evaluate.bev_recording, listed)
+        check_recording_stages(ctx.root, listed)
         out = ctx.path(INPUTS_OK)
         write_json(
             {"check": "params.yaml + campaign", "ok": True, "schema_version": SCHEMA_VERSION},

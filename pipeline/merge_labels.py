@@ -113,7 +113,7 @@ def run_all(ctx: StageContext) -> None:
 
 
 def run_one(ctx: StageContext, rec: str) -> None:
-    """merge_labels@<rec>: one recording's labelled points and its additive stats."""
+    """A recording's merge_labels stage: one recording's labelled points and its additive stats."""
     campaign_dir = str(ctx.campaign)
 
     def own(template: str) -> Path:

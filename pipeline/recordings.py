@@ -1,22 +1,33 @@
-"""The recording list of params.yaml (`data.recordings`) against the campaign's radar/ folder.
+"""The recording list of params.yaml (`data.recordings`) against the campaign's radar/ folder,
+and the per-recording dvc.yaml files against that list.
 
-dvc.yaml runs the per-recording stages (`ingest@<rec>`, `sync@<rec>`, ...) over that list;
-check_inputs refuses a list that disagrees with the campaign. After adding (`dvc add`) or
-removing a recording:
+Each listed recording has its stages in recordings/<recording>/dvc.yaml (written from
+recordings/stages.template.yaml); check_inputs refuses a list that disagrees with the
+campaign, or files that disagree with the list or the template. After adding (`dvc add`) or
+removing a recording, or editing the template:
 
-    python -m pipeline.recordings           # print the campaign's recordings and the difference
-    python -m pipeline.recordings --write   # set data.recordings in params.yaml from the campaign
+    python -m pipeline.recordings           # print the differences (exit 1 when there are any)
+    python -m pipeline.recordings --write   # set data.recordings from the campaign, then write
+                                            # recordings/<rec>/dvc.yaml (remove the gone ones)
 
---write changes only the `data.recordings` lines of params.yaml.
+--write changes only the `data.recordings` lines of params.yaml, and in recordings/ only the
+dvc.yaml (and a removed recording's dvc.lock) that are out of step.
 """
 
 from __future__ import annotations
 
 import sys
 
+from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.io import write_text
-from pipeline.core.recordings import campaign_recordings, check_names, set_recordings_text
+from pipeline.core.recordings import (
+    campaign_recordings,
+    check_names,
+    recording_stages_diff,
+    set_recordings_text,
+    write_recording_stages,
+)
 
 
 def run(ctx: StageContext) -> None:
@@ -37,9 +48,21 @@ def run(ctx: StageContext) -> None:
             print(f"recordings: wrote data.recordings ({len(found)}) to {ctx.args.params}")
         else:
             print(f"recordings: {ctx.args.params} already up to date")
-    elif found != listed:
-        print("recordings: run with --write to update params.yaml", file=sys.stderr)
+        changed = write_recording_stages(ctx.root, found)
+        _print_stages(changed, {"missing": "wrote", "stale": "rewrote", "extra": "removed"})
+        return
+    stages = recording_stages_diff(ctx.root, listed)
+    _print_stages(stages, {"missing": "no", "stale": "out of date", "extra": "not listed:"})
+    if found != listed or any(stages.values()):
+        print("recordings: run with --write to update them", file=sys.stderr)
         sys.exit(1)
+
+
+def _print_stages(diff: dict[str, list[str]], words: dict[str, str]) -> None:
+    """One line per group of recordings/<rec>/dvc.yaml files (missing, stale, extra)."""
+    for key, word in words.items():
+        if diff[key]:
+            print(f"recordings: {word} {paths.RECORDINGS_DIR}/<rec>/dvc.yaml for {diff[key]}")
 
 
 def main(argv: list[str] | None = None) -> None:

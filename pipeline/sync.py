@@ -119,7 +119,7 @@ def run_sync_offsets(
             )
         )
     write_json(head, root / paths.SYNC_OFFSETS)
-    # Each recording's slice of the poses (its span, the offsets applied): sync@<recording>
+    # Each recording's slice of the poses (its span, the offsets applied): the recording's sync
     # depends on it, so a flight log that no recording's span touches reruns none of them.
     with output_dir(root / paths.SYNC_POSES, "sync_offsets", manifest=False) as d:
         for rec in recordings:
@@ -133,7 +133,7 @@ def run_sync_offsets(
 def sync_one(
     campaign_dir: Path, root: Path, recording: str, p: SyncParams, gate_p: GateParams
 ) -> dict:
-    """Stage sync@<recording>: one recording with the campaign's offsets."""
+    """A recording's sync stage (recordings/<rec>/dvc.yaml), with the campaign's offsets."""
     campaign = load_campaign(campaign_dir)
     head = json.loads((root / paths.SYNC_OFFSETS).read_text())
     poses = root / paths.per_recording(paths.SYNC_POSES_FILE, recording)
@@ -142,7 +142,9 @@ def sync_one(
     tracks, t_ref = tracks_from_slice(pl.read_parquet(poses), [campaign.host, *campaign.targets])
     src = root / paths.per_recording(paths.INGEST_POINTS_FILE, recording)
     if not src.is_file():
-        raise FileNotFoundError(f"{src}: missing; rerun `dvc repro ingest@{recording}`")
+        raise FileNotFoundError(
+            f"{src}: missing; rerun `dvc repro {paths.recording_stage('ingest', recording)}`"
+        )
     pts = pl.read_parquet(src, columns=POINT_INPUT_COLUMNS)
     out = root / paths.per_recording(paths.SYNC_POINTS_FILE, recording)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -147,6 +147,17 @@ def build(base: Path) -> E2ERepo:
     return E2ERepo(root, repro_s, proc.stdout + proc.stderr)
 
 
+def lock_stages(root: Path) -> dict[str, dict]:
+    """Every dvc.lock entry of the repository at `root`, by DVC stage address (the root's
+    `split`; `recordings/<rec>/dvc.yaml:ingest` for a recording's own dvc.lock)."""
+    out = {}
+    for lock in sorted(root.glob("**/dvc.lock")):
+        rel = lock.parent.relative_to(root)
+        for name, entry in (yaml.safe_load(lock.read_text()) or {}).get("stages", {}).items():
+            out[name if rel == Path(".") else f"{rel}/dvc.yaml:{name}"] = entry
+    return out
+
+
 def e2e_repo(tmp_path_factory) -> E2ERepo:
     """Build once per session; a failed build fails every test that needs it, once each."""
     if "repo" not in _CACHE:

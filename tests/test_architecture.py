@@ -110,40 +110,48 @@ def test_no_stage_imports_another_stage():
 
 
 def _dvc_stages() -> dict[str, dict]:
-    """Every stage of both dvc.yaml files; a `foreach` stage as its `do` body (one entry for
-    all its <name>@<recording> stages), with `foreach` kept beside it."""
+    """Every stage of dvc.yaml, raw/dvc.yaml and the per-recording template (each template
+    stage once, for all its recordings/<rec>/dvc.yaml copies, marked `per_recording`); a
+    `foreach` stage as its `do` body, with `foreach` kept beside it."""
     stages = {}
-    for f in (REPO / "dvc.yaml", REPO / "raw" / "dvc.yaml"):
+    for f in (REPO / "dvc.yaml", REPO / "raw" / "dvc.yaml", REPO / paths.RECORDING_STAGES_TEMPLATE):
+        per_recording = f.name == Path(paths.RECORDING_STAGES_TEMPLATE).name
         for name, st in yaml.safe_load(f.read_text())["stages"].items():
             if "foreach" in st:
                 st = {**st["do"], "foreach": st["foreach"]}
-            stages[name] = st
+            stages[name] = {**st, "per_recording": per_recording}
     return stages
 
 
 DVC_STAGES = _dvc_stages()
-PER_RECORDING = sorted(
-    n for n, st in DVC_STAGES.items() if st.get("foreach") == "${data.recordings}"
-)
+PER_RECORDING = sorted(n for n, st in DVC_STAGES.items() if st["per_recording"])
 
 
-def test_per_recording_stages_iterate_over_the_recording_list():
-    # The list is params.yaml's (DVC needs it at parse time); a per-recording stage must not
-    # track the whole `data` section, which holds the list: a new recording would rerun all.
+def test_per_recording_stages_are_the_template_and_read_one_recording():
+    # A per-recording stage must not track the whole `data` section, which holds the list:
+    # a new recording would rerun all.
     assert PER_RECORDING == ["ingest", "label_gps", "label_region", "merge_labels", "sync"]
     for name in PER_RECORDING:
         st = DVC_STAGES[name]
-        assert st["foreach"] == "${data.recordings}", name
-        assert "--recording ${item}" in st["cmd"], name
+        assert st["wdir"] == "../..", f"{name}: runs in the repository root"
+        assert "--recording ${recording}" in st["cmd"], name
         assert "data" not in st.get("params", []), f"{name}: tracks the recording list"
-        assert all("${item}" in o for o in st["outs"]), f"{name}: an output not per recording"
-        own = [d for d in st["deps"] if "${item}" in d]
+        assert all("${recording}" in o for o in st["outs"]), f"{name}: an output not per recording"
+        own = [d for d in st["deps"] if "${recording}" in d]
         assert own, f"{name}: depends on no per-recording input"
         # No whole-folder dependency on a folder the per-recording stages fill.
         per_rec_dirs = {
             o.rsplit("/", 1)[0] for other in PER_RECORDING for o in DVC_STAGES[other]["outs"]
         }
         assert not per_rec_dirs & set(st["deps"]), f"{name}: depends on a whole folder"
+
+
+def test_the_committed_per_recording_files_are_the_template_for_the_listed_recordings():
+    from pipeline.core.recordings import recording_stages_diff
+
+    listed = yaml.safe_load((REPO / "params.yaml").read_text())["data"]["recordings"]
+    diff = recording_stages_diff(REPO, listed)
+    assert not any(diff.values()), f"run `python -m pipeline.recordings --write`: {diff}"
 
 
 def _stage_module(st: dict) -> str:
@@ -196,9 +204,13 @@ def test_dvc_paths_are_the_ones_core_paths_names(stage):
     data_deps = [
         d for d in st.get("deps", []) if not d.startswith(("pipeline/", "${data.campaign}"))
     ]
-    # a per-recording path is a *_FILE template of paths.py, `${item}` as `{recording}`
+    # a per-recording path is a *_FILE template of paths.py, `${recording}` as `{recording}`
+    # (a generalise_* stage's `${item}` too: its seed's root)
     unknown = sorted(
-        p for p in outs + data_deps if p.replace("${item}", "{recording}") not in PATH_VALUES
+        p
+        for p in outs + data_deps
+        if p.replace("${item}", "{recording}").replace("${recording}", "{recording}")
+        not in PATH_VALUES
     )
     assert not unknown, (
         f"dvc.yaml stage {stage}: paths not named in pipeline/core/paths.py: {unknown}"

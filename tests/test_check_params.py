@@ -193,9 +193,10 @@ def test_stage_fails_with_one_line_and_exit_2(tmp_path):
 
 def test_every_stage_depends_on_the_checks():
     root = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    for name, stage in root.items():
+    per_recording = yaml.safe_load((ROOT / "recordings/stages.template.yaml").read_text())
+    for name, stage in [*root.items(), *per_recording["stages"].items()]:
         if name != "check_inputs":
-            stage = stage.get("do", stage)  # a per-recording (foreach) stage
+            stage = stage.get("do", stage)  # a foreach stage (generalise_*)
             assert "reports/checks/inputs.json" in stage["deps"], name
     assert "reports/checks/params.json" in root["check_inputs"]["deps"]
     raw = yaml.safe_load((ROOT / "raw/dvc.yaml").read_text())["stages"]

@@ -10,7 +10,7 @@ import sys
 import polars as pl
 import pytest
 import yaml
-from _e2e import ARTIFACTS, dvc, e2e_repo, run
+from _e2e import ARTIFACTS, dvc, e2e_repo, lock_stages, run
 
 pytestmark = pytest.mark.slow
 
@@ -107,20 +107,19 @@ def test_a_second_clone_pulls_from_a_remote_with_nothing_to_redo(repo, tmp_path)
 def test_backfill_in_a_fresh_clone_gives_what_dvc_repro_gave(repo, tmp_path):
     """pipeline.backfill runs the stale stages side by side and `dvc commit`s them: a fresh
     clone backfilled up to `split` records the same outputs as the built repo's dvc repro."""
-    import yaml
-
     clone = tmp_path / "clone"
     run(["git", "clone", "-q", str(repo.root), str(clone)], tmp_path)
     proc = run([sys.executable, "-m", "pipeline.backfill", "-j", "2", "split"], clone)
     # label_gps and label_region (and per-recording stages) ran side by side in one round
     assert re.search(r"round \d+: ([2-9]|\d\d+) stage\(s\) at once", proc.stdout), proc.stdout
     assert "up to date" in dvc("status", "split", cwd=clone).stdout
-    want = yaml.safe_load((repo.root / "dvc.lock").read_text())["stages"]
-    got = yaml.safe_load((clone / "dvc.lock").read_text())["stages"]
+    want, got = lock_stages(repo.root), lock_stages(clone)
     groups = ("ingest", "sync", "label_gps", "label_region", "merge_labels", "split")
-    # per-recording stages (`ingest@<rec>`) and their campaign-wide steps (`ingest_report`)
-    names = [s for s in want if any(s == g or s.startswith((f"{g}@", f"{g}_")) for g in groups)]
-    assert {s.split("@")[0] for s in names} >= set(groups), names
+    # per-recording stages (`recordings/<rec>/dvc.yaml:ingest`) and their campaign-wide steps
+    # (`ingest_report`)
+    names = [s for s in want if any(s.split(":")[-1] in (g, f"{g}_report") for g in groups)]
+    assert {s.split(":")[-1] for s in names} >= set(groups), names
+    assert any(s.startswith("recordings/") for s in names), names
     for stage in names:
         assert got[stage]["outs"] == want[stage]["outs"], stage
 

@@ -2,9 +2,10 @@
 tiny profile, adding one recording reruns only that recording's per-recording stages and the
 campaign-wide steps; removing it again gives back the reports of before, byte for byte.
 
-Runs in a temporary git copy (as tests/_e2e.py), up to `window`. There the campaign is made a
-DVC-tracked folder (`dvc add`), as a real campaign is: raw/dvc.yaml's `simulate` would
-otherwise rewrite it. The README's "Adding a flight" is the recipe followed here.
+Runs in a copy of the tiny end-to-end repository (tests/_e2e.py, built once per session).
+There the campaign is made a DVC-tracked folder (`dvc add`), as a real campaign is:
+raw/dvc.yaml's `simulate` would otherwise rewrite it. The README's "Adding a flight" is the
+recipe followed here.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import REPRO_TIMEOUT_S, SRC, TINY_PARAMS, dvc, init_repo, run, source_files
+from _e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, run
 
 pytestmark = pytest.mark.slow
 
@@ -42,12 +43,19 @@ CAMPAIGN_WIDE = {
 NEW = "tiny03_copy"
 
 
+def recording_of(address: str) -> str | None:
+    """`recordings/<rec>/dvc.yaml:<stage>` -> <rec>; None for a campaign-wide stage."""
+    m = re.match(r"^recordings/([^/]+)/dvc\.yaml:", address)
+    return m.group(1) if m else None
+
+
 def ran(log: str) -> list[str]:
     return re.findall(r"Running stage '([^']+)'", log)
 
 
 def status_stages(root: Path) -> set[str]:
-    out = dvc("status", cwd=root).stdout
+    """The stale stages up to `window` (what this test is about; training is not)."""
+    out = dvc("status", "--with-deps", "window", cwd=root).stdout
     return {m.group(1) for m in re.finditer(r"^(\S[^\s:]*(?::\S+)?):\s*$", out, re.M)}
 
 
@@ -63,20 +71,14 @@ def _timed(root: Path, *args: str) -> tuple[str, float, float]:
 @pytest.fixture(scope="module")
 def grown(tmp_path_factory):
     root = tmp_path_factory.mktemp("incremental") / "repo"
-    for f in source_files():
-        dst = root / f
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(SRC / f, dst)
-    init_repo(root, TINY_PARAMS)
+    shutil.copytree(e2e_repo(tmp_path_factory).root, root, symlinks=True)
     # The campaign as a real one: a dvc-added folder, no simulate stage.
     raw = yaml.safe_load((root / "raw/dvc.yaml").read_text())
     del raw["stages"]["simulate"]
     (root / "raw/dvc.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     dvc("add", "raw/simulated", cwd=root)
-    # Up to `window`: the data stages (training is not what this is about).
-    _, full_s, full_cpu = _timed(root, "repro", "window")
+    assert status_stages(root) == set(), "the same campaign, dvc-added, made a stage stale"
     snap = {p: (root / p).read_bytes() for p in SNAPSHOT}
-    never_ran = status_stages(root)  # after `window`: train, evaluate, characterise
     # Add a flight: a copy of a recording under a new name (same times: the logs cover it).
     radar = root / "raw/simulated/radar"
     shutil.copy2(radar / "tiny01_mixed.mcap", radar / f"{NEW}.mcap")
@@ -85,10 +87,10 @@ def grown(tmp_path_factory):
     status = status_stages(root)
     log, absorb_s, absorb_cpu = _timed(root, "repro", "window")
     print(
-        f"\ntiny, dvc repro window: from scratch {full_s:.1f} s wall ({full_cpu:.1f} s CPU); "
-        f"absorbing one new recording {absorb_s:.1f} s wall ({absorb_cpu:.1f} s CPU)"
+        f"\ntiny, dvc repro window: absorbing one new recording {absorb_s:.1f} s wall "
+        f"({absorb_cpu:.1f} s CPU)"
     )
-    return root, status - never_ran, ran(log), snap
+    return root, status, ran(log), snap
 
 
 SNAPSHOT = (
@@ -108,16 +110,17 @@ SNAPSHOT = (
 
 def test_status_names_only_the_new_recordings_stages(grown):
     _, status, _, _ = grown
-    per_rec = {s for s in status if "@" in s}
+    per_rec = {s for s in status if recording_of(s)}
     assert per_rec, status
-    assert {s.split("@")[1] for s in per_rec} == {NEW}, status
+    assert {recording_of(s) for s in per_rec} == {NEW}, status
     assert status - per_rec <= CAMPAIGN_WIDE, status
 
 
 def test_repro_runs_the_new_recordings_share_and_the_campaign_wide_steps(grown):
     _, _, stages, _ = grown
-    assert sorted(s for s in stages if "@" in s) == sorted(f"{s}@{NEW}" for s in PER_RECORDING)
-    assert set(s for s in stages if "@" not in s) <= CAMPAIGN_WIDE, stages
+    mine = sorted(f"recordings/{NEW}/dvc.yaml:{s}" for s in PER_RECORDING)
+    assert sorted(s for s in stages if recording_of(s)) == mine, stages
+    assert set(s for s in stages if not recording_of(s)) <= CAMPAIGN_WIDE, stages
 
 
 def test_the_new_recording_is_in_the_reports(grown):
@@ -139,7 +142,8 @@ def test_removing_it_again_gives_back_the_reports_of_before(grown):
     dvc("add", "raw/simulated", cwd=root)
     run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
     stages = ran(dvc("repro", "window", cwd=root).stdout)
-    assert [s for s in stages if "@" in s] == [], stages
+    assert [s for s in stages if recording_of(s)] == [], stages
+    assert not (root / f"recordings/{NEW}").exists()  # its dvc.yaml and dvc.lock are gone
     for p, data in snap.items():
         assert (root / p).read_bytes() == data, p
     assert not (root / f"processed/labeled/points/{NEW}.parquet").exists()

@@ -30,6 +30,7 @@ from pipeline.core.radar_mcap import (
     read_radar_mcap,
     write_pointcloud2_mcap,
 )
+from pipeline.core.recordings import write_recording_stages
 
 LAYOUTS = json.loads((FIXTURES / "realdata/radar_layouts.json").read_text())
 # radar_layouts.json key -> preset (the official TI layout has none: it is refused).
@@ -323,7 +324,7 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
     ).stdout.split("\0")
     for f in files:
         if f and f.startswith(
-            ("pipeline/", "dvc.yaml", "raw/dvc.yaml", "params.yaml", "pyproject")
+            ("pipeline/", "dvc.yaml", "raw/dvc.yaml", "params.yaml", "pyproject", "recordings/")
         ):
             (repo / f).parent.mkdir(parents=True, exist_ok=True)
             (repo / f).write_bytes((REPO / f).read_bytes())
@@ -332,12 +333,13 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
     params["data"]["campaign"] = "camp"
     params["data"]["recordings"] = ["rec"]  # what `python -m pipeline.recordings --write` sets
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    write_recording_stages(repo, ["rec"])  # and recordings/rec/dvc.yaml (the paper's go)
     env = _env()
     env["PYTHONPATH"] = str(repo)
     for cmd in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
         subprocess.run(cmd, cwd=repo, check=True, env=env, capture_output=True)
     proc = subprocess.run(
-        [sys.executable, "-m", "dvc", "repro", "ingest_report"],  # ingest@rec, then the report
+        [sys.executable, "-m", "dvc", "repro", "ingest_report"],  # rec's ingest, then the report
         cwd=repo,
         env=env,
         capture_output=True,

@@ -4,6 +4,7 @@ assembled from per-recording counts (the same dicts as from the whole campaign's
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,10 +14,17 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.core import label_report
+from pipeline.core import label_report, paths
 from pipeline.core.checks import check_against_campaign
 from pipeline.core.params import ParamsError
-from pipeline.core.recordings import FIX_COMMAND, check_recordings, set_recordings_text
+from pipeline.core.recordings import (
+    FIX_COMMAND,
+    check_recording_stages,
+    check_recordings,
+    recording_dvcyaml_text,
+    set_recordings_text,
+    write_recording_stages,
+)
 from pipeline.core.schema import LABEL_SOURCES, NUM_CLASSES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,18 +101,73 @@ def test_the_list_is_rewritten_in_place_leaving_every_other_line(text):
     assert set_recordings_text(out, ["a", "b"]) == out
 
 
-def test_the_command_writes_the_campaigns_list(tmp_path):
+def _repo_with_template(tmp_path: Path) -> Path:
+    """A folder holding the per-recording template, as the repository does."""
+    (tmp_path / "recordings").mkdir()
+    shutil.copy2(ROOT / paths.RECORDING_STAGES_TEMPLATE, tmp_path / "recordings")
+    return tmp_path
+
+
+def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_path):
+    root = _repo_with_template(tmp_path)
     c = _campaign(tmp_path, ["rec_b", "rec_a"])
     params = tmp_path / "params.yaml"
     params.write_text(f"data:\n  campaign: {c}\n  recordings: []\n")
     env = {"PYTHONPATH": str(ROOT), "PATH": str(Path(sys.executable).parent)}
     cmd = [sys.executable, "-m", "pipeline.recordings", "--params", str(params)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+
+    def go(*extra):
+        return subprocess.run([*cmd, *extra], capture_output=True, text=True, env=env, cwd=root)
+
+    proc = go()
     assert proc.returncode == 1 and "+ rec_a" in proc.stdout
-    proc = subprocess.run([*cmd, "--write"], capture_output=True, text=True, env=env)
+    proc = go("--write")
     assert proc.returncode == 0, proc.stderr
     assert params.read_text() == f"data:\n  campaign: {c}\n  recordings:\n  - rec_a\n  - rec_b\n"
-    assert subprocess.run(cmd, capture_output=True, env=env).returncode == 0
+    assert "wrote recordings/<rec>/dvc.yaml for ['rec_a', 'rec_b']" in proc.stdout
+    assert go().returncode == 0
+    # A recording taken away: its folder goes; a template edit: every file is out of date.
+    (c / "radar/rec_b.mcap").unlink()
+    (root / "recordings/rec_b/dvc.lock").write_text("schema: '2.0'\n")
+    assert go().returncode == 1
+    assert go("--write").returncode == 0
+    assert sorted(p.name for p in (root / "recordings").iterdir()) == [
+        "rec_a",
+        "stages.template.yaml",
+    ]
+    tmpl = root / paths.RECORDING_STAGES_TEMPLATE
+    tmpl.write_text(
+        tmpl.read_text().replace("--recording ${recording}", "--recording=${recording}")
+    )
+    proc = go()
+    assert proc.returncode == 1 and "out of date recordings/<rec>/dvc.yaml for ['rec_a']" in (
+        proc.stdout
+    )
+    with pytest.raises(ParamsError, match=r"stale: \['rec_a'\].*pipeline.recordings --write"):
+        check_recording_stages(root, ["rec_a"])
+    go("--write")
+    assert "--recording=${recording}" in (root / "recordings/rec_a/dvc.yaml").read_text()
+    check_recording_stages(root, ["rec_a"])
+
+
+def test_each_recordings_dvc_yaml_is_the_template_with_its_name(tmp_path):
+    template = (ROOT / paths.RECORDING_STAGES_TEMPLATE).read_text()
+    for name in ("rec01_m300_zigzag", "0001", "true"):
+        text = recording_dvcyaml_text(template, name)
+        doc = yaml.safe_load(text)
+        assert doc["vars"] == ["../../params.yaml", {"recording": name}]  # a string, always
+        assert doc["stages"] == yaml.safe_load(template)["stages"]
+        assert text.startswith("# Written by `python -m pipeline.recordings --write`")
+
+
+def test_check_inputs_refuses_per_recording_files_out_of_step(tmp_path):
+    root = _repo_with_template(tmp_path)
+    with pytest.raises(ParamsError, match=r"missing: \['rec_a'\]"):
+        check_recording_stages(root, ["rec_a"])
+    write_recording_stages(root, ["rec_a", "rec_b"])
+    with pytest.raises(ParamsError, match=r"extra: \['rec_b'\]"):
+        check_recording_stages(root, ["rec_a"])
+    check_recording_stages(tmp_path / "elsewhere", ["rec_a"])  # no template: not the DAG's root
 
 
 def _frame(n: int, seed: int, recs=("r1", "r2", "r3")) -> pl.DataFrame:

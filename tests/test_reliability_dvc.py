@@ -9,42 +9,21 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import REPRO_TIMEOUT_S, SRC, TINY_PARAMS, dvc, init_repo, run, source_files
+from _e2e import dvc, e2e_repo
 
 pytestmark = pytest.mark.slow
 
 
-# The tiny profile with the shortest training: what matters here is that every output exists.
-QUICK_PARAMS = {
-    **TINY_PARAMS,
-    ("train", "max_epochs"): 1,
-    ("train", "patience"): 1,
-    ("baselines", "random_forest", "n_estimators"): 3,
-    ("baselines", "xgboost", "n_estimators"): 3,
-}
-
-
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> Path:
-    """A git copy of the repository with every output built (`dvc repro`, committed).
+    """A git copy of the repository with every output built and committed: the tiny
+    end-to-end repository (tests/_e2e.py, built once per session; tests copy it).
 
-    RADAR_RELIABILITY_REPO=<a repo this fixture built before> reuses it (tests copy it)."""
+    RADAR_RELIABILITY_REPO=<such a repository> uses that one instead."""
     import os
 
     reuse = os.environ.get("RADAR_RELIABILITY_REPO")
-    if reuse:
-        return Path(reuse)
-    root = tmp_path_factory.mktemp("reliability") / "repo"
-    root.mkdir()
-    for f in source_files():
-        dst = root / f
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(SRC / f, dst)
-    init_repo(root, QUICK_PARAMS)
-    dvc("repro", cwd=root, timeout=REPRO_TIMEOUT_S)
-    run(["git", "add", "-A"], root)
-    run(["git", "commit", "-q", "-m", "dvc repro"], root)
-    return root
+    return Path(reuse) if reuse else e2e_repo(tmp_path_factory).root
 
 
 @pytest.fixture()

@@ -91,11 +91,11 @@ def run_guarded(name: str, fn: Callable[[], int | None], debug: bool) -> int:
 
 
 def add_part_arguments(ap: argparse.ArgumentParser, extra: tuple[str, str] | None = None) -> None:
-    """The flags of a stage that dvc.yaml runs per recording (`foreach`) and then once for
+    """The flags of a stage that runs per recording (recordings/<rec>/dvc.yaml) and then once for
     the campaign-wide report: `--recording NAME` or `--report` (or `extra`: a campaign-wide
     first part, `--logs` for ingest, `--offsets` for sync)."""
     g = ap.add_mutually_exclusive_group()
-    g.add_argument("--recording", metavar="NAME", help="this recording's share only (NAME@)")
+    g.add_argument("--recording", metavar="NAME", help="this recording's share only")
     g.add_argument(
         "--report", action="store_true", help="the campaign-wide report from every recording's"
     )

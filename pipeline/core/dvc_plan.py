@@ -11,10 +11,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from pipeline.core import paths
+
+PER_RECORDING = f"{paths.RECORDINGS_DIR}/"  # recordings/<rec>/dvc.yaml:<stage>
+
 
 @dataclass(frozen=True)
 class PlannedStage:
-    address: str  # "ingest", "sync@rec01", "raw/dvc.yaml:simulate"
+    address: str  # "split", "recordings/rec01/dvc.yaml:sync", "raw/dvc.yaml:simulate"
     cmd: str
     wdir: str
 
@@ -26,7 +30,8 @@ def _stage_cmd(stage) -> str:
 
 def in_scope(repo, targets: list[str] | None) -> set[str]:
     """Addresses of the targets and everything upstream of them. No targets: every
-    per-recording stage (a foreach item, `name@item`) and what it depends on."""
+    per-recording stage (recordings/<rec>/dvc.yaml; a foreach item `name@item` too) and what
+    it depends on."""
     import networkx as nx
 
     graph = repo.index.graph
@@ -44,7 +49,7 @@ def in_scope(repo, targets: list[str] | None) -> set[str]:
             )
         roots = [s for a, s in by_address.items() if a in targets or _group(a) in targets]
     else:
-        roots = [s for a, s in by_address.items() if "@" in a]
+        roots = [s for a, s in by_address.items() if "@" in a or a.startswith(PER_RECORDING)]
     scope = set()
     for s in roots:
         scope.add(s.addressing)
@@ -53,6 +58,7 @@ def in_scope(repo, targets: list[str] | None) -> set[str]:
 
 
 def _group(address: str) -> str:
+    """The stage's name without its recording or foreach item: `sync` for every recording's."""
     return address.split(":")[-1].split("@")[0]
 
 

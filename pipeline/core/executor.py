@@ -1,7 +1,7 @@
 """Run independent jobs (per-recording stage commands) on local processes or a Ray cluster.
 
 `dvc repro` runs stages one after another; a campaign of a hundred recordings has a hundred
-independent `ingest_radar@<rec>` jobs that could run side by side. `run_jobs` runs shell
+independent per-recording `ingest` jobs that could run side by side. `run_jobs` runs shell
 commands in parallel: `local` (default) on this machine's cores, `ray` on a Ray cluster
 (`pip install -e '.[cluster]'`; `ray.init(address)` joins a running cluster, no address starts
 a local one). Ray workers must see the same repository path (a shared file system), since
@@ -25,7 +25,7 @@ THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "POLARS_MAX_THREADS", "RAYO
 
 @dataclass(frozen=True)
 class Job:
-    name: str  # e.g. the DVC stage address, "ingest_radar@rec01"
+    name: str  # e.g. the DVC stage address, "recordings/rec01/dvc.yaml:ingest"
     cmd: str  # a shell command line
     cwd: str
 

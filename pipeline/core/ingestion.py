@@ -336,7 +336,7 @@ def run_ingest_logs(campaign_dir: Path, out_root: Path, recordings: list[str]) -
 
 
 def ingest_one(campaign_dir: Path, out_root: Path, recording: str, max_stamp_skew_s: float) -> dict:
-    """Stage ingest@<recording>: its points file and its stats (with the file's manifest
+    """A recording's ingest stage: its points file and its stats (with the file's manifest
     entry, for ingest_report)."""
     campaign_dir = Path(campaign_dir)
     campaign = load_campaign(campaign_dir)

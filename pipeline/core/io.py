@@ -92,7 +92,7 @@ MANIFEST_VERSION = 1
 # The stage that writes each folder output (path relative to the output root): named in the
 # message when a reader finds the folder incomplete. tests/test_io_atomic.py checks it
 # against dvc.yaml.
-# A folder of per-recording files (dvc.yaml's foreach stages) is complete once its *_report
+# A folder of per-recording files (recordings/<rec>/dvc.yaml's stages) is complete once its *_report
 # stage wrote the manifest: that stage is named.
 OUTPUT_STAGES: dict[str, str] = {
     paths.INGEST_POINTS: "ingest_report",
@@ -222,7 +222,9 @@ def read_stats(out_root: Path, template: str, recordings: list[str], stage: str)
     for rec in sorted(recordings):
         f = out_root / paths.per_recording(template, rec)
         if not f.is_file():
-            raise FileNotFoundError(f"{f}: missing; rerun `dvc repro {stage}@{rec}`")
+            raise FileNotFoundError(
+                f"{f}: missing; rerun `dvc repro {paths.recording_stage(stage, rec)}`"
+            )
         out[rec] = json.loads(f.read_text())
     return out
 

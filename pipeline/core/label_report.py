@@ -55,7 +55,7 @@ def dataset_summary(df: pl.DataFrame) -> dict:
 
 
 def dataset_counts(df: pl.DataFrame) -> dict:
-    """What dataset_summary needs, as additive counts (merge_labels@<recording> writes one
+    """What dataset_summary needs, as additive counts (each recording's merge_labels writes one
     per recording, merge_labels_report sums them: ``add_counts``)."""
     per_rec = df.group_by("recording", "label").len()
     recs = {}

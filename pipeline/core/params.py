@@ -39,10 +39,10 @@ def _min_le_max(lo_name: str, lo, hi_name: str, hi) -> None:
 
 class DataParams(_Section):
     campaign: str = "raw/simulated"
-    # The campaign's recordings (radar/<name>.mcap stems), sorted: dvc.yaml's per-recording
-    # stages iterate over this list (`foreach`), so it must be known when DVC parses dvc.yaml,
-    # before the campaign exists. check_inputs refuses a list that disagrees with radar/;
-    # `python -m pipeline.recordings --write` rewrites it from the campaign.
+    # The campaign's recordings (radar/<name>.mcap stems), sorted: each has its stages in
+    # recordings/<name>/dvc.yaml, which DVC must find when it builds the DAG, before the
+    # campaign exists. check_inputs refuses a list that disagrees with radar/ (or with those
+    # files); `python -m pipeline.recordings --write` rewrites both from the campaign.
     recordings: list[str] = Field(default_factory=list)
 
 

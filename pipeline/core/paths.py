@@ -12,8 +12,13 @@ from pathlib import Path
 # checks (every stage depends on CHECK_INPUTS, which depends on CHECK_PARAMS)
 CHECK_PARAMS = "reports/checks/params.json"
 CHECK_INPUTS = "reports/checks/inputs.json"
-# Per-recording outputs (dvc.yaml's foreach stages write one file each; `{recording}` is
-# dvc.yaml's `${item}`): the folders above them hold one file per recording plus the
+# The per-recording stages: one dvc.yaml per recording (its own small dvc.lock), each written
+# from the template by `python -m pipeline.recordings --write` (core/recordings.py).
+RECORDINGS_DIR = "recordings"
+RECORDING_STAGES_TEMPLATE = "recordings/stages.template.yaml"
+RECORDING_DVCYAML = "recordings/{recording}/dvc.yaml"
+# Per-recording outputs (each recording's stages write one file each; `{recording}` is the
+# template's `${recording}`): the folders above them hold one file per recording plus the
 # _manifest.json that the campaign-wide *_report stage writes once every recording is in.
 # ingest
 INGEST_POINTS = "processed/ingest/points"
@@ -135,6 +140,11 @@ def generalise_campaign(seed: int | str) -> str:
 def generalise_root(seed: int | str) -> str:
     """processed/generalise/seed<N>: the --out-root of seed N's labelling chain."""
     return f"{GENERALISE_DIR}/seed{seed}"
+
+
+def recording_stage(stage: str, recording: str) -> str:
+    """The DVC address of one recording's stage, as `dvc repro` and `dvc status` name it."""
+    return f"{RECORDING_DVCYAML.format(recording=recording)}:{stage}"
 
 
 def per_recording(template: str, recording: str) -> str:

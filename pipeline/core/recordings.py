@@ -1,20 +1,25 @@
-"""The campaign's recordings, as params.yaml lists them (`data.recordings`) for dvc.yaml.
+"""The campaign's recordings, as params.yaml lists them (`data.recordings`), and the
+per-recording dvc.yaml files written from that list.
 
-dvc.yaml's per-recording stages (`ingest@<rec>`, `sync@<rec>`, ...; DESIGN.md) iterate over
-`data.recordings` with `foreach`: DVC needs the list when it parses dvc.yaml, before the
-campaign exists on a fresh clone (raw/dvc.yaml's `simulate` writes it). check_inputs compares
-the list with the campaign's radar/ folder (`check_recordings`); `python -m pipeline.recordings
---write` rewrites the list from the campaign, leaving every other byte of params.yaml alone
-(`set_recordings_text`).
+Each recording's stages (ingest, sync, label_gps, label_region, merge_labels; DESIGN.md) live
+in recordings/<recording>/dvc.yaml, written from recordings/stages.template.yaml
+(`write_recording_stages`): DVC needs them when it builds the DAG, before the campaign exists
+on a fresh clone (raw/dvc.yaml's `simulate` writes it), so the list is params.yaml's.
+check_inputs compares the list with the campaign's radar/ folder (`check_recordings`) and the
+files with the list and the template (`check_recording_stages`); `python -m
+pipeline.recordings --write` rewrites the list from the campaign, leaving every other byte of
+params.yaml alone (`set_recordings_text`), then the files.
 """
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
 import yaml
 
+from pipeline.core import paths
 from pipeline.core.params import ParamsError
 
 FIX_COMMAND = "python -m pipeline.recordings --write"
@@ -117,3 +122,99 @@ def set_recordings_text(text: str, names: list[str]) -> str:
             "params.yaml: could not rewrite `data.recordings` in place; edit it by hand"
         )
     return result
+
+
+# --------------------------------------------------------------------------------------
+# recordings/<recording>/dvc.yaml: each recording's stages, written from the template
+# --------------------------------------------------------------------------------------
+
+GENERATED_HEADER = (
+    "# Written by `python -m pipeline.recordings --write` from {template}:\n"
+    "# edit that file and rerun the command, not this one.\n"
+)
+
+
+def recording_dvcyaml_text(template_text: str, name: str) -> str:
+    """recordings/<name>/dvc.yaml: the template's stages with `recording` set to ``name``.
+
+    The template's own comment header is dropped; the stages run in the repository root
+    (their `wdir: ../..`) and read the root params.yaml for ${data.campaign}."""
+    start = template_text.find("\nstages:\n")
+    if start < 0:
+        raise ParamsError(f"{paths.RECORDING_STAGES_TEMPLATE}: no top-level `stages:` block")
+    header = GENERATED_HEADER.format(template=paths.RECORDING_STAGES_TEMPLATE)
+    # json quoting: a name such as 0001 or true must stay a string for DVC's templating
+    return (
+        f"{header}vars:\n  - ../../params.yaml\n  - recording: {json.dumps(name)}\n"
+        + (template_text[start + 1 :])
+    )
+
+
+def _template(root: Path) -> str:
+    path = root / paths.RECORDING_STAGES_TEMPLATE
+    if not path.is_file():
+        raise ParamsError(f"{path}: missing (run this in the repository that holds dvc.yaml)")
+    return path.read_text()
+
+
+def _stage_dirs(root: Path) -> dict[str, Path]:
+    """recordings/<name>/ folders under ``root`` that hold a dvc.yaml."""
+    base = root / paths.RECORDINGS_DIR
+    if not base.is_dir():
+        return {}
+    return {d.name: d for d in sorted(base.iterdir()) if (d / "dvc.yaml").is_file()}
+
+
+def recording_stages_diff(root: str | Path, names: list[str]) -> dict[str, list[str]]:
+    """What recordings/ under ``root`` lacks for ``names``: missing, stale (not what the
+    template gives) and extra (a recording no longer listed) dvc.yaml files."""
+    root = Path(root)
+    template = _template(root)
+    have = _stage_dirs(root)
+    missing = [n for n in names if n not in have]
+    stale = [
+        n
+        for n in names
+        if n in have and (have[n] / "dvc.yaml").read_text() != recording_dvcyaml_text(template, n)
+    ]
+    extra = sorted(set(have) - set(names))
+    return {"missing": missing, "stale": stale, "extra": extra}
+
+
+def write_recording_stages(root: str | Path, names: list[str]) -> dict[str, list[str]]:
+    """Bring recordings/ under ``root`` in step with ``names``: write each missing or stale
+    dvc.yaml, and remove the dvc.yaml and dvc.lock of a recording no longer listed (its
+    folder too when nothing else is left in it). Returns what changed, as recording_stages_diff.
+    """
+    root = Path(root)
+    check_names(list(names), "params.yaml: `data.recordings`")
+    template = _template(root)
+    diff = recording_stages_diff(root, names)
+    for n in diff["missing"] + diff["stale"]:
+        out = root / paths.RECORDING_DVCYAML.format(recording=n)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(recording_dvcyaml_text(template, n))
+    for n in diff["extra"]:
+        d = root / paths.RECORDINGS_DIR / n
+        for f in ("dvc.yaml", "dvc.lock"):
+            (d / f).unlink(missing_ok=True)
+        if not any(d.iterdir()):
+            d.rmdir()
+    return diff
+
+
+def check_recording_stages(root: str | Path, names: list[str]) -> None:
+    """Refuse recordings/ out of step with ``names`` (checked where the DAG is: a root that
+    holds the template; a stage run with another --out-root has none)."""
+    root = Path(root)
+    if not (root / paths.RECORDING_STAGES_TEMPLATE).is_file():
+        return
+    diff = recording_stages_diff(root, names)
+    parts = [f"{k}: {v}" for k, v in diff.items() if v]
+    if parts:
+        raise ParamsError(
+            f"{root / paths.RECORDINGS_DIR}: the per-recording dvc.yaml files are out of step "
+            f"with `data.recordings` and {paths.RECORDING_STAGES_TEMPLATE} ("
+            + "; ".join(parts)
+            + f"). Run `{FIX_COMMAND}`"
+        )

@@ -355,7 +355,7 @@ def synchronise(
 
     Calls emit(recording, table) once per recording, in name order, with its sync table;
     returns the report. ``offsets`` (the report's ``offsets``, from a campaign-wide
-    `sync_offsets` run) replaces the estimation: dvc.yaml's sync@<recording> syncs one
+    `sync_offsets` run) replaces the estimation: each recording's sync stage syncs one
     recording with the offsets estimated over the whole campaign, on `pose_slice` tracks
     whose ``t_ref_ns`` (the whole host track's first instant) is given.
     """
