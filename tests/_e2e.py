@@ -20,11 +20,12 @@ SRC = Path(__file__).resolve().parents[1]
 ARTIFACTS = SRC / ".ci-artifacts"
 
 # The tiny profile and a short training: the point is the plumbing, but enough steps
-# (~200 samples = 7 steps an epoch) that the CI log shows a PointNet that learnt something.
-# split keeps its defaults: it shortens its blocks itself when a campaign is this short.
+# (~200 samples = 7 steps an epoch, 12 epochs) that the CI log shows a PointNet that learnt
+# something. split keeps its defaults: it shortens its blocks itself when a campaign is this
+# short. One unseen campaign (the protocol's pooling over seeds is tests/test_generalise.py's).
 TINY_PARAMS = {
     ("simulate", "profile"): "tiny",
-    ("train", "max_epochs"): 20,
+    ("train", "max_epochs"): 12,
     ("train", "patience"): 5,
     ("baselines", "random_forest", "n_estimators"): 20,
     ("baselines", "random_forest", "max_train_points"): 20000,
@@ -32,6 +33,7 @@ TINY_PARAMS = {
     ("baselines", "xgboost", "max_train_points"): 20000,
     # the unseen campaigns (generalise_*) at the tiny profile's full length: every class
     ("generalise", "duration_scale"): 1.0,
+    ("generalise", "seeds"): [1],
 }
 REPRO_TIMEOUT_S = 1200
 
@@ -159,13 +161,55 @@ def lock_stages(root: Path) -> dict[str, dict]:
 
 
 def e2e_repo(tmp_path_factory) -> E2ERepo:
-    """Build once per session; a failed build fails every test that needs it, once each."""
+    """Build once per session; a failed build fails every test that needs it, once each.
+
+    Under pytest-xdist (pyproject's addopts) each worker is its own process: the first to get
+    here builds under a lock in the folder the workers share, the others wait for it and use
+    the same repository. Tests read it (or `git clone` it); a test that runs dvc in it works
+    on a `private_copy`, except tests/test_e2e.py's, which share one worker (xdist_group)."""
     if "repo" not in _CACHE:
         try:
-            _CACHE["repo"] = build(tmp_path_factory.mktemp("e2e"))
+            _CACHE["repo"] = _shared_build(tmp_path_factory)
         except BaseException as exc:  # noqa: BLE001 - re-raised for each dependent test
             _CACHE["repo"] = exc
     got = _CACHE["repo"]
     if isinstance(got, BaseException):
         raise got
     return got
+
+
+def _shared_build(tmp_path_factory) -> E2ERepo:
+    import fcntl
+    import json
+
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    done, failed = shared / "e2e.json", shared / "e2e.failed"
+    with open(shared / "e2e.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if failed.exists():
+            raise AssertionError(
+                f"the tiny end-to-end build failed (another worker):\n{failed.read_text()[-4000:]}"
+            )
+        if not done.exists():
+            try:
+                built = build(shared / "e2e")
+            except BaseException as exc:
+                failed.write_text(f"{type(exc).__name__}: {exc}")
+                raise
+            (shared / "e2e.log").write_text(built.repro_log)
+            done.write_text(json.dumps({"root": str(built.root), "repro_s": built.repro_s}))
+            return built
+    info = json.loads(done.read_text())
+    return E2ERepo(Path(info["root"]), info["repro_s"], (shared / "e2e.log").read_text())
+
+
+def private_copy(src: Path, dst: Path) -> Path:
+    """A copy of the repository at `src` (git, DVC cache, every output) that a test may run
+    dvc in and break; DVC's runtime folder (.dvc/tmp: locks, state database) stays behind."""
+
+    def skip(folder: str, names: list[str]) -> list[str]:
+        return ["tmp"] if Path(folder).name == ".dvc" else []
+
+    shutil.copytree(src, dst, symlinks=True, ignore=skip)
+    return dst

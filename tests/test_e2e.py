@@ -12,7 +12,8 @@ import pytest
 import yaml
 from _e2e import ARTIFACTS, dvc, e2e_repo, lock_stages, run
 
-pytestmark = pytest.mark.slow
+# One worker runs them all (pytest-xdist): several run dvc in the shared repository.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("e2e_root")]
 
 MODELS = ("pointnet", "random_forest", "xgboost")
 CLASSES = ("ground", "m300", "airplane", "mini", "infrastructure")

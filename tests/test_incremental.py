@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, run
+from _e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, private_copy, run
 
 pytestmark = pytest.mark.slow
 
@@ -70,8 +70,7 @@ def _timed(root: Path, *args: str) -> tuple[str, float, float]:
 
 @pytest.fixture(scope="module")
 def grown(tmp_path_factory):
-    root = tmp_path_factory.mktemp("incremental") / "repo"
-    shutil.copytree(e2e_repo(tmp_path_factory).root, root, symlinks=True)
+    root = private_copy(e2e_repo(tmp_path_factory).root, tmp_path_factory.mktemp("inc") / "repo")
     # The campaign as a real one: a dvc-added folder, no simulate stage.
     raw = yaml.safe_load((root / "raw/dvc.yaml").read_text())
     del raw["stages"]["simulate"]

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import dvc, e2e_repo
+from _e2e import dvc, e2e_repo, private_copy
 
 pytestmark = pytest.mark.slow
 
@@ -29,9 +29,7 @@ def built(tmp_path_factory) -> Path:
 @pytest.fixture()
 def repo(built, tmp_path) -> Path:
     """A private copy (git, DVC cache and every output) that a test may break."""
-    dst = tmp_path / "repo"
-    shutil.copytree(built, dst, symlinks=True)
-    return dst
+    return private_copy(built, tmp_path / "repo")
 
 
 def _digest(folder: Path) -> dict[str, str]:

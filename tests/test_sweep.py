@@ -7,7 +7,7 @@ import time
 
 import polars as pl
 import pytest
-from _e2e import dvc, e2e_repo
+from _e2e import E2ERepo, dvc, e2e_repo, private_copy
 
 from pipeline import sweep_report as S
 
@@ -88,7 +88,10 @@ def test_main_fails_clearly_without_finished_experiments(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory):
-    return e2e_repo(tmp_path_factory)
+    """A private copy of the tiny end-to-end repository: the experiments' refs and queue
+    stay in it."""
+    src = e2e_repo(tmp_path_factory)
+    return E2ERepo(private_copy(src.root, tmp_path_factory.mktemp("sweep") / "repo"), 0, "")
 
 
 @pytest.mark.slow

@@ -66,8 +66,10 @@ def ready_stages(repo, scope: set[str]) -> tuple[list[PlannedStage], set[str]]:
     """(the stale stages in scope with nothing stale upstream, every stale stage in scope)."""
     import networkx as nx
 
-    stale = set(repo.status()) & scope
     graph = repo.index.graph
+    # Only the stages in scope (what `dvc status` does for each): a backfill of the data
+    # stages never hashes the training stages' inputs, round after round.
+    stale = {s.addressing for s in graph.nodes if s.addressing in scope and s.status(True)}
     ready = []
     for s in graph.nodes:
         if s.addressing not in stale:
