@@ -42,6 +42,30 @@ def test_random_forest_round_trips_through_skops(tmp_path):
     assert proba.shape == (2, 8, 5) and np.allclose(proba.sum(-1), 1.0)
 
 
+def test_the_same_forest_gives_the_same_skops_bytes(tmp_path):
+    """skops names files and tags objects by id(): two fits of the same forest, both alive
+    (so their ids differ), dump to different bytes; saved, they are byte-identical."""
+    import skops.io as sio
+
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((300, 5)).astype(np.float32)
+    y = rng.integers(0, 5, 300)
+    forests = [fit_random_forest(x, y, RandomForestParams(n_estimators=4)) for _ in range(2)]
+    raw = [tmp_path / f"raw{i}.skops" for i in range(2)]
+    for rf, path in zip(forests, raw):
+        sio.dump(rf, path)
+    assert raw[0].read_bytes() != raw[1].read_bytes()
+    meta = baseline_meta("random_forest", window_meta(8), {}, {})
+    dirs = [tmp_path / f"rf{i}" for i in range(2)]
+    for rf, d in zip(forests, dirs):
+        save_baseline("random_forest", rf, meta, d)
+    assert (dirs[0] / "model.skops").read_bytes() == (dirs[1] / "model.skops").read_bytes()
+    windows = rng.standard_normal((3, 8, 5)).astype(np.float32)
+    got = load_model(dirs[0]).predict_proba(windows)
+    want = forests[0].predict_proba(windows.reshape(-1, 5)).reshape(3, 8, -1)
+    assert np.array_equal(got, want)
+
+
 def test_pickle_payload_in_a_random_forest_file_is_refused_and_not_run(tmp_path):
     d = _rf_dir(tmp_path)
     marker = tmp_path / "ran"

@@ -12,6 +12,8 @@ else wrote runs none of their code: no pickle anywhere.
 from __future__ import annotations
 
 import json
+import re
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.core.features import resolve_features
-from pipeline.core.io import output_dir, write_json
+from pipeline.core.io import atomic_file, output_dir, write_json
 from pipeline.core.params import TrainParams, train_params_dump
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.samples import WindowMeta
@@ -112,6 +114,45 @@ def load_random_forest(path: Path):
     return sio.load(path, trusted=RANDOM_FOREST_TYPES)
 
 
+# skops names each array file, and tags each object (`__id__`), with the object's id() (a
+# memory address), and stamps the zip with the time: the same forest gave other bytes on
+# every run, so a fresh clone's `dvc repro` changed dvc.lock and the reports that hash it.
+_SKOPS_ID = re.compile(rb'"__id__": (\d+)|"(\d+)\.npy"')
+
+
+def canonical_skops(path: str | Path) -> None:
+    """Rewrite a skops file so the same model gives the same bytes: the ids renumbered in the
+    order schema.json first names them (equal ids stay equal: skops' sharing is kept), the
+    files in that order, fixed timestamps. The loader finds every file through schema.json."""
+    path = Path(path)
+    with zipfile.ZipFile(path) as src:
+        schema = src.read("schema.json")
+        order: dict[bytes, int] = {}
+        for m in _SKOPS_ID.finditer(schema):
+            order.setdefault(m.group(1) or m.group(2), len(order))
+
+        def renumber(m: re.Match) -> bytes:
+            if m.group(1) is not None:
+                return b'"__id__": %d' % order[m.group(1)]
+            return b'"%d.npy"' % order[m.group(2)]
+
+        files = {n for n in src.namelist() if n != "schema.json"}
+        named = {f"{k.decode()}.npy" for k in order} & files
+        if named != files:
+            raise ModelDirError(
+                f"{path}: skops files {sorted(files - named)[:3]} not in schema.json"
+            )
+        arrays = sorted(files, key=lambda n: order[n[:-4].encode()])
+        with atomic_file(path) as tmp, zipfile.ZipFile(tmp, "w", allowZip64=True) as dst:
+            for old in ["schema.json", *arrays]:
+                new = old if old == "schema.json" else f"{order[old[:-4].encode()]}.npy"
+                info = zipfile.ZipInfo(new, date_time=(1980, 1, 1, 0, 0, 0))
+                info.external_attr = 0o644 << 16
+                info.compress_type = src.getinfo(old).compress_type
+                data = _SKOPS_ID.sub(renumber, schema) if old == "schema.json" else src.read(old)
+                dst.writestr(info, data)
+
+
 def save_baseline(name: str, model, meta: dict, out_dir: str | Path) -> None:
     """Write models/<baseline>: the weights (skops or UBJSON: no pickle) and meta.json."""
     if name not in BASELINES:
@@ -122,6 +163,7 @@ def save_baseline(name: str, model, meta: dict, out_dir: str | Path) -> None:
             import skops.io as sio
 
             sio.dump(model, weights)
+            canonical_skops(weights)
         else:
             model.save_model(weights)
         write_json(meta, out / "meta.json")
