@@ -69,7 +69,8 @@ def ready_stages(repo, scope: set[str]) -> tuple[list[PlannedStage], set[str]]:
     graph = repo.index.graph
     # Only the stages in scope (what `dvc status` does for each): a backfill of the data
     # stages never hashes the training stages' inputs, round after round.
-    stale = {s.addressing for s in graph.nodes if s.addressing in scope and s.status(True)}
+    with repo.lock:  # as `repo.status()` takes it: a stage's status reads under the lock
+        stale = {s.addressing for s in graph.nodes if s.addressing in scope and s.status(True)}
     ready = []
     for s in graph.nodes:
         if s.addressing not in stale:
