@@ -20,6 +20,7 @@ from pathlib import Path
 import yaml
 
 from pipeline.core import paths
+from pipeline.core.io import write_text
 from pipeline.core.params import ParamsError
 
 FIX_COMMAND = "python -m pipeline.recordings --write"
@@ -146,7 +147,7 @@ def recording_dvcyaml_text(template_text: str, name: str) -> str:
     # json quoting: a name such as 0001 or true must stay a string for DVC's templating
     return (
         f"{header}vars:\n  - ../../params.yaml\n  - recording: {json.dumps(name)}\n"
-        + (template_text[start + 1 :])
+        + template_text[start + 1 :]
     )
 
 
@@ -193,7 +194,7 @@ def write_recording_stages(root: str | Path, names: list[str]) -> dict[str, list
     for n in diff["missing"] + diff["stale"]:
         out = root / paths.RECORDING_DVCYAML.format(recording=n)
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(recording_dvcyaml_text(template, n))
+        write_text(recording_dvcyaml_text(template, n), out)
     for n in diff["extra"]:
         d = root / paths.RECORDINGS_DIR / n
         for f in ("dvc.yaml", "dvc.lock"):
