@@ -738,12 +738,14 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - pipeline/core/windows.py
       - pipeline/generalise.py
       - reports/checks/inputs.json
       - models/pointnet
       - models/random_forest
       - models/xgboost
       - processed/windows/meta.json
+      - processed/windows/extra_meta.json
       - processed/generalise
     params:
       - generalise

@@ -6,7 +6,10 @@ raw/generalise/seed<N> and the labelling chain labelled under processed/generali
 models' windows and every one of its returns is scored exactly once (all_returns packing,
 as val_all), with the window parameters and the feature scale of
 processed/windows/meta.json (= every model's meta.json, checked): nothing is refitted on the
-unseen data. Per model: per seed and pooled (one confusion matrix summed over the seeds).
+unseen data. A model trained on more than the paper's inputs (`train.features`) gets the
+extras computed from the unseen campaign's own synchronised flight log
+(processed/generalise/seed<N>/processed/sync/points), scaled by extra_meta.json.
+Per model: per seed and pooled (one confusion matrix summed over the seeds).
 
 Outputs (reports/generalisation/): report.md, metrics.json (per model pooled and per seed,
 with the confusion matrices, the counts and each model's content hash), per_class.csv,
@@ -20,22 +23,26 @@ import json
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.features import load_extra_meta
 from pipeline.core.figures.evaluation import plot_confusion
 from pipeline.core.generalisation import (
     POOLED,
     campaign_key,
     metrics_dict,
+    needs_extras,
     per_class_table,
     pooled_cm,
     report_markdown,
     result_for_figure,
     score_campaign,
+    unseen_extras,
 )
 from pipeline.core.io import check_complete, output_dir, output_file, write_json, write_text
 from pipeline.core.model_io import load_model
 from pipeline.core.points import read_labeled_points
 from pipeline.core.registry import EVALUATED_MODELS
 from pipeline.core.samples import load_window_meta
+from pipeline.core.windows import join_pose, read_sync_pose
 
 
 def run(ctx: StageContext) -> None:
@@ -47,11 +54,21 @@ def run(ctx: StageContext) -> None:
         d = ctx.path(paths.model_dir(name))
         hashes[name] = check_complete(d)["content_sha256"]  # names train / train_baselines
         models[name] = load_model(d)
+    # models on more than the paper's inputs: the campaign's extras from its own flight log,
+    # scaled by the training scale (processed/windows/extra_meta.json)
+    extra_meta = None
+    beyond = {n: f for n, f in needs_extras(models).items() if f}
+    if beyond:
+        em_path = ctx.path(paths.WINDOWS_EXTRA_META)
+        extra_meta = load_extra_meta(em_path)
+        if extra_meta is None:
+            raise FileNotFoundError(f"{em_path}: missing; models {beyond} need it (rerun window)")
     campaigns = []
     for seed in g.seeds:
         root = ctx.path(paths.generalise_root(seed))
         lp = root / paths.LABELED_POINTS
-        cols = list(dict.fromkeys(["label", "doppler", *meta.features]))
+        keys = ["point"] if extra_meta else []
+        cols = list(dict.fromkeys(["label", "doppler", *keys, *meta.features]))
         points = read_labeled_points(lp, cols)
         ingest_report = root / paths.INGEST_REPORT
         ingested = json.loads(ingest_report.read_text())["totals"]["points"]
@@ -61,8 +78,15 @@ def run(ctx: StageContext) -> None:
                 f"{ingested}: rerun the chain of seed {seed} (dvc repro generalise_ingest@{seed} "
                 "... generalise_merge_labels)"
             )
-        c = score_campaign(models, points, meta, seed, str(lp))
+        extra = None
+        if extra_meta:
+            sync = root / paths.SYNC_POINTS
+            with_pose = join_pose(points, read_sync_pose(sync), str(sync))
+            extra, without_pose = unseen_extras(with_pose, meta.length_ms, extra_meta, str(sync))
+        c = score_campaign(models, points, meta, seed, str(lp), extra, extra_meta)
         c.counts["ingested_returns"] = int(ingested)
+        if extra_meta:
+            c.counts["without_pose"] = without_pose
         campaigns.append(c)
         print(
             f"generalise: seed {seed}: {c.counts['scored']} of {points.height} returns scored "

@@ -22,13 +22,12 @@ import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.features import POSE_COLUMNS
-from pipeline.core.io import check_complete, output_dir, output_file, write_json, write_npz
+from pipeline.core.io import output_dir, output_file, write_json, write_npz
 from pipeline.core.points import read_labeled_points
 from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import FEATURES
-from pipeline.core.windows import build_windows, window_extras
+from pipeline.core.windows import build_windows, join_pose, read_sync_pose, window_extras
 
 
 def run(ctx: StageContext) -> None:
@@ -47,18 +46,7 @@ def run(ctx: StageContext) -> None:
         points, split_windows, train_samples, p.length_ms, p.points, p.seed, p.scale_percentile
     )
     sync_dir = ctx.path(paths.SYNC_POINTS)
-    check_complete(sync_dir, "sync")
-    pose = pl.read_parquet(
-        sorted(sync_dir.glob("*.parquet")),
-        columns=["recording", "stamp_ns", "point", *POSE_COLUMNS],
-    )
-    with_pose = (
-        points.with_row_index("_row")
-        .join(pose, on=["recording", "stamp_ns", "point"], how="left")
-        .sort("_row")
-    )
-    if with_pose.height != points.height:
-        raise ValueError(f"{sync_dir}: keys repeat; rerun the sync stage")
+    with_pose = join_pose(points, read_sync_pose(sync_dir), str(sync_dir))
     extras, extra_meta = window_extras(
         with_pose, split_windows, arrays, p.length_ms, p.scale_percentile
     )

@@ -55,15 +55,17 @@ def save_pointnet_dir(
     precision: str = "fp32",
     length_ms: float = 200.0,
     tnet_head_std: float | None = None,
+    features: tuple[str, ...] = FEATURES,
 ) -> Path:
     """A model directory as the train stage writes it (model.pt + meta.json): random weights
-    with non-trivial BatchNorm statistics (and TNet heads moved off the identity if asked)."""
+    with non-trivial BatchNorm statistics (and TNet heads moved off the identity if asked),
+    taking `features` (one scale each)."""
     import torch
 
     from pipeline.core.model import build
 
     torch.manual_seed(seed)
-    net = build(variant)
+    net = build(variant, in_channels=len(features))
     for m in net.modules():
         if isinstance(m, torch.nn.BatchNorm1d):
             m.running_mean.normal_(0, 0.1)
@@ -78,7 +80,12 @@ def save_pointnet_dir(
             m.weight.data.normal_(0, tnet_head_std)
     path.mkdir(parents=True)
     torch.save(
-        {"variant": variant, "in_channels": 5, "num_classes": 5, "state_dict": net.state_dict()},
+        {
+            "variant": variant,
+            "in_channels": len(features),
+            "num_classes": 5,
+            "state_dict": net.state_dict(),
+        },
         path / "model.pt",
     )
     write_json(
@@ -86,7 +93,7 @@ def save_pointnet_dir(
             "name": path.name,
             "kind": variant,
             "class_names": list(CLASS_NAMES),
-            "features": list(FEATURES),
+            "features": list(features),
             "scale": [float(s) for s in scale],
             "window": {"length_ms": length_ms, "points": points, "seed": 0},
             "precision": precision,

@@ -198,6 +198,63 @@ def test_a_model_with_another_scale_is_refused(gen, tmp_path):
     assert e.value.code == 2
 
 
+EXTRA_SCALE = (50.0, 7.0, 100.0, 0.2)  # extra_meta.json's, one per EXTRA_FEATURES
+
+
+def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_path):
+    """A PointNet on paper+ego_doppler+height: the unseen campaign's extras come from its
+    own synchronised poses, scaled by the training extra scale; without extra_meta it stops."""
+    import shutil
+
+    from pipeline.core.features import EXTRA_FEATURES, derived_features
+    from pipeline.core.model_io import load_model
+    from pipeline.core.windows import join_pose, read_sync_pose
+
+    root, pfile, _ = gen
+    copy = tmp_path / "root"
+    shutil.copytree(root, copy, symlinks=True)
+    d = copy / paths.POINTNET_DIR
+    shutil.rmtree(d)
+    feats = (*FEATURES, "ego_doppler", "height")
+    scale = (*SCALE, EXTRA_SCALE[1], EXTRA_SCALE[0])
+    write_manifest(save_pointnet_dir(d, "one_tnet", scale, POINTS, features=feats), "train")
+    with pytest.raises(SystemExit) as e:  # no extra_meta.json: it names what it needs
+        _main("generalise", "--params", pfile, "--out-root", copy)
+    assert e.value.code == 2
+    (copy / paths.WINDOWS_EXTRA_META).write_text(
+        json.dumps({"features": list(EXTRA_FEATURES), "scale": list(EXTRA_SCALE)})
+    )
+    write_manifest(copy / paths.WINDOWS_DIR, "window")
+    _main("generalise", "--params", pfile, "--out-root", copy)
+    mj = json.loads((copy / paths.GENERALISATION_METRICS).read_text())
+    model = load_model(d)
+    for seed in SEEDS:
+        sroot = copy / paths.generalise_root(seed)
+        points = read_labeled_points(sroot / paths.LABELED_POINTS, ["label", "point", *FEATURES])
+        with_pose = join_pose(points, read_sync_pose(sroot / paths.SYNC_POINTS), "test")
+        cols, report = derived_features(with_pose, 200.0)
+        assert report["without_pose"] == mj["counts"][f"seed{seed}"]["without_pose"]
+        # a static return read from a moving host: ego_doppler ~ 0 where doppler is not
+        assert np.abs(cols["ego_doppler"]).mean() < np.abs(with_pose["doppler"]).mean()
+        extra = np.column_stack([cols[f] for f in EXTRA_FEATURES]) / np.float32(EXTRA_SCALE)
+        w = all_returns_windows(points, window_meta(points=POINTS, scale=SCALE), "t", extra)
+        x = w.inputs(feats)
+        np.testing.assert_allclose(
+            x[..., 5][w.scored] * EXTRA_SCALE[1],
+            cols["ego_doppler"][w.point_index[w.scored]],
+            rtol=1e-5,
+            atol=1e-5,
+        )
+        pred = model.predict_proba(x).argmax(-1)
+        cm = M.confusion_matrix(w.labels[w.scored], pred[w.scored], NUM_CLASSES)
+        np.testing.assert_array_equal(cm, mj["models"]["pointnet"][f"seed{seed}"]["confusion"])
+    # the paper-input models still score the same returns
+    assert (
+        mj["models"]["xgboost"]["pooled"]["returns"]
+        == mj["models"]["pointnet"]["pooled"]["returns"]
+    )
+
+
 def test_report_links_and_evaluate_takes_the_pooled_block(gen):
     root, _, mj = gen
     out = root / paths.GENERALISATION

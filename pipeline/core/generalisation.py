@@ -36,7 +36,8 @@ from pipeline.core.samples import (
     predict_labels,
     windows_from_arrays,
 )
-from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
+from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.windows import extra_raw
 
 PROTOCOL = "generalisation"
 POOLED = "pooled"
@@ -46,11 +47,15 @@ def campaign_key(seed: int) -> str:
     return f"seed{seed}"
 
 
-def all_returns_windows(points: pl.DataFrame, meta: WindowMeta, source: str = "") -> Windows:
+def all_returns_windows(
+    points: pl.DataFrame, meta: WindowMeta, source: str = "", extra: np.ndarray | None = None
+) -> Windows:
     """Every return of a labelled campaign packed into the model's windows (all_returns).
 
     `points`: processed/labeled/points in point_index order (core.points), with `label` and
     the model's features (raw). Features are scaled by `meta.scale` (the training scale).
+    `extra`: (n, len(EXTRA_FEATURES)) scaled extra inputs of every row (unseen_extras), for
+    models trained on more than the paper's features.
     """
     missing = [c for c in ("label", "doppler", *meta.features) if c not in points.columns]
     if missing:
@@ -83,7 +88,31 @@ def all_returns_windows(points: pl.DataFrame, meta: WindowMeta, source: str = ""
         "recording": np.concatenate(recs_l),
         "window": np.concatenate(wins_l),
     }
-    return windows_from_arrays(arrays, "all_returns", source)
+    w = windows_from_arrays(arrays, "all_returns", source)
+    if extra is not None:
+        if extra.shape[0] != points.height:
+            raise ValueError(f"{source}: extra inputs for {extra.shape[0]} of {points.height} rows")
+        w.extra = extra[rows]
+    return w
+
+
+def unseen_extras(
+    with_pose: pl.DataFrame, length_ms: float, extra_meta: dict, where: str
+) -> tuple[np.ndarray, int]:
+    """The extra inputs (core.features) of an unseen campaign's returns, scaled by the
+    training scale of processed/windows/extra_meta.json (never refitted), and the number of
+    returns without a host pose. ``with_pose``: labelled points joined with the campaign's
+    own synchronised poses (core.windows.join_pose): the flight log of each recording."""
+    raw, report = extra_raw(with_pose, length_ms)
+    scale = np.asarray(extra_meta["scale"], dtype=np.float32)
+    if scale.shape != (raw.shape[1],) or not (scale > 0).all():
+        raise ValueError(f"{where}: extra_meta scale {scale.tolist()} is not {raw.shape[1]} > 0")
+    return raw / scale, int(report["without_pose"])
+
+
+def needs_extras(models: dict[str, Model]) -> dict[str, list[str]]:
+    """Per model, the inputs it takes beyond the paper's features (empty: none)."""
+    return {n: [f for f in m.features if f not in FEATURES] for n, m in models.items()}
 
 
 def coverage(w: Windows, n_points: int, where: str) -> dict:
@@ -121,14 +150,18 @@ def score_campaign(
     meta: WindowMeta,
     seed: int,
     where: str,
+    extra: np.ndarray | None = None,
+    extra_meta: dict | None = None,
 ) -> CampaignScores:
-    """Pack every return of one unseen campaign and score every model on it."""
-    w = all_returns_windows(points, meta, where)
+    """Pack every return of one unseen campaign and score every model on it (``extra``,
+    ``extra_meta``: the campaign's extra inputs and their scale, see unseen_extras)."""
+    w = all_returns_windows(points, meta, where, extra)
     counts = coverage(w, points.height, where)
     scored = {}
     for name, model in models.items():
-        check_model(model, meta, name)  # the model's own scale and window = the meta's
-        pred = predict_labels(model, w.features, f"{name} on {where}")
+        # the model's own scale and window = the meta's
+        check_model(model, meta, name, extra_meta)
+        pred = predict_labels(model, w.inputs(model.features), f"{name} on {where}")
         scored[name] = score(w, pred)
     return CampaignScores(seed, counts, scored)
 

@@ -9,11 +9,14 @@ Features are scaled at the source by the training returns' percentile of |value|
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
+from pipeline.core.io import check_complete
 from pipeline.core.packing import draw_keys, pack_many, window_ids_expr
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
 
@@ -256,6 +259,36 @@ def train_rows(split_windows: pl.DataFrame) -> np.ndarray:
     return np.repeat(starts - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
 
 
+POSE_KEYS = ("recording", "stamp_ns", "point")
+
+
+def read_sync_pose(sync_dir: str | Path) -> pl.DataFrame:
+    """The sync stage's POSE_COLUMNS of every return (processed/sync/points), keyed."""
+    sync_dir = Path(sync_dir)
+    check_complete(sync_dir, "sync")
+    return pl.read_parquet(sorted(sync_dir.glob("*.parquet")), columns=[*POSE_KEYS, *POSE_COLUMNS])
+
+
+def join_pose(points: pl.DataFrame, pose: pl.DataFrame, where: str) -> pl.DataFrame:
+    """Labelled points (point_index order kept) with the sync stage's pose columns."""
+    with_pose = (
+        points.with_row_index("_row").join(pose, on=list(POSE_KEYS), how="left").sort("_row")
+    )
+    if with_pose.height != points.height:
+        raise ValueError(f"{where}: keys repeat; rerun the sync stage")
+    return with_pose.drop("_row")
+
+
+def extra_raw(points: pl.DataFrame, length_ms: float) -> tuple[np.ndarray, dict]:
+    """(n, len(EXTRA_FEATURES)) float32 raw extra inputs of every row, and the counts
+    (`returns`, `without_pose`) of core.features.derived_features."""
+    cols, report = derived_features(points, length_ms)
+    missing = [f for f in EXTRA_FEATURES if f not in cols]
+    if missing:
+        raise ValueError(f"window: pose columns {list(POSE_COLUMNS)} missing for {missing}")
+    return np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32), report
+
+
 def window_extras(
     points: pl.DataFrame,
     split_windows: pl.DataFrame,
@@ -269,11 +302,7 @@ def window_extras(
 
     ``points``: processed/labeled/points rows (point_index order) joined with the sync
     stage's POSE_COLUMNS. Returns ({split: {"extra": array}}, meta for extra_meta.json)."""
-    cols, report = derived_features(points, length_ms)
-    missing = [f for f in EXTRA_FEATURES if f not in cols]
-    if missing:
-        raise ValueError(f"window: pose columns {list(POSE_COLUMNS)} missing for {missing}")
-    raw = np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32)
+    raw, report = extra_raw(points, length_ms)
     rows = train_rows(split_windows)
     scale = fit_scale(raw[rows], scale_percentile)
     scaled = raw / scale
