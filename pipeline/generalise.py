@@ -42,7 +42,6 @@ from pipeline.core.model_io import load_model
 from pipeline.core.points import read_labeled_points
 from pipeline.core.registry import EVALUATED_MODELS
 from pipeline.core.samples import load_window_meta
-from pipeline.core.windows import join_pose, read_sync_pose
 
 
 def run(ctx: StageContext) -> None:
@@ -80,9 +79,9 @@ def run(ctx: StageContext) -> None:
             )
         extra = None
         if extra_meta:
-            sync = root / paths.SYNC_POINTS
-            with_pose = join_pose(points, read_sync_pose(sync), str(sync))
-            extra, without_pose = unseen_extras(with_pose, meta.length_ms, extra_meta, str(sync))
+            extra, without_pose = unseen_extras(
+                points, root / paths.SYNC_POINTS, meta.length_ms, extra_meta
+            )
         c = score_campaign(models, points, meta, seed, str(lp), extra, extra_meta)
         c.counts["ingested_returns"] = int(ingested)
         if extra_meta:

@@ -27,7 +27,7 @@ from pipeline.core.points import read_labeled_points
 from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import FEATURES
-from pipeline.core.windows import build_windows, join_pose, read_sync_pose, window_extras
+from pipeline.core.windows import build_windows, extras_by_recording, window_extras
 
 
 def run(ctx: StageContext) -> None:
@@ -42,14 +42,18 @@ def run(ctx: StageContext) -> None:
             f"{split_windows['window_length_ms'][0]}, params say {p.length_ms} "
             "(rerun the split stage)"
         )
+    # the extra inputs first, recording by recording (the pose join of the whole campaign
+    # at once would be the stage's largest allocation), then the packed samples
+    sync_dir = ctx.path(paths.SYNC_POINTS)
+    raw_extra, extra_report = extras_by_recording(points, sync_dir, p.length_ms)
     arrays, scaling, report = build_windows(
         points, split_windows, train_samples, p.length_ms, p.points, p.seed, p.scale_percentile
     )
-    sync_dir = ctx.path(paths.SYNC_POINTS)
-    with_pose = join_pose(points, read_sync_pose(sync_dir), str(sync_dir))
+    del points
     extras, extra_meta = window_extras(
-        with_pose, split_windows, arrays, p.length_ms, p.scale_percentile
+        raw_extra, extra_report, split_windows, arrays, p.scale_percentile
     )
+    del raw_extra
     report["extra_features"] = {
         k: extra_meta[k] for k in ("features", "returns", "without_pose", "scale")
     }

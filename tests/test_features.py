@@ -249,7 +249,7 @@ def test_window_extras_follow_point_index_and_scale_on_train():
     from pipeline.core.oversampling import oversample
     from pipeline.core.params import OversampleParams, SplitParams
     from pipeline.core.splitting import split_windows, window_table
-    from pipeline.core.windows import build_windows
+    from pipeline.core.windows import build_windows, extra_raw
 
     pts = make_points(seconds=20.0)
     wins, _ = split_windows(window_table(pts, 200.0), SplitParams(block_s=4.0, seed=0), 200.0)
@@ -266,7 +266,8 @@ def test_window_extras_follow_point_index_and_scale_on_train():
         n=pl.Series(rng.normal(30, 10, k)),
         u=pl.Series(rng.normal(0, 5, k)),
     )
-    extras, meta = window_extras(with_pose, wins, arrays, 200.0, 99.0)
+    raw, rep = extra_raw(with_pose, 200.0)
+    extras, meta = window_extras(raw, rep, wins, arrays, 99.0)
     assert meta["features"] == list(EXTRA_FEATURES) and meta["without_pose"] == 0
     cols, _ = derived_features(with_pose, 200.0)
     scale = np.asarray(meta["scale"], np.float32)

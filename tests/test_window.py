@@ -257,3 +257,28 @@ def test_read_labeled_points_checks_order_and_labels(tmp_path):
     write_manifest(d, "merge_labels")
     with pytest.raises(ValueError, match="class id"):
         read_labeled_points(d, ["label"])
+
+
+def test_extras_by_recording_equal_the_whole_campaign_join(tiny_run, tmp_path):
+    """The window stage derives the pose inputs one recording at a time (bounded memory):
+    bit for bit what the join of the whole campaign gives; a missing sync file is named."""
+    import shutil
+
+    from pipeline.core import paths
+    from pipeline.core.schema import FEATURES
+    from pipeline.core.windows import extra_raw, extras_by_recording, join_pose, read_sync_pose
+
+    points = read_labeled_points(tiny_run.root / paths.LABELED_POINTS, ["point", *FEATURES])
+    assert points["recording"].n_unique() >= 2
+    sync = tiny_run.root / paths.SYNC_POINTS
+    whole, whole_report = extra_raw(join_pose(points, read_sync_pose(sync), "test"), 200.0)
+    per, per_report = extras_by_recording(points, sync, 200.0)
+    np.testing.assert_array_equal(per, whole)
+    assert per_report == whole_report and per_report["returns"] == points.height
+    copy = tmp_path / "sync"
+    shutil.copytree(sync, copy)
+    rec = points["recording"][-1]
+    (copy / f"{rec}.parquet").unlink()
+    write_manifest(copy, "sync")
+    with pytest.raises(FileNotFoundError, match=f"{rec}.parquet.*rerun the sync stage"):
+        extras_by_recording(points, copy, 200.0)

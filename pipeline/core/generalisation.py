@@ -15,6 +15,7 @@ campaign counted once), not a mean of per-seed metrics.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import polars as pl
@@ -37,7 +38,7 @@ from pipeline.core.samples import (
     windows_from_arrays,
 )
 from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
-from pipeline.core.windows import extra_raw
+from pipeline.core.windows import extras_by_recording
 
 PROTOCOL = "generalisation"
 POOLED = "pooled"
@@ -97,16 +98,17 @@ def all_returns_windows(
 
 
 def unseen_extras(
-    with_pose: pl.DataFrame, length_ms: float, extra_meta: dict, where: str
+    points: pl.DataFrame, sync_dir: Path, length_ms: float, extra_meta: dict
 ) -> tuple[np.ndarray, int]:
     """The extra inputs (core.features) of an unseen campaign's returns, scaled by the
     training scale of processed/windows/extra_meta.json (never refitted), and the number of
-    returns without a host pose. ``with_pose``: labelled points joined with the campaign's
-    own synchronised poses (core.windows.join_pose): the flight log of each recording."""
-    raw, report = extra_raw(with_pose, length_ms)
+    returns without a host pose. ``points``: its labelled points (with `point`); the poses
+    are the campaign's own synchronised ones (``sync_dir``): the flight log of each
+    recording (core.windows.extras_by_recording)."""
+    raw, report = extras_by_recording(points, sync_dir, length_ms)
     scale = np.asarray(extra_meta["scale"], dtype=np.float32)
     if scale.shape != (raw.shape[1],) or not (scale > 0).all():
-        raise ValueError(f"{where}: extra_meta scale {scale.tolist()} is not {raw.shape[1]} > 0")
+        raise ValueError(f"{sync_dir}: extra_meta scale {scale.tolist()} is not {raw.shape[1]} > 0")
     return raw / scale, int(report["without_pose"])
 
 

@@ -289,20 +289,48 @@ def extra_raw(points: pl.DataFrame, length_ms: float) -> tuple[np.ndarray, dict]
     return np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32), report
 
 
+def extras_by_recording(
+    points: pl.DataFrame, sync_dir: str | Path, length_ms: float
+) -> tuple[np.ndarray, dict]:
+    """extra_raw of every row of ``points`` (labelled points in point_index order, sorted by
+    recording), one recording at a time: each recording's slice is joined with its own sync
+    file (processed/sync/points/<recording>.parquet) and derived alone. The derived features
+    never look across recordings, so this equals the whole-campaign join row for row, and
+    memory follows the largest recording, not the campaign."""
+    sync_dir = Path(sync_dir)
+    check_complete(sync_dir, "sync")
+    rec = points["recording"].to_numpy()
+    if rec.size == 0:
+        raise ValueError("no labelled returns to derive extra inputs for")
+    starts = np.flatnonzero(np.r_[True, rec[1:] != rec[:-1]])
+    ends = np.r_[starts[1:], rec.size]
+    parts, report = [], {"returns": 0, "without_pose": 0}
+    for a, b in zip(starts, ends):
+        name = str(rec[a])
+        f = sync_dir / Path(paths.per_recording(paths.SYNC_POINTS_FILE, name)).name
+        if not f.is_file():
+            raise FileNotFoundError(f"{f}: missing for recording {name!r}; rerun the sync stage")
+        pose = pl.read_parquet(f, columns=[*POSE_KEYS, *POSE_COLUMNS])
+        raw, r = extra_raw(join_pose(points.slice(int(a), int(b - a)), pose, str(f)), length_ms)
+        parts.append(raw)
+        report["returns"] += r["returns"]
+        report["without_pose"] += r["without_pose"]
+    return np.concatenate(parts), report
+
+
 def window_extras(
-    points: pl.DataFrame,
+    raw: np.ndarray,
+    report: dict,
     split_windows: pl.DataFrame,
     arrays: dict[str, dict[str, np.ndarray]],
-    length_ms: float,
     scale_percentile: float,
 ) -> tuple[dict[str, dict[str, np.ndarray]], dict]:
     """The window stage's extra inputs: per split, `extra` (N, P, len(EXTRA_FEATURES))
     float32, scaled like the paper's features (raw / scale, the training returns'
     percentile of |value|), gathered through each split's point_index.
 
-    ``points``: processed/labeled/points rows (point_index order) joined with the sync
-    stage's POSE_COLUMNS. Returns ({split: {"extra": array}}, meta for extra_meta.json)."""
-    raw, report = extra_raw(points, length_ms)
+    ``raw``, ``report``: extras_by_recording (or extra_raw) of processed/labeled/points in
+    point_index order. Returns ({split: {"extra": array}}, meta for extra_meta.json)."""
     rows = train_rows(split_windows)
     scale = fit_scale(raw[rows], scale_percentile)
     scaled = raw / scale
