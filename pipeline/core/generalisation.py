@@ -23,6 +23,7 @@ import polars as pl
 from pipeline.core import metrics as M
 from pipeline.core.evaluation import ModelResult, Scored, _round, score
 from pipeline.core.inference import pack_recording
+from pipeline.core.points import recording_slices
 from pipeline.core.report_tables import (
     confusion_markdown,
     model_title,
@@ -67,18 +68,15 @@ def all_returns_windows(
     stamps = points["stamp_ns"].to_numpy()
     doppler = points["doppler"].to_numpy()
     # one slice of rows per recording (read_labeled_points checked the sort order)
-    rec = points["recording"].to_numpy()
-    starts = np.flatnonzero(np.r_[True, rec[1:] != rec[:-1]])
-    ends = np.r_[starts[1:], rec.size]
     rows_l, valid_l, recs_l, wins_l = [], [], [], []
-    for a, b in zip(starts, ends):
+    for name, a, b in recording_slices(points):
         win, rows, valid = pack_recording(
-            stamps[a:b], doppler[a:b], str(rec[a]), meta.length_ms, meta.points, meta.seed
+            stamps[a:b], doppler[a:b], name, meta.length_ms, meta.points, meta.seed
         )
         # the window of each sample: its first row's window (every row of a sample is in it)
         rows_l.append(rows + a)
         valid_l.append(valid)
-        recs_l.append(np.full(rows.shape[0], str(rec[a])))
+        recs_l.append(np.full(rows.shape[0], name))
         wins_l.append(win[rows[:, 0]])
     rows = np.concatenate(rows_l)
     arrays = {

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 import pyarrow.dataset as pads
 
@@ -32,8 +33,9 @@ def read_labeled_points(path: str | Path, columns: list[str]) -> pl.DataFrame:
     """Read processed/labeled/points (global row order = point_index) and check its order."""
     files = labeled_point_files(path)
     cols = list(dict.fromkeys(["recording", "stamp_ns", *columns]))
-    table = pads.dataset(files, format="parquet").to_table(columns=cols)
-    df = pl.from_arrow(table)
+    # polars' own reader: half the resident memory of a pyarrow table converted to polars
+    # (measured on x10: 0.59 against 1.40 GB for the same 11.6 M rows), same rows and types
+    df = pl.read_parquet(files, columns=cols, hive_partitioning=False)
     if df.height == 0:
         raise ValueError(f"{path}: no returns")
     rec = df["recording"]
@@ -83,3 +85,16 @@ def read_labeled_points(path: str | Path, columns: list[str]) -> pl.DataFrame:
                     "null or not finite"
                 )
     return df
+
+
+def recording_slices(points: pl.DataFrame) -> list[tuple[str, int, int]]:
+    """(recording, first row, end row) of each recording's contiguous rows (labelled points
+    are sorted by recording). Run lengths in polars: a numpy copy of the column would be one
+    Python string per return (about 0.7 GB on x10)."""
+    runs = points.select(pl.col("recording").rle()).unnest("recording")
+    ends = np.cumsum(runs["len"].to_numpy().astype(np.int64))
+    starts = ends - runs["len"].to_numpy().astype(np.int64)
+    names = runs["value"].to_list()
+    if len(set(names)) != len(names):
+        raise ValueError("labelled points: a recording's rows are not contiguous (unsorted?)")
+    return [(str(n), int(a), int(b)) for n, a, b in zip(names, starts, ends)]

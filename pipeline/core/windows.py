@@ -18,6 +18,7 @@ from pipeline.core import paths
 from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
 from pipeline.core.io import check_complete
 from pipeline.core.packing import draw_keys, pack_many, window_ids_expr
+from pipeline.core.points import recording_slices
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
 
 AIRPLANE = CLASS_IDS["airplane"]
@@ -36,12 +37,16 @@ AIRPLANE = CLASS_IDS["airplane"]
 
 
 def fit_scale(values: np.ndarray, percentile: float) -> np.ndarray:
-    """Per-feature scale = percentile of |value| (max |value|, then 1, where that is 0)."""
-    absval = np.abs(values.astype(np.float64))
-    scale = np.percentile(absval, percentile, axis=0)
-    fallback = absval.max(axis=0)
-    scale = np.where(scale > 0, scale, np.where(fallback > 0, fallback, 1.0))
-    return scale.astype(np.float32)
+    """Per-feature scale = percentile of |value| (max |value|, then 1, where that is 0).
+
+    One column at a time: the float64 copies are one feature's, not the table's (the same
+    numbers as np.percentile over axis 0)."""
+    scale = np.empty(values.shape[1], dtype=np.float32)
+    for j in range(values.shape[1]):
+        absval = np.abs(values[:, j].astype(np.float64))
+        s, fallback = np.percentile(absval, percentile), absval.max()
+        scale[j] = s if s > 0 else (fallback if fallback > 0 else 1.0)
+    return scale
 
 
 # --------------------------------------------------------------------------- npz writing
@@ -116,6 +121,7 @@ def build_windows(
             f"first mismatching windows {mismatch.head(3).to_dicts()}"
         )
 
+    del pts, check, joined, mismatch  # only the check needed them
     feats = np.column_stack([points[c].to_numpy().astype(np.float32) for c in FEATURES])
     labels = points["label"].to_numpy().astype(np.int8)
     moving = points["doppler"].to_numpy() != 0
@@ -155,8 +161,10 @@ def build_windows(
         )
     ts = ts.sort(["recording", "window", "copy"])
 
-    # scale once at the source (scaled = raw / scale), then gather
-    feats_scaled = feats / scale
+    # scale once at the source (scaled = raw / scale, in place: the raw copy is not needed
+    # again), then gather
+    feats /= scale
+    feats_scaled = feats
     train, twin = _sample_arrays(ts, feats_scaled, labels, moving, seed, n_points, chunked=False)
     # small augmentations of replicated copies: noise in raw units (m, dB), then scaled
     jitter_m = ts["jitter_m"].to_numpy()[twin] if "jitter_m" in ts.columns else np.zeros(twin.size)
@@ -299,19 +307,15 @@ def extras_by_recording(
     memory follows the largest recording, not the campaign."""
     sync_dir = Path(sync_dir)
     check_complete(sync_dir, "sync")
-    rec = points["recording"].to_numpy()
-    if rec.size == 0:
+    if points.height == 0:
         raise ValueError("no labelled returns to derive extra inputs for")
-    starts = np.flatnonzero(np.r_[True, rec[1:] != rec[:-1]])
-    ends = np.r_[starts[1:], rec.size]
     parts, report = [], {"returns": 0, "without_pose": 0}
-    for a, b in zip(starts, ends):
-        name = str(rec[a])
+    for name, a, b in recording_slices(points):
         f = sync_dir / Path(paths.per_recording(paths.SYNC_POINTS_FILE, name)).name
         if not f.is_file():
             raise FileNotFoundError(f"{f}: missing for recording {name!r}; rerun the sync stage")
         pose = pl.read_parquet(f, columns=[*POSE_KEYS, *POSE_COLUMNS])
-        raw, r = extra_raw(join_pose(points.slice(int(a), int(b - a)), pose, str(f)), length_ms)
+        raw, r = extra_raw(join_pose(points.slice(a, b - a), pose, str(f)), length_ms)
         parts.append(raw)
         report["returns"] += r["returns"]
         report["without_pose"] += r["without_pose"]
