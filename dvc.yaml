@@ -315,6 +315,7 @@ stages:
       - pipeline/core/io.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
+      - pipeline/core/points.py
       - pipeline/core/progress.py
       - pipeline/core/radar_layouts.py
       - pipeline/core/registry.py

@@ -26,6 +26,7 @@ from pipeline.core.figures.characterisation import (
     recording_figure,
 )
 from pipeline.core.io import begin_output, commit_output, read_table, write_json, write_text
+from pipeline.core.points import read_labeled_points, read_point_table, recording_slices
 from pipeline.core.progress import progress
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, DEFAULT_CLASS, KEY
 
@@ -34,11 +35,13 @@ def run(ctx: StageContext) -> None:
     p = ctx.params.characterise
     campaign = load_campaign(ctx.campaign)
     target_drones = list(campaign.targets)
-    pts = read_table(
+    # polars' own reader and zero-copy slices per recording below: memory stays near one
+    # copy of these columns (x10: 5.4 GB with pyarrow tables and a group_by copy of all rows)
+    pts = read_labeled_points(
         ctx.path(paths.LABELED_POINTS),
-        columns=[*KEY, "range_m", "azimuth_deg", "elevation_deg", "power", "e", "n", "label"],
+        [*KEY, "range_m", "azimuth_deg", "elevation_deg", "power", "e", "n", "label"],
     )
-    sync = read_table(ctx.path(paths.SYNC_POINTS), columns=[*KEY, "t_utc_ns"])
+    sync = read_point_table(ctx.path(paths.SYNC_POINTS), [*KEY, "t_utc_ns"], "sync")
     if sync.select(KEY).equals(pts.select(KEY)):  # the usual case: both in key order
         pts = pts.with_columns(sync["t_utc_ns"])
     else:
@@ -87,9 +90,10 @@ def run(ctx: StageContext) -> None:
             figures["power_rose"][c] = name
     else:
         figures["detection_areas"] = None
-    timed = pts.filter(pl.col("t_utc_ns").is_not_null())
-    groups = sorted(timed.group_by("recording"), key=lambda kv: kv[0][0])
-    for (rec,), part in progress(groups, desc="characterise recordings", unit="rec"):
+    for rec, a, b in progress(recording_slices(pts), desc="characterise recordings", unit="rec"):
+        part = pts.slice(a, b - a).filter(pl.col("t_utc_ns").is_not_null())
+        if part.height == 0:  # no return with a time: nothing to draw
+            continue
         name = f"recording_{rec}.png"
         cov["recordings"][rec] = recording_figure(rec, part, host, targets, p, out / name)
         figures["recordings"][rec] = name

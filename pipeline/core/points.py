@@ -98,3 +98,11 @@ def recording_slices(points: pl.DataFrame) -> list[tuple[str, int, int]]:
     if len(set(names)) != len(names):
         raise ValueError("labelled points: a recording's rows are not contiguous (unsorted?)")
     return [(str(n), int(a), int(b)) for n, a, b in zip(names, starts, ends)]
+
+
+def read_point_table(path: str | Path, columns: list[str], stage: str) -> pl.DataFrame:
+    """A complete per-recording folder of Parquet files (processed/sync/points, ...) in file
+    order, through polars' own reader (see read_labeled_points)."""
+    path = Path(path)
+    check_complete(path, stage)
+    return pl.read_parquet(sorted(path.glob("*.parquet")), columns=columns, hive_partitioning=False)
