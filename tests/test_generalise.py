@@ -206,9 +206,10 @@ def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_pa
     own synchronised poses, scaled by the training extra scale; without extra_meta it stops."""
     import shutil
 
-    from pipeline.core.features import EXTRA_FEATURES, derived_features
+    from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
     from pipeline.core.model_io import load_model
-    from pipeline.core.windows import join_pose, read_sync_pose
+    from pipeline.core.points import read_point_table
+    from pipeline.core.windows import POSE_KEYS, join_pose
 
     root, pfile, _ = gen
     copy = tmp_path / "root"
@@ -231,7 +232,11 @@ def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_pa
     for seed in SEEDS:
         sroot = copy / paths.generalise_root(seed)
         points = read_labeled_points(sroot / paths.LABELED_POINTS, ["label", "point", *FEATURES])
-        with_pose = join_pose(points, read_sync_pose(sroot / paths.SYNC_POINTS), "test")
+        with_pose = join_pose(
+            points,
+            read_point_table(sroot / paths.SYNC_POINTS, [*POSE_KEYS, *POSE_COLUMNS], "sync"),
+            "test",
+        )
         cols, report = derived_features(with_pose, 200.0)
         assert report["without_pose"] == mj["counts"][f"seed{seed}"]["without_pose"]
         # a static return read from a moving host: ego_doppler ~ 0 where doppler is not

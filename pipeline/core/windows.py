@@ -270,13 +270,6 @@ def train_rows(split_windows: pl.DataFrame) -> np.ndarray:
 POSE_KEYS = ("recording", "stamp_ns", "point")
 
 
-def read_sync_pose(sync_dir: str | Path) -> pl.DataFrame:
-    """The sync stage's POSE_COLUMNS of every return (processed/sync/points), keyed."""
-    sync_dir = Path(sync_dir)
-    check_complete(sync_dir, "sync")
-    return pl.read_parquet(sorted(sync_dir.glob("*.parquet")), columns=[*POSE_KEYS, *POSE_COLUMNS])
-
-
 def join_pose(points: pl.DataFrame, pose: pl.DataFrame, where: str) -> pl.DataFrame:
     """Labelled points (point_index order kept) with the sync stage's pose columns."""
     with_pose = (
