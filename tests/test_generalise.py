@@ -209,7 +209,8 @@ def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_pa
     from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
     from pipeline.core.model_io import load_model
     from pipeline.core.points import read_point_table
-    from pipeline.core.windows import POSE_KEYS, join_pose
+    from pipeline.core.schema import KEY
+    from pipeline.core.windows import join_pose
 
     root, pfile, _ = gen
     copy = tmp_path / "root"
@@ -234,7 +235,7 @@ def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_pa
         points = read_labeled_points(sroot / paths.LABELED_POINTS, ["label", "point", *FEATURES])
         with_pose = join_pose(
             points,
-            read_point_table(sroot / paths.SYNC_POINTS, [*POSE_KEYS, *POSE_COLUMNS], "sync"),
+            read_point_table(sroot / paths.SYNC_POINTS, [*KEY, *POSE_COLUMNS], "sync"),
             "test",
         )
         cols, report = derived_features(with_pose, 200.0)

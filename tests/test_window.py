@@ -267,14 +267,14 @@ def test_extras_by_recording_equal_the_whole_campaign_join(tiny_run, tmp_path):
     from pipeline.core import paths
     from pipeline.core.features import POSE_COLUMNS
     from pipeline.core.points import read_point_table
-    from pipeline.core.schema import FEATURES
-    from pipeline.core.windows import POSE_KEYS, extra_raw, extras_by_recording, join_pose
+    from pipeline.core.schema import FEATURES, KEY
+    from pipeline.core.windows import extra_raw, extras_by_recording, join_pose
 
     points = read_labeled_points(tiny_run.root / paths.LABELED_POINTS, ["point", *FEATURES])
     assert points["recording"].n_unique() >= 2
     sync = tiny_run.root / paths.SYNC_POINTS
     whole, whole_report = extra_raw(
-        join_pose(points, read_point_table(sync, [*POSE_KEYS, *POSE_COLUMNS], "sync"), "test"),
+        join_pose(points, read_point_table(sync, [*KEY, *POSE_COLUMNS], "sync"), "test"),
         200.0,
     )
     per, per_report = extras_by_recording(points, sync, 200.0)

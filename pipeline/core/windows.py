@@ -19,7 +19,7 @@ from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_feature
 from pipeline.core.io import check_complete
 from pipeline.core.packing import draw_keys, pack_many, window_ids_expr
 from pipeline.core.points import recording_slices
-from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, KEY, NUM_CLASSES
 
 AIRPLANE = CLASS_IDS["airplane"]
 
@@ -267,14 +267,9 @@ def train_rows(split_windows: pl.DataFrame) -> np.ndarray:
     return np.repeat(starts - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
 
 
-POSE_KEYS = ("recording", "stamp_ns", "point")
-
-
 def join_pose(points: pl.DataFrame, pose: pl.DataFrame, where: str) -> pl.DataFrame:
     """Labelled points (point_index order kept) with the sync stage's pose columns."""
-    with_pose = (
-        points.with_row_index("_row").join(pose, on=list(POSE_KEYS), how="left").sort("_row")
-    )
+    with_pose = points.with_row_index("_row").join(pose, on=list(KEY), how="left").sort("_row")
     if with_pose.height != points.height:
         raise ValueError(f"{where}: keys repeat; rerun the sync stage")
     return with_pose.drop("_row")
@@ -307,7 +302,7 @@ def extras_by_recording(
         f = sync_dir / Path(paths.per_recording(paths.SYNC_POINTS_FILE, name)).name
         if not f.is_file():
             raise FileNotFoundError(f"{f}: missing for recording {name!r}; rerun the sync stage")
-        pose = pl.read_parquet(f, columns=[*POSE_KEYS, *POSE_COLUMNS])
+        pose = pl.read_parquet(f, columns=[*KEY, *POSE_COLUMNS])
         raw, r = extra_raw(join_pose(points.slice(a, b - a), pose, str(f)), length_ms)
         parts.append(raw)
         report["returns"] += r["returns"]
