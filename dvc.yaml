@@ -391,6 +391,7 @@ stages:
       - pipeline/core/registry.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - pipeline/core/shards.py
       - pipeline/core/windows.py
       - pipeline/window.py
       - reports/checks/inputs.json
@@ -428,6 +429,7 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - pipeline/core/shards.py
       - pipeline/core/train_step.py
       - pipeline/core/training.py
       - pipeline/train.py
@@ -464,6 +466,7 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - pipeline/core/shards.py
       - reports/checks/inputs.json
       - processed/windows
     params:
@@ -494,6 +497,7 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - pipeline/core/shards.py
       - pipeline/evaluate.py
       - reports/checks/inputs.json
       - models/pointnet
@@ -739,6 +743,7 @@ stages:
       - pipeline/core/runtime.py
       - pipeline/core/samples.py
       - pipeline/core/schema.py
+      - pipeline/core/shards.py
       - pipeline/core/windows.py
       - pipeline/generalise.py
       - reports/checks/inputs.json

@@ -67,6 +67,7 @@ window:
   points: 256
   seed: 0
   scale_percentile: 99.0
+  shard_samples: 2048
 train:
   model: one_tnet
   lr: 0.001

@@ -20,7 +20,7 @@ Without DVC experiments (a quick look on a machine under load):
 `direct` trains each row in this process on ROOT's processed/windows (the train stage's
 core, pipeline.core.training.fit, with params.yaml's `train` section plus the row's
 overrides) and scores it as evaluate's headline protocol does (`all_returns`: every
-validation return of val_all.npz once, pipeline.core.evaluation.score); it writes the
+validation return of val_all once, pipeline.core.evaluation.score); it writes the
 results in `dvc exp show --json`'s shape, so `report` reads both alike.
 """
 
@@ -101,13 +101,7 @@ def run_direct(root: Path, params_path: Path, rows: list[str], seeds: list[int])
     import torch
 
     from pipeline.core.evaluation import score
-    from pipeline.core.features import (
-        input_scale,
-        load_extra,
-        load_extra_meta,
-        resolve_features,
-        select_inputs,
-    )
+    from pipeline.core.features import input_scale, load_extra_meta, resolve_features
     from pipeline.core.metrics import headline
     from pipeline.core.params import TrainParams, load_params
     from pipeline.core.samples import load_samples, load_window_meta, load_windows
@@ -126,10 +120,9 @@ def run_direct(root: Path, params_path: Path, rows: list[str], seeds: list[int])
             feats = resolve_features(p.features)
             scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), feats)
             sets = {}
-            for split, npz in (("train", paths.WINDOWS_TRAIN), ("val", paths.WINDOWS_VAL)):
-                s = load_samples(root / npz)
-                s.features = select_inputs(s.features, load_extra(root / npz)[0], feats, npz)
-                s.names, s.scale = feats, tuple(scale)
+            for split, folder in (("train", paths.WINDOWS_TRAIN), ("val", paths.WINDOWS_VAL)):
+                s = load_samples(root / folder)
+                s.select(feats, scale)
                 sets[split] = s
             t0 = time.process_time()
             result = fit(sets["train"], sets["val"], p, progress=False)

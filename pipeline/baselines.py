@@ -16,13 +16,7 @@ import time
 from pipeline.core import paths
 from pipeline.core.baselines import FITTERS, baseline_meta, training_points
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.features import (
-    input_scale,
-    load_extra,
-    load_extra_meta,
-    resolve_features,
-    select_inputs,
-)
+from pipeline.core.features import input_scale, load_extra_meta, resolve_features
 from pipeline.core.io import check_complete
 from pipeline.core.model_io import save_baseline
 from pipeline.core.registry import BASELINES
@@ -35,7 +29,7 @@ def run(ctx: StageContext) -> None:
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     train_path = ctx.path(paths.WINDOWS_TRAIN)
     train = load_samples(train_path)
-    if "point_index" not in train.extra:
+    if not train.shards.has("point_index"):
         raise ValueError(f"{train_path}: no `point_index` array (rerun the window stage)")
     # baselines.features (default the paper's five, as before; pipeline.core.features)
     features = resolve_features(ctx.params.baselines.features)
@@ -43,15 +37,13 @@ def run(ctx: StageContext) -> None:
     if features != FEATURES:
         extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
         scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
-        train.features = select_inputs(
-            train.features, load_extra(train_path)[0], features, str(train_path)
-        )
+        train.select(features, scale)
     for name in BASELINES:
         sub = getattr(ctx.params.baselines, name)
         x, y, counts = training_points(
             train.features,
             train.labels,
-            train.extra["point_index"],
+            train.shards.column("point_index"),
             sub.max_train_points,
             sub.seed,
         )

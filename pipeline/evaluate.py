@@ -1,9 +1,9 @@
 """Stage `evaluate`: score every trained model on the validation windows and write the reports.
 
 Two protocols, both reported and named everywhere:
-- `all_returns` (headline): processed/windows/val_all.npz, every validation return scored once
+- `all_returns` (headline): processed/windows/val_all, every validation return scored once
   (the `valid` mask, or the first occurrence of each point_index when there is none);
-- `sampled`: processed/windows/val.npz, the 256 packed points per window exactly as the paper
+- `sampled`: processed/windows/val, the 256 packed points per window exactly as the paper
   scores them (Algorithm 1 cycles returns, so a return may count more than once).
 
 Outputs: reports/metrics.json, reports/<model>/per_class.{md,csv} (+ range_recall.csv),

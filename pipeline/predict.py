@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         "--check-evaluate",
         action="store_true",
         help="also compare with evaluate's labels on this recording's validation "
-        "returns (needs processed/windows/val_all.npz, processed/labeled/points)",
+        "returns (needs processed/windows/val_all, processed/labeled/points)",
     )
     ap.add_argument("--val-all", default=paths.WINDOWS_VAL_ALL)
     ap.add_argument("--labeled-points", default=paths.LABELED_POINTS)

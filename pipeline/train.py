@@ -27,18 +27,11 @@ from dvclive import Live
 from pipeline.core import distributed, paths
 from pipeline.core.checkpoint import Checkpoint, run_key
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.features import (
-    input_scale,
-    load_extra,
-    load_extra_meta,
-    resolve_features,
-    select_inputs,
-)
+from pipeline.core.features import input_scale, load_extra_meta, resolve_features
 from pipeline.core.io import check_complete, write_json
 from pipeline.core.model_io import save_pointnet
 from pipeline.core.runtime import resolve_precision, select_device
 from pipeline.core.samples import load_samples, load_window_meta
-from pipeline.core.schema import FEATURES
 from pipeline.core.training import fit
 
 BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
@@ -76,14 +69,12 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
             f"{ctx.path(paths.WINDOWS_META)} says {meta.points} (rerun the window stage)"
         )
     # train.features (pipeline.core.features): the paper's five, or with the window stage's
-    # extra inputs (<split>_extra.npz); the model's in_channels and meta.json follow
+    # extra inputs (the shards' `extra` arrays); the model's in_channels and meta.json follow
     features = resolve_features(p.features)
     extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
     scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
-    for s, npz in ((train, paths.WINDOWS_TRAIN), (val, paths.WINDOWS_VAL)):
-        extra = load_extra(ctx.path(npz))[0] if features != FEATURES else None
-        s.features = select_inputs(s.features, extra, features, str(ctx.path(npz)))
-        s.names, s.scale = features, tuple(scale)
+    for s in (train, val):
+        s.select(features, scale)
     device = replica.device if replica else select_device()
     world = replica.world if replica else 1
     threads = distributed.thread_share(p.threads)

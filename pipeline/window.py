@@ -7,10 +7,14 @@ The window parameters and the feature scale travel with the data in meta.json: t
 train_baselines, evaluate and predict read them from there.
 
 Extra inputs (pipeline.core.features: height, ego_doppler, range, time_in_window, from the
-labelled points and processed/sync/points) go to processed/windows/<split>_extra.npz and
-extra_meta.json: the paper's arrays and meta.json keep their bytes; `train.features` picks.
+labelled points and processed/sync/points) go beside the paper's as `extra` arrays, their
+scale to extra_meta.json; `train.features` picks.
 
-Outputs: processed/windows/{train,val,val_all}.npz, {train,val,val_all}_extra.npz, meta.json,
+Each split is written as shards (pipeline.core.shards): one recording's samples, at most
+`window.shard_samples` of them, one memory-mappable .npy per array, so train, evaluate and
+train_baselines read a batch or a shard at a time, never a whole split's inputs.
+
+Outputs: processed/windows/{train,val,val_all}/ (index.json + shards), meta.json,
 extra_meta.json; reports/data/window.json.
 """
 
@@ -22,11 +26,12 @@ import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.io import output_dir, output_file, write_json, write_npz
+from pipeline.core.io import output_dir, output_file, write_json
 from pipeline.core.points import read_labeled_points
 from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import FEATURES
+from pipeline.core.shards import write_split
 from pipeline.core.windows import build_windows, extras_by_recording, window_extras
 
 
@@ -59,8 +64,8 @@ def run(ctx: StageContext) -> None:
     }
     with output_dir(ctx.path(paths.WINDOWS_DIR), "window") as out:
         for name, arr in arrays.items():
-            write_npz(out / f"{name}.npz", arr)
-            write_npz(out / f"{name}_extra.npz", extras[name])
+            index = write_split(out / name, {**arr, **extras[name]}, p.shard_samples)
+            report.setdefault("shards", {})[name] = len(index["shards"])
         write_json(extra_meta, out / Path(paths.WINDOWS_EXTRA_META).name)
         meta = WindowMeta(
             length_ms=p.length_ms,

@@ -10,7 +10,6 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from pipeline.core import paths
@@ -35,12 +34,17 @@ def window_meta(points: int = 32, scale=(1.0,) * 5, length_ms: float = 200.0) ->
     )
 
 
-def write_windows_dir(root: Path, arrays: dict[str, dict], meta: WindowMeta) -> Path:
-    """processed/windows under `root`: one .npz per entry of `arrays` plus meta.json."""
+def write_windows_dir(
+    root: Path, arrays: dict[str, dict], meta: WindowMeta, shard_samples: int = 2048
+) -> Path:
+    """processed/windows under `root`: one split (shards, core.shards) per entry of `arrays`
+    plus meta.json."""
+    from pipeline.core.shards import write_split
+
     d = root / paths.WINDOWS_DIR
     d.mkdir(parents=True, exist_ok=True)
     for name, arr in arrays.items():
-        np.savez(d / f"{name}.npz", **arr)
+        write_split(d / name, arr, shard_samples)
     write_window_meta(meta, root / paths.WINDOWS_META)
     write_manifest(d, "window")  # complete, as the window stage leaves it
     return d
@@ -190,9 +194,10 @@ def tiny_windows(tiny_run, tmp_path_factory) -> Path:
 def write_window_subset(root: Path, src_root: Path, n_train: int, n_val: int) -> Path:
     """processed/windows under `root`: the first n_train / n_val samples of `src_root`'s."""
     from pipeline.core.samples import load_window_meta
+    from pipeline.core.shards import SplitShards
 
     arrays = {}
     for name, n in (("train", n_train), ("val", n_val)):
-        with np.load(src_root / paths.WINDOWS_DIR / f"{name}.npz") as z:
-            arrays[name] = {k: z[k][:n] for k in z.files}
+        s = SplitShards(src_root / paths.WINDOWS_DIR / name)
+        arrays[name] = {k: s.column(k)[:n] for k in s.arrays}
     return write_windows_dir(root, arrays, load_window_meta(src_root / paths.WINDOWS_META))

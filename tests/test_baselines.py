@@ -17,6 +17,7 @@ from pipeline.core.io import write_manifest
 from pipeline.core.model_io import load_model, save_baseline
 from pipeline.core.params import RandomForestParams, XGBoostParams
 from pipeline.core.samples import write_window_meta
+from pipeline.core.shards import write_split
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
 
@@ -87,7 +88,7 @@ def test_stage_main(tmp_path, monkeypatch):
     d = tmp_path / "processed" / "windows"
     d.mkdir(parents=True)
     f, lab, pi = toy(30, 16)
-    np.savez(d / "train.npz", features=f, labels=lab, point_index=pi)
+    write_split(d / "train", {"features": f, "labels": lab, "point_index": pi}, 7)
     write_window_meta(window_meta(16, (2.0,) * 5), tmp_path / paths.WINDOWS_META)
     write_manifest(d, "window")  # what the window stage leaves: a complete folder output
     (tmp_path / "params.yaml").write_text(

@@ -22,6 +22,7 @@ from pipeline.core.params import EvaluateParams
 from pipeline.core.registry import EVALUATED_MODELS
 from pipeline.core.samples import windows_from_arrays, write_window_meta
 from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
+from pipeline.core.shards import write_split
 
 SCALE = np.array([10.0, 10.0, 10.0, 1.0, 1.0])
 P = 8
@@ -248,8 +249,8 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
     root = tmp_path
     wdir = root / "processed" / "windows"
     wdir.mkdir(parents=True)
-    np.savez(wdir / "val_all.npz", **pack(points, False))
-    np.savez(wdir / "val.npz", **pack(points, True))
+    write_split(wdir / "val_all", pack(points, False), 3)  # several shards per recording
+    write_split(wdir / "val", pack(points, True), 3)
     write_window_meta(META, root / paths.WINDOWS_META)
     lp = root / "processed" / "labeled" / "points"
     lp.mkdir(parents=True)

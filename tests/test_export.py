@@ -14,10 +14,11 @@ from conftest import save_pointnet_dir
 from pipeline import export as E
 from pipeline.core.model import build
 from pipeline.core.schema import CLASS_NAMES, FEATURES
+from pipeline.core.shards import ShardedInputs, SplitShards
 
 POINTS = 256
 SCALE = [60.0, 40.0, 15.0, 45.0, 8.0]
-REAL_WINDOWS = Path("processed/windows/val.npz")
+REAL_WINDOWS = Path("processed/windows/val")
 
 
 def save_model_dir(path: Path, variant: str, seed: int = 0) -> Path:
@@ -28,9 +29,8 @@ def save_model_dir(path: Path, variant: str, seed: int = 0) -> Path:
 def windows_to_check(n: int = 48) -> tuple[str, np.ndarray]:
     """Real validation windows when the dataset exists, else synthetic packed-like windows
     (few distinct returns repeated by Algorithm 1's cycle, doppler mostly exactly 0)."""
-    if REAL_WINDOWS.is_file():
-        with np.load(REAL_WINDOWS) as z:
-            return "real", z["features"][:n].astype(np.float32)
+    if (REAL_WINDOWS / "index.json").is_file():
+        return "real", ShardedInputs(SplitShards(REAL_WINDOWS))[:n]
     rng = np.random.default_rng(5)
     base = E.random_windows(n, 7, seed=6)
     counts = rng.integers(1, 8, n)

@@ -215,8 +215,8 @@ def test_crowded_windows_are_split_and_every_return_scored_once(recording):
 
 def _dataset_from_recording(rec: P.Recording, tmp_path: Path):
     """The pipeline's own route for the same recording: labeled points -> split windows
-    -> window stage (val_all.npz with `valid`) -> evaluate's labels."""
-    from pipeline.core.io import write_npz
+    -> window stage (val_all with `valid`) -> evaluate's labels."""
+    from pipeline.core.shards import write_split
     from pipeline.core.splitting import window_table
     from pipeline.core.windows import build_windows
 
@@ -235,7 +235,7 @@ def _dataset_from_recording(rec: P.Recording, tmp_path: Path):
         "recording", "window", pl.lit(0, pl.Int32).alias("copy"), "n_returns"
     )
     arrays, scaling, _ = build_windows(pts, windows, train, LENGTH_MS, POINTS, 0, 99.0)
-    write_npz(tmp_path / "val_all.npz", arrays["val_all"])
+    write_split(tmp_path / "val_all", arrays["val_all"], 5)  # several shards
     (tmp_path / "labeled").mkdir()
     pts.write_parquet(tmp_path / "labeled" / f"{rec.recording}.parquet")
     n_val = int(windows.filter(pl.col("split") == "val")["n_returns"].sum())
@@ -248,7 +248,7 @@ def test_predict_agrees_with_evaluate_on_validation_returns(recording, tmp_path)
     scale, n_val = _dataset_from_recording(rec, tmp_path)
     model = FakeModel(scale=scale)
     pred = P.predict_returns(rec.points, rec.recording, model, batch_samples=3, progress=False)
-    ref = P.evaluate_labels(model, tmp_path / "val_all.npz", tmp_path / "labeled", rec.recording)
+    ref = P.evaluate_labels(model, tmp_path / "val_all", tmp_path / "labeled", rec.recording)
     assert ref.height == n_val
     result = P.agreement(pred, ref)
     assert result == {

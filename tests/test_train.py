@@ -13,6 +13,7 @@ from pipeline.core.model_io import ModelDirError, load_model, save_pointnet
 from pipeline.core.params import TrainParams
 from pipeline.core.samples import Samples, write_window_meta
 from pipeline.core.schema import CLASS_NAMES, FEATURES
+from pipeline.core.shards import write_split
 from pipeline.core.training import class_weights
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
@@ -96,14 +97,17 @@ def write_windows(root, n_train=40, n_val=12, p=32):
     d.mkdir(parents=True)
     for name, n, seed in (("train", n_train, 0), ("val", n_val, 1)):
         f, y, pi = toy(n, p, seed)
-        np.savez(
-            d / f"{name}.npz",
-            features=f,
-            labels=y,
-            point_index=pi,
-            copy=np.zeros(n, np.int32),
-            recording=np.array(["r"] * n),
-            window=np.arange(n, dtype=np.int64),
+        write_split(
+            d / name,
+            dict(
+                features=f,
+                labels=y,
+                point_index=pi,
+                copy=np.zeros(n, np.int32),
+                recording=np.array(["r"] * n),
+                window=np.arange(n, dtype=np.int64),
+            ),
+            16,  # several shards: batches gather across them
         )
     write_window_meta(window_meta(p, (50.0, 50.0, 10.0, 30.0, 20.0)), root / paths.WINDOWS_META)
     write_manifest(d, "window")  # what the window stage leaves: a complete folder output
@@ -168,20 +172,29 @@ def test_load_model_rejects_non_model_dirs(tmp_path):
 
 
 def test_load_samples_is_loud(tmp_path):
-    np.savez(
-        tmp_path / "bad.npz",
-        features=np.zeros((2, 4, 3), np.float32),
-        labels=np.zeros((2, 4), np.int8),
+    write_split(
+        tmp_path / "bad",
+        {"features": np.zeros((2, 4, 3), np.float32), "labels": np.zeros((2, 4), np.int8)},
+        8,
     )
-    with pytest.raises(ValueError, match=r"bad.npz: features must be \(N, P, 5\)"):
-        T.load_samples(tmp_path / "bad.npz")
-    np.savez(
-        tmp_path / "lab.npz",
-        features=np.zeros((2, 4, 5), np.float32),
-        labels=np.full((2, 4), 7, np.int8),
+    with pytest.raises(ValueError, match=r"bad: features must be \(N, P, 5\)"):
+        T.load_samples(tmp_path / "bad")
+    write_split(
+        tmp_path / "lab",
+        {"features": np.zeros((2, 4, 5), np.float32), "labels": np.full((2, 4), 7, np.int8)},
+        8,
     )
     with pytest.raises(ValueError, match="labels outside"):
-        T.load_samples(tmp_path / "lab.npz")
+        T.load_samples(tmp_path / "lab")
+    f = np.zeros((3, 4, 5), np.float32)
+    f[2, 1, 4] = np.nan
+    write_split(tmp_path / "nan", {"features": f, "labels": np.zeros((3, 4), np.int8)}, 2)
+    with pytest.raises(
+        ValueError, match="non-finite feature at sample 2, point 1, feature doppler"
+    ):
+        T.load_samples(tmp_path / "nan")
+    with pytest.raises(FileNotFoundError, match="index.json: missing"):
+        T.load_samples(tmp_path)
 
 
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
@@ -216,3 +229,36 @@ def test_short_runs_are_not_compiled(capsys):
     assert 2 * 2 < COMPILE_MIN_STEPS
     assert all(h["compiled"] == 0.0 and h["compile_s"] == 0.0 for h in r.history)
     assert "running eagerly" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("sampling", ["none", "inverse"])
+def test_training_streamed_from_shards_equals_training_in_memory(tmp_path, sampling):
+    """The streaming source (core.shards.ShardedInputs, batches gathered across several
+    shards, extra channels picked per batch) trains the very same model as the arrays."""
+    from pipeline.core.features import select_inputs
+    from pipeline.core.samples import load_samples
+
+    feats = ("x", "y", "z", "power", "doppler", "height")
+    sets = {}
+    for name, n, seed in (("train", 40, 0), ("val", 12, 1)):
+        f, y, pi = toy(n, 16, seed)
+        extra = np.random.default_rng(seed + 7).standard_normal((n, 16, 4)).astype(np.float32)
+        rec = np.array(["a"] * (n // 2) + ["b"] * (n - n // 2))
+        write_split(
+            tmp_path / name,
+            {"features": f, "extra": extra, "labels": y, "point_index": pi, "recording": rec},
+            6,
+        )
+        sets[name] = Samples(select_inputs(f, extra, feats), y.astype(np.int64), names=feats)
+    p = TrainParams(
+        model="one_tnet", max_epochs=2, batch_size=8, threads=1, compile=False, sampling=sampling
+    )
+    streamed = {n: load_samples(tmp_path / n) for n in ("train", "val")}
+    for s in streamed.values():
+        s.select(feats, (1.0,) * len(feats))
+        assert len(s.shards.names) >= 2 and s.features.shape == (s.labels.shape[0], 16, 6)
+    a = T.fit(sets["train"], sets["val"], p, progress=False)
+    b = T.fit(streamed["train"], streamed["val"], p, progress=False)
+    assert [r["val_loss"] for r in a.history] == [r["val_loss"] for r in b.history]
+    sa, sb = a.model.state_dict(), b.model.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)

@@ -1,4 +1,4 @@
-"""Algorithm 1 packing, per-window RNG, val_all coverage, scaling, npz determinism."""
+"""Algorithm 1 packing, per-window RNG, val_all coverage, scaling, shard determinism."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core.io import write_manifest, write_npz
+from pipeline.core.io import write_manifest
 from pipeline.core.oversampling import oversample
 from pipeline.core.packing import (
     first_occurrence,
@@ -19,6 +19,7 @@ from pipeline.core.packing import (
 )
 from pipeline.core.params import OversampleParams, SplitParams
 from pipeline.core.points import read_labeled_points
+from pipeline.core.shards import ShardedInputs, SplitShards, shard_bounds, write_split
 from pipeline.core.splitting import split_windows, window_table
 from pipeline.core.windows import build_windows
 
@@ -217,14 +218,52 @@ def test_copies_are_repacked_and_jittered(dataset):
     assert np.abs(diff[copies][..., 4]).max() < 1e-3  # Doppler kept: moving stays moving
 
 
-def test_npz_bytes_are_deterministic(tmp_path, dataset):
+def _tree(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*")}
+
+
+def test_shards_are_deterministic_and_read_back_exactly(tmp_path, dataset):
     arrays = dataset[3]["val_all"]
-    write_npz(tmp_path / "a.npz", arrays)
-    write_npz(tmp_path / "b.npz", arrays)
-    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
-    loaded = np.load(tmp_path / "a.npz")
-    assert loaded["recording"].dtype.kind == "U"
-    assert np.array_equal(loaded["valid"], arrays["valid"])
+    ia = write_split(tmp_path / "a", arrays, 3)
+    write_split(tmp_path / "b", arrays, 3)
+    assert _tree(tmp_path / "a") == _tree(tmp_path / "b")  # byte-identical reruns
+    # one recording per shard, at most 3 samples each, in the split's sample order
+    rec = arrays["recording"]
+    assert [s["samples"] for s in ia["shards"]] == [
+        hi - lo for lo, hi in shard_bounds(rec, 3)
+    ] and max(s["samples"] for s in ia["shards"]) <= 3
+    assert all(len(set(rec[lo:hi])) == 1 for lo, hi in shard_bounds(rec, 3))
+    s = SplitShards(tmp_path / "a")
+    assert s.n == rec.size and len(s.names) > len(set(rec))
+    for k, a in arrays.items():
+        assert np.array_equal(s.column(k), a), k
+    assert s.column("recording").dtype.kind == "U"
+    # batches gathered across shards equal the in-memory rows, in the order asked
+    x = ShardedInputs(s)
+    idx = np.random.default_rng(0).permutation(s.n)[:7]
+    assert np.array_equal(x.take(idx), arrays["features"][idx])
+    assert np.array_equal(x[2:9], arrays["features"][2:9])
+    assert np.array_equal(np.asarray(x), arrays["features"])
+    mask = arrays["valid"]
+    assert np.array_equal(x[mask], arrays["features"][mask])
+    with pytest.raises(IndexError, match="outside"):
+        x.take([s.n])
+
+
+def test_a_damaged_shard_is_named(tmp_path, dataset):
+    arrays = dataset[3]["val_all"]
+    index = write_split(tmp_path / "a", arrays, 4)
+    victim = tmp_path / "a" / f"{index['shards'][1]['name']}.features.npy"
+    np.save(victim, np.zeros((1, 2, 5), np.float32))
+    with pytest.raises(ValueError, match=rf"{victim.name}: float32 \(1, 2, 5\), index.json says"):
+        SplitShards(tmp_path / "a").column("features")
+    victim.unlink()
+    with pytest.raises(FileNotFoundError, match=f"{victim.name}: missing"):
+        ShardedInputs(SplitShards(tmp_path / "a")).take(
+            [s for s in range(arrays["labels"].shape[0])]
+        )
+    with pytest.raises(ValueError, match="need the window stage's extra inputs"):
+        ShardedInputs(SplitShards(tmp_path / "a"), ("x", "height"))
 
 
 def test_rebuild_is_identical(dataset):

@@ -2,7 +2,7 @@
 
 Both see each return's own 5 features (x, y, z, power, doppler, scaled as for PointNet) and
 nothing of its window. Training rows are the returns of the packed training samples
-(processed/windows/train.npz), each counted once per sample it is packed in:
+(processed/windows/train), each counted once per sample it is packed in:
 - a return repeated inside one sample by Algorithm 1's cyclic padding counts once, because that
   repetition is an artefact of the fixed tensor size (a lone return in a sparse window would
   otherwise weigh 256 times as much as a return in a full window);

@@ -253,8 +253,7 @@ class ShardedEpochBatches(EpochBatches):
             self.left_out += k - per * w
             idx = order[b0 + r * per : b0 + (r + 1) * per]
             xb, yb = self._xb[:per], self._yb[:per]
-            torch.index_select(self.x, 0, idx, out=xb)
-            torch.index_select(self.y, 0, idx, out=yb)
+            self.gather(idx, xb, yb)
             if self.device.type != "cpu":
                 yield xb.to(self.device, non_blocking=True), yb.to(self.device, non_blocking=True)
             else:
@@ -326,6 +325,7 @@ def evaluate_sharded(
     precision: str,
     logits_fn: Callable[..., torch.Tensor],
     num_classes: int,
+    batch_size: int = 128,
 ) -> dict[str, float]:
     """Validation loss (class-weighted mean cross-entropy), accuracy and macro F1 of the
     whole set, each rank scoring a contiguous shard (the same figures as one process's up to
@@ -340,7 +340,7 @@ def evaluate_sharded(
     cm = np.zeros((num_classes, num_classes), np.int64)
     num = den = 0.0
     if hi > lo:
-        logits = logits_fn(net, features[lo:hi], replica.device, precision)
+        logits = logits_fn(net, features[lo:hi], replica.device, precision, batch_size)
         y = torch.from_numpy(labels[lo:hi]).reshape(-1).long()
         flat = logits.reshape(-1, num_classes)
         num = float(F.cross_entropy(flat, y, weight=weight, reduction="sum").double())

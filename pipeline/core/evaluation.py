@@ -109,7 +109,7 @@ def evaluate(
     with at least `label` and `range_m` (and `e`, `n` for the BEV figure).
     """
     if "all_returns" not in windows:
-        raise ValueError("the all_returns protocol (val_all.npz) is required: it is the headline")
+        raise ValueError("the all_returns protocol (the val_all split) is required: the headline")
     n_points = points.height
     labels_all = points["label"].to_numpy().astype(np.int64)
     counts: dict = {"labeled_points": n_points, "protocols": {}}
@@ -127,7 +127,7 @@ def evaluate(
             i = np.argwhere(mismatch)[0]
             raise ValueError(
                 f"{w.source or proto}: {int(mismatch.sum())} labels disagree with "
-                f"{paths.LABELED_POINTS}; first at window {i[0]} slot {i[1]}: npz label "
+                f"{paths.LABELED_POINTS}; first at window {i[0]} slot {i[1]}: window label "
                 f"{int(w.labels[tuple(i)])}, labeled points {int(labels_all[pi[tuple(i)]])}"
             )
         counts["protocols"][proto] = {

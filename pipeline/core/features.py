@@ -155,18 +155,6 @@ def derived_features(
 # --------------------------------------------------------------------------- model inputs
 
 
-def load_extra(npz: str | Path) -> tuple[np.ndarray | None, Path]:
-    """The `extra` array of a split's <split>_extra.npz, or None when the file is absent."""
-    path = Path(npz)
-    path = path.with_name(f"{path.stem}_extra.npz")
-    if not path.is_file():
-        return None, path
-    with np.load(path, allow_pickle=False) as z:
-        if "extra" not in z.files:
-            raise ValueError(f"{path}: no `extra` array (has {z.files}; rerun `window`)")
-        return z["extra"], path
-
-
 def load_extra_meta(path: str | Path) -> dict | None:
     path = Path(path)
     if not path.is_file():
@@ -210,7 +198,7 @@ def select_inputs(
             if extra is None:
                 raise ValueError(
                     f"{where}: feature {f!r} needs the window stage's extra inputs "
-                    "(<split>_extra.npz); rerun `window`"
+                    "(the shards' `extra` arrays); rerun `window`"
                 )
             if extra.shape[:2] != paper.shape[:2]:
                 raise ValueError(f"{where}: extra {extra.shape} does not match {paper.shape}")

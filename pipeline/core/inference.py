@@ -175,7 +175,7 @@ def evaluate_labels(
     model: Model, val_all: str | Path, labeled_points: str | Path, recording: str
 ) -> pl.DataFrame:
     """Evaluate's labels for one recording's validation returns: evaluate's own loader and
-    predictor (all_returns protocol, the ``valid`` mask) on processed/windows/val_all.npz,
+    predictor (all_returns protocol, the ``valid`` mask) on processed/windows/val_all,
     point_index mapped to the key through processed/labeled/points."""
     w = load_windows(Path(val_all), "all_returns")
     keep = w.recording == recording

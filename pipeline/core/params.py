@@ -171,6 +171,8 @@ class WindowParams(_Section):
     seed: int = Field(default=0, ge=0)
     # Feature scale = this percentile of |value| over the training returns (no shift).
     scale_percentile: float = Field(default=99.0, gt=0.0, le=100.0)
+    # samples per window shard at most (pipeline.core.shards; a shard is one recording's)
+    shard_samples: int = Field(default=2048, ge=1)
 
 
 class TrainParams(_Section):

@@ -7,8 +7,6 @@ STAGE_OUTPUTS[stage] and its data `deps` exactly STAGE_INPUTS[stage] (plus the c
 
 from __future__ import annotations
 
-from pathlib import Path
-
 # checks (every stage depends on CHECK_INPUTS, which depends on CHECK_PARAMS)
 CHECK_PARAMS = "reports/checks/params.json"
 CHECK_INPUTS = "reports/checks/inputs.json"
@@ -74,17 +72,12 @@ TRAIN_WINDOWS = "processed/oversample/train_windows.parquet"
 OVERSAMPLE_REPORT = "reports/data/oversample.json"
 WINDOWS_DIR = "processed/windows"
 WINDOWS_META = "processed/windows/meta.json"  # window parameters + feature scale
-WINDOWS_TRAIN = "processed/windows/train.npz"
-WINDOWS_VAL = "processed/windows/val.npz"
-WINDOWS_VAL_ALL = "processed/windows/val_all.npz"
-# Extra per-point inputs (pipeline.core.features), one file beside each split's npz.
-WINDOWS_EXTRA_META = "processed/windows/extra_meta.json"
-
-
-def windows_extra(npz: str | Path) -> Path:
-    """processed/windows/<split>.npz -> its extra inputs <split>_extra.npz."""
-    npz = Path(npz)
-    return npz.with_name(f"{npz.stem}_extra.npz")
+# one folder of shards per split (pipeline.core.shards: index.json + <shard>.<array>.npy;
+# the paper's inputs in `features`, the extra ones, core.features, in `extra`)
+WINDOWS_TRAIN = "processed/windows/train"
+WINDOWS_VAL = "processed/windows/val"
+WINDOWS_VAL_ALL = "processed/windows/val_all"
+WINDOWS_EXTRA_META = "processed/windows/extra_meta.json"  # the extra inputs' names and scale
 
 
 WINDOW_REPORT = "reports/data/window.json"

@@ -19,8 +19,8 @@ from pipeline.core.samples import PROTOCOLS
 from pipeline.core.schema import CLASS_DISPLAY, CLASS_NAMES, NUM_CLASSES
 
 PROTOCOL_TEXT = {
-    "all_returns": "every validation return scored once (val_all.npz)",
-    "sampled": "the packed points of each window, as the paper (val.npz; repeats count)",
+    "all_returns": "every validation return scored once (the val_all split)",
+    "sampled": "the packed points of each window, as the paper (the val split; repeats count)",
 }
 
 

@@ -2,7 +2,8 @@
 
 - `WindowMeta`: written by the window stage beside its samples (processed/windows/meta.json)
   and copied into every model directory, so nothing downstream reads `window.*` from params.
-- `Samples` (training) and `Windows` (one evaluation protocol) load the .npz files.
+- `Samples` (training) and `Windows` (one evaluation protocol) open a split's shards
+  (pipeline.core.shards): the per-sample arrays in memory, the inputs read shard by shard.
 - `Model`: what every trained model offers (PointNet variants and point-wise baselines alike).
 """
 
@@ -18,6 +19,7 @@ import numpy as np
 from pipeline.core.io import write_json
 from pipeline.core.packing import first_occurrence
 from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.shards import ShardedInputs, SplitShards, iter_input_shards
 
 PROTOCOLS: tuple[str, ...] = ("all_returns", "sampled")
 WINDOW_KEYS = ("features", "labels", "point_index")
@@ -78,42 +80,53 @@ def load_window_meta(path: str | Path) -> WindowMeta:
 
 @dataclass
 class Samples:
-    features: np.ndarray  # (N, P, 5) float32, scaled
-    labels: np.ndarray  # (N, P) int8 class ids
+    # (N, P, C) float32, scaled: ShardedInputs (read from the split's shards) or in memory
+    features: ShardedInputs | np.ndarray
+    labels: np.ndarray  # (N, P) int64 class ids
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     # the input channels (`train.features`) and their scales (None: the paper's, unknown)
     names: tuple[str, ...] = FEATURES
     scale: tuple[float, ...] | None = None
+    shards: SplitShards | None = None  # where `features` come from (None: in memory)
+
+    def select(self, features, scale) -> None:
+        """Feed the model ``features`` (core.features; the extras from the shards)."""
+        if not isinstance(self.features, ShardedInputs):
+            raise TypeError("Samples.select needs samples read from shards (load_samples)")
+        self.features = self.features.select(features)
+        self.names, self.scale = tuple(features), tuple(scale)
 
 
 def load_samples(path: str | Path) -> Samples:
-    """Read a processed/windows npz and check the arrays train needs."""
+    """Open a processed/windows split (its shards) and check the arrays train needs: labels
+    in memory, the inputs read shard by shard (checked finite once here)."""
     path = Path(path)
-    if not path.is_file():
+    if not path.is_dir():
         raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    shards = SplitShards(path)
     for key in ("features", "labels"):
-        if key not in arrays:
-            raise ValueError(f"{path}: no `{key}` array (has {sorted(arrays)})")
-    f, y = arrays.pop("features"), arrays.pop("labels")
-    if f.ndim != 3 or f.shape[2] != len(FEATURES):
-        raise ValueError(f"{path}: features must be (N, P, {len(FEATURES)}), got {f.shape}")
-    if y.shape != f.shape[:2]:
-        raise ValueError(f"{path}: labels {y.shape} do not match features {f.shape}")
+        if not shards.has(key):
+            raise ValueError(f"{path}: no `{key}` array (has {sorted(shards.arrays)})")
+    f = ShardedInputs(shards)  # checks the (N, P, 5) shape
+    if shards.tail("labels") != f.shape[1:2]:
+        raise ValueError(
+            f"{path}: labels (N, *{shards.tail('labels')}) do not match features {f.shape}"
+        )
     if f.shape[0] == 0:
         raise ValueError(f"{path}: no samples")
+    y = shards.column("labels")
     if y.size and (y.min() < 0 or y.max() >= NUM_CLASSES):
         raise ValueError(
             f"{path}: labels outside 0..{NUM_CLASSES - 1} (min {int(y.min())}, max {int(y.max())})"
         )
-    if not np.isfinite(f).all():
-        bad = np.argwhere(~np.isfinite(f))[0]
-        raise ValueError(
-            f"{path}: non-finite feature at sample {bad[0]}, point {bad[1]}, "
-            f"feature {FEATURES[bad[2]]}"
-        )
-    return Samples(f.astype(np.float32, copy=False), y.astype(np.int64), arrays)
+    for lo, _, x in f.iter_shards():
+        if not np.isfinite(x).all():
+            bad = np.argwhere(~np.isfinite(x))[0]
+            raise ValueError(
+                f"{path}: non-finite feature at sample {lo + bad[0]}, point {bad[1]}, "
+                f"feature {FEATURES[bad[2]]}"
+            )
+    return Samples(f, y.astype(np.int64), shards=shards)
 
 
 class Model(Protocol):
@@ -134,19 +147,22 @@ class Windows:
     """One protocol's windows: arrays (N, P[, 5]) plus the mask of returns that are scored."""
 
     protocol: str
-    features: np.ndarray
+    features: np.ndarray | ShardedInputs  # (N, P, 5) paper inputs, scaled
     labels: np.ndarray
     point_index: np.ndarray
     scored: np.ndarray  # (N, P) bool
     recording: np.ndarray  # (N,) str
-    window: np.ndarray  # (N,) window id within its recording (-1 when the npz has none)
+    window: np.ndarray  # (N,) window id within its recording (-1 when there is none)
     source: str = ""
-    extra: np.ndarray | None = None  # (N, P, 4) scaled extra inputs (<split>_extra.npz)
+    extra: np.ndarray | None = None  # (N, P, 4) scaled extra inputs (in-memory windows)
 
-    def inputs(self, features) -> np.ndarray:
-        """The model inputs for `features` (pipeline.core.features.select_inputs)."""
+    def inputs(self, features) -> np.ndarray | ShardedInputs:
+        """The model inputs for `features` (pipeline.core.features.select_inputs; from the
+        shards, shard by shard, for windows read by load_windows)."""
         from pipeline.core.features import select_inputs
 
+        if isinstance(self.features, ShardedInputs):
+            return self.features.select(features)
         return select_inputs(self.features, self.extra, features, self.source)
 
     @property
@@ -155,12 +171,14 @@ class Windows:
 
 
 def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Windows:
-    """Validate one npz's arrays and build the scored mask of its protocol."""
+    """Validate one split's arrays and build the scored mask of its protocol."""
     where = source or protocol
     missing = [k for k in WINDOW_KEYS if k not in arrays]
     if missing:
         raise ValueError(f"{where}: missing arrays {missing}; has {sorted(arrays)}")
-    features = np.asarray(arrays["features"])
+    features = arrays["features"]
+    if not isinstance(features, ShardedInputs):
+        features = np.asarray(features).astype(np.float32, copy=False)
     labels = np.asarray(arrays["labels"])
     point_index = np.asarray(arrays["point_index"])
     if features.ndim != 3 or features.shape[2] != len(FEATURES):
@@ -204,7 +222,7 @@ def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Window
         raise ValueError(f"unknown protocol {protocol!r}; expected one of {PROTOCOLS}")
     return Windows(
         protocol,
-        features.astype(np.float32, copy=False),
+        features,
         labels.astype(np.int64),
         point_index.astype(np.int64),
         scored,
@@ -215,15 +233,20 @@ def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Window
 
 
 def load_windows(path: Path, protocol: str) -> Windows:
-    if not path.is_file():
+    """Open a processed/windows split for one protocol: the per-sample arrays (labels,
+    point_index, valid, recording, window) in memory, the inputs read shard by shard."""
+    path = Path(path)
+    if not path.is_dir():
         raise FileNotFoundError(f"{path}: missing (run the `window` stage first)")
-    from pipeline.core.features import load_extra
-
-    with np.load(path, allow_pickle=False) as npz:
-        arrays = {k: npz[k] for k in npz.files}
-    w = windows_from_arrays(arrays, protocol, str(path))
-    w.extra, _ = load_extra(path)
-    return w
+    shards = SplitShards(path)
+    arrays: dict = {
+        k: shards.column(k)
+        for k in ("labels", "point_index", "valid", "recording", "window")
+        if shards.has(k)
+    }
+    if shards.has("features"):
+        arrays["features"] = ShardedInputs(shards)
+    return windows_from_arrays(arrays, protocol, str(path))
 
 
 def check_model(
@@ -259,9 +282,15 @@ def check_model(
         )
 
 
-def predict_labels(model: Model, features: np.ndarray, where: str = "") -> np.ndarray:
-    proba = np.asarray(model.predict_proba(features))
-    expected = features.shape[:2] + (NUM_CLASSES,)
-    if proba.shape != expected:
-        raise ValueError(f"{where}: predict_proba returned {proba.shape}, expected {expected}")
-    return proba.argmax(axis=-1).astype(np.int64)
+def predict_labels(
+    model: Model, features: np.ndarray | ShardedInputs, where: str = ""
+) -> np.ndarray:
+    """(N, P) predicted class ids; sharded inputs are scored shard by shard."""
+    out = np.empty(tuple(features.shape[:2]), dtype=np.int64)
+    for lo, hi, x in iter_input_shards(features):
+        proba = np.asarray(model.predict_proba(x))
+        expected = tuple(x.shape[:2]) + (NUM_CLASSES,)
+        if proba.shape != expected:
+            raise ValueError(f"{where}: predict_proba returned {proba.shape}, expected {expected}")
+        out[lo:hi] = proba.argmax(axis=-1)
+    return out

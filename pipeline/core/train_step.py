@@ -42,7 +42,10 @@ class EpochBatches:
         self.n = x.shape[0]
         self.min_batch = min_batch if self.n > 1 else 1
         pin = device.type == "cuda"
-        self._xb = torch.empty((batch_size, *x.shape[1:]), dtype=x.dtype, pin_memory=pin)
+        # x: a CPU tensor, or a streaming source (core.shards.ShardedInputs) whose `take`
+        # gathers a batch from the shards: the same batches either way
+        xdtype = x.dtype if isinstance(x, torch.Tensor) else torch.float32
+        self._xb = torch.empty((batch_size, *x.shape[1:]), dtype=xdtype, pin_memory=pin)
         self._yb = torch.empty((batch_size, *y.shape[1:]), dtype=y.dtype, pin_memory=pin)
 
     def __len__(self) -> int:
@@ -62,12 +65,19 @@ class EpochBatches:
             if k < self.min_batch:
                 continue
             xb, yb = self._xb[:k], self._yb[:k]
-            torch.index_select(self.x, 0, idx, out=xb)
-            torch.index_select(self.y, 0, idx, out=yb)
+            self.gather(idx, xb, yb)
             if self.device.type != "cpu":
                 yield xb.to(self.device, non_blocking=True), yb.to(self.device, non_blocking=True)
             else:
                 yield xb, yb
+
+    def gather(self, idx: torch.Tensor, xb: torch.Tensor, yb: torch.Tensor) -> None:
+        """Samples ``idx`` into the batch buffers."""
+        if isinstance(self.x, torch.Tensor):
+            torch.index_select(self.x, 0, idx, out=xb)
+        else:
+            xb.copy_(torch.from_numpy(self.x.take(idx.numpy())))
+        torch.index_select(self.y, 0, idx, out=yb)
 
 
 def _loss(model: nn.Module, loss_fn: nn.Module, x: torch.Tensor, y: torch.Tensor, prec: str):

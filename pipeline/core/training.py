@@ -63,20 +63,36 @@ def predict_logits(
     precision: str,
     batch_size: int = 128,
 ) -> torch.Tensor:
-    """Logits (N, P, C) float32 on the CPU, in eval mode, batched."""
+    """Logits (N, P, C) float32 on the CPU, in eval mode, batched (sharded inputs are read
+    a batch at a time).
+
+    The result is allocated once and filled: a list of per-batch outputs left small live
+    blocks between the freed activations, and with runtime.keep_freed_memory the heap then
+    grew at every validation (measured on paper: +0.1-1.2 GB per pass, flat once filled)."""
     model.eval()
-    out = []
-    for i in range(0, features.shape[0], batch_size):
-        x = torch.from_numpy(features[i : i + batch_size]).to(device)
+    n = features.shape[0]
+    out = None
+    for i in range(0, n, batch_size):
+        x = torch.from_numpy(np.ascontiguousarray(features[i : i + batch_size])).to(device)
         with autocast(device, precision):
-            out.append(model(x).float().cpu())
-    return torch.cat(out)
+            y = model(x).float()
+        if out is None:
+            out = torch.empty((n, *y.shape[1:]), dtype=torch.float32)
+        out[i : i + y.shape[0]] = y
+    if out is None:
+        raise ValueError("predict_logits: no samples")
+    return out
 
 
 def evaluate_split(
-    model: nn.Module, s: Samples, loss_fn: nn.Module, device: torch.device, precision: str
+    model: nn.Module,
+    s: Samples,
+    loss_fn: nn.Module,
+    device: torch.device,
+    precision: str,
+    batch_size: int = 128,
 ) -> dict[str, float]:
-    logits = predict_logits(model, s.features, device, precision)
+    logits = predict_logits(model, s.features, device, precision, batch_size)
     y = torch.from_numpy(s.labels)
     loss = float(loss_fn(logits.reshape(-1, NUM_CLASSES), y.reshape(-1)))
     pred = logits.argmax(-1).numpy()
@@ -121,7 +137,12 @@ def fit(
     val_loss_fn = nn.CrossEntropyLoss(weight=weight)  # logits come back on the CPU
     gen = torch.Generator().manual_seed(p.seed)
     # train.sampling / aug_* / lr_schedule (pipeline.core.augment; defaults: as before)
-    tensors = (torch.from_numpy(train.features), torch.from_numpy(train.labels))
+    # the inputs stream from the window shards (core.shards) batch by batch; labels in memory
+    x = train.features
+    tensors = (
+        x if not isinstance(x, np.ndarray) else torch.from_numpy(x),
+        torch.from_numpy(train.labels),
+    )
     if replica is None:
         batches = make_batches(p, *tensors, train.labels, gen, device)
     else:  # this rank's share of every global batch; DDP all-reduces the gradients
@@ -190,7 +211,10 @@ def fit(
         if replica is None:
             total = float(total)
             train_s = time.perf_counter() - t0
-            v = evaluate_split(model, val, val_loss_fn, device, p.precision)
+            # in training-sized batches: runtime.keep_freed_memory keeps the heap the step
+            # grew, and larger validation batches would grow it further (measured +0.7 GB
+            # on paper at 128), never handed back
+            v = evaluate_split(model, val, val_loss_fn, device, p.precision, p.batch_size)
         else:  # global train loss; BatchNorm statistics averaged; validation in shards
             total, seen = distributed.all_sum([float(total), seen], replica)
             train_s = time.perf_counter() - t0
@@ -204,6 +228,7 @@ def fit(
                 p.precision,
                 predict_logits,
                 NUM_CLASSES,
+                batches.bs,  # this rank's training batch (see evaluate_split above)
             )
         row = {
             "epoch": epoch,

@@ -49,7 +49,7 @@ def fit_scale(values: np.ndarray, percentile: float) -> np.ndarray:
     return scale
 
 
-# --------------------------------------------------------------------------- npz writing
+# --------------------------------------------------------------------------- packed arrays
 
 
 # --------------------------------------------------------------------------- the stage core
@@ -187,7 +187,7 @@ def build_windows(
         train["features"][aug] = f
 
     val_all, _ = _sample_arrays(val, feats_scaled, labels, moving, seed, n_points, chunked=True)
-    # chunk 0 of each window is its Algorithm-1 sample (same RNG): that is val.npz
+    # chunk 0 of each window is its Algorithm-1 sample (same RNG): that is the val split
     first_chunk = val_all["chunk"] == 0
     val_s = {k: v[first_chunk] for k, v in val_all.items() if k not in ("valid", "chunk")}
 

@@ -1,0 +1,253 @@
+"""Window shards: one split's packed samples as memory-mapped .npy files, read a shard or a
+batch at a time (issue 14: bounded memory; nothing downstream loads a whole split's inputs).
+
+On disk (the window stage writes it, docs/DATA_FORMATS.md): ``processed/windows/<split>/``
+holds ``index.json`` and, per shard, one ``<shard>.<array>.npy`` per array (``features``
+(n, P, 5) float32, ``extra`` (n, P, 4) float32, ``labels`` (n, P) int8, ``point_index``,
+``recording``, ...). A shard is one recording's samples, at most ``window.shard_samples`` of
+them, in the split's sample order: shard after shard is the split's sample order.
+
+- `write_split` / `SplitShards`: the writer and the reader (memory-mapped, validated).
+- `ShardedInputs`: a split's model inputs (`train.features` channels, chosen per batch from
+  ``features`` and ``extra``): a map-style torch Dataset (``len`` and ``[i]``; torch's
+  DataLoader takes any such object) that also gathers whole batches (`take`) and walks shard
+  by shard (`iter_shards`). Pages come from the files on demand; the OS can drop them again.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.core.io import write_json
+from pipeline.core.schema import FEATURES
+
+INDEX = "index.json"
+FORMAT = "window-shards/1"
+
+
+def shard_bounds(recording: np.ndarray, shard_samples: int) -> list[tuple[int, int]]:
+    """[lo, hi) sample ranges: each run of one recording cut into pieces of at most
+    ``shard_samples``."""
+    n = int(recording.shape[0])
+    if n == 0:
+        return []
+    starts = np.flatnonzero(np.r_[True, recording[1:] != recording[:-1]])
+    ends = np.r_[starts[1:], n]
+    out = []
+    for lo, hi in zip(starts.tolist(), ends.tolist()):
+        out.extend((a, min(a + shard_samples, hi)) for a in range(lo, hi, shard_samples))
+    return out
+
+
+def write_split(folder: str | Path, arrays: dict[str, np.ndarray], shard_samples: int) -> dict:
+    """Write one split's arrays (all with the same first axis, `recording` among them or not)
+    as shards under ``folder`` with its index.json; returns the index."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    if shard_samples < 1:
+        raise ValueError(f"shard_samples must be >= 1, got {shard_samples}")
+    n = {k: int(np.shape(a)[0]) for k, a in arrays.items()}
+    if len(set(n.values())) != 1:
+        raise ValueError(f"{folder}: arrays of different lengths {n}")
+    total = next(iter(n.values()))
+    recording = np.asarray(arrays.get("recording", np.full(total, "", dtype=str))).astype(str)
+    shards = []
+    for i, (lo, hi) in enumerate(shard_bounds(recording, shard_samples)):
+        rec = str(recording[lo])
+        # the name says which recording it holds; the running number keeps names unique
+        stem = f"{i:05d}-{rec}" if rec else f"{i:05d}"
+        for key in sorted(arrays):
+            np.save(folder / f"{stem}.{key}.npy", np.ascontiguousarray(arrays[key][lo:hi]))
+        shards.append({"name": stem, "recording": rec, "samples": hi - lo})
+    index = {
+        "format": FORMAT,
+        "samples": total,
+        "arrays": {
+            k: {"dtype": np.asarray(a).dtype.str, "shape": list(np.shape(a)[1:])}
+            for k, a in sorted(arrays.items())
+        },
+        "shards": shards,
+    }
+    write_json(index, folder / INDEX)
+    return index
+
+
+class SplitShards:
+    """One split's shards, memory-mapped on first use; every array checked against index.json."""
+
+    def __init__(self, folder: str | Path):
+        self.folder = folder = Path(folder)
+        index = folder / INDEX
+        if not index.is_file():
+            raise FileNotFoundError(f"{index}: missing (run the `window` stage first)")
+        try:
+            d = json.loads(index.read_text())
+            if d.get("format") != FORMAT:
+                raise ValueError(f"format {d.get('format')!r}, expected {FORMAT!r}")
+            self.arrays = {
+                k: (np.dtype(v["dtype"]), tuple(int(s) for s in v["shape"]))
+                for k, v in d["arrays"].items()
+            }
+            self.names = [str(s["name"]) for s in d["shards"]]
+            self.recordings = [str(s["recording"]) for s in d["shards"]]
+            self.sizes = np.asarray([int(s["samples"]) for s in d["shards"]], dtype=np.int64)
+            total = int(d["samples"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{index}: not a window shard index ({exc}; rerun `window`)") from None
+        self.offsets = np.r_[0, np.cumsum(self.sizes)].astype(np.int64)
+        if int(self.offsets[-1]) != total:
+            raise ValueError(
+                f"{index}: shards hold {int(self.offsets[-1])} samples, index says {total}"
+            )
+        self.n = total
+        self._open: dict[tuple[int, str], np.ndarray] = {}
+
+    def __repr__(self) -> str:
+        return f"SplitShards({str(self.folder)!r}: {self.n} samples in {len(self.names)} shards)"
+
+    def has(self, key: str) -> bool:
+        return key in self.arrays
+
+    def tail(self, key: str) -> tuple[int, ...]:
+        """The per-sample shape of array ``key`` (e.g. (P, 5) for features)."""
+        return self.arrays[key][1]
+
+    def shard(self, k: int, key: str) -> np.ndarray:
+        """Array ``key`` of shard ``k``, memory-mapped (read-only)."""
+        got = self._open.get((k, key))
+        if got is not None:
+            return got
+        if key not in self.arrays:
+            raise KeyError(f"{self.folder}: no `{key}` array (has {sorted(self.arrays)})")
+        path = self.folder / f"{self.names[k]}.{key}.npy"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: missing (listed in {INDEX}; rerun `window`)")
+        a = np.load(path, mmap_mode="r", allow_pickle=False)
+        dtype, tail = self.arrays[key]
+        if a.dtype != dtype or a.shape != (int(self.sizes[k]), *tail):
+            raise ValueError(
+                f"{path}: {a.dtype} {a.shape}, {INDEX} says {dtype} "
+                f"{(int(self.sizes[k]), *tail)} (rerun `window`)"
+            )
+        self._open[(k, key)] = a
+        return a
+
+    def column(self, key: str) -> np.ndarray:
+        """Array ``key`` of the whole split, in memory (for the small per-sample arrays)."""
+        dtype, tail = self.arrays[key] if key in self.arrays else (None, ())
+        if not self.names:
+            return np.empty((0, *tail), dtype=dtype)
+        return np.concatenate([self.shard(k, key) for k in range(len(self.names))])
+
+    def locate(self, idx: np.ndarray) -> np.ndarray:
+        """The shard of each global sample index (bounds checked)."""
+        if idx.size and (idx.min() < 0 or idx.max() >= self.n):
+            raise IndexError(f"{self.folder}: sample index outside 0..{self.n - 1}")
+        return np.searchsorted(self.offsets, idx, side="right") - 1
+
+    def rows(self, key: str, idx: np.ndarray) -> np.ndarray:
+        """Array ``key`` at global sample indices ``idx``, in that order (one read per shard
+        touched)."""
+        idx = np.asarray(idx, dtype=np.int64).ravel()
+        dtype, tail = self.arrays[key]
+        out = np.empty((idx.size, *tail), dtype=dtype)
+        where = self.locate(idx)
+        for k in np.unique(where).tolist():
+            sel = where == k
+            out[sel] = self.shard(k, key)[idx[sel] - self.offsets[k]]
+        return out
+
+
+class ShardedInputs:
+    """A split's model inputs, channels ``features`` (paper and extra ones, core.features),
+    read from its shards on demand: shape (N, P, C) float32 like the in-memory array."""
+
+    ndim = 3
+    dtype = np.dtype(np.float32)
+
+    def __init__(self, shards: SplitShards, features=FEATURES):
+        self.shards, self.features = shards, tuple(features)
+        if "features" not in shards.arrays:
+            raise ValueError(f"{shards.folder}: no `features` array (rerun `window`)")
+        tail = shards.tail("features")
+        if len(tail) != 2 or tail[1] != len(FEATURES):
+            raise ValueError(
+                f"{shards.folder}: features must be (N, P, {len(FEATURES)}), got (N, *{tail})"
+            )
+        self.needs_extra = self.features != FEATURES and any(
+            f not in FEATURES for f in self.features
+        )
+        if self.needs_extra and not shards.has("extra"):
+            raise ValueError(
+                f"{shards.folder}: features {list(self.features)} need the window stage's "
+                "extra inputs (`extra` arrays); rerun `window`"
+            )
+        self.shape = (shards.n, tail[0], len(self.features))
+
+    def __repr__(self) -> str:
+        return f"ShardedInputs({self.shards!r}, features={list(self.features)})"
+
+    def select(self, features) -> ShardedInputs:
+        """The same samples with other input channels."""
+        return ShardedInputs(self.shards, features)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def _inputs(self, paper: np.ndarray, extra: np.ndarray | None) -> np.ndarray:
+        from pipeline.core.features import select_inputs
+
+        return select_inputs(paper, extra, self.features, str(self.shards.folder))
+
+    def shard(self, k: int) -> np.ndarray:
+        """Shard ``k``'s inputs (n_k, P, C), read into a fresh (writable) array."""
+        s = self.shards
+        extra = s.shard(k, "extra") if self.needs_extra else None
+        return np.array(self._inputs(s.shard(k, "features"), extra), dtype=np.float32)
+
+    def iter_shards(self) -> Iterator[tuple[int, int, np.ndarray]]:
+        """(lo, hi, inputs of samples lo..hi) shard after shard."""
+        for k in range(len(self.shards.names)):
+            yield int(self.shards.offsets[k]), int(self.shards.offsets[k + 1]), self.shard(k)
+
+    def take(self, idx) -> np.ndarray:
+        """Inputs of global samples ``idx`` (len(idx), P, C), a fresh array."""
+        idx = np.asarray(idx, dtype=np.int64).ravel()
+        s = self.shards
+        paper = s.rows("features", idx)
+        out = self._inputs(paper, s.rows("extra", idx) if self.needs_extra else None)
+        return np.ascontiguousarray(out, dtype=np.float32)
+
+    def __getitem__(self, key) -> np.ndarray:
+        if isinstance(key, (int, np.integer)):
+            return self.take([int(key)])[0]
+        if isinstance(key, slice):
+            return self.take(np.arange(*key.indices(len(self))))
+        key = np.asarray(key)
+        if key.dtype == bool and key.ndim == 1:
+            return self.take(np.flatnonzero(key))
+        if key.dtype == bool and key.shape == self.shape[:2]:
+            # per-return rows (M, C) of the returns the mask marks, shard by shard
+            parts = [x[key[lo:hi]] for lo, hi, x in self.iter_shards()]
+            return np.concatenate(parts) if parts else np.empty((0, self.shape[2]), np.float32)
+        if key.dtype.kind in "iu":
+            return self.take(key)
+        raise TypeError(f"ShardedInputs: cannot index with {key.dtype} {key.shape}")
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        """The whole split in memory (small sets, tests; the stages read shard by shard)."""
+        parts = [np.asarray(x) for _, _, x in self.iter_shards()]
+        out = np.concatenate(parts) if parts else np.empty((0, *self.shape[1:]), np.float32)
+        return out if dtype is None else out.astype(dtype)
+
+
+def iter_input_shards(x) -> Iterator[tuple[int, int, np.ndarray]]:
+    """(lo, hi, inputs) of an in-memory array (one piece) or of ShardedInputs (shard by shard)."""
+    if isinstance(x, ShardedInputs):
+        yield from x.iter_shards()
+    else:
+        yield 0, int(x.shape[0]), x
