@@ -10,7 +10,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -83,7 +83,6 @@ class Samples:
     # (N, P, C) float32, scaled: ShardedInputs (read from the split's shards) or in memory
     features: ShardedInputs | np.ndarray
     labels: np.ndarray  # (N, P) int64 class ids
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
     # the input channels (`train.features`) and their scales (None: the paper's, unknown)
     names: tuple[str, ...] = FEATURES
     scale: tuple[float, ...] | None = None
