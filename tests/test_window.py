@@ -248,6 +248,11 @@ def test_shards_are_deterministic_and_read_back_exactly(tmp_path, dataset):
     assert np.array_equal(x[mask], arrays["features"][mask])
     with pytest.raises(IndexError, match="outside"):
         x.take([s.n])
+    # a map-style torch Dataset: torch's own DataLoader batches it
+    from torch.utils.data import DataLoader
+
+    batch = next(iter(DataLoader(x, batch_size=4, shuffle=False)))
+    assert np.array_equal(batch.numpy(), arrays["features"][:4])
 
 
 def test_a_damaged_shard_is_named(tmp_path, dataset):
