@@ -264,9 +264,7 @@ def test_a_damaged_shard_is_named(tmp_path, dataset):
         SplitShards(tmp_path / "a").column("features")
     victim.unlink()
     with pytest.raises(FileNotFoundError, match=f"{victim.name}: missing"):
-        ShardedInputs(SplitShards(tmp_path / "a")).take(
-            [s for s in range(arrays["labels"].shape[0])]
-        )
+        ShardedInputs(SplitShards(tmp_path / "a")).take(np.arange(arrays["labels"].shape[0]))
     with pytest.raises(ValueError, match="need the window stage's extra inputs"):
         ShardedInputs(SplitShards(tmp_path / "a"), ("x", "height"))
 

@@ -93,7 +93,6 @@ class SplitShards:
                 for k, v in d["arrays"].items()
             }
             self.names = [str(s["name"]) for s in d["shards"]]
-            self.recordings = [str(s["recording"]) for s in d["shards"]]
             self.sizes = np.asarray([int(s["samples"]) for s in d["shards"]], dtype=np.int64)
             total = int(d["samples"])
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
@@ -116,18 +115,21 @@ class SplitShards:
         """The per-sample shape of array ``key`` (e.g. (P, 5) for features)."""
         return self.arrays[key][1]
 
+    def _spec(self, key: str) -> tuple[np.dtype, tuple[int, ...]]:
+        if key not in self.arrays:
+            raise KeyError(f"{self.folder}: no `{key}` array (has {sorted(self.arrays)})")
+        return self.arrays[key]
+
     def shard(self, k: int, key: str) -> np.ndarray:
         """Array ``key`` of shard ``k``, memory-mapped (read-only)."""
         got = self._open.get((k, key))
         if got is not None:
             return got
-        if key not in self.arrays:
-            raise KeyError(f"{self.folder}: no `{key}` array (has {sorted(self.arrays)})")
+        dtype, tail = self._spec(key)
         path = self.folder / f"{self.names[k]}.{key}.npy"
         if not path.is_file():
             raise FileNotFoundError(f"{path}: missing (listed in {INDEX}; rerun `window`)")
         a = np.load(path, mmap_mode="r", allow_pickle=False)
-        dtype, tail = self.arrays[key]
         if a.dtype != dtype or a.shape != (int(self.sizes[k]), *tail):
             raise ValueError(
                 f"{path}: {a.dtype} {a.shape}, {INDEX} says {dtype} "
@@ -138,7 +140,7 @@ class SplitShards:
 
     def column(self, key: str) -> np.ndarray:
         """Array ``key`` of the whole split, in memory (for the small per-sample arrays)."""
-        dtype, tail = self.arrays[key] if key in self.arrays else (None, ())
+        dtype, tail = self._spec(key)
         if not self.names:
             return np.empty((0, *tail), dtype=dtype)
         return np.concatenate([self.shard(k, key) for k in range(len(self.names))])
@@ -153,7 +155,7 @@ class SplitShards:
         """Array ``key`` at global sample indices ``idx``, in that order (one read per shard
         touched)."""
         idx = np.asarray(idx, dtype=np.int64).ravel()
-        dtype, tail = self.arrays[key]
+        dtype, tail = self._spec(key)
         out = np.empty((idx.size, *tail), dtype=dtype)
         where = self.locate(idx)
         for k in np.unique(where).tolist():
@@ -178,9 +180,7 @@ class ShardedInputs:
             raise ValueError(
                 f"{shards.folder}: features must be (N, P, {len(FEATURES)}), got (N, *{tail})"
             )
-        self.needs_extra = self.features != FEATURES and any(
-            f not in FEATURES for f in self.features
-        )
+        self.needs_extra = any(f not in FEATURES for f in self.features)
         if self.needs_extra and not shards.has("extra"):
             raise ValueError(
                 f"{shards.folder}: features {list(self.features)} need the window stage's "
