@@ -28,6 +28,7 @@ from pipeline.core.evaluation import (
     generalisation_blocks,
     metrics_json,
     mini_reach_m,
+    point_table,
 )
 from pipeline.core.features import load_extra_meta
 from pipeline.core.figures.evaluation import (
@@ -37,7 +38,7 @@ from pipeline.core.figures.evaluation import (
     plot_range_recall,
 )
 from pipeline.core.io import check_complete, output_dir, write_json, write_text
-from pipeline.core.model_io import load_model
+from pipeline.core.model_io import LazyModels
 from pipeline.core.params import EvaluateParams
 from pipeline.core.points import read_labeled_points
 from pipeline.core.registry import EVALUATED_MODELS
@@ -131,13 +132,16 @@ def run(ctx: StageContext) -> None:
     hashes = {n: check_complete(d)["content_sha256"] for n, d in model_dirs.items()}
     # protocol `generalisation` (stage generalise: unseen campaigns), when it has run
     generalisation = generalisation_blocks(ctx.path(paths.GENERALISATION_METRICS), hashes)
-    models = {n: load_model(d) for n, d in model_dirs.items()}
-    # The same reader as the window stage: its row order defines point_index.
+    models = LazyModels(model_dirs)  # loaded one at a time as they are scored
+    # The same reader as the window stage: its row order defines point_index. Only what
+    # scoring needs is kept (point_table), the table itself is freed before any model loads.
     points = read_labeled_points(
         ctx.path(paths.LABELED_POINTS), ["label", "range_m", "e", "n", "u"]
     )
+    table = point_table(points, windows, p.bev_recording)
+    del points
     extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
-    results = evaluate(models, windows, points, p, meta, extra_meta)
+    results = evaluate(models, windows, table, p, meta, extra_meta)
     write_outputs(results, p, ctx.path(paths.REPORTS), generalisation)
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics

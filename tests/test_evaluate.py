@@ -4,8 +4,11 @@ The fake model reads the true class back from the power channel, except that it 
 Mini beyond 30 m (calls it ground): so every expected number is known in closed form.
 """
 
+import gc
 import json
 import re
+import weakref
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +18,7 @@ from conftest import window_meta
 
 from pipeline import evaluate as E
 from pipeline.core import paths
-from pipeline.core.evaluation import Scored, thin_counts
+from pipeline.core.evaluation import Scored, point_table, thin_counts
 from pipeline.core.io import write_manifest
 from pipeline.core.packing import first_occurrence
 from pipeline.core.params import EvaluateParams
@@ -147,6 +150,64 @@ def test_all_returns_scores_every_return_once_and_metrics_are_exact(inputs):
     assert (bev["label"].to_numpy() == labels[bev["point_index"].to_numpy()]).all()
 
 
+class OneAtATime(Mapping):
+    """Models made on access, as model_io.LazyModels loads them; records whether an earlier
+    model was still alive when the next one was asked for."""
+
+    def __init__(self, names):
+        self.names, self.alive_at_load = list(names), []
+        self._refs = []
+
+    def __getitem__(self, name):
+        gc.collect()
+        self.alive_at_load.append(sum(r() is not None for r in self._refs))
+        m = FakeModel(name, "one_tnet" if name == "pointnet" else "baseline")
+        self._refs.append(weakref.ref(m))
+        return m
+
+    def __iter__(self):
+        return iter(self.names)
+
+    def __len__(self):
+        return len(self.names)
+
+
+def test_models_scored_one_at_a_time_share_the_protocols_truth(inputs):
+    points, windows, models = inputs
+    lazy = OneAtATime(models)
+    res = E.evaluate(lazy, windows, points, PARAMS, META)
+    assert lazy.alive_at_load == [0, 0, 0]  # no model held while the next one loads
+    ref = E.evaluate(models, windows, points, PARAMS, META)
+    for name in models:
+        for proto in ("all_returns", "sampled"):
+            s, r = res.models[name].protocols[proto], ref.models[name].protocols[proto]
+            assert np.array_equal(s.cm, r.cm) and s.y_pred.dtype == np.int8
+            # one array of labels and point indices per protocol, whatever the model count
+            first = res.models["pointnet"].protocols[proto]
+            assert s.y_true is first.y_true and s.point_index is first.point_index
+    assert res.bev_points.equals(ref.bev_points)
+
+
+def test_point_table_keeps_what_scoring_needs(inputs):
+    points, windows, models = inputs
+    table = point_table(points, windows)
+    assert table.n_points == points.height and table.bev_recording == "rec_a"  # every class
+    assert np.array_equal(table.labels, points["label"].to_numpy())
+    assert np.array_equal(table.range_m, points["range_m"].to_numpy())
+    assert set(table.bev.columns) == {"e", "n", "u", "label", "point_index"}
+    assert table.bev.height == points.filter(pl.col("recording") == "rec_a").height
+    from_table = E.evaluate(models, windows, table, PARAMS, META)
+    from_frame = E.evaluate(models, windows, points, PARAMS, META)
+    assert from_table.counts == from_frame.counts
+    assert from_table.bev_points.equals(from_frame.bev_points)
+    for name in models:
+        assert from_table.models[name].range_table.equals(from_frame.models[name].range_table)
+    with pytest.raises(ValueError, match="point_index values outside"):
+        point_table(points.head(50), windows)
+    without_range = point_table(points.drop("range_m"), windows)
+    assert np.isnan(without_range.range_m).all()
+
+
 def test_metrics_json_holds_every_model_and_class(inputs):
     points, windows, models = inputs
     mj = E.metrics_json(E.evaluate(models, windows, points, PARAMS, META))
@@ -262,7 +323,9 @@ def test_main_reads_the_stage_layout(inputs, tmp_path, monkeypatch):
     write_manifest(wdir, "window")  # complete folder outputs, as the stages leave them
     write_manifest(lp, "merge_labels")
     (root / "params.yaml").write_text("evaluate:\n  range_bins_m: [0, 20, 40, 60]\n")
-    monkeypatch.setattr(E, "load_model", lambda path: FakeModel(Path(path).name))
+    monkeypatch.setattr(
+        E, "LazyModels", lambda dirs: {n: FakeModel(Path(d).name) for n, d in dirs.items()}
+    )
     monkeypatch.chdir(root)
     E.main([])
     mj = json.loads((root / "reports" / "metrics.json").read_text())

@@ -7,7 +7,7 @@ import pytest
 from conftest import save_pointnet_dir, window_meta
 
 from pipeline.core.baselines import baseline_meta, fit_random_forest
-from pipeline.core.model_io import ModelDirError, load_model, save_baseline
+from pipeline.core.model_io import LazyModels, ModelDirError, load_model, save_baseline
 from pipeline.core.params import RandomForestParams
 
 
@@ -40,6 +40,19 @@ def test_random_forest_round_trips_through_skops(tmp_path):
     assert (d / "model.skops").is_file()
     proba = load_model(d).predict_proba(np.zeros((2, 8, 5), np.float32))
     assert proba.shape == (2, 8, 5) and np.allclose(proba.sum(-1), 1.0)
+
+
+def test_lazy_models_check_every_directory_first_and_load_on_each_access(tmp_path):
+    d = _rf_dir(tmp_path)
+    models = LazyModels({"random_forest": d})
+    assert list(models) == ["random_forest"] and len(models) == 1
+    a, b = models["random_forest"], models["random_forest"]
+    assert a is not b  # nothing kept: the caller decides how long a model lives
+    x = np.zeros((1, 8, 5), np.float32)
+    assert np.array_equal(a.predict_proba(x), b.predict_proba(x))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ModelDirError, match="no meta.json"):
+        LazyModels({"random_forest": d, "xgboost": tmp_path / "empty"})
 
 
 def test_the_same_forest_gives_the_same_skops_bytes(tmp_path):

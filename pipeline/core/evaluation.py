@@ -10,6 +10,7 @@ Tables are written by core.report_tables, figures by core.figures.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,12 +27,13 @@ from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
 
 @dataclass
 class Scored:
-    """One model under one protocol."""
+    """One model under one protocol. y_true and point_index are the protocol's own arrays
+    (Windows.scored_labels / scored_point_index), the same objects for every model scored."""
 
     cm: np.ndarray
     metrics: M.ClassMetrics
     y_true: np.ndarray  # scored returns only, flat
-    y_pred: np.ndarray
+    y_pred: np.ndarray  # int8 class ids, aligned with y_true
     point_index: np.ndarray
 
 
@@ -52,10 +54,11 @@ class Results:
 
 
 def score(w: Windows, pred: np.ndarray) -> Scored:
-    y_true = w.labels[w.scored]
-    y_pred = pred[w.scored]
-    cm = M.confusion_matrix(y_true, y_pred, NUM_CLASSES)
-    return Scored(cm, M.class_metrics(cm), y_true, y_pred, w.point_index[w.scored])
+    """``pred``: (N, P) class ids of every slot. Only the predictions are the model's own: one
+    byte per scored return (x10 scores ~10 M returns per model over both protocols)."""
+    y_pred = pred[w.scored].astype(np.int8)
+    cm = M.confusion_matrix(w.scored_labels, y_pred, NUM_CLASSES)
+    return Scored(cm, M.class_metrics(cm), w.scored_labels, y_pred, w.scored_point_index)
 
 
 def range_table(s: Scored, range_m: np.ndarray, edges: list[float]) -> pl.DataFrame:
@@ -95,24 +98,30 @@ def choose_bev_recording(w: Windows, requested: str | None) -> str | None:
     return best[1]
 
 
-def evaluate(
-    models: dict[str, Model],
-    windows: dict[str, Windows],
-    points: pl.DataFrame,
-    p: EvaluateParams,
-    meta: WindowMeta | None = None,
-    extra_meta: dict | None = None,
-) -> Results:
-    """The pure core: predictions, confusion matrices, per-class metrics, range bins, BEV data.
+@dataclass
+class PointTable:
+    """What scoring needs of processed/labeled/points, indexed by point_index: each return's
+    label and range, and the rows of the bird's-eye-view recording. The whole table with its
+    keys and ENU columns is ~0.8 GB on x10; this is ~0.07 GB plus one recording."""
 
-    `points` is processed/labeled/points in its global row order (row number == point_index),
-    with at least `label` and `range_m` (and `e`, `n` for the BEV figure).
-    """
+    n_points: int
+    labels: np.ndarray
+    range_m: np.ndarray  # NaN where the table has no range_m
+    bev_recording: str | None = None
+    bev: pl.DataFrame | None = None  # e, n[, u], label, point_index of its scored returns
+
+
+def point_table(
+    points: pl.DataFrame, windows: dict[str, Windows], bev_requested: str | None = None
+) -> PointTable:
+    """Check every protocol's windows against the labelled points (point_index in range,
+    labels equal) and keep what scoring needs. `points` is processed/labeled/points in its
+    global row order (row number == point_index), with at least `label` (`range_m` for the
+    range bins, `e`, `n` for the BEV figure); the caller may free it afterwards."""
     if "all_returns" not in windows:
         raise ValueError("the all_returns protocol (the val_all split) is required: the headline")
     n_points = points.height
-    labels_all = points["label"].to_numpy().astype(np.int64)
-    counts: dict = {"labeled_points": n_points, "protocols": {}}
+    labels_all = points["label"].to_numpy()  # its own dtype: only compared
     for proto, w in windows.items():
         pi = w.point_index
         bad = (pi < 0) | (pi >= n_points)
@@ -130,6 +139,41 @@ def evaluate(
                 f"{paths.LABELED_POINTS}; first at window {i[0]} slot {i[1]}: window label "
                 f"{int(w.labels[tuple(i)])}, labeled points {int(labels_all[pi[tuple(i)]])}"
             )
+    # range_m as stored (float32): the range bins compare it in float64 either way
+    range_m = (
+        points["range_m"].to_numpy()
+        if "range_m" in points.columns
+        else np.full(n_points, np.nan, dtype=np.float32)
+    )
+    w_all = windows["all_returns"]
+    bev_rec = choose_bev_recording(w_all, bev_requested)
+    bev = None
+    cols = [c for c in ("e", "n", "u") if c in points.columns]
+    if bev_rec is not None and {"e", "n"} <= set(cols):
+        pi_bev = w_all.point_index[(w_all.recording == bev_rec)[:, None] & w_all.scored]
+        bev = points.select(pl.col(cols + ["label"]).gather(pi_bev)).with_columns(
+            pl.Series("point_index", pi_bev)
+        )
+    return PointTable(n_points, labels_all, range_m, bev_rec, bev)
+
+
+def evaluate(
+    models: Mapping[str, Model],
+    windows: dict[str, Windows],
+    points: pl.DataFrame | PointTable,
+    p: EvaluateParams,
+    meta: WindowMeta | None = None,
+    extra_meta: dict | None = None,
+) -> Results:
+    """The pure core: predictions, confusion matrices, per-class metrics, range bins, BEV data.
+
+    `points`: processed/labeled/points (see point_table) or its PointTable. `models` is read
+    one model at a time (model_io.LazyModels loads each when it is scored and keeps none).
+    """
+    if not isinstance(points, PointTable):
+        points = point_table(points, windows, p.bev_recording)
+    counts: dict = {"labeled_points": points.n_points, "protocols": {}}
+    for proto, w in windows.items():
         counts["protocols"][proto] = {
             "samples": w.n_windows,
             "windows": int(
@@ -137,17 +181,14 @@ def evaluate(
             ),
             "slots": int(w.labels.size),
             "scored": int(w.scored.sum()),
-            "unique_returns": int(np.unique(pi[w.scored]).size),
+            "unique_returns": int(np.unique(w.scored_point_index).size),
             "repeats_not_scored": int(w.labels.size - w.scored.sum()),
         }
 
-    range_all = (
-        points["range_m"].to_numpy().astype(np.float64)
-        if "range_m" in points.columns
-        else np.full(n_points, np.nan)
-    )
+    range_all = points.range_m
     results: dict[str, ModelResult] = {}
-    for name, model in progress(list(models.items()), desc="evaluate", unit="model"):
+    for name in progress(list(models), desc="evaluate", unit="model"):
+        model = models[name]
         check_model(model, meta, paths.model_dir(name), extra_meta)
         scored: dict[str, Scored] = {}
         for proto, w in windows.items():
@@ -157,12 +198,14 @@ def evaluate(
                 f"{paths.model_dir(name)} on {w.source or proto}",
             )
             scored[proto] = score(w, pred)
+            del pred
         head = scored["all_returns"]
         rt = range_table(head, range_all[head.point_index], p.range_bins_m)
         results[name] = ModelResult(name, getattr(model, "kind", name), scored, rt)
+        del model  # the next model loads into the memory this one held
 
     w_all = windows["all_returns"]
-    r_scored = range_all[w_all.point_index[w_all.scored]]
+    r_scored = range_all[w_all.scored_point_index]
     lo, hi = p.range_bins_m[0], p.range_bins_m[-1]
     binned = int(((r_scored >= lo) & (r_scored < hi)).sum())
     counts["range_bins"] = {
@@ -170,36 +213,30 @@ def evaluate(
         "binned": binned,
         "outside_bins_or_no_range": int(r_scored.size - binned),
     }
-    bev_rec = choose_bev_recording(w_all, p.bev_recording)
-    bev = None
-    if bev_rec is not None:
-        sel = (w_all.recording == bev_rec)[:, None] & w_all.scored
-        pi_bev = w_all.point_index[sel]
-        cols = [c for c in ("e", "n", "u") if c in points.columns]
-        bev = (
-            points.select(pl.col(cols + ["label"]).gather(pi_bev))
-            if {"e", "n"} <= set(cols)
-            else None
-        )
-        if bev is not None:
-            bev = bev.with_columns(pl.Series("point_index", pi_bev))
-            for name, r in results.items():
-                head = r.protocols["all_returns"]
-                # The scored returns of this recording, in the same order as pi_bev.
-                pred_by_pi = dict_lookup(head.point_index, head.y_pred, pi_bev)
-                bev = bev.with_columns(pl.Series(f"pred_{name}", pred_by_pi))
-            n_nan = int(
-                bev.select(
-                    pl.any_horizontal(
-                        pl.col("e").is_null() | pl.col("e").is_nan(),
-                        pl.col("n").is_null() | pl.col("n").is_nan(),
-                    )
+    bev = points.bev
+    if bev is not None:
+        pi_bev = bev["point_index"].to_numpy()
+        for name, r in results.items():
+            head = r.protocols["all_returns"]
+            # The scored returns of this recording, in the same order as pi_bev.
+            pred_by_pi = dict_lookup(head.point_index, head.y_pred, pi_bev)
+            bev = bev.with_columns(pl.Series(f"pred_{name}", pred_by_pi))
+        n_nan = int(
+            bev.select(
+                pl.any_horizontal(
+                    pl.col("e").is_null() | pl.col("e").is_nan(),
+                    pl.col("n").is_null() | pl.col("n").is_nan(),
                 )
-                .to_series()
-                .sum()
             )
-            counts["bev"] = {"recording": bev_rec, "returns": bev.height, "without_enu": n_nan}
-    return Results(results, counts, bev_rec, bev)
+            .to_series()
+            .sum()
+        )
+        counts["bev"] = {
+            "recording": points.bev_recording,
+            "returns": bev.height,
+            "without_enu": n_nan,
+        }
+    return Results(results, counts, points.bev_recording, bev)
 
 
 def dict_lookup(keys: np.ndarray, values: np.ndarray, query: np.ndarray) -> np.ndarray:

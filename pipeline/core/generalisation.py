@@ -117,7 +117,7 @@ def needs_extras(models: dict[str, Model]) -> dict[str, list[str]]:
 
 def coverage(w: Windows, n_points: int, where: str) -> dict:
     """The counts that show every return scored exactly once (raises if not)."""
-    pi = w.point_index[w.scored]
+    pi = w.scored_point_index
     times = np.bincount(pi, minlength=n_points)
     counts = {
         "labeled_points": int(n_points),

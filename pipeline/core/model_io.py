@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import re
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -298,7 +298,35 @@ def load_model(
     )
 
 
-__all__ = ["LoadedModel", "ModelDirError", "load_model", "load_pointnet_module", "read_meta"]
+class LazyModels(Mapping):
+    """Model directories by name (meta.json checked now), each model loaded when it is asked
+    for and not kept: a caller that scores one model at a time holds one in memory (x10's
+    Random Forest alone is ~0.6 GB resident)."""
+
+    def __init__(self, dirs: dict[str, Path], **load_kwargs) -> None:
+        self.dirs = {name: Path(d) for name, d in dirs.items()}
+        for d in self.dirs.values():
+            read_meta(d)
+        self.load_kwargs = load_kwargs
+
+    def __getitem__(self, name: str) -> LoadedModel:
+        return load_model(self.dirs[name], **self.load_kwargs)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.dirs)
+
+    def __len__(self) -> int:
+        return len(self.dirs)
+
+
+__all__ = [
+    "LazyModels",
+    "LoadedModel",
+    "ModelDirError",
+    "load_model",
+    "load_pointnet_module",
+    "read_meta",
+]
 
 
 def save_pointnet(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Protocol
 
@@ -167,6 +168,15 @@ class Windows:
     @property
     def n_windows(self) -> int:
         return int(self.labels.shape[0])
+
+    # The scored returns, flat, computed once: every model scored on these windows shares them.
+    @cached_property
+    def scored_labels(self) -> np.ndarray:
+        return self.labels[self.scored]
+
+    @cached_property
+    def scored_point_index(self) -> np.ndarray:
+        return self.point_index[self.scored]
 
 
 def windows_from_arrays(arrays: dict, protocol: str, source: str = "") -> Windows:
