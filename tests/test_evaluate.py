@@ -155,10 +155,11 @@ class OneAtATime(Mapping):
     model was still alive when the next one was asked for."""
 
     def __init__(self, names):
-        self.names, self.alive_at_load = list(names), []
+        self.names, self.alive_at_load, self.loaded = list(names), [], []
         self._refs = []
 
     def __getitem__(self, name):
+        self.loaded.append(name)
         gc.collect()
         self.alive_at_load.append(sum(r() is not None for r in self._refs))
         m = FakeModel(name, "one_tnet" if name == "pointnet" else "baseline")
@@ -177,6 +178,9 @@ def test_models_scored_one_at_a_time_share_the_protocols_truth(inputs):
     lazy = OneAtATime(models)
     res = E.evaluate(lazy, windows, points, PARAMS, META)
     assert lazy.alive_at_load == [0, 0, 0]  # no model held while the next one loads
+    # the baselines first (their memory is handed back), the PointNet last; reports in order
+    assert lazy.loaded == ["random_forest", "xgboost", "pointnet"]
+    assert list(res.models) == list(models)
     ref = E.evaluate(models, windows, points, PARAMS, META)
     for name in models:
         for proto in ("all_returns", "sampled"):

@@ -21,6 +21,7 @@ from pipeline.core import metrics as M
 from pipeline.core import paths
 from pipeline.core.params import EvaluateParams
 from pipeline.core.progress import progress
+from pipeline.core.registry import BASELINES
 from pipeline.core.samples import Model, WindowMeta, Windows, check_model, predict_labels
 from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
 
@@ -186,8 +187,13 @@ def evaluate(
         }
 
     range_all = points.range_m
+    # Baselines first: a baseline's memory is handed back when it is freed, the PointNet
+    # runtime keeps what it allocated (oneDNN's primitive cache, one entry per input shape,
+    # and the heap that runtime.keep_freed_memory does not trim), so in this order the peak
+    # is the larger of the two rather than their sum (x10: 0.6 GB less, measured).
+    order = [n for n in models if n in BASELINES] + [n for n in models if n not in BASELINES]
     results: dict[str, ModelResult] = {}
-    for name in progress(list(models), desc="evaluate", unit="model"):
+    for name in progress(order, desc="evaluate", unit="model"):
         model = models[name]
         check_model(model, meta, paths.model_dir(name), extra_meta)
         scored: dict[str, Scored] = {}
@@ -203,6 +209,7 @@ def evaluate(
         rt = range_table(head, range_all[head.point_index], p.range_bins_m)
         results[name] = ModelResult(name, getattr(model, "kind", name), scored, rt)
         del model  # the next model loads into the memory this one held
+    results = {name: results[name] for name in models}  # reports keep the caller's order
 
     w_all = windows["all_returns"]
     r_scored = range_all[w_all.scored_point_index]
