@@ -212,8 +212,9 @@ def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
         tmp_path / "m",
         {"train_samples": 8, "val_samples": 4},
     )
-    m = load_model(tmp_path / "m", batch_size=8)
+    m = load_model(tmp_path / "m", precision=precision, batch_size=8)
     assert m.module is not None and m.meta["precision"] == precision
+    assert m._predict.precision == precision
     f, _, _ = toy(11, 16, 3)
     whole = m.predict_proba(f)
     parts = np.concatenate([m.predict_proba(f[i : i + 3]) for i in range(0, 11, 3)])

@@ -197,8 +197,8 @@ def _pointnet_predict(
     Every sample runs on its own, on its distinct points only (the same kernels and
     summation order whatever the caller's batching), so its probabilities do not depend on
     which other samples share the call and no padding or repeated point is computed.
-    Precision ``auto`` (the default for a model trained in ``auto``/bf16) is bf16 only on
-    native-bf16 hardware. ``batch_size`` is kept for the interface (no longer used).
+    Precision: fp32 unless ``precision`` asks for ``bf16`` or ``auto`` (bf16 only on
+    native-bf16 hardware). ``batch_size`` is kept for the interface (no longer used).
     """
     import torch
 
@@ -212,10 +212,12 @@ def _pointnet_predict(
         raise ModelDirError(
             f"{path}: model.pt holds variant {variant!r}, meta.json says {meta['kind']!r}"
         )
-    requested = precision or meta.get("precision", "fp32")
-    if requested == "bf16" and precision is None:
-        requested = "auto"  # trained in bf16: infer in bf16 only where that is fast
-    prec = resolve_precision(requested)
+    # fp32 unless asked, whatever the training precision (the weights are fp32 either way):
+    # each sample runs on its own few dozen distinct points, where bf16's AMX kernels are
+    # slower and oneDNN builds and caches one for every new row count. Measured on paper's
+    # bf16-trained model on an AMX CPU: 1.9-2.0 against 2.7-3.0 ms a sample, and +0.005
+    # against +0.9 GB resident over the first 13 validation shards.
+    prec = resolve_precision(precision or "fp32")
     dtype = torch.bfloat16 if prec == "bf16" else torch.float32
     deploy = InferencePointNet(model, dtype, chunk_samples=1)
 
@@ -272,8 +274,8 @@ def load_model(
 ) -> LoadedModel:
     """Load models/<name>/ (PointNet variant, random_forest or xgboost).
 
-    precision: PointNet inference precision (auto|bf16|fp32); default the one it was trained
-    in, where a bf16-trained model runs ``auto`` (bf16 on AMX/AVX512-BF16 CPUs, else fp32).
+    precision: PointNet inference precision (auto|bf16|fp32); default fp32, also for a model
+    trained in bf16 (per-sample inference is faster and flat in memory in fp32, measured).
     batch_size: kept for compatibility; each PointNet sample runs on its own (its distinct
     points), so a sample's probabilities do not depend on the caller's batching.
     """
