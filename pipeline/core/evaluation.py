@@ -188,9 +188,9 @@ def evaluate(
 
     range_all = points.range_m
     # Baselines first: a baseline's memory is handed back when it is freed, the PointNet
-    # runtime keeps what it allocated (oneDNN's primitive cache, one entry per input shape,
-    # and the heap that runtime.keep_freed_memory does not trim), so in this order the peak
-    # is the larger of the two rather than their sum (x10: 0.6 GB less, measured).
+    # runtime keeps what it allocated (the heap runtime.keep_freed_memory does not trim; in
+    # bf16, oneDNN's primitive cache too), so in this order the peak is the larger of the
+    # two rather than their sum (x10, bf16 inference: 3.03 -> 2.65 GB, measured).
     order = [n for n in models if n in BASELINES] + [n for n in models if n not in BASELINES]
     results: dict[str, ModelResult] = {}
     for name in progress(order, desc="evaluate", unit="model"):
