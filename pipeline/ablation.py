@@ -21,7 +21,8 @@ Without DVC experiments (a quick look on a machine under load):
 core, pipeline.core.training.fit, with params.yaml's `train` section plus the row's
 overrides) and scores it as evaluate's headline protocol does (`all_returns`: every
 validation return of val_all once, pipeline.core.evaluation.score); it writes the
-results in `dvc exp show --json`'s shape, so `report` reads both alike.
+results in `dvc exp show --json`'s shape after every run (pipeline.core.sweep.run_direct),
+so `report` reads both alike and a stopped `direct` run goes on where it was.
 """
 
 from __future__ import annotations
@@ -83,78 +84,23 @@ def commands(rows: list[str], seeds: list[int], extra: list[str]) -> list[list[s
     return out
 
 
-def _row_params(base: dict, overrides: dict, seed: int) -> dict:
-    train = dict(base)
-    for k, v in {**overrides, "train.seed": seed}.items():
-        section, key = k.split(".", 1)
-        if section != "train":
-            raise ValueError(f"direct: only train.* overrides can run without DVC, got {k!r}")
-        train[key] = v
-    return train
+def direct_runs(rows: list[str], seeds: list[int], extra: list[str]) -> list:
+    """The (row, seed) runs of `direct` (pipeline.core.sweep.DirectRun), `-S` values as YAML."""
+    import yaml
 
+    from pipeline.core.sweep import DirectRun
 
-def run_direct(root: Path, params_path: Path, rows: list[str], seeds: list[int]) -> list:
-    """Train and score every (row, seed) on ROOT's windows; `dvc exp show --json`'s shape."""
-    import time
-
-    import numpy as np
-    import torch
-
-    from pipeline.core.evaluation import score
-    from pipeline.core.features import input_scale, load_extra_meta, resolve_features
-    from pipeline.core.metrics import headline
-    from pipeline.core.params import TrainParams, load_params
-    from pipeline.core.samples import load_samples, load_window_meta, load_windows
-    from pipeline.core.schema import CLASS_NAMES
-    from pipeline.core.training import fit, predict_logits
-
-    params = load_params(params_path)
-    base = params.train.model_dump()
-    meta = load_window_meta(root / paths.WINDOWS_META)
-    extra_meta = load_extra_meta(root / paths.WINDOWS_EXTRA_META)
-    val_all = load_windows(root / paths.WINDOWS_VAL_ALL, "all_returns")
-    experiments = []
-    for row in rows:
-        for seed in seeds:
-            p = TrainParams(**_row_params(base, ROWS[row][0], seed))
-            feats = resolve_features(p.features)
-            scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), feats)
-            sets = {}
-            for split, folder in (("train", paths.WINDOWS_TRAIN), ("val", paths.WINDOWS_VAL)):
-                s = load_samples(root / folder)
-                s.select(feats, scale)
-                sets[split] = s
-            t0 = time.process_time()
-            result = fit(sets["train"], sets["val"], p, progress=False)
-            cpu_s = time.process_time() - t0
-            logits = predict_logits(
-                result.model, val_all.inputs(feats), torch.device("cpu"), "fp32"
-            )
-            pred = logits.argmax(-1).numpy().astype(np.int64)
-            m = headline(score(val_all, pred).metrics, CLASS_NAMES)
-            name = experiment_name(row, seed)
-            print(
-                f"{name}: accuracy {m['accuracy']:.4f} macro_f1 {m['macro_f1']:.4f} "
-                f"epochs {len(result.history)} (best {result.best_epoch}), "
-                f"train CPU {cpu_s:.0f} s",
-                flush=True,
-            )
-            data = {
-                "rev": name,
-                "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                "params": {"params.yaml": {"data": {"train": p.model_dump()}}},
-                "metrics": {paths.METRICS: {"data": {"pointnet": m}}},
-                "direct": {
-                    "epochs_run": len(result.history),
-                    "best_epoch": result.best_epoch,
-                    "train_cpu_s": cpu_s,
-                },
-            }
-            experiments.append(
-                {"name": name, "executor": {"state": "success"},
-                 "revs": [{"rev": name, "name": name, "data": data, "error": None}]}
-            )  # fmt: skip
-    return [{"rev": "direct", "name": f"direct:{root}", "data": {}, "experiments": experiments}]
+    sets = {}
+    for s in extra:
+        k, sep, v = s.partition("=")
+        if not sep:
+            raise ValueError(f"-S {s!r}: expected KEY=VALUE")
+        sets[k] = yaml.safe_load(v)
+    return [
+        DirectRun(experiment_name(row, seed), {**ROWS[row][0], **sets, "train.seed": seed})
+        for row in rows
+        for seed in seeds
+    ]
 
 
 def markdown(note: str = ""):
@@ -212,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--params", type=Path, default=Path("params.yaml"))
     d.add_argument("--rows", default=",".join(ROWS))
     d.add_argument("--seeds", default="0")
-    d.add_argument("--json", type=Path, required=True, help="write the results here")
+    d.add_argument("-S", dest="sets", action="append", default=[], help="extra train.* override")
+    d.add_argument("--json", type=Path, required=True, help="write (and resume) the results here")
     r = sub.add_parser("report", help="write reports/ablation from `dvc exp show --json`")
     r.add_argument("--json", type=Path, help="read this `dvc exp show --json` output instead")
     r.add_argument("--out", type=Path, default=Path(paths.ABLATION_DIR))
@@ -231,9 +178,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise ValueError(f"--rows: unknown rows {unknown}; expected some of {list(ROWS)}")
             seeds = [int(x) for x in args.seeds.split(",") if x]
         if args.cmd == "direct":
-            data = run_direct(args.root, args.params, rows, seeds)
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(data, indent=1))
+            from pipeline.core.sweep import run_direct
+
+            run_direct(args.root, args.params, direct_runs(rows, seeds, args.sets), args.json)
             return 0
         if args.cmd == "queue":
             for cmd in commands(rows, seeds, args.sets):

@@ -7,20 +7,32 @@ Run the sweep, then this report:
     dvc queue start -j 1
     python -m pipeline.sweep_report            # reads `dvc exp show --json`
 
+The baselines over seeds are experiments named `baselines-s<seed>` that set both
+baselines' seeds (`-S baselines.random_forest.seed=1 -S baselines.xgboost.seed=1`); they
+are grouped as `random_forest` and `xgboost` beside the variants.
+
 Writes reports/sweep/: runs.csv (one row per experiment), summary.csv and summary.md
 (per variant: runs, seeds, mean/std/min/max of accuracy, macro precision/recall/F1, mIoU)
 and boxplot.png. Headline metrics (all_returns protocol) come from reports/metrics.json.
 Experiments without metrics (queued, running, failed) are counted, not plotted.
+
+Without DVC experiments (the same trainings and headline on one workspace's windows, in
+this process; results written, and resumed, after every run):
+
+    python -m pipeline.sweep_report --direct --root . --seeds 0,1,2 \
+        --json logs/sweep_direct.json --note "paper profile, 3 seeds"
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
 from pipeline.core import paths
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
+from pipeline.core.registry import BASELINES, POINTNET_VARIANTS
 from pipeline.core.sweep import (  # noqa: F401 - the report's API, re-exported
     BOX_METRICS,
     METRICS,
@@ -52,14 +64,103 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--model", default="pointnet", help="model key in reports/metrics.json")
     ap.add_argument("--out", type=Path, default=Path(paths.SWEEP_DIR))
+    ap.add_argument("--note", default="", help="a sentence under the title (the setting)")
+    d = ap.add_argument_group("direct", "train and score here instead of reading DVC experiments")
+    d.add_argument("--direct", action="store_true", help="run the sweep here, then report")
+    d.add_argument("--root", type=Path, default=Path("."), help="holds processed/windows")
+    d.add_argument("--params", type=Path, default=Path("params.yaml"))
+    d.add_argument("--models", default=",".join(POINTNET_VARIANTS), help="train.model values")
+    d.add_argument("--seeds", default="0,1,2", help="train.seed (and baseline seed) values")
+    d.add_argument("--no-baselines", action="store_true", help="PointNet variants only")
+    d.add_argument("-S", dest="sets", action="append", default=[], help="extra train.* override")
     add_debug(ap)
     args = ap.parse_args(argv)
     return run_guarded("sweep_report", lambda: _report(args), debug_enabled(args))
 
 
+BASELINE_RUN = re.compile(r"^baselines-s(?P<seed>\d+)$")
+
+
+def baseline_run_name(seed: int) -> str:
+    return f"baselines-s{seed}"
+
+
+def direct_runs(models: list[str], seeds: list[int], baselines: bool, extra: list[str]) -> list:
+    """The variant x seed runs (and one baselines run per seed) of `--direct`."""
+    import yaml
+
+    from pipeline.core.sweep import DirectRun
+
+    sets = {}
+    for s in extra:
+        k, sep, v = s.partition("=")
+        if not sep:
+            raise ValueError(f"-S {s!r}: expected KEY=VALUE")
+        sets[k] = yaml.safe_load(v)
+    unknown = [m for m in models if m not in POINTNET_VARIANTS]
+    if unknown:
+        raise ValueError(f"--models: unknown {unknown}; expected some of {POINTNET_VARIANTS}")
+    runs = [
+        DirectRun(f"sweep-{m}-s{seed}", {**sets, "train.model": m, "train.seed": seed})
+        for m in models
+        for seed in seeds
+    ]
+    if baselines:
+        runs += [
+            DirectRun(
+                baseline_run_name(seed),
+                {f"baselines.{b}.seed": seed for b in BASELINES},
+                trains="baselines",
+            )
+            for seed in seeds
+        ]
+    return runs
+
+
+def collect_with_baselines(data: list, model: str, include_baseline: bool):
+    """The variants' runs, then each point-wise baseline's runs (`baselines-s<seed>`
+    experiments) as a group of its own."""
+    import polars as pl
+
+    def variant(name, params):
+        if BASELINE_RUN.match(name or ""):
+            return None  # its PointNet metrics are the commit's, not a run of its own
+        v = (params.get("train") or {}).get("model")
+        return v
+
+    runs, counts = collect_runs(data, model, include_baseline=include_baseline, group_of=variant)
+    counts.pop("other_experiments", None)
+    if model != "pointnet":
+        return runs, counts
+    counts["baseline_runs"] = {}
+    for b in BASELINES:
+        b_runs, _ = collect_runs(
+            data,
+            b,
+            group_of=lambda name, params, b=b: b if BASELINE_RUN.match(name or "") else None,
+            order=[b],
+            seed_of=lambda params, b=b: ((params.get("baselines") or {}).get(b) or {}).get("seed"),
+        )
+        b_runs = b_runs.with_columns(pl.lit(b).alias("variant"))
+        counts["baseline_runs"][b] = b_runs.height
+        runs = pl.concat([runs, b_runs])
+    return runs, counts
+
+
 def _report(args) -> int:
+    if args.direct:
+        from pipeline.core.sweep import run_direct
+
+        models = [m for m in args.models.split(",") if m]
+        seeds = [int(x) for x in args.seeds.split(",") if x]
+        if args.json is None:
+            raise ValueError("--direct needs --json FILE (the results, resumed from there)")
+        runs = direct_runs(models, seeds, not args.no_baselines, args.sets)
+        run_direct(args.root, args.params, runs, args.json)
     data = json.loads(args.json.read_text()) if args.json else exp_show_json(args.all_commits)
-    runs, counts = collect_runs(data, args.model, include_baseline=args.include_baseline)
+    runs, counts = collect_with_baselines(data, args.model, args.include_baseline)
+    if args.direct or (args.json and _is_direct(data)):
+        counts["source"] = "`--direct` runs (no DVC experiments)"
     if runs.height == 0:
         print(
             f"no finished experiments with {METRICS_FILE} metrics "
@@ -68,9 +169,16 @@ def _report(args) -> int:
             file=sys.stderr,
         )
         return 1
-    write_report(runs, counts, args.out)
+    markdown = None
+    if args.note:
+        markdown = lambda summary, c: summary_markdown(summary, c, note=args.note)  # noqa: E731
+    write_report(runs, counts, args.out, markdown=markdown)
     print((args.out / "summary.md").read_text())
     return 0
+
+
+def _is_direct(data: list) -> bool:
+    return any(str(c.get("name", "")).startswith("direct:") for c in data)
 
 
 if __name__ == "__main__":

@@ -86,6 +86,64 @@ def test_main_fails_clearly_without_finished_experiments(tmp_path, capsys):
     assert "no finished experiments" in capsys.readouterr().err
 
 
+def test_baseline_runs_are_grouped_per_model_with_their_own_seed(tmp_path):
+    data = exp_show()
+    for seed, acc in ((0, 0.5), (1, 0.6)):
+        e = exp(f"baselines-s{seed}", "one_tnet", 0, 0.95, f"2026-01-02T00:00:0{seed}")
+        d = e["revs"][0]["data"]
+        d["params"]["params.yaml"]["data"]["baselines"] = {
+            b: {"seed": seed} for b in ("random_forest", "xgboost")
+        }
+        block = d["metrics"]["reports/metrics.json"]["data"]
+        block["random_forest"] = {**block["pointnet"], "accuracy": acc}
+        block["xgboost"] = {**block["pointnet"], "accuracy": acc + 0.01}
+        data[1]["experiments"].append(e)
+    runs, counts = S.collect_with_baselines(data, "pointnet", False)
+    # the baselines' experiments are not one_tnet runs (their PointNet is the commit's)
+    assert runs.filter(pl.col("group") == "one_tnet")["accuracy"].to_list() == [0.9, 0.8]
+    rf = runs.filter(pl.col("group") == "random_forest")
+    assert rf["seed"].to_list() == [0, 1] and rf["accuracy"].to_list() == [0.5, 0.6]
+    assert rf["variant"].to_list() == ["random_forest"] * 2
+    assert counts["baseline_runs"] == {"random_forest": 2, "xgboost": 2}
+    src = tmp_path / "exp.json"
+    src.write_text(json.dumps(data))
+    assert S.main(["--json", str(src), "--out", str(tmp_path / "sweep"), "--note", "N"]) == 0
+    md = (tmp_path / "sweep/summary.md").read_text()
+    assert "| Random Forest (`random_forest`) | 2 | 0,1 | 0.550" in md and "\nN\n" in md
+
+
+def test_direct_sweep_trains_scores_and_resumes(tiny_windows, tmp_path, capsys):
+    """--direct trains each variant x seed and the baselines per seed on one workspace's
+    windows, scores all_returns as evaluate does, and a second call trains nothing."""
+    out_json = tmp_path / "direct.json"
+    argv = [
+        "--direct", "--root", str(tiny_windows), "--models", "no_tnet", "--seeds", "0",
+        "-S", "train.max_epochs=1", "-S", "train.compile=false", "-S", "train.threads=1",
+        "--json", str(out_json), "--out", str(tmp_path / "sweep"),
+    ]  # fmt: skip
+    assert S.main(argv) == 0
+    first = json.loads(out_json.read_text())
+    names = [e["name"] for e in first[0]["experiments"]]
+    assert names == ["sweep-no_tnet-s0", "baselines-s0"]
+    run = first[0]["experiments"][0]["revs"][0]["data"]
+    assert run["params"]["params.yaml"]["data"]["train"]["max_epochs"] == 1
+    assert run["direct"]["epochs_run"] == 1 and run["direct"]["wall_s"] > 0
+    acc = run["metrics"]["reports/metrics.json"]["data"]["pointnet"]["accuracy"]
+    assert 0.0 < acc <= 1.0
+    runs = pl.read_csv(tmp_path / "sweep/runs.csv")
+    assert runs["group"].to_list() == ["no_tnet", "random_forest", "xgboost"]
+    md = (tmp_path / "sweep/summary.md").read_text()
+    assert "`--direct` runs" in md
+    capsys.readouterr()
+    assert S.main(argv) == 0  # resumed: nothing trains again
+    assert "sweep-no_tnet-s0: already in" in capsys.readouterr().out
+    assert json.loads(out_json.read_text()) == first
+    argv[argv.index("train.max_epochs=1")] = "train.max_epochs=2"
+    assert S.main(argv) == 2  # the same run name with other settings: refused, named
+    err = capsys.readouterr().err
+    assert "sweep-no_tnet-s0" in err and "is there with overrides" in err and "--json" in err
+
+
 @pytest.fixture(scope="module")
 def repo(tmp_path_factory):
     """A private copy of the tiny end-to-end repository: the experiments' refs and queue

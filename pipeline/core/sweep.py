@@ -8,6 +8,8 @@ import json
 import shutil
 import subprocess
 import sys
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -19,7 +21,12 @@ import polars as pl  # noqa: E402
 
 from pipeline.core import paths  # noqa: E402
 from pipeline.core.io import write_json, write_text  # noqa: E402
-from pipeline.core.registry import POINTNET_VARIANTS, VARIANT_DISPLAY  # noqa: E402
+from pipeline.core.registry import (  # noqa: E402
+    BASELINES,
+    MODEL_DISPLAY,
+    POINTNET_VARIANTS,
+    VARIANT_DISPLAY,
+)
 
 METRICS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou")
 BOX_METRICS = {
@@ -29,6 +36,10 @@ BOX_METRICS = {
     "macro_f1": "F1-Score",
 }
 METRICS_FILE = paths.METRICS
+
+
+def display(group: str) -> str:
+    return VARIANT_DISPLAY.get(group, MODEL_DISPLAY.get(group, group))
 
 
 def _get(d: dict, *keys):
@@ -46,12 +57,14 @@ def collect_runs(
     include_baseline: bool = False,
     group_of=None,
     order: list[str] | None = None,
+    seed_of=None,
 ) -> tuple[pl.DataFrame, dict]:
     """One row per experiment (name, baseline, variant, group, seed, state, metrics) + counts.
 
     ``group``: what the summary groups over: the variant (train.model), or
     ``group_of(name, params)`` (the ablation runner: the row an experiment belongs to; None
-    leaves the experiment out, counted as `other_experiments`), ordered by ``order``."""
+    leaves the experiment out, counted as `other_experiments`), ordered by ``order``.
+    ``seed``: train.seed, or ``seed_of(params)`` (a baseline's own seed)."""
     if not isinstance(exp_show, list):
         raise ValueError(
             f"dvc exp show --json: expected a list of commits, got {type(exp_show).__name__}"
@@ -71,7 +84,7 @@ def collect_runs(
             "timestamp": data.get("timestamp") or "",
             "state": state,
             "variant": _get(params, "train", "model"),
-            "seed": _get(params, "train", "seed"),
+            "seed": seed_of(params) if seed_of else _get(params, "train", "seed"),
         }
         row["group"] = row["variant"] if group_of is None else group_of(row["name"], params)
         if row["group"] is None:
@@ -161,8 +174,8 @@ def summary_markdown(
     lines = [
         f"# {title}",
         "",
-        f"{counts['runs']} finished runs from `dvc exp show` (headline protocol "
-        "`all_returns`); mean ± standard deviation over seeds.",
+        f"{counts['runs']} finished runs from {counts.get('source', '`dvc exp show`')} "
+        "(headline protocol `all_returns`); mean ± standard deviation over seeds.",
         *(["", note] if note else []),
         "",
         f"| {column} | Runs | Seeds | Accuracy | Precision | Recall | F1-Score | mIoU |",
@@ -177,7 +190,7 @@ def summary_markdown(
 
     for r in summary.iter_rows(named=True):
         g = next(iter(r.values()))  # the group column comes first
-        name = describe(g) if describe else f"{VARIANT_DISPLAY.get(g, g)} (`{g}`)"
+        name = describe(g) if describe else f"{display(g)} (`{g}`)"
         lines.append(
             f"| {name} | {r['runs']} | {r['seeds']} | "
             + " | ".join(cell(r, m) for m in METRICS)
@@ -212,7 +225,7 @@ def plot_boxes(
     fig, axes = plt.subplots(
         1, len(BOX_METRICS), figsize=(3.4 * len(BOX_METRICS), 4.2), sharey=False
     )
-    for ax, (m, title) in zip(axes, BOX_METRICS.items()):
+    for ax, (m, metric_title) in zip(axes, BOX_METRICS.items()):
         data = [runs.filter(pl.col("group") == v)[m].drop_nulls().to_numpy() for v in variants]
         ax.boxplot(data, widths=0.6)
         for k, d in enumerate(data, start=1):  # every seed as a dot over its box
@@ -226,11 +239,11 @@ def plot_boxes(
             )
         ax.set_xticks(
             range(1, len(variants) + 1),
-            [VARIANT_DISPLAY.get(v, v) for v in variants],
+            [display(v) for v in variants],
             rotation=30,
             ha="right",
         )
-        ax.set_title(title)
+        ax.set_title(metric_title)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
@@ -270,3 +283,211 @@ def write_report(
     else:
         plot_boxes(runs, out / "boxplot.png")
     return summary
+
+
+# --- Runs without DVC experiments ---------------------------------------------------------
+# The same trainings and the same headline (all_returns) as a queued experiment's train /
+# train_baselines + evaluate, on one workspace's processed/windows, in one process. A study
+# of many runs on a 2-core machine then spends no time on DVC's per-experiment workspace,
+# data checkout and the unseen-flight stages, which a sweep over train.* does not change.
+
+
+@dataclass(frozen=True)
+class DirectRun:
+    """One run: its name, its overrides (`train.<key>` or `baselines.<model>.<key>`) and
+    what it trains: "pointnet" (train.model) or the point-wise baselines."""
+
+    name: str
+    overrides: dict = field(default_factory=dict)
+    trains: str = "pointnet"  # or "baselines"
+
+
+def _apply_overrides(params, overrides: dict):
+    train = params.train.model_dump()
+    base = {b: getattr(params.baselines, b).model_dump() for b in BASELINES}
+    for k, v in overrides.items():
+        parts = k.split(".")
+        if parts[0] == "train" and len(parts) == 2:
+            train[parts[1]] = v
+        elif parts[0] == "baselines" and len(parts) == 3 and parts[1] in BASELINES:
+            base[parts[1]][parts[2]] = v
+        else:
+            raise ValueError(
+                f"direct run: override {k!r} cannot run without DVC (expected train.<key> or "
+                f"baselines.<{'|'.join(BASELINES)}>.<key>)"
+            )
+    from pipeline.core.params import BaselinesParams, TrainParams
+
+    return TrainParams(**train), BaselinesParams(
+        **{b: base[b] for b in BASELINES}, features=params.baselines.features
+    )
+
+
+def _baseline_proba(name: str, model):
+    """predict_proba over (N, P, F) for a fitted baseline (classes absent from training
+    keep their column), as model_io does for a saved one."""
+    from pipeline.core.schema import NUM_CLASSES
+
+    def predict_proba(x: np.ndarray) -> np.ndarray:
+        x2 = np.ascontiguousarray(x.reshape(-1, x.shape[2]), dtype=np.float32)
+        if name == "random_forest":
+            out = np.zeros((x2.shape[0], NUM_CLASSES), np.float32)
+            out[:, model.classes_.astype(int)] = model.predict_proba(x2)
+        else:
+            out = model.inplace_predict(x2).reshape(x2.shape[0], NUM_CLASSES)
+        return out.reshape(*x.shape[:2], NUM_CLASSES)
+
+    return predict_proba
+
+
+def _exp_entry(name: str, train, baselines, metrics: dict, extra: dict) -> dict:
+    data = {
+        "rev": name,
+        "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "params": {
+            "params.yaml": {
+                "data": {"train": train.model_dump(), "baselines": baselines.model_dump()}
+            }
+        },
+        "metrics": {paths.METRICS: {"data": metrics}},
+        "direct": extra,
+    }
+    return {
+        "name": name,
+        "executor": {"state": "success"},
+        "revs": [{"rev": name, "name": name, "data": data, "error": None}],
+    }
+
+
+def read_direct(path: Path) -> list:
+    """A direct runner's JSON (`dvc exp show --json`'s shape); [] when absent."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    data = json.loads(path.read_text())
+    if not isinstance(data, list):
+        raise ValueError(f"{path}: expected a list of commits (dvc exp show --json's shape)")
+    return data
+
+
+def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: Path) -> list:
+    """Train and score each run on ROOT's windows; the results, in `dvc exp show --json`'s
+    shape, are rewritten to ``out_json`` after every run, and runs already there (same
+    name and overrides) are not run again: a study that is stopped goes on where it was."""
+    import torch
+
+    from pipeline.core.baselines import FITTERS, training_points
+    from pipeline.core.evaluation import score
+    from pipeline.core.features import input_scale, load_extra_meta, resolve_features
+    from pipeline.core.metrics import headline
+    from pipeline.core.params import load_params
+    from pipeline.core.samples import (
+        load_samples,
+        load_window_meta,
+        load_windows,
+        predict_labels,
+    )
+    from pipeline.core.schema import CLASS_NAMES
+    from pipeline.core.training import fit, predict_logits
+
+    root, out_json = Path(root), Path(out_json)
+    params = load_params(params_path)
+    meta = load_window_meta(root / paths.WINDOWS_META)
+    extra_meta = load_extra_meta(root / paths.WINDOWS_EXTRA_META)
+    val_all = load_windows(root / paths.WINDOWS_VAL_ALL, "all_returns")
+    commits = read_direct(out_json) or [
+        {"rev": "direct", "name": f"direct:{root.resolve()}", "data": {}, "experiments": []}
+    ]
+    experiments = commits[0]["experiments"]
+    done = {e["name"]: e["revs"][0]["data"].get("direct", {}).get("overrides") for e in experiments}
+
+    def save() -> None:
+        out_json.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out_json.with_suffix(".tmp")
+        tmp.write_text(json.dumps(commits, indent=1))
+        tmp.replace(out_json)
+
+    def scale_for(feats):
+        return input_scale(meta.scale, (extra_meta or {}).get("scale"), feats)
+
+    for k, run in enumerate(runs, start=1):
+        overrides = {key: run.overrides[key] for key in sorted(run.overrides)}
+        if run.name in done:
+            if done[run.name] != overrides:
+                raise ValueError(
+                    f"{out_json}: run {run.name!r} is there with overrides {done[run.name]}, "
+                    f"not {overrides}; use another --json"
+                )
+            print(f"[{k}/{len(runs)}] {run.name}: already in {out_json}", flush=True)
+            continue
+        p_train, p_base = _apply_overrides(params, overrides)
+        t_wall, t_cpu = time.perf_counter(), time.process_time()
+        extra: dict = {"overrides": overrides, "trains": run.trains}
+        if run.trains == "pointnet":
+            feats = resolve_features(p_train.features)
+            sets = {}
+            for split, folder in (("train", paths.WINDOWS_TRAIN), ("val", paths.WINDOWS_VAL)):
+                s = load_samples(root / folder)
+                s.select(feats, scale_for(feats))
+                sets[split] = s
+            result = fit(sets["train"], sets["val"], p_train, progress=False)
+            logits = predict_logits(
+                result.model, val_all.inputs(feats), torch.device("cpu"), "fp32"
+            )
+            pred = logits.argmax(-1).numpy().astype(np.int64)
+            metrics = {"pointnet": headline(score(val_all, pred).metrics, CLASS_NAMES)}
+            extra |= {
+                "epochs_run": len(result.history),
+                "best_epoch": result.best_epoch,
+                "stopped_early": result.stopped_early,
+                "history": result.history,
+            }
+            summary = (
+                f"accuracy {metrics['pointnet']['accuracy']:.4f} macro_f1 "
+                f"{metrics['pointnet']['macro_f1']:.4f}, epochs {len(result.history)} "
+                f"(best {result.best_epoch})"
+            )
+        elif run.trains == "baselines":
+            feats = resolve_features(p_base.features)
+            train = load_samples(root / paths.WINDOWS_TRAIN)
+            train.select(feats, scale_for(feats))
+            metrics, parts = {}, []
+            for name in BASELINES:
+                sub = getattr(p_base, name)
+                x, y, _ = training_points(
+                    train.features,
+                    train.labels,
+                    train.shards.column("point_index"),
+                    sub.max_train_points,
+                    sub.seed,
+                )
+                model = FITTERS[name](x, y, sub)
+                del x, y
+
+                class _Fitted:
+                    predict_proba = staticmethod(_baseline_proba(name, model))
+
+                pred = predict_labels(_Fitted(), val_all.inputs(feats), f"{name} {run.name}")
+                metrics[name] = headline(score(val_all, pred).metrics, CLASS_NAMES)
+                parts.append(
+                    f"{name} accuracy {metrics[name]['accuracy']:.4f} "
+                    f"macro_f1 {metrics[name]['macro_f1']:.4f}"
+                )
+                del model
+            summary = "; ".join(parts)
+        else:
+            raise ValueError(f"direct run {run.name!r}: trains {run.trains!r}?")
+        extra |= {
+            "wall_s": round(time.perf_counter() - t_wall, 1),
+            "cpu_s": round(time.process_time() - t_cpu, 1),
+        }
+        experiments.append(_exp_entry(run.name, p_train, p_base, metrics, extra))
+        done[run.name] = overrides
+        save()
+        print(
+            f"[{k}/{len(runs)}] {run.name}: {summary}; {extra['wall_s']:.0f} s wall, "
+            f"{extra['cpu_s']:.0f} s CPU",
+            flush=True,
+        )
+    save()
+    return commits
