@@ -236,6 +236,36 @@ def test_same_seed_same_bytes(tiny, tmp_path):
     assert digests(other)["radar/tiny01_mixed.mcap"] != digests(out)["radar/tiny01_mixed.mcap"]
 
 
+def test_same_bytes_whatever_blas_kernel_the_cpu_gets(tmp_path):
+    """OpenBLAS picks its kernel by CPU; the float64 ranges and powers then differ in their
+    last bits, and the campaign's bytes must not (the committed dvc.lock holds its hash).
+    Two OpenBLAS kernels on this machine stand in for two CPUs (a quarter of the paper
+    campaign: the tiny one happens to give the same last bits)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from pathlib import Path; "
+        "from pipeline.core.params import SimulateParams; "
+        "from pipeline.core.simulator.simulation import simulate; "
+        "simulate(SimulateParams(profile='paper', duration_scale=0.25), Path(sys.argv[1]), "
+        "progress=False)"
+    )
+    outs = {}
+    for kernel in ("HASWELL", "SKYLAKEX"):
+        env = {**os.environ, "OPENBLAS_CORETYPE": kernel}
+        subprocess.run([sys.executable, "-c", code, str(tmp_path / kernel)], env=env, check=True)
+        outs[kernel] = {
+            str(f.relative_to(tmp_path / kernel)): f.read_bytes()
+            for f in sorted((tmp_path / kernel).rglob("*"))
+            if f.is_file()
+        }
+    assert outs["HASWELL"].keys() == outs["SKYLAKEX"].keys()
+    differ = [k for k in outs["HASWELL"] if outs["HASWELL"][k] != outs["SKYLAKEX"][k]]
+    assert differ == []
+
+
 @pytest.mark.parametrize(
     "bad, key",
     [

@@ -38,6 +38,15 @@ class SimulateError(ValueError):
     """Bad simulate params (reported before anything is written)."""
 
 
+def report_stat(x) -> float:
+    """A summary statistic for simulation.json, rounded to 1e-6: its float64 inputs (ranges,
+    powers) differ in the last bits between BLAS kernels (OpenBLAS picks one per CPU), the
+    float32 values the files hold do not, and the file must be the same bytes on every CPU
+    (measured: median power -19.96563842958425 here, -19.965638429584253 with the Sapphire
+    Rapids kernel)."""
+    return round(float(x), 6)
+
+
 def check_params(p: SimulateParams) -> tuple[RecordingPlan, ...]:
     if p.profile not in PROFILES:
         raise SimulateError(
@@ -273,9 +282,9 @@ def simulate_recording(
     for c in ("m300", "mini", "airplane"):
         m = label_names == c
         if m.any():
-            true_range[c] = float(np.percentile(ret.range_m[m], 99))
+            true_range[c] = report_stat(np.percentile(ret.range_m[m], 99))
     med_power = {
-        c: float(np.median(ret.power[label_names == c]))
+        c: report_stat(np.median(ret.power[label_names == c]))
         for c in CLASS_NAMES
         if (label_names == c).any()
     }
@@ -387,8 +396,8 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     for c, (r, pw) in samples.items():
         r, pw = np.concatenate(r), np.concatenate(pw)
         if r.size:
-            report["range_p99_m"][c] = float(np.percentile(r, 99))
-            report["median_power_db"][c] = float(np.median(pw))
+            report["range_p99_m"][c] = report_stat(np.percentile(r, 99))
+            report["median_power_db"][c] = report_stat(np.median(pw))
     write_json(report, out / "simulation.json")
     commit_output(final, "simulate", manifest=False)
     return report
