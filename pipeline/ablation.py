@@ -122,9 +122,11 @@ def markdown(note: str = ""):
 
 
 def report(exp_show: list, out: Path, note: str = "") -> int:
-    from pipeline.core.sweep import collect_runs, write_report
+    from pipeline.core.sweep import DIRECT_SOURCE, collect_runs, is_direct, write_report
 
     runs, counts = collect_runs(exp_show, group_of=row_of, order=list(ROWS))
+    if is_direct(exp_show):
+        counts["source"] = DIRECT_SOURCE
     if runs.height == 0:
         print(
             f"no finished ablation experiments (abl-<row>-s<seed>) with {paths.METRICS} "

@@ -35,10 +35,12 @@ from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS
 from pipeline.core.sweep import (  # noqa: F401 - the report's API, re-exported
     BOX_METRICS,
+    DIRECT_SOURCE,
     METRICS,
     METRICS_FILE,
     collect_runs,
     exp_show_json,
+    is_direct,
     plot_boxes,
     summarise,
     summary_markdown,
@@ -144,6 +146,7 @@ def collect_with_baselines(data: list, model: str, include_baseline: bool):
         b_runs = b_runs.with_columns(pl.lit(b).alias("variant"))
         counts["baseline_runs"][b] = b_runs.height
         runs = pl.concat([runs, b_runs])
+    counts["runs"] = runs.height
     return runs, counts
 
 
@@ -159,8 +162,8 @@ def _report(args) -> int:
         run_direct(args.root, args.params, runs, args.json)
     data = json.loads(args.json.read_text()) if args.json else exp_show_json(args.all_commits)
     runs, counts = collect_with_baselines(data, args.model, args.include_baseline)
-    if args.direct or (args.json and _is_direct(data)):
-        counts["source"] = "`--direct` runs (no DVC experiments)"
+    if is_direct(data):
+        counts["source"] = DIRECT_SOURCE
     if runs.height == 0:
         print(
             f"no finished experiments with {METRICS_FILE} metrics "
@@ -175,10 +178,6 @@ def _report(args) -> int:
     write_report(runs, counts, args.out, markdown=markdown)
     print((args.out / "summary.md").read_text())
     return 0
-
-
-def _is_direct(data: list) -> bool:
-    return any(str(c.get("name", "")).startswith("direct:") for c in data)
 
 
 if __name__ == "__main__":

@@ -53,8 +53,8 @@ def test_repro_writes_every_report(repo):
     assert counts["protocols"]["all_returns"]["scored"] == mj["pointnet"]["returns"]
     report = (root / "reports/report.md").read_text()
     for target in re.findall(r"\]\(([^)#]+)\)", report):
-        if target.startswith("sweep/"):
-            continue  # written by `python -m pipeline.sweep_report`
+        if target.startswith(("sweep/", "ablation/", "crossval/")):
+            continue  # written by the study tools (sweep_report, ablation, crossval)
         assert (root / "reports" / target).exists(), f"report.md links to missing {target}"
 
 

@@ -295,8 +295,10 @@ def test_outputs_files_links_and_determinism(inputs, tmp_path):
     assert "| Class | Precision" in report and "### Dataset" in report
     assert "quality.md not present" in report
     for target in re.findall(r"\]\(([^)#]+)\)", report):
-        if target.startswith(("characterisation/", "sweep/", "data/", "labels/quality")):
-            continue  # written by other stages / the sweep command
+        if target.startswith(
+            ("characterisation/", "sweep/", "ablation/", "crossval/", "data/", "labels/quality")
+        ):
+            continue  # written by other stages / the study tools
         assert (tmp_path / target).exists(), target
     counts = json.loads((tmp_path / "data" / "evaluate.json").read_text())
     assert counts["mini_reach_m"]["pointnet"] == 30.0

@@ -305,14 +305,13 @@ class LazyModels(Mapping):
     for and not kept: a caller that scores one model at a time holds one in memory (x10's
     Random Forest alone is ~0.6 GB resident)."""
 
-    def __init__(self, dirs: dict[str, Path], **load_kwargs) -> None:
+    def __init__(self, dirs: dict[str, Path]) -> None:
         self.dirs = {name: Path(d) for name, d in dirs.items()}
         for d in self.dirs.values():
             read_meta(d)
-        self.load_kwargs = load_kwargs
 
     def __getitem__(self, name: str) -> LoadedModel:
-        return load_model(self.dirs[name], **self.load_kwargs)
+        return load_model(self.dirs[name])
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.dirs)

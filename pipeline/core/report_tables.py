@@ -249,9 +249,12 @@ def report_markdown(
         "",
         "- Sensor characterisation: [characterisation/README.md](characterisation/README.md)",
         "- Stage reports: [data/](data/) (ingest, sync, split, oversample, evaluate counts)",
-        "- Architecture sweep (the paper's Fig. 8): [sweep/summary.md](sweep/summary.md) "
-        "after "
-        "`python -m pipeline.sweep_report`",
+        "- Architecture sweep (the paper's Fig. 8) and the baselines over seeds: "
+        "[sweep/summary.md](sweep/summary.md), written by `python -m pipeline.sweep_report`",
+        "- Inputs and training options, one ablation row each: "
+        "[ablation/summary.md](ablation/summary.md), written by `python -m pipeline.ablation`",
+        "- Leave-flights-out cross-validation: [crossval/summary.md](crossval/summary.md) "
+        "after `python -m pipeline.crossval` (not run by `dvc repro`)",
         "- Confusion plots for `dvc plots show` / `dvc plots diff main`: [plots/](plots/)",
         "",
     ]

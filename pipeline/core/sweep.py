@@ -174,7 +174,7 @@ def summary_markdown(
     lines = [
         f"# {title}",
         "",
-        f"{counts['runs']} finished runs from {counts.get('source', '`dvc exp show`')} "
+        f"{counts['runs']} finished runs, from {counts.get('source', '`dvc exp show`')} "
         "(headline protocol `all_returns`); mean ± standard deviation over seeds.",
         *(["", note] if note else []),
         "",
@@ -357,6 +357,14 @@ def _exp_entry(name: str, train, baselines, metrics: dict, extra: dict) -> dict:
         "executor": {"state": "success"},
         "revs": [{"rev": name, "name": name, "data": data, "error": None}],
     }
+
+
+DIRECT_SOURCE = "`--direct` runs (no DVC experiments)"
+
+
+def is_direct(exp_show: list) -> bool:
+    """Whether these results are a direct runner's (run_direct), not `dvc exp show`'s."""
+    return any(str(c.get("name", "")).startswith("direct:") for c in exp_show)
 
 
 def read_direct(path: Path) -> list:
