@@ -175,7 +175,10 @@ def _report(args) -> int:
     markdown = None
     if args.note:
         markdown = lambda summary, c: summary_markdown(summary, c, note=args.note)  # noqa: E731
-    write_report(runs, counts, args.out, markdown=markdown)
+    title = None
+    if any((counts.get("baseline_runs") or {}).values()):
+        title = "PointNet variants and the point-wise baselines over seeds (all_returns protocol)"
+    write_report(runs, counts, args.out, markdown=markdown, plot_title=title)
     print((args.out / "summary.md").read_text())
     return 0
 

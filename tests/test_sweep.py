@@ -133,7 +133,7 @@ def test_direct_sweep_trains_scores_and_resumes(tiny_windows, tmp_path, capsys):
     runs = pl.read_csv(tmp_path / "sweep/runs.csv")
     assert runs["group"].to_list() == ["no_tnet", "random_forest", "xgboost"]
     md = (tmp_path / "sweep/summary.md").read_text()
-    assert "3 finished runs, from `--direct` runs (no DVC experiments)" in md
+    assert "3 results (one per finished run and model) from direct runs without DVC" in md
     capsys.readouterr()
     assert S.main(argv) == 0  # resumed: nothing trains again
     assert "sweep-no_tnet-s0: already in" in capsys.readouterr().out

@@ -174,8 +174,9 @@ def summary_markdown(
     lines = [
         f"# {title}",
         "",
-        f"{counts['runs']} finished runs, from {counts.get('source', '`dvc exp show`')} "
-        "(headline protocol `all_returns`); mean ± standard deviation over seeds.",
+        f"{counts['runs']} results (one per finished run and model) from "
+        f"{counts.get('source', '`dvc exp show`')}; headline protocol `all_returns`; "
+        "mean ± standard deviation over seeds.",
         *(["", note] if note else []),
         "",
         f"| {column} | Runs | Seeds | Accuracy | Precision | Recall | F1-Score | mIoU |",
@@ -359,7 +360,7 @@ def _exp_entry(name: str, train, baselines, metrics: dict, extra: dict) -> dict:
     }
 
 
-DIRECT_SOURCE = "`--direct` runs (no DVC experiments)"
+DIRECT_SOURCE = "direct runs without DVC experiments (`--direct`)"
 
 
 def is_direct(exp_show: list) -> bool:
