@@ -69,10 +69,16 @@ window:
   scale_percentile: 99.0
   shard_samples: 2048
 train:
-  model: one_tnet
+  # Default since the issue 15 study (reports/sweep, reports/ablation/paper_profile): the
+  # half-width one-TNet (as accurate as one_tnet over 3 seeds at 4 epochs, half the time per
+  # epoch) for twice the epochs, with the height above the ground station as a sixth input.
+  # The paper's configuration: -S train.model=one_tnet -S train.features=paper
+  # -S train.max_epochs=4
+  model: one_tnet_half
+  features: paper+height
   lr: 0.001
   batch_size: 32
-  max_epochs: 4
+  max_epochs: 8
   patience: 2
   class_weights: none
   seed: 0
