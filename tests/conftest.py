@@ -200,4 +200,10 @@ def write_window_subset(root: Path, src_root: Path, n_train: int, n_val: int) ->
     for name, n in (("train", n_train), ("val", n_val)):
         s = SplitShards(src_root / paths.WINDOWS_DIR / name)
         arrays[name] = {k: s.column(k)[:n] for k in s.arrays}
-    return write_windows_dir(root, arrays, load_window_meta(src_root / paths.WINDOWS_META))
+    d = write_windows_dir(root, arrays, load_window_meta(src_root / paths.WINDOWS_META))
+    # the derived inputs' names and scale (train.features beyond the paper's, the default)
+    extra_meta = src_root / paths.WINDOWS_EXTRA_META
+    if extra_meta.is_file():
+        shutil.copyfile(extra_meta, root / paths.WINDOWS_EXTRA_META)
+        write_manifest(d, "window")  # the manifest covers every file of the folder
+    return d

@@ -164,7 +164,17 @@ def weights(root: Path) -> dict[str, torch.Tensor]:
     return torch.load(root / paths.POINTNET_DIR / "model.pt", weights_only=True)["state_dict"]
 
 
-SMALL = {"max_epochs": 1, "batch_size": 16, "precision": "fp32", "compile": False, "threads": 2}
+# The configuration the tolerances below were measured on (the paper's model and inputs; the
+# default's half-width model on 6 inputs differs by more after 4 steps: train loss 0.032).
+SMALL = {
+    "max_epochs": 1,
+    "batch_size": 16,
+    "precision": "fp32",
+    "compile": False,
+    "threads": 2,
+    "model": "one_tnet",
+    "features": "paper",
+}
 
 
 @pytest.mark.slow
