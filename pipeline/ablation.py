@@ -88,16 +88,9 @@ def commands(rows: list[str], seeds: list[int], extra: list[str]) -> list[list[s
 
 def direct_runs(rows: list[str], seeds: list[int], extra: list[str]) -> list:
     """The (row, seed) runs of `direct` (pipeline.core.sweep.DirectRun), `-S` values as YAML."""
-    import yaml
+    from pipeline.core.sweep import DirectRun, parse_sets
 
-    from pipeline.core.sweep import DirectRun
-
-    sets = {}
-    for s in extra:
-        k, sep, v = s.partition("=")
-        if not sep:
-            raise ValueError(f"-S {s!r}: expected KEY=VALUE")
-        sets[k] = yaml.safe_load(v)
+    sets = parse_sets(extra)
     return [
         DirectRun(experiment_name(row, seed), {**ROWS[row][0], **sets, "train.seed": seed})
         for row in rows

@@ -89,16 +89,9 @@ def baseline_run_name(seed: int) -> str:
 
 def direct_runs(models: list[str], seeds: list[int], baselines: bool, extra: list[str]) -> list:
     """The variant x seed runs (and one baselines run per seed) of `--direct`."""
-    import yaml
+    from pipeline.core.sweep import DirectRun, parse_sets
 
-    from pipeline.core.sweep import DirectRun
-
-    sets = {}
-    for s in extra:
-        k, sep, v = s.partition("=")
-        if not sep:
-            raise ValueError(f"-S {s!r}: expected KEY=VALUE")
-        sets[k] = yaml.safe_load(v)
+    sets = parse_sets(extra)
     unknown = [m for m in models if m not in POINTNET_VARIANTS]
     if unknown:
         raise ValueError(f"--models: unknown {unknown}; expected some of {POINTNET_VARIANTS}")
@@ -127,8 +120,7 @@ def collect_with_baselines(data: list, model: str, include_baseline: bool):
     def variant(name, params):
         if BASELINE_RUN.match(name or ""):
             return None  # its PointNet metrics are the commit's, not a run of its own
-        v = (params.get("train") or {}).get("model")
-        return v
+        return (params.get("train") or {}).get("model")
 
     runs, counts = collect_runs(data, model, include_baseline=include_baseline, group_of=variant)
     counts.pop("other_experiments", None)

@@ -303,6 +303,19 @@ class DirectRun:
     trains: str = "pointnet"  # or "baselines"
 
 
+def parse_sets(sets: list[str]) -> dict:
+    """`-S KEY=VALUE` options as overrides (values read as YAML, as `dvc exp run -S`)."""
+    import yaml
+
+    out = {}
+    for s in sets:
+        k, sep, v = s.partition("=")
+        if not sep:
+            raise ValueError(f"-S {s!r}: expected KEY=VALUE")
+        out[k] = yaml.safe_load(v)
+    return out
+
+
 def _apply_overrides(params, overrides: dict):
     train = params.train.model_dump()
     base = {b: getattr(params.baselines, b).model_dump() for b in BASELINES}
@@ -322,23 +335,6 @@ def _apply_overrides(params, overrides: dict):
     return TrainParams(**train), BaselinesParams(
         **{b: base[b] for b in BASELINES}, features=params.baselines.features
     )
-
-
-def _baseline_proba(name: str, model):
-    """predict_proba over (N, P, F) for a fitted baseline (classes absent from training
-    keep their column), as model_io does for a saved one."""
-    from pipeline.core.schema import NUM_CLASSES
-
-    def predict_proba(x: np.ndarray) -> np.ndarray:
-        x2 = np.ascontiguousarray(x.reshape(-1, x.shape[2]), dtype=np.float32)
-        if name == "random_forest":
-            out = np.zeros((x2.shape[0], NUM_CLASSES), np.float32)
-            out[:, model.classes_.astype(int)] = model.predict_proba(x2)
-        else:
-            out = model.inplace_predict(x2).reshape(x2.shape[0], NUM_CLASSES)
-        return out.reshape(*x.shape[:2], NUM_CLASSES)
-
-    return predict_proba
 
 
 def _exp_entry(name: str, train, baselines, metrics: dict, extra: dict) -> dict:
@@ -383,12 +379,15 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
     """Train and score each run on ROOT's windows; the results, in `dvc exp show --json`'s
     shape, are rewritten to ``out_json`` after every run, and runs already there (same
     name and overrides) are not run again: a study that is stopped goes on where it was."""
+    import tempfile
+
     import torch
 
-    from pipeline.core.baselines import FITTERS, training_points
+    from pipeline.core.baselines import FITTERS, baseline_meta, training_points
     from pipeline.core.evaluation import score
     from pipeline.core.features import input_scale, load_extra_meta, resolve_features
     from pipeline.core.metrics import headline
+    from pipeline.core.model_io import load_model, save_baseline
     from pipeline.core.params import load_params
     from pipeline.core.samples import (
         load_samples,
@@ -396,7 +395,7 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
         load_windows,
         predict_labels,
     )
-    from pipeline.core.schema import CLASS_NAMES
+    from pipeline.core.schema import CLASS_NAMES, FEATURES
     from pipeline.core.training import fit, predict_logits
 
     root, out_json = Path(root), Path(out_json)
@@ -459,11 +458,14 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
         elif run.trains == "baselines":
             feats = resolve_features(p_base.features)
             train = load_samples(root / paths.WINDOWS_TRAIN)
-            train.select(feats, scale_for(feats))
+            scale = None  # the windows' own scale, as train_baselines
+            if feats != FEATURES:
+                scale = scale_for(feats)
+                train.select(feats, scale)
             metrics, parts = {}, []
             for name in BASELINES:
                 sub = getattr(p_base, name)
-                x, y, _ = training_points(
+                x, y, counts = training_points(
                     train.features,
                     train.labels,
                     train.shards.column("point_index"),
@@ -472,17 +474,19 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
                 )
                 model = FITTERS[name](x, y, sub)
                 del x, y
-
-                class _Fitted:
-                    predict_proba = staticmethod(_baseline_proba(name, model))
-
-                pred = predict_labels(_Fitted(), val_all.inputs(feats), f"{name} {run.name}")
+                # scored from its saved files, as evaluate scores models/<name>
+                with tempfile.TemporaryDirectory() as tmp:
+                    meta_b = baseline_meta(name, meta, sub.model_dump(), counts, feats, scale)
+                    save_baseline(name, model, meta_b, tmp)
+                    del model
+                    loaded = load_model(tmp)
+                pred = predict_labels(loaded, val_all.inputs(feats), f"{name} {run.name}")
+                del loaded
                 metrics[name] = headline(score(val_all, pred).metrics, CLASS_NAMES)
                 parts.append(
                     f"{name} accuracy {metrics[name]['accuracy']:.4f} "
                     f"macro_f1 {metrics[name]['macro_f1']:.4f}"
                 )
-                del model
             summary = "; ".join(parts)
         else:
             raise ValueError(f"direct run {run.name!r}: trains {run.trains!r}?")
