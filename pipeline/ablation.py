@@ -5,8 +5,8 @@
     python -m pipeline.ablation report                        # reports/ablation/
 
 Each row changes one thing against the params.yaml of the commit the experiments are based
-on (the `paper` row, the reference, only pins the paper's five inputs: params.yaml's default
-since issue 15 adds the height). Experiments are named
+on, params.yaml being the reference (the `paper` row pins the paper's five inputs:
+params.yaml's default since issue 15 adds the height). Experiments are named
 ``abl-<row>-s<seed>``; the report groups them by that name, so rows that share
 train.model and train.seed are told apart. `--rows` picks rows, `-S key=value` adds an
 override to every row (e.g. a smaller setting: ``-S simulate.duration_scale=0.2``).
@@ -39,8 +39,8 @@ from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 
 # row -> (overrides, what it tests)
 ROWS: dict[str, tuple[dict[str, object], str]] = {
-    # the reference row pins the paper's inputs (params.yaml's default adds the height)
-    "paper": ({"train.features": "paper"}, "the paper's five inputs (reference)"),
+    # pins the paper's inputs (params.yaml's default, the reference, adds the height)
+    "paper": ({"train.features": "paper"}, "the paper's five inputs only"),
     "height": ({"train.features": "paper+height"}, "+ height above the ground station"),
     "ego_doppler": ({"train.features": "paper+ego_doppler"}, "+ ego-motion-compensated Doppler"),
     "range": ({"train.features": "paper+range"}, "+ range"),
