@@ -52,6 +52,8 @@ ROWS: dict[str, tuple[dict[str, object], str]] = {
     "aug_jitter": ({"train.aug_jitter_m": 0.1}, "xyz jitter, sigma 0.1 m"),
     "aug_dropout": ({"train.aug_dropout": 0.1}, "return dropout 10 %"),
     "lr_cosine": ({"train.lr_schedule": "cosine"}, "cosine learning-rate schedule"),
+    # params.yaml's default is the cosine schedule: this row is the paper's constant rate
+    "lr_constant": ({"train.lr_schedule": "constant"}, "constant learning rate (the paper's)"),
     "lr_onecycle": ({"train.lr_schedule": "onecycle"}, "one-cycle learning-rate schedule"),
     "long_early_stop": (
         {"train.max_epochs": 12, "train.patience": 3},
@@ -157,6 +159,11 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--seeds", default="0")
     d.add_argument("-S", dest="sets", action="append", default=[], help="extra train.* override")
     d.add_argument("--json", type=Path, required=True, help="write (and resume) the results here")
+    d.add_argument(
+        "--unseen",
+        action="store_true",
+        help="also score on the unseen campaigns (dvc repro generalise_merge_labels first)",
+    )
     r = sub.add_parser("report", help="write reports/ablation from `dvc exp show --json`")
     r.add_argument("--json", type=Path, help="read this `dvc exp show --json` output instead")
     r.add_argument("--out", type=Path, default=Path(paths.ABLATION_DIR))
@@ -177,7 +184,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "direct":
             from pipeline.core.sweep import run_direct
 
-            run_direct(args.root, args.params, direct_runs(rows, seeds, args.sets), args.json)
+            run_direct(
+                args.root,
+                args.params,
+                direct_runs(rows, seeds, args.sets),
+                args.json,
+                unseen=args.unseen,
+            )
             return 0
         if args.cmd == "queue":
             for cmd in commands(rows, seeds, args.sets):

@@ -19,27 +19,21 @@ reports/metrics.json as `<model>.generalisation`.
 
 from __future__ import annotations
 
-import json
-
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.features import load_extra_meta
 from pipeline.core.figures.evaluation import plot_confusion
 from pipeline.core.generalisation import (
     POOLED,
     campaign_key,
     metrics_dict,
-    needs_extras,
     per_class_table,
     pooled_cm,
     report_markdown,
     result_for_figure,
-    score_campaign,
-    unseen_extras,
+    score_unseen,
 )
 from pipeline.core.io import check_complete, output_dir, output_file, write_json, write_text
 from pipeline.core.model_io import load_model
-from pipeline.core.points import read_labeled_points
 from pipeline.core.registry import EVALUATED_MODELS
 from pipeline.core.samples import load_window_meta
 
@@ -55,46 +49,12 @@ def run(ctx: StageContext) -> None:
         models[name] = load_model(d)
     # models on more than the paper's inputs: the campaign's extras from its own flight log,
     # scaled by the training scale (processed/windows/extra_meta.json)
-    extra_meta = None
-    beyond = {n: f for n, f in needs_extras(models).items() if f}
-    if beyond:
-        em_path = ctx.path(paths.WINDOWS_EXTRA_META)
-        extra_meta = load_extra_meta(em_path)
-        if extra_meta is None:
-            raise FileNotFoundError(f"{em_path}: missing; models {beyond} need it (rerun window)")
-    campaigns = []
-    for seed in g.seeds:
-        root = ctx.path(paths.generalise_root(seed))
-        lp = root / paths.LABELED_POINTS
-        keys = ["point"] if extra_meta else []
-        cols = list(dict.fromkeys(["label", "doppler", *keys, *meta.features]))
-        points = read_labeled_points(lp, cols)
-        ingest_report = root / paths.INGEST_REPORT
-        ingested = json.loads(ingest_report.read_text())["totals"]["points"]
-        if ingested != points.height:
-            raise ValueError(
-                f"{lp}: {points.height} labelled returns, but {ingest_report} ingested "
-                f"{ingested}: rerun the chain of seed {seed} (dvc repro generalise_ingest@{seed} "
-                "... generalise_merge_labels)"
-            )
-        extra = None
-        if extra_meta:
-            extra, without_pose = unseen_extras(
-                points, root / paths.SYNC_POINTS, meta.length_ms, extra_meta
-            )
-        c = score_campaign(models, points, meta, seed, str(lp), extra, extra_meta)
-        c.counts["ingested_returns"] = int(ingested)
-        if extra_meta:
-            c.counts["without_pose"] = without_pose
-        campaigns.append(c)
-        print(
-            f"generalise: seed {seed}: {c.counts['scored']} of {points.height} returns scored "
-            "once; "
-            + ", ".join(
-                f"{n} accuracy {s.metrics.overall_accuracy:.4f} macro F1 {s.metrics.macro_f1:.4f}"
-                for n, s in c.scored.items()
-            )
-        )
+    campaigns, _ = score_unseen(
+        models,
+        {seed: ctx.path(paths.generalise_root(seed)) for seed in g.seeds},
+        meta,
+        ctx.path(paths.WINDOWS_EXTRA_META),
+    )
     kinds = {n: m.kind for n, m in models.items()}
     setup = {
         "profile": profile,

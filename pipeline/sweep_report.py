@@ -75,6 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--seeds", default="0,1,2", help="train.seed (and baseline seed) values")
     d.add_argument("--no-baselines", action="store_true", help="PointNet variants only")
     d.add_argument("-S", dest="sets", action="append", default=[], help="extra train.* override")
+    d.add_argument(
+        "--unseen",
+        action="store_true",
+        help="also score each model on the unseen campaigns (generalise.seeds, labelled under "
+        "--root by dvc repro generalise_merge_labels)",
+    )
     add_debug(ap)
     args = ap.parse_args(argv)
     return run_guarded("sweep_report", lambda: _report(args), debug_enabled(args))
@@ -151,7 +157,7 @@ def _report(args) -> int:
         if args.json is None:
             raise ValueError("--direct needs --json FILE (the results, resumed from there)")
         runs = direct_runs(models, seeds, not args.no_baselines, args.sets)
-        run_direct(args.root, args.params, runs, args.json)
+        run_direct(args.root, args.params, runs, args.json, unseen=args.unseen)
     data = json.loads(args.json.read_text()) if args.json else exp_show_json(args.all_commits)
     runs, counts = collect_with_baselines(data, args.model, args.include_baseline)
     if is_direct(data):

@@ -258,3 +258,35 @@ def test_model_io_on_distinct_points_equals_the_module_on_the_packed_sample(tmp_
             ref = torch.softmax(module(torch.from_numpy(x)), -1).numpy()
         got = m.predict_proba(x)
         assert np.abs(got - ref).max() <= 1e-5
+
+
+@pytest.mark.parametrize("name", ["random_forest", "xgboost"])
+def test_baseline_predicts_each_distinct_row_once_with_the_same_probabilities(tmp_path, name):
+    """The point-wise baselines predict each distinct row of a packed batch once and gather
+    the result back: the same probabilities, bit for bit, as the model on every slot."""
+    from conftest import window_meta
+
+    from pipeline.core.baselines import FITTERS, baseline_meta
+    from pipeline.core.model_io import load_model, save_baseline
+    from pipeline.core.params import BaselinesParams
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(600, 5)).astype(np.float32)
+    y = (x[:, 0] > 0).astype(np.int64) + 2 * (x[:, 1] > 0.5)
+    sub = getattr(BaselinesParams(), name).model_copy(update={"n_estimators": 5})
+    fitted = FITTERS[name](x, y, sub)
+    meta = baseline_meta(name, window_meta(points=32, scale=(1.0,) * 5), sub.model_dump(), {})
+    save_baseline(name, fitted, meta, tmp_path / name)
+    m = load_model(tmp_path / name)
+    packed = random_windows(4, 32, seed=5)
+    packed[:, 12:] = packed[np.arange(4)[:, None], rng.integers(0, 12, (4, 20))]  # repeats
+    packed[3, 0] = -0.0 * packed[3, 0]  # a signed zero is a row of its own, same result
+    got = m.predict_proba(packed)
+    flat = packed.reshape(-1, 5)
+    if name == "random_forest":
+        ref = np.zeros((flat.shape[0], got.shape[-1]), np.float32)
+        ref[:, fitted.classes_.astype(int)] = fitted.predict_proba(flat)
+    else:
+        ref = fitted.inplace_predict(flat).astype(np.float32).reshape(flat.shape[0], -1)
+    assert got.shape == (4, 32, ref.shape[1])
+    assert np.array_equal(got.reshape(-1, ref.shape[1]), ref)

@@ -413,3 +413,43 @@ def test_crossval_runs_two_folds_on_tiny(tiny_run, tmp_path):
     v = runs.filter(pl.col("model") == "pointnet")["accuracy"].to_numpy()
     assert acc["mean"][0] == pytest.approx(v.mean(), abs=1e-6)
     assert acc["std"][0] == pytest.approx(v.std(ddof=1), abs=1e-6)
+
+
+def test_direct_runs_score_the_unseen_campaigns_as_the_stage(gen, tiny_windows, tmp_path, capsys):
+    """sweep_report --direct --unseen: each trained model is also scored on every return of
+    the unseen campaigns (the generalise protocol, pooled over generalise.seeds), from its
+    saved files; the summary gets the unseen columns."""
+    from pipeline import sweep_report
+
+    gen_root, pfile, _ = gen
+    root = tmp_path / "root"
+    (root / "processed").mkdir(parents=True)
+    (root / paths.WINDOWS_DIR).symlink_to(tiny_windows / paths.WINDOWS_DIR)
+    (root / "processed/generalise").symlink_to(gen_root / "processed/generalise")
+    out_json = tmp_path / "direct.json"
+    argv = [
+        "--direct", "--root", root, "--params", pfile, "--models", "no_tnet", "--seeds", "0",
+        "-S", "train.max_epochs=1", "-S", "train.compile=false", "-S", "train.threads=1",
+        "--unseen", "--json", out_json, "--out", tmp_path / "sweep",
+    ]  # fmt: skip
+    assert sweep_report.main([str(a) for a in argv]) == 0
+    exps = json.loads(out_json.read_text())[0]["experiments"]
+    n_unseen = sum(_points(gen_root, s).height for s in SEEDS)
+    for e in exps:
+        data = e["revs"][0]["data"]
+        for name, block in data["metrics"]["reports/metrics.json"]["data"].items():
+            g = block["generalisation"]
+            cm = np.asarray(g["confusion"])
+            assert g["returns"] == cm.sum() == n_unseen, (e["name"], name)
+            assert g["accuracy"] == pytest.approx(cm.trace() / cm.sum(), abs=1e-6)
+            per_seed = [k for k in data["direct"]["unseen_accuracy"] if k.startswith(name)]
+            assert per_seed == [f"{name}/seed{s}" for s in SEEDS]
+    runs = pl.read_csv(tmp_path / "sweep/runs.csv")
+    assert runs["unseen_accuracy"].is_not_null().all() and runs["f1_ground"].is_not_null().all()
+    md = (tmp_path / "sweep/summary.md").read_text()
+    assert "unseen accuracy" in md and "F1 infrastructure" in md
+    (root / "processed/generalise").unlink()
+    argv[argv.index("--json") + 1] = tmp_path / "other.json"
+    capsys.readouterr()
+    assert sweep_report.main([str(a) for a in argv]) == 2  # no labelled unseen campaign
+    assert "generalise_merge_labels" in capsys.readouterr().err

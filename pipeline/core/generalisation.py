@@ -14,6 +14,7 @@ campaign counted once), not a mean of per-seed metrics.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,9 +22,11 @@ import numpy as np
 import polars as pl
 
 from pipeline.core import metrics as M
+from pipeline.core import paths
 from pipeline.core.evaluation import ModelResult, Scored, _round, score
+from pipeline.core.features import load_extra_meta
 from pipeline.core.inference import pack_recording
-from pipeline.core.points import recording_slices
+from pipeline.core.points import read_labeled_points, recording_slices
 from pipeline.core.report_tables import (
     confusion_markdown,
     model_title,
@@ -164,6 +167,67 @@ def score_campaign(
         pred = predict_labels(model, w.inputs(model.features), f"{name} on {where}")
         scored[name] = score(w, pred)
     return CampaignScores(seed, counts, scored)
+
+
+def score_unseen(
+    models: dict[str, Model],
+    seed_roots: dict[int, Path],
+    meta: WindowMeta,
+    extra_meta_path: Path,
+    log=print,
+) -> tuple[list[CampaignScores], dict | None]:
+    """Score every model on every return of each unseen campaign (seed -> the folder that
+    holds its processed/ chain: paths.generalise_root). Models on more than the paper's
+    inputs get the extras from each campaign's own flight log, scaled by ``extra_meta_path``
+    (processed/windows/extra_meta.json). Returns the campaigns' scores and the extra meta
+    (None when no model needs it). The generalise stage's loop and the direct runner's."""
+    extra_meta = None
+    beyond = {n: f for n, f in needs_extras(models).items() if f}
+    if beyond:
+        extra_meta = load_extra_meta(extra_meta_path)
+        if extra_meta is None:
+            raise FileNotFoundError(
+                f"{extra_meta_path}: missing; models {beyond} need it (rerun window)"
+            )
+    campaigns = []
+    for seed, root in seed_roots.items():
+        lp = Path(root) / paths.LABELED_POINTS
+        keys = ["point"] if extra_meta else []
+        cols = list(dict.fromkeys(["label", "doppler", *keys, *meta.features]))
+        points = read_labeled_points(lp, cols)
+        ingest_report = Path(root) / paths.INGEST_REPORT
+        ingested = json.loads(ingest_report.read_text())["totals"]["points"]
+        if ingested != points.height:
+            raise ValueError(
+                f"{lp}: {points.height} labelled returns, but {ingest_report} ingested "
+                f"{ingested}: rerun the chain of seed {seed} (dvc repro generalise_ingest@{seed} "
+                "... generalise_merge_labels)"
+            )
+        extra = None
+        if extra_meta:
+            extra, without_pose = unseen_extras(
+                points, Path(root) / paths.SYNC_POINTS, meta.length_ms, extra_meta
+            )
+        c = score_campaign(models, points, meta, seed, str(lp), extra, extra_meta)
+        c.counts["ingested_returns"] = int(ingested)
+        if extra_meta:
+            c.counts["without_pose"] = without_pose
+        campaigns.append(c)
+        log(
+            f"generalise: seed {seed}: {c.counts['scored']} of {points.height} returns scored "
+            "once; "
+            + ", ".join(
+                f"{n} accuracy {s.metrics.overall_accuracy:.4f} macro F1 {s.metrics.macro_f1:.4f}"
+                for n, s in c.scored.items()
+            )
+        )
+    return campaigns, extra_meta
+
+
+def pooled_headline(campaigns: list[CampaignScores], name: str) -> dict:
+    """One model's pooled block (as reports/metrics.json's `<model>.generalisation`)."""
+    cm = pooled_cm(campaigns, name)
+    return _round(_block(M.class_metrics(cm), cm))
 
 
 def pooled_cm(campaigns: list[CampaignScores], name: str) -> np.ndarray:

@@ -261,10 +261,15 @@ def _baseline_predict(
             return booster.inplace_predict(x2).astype(np.float32).reshape(x2.shape[0], n_classes)
 
     def predict(x: np.ndarray) -> np.ndarray:
-        x2 = x.reshape(-1, x.shape[2])
-        return np.concatenate(
-            [point_proba(x2[i : i + chunk]) for i in range(0, x2.shape[0], chunk)]
-        )
+        # A point-wise model gives a row the same probabilities wherever it stands, and a
+        # packed window repeats its returns to fill the slots (Algorithm 1): each distinct
+        # row (bytes) is predicted once and the result gathered back, about 2.7x fewer rows.
+        x2 = np.ascontiguousarray(x.reshape(-1, x.shape[2]))
+        rows = x2.view(np.dtype((np.void, x2.dtype.itemsize * x2.shape[1]))).ravel()
+        _, first, inv = np.unique(rows, return_index=True, return_inverse=True)
+        u = x2[first]
+        proba = np.concatenate([point_proba(u[i : i + chunk]) for i in range(0, u.shape[0], chunk)])
+        return proba[inv.reshape(-1)]
 
     return predict
 

@@ -27,6 +27,7 @@ from pipeline.core.registry import (  # noqa: E402
     POINTNET_VARIANTS,
     VARIANT_DISPLAY,
 )
+from pipeline.core.schema import CLASS_NAMES  # noqa: E402
 
 METRICS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou")
 BOX_METRICS = {
@@ -36,6 +37,12 @@ BOX_METRICS = {
     "macro_f1": "F1-Score",
 }
 METRICS_FILE = paths.METRICS
+# Per run also: each class's F1 and the unseen-flight headline (`<model>.generalisation`:
+# the generalise stage's pooled block in a DVC experiment, the direct runner's `--unseen`);
+# empty where a run has none.
+CLASS_F1 = tuple(f"f1_{c}" for c in CLASS_NAMES)
+UNSEEN = ("unseen_accuracy", "unseen_macro_f1")
+SUMMARY_METRICS = (*METRICS, *CLASS_F1, *UNSEEN)
 
 
 def display(group: str) -> str:
@@ -90,9 +97,17 @@ def collect_runs(
         if row["group"] is None:
             counts["other_experiments"] = counts.get("other_experiments", 0) + 1
             return
+
+        def num(*keys):
+            v = _get(block, *keys)
+            return float(v) if isinstance(v, (int, float)) else None
+
         for m in METRICS:
-            v = block.get(m) if isinstance(block, dict) else None
-            row[m] = float(v) if isinstance(v, (int, float)) else None
+            row[m] = num(m)
+        for c, col in zip(CLASS_NAMES, CLASS_F1):
+            row[col] = num("per_class", c, "f1")
+        row["unseen_accuracy"] = num("generalisation", "accuracy")
+        row["unseen_macro_f1"] = num("generalisation", "macro_f1")
         if row["accuracy"] is None:
             counts["without_metrics"] += 1
         rows.append(row)
@@ -118,7 +133,7 @@ def collect_runs(
         "variant": pl.String,
         "group": pl.String,
         "seed": pl.Int64,
-        **{m: pl.Float64 for m in METRICS},
+        **{m: pl.Float64 for m in SUMMARY_METRICS},
     }
     runs = pl.DataFrame(rows, schema=schema)
     done = runs.filter(pl.col("accuracy").is_not_null())
@@ -153,7 +168,7 @@ def summarise(runs: pl.DataFrame, label: str = "variant") -> pl.DataFrame:
         pl.len().alias("runs"),
         pl.col("seed").sort().cast(pl.String).str.join(",").alias("seeds"),
     ]
-    for m in METRICS:
+    for m in SUMMARY_METRICS:
         aggs += [
             pl.col(m).mean().alias(f"{m}_mean"),
             pl.col(m).std().alias(f"{m}_std"),
@@ -197,6 +212,25 @@ def summary_markdown(
             + " | ".join(cell(r, m) for m in METRICS)
             + " |"
         )
+    # per-class F1 and unseen flights, for the groups that have them
+    more = [m for m in (*CLASS_F1, *UNSEEN) if summary[f"{m}_mean"].is_not_null().any()]
+    if more:
+        heads = [f"F1 {m[3:]}" if m in CLASS_F1 else m.replace("_", " ") for m in more]
+        lines += [
+            "",
+            f"| {column} | " + " | ".join(heads) + " |",
+            "|---|" + "---:|" * len(more),
+        ]
+        for r in summary.iter_rows(named=True):
+            g = next(iter(r.values()))
+            name = describe(g) if describe else f"{display(g)} (`{g}`)"
+            lines.append(f"| {name} | " + " | ".join(cell(r, m) for m in more) + " |")
+        if any(m in UNSEEN for m in more):
+            lines += [
+                "",
+                "unseen: every return of the campaigns simulated with `generalise.seeds`, "
+                "pooled, no retraining (the generalise protocol).",
+            ]
     other = {k: v for k, v in counts["states"].items() if k not in ("success", "baseline")}
     lines += [
         "",
@@ -375,10 +409,15 @@ def read_direct(path: Path) -> list:
     return data
 
 
-def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: Path) -> list:
+def run_direct(
+    root: Path, params_path: Path, runs: list[DirectRun], out_json: Path, unseen: bool = False
+) -> list:
     """Train and score each run on ROOT's windows; the results, in `dvc exp show --json`'s
     shape, are rewritten to ``out_json`` after every run, and runs already there (same
-    name and overrides) are not run again: a study that is stopped goes on where it was."""
+    name and overrides) are not run again: a study that is stopped goes on where it was.
+    ``unseen``: also score every model on the unseen campaigns of `generalise.seeds` under
+    ROOT (the generalise stage's protocol, `<model>.generalisation`), which the generalise
+    chain must have labelled (`dvc repro generalise_merge_labels`)."""
     import tempfile
 
     import torch
@@ -386,8 +425,9 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
     from pipeline.core.baselines import FITTERS, baseline_meta, training_points
     from pipeline.core.evaluation import score
     from pipeline.core.features import input_scale, load_extra_meta, resolve_features
+    from pipeline.core.generalisation import pooled_headline, score_unseen
     from pipeline.core.metrics import headline
-    from pipeline.core.model_io import load_model, save_baseline
+    from pipeline.core.model_io import load_model, save_baseline, save_pointnet
     from pipeline.core.params import load_params
     from pipeline.core.samples import (
         load_samples,
@@ -418,6 +458,28 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
     def scale_for(feats):
         return input_scale(meta.scale, (extra_meta or {}).get("scale"), feats)
 
+    seed_roots = {s: root / paths.generalise_root(s) for s in params.generalise.seeds}
+    if unseen:
+        missing = [str(r / paths.LABELED_POINTS) for r in seed_roots.values()]
+        missing = [m for m in missing if not Path(m).exists()]
+        if missing:
+            raise FileNotFoundError(
+                f"--unseen: {missing} missing: label the unseen campaigns first "
+                "(dvc repro generalise_merge_labels)"
+            )
+
+    def score_on_unseen(name: str, loaded, extra: dict) -> dict:
+        campaigns, _ = score_unseen(
+            {name: loaded}, seed_roots, meta, root / paths.WINDOWS_EXTRA_META, log=lambda m: None
+        )
+        extra.setdefault("unseen_accuracy", {}).update(
+            {
+                f"{name}/seed{c.seed}": round(c.scored[name].metrics.overall_accuracy, 6)
+                for c in campaigns
+            }
+        )
+        return pooled_headline(campaigns, name)
+
     for k, run in enumerate(runs, start=1):
         overrides = {key: run.overrides[key] for key in sorted(run.overrides)}
         if run.name in done:
@@ -444,6 +506,14 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
             )
             pred = logits.argmax(-1).numpy().astype(np.int64)
             metrics = {"pointnet": headline(score(val_all, pred).metrics, CLASS_NAMES)}
+            if unseen:  # from its saved files, as the generalise stage scores models/pointnet
+                with tempfile.TemporaryDirectory() as tmp:
+                    save_pointnet(
+                        result.model, p_train, meta, tmp, {}, features=feats, scale=scale_for(feats)
+                    )
+                    loaded = load_model(tmp)
+                g = score_on_unseen("pointnet", loaded, extra)
+                metrics["pointnet"]["generalisation"] = g
             extra |= {
                 "epochs_run": len(result.history),
                 "best_epoch": result.best_epoch,
@@ -455,6 +525,9 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
                 f"{metrics['pointnet']['macro_f1']:.4f}, epochs {len(result.history)} "
                 f"(best {result.best_epoch})"
             )
+            if unseen:
+                g = metrics["pointnet"]["generalisation"]
+                summary += f"; unseen accuracy {g['accuracy']:.4f} macro_f1 {g['macro_f1']:.4f}"
         elif run.trains == "baselines":
             feats = resolve_features(p_base.features)
             train = load_samples(root / paths.WINDOWS_TRAIN)
@@ -481,8 +554,10 @@ def run_direct(root: Path, params_path: Path, runs: list[DirectRun], out_json: P
                     del model
                     loaded = load_model(tmp)
                 pred = predict_labels(loaded, val_all.inputs(feats), f"{name} {run.name}")
-                del loaded
                 metrics[name] = headline(score(val_all, pred).metrics, CLASS_NAMES)
+                if unseen:
+                    metrics[name]["generalisation"] = score_on_unseen(name, loaded, extra)
+                del loaded
                 parts.append(
                     f"{name} accuracy {metrics[name]['accuracy']:.4f} "
                     f"macro_f1 {metrics[name]['macro_f1']:.4f}"
