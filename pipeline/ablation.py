@@ -45,7 +45,12 @@ ROWS: dict[str, tuple[dict[str, object], str]] = {
     "ego_doppler": ({"train.features": "paper+ego_doppler"}, "+ ego-motion-compensated Doppler"),
     "range": ({"train.features": "paper+range"}, "+ range"),
     "time": ({"train.features": "paper+time"}, "+ frame time within the window"),
-    "all_features": ({"train.features": "all"}, "+ all four extra inputs"),
+    "terrain": ({"train.features": "paper+terrain"}, "+ height above the terrain estimate"),
+    "height_terrain": (
+        {"train.features": "paper+height+terrain"},
+        "+ height and height above the terrain estimate",
+    ),
+    "all_features": ({"train.features": "all"}, "+ all five extra inputs"),
     "loss_inverse_sqrt": ({"train.class_weights": "inverse_sqrt"}, "class-balanced loss"),
     "sampling_inverse_sqrt": ({"train.sampling": "inverse_sqrt"}, "class-balanced sampling"),
     "aug_rotate": ({"train.aug_rotate_deg": 15.0}, "rotation about z, +-15 deg"),

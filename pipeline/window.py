@@ -60,7 +60,8 @@ def run(ctx: StageContext) -> None:
     )
     del raw_extra
     report["extra_features"] = {
-        k: extra_meta[k] for k in ("features", "returns", "without_pose", "scale")
+        k: extra_meta[k]
+        for k in ("features", "returns", "without_pose", "without_terrain", "scale")
     }
     with output_dir(ctx.path(paths.WINDOWS_DIR), "window") as out:
         for name, arr in arrays.items():

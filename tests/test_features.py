@@ -273,7 +273,8 @@ def test_window_extras_follow_point_index_and_scale_on_train():
     scale = np.asarray(meta["scale"], np.float32)
     for name, a in arrays.items():
         ex = extras[name]["extra"]
-        assert ex.shape == a["features"].shape[:2] + (4,) and ex.dtype == np.float32
+        assert ex.shape == a["features"].shape[:2] + (len(EXTRA_FEATURES),)
+        assert ex.dtype == np.float32
         pi = a["point_index"]
         np.testing.assert_allclose(ex[..., 2] * scale[2], cols["range"][pi], rtol=1e-5)
         np.testing.assert_allclose(ex[..., 0] * scale[0], cols["height"][pi], rtol=1e-5)
@@ -343,7 +344,7 @@ def _trained_model_dir(tmp_path, features):
     tr.names, tr.scale = tuple(features), tuple([10.0] * c)
     result = fit(tr, va, p, progress=False)
     meta = WindowMeta(200.0, 16, 0, FEATURES, (20.0, 20.0, 10.0, 40.0, 5.0), 99.0, 100)
-    scale = input_scale(meta.scale, [30.0, 5.0, 60.0, 0.2], features)
+    scale = input_scale(meta.scale, [30.0, 5.0, 60.0, 0.2, 3.0], features)
     out = tmp_path / "models" / "pointnet"
     save_pointnet(result.model, p, meta, out, {}, features=tuple(features), scale=scale)
     return out
@@ -360,7 +361,7 @@ def test_a_model_with_extra_features_predicts_with_a_flight_log_and_refuses_with
     camp = _campaign_with_host_log(tmp_path)
     model_dir = _trained_model_dir(tmp_path, ALL_FEATURES)
     m = load_model(model_dir)
-    assert m.features == list(ALL_FEATURES) and m.scale.size == 9
+    assert m.features == list(ALL_FEATURES) and m.scale.size == len(ALL_FEATURES)
     rec, out = camp / "radar/rec1.mcap", tmp_path / "out" / "rec1.labels.mcap"
     args = [str(rec), "--model", str(model_dir), "--out", str(out), "--no-progress"]
     rc = P.main(args)
@@ -404,6 +405,42 @@ def test_export_follows_the_models_feature_list(tmp_path):
 
     model_dir = _trained_model_dir(tmp_path, ALL_FEATURES)
     info = E.run(model_dir, out=tmp_path / "exports" / "pointnet.onnx")
-    assert info["input"]["shape"] == ["batch", 16, 9]
-    assert info["features"] == list(ALL_FEATURES) and len(info["scale"]) == 9
+    assert info["input"]["shape"] == ["batch", 16, len(ALL_FEATURES)]
+    assert info["features"] == list(ALL_FEATURES) and len(info["scale"]) == len(ALL_FEATURES)
     assert info["check_random_windows"]["samples"] == 16
+
+
+def test_height_above_terrain_follows_a_sloping_ground_and_keeps_objects_above_it():
+    """A ground sloping 2 m per 100 m (so `height` drifts with it), a 6 m box on one cell, a
+    drone above: height_above_terrain reads ~0 on the ground everywhere, the box's and the
+    drone's height above the ground around them; a lone return far out is counted."""
+    from pipeline.core.features import TERRAIN_CELL_M, TERRAIN_MIN_RETURNS
+
+    rng = np.random.default_rng(0)
+    k = 20_000
+    e, n = rng.uniform(-200, 200, k), rng.uniform(-200, 200, k)
+    ground = 0.02 * e + 0.1 * rng.normal(size=k)  # noise of the radar's elevation
+    box = (np.abs(e - 50) < 8) & (np.abs(n - 50) < 8)
+    u = np.where(box, ground + 6.0, ground)
+    drone = np.arange(k) % 50 == 0
+    u = np.where(drone, ground + 40.0, u)
+    e, n, u = np.r_[e, 5000.0], np.r_[n, 5000.0], np.r_[u, 100.0]  # the lone one
+    k += 1
+    host = (np.zeros(k), np.zeros(k), np.full(k, 30.0))
+    stamp = T0 + np.arange(k) * 1000
+    tab = _table(stamp, e, n, u, np.zeros(k), host, e, n, u)
+    cols, report = derived_features(tab, 200.0)
+    hat = cols["height_above_terrain"]
+    g = ~box[: k - 1] & ~drone[: k - 1]
+    assert np.abs(np.median(hat[:-1][g])) < 0.15  # the ground: ~0 whatever its slope
+    assert np.percentile(np.abs(hat[:-1][g]), 95) < 1.0
+    assert np.ptp(cols["height"][:-1][g]) > 7.0  # while the station's height drifts 8 m
+    assert abs(np.median(hat[:-1][box[: k - 1] & ~drone[: k - 1]]) - 6.0) < 0.5
+    assert abs(np.median(hat[:-1][drone[: k - 1]]) - 40.0) < 0.5
+    assert hat[-1] == 0.0 and report["without_terrain"] == 1
+    assert TERRAIN_CELL_M > 0 and TERRAIN_MIN_RETURNS > 1
+    # per recording: a second recording on a ground 10 m higher gets its own terrain
+    tab2 = pl.concat([tab, _table(stamp, e, n, u + 10, np.zeros(k), host, e, n, u + 10, "r2")])
+    cols2, _ = derived_features(tab2, 200.0)
+    assert np.array_equal(cols2["height_above_terrain"][:k], hat)
+    assert np.allclose(cols2["height_above_terrain"][k:], hat, atol=1e-4)

@@ -12,6 +12,15 @@ The paper's input is x, y, z, power, doppler in the radar frame (`schema.FEATURE
   returns while the host moves and the target's own radial velocity otherwise. v is the
   derivative of the host's interpolated track at each frame (central differences over the
   recording's frames, one-sided at its ends); needs the host pose.
+- `height_above_terrain`: `u` above a terrain estimate made from the recording's own
+  returns (no map needed): the median `u` of every TERRAIN_CELL_M x TERRAIN_CELL_M cell (ENU
+  e, n) that holds at least TERRAIN_MIN_RETURNS returns (ground is most of them), then the
+  median of those medians over the return's cell and its 8 neighbours, so that a cell that
+  a building or a hovering drone fills takes the ground around it (and a slope, symmetric
+  around the cell, adds no bias, which the lowest neighbour would). The station's height
+  (`height`) carries the terrain's own slope; this one reads ~0 on the ground everywhere;
+  needs the host pose.
+  Returns with a pose but no counted cell nearby get 0 (`without_terrain`, counted).
 - `range`: sqrt(x^2 + y^2 + z^2), metres (radar frame, no pose needed).
 - `time_in_window`: seconds since the start of the return's window (window stage's windows:
   (stamp - first stamp of the recording) // length), no pose needed.
@@ -31,8 +40,17 @@ import polars as pl
 
 from pipeline.core.schema import FEATURES
 
-EXTRA_FEATURES: tuple[str, ...] = ("height", "ego_doppler", "range", "time_in_window")
-POSE_FEATURES: frozenset[str] = frozenset({"height", "ego_doppler"})
+EXTRA_FEATURES: tuple[str, ...] = (
+    "height",
+    "ego_doppler",
+    "range",
+    "time_in_window",
+    "height_above_terrain",
+)
+POSE_FEATURES: frozenset[str] = frozenset({"height", "ego_doppler", "height_above_terrain"})
+# the terrain estimate of `height_above_terrain`: cell size (m) and the returns a cell needs
+TERRAIN_CELL_M = 20.0
+TERRAIN_MIN_RETURNS = 20
 ALL_FEATURES: tuple[str, ...] = FEATURES + EXTRA_FEATURES
 # Columns of processed/sync/points the pose features need.
 POSE_COLUMNS: tuple[str, ...] = ("t_utc_ns", "host_e", "host_n", "host_u", "e", "n", "u")
@@ -43,6 +61,8 @@ FEATURE_SETS: dict[str, tuple[str, ...]] = {
     "paper+ego_doppler": FEATURES + ("ego_doppler",),
     "paper+range": FEATURES + ("range",),
     "paper+time": FEATURES + ("time_in_window",),
+    "paper+terrain": FEATURES + ("height_above_terrain",),
+    "paper+height+terrain": FEATURES + ("height", "height_above_terrain"),
     "all": ALL_FEATURES,
 }
 
@@ -96,6 +116,52 @@ def host_velocity(
     return v
 
 
+def height_above_terrain(
+    recording: pl.Series, e: np.ndarray, n: np.ndarray, u: np.ndarray, ok: np.ndarray
+) -> tuple[np.ndarray, int]:
+    """`u` above the terrain estimate of each return's recording (see the module docstring)
+    and the number of returns with a pose (``ok``) but no counted cell around them."""
+    cell = TERRAIN_CELL_M
+    df = pl.DataFrame(
+        {
+            "recording": recording,
+            "ce": np.where(ok, np.floor(np.nan_to_num(e) / cell), 0).astype(np.int64),
+            "cn": np.where(ok, np.floor(np.nan_to_num(n) / cell), 0).astype(np.int64),
+            "u": np.nan_to_num(u),
+            "ok": ok,
+        }
+    )
+    keys = ["recording", "ce", "cn"]
+    cells = (
+        df.filter("ok")
+        .group_by(keys)
+        .agg(pl.col("u").median().alias("level"), pl.len().alias("k"))
+        .filter(pl.col("k") >= TERRAIN_MIN_RETURNS)
+    )
+    around = (
+        pl.concat(
+            [
+                cells.select("recording", pl.col("ce") + de, pl.col("cn") + dn, pl.col("level"))
+                for de in (-1, 0, 1)
+                for dn in (-1, 0, 1)
+            ]
+        )
+        .group_by(keys)
+        .agg(pl.col("level").median())
+    )
+    level = (
+        df.select(keys)
+        .with_row_index("_row")
+        .join(around, on=keys, how="left")
+        .sort("_row")["level"]
+        .fill_null(np.nan)
+        .to_numpy()
+    )
+    good = ok & np.isfinite(level)
+    hat = np.where(good, np.nan_to_num(u) - np.nan_to_num(level), 0.0).astype(np.float32)
+    return hat, int((ok & ~good).sum())
+
+
 def derived_features(
     points: pl.DataFrame, length_ms: float, origin_ns: dict[str, int] | None = None
 ) -> tuple[dict[str, np.ndarray], dict]:
@@ -118,7 +184,7 @@ def derived_features(
     length_ns = int(round(length_ms * 1e6))  # packing.window_length_ns
     start = first + ((stamp - first) // length_ns) * length_ns
     out["time_in_window"] = ((stamp - start) / 1e9).astype(np.float32)
-    report = {"returns": points.height, "without_pose": 0}
+    report = {"returns": points.height, "without_pose": 0, "without_terrain": 0}
     if all(c in points.columns for c in POSE_COLUMNS):
         pose = points.select(
             "recording", *[pl.col(c).cast(pl.Float64) for c in POSE_COLUMNS[1:]], "t_utc_ns"
@@ -148,6 +214,9 @@ def derived_features(
         ok = np.isfinite(v_r) & np.isfinite(g["u"])
         out["height"] = np.where(ok, g["u"], 0.0).astype(np.float32)
         out["ego_doppler"] = np.where(ok, doppler + np.nan_to_num(v_r), doppler).astype(np.float32)
+        out["height_above_terrain"], report["without_terrain"] = height_above_terrain(
+            rec, g["e"], g["n"], g["u"], ok
+        )
         report["without_pose"] = int((~ok).sum())
     return out, report
 
@@ -185,8 +254,9 @@ def input_scale(paper_scale, extra_scale, features) -> list[float]:
 def select_inputs(
     paper: np.ndarray, extra: np.ndarray | None, features, where: str = ""
 ) -> np.ndarray:
-    """(N, P, len(features)) float32 from the paper's (N, P, 5) and the extra (N, P, 4)
-    arrays (both scaled). The paper set returns ``paper`` itself (no copy)."""
+    """(N, P, len(features)) float32 from the paper's (N, P, 5) and the extra
+    (N, P, len(EXTRA_FEATURES)) arrays (both scaled). The paper set returns ``paper`` itself
+    (no copy)."""
     features = tuple(features)
     if features == FEATURES:
         return paper

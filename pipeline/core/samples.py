@@ -154,7 +154,8 @@ class Windows:
     recording: np.ndarray  # (N,) str
     window: np.ndarray  # (N,) window id within its recording (-1 when there is none)
     source: str = ""
-    extra: np.ndarray | None = None  # (N, P, 4) scaled extra inputs (in-memory windows)
+    # (N, P, len(EXTRA_FEATURES)) scaled extra inputs (in-memory windows)
+    extra: np.ndarray | None = None
 
     def inputs(self, features) -> np.ndarray | ShardedInputs:
         """The model inputs for `features` (pipeline.core.features.select_inputs; from the

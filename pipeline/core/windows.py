@@ -277,7 +277,7 @@ def join_pose(points: pl.DataFrame, pose: pl.DataFrame, where: str) -> pl.DataFr
 
 def extra_raw(points: pl.DataFrame, length_ms: float) -> tuple[np.ndarray, dict]:
     """(n, len(EXTRA_FEATURES)) float32 raw extra inputs of every row, and the counts
-    (`returns`, `without_pose`) of core.features.derived_features."""
+    (`returns`, `without_pose`, `without_terrain`) of core.features.derived_features."""
     cols, report = derived_features(points, length_ms)
     missing = [f for f in EXTRA_FEATURES if f not in cols]
     if missing:
@@ -297,7 +297,7 @@ def extras_by_recording(
     check_complete(sync_dir, "sync")
     if points.height == 0:
         raise ValueError("no labelled returns to derive extra inputs for")
-    parts, report = [], {"returns": 0, "without_pose": 0}
+    parts, report = [], {"returns": 0, "without_pose": 0, "without_terrain": 0}
     for name, a, b in recording_slices(points):
         f = sync_dir / Path(paths.per_recording(paths.SYNC_POINTS_FILE, name)).name
         if not f.is_file():
@@ -307,6 +307,7 @@ def extras_by_recording(
         parts.append(raw)
         report["returns"] += r["returns"]
         report["without_pose"] += r["without_pose"]
+        report["without_terrain"] += r["without_terrain"]
     return np.concatenate(parts), report
 
 
@@ -334,5 +335,6 @@ def window_extras(
         "fitted_on_returns": int(rows.size),
         "returns": report["returns"],
         "without_pose": report["without_pose"],
+        "without_terrain": report["without_terrain"],
     }
     return out, meta
