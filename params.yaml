@@ -72,8 +72,8 @@ train:
   # Default since the issue 15 study (reports/sweep, reports/ablation/paper_profile): the
   # half-width one-TNet (as accurate as one_tnet over 3 seeds at 4 epochs, half the time per
   # epoch), with the height above the ground station as a sixth input and a cosine
-  # learning-rate schedule over 6 epochs (reports/sweep/default: 3 seeds; 6 epochs keep
-  # the default dvc repro within 10 minutes on a 2-core CPU).
+  # learning-rate schedule over 5 epochs (reports/sweep/default: 3 seeds; 6 epochs score
+  # 0.002 accuracy more but take the default dvc repro over 10 minutes on a 2-core CPU).
   # The paper's configuration: -S train.model=one_tnet -S train.features=paper
   # -S train.max_epochs=4 -S train.lr_schedule=constant
   model: one_tnet_half
@@ -81,7 +81,7 @@ train:
   lr_schedule: cosine
   lr: 0.001
   batch_size: 32
-  max_epochs: 6
+  max_epochs: 5
   patience: 2
   class_weights: none
   seed: 0
