@@ -11,53 +11,29 @@ Outputs: models/random_forest/{model.skops, meta.json}, models/xgboost/{model.ub
 
 from __future__ import annotations
 
-import time
-
 from pipeline.core import paths
-from pipeline.core.baselines import FITTERS, baseline_meta, training_points
+from pipeline.core.baselines import fit_baselines
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.features import input_scale, load_extra_meta, resolve_features
 from pipeline.core.io import check_complete
 from pipeline.core.model_io import save_baseline
-from pipeline.core.registry import BASELINES
 from pipeline.core.samples import load_samples, load_window_meta
-from pipeline.core.schema import FEATURES
 
 
 def run(ctx: StageContext) -> None:
     check_complete(ctx.path(paths.WINDOWS_DIR), "window")
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     train_path = ctx.path(paths.WINDOWS_TRAIN)
-    train = load_samples(train_path)
-    if not train.shards.has("point_index"):
-        raise ValueError(f"{train_path}: no `point_index` array (rerun the window stage)")
     # baselines.features (default the paper's five, as before; pipeline.core.features)
-    features = resolve_features(ctx.params.baselines.features)
-    scale = None
-    if features != FEATURES:
-        extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
-        scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
-        train.select(features, scale)
-    for name in BASELINES:
-        sub = getattr(ctx.params.baselines, name)
-        x, y, counts = training_points(
-            train.features,
-            train.labels,
-            train.shards.column("point_index"),
-            sub.max_train_points,
-            sub.seed,
-        )
-        t0 = time.perf_counter()
-        model = FITTERS[name](x, y, sub)
-        print(
-            f"train_baselines: {name} fitted on {y.size} rows in {time.perf_counter() - t0:.1f} s"
-        )
-        save_baseline(
-            name,
-            model,
-            baseline_meta(name, meta, sub.model_dump(), counts, features, scale),
-            ctx.path(paths.model_dir(name)),
-        )
+    fits = fit_baselines(
+        load_samples(train_path),
+        meta,
+        ctx.params.baselines,
+        ctx.path(paths.WINDOWS_EXTRA_META),
+        str(train_path),
+    )
+    for name, model, model_meta in fits:
+        save_baseline(name, model, model_meta, ctx.path(paths.model_dir(name)))
+        del model
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -27,11 +27,10 @@ from dvclive import Live
 from pipeline.core import distributed, paths
 from pipeline.core.checkpoint import Checkpoint, run_key
 from pipeline.core.cli import StageContext, stage_main
-from pipeline.core.features import input_scale, load_extra_meta, resolve_features
 from pipeline.core.io import check_complete, write_json
 from pipeline.core.model_io import save_pointnet
 from pipeline.core.runtime import resolve_precision, select_device
-from pipeline.core.samples import load_samples, load_window_meta
+from pipeline.core.samples import load_training_samples, load_window_meta
 from pipeline.core.training import fit
 
 BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
@@ -61,20 +60,9 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
     main = replica is None or replica.is_main
     inputs = check_complete(ctx.path(paths.WINDOWS_DIR), "window")["content_sha256"]
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
-    train = load_samples(ctx.path(paths.WINDOWS_TRAIN))
-    val = load_samples(ctx.path(paths.WINDOWS_VAL))
-    if train.features.shape[1] != meta.points:
-        raise ValueError(
-            f"{ctx.path(paths.WINDOWS_TRAIN)}: {train.features.shape[1]} points per sample, "
-            f"{ctx.path(paths.WINDOWS_META)} says {meta.points} (rerun the window stage)"
-        )
     # train.features (pipeline.core.features): the paper's five, or with the window stage's
     # extra inputs (the shards' `extra` arrays); the model's in_channels and meta.json follow
-    features = resolve_features(p.features)
-    extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
-    scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
-    for s in (train, val):
-        s.select(features, scale)
+    train, val, features, scale = load_training_samples(ctx.root, meta, p.features)
     device = replica.device if replica else select_device()
     world = replica.world if replica else 1
     threads = distributed.thread_share(p.threads)

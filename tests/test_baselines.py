@@ -12,6 +12,7 @@ from pipeline.core.baselines import (
     fit_random_forest,
     fit_xgboost,
     sample_unique_mask,
+    training_points,
 )
 from pipeline.core.io import write_manifest
 from pipeline.core.model_io import load_model, save_baseline
@@ -41,19 +42,19 @@ def test_training_points_counts_padding_once_and_copies_per_copy():
     f = np.arange(2 * 4 * 5, dtype=np.float32).reshape(2, 4, 5)
     lab = np.array([[2, 0, 2, 0], [2, 0, 2, 0]], np.int8)
     pi = np.array([[0, 1, 0, 1], [0, 1, 0, 1]])
-    x, y, counts = B.training_points(f, lab, pi, max_points=100, seed=0)
+    x, y, counts = training_points(f, lab, pi, max_points=100, seed=0)
     assert x.shape == (4, 5) and sorted(y.tolist()) == [0, 0, 2, 2]
     assert counts["packed_points"] == 8 and counts["rows_unique_per_sample"] == 4
-    x, y, counts = B.training_points(f, lab, pi, max_points=3, seed=0)
+    x, y, counts = training_points(f, lab, pi, max_points=3, seed=0)
     assert y.size == 3 and counts["rows_used"] == 3
-    x2, y2, _ = B.training_points(f, lab, pi, max_points=3, seed=0)
+    x2, y2, _ = training_points(f, lab, pi, max_points=3, seed=0)
     assert np.array_equal(x, x2)  # seeded
 
 
 @pytest.mark.parametrize("kind", ["random_forest", "xgboost"])
 def test_fit_save_load_predict(tmp_path, kind):
     f, lab, pi = toy()
-    x, y, counts = B.training_points(f, lab, pi, 10_000, 0)
+    x, y, counts = training_points(f, lab, pi, 10_000, 0)
     if kind == "random_forest":
         model = fit_random_forest(x, y, RandomForestParams(n_estimators=20, max_depth=10))
     else:

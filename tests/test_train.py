@@ -11,7 +11,7 @@ from pipeline.core import paths
 from pipeline.core.io import write_manifest
 from pipeline.core.model_io import ModelDirError, load_model, save_pointnet
 from pipeline.core.params import TrainParams
-from pipeline.core.samples import Samples, write_window_meta
+from pipeline.core.samples import Samples, load_samples, write_window_meta
 from pipeline.core.schema import CLASS_NAMES, FEATURES
 from pipeline.core.shards import write_split
 from pipeline.core.training import class_weights
@@ -178,23 +178,23 @@ def test_load_samples_is_loud(tmp_path):
         8,
     )
     with pytest.raises(ValueError, match=r"bad: features must be \(N, P, 5\)"):
-        T.load_samples(tmp_path / "bad")
+        load_samples(tmp_path / "bad")
     write_split(
         tmp_path / "lab",
         {"features": np.zeros((2, 4, 5), np.float32), "labels": np.full((2, 4), 7, np.int8)},
         8,
     )
     with pytest.raises(ValueError, match="labels outside"):
-        T.load_samples(tmp_path / "lab")
+        load_samples(tmp_path / "lab")
     f = np.zeros((3, 4, 5), np.float32)
     f[2, 1, 4] = np.nan
     write_split(tmp_path / "nan", {"features": f, "labels": np.zeros((3, 4), np.int8)}, 2)
     with pytest.raises(
         ValueError, match="non-finite feature at sample 2, point 1, feature doppler"
     ):
-        T.load_samples(tmp_path / "nan")
+        load_samples(tmp_path / "nan")
     with pytest.raises(FileNotFoundError, match="index.json: missing"):
-        T.load_samples(tmp_path)
+        load_samples(tmp_path)
 
 
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])

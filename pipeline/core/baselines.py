@@ -113,3 +113,38 @@ def baseline_meta(
 
 # Fit function of each baseline in core.registry.BASELINES.
 FITTERS = {"random_forest": fit_random_forest, "xgboost": fit_xgboost}
+
+
+def fit_baselines(train, meta: WindowMeta, p, extra_meta_path, where: str, log=print):
+    """The train_baselines stage's fits, in BASELINES order: yields (name, fitted model,
+    its meta.json dict). ``train``: the packed training samples (core.samples.load_samples
+    of processed/windows/train, with their point_index); `baselines.features` (``p``)
+    beyond the paper's five are selected with the campaign's scale (``extra_meta_path``).
+    The stage saves each model; the direct runner (core.sweep) saves and scores it."""
+    import time
+
+    from pipeline.core.features import input_scale, load_extra_meta, resolve_features
+    from pipeline.core.registry import BASELINES
+
+    if not train.shards.has("point_index"):
+        raise ValueError(f"{where}: no `point_index` array (rerun the window stage)")
+    features = resolve_features(p.features)
+    scale = None
+    if features != FEATURES:
+        extra_meta = load_extra_meta(extra_meta_path)
+        scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
+        train.select(features, scale)
+    for name in BASELINES:
+        sub = getattr(p, name)
+        x, y, counts = training_points(
+            train.features,
+            train.labels,
+            train.shards.column("point_index"),
+            sub.max_train_points,
+            sub.seed,
+        )
+        t0 = time.perf_counter()
+        model = FITTERS[name](x, y, sub)
+        log(f"train_baselines: {name} fitted on {y.size} rows in {time.perf_counter() - t0:.1f} s")
+        del x, y
+        yield name, model, baseline_meta(name, meta, sub.model_dump(), counts, features, scale)

@@ -129,6 +129,32 @@ def load_samples(path: str | Path) -> Samples:
     return Samples(f, y.astype(np.int64), shards=shards)
 
 
+def load_training_samples(
+    root: Path, meta: WindowMeta, features_spec
+) -> tuple[Samples, Samples, tuple[str, ...], list[float]]:
+    """ROOT's processed/windows train and val samples with ``features_spec`` (train.features)
+    selected and scaled: the paper's scale of meta.json, the extras' of extra_meta.json.
+    Returns (train, val, feature names, scale): the train stage's inputs, and the direct
+    runner's (pipeline.core.sweep)."""
+    from pipeline.core import paths
+    from pipeline.core.features import input_scale, load_extra_meta, resolve_features
+
+    root = Path(root)
+    train = load_samples(root / paths.WINDOWS_TRAIN)
+    val = load_samples(root / paths.WINDOWS_VAL)
+    if train.features.shape[1] != meta.points:
+        raise ValueError(
+            f"{root / paths.WINDOWS_TRAIN}: {train.features.shape[1]} points per sample, "
+            f"{root / paths.WINDOWS_META} says {meta.points} (rerun the window stage)"
+        )
+    features = resolve_features(features_spec)
+    extra_meta = load_extra_meta(root / paths.WINDOWS_EXTRA_META)
+    scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
+    for s in (train, val):
+        s.select(features, scale)
+    return train, val, features, scale
+
+
 class Model(Protocol):
     """What evaluate needs of pipeline.core.model_io.LoadedModel."""
 

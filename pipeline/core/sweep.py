@@ -422,26 +422,25 @@ def run_direct(
 
     import torch
 
-    from pipeline.core.baselines import FITTERS, baseline_meta, training_points
+    from pipeline.core.baselines import fit_baselines
     from pipeline.core.evaluation import score
-    from pipeline.core.features import input_scale, load_extra_meta, resolve_features
     from pipeline.core.generalisation import pooled_headline, score_unseen
     from pipeline.core.metrics import headline
     from pipeline.core.model_io import load_model, save_baseline, save_pointnet
     from pipeline.core.params import load_params
     from pipeline.core.samples import (
         load_samples,
+        load_training_samples,
         load_window_meta,
         load_windows,
         predict_labels,
     )
-    from pipeline.core.schema import CLASS_NAMES, FEATURES
+    from pipeline.core.schema import CLASS_NAMES
     from pipeline.core.training import fit, predict_logits
 
     root, out_json = Path(root), Path(out_json)
     params = load_params(params_path)
     meta = load_window_meta(root / paths.WINDOWS_META)
-    extra_meta = load_extra_meta(root / paths.WINDOWS_EXTRA_META)
     val_all = load_windows(root / paths.WINDOWS_VAL_ALL, "all_returns")
     commits = read_direct(out_json) or [
         {"rev": "direct", "name": f"direct:{root.resolve()}", "data": {}, "experiments": []}
@@ -454,9 +453,6 @@ def run_direct(
         tmp = out_json.with_suffix(".tmp")
         tmp.write_text(json.dumps(commits, indent=1))
         tmp.replace(out_json)
-
-    def scale_for(feats):
-        return input_scale(meta.scale, (extra_meta or {}).get("scale"), feats)
 
     seed_roots = {s: root / paths.generalise_root(s) for s in params.generalise.seeds}
     if unseen:
@@ -494,13 +490,9 @@ def run_direct(
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         extra: dict = {"overrides": overrides, "trains": run.trains}
         if run.trains == "pointnet":
-            feats = resolve_features(p_train.features)
-            sets = {}
-            for split, folder in (("train", paths.WINDOWS_TRAIN), ("val", paths.WINDOWS_VAL)):
-                s = load_samples(root / folder)
-                s.select(feats, scale_for(feats))
-                sets[split] = s
-            result = fit(sets["train"], sets["val"], p_train, progress=False)
+            train, val, feats, scale = load_training_samples(root, meta, p_train.features)
+            result = fit(train, val, p_train, progress=False)
+            del train, val
             logits = predict_logits(
                 result.model, val_all.inputs(feats), torch.device("cpu"), "fp32"
             )
@@ -508,9 +500,7 @@ def run_direct(
             metrics = {"pointnet": headline(score(val_all, pred).metrics, CLASS_NAMES)}
             if unseen:  # from its saved files, as the generalise stage scores models/pointnet
                 with tempfile.TemporaryDirectory() as tmp:
-                    save_pointnet(
-                        result.model, p_train, meta, tmp, {}, features=feats, scale=scale_for(feats)
-                    )
+                    save_pointnet(result.model, p_train, meta, tmp, {}, features=feats, scale=scale)
                     loaded = load_model(tmp)
                 g = score_on_unseen("pointnet", loaded, extra)
                 metrics["pointnet"]["generalisation"] = g
@@ -529,31 +519,23 @@ def run_direct(
                 g = metrics["pointnet"]["generalisation"]
                 summary += f"; unseen accuracy {g['accuracy']:.4f} macro_f1 {g['macro_f1']:.4f}"
         elif run.trains == "baselines":
-            feats = resolve_features(p_base.features)
-            train = load_samples(root / paths.WINDOWS_TRAIN)
-            scale = None  # the windows' own scale, as train_baselines
-            if feats != FEATURES:
-                scale = scale_for(feats)
-                train.select(feats, scale)
             metrics, parts = {}, []
-            for name in BASELINES:
-                sub = getattr(p_base, name)
-                x, y, counts = training_points(
-                    train.features,
-                    train.labels,
-                    train.shards.column("point_index"),
-                    sub.max_train_points,
-                    sub.seed,
-                )
-                model = FITTERS[name](x, y, sub)
-                del x, y
+            fits = fit_baselines(
+                load_samples(root / paths.WINDOWS_TRAIN),
+                meta,
+                p_base,
+                root / paths.WINDOWS_EXTRA_META,
+                str(root / paths.WINDOWS_TRAIN),
+                log=lambda m: None,
+            )
+            for name, model, meta_b in fits:
                 # scored from its saved files, as evaluate scores models/<name>
                 with tempfile.TemporaryDirectory() as tmp:
-                    meta_b = baseline_meta(name, meta, sub.model_dump(), counts, feats, scale)
                     save_baseline(name, model, meta_b, tmp)
                     del model
                     loaded = load_model(tmp)
-                pred = predict_labels(loaded, val_all.inputs(feats), f"{name} {run.name}")
+                inputs = val_all.inputs(tuple(meta_b["features"]))
+                pred = predict_labels(loaded, inputs, f"{name} {run.name}")
                 metrics[name] = headline(score(val_all, pred).metrics, CLASS_NAMES)
                 if unseen:
                     metrics[name]["generalisation"] = score_on_unseen(name, loaded, extra)
