@@ -420,8 +420,6 @@ def run_direct(
     chain must have labelled (`dvc repro generalise_merge_labels`)."""
     import tempfile
 
-    import torch
-
     from pipeline.core.baselines import fit_baselines
     from pipeline.core.evaluation import score
     from pipeline.core.generalisation import pooled_headline, score_unseen
@@ -436,7 +434,7 @@ def run_direct(
         predict_labels,
     )
     from pipeline.core.schema import CLASS_NAMES
-    from pipeline.core.training import fit, predict_logits
+    from pipeline.core.training import fit
 
     root, out_json = Path(root), Path(out_json)
     params = load_params(params_path)
@@ -464,17 +462,27 @@ def run_direct(
                 "(dvc repro generalise_merge_labels)"
             )
 
-    def score_on_unseen(name: str, loaded, extra: dict) -> dict:
-        campaigns, _ = score_unseen(
-            {name: loaded}, seed_roots, meta, root / paths.WINDOWS_EXTRA_META, log=lambda m: None
-        )
-        extra.setdefault("unseen_accuracy", {}).update(
-            {
-                f"{name}/seed{c.seed}": round(c.scored[name].metrics.overall_accuracy, 6)
-                for c in campaigns
-            }
-        )
-        return pooled_headline(campaigns, name)
+    def score_saved(name: str, loaded, where: str, extra: dict) -> dict:
+        """A model scored from its saved files, as evaluate (all_returns) and, with
+        ``unseen``, as generalise score models/<name>."""
+        pred = predict_labels(loaded, val_all.inputs(tuple(loaded.features)), where)
+        block = headline(score(val_all, pred).metrics, CLASS_NAMES)
+        if unseen:
+            campaigns, _ = score_unseen(
+                {name: loaded},
+                seed_roots,
+                meta,
+                root / paths.WINDOWS_EXTRA_META,
+                log=lambda m: None,
+            )
+            extra.setdefault("unseen_accuracy", {}).update(
+                {
+                    f"{name}/seed{c.seed}": round(c.scored[name].metrics.overall_accuracy, 6)
+                    for c in campaigns
+                }
+            )
+            block["generalisation"] = pooled_headline(campaigns, name)
+        return block
 
     for k, run in enumerate(runs, start=1):
         overrides = {key: run.overrides[key] for key in sorted(run.overrides)}
@@ -493,17 +501,11 @@ def run_direct(
             train, val, feats, scale = load_training_samples(root, meta, p_train.features)
             result = fit(train, val, p_train, progress=False)
             del train, val
-            logits = predict_logits(
-                result.model, val_all.inputs(feats), torch.device("cpu"), "fp32"
-            )
-            pred = logits.argmax(-1).numpy().astype(np.int64)
-            metrics = {"pointnet": headline(score(val_all, pred).metrics, CLASS_NAMES)}
-            if unseen:  # from its saved files, as the generalise stage scores models/pointnet
-                with tempfile.TemporaryDirectory() as tmp:
-                    save_pointnet(result.model, p_train, meta, tmp, {}, features=feats, scale=scale)
-                    loaded = load_model(tmp)
-                g = score_on_unseen("pointnet", loaded, extra)
-                metrics["pointnet"]["generalisation"] = g
+            with tempfile.TemporaryDirectory() as tmp:
+                save_pointnet(result.model, p_train, meta, tmp, {}, features=feats, scale=scale)
+                loaded = load_model(tmp)
+            metrics = {"pointnet": score_saved("pointnet", loaded, f"pointnet {run.name}", extra)}
+            del loaded
             extra |= {
                 "epochs_run": len(result.history),
                 "best_epoch": result.best_epoch,
@@ -529,16 +531,11 @@ def run_direct(
                 log=lambda m: None,
             )
             for name, model, meta_b in fits:
-                # scored from its saved files, as evaluate scores models/<name>
                 with tempfile.TemporaryDirectory() as tmp:
                     save_baseline(name, model, meta_b, tmp)
                     del model
                     loaded = load_model(tmp)
-                inputs = val_all.inputs(tuple(meta_b["features"]))
-                pred = predict_labels(loaded, inputs, f"{name} {run.name}")
-                metrics[name] = headline(score(val_all, pred).metrics, CLASS_NAMES)
-                if unseen:
-                    metrics[name]["generalisation"] = score_on_unseen(name, loaded, extra)
+                metrics[name] = score_saved(name, loaded, f"{name} {run.name}", extra)
                 del loaded
                 parts.append(
                     f"{name} accuracy {metrics[name]['accuracy']:.4f} "
