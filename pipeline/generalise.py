@@ -49,7 +49,7 @@ def run(ctx: StageContext) -> None:
         models[name] = load_model(d)
     # models on more than the paper's inputs: the campaign's extras from its own flight log,
     # scaled by the training scale (processed/windows/extra_meta.json)
-    campaigns, _ = score_unseen(
+    campaigns = score_unseen(
         models,
         {seed: ctx.path(paths.generalise_root(seed)) for seed in g.seeds},
         meta,

@@ -175,12 +175,12 @@ def score_unseen(
     meta: WindowMeta,
     extra_meta_path: Path,
     log=print,
-) -> tuple[list[CampaignScores], dict | None]:
+) -> list[CampaignScores]:
     """Score every model on every return of each unseen campaign (seed -> the folder that
     holds its processed/ chain: paths.generalise_root). Models on more than the paper's
     inputs get the extras from each campaign's own flight log, scaled by ``extra_meta_path``
-    (processed/windows/extra_meta.json). Returns the campaigns' scores and the extra meta
-    (None when no model needs it). The generalise stage's loop and the direct runner's."""
+    (processed/windows/extra_meta.json). The generalise stage's loop and the direct
+    runner's (core.sweep)."""
     extra_meta = None
     beyond = {n: f for n, f in needs_extras(models).items() if f}
     if beyond:
@@ -221,7 +221,7 @@ def score_unseen(
                 for n, s in c.scored.items()
             )
         )
-    return campaigns, extra_meta
+    return campaigns
 
 
 def pooled_headline(campaigns: list[CampaignScores], name: str) -> dict:

@@ -468,7 +468,7 @@ def run_direct(
         pred = predict_labels(loaded, val_all.inputs(tuple(loaded.features)), where)
         block = headline(score(val_all, pred).metrics, CLASS_NAMES)
         if unseen:
-            campaigns, _ = score_unseen(
+            campaigns = score_unseen(
                 {name: loaded},
                 seed_roots,
                 meta,
