@@ -69,19 +69,21 @@ window:
   scale_percentile: 99.0
   shard_samples: 2048
 train:
-  # Default since the issue 15 study (reports/sweep, reports/ablation/paper_profile): the
-  # half-width one-TNet (as accurate as one_tnet over 3 seeds at 4 epochs, half the time per
-  # epoch), with the height above the ground station as a sixth input and a cosine
-  # learning-rate schedule over 5 epochs (reports/sweep/default: 3 seeds; 6 epochs score
-  # 0.002 accuracy more but take the default dvc repro over 10 minutes on a 2-core CPU).
-  # The paper's configuration: -S train.model=one_tnet -S train.features=paper
-  # -S train.max_epochs=4 -S train.lr_schedule=constant
-  model: one_tnet_half
-  features: paper+height
-  lr_schedule: cosine
+  # preset: tuned | paper (pipeline.core.params.TRAIN_PRESETS). It fills model, features,
+  # lr_schedule and max_epochs where they are null here; a value set here or with -S wins.
+  #   tuned: the default since the issue 15 study (reports/sweep/default, 3 seeds): the
+  #     half-width one-TNet, the height above the ground station as a sixth input, a cosine
+  #     learning-rate schedule over 5 epochs (6 score 0.002 accuracy more but take the
+  #     default dvc repro over 10 minutes on a 2-core CPU).
+  #   paper: the paper's configuration (one_tnet, the five paper inputs, constant rate,
+  #     4 epochs): dvc exp run -S train.preset=paper
+  preset: tuned
+  model: null
+  features: null
+  lr_schedule: null
   lr: 0.001
   batch_size: 32
-  max_epochs: 5
+  max_epochs: null
   patience: 2
   class_weights: none
   seed: 0

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from pipeline.core import paths
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
+from pipeline.core.params import train_preset_value
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS
 from pipeline.core.sweep import (  # noqa: F401 - the report's API, re-exported
     BOX_METRICS,
@@ -126,7 +127,7 @@ def collect_with_baselines(data: list, model: str, include_baseline: bool):
     def variant(name, params):
         if BASELINE_RUN.match(name or ""):
             return None  # its PointNet metrics are the commit's, not a run of its own
-        return (params.get("train") or {}).get("model")
+        return train_preset_value(params.get("train") or {}, "model")
 
     runs, counts = collect_runs(data, model, include_baseline=include_baseline, group_of=variant)
     counts.pop("other_experiments", None)

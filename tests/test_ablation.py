@@ -24,15 +24,13 @@ def test_commands_queue_one_named_experiment_per_row_and_seed():
 
 
 def test_every_row_is_valid_params():
-    from pipeline.core.params import load_params
     from pipeline.core.sweep import _apply_overrides
 
-    params = load_params("params.yaml")
     runs = A.direct_runs(list(A.ROWS), [3], ["train.max_epochs=2"])
     assert [r.name for r in runs] == [A.experiment_name(row, 3) for row in A.ROWS]
     for run, (overrides, what) in zip(runs, A.ROWS.values()):
         assert what and A.NAME_RE.match(run.name)
-        train, _ = _apply_overrides(params, run.overrides)
+        train, _ = _apply_overrides("params.yaml", run.overrides)
         assert train.seed == 3 and train.max_epochs == 2
         for k, v in overrides.items():  # -S wins over the row, as in `queue`
             if k != "train.max_epochs":
@@ -40,11 +38,10 @@ def test_every_row_is_valid_params():
 
 
 def test_direct_refuses_overrides_outside_train_and_baselines():
-    from pipeline.core.params import load_params
     from pipeline.core.sweep import _apply_overrides
 
     with pytest.raises(ValueError, match="window.points.*cannot run without DVC"):
-        _apply_overrides(load_params("params.yaml"), {"window.points": 128})
+        _apply_overrides("params.yaml", {"window.points": 128})
 
 
 def ablation_show():

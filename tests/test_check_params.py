@@ -124,6 +124,54 @@ def test_train_model_names_the_model_variants():
     _fails("model", train__model="pointnet2")
 
 
+def test_the_preset_fills_the_keys_params_yaml_leaves_null(tmp_path):
+    from pipeline.core.params import TRAIN_PRESETS, TrainParams, train_preset_value
+    from pipeline.core.sweep import _apply_overrides
+
+    tuned, paper = TRAIN_PRESETS["tuned"], TRAIN_PRESETS["paper"]
+    assert tuned != paper and set(tuned) == set(paper)
+    default = parse_params(_params()).train
+    assert default.preset == "tuned"
+    assert {k: getattr(default, k) for k in tuned} == tuned
+    # one -S to the paper's configuration; a key set explicitly wins over the preset
+    as_paper = parse_params(_params(train__preset="paper")).train
+    assert {k: getattr(as_paper, k) for k in paper} == paper
+    mixed = parse_params(_params(train__preset="paper", train__model="no_tnet")).train
+    assert (mixed.model, mixed.max_epochs, mixed.features) == ("no_tnet", 4, "paper")
+    # without a preset key (an older params.yaml) every key keeps the paper's default
+    assert TrainParams() == TrainParams(preset="paper")
+    assert {k: getattr(TrainParams(), k) for k in paper} == paper
+    msg = _fails("preset", train__preset="fast")
+    assert "paper" in msg and "tuned" in msg
+    # readers of `dvc exp show` params see what the stage ran
+    raw = _params()["train"]
+    assert raw["model"] is None and train_preset_value(raw, "model") == tuned["model"]
+    assert train_preset_value({**raw, "preset": "paper"}, "max_epochs") == 4
+    assert train_preset_value({**raw, "model": "pointnet"}, "model") == "pointnet"
+    # direct runs apply -S as dvc exp run does: onto the file's keys, nulls included
+    f = tmp_path / "params.yaml"
+    f.write_text(yaml.safe_dump(_params()))
+    train, _ = _apply_overrides(f, {"train.preset": "paper", "train.seed": 2})
+    assert {k: getattr(train, k) for k in paper} == paper and train.seed == 2
+    pinned = _params(train__max_epochs=7)
+    f.write_text(yaml.safe_dump(pinned))
+    train, _ = _apply_overrides(f, {"train.preset": "paper"})
+    assert (train.max_epochs, train.model) == (7, "one_tnet")
+
+
+def test_a_model_meta_dump_is_the_resolved_keys():
+    from pipeline.core.params import train_params_dump
+
+    dump = train_params_dump(parse_params(_params()).train)
+    assert "preset" not in dump
+    assert (dump["model"], dump["max_epochs"], dump["features"], dump["lr_schedule"]) == (
+        "one_tnet_half",
+        5,
+        "paper+height",
+        "cosine",
+    )
+
+
 def _campaign(tmp_path: Path) -> Path:
     c = tmp_path / "camp"
     (c / "radar").mkdir(parents=True)

@@ -260,8 +260,7 @@ def metrics_dict(
     }
     for name in kinds:
         entry: dict = {"kind": kinds[name], "model_sha256": model_hashes[name]}
-        cm = pooled_cm(campaigns, name)
-        entry[POOLED] = _block(M.class_metrics(cm), cm)
+        entry[POOLED] = pooled_headline(campaigns, name)
         for c in campaigns:
             s = c.scored[name]
             entry[campaign_key(c.seed)] = _block(s.metrics, s.cm)

@@ -175,11 +175,38 @@ class WindowParams(_Section):
     shard_samples: int = Field(default=2048, ge=1)
 
 
+# `train.preset`: named configurations of the keys below. A key that params.yaml (or `-S`)
+# leaves null takes the preset's value; a key set there wins. `paper` is the paper's
+# configuration (and each key's default when params.yaml has no preset); `tuned` is the
+# default since the issue 15 study (reports/sweep/default).
+TRAIN_PRESETS: dict[str, dict[str, object]] = {
+    "paper": {"model": "one_tnet", "features": "paper", "lr_schedule": "constant", "max_epochs": 4},
+    "tuned": {
+        "model": "one_tnet_half",
+        "features": "paper+height",
+        "lr_schedule": "cosine",
+        "max_epochs": 5,
+    },
+}
+PRESET_KEYS = ("model", "features", "lr_schedule", "max_epochs")
+_PAPER = TRAIN_PRESETS["paper"]
+
+
+def train_preset_value(train: dict, key: str):
+    """`train.<key>` of a raw (unvalidated) params section, the preset's value where it is
+    null or absent: what the train stage runs with (for readers of `dvc exp show` params)."""
+    value = (train or {}).get(key)
+    if value is None and key in PRESET_KEYS:
+        return TRAIN_PRESETS.get((train or {}).get("preset") or "paper", {}).get(key)
+    return value
+
+
 class TrainParams(_Section):
-    model: Literal[POINTNET_VARIANTS] = "one_tnet"
+    preset: Literal[tuple(TRAIN_PRESETS)] = "paper"
+    model: Literal[POINTNET_VARIANTS] = _PAPER["model"]
     lr: float = Field(default=1e-3, gt=0.0)
     batch_size: int = Field(default=32, ge=1)
-    max_epochs: int = Field(default=4, ge=1)  # paper profile: ~320 steps per epoch
+    max_epochs: int = Field(default=_PAPER["max_epochs"], ge=1)  # paper: ~320 steps per epoch
     patience: int = Field(default=2, ge=1)
     class_weights: Literal["none", "inverse_sqrt", "inverse"] = "none"
     seed: int = Field(default=0, ge=0)
@@ -191,7 +218,7 @@ class TrainParams(_Section):
     # Issue 15 (each default = the behaviour before it; pipeline.core.features / augment):
     # model inputs: a set name (features.FEATURE_SETS: paper, paper+height, paper+ego_doppler,
     # paper+range, paper+time, all) or a list of names from features.ALL_FEATURES
-    features: str | list[str] = "paper"
+    features: str | list[str] = _PAPER["features"]
     # class-balanced sampling of samples: each epoch draws N samples with replacement,
     # P(sample) ~ mean class weight of its returns (none: every sample once, shuffled)
     sampling: Literal["none", "inverse_sqrt", "inverse"] = "none"
@@ -201,7 +228,23 @@ class TrainParams(_Section):
     aug_jitter_m: float = Field(default=0.0, ge=0.0)
     aug_dropout: float = Field(default=0.0, ge=0.0, lt=1.0)
     # learning-rate schedule over max_epochs (per step): constant | cosine | onecycle
-    lr_schedule: Literal["constant", "cosine", "onecycle"] = "constant"
+    lr_schedule: Literal["constant", "cosine", "onecycle"] = _PAPER["lr_schedule"]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_from_preset(cls, data):
+        if not isinstance(data, dict):
+            return data
+        preset = data.get("preset", "paper")
+        if preset not in TRAIN_PRESETS:
+            raise ValueError(
+                f"`preset`: expected one of {sorted(TRAIN_PRESETS)}, got {preset!r} "
+                f"(it fills {', '.join(PRESET_KEYS)} where they are null)"
+            )
+        return {
+            **data,
+            **{k: v for k, v in TRAIN_PRESETS[preset].items() if data.get(k) is None},
+        }
 
     @field_validator("features")
     @classmethod
@@ -258,7 +301,9 @@ TRAIN_KEYS_V15 = (
 
 
 def train_params_dump(p: TrainParams) -> dict:
+    """The resolved keys (the preset's name is left out: its values are there)."""
     d = p.model_dump()
+    d.pop("preset")
     default = TrainParams()
     for k in TRAIN_KEYS_V15:
         if d[k] == getattr(default, k):

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
+import yaml
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -21,6 +22,7 @@ import polars as pl  # noqa: E402
 
 from pipeline.core import paths  # noqa: E402
 from pipeline.core.io import write_json, write_text  # noqa: E402
+from pipeline.core.params import train_preset_value  # noqa: E402
 from pipeline.core.registry import (  # noqa: E402
     BASELINES,
     MODEL_DISPLAY,
@@ -90,7 +92,7 @@ def collect_runs(
             "baseline": baseline,
             "timestamp": data.get("timestamp") or "",
             "state": state,
-            "variant": _get(params, "train", "model"),
+            "variant": train_preset_value(params.get("train") or {}, "model"),
             "seed": seed_of(params) if seed_of else _get(params, "train", "seed"),
         }
         row["group"] = row["variant"] if group_of is None else group_of(row["name"], params)
@@ -350,8 +352,14 @@ def parse_sets(sets: list[str]) -> dict:
     return out
 
 
-def _apply_overrides(params, overrides: dict):
-    train = params.train.model_dump()
+def _apply_overrides(params_path: Path, overrides: dict):
+    """TrainParams and BaselinesParams of PARAMS_PATH with ``overrides`` applied, as
+    `dvc exp run -S` applies them: onto the file's own keys, so that a `train.preset`
+    override fills the keys the file leaves null."""
+    from pipeline.core.params import load_params
+
+    params = load_params(params_path)
+    train = dict((yaml.safe_load(Path(params_path).read_text()) or {}).get("train") or {})
     base = {b: getattr(params.baselines, b).model_dump() for b in BASELINES}
     for k, v in overrides.items():
         parts = k.split(".")
@@ -494,7 +502,7 @@ def run_direct(
                 )
             print(f"[{k}/{len(runs)}] {run.name}: already in {out_json}", flush=True)
             continue
-        p_train, p_base = _apply_overrides(params, overrides)
+        p_train, p_base = _apply_overrides(params_path, overrides)
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         extra: dict = {"overrides": overrides, "trains": run.trains}
         if run.trains == "pointnet":
