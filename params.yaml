@@ -72,9 +72,9 @@ train:
   # preset: tuned | paper (pipeline.core.params.TRAIN_PRESETS). It fills model, features,
   # lr_schedule and max_epochs where they are null here; a value set here or with -S wins.
   #   tuned: the default since the issue 15 study (reports/sweep/default, 3 seeds): the
-  #     half-width one-TNet, the height above the ground station as a sixth input, a cosine
-  #     learning-rate schedule over 5 epochs (6 score 0.002 accuracy more but take the
-  #     default dvc repro over 10 minutes on a 2-core CPU).
+  #     half-width one-TNet, two inputs more than the paper's (the height above the ground
+  #     station and `revisits`, the returns seen near each one in the 2 s before it), a
+  #     cosine learning-rate schedule over 5 epochs.
   #   paper: the paper's configuration (one_tnet, the five paper inputs, constant rate,
   #     4 epochs): dvc exp run -S train.preset=paper
   preset: tuned

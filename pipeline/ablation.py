@@ -6,7 +6,8 @@
 
 Each row changes one thing against the params.yaml of the commit the experiments are based
 on, params.yaml being the reference (the `paper` row pins the paper's five inputs:
-params.yaml's default since issue 15 adds the height). Experiments are named
+params.yaml's default since issue 15 adds the height and `revisits`; the `height` row is
+the default without `revisits`). Experiments are named
 ``abl-<row>-s<seed>``; the report groups them by that name, so rows that share
 train.model and train.seed are told apart. `--rows` picks rows, `-S key=value` adds an
 override to every row (e.g. a smaller setting: ``-S simulate.duration_scale=0.2``).
@@ -39,7 +40,7 @@ from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
 
 # row -> (overrides, what it tests)
 ROWS: dict[str, tuple[dict[str, object], str]] = {
-    # pins the paper's inputs (params.yaml's default, the reference, adds the height)
+    # pins the paper's inputs (params.yaml's default, the reference, adds height, revisits)
     "paper": ({"train.features": "paper"}, "the paper's five inputs only"),
     "height": ({"train.features": "paper+height"}, "+ height above the ground station"),
     "ego_doppler": ({"train.features": "paper+ego_doppler"}, "+ ego-motion-compensated Doppler"),
@@ -50,7 +51,11 @@ ROWS: dict[str, tuple[dict[str, object], str]] = {
         {"train.features": "paper+height+terrain"},
         "+ height and height above the terrain estimate",
     ),
-    "all_features": ({"train.features": "all"}, "+ all five extra inputs"),
+    "height_revisits": (
+        {"train.features": "paper+height+revisits"},
+        "+ height and revisits (returns near it in the 2 s before)",
+    ),
+    "all_features": ({"train.features": "all"}, "+ all six extra inputs"),
     "loss_inverse_sqrt": ({"train.class_weights": "inverse_sqrt"}, "class-balanced loss"),
     "sampling_inverse_sqrt": ({"train.sampling": "inverse_sqrt"}, "class-balanced sampling"),
     "aug_rotate": ({"train.aug_rotate_deg": 15.0}, "rotation about z, +-15 deg"),

@@ -160,16 +160,11 @@ def test_the_preset_fills_the_keys_params_yaml_leaves_null(tmp_path):
 
 
 def test_a_model_meta_dump_is_the_resolved_keys():
-    from pipeline.core.params import train_params_dump
+    from pipeline.core.params import TRAIN_PRESETS, train_params_dump
 
     dump = train_params_dump(parse_params(_params()).train)
     assert "preset" not in dump
-    assert (dump["model"], dump["max_epochs"], dump["features"], dump["lr_schedule"]) == (
-        "one_tnet_half",
-        5,
-        "paper+height",
-        "cosine",
-    )
+    assert {k: dump[k] for k in TRAIN_PRESETS["tuned"]} == TRAIN_PRESETS["tuned"]
 
 
 def _campaign(tmp_path: Path) -> Path:

@@ -344,7 +344,7 @@ def _trained_model_dir(tmp_path, features):
     tr.names, tr.scale = tuple(features), tuple([10.0] * c)
     result = fit(tr, va, p, progress=False)
     meta = WindowMeta(200.0, 16, 0, FEATURES, (20.0, 20.0, 10.0, 40.0, 5.0), 99.0, 100)
-    scale = input_scale(meta.scale, [30.0, 5.0, 60.0, 0.2, 3.0], features)
+    scale = input_scale(meta.scale, [30.0, 5.0, 60.0, 0.2, 3.0, 50.0], features)
     out = tmp_path / "models" / "pointnet"
     save_pointnet(result.model, p, meta, out, {}, features=tuple(features), scale=scale)
     return out
@@ -444,3 +444,46 @@ def test_height_above_terrain_follows_a_sloping_ground_and_keeps_objects_above_i
     cols2, _ = derived_features(tab2, 200.0)
     assert np.array_equal(cols2["height_above_terrain"][:k], hat)
     assert np.allclose(cols2["height_above_terrain"][k:], hat, atol=1e-4)
+
+
+def test_revisits_counts_returns_near_it_in_the_frames_before_only():
+    """A wall spot hit every 100 ms, ground clutter at new places each frame, a drone
+    crossing at 6 m/s: the spot's n-th hit counts the hits of the 2 s before it (its own
+    frame and the future left out), the clutter and the drone count none; per recording."""
+    from pipeline.core.features import REVISIT_BOX_M, REVISIT_PAST_S
+
+    frames = 40  # 4 s at 10 Hz
+    t = np.arange(frames) * 100_000_000
+    rng = np.random.default_rng(1)
+    spot = np.column_stack([np.full(frames, 10.0), np.full(frames, 20.0), np.full(frames, 0.5)])
+    spot += rng.uniform(-0.2, 0.2, spot.shape)  # within the box of every other hit
+    clutter = np.column_stack([rng.uniform(-100, 100, (frames, 2)), np.zeros(frames)])
+    drone = np.column_stack([6.0 * t / 1e9, np.full(frames, -30.0), np.full(frames, 15.0)])
+    same_frame = spot + [0.1, 0.0, 0.0]  # a second return of the spot in each frame
+    enu = np.concatenate([spot, clutter, drone, same_frame])
+    stamp = T0 + np.tile(t, 4)
+    k = enu.shape[0]
+    host = (np.zeros(k), np.zeros(k), np.full(k, 30.0))
+    e, n, u = enu.T
+    cols, report = derived_features(_table(stamp, e, n, u, np.zeros(k), host, e, n, u), 200.0)
+    r = cols["revisits"]
+    per_s = 2  # the spot's two returns per frame
+    past = int(REVISIT_PAST_S * 10)
+    expected = per_s * np.minimum(np.arange(frames), past)
+    assert np.array_equal(r[:frames], expected)  # the first hit sees nothing before it
+    assert np.array_equal(r[3 * frames :], expected)
+    assert not r[frames : 3 * frames].any()  # clutter, and a drone moving 0.6 m a frame
+    assert REVISIT_BOX_M == 0.5 and report["without_pose"] == 0
+    # no pose: 0; another recording does not see this one's returns
+    tab = _table(stamp, e, n, u, np.zeros(k), host, e, n, u)
+    two = pl.concat([tab, tab.with_columns(pl.lit("r2").alias("recording"))])
+    cols2, _ = derived_features(two, 200.0)
+    assert np.array_equal(cols2["revisits"][:k], r) and np.array_equal(cols2["revisits"][k:], r)
+    blind = tab.with_columns(
+        pl.when(pl.int_range(pl.len()) == 5).then(None).otherwise("u").alias("u")
+    )
+    cols3, rep3 = derived_features(blind, 200.0)
+    assert cols3["revisits"][5] == 0 and rep3["without_pose"] == 1
+    fewer = expected.copy()
+    fewer[6 : 6 + past] -= 1  # the hits of the 2 s after it see one fewer
+    assert np.array_equal(cols3["revisits"][6:frames], fewer[6:])

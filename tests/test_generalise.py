@@ -198,7 +198,7 @@ def test_a_model_with_another_scale_is_refused(gen, tmp_path):
     assert e.value.code == 2
 
 
-EXTRA_SCALE = (50.0, 7.0, 100.0, 0.2, 5.0)  # extra_meta.json's, one per EXTRA_FEATURES
+EXTRA_SCALE = (50.0, 7.0, 100.0, 0.2, 5.0, 50.0)  # extra_meta.json's, one per EXTRA_FEATURES
 
 
 def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_path):

@@ -21,6 +21,13 @@ The paper's input is x, y, z, power, doppler in the radar frame (`schema.FEATURE
   (`height`) carries the terrain's own slope; this one reads ~0 on the ground everywhere;
   needs the host pose.
   Returns with a pose but no counted cell nearby get 0 (`without_terrain`, counted).
+- `revisits`: how many returns of the same recording the radar saw within REVISIT_BOX_M
+  (each ENU axis) of this one in the REVISIT_PAST_S before its frame (its own frame left
+  out). A wall, a fence post or a building corner is hit again and again at fixed spots
+  while the host flies past; ground clutter and moving targets are not. It separates the
+  low rows of a structure (0.3-0.8 m above the terrain, where neither height nor power nor
+  Doppler tells them from the ground) from the ground, which one return at a time cannot.
+  Causal (past frames only), so it can run online; needs the host pose.
 - `range`: sqrt(x^2 + y^2 + z^2), metres (radar frame, no pose needed).
 - `time_in_window`: seconds since the start of the return's window (window stage's windows:
   (stamp - first stamp of the recording) // length), no pose needed.
@@ -46,11 +53,17 @@ EXTRA_FEATURES: tuple[str, ...] = (
     "range",
     "time_in_window",
     "height_above_terrain",
+    "revisits",
 )
-POSE_FEATURES: frozenset[str] = frozenset({"height", "ego_doppler", "height_above_terrain"})
+POSE_FEATURES: frozenset[str] = frozenset(
+    {"height", "ego_doppler", "height_above_terrain", "revisits"}
+)
 # the terrain estimate of `height_above_terrain`: cell size (m) and the returns a cell needs
 TERRAIN_CELL_M = 20.0
 TERRAIN_MIN_RETURNS = 20
+# `revisits`: half-width of the box around a return (m, each ENU axis) and how far back (s)
+REVISIT_BOX_M = 0.5
+REVISIT_PAST_S = 2.0
 ALL_FEATURES: tuple[str, ...] = FEATURES + EXTRA_FEATURES
 # Columns of processed/sync/points the pose features need.
 POSE_COLUMNS: tuple[str, ...] = ("t_utc_ns", "host_e", "host_n", "host_u", "e", "n", "u")
@@ -63,6 +76,9 @@ FEATURE_SETS: dict[str, tuple[str, ...]] = {
     "paper+time": FEATURES + ("time_in_window",),
     "paper+terrain": FEATURES + ("height_above_terrain",),
     "paper+height+terrain": FEATURES + ("height", "height_above_terrain"),
+    "paper+revisits": FEATURES + ("revisits",),
+    "paper+height+revisits": FEATURES + ("height", "revisits"),
+    "paper+height+terrain+revisits": FEATURES + ("height", "height_above_terrain", "revisits"),
     "all": ALL_FEATURES,
 }
 
@@ -162,6 +178,31 @@ def height_above_terrain(
     return hat, int((ok & ~good).sum())
 
 
+def revisits(
+    recording: np.ndarray, t_ns: np.ndarray, e: np.ndarray, n: np.ndarray, u, ok: np.ndarray
+) -> np.ndarray:
+    """`revisits` of every return (see the module docstring); 0 where ``ok`` is False (no
+    pose). One k-d tree per recording over (e, n, u, t) scaled so that the box is a
+    Chebyshev ball of radius 1: space by REVISIT_BOX_M, time by half the past span, each
+    return queried half a span (and 1 ms, so that its own frame stays out) before its frame."""
+    from scipy.spatial import cKDTree
+
+    out = np.zeros(ok.shape[0], np.float32)
+    rows = np.flatnonzero(ok)
+    if rows.size == 0:
+        return out
+    half = REVISIT_PAST_S / 2
+    rec = np.asarray(recording)[rows]
+    for r in np.unique(rec):
+        m = rows[rec == r]
+        t = (t_ns[m].astype(np.int64) - int(t_ns[m].min())) / 1e9
+        space = np.column_stack([e[m], n[m], u[m]]) / REVISIT_BOX_M
+        tree = cKDTree(np.column_stack([space, t / half]))
+        query = np.column_stack([space, (t - half - 1e-3) / half])
+        out[m] = tree.query_ball_point(query, r=1.0, p=np.inf, return_length=True, workers=-1)
+    return out
+
+
 def derived_features(
     points: pl.DataFrame, length_ms: float, origin_ns: dict[str, int] | None = None
 ) -> tuple[dict[str, np.ndarray], dict]:
@@ -216,6 +257,9 @@ def derived_features(
         out["ego_doppler"] = np.where(ok, doppler + np.nan_to_num(v_r), doppler).astype(np.float32)
         out["height_above_terrain"], report["without_terrain"] = height_above_terrain(
             rec, g["e"], g["n"], g["u"], ok
+        )
+        out["revisits"] = revisits(
+            rec.to_numpy(), joined["t_utc_ns"].fill_null(0).to_numpy(), g["e"], g["n"], g["u"], ok
         )
         report["without_pose"] = int((~ok).sum())
     return out, report

@@ -183,7 +183,7 @@ TRAIN_PRESETS: dict[str, dict[str, object]] = {
     "paper": {"model": "one_tnet", "features": "paper", "lr_schedule": "constant", "max_epochs": 4},
     "tuned": {
         "model": "one_tnet_half",
-        "features": "paper+height",
+        "features": "paper+height+revisits",
         "lr_schedule": "cosine",
         "max_epochs": 5,
     },
