@@ -153,6 +153,11 @@ def test_the_preset_fills_the_keys_params_yaml_leaves_null(tmp_path):
     f.write_text(yaml.safe_dump(_params()))
     train, _ = _apply_overrides(f, {"train.preset": "paper", "train.seed": 2})
     assert {k: getattr(train, k) for k in paper} == paper and train.seed == 2
+    # and `dvc exp run -S` itself (DVC's override of params.yaml) gives the same params
+    from dvc.utils.hydra import apply_overrides
+
+    apply_overrides(str(f), ["train.preset=paper", "train.seed=2"])
+    assert parse_params(yaml.safe_load(f.read_text())).train == train
     pinned = _params(train__max_epochs=7)
     f.write_text(yaml.safe_dump(pinned))
     train, _ = _apply_overrides(f, {"train.preset": "paper"})
