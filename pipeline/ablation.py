@@ -51,6 +51,7 @@ ROWS: dict[str, tuple[dict[str, object], str]] = {
         {"train.features": "paper+height+terrain"},
         "+ height and height above the terrain estimate",
     ),
+    "revisits": ({"train.features": "paper+revisits"}, "+ revisits, without the height"),
     "height_revisits": (
         {"train.features": "paper+height+revisits"},
         "+ height and revisits (returns near it in the 2 s before)",
