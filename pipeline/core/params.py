@@ -188,17 +188,22 @@ TRAIN_PRESETS: dict[str, dict[str, object]] = {
         "max_epochs": 5,
     },
 }
-PRESET_KEYS = ("model", "features", "lr_schedule", "max_epochs")
+PRESET_KEYS = tuple(TRAIN_PRESETS["paper"])  # every preset sets the same keys (a test checks)
 _PAPER = TRAIN_PRESETS["paper"]
 
 
+def preset_filled(train: dict) -> dict:
+    """A raw `train` section with every key it leaves null (or out) that its preset sets
+    filled from the preset (no preset: `paper`; an unknown one fills nothing)."""
+    train = train or {}
+    preset = TRAIN_PRESETS.get(train.get("preset") or "paper", {})
+    return {**train, **{k: v for k, v in preset.items() if train.get(k) is None}}
+
+
 def train_preset_value(train: dict, key: str):
-    """`train.<key>` of a raw (unvalidated) params section, the preset's value where it is
-    null or absent: what the train stage runs with (for readers of `dvc exp show` params)."""
-    value = (train or {}).get(key)
-    if value is None and key in PRESET_KEYS:
-        return TRAIN_PRESETS.get((train or {}).get("preset") or "paper", {}).get(key)
-    return value
+    """`train.<key>` of a raw (unvalidated) params section as the train stage runs it (for
+    readers of `dvc exp show` params)."""
+    return preset_filled(train).get(key)
 
 
 class TrainParams(_Section):
@@ -241,10 +246,7 @@ class TrainParams(_Section):
                 f"`preset`: expected one of {sorted(TRAIN_PRESETS)}, got {preset!r} "
                 f"(it fills {', '.join(PRESET_KEYS)} where they are null)"
             )
-        return {
-            **data,
-            **{k: v for k, v in TRAIN_PRESETS[preset].items() if data.get(k) is None},
-        }
+        return preset_filled(data)
 
     @field_validator("features")
     @classmethod
