@@ -303,6 +303,29 @@ stages:
       - reports/labels/quality.json:
           cache: false
 
+  extra_inputs_report:
+    cmd: python -m pipeline.extra_inputs --report
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/extra_inputs.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/extra_inputs.py
+      - reports/checks/inputs.json
+      - processed/labeled/points/_manifest.json
+      - processed/stats/extra_inputs
+    params:
+      - window.length_ms
+    outs:
+      - processed/extra_inputs/_manifest.json
+      - reports/data/extra_inputs.json:
+          cache: false
+
   characterise:
     cmd: python -m pipeline.characterise
     deps:
@@ -381,6 +404,7 @@ stages:
     cmd: python -m pipeline.window
     deps:
       - pipeline/core/cli.py
+      - pipeline/core/extra_inputs.py
       - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/packing.py
@@ -397,7 +421,8 @@ stages:
       - reports/checks/inputs.json
       - reports/data/ingest.json
       - processed/labeled/points
-      - processed/sync/points
+      - processed/extra_inputs
+      - processed/stats/extra_inputs
       - processed/split
       - processed/oversample
     params:
@@ -725,6 +750,7 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
       - pipeline/core/evaluation.py
+      - pipeline/core/extra_inputs.py
       - pipeline/core/features.py
       - pipeline/core/figures/evaluation.py
       - pipeline/core/generalisation.py
@@ -744,7 +770,6 @@ stages:
       - pipeline/core/samples.py
       - pipeline/core/schema.py
       - pipeline/core/shards.py
-      - pipeline/core/windows.py
       - pipeline/generalise.py
       - reports/checks/inputs.json
       - models/pointnet

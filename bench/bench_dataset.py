@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
+import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -97,7 +98,42 @@ def synthetic_points(
         ).with_columns(pl.col("range_m", "azimuth_deg").cast(pl.Float32))
         df.write_parquet(out / f"{rec}.parquet")
         total += n
+    from pipeline.core.io import write_manifest
+
+    write_manifest(out, "merge_labels")  # the labelled-points folder is complete
     return total
+
+
+def extra_inputs(points_dir: Path, processed: Path | None, work: Path, length_ms: float) -> None:
+    """processed/extra_inputs (stage extra_inputs' files, which the window stage reads) in
+    ``work``: copied from the run the points came from when it has them, else derived without
+    a host pose (the pose-based inputs then read 0, as for any return without one)."""
+    from pipeline.core import paths
+    from pipeline.core.extra_inputs import extra_raw, extras_table
+    from pipeline.core.features import POSE_COLUMNS
+    from pipeline.core.io import file_entry, write_json, write_manifest, write_parquet
+
+    folders = (paths.EXTRA_INPUTS, paths.EXTRA_INPUTS_STATS)
+    if processed is not None and all((processed.parent / f).is_dir() for f in folders):
+        for f in folders:
+            shutil.copytree(processed.parent / f, work / f)
+        print(f"extra inputs: copied from {processed.parent / paths.EXTRA_INPUTS}")
+        return
+    for f in sorted(points_dir.glob("*.parquet")):
+        # synced time as the radar's own, no host pose
+        pts = pl.read_parquet(f).with_columns(
+            pl.col("stamp_ns").alias("t_utc_ns"),
+            *(pl.lit(None, pl.Float64).alias(c) for c in POSE_COLUMNS if c != "t_utc_ns"),
+        )
+        raw, counts = extra_raw(pts, length_ms)
+        out = work / paths.per_recording(paths.EXTRA_INPUTS_FILE, f.stem)
+        write_parquet(extras_table(pts, raw), out)
+        write_json(
+            {**counts, "file": file_entry(out)},
+            work / paths.per_recording(paths.EXTRA_INPUTS_STATS_FILE, f.stem),
+        )
+    write_manifest(work / paths.EXTRA_INPUTS, "extra_inputs")
+    print("extra inputs: derived without a host pose (the points have no sync stage beside them)")
 
 
 def main() -> None:
@@ -116,6 +152,21 @@ def main() -> None:
             t = time.perf_counter()
             n = synthetic_points(dst)
             print(f"points: synthetic, {n} returns (generated in {time.perf_counter() - t:.1f} s)")
+        length_ms = float(yaml.safe_load(Path(args.params).read_text())["window"]["length_ms"])
+        extra_inputs(
+            dst, Path(args.points).resolve().parents[1] if args.points else None, work, length_ms
+        )
+        # the window stage reads what the power field measures from the ingest report
+        ingest = (
+            Path(args.points).resolve().parents[2] / "reports/data/ingest.json"
+            if args.points
+            else None
+        )
+        (work / "reports/data").mkdir(parents=True)
+        if ingest is not None and ingest.is_file():
+            shutil.copy(ingest, work / "reports/data/ingest.json")
+        else:
+            (work / "reports/data/ingest.json").write_text('{"power_kind": "power_db"}\n')
         shutil.copy(args.params, work / "params.yaml")
         os.chdir(work)
         from pipeline import oversample, split, window

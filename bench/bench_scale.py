@@ -3,6 +3,8 @@
     .venv/bin/python bench/bench_scale.py                       # paper and x10 (about 1 h here)
     .venv/bin/python bench/bench_scale.py --profiles tiny,paper # a quick look
     .venv/bin/python bench/bench_scale.py --no-absorb           # skip the new-recording run
+    .venv/bin/python bench/bench_scale.py --absorb-only         # x10 in one dvc repro, then
+                                                                # only the new-recording run
 
 For each profile, in a temporary git copy of this repository: `dvc repro` of every stage up to
 `window` (raw/dvc.yaml:simulate included), one stage at a time (`dvc repro -s`), each measured
@@ -149,7 +151,7 @@ def recording_files(campaign: Path, recording: str) -> list[Path]:
     ]
 
 
-def bench_profile(profile: str, base: Path, absorb: bool) -> dict:
+def bench_profile(profile: str, base: Path, absorb: bool, per_stage: bool = True) -> dict:
     root = copy_repo(base / profile / "repo")
     set_param(root, "simulate.profile", profile)
     run(["git", "init", "-q", "-b", "main"], root)
@@ -173,7 +175,12 @@ def bench_profile(profile: str, base: Path, absorb: bool) -> dict:
     stages = [s for s in stage_order(root) if not s.endswith("simulate")]
     print(f"[{profile}] {len(stages)} stages to {LAST_DATA_STAGE}", flush=True)
     per = {"simulate": {"wall": sim[0], "cpu": sim[1], "rss": sim[2], "items": 1}}
-    per.update(repro_each(root, stages))
+    if per_stage:
+        per.update(repro_each(root, stages))
+    else:  # --absorb-only: the campaign in one `dvc repro` (no per-stage figures)
+        wall, cpu, rss, _ = measured(dvc("repro", LAST_DATA_STAGE), root)
+        per["all data stages"] = {"wall": wall, "cpu": cpu, "rss": rss, "items": len(stages)}
+        print(f"  dvc repro {LAST_DATA_STAGE}: {wall:.1f} s wall, {cpu:.1f} s CPU", flush=True)
     result = {"per_stage": per}
     if absorb and held:
         aside = base / profile / "held_out"
@@ -217,14 +224,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--profiles", default="paper,x10")
     ap.add_argument("--no-absorb", action="store_true")
+    ap.add_argument(
+        "--absorb-only",
+        action="store_true",
+        help="only the last profile, built in one `dvc repro`, then the new-recording run",
+    )
     ap.add_argument("--keep", type=Path, default=None, help="work here and keep the copies")
     a = ap.parse_args()
     profiles = a.profiles.split(",")
+    if a.absorb_only:
+        profiles = profiles[-1:]
     base = a.keep or Path(tempfile.mkdtemp(prefix="bench_scale_"))
     base.mkdir(parents=True, exist_ok=True)
     try:
         results = {
-            p: bench_profile(p, base, absorb=not a.no_absorb and p == profiles[-1])
+            p: bench_profile(
+                p, base, absorb=not a.no_absorb and p == profiles[-1], per_stage=not a.absorb_only
+            )
             for p in profiles
         }
     finally:

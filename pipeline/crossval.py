@@ -84,6 +84,13 @@ def run(ctx: StageContext) -> None:
     for s in a.set or []:
         _set(raw, s)
     params = parse_params(raw, f"{a.params} with --set {a.set or []}")  # fails before training
+    if params.window.length_ms != ctx.params.window.length_ms:
+        # time_in_window of processed/extra_inputs was derived with params.yaml's windows
+        raise CrossvalError(
+            f"crossval: --set window.length_ms={params.window.length_ms} differs from "
+            f"{a.params}'s {ctx.params.window.length_ms}, which processed/extra_inputs was "
+            "derived with: set it in params.yaml and `dvc repro window` first"
+        )
     labeled = ctx.path(paths.LABELED_POINTS)
     points = read_labeled_points(labeled, ["label"])
     windows = window_table(points, params.window.length_ms)
@@ -109,13 +116,10 @@ def run(ctx: StageContext) -> None:
         root = reset_dir(work / f"fold{fold}")
         (root / paths.LABELED_POINTS).parent.mkdir(parents=True)
         os.symlink(labeled.resolve(), root / paths.LABELED_POINTS, target_is_directory=True)
-        # the window stage also reads the synchronised points (the extra, pose-based inputs)
-        (root / paths.SYNC_POINTS).parent.mkdir(parents=True, exist_ok=True)
-        os.symlink(
-            ctx.path(paths.SYNC_POINTS).resolve(),
-            root / paths.SYNC_POINTS,
-            target_is_directory=True,
-        )
+        # the window stage also reads the extra inputs, stage extra_inputs' files and counts
+        for folder in (paths.EXTRA_INPUTS, paths.EXTRA_INPUTS_STATS):
+            (root / folder).parent.mkdir(parents=True, exist_ok=True)
+            os.symlink(ctx.path(folder).resolve(), root / folder, target_is_directory=True)
         ingest_report = ctx.path(paths.INGEST_REPORT)
         (root / paths.INGEST_REPORT).parent.mkdir(parents=True)
         shutil.copyfile(ingest_report, root / paths.INGEST_REPORT)  # power_kind, for window

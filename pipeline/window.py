@@ -6,8 +6,9 @@ scaled by the `window.scale_percentile` percentile of |value| over the training 
 The window parameters and the feature scale travel with the data in meta.json: train,
 train_baselines, evaluate and predict read them from there.
 
-Extra inputs (pipeline.core.features: height, ego_doppler, range, time_in_window, from the
-labelled points and processed/sync/points) go beside the paper's as `extra` arrays, their
+Extra inputs (pipeline.core.features: height, ego_doppler, range, time_in_window,
+height_above_terrain, revisits; derived per recording by stage extra_inputs into
+processed/extra_inputs) go beside the paper's as `extra` arrays, scaled like the paper's, their
 scale to extra_meta.json; `train.features` picks.
 
 Each split is written as shards (pipeline.core.shards): one recording's samples, at most
@@ -26,13 +27,14 @@ import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.extra_inputs import read_extras
 from pipeline.core.io import output_dir, output_file, write_json
 from pipeline.core.points import read_labeled_points
 from pipeline.core.radar_layouts import power_kind_of
 from pipeline.core.samples import WindowMeta, write_window_meta
 from pipeline.core.schema import FEATURES
 from pipeline.core.shards import write_split
-from pipeline.core.windows import build_windows, extras_by_recording, window_extras
+from pipeline.core.windows import build_windows, window_extras
 
 
 def run(ctx: StageContext) -> None:
@@ -47,10 +49,11 @@ def run(ctx: StageContext) -> None:
             f"{split_windows['window_length_ms'][0]}, params say {p.length_ms} "
             "(rerun the split stage)"
         )
-    # the extra inputs first, recording by recording (the pose join of the whole campaign
-    # at once would be the stage's largest allocation), then the packed samples
-    sync_dir = ctx.path(paths.SYNC_POINTS)
-    raw_extra, extra_report = extras_by_recording(points, sync_dir, p.length_ms)
+    # the extra inputs first (stage extra_inputs derived them recording by recording), then
+    # the packed samples
+    raw_extra, extra_report = read_extras(
+        ctx.path(paths.EXTRA_INPUTS), ctx.path(paths.EXTRA_INPUTS_STATS), points
+    )
     arrays, scaling, report = build_windows(
         points, split_windows, train_samples, p.length_ms, p.points, p.seed, p.scale_percentile
     )

@@ -1,9 +1,9 @@
 # The per-recording stages (DESIGN.md "Per-recording stages"): ingest -> sync -> label_gps,
-# label_region -> merge_labels of one recording. `python -m pipeline.recordings --write` writes
+# label_region -> merge_labels -> extra_inputs of one recording. `python -m pipeline.recordings --write` writes
 # recordings/<recording>/dvc.yaml from this file for every recording of params.yaml's
 # `data.recordings` (${recording} is the recording's name; ${data.campaign} and the `params`
 # come from the root params.yaml). Each recording has its own dvc.yaml and dvc.lock: adding
-# one adds its five stages and leaves every other file alone, and DVC rewrites only that small
+# one adds its six stages and leaves every other file alone, and DVC rewrites only that small
 # lock after each stage (one dvc.lock for a whole campaign is rewritten after every stage).
 # Edit this file, then rerun that command (check_inputs refuses generated files out of step).
 stages:
@@ -152,3 +152,26 @@ stages:
     outs:
       - processed/labeled/points/${recording}.parquet
       - processed/stats/merge_labels/${recording}.json
+
+  extra_inputs:
+    wdir: ../..
+    cmd: python -m pipeline.extra_inputs --recording ${recording}
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/extra_inputs.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/extra_inputs.py
+      - reports/checks/inputs.json
+      - processed/labeled/points/${recording}.parquet
+      - processed/sync/points/${recording}.parquet
+    params:
+      - window.length_ms
+    outs:
+      - processed/extra_inputs/${recording}.parquet
+      - processed/stats/extra_inputs/${recording}.json

@@ -142,16 +142,10 @@ class TinyRun:
         import importlib
 
         mod = importlib.import_module(f"pipeline.{name}")
-        mod.main(
-            [
-                "--campaign",
-                str(campaign or self.campaign),
-                "--out-root",
-                str(root or self.root),
-                "--params",
-                str(REPO / "params.yaml"),
-            ]
-        )
+        args = ["--out-root", str(root or self.root), "--params", str(REPO / "params.yaml")]
+        if name != "extra_inputs":  # it reads processed/ only
+            args += ["--campaign", str(campaign or self.campaign)]
+        mod.main(args)
 
     def copy(self, dst: Path) -> TinyRun:
         """A private copy (campaign and outputs) a test may modify."""
@@ -162,7 +156,8 @@ class TinyRun:
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory) -> TinyRun:
-    """simulate(profile=tiny), then ingest, sync, label_gps, label_region, merge_labels."""
+    """simulate(profile=tiny), then ingest, sync, label_gps, label_region, merge_labels,
+    extra_inputs."""
     from pipeline.core.params import SimulateParams
     from pipeline.core.simulator.simulation import simulate
 
@@ -172,6 +167,7 @@ def tiny_run(tmp_path_factory) -> TinyRun:
     run = TinyRun(campaign, base / "out")
     for s in LABEL_STAGES:
         run.stage(s)
+    run.stage("extra_inputs")  # the pose-based inputs the window stage packs
     return run
 
 

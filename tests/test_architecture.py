@@ -130,7 +130,14 @@ PER_RECORDING = sorted(n for n, st in DVC_STAGES.items() if st["per_recording"])
 def test_per_recording_stages_are_the_template_and_read_one_recording():
     # A per-recording stage must not track the whole `data` section, which holds the list:
     # a new recording would rerun all.
-    assert PER_RECORDING == ["ingest", "label_gps", "label_region", "merge_labels", "sync"]
+    assert PER_RECORDING == [
+        "extra_inputs",
+        "ingest",
+        "label_gps",
+        "label_region",
+        "merge_labels",
+        "sync",
+    ]
     for name in PER_RECORDING:
         st = DVC_STAGES[name]
         assert st["wdir"] == "../..", f"{name}: runs in the repository root"

@@ -246,10 +246,11 @@ def test_select_inputs_and_scales():
 def test_window_extras_follow_point_index_and_scale_on_train():
     from test_window import make_points
 
+    from pipeline.core.extra_inputs import extra_raw
     from pipeline.core.oversampling import oversample
     from pipeline.core.params import OversampleParams, SplitParams
     from pipeline.core.splitting import split_windows, window_table
-    from pipeline.core.windows import build_windows, extra_raw
+    from pipeline.core.windows import build_windows
 
     pts = make_points(seconds=20.0)
     wins, _ = split_windows(window_table(pts, 200.0), SplitParams(block_s=4.0, seed=0), 200.0)

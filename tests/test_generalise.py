@@ -206,11 +206,11 @@ def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_pa
     own synchronised poses, scaled by the training extra scale; without extra_meta it stops."""
     import shutil
 
+    from pipeline.core.extra_inputs import join_pose
     from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
     from pipeline.core.model_io import load_model
     from pipeline.core.points import read_point_table
     from pipeline.core.schema import KEY
-    from pipeline.core.windows import join_pose
 
     root, pfile, _ = gen
     copy = tmp_path / "root"

@@ -23,7 +23,7 @@ from _e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, private_copy, run
 
 pytestmark = pytest.mark.slow
 
-PER_RECORDING = ("ingest", "sync", "label_gps", "label_region", "merge_labels")
+PER_RECORDING = ("ingest", "sync", "label_gps", "label_region", "merge_labels", "extra_inputs")
 # What a new recording may rerun besides its own stages: the checks, the campaign-wide steps
 # (cheap: logs, offsets, the reports that sum per-recording counts) and what follows them.
 CAMPAIGN_WIDE = {
@@ -36,6 +36,7 @@ CAMPAIGN_WIDE = {
     "label_gps_report",
     "label_region_report",
     "merge_labels_report",
+    "extra_inputs_report",
     "split",
     "oversample",
     "window",
@@ -104,6 +105,11 @@ SNAPSHOT = (
     "processed/sync/points/_manifest.json",
     "processed/labeled/points/_manifest.json",
     "processed/labels/gps.parquet",
+    "processed/extra_inputs/_manifest.json",
+    "reports/data/extra_inputs.json",
+    "reports/data/window.json",
+    "processed/windows/meta.json",
+    "processed/windows/extra_meta.json",
 )
 
 
@@ -147,3 +153,4 @@ def test_removing_it_again_gives_back_the_reports_of_before(grown):
         assert (root / p).read_bytes() == data, p
     assert not (root / f"processed/labeled/points/{NEW}.parquet").exists()
     assert not (root / f"processed/stats/ingest/{NEW}.json").exists()
+    assert not (root / f"processed/extra_inputs/{NEW}.parquet").exists()

@@ -21,6 +21,7 @@ PARTS = {  # stage -> the commands of dvc.yaml, in DAG order (`{}`: each recordi
     "label_gps": [["--recording", "{}"], ["--report"]],
     "label_region": [["--recording", "{}"], ["--report"]],
     "merge_labels": [["--recording", "{}"], ["--report"]],
+    "extra_inputs": [["--recording", "{}"], ["--report"]],
 }
 # Written only by the per-recording parts (their inputs to the *_report stages).
 PER_RECORDING_ONLY = (
@@ -47,7 +48,9 @@ def _params(tmp_path: Path, campaign: Path, **sync) -> Path:
 
 def _run(stage: str, args: list[str], campaign: Path, root: Path, params: Path) -> None:
     mod = importlib.import_module(f"pipeline.{stage}")
-    mod.main([*args, "--campaign", str(campaign), "--out-root", str(root), "--params", str(params)])
+    if stage != "extra_inputs":  # it reads processed/ only
+        args = [*args, "--campaign", str(campaign)]
+    mod.main([*args, "--out-root", str(root), "--params", str(params)])
 
 
 def _per_recording(campaign: Path, root: Path, params: Path, stages=tuple(PARTS)) -> None:
@@ -107,7 +110,12 @@ def test_a_recording_taken_off_the_list_is_pruned_from_the_folders(tiny_run, tmp
     params = _params(tmp_path, camp)
     for stage in PARTS:
         _run(stage, ["--report"], camp, root, params)
-    for folder in ("processed/ingest/points", "processed/sync/points", "processed/labeled/points"):
+    for folder in (
+        "processed/ingest/points",
+        "processed/sync/points",
+        "processed/labeled/points",
+        "processed/extra_inputs",
+    ):
         names = sorted(p.name for p in (root / folder).iterdir())
         assert names == ["_manifest.json", *(f"{r}.parquet" for r in recs[:-1])], folder
     ingest = yaml.safe_load((root / "reports/data/ingest.json").read_text())

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import polars as pl
 import pytest
@@ -307,10 +310,10 @@ def test_extras_by_recording_equal_the_whole_campaign_join(tiny_run, tmp_path):
     import shutil
 
     from pipeline.core import paths
+    from pipeline.core.extra_inputs import extra_raw, extras_by_recording, join_pose
     from pipeline.core.features import POSE_COLUMNS
     from pipeline.core.points import read_point_table
     from pipeline.core.schema import FEATURES, KEY
-    from pipeline.core.windows import extra_raw, extras_by_recording, join_pose
 
     points = read_labeled_points(tiny_run.root / paths.LABELED_POINTS, ["point", *FEATURES])
     assert points["recording"].n_unique() >= 2
@@ -329,3 +332,56 @@ def test_extras_by_recording_equal_the_whole_campaign_join(tiny_run, tmp_path):
     write_manifest(copy, "sync")
     with pytest.raises(FileNotFoundError, match=f"{rec}.parquet.*rerun the sync stage"):
         extras_by_recording(points, copy, 200.0)
+
+
+def test_stage_extra_inputs_files_are_what_the_window_stage_derived_and_stale_ones_refused(
+    tiny_run, tmp_path
+):
+    """Stage extra_inputs writes each recording's derived inputs; read back for the window
+    stage they are bit for bit extras_by_recording's (what window derived itself before), with
+    the same counts. A file derived from other labels (a key off, a row missing), a missing
+    file and an incomplete folder are refused, naming the file and the stage to rerun."""
+    import shutil
+
+    from pipeline.core import paths
+    from pipeline.core.extra_inputs import extras_by_recording, read_extras
+    from pipeline.core.schema import FEATURES
+
+    root = tiny_run.root
+    points = read_labeled_points(root / paths.LABELED_POINTS, ["point", *FEATURES])
+    folder, stats = root / paths.EXTRA_INPUTS, root / paths.EXTRA_INPUTS_STATS
+    got, got_report = read_extras(folder, stats, points)
+    want, want_report = extras_by_recording(points, root / paths.SYNC_POINTS, 200.0)
+    np.testing.assert_array_equal(got, want)
+    assert got.dtype == np.float32 and got_report == want_report
+    report = json.loads((root / paths.EXTRA_INPUTS_REPORT).read_text())
+    assert report["returns"] == points.height
+    assert sorted(report["recordings"]) == sorted(points["recording"].unique().to_list())
+
+    rec = points["recording"][-1]
+    name = f"{rec}.parquet"
+
+    def broken(edit) -> Path:
+        copy = tmp_path / f"extra{len(list(tmp_path.iterdir()))}"
+        shutil.copytree(folder, copy)
+        tab = pl.read_parquet(copy / name)
+        edit(tab).write_parquet(copy / name)
+        write_manifest(copy, "extra_inputs")
+        return copy
+
+    first_point_off = pl.col("point") + (pl.col("point") == 0)
+    off = broken(lambda t: t.with_columns(first_point_off.alias("point")))
+    with pytest.raises(ValueError, match=f"{name}.*not the .* labelled returns.*extra_inputs"):
+        read_extras(off, stats, points)
+    short = broken(lambda t: t.head(t.height - 1))
+    with pytest.raises(ValueError, match=f"{name}.*derived from other labels"):
+        read_extras(short, stats, points)
+    gone = tmp_path / "gone"
+    shutil.copytree(folder, gone)
+    (gone / name).unlink()
+    write_manifest(gone, "extra_inputs")
+    with pytest.raises(FileNotFoundError, match=f"{name}: missing; rerun `dvc repro recordings"):
+        read_extras(gone, stats, points)
+    (gone / "_manifest.json").unlink()
+    with pytest.raises(ValueError, match="extra_inputs_report"):
+        read_extras(gone, stats, points)

@@ -24,6 +24,7 @@ import polars as pl
 from pipeline.core import metrics as M
 from pipeline.core import paths
 from pipeline.core.evaluation import ModelResult, Scored, _round, score
+from pipeline.core.extra_inputs import extras_by_recording
 from pipeline.core.features import load_extra_meta
 from pipeline.core.inference import pack_recording
 from pipeline.core.points import read_labeled_points, recording_slices
@@ -42,7 +43,6 @@ from pipeline.core.samples import (
     windows_from_arrays,
 )
 from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
-from pipeline.core.windows import extras_by_recording
 
 PROTOCOL = "generalisation"
 POOLED = "pooled"
@@ -105,7 +105,7 @@ def unseen_extras(
     training scale of processed/windows/extra_meta.json (never refitted), and the number of
     returns without a host pose. ``points``: its labelled points (with `point`); the poses
     are the campaign's own synchronised ones (``sync_dir``): the flight log of each
-    recording (core.windows.extras_by_recording)."""
+    recording (core.extra_inputs.extras_by_recording)."""
     raw, report = extras_by_recording(points, sync_dir, length_ms)
     scale = np.asarray(extra_meta["scale"], dtype=np.float32)
     if scale.shape != (raw.shape[1],) or not (scale > 0).all():

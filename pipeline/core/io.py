@@ -98,6 +98,7 @@ OUTPUT_STAGES: dict[str, str] = {
     paths.INGEST_POSES: "ingest_logs",
     paths.SYNC_POINTS: "sync_report",
     paths.LABELED_POINTS: "merge_labels_report",
+    paths.EXTRA_INPUTS: "extra_inputs_report",
     paths.SPLIT_DIR: "split",
     paths.OVERSAMPLE_DIR: "oversample",
     paths.WINDOWS_DIR: "window",

@@ -63,6 +63,14 @@ DATASET_JSON = "reports/labels/dataset.json"
 QUALITY_MD = "reports/labels/quality.md"
 QUALITY_JSON = "reports/labels/quality.json"
 CHARACTERISATION = "reports/characterisation"
+# extra inputs (stage extra_inputs, per recording): core.features.EXTRA_FEATURES of every
+# labelled return, in that recording's labelled-points row order; the window stage packs them
+EXTRA_INPUTS = "processed/extra_inputs"
+EXTRA_INPUTS_FILE = "processed/extra_inputs/{recording}.parquet"
+EXTRA_INPUTS_MANIFEST = "processed/extra_inputs/_manifest.json"
+EXTRA_INPUTS_STATS = "processed/stats/extra_inputs"
+EXTRA_INPUTS_STATS_FILE = "processed/stats/extra_inputs/{recording}.json"
+EXTRA_INPUTS_REPORT = "reports/data/extra_inputs.json"
 # dataset
 SPLIT_DIR = "processed/split"
 SPLIT_WINDOWS = "processed/split/windows.parquet"

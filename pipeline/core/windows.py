@@ -9,17 +9,13 @@ Features are scaled at the source by the training returns' percentile of |value|
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import polars as pl
 
 from pipeline.core import paths
-from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
-from pipeline.core.io import check_complete
+from pipeline.core.features import EXTRA_FEATURES
 from pipeline.core.packing import draw_keys, pack_many, window_ids_expr
-from pipeline.core.points import recording_slices
-from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, KEY, NUM_CLASSES
+from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
 
 AIRPLANE = CLASS_IDS["airplane"]
 
@@ -267,50 +263,6 @@ def train_rows(split_windows: pl.DataFrame) -> np.ndarray:
     return np.repeat(starts - (np.cumsum(n) - n), n) + np.arange(int(n.sum()))
 
 
-def join_pose(points: pl.DataFrame, pose: pl.DataFrame, where: str) -> pl.DataFrame:
-    """Labelled points (point_index order kept) with the sync stage's pose columns."""
-    with_pose = points.with_row_index("_row").join(pose, on=list(KEY), how="left").sort("_row")
-    if with_pose.height != points.height:
-        raise ValueError(f"{where}: keys repeat; rerun the sync stage")
-    return with_pose.drop("_row")
-
-
-def extra_raw(points: pl.DataFrame, length_ms: float) -> tuple[np.ndarray, dict]:
-    """(n, len(EXTRA_FEATURES)) float32 raw extra inputs of every row, and the counts
-    (`returns`, `without_pose`, `without_terrain`) of core.features.derived_features."""
-    cols, report = derived_features(points, length_ms)
-    missing = [f for f in EXTRA_FEATURES if f not in cols]
-    if missing:
-        raise ValueError(f"window: pose columns {list(POSE_COLUMNS)} missing for {missing}")
-    return np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32), report
-
-
-def extras_by_recording(
-    points: pl.DataFrame, sync_dir: str | Path, length_ms: float
-) -> tuple[np.ndarray, dict]:
-    """extra_raw of every row of ``points`` (labelled points in point_index order, sorted by
-    recording), one recording at a time: each recording's slice is joined with its own sync
-    file (processed/sync/points/<recording>.parquet) and derived alone. The derived features
-    never look across recordings, so this equals the whole-campaign join row for row, and
-    memory follows the largest recording, not the campaign."""
-    sync_dir = Path(sync_dir)
-    check_complete(sync_dir, "sync")
-    if points.height == 0:
-        raise ValueError("no labelled returns to derive extra inputs for")
-    parts, report = [], {"returns": 0, "without_pose": 0, "without_terrain": 0}
-    for name, a, b in recording_slices(points):
-        f = sync_dir / Path(paths.per_recording(paths.SYNC_POINTS_FILE, name)).name
-        if not f.is_file():
-            raise FileNotFoundError(f"{f}: missing for recording {name!r}; rerun the sync stage")
-        pose = pl.read_parquet(f, columns=[*KEY, *POSE_COLUMNS])
-        raw, r = extra_raw(join_pose(points.slice(a, b - a), pose, str(f)), length_ms)
-        parts.append(raw)
-        report["returns"] += r["returns"]
-        report["without_pose"] += r["without_pose"]
-        report["without_terrain"] += r["without_terrain"]
-    return np.concatenate(parts), report
-
-
 def window_extras(
     raw: np.ndarray,
     report: dict,
@@ -322,8 +274,9 @@ def window_extras(
     float32, scaled like the paper's features (raw / scale, the training returns'
     percentile of |value|), gathered through each split's point_index.
 
-    ``raw``, ``report``: extras_by_recording (or extra_raw) of processed/labeled/points in
-    point_index order. Returns ({split: {"extra": array}}, meta for extra_meta.json)."""
+    ``raw``, ``report``: core.extra_inputs.read_extras (or extras_by_recording) of
+    processed/labeled/points in point_index order. Returns ({split: {"extra": array}}, meta
+    for extra_meta.json)."""
     rows = train_rows(split_windows)
     scale = fit_scale(raw[rows], scale_percentile)
     scaled = raw / scale

@@ -149,3 +149,26 @@ stages:
     outs:
       - processed/labeled/points/${recording}.parquet
       - processed/stats/merge_labels/${recording}.json
+
+  extra_inputs:
+    wdir: ../..
+    cmd: python -m pipeline.extra_inputs --recording ${recording}
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/extra_inputs.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/extra_inputs.py
+      - reports/checks/inputs.json
+      - processed/labeled/points/${recording}.parquet
+      - processed/sync/points/${recording}.parquet
+    params:
+      - window.length_ms
+    outs:
+      - processed/extra_inputs/${recording}.parquet
+      - processed/stats/extra_inputs/${recording}.json
