@@ -223,3 +223,55 @@ def test_two_gloo_processes_match_one_process(tiny_windows, tmp_path):
     assert diffs["loss"] < 0.1 * one["val"]["loss"]
     assert rel < 0.15
     assert np.isfinite(list(diffs.values())).all()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_two_nodes_meet_by_c10d_rendezvous_and_train_the_two_process_model(tiny_windows, tmp_path):
+    """train.nodes: 2, two launchers on this machine as two nodes (each its own copy of the
+    windows, as two machines after `dvc pull`), meeting through torchrun's c10d rendezvous at
+    PET_RDZV_ENDPOINT. Global rank 0's node writes the model, the other node nothing; the
+    model is bit for bit the one of two processes on one node (each rank 1 thread in both)."""
+    small = {**SMALL, "threads": 2}
+    ref = tmp_path / "one_node"
+    write_window_subset(ref, tiny_windows, 64, 24)
+    train_in(ref, {**small, "devices": 2})
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["train"].update({**small, "threads": 1, "nodes": 2, "devices": 1})
+    e = {**env(), "PET_RDZV_ENDPOINT": f"127.0.0.1:{_free_port()}", "PET_RDZV_ID": "nodes"}
+    nodes = [tmp_path / f"node{i}" for i in range(2)]
+    procs = []
+    for root in nodes:
+        write_window_subset(root, tiny_windows, 64, 24)
+        (root / "params.yaml").write_text(yaml.safe_dump(params))
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "pipeline.train", "--params", "params.yaml"],
+                cwd=root,
+                env=e,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+        )
+    outs = [p.communicate(timeout=600)[0] for p in procs]
+    for p, out in zip(procs, outs):
+        assert p.returncode == 0, out[-4000:]
+    written = [r for r in nodes if (r / paths.POINTNET_DIR / "model.pt").is_file()]
+    assert len(written) == 1, outs
+    other = next(r for r in nodes if r not in written)
+    assert not (other / paths.POINTNET_DIR).exists() and not (other / paths.TRAIN_METRICS).exists()
+    log = json.loads((written[0] / paths.TRAIN_LOG).read_text())
+    assert log["processes"] == 2 and log["threads"] == 1
+    w_ref, w_nodes = weights(ref), weights(written[0])
+    assert w_ref.keys() == w_nodes.keys()
+    assert all(torch.equal(w_ref[k], w_nodes[k]) for k in w_ref)
+    m_ref, m_nodes = (json.loads((r / paths.TRAIN_METRICS).read_text()) for r in (ref, written[0]))
+    assert m_ref == m_nodes
