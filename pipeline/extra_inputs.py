@@ -24,7 +24,7 @@ import polars as pl
 
 from pipeline.core import paths
 from pipeline.core.cli import StageContext, add_part_arguments, stage_main
-from pipeline.core.extra_inputs import extras_table, recording_extras
+from pipeline.core.extra_inputs import EXTRA_COUNTS, extras_table, recording_extras
 from pipeline.core.io import (
     check_complete,
     file_entry,
@@ -34,8 +34,6 @@ from pipeline.core.io import (
     write_parquet,
 )
 from pipeline.core.schema import KEY
-
-COUNTS = ("returns", "without_pose", "without_terrain")
 
 
 def run_recording(ctx: StageContext, rec: str) -> None:
@@ -72,8 +70,8 @@ def run_report(ctx: StageContext) -> None:
         {r: s["file"] for r, s in per.items()},
     )
     report = {
-        "recordings": {r: {k: s[k] for k in COUNTS} for r, s in per.items()},
-        **{k: sum(s[k] for s in per.values()) for k in COUNTS},
+        "recordings": {r: {k: s[k] for k in EXTRA_COUNTS} for r, s in per.items()},
+        **{k: sum(s[k] for s in per.values()) for k in EXTRA_COUNTS},
     }
     write_json(report, ctx.path(paths.EXTRA_INPUTS_REPORT))
     print(

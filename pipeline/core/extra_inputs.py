@@ -61,15 +61,29 @@ def extras_by_recording(
     follows the largest recording, not the campaign."""
     sync_dir = Path(sync_dir)
     check_complete(sync_dir, "sync")
-    if points.height == 0:
-        raise ValueError("no labelled returns to derive extra inputs for")
-    parts, report = [], {"returns": 0, "without_pose": 0, "without_terrain": 0}
-    for name, a, b in recording_slices(points):
+
+    def one(name: str, rows: pl.DataFrame) -> tuple[np.ndarray, dict]:
         f = sync_dir / Path(paths.per_recording(paths.SYNC_POINTS_FILE, name)).name
-        raw, r = recording_extras(points.slice(a, b - a), f, length_ms)
+        return recording_extras(rows, f, length_ms)
+
+    return _by_recording(points, one)
+
+
+# The counts of core.features.derived_features, summed over recordings.
+EXTRA_COUNTS = ("returns", "without_pose", "without_terrain")
+
+
+def _by_recording(points: pl.DataFrame, one) -> tuple[np.ndarray, dict]:
+    """``one(recording, its rows of points)`` -> (raw, counts) for each recording's contiguous
+    rows, concatenated in point_index order, counts summed."""
+    if points.height == 0:
+        raise ValueError("no labelled returns to derive or read extra inputs for")
+    parts, report = [], dict.fromkeys(EXTRA_COUNTS, 0)
+    for name, a, b in recording_slices(points):
+        raw, counts = one(name, points.slice(a, b - a))
         parts.append(raw)
         for k in report:
-            report[k] += r[k]
+            report[k] += int(counts[k])
     return np.concatenate(parts), report
 
 
@@ -95,29 +109,26 @@ def read_extras(
     points, row for row, is refused: it was derived from other (stale) labels."""
     folder, stats_folder = Path(folder), Path(stats_folder)
     check_complete(folder, "extra_inputs_report")
-    if points.height == 0:
-        raise ValueError("no labelled returns to read extra inputs for")
-    parts, report = [], {"returns": 0, "without_pose": 0, "without_terrain": 0}
-    for name, a, b in recording_slices(points):
+    want = [*EXTRA_KEY, *EXTRA_FEATURES]
+
+    def one(name: str, rows: pl.DataFrame) -> tuple[np.ndarray, dict]:
         f = folder / Path(paths.per_recording(paths.EXTRA_INPUTS_FILE, name)).name
         s = stats_folder / Path(paths.per_recording(paths.EXTRA_INPUTS_STATS_FILE, name)).name
         rerun = f"rerun `dvc repro {paths.recording_stage('extra_inputs', name)}`"
         if not f.is_file() or not s.is_file():
             raise FileNotFoundError(f"{f if not f.is_file() else s}: missing; {rerun}")
         tab = pl.read_parquet(f)
-        want = [*EXTRA_KEY, *EXTRA_FEATURES]
         if tab.columns != want:
             raise ValueError(f"{f}: columns {tab.columns}, expected {want}; {rerun}")
-        own = points.slice(a, b - a).select(*EXTRA_KEY)
+        own = rows.select(*EXTRA_KEY)
         if tab.height != own.height or not tab.select(*EXTRA_KEY).equals(own):
             raise ValueError(
                 f"{f}: {tab.height} rows whose keys are not the {own.height} labelled returns "
                 f"of recording {name!r} (derived from other labels); {rerun}"
             )
-        parts.append(tab.select(EXTRA_FEATURES).to_numpy().astype(np.float32, copy=False))
         stats = json.loads(s.read_text())
-        for k in report:
-            report[k] += int(stats[k])
         if stats["returns"] != own.height:
             raise ValueError(f"{s}: {stats['returns']} returns, the file has {own.height}; {rerun}")
-    return np.concatenate(parts), report
+        return tab.select(EXTRA_FEATURES).to_numpy().astype(np.float32, copy=False), stats
+
+    return _by_recording(points, one)
