@@ -70,13 +70,15 @@ window:
   shard_samples: 2048
 train:
   # preset: tuned | paper (pipeline.core.params.TRAIN_PRESETS). It fills model, features,
-  # lr_schedule and max_epochs where they are null here; a value set here or with -S wins.
+  # lr_schedule, max_epochs and class_weights where they are null here; a value set here or
+  # with -S wins.
   #   tuned: the default since the issue 15 study (reports/sweep/default, 3 seeds): the
   #     half-width one-TNet, two inputs more than the paper's (the height above the ground
   #     station and `revisits`, the returns seen near each one in the 2 s before it), a
-  #     cosine learning-rate schedule over 5 epochs.
+  #     cosine learning-rate schedule over 5 epochs, the loss weighted per class by the
+  #     inverse square root of its share of the training returns.
   #   paper: the paper's configuration (one_tnet, the five paper inputs, constant rate,
-  #     4 epochs): dvc exp run -S train.preset=paper
+  #     4 epochs, unweighted loss): dvc exp run -S train.preset=paper
   preset: tuned
   model: null
   features: null
@@ -85,7 +87,7 @@ train:
   batch_size: 32
   max_epochs: null
   patience: 2
-  class_weights: none
+  class_weights: null
   seed: 0
   precision: auto
   threads: 2

@@ -58,6 +58,8 @@ ROWS: dict[str, tuple[dict[str, object], str]] = {
     ),
     "all_features": ({"train.features": "all"}, "+ all six extra inputs"),
     "loss_inverse_sqrt": ({"train.class_weights": "inverse_sqrt"}, "class-balanced loss"),
+    # params.yaml's default weights the loss (inverse_sqrt): this row is the paper's plain loss
+    "loss_none": ({"train.class_weights": "none"}, "unweighted loss (the paper's)"),
     "sampling_inverse_sqrt": ({"train.sampling": "inverse_sqrt"}, "class-balanced sampling"),
     "aug_rotate": ({"train.aug_rotate_deg": 15.0}, "rotation about z, +-15 deg"),
     "aug_jitter": ({"train.aug_jitter_m": 0.1}, "xyz jitter, sigma 0.1 m"),

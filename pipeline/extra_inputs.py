@@ -7,8 +7,8 @@ terrain estimate, revisits) from the recording's labelled points and its synchro
 so a new flight derives only its own; then once (`--report`: extra_inputs_report) for the
 folder's manifest and the counts (without a flag: every labelled recording, then the report).
 The window stage scales them on the training returns and packs them beside the paper's inputs.
-Returns without a host pose get 0 and are counted (`without_pose`), as are those without a
-terrain estimate.
+Returns without a host pose get `height` 0 and `ego_doppler` = `doppler` (no compensation
+possible) and are counted (`without_pose`), as are those without a terrain estimate.
 
 Outputs: processed/extra_inputs/<recording>.parquet (stamp_ns, point and one float32 column per
 extra input, in the recording's labelled-points row order),

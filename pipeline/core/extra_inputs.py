@@ -36,7 +36,7 @@ def extra_raw(points: pl.DataFrame, length_ms: float) -> tuple[np.ndarray, dict]
     cols, report = derived_features(points, length_ms)
     missing = [f for f in EXTRA_FEATURES if f not in cols]
     if missing:
-        raise ValueError(f"window: pose columns {list(POSE_COLUMNS)} missing for {missing}")
+        raise ValueError(f"extra inputs: pose columns {list(POSE_COLUMNS)} missing for {missing}")
     return np.column_stack([cols[f] for f in EXTRA_FEATURES]).astype(np.float32), report
 
 

@@ -34,7 +34,7 @@ The paper's input is x, y, z, power, doppler in the radar frame (`schema.FEATURE
 
 Returns without a host pose (sync's nulls, counted in reports/data/sync.json) get
 `height` 0 and `ego_doppler` = `doppler` (no compensation possible); they are counted
-(`without_pose`) in reports/data/window.json.
+(`without_pose`) in reports/data/extra_inputs.json.
 """
 
 from __future__ import annotations

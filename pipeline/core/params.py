@@ -180,12 +180,19 @@ class WindowParams(_Section):
 # configuration (and each key's default when params.yaml has no preset); `tuned` is the
 # default since the issue 15 study (reports/sweep/default).
 TRAIN_PRESETS: dict[str, dict[str, object]] = {
-    "paper": {"model": "one_tnet", "features": "paper", "lr_schedule": "constant", "max_epochs": 4},
+    "paper": {
+        "model": "one_tnet",
+        "features": "paper",
+        "lr_schedule": "constant",
+        "max_epochs": 4,
+        "class_weights": "none",
+    },
     "tuned": {
         "model": "one_tnet_half",
         "features": "paper+height+revisits",
         "lr_schedule": "cosine",
         "max_epochs": 5,
+        "class_weights": "inverse_sqrt",
     },
 }
 PRESET_KEYS = tuple(TRAIN_PRESETS["paper"])  # every preset sets the same keys (a test checks)
@@ -213,16 +220,18 @@ class TrainParams(_Section):
     batch_size: int = Field(default=32, ge=1)
     max_epochs: int = Field(default=_PAPER["max_epochs"], ge=1)  # paper: ~320 steps per epoch
     patience: int = Field(default=2, ge=1)
-    class_weights: Literal["none", "inverse_sqrt", "inverse"] = "none"
+    # loss weight per class from the training returns' class counts (training.class_weights)
+    class_weights: Literal["none", "inverse_sqrt", "inverse"] = _PAPER["class_weights"]
     seed: int = Field(default=0, ge=0)
     # auto: bf16 where the CPU has AMX/AVX512-BF16 (or CUDA), else fp32 (core.runtime)
     precision: Literal["auto", "bf16", "fp32"] = "auto"
     threads: int = Field(default=2, ge=1)
     # torch.compile the training step (runs of >= 500 steps); falls back to eager on failure
     compile: bool = True
-    # Issue 15 (each default = the behaviour before it; pipeline.core.features / augment):
-    # model inputs: a set name (features.FEATURE_SETS: paper, paper+height, paper+ego_doppler,
-    # paper+range, paper+time, all) or a list of names from features.ALL_FEATURES
+    # Issue 15 (each class default = the paper's behaviour; params.yaml's preset picks the
+    # tuned one; pipeline.core.features / augment):
+    # model inputs: a set name (features.FEATURE_SETS: paper, paper+height, paper+revisits,
+    # paper+height+revisits, all, ...) or a list of names from features.ALL_FEATURES
     features: str | list[str] = _PAPER["features"]
     # class-balanced sampling of samples: each epoch draws N samples with replacement,
     # P(sample) ~ mean class weight of its returns (none: every sample once, shuffled)
