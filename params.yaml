@@ -76,7 +76,7 @@ train:
   #     half-width one-TNet, two inputs more than the paper's (the height above the ground
   #     station and `revisits`, the returns seen near each one in the 2 s before it), a
   #     cosine learning-rate schedule over 5 epochs, the loss weighted per class by the
-  #     inverse square root of its share of the training returns.
+  #     inverse square root of its share of the training samples' points.
   #   paper: the paper's configuration (one_tnet, the five paper inputs, constant rate,
   #     4 epochs, unweighted loss): dvc exp run -S train.preset=paper
   preset: tuned
