@@ -156,17 +156,19 @@ def main() -> None:
         extra_inputs(
             dst, Path(args.points).resolve().parents[1] if args.points else None, work, length_ms
         )
-        # the window stage reads what the power field measures from the ingest report
-        ingest = (
-            Path(args.points).resolve().parents[2] / "reports/data/ingest.json"
-            if args.points
-            else None
-        )
-        (work / "reports/data").mkdir(parents=True)
+        # The window stage reads what the power field measures from the ingest report: the
+        # campaign's own where --points has one, else the one fact it needs of the synthetic
+        # points (their power is drawn in dB, like the Oculii's), written as ingest would.
+        from pipeline.core import paths
+        from pipeline.core.io import write_json
+
+        campaign_root = Path(args.points).resolve().parents[2] if args.points else None
+        ingest = campaign_root / paths.INGEST_REPORT if campaign_root else None
+        (work / paths.INGEST_REPORT).parent.mkdir(parents=True)
         if ingest is not None and ingest.is_file():
-            shutil.copy(ingest, work / "reports/data/ingest.json")
+            shutil.copy(ingest, work / paths.INGEST_REPORT)
         else:
-            (work / "reports/data/ingest.json").write_text('{"power_kind": "power_db"}\n')
+            write_json({"power_kind": "power_db"}, work / paths.INGEST_REPORT)
         shutil.copy(args.params, work / "params.yaml")
         os.chdir(work)
         from pipeline import oversample, split, window
