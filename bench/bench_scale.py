@@ -45,25 +45,63 @@ def env() -> dict:
     e = dict(os.environ)
     e["PATH"] = f"{BIN}{os.pathsep}{e.get('PATH', '')}"
     e["DVC_NO_ANALYTICS"] = "1"
+    e["PYTHONUNBUFFERED"] = "1"  # dvc's lines as they happen: stage_times reads their times
     for k, v in (("GIT_AUTHOR_NAME", "bench"), ("GIT_AUTHOR_EMAIL", "bench@example.com")):
         e.setdefault(k, v)
         e.setdefault(k.replace("AUTHOR", "COMMITTER"), v)
     return e
 
 
-def measured(cmd: list[str], cwd: Path) -> tuple[float, float, int, str]:
-    """(wall s, CPU s, peak RSS bytes, output) of cmd and the children it waited for."""
+def measured(
+    cmd: list[str], cwd: Path, stamps: list | None = None
+) -> tuple[float, float, int, str]:
+    """(wall s, CPU s, peak RSS bytes, output) of cmd and the children it waited for. With
+    ``stamps``, each output line is appended to it as (seconds since the start, line)."""
     t0 = time.monotonic()
-    with tempfile.TemporaryFile("w+") as out:
-        proc = subprocess.Popen(cmd, cwd=cwd, env=env(), stdout=out, stderr=subprocess.STDOUT)
-        _, status, ru = os.wait4(proc.pid, 0)
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        wall = time.monotonic() - t0
-        out.seek(0)
-        text = out.read()
+    proc = subprocess.Popen(
+        cmd, cwd=cwd, env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    lines = []
+    for line in proc.stdout:  # read as it comes: the time of each line is the point
+        lines.append(line)
+        if stamps is not None:
+            stamps.append((time.monotonic() - t0, line.rstrip("\n")))
+    proc.stdout.close()
+    _, status, ru = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.monotonic() - t0
+    text = "".join(lines)
     if proc.returncode != 0:
         raise SystemExit(f"`{' '.join(cmd)}` failed in {cwd}:\n{text[-3000:]}")
     return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss * 1024, text
+
+
+STAGE_LINE = re.compile(r"Running stage '([^']+)'")
+
+
+def stage_times(stamps: list, wall: float) -> dict[str, float]:
+    """Where a `dvc repro`'s wall time went, from its timed output: `dvc before the first
+    stage` (reading and checking every stage), each stage that ran (its command and dvc's
+    work on its outputs, to the next stage's line) and `dvc after the last stage`."""
+    starts = [(t, m.group(1)) for t, line in stamps if (m := STAGE_LINE.search(line))]
+    if not starts:
+        return {"dvc (nothing ran)": wall}
+    out = {"dvc before the first stage": starts[0][0]}
+    ends = [t for t, _ in starts[1:]]
+    # the last stage ends where dvc prints that the lock is updated for it, else at exit
+    last_t = starts[-1][0]
+    lock = [t for t, line in stamps if t > last_t and "Updating lock file" in line]
+    ends.append(lock[-1] if lock else wall)
+    for (t, name), end in zip(starts, ends):
+        out[name] = end - t
+    out["dvc after the last stage"] = wall - ends[-1]
+    return out
+
+
+def print_stage_times(title: str, times: dict[str, float]) -> None:
+    print(f"{title}:")
+    for name, t in times.items():
+        print(f"  {t:8.1f} s  {name}")
 
 
 def run(cmd: list[str], cwd: Path) -> str:
@@ -189,22 +227,26 @@ def bench_profile(profile: str, base: Path, absorb: bool, per_stage: bool = True
         run(dvc("commit", "-f", "raw/dvc.yaml:simulate"), root)
         refresh_recording_list(root)
         commit(root, f"bench: add {held_out}")
-        wall, cpu, rss, text = measured(dvc("repro", LAST_DATA_STAGE), root)
-        ran = re.findall(r"Running stage '([^']+)'", text)
-        alone = bench_alone(base / profile, campaign, held_out)
+        stamps: list = []
+        wall, cpu, rss, text = measured(dvc("repro", LAST_DATA_STAGE), root, stamps)
+        ran = STAGE_LINE.findall(text)
+        alone, alone_times = bench_alone(base / profile, campaign, held_out)
         result["absorb"] = {
             "recording": held_out,
             "wall": wall,
             "cpu": cpu,
             "rss": rss,
             "stages_run": ran,
+            "times": stage_times(stamps, wall),
             "alone_wall": alone,
+            "alone_times": alone_times,
         }
     return result
 
 
-def bench_alone(base: Path, campaign: Path, recording: str) -> float:
-    """Wall time of the data stages on a campaign of that one recording (no simulate)."""
+def bench_alone(base: Path, campaign: Path, recording: str) -> tuple[float, dict]:
+    """Wall time of the data stages on a campaign of that one recording (no simulate), and
+    where it went (stage_times)."""
     root = copy_repo(base / "alone")
     single = root / "raw" / "single"
     shutil.copytree(campaign, single, ignore=shutil.ignore_patterns("radar", "labels"))
@@ -217,7 +259,9 @@ def bench_alone(base: Path, campaign: Path, recording: str) -> float:
     run(["git", "init", "-q", "-b", "main"], root)
     refresh_recording_list(root)
     commit(root, "bench: one recording")
-    return measured(dvc("repro", LAST_DATA_STAGE), root)[0]
+    stamps: list = []
+    wall = measured(dvc("repro", LAST_DATA_STAGE), root, stamps)[0]
+    return wall, stage_times(stamps, wall)
 
 
 def main() -> None:
@@ -274,6 +318,8 @@ def main() -> None:
             f"recording alone: {ab['alone_wall']:.1f} s; ratio "
             f"{ab['wall'] / ab['alone_wall']:.2f}x (target <= 1.5x)"
         )
+        print_stage_times(f"where the absorb's {ab['wall']:.1f} s went", ab["times"])
+        print_stage_times(f"where the alone run's {ab['alone_wall']:.1f} s went", ab["alone_times"])
 
 
 if __name__ == "__main__":
