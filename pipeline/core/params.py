@@ -220,7 +220,8 @@ class TrainParams(_Section):
     batch_size: int = Field(default=32, ge=1)
     max_epochs: int = Field(default=_PAPER["max_epochs"], ge=1)  # paper: ~320 steps per epoch
     patience: int = Field(default=2, ge=1)
-    # loss weight per class from the training returns' class counts (training.class_weights)
+    # loss weight per class from the class counts of the training samples' points, as packed
+    # (repeats counted; training.class_weights)
     class_weights: Literal["none", "inverse_sqrt", "inverse"] = _PAPER["class_weights"]
     seed: int = Field(default=0, ge=0)
     # auto: bf16 where the CPU has AMX/AVX512-BF16 (or CUDA), else fp32 (core.runtime)
