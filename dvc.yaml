@@ -355,51 +355,10 @@ stages:
       - reports/characterisation:
           cache: false
 
-  split:
-    cmd: python -m pipeline.split
-    deps:
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/splitting.py
-      - pipeline/split.py
-      - reports/checks/inputs.json
-      - processed/labeled/points
-    params:
-      - split
-      - window.length_ms
-    outs:
-      - processed/split
-      - reports/data/split.json:
-          cache: false
-
-  oversample:
-    cmd: python -m pipeline.oversample
-    deps:
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/oversampling.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/oversample.py
-      - reports/checks/inputs.json
-      - processed/split
-    params:
-      - oversample
-    outs:
-      - processed/oversample
-      - reports/data/oversample.json:
-          cache: false
-
+  # The campaign-wide part of the dataset: each recording's `split` and `pack` ran in
+  # recordings/<rec>/dvc.yaml; this checks the split as a whole, oversamples, fits the scale
+  # and indexes every recording's shards (pipeline/window.py). It reads the per-recording
+  # files; it depends on their stats (which hash them), as the *_report stages do.
   window:
     cmd: python -m pipeline.window
     deps:
@@ -407,6 +366,7 @@ stages:
       - pipeline/core/extra_inputs.py
       - pipeline/core/features.py
       - pipeline/core/io.py
+      - pipeline/core/oversampling.py
       - pipeline/core/packing.py
       - pipeline/core/params.py
       - pipeline/core/paths.py
@@ -416,19 +376,27 @@ stages:
       - pipeline/core/samples.py
       - pipeline/core/schema.py
       - pipeline/core/shards.py
+      - pipeline/core/splitting.py
       - pipeline/core/windows.py
       - pipeline/window.py
       - reports/checks/inputs.json
       - reports/data/ingest.json
-      - processed/labeled/points
-      - processed/extra_inputs
+      - processed/labeled/points/_manifest.json
+      - processed/stats/split
+      - processed/stats/window
       - processed/stats/extra_inputs
-      - processed/split
-      - processed/oversample
+      - processed/extra_inputs/_manifest.json
     params:
+      - split
+      - oversample
       - window
     outs:
       - processed/windows
+      - processed/split/_manifest.json
+      - reports/data/split.json:
+          cache: false
+      - reports/data/oversample.json:
+          cache: false
       - reports/data/window.json:
           cache: false
 
@@ -460,6 +428,7 @@ stages:
       - pipeline/train.py
       - reports/checks/inputs.json
       - processed/windows
+      - processed/packed
     params:
       - train
     outs:
@@ -494,6 +463,7 @@ stages:
       - pipeline/core/shards.py
       - reports/checks/inputs.json
       - processed/windows
+      - processed/packed
     params:
       - baselines
     outs:
@@ -529,6 +499,7 @@ stages:
       - models/random_forest
       - models/xgboost
       - processed/windows
+      - processed/packed
       - processed/labeled/points
       - reports/labels/dataset.md
       - reports/labels/quality.md

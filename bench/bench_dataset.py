@@ -1,4 +1,4 @@
-"""Benchmark: split + oversample + window together (target < 10 s at paper scale).
+"""Benchmark: split + pack (every recording) + window together (target < 10 s at paper scale).
 
     .venv/bin/python bench/bench_dataset.py                     # synthetic, paper scale
     .venv/bin/python bench/bench_dataset.py --points processed/labeled/points
@@ -171,10 +171,11 @@ def main() -> None:
             write_json({"power_kind": "power_db"}, work / paths.INGEST_REPORT)
         shutil.copy(args.params, work / "params.yaml")
         os.chdir(work)
-        from pipeline import oversample, split, window
+        from pipeline import pack, split, window
 
         times, cpu = {}, {}
-        for name, mod in (("split", split), ("oversample", oversample), ("window", window)):
+        # split and pack without --recording: every recording in one process
+        for name, mod in (("split", split), ("pack", pack), ("window", window)):
             t, c = time.perf_counter(), time.process_time()
             mod.main()
             times[name] = time.perf_counter() - t

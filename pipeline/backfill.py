@@ -7,7 +7,7 @@ independent:
     python -m pipeline.backfill                    # local processes, one per core
     python -m pipeline.backfill -j 8               # 8 at once (each gets cores/8 threads)
     python -m pipeline.backfill --executor ray --ray-address auto   # a running Ray cluster
-    python -m pipeline.backfill split              # split and what it needs, nothing after
+    python -m pipeline.backfill window             # window and what it needs, nothing after
     dvc repro                                      # the campaign-wide rest
 
 Round after round it runs every stale stage in scope whose upstream is up to date (they are

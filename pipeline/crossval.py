@@ -3,9 +3,10 @@
 k folds over recording groups (each recording whole in one fold, or the groups of a
 `--groups` YAML file, `group: [recording, ...]`, e.g. one group per day or site); fold i
 trains on the other folds and scores every return of its own recordings. Each fold runs the
-unchanged stage modules (oversample, window, train, baselines, evaluate) as subprocesses with
+unchanged stage modules (pack, window, train, baselines, evaluate) as subprocesses with
 `--out-root processed/crossval/fold<i>` and the fold's params (params.yaml plus `--set`
-overrides); the fold's split table replaces the `split` stage (whole flights on each side, so
+overrides, `split.require_stratified: false`: whole flights cannot be stratified); the
+fold's per-recording split tables replace the `split` stages (whole flights on each side, so
 no guard is needed). Needs processed/labeled/points (`dvc repro merge_labels`).
 
     python -m pipeline.crossval --folds 4                       # the chosen configuration
@@ -43,12 +44,19 @@ from pipeline.core.crossval import (
     summary,
     summary_markdown,
 )
-from pipeline.core.io import output_dir, reset_dir, write_json, write_parquet, write_text
+from pipeline.core.io import (
+    file_entry,
+    output_dir,
+    reset_dir,
+    write_json,
+    write_parquet,
+    write_text,
+)
 from pipeline.core.params import parse_params
 from pipeline.core.points import read_labeled_points
-from pipeline.core.splitting import window_table
+from pipeline.core.splitting import SPLIT_COLUMNS, window_table
 
-FOLD_STAGES = ("oversample", "window", "train", "baselines", "evaluate")
+FOLD_STAGES = ("pack", "window", "train", "baselines", "evaluate")
 
 
 class CrossvalError(ValueError):
@@ -124,17 +132,17 @@ def run(ctx: StageContext) -> None:
         (root / paths.INGEST_REPORT).parent.mkdir(parents=True)
         shutil.copyfile(ingest_report, root / paths.INGEST_REPORT)  # power_kind, for window
         pfile = root / "params.yaml"
-        pfile.write_text(yaml.safe_dump(raw, sort_keys=False))
+        fold_raw = {**raw, "split": {**(raw.get("split") or {}), "require_stratified": False}}
+        pfile.write_text(yaml.safe_dump(fold_raw, sort_keys=False))
         table = fold_split(windows, folds, fold).with_columns(
             pl.lit(0, pl.Int64).alias("block"),
             pl.lit(params.window.length_ms, pl.Float64).alias("window_length_ms"),
         )
-        with output_dir(root / paths.SPLIT_DIR, "split") as tmp:
-            write_parquet(table, tmp / Path(paths.SPLIT_WINDOWS).name)
+        write_fold_split(root, table)
         rep = split_report(table, fold, folds)
-        write_json(rep, root / paths.SPLIT_REPORT)
         for stage in FOLD_STAGES:
             _run_stage(stage, root, pfile)
+        write_json(rep, root / paths.SPLIT_REPORT)  # the fold's, over the window stage's
         metrics = json.loads((root / paths.METRICS).read_text())
         rows += run_rows(fold, rep["val"]["recordings"], metrics)
         print(
@@ -152,6 +160,30 @@ def run(ctx: StageContext) -> None:
         write_text(summary_markdown(s, runs, a.folds, setup), out / "summary.md")
         write_json({"folds": folds, "groups": groups}, out / "folds.json")
     print(f"crossval: {a.folds} folds in {time.monotonic() - t_all:.0f} s -> {ctx.path(a.out)}")
+
+
+def write_fold_split(root: Path, table: pl.DataFrame) -> None:
+    """The fold's table as the per-recording `split` stages write theirs: one file per
+    recording (row_start counted within it) and its stats, each recording one block."""
+    for (rec,), part in table.group_by(["recording"], maintain_order=True):
+        local = part.with_columns(pl.col("row_start") - pl.col("row_start").min()).select(
+            SPLIT_COLUMNS
+        )
+        out = root / paths.per_recording(paths.SPLIT_FILE, rec)
+        write_parquet(local, out)
+        val = bool((local["split"] == "val").any())
+        summary = {
+            "block_s": None,
+            "blocks": 1,
+            "val_blocks": int(val),
+            "windows_per_block": local.height,
+            "stratified": False,
+            "tried_block_s": [],
+        }
+        write_json(
+            {"summary": summary, "file": file_entry(out)},
+            root / paths.per_recording(paths.SPLIT_STATS_FILE, rec),
+        )
 
 
 def _args(ap: argparse.ArgumentParser) -> None:

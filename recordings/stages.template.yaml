@@ -1,5 +1,5 @@
 # The per-recording stages (DESIGN.md "Per-recording stages"): ingest -> sync -> label_gps,
-# label_region -> merge_labels -> extra_inputs of one recording. `python -m pipeline.recordings --write` writes
+# label_region -> merge_labels -> extra_inputs, split -> pack of one recording. `python -m pipeline.recordings --write` writes
 # recordings/<recording>/dvc.yaml from this file for every recording of params.yaml's
 # `data.recordings` (${recording} is the recording's name; ${data.campaign} and the `params`
 # come from the root params.yaml). Each recording has its own dvc.yaml and dvc.lock: adding
@@ -175,3 +175,58 @@ stages:
     outs:
       - processed/extra_inputs/${recording}.parquet
       - processed/stats/extra_inputs/${recording}.json
+
+  split:
+    wdir: ../..
+    cmd: python -m pipeline.split --recording ${recording}
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/splitting.py
+      - pipeline/split.py
+      - reports/checks/inputs.json
+      - processed/labeled/points/${recording}.parquet
+    params:
+      - split
+      - window.length_ms
+    outs:
+      - processed/split/${recording}.parquet
+      - processed/stats/split/${recording}.json
+
+  pack:
+    wdir: ../..
+    cmd: python -m pipeline.pack --recording ${recording}
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/extra_inputs.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/shards.py
+      - pipeline/core/windows.py
+      - pipeline/pack.py
+      - reports/checks/inputs.json
+      - processed/labeled/points/${recording}.parquet
+      - processed/extra_inputs/${recording}.parquet
+      - processed/stats/extra_inputs/${recording}.json
+      - processed/split/${recording}.parquet
+    params:
+      - window.length_ms
+      - window.points
+      - window.seed
+      - window.shard_samples
+    outs:
+      - processed/packed/${recording}
+      - processed/stats/window/${recording}.json

@@ -171,7 +171,7 @@ def tiny_run(tmp_path_factory) -> TinyRun:
     return run
 
 
-WINDOW_STAGES = ("split", "oversample", "window")
+WINDOW_STAGES = ("split", "pack", "window")
 
 
 @pytest.fixture(scope="session")

@@ -136,6 +136,8 @@ def test_per_recording_stages_are_the_template_and_read_one_recording():
         "label_gps",
         "label_region",
         "merge_labels",
+        "pack",
+        "split",
         "sync",
     ]
     for name in PER_RECORDING:

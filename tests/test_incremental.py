@@ -23,7 +23,16 @@ from _e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, private_copy, run
 
 pytestmark = pytest.mark.slow
 
-PER_RECORDING = ("ingest", "sync", "label_gps", "label_region", "merge_labels", "extra_inputs")
+PER_RECORDING = (
+    "ingest",
+    "sync",
+    "label_gps",
+    "label_region",
+    "merge_labels",
+    "extra_inputs",
+    "split",
+    "pack",
+)
 # What a new recording may rerun besides its own stages: the checks, the campaign-wide steps
 # (cheap: logs, offsets, the reports that sum per-recording counts) and what follows them.
 CAMPAIGN_WIDE = {
@@ -37,8 +46,6 @@ CAMPAIGN_WIDE = {
     "label_region_report",
     "merge_labels_report",
     "extra_inputs_report",
-    "split",
-    "oversample",
     "window",
 }
 NEW = "tiny03_copy"
@@ -154,3 +161,5 @@ def test_removing_it_again_gives_back_the_reports_of_before(grown):
     assert not (root / f"processed/labeled/points/{NEW}.parquet").exists()
     assert not (root / f"processed/stats/ingest/{NEW}.json").exists()
     assert not (root / f"processed/extra_inputs/{NEW}.parquet").exists()
+    assert not (root / f"processed/packed/{NEW}").exists()
+    assert not (root / f"processed/split/{NEW}.parquet").exists()

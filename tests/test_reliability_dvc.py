@@ -51,7 +51,7 @@ def _edit(root: Path, edit) -> None:
     "edit, keeps, message",
     [
         (lambda p: p["train"].update(lerning_rate=0.01), ["models", "dvclive"], "lerning_rate"),
-        (lambda p: p["split"].update(val_fraction=1.5), ["processed/oversample"], "val_fraction"),
+        (lambda p: p["split"].update(val_fraction=1.5), ["processed/windows"], "val_fraction"),
         (lambda p: p.update(trian={"max_epochs": 1}), ["models", "dvclive"], "trian"),
         (
             lambda p: p["evaluate"].update(bev_recording="no_such_recording"),

@@ -240,10 +240,23 @@ def test_same_bytes_whatever_blas_kernel_the_cpu_gets(tmp_path):
     """OpenBLAS picks its kernel by CPU; the float64 ranges and powers then differ in their
     last bits, and the campaign's bytes must not (the committed dvc.lock holds its hash).
     Two OpenBLAS kernels on this machine stand in for two CPUs (a quarter of the paper
-    campaign: the tiny one happens to give the same last bits)."""
+    campaign: the tiny one happens to give the same last bits). The two are kernels this CPU
+    can run: OpenBLAS forced onto an AVX-512 kernel dies of SIGILL on a CPU without AVX-512."""
     import os
     import subprocess
     import sys
+
+    flags = set()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        line = next((x for x in cpuinfo.read_text().splitlines() if x.startswith("flags")), "")
+        flags = set(line.split(":", 1)[-1].split())
+    if "avx512f" in flags:
+        kernels = ("HASWELL", "SKYLAKEX")
+    elif {"avx2", "fma"} <= flags:
+        kernels = ("SANDYBRIDGE", "HASWELL")  # AVX without FMA against AVX2 with it
+    else:
+        pytest.skip("this CPU runs neither pair of OpenBLAS kernels (no AVX2)")
 
     code = (
         "import sys; from pathlib import Path; "
@@ -253,7 +266,7 @@ def test_same_bytes_whatever_blas_kernel_the_cpu_gets(tmp_path):
         "progress=False)"
     )
     outs = {}
-    for kernel in ("HASWELL", "SKYLAKEX"):
+    for kernel in kernels:
         env = {**os.environ, "OPENBLAS_CORETYPE": kernel}
         subprocess.run([sys.executable, "-c", code, str(tmp_path / kernel)], env=env, check=True)
         outs[kernel] = {
@@ -261,8 +274,9 @@ def test_same_bytes_whatever_blas_kernel_the_cpu_gets(tmp_path):
             for f in sorted((tmp_path / kernel).rglob("*"))
             if f.is_file()
         }
-    assert outs["HASWELL"].keys() == outs["SKYLAKEX"].keys()
-    differ = [k for k in outs["HASWELL"] if outs["HASWELL"][k] != outs["SKYLAKEX"][k]]
+    a, b = (outs[k] for k in kernels)
+    assert a.keys() == b.keys()
+    differ = [k for k in a if a[k] != b[k]]
     assert differ == []
 
 

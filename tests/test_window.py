@@ -385,3 +385,37 @@ def test_stage_extra_inputs_files_are_what_the_window_stage_derived_and_stale_on
     (gone / "_manifest.json").unlink()
     with pytest.raises(ValueError, match="extra_inputs_report"):
         read_extras(gone, stats, points)
+
+
+def test_the_stages_read_back_as_the_whole_campaign_packed_at_once(tiny_windows):
+    """split and pack per recording, then window: read through processed/windows' index
+    (scale, point offsets, training order applied as read) they are build_windows' samples of
+    the whole campaign in memory, array for array."""
+    from pipeline.core import paths
+    from pipeline.core.params import load_params
+    from pipeline.core.samples import load_window_meta
+    from pipeline.core.schema import FEATURES
+
+    root = tiny_windows
+    REPO = Path(__file__).resolve().parents[1]
+    params = load_params(REPO / "params.yaml")
+    pts = read_labeled_points(root / paths.LABELED_POINTS, ["label", *FEATURES])
+    wins, _ = split_windows(window_table(pts, 200.0), params.split, 200.0)
+    samples, _ = oversample(wins, params.oversample)
+    w = params.window
+    want, scaling, report = build_windows(
+        pts, wins, samples, w.length_ms, w.points, w.seed, w.scale_percentile
+    )
+    meta = load_window_meta(root / paths.WINDOWS_META)
+    assert list(meta.scale) == scaling["scale"]
+    assert (samples["copy"] > 0).any(), "the tiny campaign has copies to interleave"
+    for name in ("train", "val", "val_all"):
+        got = SplitShards(root / paths.WINDOWS_DIR / name)
+        for key, arr in want[name].items():
+            col = got.column(key)
+            assert col.dtype.kind == arr.dtype.kind, (name, key)
+            assert np.array_equal(col, arr), (name, key)
+    stage_report = json.loads((root / paths.WINDOW_REPORT).read_text())
+    assert {k: v for k, v in stage_report.items() if k not in ("shards", "extra_features")} == {
+        k: v for k, v in report.items()
+    }

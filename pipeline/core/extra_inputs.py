@@ -109,26 +109,35 @@ def read_extras(
     points, row for row, is refused: it was derived from other (stale) labels."""
     folder, stats_folder = Path(folder), Path(stats_folder)
     check_complete(folder, "extra_inputs_report")
-    want = [*EXTRA_KEY, *EXTRA_FEATURES]
 
     def one(name: str, rows: pl.DataFrame) -> tuple[np.ndarray, dict]:
         f = folder / Path(paths.per_recording(paths.EXTRA_INPUTS_FILE, name)).name
         s = stats_folder / Path(paths.per_recording(paths.EXTRA_INPUTS_STATS_FILE, name)).name
-        rerun = f"rerun `dvc repro {paths.recording_stage('extra_inputs', name)}`"
-        if not f.is_file() or not s.is_file():
-            raise FileNotFoundError(f"{f if not f.is_file() else s}: missing; {rerun}")
-        tab = pl.read_parquet(f)
-        if tab.columns != want:
-            raise ValueError(f"{f}: columns {tab.columns}, expected {want}; {rerun}")
-        own = rows.select(*EXTRA_KEY)
-        if tab.height != own.height or not tab.select(*EXTRA_KEY).equals(own):
-            raise ValueError(
-                f"{f}: {tab.height} rows whose keys are not the {own.height} labelled returns "
-                f"of recording {name!r} (derived from other labels); {rerun}"
-            )
-        stats = json.loads(s.read_text())
-        if stats["returns"] != own.height:
-            raise ValueError(f"{s}: {stats['returns']} returns, the file has {own.height}; {rerun}")
-        return tab.select(EXTRA_FEATURES).to_numpy().astype(np.float32, copy=False), stats
+        return read_recording_extras(f, s, rows, name)
 
     return _by_recording(points, one)
+
+
+def read_recording_extras(
+    f: str | Path, s: str | Path, rows: pl.DataFrame, name: str
+) -> tuple[np.ndarray, dict]:
+    """One recording's extra inputs (stage extra_inputs' file ``f`` and stats ``s``) for its
+    labelled rows ``rows`` (with EXTRA_KEY), refused unless the file's keys are those rows."""
+    f, s = Path(f), Path(s)
+    rerun = f"rerun `dvc repro {paths.recording_stage('extra_inputs', name)}`"
+    if not f.is_file() or not s.is_file():
+        raise FileNotFoundError(f"{f if not f.is_file() else s}: missing; {rerun}")
+    want = [*EXTRA_KEY, *EXTRA_FEATURES]
+    tab = pl.read_parquet(f)
+    if tab.columns != want:
+        raise ValueError(f"{f}: columns {tab.columns}, expected {want}; {rerun}")
+    own = rows.select(*EXTRA_KEY)
+    if tab.height != own.height or not tab.select(*EXTRA_KEY).equals(own):
+        raise ValueError(
+            f"{f}: {tab.height} rows whose keys are not the {own.height} labelled returns "
+            f"of recording {name!r} (derived from other labels); {rerun}"
+        )
+    stats = json.loads(s.read_text())
+    if stats["returns"] != own.height:
+        raise ValueError(f"{s}: {stats['returns']} returns, the file has {own.height}; {rerun}")
+    return tab.select(EXTRA_FEATURES).to_numpy().astype(np.float32, copy=False), stats

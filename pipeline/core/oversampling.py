@@ -1,4 +1,4 @@
-"""The core of stage `oversample`: replicate training windows that hold airplane returns.
+"""Oversampling (campaign-wide `window` stage): replicate training windows holding airplanes.
 
 Training split only (the split is made before anything is duplicated, so copies never reach
 validation). Airplane windows whose airplane share exceeds the target (copying the others
@@ -7,8 +7,8 @@ are at least `oversample.airplane_fraction` of the training returns (counted bef
 a copy adds all of its window's returns). The fewest copies that reach the target are used.
 Copies (copy >= 1) carry the augmentation parameters the `window` stage applies.
 
-Outputs: processed/oversample/train_windows.parquet (one row per training sample to pack),
-reports/data/oversample.json.
+The table (one row per training sample to pack) goes to processed/windows/train_samples.parquet,
+the report to reports/data/oversample.json.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def oversample(windows: pl.DataFrame, p) -> tuple[pl.DataFrame, dict]:
     """Pure core: split window table -> (training samples table, report)."""
     train = windows.filter(pl.col("split") == "train").sort(["recording", "window"])
     if train.height == 0:
-        raise ValueError(f"{paths.SPLIT_WINDOWS}: no training windows")
+        raise ValueError(f"{paths.SPLIT_DIR}: no training windows")
     n = train["n_returns"].to_numpy().astype(np.int64)
     a = train[CLASS_COL].to_numpy().astype(np.int64)
     total, air = int(n.sum()), int(a.sum())
@@ -36,7 +36,7 @@ def oversample(windows: pl.DataFrame, p) -> tuple[pl.DataFrame, dict]:
     if air / total < target:
         if not (a > 0).any():
             raise ValueError(
-                f"{paths.SPLIT_WINDOWS}: no training window holds airplane returns; "
+                f"{paths.SPLIT_DIR}: no training window holds airplane returns; "
                 f"cannot reach oversample.airplane_fraction={target}"
             )
         if candidates.size == 0:

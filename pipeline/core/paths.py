@@ -71,23 +71,31 @@ EXTRA_INPUTS_MANIFEST = "processed/extra_inputs/_manifest.json"
 EXTRA_INPUTS_STATS = "processed/stats/extra_inputs"
 EXTRA_INPUTS_STATS_FILE = "processed/stats/extra_inputs/{recording}.json"
 EXTRA_INPUTS_REPORT = "reports/data/extra_inputs.json"
-# dataset
-SPLIT_DIR = "processed/split"
-SPLIT_WINDOWS = "processed/split/windows.parquet"
+# dataset: split and window run per recording (recordings/<rec>/dvc.yaml), then the
+# campaign-wide `window` stage checks the split, oversamples, fits the scale and indexes
+SPLIT_DIR = "processed/split"  # per recording: its window table with block and split
+SPLIT_FILE = "processed/split/{recording}.parquet"
+SPLIT_MANIFEST = "processed/split/_manifest.json"
+SPLIT_STATS = "processed/stats/split"
+SPLIT_STATS_FILE = "processed/stats/split/{recording}.json"
 SPLIT_REPORT = "reports/data/split.json"
-OVERSAMPLE_DIR = "processed/oversample"
-TRAIN_WINDOWS = "processed/oversample/train_windows.parquet"
 OVERSAMPLE_REPORT = "reports/data/oversample.json"
+# per recording: its samples (train copy 0, val, val_all), raw inputs, its own row numbers
+PACKED = "processed/packed"
+PACKED_DIR = "processed/packed/{recording}"
+WINDOW_STATS = "processed/stats/window"
+WINDOW_STATS_FILE = "processed/stats/window/{recording}.json"
 WINDOWS_DIR = "processed/windows"
 WINDOWS_META = "processed/windows/meta.json"  # window parameters + feature scale
-# one folder of shards per split (pipeline.core.shards: index.json + <shard>.<array>.npy;
-# the paper's inputs in `features`, the extra ones, core.features, in `extra`)
+# one folder per split (pipeline.core.shards: index.json over the per-recording shards of
+# processed/packed, with the scale and point offsets they are read with; the paper's inputs
+# in `features`, the extra ones, core.features, in `extra`)
 WINDOWS_TRAIN = "processed/windows/train"
 WINDOWS_VAL = "processed/windows/val"
 WINDOWS_VAL_ALL = "processed/windows/val_all"
+WINDOWS_COPIES = "processed/windows/copies"  # the oversampled copies' shards (train reads them)
+TRAIN_WINDOWS = "processed/windows/train_samples.parquet"  # the oversampling table
 WINDOWS_EXTRA_META = "processed/windows/extra_meta.json"  # the extra inputs' names and scale
-
-
 WINDOW_REPORT = "reports/data/window.json"
 # models
 MODELS_DIR = "models"

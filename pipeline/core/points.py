@@ -36,6 +36,25 @@ def read_labeled_points(path: str | Path, columns: list[str]) -> pl.DataFrame:
     # polars' own reader: half the resident memory of a pyarrow table converted to polars
     # (measured on x10: 0.59 against 1.40 GB for the same 11.6 M rows), same rows and types
     df = pl.read_parquet(files, columns=cols, hive_partitioning=False)
+    return check_points(df, path, cols)
+
+
+def read_recording_points(path: str | Path, recording: str, columns: list[str]) -> pl.DataFrame:
+    """One recording's file of processed/labeled/points (its rows in point_index order),
+    checked like read_labeled_points and for holding that recording only."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: missing; rerun its merge_labels stage")
+    cols = list(dict.fromkeys(["recording", "stamp_ns", *columns]))
+    df = check_points(pl.read_parquet(path, columns=cols), path, cols)
+    others = df.filter(pl.col("recording") != recording).height
+    if others:
+        raise ValueError(f"{path}: {others} returns of another recording than {recording!r}")
+    return df
+
+
+def check_points(df: pl.DataFrame, path: str | Path, cols: list[str]) -> pl.DataFrame:
+    """Labelled points as read: sorted by (recording, stamp_ns), labels and features valid."""
     if df.height == 0:
         raise ValueError(f"{path}: no returns")
     rec = df["recording"]

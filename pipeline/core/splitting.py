@@ -249,42 +249,37 @@ def _split_recording(windows: pl.DataFrame, p, length_ms: float, seed: int):
     return out, summary
 
 
-def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
-    """Pure core: window table -> (window table with block and split, report).
+SPLIT_COLUMNS = (
+    "recording",
+    "window",
+    "start_ns",
+    "block",
+    "split",
+    "row_start",
+    "n_returns",
+    *COUNT_COLS,
+    "window_length_ms",
+)
 
-    Each recording is split on its own (seeded by `recording_seed`): blocks of `block_s`,
-    halved (whole windows, not below `min_block_s`) while that recording cannot be stratified,
-    so short recordings still split and long ones keep long blocks. The campaign is then
-    checked as a whole: every class's validation share within [class_val_min, class_val_max].
-    """
-    parts, per_recording = [], {}
-    for recording in sorted(windows["recording"].unique().to_list()):
-        part, summary = _split_recording(
-            windows.filter(pl.col("recording") == recording),
-            p,
-            length_ms,
-            recording_seed(p.seed, recording),
-        )
-        parts.append(part)
-        per_recording[recording] = summary
-    if not parts:
+
+def split_recording(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
+    """One recording's window table -> (its table with block and split, its summary): the
+    per-recording `split` stage. Seeded by `recording_seed`, so it depends on nothing but
+    the recording's own windows."""
+    names = windows["recording"].unique().to_list()
+    if len(names) != 1:
+        raise ValueError(f"split: one recording's windows expected, got {sorted(names)[:5]}")
+    part, summary = _split_recording(windows, p, length_ms, recording_seed(p.seed, names[0]))
+    return part.select(*SPLIT_COLUMNS).sort(["recording", "window"]), summary
+
+
+def campaign_split(tables: pl.DataFrame, per_recording: dict, p) -> dict:
+    """The campaign's split (every recording's table, concatenated) checked as a whole:
+    every class's validation share within [class_val_min, class_val_max] (refused unless
+    `split.require_stratified` is false). Returns reports/data/split.json."""
+    if tables.height == 0:
         raise ValueError("split: no windows to split")
-    out = (
-        pl.concat(parts)
-        .select(
-            "recording",
-            "window",
-            "start_ns",
-            "block",
-            "split",
-            "row_start",
-            "n_returns",
-            *COUNT_COLS,
-            "window_length_ms",
-        )
-        .sort(["recording", "window"])
-    )
-    report = _report(out, per_recording, p)
+    report = _report(tables, per_recording, p)
     if not report["search"]["stratified"] and p.require_stratified:
         raise ValueError(
             "split: the per-recording block assignments do not put every class's validation "
@@ -292,7 +287,22 @@ def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFr
             f"splits (got {report['val_share_per_class']}); lower split.min_block_s or set "
             "split.require_stratified: false"
         )
-    return out, report
+    return report
+
+
+def split_windows(windows: pl.DataFrame, p, length_ms: float) -> tuple[pl.DataFrame, dict]:
+    """Pure core: a whole campaign's window table -> (window table with block and split,
+    report): split_recording for each recording, then campaign_split."""
+    parts, per_recording = [], {}
+    for recording in sorted(windows["recording"].unique().to_list()):
+        part, per_recording[recording] = split_recording(
+            windows.filter(pl.col("recording") == recording), p, length_ms
+        )
+        parts.append(part)
+    if not parts:
+        raise ValueError("split: no windows to split")
+    out = pl.concat(parts).sort(["recording", "window"])
+    return out, campaign_split(out, per_recording, p)
 
 
 def _report(out: pl.DataFrame, per_recording: dict, p) -> dict:

@@ -172,3 +172,58 @@ stages:
     outs:
       - processed/extra_inputs/${recording}.parquet
       - processed/stats/extra_inputs/${recording}.json
+
+  split:
+    wdir: ../..
+    cmd: python -m pipeline.split --recording ${recording}
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/splitting.py
+      - pipeline/split.py
+      - reports/checks/inputs.json
+      - processed/labeled/points/${recording}.parquet
+    params:
+      - split
+      - window.length_ms
+    outs:
+      - processed/split/${recording}.parquet
+      - processed/stats/split/${recording}.json
+
+  pack:
+    wdir: ../..
+    cmd: python -m pipeline.pack --recording ${recording}
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/extra_inputs.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/shards.py
+      - pipeline/core/windows.py
+      - pipeline/pack.py
+      - reports/checks/inputs.json
+      - processed/labeled/points/${recording}.parquet
+      - processed/extra_inputs/${recording}.parquet
+      - processed/stats/extra_inputs/${recording}.json
+      - processed/split/${recording}.parquet
+    params:
+      - window.length_ms
+      - window.points
+      - window.seed
+      - window.shard_samples
+    outs:
+      - processed/packed/${recording}
+      - processed/stats/window/${recording}.json
