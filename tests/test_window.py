@@ -419,3 +419,61 @@ def test_the_stages_read_back_as_the_whole_campaign_packed_at_once(tiny_windows)
     assert {k: v for k, v in stage_report.items() if k not in ("shards", "extra_features")} == {
         k: v for k, v in report.items()
     }
+
+
+def test_a_composed_split_reads_scaled_offset_and_in_order(tmp_path, dataset):
+    """compose_split over two recordings' raw shards: read back, the inputs are divided by
+    the scale, point_index gains each recording's offset and the samples come in `order`,
+    through column, rows, take and the pieces of iter_shards alike."""
+    from pipeline.core.shards import compose_split
+
+    arrays = dataset[3]["val_all"]
+    recs = np.unique(arrays["recording"])[:2]
+    parts, raw = [], []
+    for r in recs:
+        sel = arrays["recording"] == r
+        part = {k: v[sel] for k, v in arrays.items()}
+        write_split(tmp_path / "packed" / str(r), part, 3)
+        parts.append(tmp_path / "packed" / str(r))
+        raw.append(part)
+    whole = {k: np.concatenate([p[k] for p in raw]) for k in raw[0]}
+    n = whole["labels"].shape[0]
+    scale = np.asarray([2.0, 4.0, 0.5, 8.0, 16.0], np.float32)
+    offsets = {str(recs[0]): 0, str(recs[1]): 1000}
+    order = np.random.default_rng(1).permutation(n)
+    compose_split(tmp_path / "split", parts, offsets, {"features": scale.tolist()}, order)
+    s = SplitShards(tmp_path / "split")
+    want_pi = whole["point_index"] + np.where(whole["recording"] == recs[1], 1000, 0)[:, None]
+    assert np.array_equal(s.column("point_index"), want_pi[order])
+    assert np.array_equal(s.column("labels"), whole["labels"][order])
+    feats = whole["features"][order] / scale
+    x = ShardedInputs(s)
+    assert np.array_equal(s.column("features"), feats)
+    idx = np.asarray([5, 0, n - 1, 3])
+    assert np.array_equal(s.rows("point_index", idx), want_pi[order][idx])
+    assert np.array_equal(x.take(idx), feats[idx])
+    assert np.array_equal(np.asarray(x), feats)  # iter_shards: pieces in the split's order
+    assert [lo for lo, _, _ in x.iter_shards()] == [lo for lo, _ in s.pieces()]
+    with pytest.raises(ValueError, match="not a permutation"):
+        compose_split(tmp_path / "bad", parts, offsets, {}, order[:-1])
+    with pytest.raises(ValueError, match="unknown recording"):
+        compose_split(tmp_path / "bad", parts, {str(recs[0]): 0}, {})
+
+
+def test_window_refuses_a_recording_packed_from_another_split(tiny_windows, tmp_path, capsys):
+    import shutil
+
+    from pipeline import window
+    from pipeline.core import paths
+
+    root = tmp_path / "out"
+    shutil.copytree(tiny_windows, root)
+    stats = sorted((root / paths.WINDOW_STATS).glob("*.json"))[0]
+    d = json.loads(stats.read_text())
+    d["split_sha256"] = "0" * 64
+    stats.write_text(json.dumps(d))
+    REPO = Path(__file__).resolve().parents[1]
+    with pytest.raises(SystemExit) as exc:
+        window.main(["--out-root", str(root), "--params", str(REPO / "params.yaml")])
+    assert exc.value.code == 2
+    assert "packed from another split" in capsys.readouterr().err
