@@ -106,7 +106,10 @@ def run(ctx: StageContext) -> None:
     for r in recordings:
         d = ctx.path(paths.per_recording(paths.PACKED_DIR, r))
         if check_complete(d, "pack")["content_sha256"] != packed[r]["packed_sha256"]:
-            raise ValueError(f"{d}: not the samples its stats describe; rerun its window stage")
+            raise ValueError(
+                f"{d}: not the samples its stats describe; rerun "
+                f"`dvc repro {paths.recording_stage('pack', r)}`"
+            )
         if packed[r]["split_sha256"] != split_stats[r]["file"]["sha256"]:
             raise ValueError(
                 f"{d}: packed from another split of {r}; rerun "
