@@ -81,6 +81,20 @@ stages:
       - reports/checks/inputs.json:
           cache: false
 
+  # What code each per-recording stage runs: processed/code/<stage>.json, the sha256 of every
+  # module in the import closure of its command (pipeline/core/code_digest.py). The
+  # per-recording stages depend on that one file, not on each module: a short dvc.lock per
+  # recording, which DVC parses for every recording before it runs anything. Any code edit
+  # reruns this (about a second); only the stages whose digest changed rerun after it.
+  code_digests:
+    cmd: python -m pipeline.code_digests
+    deps:
+      - pipeline
+      - recordings/stages.template.yaml
+      - reports/checks/inputs.json
+    outs:
+      - processed/code
+
   # ingest -> merge_labels run per recording, in recordings/<recording>/dvc.yaml (written from
   # recordings/stages.template.yaml for each recording of params.yaml data.recordings, which
   # check_inputs compares with the campaign's radar/ folder): adding, changing or removing one

@@ -33,7 +33,7 @@ def run(ctx: StageContext) -> None:
     else:
         listed = list(ctx.params.data.recordings)
         check_against_campaign(ctx.campaign, ctx.params.evaluate.bev_recording, listed)
-        check_recording_stages(ctx.root, listed)
+        check_recording_stages(ctx.root, listed, str(ctx.params.data.campaign))
         out = ctx.path(INPUTS_OK)
         write_json(
             {"check": "params.yaml + campaign", "ok": True, "schema_version": SCHEMA_VERSION},

@@ -48,10 +48,10 @@ def run(ctx: StageContext) -> None:
             print(f"recordings: wrote data.recordings ({len(found)}) to {ctx.args.params}")
         else:
             print(f"recordings: {ctx.args.params} already up to date")
-        changed = write_recording_stages(ctx.root, found)
+        changed = write_recording_stages(ctx.root, found, str(ctx.params.data.campaign))
         _print_stages(changed, {"missing": "wrote", "stale": "rewrote", "extra": "removed"})
         return
-    stages = recording_stages_diff(ctx.root, listed)
+    stages = recording_stages_diff(ctx.root, listed, str(ctx.params.data.campaign))
     _print_stages(stages, {"missing": "no", "stale": "out of date", "extra": "not listed:"})
     if found != listed or any(stages.values()):
         print("recordings: run with --write to update them", file=sys.stderr)

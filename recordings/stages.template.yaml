@@ -1,34 +1,19 @@
 # The per-recording stages (DESIGN.md "Per-recording stages"): ingest -> sync -> label_gps,
-# label_region -> merge_labels -> extra_inputs, split -> pack of one recording. `python -m pipeline.recordings --write` writes
-# recordings/<recording>/dvc.yaml from this file for every recording of params.yaml's
-# `data.recordings` (${recording} is the recording's name; ${data.campaign} and the `params`
-# come from the root params.yaml). Each recording has its own dvc.yaml and dvc.lock: adding
-# one adds its six stages and leaves every other file alone, and DVC rewrites only that small
-# lock after each stage (one dvc.lock for a whole campaign is rewritten after every stage).
-# Edit this file, then rerun that command (check_inputs refuses generated files out of step).
+# label_region -> merge_labels -> extra_inputs, split -> pack of one recording. `python -m
+# pipeline.recordings --write` writes recordings/<recording>/dvc.yaml from this file for every
+# recording of params.yaml's `data.recordings`: ${recording} becomes the recording's name and
+# ${data.campaign} params.yaml's campaign folder, written out (DVC would otherwise parse
+# params.yaml once per recording to fill it in; check_inputs refuses files written for another
+# campaign). Each recording has its own dvc.yaml and dvc.lock: adding one adds its stages and
+# leaves every other file alone, and DVC rewrites only that small lock after each stage. The
+# code a stage runs is its processed/code/<stage>.json (stage code_digests: the sha256 of each
+# module it imports), which keeps those locks short. Edit this file, then rerun that command.
 stages:
   ingest:
     wdir: ../..
     cmd: python -m pipeline.ingest --recording ${recording}
     deps:
-      - pipeline/core/boxes.py
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/doctor.py
-      - pipeline/core/features.py
-      - pipeline/core/flightlog.py
-      - pipeline/core/geo.py
-      - pipeline/core/ingestion.py
-      - pipeline/core/io.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/ingest.py
+      - processed/code/ingest.json
       - reports/checks/inputs.json
       - ${data.campaign}/campaign.yaml
       - ${data.campaign}/radar/${recording}.mcap
@@ -43,20 +28,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.sync --recording ${recording}
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/gate.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/synchronise.py
-      - pipeline/sync.py
+      - processed/code/sync.json
       - reports/checks/inputs.json
       - processed/ingest/points/${recording}.parquet
       - processed/sync/poses/${recording}.parquet
@@ -74,18 +46,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.label_gps --recording ${recording}
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/gate.py
-      - pipeline/core/gps_labels.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/label_gps.py
+      - processed/code/label_gps.json
       - reports/checks/inputs.json
       - processed/sync/points/${recording}.parquet
       - ${data.campaign}/campaign.yaml
@@ -100,19 +61,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.label_region --recording ${recording}
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/regions.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/label_region.py
+      - processed/code/label_region.json
       - reports/checks/inputs.json
       - processed/sync/points/${recording}.parquet
       - processed/ingest/inputs/${recording}.json
@@ -127,18 +76,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.merge_labels --recording ${recording}
     deps:
-      - pipeline/core/boxes.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/label_report.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/merge.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/merge_labels.py
+      - processed/code/merge_labels.json
       - reports/checks/inputs.json
       - processed/ingest/points/${recording}.parquet
       - processed/sync/points/${recording}.parquet
@@ -157,16 +95,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.extra_inputs --recording ${recording}
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/extra_inputs.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/extra_inputs.py
+      - processed/code/extra_inputs.json
       - reports/checks/inputs.json
       - processed/labeled/points/${recording}.parquet
       - processed/sync/points/${recording}.parquet
@@ -180,17 +109,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.split --recording ${recording}
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/splitting.py
-      - pipeline/split.py
+      - processed/code/split.json
       - reports/checks/inputs.json
       - processed/labeled/points/${recording}.parquet
     params:
@@ -204,19 +123,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.pack --recording ${recording}
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/extra_inputs.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/shards.py
-      - pipeline/core/windows.py
-      - pipeline/pack.py
+      - processed/code/pack.json
       - reports/checks/inputs.json
       - processed/labeled/points/${recording}.parquet
       - processed/extra_inputs/${recording}.parquet

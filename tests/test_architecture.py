@@ -158,8 +158,8 @@ def test_per_recording_stages_are_the_template_and_read_one_recording():
 def test_the_committed_per_recording_files_are_the_template_for_the_listed_recordings():
     from pipeline.core.recordings import recording_stages_diff
 
-    listed = yaml.safe_load((REPO / "params.yaml").read_text())["data"]["recordings"]
-    diff = recording_stages_diff(REPO, listed)
+    data = yaml.safe_load((REPO / "params.yaml").read_text())["data"]
+    diff = recording_stages_diff(REPO, data["recordings"], data["campaign"])
     assert not any(diff.values()), f"run `python -m pipeline.recordings --write`: {diff}"
 
 
@@ -184,6 +184,20 @@ def _expand(deps: list[str]) -> set[str]:
 def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
     st = DVC_STAGES[stage]
     want = code_files(closure(_stage_module(st)))
+    if st["per_recording"]:
+        # its code is its digest (stage code_digests), which must name exactly the closure
+        from pipeline.core.code_digest import stage_digest
+
+        assert paths.code_digest(stage) in st["deps"], f"{stage}: no code digest dependency"
+        assert not [d for d in st["deps"] if d.startswith("pipeline")], (
+            f"{stage}: lists modules besides its digest"
+        )
+        assert set(stage_digest([_stage_module(st)], REPO)["files"]) == want
+        assert "code_digests" in DVC_STAGES and "pipeline" in DVC_STAGES["code_digests"]["deps"]
+        return
+    if stage == "code_digests":  # it reads every module as data: all of pipeline/
+        assert "pipeline" in st["deps"] and paths.RECORDING_STAGES_TEMPLATE in st["deps"]
+        return
     listed = _expand([d for d in st.get("deps", []) if d.startswith("pipeline/")])
     missing, extra = sorted(want - listed), sorted(listed - want)
     assert not missing and not extra, (
@@ -201,6 +215,7 @@ PATH_VALUES |= {paths.generalise_campaign("{recording}")} | {
     f"{paths.generalise_campaign('{recording}')}/campaign.yaml"
 }
 PATH_VALUES |= {f"{paths.generalise_root('{recording}')}/{v}" for v in PATH_VALUES}
+PATH_VALUES |= {paths.code_digest(s) for s in PER_RECORDING}
 
 
 @pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate"}))
@@ -211,7 +226,9 @@ def test_dvc_paths_are_the_ones_core_paths_names(stage):
         for o in st.get(key, []):
             outs.append(next(iter(o)) if isinstance(o, dict) else o)
     data_deps = [
-        d for d in st.get("deps", []) if not d.startswith(("pipeline/", "${data.campaign}"))
+        d
+        for d in st.get("deps", [])
+        if d != "pipeline" and not d.startswith(("pipeline/", "${data.campaign}"))
     ]
     # a per-recording path is a *_FILE template of paths.py, `${recording}` as `{recording}`
     # (a generalise_* stage's `${item}` too: its seed's root)

@@ -333,7 +333,7 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
     params["data"]["campaign"] = "camp"
     params["data"]["recordings"] = ["rec"]  # what `python -m pipeline.recordings --write` sets
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    write_recording_stages(repo, ["rec"])  # and recordings/rec/dvc.yaml (the paper's go)
+    write_recording_stages(repo, ["rec"], "camp")  # and recordings/rec/dvc.yaml (the paper's go)
     env = _env()
     env["PYTHONPATH"] = str(repo)
     for cmd in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):

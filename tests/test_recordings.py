@@ -144,30 +144,41 @@ def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_
         proc.stdout
     )
     with pytest.raises(ParamsError, match=r"stale: \['rec_a'\].*pipeline.recordings --write"):
-        check_recording_stages(root, ["rec_a"])
+        check_recording_stages(root, ["rec_a"], str(c))
     go("--write")
     assert "--recording=${recording}" in (root / "recordings/rec_a/dvc.yaml").read_text()
-    check_recording_stages(root, ["rec_a"])
+    check_recording_stages(root, ["rec_a"], str(c))
+    # Another campaign: the files hold the campaign folder, written out, so they are stale.
+    with pytest.raises(ParamsError, match=r"`data.campaign`.*stale: \[.rec_a.\]"):
+        check_recording_stages(root, ["rec_a"], "raw/other")
 
 
-def test_each_recordings_dvc_yaml_is_the_template_with_its_name(tmp_path):
+def test_each_recordings_dvc_yaml_is_the_template_with_its_name_and_campaign(tmp_path):
     template = (ROOT / paths.RECORDING_STAGES_TEMPLATE).read_text()
+    want = yaml.safe_load(template.replace("${data.campaign}", "raw/camp"))["stages"]
     for name in ("rec01_m300_zigzag", "0001", "true"):
-        text = recording_dvcyaml_text(template, name)
+        text = recording_dvcyaml_text(template, name, "raw/camp/")
         doc = yaml.safe_load(text)
-        assert doc["vars"] == ["../../params.yaml", {"recording": name}]  # a string, always
-        assert doc["stages"] == yaml.safe_load(template)["stages"]
+        assert doc["vars"] == [{"recording": name}]  # a string, always; no params.yaml to parse
+        assert doc["stages"] == want
+        assert "${data." not in text
         assert text.startswith("# Written by `python -m pipeline.recordings --write`")
+    with pytest.raises(ParamsError, match="plain path"):
+        recording_dvcyaml_text(template, "rec", "raw/my campaign: 2")
+    with pytest.raises(ParamsError, match=r"not \['window.points'\]"):
+        recording_dvcyaml_text(template + "      - ${window.points}\n", "rec", "raw/camp")
 
 
 def test_check_inputs_refuses_per_recording_files_out_of_step(tmp_path):
     root = _repo_with_template(tmp_path)
     with pytest.raises(ParamsError, match=r"missing: \['rec_a'\]"):
-        check_recording_stages(root, ["rec_a"])
-    write_recording_stages(root, ["rec_a", "rec_b"])
+        check_recording_stages(root, ["rec_a"], "raw/camp")
+    write_recording_stages(root, ["rec_a", "rec_b"], "raw/camp")
     with pytest.raises(ParamsError, match=r"extra: \['rec_b'\]"):
-        check_recording_stages(root, ["rec_a"])
-    check_recording_stages(tmp_path / "elsewhere", ["rec_a"])  # no template: not the DAG's root
+        check_recording_stages(root, ["rec_a"], "raw/camp")
+    check_recording_stages(
+        tmp_path / "elsewhere", ["rec_a"], "raw/camp"
+    )  # no template: not the DAG's root
 
 
 def _frame(n: int, seed: int, recs=("r1", "r2", "r3")) -> pl.DataFrame:

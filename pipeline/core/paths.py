@@ -15,6 +15,10 @@ CHECK_INPUTS = "reports/checks/inputs.json"
 RECORDINGS_DIR = "recordings"
 RECORDING_STAGES_TEMPLATE = "recordings/stages.template.yaml"
 RECORDING_DVCYAML = "recordings/{recording}/dvc.yaml"
+# stage code_digests: per stage of the template, the sha256 of each module its command runs
+# (core/code_digest.py); the per-recording stages depend on their file, not on each module
+CODE_DIGESTS = "processed/code"
+CODE_DIGEST_FILE = "processed/code/{stage}.json"
 # Per-recording outputs (each recording's stages write one file each; `{recording}` is the
 # template's `${recording}`): the folders above them hold one file per recording plus the
 # _manifest.json that the campaign-wide *_report stage writes once every recording is in.
@@ -154,6 +158,11 @@ def generalise_root(seed: int | str) -> str:
 def recording_stage(stage: str, recording: str) -> str:
     """The DVC address of one recording's stage, as `dvc repro` and `dvc status` name it."""
     return f"{RECORDING_DVCYAML.format(recording=recording)}:{stage}"
+
+
+def code_digest(stage: str) -> str:
+    """processed/code/<stage>.json: the code digest a per-recording stage depends on."""
+    return CODE_DIGEST_FILE.format(stage=stage)
 
 
 def per_recording(template: str, recording: str) -> str:

@@ -135,20 +135,36 @@ GENERATED_HEADER = (
 )
 
 
-def recording_dvcyaml_text(template_text: str, name: str) -> str:
-    """recordings/<name>/dvc.yaml: the template's stages with `recording` set to ``name``.
+_PLAIN_PATH = re.compile(r"^[A-Za-z0-9._/-]+$")
+
+
+def recording_dvcyaml_text(template_text: str, name: str, campaign: str) -> str:
+    """recordings/<name>/dvc.yaml: the template's stages with `recording` set to ``name`` and
+    ${data.campaign} written out as ``campaign`` (params.yaml's `data.campaign`).
 
     The template's own comment header is dropped; the stages run in the repository root
-    (their `wdir: ../..`) and read the root params.yaml for ${data.campaign}."""
+    (their `wdir: ../..`). The campaign is written out rather than read through `vars:
+    ../../params.yaml`: DVC would parse params.yaml once per recording while it builds the
+    DAG, and check_inputs refuses files written for another campaign anyway."""
     start = template_text.find("\nstages:\n")
     if start < 0:
         raise ParamsError(f"{paths.RECORDING_STAGES_TEMPLATE}: no top-level `stages:` block")
+    campaign = str(campaign).rstrip("/")
+    if not _PLAIN_PATH.match(campaign):
+        raise ParamsError(
+            f"params.yaml: `data.campaign` {campaign!r} must be a plain path (letters, digits, "
+            "'.', '_', '-', '/'): it is written into each recordings/<rec>/dvc.yaml"
+        )
+    body = template_text[start + 1 :].replace("${data.campaign}", campaign)
+    other = sorted(set(re.findall(r"\$\{([^}]*)\}", body)) - {"recording"})
+    if other:
+        raise ParamsError(
+            f"{paths.RECORDING_STAGES_TEMPLATE}: only ${{recording}} and ${{data.campaign}} are "
+            f"filled in, not {other}"
+        )
     header = GENERATED_HEADER.format(template=paths.RECORDING_STAGES_TEMPLATE)
     # json quoting: a name such as 0001 or true must stay a string for DVC's templating
-    return (
-        f"{header}vars:\n  - ../../params.yaml\n  - recording: {json.dumps(name)}\n"
-        + template_text[start + 1 :]
-    )
+    return f"{header}vars:\n  - recording: {json.dumps(name)}\n" + body
 
 
 def _template(root: Path) -> str:
@@ -166,9 +182,11 @@ def _stage_dirs(root: Path) -> dict[str, Path]:
     return {d.name: d for d in sorted(base.iterdir()) if (d / "dvc.yaml").is_file()}
 
 
-def recording_stages_diff(root: str | Path, names: list[str]) -> dict[str, list[str]]:
-    """What recordings/ under ``root`` lacks for ``names``: missing, stale (not what the
-    template gives) and extra (a recording no longer listed) dvc.yaml files."""
+def recording_stages_diff(
+    root: str | Path, names: list[str], campaign: str
+) -> dict[str, list[str]]:
+    """What recordings/ under ``root`` lacks for ``names`` of ``campaign``: missing, stale (not
+    what the template gives) and extra (a recording no longer listed) dvc.yaml files."""
     root = Path(root)
     template = _template(root)
     have = _stage_dirs(root)
@@ -176,25 +194,29 @@ def recording_stages_diff(root: str | Path, names: list[str]) -> dict[str, list[
     stale = [
         n
         for n in names
-        if n in have and (have[n] / "dvc.yaml").read_text() != recording_dvcyaml_text(template, n)
+        if n in have
+        and (have[n] / "dvc.yaml").read_text() != recording_dvcyaml_text(template, n, campaign)
     ]
     extra = sorted(set(have) - set(names))
     return {"missing": missing, "stale": stale, "extra": extra}
 
 
-def write_recording_stages(root: str | Path, names: list[str]) -> dict[str, list[str]]:
-    """Bring recordings/ under ``root`` in step with ``names``: write each missing or stale
-    dvc.yaml, and remove the dvc.yaml and dvc.lock of a recording no longer listed (its
-    folder too when nothing else is left in it). Returns what changed, as recording_stages_diff.
+def write_recording_stages(
+    root: str | Path, names: list[str], campaign: str
+) -> dict[str, list[str]]:
+    """Bring recordings/ under ``root`` in step with ``names`` of ``campaign``: write each
+    missing or stale dvc.yaml, and remove the dvc.yaml and dvc.lock of a recording no longer
+    listed (its folder too when nothing else is left in it). Returns what changed, as
+    recording_stages_diff.
     """
     root = Path(root)
     check_names(list(names), "params.yaml: `data.recordings`")
     template = _template(root)
-    diff = recording_stages_diff(root, names)
+    diff = recording_stages_diff(root, names, campaign)
     for n in diff["missing"] + diff["stale"]:
         out = root / paths.RECORDING_DVCYAML.format(recording=n)
         out.parent.mkdir(parents=True, exist_ok=True)
-        write_text(recording_dvcyaml_text(template, n), out)
+        write_text(recording_dvcyaml_text(template, n, campaign), out)
     for n in diff["extra"]:
         d = root / paths.RECORDINGS_DIR / n
         for f in ("dvc.yaml", "dvc.lock"):
@@ -204,18 +226,18 @@ def write_recording_stages(root: str | Path, names: list[str]) -> dict[str, list
     return diff
 
 
-def check_recording_stages(root: str | Path, names: list[str]) -> None:
-    """Refuse recordings/ out of step with ``names`` (checked where the DAG is: a root that
-    holds the template; a stage run with another --out-root has none)."""
+def check_recording_stages(root: str | Path, names: list[str], campaign: str) -> None:
+    """Refuse recordings/ out of step with ``names`` of ``campaign`` (checked where the DAG is:
+    a root that holds the template; a stage run with another --out-root has none)."""
     root = Path(root)
     if not (root / paths.RECORDING_STAGES_TEMPLATE).is_file():
         return
-    diff = recording_stages_diff(root, names)
+    diff = recording_stages_diff(root, names, campaign)
     parts = [f"{k}: {v}" for k, v in diff.items() if v]
     if parts:
         raise ParamsError(
             f"{root / paths.RECORDINGS_DIR}: the per-recording dvc.yaml files are out of step "
-            f"with `data.recordings` and {paths.RECORDING_STAGES_TEMPLATE} ("
+            f"with `data.recordings`, `data.campaign` and {paths.RECORDING_STAGES_TEMPLATE} ("
             + "; ".join(parts)
             + f"). Run `{FIX_COMMAND}`"
         )

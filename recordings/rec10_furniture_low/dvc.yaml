@@ -1,34 +1,16 @@
 # Written by `python -m pipeline.recordings --write` from recordings/stages.template.yaml:
 # edit that file and rerun the command, not this one.
 vars:
-  - ../../params.yaml
   - recording: "rec10_furniture_low"
 stages:
   ingest:
     wdir: ../..
     cmd: python -m pipeline.ingest --recording ${recording}
     deps:
-      - pipeline/core/boxes.py
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/doctor.py
-      - pipeline/core/features.py
-      - pipeline/core/flightlog.py
-      - pipeline/core/geo.py
-      - pipeline/core/ingestion.py
-      - pipeline/core/io.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/ingest.py
+      - processed/code/ingest.json
       - reports/checks/inputs.json
-      - ${data.campaign}/campaign.yaml
-      - ${data.campaign}/radar/${recording}.mcap
+      - raw/simulated/campaign.yaml
+      - raw/simulated/radar/${recording}.mcap
     params:
       - data.campaign
       - ingest
@@ -40,25 +22,12 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.sync --recording ${recording}
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/gate.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/synchronise.py
-      - pipeline/sync.py
+      - processed/code/sync.json
       - reports/checks/inputs.json
       - processed/ingest/points/${recording}.parquet
       - processed/sync/poses/${recording}.parquet
       - processed/sync/offsets.json
-      - ${data.campaign}/campaign.yaml
+      - raw/simulated/campaign.yaml
     params:
       - data.campaign
       - sync
@@ -71,21 +40,10 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.label_gps --recording ${recording}
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/gate.py
-      - pipeline/core/gps_labels.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/label_gps.py
+      - processed/code/label_gps.json
       - reports/checks/inputs.json
       - processed/sync/points/${recording}.parquet
-      - ${data.campaign}/campaign.yaml
+      - raw/simulated/campaign.yaml
     params:
       - data.campaign
       - gate
@@ -97,23 +55,11 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.label_region --recording ${recording}
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/regions.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/label_region.py
+      - processed/code/label_region.json
       - reports/checks/inputs.json
       - processed/sync/points/${recording}.parquet
       - processed/ingest/inputs/${recording}.json
-      - ${data.campaign}/campaign.yaml
+      - raw/simulated/campaign.yaml
     params:
       - data.campaign
     outs:
@@ -124,25 +70,14 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.merge_labels --recording ${recording}
     deps:
-      - pipeline/core/boxes.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/label_report.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/merge.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/merge_labels.py
+      - processed/code/merge_labels.json
       - reports/checks/inputs.json
       - processed/ingest/points/${recording}.parquet
       - processed/sync/points/${recording}.parquet
       - processed/labels/gps/${recording}.parquet
       - processed/labels/region/${recording}.parquet
       - processed/ingest/inputs/${recording}.json
-      - ${data.campaign}/campaign.yaml
+      - raw/simulated/campaign.yaml
     params:
       - data.campaign
       - merge_labels
@@ -154,16 +89,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.extra_inputs --recording ${recording}
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/extra_inputs.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/extra_inputs.py
+      - processed/code/extra_inputs.json
       - reports/checks/inputs.json
       - processed/labeled/points/${recording}.parquet
       - processed/sync/points/${recording}.parquet
@@ -177,17 +103,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.split --recording ${recording}
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/splitting.py
-      - pipeline/split.py
+      - processed/code/split.json
       - reports/checks/inputs.json
       - processed/labeled/points/${recording}.parquet
     params:
@@ -201,19 +117,7 @@ stages:
     wdir: ../..
     cmd: python -m pipeline.pack --recording ${recording}
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/extra_inputs.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/shards.py
-      - pipeline/core/windows.py
-      - pipeline/pack.py
+      - processed/code/pack.json
       - reports/checks/inputs.json
       - processed/labeled/points/${recording}.parquet
       - processed/extra_inputs/${recording}.parquet
