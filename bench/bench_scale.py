@@ -10,7 +10,7 @@ For each profile, in a temporary git copy of this repository: `dvc repro` of eve
 `window` (raw/dvc.yaml:simulate included), one stage at a time (`dvc repro -s`), each measured
 as a child process with os.wait4: wall time, CPU time (user + system) and peak resident
 memory (the largest of dvc and the stage command it runs). Per-recording stages
-(`recordings/rec01/dvc.yaml:sync`, ...)
+(`recordings/rec01/dvc.yaml:label`, ...)
 are summed per stage (peak: the largest item). Then the ratio of the last profile to the
 first, against the targets (time at most 11x; peak RSS at most 3 GB on x10, 1.5 GB on paper).
 

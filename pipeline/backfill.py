@@ -1,8 +1,8 @@
 """Run the stale per-recording stages side by side, then hand the rest to `dvc repro`.
 
 `dvc repro` runs one stage at a time. After adding many recordings (or on a fresh clone),
-most of the work is per recording (`recordings/<rec>/dvc.yaml:ingest`, `...:sync`, ...) and
-independent:
+most of the work is per recording (`recordings/<rec>/dvc.yaml:ingest`, `...:label`,
+`...:pack`) and independent:
 
     python -m pipeline.backfill                    # local processes, one per core
     python -m pipeline.backfill -j 8               # 8 at once (each gets cores/8 threads)

@@ -130,20 +130,16 @@ PER_RECORDING = sorted(n for n, st in DVC_STAGES.items() if st["per_recording"])
 def test_per_recording_stages_are_the_template_and_read_one_recording():
     # A per-recording stage must not track the whole `data` section, which holds the list:
     # a new recording would rerun all.
-    assert PER_RECORDING == [
-        "extra_inputs",
-        "ingest",
-        "label_gps",
-        "label_region",
-        "merge_labels",
-        "pack",
-        "split",
-        "sync",
-    ]
+    assert PER_RECORDING == ["ingest", "label", "pack"]
     for name in PER_RECORDING:
         st = DVC_STAGES[name]
         assert st["wdir"] == "../..", f"{name}: runs in the repository root"
-        assert "--recording ${recording}" in st["cmd"], name
+        cmds = [st["cmd"]] if isinstance(st["cmd"], str) else st["cmd"]
+        assert all(c.endswith(" --recording ${recording}") for c in cmds), name
+        shells = [m.removeprefix("pipeline.") for m in _stage_modules(st)]
+        assert all(paths.RECORDING_STAGE_OF_SHELL[s] == name for s in shells), (
+            f"{name}: paths.RECORDING_STAGE_OF_SHELL does not map {shells} to it"
+        )
         assert "data" not in st.get("params", []), f"{name}: tracks the recording list"
         assert all("${recording}" in o for o in st["outs"]), f"{name}: an output not per recording"
         own = [d for d in st["deps"] if "${recording}" in d]
@@ -155,6 +151,15 @@ def test_per_recording_stages_are_the_template_and_read_one_recording():
         assert not per_rec_dirs & set(st["deps"]), f"{name}: depends on a whole folder"
 
 
+def test_every_per_recording_shell_is_run_by_the_stage_paths_names():
+    run_by = {
+        m.removeprefix("pipeline."): name
+        for name in PER_RECORDING
+        for m in _stage_modules(DVC_STAGES[name])
+    }
+    assert run_by == paths.RECORDING_STAGE_OF_SHELL
+
+
 def test_the_committed_per_recording_files_are_the_template_for_the_listed_recordings():
     from pipeline.core.recordings import recording_stages_diff
 
@@ -163,10 +168,15 @@ def test_the_committed_per_recording_files_are_the_template_for_the_listed_recor
     assert not any(diff.values()), f"run `python -m pipeline.recordings --write`: {diff}"
 
 
-def _stage_module(st: dict) -> str:
-    m = re.match(r"python -m (pipeline\.[a-z_]+)", st["cmd"])
-    assert m, f"stage command {st['cmd']!r} does not run `python -m pipeline.<stage>`"
-    return m.group(1)
+def _stage_modules(st: dict) -> list[str]:
+    """The modules a stage's command runs (a per-recording stage may run several in turn)."""
+    cmds = [st["cmd"]] if isinstance(st["cmd"], str) else st["cmd"]
+    out = []
+    for c in cmds:
+        m = re.match(r"python -m (pipeline\.[a-z_]+)", c)
+        assert m, f"stage command {c!r} does not run `python -m pipeline.<stage>`"
+        out.append(m.group(1))
+    return out
 
 
 def _expand(deps: list[str]) -> set[str]:
@@ -183,7 +193,7 @@ def _expand(deps: list[str]) -> set[str]:
 @pytest.mark.parametrize("stage", sorted(DVC_STAGES))
 def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
     st = DVC_STAGES[stage]
-    want = code_files(closure(_stage_module(st)))
+    want = code_files(set().union(*(closure(m) for m in _stage_modules(st))))
     if st["per_recording"]:
         # its code is its digest (stage code_digests), which must name exactly the closure
         from pipeline.core.code_digest import stage_digest
@@ -192,7 +202,7 @@ def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
         assert not [d for d in st["deps"] if d.startswith("pipeline")], (
             f"{stage}: lists modules besides its digest"
         )
-        assert set(stage_digest([_stage_module(st)], REPO)["files"]) == want
+        assert set(stage_digest(_stage_modules(st), REPO)["files"]) == want
         assert "code_digests" in DVC_STAGES and "pipeline" in DVC_STAGES["code_digests"]["deps"]
         return
     if stage == "code_digests":  # it reads every module as data: all of pipeline/
@@ -266,5 +276,5 @@ def _sections_read(name: str) -> set[str]:
 def test_dvc_params_are_the_sections_the_stage_reads(stage):
     st = DVC_STAGES[stage]
     listed = {p.split(".")[0] for p in st.get("params", [])}
-    read = _sections_read(_stage_module(st))
+    read = set().union(*(_sections_read(m) for m in _stage_modules(st)))
     assert listed == read, f"dvc.yaml stage {stage}: params {sorted(listed)}, reads {sorted(read)}"

@@ -59,12 +59,9 @@ def test_an_edit_changes_the_digest_of_the_stages_that_import_it_only(tmp_path):
 
 
 def test_stage_modules_reads_each_commands_module_and_refuses_other_commands(tmp_path):
-    want = {
-        "ingest": ["pipeline.ingest"],
-        "sync": ["pipeline.sync"],
-    }
     got = stage_modules(REPO / "recordings/stages.template.yaml")
-    assert {k: got[k] for k in want} == want
+    assert got["ingest"] == ["pipeline.ingest"]
+    assert got["pack"] == ["pipeline.split", "pipeline.pack"]  # a stage of two commands
     bad = tmp_path / "t.yaml"
     bad.write_text("stages:\n  x:\n    cmd: bash run.sh\n")
     with pytest.raises(ValueError, match=r"t.yaml: stage x: each command must be"):
@@ -83,5 +80,7 @@ def test_the_stage_writes_one_digest_per_template_stage(tmp_path):
     files = sorted(p.stem for p in (tmp_path / "processed/code").glob("*.json"))
     assert files == sorted(stages)
     pack = json.loads((tmp_path / "processed/code/pack.json").read_text())
-    assert pack["modules"] == ["pipeline.pack"]
-    assert "pipeline/core/shards.py" in pack["files"] and "pipeline/pack.py" in pack["files"]
+    assert pack["modules"] == ["pipeline.split", "pipeline.pack"]
+    assert {"pipeline/core/shards.py", "pipeline/pack.py", "pipeline/split.py"} <= set(
+        pack["files"]
+    )

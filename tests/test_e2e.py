@@ -115,19 +115,10 @@ def test_backfill_in_a_fresh_clone_gives_what_dvc_repro_gave(repo, tmp_path):
     assert re.search(r"round \d+: ([2-9]|\d\d+) stage\(s\) at once", proc.stdout), proc.stdout
     assert "up to date" in dvc("status", "window", cwd=clone).stdout
     want, got = lock_stages(repo.root), lock_stages(clone)
-    groups = (
-        "ingest",
-        "sync",
-        "label_gps",
-        "label_region",
-        "merge_labels",
-        "split",
-        "pack",
-        "window",
-    )
-    # per-recording stages (`recordings/<rec>/dvc.yaml:ingest`) and their campaign-wide steps
-    # (`ingest_report`)
-    names = [s for s in want if any(s.split(":")[-1] in (g, f"{g}_report") for g in groups)]
+    groups = ("ingest", "label", "pack", "window")
+    # per-recording stages (`recordings/<rec>/dvc.yaml:label`) and the campaign-wide steps
+    # (`ingest_report`, `label_gps_report`, ...)
+    names = [s for s in want if s.split(":")[-1] in groups or s.endswith("_report")]
     assert {s.split(":")[-1] for s in names} >= set(groups), names
     assert any(s.startswith("recordings/") for s in names), names
     for stage in names:

@@ -23,16 +23,7 @@ from _e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, private_copy, run
 
 pytestmark = pytest.mark.slow
 
-PER_RECORDING = (
-    "ingest",
-    "sync",
-    "label_gps",
-    "label_region",
-    "merge_labels",
-    "extra_inputs",
-    "split",
-    "pack",
-)
+PER_RECORDING = ("ingest", "label", "pack")
 # What a new recording may rerun besides its own stages: the checks, the campaign-wide steps
 # (cheap: logs, offsets, the reports that sum per-recording counts) and what follows them.
 CAMPAIGN_WIDE = {

@@ -371,7 +371,7 @@ def test_stage_extra_inputs_files_are_what_the_window_stage_derived_and_stale_on
 
     first_point_off = pl.col("point") + (pl.col("point") == 0)
     off = broken(lambda t: t.with_columns(first_point_off.alias("point")))
-    with pytest.raises(ValueError, match=f"{name}.*not the .* labelled returns.*extra_inputs"):
+    with pytest.raises(ValueError, match=f"{name}.*not the .* labelled returns.*dvc.yaml:label`"):
         read_extras(off, stats, points)
     short = broken(lambda t: t.head(t.height - 1))
     with pytest.raises(ValueError, match=f"{name}.*derived from other labels"):

@@ -155,9 +155,24 @@ def generalise_root(seed: int | str) -> str:
     return f"{GENERALISE_DIR}/seed{seed}"
 
 
-def recording_stage(stage: str, recording: str) -> str:
-    """The DVC address of one recording's stage, as `dvc repro` and `dvc status` name it."""
-    return f"{RECORDING_DVCYAML.format(recording=recording)}:{stage}"
+# The per-recording stage that runs each per-recording shell (`python -m pipeline.<shell>
+# --recording`): recordings/stages.template.yaml groups them, a test checks this matches it.
+RECORDING_STAGE_OF_SHELL = {
+    "ingest": "ingest",
+    "sync": "label",
+    "label_gps": "label",
+    "label_region": "label",
+    "merge_labels": "label",
+    "extra_inputs": "label",
+    "split": "pack",
+    "pack": "pack",
+}
+
+
+def recording_stage(shell: str, recording: str) -> str:
+    """The DVC address of the recording's stage that runs ``shell`` (a stage module's name:
+    `merge_labels` runs in `label`), as `dvc repro` and `dvc status` name it."""
+    return f"{RECORDING_DVCYAML.format(recording=recording)}:{RECORDING_STAGE_OF_SHELL[shell]}"
 
 
 def code_digest(stage: str) -> str:
