@@ -1,16 +1,21 @@
 """The train stage's own step (data loading, forward, loss, backward, Adam), per variant.
 
     .venv/bin/python bench/bench_model.py [--variants one_tnet pointnet] [--precision auto]
-                                          [--modes eager compiled] [--steps 5] [--threads 2]
+                                          [--modes eager compiled compiled-distinct]
+                                          [--distinct-rows 73] [--steps 5] [--threads 2]
 
 Runs exactly what pipeline.core.training.fit runs per step (core.train_step: EpochBatches
 gathering batch 32 x 256 points into reused buffers, TrainStep: forward + cross-entropy +
-feature-transform regulariser, compiled or eager, backward, fused Adam) on random windows,
-and prints per variant and mode: the step time (min of --steps after warm-up: the CPU may
-be shared), the compile time (first compiled step, counted separately), the step's FLOPs
-(torch's counter, forward + backward), the GFLOP/s reached and the fraction of this
-machine's matmul peak measured in the same run for the precision used, and the inference
-throughput of the deployment forward at batch 64.
+feature-transform regulariser, compiled or eager, backward, fused Adam) on random windows
+packed as Algorithm 1 packs them (``--distinct-rows`` returns a window, cycled to fill its 256
+slots; 73 is paper's mean over its training samples), and prints per variant and mode: the
+step time (min of --steps after warm-up: the CPU may be shared), the compile time (first
+compiled step, counted separately), the step's FLOPs (torch's counter, forward + backward),
+the GFLOP/s reached and the fraction of this machine's matmul peak measured in the same run
+for the precision used, and the inference throughput of the deployment forward at batch 64.
+Modes: ``eager`` and ``compiled`` run every slot; ``eager-distinct`` and ``compiled-distinct``
+the per-point layers on each sample's distinct rows only (core.model: what the train stage
+runs; the full `pointnet` variant runs every slot either way).
 
 Precision ``auto`` is what the train stage uses: bf16 on AMX/AVX512-BF16 CPUs, else fp32
 (where bf16 is emulated and 3-6x slower than fp32; pass --precision bf16 to see it).
@@ -56,12 +61,24 @@ def matmul_peak(dtype: torch.dtype, n: int = 2048, repeats: int = 5) -> float:
     return 2 * n**3 / best / 1e9
 
 
-def step_flops(variant: str, precision: str) -> int:
+def packed_windows(n: int, distinct: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """n windows and their labels, each window 1 to 2 x ``distinct`` - 1 random returns (mean
+    ``distinct``; at most POINTS) cycled to fill POINTS slots, as Algorithm 1 fills them."""
+    g = torch.Generator().manual_seed(seed)
+    counts = torch.randint(1, min(2 * distinct, POINTS + 1), (n, 1), generator=g)
+    slots = torch.arange(POINTS) % counts  # (n, POINTS): the return each slot repeats
+    rows = torch.randn(n, POINTS, CHANNELS, generator=g)
+    labels = torch.randint(0, CLASSES, (n, POINTS), generator=g)
+    return rows.gather(1, slots[..., None].expand(-1, -1, CHANNELS)), labels.gather(1, slots)
+
+
+def step_flops(variant: str, precision: str, distinct: bool, distinct_rows: int) -> int:
     """Forward + backward FLOPs of one training step (torch's counter: matmuls)."""
     from torch.utils.flop_counter import FlopCounterMode
 
     model = build(variant).train()
-    x = torch.randn(BATCH, POINTS, CHANNELS)
+    model.distinct_points = distinct
+    x, _ = packed_windows(BATCH, distinct_rows)
     counter = FlopCounterMode(display=False)
     with counter:
         with autocast(torch.device("cpu"), precision):
@@ -70,12 +87,14 @@ def step_flops(variant: str, precision: str) -> int:
     return int(counter.get_total_flops())
 
 
-def bench_step(variant: str, precision: str, compiled: bool, steps: int) -> dict:
+def bench_step(
+    variant: str, precision: str, compiled: bool, distinct: bool, distinct_rows: int, steps: int
+) -> dict:
     torch.manual_seed(0)
     n = BATCH * (steps + 3)
-    x = torch.randn(n, POINTS, CHANNELS)
-    y = torch.randint(0, CLASSES, (n, POINTS))
+    x, y = packed_windows(n, distinct_rows)
     model = build(variant).train()
+    model.distinct_points = distinct
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)
     step = TrainStep(model, opt, torch.nn.CrossEntropyLoss(), precision, BATCH, compile=compiled)
     batches = EpochBatches(x, y, BATCH, torch.Generator().manual_seed(0), torch.device("cpu"))
@@ -112,7 +131,13 @@ def main() -> None:
     )
     ap.add_argument("--variants", nargs="+", default=["one_tnet", "pointnet"], choices=VARIANTS)
     ap.add_argument("--precision", default="auto", choices=["auto", "bf16", "fp32"])
-    ap.add_argument("--modes", nargs="+", default=["eager", "compiled"])
+    ap.add_argument(
+        "--modes",
+        nargs="+",
+        default=["eager", "compiled", "compiled-distinct"],
+        choices=["eager", "compiled", "eager-distinct", "compiled-distinct"],
+    )
+    ap.add_argument("--distinct-rows", type=int, default=73, help="distinct returns a window")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=5)
     args = ap.parse_args()
@@ -129,25 +154,27 @@ def main() -> None:
         f"fp32 {peak['fp32']:.0f} GFLOP/s"
     )
     hdr = (
-        f"{'variant':<9} {'params':>9} {'mode':<8} {'step ms':>8} {'floor ms':>8} "
+        f"{'variant':<9} {'params':>9} {'mode':<17} {'step ms':>8} {'floor ms':>8} "
         f"{'GFLOP/s':>8} {'%peak':>6} {'compile s':>9} {'infer b64 w/s':>13}"
     )
     print(hdr)
     print("-" * len(hdr))
     for v in args.variants:
-        flops = step_flops(v, prec)
         for mode in args.modes:
-            r = bench_step(v, prec, mode == "compiled", args.steps)
+            compiled, distinct = mode.startswith("compiled"), mode.endswith("distinct")
+            flops = step_flops(v, prec, distinct, args.distinct_rows)
+            r = bench_step(v, prec, compiled, distinct, args.distinct_rows, args.steps)
             gf = flops / r["step_s"] / 1e9
-            note = "" if mode == "eager" or r["compiled"] else f"  (fell back: {r['error']})"
+            note = "" if not compiled or r["compiled"] else f"  (fell back: {r['error']})"
             print(
-                f"{v:<9} {count_params(build(v)):>9d} {mode:<8} {r['step_s'] * 1e3:>8.1f} "
+                f"{v:<9} {count_params(build(v)):>9d} {mode:<17} {r['step_s'] * 1e3:>8.1f} "
                 f"{flops / peak[prec] / 1e6:>8.1f} {gf:>8.0f} {100 * gf / peak[prec]:>5.0f}% "
                 f"{r['compile_s']:>9.1f} {r['infer_wps']:>13.0f}{note}",
                 flush=True,
             )
     print(
-        f"step = batch {BATCH} x {POINTS} points: gather + forward + loss + backward + Adam; "
+        f"step = batch {BATCH} x {POINTS} points ({args.distinct_rows} distinct a window): "
+        f"gather + forward + loss + backward + Adam; "
         f"floor = step FLOPs / {prec} peak; targets (AMX machine, bf16): "
         + ", ".join(f"{k} <= {t:.0f} ms" for k, t in TARGET_MS.items())
     )

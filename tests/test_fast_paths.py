@@ -17,7 +17,7 @@ from pipeline.core import runtime
 from pipeline.core import train_step as TS
 from pipeline.core.cloud_cdr import LabelledCloudEncoder
 from pipeline.core.deploy import InferencePointNet, random_windows
-from pipeline.core.model import Arch, PointNetSeg, build
+from pipeline.core.model import Arch, PointNetSeg, build, distinct_points
 from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF
 
 FP32_TOL = 1e-4
@@ -93,6 +93,107 @@ def test_deployment_forward_equals_module(variant):
             got = InferencePointNet(model, torch.float32, chunk_samples=chunk)(x)
             scale = max(1.0, float(ref.abs().max()))
             assert float((got - ref).abs().max()) <= FP32_TOL * scale, chunk
+
+
+def _packed_like(b: int, p: int, c: int, seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Samples that repeat their returns to fill the slots, as Algorithm 1 packs them: each
+    sample a few distinct rows (features and label together), one sample all distinct."""
+    g = torch.Generator().manual_seed(seed)
+    xs, ys = [], []
+    for i in range(b):
+        n = p if i == 0 else int(torch.randint(1, p // 2, (1,), generator=g))
+        rows = torch.randn(n, c, generator=g)
+        labels = torch.randint(0, 5, (n,), generator=g)
+        take = torch.arange(p) % n
+        xs.append(rows[take])
+        ys.append(labels[take])
+    return torch.stack(xs), torch.stack(ys)
+
+
+ONE_TNET_TINY = Arch(
+    input_tnet=True,
+    feature_tnet=False,
+    **{k: getattr(TINY, k) for k in ("local", "wide")},
+    tnet_mlp=TINY.tnet_mlp,
+    tnet_fc=TINY.tnet_fc,
+    head=TINY.head,
+)
+NO_TNET_TINY = Arch(
+    input_tnet=False, feature_tnet=False, local=TINY.local, wide=TINY.wide, head=TINY.head
+)
+
+
+@pytest.mark.parametrize("arch", [ONE_TNET_TINY, NO_TNET_TINY], ids=["one_tnet", "no_tnet"])
+def test_distinct_points_give_the_full_batch_loss_gradients_and_statistics(arch):
+    """Training on each sample's distinct rows, BatchNorm weighted by their counts: the same
+    loss, gradients, running statistics and logits as every slot (fp32 rounding apart), on
+    the distinct rows only."""
+    torch.manual_seed(0)
+    full = PointNetSeg(arch, in_channels=6)
+    fast = PointNetSeg(arch, in_channels=6)
+    fast.load_state_dict(full.state_dict())
+    fast.distinct_points = True
+    x, y = _packed_like(6, 32, 6, seed=3)
+    n_distinct = distinct_points(x).first.numel()
+    assert n_distinct < x.shape[0] * x.shape[1]
+    rows = []
+    fast.local.linears[0].register_forward_hook(lambda m, i, o: rows.append(i[0].shape[0]))
+    loss_fn = torch.nn.CrossEntropyLoss(weight=torch.tensor([0.5, 1.0, 2.0, 1.5, 0.8]))
+    for step in range(2):  # twice: the running statistics' update on top of the first
+        losses = []
+        for model in (full, fast):
+            model.train()
+            model.zero_grad()
+            loss = loss_fn(model(x).reshape(-1, 5), y.reshape(-1))
+            loss.backward()
+            losses.append(float(loss.detach()))
+        assert abs(losses[0] - losses[1]) <= FP32_TOL * max(1.0, abs(losses[0])), step
+        for (name, a), b in zip(full.named_parameters(), fast.parameters()):
+            scale = max(1.0, float(a.grad.abs().max()))
+            assert float((a.grad - b.grad).abs().max()) <= FP32_TOL * scale, (step, name)
+    assert rows == [n_distinct, n_distinct]
+    for (name, a), b in zip(full.named_buffers(), fast.buffers()):
+        assert float((a.double() - b.double()).abs().max()) <= FP32_TOL, name
+    full.eval(), fast.eval()
+    with torch.no_grad():
+        ref, got = full(x), fast(x)
+    assert float((ref - got).abs().max()) <= FP32_TOL * max(1.0, float(ref.abs().max()))
+
+
+def test_full_variant_runs_every_slot_with_distinct_points_on():
+    """The feature TNet transforms every row by its sample's 128x128 matrix: no distinct path."""
+    model = PointNetSeg(TINY)
+    model.distinct_points = True
+    rows = []
+    model.local.linears[0].register_forward_hook(lambda m, i, o: rows.append(i[0].shape[0]))
+    x, _ = _packed_like(3, 16, 5, seed=1)
+    model.train()
+    model(x)
+    assert not model.runs_distinct_points and rows == [3 * 16]
+
+
+def test_compiled_distinct_step_equals_eager_full_step():
+    """The train stage's step (compiled, distinct rows, batches of other distinct counts
+    in turn) against the plain eager step on every slot: same losses and weights."""
+    torch.manual_seed(0)
+    model_c, model_e = PointNetSeg(ONE_TNET_TINY), PointNetSeg(ONE_TNET_TINY)
+    model_e.load_state_dict(model_c.state_dict())
+    model_c.distinct_points = True
+    loss_fn = torch.nn.CrossEntropyLoss()
+    comp = TS.TrainStep(
+        model_c, torch.optim.SGD(model_c.parameters(), lr=0.1), loss_fn, "fp32", 4, compile=True
+    )
+    eager = TS.TrainStep(
+        model_e, torch.optim.SGD(model_e.parameters(), lr=0.1), loss_fn, "fp32", 4, compile=False
+    )
+    model_c.train(), model_e.train()
+    for i in range(3):
+        x, y = _packed_like(4, 16, 5, seed=10 + i)
+        lc, le = comp(x, y), eager(x, y)
+        assert abs(float(lc) - float(le)) <= FP32_TOL * max(1.0, abs(float(le))), i
+    assert comp.compiled
+    for (name, a), b in zip(model_c.named_parameters(), model_e.parameters()):
+        assert float((a - b).abs().max()) <= FP32_TOL, name
 
 
 # ----------------------------------------------------------------------------- precision

@@ -21,6 +21,14 @@ Speed (the paper rewrote its 1D convolutions as matrix multiplications for the s
 every shared MLP is an `nn.Linear` over the point-major (B*P, C) matrix, and the head's first
 layer is split into a per-point part and a global part; the global part is computed once per
 sample (B rows, not B*P) and broadcast-added.
+
+Distinct points (``PointNetSeg.distinct_points``, on in training): a packed sample repeats its
+returns to fill its 256 slots (Algorithm 1; 73 distinct a training sample on paper), and
+without a feature TNet every layer is per point, a max over the points (equal over a multiset
+and its set) or per sample. So the per-point layers run on each sample's distinct rows only,
+each BatchNorm weighted by how many slots a row fills (the same batch statistics, running
+statistics included), and the logits are gathered back to every slot: the same function and
+the same gradients (to rounding) on 0.29 of the rows.
 """
 
 from __future__ import annotations
@@ -66,6 +74,54 @@ ARCHS: dict[str, Arch] = {
 }
 
 
+@dataclass(frozen=True)
+class DistinctPoints:
+    """The distinct rows of a (B, P, C) batch, sample by sample (``distinct_points``)."""
+
+    first: torch.Tensor  # (U,) a slot of the flattened (B*P) batch holding each distinct row
+    sample: torch.Tensor  # (U,) the sample of each distinct row
+    inverse: torch.Tensor  # (B*P,) the distinct row of each slot
+    count: torch.Tensor  # (U,) float: how many slots each distinct row fills
+    b: int
+    p: int
+
+
+@torch.compiler.disable  # data-dependent sizes: computed eagerly, the layers around it compiled
+def distinct_points(x: torch.Tensor) -> DistinctPoints:
+    """Each sample's distinct feature rows (bit for bit, so the layers give them equal outputs)."""
+    b, p, c = x.shape
+    bits = x.detach().float().reshape(b * p, c).view(torch.int32)
+    sample = torch.arange(b, device=x.device, dtype=torch.int32).repeat_interleave(p)
+    keys = torch.cat([sample[:, None], bits], dim=1)
+    uniq, inverse, count = torch.unique(keys, dim=0, return_inverse=True, return_counts=True)
+    slots = torch.arange(b * p, device=x.device)
+    first = torch.full((uniq.shape[0],), b * p, device=x.device, dtype=slots.dtype)
+    first.scatter_reduce_(0, inverse, slots, reduce="amin")
+    return DistinctPoints(first, uniq[:, 0].long(), inverse, count.to(torch.float32), b, p)
+
+
+def weighted_batch_norm(bn: nn.BatchNorm1d, x: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
+    """``bn(x_full)`` in training mode, where x_full repeats row i of x count[i] times: the
+    batch statistics of the full rows (biased variance to normalise, unbiased for the running
+    variance, as nn.BatchNorm1d), computed in fp32 (x may be bf16 under autocast)."""
+    xf = x.float()
+    n = count.sum()
+    w = (count / n)[:, None]
+    mean = (w * xf).sum(0)
+    d = xf - mean
+    var = (w * d * d).sum(0)
+    if bn.track_running_stats:
+        with torch.no_grad():
+            bn.num_batches_tracked.add_(1)
+            m = bn.momentum if bn.momentum is not None else 1.0 / float(bn.num_batches_tracked)
+            bn.running_mean.mul_(1 - m).add_(mean.detach(), alpha=m)
+            bn.running_var.mul_(1 - m).add_(var.detach() * (n / (n - 1)), alpha=m)
+    y = d * torch.rsqrt(var + bn.eps)
+    if bn.affine:
+        y = y * bn.weight + bn.bias
+    return y.to(x.dtype)
+
+
 class PointMLP(nn.Module):
     """Shared per-point MLP as plain matmuls: (N, C_in) -> (N, C_out), Linear + BN + ReLU.
 
@@ -85,28 +141,38 @@ class PointMLP(nn.Module):
         self.last_relu = last_relu
         self.out_channels = c
 
-    def _layer(self, i: int, x: torch.Tensor) -> torch.Tensor:
+    def _layer(self, i: int, x: torch.Tensor, count: torch.Tensor | None = None) -> torch.Tensor:
         lin, bn = self.linears[i], self.norms[i]
         if self.training or not bn.track_running_stats:
-            return bn(lin(x))
+            return bn(lin(x)) if count is None else weighted_batch_norm(bn, lin(x), count)
         s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
         return F.linear(x, lin.weight * s[:, None], (lin.bias - bn.running_mean) * s + bn.bias)
 
-    def forward(self, x: torch.Tensor, relu_last: bool | None = None) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, relu_last: bool | None = None, count: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """count: the rows' multiplicities (DistinctPoints.count) for the training statistics."""
         n = len(self.linears)
         for i in range(n):
-            x = self._layer(i, x)
+            x = self._layer(i, x, count)
             if i < n - 1 or (self.last_relu if relu_last is None else relu_last):
                 x = torch.relu(x)
         return x
 
-    def pooled(self, x: torch.Tensor, b: int, p: int) -> torch.Tensor:
-        """Max over each sample's points of the MLP output: (B*P, C_in) -> (B, C_out).
+    def pooled(
+        self, x: torch.Tensor, b: int, p: int, distinct: DistinctPoints | None = None
+    ) -> torch.Tensor:
+        """Max over each sample's points of the MLP output: (B*P, C_in) -> (B, C_out), or
+        (U, C_in) distinct rows -> (B, C_out) with ``distinct``.
 
         The last ReLU is applied after the max (equal, as ReLU is monotone): one pass fewer
         over the widest activations, forward and backward.
         """
-        z = self.forward(x, relu_last=False).reshape(b, p, -1)
+        count = None if distinct is None else distinct.count
+        z = self.forward(x, relu_last=False, count=count)
+        if distinct is not None:  # every slot's row again: a gather, no matmul
+            z = z.index_select(0, distinct.inverse)
+        z = z.reshape(b, p, -1)
         # amax: 3x faster than max(dim=1), which also finds the argmax (needed only for the
         # gradient); the same values. With grad, max's backward (one row per column) is used.
         g = z.max(dim=1).values if torch.is_grad_enabled() and z.requires_grad else z.amax(1)
@@ -126,9 +192,14 @@ class TNet(nn.Module):
         nn.init.zeros_(self.out.bias)
         self.register_buffer("eye", torch.eye(k).flatten(), persistent=False)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        b, p, c = x.shape
-        h = self.mlp.pooled(x.reshape(b * p, c), b, p)
+    def forward(self, x: torch.Tensor, distinct: DistinctPoints | None = None) -> torch.Tensor:
+        """x: (B, P, C), or the (U, C) distinct rows with ``distinct``."""
+        if distinct is None:
+            b, p, c = x.shape
+            h = self.mlp.pooled(x.reshape(b * p, c), b, p)
+        else:
+            b = distinct.b
+            h = self.mlp.pooled(x, b, distinct.p, distinct)
         t = self.out(self.fc(h)) + self.eye
         return t.reshape(b, self.k, self.k)
 
@@ -156,6 +227,14 @@ class PointNetSeg(nn.Module):
         self.head_global = nn.Linear(self.wide.out_channels, arch.head, bias=False)
         self.head_bn = nn.BatchNorm1d(arch.head)
         self.head_out = nn.Linear(arch.head, num_classes)
+        # Run the per-point layers on each sample's distinct rows (module docstring); exact
+        # only without the feature TNet (its per-sample 128x128 transform would have to be
+        # applied to every row), so the full variant always runs every slot.
+        self.distinct_points = False
+
+    @property
+    def runs_distinct_points(self) -> bool:
+        return self.distinct_points and self.feature_tnet is None
 
     def forward_with_transform(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Logits and the feature transform (for the orthogonality regulariser; None without)."""
@@ -164,6 +243,8 @@ class PointNetSeg(nn.Module):
             raise ValueError(
                 f"expected {self.in_channels} input features, got shape {tuple(x.shape)}"
             )
+        if self.runs_distinct_points:
+            return self._forward_distinct(x), None
         if self.input_tnet is not None:
             x = torch.bmm(x, self.input_tnet(x).to(x.dtype))
         h = self.local(x.reshape(b * p, c))
@@ -186,6 +267,31 @@ class PointNetSeg(nn.Module):
             z_global = F.linear(g, self.head_global.weight * s[:, None])
             z = torch.relu(z_local.reshape(b, p, -1) + z_global.unsqueeze(1)).reshape(b * p, -1)
         return self.head_out(z).reshape(b, p, self.num_classes), t_feat
+
+    def _forward_distinct(self, x: torch.Tensor) -> torch.Tensor:
+        """forward_with_transform's logits, the per-point layers on the distinct rows only."""
+        b, p, c = x.shape
+        d = distinct_points(x)
+        xu = x.reshape(b * p, c).index_select(0, d.first)  # (U, C)
+        if self.input_tnet is not None:  # each row times its own sample's transform
+            t = self.input_tnet(xu, d).to(xu.dtype).index_select(0, d.sample)  # (U, C, C)
+            xu = torch.bmm(xu.unsqueeze(1), t).squeeze(1)
+        h = self.local(xu, count=d.count)
+        g = self.wide.pooled(h, b, p, d)  # (B, C_global)
+        bn = self.head_bn
+        if self.training:
+            z = self.head_local(h) + self.head_global(g).index_select(0, d.sample)
+            z = torch.relu(weighted_batch_norm(bn, z, d.count))
+        else:
+            s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
+            z_local = F.linear(
+                h,
+                self.head_local.weight * s[:, None],
+                (self.head_local.bias - bn.running_mean) * s + bn.bias,
+            )
+            z_global = F.linear(g, self.head_global.weight * s[:, None])
+            z = torch.relu(z_local + z_global.index_select(0, d.sample))
+        return self.head_out(z).index_select(0, d.inverse).reshape(b, p, self.num_classes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.forward_with_transform(x)[0]
@@ -216,6 +322,9 @@ __all__ = [
     "ORTHO_WEIGHT",
     "ARCHS",
     "Arch",
+    "DistinctPoints",
+    "distinct_points",
+    "weighted_batch_norm",
     "PointNetSeg",
     "TNet",
     "build",

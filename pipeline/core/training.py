@@ -131,6 +131,9 @@ def fit(
     setup_torch(distributed.thread_share(p.threads), p.seed)
     precision = resolve_precision(p.precision, device)
     model = build(p.model, in_channels=train.features.shape[2], num_classes=NUM_CLASSES).to(device)
+    # per-point layers on each sample's distinct returns (core.model: the same function and
+    # gradients, 0.29 of the rows on paper); ignored by the full variant
+    model.distinct_points = True
     opt = torch.optim.Adam(model.parameters(), lr=p.lr, fused=True)
     weight = torch.tensor(class_weights(train.labels, p.class_weights), dtype=torch.float32)
     loss_fn = nn.CrossEntropyLoss(weight=weight.to(device))
