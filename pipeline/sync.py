@@ -44,9 +44,9 @@ from pipeline.core.io import (
 from pipeline.core.params import GateParams, SyncParams
 from pipeline.core.synchronise import (
     POINT_INPUT_COLUMNS,
+    PoseSlicer,
     Track,
     configured_offsets,
-    pose_slice,
     sync_totals,
     synchronise,
     tracks_from_slice,
@@ -121,11 +121,12 @@ def run_sync_offsets(
     write_json(head, root / paths.SYNC_OFFSETS)
     # Each recording's slice of the poses (its span, the offsets applied): the recording's sync
     # depends on it, so a flight log that no recording's span touches reruns none of them.
+    slicer = PoseSlicer(campaign, tracks, head["offsets"])
     with output_dir(root / paths.SYNC_POSES, "sync_offsets", manifest=False) as d:
         for rec in recordings:
             s = json.loads((root / paths.per_recording(paths.INGEST_STATS_FILE, rec)).read_text())
             first, last = s["stats"]["stamp_first_ns"], s["stats"]["stamp_last_ns"]
-            table = pose_slice(campaign, tracks, head["offsets"], first, last)
+            table = slicer(first, last)
             write_parquet(table, d / f"{rec}.parquet")
     return head
 

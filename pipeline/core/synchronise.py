@@ -527,6 +527,54 @@ def slice_bounds(t_ns: np.ndarray, q_min: int, q_max: int) -> tuple[int, int]:
     return a, max(b, a + 1)
 
 
+class PoseSlicer:
+    """Each recording's slice of the host's and the targets' poses (`pose_slice`), for many
+    recordings: what depends only on the whole tracks (the offset times, the unwrapped yaw)
+    is computed once, so a slice costs two binary searches and its own rows, not a pass over
+    every track (sync_offsets slices every recording of the campaign)."""
+
+    def __init__(self, campaign: Campaign, tracks: dict[str, Track], offsets: dict[str, dict]):
+        self.radar_off = int(round(campaign.radar.clock_offset_s * NS))
+        host = campaign.host
+        off = {host: int(round(campaign.drones[host].clock_offset_s * NS))}
+        off.update({d: int(round(o["applied_s"] * NS)) for d, o in offsets.items()})
+        self.t_ref = int(tracks[host].t_ns[0]) if len(tracks[host]) else 0
+        self.drones = [host, *campaign.targets]
+        self.tracks = tracks
+        self.t_utc = {d: tracks[d].t_ns + off[d] for d in self.drones}
+        self.unwrapped = {
+            d: np.unwrap(np.radians(tracks[d].yaw)) if len(tracks[d]) else tracks[d].yaw
+            for d in self.drones
+        }
+
+    def __call__(self, stamp_first_ns: int | None, stamp_last_ns: int | None) -> pl.DataFrame:
+        frames = []
+        for drone in self.drones:
+            tr = self.tracks[drone]
+            if stamp_first_ns is None or not len(tr):
+                a, b = 0, 0
+            else:
+                a, b = slice_bounds(
+                    self.t_utc[drone],
+                    stamp_first_ns + self.radar_off,
+                    stamp_last_ns + self.radar_off,
+                )
+            cols = {
+                "t_ns": tr.t_ns[a:b],
+                "e": tr.e[a:b],
+                "n": tr.n[a:b],
+                "u": tr.u[a:b],
+                "yaw": tr.yaw[a:b],
+                "pitch": tr.pitch[a:b],
+                "roll": tr.roll[a:b],
+                "yaw_unwrapped": self.unwrapped[drone][a:b],
+            }
+            frames.append(
+                pl.DataFrame(cols).with_columns(drone=pl.lit(drone), t_ref_ns=pl.lit(self.t_ref))
+            )
+        return pl.concat(frames).select(*SLICE_COLUMNS, "t_ref_ns")
+
+
 def pose_slice(
     campaign: Campaign,
     tracks: dict[str, Track],
@@ -537,32 +585,7 @@ def pose_slice(
     """The host's and the targets' poses that one recording's sync reads (its frames' span,
     each drone's offset applied): a new flight log elsewhere in time leaves it unchanged.
     Carries the whole track's unwrapped yaw and the host track's first instant (t_ref_ns)."""
-    radar_off = int(round(campaign.radar.clock_offset_s * NS))
-    host = campaign.host
-    off = {host: int(round(campaign.drones[host].clock_offset_s * NS))}
-    off.update({d: int(round(o["applied_s"] * NS)) for d, o in offsets.items()})
-    t_ref = int(tracks[host].t_ns[0]) if len(tracks[host]) else 0
-    frames = []
-    for drone in [host, *campaign.targets]:
-        tr = tracks[drone]
-        if stamp_first_ns is None or not len(tr):
-            a, b = 0, 0
-        else:
-            tt = tr.t_ns + off[drone]
-            a, b = slice_bounds(tt, stamp_first_ns + radar_off, stamp_last_ns + radar_off)
-        unwrapped = np.unwrap(np.radians(tr.yaw)) if len(tr) else tr.yaw
-        cols = {
-            "t_ns": tr.t_ns[a:b],
-            "e": tr.e[a:b],
-            "n": tr.n[a:b],
-            "u": tr.u[a:b],
-            "yaw": tr.yaw[a:b],
-            "pitch": tr.pitch[a:b],
-            "roll": tr.roll[a:b],
-            "yaw_unwrapped": unwrapped[a:b],
-        }
-        frames.append(pl.DataFrame(cols).with_columns(drone=pl.lit(drone), t_ref_ns=pl.lit(t_ref)))
-    return pl.concat(frames).select(*SLICE_COLUMNS, "t_ref_ns")
+    return PoseSlicer(campaign, tracks, offsets)(stamp_first_ns, stamp_last_ns)
 
 
 def tracks_from_slice(table: pl.DataFrame, drones: list[str]) -> tuple[dict[str, Track], int]:
