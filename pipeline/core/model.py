@@ -253,20 +253,27 @@ class PointNetSeg(nn.Module):
             t_feat = self.feature_tnet(h.reshape(b, p, -1))
             h = torch.bmm(h.reshape(b, p, -1), t_feat.to(h.dtype)).reshape(b * p, -1)
         g = self.wide.pooled(h, b, p)  # (B, C_global)
+        logits = self._head(h, g, lambda t: t.unsqueeze(1).expand(b, p, -1).reshape(b * p, -1))
+        return logits.reshape(b, p, self.num_classes), t_feat
+
+    def _head(self, h, g, to_rows, count: torch.Tensor | None = None) -> torch.Tensor:
+        """Logits of the rows of h (per-point features) from them and each sample's global
+        feature g (B, C_global): the head's first layer split, its global half run on the B
+        rows and spread to h's rows by ``to_rows``; BatchNorm (weighted by ``count``, the
+        rows' multiplicities, in training; folded into both halves in eval)."""
         bn = self.head_bn
         if self.training:
-            z = self.head_local(h).reshape(b, p, -1) + self.head_global(g).unsqueeze(1)
-            z = torch.relu(bn(z.reshape(b * p, -1)))
-        else:  # BN folded into both halves of the split first layer
+            z = self.head_local(h) + to_rows(self.head_global(g))
+            z = bn(z) if count is None else weighted_batch_norm(bn, z, count)
+        else:
             s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
             z_local = F.linear(
                 h,
                 self.head_local.weight * s[:, None],
                 (self.head_local.bias - bn.running_mean) * s + bn.bias,
             )
-            z_global = F.linear(g, self.head_global.weight * s[:, None])
-            z = torch.relu(z_local.reshape(b, p, -1) + z_global.unsqueeze(1)).reshape(b * p, -1)
-        return self.head_out(z).reshape(b, p, self.num_classes), t_feat
+            z = z_local + to_rows(F.linear(g, self.head_global.weight * s[:, None]))
+        return self.head_out(torch.relu(z))
 
     def _forward_distinct(self, x: torch.Tensor) -> torch.Tensor:
         """forward_with_transform's logits, the per-point layers on the distinct rows only."""
@@ -278,20 +285,8 @@ class PointNetSeg(nn.Module):
             xu = torch.bmm(xu.unsqueeze(1), t).squeeze(1)
         h = self.local(xu, count=d.count)
         g = self.wide.pooled(h, b, p, d)  # (B, C_global)
-        bn = self.head_bn
-        if self.training:
-            z = self.head_local(h) + self.head_global(g).index_select(0, d.sample)
-            z = torch.relu(weighted_batch_norm(bn, z, d.count))
-        else:
-            s = bn.weight * torch.rsqrt(bn.running_var + bn.eps)
-            z_local = F.linear(
-                h,
-                self.head_local.weight * s[:, None],
-                (self.head_local.bias - bn.running_mean) * s + bn.bias,
-            )
-            z_global = F.linear(g, self.head_global.weight * s[:, None])
-            z = torch.relu(z_local + z_global.index_select(0, d.sample))
-        return self.head_out(z).index_select(0, d.inverse).reshape(b, p, self.num_classes)
+        logits = self._head(h, g, lambda t: t.index_select(0, d.sample), d.count)
+        return logits.index_select(0, d.inverse).reshape(b, p, self.num_classes)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.forward_with_transform(x)[0]
