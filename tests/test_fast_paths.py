@@ -7,6 +7,8 @@ the labelled CDR bytes, the batches) are compared for equality.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -110,17 +112,8 @@ def _packed_like(b: int, p: int, c: int, seed: int) -> tuple[torch.Tensor, torch
     return torch.stack(xs), torch.stack(ys)
 
 
-ONE_TNET_TINY = Arch(
-    input_tnet=True,
-    feature_tnet=False,
-    **{k: getattr(TINY, k) for k in ("local", "wide")},
-    tnet_mlp=TINY.tnet_mlp,
-    tnet_fc=TINY.tnet_fc,
-    head=TINY.head,
-)
-NO_TNET_TINY = Arch(
-    input_tnet=False, feature_tnet=False, local=TINY.local, wide=TINY.wide, head=TINY.head
-)
+ONE_TNET_TINY = dataclasses.replace(TINY, feature_tnet=False)
+NO_TNET_TINY = dataclasses.replace(TINY, input_tnet=False, feature_tnet=False)
 
 
 @pytest.mark.parametrize("arch", [ONE_TNET_TINY, NO_TNET_TINY], ids=["one_tnet", "no_tnet"])

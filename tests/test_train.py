@@ -49,6 +49,7 @@ def test_loss_falls_on_separable_toy_set():
     assert losses[-1] < 0.7 * losses[0], losses
     assert r.history[-1]["val_accuracy"] > 0.6
     assert 1 <= r.best_epoch <= len(r.history)
+    assert r.model.runs_distinct_points  # the train stage's per-point layers: distinct rows
 
 
 def test_training_is_deterministic_and_keeps_best_epoch():
