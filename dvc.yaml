@@ -81,17 +81,31 @@ stages:
       - reports/checks/inputs.json:
           cache: false
 
-  # What code each per-recording stage runs: processed/code/<stage>.json, the sha256 of every
-  # module in the import closure of its command (pipeline/core/code_digest.py). The
-  # per-recording stages depend on that one file, not on each module: a short dvc.lock per
-  # recording, which DVC parses for every recording before it runs anything. Any code edit
-  # reruns this (about a second); only the stages whose digest changed rerun after it.
+  # What each per-recording stage runs with: processed/code/<stage>.json, the sha256 of every
+  # module in the import closure of its command (pipeline/core/code_digest.py) and the values
+  # of the params.yaml keys the template lists under its `meta: params:`. The per-recording
+  # stages depend on that one file, not on each module and params.yaml: a short dvc.lock per
+  # recording, which DVC parses for every recording before it runs anything, and no
+  # params.yaml parse per recording and stage. Any code edit, or a change to one of the
+  # parameters below (the union of the template's lists: a test keeps them equal), reruns
+  # this (about a second); only the stages whose digest changed rerun after it.
   code_digests:
     cmd: python -m pipeline.code_digests
     deps:
       - pipeline
       - recordings/stages.template.yaml
       - reports/checks/inputs.json
+    params:
+      - data.campaign
+      - gate
+      - ingest
+      - merge_labels
+      - split
+      - sync
+      - window.length_ms
+      - window.points
+      - window.seed
+      - window.shard_samples
     outs:
       - processed/code
 

@@ -2,16 +2,18 @@
 # (its MCAP), `label` (sync -> label_gps, label_region -> merge_labels -> extra_inputs, one
 # command each) and `pack` (split -> pack). `python -m pipeline.recordings --write` writes
 # recordings/<recording>/dvc.yaml from this file for every recording of params.yaml's
-# `data.recordings`: ${recording} becomes the recording's name and ${data.campaign}
-# params.yaml's campaign folder, written out (DVC would otherwise parse params.yaml once per
-# recording to fill it in; check_inputs refuses files written for another campaign). Each
-# recording has its own dvc.yaml and dvc.lock: adding one adds its stages and leaves every
-# other file alone, and DVC rewrites only that small lock after each stage. The code a stage
-# runs is its processed/code/<stage>.json (stage code_digests: the sha256 of each module its
-# commands import), and the commands of one recording are grouped into few stages: DVC parses
-# every recording's lock and checks every stage (params.yaml parsed for each) before and
-# while it runs one new recording, so a campaign of a hundred recordings pays for every stage
-# and every line. Edit this file, then rerun that command.
+# `data.recordings`, with ${recording} and ${data.campaign} written out (the recording's
+# name, params.yaml's campaign folder): no `vars:` for DVC to read and fill in per recording,
+# and check_inputs refuses files written for another campaign. Each recording has its own
+# dvc.yaml and dvc.lock: adding one adds its stages and leaves every other file alone, and
+# DVC rewrites only that small lock after each stage. What a stage runs with, its code and
+# its parameters, is its processed/code/<stage>.json (stage code_digests: the sha256 of each
+# module its commands import, and the values of the params.yaml keys under its `meta:
+# params:`, which DVC itself ignores): a `params:` list here would make DVC parse params.yaml
+# once per recording and stage at every `dvc status` and `dvc repro`. The commands of one
+# recording are grouped into few stages: DVC parses every recording's lock and checks every
+# stage before and while it runs one new recording, so a campaign of a hundred recordings
+# pays for every stage and every line. Edit this file, then rerun that command.
 stages:
   ingest:
     wdir: ../..
@@ -21,9 +23,10 @@ stages:
       - reports/checks/inputs.json
       - ${data.campaign}/campaign.yaml
       - ${data.campaign}/radar/${recording}.mcap
-    params:
-      - data.campaign
-      - ingest
+    meta:
+      params:
+        - data.campaign
+        - ingest
     outs:
       - processed/ingest/points/${recording}.parquet
       - processed/stats/ingest/${recording}.json
@@ -45,12 +48,13 @@ stages:
       - processed/sync/poses/${recording}.parquet
       - processed/sync/offsets.json
       - ${data.campaign}/campaign.yaml
-    params:
-      - data.campaign
-      - sync
-      - gate
-      - merge_labels
-      - window.length_ms
+    meta:
+      params:
+        - data.campaign
+        - sync
+        - gate
+        - merge_labels
+        - window.length_ms
     outs:
       - processed/sync/points/${recording}.parquet
       - processed/stats/sync/${recording}.json
@@ -74,12 +78,13 @@ stages:
       - processed/labeled/points/${recording}.parquet
       - processed/extra_inputs/${recording}.parquet
       - processed/stats/extra_inputs/${recording}.json
-    params:
-      - split
-      - window.length_ms
-      - window.points
-      - window.seed
-      - window.shard_samples
+    meta:
+      params:
+        - split
+        - window.length_ms
+        - window.points
+        - window.seed
+        - window.shard_samples
     outs:
       - processed/split/${recording}.parquet
       - processed/stats/split/${recording}.json

@@ -140,7 +140,10 @@ def test_per_recording_stages_are_the_template_and_read_one_recording():
         assert all(paths.RECORDING_STAGE_OF_SHELL[s] == name for s in shells), (
             f"{name}: paths.RECORDING_STAGE_OF_SHELL does not map {shells} to it"
         )
-        assert "data" not in st.get("params", []), f"{name}: tracks the recording list"
+        # its params are values in its code digest (stage code_digests), not a `params:`
+        # list that DVC would read params.yaml for, per recording and stage
+        assert "params" not in st, f"{name}: lists `params:` (put them under `meta: params:`)"
+        assert "data" not in st["meta"]["params"], f"{name}: tracks the recording list"
         assert all("${recording}" in o for o in st["outs"]), f"{name}: an output not per recording"
         own = [d for d in st["deps"] if "${recording}" in d]
         assert own, f"{name}: depends on no per-recording input"
@@ -275,6 +278,12 @@ def _sections_read(name: str) -> set[str]:
 @pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate", "check_params"}))
 def test_dvc_params_are_the_sections_the_stage_reads(stage):
     st = DVC_STAGES[stage]
-    listed = {p.split(".")[0] for p in st.get("params", [])}
+    template_params = sorted({k for s in PER_RECORDING for k in DVC_STAGES[s]["meta"]["params"]})
+    if stage == "code_digests":  # DVC tracks the per-recording stages' params here, for them
+        assert sorted(st["params"]) == template_params
+        return
+    # a per-recording stage's params are in its digest: the template's `meta: params:`
+    declared = st["meta"]["params"] if st["per_recording"] else st.get("params", [])
+    listed = {p.split(".")[0] for p in declared}
     read = set().union(*(_sections_read(m) for m in _stage_modules(st)))
     assert listed == read, f"dvc.yaml stage {stage}: params {sorted(listed)}, reads {sorted(read)}"

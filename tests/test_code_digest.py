@@ -1,6 +1,7 @@
-"""The code digests that stand for the per-recording stages' modules (stage code_digests):
-each names exactly the import closure of its stage's command, and editing a module changes
-the digest of the stages that import it and of no other."""
+"""The digests that stand for the per-recording stages' modules and parameters (stage
+code_digests): each names exactly the import closure of its stage's command and the values
+of the parameters it lists, and editing a module or a parameter changes the digest of the
+stages that use it and of no other."""
 
 from __future__ import annotations
 
@@ -10,8 +11,15 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
-from pipeline.core.code_digest import import_closure, stage_digest, stage_modules
+from pipeline.core.code_digest import (
+    import_closure,
+    param_values,
+    stage_digest,
+    stage_modules,
+    stage_params,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -84,3 +92,59 @@ def test_the_stage_writes_one_digest_per_template_stage(tmp_path):
     assert {"pipeline/core/shards.py", "pipeline/pack.py", "pipeline/split.py"} <= set(
         pack["files"]
     )
+
+
+def _digests(tmp_path: Path, name: str, params: dict) -> dict[str, dict]:
+    """The stage's digests (processed/code/*.json) with ``params`` as its params file."""
+    out = tmp_path / name
+    (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(params))
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline.code_digests", "--out-root", str(out)]
+        + ["--params", str(tmp_path / f"{name}.yaml")],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return {p.stem: json.loads(p.read_text()) for p in (out / "processed/code").glob("*.json")}
+
+
+def test_a_parameter_change_changes_the_digest_of_the_stages_that_read_it_only(tmp_path):
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    base = _digests(tmp_path, "base", params)
+    listed = stage_params(REPO / "recordings/stages.template.yaml")
+    for stage, d in base.items():  # the values DVC's `params:` would have recorded
+        assert d["params"] == param_values(params, listed[stage], "params.yaml")
+    assert base["label"]["params"]["gate"] == params["gate"]
+    assert base["pack"]["params"]["window.points"] == params["window"]["points"]
+
+    def changed(name: str, section: str, key: str, value) -> set[str]:
+        edited = yaml.safe_load((REPO / "params.yaml").read_text())
+        edited[section][key] = value
+        got = _digests(tmp_path, name, edited)
+        return {s for s in base if got[s] != base[s]}
+
+    assert changed("gate", "gate", "epsilon_m", params["gate"]["epsilon_m"] + 0.5) == {"label"}
+    assert changed("split", "split", "seed", params["split"]["seed"] + 1) == {"pack"}
+    assert changed("length", "window", "length_ms", 150.0) == {"label", "pack"}
+    assert changed("skew", "ingest", "max_stamp_skew_s", 9.0) == {"ingest"}
+    # a key no per-recording stage reads changes no digest
+    assert changed("lr", "train", "lr", 0.5) == set()
+
+
+def test_the_template_lists_params_under_meta_and_a_missing_key_is_named(tmp_path):
+    got = stage_params(REPO / "recordings/stages.template.yaml")
+    assert set(got) == {"ingest", "label", "pack"} and "sync" in got["label"]
+    bad = tmp_path / "t.yaml"
+    bad.write_text("stages:\n  x:\n    cmd: python -m pipeline.x\n    params: [sync]\n")
+    with pytest.raises(ValueError, match=r"t.yaml: stage x: `meta: params:` must list"):
+        stage_params(bad)
+    bad.write_text(
+        "stages:\n  x:\n    cmd: python -m pipeline.x\n    params: [sync]\n"
+        "    meta: {params: [sync]}\n"
+    )
+    with pytest.raises(ValueError, match=r"stage x: list its params under `meta: params:`"):
+        stage_params(bad)
+    with pytest.raises(ValueError, match=r"p.yaml: no key `window.points`"):
+        param_values({"window": {"seed": 0}}, ["window.points"], "p.yaml")
+    assert param_values({"a": {"b": [1, 2]}, "c": 3}, ["a.b", "c"], "p") == {"a.b": [1, 2], "c": 3}

@@ -146,7 +146,7 @@ def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_
     with pytest.raises(ParamsError, match=r"stale: \['rec_a'\].*pipeline.recordings --write"):
         check_recording_stages(root, ["rec_a"], str(c))
     go("--write")
-    assert "--recording=${recording}" in (root / "recordings/rec_a/dvc.yaml").read_text()
+    assert "--recording=rec_a" in (root / "recordings/rec_a/dvc.yaml").read_text()
     check_recording_stages(root, ["rec_a"], str(c))
     # Another campaign: the files hold the campaign folder, written out, so they are stale.
     with pytest.raises(ParamsError, match=r"`data.campaign`.*stale: \[.rec_a.\]"):
@@ -155,14 +155,21 @@ def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_
 
 def test_each_recordings_dvc_yaml_is_the_template_with_its_name_and_campaign(tmp_path):
     template = (ROOT / paths.RECORDING_STAGES_TEMPLATE).read_text()
-    want = yaml.safe_load(template.replace("${data.campaign}", "raw/camp"))["stages"]
-    for name in ("rec01_m300_zigzag", "0001", "true"):
+    for name in ("rec01_m300_zigzag", "0001", "true", "s01_rec02.b-3"):
+        want = yaml.safe_load(
+            template.replace("${data.campaign}", "raw/camp").replace("${recording}", name)
+        )["stages"]
         text = recording_dvcyaml_text(template, name, "raw/camp/")
         doc = yaml.safe_load(text)
-        assert doc["vars"] == [{"recording": name}]  # a string, always; no params.yaml to parse
+        assert set(doc) == {"stages"}  # nothing for DVC to fill in: no `vars:`, no `${...}`
         assert doc["stages"] == want
-        assert "${data." not in text
+        assert "${" not in text
         assert text.startswith("# Written by `python -m pipeline.recordings --write`")
+        outs = [o for st in doc["stages"].values() for o in st["outs"]]
+        assert all(isinstance(o, str) and name in o for o in outs)  # 0001, true: still text
+    for bad in ("../x", "a b", "-rec", ""):
+        with pytest.raises(ParamsError, match="not a recording name"):
+            recording_dvcyaml_text(template, bad, "raw/camp")
     with pytest.raises(ParamsError, match="plain path"):
         recording_dvcyaml_text(template, "rec", "raw/my campaign: 2")
     with pytest.raises(ParamsError, match=r"not \['window.points'\]"):

@@ -1,14 +1,18 @@
-"""The code each per-recording stage runs, as one small file per stage kind.
+"""The code and the parameters each per-recording stage runs with, one small file per stage.
 
 A per-recording stage (recordings/<rec>/dvc.yaml) depends on processed/code/<stage>.json
-instead of on each of the 10-20 project modules it imports: with a hundred recordings those
-code entries made up two thirds of every recording's dvc.lock, and DVC parses every lock of
-the campaign before it runs anything. The `code_digests` stage (which depends on all of
-pipeline/) writes, for each stage of recordings/stages.template.yaml, the sha256 of every
-file in the import closure of the module its command runs (`python -m pipeline.<stage>`).
-Editing a module rewrites only the digests of the stages that import it, so DVC reruns
-exactly those stages, for every recording, and no other: the same true dependencies as a
-list of files, found from the imports rather than kept by hand.
+instead of on each of the 10-20 project modules it imports and on params.yaml's sections it
+reads. With a hundred recordings those entries made up most of every recording's dvc.lock,
+DVC parses every lock of the campaign before it runs anything, and it parses params.yaml
+again for every stage's `params:` while it checks the stages (about 8 s of a 21 s no-op
+`dvc repro window` on the x10 profile). The `code_digests` stage (which depends on all of
+pipeline/ and tracks, as `params:`, the union of the template stages' parameters) writes,
+for each stage of recordings/stages.template.yaml, the sha256 of every file in the import
+closure of the module its command runs (`python -m pipeline.<stage>`) and the values of the
+params.yaml keys the stage lists under `meta: params:` (DVC ignores `meta`). Editing a
+module, or a parameter, rewrites only the digests of the stages that use it, so DVC reruns
+exactly those stages, for every recording, and no other: the same true dependencies as DVC's
+own lists, read from the imports and from one list per stage.
 """
 
 from __future__ import annotations
@@ -101,11 +105,47 @@ def stage_modules(template: Path) -> dict[str, list[str]]:
     return out
 
 
-def stage_digest(modules: list[str], root: Path = CODE_ROOT) -> dict:
-    """What processed/code/<stage>.json holds: the modules and the sha256 of each file they
-    run (the union of their import closures)."""
+def stage_params(template: Path) -> dict[str, list[str]]:
+    """{stage: the params.yaml keys it reads} for each stage of the template: its
+    `meta: params:` list, in DVC's `params:` notation (a section, or a dotted key)."""
+    stages = yaml.safe_load(template.read_text())["stages"]
+    out = {}
+    for name, st in stages.items():
+        keys = (st.get("meta") or {}).get("params")
+        if not isinstance(keys, list) or not all(isinstance(k, str) and k for k in keys):
+            raise ValueError(
+                f"{template}: stage {name}: `meta: params:` must list the params.yaml keys the "
+                f"stage reads (its processed/code/{name}.json holds their values), got {keys!r}"
+            )
+        if "params" in st:
+            raise ValueError(
+                f"{template}: stage {name}: list its params under `meta: params:`, not "
+                "`params:` (DVC would parse params.yaml once per recording and stage)"
+            )
+        out[name] = list(keys)
+    return out
+
+
+def param_values(params: dict, keys: list[str], source: str | Path) -> dict:
+    """{key: value} of each dotted key of ``params`` (params.yaml as loaded), as DVC's
+    `params:` would record them."""
+    out = {}
+    for key in keys:
+        value = params
+        for part in key.split("."):
+            if not isinstance(value, dict) or part not in value:
+                raise ValueError(f"{source}: no key `{key}` (a per-recording stage reads it)")
+            value = value[part]
+        out[key] = value
+    return out
+
+
+def stage_digest(modules: list[str], root: Path = CODE_ROOT, params: dict | None = None) -> dict:
+    """What processed/code/<stage>.json holds: the modules, the sha256 of each file they run
+    (the union of their import closures) and the values of the parameters the stage reads."""
     files = sorted({f for m in modules for f in import_closure(m, root)})
     return {
         "modules": list(modules),
         "files": {f: hashlib.sha256((root / f).read_bytes()).hexdigest() for f in files},
+        "params": dict(params or {}),
     }

@@ -13,7 +13,6 @@ params.yaml alone (`set_recordings_text`), then the files.
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
@@ -139,13 +138,15 @@ _PLAIN_PATH = re.compile(r"^[A-Za-z0-9._/-]+$")
 
 
 def recording_dvcyaml_text(template_text: str, name: str, campaign: str) -> str:
-    """recordings/<name>/dvc.yaml: the template's stages with `recording` set to ``name`` and
-    ${data.campaign} written out as ``campaign`` (params.yaml's `data.campaign`).
+    """recordings/<name>/dvc.yaml: the template's stages with ${recording} written out as
+    ``name`` and ${data.campaign} as ``campaign`` (params.yaml's `data.campaign`).
 
     The template's own comment header is dropped; the stages run in the repository root
-    (their `wdir: ../..`). The campaign is written out rather than read through `vars:
-    ../../params.yaml`: DVC would parse params.yaml once per recording while it builds the
-    DAG, and check_inputs refuses files written for another campaign anyway."""
+    (their `wdir: ../..`). Both are written out rather than filled in by DVC (`vars:`): DVC
+    would parse params.yaml once per recording for the campaign, and interpolating every
+    recording's file took about a sixth of building the DAG of a hundred recordings;
+    check_inputs refuses files written for another campaign anyway. A recording's name is
+    letters, digits, '.', '_' and '-' (recordings.py), so it reads as plain YAML text."""
     start = template_text.find("\nstages:\n")
     if start < 0:
         raise ParamsError(f"{paths.RECORDING_STAGES_TEMPLATE}: no top-level `stages:` block")
@@ -162,9 +163,10 @@ def recording_dvcyaml_text(template_text: str, name: str, campaign: str) -> str:
             f"{paths.RECORDING_STAGES_TEMPLATE}: only ${{recording}} and ${{data.campaign}} are "
             f"filled in, not {other}"
         )
+    if not _NAME.match(name):
+        raise ParamsError(f"params.yaml: `data.recordings`: {name!r} is not a recording name")
     header = GENERATED_HEADER.format(template=paths.RECORDING_STAGES_TEMPLATE)
-    # json quoting: a name such as 0001 or true must stay a string for DVC's templating
-    return f"{header}vars:\n  - recording: {json.dumps(name)}\n" + body
+    return header + body.replace("${recording}", name)
 
 
 def _template(root: Path) -> str:

@@ -1,77 +1,78 @@
 # Written by `python -m pipeline.recordings --write` from recordings/stages.template.yaml:
 # edit that file and rerun the command, not this one.
-vars:
-  - recording: "rec04_mini_manual"
 stages:
   ingest:
     wdir: ../..
-    cmd: python -m pipeline.ingest --recording ${recording}
+    cmd: python -m pipeline.ingest --recording rec04_mini_manual
     deps:
       - processed/code/ingest.json
       - reports/checks/inputs.json
       - raw/simulated/campaign.yaml
-      - raw/simulated/radar/${recording}.mcap
-    params:
-      - data.campaign
-      - ingest
+      - raw/simulated/radar/rec04_mini_manual.mcap
+    meta:
+      params:
+        - data.campaign
+        - ingest
     outs:
-      - processed/ingest/points/${recording}.parquet
-      - processed/stats/ingest/${recording}.json
+      - processed/ingest/points/rec04_mini_manual.parquet
+      - processed/stats/ingest/rec04_mini_manual.json
 
   # After the campaign-wide sync_offsets (the poses cut to this recording's span).
   label:
     wdir: ../..
     cmd:
-      - python -m pipeline.sync --recording ${recording}
-      - python -m pipeline.label_gps --recording ${recording}
-      - python -m pipeline.label_region --recording ${recording}
-      - python -m pipeline.merge_labels --recording ${recording}
-      - python -m pipeline.extra_inputs --recording ${recording}
+      - python -m pipeline.sync --recording rec04_mini_manual
+      - python -m pipeline.label_gps --recording rec04_mini_manual
+      - python -m pipeline.label_region --recording rec04_mini_manual
+      - python -m pipeline.merge_labels --recording rec04_mini_manual
+      - python -m pipeline.extra_inputs --recording rec04_mini_manual
     deps:
       - processed/code/label.json
       - reports/checks/inputs.json
-      - processed/ingest/points/${recording}.parquet
-      - processed/ingest/inputs/${recording}.json
-      - processed/sync/poses/${recording}.parquet
+      - processed/ingest/points/rec04_mini_manual.parquet
+      - processed/ingest/inputs/rec04_mini_manual.json
+      - processed/sync/poses/rec04_mini_manual.parquet
       - processed/sync/offsets.json
       - raw/simulated/campaign.yaml
-    params:
-      - data.campaign
-      - sync
-      - gate
-      - merge_labels
-      - window.length_ms
+    meta:
+      params:
+        - data.campaign
+        - sync
+        - gate
+        - merge_labels
+        - window.length_ms
     outs:
-      - processed/sync/points/${recording}.parquet
-      - processed/stats/sync/${recording}.json
-      - processed/labels/gps/${recording}.parquet
-      - processed/stats/label_gps/${recording}.json
-      - processed/labels/region/${recording}.parquet
-      - processed/stats/label_region/${recording}.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/stats/merge_labels/${recording}.json
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
+      - processed/sync/points/rec04_mini_manual.parquet
+      - processed/stats/sync/rec04_mini_manual.json
+      - processed/labels/gps/rec04_mini_manual.parquet
+      - processed/stats/label_gps/rec04_mini_manual.json
+      - processed/labels/region/rec04_mini_manual.parquet
+      - processed/stats/label_region/rec04_mini_manual.json
+      - processed/labeled/points/rec04_mini_manual.parquet
+      - processed/stats/merge_labels/rec04_mini_manual.json
+      - processed/extra_inputs/rec04_mini_manual.parquet
+      - processed/stats/extra_inputs/rec04_mini_manual.json
 
   pack:
     wdir: ../..
     cmd:
-      - python -m pipeline.split --recording ${recording}
-      - python -m pipeline.pack --recording ${recording}
+      - python -m pipeline.split --recording rec04_mini_manual
+      - python -m pipeline.pack --recording rec04_mini_manual
     deps:
       - processed/code/pack.json
       - reports/checks/inputs.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
-    params:
-      - split
-      - window.length_ms
-      - window.points
-      - window.seed
-      - window.shard_samples
+      - processed/labeled/points/rec04_mini_manual.parquet
+      - processed/extra_inputs/rec04_mini_manual.parquet
+      - processed/stats/extra_inputs/rec04_mini_manual.json
+    meta:
+      params:
+        - split
+        - window.length_ms
+        - window.points
+        - window.seed
+        - window.shard_samples
     outs:
-      - processed/split/${recording}.parquet
-      - processed/stats/split/${recording}.json
-      - processed/packed/${recording}
-      - processed/stats/window/${recording}.json
+      - processed/split/rec04_mini_manual.parquet
+      - processed/stats/split/rec04_mini_manual.json
+      - processed/packed/rec04_mini_manual
+      - processed/stats/window/rec04_mini_manual.json

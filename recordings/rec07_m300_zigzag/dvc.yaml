@@ -1,77 +1,78 @@
 # Written by `python -m pipeline.recordings --write` from recordings/stages.template.yaml:
 # edit that file and rerun the command, not this one.
-vars:
-  - recording: "rec07_m300_zigzag"
 stages:
   ingest:
     wdir: ../..
-    cmd: python -m pipeline.ingest --recording ${recording}
+    cmd: python -m pipeline.ingest --recording rec07_m300_zigzag
     deps:
       - processed/code/ingest.json
       - reports/checks/inputs.json
       - raw/simulated/campaign.yaml
-      - raw/simulated/radar/${recording}.mcap
-    params:
-      - data.campaign
-      - ingest
+      - raw/simulated/radar/rec07_m300_zigzag.mcap
+    meta:
+      params:
+        - data.campaign
+        - ingest
     outs:
-      - processed/ingest/points/${recording}.parquet
-      - processed/stats/ingest/${recording}.json
+      - processed/ingest/points/rec07_m300_zigzag.parquet
+      - processed/stats/ingest/rec07_m300_zigzag.json
 
   # After the campaign-wide sync_offsets (the poses cut to this recording's span).
   label:
     wdir: ../..
     cmd:
-      - python -m pipeline.sync --recording ${recording}
-      - python -m pipeline.label_gps --recording ${recording}
-      - python -m pipeline.label_region --recording ${recording}
-      - python -m pipeline.merge_labels --recording ${recording}
-      - python -m pipeline.extra_inputs --recording ${recording}
+      - python -m pipeline.sync --recording rec07_m300_zigzag
+      - python -m pipeline.label_gps --recording rec07_m300_zigzag
+      - python -m pipeline.label_region --recording rec07_m300_zigzag
+      - python -m pipeline.merge_labels --recording rec07_m300_zigzag
+      - python -m pipeline.extra_inputs --recording rec07_m300_zigzag
     deps:
       - processed/code/label.json
       - reports/checks/inputs.json
-      - processed/ingest/points/${recording}.parquet
-      - processed/ingest/inputs/${recording}.json
-      - processed/sync/poses/${recording}.parquet
+      - processed/ingest/points/rec07_m300_zigzag.parquet
+      - processed/ingest/inputs/rec07_m300_zigzag.json
+      - processed/sync/poses/rec07_m300_zigzag.parquet
       - processed/sync/offsets.json
       - raw/simulated/campaign.yaml
-    params:
-      - data.campaign
-      - sync
-      - gate
-      - merge_labels
-      - window.length_ms
+    meta:
+      params:
+        - data.campaign
+        - sync
+        - gate
+        - merge_labels
+        - window.length_ms
     outs:
-      - processed/sync/points/${recording}.parquet
-      - processed/stats/sync/${recording}.json
-      - processed/labels/gps/${recording}.parquet
-      - processed/stats/label_gps/${recording}.json
-      - processed/labels/region/${recording}.parquet
-      - processed/stats/label_region/${recording}.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/stats/merge_labels/${recording}.json
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
+      - processed/sync/points/rec07_m300_zigzag.parquet
+      - processed/stats/sync/rec07_m300_zigzag.json
+      - processed/labels/gps/rec07_m300_zigzag.parquet
+      - processed/stats/label_gps/rec07_m300_zigzag.json
+      - processed/labels/region/rec07_m300_zigzag.parquet
+      - processed/stats/label_region/rec07_m300_zigzag.json
+      - processed/labeled/points/rec07_m300_zigzag.parquet
+      - processed/stats/merge_labels/rec07_m300_zigzag.json
+      - processed/extra_inputs/rec07_m300_zigzag.parquet
+      - processed/stats/extra_inputs/rec07_m300_zigzag.json
 
   pack:
     wdir: ../..
     cmd:
-      - python -m pipeline.split --recording ${recording}
-      - python -m pipeline.pack --recording ${recording}
+      - python -m pipeline.split --recording rec07_m300_zigzag
+      - python -m pipeline.pack --recording rec07_m300_zigzag
     deps:
       - processed/code/pack.json
       - reports/checks/inputs.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
-    params:
-      - split
-      - window.length_ms
-      - window.points
-      - window.seed
-      - window.shard_samples
+      - processed/labeled/points/rec07_m300_zigzag.parquet
+      - processed/extra_inputs/rec07_m300_zigzag.parquet
+      - processed/stats/extra_inputs/rec07_m300_zigzag.json
+    meta:
+      params:
+        - split
+        - window.length_ms
+        - window.points
+        - window.seed
+        - window.shard_samples
     outs:
-      - processed/split/${recording}.parquet
-      - processed/stats/split/${recording}.json
-      - processed/packed/${recording}
-      - processed/stats/window/${recording}.json
+      - processed/split/rec07_m300_zigzag.parquet
+      - processed/stats/split/rec07_m300_zigzag.json
+      - processed/packed/rec07_m300_zigzag
+      - processed/stats/window/rec07_m300_zigzag.json

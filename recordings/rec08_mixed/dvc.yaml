@@ -1,77 +1,78 @@
 # Written by `python -m pipeline.recordings --write` from recordings/stages.template.yaml:
 # edit that file and rerun the command, not this one.
-vars:
-  - recording: "rec08_mixed"
 stages:
   ingest:
     wdir: ../..
-    cmd: python -m pipeline.ingest --recording ${recording}
+    cmd: python -m pipeline.ingest --recording rec08_mixed
     deps:
       - processed/code/ingest.json
       - reports/checks/inputs.json
       - raw/simulated/campaign.yaml
-      - raw/simulated/radar/${recording}.mcap
-    params:
-      - data.campaign
-      - ingest
+      - raw/simulated/radar/rec08_mixed.mcap
+    meta:
+      params:
+        - data.campaign
+        - ingest
     outs:
-      - processed/ingest/points/${recording}.parquet
-      - processed/stats/ingest/${recording}.json
+      - processed/ingest/points/rec08_mixed.parquet
+      - processed/stats/ingest/rec08_mixed.json
 
   # After the campaign-wide sync_offsets (the poses cut to this recording's span).
   label:
     wdir: ../..
     cmd:
-      - python -m pipeline.sync --recording ${recording}
-      - python -m pipeline.label_gps --recording ${recording}
-      - python -m pipeline.label_region --recording ${recording}
-      - python -m pipeline.merge_labels --recording ${recording}
-      - python -m pipeline.extra_inputs --recording ${recording}
+      - python -m pipeline.sync --recording rec08_mixed
+      - python -m pipeline.label_gps --recording rec08_mixed
+      - python -m pipeline.label_region --recording rec08_mixed
+      - python -m pipeline.merge_labels --recording rec08_mixed
+      - python -m pipeline.extra_inputs --recording rec08_mixed
     deps:
       - processed/code/label.json
       - reports/checks/inputs.json
-      - processed/ingest/points/${recording}.parquet
-      - processed/ingest/inputs/${recording}.json
-      - processed/sync/poses/${recording}.parquet
+      - processed/ingest/points/rec08_mixed.parquet
+      - processed/ingest/inputs/rec08_mixed.json
+      - processed/sync/poses/rec08_mixed.parquet
       - processed/sync/offsets.json
       - raw/simulated/campaign.yaml
-    params:
-      - data.campaign
-      - sync
-      - gate
-      - merge_labels
-      - window.length_ms
+    meta:
+      params:
+        - data.campaign
+        - sync
+        - gate
+        - merge_labels
+        - window.length_ms
     outs:
-      - processed/sync/points/${recording}.parquet
-      - processed/stats/sync/${recording}.json
-      - processed/labels/gps/${recording}.parquet
-      - processed/stats/label_gps/${recording}.json
-      - processed/labels/region/${recording}.parquet
-      - processed/stats/label_region/${recording}.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/stats/merge_labels/${recording}.json
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
+      - processed/sync/points/rec08_mixed.parquet
+      - processed/stats/sync/rec08_mixed.json
+      - processed/labels/gps/rec08_mixed.parquet
+      - processed/stats/label_gps/rec08_mixed.json
+      - processed/labels/region/rec08_mixed.parquet
+      - processed/stats/label_region/rec08_mixed.json
+      - processed/labeled/points/rec08_mixed.parquet
+      - processed/stats/merge_labels/rec08_mixed.json
+      - processed/extra_inputs/rec08_mixed.parquet
+      - processed/stats/extra_inputs/rec08_mixed.json
 
   pack:
     wdir: ../..
     cmd:
-      - python -m pipeline.split --recording ${recording}
-      - python -m pipeline.pack --recording ${recording}
+      - python -m pipeline.split --recording rec08_mixed
+      - python -m pipeline.pack --recording rec08_mixed
     deps:
       - processed/code/pack.json
       - reports/checks/inputs.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
-    params:
-      - split
-      - window.length_ms
-      - window.points
-      - window.seed
-      - window.shard_samples
+      - processed/labeled/points/rec08_mixed.parquet
+      - processed/extra_inputs/rec08_mixed.parquet
+      - processed/stats/extra_inputs/rec08_mixed.json
+    meta:
+      params:
+        - split
+        - window.length_ms
+        - window.points
+        - window.seed
+        - window.shard_samples
     outs:
-      - processed/split/${recording}.parquet
-      - processed/stats/split/${recording}.json
-      - processed/packed/${recording}
-      - processed/stats/window/${recording}.json
+      - processed/split/rec08_mixed.parquet
+      - processed/stats/split/rec08_mixed.json
+      - processed/packed/rec08_mixed
+      - processed/stats/window/rec08_mixed.json

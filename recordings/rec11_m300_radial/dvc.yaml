@@ -1,77 +1,78 @@
 # Written by `python -m pipeline.recordings --write` from recordings/stages.template.yaml:
 # edit that file and rerun the command, not this one.
-vars:
-  - recording: "rec11_m300_radial"
 stages:
   ingest:
     wdir: ../..
-    cmd: python -m pipeline.ingest --recording ${recording}
+    cmd: python -m pipeline.ingest --recording rec11_m300_radial
     deps:
       - processed/code/ingest.json
       - reports/checks/inputs.json
       - raw/simulated/campaign.yaml
-      - raw/simulated/radar/${recording}.mcap
-    params:
-      - data.campaign
-      - ingest
+      - raw/simulated/radar/rec11_m300_radial.mcap
+    meta:
+      params:
+        - data.campaign
+        - ingest
     outs:
-      - processed/ingest/points/${recording}.parquet
-      - processed/stats/ingest/${recording}.json
+      - processed/ingest/points/rec11_m300_radial.parquet
+      - processed/stats/ingest/rec11_m300_radial.json
 
   # After the campaign-wide sync_offsets (the poses cut to this recording's span).
   label:
     wdir: ../..
     cmd:
-      - python -m pipeline.sync --recording ${recording}
-      - python -m pipeline.label_gps --recording ${recording}
-      - python -m pipeline.label_region --recording ${recording}
-      - python -m pipeline.merge_labels --recording ${recording}
-      - python -m pipeline.extra_inputs --recording ${recording}
+      - python -m pipeline.sync --recording rec11_m300_radial
+      - python -m pipeline.label_gps --recording rec11_m300_radial
+      - python -m pipeline.label_region --recording rec11_m300_radial
+      - python -m pipeline.merge_labels --recording rec11_m300_radial
+      - python -m pipeline.extra_inputs --recording rec11_m300_radial
     deps:
       - processed/code/label.json
       - reports/checks/inputs.json
-      - processed/ingest/points/${recording}.parquet
-      - processed/ingest/inputs/${recording}.json
-      - processed/sync/poses/${recording}.parquet
+      - processed/ingest/points/rec11_m300_radial.parquet
+      - processed/ingest/inputs/rec11_m300_radial.json
+      - processed/sync/poses/rec11_m300_radial.parquet
       - processed/sync/offsets.json
       - raw/simulated/campaign.yaml
-    params:
-      - data.campaign
-      - sync
-      - gate
-      - merge_labels
-      - window.length_ms
+    meta:
+      params:
+        - data.campaign
+        - sync
+        - gate
+        - merge_labels
+        - window.length_ms
     outs:
-      - processed/sync/points/${recording}.parquet
-      - processed/stats/sync/${recording}.json
-      - processed/labels/gps/${recording}.parquet
-      - processed/stats/label_gps/${recording}.json
-      - processed/labels/region/${recording}.parquet
-      - processed/stats/label_region/${recording}.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/stats/merge_labels/${recording}.json
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
+      - processed/sync/points/rec11_m300_radial.parquet
+      - processed/stats/sync/rec11_m300_radial.json
+      - processed/labels/gps/rec11_m300_radial.parquet
+      - processed/stats/label_gps/rec11_m300_radial.json
+      - processed/labels/region/rec11_m300_radial.parquet
+      - processed/stats/label_region/rec11_m300_radial.json
+      - processed/labeled/points/rec11_m300_radial.parquet
+      - processed/stats/merge_labels/rec11_m300_radial.json
+      - processed/extra_inputs/rec11_m300_radial.parquet
+      - processed/stats/extra_inputs/rec11_m300_radial.json
 
   pack:
     wdir: ../..
     cmd:
-      - python -m pipeline.split --recording ${recording}
-      - python -m pipeline.pack --recording ${recording}
+      - python -m pipeline.split --recording rec11_m300_radial
+      - python -m pipeline.pack --recording rec11_m300_radial
     deps:
       - processed/code/pack.json
       - reports/checks/inputs.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
-    params:
-      - split
-      - window.length_ms
-      - window.points
-      - window.seed
-      - window.shard_samples
+      - processed/labeled/points/rec11_m300_radial.parquet
+      - processed/extra_inputs/rec11_m300_radial.parquet
+      - processed/stats/extra_inputs/rec11_m300_radial.json
+    meta:
+      params:
+        - split
+        - window.length_ms
+        - window.points
+        - window.seed
+        - window.shard_samples
     outs:
-      - processed/split/${recording}.parquet
-      - processed/stats/split/${recording}.json
-      - processed/packed/${recording}
-      - processed/stats/window/${recording}.json
+      - processed/split/rec11_m300_radial.parquet
+      - processed/stats/split/rec11_m300_radial.json
+      - processed/packed/rec11_m300_radial
+      - processed/stats/window/rec11_m300_radial.json

@@ -1,77 +1,78 @@
 # Written by `python -m pipeline.recordings --write` from recordings/stages.template.yaml:
 # edit that file and rerun the command, not this one.
-vars:
-  - recording: "rec12_circuit_09"
 stages:
   ingest:
     wdir: ../..
-    cmd: python -m pipeline.ingest --recording ${recording}
+    cmd: python -m pipeline.ingest --recording rec12_circuit_09
     deps:
       - processed/code/ingest.json
       - reports/checks/inputs.json
       - raw/simulated/campaign.yaml
-      - raw/simulated/radar/${recording}.mcap
-    params:
-      - data.campaign
-      - ingest
+      - raw/simulated/radar/rec12_circuit_09.mcap
+    meta:
+      params:
+        - data.campaign
+        - ingest
     outs:
-      - processed/ingest/points/${recording}.parquet
-      - processed/stats/ingest/${recording}.json
+      - processed/ingest/points/rec12_circuit_09.parquet
+      - processed/stats/ingest/rec12_circuit_09.json
 
   # After the campaign-wide sync_offsets (the poses cut to this recording's span).
   label:
     wdir: ../..
     cmd:
-      - python -m pipeline.sync --recording ${recording}
-      - python -m pipeline.label_gps --recording ${recording}
-      - python -m pipeline.label_region --recording ${recording}
-      - python -m pipeline.merge_labels --recording ${recording}
-      - python -m pipeline.extra_inputs --recording ${recording}
+      - python -m pipeline.sync --recording rec12_circuit_09
+      - python -m pipeline.label_gps --recording rec12_circuit_09
+      - python -m pipeline.label_region --recording rec12_circuit_09
+      - python -m pipeline.merge_labels --recording rec12_circuit_09
+      - python -m pipeline.extra_inputs --recording rec12_circuit_09
     deps:
       - processed/code/label.json
       - reports/checks/inputs.json
-      - processed/ingest/points/${recording}.parquet
-      - processed/ingest/inputs/${recording}.json
-      - processed/sync/poses/${recording}.parquet
+      - processed/ingest/points/rec12_circuit_09.parquet
+      - processed/ingest/inputs/rec12_circuit_09.json
+      - processed/sync/poses/rec12_circuit_09.parquet
       - processed/sync/offsets.json
       - raw/simulated/campaign.yaml
-    params:
-      - data.campaign
-      - sync
-      - gate
-      - merge_labels
-      - window.length_ms
+    meta:
+      params:
+        - data.campaign
+        - sync
+        - gate
+        - merge_labels
+        - window.length_ms
     outs:
-      - processed/sync/points/${recording}.parquet
-      - processed/stats/sync/${recording}.json
-      - processed/labels/gps/${recording}.parquet
-      - processed/stats/label_gps/${recording}.json
-      - processed/labels/region/${recording}.parquet
-      - processed/stats/label_region/${recording}.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/stats/merge_labels/${recording}.json
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
+      - processed/sync/points/rec12_circuit_09.parquet
+      - processed/stats/sync/rec12_circuit_09.json
+      - processed/labels/gps/rec12_circuit_09.parquet
+      - processed/stats/label_gps/rec12_circuit_09.json
+      - processed/labels/region/rec12_circuit_09.parquet
+      - processed/stats/label_region/rec12_circuit_09.json
+      - processed/labeled/points/rec12_circuit_09.parquet
+      - processed/stats/merge_labels/rec12_circuit_09.json
+      - processed/extra_inputs/rec12_circuit_09.parquet
+      - processed/stats/extra_inputs/rec12_circuit_09.json
 
   pack:
     wdir: ../..
     cmd:
-      - python -m pipeline.split --recording ${recording}
-      - python -m pipeline.pack --recording ${recording}
+      - python -m pipeline.split --recording rec12_circuit_09
+      - python -m pipeline.pack --recording rec12_circuit_09
     deps:
       - processed/code/pack.json
       - reports/checks/inputs.json
-      - processed/labeled/points/${recording}.parquet
-      - processed/extra_inputs/${recording}.parquet
-      - processed/stats/extra_inputs/${recording}.json
-    params:
-      - split
-      - window.length_ms
-      - window.points
-      - window.seed
-      - window.shard_samples
+      - processed/labeled/points/rec12_circuit_09.parquet
+      - processed/extra_inputs/rec12_circuit_09.parquet
+      - processed/stats/extra_inputs/rec12_circuit_09.json
+    meta:
+      params:
+        - split
+        - window.length_ms
+        - window.points
+        - window.seed
+        - window.shard_samples
     outs:
-      - processed/split/${recording}.parquet
-      - processed/stats/split/${recording}.json
-      - processed/packed/${recording}
-      - processed/stats/window/${recording}.json
+      - processed/split/rec12_circuit_09.parquet
+      - processed/stats/split/rec12_circuit_09.json
+      - processed/packed/rec12_circuit_09
+      - processed/stats/window/rec12_circuit_09.json
