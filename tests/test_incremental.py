@@ -154,3 +154,21 @@ def test_removing_it_again_gives_back_the_reports_of_before(grown):
     assert not (root / f"processed/extra_inputs/{NEW}.parquet").exists()
     assert not (root / f"processed/packed/{NEW}").exists()
     assert not (root / f"processed/split/{NEW}.parquet").exists()
+
+
+def test_a_per_recording_parameter_reruns_those_stages_through_their_digest(tmp_path_factory):
+    # The per-recording stages list no `params:` (DVC would parse params.yaml once per
+    # recording and stage): their parameters are values in processed/code/<stage>.json, which
+    # code_digests writes and DVC tracks through it. A change must still make them stale.
+    root = private_copy(e2e_repo(tmp_path_factory).root, tmp_path_factory.mktemp("par") / "repo")
+    assert status_stages(root) == set()
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    params["gate"]["epsilon_m"] += 0.5  # the M300 gate's margin: label reads it, not ingest
+    (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    out = dvc("status", "--with-deps", "window", cwd=root).stdout
+    assert "code_digests" in status_stages(root) and re.search(r"modified:\s+gate\b", out), out
+    stages = ran(dvc("repro", "window", cwd=root, timeout=REPRO_TIMEOUT_S).stdout)
+    recordings = params["data"]["recordings"]
+    assert {f"recordings/{r}/dvc.yaml:label" for r in recordings} <= set(stages), stages
+    assert not [s for s in stages if s.endswith(":ingest")], stages
+    assert status_stages(root) == set()
