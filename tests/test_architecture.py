@@ -278,9 +278,9 @@ def _sections_read(name: str) -> set[str]:
 @pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate", "check_params"}))
 def test_dvc_params_are_the_sections_the_stage_reads(stage):
     st = DVC_STAGES[stage]
-    template_params = sorted({k for s in PER_RECORDING for k in DVC_STAGES[s]["meta"]["params"]})
     if stage == "code_digests":  # DVC tracks the per-recording stages' params here, for them
-        assert sorted(st["params"]) == template_params
+        want = {k for s in PER_RECORDING for k in DVC_STAGES[s]["meta"]["params"]}
+        assert sorted(st["params"]) == sorted(want)
         return
     # a per-recording stage's params are in its digest: the template's `meta: params:`
     declared = st["meta"]["params"] if st["per_recording"] else st.get("params", [])

@@ -168,7 +168,7 @@ def test_each_recordings_dvc_yaml_is_the_template_with_its_name_and_campaign(tmp
         outs = [o for st in doc["stages"].values() for o in st["outs"]]
         assert all(isinstance(o, str) and name in o for o in outs)  # 0001, true: still text
     for bad in ("../x", "a b", "-rec", ""):
-        with pytest.raises(ParamsError, match="not a recording name"):
+        with pytest.raises(ParamsError, match="are not plain names"):
             recording_dvcyaml_text(template, bad, "raw/camp")
     with pytest.raises(ParamsError, match="plain path"):
         recording_dvcyaml_text(template, "rec", "raw/my campaign: 2")

@@ -163,8 +163,7 @@ def recording_dvcyaml_text(template_text: str, name: str, campaign: str) -> str:
             f"{paths.RECORDING_STAGES_TEMPLATE}: only ${{recording}} and ${{data.campaign}} are "
             f"filled in, not {other}"
         )
-    if not _NAME.match(name):
-        raise ParamsError(f"params.yaml: `data.recordings`: {name!r} is not a recording name")
+    check_names([name], "params.yaml: `data.recordings`")  # written out unquoted below
     header = GENERATED_HEADER.format(template=paths.RECORDING_STAGES_TEMPLATE)
     return header + body.replace("${recording}", name)
 
