@@ -54,14 +54,17 @@ plots:
 stages:
   # Runs before every other stage (each depends on its output) and fails on a bad params.yaml
   # or campaign.yaml before DVC removes any stage's outputs. Its output never changes while
-  # the inputs are valid (pipeline/check_params.py); raw/dvc.yaml's check_params comes first.
+  # the inputs are valid and numpy's SIMD dispatch stays (pipeline/check_params.py);
+  # raw/dvc.yaml's check_params comes first.
   check_inputs:
     cmd: python -m pipeline.check_params
     deps:
+      - pipeline/__init__.py
       - pipeline/check_params.py
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
+      - pipeline/core/cpu_dispatch.py
       - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/params.py

@@ -4,7 +4,9 @@ stage runs.
 DVC removes a stage's outputs when it starts that stage, so a typo found by the stage itself
 has already cost its outputs (a trained model, dvclive's logs). Every stage depends on this
 stage's output; DVC runs it first and stops when it fails, before anything is removed. Its
-output is the same bytes whenever the inputs are valid, so it never makes another stage rerun.
+output is the same bytes whenever the inputs are valid and numpy's SIMD dispatch is the same
+(core.cpu_dispatch: it decides the last bits of numpy's results), so it reruns the other stages
+only when that dispatch changes.
 
   python -m pipeline.check_params                 # params.yaml and the campaign
   python -m pipeline.check_params --no-campaign   # params.yaml only (before `simulate`)
@@ -17,6 +19,7 @@ import sys
 from pipeline.core import paths
 from pipeline.core.checks import check_against_campaign
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.cpu_dispatch import numpy_dispatch
 from pipeline.core.io import write_json
 from pipeline.core.params import SCHEMA_VERSION
 from pipeline.core.recordings import check_recording_stages
@@ -29,14 +32,27 @@ def run(ctx: StageContext) -> None:
     # ctx.params is params.yaml parsed and validated (stage_main); a bad key never gets here.
     if ctx.args.no_campaign:
         out = ctx.path(PARAMS_OK)
-        write_json({"check": "params.yaml", "ok": True, "schema_version": SCHEMA_VERSION}, out)
+        write_json(
+            {
+                "check": "params.yaml",
+                "ok": True,
+                "schema_version": SCHEMA_VERSION,
+                "numpy_dispatch": numpy_dispatch(),
+            },
+            out,
+        )
     else:
         listed = list(ctx.params.data.recordings)
         check_against_campaign(ctx.campaign, ctx.params.evaluate.bev_recording, listed)
         check_recording_stages(ctx.root, listed, str(ctx.params.data.campaign))
         out = ctx.path(INPUTS_OK)
         write_json(
-            {"check": "params.yaml + campaign", "ok": True, "schema_version": SCHEMA_VERSION},
+            {
+                "check": "params.yaml + campaign",
+                "ok": True,
+                "schema_version": SCHEMA_VERSION,
+                "numpy_dispatch": numpy_dispatch(),
+            },
             out,
         )
     print(f"check_params: ok -> {out}")

@@ -8,10 +8,12 @@ stages:
     wdir: ..
     cmd: python -m pipeline.check_params --no-campaign
     deps:
+      - pipeline/__init__.py
       - pipeline/check_params.py
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
+      - pipeline/core/cpu_dispatch.py
       - pipeline/core/features.py
       - pipeline/core/io.py
       - pipeline/core/params.py

@@ -83,9 +83,16 @@ def code_files(modules: set[str]) -> set[str]:
     return {str(MODULES[m].relative_to(REPO)) for m in modules if MODULES[m].name != "__init__.py"}
 
 
+# pipeline/__init__.py holds numpy's dispatch cap, which must run before a stage imports
+# numpy. The check stages (every stage depends on their output) list it as a dep and record
+# numpy's dispatch in that output, so a change to it reruns every stage.
+TRACKED_INIT = "pipeline/__init__.py"
+CHECK_STAGES = ("check_params", "check_inputs")
+
+
 def test_package_inits_hold_no_code():
     for path in MODULES.values():
-        if path.name != "__init__.py":
+        if path.name != "__init__.py" or str(path.relative_to(REPO)) == TRACKED_INIT:
             continue
         body = ast.parse(path.read_text()).body
         code = [
@@ -94,6 +101,12 @@ def test_package_inits_hold_no_code():
             if not (isinstance(n, (ast.Expr, ast.Assign)) and isinstance(n.value, ast.Constant))
         ]
         assert not code, f"{path}: an __init__ holds only a docstring and constants (deps skip it)"
+
+
+def test_the_code_in_the_package_init_is_tracked_by_the_check_stages():
+    for stage in CHECK_STAGES:
+        assert TRACKED_INIT in DVC_STAGES[stage]["deps"], f"{stage}: does not track it"
+        assert "pipeline.core.cpu_dispatch" in closure("pipeline.check_params")
 
 
 def test_core_never_imports_a_stage():
@@ -211,6 +224,8 @@ def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
     if stage == "code_digests":  # it reads every module as data: all of pipeline/
         assert "pipeline" in st["deps"] and paths.RECORDING_STAGES_TEMPLATE in st["deps"]
         return
+    if stage in CHECK_STAGES:
+        want |= {TRACKED_INIT}
     listed = _expand([d for d in st.get("deps", []) if d.startswith("pipeline/")])
     missing, extra = sorted(want - listed), sorted(listed - want)
     assert not missing and not extra, (

@@ -64,3 +64,40 @@ def test_a_users_own_setting_wins():
         check=True,
     ).stdout.strip()
     assert enabled == expected
+
+
+def check_params_record(tmp_path, env_value: str | None, name: str) -> dict:
+    """`python -m pipeline.check_params --no-campaign` in its own process: its output, which
+    every stage depends on."""
+    import json
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
+    if env_value is not None:
+        env["NPY_DISABLE_CPU_FEATURES"] = env_value
+    out = tmp_path / name
+    subprocess.run(
+        [sys.executable, "-m", "pipeline.check_params", "--no-campaign"]
+        + ["--params", str(repo / "params.yaml"), "--out-root", str(out)],
+        env=env,
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads((out / "reports/checks/params.json").read_text())
+
+
+def test_check_params_records_the_dispatch_so_a_change_reruns_the_stages(tmp_path):
+    capped = check_params_record(tmp_path, None, "capped")
+    assert capped["numpy_dispatch"]["NPY_DISABLE_CPU_FEATURES"] == (
+        pipeline.NUMPY_DISABLED_CPU_FEATURES
+    )
+    assert "X86_V4" not in capped["numpy_dispatch"]["enabled"]
+    assert check_params_record(tmp_path, None, "again") == capped  # same bytes: no rerun
+    other = check_params_record(tmp_path, "AVX512_SPR", "other")
+    assert other["numpy_dispatch"] != capped["numpy_dispatch"]
+    assert {k: v for k, v in other.items() if k != "numpy_dispatch"} == {
+        k: v for k, v in capped.items() if k != "numpy_dispatch"
+    }
