@@ -40,6 +40,25 @@ def exp(name, model, seed, acc, ts, state="success", metrics=True):
     }
 
 
+def test_a_running_experiment_shows_its_baselines_metrics_and_is_not_a_run():
+    """`dvc exp show` gives a running experiment its baseline commit's metrics; counting them
+    would add the baseline's numbers as that (variant, seed)'s result."""
+    data = [
+        {
+            "rev": "b" * 40,
+            "name": "main",
+            "data": {},
+            "experiments": [
+                exp("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
+                exp("r", "one_tnet", 1, 0.99, "2026-01-01T00:00:02", state="running"),
+            ],
+        }
+    ]
+    runs, counts = S.collect_with_baselines(data, "pointnet", include_baseline=False)
+    assert runs["name"].to_list() == ["a"]
+    assert counts["without_metrics"] == 1 and counts["states"]["running"] == 1
+
+
 def exp_show():
     base = {
         "rev": "b" * 40,

@@ -59,6 +59,9 @@ def _get(d: dict, *keys):
     return d
 
 
+FINISHED_STATES = ("success", "baseline")
+
+
 def collect_runs(
     exp_show: list,
     model: str = "pointnet",
@@ -104,6 +107,10 @@ def collect_runs(
             v = _get(block, *keys)
             return float(v) if isinstance(v, (int, float)) else None
 
+        # A running or queued experiment shows its baseline commit's metrics in `dvc exp show`
+        # (its own are not written yet): only a finished one's are its result.
+        if state not in FINISHED_STATES:
+            block = None
         for m in METRICS:
             row[m] = num(m)
         for c, col in zip(CLASS_NAMES, CLASS_F1):
