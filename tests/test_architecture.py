@@ -106,7 +106,7 @@ def test_package_inits_hold_no_code():
 def test_the_code_in_the_package_init_is_tracked_by_the_check_stages():
     for stage in CHECK_STAGES:
         assert TRACKED_INIT in DVC_STAGES[stage]["deps"], f"{stage}: does not track it"
-        assert "pipeline.core.cpu_dispatch" in closure("pipeline.check_params")
+    assert "pipeline.core.cpu_dispatch" in closure("pipeline.check_params")
 
 
 def test_core_never_imports_a_stage():

@@ -1,10 +1,12 @@
 """pipeline/__init__.py holds numpy's SIMD dispatch at AVX2, so the data stages write the same
 bytes on AVX2 and AVX-512 CPUs (each stage runs as `python -m pipeline.<stage>`)."""
 
+import json
 import os
 import platform
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -25,12 +27,24 @@ print(feats["X86_V4"], hashlib.md5(y.tobytes()).hexdigest())
 """
 
 
-def probe(env_value: str | None) -> tuple[str, str]:
+REPO = Path(__file__).resolve().parents[1]
+
+
+def env_with(value: str | None) -> dict:
+    """This environment with NPY_DISABLE_CPU_FEATURES set to ``value`` (None: unset)."""
     env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
-    if env_value is not None:
-        env["NPY_DISABLE_CPU_FEATURES"] = env_value
+    if value is not None:
+        env["NPY_DISABLE_CPU_FEATURES"] = value
+    return env
+
+
+def probe(env_value: str | None) -> tuple[str, str]:
     out = subprocess.run(
-        [sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, check=True
+        [sys.executable, "-c", PROBE],
+        env=env_with(env_value),
+        capture_output=True,
+        text=True,
+        check=True,
     )
     assert "cannot disable" not in out.stderr, out.stderr  # the names are this numpy's
     enabled, digest = out.stdout.split()
@@ -58,7 +72,7 @@ def test_a_users_own_setting_wins():
             "-c",
             "import numpy as np; print(np._core._multiarray_umath.__cpu_features__['X86_V4'])",
         ],
-        env={k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"},
+        env=env_with(None),
         capture_output=True,
         text=True,
         check=True,
@@ -69,19 +83,12 @@ def test_a_users_own_setting_wins():
 def check_params_record(tmp_path, env_value: str | None, name: str) -> dict:
     """`python -m pipeline.check_params --no-campaign` in its own process: its output, which
     every stage depends on."""
-    import json
-    from pathlib import Path
-
-    repo = Path(__file__).resolve().parents[1]
-    env = {k: v for k, v in os.environ.items() if k != "NPY_DISABLE_CPU_FEATURES"}
-    if env_value is not None:
-        env["NPY_DISABLE_CPU_FEATURES"] = env_value
     out = tmp_path / name
     subprocess.run(
         [sys.executable, "-m", "pipeline.check_params", "--no-campaign"]
-        + ["--params", str(repo / "params.yaml"), "--out-root", str(out)],
-        env=env,
-        cwd=repo,
+        + ["--params", str(REPO / "params.yaml"), "--out-root", str(out)],
+        env=env_with(env_value),
+        cwd=REPO,
         capture_output=True,
         text=True,
         check=True,

@@ -3,9 +3,10 @@ sin, cos, exp and the like (DESIGN.md "Deterministic").
 
 `pipeline/__init__.py` holds numpy at AVX2 before any stage imports it, so AVX2 and AVX-512
 x86-64 machines run the same kernels. `check_params` writes this record into the output every
-stage depends on: a machine or a setting that changes the kernels (another
-NPY_DISABLE_CPU_FEATURES, an ARM CPU) then reruns the stages instead of leaving outputs
-computed with other kernels marked up to date.
+stage depends on, so whenever it runs with other kernels (a change to pipeline/__init__.py,
+one of its deps; or `dvc repro -f raw/dvc.yaml:check_params` after setting
+NPY_DISABLE_CPU_FEATURES or moving to another kind of CPU, which DVC cannot see) every stage
+reruns instead of outputs computed with other kernels staying marked up to date.
 """
 
 from __future__ import annotations
