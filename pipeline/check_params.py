@@ -30,31 +30,16 @@ INPUTS_OK = paths.CHECK_INPUTS
 
 def run(ctx: StageContext) -> None:
     # ctx.params is params.yaml parsed and validated (stage_main); a bad key never gets here.
+    record = {"ok": True, "schema_version": SCHEMA_VERSION, "numpy_dispatch": numpy_dispatch()}
     if ctx.args.no_campaign:
         out = ctx.path(PARAMS_OK)
-        write_json(
-            {
-                "check": "params.yaml",
-                "ok": True,
-                "schema_version": SCHEMA_VERSION,
-                "numpy_dispatch": numpy_dispatch(),
-            },
-            out,
-        )
+        write_json({"check": "params.yaml", **record}, out)
     else:
         listed = list(ctx.params.data.recordings)
         check_against_campaign(ctx.campaign, ctx.params.evaluate.bev_recording, listed)
         check_recording_stages(ctx.root, listed, str(ctx.params.data.campaign))
         out = ctx.path(INPUTS_OK)
-        write_json(
-            {
-                "check": "params.yaml + campaign",
-                "ok": True,
-                "schema_version": SCHEMA_VERSION,
-                "numpy_dispatch": numpy_dispatch(),
-            },
-            out,
-        )
+        write_json({"check": "params.yaml + campaign", **record}, out)
     print(f"check_params: ok -> {out}")
 
 
