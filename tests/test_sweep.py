@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import polars as pl
 import pytest
@@ -225,3 +226,19 @@ def test_two_experiment_queue_is_found_by_sweep_report(repo):
     base = json.loads((root / "reports/metrics.json").read_text())["pointnet"]["accuracy"]
     if runs["accuracy"][0] != pytest.approx(base, abs=1e-6):
         assert "pointnet.accuracy" in diff, diff
+
+
+def test_the_committed_study_is_what_its_experiments_give(tmp_path):
+    """reports/sweep/ is built from the `dvc exp show --json` committed beside it: the four
+    variants and both baselines over seeds 0-2, each a finished queued experiment."""
+    sweep = Path(__file__).resolve().parents[1] / "reports/sweep"
+    assert S.main(["--json", str(sweep / "exp_show.json"), "--out", str(tmp_path)]) == 0
+    for f in ("runs.csv", "summary.csv"):
+        assert (tmp_path / f).read_bytes() == (sweep / f).read_bytes(), f
+    runs = pl.read_csv(sweep / "runs.csv")
+    assert set(runs["state"]) == {"success"}
+    groups = runs.group_by("group").agg(pl.col("seed").sort()).sort("group")
+    assert groups["group"].to_list() == sorted(
+        ["pointnet", "one_tnet", "one_tnet_half", "no_tnet", "random_forest", "xgboost"]
+    )
+    assert all(seeds == [0, 1, 2] for seeds in groups["seed"].to_list())
