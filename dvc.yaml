@@ -54,25 +54,25 @@ plots:
 stages:
   # Runs before every other stage (each depends on its output) and fails on a bad params.yaml
   # or campaign.yaml before DVC removes any stage's outputs. Its output never changes while
-  # the inputs are valid and numpy's SIMD dispatch stays (pipeline/check_params.py);
+  # the inputs are valid and numpy's SIMD dispatch stays (pipeline/stages/check_params.py);
   # raw/dvc.yaml's check_params comes first.
   check_inputs:
-    cmd: python -m pipeline.check_params
+    cmd: python -m pipeline.stages.check_params
     deps:
       - pipeline/__init__.py
-      - pipeline/check_params.py
-      - pipeline/core/campaign.py
-      - pipeline/core/checks.py
-      - pipeline/core/cli.py
-      - pipeline/core/cpu_dispatch.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/recordings.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
+      - pipeline/stages/check_params.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/input_checks.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/base/cpu_dispatch.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/recordings.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
       - reports/checks/params.json
       - recordings/stages.template.yaml
       - ${data.campaign}/campaign.yaml
@@ -85,7 +85,7 @@ stages:
           cache: false
 
   # What each per-recording stage runs with: processed/code/<stage>.json, the sha256 of every
-  # module in the import closure of its command (pipeline/core/code_digest.py) and the values
+  # module in the import closure of its command (pipeline/core/base/code_digests.py) and the values
   # of the params.yaml keys the template lists under its `meta: params:`. The per-recording
   # stages depend on that one file, not on each module and params.yaml: a short dvc.lock per
   # recording, which DVC parses for every recording before it runs anything, and no
@@ -93,7 +93,7 @@ stages:
   # parameters below (the union of the template's lists: a test keeps them equal), reruns
   # this (about a second); only the stages whose digest changed rerun after it.
   code_digests:
-    cmd: python -m pipeline.code_digests
+    cmd: python -m pipeline.stages.code_digests
     deps:
       - pipeline
       - recordings/stages.template.yaml
@@ -118,26 +118,26 @@ stages:
   # recording reruns only its own stages, then the cheap campaign-wide steps here (ingest_logs,
   # sync_offsets, the *_report stages that assemble the folders' manifests and the reports).
   ingest_logs:
-    cmd: python -m pipeline.ingest --logs
+    cmd: python -m pipeline.stages.ingest --logs
     deps:
-      - pipeline/core/boxes.py
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/doctor.py
-      - pipeline/core/features.py
-      - pipeline/core/flightlog.py
-      - pipeline/core/geo.py
-      - pipeline/core/ingestion.py
-      - pipeline/core/io.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/ingest.py
+      - pipeline/core/inputs/boxes.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/inputs/doctor.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/flightlog.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/inputs/ingest.py
+      - pipeline/core/base/files.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/radar_mcap.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/stages/ingest.py
       - reports/checks/inputs.json
       - ${data.campaign}
     params:
@@ -149,26 +149,26 @@ stages:
       - processed/ingest/logs.json
 
   ingest_report:
-    cmd: python -m pipeline.ingest --report
+    cmd: python -m pipeline.stages.ingest --report
     deps:
-      - pipeline/core/boxes.py
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/doctor.py
-      - pipeline/core/features.py
-      - pipeline/core/flightlog.py
-      - pipeline/core/geo.py
-      - pipeline/core/ingestion.py
-      - pipeline/core/io.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/ingest.py
+      - pipeline/core/inputs/boxes.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/inputs/doctor.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/flightlog.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/inputs/ingest.py
+      - pipeline/core/base/files.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/radar_mcap.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/stages/ingest.py
       - reports/checks/inputs.json
       - processed/stats/ingest
       - processed/ingest/logs.json
@@ -182,22 +182,22 @@ stages:
           cache: false
 
   sync_offsets:
-    cmd: python -m pipeline.sync --offsets
+    cmd: python -m pipeline.stages.sync --offsets
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/gate.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/synchronise.py
-      - pipeline/sync.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/labelling/gate.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/labelling/sync.py
+      - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/ingest/points
       - processed/ingest/poses
@@ -212,22 +212,22 @@ stages:
       - processed/sync/poses
 
   sync_report:
-    cmd: python -m pipeline.sync --report
+    cmd: python -m pipeline.stages.sync --report
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/gate.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/core/synchronise.py
-      - pipeline/sync.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/labelling/gate.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/labelling/sync.py
+      - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/stats/sync
       - processed/sync/offsets.json
@@ -242,20 +242,20 @@ stages:
           cache: false
 
   label_gps_report:
-    cmd: python -m pipeline.label_gps --report
+    cmd: python -m pipeline.stages.label_gps --report
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/gate.py
-      - pipeline/core/gps_labels.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/label_gps.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/labelling/gate.py
+      - pipeline/core/labelling/label_gps.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/stages/label_gps.py
       - reports/checks/inputs.json
       - processed/labels/gps
       - processed/stats/label_gps
@@ -270,21 +270,21 @@ stages:
           cache: false
 
   label_region_report:
-    cmd: python -m pipeline.label_region --report
+    cmd: python -m pipeline.stages.label_region --report
     deps:
-      - pipeline/core/campaign.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/regions.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/label_region.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/files.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/labelling/label_region.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/stages/label_region.py
       - reports/checks/inputs.json
       - processed/labels/region
       - processed/stats/label_region
@@ -297,20 +297,20 @@ stages:
           cache: false
 
   merge_labels_report:
-    cmd: python -m pipeline.merge_labels --report
+    cmd: python -m pipeline.stages.merge_labels --report
     deps:
-      - pipeline/core/boxes.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/label_report.py
-      - pipeline/core/labels_io.py
-      - pipeline/core/merge.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/merge_labels.py
+      - pipeline/core/inputs/boxes.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/files.py
+      - pipeline/core/labelling/label_report.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/labelling/merge_labels.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/stages/merge_labels.py
       - reports/checks/inputs.json
       - processed/stats/merge_labels
       # not read: they order the other reports before it, so that `dvc repro window` (or
@@ -335,18 +335,18 @@ stages:
           cache: false
 
   extra_inputs_report:
-    cmd: python -m pipeline.extra_inputs --report
+    cmd: python -m pipeline.stages.extra_inputs --report
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/extra_inputs.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/extra_inputs.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/extra_inputs.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/stages/extra_inputs.py
       - reports/checks/inputs.json
       - processed/labeled/points/_manifest.json
       - processed/stats/extra_inputs
@@ -358,22 +358,22 @@ stages:
           cache: false
 
   characterise:
-    cmd: python -m pipeline.characterise
+    cmd: python -m pipeline.stages.characterise
     deps:
-      - pipeline/characterise.py
-      - pipeline/core/campaign.py
-      - pipeline/core/characterisation.py
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/figures/characterisation.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
+      - pipeline/stages/characterise.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/evaluation/characterise.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/figures/characterise.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
       - reports/checks/inputs.json
       - processed/labeled/points
       - processed/sync/points
@@ -388,28 +388,28 @@ stages:
 
   # The campaign-wide part of the dataset: each recording's `split` and `pack` ran in
   # recordings/<rec>/dvc.yaml; this checks the split as a whole, oversamples, fits the scale
-  # and indexes every recording's shards (pipeline/window.py). It reads the per-recording
+  # and indexes every recording's shards (pipeline/stages/window.py). It reads the per-recording
   # files; it depends on their stats (which hash them), as the *_report stages do.
   window:
-    cmd: python -m pipeline.window
+    cmd: python -m pipeline.stages.window
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/extra_inputs.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/oversampling.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/registry.py
-      - pipeline/core/samples.py
-      - pipeline/core/schema.py
-      - pipeline/core/shards.py
-      - pipeline/core/splitting.py
-      - pipeline/core/windows.py
-      - pipeline/window.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/extra_inputs.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/files.py
+      - pipeline/core/dataset/oversample.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/dataset/samples.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/dataset/shards.py
+      - pipeline/core/dataset/split.py
+      - pipeline/core/dataset/window.py
+      - pipeline/stages/window.py
       - reports/checks/inputs.json
       - reports/data/ingest.json
       - processed/labeled/points/_manifest.json
@@ -433,30 +433,30 @@ stages:
 
   train:
     # train.devices x train.nodes > 1: it re-executes itself under torch.distributed.run
-    cmd: python -m pipeline.train
+    cmd: python -m pipeline.stages.train
     deps:
-      - pipeline/core/augment.py
-      - pipeline/core/checkpoint.py
-      - pipeline/core/cli.py
-      - pipeline/core/deploy.py
-      - pipeline/core/distributed.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/metrics.py
-      - pipeline/core/model.py
-      - pipeline/core/model_io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/registry.py
-      - pipeline/core/runtime.py
-      - pipeline/core/samples.py
-      - pipeline/core/schema.py
-      - pipeline/core/shards.py
-      - pipeline/core/train_step.py
-      - pipeline/core/training.py
-      - pipeline/train.py
+      - pipeline/core/learning/augment.py
+      - pipeline/core/learning/checkpoint.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/distributed.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/metrics.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/learning/runtime.py
+      - pipeline/core/dataset/samples.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/dataset/shards.py
+      - pipeline/core/learning/train_step.py
+      - pipeline/core/learning/train.py
+      - pipeline/stages/train.py
       - reports/checks/inputs.json
       - processed/windows
       - processed/packed
@@ -474,24 +474,24 @@ stages:
           cache: false
 
   train_baselines:
-    cmd: python -m pipeline.baselines
+    cmd: python -m pipeline.stages.train_baselines
     deps:
-      - pipeline/baselines.py
-      - pipeline/core/baselines.py
-      - pipeline/core/cli.py
-      - pipeline/core/deploy.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/model.py
-      - pipeline/core/model_io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/registry.py
-      - pipeline/core/runtime.py
-      - pipeline/core/samples.py
-      - pipeline/core/schema.py
-      - pipeline/core/shards.py
+      - pipeline/stages/train_baselines.py
+      - pipeline/core/learning/train_baselines.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/files.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/learning/runtime.py
+      - pipeline/core/dataset/samples.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/dataset/shards.py
       - reports/checks/inputs.json
       - processed/windows
       - processed/packed
@@ -502,29 +502,29 @@ stages:
       - models/xgboost
 
   evaluate:
-    cmd: python -m pipeline.evaluate
+    cmd: python -m pipeline.stages.evaluate
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/deploy.py
-      - pipeline/core/evaluation.py
-      - pipeline/core/features.py
-      - pipeline/core/figures/evaluation.py
-      - pipeline/core/io.py
-      - pipeline/core/metrics.py
-      - pipeline/core/model.py
-      - pipeline/core/model_io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/progress.py
-      - pipeline/core/registry.py
-      - pipeline/core/report_tables.py
-      - pipeline/core/runtime.py
-      - pipeline/core/samples.py
-      - pipeline/core/schema.py
-      - pipeline/core/shards.py
-      - pipeline/evaluate.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/evaluation/evaluate.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/figures/evaluate.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/metrics.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/evaluation/report_tables.py
+      - pipeline/core/learning/runtime.py
+      - pipeline/core/dataset/samples.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/dataset/shards.py
+      - pipeline/stages/evaluate.py
       - reports/checks/inputs.json
       - models/pointnet
       - models/random_forest
@@ -567,20 +567,20 @@ stages:
   generalise_simulate:
     foreach: ${generalise.seeds}
     do:
-      cmd: python -m pipeline.generalise_simulate --seed ${item}
+      cmd: python -m pipeline.stages.generalise_simulate --seed ${item}
       deps:
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/geo.py
-        - pipeline/core/io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/progress.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/radar_mcap.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/generalise_simulate.py
+        - pipeline/core/base/cli.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/inputs/radar_mcap.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/stages/generalise_simulate.py
         - pipeline/core/simulator
         - reports/checks/inputs.json
       params:
@@ -597,26 +597,26 @@ stages:
   generalise_ingest:
     foreach: ${generalise.seeds}
     do:
-      cmd: python -m pipeline.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      cmd: python -m pipeline.stages.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/boxes.py
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/doctor.py
-        - pipeline/core/features.py
-        - pipeline/core/flightlog.py
-        - pipeline/core/geo.py
-        - pipeline/core/ingestion.py
-        - pipeline/core/io.py
-        - pipeline/core/labels_io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/progress.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/radar_mcap.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/ingest.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/base/cli.py
+        - pipeline/core/inputs/doctor.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/flightlog.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/inputs/ingest.py
+        - pipeline/core/base/files.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/inputs/radar_mcap.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/stages/ingest.py
         - reports/checks/inputs.json
         - raw/generalise/seed${item}
       params:
@@ -630,22 +630,22 @@ stages:
   generalise_sync:
     foreach: ${generalise.seeds}
     do:
-      cmd: python -m pipeline.sync --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      cmd: python -m pipeline.stages.sync --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/gate.py
-        - pipeline/core/geo.py
-        - pipeline/core/io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/progress.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/core/synchronise.py
-        - pipeline/sync.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/base/cli.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/labelling/gate.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/labelling/sync.py
+        - pipeline/stages/sync.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/ingest/points
         - processed/generalise/seed${item}/processed/ingest/poses
@@ -661,20 +661,20 @@ stages:
   generalise_label_gps:
     foreach: ${generalise.seeds}
     do:
-      cmd: python -m pipeline.label_gps --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      cmd: python -m pipeline.stages.label_gps --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/gate.py
-        - pipeline/core/gps_labels.py
-        - pipeline/core/io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/label_gps.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/base/cli.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/labelling/gate.py
+        - pipeline/core/labelling/label_gps.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/stages/label_gps.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/sync/points
         - processed/generalise/seed${item}/processed/ingest/poses
@@ -689,21 +689,21 @@ stages:
   generalise_label_region:
     foreach: ${generalise.seeds}
     do:
-      cmd: python -m pipeline.label_region --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      cmd: python -m pipeline.stages.label_region --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/campaign.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/geo.py
-        - pipeline/core/io.py
-        - pipeline/core/labels_io.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/radar_layouts.py
-        - pipeline/core/regions.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/label_region.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/base/cli.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/files.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/label_region.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/stages/label_region.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/sync/points
         - raw/generalise/seed${item}
@@ -716,20 +716,20 @@ stages:
   generalise_merge_labels:
     foreach: ${generalise.seeds}
     do:
-      cmd: python -m pipeline.merge_labels --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
+      cmd: python -m pipeline.stages.merge_labels --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/boxes.py
-        - pipeline/core/cli.py
-        - pipeline/core/features.py
-        - pipeline/core/io.py
-        - pipeline/core/label_report.py
-        - pipeline/core/labels_io.py
-        - pipeline/core/merge.py
-        - pipeline/core/params.py
-        - pipeline/core/paths.py
-        - pipeline/core/registry.py
-        - pipeline/core/schema.py
-        - pipeline/merge_labels.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/base/cli.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/base/files.py
+        - pipeline/core/labelling/label_report.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/labelling/merge_labels.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/stages/merge_labels.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/ingest/points
         - processed/generalise/seed${item}/processed/sync/points
@@ -747,32 +747,32 @@ stages:
         - processed/generalise/seed${item}/reports/labels/quality.json
 
   generalise:
-    cmd: python -m pipeline.generalise
+    cmd: python -m pipeline.stages.generalise
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/deploy.py
-      - pipeline/core/evaluation.py
-      - pipeline/core/extra_inputs.py
-      - pipeline/core/features.py
-      - pipeline/core/figures/evaluation.py
-      - pipeline/core/generalisation.py
-      - pipeline/core/inference.py
-      - pipeline/core/io.py
-      - pipeline/core/metrics.py
-      - pipeline/core/model.py
-      - pipeline/core/model_io.py
-      - pipeline/core/packing.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/points.py
-      - pipeline/core/progress.py
-      - pipeline/core/registry.py
-      - pipeline/core/report_tables.py
-      - pipeline/core/runtime.py
-      - pipeline/core/samples.py
-      - pipeline/core/schema.py
-      - pipeline/core/shards.py
-      - pipeline/generalise.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/evaluation/evaluate.py
+      - pipeline/core/dataset/extra_inputs.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/figures/evaluate.py
+      - pipeline/core/evaluation/generalise.py
+      - pipeline/core/learning/inference.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/metrics.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/evaluation/report_tables.py
+      - pipeline/core/learning/runtime.py
+      - pipeline/core/dataset/samples.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/dataset/shards.py
+      - pipeline/stages/generalise.py
       - reports/checks/inputs.json
       - models/pointnet
       - models/random_forest

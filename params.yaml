@@ -69,7 +69,7 @@ window:
   scale_percentile: 99.0
   shard_samples: 2048
 train:
-  # preset: tuned | paper (pipeline.core.params.TRAIN_PRESETS). It fills model, features,
+  # preset: tuned | paper (pipeline.core.base.params.TRAIN_PRESETS). It fills model, features,
   # lr_schedule, max_epochs and class_weights where they are null here; a value set here or
   # with -S wins.
   #   tuned: the default since the issue 15 study (reports/sweep/default, 3 seeds): the

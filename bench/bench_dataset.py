@@ -98,7 +98,7 @@ def synthetic_points(
         ).with_columns(pl.col("range_m", "azimuth_deg").cast(pl.Float32))
         df.write_parquet(out / f"{rec}.parquet")
         total += n
-    from pipeline.core.io import write_manifest
+    from pipeline.core.base.files import write_manifest
 
     write_manifest(out, "merge_labels")  # the labelled-points folder is complete
     return total
@@ -108,10 +108,10 @@ def extra_inputs(points_dir: Path, processed: Path | None, work: Path, length_ms
     """processed/extra_inputs (stage extra_inputs' files, which the window stage reads) in
     ``work``: copied from the run the points came from when it has them, else derived without
     a host pose (the pose-based inputs then read 0, as for any return without one)."""
-    from pipeline.core import paths
-    from pipeline.core.extra_inputs import extra_raw, extras_table
-    from pipeline.core.features import POSE_COLUMNS
-    from pipeline.core.io import file_entry, write_json, write_manifest, write_parquet
+    from pipeline.core.base import paths
+    from pipeline.core.base.files import file_entry, write_json, write_manifest, write_parquet
+    from pipeline.core.dataset.extra_inputs import extra_raw, extras_table
+    from pipeline.core.dataset.features import POSE_COLUMNS
 
     folders = (paths.EXTRA_INPUTS, paths.EXTRA_INPUTS_STATS)
     if processed is not None and all((processed.parent / f).is_dir() for f in folders):
@@ -159,8 +159,8 @@ def main() -> None:
         # The window stage reads what the power field measures from the ingest report: the
         # campaign's own where --points has one, else the one fact it needs of the synthetic
         # points (their power is drawn in dB, like the Oculii's), written as ingest would.
-        from pipeline.core import paths
-        from pipeline.core.io import write_json
+        from pipeline.core.base import paths
+        from pipeline.core.base.files import write_json
 
         campaign_root = Path(args.points).resolve().parents[2] if args.points else None
         ingest = campaign_root / paths.INGEST_REPORT if campaign_root else None
@@ -171,7 +171,7 @@ def main() -> None:
             write_json({"power_kind": "power_db"}, work / paths.INGEST_REPORT)
         shutil.copy(args.params, work / "params.yaml")
         os.chdir(work)
-        from pipeline import pack, split, window
+        from pipeline.stages import pack, split, window
 
         times, cpu = {}, {}
         # split and pack without --recording: every recording in one process

@@ -4,7 +4,7 @@
                                 # DIR: an --out-root holding processed/windows (e.g. a
                                 # tiny-profile run); the runs go to DIR/bench_distributed/
 
-Runs `python -m pipeline.train` (what `dvc repro` runs) three times with the same params
+Runs `python -m pipeline.stages.train` (what `dvc repro` runs) three times with the same params
 except: one process (train.threads threads), N processes (train.devices = N, so
 train.threads // N threads each), and one process with train.seed + 1 (what a seed changes,
 to judge the N-process difference against). Prints per run the epoch times (train part and
@@ -37,7 +37,15 @@ def run(root: Path, train: dict) -> dict:
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     t0 = time.monotonic()
     subprocess.run(
-        [sys.executable, "-m", "pipeline.train", "--params", "params.yaml", "--out-root", "."],
+        [
+            sys.executable,
+            "-m",
+            "pipeline.stages.train",
+            "--params",
+            "params.yaml",
+            "--out-root",
+            ".",
+        ],
         cwd=root,
         env=env,
         check=True,

@@ -25,8 +25,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from pipeline.core import paths  # noqa: E402
-from pipeline.core.params import load_params  # noqa: E402
+from pipeline.core.base import paths  # noqa: E402
+from pipeline.core.base.params import load_params  # noqa: E402
 
 CHAIN = ("ingest", "sync", "label_gps", "label_region", "merge_labels")
 
@@ -74,7 +74,7 @@ def main() -> None:
     rep = clock.time("simulate", lambda: simulate(p, a.out / "campaign", progress=False))
     root = a.out / "out"
     for stage in CHAIN:
-        mod = importlib.import_module(f"pipeline.{stage}")
+        mod = importlib.import_module(f"pipeline.stages.{stage}")
         argv = ["--campaign", str(a.out / "campaign"), "--out-root", str(root)]
         clock.time(stage, lambda mod=mod, argv=argv: mod.main(argv))
     data_wall = sum(r[1] for r in clock.rows)
@@ -84,12 +84,12 @@ def main() -> None:
         f"({rep['returns']} returns)"
     )
     if a.models is not None:
-        from pipeline.core.evaluation import score
-        from pipeline.core.generalisation import all_returns_windows, coverage
-        from pipeline.core.model_io import load_model
-        from pipeline.core.points import read_labeled_points
-        from pipeline.core.registry import EVALUATED_MODELS
-        from pipeline.core.samples import check_model, load_window_meta, predict_labels
+        from pipeline.core.base.registry import EVALUATED_MODELS
+        from pipeline.core.dataset.points import read_labeled_points
+        from pipeline.core.dataset.samples import check_model, load_window_meta, predict_labels
+        from pipeline.core.evaluation.evaluate import score
+        from pipeline.core.evaluation.generalise import all_returns_windows, coverage
+        from pipeline.core.learning.model_io import load_model
 
         meta = load_window_meta(a.models / paths.WINDOWS_META)
         cols = list(dict.fromkeys(["label", "doppler", *meta.features]))

@@ -30,8 +30,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline.core.campaign import load_campaign  # noqa: E402
-from pipeline.core.params import GateParams, SyncParams  # noqa: E402
+from pipeline.core.base.params import GateParams, SyncParams  # noqa: E402
+from pipeline.core.inputs.campaign import load_campaign  # noqa: E402
 
 PAPER = Path("/work/sim_paper/simulated")
 SYNTH = Path("/tmp/ingest_sync_bench/campaign")
@@ -43,8 +43,8 @@ def make_synthetic(
     """A paper-sized campaign: one MCAP per 20 min, 10 Hz Airdata logs for host and m300."""
     from mcap_ros2.writer import Writer
 
-    from pipeline.core import geo
-    from pipeline.core.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF, pointcloud2_message
+    from pipeline.core.base import geo
+    from pipeline.core.inputs.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF, pointcloud2_message
 
     if (dest / "campaign.yaml").is_file():
         return dest
@@ -186,8 +186,8 @@ def main() -> None:
         print(
             f"synthetic paper-size campaign at {campaign} (setup {time.perf_counter() - t:.1f} s)"
         )
-    from pipeline.core.ingestion import run_ingest
-    from pipeline.sync import run_sync
+    from pipeline.core.inputs.ingest import run_ingest
+    from pipeline.stages.sync import run_sync
 
     with tempfile.TemporaryDirectory(prefix="bench_ingest_sync_") as tmp:
         out, scratch = Path(tmp) / "out", Path(tmp) / "scratch"
@@ -232,7 +232,7 @@ def main() -> None:
                     [
                         sys.executable,
                         "-m",
-                        f"pipeline.{stage}",
+                        f"pipeline.stages.{stage}",
                         "--campaign",
                         str(campaign),
                         "--out-root",

@@ -30,7 +30,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from pipeline.core.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar  # noqa: E402
+from pipeline.core.base.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar  # noqa: E402
 
 STAGES = ("label_gps", "label_region", "merge_labels")
 ORIGIN = (55.6806, -4.1040, 190.0)
@@ -219,7 +219,7 @@ def main() -> None:
             t = time.perf_counter()
             r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             subprocess.run(
-                [sys.executable, "-m", f"pipeline.{stage}", *cli],
+                [sys.executable, "-m", f"pipeline.stages.{stage}", *cli],
                 cwd=root,
                 env=env,
                 check=True,
@@ -230,7 +230,7 @@ def main() -> None:
             cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
             total += dt
             cpu_total += cpu
-            print(f"  python -m pipeline.{stage:13s} {dt:6.2f} s wall  {cpu:6.2f} s cpu")
+            print(f"  python -m pipeline.stages.{stage:13s} {dt:6.2f} s wall  {cpu:6.2f} s cpu")
         print(
             f"three label stages (subprocesses, imports included): {total:.2f} s wall, "
             f"{cpu_total:.2f} s cpu (load average now {os.getloadavg()[0]:.1f} "
@@ -242,7 +242,7 @@ def main() -> None:
     os.chdir(root)
     body = 0.0
     for stage in STAGES:
-        mod = importlib.import_module(f"pipeline.{stage}")
+        mod = importlib.import_module(f"pipeline.stages.{stage}")
         t = time.perf_counter()
         mod.main(cli)
         dt = time.perf_counter() - t

@@ -7,14 +7,14 @@ Per variant (pointnet, one_tnet, one_tnet_half, no_tnet; random weights, eval mo
 batch-64 throughput, with the matmul peak measured in the same run so the figures can be
 read against the machine. Runtimes:
 
-  torch_fp32   the trained module as pipeline.core.model_io runs it, fp32
+  torch_fp32   the trained module as pipeline.core.learning.model_io runs it, fp32
   torch_bf16   the same under bf16 autocast (model_io's default for bf16-trained models)
-  deploy_fp32  pipeline.core.deploy.InferencePointNet (BN folded, pooled biases after the
+  deploy_fp32  pipeline.core.learning.deploy.InferencePointNet (BN folded, pooled biases after the
                max, a few samples at a time so activations stay in cache), fp32 (what
                model_io, predict and evaluate run on a CPU without native bf16)
   deploy_bf16  the same with bf16 weights and activations (model_io's choice on AMX CPUs)
-  onnxruntime  the exported ONNX graph (python -m pipeline.export), fp32, CPU provider,
-               all graph optimisations, no thread spinning (core.deploy.onnx_session)
+  onnxruntime  the exported ONNX graph (python -m pipeline.tools.export), fp32, CPU provider,
+               all graph optimisations, no thread spinning (core.learning.deploy.onnx_session)
   ort_spin     the same with spinning worker threads (lowest latency on an idle machine)
   ort_int8     dynamic int8 quantisation of the same graph (onnxruntime.quantization);
                its argmax agreement with torch fp32 is the accuracy check
@@ -44,9 +44,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.core.deploy import InferencePointNet, onnx_session, random_windows  # noqa: E402
-from pipeline.core.model import VARIANTS, build, count_params  # noqa: E402
-from pipeline.export import export_onnx  # noqa: E402
+from pipeline.core.learning.deploy import InferencePointNet, onnx_session, random_windows  # noqa: E402
+from pipeline.core.learning.model import VARIANTS, build, count_params  # noqa: E402
+from pipeline.tools.export import export_onnx  # noqa: E402
 
 POINTS, CHANNELS = 256, 5
 TARGET_MS, TARGET_WPS = 1.2, 1200.0
@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     global COMPILED
     COMPILED = args.compiled
-    from pipeline.core.runtime import keep_freed_memory, set_threads
+    from pipeline.core.learning.runtime import keep_freed_memory, set_threads
 
     keep_freed_memory()  # as model_io
     set_threads(args.threads)

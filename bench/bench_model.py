@@ -4,7 +4,8 @@
                                           [--modes eager compiled compiled-distinct]
                                           [--distinct-rows 73] [--steps 5] [--threads 2]
 
-Runs exactly what pipeline.core.training.fit runs per step (core.train_step: EpochBatches
+Runs exactly what pipeline.core.learning.train.fit runs per step (core.learning.train_step:
+EpochBatches
 gathering batch 32 x 256 points into reused buffers, TrainStep: forward + cross-entropy +
 feature-transform regulariser, compiled or eager, backward, fused Adam) on random windows
 packed as Algorithm 1 packs them (``--distinct-rows`` returns a window, cycled to fill its 256
@@ -14,7 +15,7 @@ compiled step, counted separately), the step's FLOPs (torch's counter, forward +
 the GFLOP/s reached and the fraction of this machine's matmul peak measured in the same run
 for the precision used, and the inference throughput of the deployment forward at batch 64.
 Modes: ``eager`` and ``compiled`` run every slot; ``eager-distinct`` and ``compiled-distinct``
-the per-point layers on each sample's distinct rows only (core.model: what the train stage
+the per-point layers on each sample's distinct rows only (core.learning.model: what the train stage
 runs; the full `pointnet` variant runs every slot either way).
 
 Precision ``auto`` is what the train stage uses: bf16 on AMX/AVX512-BF16 CPUs, else fp32
@@ -36,15 +37,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere
 
-from pipeline.core.deploy import InferencePointNet  # noqa: E402
-from pipeline.core.model import VARIANTS, build, count_params  # noqa: E402
-from pipeline.core.runtime import (  # noqa: E402
+from pipeline.core.learning.deploy import InferencePointNet  # noqa: E402
+from pipeline.core.learning.model import VARIANTS, build, count_params  # noqa: E402
+from pipeline.core.learning.runtime import (  # noqa: E402
     autocast,
     native_bf16,
     resolve_precision,
     setup_torch,
 )
-from pipeline.core.train_step import EpochBatches, TrainStep  # noqa: E402
+from pipeline.core.learning.train_step import EpochBatches, TrainStep  # noqa: E402
 
 BATCH, POINTS, CHANNELS, CLASSES = 32, 256, 5, 5
 TARGET_MS = {"one_tnet": 100.0, "pointnet": 150.0}

@@ -22,10 +22,10 @@ import polars as pl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere
 
-from pipeline.core import paths  # noqa: E402
-from pipeline.core.campaign import load_campaign  # noqa: E402
-from pipeline.core.params import load_params  # noqa: E402
-from pipeline.core.synchronise import PoseSlicer, Track, pose_slice  # noqa: E402
+from pipeline.core.base import paths  # noqa: E402
+from pipeline.core.base.params import load_params  # noqa: E402
+from pipeline.core.inputs.campaign import load_campaign  # noqa: E402
+from pipeline.core.labelling.sync import PoseSlicer, Track, pose_slice  # noqa: E402
 
 SLICE_S = 250.0
 

@@ -1,17 +1,17 @@
-"""Wall time of ``pipeline.predict`` on a 250 s recording, per phase, and follow-mode latency.
+"""Wall time of ``pipeline.tools.predict`` on a 250 s recording, per phase, and follow-mode latency.
 
     .venv/bin/python bench/bench_predict.py [--duration 250] [--follow-s 10] [--threads 2]
 
 Builds a synthetic recording like the issue's (20 Hz frames, ~471 returns/s: 117 771
 returns in 250 s, 1250 windows of 200 ms) and a one_tnet model directory with random
-weights, then times what ``python -m pipeline.predict`` runs: read (MCAP decode + ingest's
+weights, then times what ``python -m pipeline.tools.predict`` runs: read (MCAP decode + ingest's
 cleaning), pack (Algorithm 1 per window), network (the deployment forward), labels back in
 message order, the labelled MCAP, the Parquet. The network's share is printed as GFLOP/s
 beside this machine's matmul peak measured in the same run, and the fraction reached.
 
 Follow mode: a writer thread appends the first ``--follow-s`` seconds of the recording
 frame by frame at the radar's pace (unchunked MCAP, flushed per frame) while
-``pipeline.core.follow`` labels it window by window; the end-to-end latency per 200 ms
+``pipeline.core.outputs.follow`` labels it window by window; the end-to-end latency per 200 ms
 window (closing frame written -> labels ready) is printed as percentiles.
 Targets (issue 18): predict <= 3 s wall for 250 s; follow latency < 20 ms per window.
 """
@@ -31,8 +31,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.core.model import build  # noqa: E402
-from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF  # noqa: E402
+from pipeline.core.inputs.radar_mcap import POINTCLOUD2_MSGDEF  # noqa: E402
+from pipeline.core.learning.model import build  # noqa: E402
 from pipeline.core.simulator.writers import POINT_DTYPE, write_radar_mcap  # noqa: E402
 
 TOPIC = "/radar/points"
@@ -79,8 +79,8 @@ def write_recording(path: Path, stamps, counts, cols) -> None:
 
 
 def model_dir(path: Path, variant: str) -> Path:
-    from pipeline.core.io import write_json
-    from pipeline.core.schema import CLASS_NAMES, FEATURES
+    from pipeline.core.base.files import write_json
+    from pipeline.core.base.schema import CLASS_NAMES, FEATURES
 
     torch.manual_seed(0)
     m = build(variant).eval()
@@ -110,11 +110,11 @@ def model_dir(path: Path, variant: str) -> Path:
 
 
 def bench_batch(rec_path: Path, mdir: Path, out: Path) -> dict:
-    from pipeline import predict as P
-    from pipeline.core.inference import predict_returns
-    from pipeline.core.io import write_parquet
-    from pipeline.core.labelled_mcap import labels_in_message_order, write_labelled_mcap
-    from pipeline.core.model_io import load_model
+    from pipeline.core.base.files import write_parquet
+    from pipeline.core.learning.inference import predict_returns
+    from pipeline.core.learning.model_io import load_model
+    from pipeline.core.outputs.labelled_mcap import labels_in_message_order, write_labelled_mcap
+    from pipeline.tools import predict as P
 
     t = {}
     t0 = time.perf_counter()
@@ -170,8 +170,8 @@ def bench_follow(stamps, counts, cols, model, tmp: Path, follow_s: float) -> lis
     from mcap.writer import Writer
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from pipeline.core.follow import FollowLabeller, tail_messages
-    from pipeline.core.ingestion import points_table
+    from pipeline.core.inputs.ingest import points_table
+    from pipeline.core.outputs.follow import FollowLabeller, tail_messages
 
     n_frames = min(len(stamps), int(round(follow_s * 1e9 / FRAME_NS)))
     path = tmp / "growing.mcap"
@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variant", default="one_tnet")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args(argv)
-    from pipeline.core.runtime import native_bf16, set_threads
+    from pipeline.core.learning.runtime import native_bf16, set_threads
 
     set_threads(args.threads)
     peak = {"fp32": matmul_peak(torch.float32), "bf16": matmul_peak(torch.bfloat16)}

@@ -140,9 +140,9 @@ def set_param(root: Path, dotted: str, value) -> None:
 
 def refresh_recording_list(root: Path) -> None:
     """Per-recording stages iterate over params.yaml's recording list: refresh it from the
-    campaign when the pipeline has one (pipeline/recordings.py)."""
+    campaign when the pipeline has one (pipeline/tools/recordings.py)."""
     if (root / "pipeline" / "recordings.py").is_file():
-        run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+        run([sys.executable, "-m", "pipeline.tools.recordings", "--write"], root)
 
 
 def commit(root: Path, message: str) -> None:

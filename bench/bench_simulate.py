@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from pipeline.core.params import SimulateParams
+from pipeline.core.base.params import SimulateParams
 from pipeline.core.simulator.simulation import simulate
 
 PAPER_SHARES = {

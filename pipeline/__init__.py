@@ -17,7 +17,7 @@ __version__ = "0.1.0"
 # both write the committed bytes. Every stage runs as `python -m pipeline.<stage>`, so this
 # runs before numpy is imported; a value the user sets wins. The only code in a package
 # __init__: the check stages list this file as a dep and record numpy's dispatch
-# (core.cpu_dispatch) in the output every stage depends on, so a change here reruns them.
+# (core.base.cpu_dispatch) in the output every stage depends on, so a change here reruns them.
 NUMPY_DISABLED_CPU_FEATURES = "X86_V4 AVX512_ICL AVX512_SPR"
 if _platform.machine().lower() in ("x86_64", "amd64"):
     _os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", NUMPY_DISABLED_CPU_FEATURES)

@@ -6,22 +6,22 @@ stages:
   # runs: every stage depends on its output, directly or through check_inputs (dvc.yaml).
   check_params:
     wdir: ..
-    cmd: python -m pipeline.check_params --no-campaign
+    cmd: python -m pipeline.stages.check_params --no-campaign
     deps:
       - pipeline/__init__.py
-      - pipeline/check_params.py
-      - pipeline/core/campaign.py
-      - pipeline/core/checks.py
-      - pipeline/core/cli.py
-      - pipeline/core/cpu_dispatch.py
-      - pipeline/core/features.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/recordings.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
+      - pipeline/stages/check_params.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/input_checks.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/base/cpu_dispatch.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/recordings.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
     params:
       - params.yaml:
     outs:
@@ -30,20 +30,20 @@ stages:
 
   simulate:
     wdir: ..
-    cmd: python -m pipeline.simulate
+    cmd: python -m pipeline.stages.simulate
     deps:
-      - pipeline/core/cli.py
-      - pipeline/core/features.py
-      - pipeline/core/geo.py
-      - pipeline/core/io.py
-      - pipeline/core/params.py
-      - pipeline/core/paths.py
-      - pipeline/core/progress.py
-      - pipeline/core/radar_layouts.py
-      - pipeline/core/radar_mcap.py
-      - pipeline/core/registry.py
-      - pipeline/core/schema.py
-      - pipeline/simulate.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/radar_mcap.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/stages/simulate.py
       - pipeline/core/simulator
       - reports/checks/params.json
     params:

@@ -1,6 +1,6 @@
 # The per-recording stages (DESIGN.md "Per-recording stages"), three per recording: `ingest`
 # (its MCAP), `label` (sync -> label_gps, label_region -> merge_labels -> extra_inputs, one
-# command each) and `pack` (split -> pack). `python -m pipeline.recordings --write` writes
+# command each) and `pack` (split -> pack). `python -m pipeline.tools.recordings --write` writes
 # recordings/<recording>/dvc.yaml from this file for every recording of params.yaml's
 # `data.recordings`, with ${recording} and ${data.campaign} written out (the recording's
 # name, params.yaml's campaign folder): no `vars:` for DVC to read and fill in per recording,
@@ -17,7 +17,7 @@
 stages:
   ingest:
     wdir: ../..
-    cmd: python -m pipeline.ingest --recording ${recording}
+    cmd: python -m pipeline.stages.ingest --recording ${recording}
     deps:
       - processed/code/ingest.json
       - reports/checks/inputs.json
@@ -35,11 +35,11 @@ stages:
   label:
     wdir: ../..
     cmd:
-      - python -m pipeline.sync --recording ${recording}
-      - python -m pipeline.label_gps --recording ${recording}
-      - python -m pipeline.label_region --recording ${recording}
-      - python -m pipeline.merge_labels --recording ${recording}
-      - python -m pipeline.extra_inputs --recording ${recording}
+      - python -m pipeline.stages.sync --recording ${recording}
+      - python -m pipeline.stages.label_gps --recording ${recording}
+      - python -m pipeline.stages.label_region --recording ${recording}
+      - python -m pipeline.stages.merge_labels --recording ${recording}
+      - python -m pipeline.stages.extra_inputs --recording ${recording}
     deps:
       - processed/code/label.json
       - reports/checks/inputs.json
@@ -70,8 +70,8 @@ stages:
   pack:
     wdir: ../..
     cmd:
-      - python -m pipeline.split --recording ${recording}
-      - python -m pipeline.pack --recording ${recording}
+      - python -m pipeline.stages.split --recording ${recording}
+      - python -m pipeline.stages.pack --recording ${recording}
     deps:
       - processed/code/pack.json
       - reports/checks/inputs.json

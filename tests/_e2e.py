@@ -117,12 +117,12 @@ def set_params(path: Path, values: dict) -> None:
 
 def init_repo(root: Path, params: dict):
     """params set, git init, the campaign simulated and its recordings set in params.yaml
-    (`python -m pipeline.recordings --write`: dvc.yaml's per-recording stages iterate over
+    (`python -m pipeline.tools.recordings --write`: dvc.yaml's per-recording stages iterate over
     data.recordings, the paper's by default), committed. Returns the simulate run."""
     set_params(root / "params.yaml", params)
     run(["git", "init", "-q", "-b", "main"], root)
     sim = dvc("repro", "raw/dvc.yaml:simulate", cwd=root, timeout=REPRO_TIMEOUT_S)
-    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+    run([sys.executable, "-m", "pipeline.tools.recordings", "--write"], root)
     run(["git", "add", "-A"], root)
     run(["git", "commit", "-q", "-m", "tiny profile"], root)
     return sim

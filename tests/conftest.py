@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.core import paths
-from pipeline.core.io import write_json, write_manifest
-from pipeline.core.samples import WindowMeta, write_window_meta
-from pipeline.core.schema import CLASS_NAMES, FEATURES
+from pipeline.core.base import paths
+from pipeline.core.base.files import write_json, write_manifest
+from pipeline.core.base.schema import CLASS_NAMES, FEATURES
+from pipeline.core.dataset.samples import WindowMeta, write_window_meta
 
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO / "tests" / "fixtures"  # small copies of real files (tests/fixtures/realdata)
@@ -37,9 +37,9 @@ def window_meta(points: int = 32, scale=(1.0,) * 5, length_ms: float = 200.0) ->
 def write_windows_dir(
     root: Path, arrays: dict[str, dict], meta: WindowMeta, shard_samples: int = 2048
 ) -> Path:
-    """processed/windows under `root`: one split (shards, core.shards) per entry of `arrays`
+    """processed/windows under `root`: one split (shards, core.dataset.shards) per entry of `arrays`
     plus meta.json."""
-    from pipeline.core.shards import write_split
+    from pipeline.core.dataset.shards import write_split
 
     d = root / paths.WINDOWS_DIR
     d.mkdir(parents=True, exist_ok=True)
@@ -66,7 +66,7 @@ def save_pointnet_dir(
     taking `features` (one scale each)."""
     import torch
 
-    from pipeline.core.model import build
+    from pipeline.core.learning.model import build
 
     torch.manual_seed(seed)
     net = build(variant, in_channels=len(features))
@@ -141,7 +141,7 @@ class TinyRun:
     def stage(self, name: str, campaign: Path | None = None, root: Path | None = None) -> None:
         import importlib
 
-        mod = importlib.import_module(f"pipeline.{name}")
+        mod = importlib.import_module(f"pipeline.stages.{name}")
         args = ["--out-root", str(root or self.root), "--params", str(REPO / "params.yaml")]
         if name != "extra_inputs":  # it reads processed/ only
             args += ["--campaign", str(campaign or self.campaign)]
@@ -158,7 +158,7 @@ class TinyRun:
 def tiny_run(tmp_path_factory) -> TinyRun:
     """simulate(profile=tiny), then ingest, sync, label_gps, label_region, merge_labels,
     extra_inputs."""
-    from pipeline.core.params import SimulateParams
+    from pipeline.core.base.params import SimulateParams
     from pipeline.core.simulator.simulation import simulate
 
     base = tmp_path_factory.mktemp("tiny_run")
@@ -182,15 +182,15 @@ def tiny_windows(tiny_run, tmp_path_factory) -> Path:
 
     run = tiny_run.copy(tmp_path_factory.mktemp("tiny_windows"))
     for s in WINDOW_STAGES:
-        mod = importlib.import_module(f"pipeline.{s}")
+        mod = importlib.import_module(f"pipeline.stages.{s}")
         mod.main(["--out-root", str(run.root), "--params", str(REPO / "params.yaml")])
     return run.root
 
 
 def write_window_subset(root: Path, src_root: Path, n_train: int, n_val: int) -> Path:
     """processed/windows under `root`: the first n_train / n_val samples of `src_root`'s."""
-    from pipeline.core.samples import load_window_meta
-    from pipeline.core.shards import SplitShards
+    from pipeline.core.dataset.samples import load_window_meta
+    from pipeline.core.dataset.shards import SplitShards
 
     arrays = {}
     for name, n in (("train", n_train), ("val", n_val)):

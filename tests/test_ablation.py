@@ -8,7 +8,7 @@ import polars as pl
 import pytest
 from test_sweep import exp
 
-from pipeline import ablation as A
+from pipeline.tools import ablation as A
 
 
 def test_commands_queue_one_named_experiment_per_row_and_seed():
@@ -24,7 +24,7 @@ def test_commands_queue_one_named_experiment_per_row_and_seed():
 
 
 def test_every_row_is_valid_params():
-    from pipeline.core.sweep import _apply_overrides
+    from pipeline.core.evaluation.sweep import _apply_overrides
 
     runs = A.direct_runs(list(A.ROWS), [3], ["train.max_epochs=2"])
     assert [r.name for r in runs] == [A.experiment_name(row, 3) for row in A.ROWS]
@@ -38,7 +38,7 @@ def test_every_row_is_valid_params():
 
 
 def test_direct_refuses_overrides_outside_train_and_baselines():
-    from pipeline.core.sweep import _apply_overrides
+    from pipeline.core.evaluation.sweep import _apply_overrides
 
     with pytest.raises(ValueError, match="window.points.*cannot run without DVC"):
         _apply_overrides("params.yaml", {"window.points": 128})
@@ -75,7 +75,7 @@ def test_report_without_runs_fails_clearly(tmp_path, capsys):
     src = tmp_path / "show.json"
     src.write_text(json.dumps([{"rev": "b" * 40, "name": "main", "data": {}, "experiments": []}]))
     assert A.main(["report", "--json", str(src), "--out", str(tmp_path / "abl")]) == 1
-    assert "pipeline.ablation queue" in capsys.readouterr().err
+    assert "pipeline.tools.ablation queue" in capsys.readouterr().err
 
 
 def test_queue_dry_run_and_unknown_rows(capsys):

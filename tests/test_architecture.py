@@ -1,7 +1,7 @@
 """The house rules, checked: stages sit above the core and never import each other, and every
 DVC stage depends on exactly the project modules it runs (so `dvc status` cannot say "up to
 date" while an output is stale), on exactly the params sections it reads, and names its
-paths as pipeline.core.paths does.
+paths as pipeline.core.base.paths does.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pipeline.core import paths
-from pipeline.core.registry import EVALUATED_MODELS
+from pipeline.core.base import paths
+from pipeline.core.base.registry import EVALUATED_MODELS
 
 REPO = Path(__file__).resolve().parents[1]
 PKG = REPO / "pipeline"
@@ -37,7 +37,12 @@ def module_file(name: str) -> Path | None:
 
 
 MODULES = {module_name(p): p for p in PKG.rglob("*.py")}
-STAGES = sorted(n for n, p in MODULES.items() if p.parent == PKG and p.name != "__init__.py")
+STAGES = sorted(
+    n for n, p in MODULES.items() if p.parent == PKG / "stages" and p.name != "__init__.py"
+)
+TOOLS = sorted(
+    n for n, p in MODULES.items() if p.parent == PKG / "tools" and p.name != "__init__.py"
+)
 
 
 def imports_of(name: str) -> set[str]:
@@ -56,7 +61,7 @@ def imports_of(name: str) -> set[str]:
                 mod = ".".join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
-            # `from pipeline.core import paths` imports the module pipeline.core.paths
+            # `from pipeline.core import paths` imports the module pipeline.core.base.paths
             targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
         else:
             continue
@@ -106,7 +111,7 @@ def test_package_inits_hold_no_code():
 def test_the_code_in_the_package_init_is_tracked_by_the_check_stages():
     for stage in CHECK_STAGES:
         assert TRACKED_INIT in DVC_STAGES[stage]["deps"], f"{stage}: does not track it"
-    assert "pipeline.core.cpu_dispatch" in closure("pipeline.check_params")
+    assert "pipeline.core.base.cpu_dispatch" in closure("pipeline.stages.check_params")
 
 
 def test_core_never_imports_a_stage():
@@ -149,7 +154,7 @@ def test_per_recording_stages_are_the_template_and_read_one_recording():
         assert st["wdir"] == "../..", f"{name}: runs in the repository root"
         cmds = [st["cmd"]] if isinstance(st["cmd"], str) else st["cmd"]
         assert all(c.endswith(" --recording ${recording}") for c in cmds), name
-        shells = [m.removeprefix("pipeline.") for m in _stage_modules(st)]
+        shells = [m.removeprefix("pipeline.stages.") for m in _stage_modules(st)]
         assert all(paths.RECORDING_STAGE_OF_SHELL[s] == name for s in shells), (
             f"{name}: paths.RECORDING_STAGE_OF_SHELL does not map {shells} to it"
         )
@@ -169,7 +174,7 @@ def test_per_recording_stages_are_the_template_and_read_one_recording():
 
 def test_every_per_recording_shell_is_run_by_the_stage_paths_names():
     run_by = {
-        m.removeprefix("pipeline."): name
+        m.removeprefix("pipeline.stages."): name
         for name in PER_RECORDING
         for m in _stage_modules(DVC_STAGES[name])
     }
@@ -177,11 +182,11 @@ def test_every_per_recording_shell_is_run_by_the_stage_paths_names():
 
 
 def test_the_committed_per_recording_files_are_the_template_for_the_listed_recordings():
-    from pipeline.core.recordings import recording_stages_diff
+    from pipeline.core.inputs.recordings import recording_stages_diff
 
     data = yaml.safe_load((REPO / "params.yaml").read_text())["data"]
     diff = recording_stages_diff(REPO, data["recordings"], data["campaign"])
-    assert not any(diff.values()), f"run `python -m pipeline.recordings --write`: {diff}"
+    assert not any(diff.values()), f"run `python -m pipeline.tools.recordings --write`: {diff}"
 
 
 def _stage_modules(st: dict) -> list[str]:
@@ -189,8 +194,8 @@ def _stage_modules(st: dict) -> list[str]:
     cmds = [st["cmd"]] if isinstance(st["cmd"], str) else st["cmd"]
     out = []
     for c in cmds:
-        m = re.match(r"python -m (pipeline\.[a-z_]+)", c)
-        assert m, f"stage command {c!r} does not run `python -m pipeline.<stage>`"
+        m = re.match(r"python -m (pipeline\.stages\.[a-z_]+)", c)
+        assert m, f"stage command {c!r} does not run `python -m pipeline.stages.<stage>`"
         out.append(m.group(1))
     return out
 
@@ -212,7 +217,7 @@ def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
     want = code_files(set().union(*(closure(m) for m in _stage_modules(st))))
     if st["per_recording"]:
         # its code is its digest (stage code_digests), which must name exactly the closure
-        from pipeline.core.code_digest import stage_digest
+        from pipeline.core.base.code_digests import stage_digest
 
         assert paths.code_digest(stage) in st["deps"], f"{stage}: no code digest dependency"
         assert not [d for d in st["deps"] if d.startswith("pipeline")], (
@@ -267,7 +272,7 @@ def test_dvc_paths_are_the_ones_core_paths_names(stage):
         not in PATH_VALUES
     )
     assert not unknown, (
-        f"dvc.yaml stage {stage}: paths not named in pipeline/core/paths.py: {unknown}"
+        f"dvc.yaml stage {stage}: paths not named in pipeline/core/base/paths.py: {unknown}"
     )
 
 

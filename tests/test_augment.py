@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.core.augment import (
+from pipeline.core.base.params import TrainParams
+from pipeline.core.base.schema import FEATURES
+from pipeline.core.dataset.samples import Samples
+from pipeline.core.learning.augment import (
     Augment,
     BalancedEpochBatches,
     dropout,
@@ -15,10 +18,7 @@ from pipeline.core.augment import (
     make_scheduler,
     sample_weights,
 )
-from pipeline.core.params import TrainParams
-from pipeline.core.samples import Samples
-from pipeline.core.schema import FEATURES
-from pipeline.core.train_step import EpochBatches
+from pipeline.core.learning.train_step import EpochBatches
 
 SCALE = (20.0, 30.0, 10.0, 40.0, 5.0)
 NAMES = FEATURES + ("range",)
@@ -139,7 +139,7 @@ def _samples(n=24, p=32, seed=0, channels=5):
 
 
 def test_fit_with_every_option_is_deterministic():
-    from pipeline.core.training import fit
+    from pipeline.core.learning.train import fit
 
     p = TrainParams(
         model="no_tnet", max_epochs=2, batch_size=8, threads=1, compile=False, precision="fp32",

@@ -5,20 +5,20 @@ import pytest
 import yaml
 from conftest import window_meta
 
-from pipeline import baselines as B
-from pipeline.core import paths
-from pipeline.core.baselines import (
+from pipeline.core.base import paths
+from pipeline.core.base.files import write_manifest
+from pipeline.core.base.params import RandomForestParams, XGBoostParams
+from pipeline.core.dataset.samples import write_window_meta
+from pipeline.core.dataset.shards import write_split
+from pipeline.core.learning.model_io import load_model, save_baseline
+from pipeline.core.learning.train_baselines import (
     baseline_meta,
     fit_random_forest,
     fit_xgboost,
     sample_unique_mask,
     training_points,
 )
-from pipeline.core.io import write_manifest
-from pipeline.core.model_io import load_model, save_baseline
-from pipeline.core.params import RandomForestParams, XGBoostParams
-from pipeline.core.samples import write_window_meta
-from pipeline.core.shards import write_split
+from pipeline.stages import train_baselines as B
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
 

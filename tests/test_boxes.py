@@ -8,8 +8,8 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core import boxes as B
-from pipeline.core.schema import CLASS_IDS
+from pipeline.core.base.schema import CLASS_IDS
+from pipeline.core.inputs import boxes as B
 
 T0 = 1_781_429_400_000_000_000  # 2026-06-14T09:30:00Z
 

@@ -9,17 +9,17 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline import characterise, label_gps, label_region, merge_labels
-from pipeline.core.characterisation import (
+from pipeline.core.base.files import write_manifest
+from pipeline.core.base.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar
+from pipeline.core.base.params import CharacteriseParams
+from pipeline.core.evaluation.characterise import (
     boundary,
     classes_to_characterise,
     coverage,
     extent_by_range,
     track_range,
 )
-from pipeline.core.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar
-from pipeline.core.io import write_manifest
-from pipeline.core.params import CharacteriseParams
+from pipeline.stages import characterise, label_gps, label_region, merge_labels
 
 P = CharacteriseParams(min_returns=5, range_bin_m=5.0, angle_bin_deg=5.0)
 

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pipeline.core.checks import check_against_campaign
-from pipeline.core.params import ParamsError, parse_params
+from pipeline.core.base.params import ParamsError, parse_params
+from pipeline.core.inputs.input_checks import check_against_campaign
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -117,16 +117,16 @@ def test_val_fraction_out_of_range_fails():
 def test_train_model_names_the_model_variants():
     from typing import get_args
 
-    from pipeline.core.model import VARIANTS
-    from pipeline.core.params import TrainParams
+    from pipeline.core.base.params import TrainParams
+    from pipeline.core.learning.model import VARIANTS
 
     assert set(get_args(TrainParams.model_fields["model"].annotation)) == set(VARIANTS)
     _fails("model", train__model="pointnet2")
 
 
 def test_the_preset_fills_the_keys_params_yaml_leaves_null(tmp_path):
-    from pipeline.core.params import TRAIN_PRESETS, TrainParams, train_preset_value
-    from pipeline.core.sweep import _apply_overrides
+    from pipeline.core.base.params import TRAIN_PRESETS, TrainParams, train_preset_value
+    from pipeline.core.evaluation.sweep import _apply_overrides
 
     tuned, paper = TRAIN_PRESETS["tuned"], TRAIN_PRESETS["paper"]
     assert tuned != paper and set(tuned) == set(paper)
@@ -165,7 +165,7 @@ def test_the_preset_fills_the_keys_params_yaml_leaves_null(tmp_path):
 
 
 def test_a_model_meta_dump_is_the_resolved_keys():
-    from pipeline.core.params import TRAIN_PRESETS, train_params_dump
+    from pipeline.core.base.params import TRAIN_PRESETS, train_params_dump
 
     dump = train_params_dump(parse_params(_params()).train)
     assert "preset" not in dump
@@ -200,7 +200,7 @@ def test_bev_recording_must_name_a_recording(tmp_path):
 
 
 def test_bad_campaign_yaml_fails(tmp_path):
-    from pipeline.core.campaign import CampaignError
+    from pipeline.core.inputs.campaign import CampaignError
 
     c = _campaign(tmp_path)
     (c / "campaign.yaml").write_text("name: t\n")
@@ -210,7 +210,7 @@ def test_bad_campaign_yaml_fails(tmp_path):
 
 def _check(tmp_path, *args) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "pipeline.check_params", "--out-root", str(tmp_path), *args],
+        [sys.executable, "-m", "pipeline.stages.check_params", "--out-root", str(tmp_path), *args],
         cwd=ROOT,
         capture_output=True,
         text=True,

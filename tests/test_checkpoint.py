@@ -1,4 +1,4 @@
-"""Checkpoint / resume of the train stage (core.checkpoint): a run killed mid-epoch resumes
+"""Checkpoint / resume of the train stage (core.learning.checkpoint): a run killed mid-epoch resumes
 from its last checkpoint and ends with the same model directory, bit for bit (one process,
 fp32, eager); a checkpoint of other params or data is ignored."""
 
@@ -17,8 +17,8 @@ import torch
 import yaml
 from conftest import REPO, write_window_subset
 
-from pipeline.core import paths
-from pipeline.core.checkpoint import Checkpoint, rng_state, run_key, set_rng_state
+from pipeline.core.base import paths
+from pipeline.core.learning.checkpoint import Checkpoint, rng_state, run_key, set_rng_state
 
 TRAIN = {
     "model": "one_tnet",
@@ -47,7 +47,7 @@ def setup(root: Path, src: Path, n_train: int = 32, **train) -> Path:
     return root
 
 
-CMD = [sys.executable, "-m", "pipeline.train", "--params", "params.yaml", "--out-root", "."]
+CMD = [sys.executable, "-m", "pipeline.stages.train", "--params", "params.yaml", "--out-root", "."]
 
 
 def train(root: Path) -> subprocess.CompletedProcess:

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pipeline.core.code_digest import (
+from pipeline.core.base.code_digests import (
     import_closure,
     param_values,
     stage_digest,
@@ -68,8 +68,11 @@ def test_an_edit_changes_the_digest_of_the_stages_that_import_it_only(tmp_path):
 
 def test_stage_modules_reads_each_commands_module_and_refuses_other_commands(tmp_path):
     got = stage_modules(REPO / "recordings/stages.template.yaml")
-    assert got["ingest"] == ["pipeline.ingest"]
-    assert got["pack"] == ["pipeline.split", "pipeline.pack"]  # a stage of two commands
+    assert got["ingest"] == ["pipeline.stages.ingest"]
+    assert got["pack"] == [
+        "pipeline.stages.split",
+        "pipeline.stages.pack",
+    ]  # a stage of two commands
     bad = tmp_path / "t.yaml"
     bad.write_text("stages:\n  x:\n    cmd: bash run.sh\n")
     with pytest.raises(ValueError, match=r"t.yaml: stage x: each command must be"):
@@ -78,7 +81,7 @@ def test_stage_modules_reads_each_commands_module_and_refuses_other_commands(tmp
 
 def test_the_stage_writes_one_digest_per_template_stage(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "pipeline.code_digests", "--out-root", str(tmp_path)],
+        [sys.executable, "-m", "pipeline.stages.code_digests", "--out-root", str(tmp_path)],
         capture_output=True,
         text=True,
         cwd=REPO,
@@ -88,10 +91,12 @@ def test_the_stage_writes_one_digest_per_template_stage(tmp_path):
     files = sorted(p.stem for p in (tmp_path / "processed/code").glob("*.json"))
     assert files == sorted(stages)
     pack = json.loads((tmp_path / "processed/code/pack.json").read_text())
-    assert pack["modules"] == ["pipeline.split", "pipeline.pack"]
-    assert {"pipeline/core/shards.py", "pipeline/pack.py", "pipeline/split.py"} <= set(
-        pack["files"]
-    )
+    assert pack["modules"] == ["pipeline.stages.split", "pipeline.stages.pack"]
+    assert {
+        "pipeline/core/dataset/shards.py",
+        "pipeline/stages/pack.py",
+        "pipeline/stages/split.py",
+    } <= set(pack["files"])
 
 
 def _digests(tmp_path: Path, name: str, params: dict) -> dict[str, dict]:
@@ -99,7 +104,7 @@ def _digests(tmp_path: Path, name: str, params: dict) -> dict[str, dict]:
     out = tmp_path / name
     (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(params))
     proc = subprocess.run(
-        [sys.executable, "-m", "pipeline.code_digests", "--out-root", str(out)]
+        [sys.executable, "-m", "pipeline.stages.code_digests", "--out-root", str(out)]
         + ["--params", str(tmp_path / f"{name}.yaml")],
         capture_output=True,
         text=True,

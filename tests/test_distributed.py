@@ -1,4 +1,4 @@
-"""Training on several processes (core.distributed): sharding, launcher, thread shares, and
+"""Training on several processes (core.learning.distributed): sharding, launcher, thread shares, and
 two gloo processes on the tiny profile against one process."""
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import torch
 import yaml
 from conftest import REPO, write_window_subset
 
-from pipeline.core import distributed as D
-from pipeline.core import paths
-from pipeline.core.params import ParamsError, parse_params
-from pipeline.core.train_step import EpochBatches
+from pipeline.core.base import paths
+from pipeline.core.base.params import ParamsError, parse_params
+from pipeline.core.learning import distributed as D
+from pipeline.core.learning.train_step import EpochBatches
 
 
 def replica(rank: int, world: int) -> D.Replica:
@@ -80,7 +80,7 @@ def test_relaunch_command_and_launch_checks():
     cmd = D.relaunch_command(2, 1, argv, env={})
     assert cmd[:3] == [sys.executable, "-m", "torch.distributed.run"]
     assert "--nproc-per-node=2" in cmd and "--nnodes=1" in cmd and "--standalone" in cmd
-    assert cmd[-6:] == ["-m", "pipeline.train", *argv]
+    assert cmd[-6:] == ["-m", "pipeline.stages.train", *argv]
     with pytest.raises(ValueError, match="PET_RDZV_ENDPOINT"):
         D.relaunch_command(1, 2, argv, env={})
     cmd = D.relaunch_command(1, 2, argv, env={"PET_RDZV_ENDPOINT": "node0:29400"})
@@ -149,7 +149,15 @@ def train_in(root: Path, train: dict) -> float:
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     t0 = time.monotonic()
     proc = subprocess.run(
-        [sys.executable, "-m", "pipeline.train", "--params", "params.yaml", "--out-root", "."],
+        [
+            sys.executable,
+            "-m",
+            "pipeline.stages.train",
+            "--params",
+            "params.yaml",
+            "--out-root",
+            ".",
+        ],
         cwd=root,
         env=env(),
         capture_output=True,
@@ -253,7 +261,7 @@ def test_two_nodes_meet_by_c10d_rendezvous_and_train_the_two_process_model(tiny_
         (root / "params.yaml").write_text(yaml.safe_dump(params))
         procs.append(
             subprocess.Popen(
-                [sys.executable, "-m", "pipeline.train", "--params", "params.yaml"],
+                [sys.executable, "-m", "pipeline.stages.train", "--params", "params.yaml"],
                 cwd=root,
                 env=e,
                 stdout=subprocess.PIPE,

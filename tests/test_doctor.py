@@ -15,18 +15,18 @@ from conftest import REPO
 from test_ingest import CAMPAIGN, T0, _frames, _write_campaign
 from test_radar_layouts import _recording
 
-from pipeline.core.campaign import CampaignError
-from pipeline.core.doctor import PLACEHOLDER, examine, scaffold
-from pipeline.core.doctor_offsets import estimate_offsets
-from pipeline.core.ingestion import run_ingest
-from pipeline.core.params import Params
-from pipeline.core.radar_layouts import power_kind_mismatch, power_kind_of
+from pipeline.core.base.params import Params
+from pipeline.core.inputs.campaign import CampaignError
+from pipeline.core.inputs.doctor import PLACEHOLDER, examine, scaffold
+from pipeline.core.inputs.ingest import run_ingest
+from pipeline.core.inputs.radar_layouts import power_kind_mismatch, power_kind_of
+from pipeline.core.labelling.doctor_offsets import estimate_offsets
 
 
 def _doctor(*args):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run(
-        [sys.executable, "-m", "pipeline.doctor", *map(str, args)],
+        [sys.executable, "-m", "pipeline.tools.doctor", *map(str, args)],
         capture_output=True,
         text=True,
         env=env,
@@ -89,7 +89,7 @@ def test_header_only_target_log_is_a_warning_printed_by_ingest(tmp_path):
         [
             sys.executable,
             "-m",
-            "pipeline.ingest",
+            "pipeline.stages.ingest",
             "--campaign",
             str(camp),
             "--out-root",
@@ -141,7 +141,7 @@ def test_binary_log_and_bad_label_and_region_files_are_errors(tmp_path):
 def test_bad_recording_is_an_error_naming_it(tmp_path):
     camp = _write_campaign(tmp_path)
     msgs, _ = _frames(2, names=("x", "y", "z", "v", "RCS"))
-    from pipeline.core.radar_mcap import write_pointcloud2_mcap
+    from pipeline.core.inputs.radar_mcap import write_pointcloud2_mcap
 
     write_pointcloud2_mcap(camp / "radar/rec_b.mcap", msgs)
     ex = examine(camp)
@@ -206,7 +206,7 @@ def test_scaffold_without_a_fitting_preset_asks_for_fields(tmp_path):
     camp = tmp_path / "c"
     (camp / "radar").mkdir(parents=True)
     msgs, _ = _frames(2, names=("x", "y", "z", "vel", "amp"))
-    from pipeline.core.radar_mcap import write_pointcloud2_mcap
+    from pipeline.core.inputs.radar_mcap import write_pointcloud2_mcap
 
     write_pointcloud2_mcap(camp / "radar/a.mcap", msgs)
     out, notes = scaffold(camp)

@@ -106,11 +106,11 @@ def test_a_second_clone_pulls_from_a_remote_with_nothing_to_redo(repo, tmp_path)
 
 
 def test_backfill_in_a_fresh_clone_gives_what_dvc_repro_gave(repo, tmp_path):
-    """pipeline.backfill runs the stale stages side by side and `dvc commit`s them: a fresh
+    """pipeline.tools.backfill runs the stale stages side by side and `dvc commit`s them: a fresh
     clone backfilled up to `window` records the same outputs as the built repo's dvc repro."""
     clone = tmp_path / "clone"
     run(["git", "clone", "-q", str(repo.root), str(clone)], tmp_path)
-    proc = run([sys.executable, "-m", "pipeline.backfill", "-j", "2", "window"], clone)
+    proc = run([sys.executable, "-m", "pipeline.tools.backfill", "-j", "2", "window"], clone)
     # label_gps and label_region (and per-recording stages) ran side by side in one round
     assert re.search(r"round \d+: ([2-9]|\d\d+) stage\(s\) at once", proc.stdout), proc.stdout
     assert "up to date" in dvc("status", "window", cwd=clone).stdout

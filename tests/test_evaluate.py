@@ -16,16 +16,16 @@ import polars as pl
 import pytest
 from conftest import window_meta
 
-from pipeline import evaluate as E
-from pipeline.core import paths
-from pipeline.core.evaluation import Scored, point_table, thin_counts
-from pipeline.core.io import write_manifest
-from pipeline.core.packing import first_occurrence
-from pipeline.core.params import EvaluateParams
-from pipeline.core.registry import EVALUATED_MODELS
-from pipeline.core.samples import windows_from_arrays, write_window_meta
-from pipeline.core.schema import CLASS_NAMES, NUM_CLASSES
-from pipeline.core.shards import write_split
+from pipeline.core.base import paths
+from pipeline.core.base.files import write_manifest
+from pipeline.core.base.params import EvaluateParams
+from pipeline.core.base.registry import EVALUATED_MODELS
+from pipeline.core.base.schema import CLASS_NAMES, NUM_CLASSES
+from pipeline.core.dataset.packing import first_occurrence
+from pipeline.core.dataset.samples import windows_from_arrays, write_window_meta
+from pipeline.core.dataset.shards import write_split
+from pipeline.core.evaluation.evaluate import Scored, point_table, thin_counts
+from pipeline.stages import evaluate as E
 
 SCALE = np.array([10.0, 10.0, 10.0, 1.0, 1.0])
 P = 8

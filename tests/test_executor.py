@@ -10,7 +10,7 @@ from pathlib import Path
 import polars as pl
 import pytest
 
-from pipeline.core.executor import Job, run_jobs
+from pipeline.core.base.executor import Job, run_jobs
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -55,7 +55,7 @@ def test_ray_runs_two_recordings_ingest_like_the_campaign_run(tiny_run, tmp_path
     for rec in recordings:
         campaign = _one_recording_campaign(tiny_run.campaign, rec, tmp_path / rec / "campaign")
         cmd = (
-            f"{shlex.quote(sys.executable)} -m pipeline.ingest --campaign {campaign} "
+            f"{shlex.quote(sys.executable)} -m pipeline.stages.ingest --campaign {campaign} "
             f"--out-root {tmp_path / rec / 'out'} --params {REPO / 'params.yaml'}"
         )
         jobs.append(Job(rec, cmd, str(REPO)))

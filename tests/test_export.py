@@ -1,4 +1,5 @@
-"""pipeline.export: ONNX with a dynamic batch axis, checked against PyTorch with onnxruntime."""
+"""pipeline.tools.export: ONNX with a dynamic batch axis, checked against PyTorch with
+onnxruntime."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ import pytest
 import torch
 from conftest import save_pointnet_dir
 
-from pipeline import export as E
-from pipeline.core.model import build
-from pipeline.core.schema import CLASS_NAMES, FEATURES
-from pipeline.core.shards import ShardedInputs, SplitShards
+from pipeline.core.base.schema import CLASS_NAMES, FEATURES
+from pipeline.core.dataset.shards import ShardedInputs, SplitShards
+from pipeline.core.learning.model import build
+from pipeline.tools import export as E
 
 POINTS = 256
 SCALE = [60.0, 40.0, 15.0, 45.0, 8.0]

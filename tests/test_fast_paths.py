@@ -15,12 +15,12 @@ import torch
 from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline.core import runtime
-from pipeline.core import train_step as TS
-from pipeline.core.cloud_cdr import LabelledCloudEncoder
-from pipeline.core.deploy import InferencePointNet, random_windows
-from pipeline.core.model import Arch, PointNetSeg, build, distinct_points
-from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF
+from pipeline.core.inputs.radar_mcap import POINTCLOUD2_MSGDEF
+from pipeline.core.learning import runtime
+from pipeline.core.learning import train_step as TS
+from pipeline.core.learning.deploy import InferencePointNet, random_windows
+from pipeline.core.learning.model import Arch, PointNetSeg, build, distinct_points
+from pipeline.core.outputs.cloud_cdr import LabelledCloudEncoder
 
 FP32_TOL = 1e-4
 
@@ -299,7 +299,7 @@ FIELDS = [
 
 @pytest.mark.parametrize("n,frame_id,step", [(5, "radar", 32), (0, "radar", 32), (3, "r", 26)])
 def test_labelled_cloud_cdr_equals_mcap_ros2_encoding(n, frame_id, step):
-    from pipeline.core import labelled_mcap as P
+    from pipeline.core.outputs import labelled_mcap as P
 
     enc = serialize_dynamic("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)[
         "sensor_msgs/msg/PointCloud2"
@@ -338,7 +338,7 @@ def test_model_io_on_distinct_points_equals_the_module_on_the_packed_sample(tmp_
     packed sample (fp32, 1e-5), for repeated and all-distinct samples alike."""
     from conftest import save_pointnet_dir
 
-    from pipeline.core.model_io import load_model, load_pointnet_module
+    from pipeline.core.learning.model_io import load_model, load_pointnet_module
 
     d = save_pointnet_dir(tmp_path / "m", variant, (1.0,) * 5, 32, tnet_head_std=0.01)
     m = load_model(d, precision="fp32")
@@ -360,9 +360,9 @@ def test_baseline_predicts_each_distinct_row_once_with_the_same_probabilities(tm
     the result back: the same probabilities, bit for bit, as the model on every slot."""
     from conftest import window_meta
 
-    from pipeline.core.baselines import FITTERS, baseline_meta
-    from pipeline.core.model_io import load_model, save_baseline
-    from pipeline.core.params import BaselinesParams
+    from pipeline.core.base.params import BaselinesParams
+    from pipeline.core.learning.model_io import load_model, save_baseline
+    from pipeline.core.learning.train_baselines import FITTERS, baseline_meta
 
     rng = np.random.default_rng(0)
     x = rng.normal(size=(600, 5)).astype(np.float32)

@@ -7,8 +7,10 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core import geo
-from pipeline.core.features import (
+from pipeline.core.base import geo
+from pipeline.core.base.params import ParamsError, TrainParams, load_params, train_params_dump
+from pipeline.core.base.schema import FEATURES
+from pipeline.core.dataset.features import (
     ALL_FEATURES,
     EXTRA_FEATURES,
     FEATURE_SETS,
@@ -18,10 +20,8 @@ from pipeline.core.features import (
     resolve_features,
     select_inputs,
 )
-from pipeline.core.params import ParamsError, TrainParams, load_params, train_params_dump
-from pipeline.core.schema import FEATURES
+from pipeline.core.dataset.window import window_extras
 from pipeline.core.simulator.radar import Radar, RadarModel, frame_poses
-from pipeline.core.windows import window_extras
 
 NS = 1_000_000_000
 T0 = 1_781_431_200_000_000_000
@@ -213,7 +213,7 @@ def test_feature_sets_and_params():
         "precision", "threads", "compile",
     }  # fmt: skip
     assert train_params_dump(TrainParams(features="all"))["features"] == "all"
-    from pipeline.core.params import BaselinesParams
+    from pipeline.core.base.params import BaselinesParams
 
     assert BaselinesParams().features == "paper"  # the baselines stay on the paper's inputs
     with pytest.raises(ValueError, match="unknown feature set"):
@@ -246,11 +246,11 @@ def test_select_inputs_and_scales():
 def test_window_extras_follow_point_index_and_scale_on_train():
     from test_window import make_points
 
-    from pipeline.core.extra_inputs import extra_raw
-    from pipeline.core.oversampling import oversample
-    from pipeline.core.params import OversampleParams, SplitParams
-    from pipeline.core.splitting import split_windows, window_table
-    from pipeline.core.windows import build_windows
+    from pipeline.core.base.params import OversampleParams, SplitParams
+    from pipeline.core.dataset.extra_inputs import extra_raw
+    from pipeline.core.dataset.oversample import oversample
+    from pipeline.core.dataset.split import split_windows, window_table
+    from pipeline.core.dataset.window import build_windows
 
     pts = make_points(seconds=20.0)
     wins, _ = split_windows(window_table(pts, 200.0), SplitParams(block_s=4.0, seed=0), 200.0)
@@ -293,7 +293,7 @@ def _campaign_with_host_log(tmp_path):
     import yaml
     from test_sync import ORIGIN, _dji_csv, host_state
 
-    from pipeline.core.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
+    from pipeline.core.inputs.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
 
     camp = tmp_path / "camp"
     for d in ("radar", "flightlogs/host"):
@@ -330,9 +330,9 @@ def _campaign_with_host_log(tmp_path):
 
 
 def _trained_model_dir(tmp_path, features):
-    from pipeline.core.model_io import save_pointnet
-    from pipeline.core.samples import Samples, WindowMeta
-    from pipeline.core.training import fit
+    from pipeline.core.dataset.samples import Samples, WindowMeta
+    from pipeline.core.learning.model_io import save_pointnet
+    from pipeline.core.learning.train import fit
 
     g = np.random.default_rng(0)
     c = len(features)
@@ -356,8 +356,8 @@ def test_a_model_with_extra_features_predicts_with_a_flight_log_and_refuses_with
 ):
     import json
 
-    from pipeline import predict as P
-    from pipeline.core.model_io import load_model
+    from pipeline.core.learning.model_io import load_model
+    from pipeline.tools import predict as P
 
     camp = _campaign_with_host_log(tmp_path)
     model_dir = _trained_model_dir(tmp_path, ALL_FEATURES)
@@ -374,7 +374,7 @@ def test_a_model_with_extra_features_predicts_with_a_flight_log_and_refuses_with
     pred = pl.read_parquet(out.with_suffix(".parquet"))
     assert pred.height == summary["returns_classified"]
     # the derived inputs equal the sync stage's ENU, computed from the same flight log
-    from pipeline.core.pose_features import add_model_inputs
+    from pipeline.core.dataset.pose_features import add_model_inputs
 
     points = P.read_recording(rec).points
     inputs = add_model_inputs(points, "rec1", m, camp)
@@ -388,12 +388,12 @@ def test_a_model_with_extra_features_predicts_with_a_flight_log_and_refuses_with
 
 
 def test_a_campaign_whose_host_log_misses_the_recording_is_refused(tmp_path):
-    from pipeline import predict as P
-    from pipeline.core.pose_features import PoseNeededError, add_model_inputs
+    from pipeline.core.dataset.pose_features import PoseNeededError, add_model_inputs
+    from pipeline.tools import predict as P
 
     camp = _campaign_with_host_log(tmp_path)
     model_dir = _trained_model_dir(tmp_path, FEATURES + ("height",))
-    from pipeline.core.model_io import load_model
+    from pipeline.core.learning.model_io import load_model
 
     points = P.read_recording(camp / "radar/rec1.mcap").points
     shifted = points.with_columns(pl.col("stamp_ns") + 3600 * NS)
@@ -402,7 +402,7 @@ def test_a_campaign_whose_host_log_misses_the_recording_is_refused(tmp_path):
 
 
 def test_export_follows_the_models_feature_list(tmp_path):
-    from pipeline import export as E
+    from pipeline.tools import export as E
 
     model_dir = _trained_model_dir(tmp_path, ALL_FEATURES)
     info = E.run(model_dir, out=tmp_path / "exports" / "pointnet.onnx")
@@ -415,7 +415,7 @@ def test_height_above_terrain_follows_a_sloping_ground_and_keeps_objects_above_i
     """A ground sloping 2 m per 100 m (so `height` drifts with it), a 6 m box on one cell, a
     drone above: height_above_terrain reads ~0 on the ground everywhere, the box's and the
     drone's height above the ground around them; a lone return far out is counted."""
-    from pipeline.core.features import TERRAIN_CELL_M, TERRAIN_MIN_RETURNS
+    from pipeline.core.dataset.features import TERRAIN_CELL_M, TERRAIN_MIN_RETURNS
 
     rng = np.random.default_rng(0)
     k = 20_000
@@ -451,7 +451,7 @@ def test_revisits_counts_returns_near_it_in_the_frames_before_only():
     """A wall spot hit every 100 ms, ground clutter at new places each frame, a drone
     crossing at 6 m/s: the spot's n-th hit counts the hits of the 2 s before it (its own
     frame and the future left out), the clutter and the drone count none; per recording."""
-    from pipeline.core.features import REVISIT_BOX_M, REVISIT_PAST_S
+    from pipeline.core.dataset.features import REVISIT_BOX_M, REVISIT_PAST_S
 
     frames = 40  # 4 s at 10 Hz
     t = np.arange(frames) * 100_000_000

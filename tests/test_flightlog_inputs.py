@@ -13,7 +13,7 @@ import polars as pl
 import pytest
 from conftest import FIXTURES
 
-from pipeline.core.flightlog import FEET_TO_M, MPH_TO_MPS, FlightLogError, read_flightlog
+from pipeline.core.inputs.flightlog import FEET_TO_M, MPH_TO_MPS, FlightLogError, read_flightlog
 
 FIX = FIXTURES / "realdata"
 AIRDATA_REAL = {

@@ -18,10 +18,10 @@ import polars as pl
 import pytest
 from test_ingest import T0, TOPIC, _airdata_csv, _dji_csv, _frames
 
-from pipeline.core.flightlog import FlightLogError, read_flightlog
-from pipeline.core.merge import KeyIndex, LabelFileError, load_manual_labels
-from pipeline.core.radar_mcap import RadarFileError, read_radar_mcap, write_pointcloud2_mcap
-from pipeline.core.regions import RegionError, load_regions
+from pipeline.core.inputs.flightlog import FlightLogError, read_flightlog
+from pipeline.core.inputs.radar_mcap import RadarFileError, read_radar_mcap, write_pointcloud2_mcap
+from pipeline.core.labelling.label_region import RegionError, load_regions
+from pipeline.core.labelling.merge_labels import KeyIndex, LabelFileError, load_manual_labels
 from pipeline.core.simulator.simulation import region_features
 from pipeline.core.simulator.writers import write_geojson
 

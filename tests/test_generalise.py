@@ -14,26 +14,26 @@ import pytest
 import yaml
 from conftest import LABEL_STAGES, REPO, save_pointnet_dir, window_meta
 
-from pipeline.core import metrics as M
-from pipeline.core import paths
-from pipeline.core.baselines import FITTERS, baseline_meta
-from pipeline.core.crossval import (
+from pipeline.core.base import metrics as M
+from pipeline.core.base import paths
+from pipeline.core.base.files import check_complete, write_manifest
+from pipeline.core.base.params import BaselinesParams, ParamsError, parse_params
+from pipeline.core.base.registry import EVALUATED_MODELS
+from pipeline.core.base.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
+from pipeline.core.dataset.points import read_labeled_points
+from pipeline.core.dataset.samples import write_window_meta
+from pipeline.core.dataset.split import window_table
+from pipeline.core.dataset.window import fit_scale
+from pipeline.core.evaluation.crossval import (
     assign_folds,
     fold_split,
     missing_training_classes,
     read_groups,
 )
-from pipeline.core.evaluation import generalisation_blocks, metrics_json
-from pipeline.core.generalisation import all_returns_windows, coverage
-from pipeline.core.io import check_complete, write_manifest
-from pipeline.core.model_io import save_baseline
-from pipeline.core.params import BaselinesParams, ParamsError, parse_params
-from pipeline.core.points import read_labeled_points
-from pipeline.core.registry import EVALUATED_MODELS
-from pipeline.core.samples import write_window_meta
-from pipeline.core.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
-from pipeline.core.splitting import window_table
-from pipeline.core.windows import fit_scale
+from pipeline.core.evaluation.evaluate import generalisation_blocks, metrics_json
+from pipeline.core.evaluation.generalise import all_returns_windows, coverage
+from pipeline.core.learning.model_io import save_baseline
+from pipeline.core.learning.train_baselines import FITTERS, baseline_meta
 
 SEEDS = (1, 2)
 # A scale no unseen campaign would fit: the test sees it used, not refitted.
@@ -42,7 +42,7 @@ POINTS = 64
 
 
 def _main(module: str, *argv) -> None:
-    importlib.import_module(f"pipeline.{module}").main([str(a) for a in argv])
+    importlib.import_module(f"pipeline.stages.{module}").main([str(a) for a in argv])
 
 
 def _models(root: Path) -> None:
@@ -206,11 +206,11 @@ def test_a_model_on_pose_inputs_gets_them_from_the_unseen_flight_log(gen, tmp_pa
     own synchronised poses, scaled by the training extra scale; without extra_meta it stops."""
     import shutil
 
-    from pipeline.core.extra_inputs import join_pose
-    from pipeline.core.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
-    from pipeline.core.model_io import load_model
-    from pipeline.core.points import read_point_table
-    from pipeline.core.schema import KEY
+    from pipeline.core.base.schema import KEY
+    from pipeline.core.dataset.extra_inputs import join_pose
+    from pipeline.core.dataset.features import EXTRA_FEATURES, POSE_COLUMNS, derived_features
+    from pipeline.core.dataset.points import read_point_table
+    from pipeline.core.learning.model_io import load_model
 
     root, pfile, _ = gen
     copy = tmp_path / "root"
@@ -419,7 +419,7 @@ def test_direct_runs_score_the_unseen_campaigns_as_the_stage(gen, tiny_windows, 
     """sweep_report --direct --unseen: each trained model is also scored on every return of
     the unseen campaigns (the generalise protocol, pooled over generalise.seeds), from its
     saved files; the summary gets the unseen columns."""
-    from pipeline import sweep_report
+    from pipeline.tools import sweep_report
 
     gen_root, pfile, _ = gen
     root = tmp_path / "root"

@@ -1,11 +1,11 @@
-"""Geodesy and frame transforms of pipeline/core/geo.py against independent computations."""
+"""Geodesy and frame transforms of pipeline/core/base/geo.py against independent computations."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pipeline.core import geo
+from pipeline.core.base import geo
 
 ORIGIN = (55.6806, -4.1040, 190.0)
 WGS84_A = 6378137.0

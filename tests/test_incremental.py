@@ -81,7 +81,7 @@ def grown(tmp_path_factory):
     radar = root / "raw/simulated/radar"
     shutil.copy2(radar / "tiny01_mixed.mcap", radar / f"{NEW}.mcap")
     dvc("add", "raw/simulated", cwd=root)
-    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+    run([sys.executable, "-m", "pipeline.tools.recordings", "--write"], root)
     status = status_stages(root)
     log, absorb_s, absorb_cpu = _timed(root, "repro", "window")
     print(
@@ -143,7 +143,7 @@ def test_removing_it_again_gives_back_the_reports_of_before(grown):
     root, _, _, snap = grown
     (root / f"raw/simulated/radar/{NEW}.mcap").unlink()
     dvc("add", "raw/simulated", cwd=root)
-    run([sys.executable, "-m", "pipeline.recordings", "--write"], root)
+    run([sys.executable, "-m", "pipeline.tools.recordings", "--write"], root)
     stages = ran(dvc("repro", "window", cwd=root).stdout)
     assert [s for s in stages if recording_of(s)] == [], stages
     assert not (root / f"recordings/{NEW}").exists()  # its dvc.yaml and dvc.lock are gone

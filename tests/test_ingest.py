@@ -9,17 +9,17 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.core.campaign import CampaignError
-from pipeline.core.flightlog import (
+from pipeline.core.base.files import read_table
+from pipeline.core.inputs.campaign import CampaignError
+from pipeline.core.inputs.flightlog import (
     FEET_TO_M,
     MPH_TO_MPS,
     FlightLogError,
     fit_subsecond_offset,
     read_flightlog,
 )
-from pipeline.core.ingestion import POINT_COLUMNS, run_ingest
-from pipeline.core.io import read_table
-from pipeline.core.radar_mcap import (
+from pipeline.core.inputs.ingest import POINT_COLUMNS, run_ingest
+from pipeline.core.inputs.radar_mcap import (
     RadarFileError,
     _decoded_to_tuple,
     _FastDecoder,
@@ -177,7 +177,7 @@ def test_mcap_without_summary_section_is_read(tmp_path):
     from mcap.writer import IndexType, Writer
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from pipeline.core.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+    from pipeline.core.inputs.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
 
     enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
     msgs, truth = _frames(5, seed=7)
@@ -207,7 +207,7 @@ def test_mcap_without_summary_section_is_read(tmp_path):
 def test_fast_decoder_agrees_with_mcap_ros2():
     from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
-    from pipeline.core.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+    from pipeline.core.inputs.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
 
     enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
     dec = generate_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]

@@ -1,4 +1,5 @@
-"""Outputs complete or absent (issue 17): core.io's atomic folder writer, manifests, readers."""
+"""Outputs complete or absent (issue 17): core.base.files's atomic folder writer, manifests,
+readers."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.core import io
-from pipeline.core.io import (
+from pipeline.core.base import files as io
+from pipeline.core.base.files import (
     MANIFEST,
     IncompleteOutputError,
     check_complete,
@@ -83,7 +84,7 @@ def test_an_error_keeps_the_old_output(tmp_path):
 _KILL = """
 import os, signal, sys
 import polars as pl
-from pipeline.core.io import output_dir, write_parquet
+from pipeline.core.base.files import output_dir, write_parquet
 with output_dir(sys.argv[1], "merge_labels") as tmp:
     for i in range(12):
         if i == 3:
@@ -157,8 +158,8 @@ def test_output_stages_match_dvc_yaml():
 def test_ingest_on_a_truncated_mcap_leaves_the_old_points_or_none(tmp_path):
     from test_ingest import _frames, _write_campaign
 
-    from pipeline.core.radar_mcap import RadarFileError, write_pointcloud2_mcap
-    from pipeline.ingest import run_ingest
+    from pipeline.core.inputs.radar_mcap import RadarFileError, write_pointcloud2_mcap
+    from pipeline.stages.ingest import run_ingest
 
     camp = _write_campaign(tmp_path)
     out = tmp_path / "out"

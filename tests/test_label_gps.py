@@ -2,9 +2,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core.gate import gate_radius_m
-from pipeline.core.gps_labels import LabelGpsError, Target, check_target_logs, label_gps
-from pipeline.core.params import GateParams
+from pipeline.core.base.params import GateParams
+from pipeline.core.labelling.gate import gate_radius_m
+from pipeline.core.labelling.label_gps import LabelGpsError, Target, check_target_logs, label_gps
 
 M300 = Target("m300", 1, (0.81, 0.67, 0.43))
 OTHER = Target("other", 3, (0.25, 0.29, 0.06))

@@ -4,8 +4,13 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core.geo import enu_to_geodetic
-from pipeline.core.regions import RegionError, label_region, load_regions, parse_regions
+from pipeline.core.base.geo import enu_to_geodetic
+from pipeline.core.labelling.label_region import (
+    RegionError,
+    label_region,
+    load_regions,
+    parse_regions,
+)
 
 ORIGIN = (55.6806, -4.1040, 190.0)
 T0 = 1_781_438_400_000_000_000  # 2026-06-14T12:00:00Z

@@ -6,14 +6,14 @@ import json
 
 import pytest
 
-from pipeline.core.labels_io import (
+from pipeline.core.base.schema import CLASS_IDS
+from pipeline.core.inputs.label_files import (
     LabelFileError,
     RegionError,
     load_regions,
     parse_manual_labels,
     read_label_csv,
 )
-from pipeline.core.schema import CLASS_IDS
 
 SQUARE = [[-4.11, 55.67], [-4.09, 55.67], [-4.09, 55.69], [-4.11, 55.69], [-4.11, 55.67]]
 

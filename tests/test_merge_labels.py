@@ -4,8 +4,10 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core import label_report
-from pipeline.core.merge import (
+from pipeline.core.base.params import MergeLabelsParams
+from pipeline.core.base.schema import KEY_DTYPES
+from pipeline.core.labelling import label_report
+from pipeline.core.labelling.merge_labels import (
     KeyIndex,
     LabelFileError,
     attach_positions,
@@ -14,8 +16,6 @@ from pipeline.core.merge import (
     merge_labels,
     parse_manual_labels,
 )
-from pipeline.core.params import MergeLabelsParams
-from pipeline.core.schema import KEY_DTYPES
 
 
 def ingest(recs=("a", "b"), n=6):

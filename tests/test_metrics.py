@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pipeline.core import metrics as M
+from pipeline.core.base import metrics as M
 
 
 def test_confusion_rows_are_truth_columns_are_predictions():

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from pipeline.core.model import (
+from pipeline.core.learning.model import (
     ORTHO_WEIGHT,
     PAPER_PARAMS,
     VARIANTS,

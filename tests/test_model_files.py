@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import save_pointnet_dir, window_meta
 
-from pipeline.core.baselines import baseline_meta, fit_random_forest
-from pipeline.core.model_io import LazyModels, ModelDirError, load_model, save_baseline
-from pipeline.core.params import RandomForestParams
+from pipeline.core.base.params import RandomForestParams
+from pipeline.core.learning.model_io import LazyModels, ModelDirError, load_model, save_baseline
+from pipeline.core.learning.train_baselines import baseline_meta, fit_random_forest
 
 
 class Payload:

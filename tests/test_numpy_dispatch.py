@@ -81,11 +81,11 @@ def test_a_users_own_setting_wins():
 
 
 def check_params_record(tmp_path, env_value: str | None, name: str) -> dict:
-    """`python -m pipeline.check_params --no-campaign` in its own process: its output, which
+    """`python -m pipeline.stages.check_params --no-campaign` in its own process: its output, which
     every stage depends on."""
     out = tmp_path / name
     subprocess.run(
-        [sys.executable, "-m", "pipeline.check_params", "--no-campaign"]
+        [sys.executable, "-m", "pipeline.stages.check_params", "--no-campaign"]
         + ["--params", str(REPO / "params.yaml"), "--out-root", str(out)],
         env=env_with(env_value),
         cwd=REPO,

@@ -6,9 +6,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core.oversampling import oversample
-from pipeline.core.params import OversampleParams
-from pipeline.core.schema import CLASS_NAMES
+from pipeline.core.base.params import OversampleParams
+from pipeline.core.base.schema import CLASS_NAMES
+from pipeline.core.dataset.oversample import oversample
 
 
 def make_windows(seed: int = 0, n: int = 400) -> pl.DataFrame:

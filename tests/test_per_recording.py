@@ -13,7 +13,7 @@ import pytest
 import yaml
 from conftest import REPO
 
-from pipeline.core.recordings import campaign_recordings, set_recordings_text
+from pipeline.core.inputs.recordings import campaign_recordings, set_recordings_text
 
 PARTS = {  # stage -> the commands of dvc.yaml, in DAG order (`{}`: each recording)
     "ingest": [["--logs"], ["--recording", "{}"], ["--report"]],
@@ -47,7 +47,7 @@ def _params(tmp_path: Path, campaign: Path, **sync) -> Path:
 
 
 def _run(stage: str, args: list[str], campaign: Path, root: Path, params: Path) -> None:
-    mod = importlib.import_module(f"pipeline.{stage}")
+    mod = importlib.import_module(f"pipeline.stages.{stage}")
     if stage != "extra_inputs":  # it reads processed/ only
         args = [*args, "--campaign", str(campaign)]
     mod.main([*args, "--out-root", str(root), "--params", str(params)])
@@ -129,9 +129,9 @@ def test_a_later_flight_log_leaves_an_earlier_recordings_pose_slice_unchanged(ti
 
     import numpy as np
 
-    from pipeline.core.campaign import load_campaign
-    from pipeline.core.io import read_table
-    from pipeline.core.synchronise import Track, pose_slice
+    from pipeline.core.base.files import read_table
+    from pipeline.core.inputs.campaign import load_campaign
+    from pipeline.core.labelling.sync import Track, pose_slice
 
     campaign = load_campaign(tiny_run.campaign)
     root = tiny_run.root

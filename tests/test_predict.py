@@ -1,4 +1,4 @@
-"""pipeline.predict: labelled MCAP + Parquet from a recording, agreement with evaluate."""
+"""pipeline.tools.predict: labelled MCAP + Parquet from a recording, agreement with evaluate."""
 
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer as Ros2Writer
 
-from pipeline import predict as P
-from pipeline.core.inference import UNCLASSIFIED_LABEL, pack_recording
-from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF, RadarFileError
-from pipeline.core.schema import CLASS_NAMES, FEATURES, KEY
+from pipeline.core.base.schema import CLASS_NAMES, FEATURES, KEY
+from pipeline.core.inputs.radar_mcap import POINTCLOUD2_MSGDEF, RadarFileError
+from pipeline.core.learning.inference import UNCLASSIFIED_LABEL, pack_recording
+from pipeline.tools import predict as P
 
 TOPIC = "/radar/points"
 POINTS = 16  # small packed samples so that windows overflow and are split
@@ -216,9 +216,9 @@ def test_crowded_windows_are_split_and_every_return_scored_once(recording):
 def _dataset_from_recording(rec: P.Recording, tmp_path: Path):
     """The pipeline's own route for the same recording: labeled points -> split windows
     -> window stage (val_all with `valid`) -> evaluate's labels."""
-    from pipeline.core.shards import write_split
-    from pipeline.core.splitting import window_table
-    from pipeline.core.windows import build_windows
+    from pipeline.core.dataset.shards import write_split
+    from pipeline.core.dataset.split import window_table
+    from pipeline.core.dataset.window import build_windows
 
     rng = np.random.default_rng(3)
     pts = rec.points.with_columns(
@@ -311,7 +311,7 @@ def test_clear_errors_for_bad_recordings(tmp_path):
 
 def test_clear_error_for_a_directory_that_is_not_a_model(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
-    from pipeline.core.model_io import ModelDirError
+    from pipeline.core.learning.model_io import ModelDirError
 
     with pytest.raises(ModelDirError, match="not a model directory"):
         P.load_model_checked(tmp_path / "empty")
@@ -347,8 +347,8 @@ def test_cli_with_a_saved_pointnet(recording, tmp_path, capsys):
 def test_follow_labels_equal_batch_labels(recording, tmp_path):
     """Window by window as the file is read (the growing-file path): the same returns, the
     same windows and the same labels as the batch run (cleaning, origin, per-window seed)."""
-    from pipeline.core.follow import follow_recording
-    from pipeline.core.ingestion import points_table
+    from pipeline.core.inputs.ingest import points_table
+    from pipeline.core.outputs.follow import follow_recording
 
     path, _ = recording
     model = FakeModel()
@@ -385,8 +385,8 @@ def test_follow_labels_a_growing_file_before_it_is_finished(tmp_path):
     from mcap.writer import Writer
     from mcap_ros2._dynamic import serialize_dynamic
 
-    from pipeline.core.follow import follow_recording
-    from pipeline.core.ingestion import points_table
+    from pipeline.core.inputs.ingest import points_table
+    from pipeline.core.outputs.follow import follow_recording
 
     frames = make_frames(n_frames=30)
     path = tmp_path / "growing.mcap"
@@ -432,7 +432,7 @@ def test_follow_labels_a_growing_file_before_it_is_finished(tmp_path):
 def test_cli_warns_when_the_campaign_power_kind_differs_from_the_model(recording, tmp_path, capsys):
     """The model was trained on power in dB (meta.json power_kind); a campaign whose radar
     reports an SNR must say that the power feature means something else."""
-    from pipeline.core.params import SimulateParams
+    from pipeline.core.base.params import SimulateParams
     from pipeline.core.simulator.simulation import campaign_dict
 
     path, frames = recording

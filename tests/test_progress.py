@@ -1,10 +1,11 @@
-"""core.progress: quiet logs (issue 17): plain periodic lines off a terminal, slow bars on one."""
+"""core.base.progress: quiet logs (issue 17): plain periodic lines off a terminal, slow bars on
+one."""
 
 from __future__ import annotations
 
 import io
 
-from pipeline.core.progress import INTERVAL_S, progress
+from pipeline.core.base.progress import INTERVAL_S, progress
 
 
 class _Tty(io.StringIO):

@@ -20,17 +20,17 @@ import yaml
 from conftest import FIXTURES, REPO
 from test_ingest import CAMPAIGN, T0, TOPIC, _write_campaign
 
-from pipeline.core.campaign import CampaignError
-from pipeline.core.ingestion import run_ingest
-from pipeline.core.io import read_table
-from pipeline.core.radar_layouts import PRESETS
-from pipeline.core.radar_mcap import (
+from pipeline.core.base.files import read_table
+from pipeline.core.inputs.campaign import CampaignError
+from pipeline.core.inputs.ingest import run_ingest
+from pipeline.core.inputs.radar_layouts import PRESETS
+from pipeline.core.inputs.radar_mcap import (
     RadarFileError,
     pointcloud2_from_layout,
     read_radar_mcap,
     write_pointcloud2_mcap,
 )
-from pipeline.core.recordings import write_recording_stages
+from pipeline.core.inputs.recordings import write_recording_stages
 
 LAYOUTS = json.loads((FIXTURES / "realdata/radar_layouts.json").read_text())
 # radar_layouts.json key -> preset (the official TI layout has none: it is refused).
@@ -132,7 +132,7 @@ def test_driver_layout_with_an_explicit_fields_mapping(tmp_path, key):
 def test_ars548_int8_rcs_is_read_as_float32(tmp_path):
     frames = _recording("continental_ars548_upo", tmp_path / "r.mcap")
     cfg = yaml.safe_load(yaml.safe_dump(CAMPAIGN["radar"]))
-    from pipeline.core.campaign import Radar
+    from pipeline.core.inputs.campaign import Radar
 
     rec = read_radar_mcap(tmp_path / "r.mcap", TOPIC, Radar(**cfg, preset="continental_ars548"))
     want = np.concatenate([v["RCS"] for _, v in frames])
@@ -229,7 +229,7 @@ def _stamped(tmp_path, stamps, log_times):
     fields = [(n, 4 * i, 7) for i, n in enumerate(names)]
     from mcap_ros2.writer import Writer
 
-    from pipeline.core.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
+    from pipeline.core.inputs.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
 
     with open(tmp_path / "r.mcap", "wb") as fh:
         w = Writer(fh)
@@ -263,7 +263,7 @@ def test_bad_stamps_name_recording_frame_and_both_times(tmp_path, stamp, why):
 
 
 def test_stamp_log_time_uses_the_recorder_time(tmp_path):
-    from pipeline.core.campaign import Radar
+    from pipeline.core.inputs.campaign import Radar
 
     logs = [T0, T0 + 50_000_000, T0 + 100_000_000]
     path = _stamped(tmp_path, [0, 0, 0], logs)
@@ -295,7 +295,7 @@ def test_ingest_command_line_on_an_ars548_campaign(tmp_path):
         [
             sys.executable,
             "-m",
-            "pipeline.ingest",
+            "pipeline.stages.ingest",
             "--campaign",
             str(camp),
             "--out-root",
@@ -331,7 +331,9 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
     camp, frames = _campaign(repo, "smartmicro_umrr", {"preset": "smartmicro_umrr"})
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["data"]["campaign"] = "camp"
-    params["data"]["recordings"] = ["rec"]  # what `python -m pipeline.recordings --write` sets
+    params["data"]["recordings"] = [
+        "rec"
+    ]  # what `python -m pipeline.tools.recordings --write` sets
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     write_recording_stages(repo, ["rec"], "camp")  # and recordings/rec/dvc.yaml (the paper's go)
     env = _env()

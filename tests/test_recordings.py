@@ -14,10 +14,11 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.core import label_report, paths
-from pipeline.core.checks import check_against_campaign
-from pipeline.core.params import ParamsError
-from pipeline.core.recordings import (
+from pipeline.core.base import paths
+from pipeline.core.base.params import ParamsError
+from pipeline.core.base.schema import LABEL_SOURCES, NUM_CLASSES
+from pipeline.core.inputs.input_checks import check_against_campaign
+from pipeline.core.inputs.recordings import (
     FIX_COMMAND,
     check_recording_stages,
     check_recordings,
@@ -25,7 +26,7 @@ from pipeline.core.recordings import (
     set_recordings_text,
     write_recording_stages,
 )
-from pipeline.core.schema import LABEL_SOURCES, NUM_CLASSES
+from pipeline.core.labelling import label_report
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -114,7 +115,7 @@ def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_
     params = tmp_path / "params.yaml"
     params.write_text(f"data:\n  campaign: {c}\n  recordings: []\n")
     env = {"PYTHONPATH": str(ROOT), "PATH": str(Path(sys.executable).parent)}
-    cmd = [sys.executable, "-m", "pipeline.recordings", "--params", str(params)]
+    cmd = [sys.executable, "-m", "pipeline.tools.recordings", "--params", str(params)]
 
     def go(*extra):
         return subprocess.run([*cmd, *extra], capture_output=True, text=True, env=env, cwd=root)
@@ -143,7 +144,7 @@ def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_
     assert proc.returncode == 1 and "out of date recordings/<rec>/dvc.yaml for ['rec_a']" in (
         proc.stdout
     )
-    with pytest.raises(ParamsError, match=r"stale: \['rec_a'\].*pipeline.recordings --write"):
+    with pytest.raises(ParamsError, match=r"stale: \['rec_a'\].*pipeline.tools.recordings --write"):
         check_recording_stages(root, ["rec_a"], str(c))
     go("--write")
     assert "--recording=rec_a" in (root / "recordings/rec_a/dvc.yaml").read_text()
@@ -164,7 +165,7 @@ def test_each_recordings_dvc_yaml_is_the_template_with_its_name_and_campaign(tmp
         assert set(doc) == {"stages"}  # nothing for DVC to fill in: no `vars:`, no `${...}`
         assert doc["stages"] == want
         assert "${" not in text
-        assert text.startswith("# Written by `python -m pipeline.recordings --write`")
+        assert text.startswith("# Written by `python -m pipeline.tools.recordings --write`")
         outs = [o for st in doc["stages"].values() for o in st["outs"]]
         assert all(isinstance(o, str) and name in o for o in outs)  # 0001, true: still text
     for bad in ("../x", "a b", "-rec", ""):

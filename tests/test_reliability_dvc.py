@@ -84,7 +84,7 @@ def test_valid_params_change_reruns_only_what_depends_on_them(repo):
 
 _KILL_MERGE = """
 import os, signal, sys
-import pipeline.merge_labels as m
+import pipeline.stages.merge_labels as m
 real, n = m.write_parquet, [0]
 def write_then_die(df, path):
     if n[0] == 1:  # after the first recording's file (the tiny campaign has 2)
@@ -121,7 +121,7 @@ def test_killed_merge_labels_leaves_the_old_output_or_none(repo):
     proc = _python(repo, _KILL_MERGE)
     assert proc.returncode == -9, proc.stderr
     assert not out.exists()
-    proc = _python(repo, "import pipeline.split as s; s.main()")
+    proc = _python(repo, "import pipeline.stages.split as s; s.main()")
     assert proc.returncode != 0
     assert "processed/labeled/points" in proc.stderr and "merge_labels" in proc.stderr
     # 3. DVC recovers without --force; the stray sibling is ignored.
@@ -137,7 +137,7 @@ def test_a_partial_folder_without_manifest_is_refused(repo):
     (out / "_manifest.json").unlink()
     for f in files[1:]:
         f.unlink()
-    proc = _python(repo, "import pipeline.split as s; s.main()")
+    proc = _python(repo, "import pipeline.stages.split as s; s.main()")
     assert proc.returncode != 0
     assert "incomplete output" in proc.stderr and "`merge_labels_report` stage" in proc.stderr
     dvc("checkout", cwd=repo)  # no --force needed

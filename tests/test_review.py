@@ -1,4 +1,4 @@
-"""pipeline.review: the Foxglove review MCAP read back with the mcap reader + mcap_ros2."""
+"""pipeline.tools.review: the Foxglove review MCAP read back with the mcap reader + mcap_ros2."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ from conftest import save_pointnet_dir
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline import review as R
-from pipeline.core import foxglove as fx
-from pipeline.core import review as CR
-from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, class_rgb
+from pipeline.core.base.schema import CLASS_IDS, CLASS_NAMES, class_rgb
+from pipeline.core.outputs import foxglove as fx
+from pipeline.core.outputs import review as CR
+from pipeline.tools import review as R
 
 REC = "tiny01_mixed"
 
@@ -240,7 +240,7 @@ def test_same_inputs_same_bytes(tiny_run, written, tmp_path):
 
 
 def test_cli_with_a_model_and_clear_errors(tiny_run, tmp_path, capsys):
-    from pipeline.core.schema import FEATURES
+    from pipeline.core.base.schema import FEATURES
 
     model = save_pointnet_dir(tmp_path / "models" / "m", "no_tnet", [20, 20, 10, 40, 5], 64)
     meta = json.loads((model / "meta.json").read_text())
@@ -253,8 +253,8 @@ def test_cli_with_a_model_and_clear_errors(tiny_run, tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     assert s["messages"]["/review/predictions"] == s["frames"]
     assert s["messages"]["/review/rates/predictions"] > 0
-    # --model classifies exactly as pipeline.predict does: same labels as its Parquet.
-    import pipeline.predict as P
+    # --model classifies exactly as pipeline.tools.predict does: same labels as its Parquet.
+    import pipeline.tools.predict as P
 
     pq = tmp_path / "pred.parquet"
     assert (

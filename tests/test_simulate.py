@@ -16,9 +16,9 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline.core.campaign import load_campaign
-from pipeline.core.params import ParamsError, SimulateParams, parse_params
-from pipeline.core.schema import CLASS_NAMES
+from pipeline.core.base.params import ParamsError, SimulateParams, parse_params
+from pipeline.core.base.schema import CLASS_NAMES
+from pipeline.core.inputs.campaign import load_campaign
 from pipeline.core.simulator.simulation import simulate
 
 REPO = Path(__file__).resolve().parents[1]
@@ -260,7 +260,7 @@ def test_same_bytes_whatever_blas_kernel_the_cpu_gets(tmp_path):
 
     code = (
         "import sys; from pathlib import Path; "
-        "from pipeline.core.params import SimulateParams; "
+        "from pipeline.core.base.params import SimulateParams; "
         "from pipeline.core.simulator.simulation import simulate; "
         "simulate(SimulateParams(profile='paper', duration_scale=0.25), Path(sys.argv[1]), "
         "progress=False)"
@@ -293,7 +293,7 @@ def test_bad_params_fail_before_writing(tmp_path, bad, key):
     out = tmp_path / "never"
     (tmp_path / "params.yaml").write_text(yaml.safe_dump({"simulate": {**bad, "out": str(out)}}))
     res = subprocess.run(
-        [sys.executable, "-m", "pipeline.simulate"],
+        [sys.executable, "-m", "pipeline.stages.simulate"],
         cwd=tmp_path,
         capture_output=True,
         text=True,

@@ -6,9 +6,9 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core.params import SplitParams
-from pipeline.core.schema import CLASS_NAMES
-from pipeline.core.splitting import split_windows, window_table
+from pipeline.core.base.params import SplitParams
+from pipeline.core.base.schema import CLASS_NAMES
+from pipeline.core.dataset.split import split_windows, window_table
 
 
 def make_points(seed: int = 0, n_rec: int = 3, seconds: float = 120.0) -> pl.DataFrame:

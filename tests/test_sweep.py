@@ -10,7 +10,7 @@ import polars as pl
 import pytest
 from _e2e import E2ERepo, dvc, e2e_repo, private_copy
 
-from pipeline import sweep_report as S
+from pipeline.tools import sweep_report as S
 
 
 def exp(name, model, seed, acc, ts, state="success", metrics=True):
@@ -208,7 +208,7 @@ def test_two_experiment_queue_is_found_by_sweep_report(repo):
     table = dvc("exp", "show", "--md", cwd=root).stdout
     assert "one_tnet" in table and "no_tnet" in table
     proc = subprocess.run(
-        [sys.executable, "-m", "pipeline.sweep_report", "--out", str(root.parent / "sweep")],
+        [sys.executable, "-m", "pipeline.tools.sweep_report", "--out", str(root.parent / "sweep")],
         cwd=root,
         capture_output=True,
         text=True,

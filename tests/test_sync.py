@@ -9,11 +9,11 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.core import geo
-from pipeline.core.io import read_table
-from pipeline.core.params import GateParams, SyncParams
-from pipeline.core.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
-from pipeline.core.synchronise import (
+from pipeline.core.base import geo
+from pipeline.core.base.files import read_table
+from pipeline.core.base.params import GateParams, SyncParams
+from pipeline.core.inputs.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
+from pipeline.core.labelling.sync import (
     Track,
     bracket,
     estimate_offset,
@@ -21,8 +21,8 @@ from pipeline.core.synchronise import (
     interp_position,
     returns_enu,
 )
-from pipeline.ingest import run_ingest
-from pipeline.sync import run_sync
+from pipeline.stages.ingest import run_ingest
+from pipeline.stages.sync import run_sync
 
 T0 = 1_781_431_200_000_000_000
 NS = 1_000_000_000
@@ -372,7 +372,7 @@ def test_host_without_pitch_roll_is_taken_level_and_frames_share_a_pose():
     )
     tr = Track.from_poses(poses)
     assert not tr.pitch_roll_logged and np.all(tr.pitch == 0)
-    from pipeline.core.synchronise import frames_of
+    from pipeline.core.labelling.sync import frames_of
 
     stamps = np.array([NS // 2, NS // 2, NS // 4, NS // 2], dtype=np.int64)  # unsorted on purpose
     frames, idx, per_frame = frames_of(stamps)
@@ -406,10 +406,10 @@ def test_estimate_offset_recovers_injected_offset_on_simulated_campaign(
     """The M300 log carries an injected clock offset (not written to campaign.yaml) and a
     per-flight fix latency; a constant latency is indistinguishable from a clock offset, so the
     estimate must find (offset - latency) within 20 ms."""
-    from pipeline.core.params import parse_params
+    from pipeline.core.base.params import parse_params
     from pipeline.core.simulator.simulation import simulate
-    from pipeline.ingest import run_ingest
-    from pipeline.sync import run_sync
+    from pipeline.stages.ingest import run_ingest
+    from pipeline.stages.sync import run_sync
 
     p = parse_params(
         {

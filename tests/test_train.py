@@ -6,15 +6,15 @@ import torch
 import yaml
 from conftest import window_meta
 
-from pipeline import train as T
-from pipeline.core import paths
-from pipeline.core.io import write_manifest
-from pipeline.core.model_io import ModelDirError, load_model, save_pointnet
-from pipeline.core.params import TrainParams
-from pipeline.core.samples import Samples, load_samples, write_window_meta
-from pipeline.core.schema import CLASS_NAMES, FEATURES
-from pipeline.core.shards import write_split
-from pipeline.core.training import class_weights
+from pipeline.core.base import paths
+from pipeline.core.base.files import write_manifest
+from pipeline.core.base.params import TrainParams
+from pipeline.core.base.schema import CLASS_NAMES, FEATURES
+from pipeline.core.dataset.samples import Samples, load_samples, write_window_meta
+from pipeline.core.dataset.shards import write_split
+from pipeline.core.learning.model_io import ModelDirError, load_model, save_pointnet
+from pipeline.core.learning.train import class_weights
+from pipeline.stages import train as T
 
 MIX = np.random.default_rng(123).standard_normal((5, 5))
 
@@ -152,7 +152,7 @@ def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_p
     assert proba.shape == (5, 32, 5) and proba.dtype == np.float32
     assert np.allclose(proba.sum(-1), 1.0, atol=1e-5)
     ckpt = torch.load(tmp_path / "models/pointnet/model.pt", weights_only=True)
-    from pipeline.core.model import build
+    from pipeline.core.learning.model import build
 
     net = build("one_tnet")
     net.load_state_dict(ckpt["state_dict"])
@@ -224,7 +224,7 @@ def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
 
 def test_short_runs_are_not_compiled(capsys):
     """compile: true, but 2 epochs x 2 batches cannot earn a compilation back: eager."""
-    from pipeline.core.training import COMPILE_MIN_STEPS
+    from pipeline.core.learning.train import COMPILE_MIN_STEPS
 
     p = TrainParams(model="no_tnet", max_epochs=2, batch_size=8, threads=1, compile=True)
     r = T.fit(samples(0, n=16, p=8), samples(1, n=8, p=8), p, progress=True)
@@ -235,10 +235,10 @@ def test_short_runs_are_not_compiled(capsys):
 
 @pytest.mark.parametrize("sampling", ["none", "inverse"])
 def test_training_streamed_from_shards_equals_training_in_memory(tmp_path, sampling):
-    """The streaming source (core.shards.ShardedInputs, batches gathered across several
+    """The streaming source (core.dataset.shards.ShardedInputs, batches gathered across several
     shards, extra channels picked per batch) trains the very same model as the arrays."""
-    from pipeline.core.features import select_inputs
-    from pipeline.core.samples import load_samples
+    from pipeline.core.dataset.features import select_inputs
+    from pipeline.core.dataset.samples import load_samples
 
     feats = ("x", "y", "z", "power", "doppler", "height")
     sets = {}

@@ -9,9 +9,10 @@ import numpy as np
 import polars as pl
 import pytest
 
-from pipeline.core.io import write_manifest
-from pipeline.core.oversampling import oversample
-from pipeline.core.packing import (
+from pipeline.core.base.files import write_manifest
+from pipeline.core.base.params import OversampleParams, SplitParams
+from pipeline.core.dataset.oversample import oversample
+from pipeline.core.dataset.packing import (
     first_occurrence,
     pack_all,
     pack_many,
@@ -20,11 +21,10 @@ from pipeline.core.packing import (
     window_index,
     window_rng,
 )
-from pipeline.core.params import OversampleParams, SplitParams
-from pipeline.core.points import read_labeled_points
-from pipeline.core.shards import ShardedInputs, SplitShards, shard_bounds, write_split
-from pipeline.core.splitting import split_windows, window_table
-from pipeline.core.windows import build_windows
+from pipeline.core.dataset.points import read_labeled_points
+from pipeline.core.dataset.shards import ShardedInputs, SplitShards, shard_bounds, write_split
+from pipeline.core.dataset.split import split_windows, window_table
+from pipeline.core.dataset.window import build_windows
 
 P = 256
 
@@ -309,11 +309,11 @@ def test_extras_by_recording_equal_the_whole_campaign_join(tiny_run, tmp_path):
     bit for bit what the join of the whole campaign gives; a missing sync file is named."""
     import shutil
 
-    from pipeline.core import paths
-    from pipeline.core.extra_inputs import extra_raw, extras_by_recording, join_pose
-    from pipeline.core.features import POSE_COLUMNS
-    from pipeline.core.points import read_point_table
-    from pipeline.core.schema import FEATURES, KEY
+    from pipeline.core.base import paths
+    from pipeline.core.base.schema import FEATURES, KEY
+    from pipeline.core.dataset.extra_inputs import extra_raw, extras_by_recording, join_pose
+    from pipeline.core.dataset.features import POSE_COLUMNS
+    from pipeline.core.dataset.points import read_point_table
 
     points = read_labeled_points(tiny_run.root / paths.LABELED_POINTS, ["point", *FEATURES])
     assert points["recording"].n_unique() >= 2
@@ -343,9 +343,9 @@ def test_stage_extra_inputs_files_are_what_the_window_stage_derived_and_stale_on
     file and an incomplete folder are refused, naming the file and the stage to rerun."""
     import shutil
 
-    from pipeline.core import paths
-    from pipeline.core.extra_inputs import extras_by_recording, read_extras
-    from pipeline.core.schema import FEATURES
+    from pipeline.core.base import paths
+    from pipeline.core.base.schema import FEATURES
+    from pipeline.core.dataset.extra_inputs import extras_by_recording, read_extras
 
     root = tiny_run.root
     points = read_labeled_points(root / paths.LABELED_POINTS, ["point", *FEATURES])
@@ -391,10 +391,10 @@ def test_the_stages_read_back_as_the_whole_campaign_packed_at_once(tiny_windows)
     """split and pack per recording, then window: read through processed/windows' index
     (scale, point offsets, training order applied as read) they are build_windows' samples of
     the whole campaign in memory, array for array."""
-    from pipeline.core import paths
-    from pipeline.core.params import load_params
-    from pipeline.core.samples import load_window_meta
-    from pipeline.core.schema import FEATURES
+    from pipeline.core.base import paths
+    from pipeline.core.base.params import load_params
+    from pipeline.core.base.schema import FEATURES
+    from pipeline.core.dataset.samples import load_window_meta
 
     root = tiny_windows
     REPO = Path(__file__).resolve().parents[1]
@@ -425,7 +425,7 @@ def test_a_composed_split_reads_scaled_offset_and_in_order(tmp_path, dataset):
     """compose_split over two recordings' raw shards: read back, the inputs are divided by
     the scale, point_index gains each recording's offset and the samples come in `order`,
     through column, rows, take and the pieces of iter_shards alike."""
-    from pipeline.core.shards import compose_split
+    from pipeline.core.dataset.shards import compose_split
 
     arrays = dataset[3]["val_all"]
     recs = np.unique(arrays["recording"])[:2]
@@ -463,8 +463,8 @@ def test_a_composed_split_reads_scaled_offset_and_in_order(tmp_path, dataset):
 def test_window_refuses_a_recording_packed_from_another_split(tiny_windows, tmp_path, capsys):
     import shutil
 
-    from pipeline import window
-    from pipeline.core import paths
+    from pipeline.core.base import paths
+    from pipeline.stages import window
 
     root = tmp_path / "out"
     shutil.copytree(tiny_windows, root)

@@ -1,9 +1,9 @@
-# Written by `python -m pipeline.recordings --write` from recordings/stages.template.yaml:
+# Written by `python -m pipeline.tools.recordings --write` from recordings/stages.template.yaml:
 # edit that file and rerun the command, not this one.
 stages:
   ingest:
     wdir: ../..
-    cmd: python -m pipeline.ingest --recording rec06_circuit_27
+    cmd: python -m pipeline.stages.ingest --recording rec06_circuit_27
     deps:
       - processed/code/ingest.json
       - reports/checks/inputs.json
@@ -21,11 +21,11 @@ stages:
   label:
     wdir: ../..
     cmd:
-      - python -m pipeline.sync --recording rec06_circuit_27
-      - python -m pipeline.label_gps --recording rec06_circuit_27
-      - python -m pipeline.label_region --recording rec06_circuit_27
-      - python -m pipeline.merge_labels --recording rec06_circuit_27
-      - python -m pipeline.extra_inputs --recording rec06_circuit_27
+      - python -m pipeline.stages.sync --recording rec06_circuit_27
+      - python -m pipeline.stages.label_gps --recording rec06_circuit_27
+      - python -m pipeline.stages.label_region --recording rec06_circuit_27
+      - python -m pipeline.stages.merge_labels --recording rec06_circuit_27
+      - python -m pipeline.stages.extra_inputs --recording rec06_circuit_27
     deps:
       - processed/code/label.json
       - reports/checks/inputs.json
@@ -56,8 +56,8 @@ stages:
   pack:
     wdir: ../..
     cmd:
-      - python -m pipeline.split --recording rec06_circuit_27
-      - python -m pipeline.pack --recording rec06_circuit_27
+      - python -m pipeline.stages.split --recording rec06_circuit_27
+      - python -m pipeline.stages.pack --recording rec06_circuit_27
     deps:
       - processed/code/pack.json
       - reports/checks/inputs.json

@@ -12,7 +12,7 @@ Reported values carry range/angle noise; Doppler is the radial velocity relative
 dB (SNR with part of the range loss compensated, as the sensor reports it).
 
 All of it is vectorised over the frames of one recording; frame poses come from the host
-track and pipeline.core.geo's radar <-> ENU rotation (yaw, pitch and roll as the logs say).
+track and pipeline.core.base.geo's radar <-> ENU rotation (yaw, pitch and roll as the logs say).
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.core.geo import radar_to_enu_matrix
-from pipeline.core.schema import CLASS_IDS
+from pipeline.core.base.geo import radar_to_enu_matrix
+from pipeline.core.base.schema import CLASS_IDS
 from pipeline.core.simulator.scenario import Target, ground_texture_db, infra_scatterers, terrain_u
 
 

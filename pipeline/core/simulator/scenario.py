@@ -1,6 +1,7 @@
 """The simulated world: Strathaven airfield, flight tracks, and scenes like the paper's campaign.
 
-Positions are local ENU metres about the ground station (pipeline.core.geo); times are seconds from
+Positions are local ENU metres about the ground station (pipeline.core.base.geo); times are seconds
+from
 the start of a recording. A scene is a host track plus target tracks (M300, Mini, airplane)
 with the intervals in which each target flies.
 """

@@ -1,6 +1,7 @@
 """Simulate a whole campaign: scenes -> radar returns, flight logs, labels, regions, truth.
 
-``simulate(params, out_dir)`` is the stage's work; the stage shell ``python -m pipeline.simulate``
+``simulate(params, out_dir)`` is the stage's work; the stage shell ``python -m
+pipeline.stages.simulate``
 reads params.yaml, validates everything first, then calls it.
 """
 
@@ -11,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.core.geo import enu_to_geodetic
-from pipeline.core.io import begin_output, commit_output, write_json
-from pipeline.core.params import SimulateParams
-from pipeline.core.progress import progress as progress_lines
-from pipeline.core.schema import CLASS_NAMES
+from pipeline.core.base.files import begin_output, commit_output, write_json
+from pipeline.core.base.geo import enu_to_geodetic
+from pipeline.core.base.params import SimulateParams
+from pipeline.core.base.progress import progress as progress_lines
+from pipeline.core.base.schema import CLASS_NAMES
 from pipeline.core.simulator import scenario as sc
 from pipeline.core.simulator import writers
 from pipeline.core.simulator.profiles import PROFILES, RecordingPlan, build_scene
@@ -358,7 +359,8 @@ def campaign_dict(p: SimulateParams) -> dict:
 def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     plans = check_params(p)
     final = out
-    # Written beside its final name, renamed into place once complete (core.io). No manifest:
+    # Written beside its final name, renamed into place once complete (core.base.files). No
+    # manifest:
     # the campaign folder follows DATA_FORMATS.md byte for byte, as a real campaign does.
     out = begin_output(final)
     for d in ("radar", "flightlogs/host", "flightlogs/m300", "labels", "regions", "truth"):

@@ -19,8 +19,8 @@ import polars as pl
 import yaml
 from mcap.writer import CompressionType, Writer
 
-from pipeline.core.io import atomic_file, write_parquet, write_text
-from pipeline.core.radar_mcap import POINTCLOUD2_MSGDEF
+from pipeline.core.base.files import atomic_file, write_parquet, write_text
+from pipeline.core.inputs.radar_mcap import POINTCLOUD2_MSGDEF
 
 FLOAT32 = 7
 # Padded point struct: xyz in a 16-byte block (as PCL's PointXYZ + EIGEN_ALIGN16), then the

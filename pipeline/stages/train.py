@@ -1,0 +1,153 @@
+"""Stage `train`: fit the PointNet segmentation model on the packed windows.
+
+Adam (lr `train.lr`), batches of `train.batch_size` samples, up to `train.max_epochs` epochs,
+early stopping when the validation loss has not improved for `train.patience` epochs; the best
+epoch's weights are kept (pipeline.core.learning.train). bf16 autocast on CPU (AMX) or fp32
+(`train.precision`); CUDA when present. Window parameters and feature scale come from the
+windows' meta.json and are copied into the model directory.
+
+`train.devices` x `train.nodes` > 1: the stage re-executes itself under `torch.distributed.run`
+(`torchrun --nproc-per-node N -m pipeline.stages.train` works directly too):
+DistributedDataParallel,
+gloo on CPU, NCCL on CUDA; rank 0 writes every output (pipeline.core.learning.distributed).
+After every epoch the state is checkpointed (models/pointnet.checkpoint.pt, outside the DVC
+outputs): a killed run resumes from it when the stage runs again with the same params, data
+and code, and ends with the same model; the checkpoint is removed once the model is written
+(pipeline.core.learning.checkpoint).
+
+Outputs: models/pointnet/{model.pt, meta.json}; dvclive/train/{metrics.json, plots/} (per-epoch
+metrics, no timings); logs/train.json (timings, untracked).
+"""
+
+from __future__ import annotations
+
+import os
+from contextlib import nullcontext
+
+from dvclive import Live
+from pipeline.core.base import paths
+from pipeline.core.base.cli import StageContext, stage_main
+from pipeline.core.base.files import check_complete, write_json
+from pipeline.core.dataset.samples import load_training_samples, load_window_meta
+from pipeline.core.learning import distributed
+from pipeline.core.learning.checkpoint import Checkpoint, run_key
+from pipeline.core.learning.model_io import save_pointnet
+from pipeline.core.learning.runtime import resolve_precision, select_device
+from pipeline.core.learning.train import fit
+
+BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
+
+
+def stage_argv(ctx: StageContext) -> list[str]:
+    """This stage's command line, for the ranks torchrun starts."""
+    argv = ["--params", str(ctx.args.params), "--out-root", str(ctx.args.out_root)]
+    return argv + (["--debug"] if ctx.args.debug else [])
+
+
+def run(ctx: StageContext) -> None:
+    p = ctx.params.train
+    cmd = distributed.relaunch_command(p.devices, p.nodes, stage_argv(ctx))
+    if cmd is not None:  # devices x nodes > 1: become torchrun (same pid for DVC)
+        print(f"train: {p.devices} process(es) x {p.nodes} node(s): {' '.join(cmd)}", flush=True)
+        os.execv(cmd[0], cmd)
+    replica = distributed.init()  # None: one process, no torchrun
+    try:
+        _run(ctx, replica)
+    finally:
+        distributed.shutdown()
+
+
+def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
+    p = ctx.params.train
+    main = replica is None or replica.is_main
+    inputs = check_complete(ctx.path(paths.WINDOWS_DIR), "window")["content_sha256"]
+    meta = load_window_meta(ctx.path(paths.WINDOWS_META))
+    # train.features (pipeline.core.dataset.features): the paper's five, or with the window stage's
+    # extra inputs (the shards' `extra` arrays); the model's in_channels and meta.json follow
+    train, val, features, scale = load_training_samples(ctx.root, meta, p.features)
+    device = replica.device if replica else select_device()
+    world = replica.world if replica else 1
+    threads = distributed.thread_share(p.threads)
+    if main:
+        print(
+            f"train: {p.model} on {device}, precision {p.precision} -> "
+            f"{resolve_precision(p.precision, device)}, compile {p.compile}, {threads} threads"
+            + (f" x {world} processes ({replica.backend})" if replica else "")
+            + f"; {train.features.shape[0]} train / {val.features.shape[0]} val samples; "
+            f"features {list(features)}"
+        )
+    ckpt = Checkpoint(ctx.path(paths.TRAIN_CHECKPOINT), run_key(p.model_dump(), inputs, world))
+    # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.
+    # No wall-clock figure goes to dvclive: its files are tracked outputs (dvc.lock).
+    live_dir = ctx.path(paths.TRAIN_LIVE_DIR)
+    live_ctx = (
+        Live(dir=str(live_dir), dvcyaml=None, save_dvc_exp=False, report=None)
+        if main
+        else nullcontext()  # only rank 0 writes
+    )
+    with live_ctx as live:
+
+        def log(row: dict[str, float]) -> None:
+            live.log_metric("train/loss", row["train_loss"])
+            live.log_metric("val/loss", row["val_loss"])
+            live.log_metric("val/accuracy", row["val_accuracy"])
+            live.log_metric("val/macro_f1", row["val_macro_f1"])
+            live.next_step()
+
+        result = fit(
+            train,
+            val,
+            p,
+            on_epoch=log if main else None,
+            device=device,
+            checkpoint=ckpt,
+            replica=replica,
+        )
+        if not main:
+            return
+        best = result.history[result.best_epoch - 1]
+        for k in BEST_KEYS:
+            live.log_metric(f"best/{k}", best[k], plot=False)
+        live.log_metric("best/epoch", result.best_epoch, plot=False)
+        live.log_metric("epochs_run", len(result.history), plot=False)
+    out_dir = ctx.path(paths.POINTNET_DIR)
+    save_pointnet(
+        result.model,
+        p,
+        meta,
+        out_dir,
+        {
+            "best_epoch": result.best_epoch,
+            "epochs_run": len(result.history),
+            "stopped_early": result.stopped_early,
+            "best": {k: best[k] for k in BEST_KEYS},
+            "train_samples": train.features.shape[0],
+            "val_samples": val.features.shape[0],
+        },
+        features=features,
+        scale=scale,
+    )
+    write_json(
+        {
+            "device": str(device),
+            "processes": world,
+            "threads": threads,
+            "checkpoint": ckpt.note,
+            "history": result.history,
+        },
+        ctx.path(paths.TRAIN_LOG),
+    )
+    ckpt.remove()  # the model is written: nothing to resume
+    print(
+        f"train: best epoch {result.best_epoch} of {len(result.history)}: "
+        f"val_loss {best['val_loss']:.4f} val_acc {best['val_accuracy']:.4f} "
+        f"val_macro_f1 {best['val_macro_f1']:.4f} -> {out_dir}"
+    )
+
+
+def main(argv: list[str] | None = None) -> None:
+    stage_main("train", __doc__, run, argv)
+
+
+if __name__ == "__main__":
+    main()

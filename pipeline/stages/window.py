@@ -1,0 +1,275 @@
+"""Stage `window`, campaign-wide: the split checked, the oversampled copies, the feature scale
+and the index over every recording's packed samples.
+
+Each recording's stages `split` and `pack` (recordings/<rec>/dvc.yaml) assigned its time blocks
+and packed its samples (processed/packed/<rec>/: raw inputs, its own row numbers). This stage,
+once for the campaign and cheap beside them:
+
+- checks the campaign's split as a whole (every class's validation share within
+  [split.class_val_min, split.class_val_max]; reports/data/split.json);
+- replicates training windows that hold airplane returns until those are
+  `oversample.airplane_fraction` of the training returns, and packs those copies with their
+  own RNG (processed/windows/copies/, reports/data/oversample.json);
+- fits the feature scale, the `window.scale_percentile` percentile of |value| over the
+  training returns, for the paper's inputs (meta.json) and the extra ones (extra_meta.json);
+- writes processed/windows/{train,val,val_all}/index.json over every recording's shards, with
+  what the reader applies (pipeline.core.dataset.shards): the scale, each recording's first row in
+  processed/labeled/points (point_index reads campaign-wide) and, for train, the order by
+  (recording, window, copy). So adding a flight packs only its own samples: the others'
+  shards stay as they are while the scale and the oversampling move.
+
+Outputs: processed/windows/ (train/, val/, val_all/, copies/, train_samples.parquet,
+meta.json, extra_meta.json), processed/split/_manifest.json, reports/data/{split,oversample,
+window}.json.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from pipeline.core.base import paths
+from pipeline.core.base.cli import StageContext, stage_main
+from pipeline.core.base.files import (
+    check_complete,
+    finish_folder,
+    output_dir,
+    read_stats,
+    write_json,
+    write_parquet,
+)
+from pipeline.core.base.schema import CLASS_NAMES, FEATURES
+from pipeline.core.dataset.features import EXTRA_FEATURES
+from pipeline.core.dataset.oversample import oversample
+from pipeline.core.dataset.samples import WindowMeta, write_window_meta
+from pipeline.core.dataset.shards import SplitShards, compose_split, write_split
+from pipeline.core.dataset.split import campaign_split
+from pipeline.core.dataset.window import (
+    SPLITS,
+    class_counts,
+    distinct_rows,
+    fit_scale,
+    jitter_copies,
+    pack_copies,
+    recording_inputs,
+    split_table,
+    train_order,
+    train_returns_rows,
+    training_samples_of,
+    window_report,
+)
+from pipeline.core.inputs.radar_layouts import power_kind_of
+
+EXTRA_COUNTS = ("returns", "without_pose", "without_terrain")
+
+
+def labelled_recordings(ctx: StageContext) -> tuple[list[str], dict[str, int], dict[str, int]]:
+    """The labelled recordings (merge_labels_report's manifest), each one's first row in
+    processed/labeled/points (point_index counts over the sorted files) and its rows."""
+    files = check_complete(ctx.path(paths.LABELED_POINTS), "merge_labels_report")["files"]
+    names, offsets, rows, row = [], {}, {}, 0
+    for f in sorted(files):
+        rec = Path(f).name.removesuffix(".parquet")
+        names.append(rec)
+        offsets[rec], rows[rec] = row, int(files[f]["rows"])
+        row += rows[rec]
+    return names, offsets, rows
+
+
+def run(ctx: StageContext) -> None:
+    params = ctx.params
+    p = params.window
+    recordings, offsets, n_rows = labelled_recordings(ctx)
+
+    # the split, checked as a whole
+    split_stats = read_stats(ctx.root, paths.SPLIT_STATS_FILE, recordings, "split")
+    finish_folder(
+        ctx.root,
+        paths.SPLIT_DIR,
+        paths.SPLIT_STATS,
+        recordings,
+        "window",
+        {r: s["file"] for r, s in split_stats.items()},
+    )
+    tables = {r: split_table(ctx.root, r, p.length_ms) for r in recordings}
+    split_all = pl.concat(list(tables.values()))
+    split_report = campaign_split(
+        split_all, {r: s["summary"] for r, s in split_stats.items()}, params.split
+    )
+    if not (split_all["split"] == "train").any() or not (split_all["split"] == "val").any():
+        raise ValueError(f"{paths.SPLIT_DIR}: both splits need windows")
+
+    # every recording's packed samples, of this split
+    packed = read_stats(ctx.root, paths.WINDOW_STATS_FILE, recordings, "pack")
+    for r in recordings:
+        d = ctx.path(paths.per_recording(paths.PACKED_DIR, r))
+        if check_complete(d, "pack")["content_sha256"] != packed[r]["packed_sha256"]:
+            raise ValueError(
+                f"{d}: not the samples its stats describe; rerun "
+                f"`dvc repro {paths.recording_stage('pack', r)}`"
+            )
+        if packed[r]["split_sha256"] != split_stats[r]["file"]["sha256"]:
+            raise ValueError(
+                f"{d}: packed from another split of {r}; rerun "
+                f"`dvc repro {paths.recording_stage('pack', r)}`"
+            )
+        if packed[r]["rows"] != n_rows[r]:
+            raise ValueError(
+                f"{d}: packed from {packed[r]['rows']} labelled rows, {paths.LABELED_POINTS} "
+                f"has {n_rows[r]}; rerun `dvc repro {paths.recording_stage('pack', r)}`"
+            )
+    _prune_packed(ctx, set(recordings))
+
+    # oversampling: the copies of airplane windows, packed from their recordings
+    samples, over_report = oversample(split_all, params.oversample)
+    ts = training_samples_of(samples, split_all)
+    copies_tab = ts.filter(pl.col("copy") > 0)
+    copy_parts, distinct_train = [], 0
+    train_keys = {"recording": [], "window": [], "copy": []}
+    for r in recordings:
+        copy0 = SplitShards(ctx.path(paths.per_recording(paths.PACKED_DIR, r)) / "train")
+        for k in train_keys:
+            train_keys[k].append(copy0.column(k))
+        mine = copies_tab.filter(pl.col("recording") == r)
+        if mine.height == 0:
+            distinct_train += packed[r]["distinct_returns_in_samples"]["train"]
+            continue
+        points, extra = recording_inputs(ctx.root, r)
+        c = pack_copies(points, extra, mine, p.points, p.seed)
+        distinct_train += distinct_rows(copy0.column("point_index"), c["point_index"])
+        copy_parts.append(c)
+    copies = (
+        {k: np.concatenate([c[k] for c in copy_parts]) for k in copy_parts[0]}
+        if copy_parts
+        else None
+    )
+    augmented = jitter_copies(copies, copies_tab, p.points) if copies is not None else 0
+
+    # the scale: fitted on the (unique) training returns, applied as the shards are read
+    raw, raw_extra = _training_returns(ctx, recordings, tables)
+    scale = fit_scale(raw, p.scale_percentile)
+    extra_scale = fit_scale(raw_extra, p.scale_percentile)
+    fitted_on = int(raw.shape[0])
+    del raw, raw_extra
+    extra_stats = read_stats(ctx.root, paths.EXTRA_INPUTS_STATS_FILE, recordings, "extra_inputs")
+    extra_meta = {
+        "features": list(EXTRA_FEATURES),
+        "scale": [float(s) for s in extra_scale],
+        "percentile": p.scale_percentile,
+        "fitted_on_returns": fitted_on,
+        **{k: sum(int(s[k]) for s in extra_stats.values()) for k in EXTRA_COUNTS},
+    }
+    index_scale = {"features": scale.tolist(), "extra": extra_scale.tolist()}
+
+    report = window_report(
+        packed,
+        class_counts(copies["labels"]) if copies is not None else dict.fromkeys(CLASS_NAMES, 0),
+        int(copies_tab.height),
+        int((copies_tab["n_returns"].to_numpy() > p.points).sum()),
+        augmented,
+        distinct_train,
+        p.points,
+        p.length_ms,
+    )
+    report["extra_features"] = {
+        k: extra_meta[k]
+        for k in ("features", "returns", "without_pose", "without_terrain", "scale")
+    }
+    with output_dir(ctx.path(paths.WINDOWS_DIR), "window") as out:
+        parts = {
+            name: [ctx.path(paths.per_recording(paths.PACKED_DIR, r)) / name for r in recordings]
+            for name in SPLITS
+        }
+        order = None
+        if copies is not None:
+            write_split(out / Path(paths.WINDOWS_COPIES).name, copies, p.shard_samples)
+            parts["train"].append(out / Path(paths.WINDOWS_COPIES).name)
+            order = train_order(
+                *(
+                    np.concatenate([*train_keys[k], copies[k]])
+                    for k in ("recording", "window", "copy")
+                )
+            )
+        for name in SPLITS:
+            index = compose_split(
+                out / name, parts[name], offsets, index_scale, order if name == "train" else None
+            )
+            report.setdefault("shards", {})[name] = len(index["shards"])
+        write_parquet(samples, out / Path(paths.TRAIN_WINDOWS).name)
+        write_json(extra_meta, out / Path(paths.WINDOWS_EXTRA_META).name)
+        meta = WindowMeta(
+            length_ms=p.length_ms,
+            points=p.points,
+            seed=p.seed,
+            features=tuple(FEATURES),
+            scale=tuple(float(s) for s in scale),
+            scale_percentile=p.scale_percentile,
+            fitted_on_returns=fitted_on,
+            power_kind=power_kind_of(ctx.path(paths.INGEST_REPORT)),
+        )
+        write_window_meta(meta, out / Path(paths.WINDOWS_META).name)
+    write_json(split_report, ctx.path(paths.SPLIT_REPORT))
+    write_json(over_report, ctx.path(paths.OVERSAMPLE_REPORT))
+    write_json(report, ctx.path(paths.WINDOW_REPORT))
+    shares = {
+        k: (round(x, 3) if x is not None else None)
+        for k, x in split_report["val_share_per_class"].items()
+    }
+    print(
+        f"window: split of {len(recordings)} recording(s): windows train "
+        f"{split_report['train']['windows']} val {split_report['val']['windows']} guard "
+        f"{split_report['guard']['windows']}; val share per class {shares}\n"
+        f"window: airplane fraction {over_report['airplane_fraction_before']:.4f} -> "
+        f"{over_report['airplane_fraction_after']:.4f} with {over_report['copies_added']} "
+        f"copies; {report['samples']} samples; packed airplane fraction in train "
+        f"{report['packed_airplane_fraction_train']:.4f}"
+    )
+
+
+def _training_returns(
+    ctx: StageContext, recordings: list[str], tables: dict[str, pl.DataFrame]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The raw inputs (paper's, extra) of every training return, recording after recording:
+    what the scale is fitted on (only the columns needed are read)."""
+    feats, extras = [], []
+    for r in recordings:
+        rows = train_returns_rows(tables[r])
+        pts = pl.read_parquet(
+            ctx.path(paths.per_recording(paths.LABELED_POINTS_FILE, r)), columns=list(FEATURES)
+        )
+        feats.append(
+            np.column_stack([pts[c].to_numpy().astype(np.float32) for c in FEATURES])[rows]
+        )
+        ex = pl.read_parquet(
+            ctx.path(paths.per_recording(paths.EXTRA_INPUTS_FILE, r)), columns=list(EXTRA_FEATURES)
+        )
+        extras.append(ex.to_numpy().astype(np.float32, copy=False)[rows])
+    return np.concatenate(feats), np.concatenate(extras)
+
+
+def _prune_packed(ctx: StageContext, keep: set[str]) -> None:
+    """Remove processed/packed/<name> of a recording taken off the campaign (DVC leaves a
+    removed stage's outputs behind) and its stats."""
+    import shutil
+
+    folder = ctx.path(paths.PACKED)
+    if folder.is_dir():
+        for d in sorted(folder.iterdir()):
+            if d.is_dir() and not d.name.startswith(".") and d.name not in keep:
+                shutil.rmtree(d)
+                print(f"window: removed {paths.PACKED}/{d.name} (not in data.recordings)")
+    stats = ctx.path(paths.WINDOW_STATS)
+    if stats.is_dir():
+        for f in sorted(stats.glob("*.json")):
+            if f.stem not in keep:
+                f.unlink()
+
+
+def main(argv: list[str] | None = None) -> None:
+    stage_main("window", __doc__, run, argv)
+
+
+if __name__ == "__main__":
+    main()
