@@ -2,7 +2,7 @@
 
     python -m pipeline.ablation queue --seeds 0,1,2          # dvc exp run --queue, per row
     dvc queue start -j 1                                      # one at a time on 2 cores
-    python -m pipeline.ablation report                        # reports/ablation/
+    python -m pipeline.ablation report                        # reports/studies/ablation/
 
 Each row changes one thing against the params.yaml of the commit the experiments are based
 on, params.yaml being the reference (the `paper` row pins the paper's five inputs:
@@ -12,7 +12,7 @@ the default without `revisits`). Experiments are named
 train.model and train.seed are told apart. `--rows` picks rows, `-S key=value` adds an
 override to every row (e.g. a smaller setting: ``-S simulate.duration_scale=0.2``).
 `queue --dry-run` prints the commands. The report reuses pipeline.core.sweep (runs.csv,
-summary.csv, summary.md, counts.json, boxplot.png) under reports/ablation/.
+summary.csv, summary.md, counts.json, boxplot.png) under reports/studies/ablation/.
 
 Without DVC experiments (a quick look on a machine under load):
 
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also score on the unseen campaigns (dvc repro generalise_merge_labels first)",
     )
-    r = sub.add_parser("report", help="write reports/ablation from `dvc exp show --json`")
+    r = sub.add_parser("report", help="write reports/studies/ablation from `dvc exp show --json`")
     r.add_argument("--json", type=Path, help="read this `dvc exp show --json` output instead")
     r.add_argument("--out", type=Path, default=Path(paths.ABLATION_DIR))
     r.add_argument("--note", default="", help="a sentence under the title (the setting)")

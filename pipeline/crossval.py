@@ -12,7 +12,7 @@ no guard is needed). Needs processed/labeled/points (`dvc repro merge_labels`).
     python -m pipeline.crossval --folds 4                       # the chosen configuration
     python -m pipeline.crossval --folds 2 --set train.max_epochs=1   # a quick look
 
-Writes reports/crossval/: runs.csv (one row per fold and model: headline and per-class F1),
+Writes reports/studies/crossval/: runs.csv (one row per fold and model: headline and per-class F1),
 summary.csv and summary.md (mean, sample standard deviation, min, max over folds),
 folds.json (recording -> fold). Each fold trains a model: on the paper profile that is k
 times the `train` stage's time (README "Cross-validation").

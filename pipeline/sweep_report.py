@@ -11,7 +11,7 @@ The baselines over seeds are experiments named `baselines-s<seed>` that set both
 baselines' seeds (`-S baselines.random_forest.seed=1 -S baselines.xgboost.seed=1`); they
 are grouped as `random_forest` and `xgboost` beside the variants.
 
-Writes reports/sweep/: runs.csv (one row per experiment), summary.csv and summary.md
+Writes reports/studies/sweep/: runs.csv (one row per experiment), summary.csv and summary.md
 (per variant: runs, seeds, mean/std/min/max of accuracy, macro precision/recall/F1, mIoU)
 and boxplot.png. Headline metrics (all_returns protocol) come from reports/metrics.json.
 Experiments without metrics (queued, running, failed) are counted, not plotted.

@@ -121,7 +121,9 @@ EVALUATE_REPORT = "reports/data/evaluate.json"
 FIGURES = "reports/figures"
 PLOTS = "reports/plots"
 REPORT_MD = "reports/report.md"
-SWEEP_DIR = "reports/sweep"
+# studies (tools, not DVC stages) write under reports/studies/; the committed records there
+# have descriptive names and a CARD.md each (reports/studies/README.md is the index)
+SWEEP_DIR = "reports/studies/sweep"
 # unseen flights (stages generalise_*): campaigns simulated with generalise.seeds, each run
 # through the labelling chain with --campaign generalise_campaign(seed) and --out-root
 # generalise_root(seed) (so its outputs are generalise_root(seed)/<the paths above>)
@@ -131,8 +133,8 @@ GENERALISATION = "reports/generalisation"
 GENERALISATION_METRICS = "reports/generalisation/metrics.json"
 # leave-flights-out cross-validation (python -m pipeline.crossval; not a DVC stage)
 CROSSVAL_WORK = "processed/crossval"
-CROSSVAL_DIR = "reports/crossval"
-ABLATION_DIR = "reports/ablation"  # pipeline.ablation (issue 15)
+CROSSVAL_DIR = "reports/studies/crossval"
+ABLATION_DIR = "reports/studies/ablation"  # pipeline.ablation
 
 
 def model_dir(name: str) -> str:
