@@ -1,15 +1,15 @@
 """Benchmark: split + pack (every recording) + window together (target < 10 s at paper scale).
 
-    .venv/bin/python bench/bench_dataset.py                     # synthetic, paper scale
-    .venv/bin/python bench/bench_dataset.py --points processed/labeled/points
+    python bench/bench_dataset.py                     # synthetic, paper scale
+    python bench/bench_dataset.py --points processed/labeled/points
 
 Runs each stage's main() in a temporary copy (params.yaml + labeled points) and prints the
-wall time of each stage and the total, plus the headline dataset figures.
+wall time of each stage and the total, plus the headline dataset figures; the times go to
+bench/results/bench_dataset.json.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import _common
 import numpy as np
 import polars as pl
 import yaml
@@ -137,10 +138,11 @@ def extra_inputs(points_dir: Path, processed: Path | None, work: Path, length_ms
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = _common.parser("bench_dataset", __doc__)
     ap.add_argument("--points", help="an existing processed/labeled/points folder")
     ap.add_argument("--params", default=str(REPO / "params.yaml"))
     args = ap.parse_args()
+    run = _common.Run("bench_dataset", args)
     work = Path(tempfile.mkdtemp(prefix="bench_dataset_"))
     try:
         dst = work / "processed/labeled/points"
@@ -151,6 +153,7 @@ def main() -> None:
         else:
             t = time.perf_counter()
             n = synthetic_points(dst)
+            run.n = n
             print(f"points: synthetic, {n} returns (generated in {time.perf_counter() - t:.1f} s)")
         length_ms = float(yaml.safe_load(Path(args.params).read_text())["window"]["length_ms"])
         extra_inputs(
@@ -209,6 +212,16 @@ def main() -> None:
         print(
             f"guard windows: {rep['split']['guard']['windows']}; leaked point_index: "
             f"{rep['window']['leaked_val_point_index_in_train']}"
+        )
+        points = args.points or f"synthetic, {getattr(run, 'n', 0)} returns"
+        for k in [*times, "total"]:
+            w = sum(times.values()) if k == "total" else times[k]
+            c = sum(cpu.values()) if k == "total" else cpu[k]
+            run.row(points=points, stage=k, wall_s=round(w, 2), cpu_s=round(c, 2))
+        run.finish(
+            {"points": "points", "stage": "stage", "wall_s": "wall s", "cpu_s": "CPU s"},
+            note=f"split and pack over every recording in one process, then window; "
+            f"{s['train']} train / {s['val']} val samples. Target: total < 10 s.",
         )
     finally:
         os.chdir(REPO)

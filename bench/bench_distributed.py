@@ -15,7 +15,6 @@ machine makes the times noisy: say so when you quote them).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -24,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import _common
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,12 +59,13 @@ def weights(root: Path):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = _common.parser("bench_distributed", __doc__)
     ap.add_argument("--root", type=Path, required=True)
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--epochs", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
+    bench = _common.Run("bench_distributed", args)
     base = {
         "max_epochs": args.epochs,
         "patience": args.epochs,
@@ -105,6 +106,31 @@ def main() -> None:
             f"|d train loss| {abs(a['train_loss'] - b['train_loss']):.4f}, "
             f"relative parameter distance {w:.4f}"
         )
+    for name in runs:
+        h, log = res[name]["log"]["history"], res[name]["log"]
+        a = one["log"]["history"][-1]
+        w = float((one["weights"] - res[name]["weights"]).norm() / one["weights"].norm())
+        bench.row(
+            run=name,
+            layout=f"{log['processes']} x {log['threads']} threads",
+            epoch_s=round(sum(r["epoch_s"] for r in h) / len(h), 1),
+            stage_s=round(res[name]["wall"], 1),
+            val_loss=round(h[-1]["val_loss"], 4),
+            d_val_loss=round(abs(a["val_loss"] - h[-1]["val_loss"]), 4),
+            weight_distance=round(w, 4),
+        )
+    bench.finish(
+        {
+            "run": "run",
+            "layout": "processes x threads",
+            "epoch_s": "epoch s (mean)",
+            "stage_s": "stage s",
+            "val_loss": "final val loss",
+            "d_val_loss": "|d val loss| vs one",
+            "weight_distance": "relative weight distance vs one",
+        },
+        note=f"{args.epochs} epochs, fp32 eager, windows of {args.root}.",
+    )
     print(f"load average {os.getloadavg()}")
 
 

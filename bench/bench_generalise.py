@@ -14,13 +14,14 @@ the figures noisy: say so when quoting them). Without --models, only the data st
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import os
 import resource
 import sys
 import time
 from pathlib import Path
+
+import _common
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -49,13 +50,14 @@ class Clock:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = _common.parser("bench_generalise", __doc__)
     ap.add_argument("--profile", default=None, help="default: simulate.profile of params.yaml")
     ap.add_argument("--duration-scale", type=float, default=None, help="default: params")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--models", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=REPO / "bench" / "out" / "generalise")
     a = ap.parse_args()
+    run = _common.Run("bench_generalise", a)
     params = load_params(REPO / "params.yaml")
     scale = a.duration_scale if a.duration_scale is not None else params.generalise.duration_scale
     base = params.simulate
@@ -105,6 +107,14 @@ def main() -> None:
                 f"    accuracy {s.metrics.overall_accuracy:.4f} macro F1 {s.metrics.macro_f1:.4f}"
             )
     print(f"load average {os.getloadavg()}")
+    for name, wall, cpu in clock.rows:
+        run.row(step=name, wall_s=round(wall, 1), cpu_s=round(cpu, 1))
+    run.row(step="data stages", wall_s=round(data_wall, 1), cpu_s=round(data_cpu, 1))
+    run.finish(
+        {"step": "step", "wall_s": "wall s", "cpu_s": "CPU s"},
+        note=f"profile {p.profile}, seed {a.seed}, flight time x{scale:g}; "
+        f"{rep['returns']} returns; each stage's main() in process (imports not counted).",
+    )
 
 
 if __name__ == "__main__":

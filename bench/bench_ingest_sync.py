@@ -5,15 +5,15 @@ it) and the I/O floor measured in the same run: reading the stage's inputs and w
 outputs with mcap / pyarrow alone (raw MCAP message iteration without decoding, pyarrow CSV
 and Parquet reads, pyarrow Parquet writes of tables of the same content and compression).
 
-    .venv/bin/python bench/bench_ingest_sync.py [--campaign DIR] [--estimate-offset]
+    python bench/bench_ingest_sync.py [--campaign DIR] [--estimate-offset] [--repeat 3]
 
 Default campaign: /work/sim_paper/simulated (the simulator's paper profile) when it exists,
 else a synthetic paper-sized one (2 h at 10 Hz, ~1.2 M returns) generated once under /tmp.
+Figures: bench/results/bench_ingest_sync.json.
 """
 
 from __future__ import annotations
 
-import argparse
 import io
 import os
 import subprocess
@@ -22,6 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import _common
 import numpy as np
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
@@ -171,7 +172,7 @@ def floor_sync(out: Path, scratch: Path) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = _common.parser("bench_ingest_sync", __doc__)
     ap.add_argument("--campaign", type=Path, default=None)
     ap.add_argument(
         "--estimate-offset", action="store_true", help="run sync with estimate_offset: true"
@@ -179,6 +180,7 @@ def main() -> None:
     ap.add_argument("--no-subprocess", action="store_true", help="skip the `python -m` timings")
     ap.add_argument("--repeat", type=int, default=3, help="repetitions (minimum reported)")
     args = ap.parse_args()
+    run = _common.Run("bench_ingest_sync", args)
     campaign = args.campaign or (PAPER if (PAPER / "campaign.yaml").is_file() else None)
     if campaign is None:
         t = time.perf_counter()
@@ -249,6 +251,29 @@ def main() -> None:
                 f"as `python -m` (incl. interpreter start and imports): ingest {walls[0]:.2f} s, "
                 f"sync {walls[1]:.2f} s, together {sum(walls):.2f} s"
             )
+        else:
+            walls = [None, None]
+        for i, (stage, t_s, floor) in enumerate((("ingest", ingest_s, fi), ("sync", sync_s, fs))):
+            run.row(
+                stage=stage,
+                points=tot["points"],
+                wall_s=round(t_s, 2),
+                floor_s=round(floor, 2),
+                ratio=round(t_s / floor, 2),
+                python_m_s=None if walls[i] is None else round(walls[i], 2),
+            )
+        run.finish(
+            {
+                "stage": "stage",
+                "points": "returns",
+                "wall_s": "in-process s",
+                "floor_s": "I/O floor s",
+                "ratio": "ratio",
+                "python_m_s": "`python -m` s",
+            },
+            note=f"min of {args.repeat} runs; floor: the stage's reads and writes with mcap / "
+            f"pyarrow alone; estimate_offset={args.estimate_offset}. Target: both < 10 s.",
+        )
 
 
 if __name__ == "__main__":

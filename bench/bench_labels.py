@@ -9,12 +9,12 @@
 
 Prints, per stage, the wall time of `python -m pipeline.<stage>` (what `dvc repro` runs,
 interpreter start and imports included) and of the stage's main() alone, and the totals.
-The acceptance target is the three together under 5 s.
+The acceptance target is the three together under 5 s. Figures (the last repetition):
+bench/results/bench_labels.json.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import _common
 import numpy as np
 import polars as pl
 import yaml
@@ -188,9 +189,7 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = _common.parser("bench_labels", __doc__)
     ap.add_argument(
         "--root", type=Path, help="repo copy with processed/ingest, processed/sync, params.yaml"
     )
@@ -199,6 +198,8 @@ def main() -> None:
     )
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
+    run = _common.Run("bench_labels", args)
+    walls: dict[str, tuple[float, float]] = {}
     root = args.root
     if root is None:
         root = REPO / "bench" / "out" / "labels"
@@ -230,6 +231,7 @@ def main() -> None:
             cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
             total += dt
             cpu_total += cpu
+            walls[stage] = (dt, cpu)
             print(f"  python -m pipeline.{stage:13s} {dt:6.2f} s wall  {cpu:6.2f} s cpu")
         print(
             f"three label stages (subprocesses, imports included): {total:.2f} s wall, "
@@ -247,8 +249,33 @@ def main() -> None:
         mod.main(cli)
         dt = time.perf_counter() - t
         body += dt
+        run.row(
+            stage=stage,
+            returns=n,
+            python_m_s=round(walls[stage][0], 2) if stage in walls else None,
+            python_m_cpu_s=round(walls[stage][1], 2) if stage in walls else None,
+            main_s=round(dt, 2),
+        )
         print(f"  {stage}.main() {dt:6.2f} s")
     print(f"three label stages (main() only): {body:.2f} s")
+    run.row(
+        stage="total",
+        returns=n,
+        python_m_s=round(sum(w for w, _ in walls.values()), 2) if walls else None,
+        python_m_cpu_s=round(sum(c for _, c in walls.values()), 2) if walls else None,
+        main_s=round(body, 2),
+    )
+    run.finish(
+        {
+            "stage": "stage",
+            "returns": "returns",
+            "python_m_s": "`python -m` wall s",
+            "python_m_cpu_s": "`python -m` CPU s",
+            "main_s": "main() s",
+        },
+        note="`python -m`: interpreter start and imports included, as `dvc repro` runs it. "
+        "Target: the three main() under 5 s.",
+    )
     q = json.loads((root / "reports/labels/quality.json").read_text())
     if q.get("truth_available"):
         for src in ("auto_gps", "region", "manual"):

@@ -1,6 +1,6 @@
 """Inference latency and throughput of the PointNet variants on this machine.
 
-    .venv/bin/python bench/bench_latency.py [--variants one_tnet ...] [--threads 2] [--json F]
+    python bench/bench_latency.py [--variants one_tnet ...] [--threads 2] [--json F]
 
 Per variant (pointnet, one_tnet, one_tnet_half, no_tnet; random weights, eval mode, windows of
 256 points x 5 features) and per runtime it prints the batch-1 median latency and the
@@ -18,27 +18,27 @@ read against the machine. Runtimes:
   ort_spin     the same with spinning worker threads (lowest latency on an idle machine)
   ort_int8     dynamic int8 quantisation of the same graph (onnxruntime.quantization);
                its argmax agreement with torch fp32 is the accuracy check
- Real-time budget: one window per 200 ms. Targets for one_tnet (issue 18, on the AMX
-machine it was written for): batch-1 <= 1.2 ms, >= 1200 windows/s at batch 64; the
+ Real-time budget: one window per 200 ms. Targets for one_tnet (set on an AMX machine):
+batch-1 <= 1.2 ms, >= 1200 windows/s at batch 64; the
 arithmetic floor is FLOPs / peak (printed: the fraction of the peak is what compares
 across machines).
 
 The CPU may be shared (other jobs running): medians over many repeats damp that, and the
-spread (p10-p90) is printed so a noisy run shows itself.
+spread (p10-p90) is printed so a noisy run shows itself. The one-line-per-runtime summary
+goes to bench/results/bench_latency.json (docs/BENCHMARKS.md); --json writes every figure.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
+import _common
 import numpy as np
 import torch
 
@@ -53,23 +53,7 @@ TARGET_MS, TARGET_WPS = 1.2, 1200.0
 COMPILED = False
 
 
-def timed(fn, repeats: int, warmup: int) -> list[float]:
-    for _ in range(warmup):
-        fn()
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
-
-
-def matmul_peak(dtype: torch.dtype, n: int = 2048, repeats: int = 10) -> float:
-    """Best-of GFLOP/s of an n x n x n matmul (the machine's usable peak for this dtype)."""
-    a, b = torch.randn(n, n).to(dtype), torch.randn(n, n).to(dtype)
-    with torch.inference_mode():
-        ts = timed(lambda: torch.mm(a, b), repeats, 2)
-    return 2 * n**3 / min(ts) / 1e9
+timed = _common.timed
 
 
 def model_flops(module: torch.nn.Module) -> int:
@@ -164,9 +148,7 @@ def bench_variant(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = _common.parser("bench_latency", __doc__)
     ap.add_argument("--variants", nargs="+", default=["one_tnet"], choices=list(VARIANTS))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats1", type=int, default=50, help="batch-1 repeats")
@@ -188,13 +170,14 @@ def main(argv: list[str] | None = None) -> int:
     keep_freed_memory()  # as model_io
     set_threads(args.threads)
 
-    peak = {"fp32": matmul_peak(torch.float32), "bf16": matmul_peak(torch.bfloat16)}
+    run = _common.Run("bench_latency", args, peaks=("fp32", "bf16"))
+    peak = {d: run.peak(d) for d in ("fp32", "bf16")}
     print(
         f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
         f"{args.threads} threads"
     )
     print(
-        f"matmul peak (2048^3, best of 10): fp32 {peak['fp32']:.0f} GFLOP/s, "
+        f"matmul peak (2048^3, best of 5): fp32 {peak['fp32']:.0f} GFLOP/s, "
         f"bf16 {peak['bf16']:.0f} GFLOP/s"
     )
     load_before = os.getloadavg()[0]
@@ -239,6 +222,15 @@ def main(argv: list[str] | None = None) -> int:
                 f"{100 * r['flops_per_window'] / (t['b1_best_ms'] * 1e6) / pk:>7.0f}% "
                 f"{t['argmax_vs_torch_fp32']:>7.4f}"
             )
+            run.row(
+                variant=v,
+                runtime=name,
+                b1_ms=round(t["b1_median_ms"], 3),
+                b64_wps=round(t["b64_windows_per_s"]),
+                gflops=round(t["b64_gflops"], 1),
+                pct_peak=round(100 * t["b64_gflops"] / pk, 1),
+                argmax=round(t["argmax_vs_torch_fp32"], 4),
+            )
     if "one_tnet" in results:
         rt = results["one_tnet"]["runtimes"]
         n1 = min(rt, key=lambda k: rt[k]["b1_median_ms"])
@@ -256,6 +248,20 @@ def main(argv: list[str] | None = None) -> int:
             f"{fl / peak['fp32'] / 1e6:.2f} ms fp32 / {fl / peak['bf16'] / 1e6:.2f} ms bf16; "
             f"batch-64 {peak['fp32'] * 1e9 / fl:.0f} / {peak['bf16'] * 1e9 / fl:.0f} windows/s"
         )
+    run.finish(
+        {
+            "variant": "variant",
+            "runtime": "runtime",
+            "b1_ms": "batch-1 ms (median)",
+            "b64_wps": "batch-64 windows/s",
+            "gflops": "GFLOP/s",
+            "pct_peak": "% of peak",
+            "argmax": "argmax = torch fp32",
+        },
+        note=f"{args.threads} threads; % of peak: batch-64 GFLOP/s against the run's matmul "
+        "peak of the runtime's dtype (int8 and onnxruntime against fp32). Targets (one_tnet): "
+        f"batch-1 <= {TARGET_MS} ms, batch-64 >= {TARGET_WPS:.0f} windows/s.",
+    )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(

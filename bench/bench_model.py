@@ -1,8 +1,8 @@
 """The train stage's own step (data loading, forward, loss, backward, Adam), per variant.
 
-    .venv/bin/python bench/bench_model.py [--variants one_tnet pointnet] [--precision auto]
-                                          [--modes eager compiled compiled-distinct]
-                                          [--distinct-rows 73] [--steps 5] [--threads 2]
+    python bench/bench_model.py [--variants one_tnet pointnet] [--precision auto]
+                                [--modes eager compiled compiled-distinct]
+                                [--distinct-rows 73] [--steps 5] [--threads 2]
 
 Runs exactly what pipeline.core.training.fit runs per step (core.train_step: EpochBatches
 gathering batch 32 x 256 points into reused buffers, TrainStep: forward + cross-entropy +
@@ -19,19 +19,19 @@ runs; the full `pointnet` variant runs every slot either way).
 
 Precision ``auto`` is what the train stage uses: bf16 on AMX/AVX512-BF16 CPUs, else fp32
 (where bf16 is emulated and 3-6x slower than fp32; pass --precision bf16 to see it).
-Targets (issue 18, on the AMX machine it was written for): step <= 100 ms (one_tnet),
-<= 150 ms (pointnet); the arithmetic floor is FLOPs / peak, printed as "floor ms".
-About 60 s on a quiet 2-core machine with the defaults (two compilations).
+Targets (set on an AMX machine): step <= 100 ms (one_tnet), <= 150 ms (pointnet); the
+arithmetic floor is FLOPs / peak, printed as "floor ms". The defaults compile twice (about a
+minute on a quiet 2-core machine). Figures: bench/results/bench_model.json.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 from pathlib import Path
 
+import _common
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from anywhere
@@ -48,17 +48,6 @@ from pipeline.core.train_step import EpochBatches, TrainStep  # noqa: E402
 
 BATCH, POINTS, CHANNELS, CLASSES = 32, 256, 5, 5
 TARGET_MS = {"one_tnet": 100.0, "pointnet": 150.0}
-
-
-def matmul_peak(dtype: torch.dtype, n: int = 2048, repeats: int = 5) -> float:
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    torch.mm(a, b)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        torch.mm(a, b)
-        best = min(best, time.perf_counter() - t0)
-    return 2 * n**3 / best / 1e9
 
 
 def packed_windows(n: int, distinct: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
@@ -126,9 +115,7 @@ def bench_step(
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = _common.parser("bench_model", __doc__)
     ap.add_argument("--variants", nargs="+", default=["one_tnet", "pointnet"], choices=VARIANTS)
     ap.add_argument("--precision", default="auto", choices=["auto", "bf16", "fp32"])
     ap.add_argument(
@@ -143,7 +130,8 @@ def main() -> None:
     args = ap.parse_args()
     setup_torch(args.threads, 0)  # threads once, flush denormals, malloc tuning: as train
     prec = resolve_precision(args.precision)
-    peak = {"bf16": matmul_peak(torch.bfloat16), "fp32": matmul_peak(torch.float32)}
+    run = _common.Run("bench_model", args, peaks=("fp32", "bf16"))
+    peak = {d: run.peak(d) for d in ("fp32", "bf16")}
     print(
         f"torch {torch.__version__}, threads {torch.get_num_threads()}, native bf16 "
         f"{native_bf16()}, precision {args.precision} -> {prec}; load average "
@@ -172,6 +160,34 @@ def main() -> None:
                 f"{r['compile_s']:>9.1f} {r['infer_wps']:>13.0f}{note}",
                 flush=True,
             )
+            run.row(
+                variant=v,
+                precision=prec,
+                mode=mode,
+                step_ms=round(r["step_s"] * 1e3, 1),
+                floor_ms=round(flops / peak[prec] / 1e6, 1),
+                gflops=round(gf, 1),
+                pct_peak=round(100 * gf / peak[prec], 1),
+                compile_s=round(r["compile_s"], 1),
+                infer_wps=round(r["infer_wps"]),
+            )
+    run.finish(
+        {
+            "variant": "variant",
+            "precision": "precision",
+            "mode": "mode",
+            "step_ms": "step ms",
+            "floor_ms": "floor ms",
+            "gflops": "GFLOP/s",
+            "pct_peak": "% of peak",
+            "compile_s": "compile s",
+            "infer_wps": "inference b64 windows/s",
+        },
+        note=f"Batch {BATCH} x {POINTS} points, {args.distinct_rows} distinct a window, "
+        f"{args.threads} threads, min of {args.steps} steps. Targets: "
+        + ", ".join(f"{k} <= {t:.0f} ms" for k, t in TARGET_MS.items())
+        + ".",
+    )
     print(
         f"step = batch {BATCH} x {POINTS} points ({args.distinct_rows} distinct a window): "
         f"gather + forward + loss + backward + Adam; "

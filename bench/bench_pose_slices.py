@@ -12,11 +12,10 @@ drone and whether the two ways give equal tables.
 
 from __future__ import annotations
 
-import argparse
 import sys
-import time
 from pathlib import Path
 
+import _common
 import numpy as np
 import polars as pl
 
@@ -37,23 +36,13 @@ def tiled(track: Track, k: int) -> Track:
     return Track(times, *cols, track.pitch_roll_logged)
 
 
-def best_of(fn, repeats: int = 3) -> tuple[float, list]:
-    best, out = float("inf"), []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = _common.parser("bench_pose_slices", __doc__)
     ap.add_argument("--root", type=Path, default=Path("."))
     ap.add_argument("--tile", type=int, default=10)
     ap.add_argument("--recordings", type=int, default=120)
     args = ap.parse_args()
+    run = _common.Run("bench_pose_slices", args)
     root = args.root
     campaign = load_campaign(root / load_params(root / "params.yaml").data.campaign)
     tracks = {
@@ -73,13 +62,34 @@ def main() -> None:
         slicer = PoseSlicer(campaign, tracks, offsets)
         return [slicer(a, b) for a, b in spans]
 
-    once, fast = best_of(prepared_once)
-    each, slow = best_of(lambda: [pose_slice(campaign, tracks, offsets, a, b) for a, b in spans])
+    once, fast = _common.best_of(prepared_once)
+    each, slow = _common.best_of(
+        lambda: [pose_slice(campaign, tracks, offsets, a, b) for a, b in spans]
+    )
     same = all(f.equals(s) for f, s in zip(fast, slow))
     print(f"rows per drone: {', '.join(f'{d} {len(t)}' for d, t in tracks.items())}")
     print(
         f"{args.recordings} slices of {SLICE_S:.0f} s: tracks prepared once {once:.3f} s, "
         f"prepared for every slice {each:.3f} s ({each / once:.1f}x); equal tables: {same}"
+    )
+    run.row(
+        tile=args.tile,
+        recordings=args.recordings,
+        once_s=round(once, 3),
+        each_s=round(each, 3),
+        speedup=round(each / once, 1),
+        equal=same,
+    )
+    run.finish(
+        {
+            "tile": "tracks tiled",
+            "recordings": "slices",
+            "once_s": "prepared once s",
+            "each_s": "prepared per slice s",
+            "speedup": "speed-up",
+            "equal": "equal tables",
+        },
+        note=f"best of 3; slices of {SLICE_S:.0f} s over the host's span.",
     )
 
 

@@ -18,7 +18,6 @@ Targets (issue 18): predict <= 3 s wall for 250 s; follow latency < 20 ms per wi
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import tempfile
@@ -26,6 +25,7 @@ import threading
 import time
 from pathlib import Path
 
+import _common
 import numpy as np
 import torch
 
@@ -39,17 +39,6 @@ TOPIC = "/radar/points"
 FRAME_NS = 50_000_000
 RETURNS_PER_S = 117_771 / 250.0
 T0_NS = 1_686_744_000_000_000_000
-
-
-def matmul_peak(dtype: torch.dtype, n: int = 2048, repeats: int = 5) -> float:
-    a, b = torch.randn(n, n).to(dtype), torch.randn(n, n).to(dtype)
-    torch.mm(a, b)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        torch.mm(a, b)
-        best = min(best, time.perf_counter() - t0)
-    return 2 * n**3 / best / 1e9
 
 
 def synthetic_frames(duration_s: float, seed: int = 0):
@@ -231,9 +220,7 @@ def bench_follow(stamps, counts, cols, model, tmp: Path, follow_s: float) -> lis
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = _common.parser("bench_predict", __doc__)
     ap.add_argument("--duration", type=float, default=250.0, help="recording length, s")
     ap.add_argument("--follow-s", type=float, default=10.0, help="follow-mode recording, s")
     ap.add_argument("--variant", default="one_tnet")
@@ -242,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     from pipeline.core.runtime import native_bf16, set_threads
 
     set_threads(args.threads)
-    peak = {"fp32": matmul_peak(torch.float32), "bf16": matmul_peak(torch.bfloat16)}
+    run = _common.Run("bench_predict", args, peaks=("fp32", "bf16"))
+    peak = {d: run.peak(d) for d in ("fp32", "bf16")}
     load0 = os.getloadavg()[0]
     print(
         f"torch {torch.__version__}, {args.threads} threads, native bf16: {native_bf16()}; "
@@ -287,6 +275,17 @@ def main(argv: list[str] | None = None) -> int:
             f"  target <= 3 s wall for 250 s: {wall:.2f} s{scaled} "
             f"({'met' if wall <= 3.0 else 'NOT met'})"
         )
+        figures = dict(
+            duration_s=args.duration,
+            returns=int(counts.sum()),
+            variant=f"{args.variant} {r['precision']}",
+            wall_s=round(t["total (without model load)"], 2),
+            network_s=round(t["network"], 3),
+            gflops=round(gf, 1),
+            pct_peak=round(100 * gf / pk, 1),
+            follow_p50_ms=None,
+            follow_p90_ms=None,
+        )
         if args.follow_s > 0:
             lat = bench_follow(stamps, counts, cols, r["model"], tmp, args.follow_s)
             q = np.percentile(lat, [50, 90, 99])
@@ -296,6 +295,23 @@ def main(argv: list[str] | None = None) -> int:
                 f"p99 {q[2]:.1f} ms, max {max(lat):.1f} ms (target < 20 ms: "
                 f"{'met' if q[1] < 20 else 'NOT met'} at p90)"
             )
+            figures.update(follow_p50_ms=round(float(q[0]), 1), follow_p90_ms=round(float(q[1]), 1))
+        run.row(**figures)
+    run.finish(
+        {
+            "duration_s": "recording s",
+            "returns": "returns",
+            "variant": "model",
+            "wall_s": "wall s",
+            "network_s": "network s",
+            "gflops": "network GFLOP/s",
+            "pct_peak": "% of peak",
+            "follow_p50_ms": "follow p50 ms",
+            "follow_p90_ms": "follow p90 ms",
+        },
+        note=f"{args.threads} threads; random weights. Targets: <= 3 s wall for 250 s, follow "
+        "mode < 20 ms a window at p90.",
+    )
     print(f"load average at the end {os.getloadavg()[0]:.1f} (figures are noisy when > threads)")
     return 0
 

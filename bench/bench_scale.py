@@ -22,7 +22,6 @@ most 1.5x).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import re
@@ -33,6 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import _common
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -265,7 +265,7 @@ def bench_alone(base: Path, campaign: Path, recording: str) -> tuple[float, dict
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = _common.parser("bench_scale", __doc__)
     ap.add_argument("--profiles", default="paper,x10")
     ap.add_argument("--no-absorb", action="store_true")
     ap.add_argument(
@@ -275,6 +275,7 @@ def main() -> None:
     )
     ap.add_argument("--keep", type=Path, default=None, help="work here and keep the copies")
     a = ap.parse_args()
+    bench = _common.Run("bench_scale", a)
     profiles = a.profiles.split(",")
     if a.absorb_only:
         profiles = profiles[-1:]
@@ -320,6 +321,19 @@ def main() -> None:
         )
         print_stage_times(f"where the absorb's {ab['wall']:.1f} s went", ab["times"])
         print_stage_times(f"where the alone run's {ab['alone_wall']:.1f} s went", ab["alone_times"])
+    for p in profiles:
+        bench.row(run=f"{p}: every data stage", wall_s=round(tot[p]), peak_rss_gb=peak[p] / GB)
+    if ab:
+        bench.row(
+            run=f"absorb {ab['recording']} into {last}",
+            wall_s=round(ab["wall"], 1),
+            ratio=round(ab["wall"] / ab["alone_wall"], 2),
+        )
+    bench.finish(
+        {"run": "run", "wall_s": "wall s", "peak_rss_gb": "peak RSS GB", "ratio": "vs alone"},
+        note="`dvc repro` of every stage up to window in a temporary git copy. Targets: "
+        "x10 <= 11x paper; absorbing one recording <= 1.5x that recording alone.",
+    )
 
 
 if __name__ == "__main__":
