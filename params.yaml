@@ -72,7 +72,7 @@ train:
   # preset: tuned | paper (pipeline.core.params.TRAIN_PRESETS). It fills model, features,
   # lr_schedule, max_epochs and class_weights where they are null here; a value set here or
   # with -S wins.
-  #   tuned: the default since the issue 15 study (reports/sweep/default, 3 seeds): the
+  #   tuned: the default (reports/studies/default_seeds, 3 seeds): the
   #     half-width one-TNet, two inputs more than the paper's (the height above the ground
   #     station and `revisits`, the returns seen near each one in the 2 s before it), a
   #     cosine learning-rate schedule over 5 epochs, the loss weighted per class by the

@@ -13,7 +13,7 @@ Follow mode: a writer thread appends the first ``--follow-s`` seconds of the rec
 frame by frame at the radar's pace (unchunked MCAP, flushed per frame) while
 ``pipeline.core.follow`` labels it window by window; the end-to-end latency per 200 ms
 window (closing frame written -> labels ready) is printed as percentiles.
-Targets (issue 18): predict <= 3 s wall for 250 s; follow latency < 20 ms per window.
+Targets: predict <= 3 s wall for 250 s; follow latency < 20 ms per window.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The input and training ablation (issue 15): one DVC experiment per (row, seed).
+"""The input and training ablation: one DVC experiment per (row, seed).
 
     python -m pipeline.ablation queue --seeds 0,1,2          # dvc exp run --queue, per row
     dvc queue start -j 1                                      # one at a time on 2 cores
@@ -6,7 +6,7 @@
 
 Each row changes one thing against the params.yaml of the commit the experiments are based
 on, params.yaml being the reference (the `paper` row pins the paper's five inputs:
-params.yaml's default since issue 15 adds the height and `revisits`; the `height` row is
+params.yaml's default adds the height and `revisits`; the `height` row is
 the default without `revisits`). Experiments are named
 ``abl-<row>-s<seed>``; the report groups them by that name, so rows that share
 train.model and train.seed are told apart. `--rows` picks rows, `-S key=value` adds an
@@ -124,7 +124,7 @@ def markdown(note: str = ""):
     return lambda summary, counts: summary_markdown(
         summary,
         counts,
-        title="Ablation: model inputs and training options (issue 15)",
+        title="Ablation: model inputs and training options",
         column="Row",
         describe=describe,
         note=note,

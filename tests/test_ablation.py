@@ -1,4 +1,4 @@
-"""The ablation runner (issue 15): queued commands, grouping experiments by row, the report."""
+"""The ablation runner: queued commands, grouping experiments by row, the report."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 15 training options: augmentation keeps labels aligned and is seeded, class-balanced
+"""Training options: augmentation keeps labels aligned and is seeded, class-balanced
 sampling, learning-rate schedules, fit with every option deterministic; defaults unchanged."""
 
 from __future__ import annotations

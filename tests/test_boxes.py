@@ -168,7 +168,7 @@ def two_boxes_from_truth(sync: pl.DataFrame, truth: pl.DataFrame) -> list[dict]:
 
 
 def test_two_boxes_label_the_mini_through_merge_labels(tiny_run, tmp_path, capsys):
-    """Round trip of issue 16: without the per-point CSV, two boxes drawn on the Mini's track
+    """Round trip of manual boxes: without the per-point CSV, two boxes drawn on the Mini's track
     reach >= 95 % of the truth's Mini returns through merge_labels."""
     run = tiny_run.copy(tmp_path)
     rec = "tiny01_mixed"

@@ -1,4 +1,4 @@
-"""params.yaml values that used to pass but must not, and the check_params stage (issue 17)."""
+"""params.yaml values that used to pass but must not, and the check_params stage."""
 
 from __future__ import annotations
 

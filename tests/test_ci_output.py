@@ -1,4 +1,4 @@
-"""pytest's closing "N passed" line stays in CI's log (issue 17): addopts holds one -q at most
+"""pytest's closing "N passed" line stays in CI's log: addopts holds one -q at most
 (-qq drops the line) and .ci/run calls pytest without adding another."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue 13: the campaign doctor, its scaffold, and the same checks at the start of ingest."""
+"""The campaign doctor, its scaffold, and the same checks at the start of ingest."""
 
 from __future__ import annotations
 

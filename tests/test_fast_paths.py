@@ -1,4 +1,4 @@
-"""The speed paths (issue 18) compute what the plain code computes.
+"""The speed paths compute what the plain code computes.
 
 Tolerances: fp32 paths that only reorder float operations (BN folding, compiled kernels,
 bias after the max) agree to 1e-4 relative to the logit scale; exact paths (amax vs max,

@@ -1,4 +1,4 @@
-"""Issue 13 (and issue 17's flight-log items): real DJI exports and bad log files.
+"""Real DJI exports and bad flight-log files.
 
 Tests over ../shared/realdata skip cleanly when it is absent; the fixtures in
 tests/fixtures/realdata copy the real files' exact header sets and first rows.
@@ -167,7 +167,7 @@ def test_target_needs_no_heading_host_does(tmp_path):
         read_flightlog(p, "airdata", "host")
 
 
-# ---------------------------------------------------------------- broken files (issue 17)
+# ---------------------------------------------------------------- broken files
 
 
 def test_binary_file_in_log_folder_is_a_domain_error_naming_it(tmp_path):

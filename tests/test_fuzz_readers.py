@@ -1,4 +1,4 @@
-"""Fuzzing the input readers (issue 17): seeded corruptions of small valid files.
+"""Fuzzing the input readers: seeded corruptions of small valid files.
 
 Every corruption must end in the correct result, a changed result whose rows are all
 accounted for, or a domain error naming the file; never an unhandled exception, never fewer
@@ -26,9 +26,8 @@ from pipeline.core.simulator.simulation import region_features
 from pipeline.core.simulator.writers import write_geojson
 
 N_PER_READER = 150  # 5 readers x 150 = 750 corruptions
-# Outcomes printed but not (yet) failing the test: a flight log cut mid-row keeps its cut
-# row. The flight-log work of issue 17 (item 4: ragged last row dropped and counted) fixes
-# it; then empty this set.
+# Outcomes to print without failing the test (a reader's known gap while it is being fixed);
+# empty: a ragged last row of a flight log is dropped and counted like any other bad row.
 KNOWN_OPEN: set[str] = set()  # every outcome must be a result or a domain error
 ORIGIN = (55.6806, -4.1040, 190.0)
 DOMAIN_ERRORS = (RadarFileError, FlightLogError, RegionError, LabelFileError)

@@ -1,4 +1,4 @@
-"""A campaign that grows flight by flight (issue 14, item 1): after a full `dvc repro` of the
+"""A campaign that grows flight by flight: after a full `dvc repro` of the
 tiny profile, adding one recording reruns only that recording's per-recording stages and the
 campaign-wide steps; removing it again gives back the reports of before, byte for byte.
 

@@ -167,7 +167,7 @@ def test_row_padded_organised_clouds_read_big_endian_refused(tmp_path):
     assert got.n_points.tolist() == [6]
     for nm in names:
         assert np.array_equal(got.columns[nm], pts[nm])
-    # Issue 13: big-endian point data is refused with a clear message (no driver writes it).
+    # Big-endian point data is refused with a clear message (no driver writes it).
     write_pointcloud2_mcap(tmp_path / "big.mcap", [big, org])
     with pytest.raises(RadarFileError, match=r"big\.mcap.*big-endian.*only little-endian"):
         read_radar_mcap(tmp_path / "big.mcap", TOPIC)

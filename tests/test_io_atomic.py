@@ -1,4 +1,4 @@
-"""Outputs complete or absent (issue 17): core.io's atomic folder writer, manifests, readers."""
+"""Outputs complete or absent: core.io's atomic folder writer, manifests, readers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 13: label CSVs and GeoJSON regions as users' tools write them."""
+"""Label CSVs and GeoJSON regions as users' tools write them."""
 
 from __future__ import annotations
 

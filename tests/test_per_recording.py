@@ -1,5 +1,5 @@
 """The per-recording parts of the data stages (dvc.yaml's foreach stages and their *_report
-stages) give the same bytes as the whole-campaign runs (issue 14, item 1), on the tiny
+stages) give the same bytes as the whole-campaign runs, on the tiny
 simulated campaign; with sync.estimate_offset too. No DVC here: tests/test_incremental.py
 runs the same through `dvc repro`."""
 

@@ -302,7 +302,7 @@ def test_clear_errors_for_bad_recordings(tmp_path):
         P.run(good, model, tmp_path / "o.mcap", topic="/radar/other", progress=False)
     no_doppler = [f for f in FIELDS if f["name"] != "Doppler"]
     bad = write_recording(tmp_path / "b.mcap", make_frames(n_frames=4), fields=no_doppler)
-    with pytest.raises(RadarFileError, match="carries no radial velocity"):  # issue 13
+    with pytest.raises(RadarFileError, match="carries no radial velocity"):
         P.run(bad, model, tmp_path / "o.mcap", progress=False)
     with pytest.raises(RadarFileError, match="no such recording"):
         P.run(tmp_path / "missing.mcap", model, tmp_path / "o.mcap", progress=False)

@@ -1,4 +1,4 @@
-"""core.progress: quiet logs (issue 17): plain periodic lines off a terminal, slow bars on one."""
+"""core.progress: quiet logs: plain periodic lines off a terminal, slow bars on one."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 13: every real radar driver's PointCloud2 layout goes through ingest.
+"""Every real radar driver's PointCloud2 layout goes through ingest.
 
 The layouts are those of ../shared/realdata/radar_layouts.json (copied verbatim into
 tests/fixtures/realdata/ so that a clone without the samples still runs these tests). Each

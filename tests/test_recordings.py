@@ -1,4 +1,4 @@
-"""The per-recording pipeline's pieces (issue 14, item 1) that need no DVC run: the recording
+"""The per-recording pipeline's pieces that need no DVC run: the recording
 list of params.yaml against the campaign, its in-place rewrite, and the campaign-wide reports
 assembled from per-recording counts (the same dicts as from the whole campaign's frame)."""
 

@@ -1,4 +1,4 @@
-"""DVC-level reliability (issue 17) on a copy of the tiny end-to-end repository: a bad
+"""DVC-level reliability on a copy of the tiny end-to-end repository: a bad
 params.yaml stops `dvc repro` before any stage's outputs are removed."""
 
 from __future__ import annotations

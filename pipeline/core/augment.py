@@ -1,4 +1,4 @@
-"""Training options beyond the paper (issue 15): class-balanced sampling, augmentation, a
+"""Training options beyond the paper: class-balanced sampling, augmentation, a
 learning-rate schedule. Every default reproduces the training before them exactly (the same
 generator calls, the same batches, the same weights).
 

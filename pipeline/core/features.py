@@ -1,4 +1,4 @@
-"""Model input features beyond the paper's five (`train.features`, issue 15).
+"""Model input features beyond the paper's five (`train.features`).
 
 The paper's input is x, y, z, power, doppler in the radar frame (`schema.FEATURES`, the set
 `paper`). The derived per-point inputs here are what radar engineers add:

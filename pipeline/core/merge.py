@@ -24,7 +24,7 @@ import numpy as np
 import polars as pl
 
 from pipeline.core import paths
-from pipeline.core.labels_io import (  # noqa: F401 - the label readers live there (issue 13)
+from pipeline.core.labels_io import (  # noqa: F401 - the label readers live there
     MAX_ROWS_SHOWN,
     LabelFileError,
     _rows,

@@ -178,7 +178,7 @@ class WindowParams(_Section):
 # `train.preset`: named configurations of the keys below. A key that params.yaml (or `-S`)
 # leaves null takes the preset's value; a key set there wins. `paper` is the paper's
 # configuration (and each key's default when params.yaml has no preset); `tuned` is the
-# default since the issue 15 study (reports/sweep/default).
+# default, chosen by the studies of reports/studies/ (default_seeds: its three seeds).
 TRAIN_PRESETS: dict[str, dict[str, object]] = {
     "paper": {
         "model": "one_tnet",
@@ -229,8 +229,8 @@ class TrainParams(_Section):
     threads: int = Field(default=2, ge=1)
     # torch.compile the training step (runs of >= 500 steps); falls back to eager on failure
     compile: bool = True
-    # Issue 15 (each class default = the paper's behaviour; params.yaml's preset picks the
-    # tuned one; pipeline.core.features / augment):
+    # Options beyond the paper (each class default = the paper's behaviour; params.yaml's
+    # preset picks the tuned one; pipeline.core.features / augment):
     # model inputs: a set name (features.FEATURE_SETS: paper, paper+height, paper+revisits,
     # paper+height+revisits, all, ...) or a list of names from features.ALL_FEATURES
     features: str | list[str] = _PAPER["features"]
@@ -298,7 +298,7 @@ class TrainParams(_Section):
         return self
 
 
-# Keys added by issues 14 and 15: left out of a model's meta.json `train_params` while at their
+# Keys added after the first release: left out of a model's meta.json `train_params` while at their
 # defaults, so the default model directory keeps its bytes.
 TRAIN_KEYS_V15 = (
     "features",
@@ -307,7 +307,7 @@ TRAIN_KEYS_V15 = (
     "aug_jitter_m",
     "aug_dropout",
     "lr_schedule",
-    "devices",  # issue 14 (distributed training): one process by default
+    "devices",  # distributed training: one process by default
     "nodes",
 )
 
@@ -342,7 +342,7 @@ class XGBoostParams(_Section):
 class BaselinesParams(_Section):
     random_forest: RandomForestParams = RandomForestParams()
     xgboost: XGBoostParams = XGBoostParams()
-    # the baselines' inputs (as train.features; issue 15): the paper's five unless set
+    # the baselines' inputs (as train.features): the paper's five unless set
     features: str | list[str] = "paper"
 
     @field_validator("features")

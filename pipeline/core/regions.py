@@ -23,7 +23,7 @@ import polars as pl
 import shapely
 
 from pipeline.core.geo import enu_to_geodetic, geodetic_to_enu
-from pipeline.core.labels_io import (  # noqa: F401 - the GeoJSON reader lives there (issue 13)
+from pipeline.core.labels_io import (  # noqa: F401 - the GeoJSON reader lives there
     Region,
     RegionError,
     load_regions,

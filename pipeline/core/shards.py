@@ -1,5 +1,5 @@
 """Window shards: one split's packed samples as memory-mapped .npy files, read a shard or a
-batch at a time (issue 14: bounded memory; nothing downstream loads a whole split's inputs).
+batch at a time (bounded memory; nothing downstream loads a whole split's inputs).
 
 On disk (docs/DATA_FORMATS.md): a split's folder holds ``index.json`` and, per shard, one
 ``<shard>.<array>.npy`` per array (``features`` (n, P, 5) float32, ``extra`` (n, P, 6) float32,

@@ -1,6 +1,6 @@
 """Sweeps over DVC experiments: runs from `dvc exp show --json`, per-group summaries over
 seeds, the box plot (the paper's Fig. 8). Used by pipeline.sweep_report (the architecture
-sweep, grouped by train.model) and pipeline.ablation (issue 15, grouped by row)."""
+sweep, grouped by train.model) and pipeline.ablation (grouped by row)."""
 
 from __future__ import annotations
 
