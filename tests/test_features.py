@@ -1,5 +1,6 @@
-"""Model inputs beyond the paper's: derived features (ego-motion compensation, height, range, time in window),
-feature sets, the window stage's extra arrays (paper arrays unchanged), model inputs."""
+"""Model inputs beyond the paper's: derived features (ego-motion compensation, height, range,
+time in window), feature sets, the window stage's extra arrays (paper arrays unchanged), model
+inputs."""
 
 from __future__ import annotations
 

@@ -229,8 +229,9 @@ def test_two_experiment_queue_is_found_by_sweep_report(repo):
 
 
 def test_the_committed_study_is_what_its_experiments_give(tmp_path):
-    """reports/studies/architecture/ is built from the `dvc exp show --json` committed beside it: the four
-    variants and both baselines over seeds 0-2, each a finished queued experiment."""
+    """reports/studies/architecture/ is built from the `dvc exp show --json` committed beside
+    it: the four variants and both baselines over seeds 0-2, each a finished queued
+    experiment."""
     sweep = Path(__file__).resolve().parents[1] / "reports/studies/architecture"
     assert S.main(["--json", str(sweep / "exp_show.json"), "--out", str(tmp_path)]) == 0
     for f in ("runs.csv", "summary.csv"):
