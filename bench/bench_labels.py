@@ -186,6 +186,12 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
         lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0
     ).write_parquet(root / "processed/ingest/poses/poses.parquet")
     (root / "params.yaml").write_text(yaml.safe_dump({"data": {"campaign": "raw/bench"}}))
+    # the stages refuse a folder without its manifest (a complete output), as ingest writes it
+    from pipeline.core.io import write_manifest
+
+    for d, stage in (("ingest/points", "ingest"), ("ingest/poses", "ingest_logs")):
+        write_manifest(root / "processed" / d, stage)
+    write_manifest(root / "processed/sync/points", "sync")
 
 
 def main() -> None:
@@ -212,7 +218,12 @@ def main() -> None:
     cli = ["--out-root", str(root), "--params", str(params)]
     if args.campaign is not None:
         cli += ["--campaign", str(args.campaign.resolve())]
-    n = pl.scan_parquet(root / "processed/ingest/points").select(pl.len()).collect().item()
+    n = (
+        pl.scan_parquet(root / "processed/ingest/points/*.parquet")
+        .select(pl.len())
+        .collect()
+        .item()
+    )
     print(f"returns: {n}  root: {root}")
     for _ in range(args.repeat):
         total = cpu_total = 0.0
