@@ -560,7 +560,7 @@ stages:
       - reports/metrics.json:
           cache: false
 
-  # Unseen flights (README "Unseen flights"): per seed of generalise.seeds, a campaign
+  # Unseen flights (docs/GUIDE.md "Unseen flights"): per seed of generalise.seeds, a campaign
   # simulated with that seed and labelled by the unchanged stage modules (--campaign,
   # --out-root); `generalise` scores the trained models on every return of each. Their
   # reports are cached outs: under processed/ git never holds them.

@@ -15,7 +15,7 @@ no guard is needed). Needs processed/labeled/points (`dvc repro merge_labels`).
 Writes reports/studies/crossval/: runs.csv (one row per fold and model: headline and per-class F1),
 summary.csv and summary.md (mean, sample standard deviation, min, max over folds),
 folds.json (recording -> fold). Each fold trains a model: on the paper profile that is k
-times the `train` stage's time (README "Cross-validation").
+times the `train` stage's time (docs/GUIDE.md "Unseen flights and cross-validation").
 """
 
 from __future__ import annotations

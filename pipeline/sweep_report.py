@@ -167,7 +167,7 @@ def _report(args) -> int:
         print(
             f"no finished experiments with {METRICS_FILE} metrics "
             f"(seen {counts['experiments']}: {counts['states']}); run the sweep first "
-            "(see README, 'Sweeps')",
+            "(README.md, 'Experiments and sweeps')",
             file=sys.stderr,
         )
         return 1

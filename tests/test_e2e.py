@@ -87,7 +87,7 @@ def test_status_is_clean_after_repro(repo):
 
 
 def test_a_second_clone_pulls_from_a_remote_with_nothing_to_redo(repo, tmp_path):
-    """Sharing through a DVC remote (a local directory here; S3 in real use, README): one
+    """Sharing through a DVC remote (a local directory here; S3 in real use, docs/GUIDE.md): one
     clone pushes, another pulls and has nothing to rerun."""
     remote = tmp_path / "remote"
     # --local: the remote lives in .dvc/config.local (git-ignored), the shared repo stays as is

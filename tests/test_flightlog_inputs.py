@@ -45,7 +45,7 @@ def _check_airdata_against_raw(path, log, imperial):
     if "speed(mph)" in col:
         spd = np.array([float(r[col["speed(mph)"]]) for r in raw_rows]) * MPH_TO_MPS
         assert np.allclose(t["speed_mps"].to_numpy(), spd)
-    # The sub-second fit agrees with datetime(utc) on nearly every row (README: 0.4-2.8 % off).
+    # The sub-second fit agrees with datetime(utc) on nearly every row (0.4-2.8 % of rows off).
     dt = np.array(
         [np.datetime64(r[col["datetime(utc)"]].replace(" ", "T"), "s") for r in raw_rows]
     ).astype("datetime64[s]")

@@ -4,7 +4,7 @@ campaign-wide steps; removing it again gives back the reports of before, byte fo
 
 Runs in a copy of the tiny end-to-end repository (tests/_e2e.py, built once per session).
 There the campaign is made a DVC-tracked folder (`dvc add`), as a real campaign is:
-raw/dvc.yaml's `simulate` would otherwise rewrite it. The README's "Adding a flight" is the
+raw/dvc.yaml's `simulate` would otherwise rewrite it. docs/GUIDE.md's "Adding a flight" is the
 recipe followed here.
 """
 

@@ -109,7 +109,7 @@ class LabelRegionParams(_Section):
 
 
 class MergeLabelsParams(_Section):
-    # manual_box first: boxes are the reviewer's corrections (README "Reviewing labels").
+    # manual_box first: boxes are the reviewer's corrections (docs/GUIDE.md "Reviewing labels").
     precedence: list[str] = ["manual_box", "manual", "auto_gps", "region"]
 
     @field_validator("precedence")
