@@ -32,11 +32,20 @@ def _cell(v) -> str:
     return "" if v is None else str(v)
 
 
-def table(rec: dict) -> str:
-    """One markdown table: the bench's columns, then the machine and the run's peak."""
+def table(rec: dict, best: dict[str, float]) -> str:
+    """One markdown table: the bench's columns, then the machine and the run's peak.
+
+    ``best`` is the highest fp32 peak any results file measured on each machine: the run's
+    own peak against it says how much of the CPU the run had."""
     cols = rec["columns"]
     peak = rec["matmul_peak_gflops"]
-    head = [*cols.values(), "machine", "matmul peak, same run (GFLOP/s)", "shared"]
+    head = [
+        *cols.values(),
+        "machine",
+        "matmul peak, same run (GFLOP/s)",
+        "of the machine's best peak",
+        "shared",
+    ]
     lines = [
         "| " + " | ".join(head) + " |",
         "|" + "|".join("---:" if i < len(cols) and i else "---" for i in range(len(head))) + "|",
@@ -44,19 +53,33 @@ def table(rec: dict) -> str:
     ptxt = ", ".join(f"{k} {v:.0f}" for k, v in peak.items())
     load = "/".join(f"{x:.1f}" for x in rec["load_average"])
     shared = f"{'yes' if rec['shared'] else 'no'} (load {load})"
+    label = rec["machine"]["label"]
+    frac = f"{100 * peak['fp32'] / best[label]:.0f} %" if "fp32" in peak and best.get(label) else ""
     for r in rec["rows"]:
         cells = [_cell(r.get(k)) for k in cols]
-        lines.append("| " + " | ".join([*cells, rec["machine"]["label"], ptxt, shared]) + " |")
+        lines.append("| " + " | ".join([*cells, label, ptxt, frac, shared]) + " |")
     foot = f"\n`{rec['command'].strip()}`, {rec['date']}, {rec['wall_s']:.0f} s."
     if rec.get("note"):
         foot += " " + rec["note"]
     return "\n".join(lines) + "\n" + foot + "\n"
 
 
+def best_peaks(records: dict[str, dict]) -> dict[str, float]:
+    """The highest fp32 matmul peak measured on each machine, start or end of any run."""
+    best: dict[str, float] = {}
+    for rec in records.values():
+        runs = rec.get("matmul_peak_start_end", {}).get("fp32", [])
+        runs = runs or [rec["matmul_peak_gflops"].get("fp32", 0.0)]
+        label = rec["machine"]["label"]
+        best[label] = max(best.get(label, 0.0), *runs)
+    return best
+
+
 def render(doc: str, records: dict[str, dict]) -> str:
+    best = best_peaks(records)
     for name, rec in sorted(records.items()):
         begin, end = f"<!-- bench:{name} -->", f"<!-- /bench:{name} -->"
-        block = f"{begin}\n{table(rec)}{end}"
+        block = f"{begin}\n{table(rec, best)}{end}"
         pat = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.S)
         if pat.search(doc):
             doc = pat.sub(lambda _m, b=block: b, doc)
