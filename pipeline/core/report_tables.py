@@ -249,12 +249,10 @@ def report_markdown(
         "",
         "- Sensor characterisation: [characterisation/README.md](characterisation/README.md)",
         "- Stage reports: [data/](data/) (ingest, sync, split, oversample, evaluate counts)",
-        "- Architecture sweep (the paper's Fig. 8) and the baselines over seeds: "
-        "[sweep/summary.md](sweep/summary.md), written by `python -m pipeline.sweep_report`",
-        "- Inputs and training options, one ablation row each: "
-        "[ablation/summary.md](ablation/summary.md), written by `python -m pipeline.ablation`",
-        "- Leave-flights-out cross-validation: [crossval/summary.md](crossval/summary.md) "
-        "after `python -m pipeline.crossval` (not run by `dvc repro`)",
+        "- Studies, not run by `dvc repro` (the architecture sweep of the paper's Fig. 8 and the "
+        "baselines over seeds, the ablation of inputs and training options, leave-flights-out "
+        "cross-validation): [studies/README.md](studies/README.md), written by "
+        "`radar-hazard sweep-report`, `radar-hazard ablation` and `radar-hazard crossval`",
         "- Confusion plots for `dvc plots show` / `dvc plots diff main`: [plots/](plots/)",
         "",
     ]
