@@ -295,9 +295,7 @@ def test_outputs_files_links_and_determinism(inputs, tmp_path):
     assert "| Class | Precision" in report and "### Dataset" in report
     assert "quality.md not present" in report
     for target in re.findall(r"\]\(([^)#]+)\)", report):
-        if target.startswith(
-            ("characterisation/", "sweep/", "ablation/", "crossval/", "data/", "labels/quality")
-        ):
+        if target.startswith(("characterisation/", "studies/", "data/", "labels/quality")):
             continue  # written by other stages / the study tools
         assert (tmp_path / target).exists(), target
     counts = json.loads((tmp_path / "data" / "evaluate.json").read_text())
