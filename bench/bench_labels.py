@@ -9,12 +9,12 @@
 
 Prints, per stage, the wall time of `python -m pipeline.<stage>` (what `dvc repro` runs,
 interpreter start and imports included) and of the stage's main() alone, and the totals.
-The acceptance target is the three together under 5 s.
+The acceptance target is the three together under 5 s. Figures (the last repetition):
+bench/results/bench_labels.json.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import _common
 import numpy as np
 import polars as pl
 import yaml
@@ -185,12 +186,16 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
         lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0
     ).write_parquet(root / "processed/ingest/poses/poses.parquet")
     (root / "params.yaml").write_text(yaml.safe_dump({"data": {"campaign": "raw/bench"}}))
+    # the stages refuse a folder without its manifest (a complete output), as ingest writes it
+    from pipeline.core.base.files import write_manifest
+
+    for d, stage in (("ingest/points", "ingest"), ("ingest/poses", "ingest_logs")):
+        write_manifest(root / "processed" / d, stage)
+    write_manifest(root / "processed/sync/points", "sync")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = _common.parser("bench_labels", __doc__)
     ap.add_argument(
         "--root", type=Path, help="repo copy with processed/ingest, processed/sync, params.yaml"
     )
@@ -199,6 +204,8 @@ def main() -> None:
     )
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args()
+    run = _common.Run("bench_labels", args)
+    walls: dict[str, tuple[float, float]] = {}
     root = args.root
     if root is None:
         root = REPO / "bench" / "out" / "labels"
@@ -211,7 +218,12 @@ def main() -> None:
     cli = ["--out-root", str(root), "--params", str(params)]
     if args.campaign is not None:
         cli += ["--campaign", str(args.campaign.resolve())]
-    n = pl.scan_parquet(root / "processed/ingest/points").select(pl.len()).collect().item()
+    n = (
+        pl.scan_parquet(root / "processed/ingest/points/*.parquet")
+        .select(pl.len())
+        .collect()
+        .item()
+    )
     print(f"returns: {n}  root: {root}")
     for _ in range(args.repeat):
         total = cpu_total = 0.0
@@ -230,7 +242,8 @@ def main() -> None:
             cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
             total += dt
             cpu_total += cpu
-            print(f"  python -m pipeline.stages.{stage:13s} {dt:6.2f} s wall  {cpu:6.2f} s cpu")
+            walls[stage] = (dt, cpu)
+            print(f"  python -m pipeline.{stage:13s} {dt:6.2f} s wall  {cpu:6.2f} s cpu")
         print(
             f"three label stages (subprocesses, imports included): {total:.2f} s wall, "
             f"{cpu_total:.2f} s cpu (load average now {os.getloadavg()[0]:.1f} "
@@ -247,8 +260,33 @@ def main() -> None:
         mod.main(cli)
         dt = time.perf_counter() - t
         body += dt
+        run.row(
+            stage=stage,
+            returns=n,
+            python_m_s=round(walls[stage][0], 2) if stage in walls else None,
+            python_m_cpu_s=round(walls[stage][1], 2) if stage in walls else None,
+            main_s=round(dt, 2),
+        )
         print(f"  {stage}.main() {dt:6.2f} s")
     print(f"three label stages (main() only): {body:.2f} s")
+    run.row(
+        stage="total",
+        returns=n,
+        python_m_s=round(sum(w for w, _ in walls.values()), 2) if walls else None,
+        python_m_cpu_s=round(sum(c for _, c in walls.values()), 2) if walls else None,
+        main_s=round(body, 2),
+    )
+    run.finish(
+        {
+            "stage": "stage",
+            "returns": "returns",
+            "python_m_s": "`python -m` wall s",
+            "python_m_cpu_s": "`python -m` CPU s",
+            "main_s": "main() s",
+        },
+        note="`python -m`: interpreter start and imports included, as `dvc repro` runs it. "
+        "Target: the three main() under 5 s.",
+    )
     q = json.loads((root / "reports/labels/quality.json").read_text())
     if q.get("truth_available"):
         for src in ("auto_gps", "region", "manual"):

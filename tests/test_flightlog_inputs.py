@@ -1,4 +1,4 @@
-"""Issue 13 (and issue 17's flight-log items): real DJI exports and bad log files.
+"""Real DJI exports and bad flight-log files.
 
 Tests over ../shared/realdata skip cleanly when it is absent; the fixtures in
 tests/fixtures/realdata copy the real files' exact header sets and first rows.
@@ -45,7 +45,7 @@ def _check_airdata_against_raw(path, log, imperial):
     if "speed(mph)" in col:
         spd = np.array([float(r[col["speed(mph)"]]) for r in raw_rows]) * MPH_TO_MPS
         assert np.allclose(t["speed_mps"].to_numpy(), spd)
-    # The sub-second fit agrees with datetime(utc) on nearly every row (README: 0.4-2.8 % off).
+    # The sub-second fit agrees with datetime(utc) on nearly every row (0.4-2.8 % of rows off).
     dt = np.array(
         [np.datetime64(r[col["datetime(utc)"]].replace(" ", "T"), "s") for r in raw_rows]
     ).astype("datetime64[s]")
@@ -167,7 +167,7 @@ def test_target_needs_no_heading_host_does(tmp_path):
         read_flightlog(p, "airdata", "host")
 
 
-# ---------------------------------------------------------------- broken files (issue 17)
+# ---------------------------------------------------------------- broken files
 
 
 def test_binary_file_in_log_folder_is_a_domain_error_naming_it(tmp_path):

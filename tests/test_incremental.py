@@ -1,10 +1,10 @@
-"""A campaign that grows flight by flight (issue 14, item 1): after a full `dvc repro` of the
+"""A campaign that grows flight by flight: after a full `dvc repro` of the
 tiny profile, adding one recording reruns only that recording's per-recording stages and the
 campaign-wide steps; removing it again gives back the reports of before, byte for byte.
 
 Runs in a copy of the tiny end-to-end repository (tests/_e2e.py, built once per session).
 There the campaign is made a DVC-tracked folder (`dvc add`), as a real campaign is:
-raw/dvc.yaml's `simulate` would otherwise rewrite it. The README's "Adding a flight" is the
+raw/dvc.yaml's `simulate` would otherwise rewrite it. docs/GUIDE.md's "Adding a flight" is the
 recipe followed here.
 """
 

@@ -1,5 +1,4 @@
-"""Outputs complete or absent (issue 17): core.base.files's atomic folder writer, manifests,
-readers."""
+"""Outputs complete or absent: core.base.files's atomic folder writer, manifests, readers."""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""core.base.progress: quiet logs (issue 17): plain periodic lines off a terminal, slow bars on
-one."""
+"""core.base.progress: quiet logs: plain periodic lines off a terminal, slow bars on one."""
 
 from __future__ import annotations
 

@@ -1,18 +1,18 @@
-"""The input and training ablation (issue 15): one DVC experiment per (row, seed).
+"""The input and training ablation: one DVC experiment per (row, seed).
 
     python -m pipeline.tools.ablation queue --seeds 0,1,2          # dvc exp run --queue, per row
     dvc queue start -j 1                                      # one at a time on 2 cores
-    python -m pipeline.tools.ablation report                        # reports/ablation/
+    python -m pipeline.tools.ablation report                        # reports/studies/ablation/
 
 Each row changes one thing against the params.yaml of the commit the experiments are based
 on, params.yaml being the reference (the `paper` row pins the paper's five inputs:
-params.yaml's default since issue 15 adds the height and `revisits`; the `height` row is
+params.yaml's default adds the height and `revisits`; the `height` row is
 the default without `revisits`). Experiments are named
 ``abl-<row>-s<seed>``; the report groups them by that name, so rows that share
 train.model and train.seed are told apart. `--rows` picks rows, `-S key=value` adds an
 override to every row (e.g. a smaller setting: ``-S simulate.duration_scale=0.2``).
 `queue --dry-run` prints the commands. The report reuses pipeline.core.evaluation.sweep (runs.csv,
-summary.csv, summary.md, counts.json, boxplot.png) under reports/ablation/.
+summary.csv, summary.md, counts.json, boxplot.png) under reports/studies/ablation/.
 
 Without DVC experiments (a quick look on a machine under load):
 
@@ -126,7 +126,7 @@ def markdown(note: str = ""):
     return lambda summary, counts: summary_markdown(
         summary,
         counts,
-        title="Ablation: model inputs and training options (issue 15)",
+        title="Ablation: model inputs and training options",
         column="Row",
         describe=describe,
         note=note,
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also score on the unseen campaigns (dvc repro generalise_merge_labels first)",
     )
-    r = sub.add_parser("report", help="write reports/ablation from `dvc exp show --json`")
+    r = sub.add_parser("report", help="write reports/studies/ablation from `dvc exp show --json`")
     r.add_argument("--json", type=Path, help="read this `dvc exp show --json` output instead")
     r.add_argument("--out", type=Path, default=Path(paths.ABLATION_DIR))
     r.add_argument("--note", default="", help="a sentence under the title (the setting)")

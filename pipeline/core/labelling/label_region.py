@@ -24,7 +24,7 @@ import shapely
 
 from pipeline.core.base.geo import enu_to_geodetic, geodetic_to_enu
 from pipeline.core.base.schema import CLASS_NAMES, KEY, KEY_DTYPES
-from pipeline.core.inputs.label_files import (  # noqa: F401 - the GeoJSON reader lives there (issue 13)
+from pipeline.core.inputs.label_files import (  # noqa: F401 - the GeoJSON reader lives there
     Region,
     RegionError,
     load_regions,

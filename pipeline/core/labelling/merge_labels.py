@@ -33,7 +33,7 @@ from pipeline.core.base.schema import (
     KEY_DTYPES,
     LABEL_SOURCES,
 )
-from pipeline.core.inputs.label_files import (  # noqa: F401 - the label readers live there (issue 13)
+from pipeline.core.inputs.label_files import (  # noqa: F401 - the label readers live there
     MAX_ROWS_SHOWN,
     LabelFileError,
     _rows,
