@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import polars as pl
 import yaml
 
 from pipeline.core.campaign import Campaign, CampaignError, load_campaign
@@ -368,6 +369,43 @@ def check_labels(ex: Examination) -> None:
             continue
         ex.regions[path.name] = len(regions)
         ex.add("ok", path, f"{len(regions)} region feature(s)")
+    check_box_files(ex, recordings)
+
+
+def check_box_files(ex: Examination, recordings: set[str]) -> None:
+    """labels/<recording>.boxes.yaml as merge_labels reads them (pipeline.core.boxes), each
+    box's interval against its recording's span (a box outside it labels nothing)."""
+    from pipeline.core.boxes import BoxFileError, box_files, load_boxes
+
+    off = ex.campaign.radar.clock_offset_s
+    for rec, path in box_files(ex.campaign_dir).items():
+        try:
+            boxes = load_boxes(path)
+        except BoxFileError as exc:
+            ex.add("error", path, str(exc).removeprefix(f"{path}: "))
+            continue
+        if rec not in recordings:
+            ex.add(
+                "error",
+                path,
+                f"no recording radar/{rec}.mcap (the file is labels/<MCAP stem>.boxes.yaml)",
+            )
+            continue
+        info = ex.recording_info.get(rec)
+        if info and info["stamp_first_ns"] is not None:
+            a = info["stamp_first_ns"] + int(round(off * NS))
+            b = info["stamp_last_ns"] + int(round(off * NS))
+            for box in boxes:
+                if box.t_end_ns < a or box.t_start_ns > b:
+                    ex.add(
+                        "warning",
+                        path,
+                        f"box {box.index}{f' ({box.name})' if box.name else ''}: "
+                        f"{_span(box.t_start_ns, box.t_end_ns)} lies outside the recording "
+                        f"({_span(a, b)} UTC): it labels no return; check t_start / t_end "
+                        "and their zone (UTC, `Z`)",
+                    )
+        ex.add("ok", path, f"{len(boxes)} box(es)")
 
 
 def load_regions_file(path: Path):
@@ -400,6 +438,7 @@ def examine(
         _mcaps(ex)
     check_logs(ex)
     check_overlaps(ex)
+    check_plausibility(ex)
     check_labels(ex)
     return ex
 
@@ -544,3 +583,258 @@ def scaffold(campaign_dir: str | Path, force: bool = False) -> tuple[Path, list[
     )
     out.write_text(text)
     return out, notes
+
+
+# ---------------------------------------------------------------- plausibility (issue 35)
+
+# Limits of what a drone's flight log can say (DJI M300 RTK: 23 m/s, 7 000 m service ceiling;
+# the legal and DJI default height limit is 120-500 m above take-off).
+MAX_SPEED_MPS = 35.0  # faster between two rows: a GPS jump, or rows of two flights mixed
+MAX_VSPEED_MPS = 20.0
+JUMP_ERROR_M = 1000.0  # one jump this long places returns far away: an error, not a glitch
+CEILING_MSL_M = 7000.0
+MAX_HEIGHT_ABOVE_STATION_M = 500.0
+LOWEST_LAND_M = -430.0  # the Dead Sea shore: nothing flies below it
+BELOW_STATION_WARN_M = 100.0
+FAR_WARN_M = 1000.0  # a ground station this far from every flight-log position
+FAR_ERROR_M = 20_000.0
+SWAP_KM = 20.0  # a log this far from the station that swapped lat/lon would bring near
+SAME_TRACK_M = 2.0  # a target whose median distance to the host is below this is the host
+FEET_TOL_M = 30.0
+EARTH_R_M = 6_371_000.0
+
+
+def _dist_m(lat1, lon1, lat2, lon2) -> np.ndarray:
+    """Great-circle distance (haversine), metres."""
+    p1, p2 = np.radians(lat1), np.radians(lat2)
+    dp, dl = p2 - p1, np.radians(np.asarray(lon2) - np.asarray(lon1))
+    a = np.sin(dp / 2) ** 2 + np.cos(p1) * np.cos(p2) * np.sin(dl / 2) ** 2
+    return 2 * EARTH_R_M * np.arcsin(np.sqrt(np.clip(a, 0.0, 1.0)))
+
+
+def _row(log: FlightLog, i: int) -> str:
+    r = int(log.table["log_row"][int(i)])
+    return f"data row {r} (line {r + 2})"
+
+
+def _arr(log: FlightLog, col: str) -> np.ndarray:
+    return log.table[col].cast(pl.Float64).fill_null(np.nan).to_numpy()
+
+
+def _takeoff_alt(log: FlightLog) -> float | None:
+    """The log's take-off altitude: median of altitude - height above take-off."""
+    alt, hgt = _arr(log, "alt_m"), _arr(log, "height_m")
+    ok = np.isfinite(alt) & np.isfinite(hgt)
+    return float(np.median(alt[ok] - hgt[ok])) if ok.sum() >= 3 else None
+
+
+def _looks_like_feet(value_m: float, reference_m: float) -> bool:
+    """`value_m` is a figure in feet read as metres, where the truth is near `reference_m`."""
+    off = abs(value_m - reference_m)
+    off_ft = abs(value_m * 0.3048 - reference_m)
+    return off > 50.0 and off_ft < max(FEET_TOL_M, 0.1 * abs(reference_m)) and off > 3 * off_ft
+
+
+def ground_known(takeoffs: dict, logs: list, host: str) -> bool:
+    return any(takeoffs[k] is not None for k, (d, _) in enumerate(logs) if d == host)
+
+
+def check_plausibility(ex: Examination) -> None:
+    """Altitudes in feet, a ground station far from the flights, swapped latitude and longitude,
+    a target log that is the host's, jumps faster than a drone flies, altitudes below any
+    terrain or above the ceiling. Each finding names the file, the row and the likely fix."""
+    c = ex.campaign
+    gs = c.ground_station
+    cy = ex.campaign_dir / "campaign.yaml"
+    logs = [(d, log) for d, ls in ex.logs.items() for log in ls if log.table.height]
+    if not logs:
+        return
+    swapped: set[int] = set()
+    for k, (_, log) in enumerate(logs):
+        lat, lon = _arr(log, "lat_deg"), _arr(log, "lon_deg")
+        mlat, mlon = float(np.median(lat)), float(np.median(lon))
+        d = float(_dist_m(gs.lat_deg, gs.lon_deg, mlat, mlon))
+        d_sw = float(_dist_m(gs.lat_deg, gs.lon_deg, mlon, mlat))
+        if d > SWAP_KM * 1000 and d_sw < SWAP_KM * 1000:
+            swapped.add(k)
+            ex.add(
+                "error",
+                log.path,
+                f"latitude and longitude look swapped ({_row(log, 0)} on: lat {mlat:.5f}, lon "
+                f"{mlon:.5f} lies {d / 1000:.0f} km from the ground station, swapped "
+                f"{d_sw:.0f} m): swap the two columns of this log (or ground_station lat_deg / "
+                "lon_deg in campaign.yaml, if every log says so)",
+            )
+    # ground station altitude in feet / a log's altitudes in feet
+    takeoffs = {k: _takeoff_alt(log) for k, (_, log) in enumerate(logs)}
+    feet = False
+    for _, log in logs:
+        alt, hgt = _arr(log, "alt_m"), _arr(log, "height_m")
+        ok = np.isfinite(alt) & np.isfinite(hgt)
+        if ok.sum() >= 10 and np.ptp(hgt[ok]) > 10.0:
+            slope = float(np.polyfit(hgt[ok], alt[ok], 1)[0])
+            for col, want in (("altitude", 1 / 0.3048), ("height above take-off", 0.3048)):
+                if abs(slope - want) < 0.15 * want:
+                    feet = True
+                    ex.add(
+                        "error",
+                        log.path,
+                        f"the {col} looks like feet read as metres: altitude grows {slope:.2f} "
+                        f"m per metre of height ({_row(log, 0)} on); export the log in metric "
+                        "units, or name the unit in its header (`(feet)`, DATA_FORMATS.md)",
+                    )
+
+    def level_of(k: int, drone: str, log: FlightLog) -> float | None:
+        """The log's ground level: its take-off altitude, else the host's lowest altitude."""
+        if takeoffs[k] is not None:
+            return takeoffs[k]
+        return float(np.nanmin(_arr(log, "alt_m"))) if drone == c.host else None
+
+    levels = {k: level_of(k, d, log) for k, (d, log) in enumerate(logs)}
+    host_levels = [v for k, v in levels.items() if v is not None and logs[k][0] == c.host]
+    ref = float(np.median(host_levels)) if host_levels else None
+    feet_logs: set[int] = set()
+    if not feet and ref is not None and _looks_like_feet(gs.alt_m, ref):
+        feet = True
+        what = (
+            "the host's take-off altitude"
+            if ground_known(takeoffs, logs, c.host)
+            else ("the host's lowest logged altitude")
+        )
+        ex.add(
+            "error",
+            f"{cy} ground_station.alt_m",
+            f"{gs.alt_m:g} looks like feet: {what} is {ref:.1f} m and {gs.alt_m:g} ft = "
+            f"{gs.alt_m * 0.3048:.1f} m; write the altitude in metres (every height above the "
+            "station and every region's heights depend on it)",
+        )
+    for k, (_, log) in enumerate(logs):
+        if feet or levels[k] is None or not _looks_like_feet(levels[k], gs.alt_m):
+            continue
+        feet_logs.add(k)
+        ex.add(
+            "error",
+            log.path,
+            f"the altitudes look like feet read as metres: the log's ground level is "
+            f"{levels[k]:.1f} ({levels[k] * 0.3048:.1f} m if feet) against the ground "
+            f"station's {gs.alt_m:g} m ({_row(log, 0)} on); export the log in metric units or "
+            "name the unit in its header (`(feet)`, DATA_FORMATS.md)",
+        )
+    # the ground station far from every flight
+    best = None
+    for k, (drone, log) in enumerate(logs):
+        if k in swapped:
+            continue
+        d = _dist_m(gs.lat_deg, gs.lon_deg, _arr(log, "lat_deg"), _arr(log, "lon_deg"))
+        i = int(np.nanargmin(d))
+        if best is None or d[i] < best[0]:
+            best = (float(d[i]), drone, log, i)
+    if best is not None and best[0] > FAR_WARN_M:
+        dist, drone, log, i = best
+        ex.add(
+            "error" if dist > FAR_ERROR_M else "warning",
+            f"{cy} ground_station",
+            f"{dist / 1000:.1f} km from the nearest flight-log position ({drone} "
+            f"{log.path.name} {_row(log, i)}): the station is the origin of the ENU frame and "
+            "of every height; check lat_deg / lon_deg (a typo, a swapped pair, the wrong site)",
+        )
+    # jumps faster than a drone flies; altitudes below any terrain or above the ceiling
+    for k, (_, log) in enumerate(logs):
+        t = log.table["t_utc_ns"].to_numpy().astype(np.float64) / NS
+        lat, lon, alt = _arr(log, "lat_deg"), _arr(log, "lon_deg"), _arr(log, "alt_m")
+        if t.size >= 2:
+            dh = _dist_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
+            dt = np.maximum(np.diff(t), 0.1)
+            fast = (dh / dt > MAX_SPEED_MPS) & (dh > 5.0)
+            vfast = (np.abs(np.diff(alt)) / dt > MAX_VSPEED_MPS) & (np.abs(np.diff(alt)) > 5.0)
+            if fast.any():
+                i = int(np.argmax(fast))
+                big = float(np.nanmax(np.where(fast, dh, 0.0)))
+                ex.add(
+                    "error" if big > JUMP_ERROR_M else "warning",
+                    log.path,
+                    f"{int(fast.sum())} position jump(s) faster than {MAX_SPEED_MPS:g} m/s, the "
+                    f"first {dh[i]:.0f} m in {np.diff(t)[i]:.2f} s at {_row(log, i + 1)}, the "
+                    f"largest {big:.0f} m: remove the bad rows (GPS glitch, an edited or "
+                    "merged log)",
+                )
+            if vfast.any():
+                i = int(np.argmax(vfast))
+                ex.add(
+                    "warning",
+                    log.path,
+                    f"{int(vfast.sum())} altitude jump(s) faster than {MAX_VSPEED_MPS:g} m/s, "
+                    f"the first {np.diff(alt)[i]:+.0f} m at {_row(log, i + 1)}: remove the bad "
+                    "rows or check the altitude column",
+                )
+        if feet or k in feet_logs:
+            continue
+        rel = alt - gs.alt_m
+        checks = (
+            ("error", alt < LOWEST_LAND_M, f"below {LOWEST_LAND_M:g} m, lower than any land"),
+            (
+                "warning",
+                (alt >= LOWEST_LAND_M) & (rel < -BELOW_STATION_WARN_M),
+                f"more than {BELOW_STATION_WARN_M:g} m below the ground station",
+            ),
+            ("error", alt > CEILING_MSL_M, f"above the drone's {CEILING_MSL_M:g} m ceiling"),
+            (
+                "warning",
+                (alt <= CEILING_MSL_M) & (rel > MAX_HEIGHT_ABOVE_STATION_M),
+                f"more than {MAX_HEIGHT_ABOVE_STATION_M:g} m above the ground station",
+            ),
+        )
+        for level, bad, why in checks:
+            if bad.any():
+                i = int(np.argmax(bad))
+                ex.add(
+                    level,
+                    log.path,
+                    f"{int(bad.sum())} row(s) with an altitude {why}, the first {alt[i]:.1f} m "
+                    f"at {_row(log, i)}: check the altitude column and its datum "
+                    f"(altitude_datum {c.altitude_datum}), the units, and ground_station.alt_m",
+                )
+    _check_targets_are_not_the_host(ex, logs)
+
+
+def _check_targets_are_not_the_host(ex: Examination, logs) -> None:
+    c = ex.campaign
+    host = [log for d, log in logs if d == c.host]
+    if not host:
+        return
+    h_off = c.drones[c.host].clock_offset_s
+    for drone, log in logs:
+        if drone == c.host:
+            continue
+        off = c.drones[drone].clock_offset_s
+        same = next((h for h in host if h.path.read_bytes() == log.path.read_bytes()), None)
+        if same is not None:
+            ex.add(
+                "error",
+                log.path,
+                f"identical to the host's log {same.path}: target {drone!r} would fly where "
+                "the radar is and get no GPS label; put the target's own log here",
+            )
+            continue
+        t = log.table["t_utc_ns"].to_numpy().astype(np.float64) / NS + off
+        for h in host:
+            th = h.table["t_utc_ns"].to_numpy().astype(np.float64) / NS + h_off
+            inside = (t >= th[0]) & (t <= th[-1])
+            if inside.sum() < 5:
+                continue
+            ti = t[inside]
+            hl = [np.interp(ti, th, _arr(h, col)) for col in ("lat_deg", "lon_deg", "alt_m")]
+            tl = [_arr(log, col)[inside] for col in ("lat_deg", "lon_deg", "alt_m")]
+            dh = _dist_m(hl[0], hl[1], tl[0], tl[1])
+            d = np.sqrt(dh**2 + (hl[2] - tl[2]) ** 2)
+            med = float(np.nanmedian(d))
+            if med < SAME_TRACK_M:
+                i = int(np.flatnonzero(inside)[0])
+                ex.add(
+                    "error",
+                    log.path,
+                    f"follows the host's track ({h.path.name}): median distance {med:.2f} m "
+                    f"over {ti[-1] - ti[0]:.1f} s of overlap from {_row(log, i)}: the radar "
+                    f"cannot see target {drone!r} where it is; is this the host's log copied "
+                    "as the target's?",
+                )
