@@ -14,6 +14,7 @@ without a flag over the whole campaign).
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import polars as pl
@@ -26,6 +27,7 @@ from pipeline.core.gps_labels import (
     empty_labels,
     label_gps,
     targets_from_campaign,
+    unlabelled_warnings,
 )
 from pipeline.core.io import prune_folder, read_stats, read_table, write_json, write_parquet
 from pipeline.core.schema import KEY
@@ -47,6 +49,8 @@ def _label(ctx: StageContext, points_path: Path, check: bool = True):
 def _print(stats: dict, who: str = "label_gps") -> None:
     per_target = ", ".join(f"{k}: {v['labelled']}" for k, v in stats["targets"].items())
     print(f"{who}: {stats['labelled']} of {stats['returns']} returns labelled ({per_target})")
+    for w in stats.get("warnings", []):
+        print(f"{who}: warning: {w}", file=sys.stderr)
 
 
 def sum_stats(per: list[dict]) -> dict:
@@ -58,6 +62,10 @@ def sum_stats(per: list[dict]) -> dict:
         for drone, t in s["targets"].items():
             for k in ("returns_with_pose", "returns_without_pose", "labelled"):
                 out["targets"][drone][k] += t[k]
+            both = out["targets"][drone].get("unlabelled_recordings", [])
+            both += t.get("unlabelled_recordings", [])
+            out["targets"][drone]["unlabelled_recordings"] = sorted(both)
+    out["warnings"] = unlabelled_warnings(out)
     return out
 
 

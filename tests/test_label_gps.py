@@ -1,3 +1,4 @@
+
 import numpy as np
 import polars as pl
 import pytest
@@ -84,3 +85,61 @@ def test_target_without_logs_names_it():
     with pytest.raises(LabelGpsError, match=r"\['other'\].*raw/x/flightlogs/other/"):
         check_target_logs([M300, OTHER], {"host", "m300"}, "raw/x")
     check_target_logs([M300], {"host", "m300"}, "raw/x")
+
+
+def test_a_target_overlapping_a_recording_without_a_label_is_reported():
+    """Issue 35: a declared target whose log covers a recording's returns but labels none."""
+    far = frame([50.0, 60.0])  # the target has a pose at every return, none is within its gate
+    near = frame([0.0]).with_columns(pl.lit("s").alias("recording"))
+    _, stats = label_gps(pl.concat([far, near]), [M300], P)
+    assert stats["targets"]["m300"]["unlabelled_recordings"] == ["r"]
+    (w,) = stats["warnings"]
+    assert "target 'm300' overlaps recording 'r' in time but receives no GPS label" in w
+    assert "clock_offset_s" in w and "pipeline.doctor" in w
+    # no pose at all (the log does not cover the recording): not this warning
+    _, stats = label_gps(frame([50.0], pose_null=(0,)), [M300], P)
+    assert stats["warnings"] == [] and stats["targets"]["m300"]["unlabelled_recordings"] == []
+
+
+def test_label_gps_report_names_unlabelled_targets(tiny_run, tmp_path, capsys):
+    """The stage, whole-campaign and per recording (summed as label_gps_report sums them): the
+    same warnings in reports/labels/gps.json and on stderr."""
+    import json
+
+    import yaml
+    from test_per_recording import _params
+
+    from pipeline import label_gps as stage
+    from pipeline.core import paths
+
+    run = tiny_run.copy(tmp_path)
+    params_path = _params(tmp_path, run.campaign)
+    params = yaml.safe_load(params_path.read_text())
+    params["gate"] = dict.fromkeys(params["gate"], 0.0)  # with a tiny drone: a gate of ~0 m
+    params_path.write_text(yaml.safe_dump(params, sort_keys=False))
+    doc = yaml.safe_load((run.campaign / "campaign.yaml").read_text())
+    for spec in doc["drones"].values():
+        if spec["role"] == "target":
+            spec["dims_m"] = {"l": 1e-6, "w": 1e-6, "h": 1e-6}
+    (run.campaign / "campaign.yaml").write_text(yaml.safe_dump(doc))
+    args = ["--campaign", str(run.campaign), "--params", str(params_path)]
+    args += ["--out-root", str(run.root)]
+    per = {}
+    for rec in params["data"]["recordings"]:
+        stage.main([*args, "--recording", rec])
+        per[rec] = json.loads(
+            run.root.joinpath(paths.per_recording(paths.GPS_STATS_FILE, rec)).read_text()
+        )
+    stage.main(args)
+    whole = json.loads((run.root / paths.GPS_REPORT).read_text())
+    assert stage.sum_stats(list(per.values())) == whole
+    assert whole["labelled"] == 0
+    targets = whole["targets"]
+    assert (
+        {d for d, t in targets.items() if t["unlabelled_recordings"]}
+        == {d for d, t in targets.items() if t["returns_with_pose"]}
+        != set()
+    )
+    assert len(whole["warnings"]) == sum(len(t["unlabelled_recordings"]) for t in targets.values())
+    assert all("receives no GPS label" in w for w in whole["warnings"])
+    assert "label_gps: warning: target" in capsys.readouterr().err

@@ -71,6 +71,7 @@ def label_gps(
         )
 
     n = points.height
+    rec = points["recording"]
     e, nn, u, rng = (_f64(points[c]) for c in ("e", "n", "u", "range_m"))
     best_ratio = np.full(n, np.inf)
     best_label = np.full(n, -1, dtype=np.int8)
@@ -100,7 +101,10 @@ def label_gps(
             "returns_with_pose": int(has_pose.sum()),
             "returns_without_pose": int(n - has_pose.sum()),
             "labelled": int(inside.sum()),
+            # recordings the target's log covers (returns with its pose) that it labels nothing
+            "unlabelled_recordings": _unlabelled(rec, has_pose, inside),
         }
+    stats["warnings"] = unlabelled_warnings(stats)
     labelled = best_label >= 0
     stats["labelled"] = int(labelled.sum())
     stats["in_several_gates"] = int((n_gated > 1).sum())
@@ -112,6 +116,33 @@ def label_gps(
         .sort(list(KEY))
     )
     return out, stats
+
+
+def _unlabelled(rec: pl.Series, has_pose: np.ndarray, inside: np.ndarray) -> list[str]:
+    """Recordings with returns that have the target's pose but none inside its gate."""
+    per = (
+        pl.DataFrame({"recording": rec, "pose": has_pose, "inside": inside})
+        .group_by("recording")
+        .agg(pl.col("pose").any(), pl.col("inside").any())
+        .filter(pl.col("pose") & ~pl.col("inside"))
+    )
+    return sorted(str(r) for r in per["recording"].to_list())
+
+
+def unlabelled_warnings(stats: dict) -> list[str]:
+    """One line per declared target and recording its log overlaps in time (returns with the
+    target's pose) without one GPS label: a clock offset, a log that is not the target's own
+    (the host's copied, `python -m pipeline.doctor` says), or a gate too narrow."""
+    out = []
+    for drone, t in stats["targets"].items():
+        for rec in t.get("unlabelled_recordings", []):
+            out.append(
+                f"target {drone!r} overlaps recording {rec!r} in time but receives no GPS "
+                f"label: check its clock_offset_s and dims_m in campaign.yaml, that "
+                f"flightlogs/{drone}/ holds its own log (not the host's: python -m "
+                "pipeline.doctor), and the gate params"
+            )
+    return out
 
 
 def _f64(s: pl.Series) -> np.ndarray:
