@@ -441,6 +441,7 @@ stages:
       - pipeline/core/deploy.py
       - pipeline/core/distributed.py
       - pipeline/core/features.py
+      - pipeline/core/input_ranges.py
       - pipeline/core/io.py
       - pipeline/core/metrics.py
       - pipeline/core/model.py
@@ -473,6 +474,50 @@ stages:
           x: step
           cache: false
 
+  train_pose_free:
+    # the same PointNet on the inputs of train.features that need no host pose (issue 35):
+    # predict falls back to it for a recording without a flight log
+    cmd: python -m pipeline.train --pose-free
+    deps:
+      - pipeline/core/augment.py
+      - pipeline/core/checkpoint.py
+      - pipeline/core/cli.py
+      - pipeline/core/deploy.py
+      - pipeline/core/distributed.py
+      - pipeline/core/features.py
+      - pipeline/core/input_ranges.py
+      - pipeline/core/io.py
+      - pipeline/core/metrics.py
+      - pipeline/core/model.py
+      - pipeline/core/model_io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/progress.py
+      - pipeline/core/registry.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/core/shards.py
+      - pipeline/core/train_step.py
+      - pipeline/core/training.py
+      - pipeline/train.py
+      - reports/checks/inputs.json
+      - processed/windows
+      - processed/packed
+    params:
+      - train
+    outs:
+      - models/pointnet_pose_free
+    # dvclive writes these (Live(dvcyaml=None): it never edits this file)
+    metrics:
+      - dvclive/train_pose_free/metrics.json:
+          cache: false
+    plots:
+      - dvclive/train_pose_free/plots/metrics:
+          x: step
+          cache: false
+
   train_baselines:
     cmd: python -m pipeline.baselines
     deps:
@@ -481,6 +526,7 @@ stages:
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
       - pipeline/core/features.py
+      - pipeline/core/input_ranges.py
       - pipeline/core/io.py
       - pipeline/core/model.py
       - pipeline/core/model_io.py

@@ -14,6 +14,7 @@ from __future__ import annotations
 from pipeline.core import paths
 from pipeline.core.baselines import fit_baselines
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.input_ranges import input_ranges
 from pipeline.core.io import check_complete
 from pipeline.core.model_io import save_baseline
 from pipeline.core.samples import load_samples, load_window_meta
@@ -24,15 +25,25 @@ def run(ctx: StageContext) -> None:
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     train_path = ctx.path(paths.WINDOWS_TRAIN)
     # baselines.features (default the paper's five, as before; pipeline.core.features)
+    train = load_samples(train_path)
     fits = fit_baselines(
-        load_samples(train_path),
+        train,
         meta,
         ctx.params.baselines,
         ctx.path(paths.WINDOWS_EXTRA_META),
         str(train_path),
     )
+    ranges = None  # the training inputs' quantiles and per-class ranges (predict's guard)
     for name, model, model_meta in fits:
-        save_baseline(name, model, model_meta, ctx.path(paths.model_dir(name)))
+        if ranges is None:
+            ranges = input_ranges(
+                train.features,
+                train.labels,
+                model_meta["features"],
+                model_meta["scale"],
+                model_meta["class_names"],
+            )
+        save_baseline(name, model, model_meta, ctx.path(paths.model_dir(name)), ranges)
         del model
 
 

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,7 @@ import polars as pl
 from pipeline.core import paths
 from pipeline.core.campaign import load_campaign
 from pipeline.core.cli import add_debug, debug_enabled, parser, run_guarded
+from pipeline.core.features import needs_pose
 from pipeline.core.inference import (
     PredictInputError,
     Recording,
@@ -45,10 +47,13 @@ from pipeline.core.inference import (
     evaluate_labels,
     predict_returns,
 )
+from pipeline.core.input_ranges import check_inputs, read_input_ranges
 from pipeline.core.io import write_parquet
 from pipeline.core.labelled_mcap import labels_in_message_order, write_labelled_mcap
 from pipeline.core.model_io import load_model
 from pipeline.core.pose_features import PoseNeededError, add_model_inputs
+from pipeline.core.progress import eta
+from pipeline.core.progress import write as write_line
 from pipeline.core.radar_layouts import power_kind_mismatch
 from pipeline.core.radar_mcap import RadarFileError, read_radar_mcap
 from pipeline.core.samples import Model
@@ -81,6 +86,44 @@ def read_recording(path: str | Path, topic: str = "/radar/points", radar=None) -
 # --------------------------------------------------------------------------------------
 
 
+def radar_mapping(radar, preset=None, fields=None, power_kind=None, topic=None):
+    """The radar section predict reads with: the campaign's (or None), with --preset,
+    --fields (``doppler=v,power=RCS``) and --power-kind applied; a bare recording needs no
+    campaign.yaml. PredictInputError naming the option for a bad value."""
+    if preset is None and fields is None and power_kind is None:
+        return radar
+    from pydantic import ValidationError
+
+    from pipeline.core.campaign import Radar
+
+    update: dict[str, Any] = {}
+    if preset is not None:
+        update["preset"] = preset
+    if fields is not None:
+        pairs = [p.split("=", 1) for p in fields.split(",") if p.strip()]
+        if any(len(p) != 2 or not p[0].strip() or not p[1].strip() for p in pairs):
+            raise PredictInputError(
+                f"--fields {fields!r}: expected contract=recording pairs, e.g. doppler=v,power=RCS"
+            )
+        update["fields"] = {k.strip(): v.strip() for k, v in pairs}
+    if power_kind is not None:
+        update["power_kind"] = power_kind
+    base = radar.model_dump() if radar is not None else {"topic": topic or "/radar/points"}
+    try:
+        return Radar(**{**base, **update})
+    except ValidationError as exc:
+        msg = "; ".join(e["msg"].removeprefix("Value error, ") for e in exc.errors())
+        raise PredictInputError(f"--preset/--fields/--power-kind: {msg}") from None
+
+
+def fallback_dir(model_dir, model: Model, given=None) -> Path | None:
+    """--fallback-model, else the sibling directory the model's meta.json `fallback` names."""
+    if given:
+        return Path(given)
+    name = getattr(model, "meta", {}).get("fallback")
+    return Path(model_dir).parent / name if name else None
+
+
 def load_model_checked(model_dir: str | Path) -> Model:
     """pipeline.core.model_io.load_model; ModelDirError (clear, names the path) for a directory
     that is not a model."""
@@ -97,11 +140,18 @@ def run(
     progress: bool = True,
     radar=None,
     campaign_dir: str | Path | None = None,
+    fallback: str | Path | None = None,
 ) -> dict[str, Any]:
     """Read, classify, write the labelled MCAP and the Parquet; returns the summary.
 
     ``radar``: the campaign.yaml radar section of the recording's campaign (field mapping and
-    power kind), or None for the contract's default layout."""
+    power kind), or None for the contract's default layout. ``fallback``: the model directory
+    used, with one line saying so, when ``model`` needs a flight log the recording does not
+    have (its pose inputs; meta.json `fallback`: the pose-free model of the default run).
+    The recording's inputs are checked against the model's training ranges
+    (input_ranges.json, pipeline.core.input_ranges): warnings go to stderr, the summary and
+    the MCAP's metadata (`input_warnings`)."""
+    t_start = time.monotonic()
     recording_path, out = Path(recording_path), Path(out)
     if out.suffix != ".mcap":
         raise PredictInputError(f"{out}: --out must name an .mcap file")
@@ -110,13 +160,38 @@ def run(
     label_topic = label_topic or f"{topic.rstrip('/')}/labels"
     parquet = Path(parquet) if parquet else out.with_suffix(".parquet")
     rec = read_recording(recording_path, topic, radar)
+    _say(
+        progress,
+        f"predict: read {rec.recording}: {int(rec.counts.size)} frames, "
+        f"{rec.points.height} returns ({eta(time.monotonic() - t_start, 0, None)})",
+    )
     # a model trained with train.features beyond the paper's: derive them (pose features from
-    # the campaign's host flight log, or a PredictInputError saying the model needs one)
+    # the campaign's host flight log; without one, the pose-free fallback model, or a
+    # PredictInputError saying the model needs one)
+    fallback_from = None
     try:
         inputs = add_model_inputs(rec.points, rec.recording, model, campaign_dir)
     except PoseNeededError as exc:
-        raise PredictInputError(str(exc)) from None
-    pred = predict_returns(inputs, rec.recording, model, progress=progress)
+        if fallback is None or not Path(fallback).is_dir():
+            hint = f" (its fallback {fallback} is missing: run `dvc repro`)" if fallback else ""
+            raise PredictInputError(f"{exc}{hint}") from None
+        pose = needs_pose(model.features)
+        fallback_from = {"model": model.name, "pose_inputs": pose, "reason": str(exc)}
+        model = load_model_checked(fallback)
+        print(
+            f"predict: {fallback_from['model']} needs the host's flight log for its inputs "
+            f"{pose}, which this recording does not have; "
+            f"labelling with {fallback} (trained on the inputs that need no pose: "
+            f"{list(model.features)})",
+            file=sys.stderr,
+            flush=True,
+        )
+        inputs = add_model_inputs(rec.points, rec.recording, model, campaign_dir)
+    pred = predict_returns(inputs, rec.recording, model, batch_samples=256, progress=progress)
+    data_kind = radar.effective_power_kind if radar else "power_db"
+    input_warnings = guard_inputs(inputs, model, pred["label"].to_numpy(), data_kind)
+    for w in input_warnings:
+        print(f"predict: warning: {w}", file=sys.stderr, flush=True)
     label, conf, unclassified = labels_in_message_order(rec.stamps_ns, rec.counts, pred)
     summary = {
         "recording": rec.recording,
@@ -131,11 +206,16 @@ def run(
         "label_counts": {
             c: int((pred["label"] == i).sum()) for i, c in enumerate(model.class_names)
         },
+        "model_features": list(model.features),
+        "input_warnings": input_warnings,
     }
+    if fallback_from is not None:
+        summary["fallback_from"] = fallback_from
     meta = {k: v if isinstance(v, str) else json.dumps(v) for k, v in summary.items()}
     meta["class_names"] = ",".join(model.class_names)
     written = write_labelled_mcap(rec, out, label_topic, label, conf, meta, progress)
     write_parquet(pred, parquet)
+    _say(progress, f"predict: wrote {out} ({eta(time.monotonic() - t_start, 0, None)})")
     return {
         **summary,
         **written,
@@ -143,6 +223,29 @@ def run(
         "parquet": str(parquet),
         "label_topic": label_topic,
     }
+
+
+def _say(enabled: bool, line: str) -> None:
+    if enabled:
+        write_line(line)
+
+
+def guard_inputs(inputs: pl.DataFrame, model: Model, predicted, data_kind: str) -> list[str]:
+    """The out-of-distribution guard: the recording's inputs against the model's training
+    ranges (input_ranges.json of its directory) and power kinds; warning lines."""
+    out = []
+    kind_warning = power_kind_mismatch(getattr(model, "meta", {}).get("power_kind"), data_kind)
+    if kind_warning:
+        out.append(kind_warning)
+    path = getattr(model, "path", None)
+    ranges = read_input_ranges(path) if path is not None else None
+    if ranges is None:
+        return out
+    feats = list(model.features)
+    x = inputs.select(feats).cast(pl.Float64).fill_null(float("nan")).to_numpy()
+    kinds = (getattr(model, "meta", {}).get("power_kind") or "power_db", data_kind)
+    found = check_inputs(x, feats, ranges, predicted, list(model.class_names), kinds)
+    return out + [w["message"] for w in found]
 
 
 def follow(
@@ -203,6 +306,30 @@ def main(argv: list[str] | None = None) -> int:
         "mapping, power_kind) is used (default: the contract's default layout); a model "
         "with pose features (height, ego_doppler) needs it for the host's flight log",
     )
+    ap.add_argument(
+        "--preset",
+        default=None,
+        help="driver layout of a bare recording (no campaign.yaml needed; DATA_FORMATS.md "
+        "'Radar field mapping', e.g. smartmicro_umrr); overrides the campaign's",
+    )
+    ap.add_argument(
+        "--fields",
+        default=None,
+        help="the recording's field names for contract fields, e.g. doppler=v,power=RCS "
+        "(overrides --preset and the campaign's)",
+    )
+    ap.add_argument(
+        "--power-kind",
+        default=None,
+        choices=("power_db", "rcs_dbsm", "snr_db"),
+        help="what the power field measures (default: the preset's, else power_db)",
+    )
+    ap.add_argument(
+        "--fallback-model",
+        default=None,
+        help="model used when --model needs a flight log the recording lacks (default: the "
+        "`fallback` its meta.json names, models/pointnet_pose_free for the default model)",
+    )
     ap.add_argument("--topic", default=None, help="radar topic (default: the campaign's)")
     ap.add_argument("--label-topic", default=None, help="new topic (default <topic>/labels)")
     ap.add_argument("--parquet", default=None, help="predictions table (default OUT.parquet)")
@@ -221,12 +348,13 @@ def main(argv: list[str] | None = None) -> int:
     def go() -> None:
         model = load_model_checked(args.model)
         radar = load_campaign(args.campaign).radar if args.campaign else None
+        radar = radar_mapping(radar, args.preset, args.fields, args.power_kind, args.topic)
         topic = args.topic or (radar.topic if radar else "/radar/points")
         data_kind = radar.effective_power_kind if radar else "power_db"
-        warning = power_kind_mismatch(getattr(model, "meta", {}).get("power_kind"), data_kind)
-        if warning:
-            print(f"predict: warning: {warning}", file=sys.stderr)
         if args.follow:
+            warning = power_kind_mismatch(getattr(model, "meta", {}).get("power_kind"), data_kind)
+            if warning:
+                print(f"predict: warning: {warning}", file=sys.stderr)
             if list(model.features) != list(FEATURES):
                 raise PredictInputError(
                     f"--follow supports models on the paper's features {list(FEATURES)}; "
@@ -251,6 +379,7 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.no_progress,
             radar=radar,
             campaign_dir=args.campaign,
+            fallback=fallback_dir(args.model, model, args.fallback_model),
         )
         if args.check_evaluate:
             ref = evaluate_labels(model, args.val_all, args.labeled_points, summary["recording"])

@@ -14,23 +14,37 @@ outputs): a killed run resumes from it when the stage runs again with the same p
 and code, and ends with the same model; the checkpoint is removed once the model is written
 (pipeline.core.checkpoint).
 
-Outputs: models/pointnet/{model.pt, meta.json}; dvclive/train/{metrics.json, plots/} (per-epoch
-metrics, no timings); logs/train.json (timings, untracked).
+Outputs: models/pointnet/{model.pt, meta.json, input_ranges.json}; dvclive/train/{metrics.json,
+plots/} (per-epoch metrics, no timings); logs/train.json (timings, untracked).
+input_ranges.json holds the training inputs' quantiles and per-class ranges
+(pipeline.core.input_ranges: predict warns on a recording outside them); meta.json `needs`
+says which inputs the model needs (a flight log for the pose inputs) and `fallback` names the
+pose-free model.
+
+`--pose-free` (stage `train_pose_free`): the same training on the inputs of `train.features`
+that need no host pose (core.features.pose_free: the paper's five of the default), written to
+models/pointnet_pose_free (dvclive/train_pose_free, logs/train_pose_free.json): the model
+predict falls back to for a recording without a flight log.
 """
 
 from __future__ import annotations
 
 import os
 from contextlib import nullcontext
+from pathlib import Path
 
 from dvclive import Live
 from pipeline.core import distributed, paths
 from pipeline.core.checkpoint import Checkpoint, run_key
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.features import needs_pose, resolve_features
+from pipeline.core.features import pose_free as pose_free_inputs
+from pipeline.core.input_ranges import input_ranges
 from pipeline.core.io import check_complete, write_json
 from pipeline.core.model_io import save_pointnet
 from pipeline.core.runtime import resolve_precision, select_device
 from pipeline.core.samples import load_training_samples, load_window_meta
+from pipeline.core.schema import CLASS_NAMES
 from pipeline.core.training import fit
 
 BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
@@ -39,7 +53,25 @@ BEST_KEYS = ("train_loss", "val_loss", "val_accuracy", "val_macro_f1")
 def stage_argv(ctx: StageContext) -> list[str]:
     """This stage's command line, for the ranks torchrun starts."""
     argv = ["--params", str(ctx.args.params), "--out-root", str(ctx.args.out_root)]
+    argv += ["--pose-free"] if ctx.args.pose_free else []
     return argv + (["--debug"] if ctx.args.debug else [])
+
+
+def outputs(pose_free: bool) -> dict[str, str]:
+    """The paths of the train stage (models/pointnet) or of train_pose_free."""
+    if pose_free:
+        return {
+            "model": paths.POINTNET_POSE_FREE_DIR,
+            "live": paths.TRAIN_POSE_FREE_LIVE_DIR,
+            "log": paths.TRAIN_POSE_FREE_LOG,
+            "checkpoint": paths.TRAIN_POSE_FREE_CHECKPOINT,
+        }
+    return {
+        "model": paths.POINTNET_DIR,
+        "live": paths.TRAIN_LIVE_DIR,
+        "log": paths.TRAIN_LOG,
+        "checkpoint": paths.TRAIN_CHECKPOINT,
+    }
 
 
 def run(ctx: StageContext) -> None:
@@ -62,7 +94,10 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     # train.features (pipeline.core.features): the paper's five, or with the window stage's
     # extra inputs (the shards' `extra` arrays); the model's in_channels and meta.json follow
-    train, val, features, scale = load_training_samples(ctx.root, meta, p.features)
+    pose_free = bool(getattr(ctx.args, "pose_free", False))
+    out = outputs(pose_free)
+    spec = list(pose_free_inputs(resolve_features(p.features))) if pose_free else p.features
+    train, val, features, scale = load_training_samples(ctx.root, meta, spec)
     device = replica.device if replica else select_device()
     world = replica.world if replica else 1
     threads = distributed.thread_share(p.threads)
@@ -74,10 +109,11 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
             + f"; {train.features.shape[0]} train / {val.features.shape[0]} val samples; "
             f"features {list(features)}"
         )
-    ckpt = Checkpoint(ctx.path(paths.TRAIN_CHECKPOINT), run_key(p.model_dump(), inputs, world))
+    key = run_key({**p.model_dump(), **({"pose_free": True} if pose_free else {})}, inputs, world)
+    ckpt = Checkpoint(ctx.path(out["checkpoint"]), key)
     # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.
     # No wall-clock figure goes to dvclive: its files are tracked outputs (dvc.lock).
-    live_dir = ctx.path(paths.TRAIN_LIVE_DIR)
+    live_dir = ctx.path(out["live"])
     live_ctx = (
         Live(dir=str(live_dir), dvcyaml=None, save_dvc_exp=False, report=None)
         if main
@@ -108,7 +144,11 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
             live.log_metric(f"best/{k}", best[k], plot=False)
         live.log_metric("best/epoch", result.best_epoch, plot=False)
         live.log_metric("epochs_run", len(result.history), plot=False)
-    out_dir = ctx.path(paths.POINTNET_DIR)
+    out_dir = ctx.path(out["model"])
+    ranges = input_ranges(train.features, train.labels, features, scale, CLASS_NAMES)
+    fallback = None
+    if needs_pose(features) and not pose_free:
+        fallback = Path(paths.POINTNET_POSE_FREE_DIR).name
     save_pointnet(
         result.model,
         p,
@@ -124,6 +164,9 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
         },
         features=features,
         scale=scale,
+        name=out_dir.name,
+        input_ranges=ranges,
+        fallback=fallback,
     )
     write_json(
         {
@@ -133,7 +176,7 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
             "checkpoint": ckpt.note,
             "history": result.history,
         },
-        ctx.path(paths.TRAIN_LOG),
+        ctx.path(out["log"]),
     )
     ckpt.remove()  # the model is written: nothing to resume
     print(
@@ -143,8 +186,17 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
     )
 
 
+def _args(ap) -> None:
+    ap.add_argument(
+        "--pose-free",
+        action="store_true",
+        help="train on the inputs that need no host pose, into models/pointnet_pose_free "
+        "(stage train_pose_free)",
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
-    stage_main("train", __doc__, run, argv)
+    stage_main("train", __doc__, run, argv, add_arguments=_args)
 
 
 if __name__ == "__main__":

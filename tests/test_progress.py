@@ -52,3 +52,15 @@ def test_on_a_terminal_a_tqdm_bar_that_redraws_at_most_every_few_seconds():
         bar.set_postfix(loss=1.0)
     # a fast loop: the first draw and the final one, not one per iteration
     assert out.getvalue().count("\r") <= 4
+
+
+def test_off_a_terminal_each_periodic_line_says_elapsed_time_and_eta():
+    out = io.StringIO()
+    list(progress(range(4), desc="classify r", unit="batch", stream=out, interval_s=0.0))
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("classify r: 1/4 batch (elapsed ") and ", ETA " in lines[0]
+    assert lines[-1].startswith("classify r: 4/4 batch done in ")
+    # no total: the elapsed time alone
+    out = io.StringIO()
+    list(progress(iter(range(2)), desc="write", stream=out, interval_s=0.0, leave=False))
+    assert "(elapsed " in out.getvalue() and "ETA" not in out.getvalue()

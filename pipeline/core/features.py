@@ -108,6 +108,23 @@ def needs_pose(features) -> list[str]:
     return [f for f in features if f in POSE_FEATURES]
 
 
+def pose_free(features) -> tuple[str, ...]:
+    """The inputs of ``features`` that need no host pose (the fallback model's, issue 35)."""
+    return tuple(f for f in features if f not in POSE_FEATURES)
+
+
+def inputs_needed(features) -> dict:
+    """What a model on ``features`` needs to label a recording (its meta.json `needs`): the
+    radar recording always; the host's flight log (a campaign folder) for pose features."""
+    pose = needs_pose(features)
+    return {
+        "inputs": list(features),
+        "pose_inputs": pose,
+        "flight_log": "host" if pose else None,
+        "campaign": bool(pose),
+    }
+
+
 def host_velocity(
     recording: np.ndarray, t_ns: np.ndarray, host_e: np.ndarray, host_n, host_u
 ) -> np.ndarray:

@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.core.features import resolve_features
+from pipeline.core.features import inputs_needed, resolve_features
 from pipeline.core.io import atomic_file, output_dir, write_json
 from pipeline.core.params import TrainParams, train_params_dump
+from pipeline.core.paths import INPUT_RANGES_FILE
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.samples import WindowMeta
 from pipeline.core.schema import CLASS_NAMES, FEATURES
@@ -48,6 +49,7 @@ class LoadedModel:
     _predict: Callable[[np.ndarray], np.ndarray] = field(repr=False)
     # PointNet only: the torch module (eval, fp32, forward (B, P, 5) -> logits (B, P, C))
     module: object | None = field(default=None, repr=False)
+    path: Path | None = field(default=None, repr=False)  # the model directory
 
     def predict_proba(self, features_scaled: np.ndarray) -> np.ndarray:
         """Class probabilities (N, P, C) float32 for scaled features (N, P, 5)."""
@@ -153,8 +155,11 @@ def canonical_skops(path: str | Path) -> None:
                 dst.writestr(info, data)
 
 
-def save_baseline(name: str, model, meta: dict, out_dir: str | Path) -> None:
-    """Write models/<baseline>: the weights (skops or UBJSON: no pickle) and meta.json."""
+def save_baseline(
+    name: str, model, meta: dict, out_dir: str | Path, input_ranges: dict | None = None
+) -> None:
+    """Write models/<baseline>: the weights (skops or UBJSON: no pickle) and meta.json (with
+    `needs`, the inputs it needs), and input_ranges.json (core.input_ranges) when given."""
     if name not in BASELINES:
         raise ValueError(f"unknown baseline {name!r}; expected one of {list(BASELINES)}")
     with output_dir(out_dir, "train_baselines") as out:
@@ -166,7 +171,9 @@ def save_baseline(name: str, model, meta: dict, out_dir: str | Path) -> None:
             canonical_skops(weights)
         else:
             model.save_model(weights)
-        write_json(meta, out / "meta.json")
+        write_json({**meta, "needs": inputs_needed(meta["features"])}, out / "meta.json")
+        if input_ranges is not None:
+            write_json(input_ranges, out / INPUT_RANGES_FILE)
 
 
 def load_pointnet_module(path: str | Path):
@@ -302,6 +309,7 @@ def load_model(
         meta=meta,
         _predict=predict,
         module=module,
+        path=path,
     )
 
 
@@ -343,8 +351,14 @@ def save_pointnet(
     summary: dict,
     features: tuple[str, ...] = FEATURES,
     scale: list[float] | None = None,
+    name: str = "pointnet",
+    input_ranges: dict | None = None,
+    fallback: str | None = None,
 ) -> None:
-    """Write models/pointnet: model.pt (weights only) and meta.json (what it needs to run)."""
+    """Write models/<name> (models/pointnet): model.pt (weights only), meta.json (what it needs
+    to run: `needs`, and `fallback`, the sibling model directory on the pose-free inputs that
+    predict uses for a recording without a flight log) and input_ranges.json (core.input_ranges).
+    """
     import torch
 
     from pipeline.core.model import count_params
@@ -363,7 +377,7 @@ def save_pointnet(
         )
         write_json(
             {
-                "name": "pointnet",
+                "name": name,
                 "kind": p.model,
                 "class_names": list(CLASS_NAMES),
                 "features": list(features),
@@ -374,6 +388,10 @@ def save_pointnet(
                 "parameters": count_params(model),
                 **summary,
                 "train_params": train_params_dump(p),
+                "needs": inputs_needed(features),
+                **({"fallback": fallback} if fallback else {}),
             },
             out / "meta.json",
         )
+        if input_ranges is not None:
+            write_json(input_ranges, out / INPUT_RANGES_FILE)

@@ -112,6 +112,16 @@ TRAIN_PLOTS = "dvclive/train/plots/metrics"
 TRAIN_LOG = "logs/train.json"  # timings: untracked, never an output
 # the train stage's resume state: outside every DVC output (git-ignored), removed on success
 TRAIN_CHECKPOINT = "models/pointnet.checkpoint.pt"
+# in every model directory: its training inputs' quantiles and per-class ranges (issue 35)
+INPUT_RANGES_FILE = "input_ranges.json"
+# stage train_pose_free (issue 35): the same PointNet on the inputs that need no host pose,
+# predict's fallback for a recording without a flight log
+POINTNET_POSE_FREE_DIR = "models/pointnet_pose_free"
+TRAIN_POSE_FREE_LIVE_DIR = "dvclive/train_pose_free"
+TRAIN_POSE_FREE_METRICS = "dvclive/train_pose_free/metrics.json"
+TRAIN_POSE_FREE_PLOTS = "dvclive/train_pose_free/plots/metrics"
+TRAIN_POSE_FREE_LOG = "logs/train_pose_free.json"
+TRAIN_POSE_FREE_CHECKPOINT = "models/pointnet_pose_free.checkpoint.pt"
 # evaluation
 REPORTS = "reports"
 METRICS = "reports/metrics.json"

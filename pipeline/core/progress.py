@@ -86,7 +86,7 @@ class progress:  # noqa: N801 - used like tqdm: `for x in progress(xs, desc=...)
             now = time.monotonic()
             if now - last >= self.interval_s:
                 last = now
-                self._line(f"({now - start:.0f} s)")
+                self._line(f"({eta(now - start, self.n, self.total)})")
         if self.leave:
             self._line(f"done in {time.monotonic() - start:.1f} s")
 
@@ -100,6 +100,14 @@ class progress:  # noqa: N801 - used like tqdm: `for x in progress(xs, desc=...)
             self._bar.set_postfix(refresh=False, **kw)
         else:
             self.postfix = kw
+
+
+def eta(elapsed_s: float, done: int, total: int | None) -> str:
+    """`elapsed 12 s, ETA 30 s` (the ETA from the mean rate so far; none without a total)."""
+    out = f"elapsed {elapsed_s:.0f} s"
+    if total and done:
+        out += f", ETA {max(0.0, elapsed_s / done * (total - done)):.0f} s"
+    return out
 
 
 def write(msg: str, stream: IO | None = None) -> None:
