@@ -2,6 +2,16 @@
 
     python -m pipeline.predict RECORDING.mcap --model models/pointnet --out OUT.mcap
     python -m pipeline.predict RECORDING.mcap --model models/pointnet --follow
+    python -m pipeline.predict R.mcap --preset smartmicro_umrr --model models/pointnet --out O.mcap
+
+A bare recording needs no campaign.yaml: ``--preset`` / ``--fields`` / ``--power-kind`` give
+its layout (DATA_FORMATS.md, "Radar field mapping"). A model with pose inputs (the default's
+height and revisits) needs the host's flight log (``--campaign``); without one, predict says so
+in one line and labels with the pose-free model the model's meta.json ``fallback`` names
+(models/pointnet_pose_free, stage train_pose_free), or ``--fallback-model``. The recording's
+inputs are checked against the model's training ranges (input_ranges.json): a feature outside
+them is a warning naming it and the likely cause (another radar, another power_kind), printed
+and written into the summary and the MCAP's metadata (``input_warnings``).
 
 ``--follow`` labels the recording while it is being written (or, if complete, as fast as it
 reads): one line per 200 ms window as soon as the next window's first frame arrives, with
@@ -352,6 +362,14 @@ def main(argv: list[str] | None = None) -> int:
         topic = args.topic or (radar.topic if radar else "/radar/points")
         data_kind = radar.effective_power_kind if radar else "power_db"
         if args.follow:
+            fb = fallback_dir(args.model, model, args.fallback_model)
+            if needs_pose(model.features) and fb is not None and fb.is_dir():
+                print(
+                    f"predict: --follow reads no flight log and {model.name} needs one for "
+                    f"{needs_pose(model.features)}; labelling with {fb}",
+                    file=sys.stderr,
+                )
+                model = load_model_checked(fb)
             warning = power_kind_mismatch(getattr(model, "meta", {}).get("power_kind"), data_kind)
             if warning:
                 print(f"predict: warning: {warning}", file=sys.stderr)

@@ -156,6 +156,11 @@ def test_a_recording_without_a_flight_log_falls_back_with_one_line(trained, tmp_
     assert P.main([*args, "--campaign", str(campaign)]) == 0
     cap = capsys.readouterr()
     assert json.loads(cap.out)["model"] == "pointnet" and "labelling with" not in cap.err
+    # --follow reads no flight log: the fallback too
+    follow = [str(bare / rec.name), "--model", str(model), "--follow", "--idle-s", "0.1"]
+    assert P.main(follow) == 0
+    cap = capsys.readouterr()
+    assert "labelling with" in cap.err and '"windows"' in cap.out
     # no fallback model: the refusal names what the model needs and the missing fallback
     moved = tmp_path / "elsewhere"
     shutil.move(root / paths.POINTNET_POSE_FREE_DIR, moved)
