@@ -323,3 +323,22 @@ def test_real_campaign_mistakes_are_found(tmp_path, realdata):
     gs = yaml.safe_load((camp / "campaign.yaml").read_text())["ground_station"]
     _set_campaign(camp, **{"ground_station.alt_m": round(gs["alt_m"] / 0.3048, 1)})
     assert _found(examine(camp), "error", "looks like feet")
+
+
+def test_the_doctor_prints_the_finding_and_exits_1(tmp_path):
+    from test_doctor import _doctor
+
+    camp = _write_campaign(tmp_path)
+    _set_campaign(
+        camp,
+        **{
+            "ground_station.lat_deg": GS["lon_deg"],
+            "ground_station.lon_deg": GS["lat_deg"],
+        },
+    )
+    proc = _doctor(camp)
+    assert proc.returncode == 1
+    out = proc.stdout
+    assert "[ERROR  ]" in out and "campaign.yaml ground_station: latitude and longitude" in out
+    assert "every flight log" in out and "swap ground_station lat_deg and lon_deg" in out
+    assert out.count("look swapped") == 1

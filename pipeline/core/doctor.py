@@ -649,21 +649,33 @@ def check_plausibility(ex: Examination) -> None:
     logs = [(d, log) for d, ls in ex.logs.items() for log in ls if log.table.height]
     if not logs:
         return
-    swapped: set[int] = set()
+    swapped: dict[int, str] = {}
     for k, (_, log) in enumerate(logs):
         lat, lon = _arr(log, "lat_deg"), _arr(log, "lon_deg")
         mlat, mlon = float(np.median(lat)), float(np.median(lon))
         d = float(_dist_m(gs.lat_deg, gs.lon_deg, mlat, mlon))
         d_sw = float(_dist_m(gs.lat_deg, gs.lon_deg, mlon, mlat))
         if d > SWAP_KM * 1000 and d_sw < SWAP_KM * 1000:
-            swapped.add(k)
+            swapped[k] = (
+                f"lat {mlat:.5f}, lon {mlon:.5f} lies {d / 1000:.0f} km from the ground "
+                f"station, swapped {d_sw:.0f} m"
+            )
+    if len(logs) > 1 and len(swapped) == len(logs):  # every log: the station is swapped
+        ex.add(
+            "error",
+            f"{cy} ground_station",
+            f"latitude and longitude look swapped: every flight log lies far from lat_deg "
+            f"{gs.lat_deg:g}, lon_deg {gs.lon_deg:g} and near it swapped ({swapped[0]} in "
+            f"{logs[0][1].path.name}): swap ground_station lat_deg and lon_deg",
+        )
+    else:
+        for k, why in swapped.items():
+            log = logs[k][1]
             ex.add(
                 "error",
                 log.path,
-                f"latitude and longitude look swapped ({_row(log, 0)} on: lat {mlat:.5f}, lon "
-                f"{mlon:.5f} lies {d / 1000:.0f} km from the ground station, swapped "
-                f"{d_sw:.0f} m): swap the two columns of this log (or ground_station lat_deg / "
-                "lon_deg in campaign.yaml, if every log says so)",
+                f"latitude and longitude look swapped ({_row(log, 0)} on: {why}): swap the "
+                "two columns of this log",
             )
     # ground station altitude in feet / a log's altitudes in feet
     takeoffs = {k: _takeoff_alt(log) for k, (_, log) in enumerate(logs)}
