@@ -240,3 +240,46 @@ def test_predict_warns_and_records_inputs_outside_the_training_ranges(umrr, tmp_
     assert json.loads(_mcap_metadata(out)["input_warnings"]) == [w]
     # progress: a line after reading with the elapsed time, one when written
     assert "predict: read umrr:" in cap.err and "(elapsed " in cap.err
+
+
+def test_bare_recordings_in_every_real_driver_layout(realdata, tmp_path, capsys):
+    """A lone MCAP in each layout of ../shared/realdata/radar_layouts.json (the drivers'
+    own field names and offsets) is labelled with --preset and no campaign.yaml; the power
+    kind of the preset reaches the guard (a model trained on power in dB warns on the others)."""
+    from test_radar_layouts import NP, POWER_KIND, PRESET_OF
+
+    from pipeline.core.radar_mcap import pointcloud2_from_layout, write_pointcloud2_mcap
+
+    layouts = json.loads((realdata / "radar_layouts.json").read_text())
+    model = save_pointnet_dir(tmp_path / "models/m", "no_tnet", (20.0,) * 5, POINTS)
+    g = np.random.default_rng(1)
+    for key, preset in PRESET_OF.items():
+        lay = layouts[key]
+        fields = [(f["name"], f["offset"], f["datatype"]) for f in lay["fields"]]
+        msgs = []
+        for i in range(8):
+            n = int(g.integers(1, 9))
+            vals = {}
+            for name, _, dt in fields:
+                if dt in NP:
+                    info = np.iinfo(NP[dt])
+                    vals[name] = g.integers(max(info.min, -100), min(info.max, 100), n)
+                    vals[name] = vals[name].astype(NP[dt])
+                else:
+                    vals[name] = (g.normal(size=n) * 30).astype(np.float32 if dt == 7 else float)
+            msgs.append(
+                pointcloud2_from_layout(
+                    1_781_431_200_000_000_000 + i * 50_000_000, fields, lay["point_step"], vals
+                )
+            )
+        rec = tmp_path / key / f"{key}.mcap"
+        rec.parent.mkdir()
+        write_pointcloud2_mcap(rec, msgs)
+        out = tmp_path / f"{key}.labels.mcap"
+        argv = [str(rec), "--model", str(model), "--out", str(out), "--no-progress"]
+        assert P.main([*argv, "--preset", preset]) == 0, (key, capsys.readouterr().err)
+        cap = capsys.readouterr()
+        summary = json.loads(cap.out)
+        assert summary["returns_classified"] == summary["returns_in_file"] > 0, key
+        other_kind = POWER_KIND[preset] != "power_db"
+        assert ("power_kind" in cap.err) == other_kind, (key, cap.err)
