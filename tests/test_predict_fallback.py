@@ -213,7 +213,10 @@ def test_check_inputs_names_the_feature_and_the_likely_cause():
     assert w["feature"] == "doppler" and "200 returns predicted m300" in w["message"]
 
 
-def test_predict_warns_and_records_inputs_outside_the_training_ranges(umrr, tmp_path, capsys):
+def test_predict_warns_and_records_inputs_outside_the_training_ranges(
+    umrr, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setenv("RADAR_PROGRESS_S", "0")  # a progress line at every step
     model = save_pointnet_dir(tmp_path / "models/m", "no_tnet", (20.0,) * 5, POINTS)
     points = P.read_recording(umrr, radar=P.radar_mapping(None, "smartmicro_umrr")).points
     x = points.select(FEATURES).to_numpy()
@@ -238,8 +241,10 @@ def test_predict_warns_and_records_inputs_outside_the_training_ranges(umrr, tmp_
     assert w.startswith("input 'power': 100% of the recording's returns lie outside")
     assert f"predict: warning: {w}" in cap.err
     assert json.loads(_mcap_metadata(out)["input_warnings"]) == [w]
-    # progress: a line after reading with the elapsed time, one when written
-    assert "predict: read umrr:" in cap.err and "(elapsed " in cap.err
+    # progress: a line after reading with the elapsed time, lines with the ETA while it
+    # writes, one when written
+    assert "predict: read umrr:" in cap.err and "predict: wrote" in cap.err
+    assert any(x.startswith("write o.mcap: 1/") and ", ETA " in x for x in cap.err.splitlines())
 
 
 def test_bare_recordings_in_every_real_driver_layout(realdata, tmp_path, capsys):
