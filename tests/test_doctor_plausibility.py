@@ -219,6 +219,26 @@ def test_target_log_following_the_host_track_is_an_error(tmp_path):
     assert "median distance 0.1" in f.message and "s of overlap from data row" in f.message
 
 
+def test_target_log_partly_on_the_host_track_is_a_warning(tmp_path):
+    camp = _write_campaign(tmp_path)
+    track = _host(camp)
+    rows = [
+        (
+            T0 - 2 * 10**9 + i * 100_000_000,
+            track["lat"][i] + (0.0 if 30 <= i < 45 else 5e-4),  # 55 m north but for 1.5 s
+            track["lon"][i],
+            track["alt"][i],
+            0.0,
+        )
+        for i in range(60)
+    ]
+    _dji_csv(camp / "flightlogs/m300/m300.csv", rows)
+    ex = examine(camp)
+    (f,) = _found(ex, "warning", "m of the host (host.csv) for")
+    assert "data row 30 (line 32)" in f.message and "15 of" in f.message
+    assert not _found(ex, "error", "follows the host")
+
+
 def _box(**kw):
     box = {
         "class": "mini",

@@ -850,3 +850,13 @@ def _check_targets_are_not_the_host(ex: Examination, logs) -> None:
                     f"cannot see target {drone!r} where it is; is this the host's log copied "
                     "as the target's?",
                 )
+            elif (near := d < SAME_TRACK_M).sum() >= 10:
+                i = int(np.flatnonzero(inside)[int(np.argmax(near))])
+                ex.add(
+                    "warning",
+                    log.path,
+                    f"within {SAME_TRACK_M:g} m of the host ({h.path.name}) for "
+                    f"{int(near.sum())} of {near.size} overlapping rows, the first at "
+                    f"{_row(log, i)}: part of the host's log in the target's, or a target "
+                    "flying into the host? The radar sees nothing there; check both logs",
+                )
