@@ -441,6 +441,7 @@ stages:
       - pipeline/core/learning/deploy.py
       - pipeline/core/learning/distributed.py
       - pipeline/core/dataset/features.py
+      - pipeline/core/learning/input_ranges.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/learning/model.py
@@ -473,6 +474,50 @@ stages:
           x: step
           cache: false
 
+  train_pose_free:
+    # the same PointNet on the inputs of train.features that need no host pose (issue 35):
+    # predict falls back to it for a recording without a flight log
+    cmd: python -m pipeline.stages.train --pose-free
+    deps:
+      - pipeline/core/learning/augment.py
+      - pipeline/core/learning/checkpoint.py
+      - pipeline/core/base/cli.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/distributed.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/learning/input_ranges.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/metrics.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/progress.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/learning/runtime.py
+      - pipeline/core/dataset/samples.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/dataset/shards.py
+      - pipeline/core/learning/train_step.py
+      - pipeline/core/learning/train.py
+      - pipeline/stages/train.py
+      - reports/checks/inputs.json
+      - processed/windows
+      - processed/packed
+    params:
+      - train
+    outs:
+      - models/pointnet_pose_free
+    # dvclive writes these (Live(dvcyaml=None): it never edits this file)
+    metrics:
+      - dvclive/train_pose_free/metrics.json:
+          cache: false
+    plots:
+      - dvclive/train_pose_free/plots/metrics:
+          x: step
+          cache: false
+
   train_baselines:
     cmd: python -m pipeline.stages.train_baselines
     deps:
@@ -481,6 +526,7 @@ stages:
       - pipeline/core/base/cli.py
       - pipeline/core/learning/deploy.py
       - pipeline/core/dataset/features.py
+      - pipeline/core/learning/input_ranges.py
       - pipeline/core/base/files.py
       - pipeline/core/learning/model.py
       - pipeline/core/learning/model_io.py
