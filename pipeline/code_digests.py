@@ -15,9 +15,8 @@ Outputs: processed/code/<stage>.json, one per template stage.
 
 from __future__ import annotations
 
-import yaml
-
 from pipeline.core import paths
+from pipeline.core.base.yaml_safe import load_yaml
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.code_digest import (
     CODE_ROOT,
@@ -32,7 +31,7 @@ from pipeline.core.io import write_json
 def run(ctx: StageContext) -> None:
     template = CODE_ROOT / paths.RECORDING_STAGES_TEMPLATE
     params_file = ctx.args.params
-    raw_params = yaml.safe_load(params_file.read_text())
+    raw_params = load_yaml(params_file)
     keys = stage_params(template)
     for stage, modules in stage_modules(template).items():
         values = param_values(raw_params, keys[stage], params_file)

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import polars as pl
 import yaml
-
 from pipeline.core import paths
+from pipeline.core.base.yaml_safe import load_yaml, loads_yaml
 from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.crossval import (
     assign_folds,
@@ -73,7 +73,7 @@ def _set(params: dict, assignment: str) -> None:
         d = d.setdefault(k, {})
         if not isinstance(d, dict):
             raise ValueError(f"--set {assignment!r}: {k} is not a section")
-    d[keys[-1]] = yaml.safe_load(value)
+    d[keys[-1]] = loads_yaml(value, f"--set {assignment!r}")
 
 
 def _run_stage(stage: str, root: Path, params_file: Path) -> None:
@@ -88,7 +88,7 @@ def _run_stage(stage: str, root: Path, params_file: Path) -> None:
 
 def run(ctx: StageContext) -> None:
     a = ctx.args
-    raw = yaml.safe_load(Path(a.params).read_text()) or {}
+    raw = load_yaml(a.params) or {}
     for s in a.set or []:
         _set(raw, s)
     params = parse_params(raw, f"{a.params} with --set {a.set or []}")  # fails before training

@@ -33,6 +33,7 @@ import numpy as np
 import polars as pl
 import yaml
 
+from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES, KEY, KEY_DTYPES
 
 BOX_SUFFIX = ".boxes.yaml"
@@ -174,9 +175,9 @@ def parse_boxes(doc: Any, file: str) -> list[Box]:
 def load_boxes(path: str | Path) -> list[Box]:
     path = Path(path)
     try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise BoxFileError(f"{path}: not valid YAML: {exc}") from None
+        doc = load_yaml(path)
+    except YamlError as exc:
+        raise BoxFileError(str(exc)) from None
     return parse_boxes(doc, str(path))
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.radar_layouts import PRESETS, effective_power_kind
 from pipeline.core.schema import CLASS_NAMES, RADAR_FIELDS
 
@@ -128,9 +128,9 @@ def load_campaign(campaign_dir: str | Path) -> Campaign:
             f"{path}: missing; every campaign needs a campaign.yaml (see DATA_FORMATS.md)"
         )
     try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise CampaignError(f"{path}: not valid YAML: {exc}") from None
+        raw = load_yaml(path)
+    except YamlError as exc:
+        raise CampaignError(str(exc)) from None
     if not isinstance(raw, dict):
         raise CampaignError(
             f"{path}: expected a mapping at the top level, got {type(raw).__name__}"

@@ -22,7 +22,7 @@ import hashlib
 import re
 from pathlib import Path
 
-import yaml
+from pipeline.core.base.yaml_safe import load_yaml
 
 # The repository (or source tree) this package runs from: the code that is digested is the
 # code that runs.
@@ -88,8 +88,8 @@ def import_closure(module: str, root: Path = CODE_ROOT) -> list[str]:
 def stage_modules(template: Path) -> dict[str, list[str]]:
     """{stage: the modules its command(s) run} for each stage of a dvc.yaml-shaped file."""
     try:
-        stages = yaml.safe_load(template.read_text())["stages"]
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as e:
+        stages = load_yaml(template)["stages"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
         raise ValueError(f"{template}: not a dvc.yaml-shaped file with `stages:` ({e})") from e
     out = {}
     for name, st in stages.items():
@@ -108,7 +108,7 @@ def stage_modules(template: Path) -> dict[str, list[str]]:
 def stage_params(template: Path) -> dict[str, list[str]]:
     """{stage: the params.yaml keys it reads} for each stage of the template: its
     `meta: params:` list, in DVC's `params:` notation (a section, or a dotted key)."""
-    stages = yaml.safe_load(template.read_text())["stages"]
+    stages = load_yaml(template)["stages"]
     out = {}
     for name, st in stages.items():
         keys = (st.get("meta") or {}).get("params")

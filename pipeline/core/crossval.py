@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-import yaml
 
+from pipeline.core.base.yaml_safe import load_yaml
 from pipeline.core.splitting import COUNT_COLS
 
 RUN_METRICS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou")
@@ -27,7 +27,7 @@ def read_groups(path: str | Path, recordings: list[str]) -> dict[str, str]:
 
     Every recording of the campaign must be in exactly one group."""
     path = Path(path)
-    raw = yaml.safe_load(path.read_text())
+    raw = load_yaml(path)
     if not isinstance(raw, dict) or not all(isinstance(v, list) for v in raw.values()):
         raise ValueError(f"{path}: expected a mapping `group: [recording, ...]`")
     out: dict[str, str] = {}

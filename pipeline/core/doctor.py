@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.campaign import Campaign, CampaignError, load_campaign
 from pipeline.core.flightlog import (
     FORMATS,
@@ -179,8 +179,8 @@ def check_campaign_yaml(ex: Examination) -> None:
     path = ex.campaign_dir / "campaign.yaml"
     if path.is_file():
         try:
-            raw = yaml.safe_load(path.read_text())
-        except yaml.YAMLError:
+            raw = load_yaml(path)
+        except YamlError:
             raw = None  # load_campaign gives the message
         left = _placeholders(raw) if isinstance(raw, dict) else []
         if left:

@@ -9,7 +9,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -19,6 +18,7 @@ from pydantic import (
     model_validator,
 )
 
+from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.registry import POINTNET_VARIANTS
 from pipeline.core.schema import CLASS_NAMES, LABEL_SOURCES
 
@@ -451,7 +451,10 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     path = Path(path)
     if not path.is_file():
         raise ParamsError(f"{path}: missing (run from the repository root)")
-    raw = yaml.safe_load(path.read_text())
+    try:
+        raw = load_yaml(path)
+    except YamlError as exc:
+        raise ParamsError(str(exc)) from None
     if raw is not None and not isinstance(raw, dict):
         raise ParamsError(f"{path}: expected a mapping at the top level")
     return parse_params(raw or {}, str(path))

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
-import yaml
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -21,6 +20,7 @@ import numpy as np  # noqa: E402
 import polars as pl  # noqa: E402
 
 from pipeline.core import paths  # noqa: E402
+from pipeline.core.base.yaml_safe import load_yaml, loads_yaml  # noqa: E402
 from pipeline.core.io import write_json, write_text  # noqa: E402
 from pipeline.core.params import train_preset_value  # noqa: E402
 from pipeline.core.registry import (  # noqa: E402
@@ -348,14 +348,12 @@ class DirectRun:
 
 def parse_sets(sets: list[str]) -> dict:
     """`-S KEY=VALUE` options as overrides (values read as YAML, as `dvc exp run -S`)."""
-    import yaml
-
     out = {}
     for s in sets:
         k, sep, v = s.partition("=")
         if not sep:
             raise ValueError(f"-S {s!r}: expected KEY=VALUE")
-        out[k] = yaml.safe_load(v)
+        out[k] = loads_yaml(v, f"-S {s!r}")
     return out
 
 
@@ -366,7 +364,7 @@ def _apply_overrides(params_path: Path, overrides: dict):
     from pipeline.core.params import load_params
 
     params = load_params(params_path)
-    train = dict((yaml.safe_load(Path(params_path).read_text()) or {}).get("train") or {})
+    train = dict((load_yaml(params_path) or {}).get("train") or {})
     base = {b: getattr(params.baselines, b).model_dump() for b in BASELINES}
     for k, v in overrides.items():
         parts = k.split(".")
