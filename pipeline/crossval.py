@@ -31,6 +31,7 @@ from pathlib import Path
 
 import polars as pl
 import yaml
+
 from pipeline.core import paths
 from pipeline.core.base.yaml_safe import load_yaml, loads_yaml
 from pipeline.core.cli import StageContext, stage_main

@@ -29,6 +29,7 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 MAX_BYTES = 64 << 20  # a boxes file of a long review is a few MB
 MAX_DEPTH = 64
 
+
 class YamlError(ValueError):
     """A YAML file that is not plain, finite data (the message names the file and key)."""
 
