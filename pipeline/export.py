@@ -63,9 +63,15 @@ def torch_module(model_dir: str | Path) -> tuple[torch.nn.Module, dict[str, Any]
             f"PointNet variants only (a tree ensemble would need skl2onnx/onnxmltools, which "
             f"this project does not install)"
         )
-    ckpt = torch.load(model_dir / "model.pt", map_location="cpu", weights_only=True)
-    module = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
-    module.load_state_dict(ckpt["state_dict"])
+    try:
+        ckpt = torch.load(model_dir / "model.pt", map_location="cpu", weights_only=True)
+        module = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
+        module.load_state_dict(ckpt["state_dict"])
+    except Exception as exc:  # noqa: BLE001 - a pickled or foreign file: refuse, never run it
+        raise ExportError(
+            f"{model_dir / 'model.pt'}: not a weights-only checkpoint of the train stage "
+            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+        ) from None
     return module.float().eval(), meta
 
 

@@ -84,7 +84,9 @@ def run_report(ctx: StageContext) -> None:
 def labelled_recordings(ctx: StageContext) -> list[str]:
     """The labelled recordings (merge_labels_report's manifest), not params.yaml's list: this
     stage derives exactly what the window stage packs."""
-    labelled = check_complete(ctx.path(paths.LABELED_POINTS), "merge_labels_report")["files"]
+    labelled = check_complete(
+        ctx.path(paths.LABELED_POINTS), "merge_labels_report", verify_hashes=False
+    )["files"]  # the names only: each recording's stage reads its own file
     return sorted(Path(f).stem for f in labelled)
 
 

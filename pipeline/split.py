@@ -48,7 +48,9 @@ def run(ctx: StageContext) -> None:
     if ctx.args.recording:
         run_recording(ctx, ctx.args.recording)
         return
-    labelled = check_complete(ctx.path(paths.LABELED_POINTS), "merge_labels_report")["files"]
+    labelled = check_complete(
+        ctx.path(paths.LABELED_POINTS), "merge_labels_report", verify_hashes=False
+    )["files"]  # the names only: each recording's stage reads its own file
     for f in sorted(labelled):
         run_recording(ctx, f.rsplit("/", 1)[-1].removesuffix(".parquet"))
 

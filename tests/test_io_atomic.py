@@ -138,9 +138,11 @@ def test_verify_hashes_finds_a_same_size_change(tmp_path):
     b = bytearray(f.read_bytes())
     b[10] ^= 0xFF
     f.write_bytes(bytes(b))
-    check_complete(out)  # sizes match
-    with pytest.raises(IncompleteOutputError, match="changed"):
-        check_complete(out, verify_hashes=True)
+    check_complete(out, verify_hashes=False)  # sizes match: only a name listing passes
+    with pytest.raises(IncompleteOutputError, match=r"changed: \['rec00.parquet'\]"):
+        check_complete(out)  # every reader verifies the sha256 (issue 36)
+    with pytest.raises(IncompleteOutputError, match="rec00.parquet"):
+        read_table(out)
 
 
 def test_output_stages_match_dvc_yaml():

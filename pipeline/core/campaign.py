@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from pipeline.core.base.names import inside, name_problem
 from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.radar_layouts import PRESETS, effective_power_kind
 from pipeline.core.schema import CLASS_NAMES, RADAR_FIELDS
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class GroundStation(_Strict):
@@ -102,6 +104,10 @@ class Campaign(_Strict):
 
     @model_validator(mode="after")
     def _one_host(self) -> Campaign:
+        for k in self.drones:  # flightlogs/<drone>/, processed/ingest/poses/<drone>.parquet
+            problem = name_problem(k)
+            if problem:
+                raise ValueError(f"`drones`: drone name {k!r} {problem}")
         hosts = [k for k, d in self.drones.items() if d.role == "host"]
         if len(hosts) != 1:
             raise ValueError(f"exactly one drone must have role: host, found {hosts}")
@@ -136,9 +142,30 @@ def load_campaign(campaign_dir: str | Path) -> Campaign:
             f"{path}: expected a mapping at the top level, got {type(raw).__name__}"
         )
     try:
-        return Campaign.model_validate(raw)
+        campaign = Campaign.model_validate(raw)
     except ValidationError as exc:
         raise CampaignError(f"{path}: {_format_errors(exc)}") from None
+    check_links(campaign_dir)
+    return campaign
+
+
+def check_links(campaign_dir: str | Path) -> None:
+    """Refuse a symbolic link in the campaign that leads outside it (a DVC cache with
+    `cache.type: symlink` excepted): a reader follows links only inside its campaign."""
+    root = Path(campaign_dir)
+    for folder, dirs, files in os.walk(root):
+        for name in dirs + files:
+            p = Path(folder, name)
+            if not p.is_symlink():
+                continue
+            target = p.resolve()
+            parts = target.parts
+            in_cache = any(parts[i : i + 2] == (".dvc", "cache") for i in range(len(parts)))
+            if not (inside(target, root) or in_cache):
+                raise CampaignError(
+                    f"{p}: a symbolic link to {target}, outside the campaign {root}: "
+                    "copy the file into the campaign (links are followed only inside it)"
+                )
 
 
 def _format_errors(exc: ValidationError) -> str:

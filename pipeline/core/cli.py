@@ -75,8 +75,16 @@ def add_debug(ap: argparse.ArgumentParser) -> None:
     )
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
 def run_guarded(name: str, fn: Callable[[], int | None], debug: bool) -> int:
-    """Run fn; a domain error prints `name: message` (exit 2), Ctrl-C exits 130."""
+    """Run fn; a domain error or a disk fault (full, read-only, no permission) prints one
+    line `name: message` (exit 2), Ctrl-C exits 130. Folder outputs begun and not committed
+    are abandoned (their temporary siblings removed) on every exit path."""
+    from pipeline.core.io import abandon_open_outputs, as_disk_fault
+
     try:
         rc = fn()
     except KeyboardInterrupt:
@@ -85,8 +93,16 @@ def run_guarded(name: str, fn: Callable[[], int | None], debug: bool) -> int:
     except DOMAIN_ERRORS as exc:
         if debug:
             raise
-        print(f"{name}: {exc}", file=sys.stderr)
+        print(f"{name}: {_one_line(exc)}", file=sys.stderr)
         return EXIT_DOMAIN_ERROR
+    except Exception as exc:
+        fault = as_disk_fault(exc, getattr(exc, "filename", None) or ".")
+        if debug or fault is None:
+            raise
+        print(f"{name}: {_one_line(fault)}", file=sys.stderr)
+        return EXIT_DOMAIN_ERROR
+    finally:
+        abandon_open_outputs()
     return int(rc or 0)
 
 
@@ -136,9 +152,19 @@ def stage_main(
     args = ap.parse_args(argv)
 
     def go() -> None:
-        params = load_params(args.params)
-        campaign = getattr(args, "campaign", None) or Path(params.data.campaign)
-        run(StageContext(stage, params, args.out_root, Path(campaign), args))
+        from pipeline.core.base.names import check_name
+        from pipeline.core.io import set_output_roots
+
+        if getattr(args, "recording", None) is not None:
+            check_name(args.recording, "recording", "--recording")
+        # Every write stays under the out-root (or the working folder: logs/, raw/).
+        set_output_roots(args.out_root, Path.cwd())
+        try:
+            params = load_params(args.params)
+            campaign = getattr(args, "campaign", None) or Path(params.data.campaign)
+            run(StageContext(stage, params, args.out_root, Path(campaign), args))
+        finally:
+            set_output_roots()  # a library caller after this stage (the tests) is not confined
 
     rc = run_guarded(stage, go, debug_enabled(args))
     if rc:

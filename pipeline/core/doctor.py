@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.core.base.names import name_problem
 from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.campaign import Campaign, CampaignError, load_campaign
 from pipeline.core.flightlog import (
@@ -200,8 +201,14 @@ def check_campaign_yaml(ex: Examination) -> None:
 
 def _mcaps(ex: Examination) -> list[Path]:
     radar_dir = ex.campaign_dir / "radar"
-    mcaps = sorted(radar_dir.glob("*.mcap"))
-    if not mcaps:
+    mcaps, found = [], sorted(radar_dir.glob("*.mcap"))
+    for p in found:
+        problem = name_problem(p.stem)
+        if problem:  # it would become a stage and file name that readers skip or misplace
+            ex.add("error", p, f"recording name {p.stem!r} {problem}: rename the file")
+        else:
+            mcaps.append(p)
+    if not found:
         ex.add("error", radar_dir, "no *.mcap recordings (DATA_FORMATS.md: radar/<recording>.mcap)")
     return mcaps
 

@@ -10,9 +10,12 @@ end in `.tmp` / `.old` (ignored by git and DVC, see .gitignore and .dvcignore).
 
 from __future__ import annotations
 
+import atexit
+import errno
 import hashlib
 import json
 import os
+import re
 import secrets
 import shutil
 from collections.abc import Iterator
@@ -27,17 +30,144 @@ import pyarrow.dataset as pads
 from pipeline.core import paths
 from pipeline.core.registry import EVALUATED_MODELS
 
+# Disk faults (issue 36): one line naming the path and the free space, exit 2 (core.cli).
+FAULT_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG}
+)
+
+
+class DiskFaultError(ValueError):
+    """A write refused by the file system (full, read-only, no permission): the message
+    names the path and the free space left there."""
+
+
+def free_bytes(path: str | Path) -> int | None:
+    """Free bytes on the file system that holds ``path`` (its nearest existing parent)."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return shutil.disk_usage(p).free
+    except OSError:
+        return None
+
+
+def disk_fault(exc: OSError, path: str | Path, need: int | None = None) -> DiskFaultError:
+    """The one-line error of a disk fault ``exc`` while writing ``path``."""
+    where = exc.filename or path
+    what = os.strerror(exc.errno) if exc.errno else str(exc)
+    free = free_bytes(where)
+    extra = f"; {free / 1e6:.1f} MB free there" if free is not None else ""
+    if need is not None:
+        extra += f", {need / 1e6:.1f} MB needed"
+    hint = {
+        errno.ENOSPC: "free some space (or point --out-root elsewhere) and rerun",
+        errno.EDQUOT: "free some of your quota and rerun",
+        errno.EROFS: "the folder is read-only: write to another --out-root",
+        errno.EACCES: "no permission to write there",
+        errno.EPERM: "no permission to write there",
+    }.get(exc.errno, "rerun once fixed")
+    return DiskFaultError(f"{where}: {what.lower()} while writing {path}{extra}; {hint}")
+
+
+def as_disk_fault(exc: BaseException, path: str | Path) -> DiskFaultError | None:
+    """``exc`` as a DiskFaultError when it is a disk fault: an OSError with a fault errno,
+    or a library's wrapper of one (polars: `ComputeError: ... (os error 28)`)."""
+    if isinstance(exc, DiskFaultError):
+        return exc
+    if isinstance(exc, OSError) and exc.errno in FAULT_ERRNOS:
+        return disk_fault(exc, path)
+    msg = str(exc)
+    m = re.search(r"os error (\d+)|\[Errno (\d+)\]", msg)
+    code = int(m.group(1) or m.group(2)) if m else None
+    if code is None:
+        code = next((e for e in FAULT_ERRNOS if os.strerror(e) in msg), None)
+    if code in FAULT_ERRNOS:
+        return disk_fault(OSError(code, os.strerror(code)), path)
+    return None
+
+
+# Where this process may write (core.cli sets the stage's out-root and the working folder):
+# every write of this module is resolved and checked to stay under one of them. Empty: no
+# check (library use, the tests).
+_ROOTS: list[Path] = []
+
+
+def set_output_roots(*roots: str | Path) -> None:
+    """Confine this module's writes to ``roots`` (resolved); no roots: no confinement."""
+    _ROOTS[:] = [Path(r).resolve() for r in roots]
+
+
+def check_under_root(path: str | Path) -> Path:
+    """``path`` if it resolves under an output root; a ValueError naming it otherwise."""
+    path = Path(path)
+    if _ROOTS:
+        real = path.parent.resolve() / path.name
+        if not any(real == r or r in real.parents for r in _ROOTS):
+            raise ValueError(
+                f"{path}: resolves to {real}, outside the output root(s) "
+                f"{[str(r) for r in _ROOTS]}: refused (a name with '..' or a link?)"
+            )
+    return path
+
+
+_STALE_TMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, not ours
+        return True
+    return True
+
+
+def clean_stale_tmp(folder: str | Path) -> list[Path]:
+    """Remove the temporary files a killed writer left in ``folder`` (their writer's process
+    is gone); returns what was removed."""
+    gone = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return gone
+    for e in entries:
+        m = _STALE_TMP.match(e.name)
+        if m and e.is_file(follow_symlinks=False) and not _alive(int(m["pid"])):
+            try:
+                os.unlink(e.path)
+                gone.append(Path(e.path))
+            except OSError:
+                pass
+    return gone
+
 
 def _tmp_beside(path: Path) -> Path:
-    """A new empty file beside `path`, created with the umask's mode (not mkstemp's 0600)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """A new empty file beside `path`, created with the umask's mode (not mkstemp's 0600).
+    Its name carries this process's id, so that a later writer removes it once this process
+    is gone (a SIGKILL leaves it behind)."""
+    check_under_root(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        if exc.errno in FAULT_ERRNOS:
+            raise disk_fault(exc, path) from None
+        raise
+    clean_stale_tmp(path.parent)
     while True:
-        tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp"
+        tmp = path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
         try:
             os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
             return tmp
         except FileExistsError:
             continue
+        except OSError as exc:
+            if exc.errno in FAULT_ERRNOS:
+                raise disk_fault(exc, path) from None
+            raise
 
 
 @contextmanager
@@ -50,6 +180,11 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, path)
+    except Exception as exc:
+        fault = as_disk_fault(exc, path)
+        if fault is not None:
+            raise fault from None
+        raise
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -240,13 +375,41 @@ def finish_folder(
     write_manifest(out_root / folder, stage, {f"{r}.parquet": e for r, e in entries.items()})
 
 
+# sha256 of the files this process has verified, keyed on what an edit changes (size, inode,
+# mtime and ctime: `touch -r` can restore an mtime, not a ctime): each file is hashed once a
+# process however many readers check it. sha256 (SHA-NI) ran at 1.06 GB/s on this project's
+# VM against 0.67 GB/s for hashlib's blake2b (xxhash / BLAKE3 are not dependencies), so the
+# manifest's own sha256 is the content digest that readers verify.
+_VERIFIED: dict[str, tuple] = {}
+
+
+def _stat_key(p: Path) -> tuple:
+    st = p.stat()
+    return (st.st_size, st.st_ino, st.st_mtime_ns, st.st_ctime_ns)
+
+
+def file_matches(p: Path, entry: dict) -> bool:
+    """Whether file ``p`` has the size and sha256 of its manifest ``entry`` (cached)."""
+    key = _stat_key(p)
+    if key[0] != entry.get("bytes"):
+        return False
+    real = str(p.resolve())
+    hit = _VERIFIED.get(real)
+    if hit is not None and hit[0] == key:
+        return hit[1] == entry.get("sha256")
+    sha = _file_entry(p)["sha256"]
+    _VERIFIED[real] = (key, sha)
+    return sha == entry.get("sha256")
+
+
 def check_complete(
-    folder: str | Path, stage: str | None = None, verify_hashes: bool = False
+    folder: str | Path, stage: str | None = None, verify_hashes: bool = True
 ) -> dict:
     """Return the manifest of a complete folder output; raise IncompleteOutputError otherwise.
 
     Checks that the manifest exists and lists exactly the folder's files with their sizes
-    (cheap); `verify_hashes` also rehashes every file.
+    and, unless `verify_hashes=False` (a caller that reads only the file names), their
+    sha256: a same-size edit is refused, naming the file and the stage to rerun.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -271,9 +434,7 @@ def check_complete(
         n for n in set(listed) & set(present) if present[n].stat().st_size != listed[n]["bytes"]
     )
     if verify_hashes and not (missing or wrong):
-        wrong = sorted(
-            n for n in listed if _file_entry(present[n])["sha256"] != listed[n]["sha256"]
-        )
+        wrong = sorted(n for n in listed if not file_matches(present[n], listed[n]))
     if missing or extra or wrong:
         what = "; ".join(
             f"{label}: {names[:5]}{' ...' if len(names) > 5 else ''}"
@@ -289,10 +450,33 @@ def check_complete(
 def output_file(path: str | Path, stage: str | None = None) -> Path:
     """`path`, a file inside a folder output, once that folder is checked complete."""
     path = Path(path)
-    check_complete(path.parent, stage)
+    check_complete(path.parent, stage, verify_hashes=False)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: missing; {_rerun_hint(path.parent, stage)}")
+    verify_member(path, stage)
     return path
+
+
+def verify_member(path: str | Path, stage: str | None = None) -> None:
+    """A file of a folder output that has a manifest: refuse it unless it matches its entry
+    (size and sha256). A file outside any manifest passes (a plain file output)."""
+    path = Path(path)
+    mpath = path.parent / MANIFEST
+    if path.name == MANIFEST or not mpath.is_file():
+        return
+    try:
+        entry = json.loads(mpath.read_text())["files"].get(path.name)
+    except (ValueError, KeyError, TypeError, AttributeError):
+        raise IncompleteOutputError(
+            f"{mpath}: unreadable manifest; {_rerun_hint(path.parent, stage)}"
+        ) from None
+    if entry is None:
+        return  # written by this very stage (a per-recording file before its report)
+    if not file_matches(path, entry):
+        raise IncompleteOutputError(
+            f"{path}: does not match its entry in {mpath} (changed after it was written: "
+            f"size or sha256); {_rerun_hint(path.parent, stage)}"
+        )
 
 
 def _clear(path: Path) -> None:
@@ -314,11 +498,19 @@ def begin_output(path: str | Path) -> Path:
     writes are spread over a long function.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    check_under_root(path)
     tmp, old = _siblings(path)
-    _clear(tmp)
-    _clear(old)
-    tmp.mkdir()  # the umask's mode (mkdtemp would give 0700)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _clear(tmp)
+        _clear(old)
+        clean_stale_tmp(path.parent)
+        tmp.mkdir()  # the umask's mode (mkdtemp would give 0700)
+    except OSError as exc:
+        if exc.errno in FAULT_ERRNOS:
+            raise disk_fault(exc, path) from None
+        raise
+    _OPEN_OUTPUTS.add(path)
     return tmp
 
 
@@ -331,17 +523,44 @@ def commit_output(path: str | Path, stage: str, manifest: bool = True) -> None:
     """
     path = Path(path)
     tmp, old = _siblings(path)
-    if manifest:
-        write_manifest(tmp, stage)
-    if path.exists() or path.is_symlink():
-        os.replace(path, old)
-    os.replace(tmp, path)
-    _clear(old)
+    try:
+        if manifest:
+            write_manifest(tmp, stage)
+        if path.exists() or path.is_symlink():
+            os.replace(path, old)
+        os.replace(tmp, path)
+        _clear(old)
+    except OSError as exc:
+        if exc.errno in FAULT_ERRNOS:
+            raise disk_fault(exc, path) from None
+        raise
+    _OPEN_OUTPUTS.discard(path)
 
 
 def abandon_output(path: str | Path) -> None:
     """Remove the temporary sibling of `path` (the old output stays)."""
+    _OPEN_OUTPUTS.discard(Path(path))
     _clear(_siblings(Path(path))[0])
+
+
+# Folder outputs begun and neither committed nor abandoned: core.cli abandons them on every
+# exit path of a stage (an error, Ctrl-C), and at interpreter exit, so no `.tmp` folder is
+# left to fill the disk; a SIGKILLed run's is cleared by the next `begin_output`.
+_OPEN_OUTPUTS: set[Path] = set()
+
+
+def abandon_open_outputs() -> list[Path]:
+    """Abandon every folder output this process began and did not commit."""
+    gone = sorted(_OPEN_OUTPUTS)
+    for p in gone:
+        try:
+            abandon_output(p)
+        except OSError:
+            pass
+    return gone
+
+
+atexit.register(abandon_open_outputs)
 
 
 @contextmanager
@@ -352,8 +571,11 @@ def output_dir(path: str | Path, stage: str, manifest: bool = True) -> Iterator[
     try:
         yield tmp
         commit_output(path, stage, manifest)
-    except BaseException:
+    except BaseException as exc:
         abandon_output(path)
+        fault = as_disk_fault(exc, path) if isinstance(exc, Exception) else None
+        if fault is not None and fault is not exc:
+            raise fault from None
         raise
 
 

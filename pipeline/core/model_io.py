@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.core.base.names import name_problem
 from pipeline.core.features import resolve_features
 from pipeline.core.io import atomic_file, output_dir, write_json
 from pipeline.core.params import TrainParams, train_params_dump
@@ -76,9 +77,14 @@ def read_meta(path: Path) -> dict:
         meta = json.loads(mp.read_text())
     except json.JSONDecodeError as exc:
         raise ModelDirError(f"{mp}: not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ModelDirError(f"{mp}: expected a JSON object")
     missing = [k for k in META_KEYS if k not in meta]
     if missing:
         raise ModelDirError(f"{mp}: missing keys {missing}")
+    problem = name_problem(meta["name"])  # names exports/<name>.onnx, reports/<name>/
+    if problem:
+        raise ModelDirError(f"{mp}: `name`: model name {meta['name']!r} {problem}")
     try:
         feats = resolve_features(list(meta["features"]))
     except ValueError as exc:

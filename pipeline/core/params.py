@@ -18,6 +18,7 @@ from pydantic import (
     model_validator,
 )
 
+from pipeline.core.base.names import name_problem
 from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.registry import POINTNET_VARIANTS
 from pipeline.core.schema import CLASS_NAMES, LABEL_SOURCES
@@ -29,7 +30,7 @@ SCHEMA_VERSION = 2
 
 class _Section(BaseModel):
     # strict: `points: true` is not 1 and `max_epochs: "4"` is not 4; an int is still a float.
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 def _min_le_max(lo_name: str, lo, hi_name: str, hi) -> None:
@@ -44,6 +45,14 @@ class DataParams(_Section):
     # campaign exists. check_inputs refuses a list that disagrees with radar/ (or with those
     # files); `python -m pipeline.recordings --write` rewrites both from the campaign.
     recordings: list[str] = Field(default_factory=list)
+
+    @field_validator("recordings")
+    @classmethod
+    def _plain_names(cls, v: list[str]) -> list[str]:
+        bad = [f"{n!r} {name_problem(n)}" for n in v if name_problem(n)]
+        if bad:
+            raise ValueError(f"recording name(s) are not plain file names: {'; '.join(bad)}")
+        return v
 
 
 class SimulateParams(_Section):
