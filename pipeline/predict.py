@@ -109,6 +109,14 @@ def run(
         raise PredictInputError(f"{out}: --out must differ from the input recording")
     label_topic = label_topic or f"{topic.rstrip('/')}/labels"
     parquet = Path(parquet) if parquet else out.with_suffix(".parquet")
+    for name, p in (("--parquet", parquet),):
+        same = p.resolve() == recording_path.resolve() or (
+            p.exists() and recording_path.exists() and p.samefile(recording_path)
+        )
+        if same:
+            raise PredictInputError(f"{p}: {name} must differ from the input recording")
+    if parquet.resolve() == out.resolve():
+        raise PredictInputError(f"{parquet}: --parquet must differ from --out")
     rec = read_recording(recording_path, topic, radar)
     # a model trained with train.features beyond the paper's: derive them (pose features from
     # the campaign's host flight log, or a PredictInputError saying the model needs one)

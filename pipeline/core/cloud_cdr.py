@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pipeline.core.radar_mcap import Layout, _FastDecoder, _pad4
+from pipeline.core.radar_mcap import Layout, _FastDecoder, _pad4, cloud_header_problem
 
 
 def _cdr_fields(fields: list[dict]) -> bytes:
@@ -69,6 +69,8 @@ class LabelledCloudEncoder:
         if dec is None or raw[1] != 1:
             return None
         _, height, width, layout, row_step, data = dec
+        if cloud_header_problem(height, width, layout.point_step, row_step, len(data)):
+            return None
         n = height * width
         step = layout.point_step
         if len(label) != n or len(confidence) != n or len(data) < n * step:

@@ -37,6 +37,7 @@ from pipeline.core.radar_mcap import (
     _FastDecoder,
     _resolve_fields,
     _struct_dtype,
+    cloud_header_problem,
 )
 
 
@@ -114,6 +115,14 @@ def tail_messages(
                             f"PointCloud2 only (message at log_time {rec.log_time})"
                         )
                     stamp, height, width, layout, row_step, data = out
+                    problem = cloud_header_problem(
+                        height, width, layout.point_step, row_step, len(data)
+                    )
+                    if problem or (height > 1 and row_step != width * layout.point_step):
+                        raise ValueError(
+                            f"{path}: PointCloud2 at stamp {stamp}: "
+                            f"{problem or 'padded rows (follow mode reads unpadded clouds)'}"
+                        )
                     dt = dtypes.get(layout)
                     if dt is None:
                         resolved = _resolve_fields(layout, path, stamp, want)

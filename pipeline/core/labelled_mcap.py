@@ -17,6 +17,7 @@ from pipeline.core.cloud_cdr import LabelledCloudEncoder
 from pipeline.core.inference import UNCLASSIFIED_LABEL, PredictInputError, Recording
 from pipeline.core.io import atomic_file
 from pipeline.core.progress import progress as show_progress
+from pipeline.core.radar_mcap import _scan_channels
 
 # sensor_msgs/PointField datatypes.
 PF_UINT8, PF_FLOAT32 = 2, 7
@@ -140,7 +141,11 @@ def write_labelled_mcap(
         with src.open("rb") as fin, tmp.open("wb") as fout:
             reader = make_reader(fin)
             summary = reader.get_summary()
-            if any(ch.topic == label_topic for ch in summary.channels.values()):
+            if summary is not None:
+                channels, schemas = summary.channels, summary.schemas
+            else:  # legal: no summary section (an unindexed recording), as read_radar_mcap
+                channels, schemas = _scan_channels(src, src.read_bytes())
+            if any(ch.topic == label_topic for ch in channels.values()):
                 raise PredictInputError(
                     f"{src}: already has a topic {label_topic!r} "
                     f"(choose another with --label-topic)"
@@ -150,11 +155,11 @@ def write_labelled_mcap(
                 profile=reader.get_header().profile, library="radar-hazard-seg pipeline.predict"
             )
             schema_map: dict[int, int] = {}
-            for sid, sc in sorted(summary.schemas.items()):
+            for sid, sc in sorted(schemas.items()):
                 schema_map[sid] = writer.register_schema(sc.name, sc.encoding, sc.data)
             chan_map: dict[int, int] = {}
             label_channel = None
-            for cid, ch in sorted(summary.channels.items()):
+            for cid, ch in sorted(channels.items()):
                 chan_map[cid] = writer.register_channel(
                     ch.topic,
                     ch.message_encoding,
@@ -174,7 +179,8 @@ def write_labelled_mcap(
                     )
             decode: dict[int, Any] = {}
             encode: dict[int, Any] = {}
-            total = summary.statistics.message_count if summary.statistics else None
+            stats = summary.statistics if summary is not None else None
+            total = stats.message_count if stats else None
             k = 0  # radar message counter: same order as read_radar_mcap (file order)
             for schema, channel, message in show_progress(
                 reader.iter_messages(log_time_order=False),

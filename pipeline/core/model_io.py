@@ -11,7 +11,6 @@ else wrote runs none of their code: no pickle anywhere.
 
 from __future__ import annotations
 
-import json
 import re
 import zipfile
 from collections.abc import Callable, Iterator, Mapping
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.core.base.names import name_problem
+from pipeline.core.base.yaml_safe import loads_json
 from pipeline.core.features import resolve_features
 from pipeline.core.io import atomic_file, output_dir, write_json
 from pipeline.core.params import TrainParams, train_params_dump
@@ -74,9 +74,9 @@ def read_meta(path: Path) -> dict:
             "of the train or train_baselines stage, e.g. models/pointnet)"
         )
     try:
-        meta = json.loads(mp.read_text())
-    except json.JSONDecodeError as exc:
-        raise ModelDirError(f"{mp}: not valid JSON ({exc})") from None
+        meta = loads_json(mp.read_bytes(), str(mp))
+    except ValueError as exc:
+        raise ModelDirError(str(exc)) from None
     if not isinstance(meta, dict):
         raise ModelDirError(f"{mp}: expected a JSON object")
     missing = [k for k in META_KEYS if k not in meta]
@@ -91,6 +91,24 @@ def read_meta(path: Path) -> dict:
         raise ModelDirError(f"{mp}: features: {exc}") from None
     if len(meta["scale"]) != len(feats):
         raise ModelDirError(f"{mp}: scale must have {len(feats)} values (one per feature)")
+    if not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+        for v in meta["scale"]
+    ):
+        raise ModelDirError(f"{mp}: `scale`: every value must be a finite number > 0")
+    w = meta["window"]
+    if not (
+        isinstance(w, dict)
+        and type(w.get("points")) is int
+        and w["points"] >= 1
+        and isinstance(w.get("length_ms"), (int, float))
+        and np.isfinite(w["length_ms"])
+        and w["length_ms"] > 0
+    ):
+        raise ModelDirError(
+            f"{mp}: `window`: expected points (an integer >= 1) and length_ms (a finite "
+            f"number > 0), got {w!r}"
+        )
     if meta["kind"] not in WEIGHTS_FILE:
         raise ModelDirError(
             f"{mp}: unknown kind {meta['kind']!r}; expected one of {list(WEIGHTS_FILE)}"

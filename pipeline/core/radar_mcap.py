@@ -97,6 +97,38 @@ class RadarFileError(ValueError):
     """A radar recording that does not follow DATA_FORMATS.md (the message names the file)."""
 
 
+# Sane limits on what a PointCloud2 header may claim (issue 36), checked before anything is
+# allocated: a 4D imaging radar gives up to some 10^4-10^5 returns a frame, a 128-beam lidar
+# 2.6 x 10^5; the per-recording limit (5 float32 columns: 4 GB) stops a compressed chunk
+# that expands without end.
+MAX_POINT_STEP = 4096  # bytes of one point struct
+MAX_RETURNS_PER_MESSAGE = 1 << 21
+MAX_RETURNS_PER_RECORDING = 200_000_000
+
+
+def cloud_header_problem(
+    height: int, width: int, point_step: int, row_step: int, data_len: int
+) -> str | None:
+    """Why a PointCloud2's header does not describe its data (None: it does): ROS 2 says
+    `data` holds `height` rows of `row_step` bytes, each `width` points of `point_step`."""
+    shape = (
+        f"height {height} x width {width}, point_step {point_step}, row_step {row_step}, "
+        f"{data_len} data bytes"
+    )
+    if point_step > MAX_POINT_STEP:
+        return f"point_step {point_step} over the limit of {MAX_POINT_STEP} ({shape})"
+    if height > MAX_RETURNS_PER_MESSAGE or height * width > MAX_RETURNS_PER_MESSAGE:
+        return (
+            f"claims {height * width} returns in {height} rows, over the limit of "
+            f"{MAX_RETURNS_PER_MESSAGE} a message ({shape})"
+        )
+    if height * width and (point_step == 0 or row_step < width * point_step):
+        return f"row_step shorter than width x point_step ({shape})"
+    if height * row_step != data_len:
+        return f"height x row_step = {height * row_step} != the data's length ({shape})"
+    return None
+
+
 @dataclass(frozen=True)
 class Layout:
     """The point struct of a PointCloud2: its fields, byte order and stride."""
@@ -400,6 +432,7 @@ def read_radar_mcap(
     chunks: list[bytes] = []
     layouts: dict[Layout, int] = {}
     resolved: list[dict] = []
+    total = 0
     try:
         for _, _, message in reader.iter_messages(topics=[topic], log_time_order=False):
             raw = message.data
@@ -428,21 +461,25 @@ def read_radar_mcap(
                 lid = layouts[layout] = len(layouts)
             last_layout, last_lid = layout, lid
             n = height * width
-            need = (height - 1) * row_step + width * layout.point_step if n else 0
-            if len(data) < need or (n and row_step < width * layout.point_step):
+            problem = cloud_header_problem(height, width, layout.point_step, row_step, len(data))
+            if problem:
                 raise RadarFileError(
-                    f"{path}: PointCloud2 at stamp {stamp} has {len(data)} data bytes, expected "
-                    f"{need} (height {height} x width {width}, point_step {layout.point_step}, "
-                    f"row_step {row_step}): corrupt message"
+                    f"{path}: PointCloud2 {len(stamps)} at stamp {stamp}: {problem}: "
+                    "corrupt message"
                 )
-            if height > 1 and row_step != width * layout.point_step:
+            total += n
+            if total > MAX_RETURNS_PER_RECORDING:
+                raise RadarFileError(
+                    f"{path}: more than {MAX_RETURNS_PER_RECORDING} returns by message "
+                    f"{len(stamps)} (the per-recording limit): split the recording"
+                )
+            if n and row_step != width * layout.point_step:
                 # Rows padded beyond width * point_step: keep each row's points only.
                 row_bytes = width * layout.point_step
-                data = b"".join(
-                    [data[r * row_step : r * row_step + row_bytes] for r in range(height)]
-                )
-            elif len(data) != n * layout.point_step:
-                data = data[: n * layout.point_step]
+                rows = np.frombuffer(data, np.uint8).reshape(height, row_step)
+                data = rows[:, :row_bytes].tobytes()
+            elif not n:
+                data = b""
             stamps.append(stamp)
             log_times.append(message.log_time)
             counts.append(n)

@@ -126,4 +126,29 @@ def load_yaml(path: str | Path) -> Any:
     return loads_yaml(path.read_bytes(), str(path))
 
 
-__all__ = ["MAX_BYTES", "MAX_DEPTH", "YamlError", "load_yaml", "loads_yaml"]
+def loads_json(text: str | bytes, source: str = "<json>") -> Any:
+    """JSON with the same rules as `loads_yaml`: no duplicate keys, no NaN / Infinity."""
+    import json
+
+    def pairs(items: list[tuple[str, Any]]) -> dict:
+        out: dict = {}
+        for k, v in items:
+            if k in out:
+                raise YamlError(f"{source}: key {k!r} given twice; keep one")
+            out[k] = v
+        return out
+
+    def constant(name: str) -> Any:
+        raise YamlError(f"{source}: {name} is not a finite number")
+
+    try:
+        return json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
+    except YamlError:
+        raise
+    except RecursionError:
+        raise YamlError(f"{source}: nested too deeply to read") from None
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise YamlError(f"{source}: not valid JSON ({exc})") from None
+
+
+__all__ = ["MAX_BYTES", "MAX_DEPTH", "YamlError", "load_yaml", "loads_json", "loads_yaml"]
