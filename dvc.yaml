@@ -61,6 +61,8 @@ stages:
     deps:
       - pipeline/__init__.py
       - pipeline/check_params.py
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
@@ -120,6 +122,8 @@ stages:
   ingest_logs:
     cmd: python -m pipeline.ingest --logs
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/boxes.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
@@ -151,6 +155,8 @@ stages:
   ingest_report:
     cmd: python -m pipeline.ingest --report
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/boxes.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
@@ -184,6 +190,8 @@ stages:
   sync_offsets:
     cmd: python -m pipeline.sync --offsets
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/features.py
@@ -214,6 +222,8 @@ stages:
   sync_report:
     cmd: python -m pipeline.sync --report
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/features.py
@@ -244,6 +254,8 @@ stages:
   label_gps_report:
     cmd: python -m pipeline.label_gps --report
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/features.py
@@ -272,6 +284,8 @@ stages:
   label_region_report:
     cmd: python -m pipeline.label_region --report
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/campaign.py
       - pipeline/core/cli.py
       - pipeline/core/features.py
@@ -299,6 +313,8 @@ stages:
   merge_labels_report:
     cmd: python -m pipeline.merge_labels --report
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/boxes.py
       - pipeline/core/cli.py
       - pipeline/core/features.py
@@ -337,6 +353,8 @@ stages:
   extra_inputs_report:
     cmd: python -m pipeline.extra_inputs --report
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/cli.py
       - pipeline/core/extra_inputs.py
       - pipeline/core/features.py
@@ -361,6 +379,8 @@ stages:
     cmd: python -m pipeline.characterise
     deps:
       - pipeline/characterise.py
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/campaign.py
       - pipeline/core/characterisation.py
       - pipeline/core/cli.py
@@ -393,6 +413,8 @@ stages:
   window:
     cmd: python -m pipeline.window
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/cli.py
       - pipeline/core/extra_inputs.py
       - pipeline/core/features.py
@@ -436,6 +458,8 @@ stages:
     cmd: python -m pipeline.train
     deps:
       - pipeline/core/augment.py
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/checkpoint.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
@@ -477,6 +501,8 @@ stages:
     cmd: python -m pipeline.baselines
     deps:
       - pipeline/baselines.py
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/baselines.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
@@ -504,6 +530,8 @@ stages:
   evaluate:
     cmd: python -m pipeline.evaluate
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
       - pipeline/core/evaluation.py
@@ -569,6 +597,8 @@ stages:
     do:
       cmd: python -m pipeline.generalise_simulate --seed ${item}
       deps:
+        - pipeline/core/base/names.py
+        - pipeline/core/base/yaml_safe.py
         - pipeline/core/cli.py
         - pipeline/core/features.py
         - pipeline/core/geo.py
@@ -599,6 +629,8 @@ stages:
     do:
       cmd: python -m pipeline.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
+        - pipeline/core/base/names.py
+        - pipeline/core/base/yaml_safe.py
         - pipeline/core/boxes.py
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
@@ -632,6 +664,8 @@ stages:
     do:
       cmd: python -m pipeline.sync --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
+        - pipeline/core/base/names.py
+        - pipeline/core/base/yaml_safe.py
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
         - pipeline/core/features.py
@@ -663,6 +697,8 @@ stages:
     do:
       cmd: python -m pipeline.label_gps --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
+        - pipeline/core/base/names.py
+        - pipeline/core/base/yaml_safe.py
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
         - pipeline/core/features.py
@@ -691,6 +727,8 @@ stages:
     do:
       cmd: python -m pipeline.label_region --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
+        - pipeline/core/base/names.py
+        - pipeline/core/base/yaml_safe.py
         - pipeline/core/campaign.py
         - pipeline/core/cli.py
         - pipeline/core/features.py
@@ -718,6 +756,8 @@ stages:
     do:
       cmd: python -m pipeline.merge_labels --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
+        - pipeline/core/base/names.py
+        - pipeline/core/base/yaml_safe.py
         - pipeline/core/boxes.py
         - pipeline/core/cli.py
         - pipeline/core/features.py
@@ -749,6 +789,8 @@ stages:
   generalise:
     cmd: python -m pipeline.generalise
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/cli.py
       - pipeline/core/deploy.py
       - pipeline/core/evaluation.py

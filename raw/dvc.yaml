@@ -10,6 +10,8 @@ stages:
     deps:
       - pipeline/__init__.py
       - pipeline/check_params.py
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/campaign.py
       - pipeline/core/checks.py
       - pipeline/core/cli.py
@@ -32,6 +34,8 @@ stages:
     wdir: ..
     cmd: python -m pipeline.simulate
     deps:
+      - pipeline/core/base/names.py
+      - pipeline/core/base/yaml_safe.py
       - pipeline/core/cli.py
       - pipeline/core/features.py
       - pipeline/core/geo.py
