@@ -1,13 +1,23 @@
-"""Fuzzing the input readers (issue 17): seeded corruptions of small valid files.
+"""The standing hostile-input suite (issues 17 and 36): seeded corruptions of small valid
+files, and hostile values (alias bombs, duplicate keys, non-finite numbers, names that leave
+their folder, PointCloud2 headers that claim billions of points), over every reader and entry
+point: MCAP, the two flight-log formats, GeoJSON, label CSV, boxes YAML, campaign.yaml,
+params.yaml and model directories.
 
-Every corruption must end in the correct result, a changed result whose rows are all
-accounted for, or a domain error naming the file; never an unhandled exception, never fewer
-rows without a count. `pytest tests/test_fuzz_readers.py -s` prints the counts by outcome.
+Every case must end in the correct result (`same`), a changed result whose rows are all
+accounted for (`changed`: handled and counted), or a domain error naming the file (`error`);
+never an unhandled exception, never fewer rows without a count, never a case past
+CASE_TIME_S, a write outside the case's folder or memory beyond MEMORY_LIMIT_B.
+`pytest tests/test_fuzz_readers.py -s` prints the counts by outcome.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import re
+import resource
+import signal
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,20 +28,42 @@ import polars as pl
 import pytest
 from test_ingest import T0, TOPIC, _airdata_csv, _dji_csv, _frames
 
+from pipeline.core.base.yaml_safe import YamlError
+from pipeline.core.boxes import BoxFileError, load_boxes
+from pipeline.core.campaign import CampaignError, load_campaign
 from pipeline.core.flightlog import FlightLogError, read_flightlog
 from pipeline.core.merge import KeyIndex, LabelFileError, load_manual_labels
-from pipeline.core.radar_mcap import RadarFileError, read_radar_mcap, write_pointcloud2_mcap
+from pipeline.core.model_io import ModelDirError, load_model
+from pipeline.core.params import ParamsError, load_params
+from pipeline.core.radar_mcap import (
+    RadarFileError,
+    read_radar_mcap,
+    write_pointcloud2_mcap,
+)
 from pipeline.core.regions import RegionError, load_regions
 from pipeline.core.simulator.simulation import region_features
 from pipeline.core.simulator.writers import write_geojson
 
-N_PER_READER = 150  # 5 readers x 150 = 750 corruptions
+N_PER_READER = 120  # 11 readers x 120 = 1320 cases
+CASE_TIME_S = 10  # one case past this is a hang
+MEMORY_LIMIT_B = 3 << 30  # address space a case may add (RLIMIT_AS while the cases run)
+REPO = Path(__file__).resolve().parents[1]
 # Outcomes printed but not (yet) failing the test: a flight log cut mid-row keeps its cut
 # row. The flight-log work of issue 17 (item 4: ragged last row dropped and counted) fixes
 # it; then empty this set.
 KNOWN_OPEN: set[str] = set()  # every outcome must be a result or a domain error
 ORIGIN = (55.6806, -4.1040, 190.0)
-DOMAIN_ERRORS = (RadarFileError, FlightLogError, RegionError, LabelFileError)
+DOMAIN_ERRORS = (
+    RadarFileError,
+    FlightLogError,
+    RegionError,
+    LabelFileError,
+    BoxFileError,
+    CampaignError,
+    ParamsError,
+    ModelDirError,
+    YamlError,
+)
 
 
 # ------------------------------------------------------------------------ corruptions
@@ -102,6 +134,8 @@ class Case:
     summary: Callable[[object], object]  # comparable digest of a result
     lost_rows_uncounted: Callable[[object, bytes], str | None]  # None: every row accounted
     ragged_kept: Callable[[object, bytes], str | None] = lambda got, raw: None
+    # hostile values (an attacker's, not bad luck's): a share of the cases use these
+    hostile: Callable[[bytes, np.random.Generator], tuple[str, bytes]] | None = None
 
 
 def _data_lines(raw: bytes) -> int:
@@ -246,6 +280,186 @@ def _labels_lost(res, raw: bytes) -> str | None:
     return None
 
 
+# ------------------------------------------------------------------------ hostile values
+
+_NUMBER = re.compile(rb"(?<![\w.\"])-?\d+\.\d+(?![\w.])")
+NONFINITE = [b".nan", b".inf", b"-.inf", b"1e999", b"nan", b"inf", b"-Infinity", b"NaN"]
+ESCAPES = ["../../ESCAPE", "/tmp/ESCAPE", "_hidden", ".hidden", "a/b", "..", "x\\\\y", ""]
+
+
+def _yaml_bomb(is_list: bool) -> bytes:
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
+    if is_list:
+        return b"\n- " + "\n  ".join(lines).encode() + b"\n"
+    return b"\nbomb:\n  " + "\n  ".join(lines).encode() + b"\n"
+
+
+def hostile_yaml(data: bytes, rng: np.random.Generator) -> tuple[str, bytes]:
+    """A hostile value in a YAML config: what an attacker writes, not what bad luck does."""
+    op = str(rng.choice(["alias_bomb", "nonfinite", "dup_key", "python_tag", "deep_nest"]))
+    lines = _lines(data)
+    is_list = any(x.lstrip().startswith(b"- ") for x in lines[:3] if not x.startswith(b"#"))
+    if op == "alias_bomb":
+        return op, data.rstrip(b"\n") + _yaml_bomb(is_list)
+    if op == "nonfinite":
+        nums = list(_NUMBER.finditer(data))
+        if nums:
+            m = nums[int(rng.integers(0, len(nums)))]
+            v = NONFINITE[int(rng.integers(0, len(NONFINITE)))]
+            return f"{op}:{v.decode()}", data[: m.start()] + v + data[m.end() :]
+        return op, data
+    keyed = [i for i, x in enumerate(lines) if re.match(rb"^\s*(- )?[A-Za-z_]+:", x)]
+    i = int(rng.choice(keyed)) if keyed else 0
+    if op == "dup_key":  # the same key again, right below, with its indentation
+        m = re.match(rb"^(\s*)(- )?([A-Za-z_]+):", lines[i])
+        if m:
+            pad = m.group(1) + (b"  " if m.group(2) else b"")
+            lines.insert(i + 1, pad + m.group(3) + b": 1")
+        return op, b"\n".join(lines)
+    if op == "python_tag":
+        cmd = b' !!python/object/apply:os.system ["touch PWNED"]'
+        lines[i] = re.sub(rb":.*$", b":" + cmd, lines[i], count=1)
+        return op, b"\n".join(lines)
+    lines[i] = re.sub(rb":.*$", b": " + b"[" * 3000 + b"]" * 3000, lines[i], count=1)
+    return op, b"\n".join(lines)
+
+
+def hostile_json(data: bytes, rng: np.random.Generator) -> tuple[str, bytes]:
+    """A hostile value in a model's meta.json."""
+    op = str(rng.choice(["nonfinite", "dup_key", "name", "window_points", "scale", "deep_nest"]))
+    doc = json.loads(data)
+    if op == "nonfinite":
+        text = json.dumps(doc).encode()
+        nums = list(_NUMBER.finditer(text))
+        m = nums[int(rng.integers(0, len(nums)))]
+        v = [b"NaN", b"Infinity", b"-Infinity", b"1e999"][int(rng.integers(0, 4))]
+        return f"{op}:{v.decode()}", text[: m.start()] + v + text[m.end() :]
+    if op == "dup_key":
+        text = json.dumps(doc)
+        return op, ('{"name": "other", ' + text[1:]).encode()
+    if op == "name":
+        doc["name"] = ESCAPES[int(rng.integers(0, len(ESCAPES)))]
+    elif op == "window_points":
+        doc["window"]["points"] = [0, -1, 2**40, 1.5, None, "256"][int(rng.integers(0, 6))]
+    elif op == "scale":
+        doc["scale"][int(rng.integers(0, len(doc["scale"])))] = [0, -1.0, None, "x"][
+            int(rng.integers(0, 4))
+        ]
+    else:
+        return op, b'{"a": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"
+    return f"{op}", json.dumps(doc).encode()
+
+
+def hostile_mcap(data: bytes, rng: np.random.Generator) -> tuple[str, bytes]:
+    """A PointCloud2 whose header claims what its data does not hold (2^32-1 rows ...)."""
+    big = [0, 1, 2, 3, 7, 2**16, 2**31 - 1, 2**32 - 1]
+    msgs, _ = _frames(12, seed=3)  # the valid recording's frames, one of them lying
+    k = int(rng.integers(0, len(msgs)))
+    m = dict(msgs[k])
+    which = str(rng.choice(["height", "width", "row_step", "data", "point_step", "all"]))
+    for key in ("height", "width", "row_step") if which == "all" else (which,):
+        if key == "data":
+            n = len(m["data"])
+            m["data"] = m["data"][: int(rng.integers(0, n + 1))] + bytes(int(rng.integers(0, 9)))
+        elif key == "point_step":
+            m["point_step"] = int(rng.choice([0, 1, 2**16, 2**32 - 1]))
+        else:
+            m[key] = int(rng.choice(big))
+    msgs[k] = m
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        write_pointcloud2_mcap(Path(d) / "h.mcap", msgs)
+        out = (Path(d) / "h.mcap").read_bytes()
+    return f"header:{which}", out
+
+
+# ------------------------------------------------------------------------ more readers
+
+CAMPAIGN_YAML = """\
+name: strathaven-sim
+ground_station: {lat_deg: 55.6806, lon_deg: -4.1040, alt_m: 190.0}
+altitude_datum: msl
+radar:
+  topic: /radar/points
+  mount: {yaw_deg: 0.0, pitch_deg: 0.0, roll_deg: 0.0}
+  clock_offset_s: 0.25
+drones:
+  host:
+    role: host
+    format: airdata
+    clock_offset_s: 0.0
+  m300:
+    role: target
+    class: m300
+    format: airdata
+    clock_offset_s: 1.5
+    dims_m: {l: 0.81, w: 0.67, h: 0.43}
+"""
+
+BOXES_YAML = """\
+- class: mini
+  t_start: "2026-06-14T10:00:03.5Z"
+  t_end: "2026-06-14T10:00:09Z"
+  frame: enu
+  center: [12.0, 40.5, 18.0]
+  size: [4.0, 3.0, 2.0]
+  yaw_deg: 30.0
+  min_abs_doppler_mps: 0.3
+  name: mini-pass-1
+- class: airplane
+  t_start: "2026-06-14T10:01:00Z"
+  t_end: "2026-06-14T10:01:30.25Z"
+  frame: radar
+  center: [150.0, -3.5, 20.0]
+  size: [30.0, 30.0, 10.0]
+  yaw_deg: 0.0
+"""
+
+
+def _campaign_make(path: Path) -> None:
+    path.write_text(CAMPAIGN_YAML)
+
+
+def _boxes_make(path: Path) -> None:
+    path.write_text(BOXES_YAML)
+
+
+def _params_make(path: Path) -> None:
+    path.write_bytes((REPO / "params.yaml").read_bytes())
+
+
+def _dump(obj) -> object:
+    return obj.model_dump() if hasattr(obj, "model_dump") else obj
+
+
+PROBE = np.random.default_rng(5).normal(size=(2, 8, 5)).astype(np.float32)
+
+
+def _model_make(path: Path) -> None:
+    from conftest import save_pointnet_dir
+
+    path.parent.rmdir()  # save_pointnet_dir makes the folder
+    save_pointnet_dir(path.parent, "no_tnet", [20.0, 20.0, 10.0, 40.0, 5.0], 8)
+
+
+def _model_sealed_make(path: Path) -> None:
+    from pipeline.core.io import write_manifest
+
+    _model_make(path)
+    write_manifest(path.parent, "train")  # as the train stage leaves it
+
+
+def _model_read(path: Path):
+    m = load_model(path.parent)
+    return m.name, dict(m.window), m.predict_proba(PROBE).tobytes()
+
+
+def _no_rows(got, raw: bytes) -> str | None:
+    return None
+
+
 CASES = [
     Case(
         "mcap",
@@ -255,6 +469,7 @@ CASES = [
         lambda p: read_radar_mcap(p, TOPIC),
         _mcap_summary,
         _mcap_lost,
+        hostile=hostile_mcap,
     ),
     Case(
         "airdata",
@@ -294,22 +509,113 @@ CASES = [
         _labels_summary,
         _labels_lost,
     ),
+    Case(
+        "boxes-yaml",
+        "labels/rec1.boxes.yaml",
+        True,
+        _boxes_make,
+        load_boxes,
+        lambda boxes: [repr(b) for b in boxes],
+        _no_rows,
+        hostile=hostile_yaml,
+    ),
+    Case(
+        "campaign-yaml",
+        "campaign.yaml",
+        True,
+        _campaign_make,
+        lambda p: load_campaign(p.parent),
+        _dump,
+        _no_rows,
+        hostile=hostile_yaml,
+    ),
+    Case(
+        "params-yaml",
+        "params.yaml",
+        True,
+        _params_make,
+        load_params,
+        _dump,
+        _no_rows,
+        hostile=hostile_yaml,
+    ),
+    Case(
+        "model-meta",
+        "models/pointnet/meta.json",
+        True,
+        _model_make,
+        _model_read,
+        lambda got: got,
+        _no_rows,
+        hostile=hostile_json,
+    ),
+    Case(
+        "model-weights",
+        "models/pointnet/model.pt",
+        False,
+        _model_make,
+        _model_read,
+        lambda got: got,
+        _no_rows,
+    ),
+    Case(  # as the train stage leaves it: any edit is refused by the manifest's sha256
+        "model-sealed",
+        "models/pointnet/model.pt",
+        False,
+        _model_sealed_make,
+        _model_read,
+        lambda got: got,
+        _no_rows,
+    ),
 ]
+HOSTILE_SHARE = 0.4
 
 
-def classify(case: Case, path: Path, expected: object) -> tuple[str, str]:
+class CaseTimeout(Exception):
+    pass
+
+
+def _on_alarm(signum, frame):
+    raise CaseTimeout(f"past {CASE_TIME_S} s")
+
+
+def _vm_size() -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmSize:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
+
+def _tree(root: Path, skip: Path) -> set[str]:
+    return {
+        str(p)
+        for p in root.rglob("*")
+        if not (p == skip or skip in p.parents) and p.name != "__pycache__"
+    }
+
+
+def classify(case: Case, path: Path, expected: object, op: str = "") -> tuple[str, str]:
     """(outcome, detail): outcome 'same', 'changed', 'error' or 'BUG:...'."""
+    signal.alarm(CASE_TIME_S)
     try:
         got = case.read(path)
+    except CaseTimeout as exc:
+        return "BUG:hang", str(exc)
+    except MemoryError:
+        return "BUG:memory", f"over {MEMORY_LIMIT_B >> 20} MB"
     except DOMAIN_ERRORS as exc:
         msg = str(exc)
-        if path.name not in msg:
+        if path.name not in msg and str(path.parent) not in msg:
             return "BUG:error-without-file-name", f"{type(exc).__name__}: {msg[:200]}"
         return "error", type(exc).__name__
     except Exception as exc:  # noqa: BLE001 - what the fuzzer looks for
         return "BUG:unhandled", f"{type(exc).__name__}: {str(exc)[:200]}"
+    finally:
+        signal.alarm(0)
     if case.summary(got) == expected:
         return "same", ""
+    if op.startswith("header:"):  # a consistent header that claims fewer points is obeyed
+        return "changed", ""
     lost = case.lost_rows_uncounted(got, path.read_bytes())
     if lost:
         return "BUG:rows-lost-uncounted", lost
@@ -319,10 +625,19 @@ def classify(case: Case, path: Path, expected: object) -> tuple[str, str]:
     return "changed", ""
 
 
+def test_the_suite_has_at_least_a_thousand_cases():
+    assert len(CASES) * N_PER_READER >= 1000
+    covered = {c.name for c in CASES}
+    assert covered >= {"mcap", "airdata", "dji-log-parser", "geojson", "labels", "boxes-yaml"}
+    assert covered >= {"campaign-yaml", "params-yaml", "model-meta", "model-weights"}
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
-def test_fuzz_reader(case: Case, tmp_path):
-    path = tmp_path / case.filename
+def test_fuzz_reader(case: Case, tmp_path, monkeypatch):
+    root = tmp_path / "root"
+    path = root / case.filename
     path.parent.mkdir(parents=True)
+    monkeypatch.chdir(root)  # a relative write (`touch PWNED`) would land in the root
     case.make(path)
     valid = path.read_bytes()
     expected = case.summary(case.read(path))
@@ -333,16 +648,37 @@ def test_fuzz_reader(case: Case, tmp_path):
     outcomes: Counter = Counter()
     bugs: list[str] = []
     known: list[str] = []
-    for k in range(N_PER_READER):
-        op, data = corrupt(valid, rng, case.text)
-        path.write_bytes(data)
-        outcome, detail = classify(case, path, expected)
+    outside_before = _tree(tmp_path, root) | set(os.listdir(REPO))
+    old_alarm = signal.signal(signal.SIGALRM, _on_alarm)
+    cases = []
+    for _ in range(N_PER_READER):
+        if case.hostile is not None and rng.random() < HOSTILE_SHARE:
+            cases.append(case.hostile(valid, rng))
+        else:
+            cases.append(corrupt(valid, rng, case.text))
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    limit = _vm_size() + MEMORY_LIMIT_B
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    try:
+        results = []
+        for op, data in cases:
+            path.write_bytes(data)
+            results.append((op, *classify(case, path, expected, op)))
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+        signal.signal(signal.SIGALRM, old_alarm)
+    outside = (_tree(tmp_path, root) | set(os.listdir(REPO))) - outside_before
+    assert not outside, f"written outside the case's folder: {sorted(outside)[:5]}"
+    for k, (op, outcome, detail) in enumerate(results):
         outcomes[outcome] += 1
         outcomes[f"  {op.split(':')[0]}->{outcome}"] += 1
         if outcome.startswith("BUG"):
             (known if outcome in KNOWN_OPEN else bugs).append(f"#{k} {op}: {outcome}: {detail}")
     summary = {k: v for k, v in sorted(outcomes.items()) if not k.startswith("  ")}
-    print(f"\nfuzz {case.name}: {N_PER_READER} corruptions -> {summary}")
+    hostile = Counter(o.split("->")[0].strip() for o in outcomes.elements() if "->" in o)
+    print(f"\nfuzz {case.name}: {N_PER_READER} cases -> {summary}; by operation {dict(hostile)}")
     for line in known:
         print(f"  known open: {line}")
     assert not bugs, f"{len(bugs)} of {N_PER_READER}:\n" + "\n".join(bugs[:25])

@@ -83,6 +83,9 @@ def test_pickle_payload_in_a_random_forest_file_is_refused_and_not_run(tmp_path)
     d = _rf_dir(tmp_path)
     marker = tmp_path / "ran"
     (d / "model.skops").write_bytes(pickle.dumps(Payload(marker)))
+    with pytest.raises(ModelDirError, match=r"changed: \['model.skops'\]"):
+        load_model(d)  # the manifest's sha256 refuses it first (issue 36)
+    (d / "_manifest.json").unlink()  # a hand-made directory: the loader itself refuses it
     with pytest.raises(ModelDirError, match="not a skops model file"):
         load_model(d)
     assert not marker.exists()
@@ -93,6 +96,7 @@ def test_skops_file_with_an_unexpected_type_is_refused(tmp_path):
 
     d = _rf_dir(tmp_path)
     sio.dump({"model": Payload(tmp_path / "ran")}, d / "model.skops")
+    (d / "_manifest.json").unlink()  # past the manifest: the loader's own allowlist
     with pytest.raises(ModelDirError, match="refuses to load types"):
         load_model(d)
     assert not (tmp_path / "ran").exists()

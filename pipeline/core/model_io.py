@@ -22,7 +22,7 @@ import numpy as np
 from pipeline.core.base.names import name_problem
 from pipeline.core.base.yaml_safe import loads_json
 from pipeline.core.features import resolve_features
-from pipeline.core.io import atomic_file, output_dir, write_json
+from pipeline.core.io import MANIFEST, atomic_file, check_complete, output_dir, write_json
 from pipeline.core.params import TrainParams, train_params_dump
 from pipeline.core.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.samples import WindowMeta
@@ -67,6 +67,11 @@ class LoadedModel:
 def read_meta(path: Path) -> dict:
     if not path.is_dir():
         raise ModelDirError(f"{path}: not a model directory (no such directory)")
+    if (path / MANIFEST).is_file():  # a stage's output: refuse it unless every file matches
+        try:
+            check_complete(path)
+        except ValueError as exc:
+            raise ModelDirError(str(exc)) from None
     mp = path / "meta.json"
     if not mp.is_file():
         raise ModelDirError(
@@ -208,8 +213,14 @@ def load_pointnet_module(path: str | Path):
             f"{path / 'model.pt'}: not a PointNet checkpoint written by train "
             f"(weights-only load refused it: {str(exc).splitlines()[0]})"
         ) from None
-    model = build(variant, in_ch, n_cls)
-    model.load_state_dict(ckpt["state_dict"])
+    try:
+        model = build(variant, in_ch, n_cls)
+        model.load_state_dict(ckpt["state_dict"])
+    except Exception as exc:  # noqa: BLE001 - an unknown variant, a state dict of other shapes
+        raise ModelDirError(
+            f"{path / 'model.pt'}: not a PointNet checkpoint written by train "
+            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+        ) from None
     return ckpt["variant"], model.eval()
 
 
@@ -235,6 +246,11 @@ def _pointnet_predict(
     if variant != meta["kind"]:
         raise ModelDirError(
             f"{path}: model.pt holds variant {variant!r}, meta.json says {meta['kind']!r}"
+        )
+    if model.in_channels != len(meta["features"]):
+        raise ModelDirError(
+            f"{path}: model.pt takes {model.in_channels} inputs, meta.json lists "
+            f"{len(meta['features'])} features"
         )
     # fp32 unless asked, whatever the training precision (the weights are fp32 either way):
     # each sample runs on its own few dozen distinct points, where bf16's AMX kernels are
