@@ -68,9 +68,15 @@ def torch_module(model_dir: str | Path) -> tuple[torch.nn.Module, dict[str, Any]
         module = build(ckpt["variant"], ckpt["in_channels"], ckpt["num_classes"])
         module.load_state_dict(ckpt["state_dict"])
     except Exception as exc:  # noqa: BLE001 - a pickled or foreign file: refuse, never run it
+        import pickle
+
+        why = (
+            "it holds pickled objects besides tensors: refused, not run"
+            if isinstance(exc, pickle.UnpicklingError)
+            else f"{type(exc).__name__}: {' '.join(str(exc).split())[:200]}"
+        )
         raise ExportError(
-            f"{model_dir / 'model.pt'}: not a weights-only checkpoint of the train stage "
-            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+            f"{model_dir / 'model.pt'}: not a weights-only checkpoint of the train stage ({why})"
         ) from None
     return module.float().eval(), meta
 

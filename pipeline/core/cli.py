@@ -157,8 +157,11 @@ def stage_main(
 
         if getattr(args, "recording", None) is not None:
             check_name(args.recording, "recording", "--recording")
-        # Every write stays under the out-root (or the working folder: logs/, raw/).
-        set_output_roots(args.out_root, Path.cwd())
+        # Every write stays under the out-root, the working folder (logs/, raw/) or a folder
+        # the command line names as an output (a tool's --out / --work).
+        named = [getattr(args, k, None) for k in ("out", "work")]
+        named = [Path(args.out_root) / v for v in named if isinstance(v, (str, Path))]
+        set_output_roots(args.out_root, Path.cwd(), *named)
         try:
             params = load_params(args.params)
             campaign = getattr(args, "campaign", None) or Path(params.data.campaign)
