@@ -87,6 +87,10 @@ def read_meta(path: Path) -> dict:
     missing = [k for k in META_KEYS if k not in meta]
     if missing:
         raise ModelDirError(f"{mp}: missing keys {missing}")
+    if list(meta["class_names"]) != list(CLASS_NAMES):
+        raise ModelDirError(
+            f"{mp}: `class_names`: expected {list(CLASS_NAMES)}, got {meta['class_names']!r}"
+        )
     problem = name_problem(meta["name"])  # names exports/<name>.onnx, reports/<name>/
     if problem:
         raise ModelDirError(f"{mp}: `name`: model name {meta['name']!r} {problem}")
