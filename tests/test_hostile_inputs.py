@@ -400,7 +400,9 @@ def _enospc(*a, **k):
 def test_a_full_disk_is_one_line_naming_the_path_and_no_tmp_is_left(tmp_path, monkeypatch):
     monkeypatch.setattr(pl.DataFrame, "write_parquet", _enospc)
     target = tmp_path / "out" / "x.parquet"
-    with pytest.raises(pio.DiskFaultError, match=r"no space left on device.*MB free") as e:
+    with pytest.raises(
+        pio.DiskFaultError, match=r"no space left on device.*MB free.*MB needed"
+    ) as e:
         pio.write_parquet(pl.DataFrame({"a": [1]}), target)
     assert str(target) in str(e.value)
     assert not [p for p in target.parent.iterdir()]  # no temporary left

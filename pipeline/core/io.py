@@ -191,8 +191,11 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
 
 def write_parquet(df: pl.DataFrame, path: str | Path) -> None:
     """Write a Parquet file atomically; identical frames give identical bytes."""
-    with atomic_file(path) as tmp:
-        df.write_parquet(tmp, compression="zstd", compression_level=3, statistics=True)
+    try:
+        with atomic_file(path) as tmp:
+            df.write_parquet(tmp, compression="zstd", compression_level=3, statistics=True)
+    except DiskFaultError as exc:  # the table's size in memory bounds what the file needs
+        raise DiskFaultError(f"{exc} (up to {df.estimated_size() / 1e6:.1f} MB needed)") from None
 
 
 def write_json(obj: Any, path: str | Path) -> None:
