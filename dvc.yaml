@@ -60,19 +60,21 @@ stages:
     cmd: python -m pipeline.stages.check_params
     deps:
       - pipeline/__init__.py
-      - pipeline/stages/check_params.py
-      - pipeline/core/inputs/campaign.py
-      - pipeline/core/inputs/input_checks.py
       - pipeline/core/base/cli.py
       - pipeline/core/base/cpu_dispatch.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/inputs/radar_layouts.py
-      - pipeline/core/inputs/recordings.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/input_checks.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/recordings.py
+      - pipeline/stages/check_params.py
       - reports/checks/params.json
       - recordings/stages.template.yaml
       - ${data.campaign}/campaign.yaml
@@ -120,23 +122,25 @@ stages:
   ingest_logs:
     cmd: python -m pipeline.stages.ingest --logs
     deps:
-      - pipeline/core/inputs/boxes.py
-      - pipeline/core/inputs/campaign.py
       - pipeline/core/base/cli.py
-      - pipeline/core/inputs/doctor.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/inputs/flightlog.py
-      - pipeline/core/base/geo.py
-      - pipeline/core/inputs/ingest.py
       - pipeline/core/base/files.py
-      - pipeline/core/inputs/label_files.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/progress.py
-      - pipeline/core/inputs/radar_layouts.py
-      - pipeline/core/inputs/radar_mcap.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/boxes.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/doctor.py
+      - pipeline/core/inputs/flightlog.py
+      - pipeline/core/inputs/ingest.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/radar_mcap.py
       - pipeline/stages/ingest.py
       - reports/checks/inputs.json
       - ${data.campaign}
@@ -151,23 +155,25 @@ stages:
   ingest_report:
     cmd: python -m pipeline.stages.ingest --report
     deps:
-      - pipeline/core/inputs/boxes.py
-      - pipeline/core/inputs/campaign.py
       - pipeline/core/base/cli.py
-      - pipeline/core/inputs/doctor.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/inputs/flightlog.py
-      - pipeline/core/base/geo.py
-      - pipeline/core/inputs/ingest.py
       - pipeline/core/base/files.py
-      - pipeline/core/inputs/label_files.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/progress.py
-      - pipeline/core/inputs/radar_layouts.py
-      - pipeline/core/inputs/radar_mcap.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/boxes.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/doctor.py
+      - pipeline/core/inputs/flightlog.py
+      - pipeline/core/inputs/ingest.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/radar_mcap.py
       - pipeline/stages/ingest.py
       - reports/checks/inputs.json
       - processed/stats/ingest
@@ -184,18 +190,20 @@ stages:
   sync_offsets:
     cmd: python -m pipeline.stages.sync --offsets
     deps:
-      - pipeline/core/inputs/campaign.py
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/labelling/gate.py
-      - pipeline/core/base/geo.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/progress.py
-      - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
@@ -214,18 +222,20 @@ stages:
   sync_report:
     cmd: python -m pipeline.stages.sync --report
     deps:
-      - pipeline/core/inputs/campaign.py
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/labelling/gate.py
-      - pipeline/core/base/geo.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/progress.py
-      - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
@@ -244,17 +254,19 @@ stages:
   label_gps_report:
     cmd: python -m pipeline.stages.label_gps --report
     deps:
-      - pipeline/core/inputs/campaign.py
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/labelling/gate.py
-      - pipeline/core/labelling/label_gps.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/labelling/gate.py
+      - pipeline/core/labelling/label_gps.py
       - pipeline/stages/label_gps.py
       - reports/checks/inputs.json
       - processed/labels/gps
@@ -272,18 +284,20 @@ stages:
   label_region_report:
     cmd: python -m pipeline.stages.label_region --report
     deps:
-      - pipeline/core/inputs/campaign.py
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/base/geo.py
       - pipeline/core/base/files.py
-      - pipeline/core/inputs/label_files.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/inputs/radar_layouts.py
-      - pipeline/core/labelling/label_region.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/labelling/label_region.py
       - pipeline/stages/label_region.py
       - reports/checks/inputs.json
       - processed/labels/region
@@ -299,17 +313,19 @@ stages:
   merge_labels_report:
     cmd: python -m pipeline.stages.merge_labels --report
     deps:
-      - pipeline/core/inputs/boxes.py
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/base/files.py
-      - pipeline/core/labelling/label_report.py
-      - pipeline/core/inputs/label_files.py
-      - pipeline/core/labelling/merge_labels.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/boxes.py
+      - pipeline/core/inputs/label_files.py
+      - pipeline/core/labelling/label_report.py
+      - pipeline/core/labelling/merge_labels.py
       - pipeline/stages/merge_labels.py
       - reports/checks/inputs.json
       - processed/stats/merge_labels
@@ -338,14 +354,16 @@ stages:
     cmd: python -m pipeline.stages.extra_inputs --report
     deps:
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/extra_inputs.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/dataset/points.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/extra_inputs.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/points.py
       - pipeline/stages/extra_inputs.py
       - reports/checks/inputs.json
       - processed/labeled/points/_manifest.json
@@ -360,20 +378,22 @@ stages:
   characterise:
     cmd: python -m pipeline.stages.characterise
     deps:
-      - pipeline/stages/characterise.py
-      - pipeline/core/inputs/campaign.py
-      - pipeline/core/evaluation/characterise.py
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/figures/characterise.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/dataset/points.py
       - pipeline/core/base/progress.py
-      - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/evaluation/characterise.py
+      - pipeline/core/figures/characterise.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/stages/characterise.py
       - reports/checks/inputs.json
       - processed/labeled/points
       - processed/sync/points
@@ -394,21 +414,23 @@ stages:
     cmd: python -m pipeline.stages.window
     deps:
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/extra_inputs.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/base/files.py
-      - pipeline/core/dataset/oversample.py
-      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/dataset/points.py
-      - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/base/registry.py
-      - pipeline/core/dataset/samples.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/extra_inputs.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/oversample.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/dataset/samples.py
       - pipeline/core/dataset/shards.py
       - pipeline/core/dataset/split.py
       - pipeline/core/dataset/window.py
+      - pipeline/core/inputs/radar_layouts.py
       - pipeline/stages/window.py
       - reports/checks/inputs.json
       - reports/data/ingest.json
@@ -435,28 +457,30 @@ stages:
     # train.devices x train.nodes > 1: it re-executes itself under torch.distributed.run
     cmd: python -m pipeline.stages.train
     deps:
-      - pipeline/core/learning/augment.py
-      - pipeline/core/learning/checkpoint.py
       - pipeline/core/base/cli.py
-      - pipeline/core/learning/deploy.py
-      - pipeline/core/learning/distributed.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/learning/input_ranges.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
-      - pipeline/core/learning/model.py
-      - pipeline/core/learning/model_io.py
-      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/progress.py
       - pipeline/core/base/registry.py
-      - pipeline/core/learning/runtime.py
-      - pipeline/core/dataset/samples.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/dataset/samples.py
       - pipeline/core/dataset/shards.py
-      - pipeline/core/learning/train_step.py
+      - pipeline/core/learning/augment.py
+      - pipeline/core/learning/checkpoint.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/distributed.py
+      - pipeline/core/learning/input_ranges.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/learning/runtime.py
       - pipeline/core/learning/train.py
+      - pipeline/core/learning/train_step.py
       - pipeline/stages/train.py
       - reports/checks/inputs.json
       - processed/windows
@@ -475,32 +499,34 @@ stages:
           cache: false
 
   train_pose_free:
-    # the same PointNet on the inputs of train.features that need no host pose (issue 35):
+    # the same PointNet on the inputs of train.features that need no host pose:
     # predict falls back to it for a recording without a flight log
     cmd: python -m pipeline.stages.train --pose-free
     deps:
-      - pipeline/core/learning/augment.py
-      - pipeline/core/learning/checkpoint.py
       - pipeline/core/base/cli.py
-      - pipeline/core/learning/deploy.py
-      - pipeline/core/learning/distributed.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/learning/input_ranges.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
-      - pipeline/core/learning/model.py
-      - pipeline/core/learning/model_io.py
-      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/progress.py
       - pipeline/core/base/registry.py
-      - pipeline/core/learning/runtime.py
-      - pipeline/core/dataset/samples.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/dataset/samples.py
       - pipeline/core/dataset/shards.py
-      - pipeline/core/learning/train_step.py
+      - pipeline/core/learning/augment.py
+      - pipeline/core/learning/checkpoint.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/distributed.py
+      - pipeline/core/learning/input_ranges.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/learning/runtime.py
       - pipeline/core/learning/train.py
+      - pipeline/core/learning/train_step.py
       - pipeline/stages/train.py
       - reports/checks/inputs.json
       - processed/windows
@@ -521,23 +547,25 @@ stages:
   train_baselines:
     cmd: python -m pipeline.stages.train_baselines
     deps:
-      - pipeline/stages/train_baselines.py
-      - pipeline/core/learning/train_baselines.py
       - pipeline/core/base/cli.py
-      - pipeline/core/learning/deploy.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/learning/input_ranges.py
       - pipeline/core/base/files.py
-      - pipeline/core/learning/model.py
-      - pipeline/core/learning/model_io.py
-      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/registry.py
-      - pipeline/core/learning/runtime.py
-      - pipeline/core/dataset/samples.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/dataset/samples.py
       - pipeline/core/dataset/shards.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/input_ranges.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/learning/runtime.py
+      - pipeline/core/learning/train_baselines.py
+      - pipeline/stages/train_baselines.py
       - reports/checks/inputs.json
       - processed/windows
       - processed/packed
@@ -551,25 +579,27 @@ stages:
     cmd: python -m pipeline.stages.evaluate
     deps:
       - pipeline/core/base/cli.py
-      - pipeline/core/learning/deploy.py
-      - pipeline/core/evaluation/evaluate.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/figures/evaluate.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
-      - pipeline/core/learning/model.py
-      - pipeline/core/learning/model_io.py
-      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/dataset/points.py
       - pipeline/core/base/progress.py
       - pipeline/core/base/registry.py
-      - pipeline/core/evaluation/report_tables.py
-      - pipeline/core/learning/runtime.py
-      - pipeline/core/dataset/samples.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/dataset/samples.py
       - pipeline/core/dataset/shards.py
+      - pipeline/core/evaluation/evaluate.py
+      - pipeline/core/evaluation/report_tables.py
+      - pipeline/core/figures/evaluate.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/learning/runtime.py
       - pipeline/stages/evaluate.py
       - reports/checks/inputs.json
       - models/pointnet
@@ -616,18 +646,24 @@ stages:
       cmd: python -m pipeline.stages.generalise_simulate --seed ${item}
       deps:
         - pipeline/core/base/cli.py
-        - pipeline/core/dataset/features.py
-        - pipeline/core/base/geo.py
         - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
         - pipeline/core/base/params.py
         - pipeline/core/base/paths.py
         - pipeline/core/base/progress.py
-        - pipeline/core/inputs/radar_layouts.py
-        - pipeline/core/inputs/radar_mcap.py
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/inputs/radar_mcap.py
+        - pipeline/core/simulator/profiles.py
+        - pipeline/core/simulator/radar.py
+        - pipeline/core/simulator/scenario.py
+        - pipeline/core/simulator/simulation.py
+        - pipeline/core/simulator/writers.py
         - pipeline/stages/generalise_simulate.py
-        - pipeline/core/simulator
         - reports/checks/inputs.json
       params:
         - simulate.profile
@@ -645,23 +681,25 @@ stages:
     do:
       cmd: python -m pipeline.stages.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/inputs/boxes.py
-        - pipeline/core/inputs/campaign.py
         - pipeline/core/base/cli.py
-        - pipeline/core/inputs/doctor.py
-        - pipeline/core/dataset/features.py
-        - pipeline/core/inputs/flightlog.py
-        - pipeline/core/base/geo.py
-        - pipeline/core/inputs/ingest.py
         - pipeline/core/base/files.py
-        - pipeline/core/inputs/label_files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
         - pipeline/core/base/params.py
         - pipeline/core/base/paths.py
         - pipeline/core/base/progress.py
-        - pipeline/core/inputs/radar_layouts.py
-        - pipeline/core/inputs/radar_mcap.py
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/doctor.py
+        - pipeline/core/inputs/flightlog.py
+        - pipeline/core/inputs/ingest.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/inputs/radar_mcap.py
         - pipeline/stages/ingest.py
         - reports/checks/inputs.json
         - raw/generalise/seed${item}
@@ -678,18 +716,20 @@ stages:
     do:
       cmd: python -m pipeline.stages.sync --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/inputs/campaign.py
         - pipeline/core/base/cli.py
-        - pipeline/core/dataset/features.py
-        - pipeline/core/labelling/gate.py
-        - pipeline/core/base/geo.py
         - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
         - pipeline/core/base/params.py
         - pipeline/core/base/paths.py
         - pipeline/core/base/progress.py
-        - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/gate.py
         - pipeline/core/labelling/sync.py
         - pipeline/stages/sync.py
         - reports/checks/inputs.json
@@ -709,17 +749,19 @@ stages:
     do:
       cmd: python -m pipeline.stages.label_gps --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/inputs/campaign.py
         - pipeline/core/base/cli.py
-        - pipeline/core/dataset/features.py
-        - pipeline/core/labelling/gate.py
-        - pipeline/core/labelling/label_gps.py
         - pipeline/core/base/files.py
+        - pipeline/core/base/names.py
         - pipeline/core/base/params.py
         - pipeline/core/base/paths.py
-        - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/gate.py
+        - pipeline/core/labelling/label_gps.py
         - pipeline/stages/label_gps.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/sync/points
@@ -737,18 +779,20 @@ stages:
     do:
       cmd: python -m pipeline.stages.label_region --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/inputs/campaign.py
         - pipeline/core/base/cli.py
-        - pipeline/core/dataset/features.py
-        - pipeline/core/base/geo.py
         - pipeline/core/base/files.py
-        - pipeline/core/inputs/label_files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
         - pipeline/core/base/params.py
         - pipeline/core/base/paths.py
-        - pipeline/core/inputs/radar_layouts.py
-        - pipeline/core/labelling/label_region.py
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/label_region.py
         - pipeline/stages/label_region.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/sync/points
@@ -764,17 +808,19 @@ stages:
     do:
       cmd: python -m pipeline.stages.merge_labels --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
-        - pipeline/core/inputs/boxes.py
         - pipeline/core/base/cli.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/base/files.py
-        - pipeline/core/labelling/label_report.py
-        - pipeline/core/inputs/label_files.py
-        - pipeline/core/labelling/merge_labels.py
+        - pipeline/core/base/names.py
         - pipeline/core/base/params.py
         - pipeline/core/base/paths.py
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/labelling/label_report.py
+        - pipeline/core/labelling/merge_labels.py
         - pipeline/stages/merge_labels.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/ingest/points
@@ -796,28 +842,30 @@ stages:
     cmd: python -m pipeline.stages.generalise
     deps:
       - pipeline/core/base/cli.py
-      - pipeline/core/learning/deploy.py
-      - pipeline/core/evaluation/evaluate.py
-      - pipeline/core/dataset/extra_inputs.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/figures/evaluate.py
-      - pipeline/core/evaluation/generalise.py
-      - pipeline/core/learning/inference.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
-      - pipeline/core/learning/model.py
-      - pipeline/core/learning/model_io.py
-      - pipeline/core/dataset/packing.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/dataset/points.py
       - pipeline/core/base/progress.py
       - pipeline/core/base/registry.py
-      - pipeline/core/evaluation/report_tables.py
-      - pipeline/core/learning/runtime.py
-      - pipeline/core/dataset/samples.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/extra_inputs.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/dataset/samples.py
       - pipeline/core/dataset/shards.py
+      - pipeline/core/evaluation/evaluate.py
+      - pipeline/core/evaluation/generalise.py
+      - pipeline/core/evaluation/report_tables.py
+      - pipeline/core/figures/evaluate.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/inference.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/learning/runtime.py
       - pipeline/stages/generalise.py
       - reports/checks/inputs.json
       - models/pointnet

@@ -9,19 +9,21 @@ stages:
     cmd: python -m pipeline.stages.check_params --no-campaign
     deps:
       - pipeline/__init__.py
-      - pipeline/stages/check_params.py
-      - pipeline/core/inputs/campaign.py
-      - pipeline/core/inputs/input_checks.py
       - pipeline/core/base/cli.py
       - pipeline/core/base/cpu_dispatch.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
-      - pipeline/core/inputs/radar_layouts.py
-      - pipeline/core/inputs/recordings.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/input_checks.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/recordings.py
+      - pipeline/stages/check_params.py
     params:
       - params.yaml:
     outs:
@@ -33,18 +35,24 @@ stages:
     cmd: python -m pipeline.stages.simulate
     deps:
       - pipeline/core/base/cli.py
-      - pipeline/core/dataset/features.py
-      - pipeline/core/base/geo.py
       - pipeline/core/base/files.py
+      - pipeline/core/base/geo.py
+      - pipeline/core/base/names.py
       - pipeline/core/base/params.py
       - pipeline/core/base/paths.py
       - pipeline/core/base/progress.py
-      - pipeline/core/inputs/radar_layouts.py
-      - pipeline/core/inputs/radar_mcap.py
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/inputs/radar_layouts.py
+      - pipeline/core/inputs/radar_mcap.py
+      - pipeline/core/simulator/profiles.py
+      - pipeline/core/simulator/radar.py
+      - pipeline/core/simulator/scenario.py
+      - pipeline/core/simulator/simulation.py
+      - pipeline/core/simulator/writers.py
       - pipeline/stages/simulate.py
-      - pipeline/core/simulator
       - reports/checks/params.json
     params:
       - simulate

@@ -15,8 +15,6 @@ Outputs: processed/code/<stage>.json, one per template stage.
 
 from __future__ import annotations
 
-import yaml
-
 from pipeline.core.base import paths
 from pipeline.core.base.cli import StageContext, stage_main
 from pipeline.core.base.code_digests import (
@@ -27,12 +25,13 @@ from pipeline.core.base.code_digests import (
     stage_params,
 )
 from pipeline.core.base.files import write_json
+from pipeline.core.base.yaml_safe import load_yaml
 
 
 def run(ctx: StageContext) -> None:
     template = CODE_ROOT / paths.RECORDING_STAGES_TEMPLATE
     params_file = ctx.args.params
-    raw_params = yaml.safe_load(params_file.read_text())
+    raw_params = load_yaml(params_file)
     keys = stage_params(template)
     for stage, modules in stage_modules(template).items():
         values = param_values(raw_params, keys[stage], params_file)

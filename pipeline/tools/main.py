@@ -25,6 +25,7 @@ TOOLS = {
     "sweep-report": "sweep_report",
     "ablation": "ablation",
     "crossval": "crossval",
+    "restore-outputs": "restore_outputs",
 }
 
 

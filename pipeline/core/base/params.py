@@ -9,7 +9,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -19,8 +18,10 @@ from pydantic import (
     model_validator,
 )
 
+from pipeline.core.base.names import name_problem
 from pipeline.core.base.registry import POINTNET_VARIANTS
 from pipeline.core.base.schema import CLASS_NAMES, LABEL_SOURCES
+from pipeline.core.base.yaml_safe import YamlError, load_yaml
 
 # Bump when a check is added that can reject a params.yaml the previous version accepted:
 # check_params writes it into its (otherwise constant) output.
@@ -29,7 +30,7 @@ SCHEMA_VERSION = 2
 
 class _Section(BaseModel):
     # strict: `points: true` is not 1 and `max_epochs: "4"` is not 4; an int is still a float.
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 def _min_le_max(lo_name: str, lo, hi_name: str, hi) -> None:
@@ -44,6 +45,14 @@ class DataParams(_Section):
     # campaign exists. check_inputs refuses a list that disagrees with radar/ (or with those
     # files); `python -m pipeline.tools.recordings --write` rewrites both from the campaign.
     recordings: list[str] = Field(default_factory=list)
+
+    @field_validator("recordings")
+    @classmethod
+    def _plain_names(cls, v: list[str]) -> list[str]:
+        bad = [f"{n!r} {name_problem(n)}" for n in v if name_problem(n)]
+        if bad:
+            raise ValueError(f"recording name(s) are not plain file names: {'; '.join(bad)}")
+        return v
 
 
 class SimulateParams(_Section):
@@ -451,7 +460,10 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     path = Path(path)
     if not path.is_file():
         raise ParamsError(f"{path}: missing (run from the repository root)")
-    raw = yaml.safe_load(path.read_text())
+    try:
+        raw = load_yaml(path)
+    except YamlError as exc:
+        raise ParamsError(str(exc)) from None
     if raw is not None and not isinstance(raw, dict):
         raise ParamsError(f"{path}: expected a mapping at the top level")
     return parse_params(raw or {}, str(path))

@@ -112,9 +112,9 @@ TRAIN_PLOTS = "dvclive/train/plots/metrics"
 TRAIN_LOG = "logs/train.json"  # timings: untracked, never an output
 # the train stage's resume state: outside every DVC output (git-ignored), removed on success
 TRAIN_CHECKPOINT = "models/pointnet.checkpoint.pt"
-# in every model directory: its training inputs' quantiles and per-class ranges (issue 35)
+# in every model directory: its training inputs' quantiles and per-class ranges
 INPUT_RANGES_FILE = "input_ranges.json"
-# stage train_pose_free (issue 35): the same PointNet on the inputs that need no host pose,
+# stage train_pose_free: the same PointNet on the inputs that need no host pose,
 # predict's fallback for a recording without a flight log
 POINTNET_POSE_FREE_DIR = "models/pointnet_pose_free"
 TRAIN_POSE_FREE_LIVE_DIR = "dvclive/train_pose_free"

@@ -109,7 +109,7 @@ def needs_pose(features) -> list[str]:
 
 
 def pose_free(features) -> tuple[str, ...]:
-    """The inputs of ``features`` that need no host pose (the fallback model's, issue 35)."""
+    """The inputs of ``features`` that need no host pose (the fallback model's)."""
     return tuple(f for f in features if f not in POSE_FEATURES)
 
 

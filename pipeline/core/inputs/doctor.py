@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-import yaml
 
+from pipeline.core.base.names import name_problem
 from pipeline.core.base.schema import CLASS_NAMES
+from pipeline.core.base.yaml_safe import YamlError, load_yaml
 from pipeline.core.inputs.campaign import Campaign, CampaignError, load_campaign
 from pipeline.core.inputs.flightlog import (
     FORMATS,
@@ -180,8 +181,8 @@ def check_campaign_yaml(ex: Examination) -> None:
     path = ex.campaign_dir / "campaign.yaml"
     if path.is_file():
         try:
-            raw = yaml.safe_load(path.read_text())
-        except yaml.YAMLError:
+            raw = load_yaml(path)
+        except YamlError:
             raw = None  # load_campaign gives the message
         left = _placeholders(raw) if isinstance(raw, dict) else []
         if left:
@@ -201,8 +202,14 @@ def check_campaign_yaml(ex: Examination) -> None:
 
 def _mcaps(ex: Examination) -> list[Path]:
     radar_dir = ex.campaign_dir / "radar"
-    mcaps = sorted(radar_dir.glob("*.mcap"))
-    if not mcaps:
+    mcaps, found = [], sorted(radar_dir.glob("*.mcap"))
+    for p in found:
+        problem = name_problem(p.stem)
+        if problem:  # it would become a stage and file name that readers skip or misplace
+            ex.add("error", p, f"recording name {p.stem!r} {problem}: rename the file")
+        else:
+            mcaps.append(p)
+    if not found:
         ex.add("error", radar_dir, "no *.mcap recordings (DATA_FORMATS.md: radar/<recording>.mcap)")
     return mcaps
 
@@ -585,7 +592,7 @@ def scaffold(campaign_dir: str | Path, force: bool = False) -> tuple[Path, list[
     return out, notes
 
 
-# ---------------------------------------------------------------- plausibility (issue 35)
+# ---------------------------------------------------------------- plausibility
 
 # Limits of what a drone's flight log can say (DJI M300 RTK: 23 m/s, 7 000 m service ceiling;
 # the legal and DJI default height limit is 120-500 m above take-off).

@@ -1,4 +1,4 @@
-"""What a model was trained on, and whether a recording's inputs look like it (issue 35).
+"""What a model was trained on, and whether a recording's inputs look like it.
 
 At training time (stages train, train_baselines) every model directory gets
 ``input_ranges.json``: per input feature (raw units, the scale multiplied back) the quantiles

@@ -11,7 +11,6 @@ else wrote runs none of their code: no pickle anywhere.
 
 from __future__ import annotations
 
-import json
 import re
 import zipfile
 from collections.abc import Callable, Iterator, Mapping
@@ -20,11 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.core.base.files import atomic_file, output_dir, write_json
+from pipeline.core.base.files import MANIFEST, atomic_file, check_complete, output_dir, write_json
+from pipeline.core.base.names import name_problem
 from pipeline.core.base.params import TrainParams, train_params_dump
 from pipeline.core.base.paths import INPUT_RANGES_FILE
 from pipeline.core.base.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES
+from pipeline.core.base.yaml_safe import loads_json
 from pipeline.core.dataset.features import inputs_needed, resolve_features
 from pipeline.core.dataset.samples import WindowMeta
 
@@ -68,6 +69,11 @@ class LoadedModel:
 def read_meta(path: Path) -> dict:
     if not path.is_dir():
         raise ModelDirError(f"{path}: not a model directory (no such directory)")
+    if (path / MANIFEST).is_file():  # a stage's output: refuse it unless every file matches
+        try:
+            check_complete(path)
+        except ValueError as exc:
+            raise ModelDirError(str(exc)) from None
     mp = path / "meta.json"
     if not mp.is_file():
         raise ModelDirError(
@@ -75,18 +81,45 @@ def read_meta(path: Path) -> dict:
             "of the train or train_baselines stage, e.g. models/pointnet)"
         )
     try:
-        meta = json.loads(mp.read_text())
-    except json.JSONDecodeError as exc:
-        raise ModelDirError(f"{mp}: not valid JSON ({exc})") from None
+        meta = loads_json(mp.read_bytes(), str(mp))
+    except ValueError as exc:
+        raise ModelDirError(str(exc)) from None
+    if not isinstance(meta, dict):
+        raise ModelDirError(f"{mp}: expected a JSON object")
     missing = [k for k in META_KEYS if k not in meta]
     if missing:
         raise ModelDirError(f"{mp}: missing keys {missing}")
+    if list(meta["class_names"]) != list(CLASS_NAMES):
+        raise ModelDirError(
+            f"{mp}: `class_names`: expected {list(CLASS_NAMES)}, got {meta['class_names']!r}"
+        )
+    problem = name_problem(meta["name"])  # names exports/<name>.onnx, reports/<name>/
+    if problem:
+        raise ModelDirError(f"{mp}: `name`: model name {meta['name']!r} {problem}")
     try:
         feats = resolve_features(list(meta["features"]))
     except ValueError as exc:
         raise ModelDirError(f"{mp}: features: {exc}") from None
     if len(meta["scale"]) != len(feats):
         raise ModelDirError(f"{mp}: scale must have {len(feats)} values (one per feature)")
+    if not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+        for v in meta["scale"]
+    ):
+        raise ModelDirError(f"{mp}: `scale`: every value must be a finite number > 0")
+    w = meta["window"]
+    if not (
+        isinstance(w, dict)
+        and type(w.get("points")) is int
+        and w["points"] >= 1
+        and isinstance(w.get("length_ms"), (int, float))
+        and np.isfinite(w["length_ms"])
+        and w["length_ms"] > 0
+    ):
+        raise ModelDirError(
+            f"{mp}: `window`: expected points (an integer >= 1) and length_ms (a finite "
+            f"number > 0), got {w!r}"
+        )
     if meta["kind"] not in WEIGHTS_FILE:
         raise ModelDirError(
             f"{mp}: unknown kind {meta['kind']!r}; expected one of {list(WEIGHTS_FILE)}"
@@ -191,8 +224,14 @@ def load_pointnet_module(path: str | Path):
             f"{path / 'model.pt'}: not a PointNet checkpoint written by train "
             f"(weights-only load refused it: {str(exc).splitlines()[0]})"
         ) from None
-    model = build(variant, in_ch, n_cls)
-    model.load_state_dict(ckpt["state_dict"])
+    try:
+        model = build(variant, in_ch, n_cls)
+        model.load_state_dict(ckpt["state_dict"])
+    except Exception as exc:  # noqa: BLE001 - an unknown variant, a state dict of other shapes
+        raise ModelDirError(
+            f"{path / 'model.pt'}: not a PointNet checkpoint written by train "
+            f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+        ) from None
     return ckpt["variant"], model.eval()
 
 
@@ -218,6 +257,11 @@ def _pointnet_predict(
     if variant != meta["kind"]:
         raise ModelDirError(
             f"{path}: model.pt holds variant {variant!r}, meta.json says {meta['kind']!r}"
+        )
+    if model.in_channels != len(meta["features"]):
+        raise ModelDirError(
+            f"{path}: model.pt takes {model.in_channels} inputs, meta.json lists "
+            f"{len(meta['features'])} features"
         )
     # fp32 unless asked, whatever the training precision (the weights are fp32 either way):
     # each sample runs on its own few dozen distinct points, where bf16's AMX kernels are

@@ -15,6 +15,7 @@ import polars as pl
 
 from pipeline.core.base.files import atomic_file
 from pipeline.core.base.progress import progress as show_progress
+from pipeline.core.inputs.radar_mcap import _scan_channels
 from pipeline.core.learning.inference import UNCLASSIFIED_LABEL, PredictInputError, Recording
 from pipeline.core.outputs.cloud_cdr import LabelledCloudEncoder
 
@@ -140,7 +141,11 @@ def write_labelled_mcap(
         with src.open("rb") as fin, tmp.open("wb") as fout:
             reader = make_reader(fin)
             summary = reader.get_summary()
-            if any(ch.topic == label_topic for ch in summary.channels.values()):
+            if summary is not None:
+                channels, schemas = summary.channels, summary.schemas
+            else:  # legal: no summary section (an unindexed recording), as read_radar_mcap
+                channels, schemas = _scan_channels(src, src.read_bytes())
+            if any(ch.topic == label_topic for ch in channels.values()):
                 raise PredictInputError(
                     f"{src}: already has a topic {label_topic!r} "
                     f"(choose another with --label-topic)"
@@ -151,11 +156,11 @@ def write_labelled_mcap(
                 library="radar-hazard-seg pipeline.tools.predict",
             )
             schema_map: dict[int, int] = {}
-            for sid, sc in sorted(summary.schemas.items()):
+            for sid, sc in sorted(schemas.items()):
                 schema_map[sid] = writer.register_schema(sc.name, sc.encoding, sc.data)
             chan_map: dict[int, int] = {}
             label_channel = None
-            for cid, ch in sorted(summary.channels.items()):
+            for cid, ch in sorted(channels.items()):
                 chan_map[cid] = writer.register_channel(
                     ch.topic,
                     ch.message_encoding,
@@ -175,7 +180,8 @@ def write_labelled_mcap(
                     )
             decode: dict[int, Any] = {}
             encode: dict[int, Any] = {}
-            total = summary.statistics.message_count if summary.statistics else None
+            stats = summary.statistics if summary is not None else None
+            total = stats.message_count if stats else None
             k = 0  # radar message counter: same order as read_radar_mcap (file order)
             for schema, channel, message in show_progress(
                 reader.iter_messages(log_time_order=False),
