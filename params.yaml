@@ -126,3 +126,30 @@ generalise:
   - 1
   - 2
   duration_scale: 0.25
+# Stage `track` and `predict --tracks` (issue 37): detections per window (DBSCAN on ENU and
+# Doppler), the obstacle map, the constant-velocity EKF tracker, CPA alerts, the evaluation.
+tracks:
+  model: pointnet
+  hazard_classes: [m300, airplane, mini]
+  eps_m: 4.0
+  doppler_scale_s: 0.5
+  min_returns: 2
+  obstacle_voxel_m: 5.0
+  obstacle_min_returns: 3
+  accel_sigma_mps2: 3.0
+  pos_sigma_m: 1.5
+  vr_sigma_mps: 0.5
+  init_speed_sigma_mps: 20.0
+  gate_chi2: 16.0
+  confirm_m: 3
+  confirm_n: 5
+  delete_misses: 5
+  match_m: 10.0
+  cpa_min_lead_s: 3.0
+  cpa_max_lead_s: 10.0
+  alert:
+    warning_cpa_m: 20.0
+    warning_tcpa_s: 10.0
+    caution_cpa_m: 50.0
+    caution_tcpa_s: 20.0
+    advisory_range_m: 100.0

@@ -19,7 +19,7 @@ from pydantic import (
     model_validator,
 )
 
-from pipeline.core.registry import POINTNET_VARIANTS
+from pipeline.core.registry import EVALUATED_MODELS, POINTNET_VARIANTS
 from pipeline.core.schema import CLASS_NAMES, LABEL_SOURCES
 
 # Bump when a check is added that can reject a params.yaml the previous version accepted:
@@ -397,6 +397,76 @@ class GeneraliseParams(_Section):
         return v
 
 
+class TrackAlertParams(_Section):
+    """Alert levels of a confirmed track (core.tracking.cpa.alert_level): warning when its
+    closest approach to the host is within warning_cpa_m in at most warning_tcpa_s, caution
+    likewise, advisory inside advisory_range_m."""
+
+    warning_cpa_m: float = Field(default=20.0, gt=0.0)
+    warning_tcpa_s: float = Field(default=10.0, gt=0.0)
+    caution_cpa_m: float = Field(default=50.0, gt=0.0)
+    caution_tcpa_s: float = Field(default=20.0, gt=0.0)
+    advisory_range_m: float = Field(default=100.0, gt=0.0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> TrackAlertParams:
+        _min_le_max("warning_cpa_m", self.warning_cpa_m, "caution_cpa_m", self.caution_cpa_m)
+        _min_le_max("warning_tcpa_s", self.warning_tcpa_s, "caution_tcpa_s", self.caution_tcpa_s)
+        return self
+
+
+class TracksParams(_Section):
+    """Stage `track` and `predict --tracks` (issue 37): detections, tracker, evaluation."""
+
+    model: str = "pointnet"  # whose predictions are tracked (a registry name)
+    hazard_classes: list[str] = ["m300", "airplane", "mini"]
+    # DBSCAN on (e, n, u, doppler_scale_s * doppler): eps in metres, core points
+    eps_m: float = Field(default=4.0, gt=0.0)
+    doppler_scale_s: float = Field(default=0.5, ge=0.0)
+    min_returns: int = Field(default=2, ge=1)
+    # obstacle map: voxels of infrastructure returns
+    obstacle_voxel_m: float = Field(default=5.0, gt=0.0)
+    obstacle_min_returns: int = Field(default=3, ge=1)
+    # the constant-velocity EKF and the association
+    accel_sigma_mps2: float = Field(default=3.0, gt=0.0)
+    pos_sigma_m: float = Field(default=1.5, gt=0.0)
+    vr_sigma_mps: float = Field(default=0.5, gt=0.0)
+    init_speed_sigma_mps: float = Field(default=20.0, gt=0.0)
+    gate_chi2: float = Field(default=16.0, gt=0.0)
+    confirm_m: int = Field(default=3, ge=1)
+    confirm_n: int = Field(default=5, ge=1)
+    delete_misses: int = Field(default=5, ge=1)
+    # evaluation against the truth: a track or detection matches a true object within match_m;
+    # the CPA error is scored at windows match_lead_s before the true closest approach
+    match_m: float = Field(default=10.0, gt=0.0)
+    cpa_min_lead_s: float = Field(default=3.0, ge=0.0)
+    cpa_max_lead_s: float = Field(default=10.0, gt=0.0)
+    alert: TrackAlertParams = TrackAlertParams()
+
+    @field_validator("hazard_classes")
+    @classmethod
+    def _hazards(cls, v: list[str]) -> list[str]:
+        bad = [c for c in v if c not in CLASS_NAMES or c in ("ground", "infrastructure")]
+        if bad or not v or len(set(v)) != len(v):
+            raise ValueError(
+                f"expected distinct moving classes of {list(CLASS_NAMES[1:4])}, got {v}"
+            )
+        return v
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        if v not in EVALUATED_MODELS:
+            raise ValueError(f"expected one of {list(EVALUATED_MODELS)}, got {v!r}")
+        return v
+
+    @model_validator(mode="after")
+    def _bounds(self) -> TracksParams:
+        _min_le_max("confirm_m", self.confirm_m, "confirm_n", self.confirm_n)
+        _min_le_max("cpa_min_lead_s", self.cpa_min_lead_s, "cpa_max_lead_s", self.cpa_max_lead_s)
+        return self
+
+
 class Params(_Section):
     data: DataParams = DataParams()
     simulate: SimulateParams = SimulateParams()
@@ -413,6 +483,7 @@ class Params(_Section):
     baselines: BaselinesParams = BaselinesParams()
     evaluate: EvaluateParams = EvaluateParams()
     generalise: GeneraliseParams = GeneraliseParams()
+    tracks: TracksParams = TracksParams()
 
     @model_validator(mode="after")
     def _unseen_seeds(self) -> Params:

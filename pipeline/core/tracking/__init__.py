@@ -1,0 +1,2 @@
+"""From labelled returns to tracked hazards (issue 37): detections per window, the obstacle
+map, the multi-target tracker, closest approach and alerts, and the object-level metrics."""
