@@ -245,7 +245,10 @@ def synthetic_points(seed: int = 0, n_windows: int = 50) -> pl.DataFrame:
         rows.append((t, g, -5 * (g - host)[:, 1] / np.linalg.norm(g - host, axis=1), "ground",
                      "ground"))  # fmt: skip
         b = np.array([40.0, 80, 10]) + rng.uniform(-2, 2, (4, 3))
-        rows.append((t, b, np.zeros(4), "infrastructure", "hangar-1"))
+        rb = b - host
+        rows.append(
+            (t, b, -5 * rb[:, 1] / np.linalg.norm(rb, axis=1), "infrastructure", "hangar-1")
+        )
     frames = []
     for t, pts, dop, cls, obj in rows:
         n = pts.shape[0]

@@ -1,0 +1,297 @@
+"""Tracks and detections scored as objects against the simulator's truth (issue 37).
+
+Truth objects per window: the returns of each simulated object (`truth/<rec>.parquet`'s
+`object` column) of a hazard class, their ENU centroid (the object's position as the radar
+sees it). A track or detection matches an object within `match_m` (Euclidean, ENU).
+
+- detection precision / recall per class: per window, the detections whose most probable
+  class is c against the objects of class c, matched one to one (linear_sum_assignment);
+- CLEAR MOT (MOTA, MOTP in metres), IDF1, identity switches and fragmentations per class:
+  motmetrics (py-motmetrics, Heindl) on the confirmed tracks of class c against the objects
+  of class c, one frame per window, distances in metres;
+- false tracks: confirmed tracks within `match_m` of some hazard object (of any class) in
+  fewer than half of their windows, per hour of flight (the recordings' durations);
+- first-confirmation range: per object, the host-object range at the first window where a
+  confirmed track of its class matches it;
+- CPA error: per object, the true closest approach (the minimum host-object distance over
+  its windows, when that minimum is not at its last window: a genuine approach), and at every
+  window between `cpa_min_lead_s` and `cpa_max_lead_s` before it where a confirmed track of
+  the object's class matches it, |predicted cpa_m - true CPA|; the median per class.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+from scipy.optimize import linear_sum_assignment
+
+from pipeline.core.schema import CLASS_IDS, CLASS_NAMES
+from pipeline.core.tracking.detections import Detections
+from pipeline.core.tracking.recording import HostTrack
+
+MOT_METRICS = ["mota", "motp", "idf1", "num_switches", "num_fragmentations"]
+
+
+def truth_objects(
+    window: np.ndarray,
+    stamp_ns: np.ndarray,
+    enu: np.ndarray,
+    obj: np.ndarray,
+    truth_label: np.ndarray,
+    hazard_classes: list[str] | tuple[str, ...],
+) -> pl.DataFrame:
+    """One row per (window, object) of a hazard class: `window`, `object`, `class` (the
+    most frequent truth label of its returns there), `e n u` centroid, `t_ns`, `returns`."""
+    df = pl.DataFrame(
+        {
+            "window": np.asarray(window, dtype=np.int64),
+            "t_ns": np.asarray(stamp_ns, dtype=np.int64),
+            "e": enu[:, 0],
+            "n": enu[:, 1],
+            "u": enu[:, 2],
+            "object": np.asarray(obj).astype(str),
+            "class": np.array(CLASS_NAMES)[np.asarray(truth_label, dtype=np.int64)],
+        }
+    ).filter(pl.col("class").is_in(list(hazard_classes)))
+    return (
+        df.group_by("window", "object")
+        .agg(
+            pl.col("class").mode().first(),
+            pl.col("e", "n", "u").mean(),
+            pl.col("t_ns").mean().round().cast(pl.Int64),
+            pl.len().alias("returns"),
+        )
+        .sort("window", "object")
+    )
+
+
+def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+
+
+def _match(d: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
+    if d.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    cost = np.where(d <= gate, d, 1e9)
+    r, c = linear_sum_assignment(cost)
+    ok = cost[r, c] < 1e9
+    return r[ok], c[ok]
+
+
+@dataclass
+class ObjectEvaluation:
+    """Accumulates recordings (`add`), then `summary()` (the metrics.json block) and
+    `tables()`; motmetrics keeps one accumulator per class over all recordings."""
+
+    hazard_classes: list[str]
+    match_m: float
+    cpa_min_lead_s: float
+    cpa_max_lead_s: float
+    det_counts: dict = field(default_factory=dict)
+    accs: dict = field(default_factory=dict)
+    first: list = field(default_factory=list)
+    cpa_rows: list = field(default_factory=list)
+    tracks_confirmed: int = 0
+    false_tracks: int = 0
+    duration_s: float = 0.0
+    frame_offset: int = 0  # frames and track ids of later recordings follow earlier ones
+    track_offset: int = 0
+    object_ids: dict = field(default_factory=dict)  # (recording, object) -> int (motmetrics)
+
+    def __post_init__(self):
+        import motmetrics as mm
+
+        self._mm = mm
+        for c in self.hazard_classes:
+            self.det_counts[c] = {"tp": 0, "detections": 0, "objects": 0}
+            self.accs[c] = mm.MOTAccumulator(auto_id=False)
+
+    def _object_id(self, recording: str, obj: str) -> int:
+        return self.object_ids.setdefault((recording, str(obj)), len(self.object_ids))
+
+    def add(
+        self,
+        recording: str,
+        tracks: pl.DataFrame,
+        det: Detections,
+        truth: pl.DataFrame,
+        host: HostTrack,
+    ) -> None:
+        self.duration_s += float(host.t_ns[-1] - host.t_ns[0]) / 1e9 if host.t_ns.size else 0.0
+        hpos = {int(w): host.position[i] for i, w in enumerate(host.window)}
+        htime = {int(w): int(host.t_ns[i]) for i, w in enumerate(host.window)}
+        truth = truth.with_columns(
+            pl.col("class").replace_strict(CLASS_IDS, return_dtype=pl.Int64).alias("class_id")
+        )
+        tw = truth["window"].to_numpy()
+        tp_ = truth.select("e", "n", "u").to_numpy()
+        tc = truth["class_id"].to_numpy()
+        to = truth["object"].to_numpy()
+        kw = tracks["window"].to_numpy()
+        kp = tracks.select("e", "n", "u").to_numpy()
+        kc = (
+            tracks["class"].replace_strict(CLASS_IDS, return_dtype=pl.Int64).to_numpy()
+            if tracks.height
+            else np.zeros(0, np.int64)
+        )
+        kid = tracks["track_id"].to_numpy()
+        kcpa = tracks["cpa_m"].to_numpy()
+        near_any = np.zeros(tracks.height, dtype=bool)  # a track row near some hazard object
+        matched_track = {}  # (object, window) -> track row matched (same class)
+        dl = det.label
+        for w in host.window:
+            w = int(w)
+            ti = np.flatnonzero(tw == w)
+            ki = np.flatnonzero(kw == w)
+            di = np.flatnonzero(det.window == w)
+            if ki.size and ti.size:
+                near_any[ki] = (_dist(kp[ki], tp_[ti]) <= self.match_m).any(axis=1)
+            frame = self.frame_offset + w
+            for c in self.hazard_classes:
+                cid = CLASS_IDS[c]
+                tic = ti[tc[ti] == cid]
+                kic = ki[kc[ki] == cid]
+                dic = di[dl[di] == cid]
+                cnt = self.det_counts[c]
+                cnt["objects"] += tic.size
+                cnt["detections"] += dic.size
+                r, _ = _match(_dist(tp_[tic], det.position[dic]), self.match_m)
+                cnt["tp"] += r.size
+                d = _dist(tp_[tic], kp[kic])
+                r, cc = _match(d, self.match_m)
+                for a, b in zip(r, cc):
+                    matched_track[(to[tic[a]], w)] = kic[b]
+                dm = np.where(d <= self.match_m, d, np.nan)
+                self.accs[c].update(
+                    [self._object_id(recording, o) for o in to[tic]],
+                    (self.track_offset + kid[kic]).tolist(),
+                    dm,
+                    frameid=frame,
+                )
+        self.frame_offset += int(host.window.max()) + 1 if host.window.size else 0
+        self.track_offset += int(kid.max()) + 1 if kid.size else 0
+        # false tracks
+        if tracks.height:
+            per = (
+                pl.DataFrame({"id": kid, "near": near_any})
+                .group_by("id")
+                .agg(pl.col("near").mean())
+            )
+            self.tracks_confirmed += per.height
+            self.false_tracks += int((per["near"] < 0.5).sum())
+        # first confirmation and CPA error, per object
+        for o in np.unique(to):
+            rows = np.flatnonzero(to == o)
+            cls = CLASS_NAMES[int(np.bincount(tc[rows]).argmax())]
+            ws = tw[rows]
+            hp = np.stack([hpos[int(w)] for w in ws])
+            rng = np.linalg.norm(tp_[rows] - hp, axis=1)
+            hit = [k for k, w in enumerate(ws) if (o, int(w)) in matched_track]
+            self.first.append(
+                {
+                    "recording": recording,
+                    "object": str(o),
+                    "class": cls,
+                    "windows": int(ws.size),
+                    "max_range_m": float(rng.max()),
+                    "first_confirmed_range_m": float(rng[hit[0]]) if hit else None,
+                }
+            )
+            k_star = int(rng.argmin())
+            if k_star == ws.size - 1 or not hit:
+                continue
+            t_star = htime[int(ws[k_star])]
+            for k in hit:
+                lead = (t_star - htime[int(ws[k])]) / 1e9
+                if self.cpa_min_lead_s <= lead <= self.cpa_max_lead_s:
+                    row = matched_track[(o, int(ws[k]))]
+                    self.cpa_rows.append(
+                        {
+                            "recording": recording,
+                            "object": str(o),
+                            "class": cls,
+                            "lead_s": lead,
+                            "true_cpa_m": float(rng[k_star]),
+                            "cpa_m": float(kcpa[row]),
+                            "error_m": abs(float(kcpa[row]) - float(rng[k_star])),
+                        }
+                    )
+
+    def mot(self) -> dict[str, dict]:
+        mh = self._mm.metrics.create()
+        out = {}
+        for c, acc in self.accs.items():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                s = mh.compute(acc, metrics=MOT_METRICS, name=c)
+            out[c] = {k: _num(s[k].iloc[0], k.startswith("num_")) for k in MOT_METRICS}
+        return out
+
+    def summary(self) -> dict:
+        mot = self.mot()
+        first = pl.DataFrame(self.first, schema=_FIRST_SCHEMA)
+        cpa = pl.DataFrame(self.cpa_rows, schema=_CPA_SCHEMA)
+        per_class = {}
+        for c in self.hazard_classes:
+            cnt = self.det_counts[c]
+            fc = first.filter(pl.col("class") == c)["first_confirmed_range_m"].drop_nulls()
+            ce = cpa.filter(pl.col("class") == c)["error_m"]
+            per_class[c] = {
+                "precision": cnt["tp"] / cnt["detections"] if cnt["detections"] else None,
+                "recall": cnt["tp"] / cnt["objects"] if cnt["objects"] else None,
+                "mota": mot[c]["mota"],
+                "motp": mot[c]["motp"],
+                "idf1": mot[c]["idf1"],
+                "id_switches": mot[c]["num_switches"],
+                "fragmentations": mot[c]["num_fragmentations"],
+                "first_confirmed_range_m": float(fc.median()) if fc.len() else None,
+                "cpa_error_m": float(ce.median()) if ce.len() else None,
+                "object_windows": cnt["objects"],
+                "objects": int((first["class"] == c).sum()),
+                "objects_confirmed": int(fc.len()),
+                "cpa_scored_windows": int(ce.len()),
+            }
+        hours = self.duration_s / 3600.0
+        return {
+            "per_class": per_class,
+            "false_tracks": self.false_tracks,
+            "confirmed_tracks": self.tracks_confirmed,
+            "flight_hours": hours,
+            "false_tracks_per_hour": self.false_tracks / hours if hours > 0 else None,
+            "match_m": self.match_m,
+        }
+
+    def tables(self) -> tuple[pl.DataFrame, pl.DataFrame]:
+        return (
+            pl.DataFrame(self.first, schema=_FIRST_SCHEMA),
+            pl.DataFrame(self.cpa_rows, schema=_CPA_SCHEMA),
+        )
+
+
+_FIRST_SCHEMA = {
+    "recording": pl.String,
+    "object": pl.String,
+    "class": pl.String,
+    "windows": pl.Int64,
+    "max_range_m": pl.Float64,
+    "first_confirmed_range_m": pl.Float64,
+}
+_CPA_SCHEMA = {
+    "recording": pl.String,
+    "object": pl.String,
+    "class": pl.String,
+    "lead_s": pl.Float64,
+    "true_cpa_m": pl.Float64,
+    "cpa_m": pl.Float64,
+    "error_m": pl.Float64,
+}
+
+
+def _num(v, integer: bool = False):
+    v = float(v)
+    if not np.isfinite(v):
+        return None
+    return int(v) if integer else v

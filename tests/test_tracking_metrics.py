@@ -1,0 +1,93 @@
+"""Issue 37 evaluation: motmetrics reproduces its published example (and the CLEAR MOT
+definitions by hand), and the object metrics on a synthetic recording."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from pipeline.core.params import TracksParams
+from pipeline.core.schema import CLASS_IDS
+from pipeline.core.tracking.metrics import ObjectEvaluation, truth_objects
+from pipeline.core.tracking.recording import track_recording, window_index
+from tests.test_tracking import synthetic_points
+
+mm = pytest.importorskip("motmetrics")
+
+
+def test_motmetrics_readme_example_on_numpy_2():
+    """py-motmetrics README: 3 frames, 2 objects; MOTA 0.5, MOTP 0.34 (its printed table).
+    By definition: MOTA = 1 - (FN + FP + IDSW) / GT = 1 - (1 + 1 + 1) / 6; MOTP = sum of
+    matched distances / matches = (0.1 + 0.2 + 0.2 + 0.6 + 0.6) / 5."""
+    acc = mm.MOTAccumulator(auto_id=True)
+    acc.update([1, 2], [1, 2, 3], [[0.1, np.nan, 0.3], [0.5, 0.2, 0.3]])
+    acc.update([1, 2], [1], [[0.2], [0.4]])
+    acc.update([1, 2], [1, 3], [[0.6, 0.2], [0.1, 0.6]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = mm.metrics.create().compute(
+            acc, metrics=["num_frames", "mota", "motp", "num_switches", "idf1"], name="acc"
+        )
+    assert int(s["num_frames"].iloc[0]) == 3
+    assert s["mota"].iloc[0] == pytest.approx(1 - 3 / 6)
+    assert s["motp"].iloc[0] == pytest.approx((0.1 + 0.2 + 0.2 + 0.6 + 0.6) / 5)
+    assert int(s["num_switches"].iloc[0]) == 1
+    # IDF1 = 2 IDTP / (GT + predictions): the best identity map o1-h1 (3), o2-h2 (1) of 6 + 6
+    assert s["idf1"].iloc[0] == pytest.approx(2 * 5 / (6 + 6))
+    d = mm.distances.norm2squared_matrix(np.array([[0, 0], [1, 1]]), np.array([[0, 0.5]]), 1.0)
+    assert d[0, 0] == pytest.approx(0.25) and np.isnan(d[1, 0])
+
+
+def _evaluate(pts, p=None):
+    p = p or TracksParams()
+    res = track_recording(pts, p)
+    pts = pts.sort("stamp_ns")
+    truth = truth_objects(
+        window_index(pts, 200.0),
+        pts["stamp_ns"].to_numpy(),
+        pts.select("e", "n", "u").to_numpy(),
+        pts["object"].to_numpy(),
+        pts["label"].to_numpy(),
+        p.hazard_classes,
+    )
+    ev = ObjectEvaluation(list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s)
+    ev.add("rec", res.tracks, res.detections, truth, res.host)
+    return ev, res
+
+
+def test_object_metrics_on_a_synthetic_recording():
+    ev, res = _evaluate(synthetic_points())
+    s = ev.summary()
+    for c in ("mini", "airplane"):
+        pc = s["per_class"][c]
+        assert pc["recall"] > 0.95 and pc["precision"] > 0.95
+        assert pc["idf1"] > 0.9 and pc["id_switches"] == 0 and pc["mota"] > 0.85
+        assert pc["motp"] < 2.0
+        assert pc["first_confirmed_range_m"] is not None
+    assert s["per_class"]["m300"]["recall"] is None  # no m300 in the scene
+    assert s["false_tracks"] == 0 and s["false_tracks_per_hour"] == 0
+    # the mini flies head-on: true CPA ~2 m ahead of the last window; scored 3-10 s before
+    mini = s["per_class"]["mini"]
+    assert mini["cpa_scored_windows"] > 0 and mini["cpa_error_m"] < 5.0
+    first, cpa = ev.tables()
+    assert set(first["object"]) == {"mini", "airplane"}
+
+
+def test_false_tracks_counted():
+    pts = synthetic_points(n_windows=30)
+    # relabel the building as 'm300' predictions: a static false hazard, confirmed and false
+    import polars as pl
+
+    prob = [f"prob_{c}" for c in ("ground", "m300", "airplane", "mini", "infrastructure")]
+    b = pl.col("object") == "hangar-1"
+    pts = pts.with_columns(
+        [pl.when(b).then(1.0 if c == "prob_m300" else 0.0).otherwise(pl.col(c)).alias(c)
+         for c in prob]
+    )  # fmt: skip
+    ev, _ = _evaluate(pts)
+    s = ev.summary()
+    assert s["false_tracks"] == 1 and s["false_tracks_per_hour"] > 0
+    assert s["per_class"]["m300"]["precision"] == 0.0
+    assert CLASS_IDS["m300"] == 1
