@@ -501,6 +501,56 @@ stages:
       - models/random_forest
       - models/xgboost
 
+  # Tracked hazards (issue 37): tracks.model's predictions on every validation return (the
+  # returns evaluate scores), clustered into detections, tracked (EKF), closest approach and
+  # alerts; scored as objects against the truth (its digest: processed/ingest/inputs, since a
+  # campaign may have no truth folder). evaluate copies reports/tracks/metrics.json into
+  # reports/metrics.json `tracks`.
+  track:
+    cmd: python -m pipeline.stages.track
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/deploy.py
+      - pipeline/core/features.py
+      - pipeline/core/figures/track.py
+      - pipeline/core/io.py
+      - pipeline/core/model.py
+      - pipeline/core/model_io.py
+      - pipeline/core/packing.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/points.py
+      - pipeline/core/registry.py
+      - pipeline/core/runtime.py
+      - pipeline/core/samples.py
+      - pipeline/core/schema.py
+      - pipeline/core/shards.py
+      - pipeline/core/tracking/cpa.py
+      - pipeline/core/tracking/detections.py
+      - pipeline/core/tracking/inputs.py
+      - pipeline/core/tracking/metrics.py
+      - pipeline/core/tracking/obstacle_map.py
+      - pipeline/core/tracking/recording.py
+      - pipeline/core/tracking/report.py
+      - pipeline/core/tracking/tracker.py
+      - pipeline/stages/track.py
+      - reports/checks/inputs.json
+      - models/pointnet
+      - models/random_forest
+      - models/xgboost
+      - processed/windows
+      - processed/packed
+      - processed/labeled/points
+      - processed/sync/points
+      - processed/ingest/inputs
+    params:
+      - data
+      - tracks
+    outs:
+      - processed/tracks
+      - reports/tracks:
+          cache: false
+
   evaluate:
     cmd: python -m pipeline.evaluate
     deps:
@@ -535,6 +585,7 @@ stages:
       - reports/labels/dataset.md
       - reports/labels/quality.md
       - reports/generalisation/metrics.json
+      - reports/tracks/metrics.json
     params:
       - evaluate
     outs:

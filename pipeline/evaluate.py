@@ -29,6 +29,7 @@ from pipeline.core.evaluation import (
     metrics_json,
     mini_reach_m,
     point_table,
+    tracks_block,
 )
 from pipeline.core.features import load_extra_meta
 from pipeline.core.figures.evaluation import (
@@ -48,6 +49,7 @@ from pipeline.core.report_tables import (
     per_class_frame,
     per_class_markdown,
     report_markdown,
+    tracks_markdown_link,
 )
 from pipeline.core.samples import PROTOCOLS, load_window_meta, load_windows
 
@@ -55,7 +57,11 @@ PROTOCOL_FILES = {"all_returns": paths.WINDOWS_VAL_ALL, "sampled": paths.WINDOWS
 
 
 def write_outputs(
-    results: Results, p: EvaluateParams, root: Path, generalisation: dict | None = None
+    results: Results,
+    p: EvaluateParams,
+    root: Path,
+    generalisation: dict | None = None,
+    tracks: dict | None = None,
 ) -> None:
     """Every report folder is written beside its final name and renamed into place at the end
     (core.io.output_dir); figures/ and plots/ carry no manifest (DVC renders them as plots)."""
@@ -63,7 +69,7 @@ def write_outputs(
         figures_dir = stack.enter_context(output_dir(root / "figures", "evaluate", manifest=False))
         plots_dir = stack.enter_context(output_dir(root / "plots", "evaluate", manifest=False))
         dirs = {n: stack.enter_context(output_dir(root / n, "evaluate")) for n in results.models}
-        _write_outputs(results, p, root, figures_dir, plots_dir, dirs, generalisation)
+        _write_outputs(results, p, root, figures_dir, plots_dir, dirs, generalisation, tracks)
 
 
 def _write_outputs(
@@ -74,6 +80,7 @@ def _write_outputs(
     plots_dir: Path,
     dirs: dict[str, Path],
     generalisation: dict | None = None,
+    tracks: dict | None = None,
 ) -> None:
     figures: list[str] = []
     comparison = comparison_frame(results)
@@ -105,14 +112,18 @@ def _write_outputs(
         + "\n",
         root / "comparison.md",
     )
-    write_json(metrics_json(results, generalisation), root / "metrics.json")
+    mj = metrics_json(results, generalisation)
+    if tracks is not None:  # stage track (issue 37): reports/tracks/metrics.json
+        mj["tracks"] = tracks
+    write_json(mj, root / "metrics.json")
     counts = dict(results.counts)
     counts["mini_reach_m"] = {
         n: mini_reach_m(r.range_table, p.range_min_support) for n, r in results.models.items()
     }
     write_json(counts, root / "data" / "evaluate.json")
     write_text(
-        report_markdown(results, comparison, p, root / "labels", sorted(figures), generalisation),
+        report_markdown(results, comparison, p, root / "labels", sorted(figures), generalisation)
+        + tracks_markdown_link(tracks),
         root / "report.md",
     )
 
@@ -142,7 +153,8 @@ def run(ctx: StageContext) -> None:
     del points
     extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
     results = evaluate(models, windows, table, p, meta, extra_meta)
-    write_outputs(results, p, ctx.path(paths.REPORTS), generalisation)
+    tracks = tracks_block(ctx.path(paths.TRACKS_METRICS))
+    write_outputs(results, p, ctx.path(paths.REPORTS), generalisation, tracks)
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics
         print(

@@ -37,7 +37,10 @@ def module_file(name: str) -> Path | None:
 
 
 MODULES = {module_name(p): p for p in PKG.rglob("*.py")}
-STAGES = sorted(n for n, p in MODULES.items() if p.parent == PKG and p.name != "__init__.py")
+# stage shells: pipeline/<stage>.py and (the new layout, issue 33) pipeline/stages/<stage>.py
+STAGES = sorted(
+    n for n, p in MODULES.items() if p.parent in (PKG, PKG / "stages") and p.name != "__init__.py"
+)
 
 
 def imports_of(name: str) -> set[str]:
@@ -189,7 +192,7 @@ def _stage_modules(st: dict) -> list[str]:
     cmds = [st["cmd"]] if isinstance(st["cmd"], str) else st["cmd"]
     out = []
     for c in cmds:
-        m = re.match(r"python -m (pipeline\.[a-z_]+)", c)
+        m = re.match(r"python -m (pipeline(?:\.stages)?\.[a-z_]+)", c)
         assert m, f"stage command {c!r} does not run `python -m pipeline.<stage>`"
         out.append(m.group(1))
     return out

@@ -329,6 +329,39 @@ def generalisation_blocks(path: Path, model_hashes: dict[str, str]) -> dict | No
     return blocks
 
 
+TRACKS_CLASS_KEYS = (
+    "precision",
+    "recall",
+    "mota",
+    "motp",
+    "idf1",
+    "id_switches",
+    "first_confirmed_range_m",
+    "cpa_error_m",
+)
+
+
+def tracks_block(path: Path) -> dict | None:
+    """The `tracks` entry of reports/metrics.json from stage track's metrics.json (issue 37):
+    per class the object metrics, and false_tracks_per_hour; None where it is absent or the
+    campaign had no truth."""
+    if not path.is_file():
+        return None
+    try:
+        t = json.loads(path.read_text())
+        if not t.get("per_class"):
+            return None
+        return {
+            "per_class": {
+                c: {k: v.get(k) for k in TRACKS_CLASS_KEYS} for c, v in t["per_class"].items()
+            },
+            "false_tracks_per_hour": t.get("false_tracks_per_hour"),
+            "model": t.get("model"),
+        }
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{path}: not the track stage's metrics.json ({exc!r})") from None
+
+
 def metrics_json(results: Results, generalisation: dict | None = None) -> dict:
     out = {}
     for name, r in results.models.items():

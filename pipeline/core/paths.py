@@ -129,6 +129,11 @@ GENERALISE_RAW = "raw/generalise"
 GENERALISE_DIR = "processed/generalise"
 GENERALISATION = "reports/generalisation"
 GENERALISATION_METRICS = "reports/generalisation/metrics.json"
+# stage track (issue 37): per validation recording its confirmed tracks and obstacle map;
+# reports/tracks/metrics.json is copied into reports/metrics.json `tracks` by evaluate
+TRACKS_DIR = "processed/tracks"
+TRACKS_REPORTS = "reports/tracks"
+TRACKS_METRICS = "reports/tracks/metrics.json"
 # leave-flights-out cross-validation (python -m pipeline.crossval; not a DVC stage)
 CROSSVAL_WORK = "processed/crossval"
 CROSSVAL_DIR = "reports/crossval"

@@ -291,3 +291,33 @@ def generalisation_markdown(results: Results, generalisation: dict | None) -> li
             f"{g['returns']} |"
         )
     return parts + [""]
+
+
+def tracks_markdown_link(tracks: dict | None) -> str:
+    """report.md's section on stage track (issue 37): the headline per class and a link."""
+    if not tracks:
+        return ""
+    lines = [
+        "",
+        "## Tracked hazards",
+        "",
+        f"Stage `track` ({tracks.get('model')}): [tracks/tracks.md](tracks/tracks.md); "
+        f"false confirmed tracks per hour: {_fmt(tracks.get('false_tracks_per_hour'))}.",
+        "",
+        "| class | recall | precision | MOTA | MOTP (m) | IDF1 | ID switches "
+        "| first confirmed (m) | CPA error (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c, v in tracks["per_class"].items():
+        keys = ("recall", "precision", "mota", "motp", "idf1", "id_switches",
+                "first_confirmed_range_m", "cpa_error_m")  # fmt: skip
+        lines.append("| " + " | ".join([c, *(_fmt(v.get(k)) for k in keys)]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3f}" if abs(v) < 100 else f"{v:.0f}"
+    return str(v)

@@ -40,6 +40,9 @@ class TrackerConfig:
     confirm_m: int = 3
     confirm_n: int = 5
     delete_misses: int = 5
+    # a gap longer than this between two windows (e.g. between validation blocks) ends
+    # every track: nothing is predicted across it
+    max_gap_s: float = 2.0
 
 
 def cv_transition(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
@@ -155,7 +158,9 @@ class Tracker:
         cfg = self.cfg
         host_p = np.asarray(host_p, dtype=np.float64)
         host_v = np.asarray(host_v, dtype=np.float64)
-        if self.t is not None:
+        if self.t is not None and t_s - self.t > cfg.max_gap_s:
+            self.tracks = []
+        elif self.t is not None:
             self._predict(t_s - self.t)
         self.t = t_s
         z = np.column_stack([det.position, det.doppler]) if len(det) else np.zeros((0, 4))

@@ -1,0 +1,137 @@
+"""Stage `track` (issue 37): tracked hazards on every validation recording.
+
+The model of `tracks.model` classifies every validation return once (val_all's scored
+slots: the returns evaluate scores, with the same shards, scale and model checks), the
+returns predicted as a hazard class are clustered into detections per window, infrastructure
+returns into an obstacle map, and the EKF tracker turns the detections into tracks with
+closest approach and alerts relative to the host (pipeline/core/tracking). Where the campaign
+has truth, the tracks are scored as objects against it.
+
+Outputs: processed/tracks/<recording>.parquet (one row per confirmed track and window) and
+<recording>.obstacles.parquet (occupied voxels); reports/tracks/: metrics.json (copied into
+reports/metrics.json `tracks` by evaluate), per_class.csv, tracks.md, first_confirmation.csv,
+cpa_error.csv, bev_<recording>.png, first_confirmation.png.
+"""
+
+from __future__ import annotations
+
+from contextlib import ExitStack
+
+import numpy as np
+import polars as pl
+
+from pipeline.core import paths
+from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.features import load_extra_meta
+from pipeline.core.figures.track import plot_first_confirmation, plot_tracks_bev
+from pipeline.core.io import check_complete, output_dir, write_json, write_parquet, write_text
+from pipeline.core.model_io import load_model
+from pipeline.core.points import read_labeled_points
+from pipeline.core.samples import check_model, load_window_meta, load_windows
+from pipeline.core.tracking.inputs import load_truth_objects, predicted_returns, recording_returns
+from pipeline.core.tracking.metrics import ObjectEvaluation, truth_objects
+from pipeline.core.tracking.recording import track_recording
+from pipeline.core.tracking.report import per_class_frame, tracks_markdown
+
+POINT_COLUMNS = ["point", "e", "n", "u", "doppler"]
+
+
+def run(ctx: StageContext) -> None:
+    p = ctx.params.tracks
+    check_complete(ctx.path(paths.WINDOWS_DIR), "window")
+    w = load_windows(ctx.path(paths.WINDOWS_VAL_ALL), "all_returns")
+    meta = load_window_meta(ctx.path(paths.WINDOWS_META))
+    model_dir = ctx.path(paths.model_dir(p.model))
+    check_complete(model_dir)
+    model = load_model(model_dir)
+    extra = ctx.path(paths.WINDOWS_EXTRA_META)
+    check_model(model, meta, paths.model_dir(p.model), load_extra_meta(extra))
+    pred = predicted_returns(model, w, f"{paths.model_dir(p.model)} on {paths.WINDOWS_VAL_ALL}")
+    del model
+    points = read_labeled_points(ctx.path(paths.LABELED_POINTS), POINT_COLUMNS)
+    pred = pl.concat(
+        [pred, points.select(pl.all().gather(pred["point_index"].to_numpy()))], how="horizontal"
+    )
+    del points
+    ev = ObjectEvaluation(list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s)
+    counts: dict = {"recordings": {}}
+    have_truth = False
+    with ExitStack() as stack:
+        out = stack.enter_context(output_dir(ctx.path(paths.TRACKS_DIR), "track"))
+        rep = stack.enter_context(output_dir(ctx.path(paths.TRACKS_REPORTS), "track"))
+        figures = []
+        for (rec,), rp in pred.group_by("recording", maintain_order=True):
+            sync = pl.read_parquet(
+                ctx.path(paths.SYNC_POINTS_FILE.format(recording=rec)),
+                columns=["stamp_ns", "point", "host_e", "host_n", "host_u"],
+            )
+            truth = load_truth_objects(ctx.campaign / "truth" / f"{rec}.parquet")
+            df = recording_returns(rp, sync, truth)
+            res = track_recording(df, p, meta.length_ms)
+            write_parquet(res.tracks, out / f"{rec}.parquet")
+            write_parquet(
+                pl.DataFrame(
+                    {
+                        "e": res.obstacles.centres[:, 0],
+                        "n": res.obstacles.centres[:, 1],
+                        "u": res.obstacles.centres[:, 2],
+                        "returns": res.obstacles.count,
+                    }
+                ),
+                out / f"{rec}.obstacles.parquet",
+            )
+            tobj = None
+            if truth is not None:
+                have_truth = True
+                s = df.sort("stamp_ns")
+                tobj = truth_objects(
+                    s["window"].to_numpy(),
+                    s["stamp_ns"].to_numpy(),
+                    s.select("e", "n", "u").to_numpy(),
+                    s["object"].fill_null("").to_numpy(),
+                    s["truth"].fill_null(0).to_numpy(),
+                    p.hazard_classes,
+                )
+                ev.add(rec, res.tracks, res.detections, tobj, res.host)
+            counts["recordings"][rec] = {
+                "returns": df.height,
+                "windows": int(res.host.window.size),
+                "detections": len(res.detections),
+                "confirmed_tracks": int(res.tracks["track_id"].n_unique()),
+                "track_rows": res.tracks.height,
+                "obstacle_voxels": len(res.obstacles),
+            }
+            name = f"bev_{rec}.png"
+            plot_tracks_bev(res.tracks, tobj, res.host.position, f"{rec}: tracks", rep / name)
+            figures.append(name)
+        summary = ev.summary() if have_truth else {"per_class": {}, "truth": False}
+        summary["counts"] = counts
+        summary["model"] = p.model
+        write_json(_round(summary), rep / "metrics.json")
+        if have_truth:
+            first, cpa = ev.tables()
+            per_class_frame(summary).write_csv(rep / "per_class.csv", float_precision=6)
+            first.write_csv(rep / "first_confirmation.csv", float_precision=3)
+            cpa.write_csv(rep / "cpa_error.csv", float_precision=3)
+            plot_first_confirmation(first, rep / "first_confirmation.png")
+            figures.insert(0, "first_confirmation.png")
+            write_text(tracks_markdown(summary, figures), rep / "tracks.md")
+        else:
+            write_text("# Tracks\n\nNo truth in this campaign: tracks not scored.\n",
+                       rep / "tracks.md")  # fmt: skip
+
+
+def _round(obj):
+    if isinstance(obj, dict):
+        return {k: _round(v) for k, v in obj.items()}
+    if isinstance(obj, float):
+        return round(obj, 6) if np.isfinite(obj) else None
+    return obj
+
+
+def main(argv=None):
+    stage_main("track", __doc__, run, argv, uses_campaign=True)
+
+
+if __name__ == "__main__":
+    main()
