@@ -19,6 +19,11 @@ samples equal evaluate's), classifies every return and writes
   topic ``<topic>/labels``, "Color by" ``label``.
 - OUT.parquet (``--parquet``): key (recording, stamp_ns, point) + window + label (int8)
   + confidence + ``prob_<class>`` per class, sorted by key.
+- ``--tracks FILE.parquet`` (needs ``--campaign``: the host's flight log puts the returns in
+  ENU): the hazards tracked (pipeline/core/tracking, params.yaml ``tracks:``), one row per
+  confirmed track and window, and in OUT.mcap ``/tracks/scene`` (SceneUpdate: box, velocity
+  arrow, text with class, range and CPA), ``/tracks/gps`` (a LocationFix per track) and
+  ``/tracks/obstacles`` (the obstacle map's voxels).
 
 Windows with more than ``points`` returns are split over several packed samples
 (``pack_all``), so every return is classified; a return that appears more than once
@@ -97,6 +102,8 @@ def run(
     progress: bool = True,
     radar=None,
     campaign_dir: str | Path | None = None,
+    tracks: str | Path | None = None,
+    tracks_params=None,
 ) -> dict[str, Any]:
     """Read, classify, write the labelled MCAP and the Parquet; returns the summary.
 
@@ -134,7 +141,12 @@ def run(
     }
     meta = {k: v if isinstance(v, str) else json.dumps(v) for k, v in summary.items()}
     meta["class_names"] = ",".join(model.class_names)
-    written = write_labelled_mcap(rec, out, label_topic, label, conf, meta, progress)
+    extra = None
+    if tracks is not None:
+        extra, summary["tracks"] = track_hazards(
+            rec, pred, model, campaign_dir, Path(tracks), tracks_params
+        )
+    written = write_labelled_mcap(rec, out, label_topic, label, conf, meta, progress, extra)
     write_parquet(pred, parquet)
     return {
         **summary,
@@ -143,6 +155,55 @@ def run(
         "parquet": str(parquet),
         "label_topic": label_topic,
     }
+
+
+def track_hazards(rec: Recording, pred: pl.DataFrame, model: Model, campaign_dir, tracks: Path, p):
+    """--tracks: the recording's returns in ENU (its campaign's host flight log, as sync
+    computes them), tracked; writes the tracks table and returns the MCAP topics and counts."""
+    from pipeline.core.foxglove import MSGDEFS
+    from pipeline.core.outputs.track_scene import (
+        OBSTACLE_TOPIC,
+        TOPIC_TYPES,
+        obstacle_message,
+        track_messages,
+    )
+    from pipeline.core.params import TracksParams
+    from pipeline.core.pose_features import host_pose_columns
+    from pipeline.core.tracking.recording import track_recording
+
+    if campaign_dir is None:
+        raise PredictInputError(
+            "--tracks needs --campaign DIR: the host's flight log puts the returns in ENU"
+        )
+    try:
+        posed = host_pose_columns(rec.points, campaign_dir, rec.recording)
+    except PoseNeededError as exc:
+        raise PredictInputError(str(exc)) from None
+    cols = ["stamp_ns", "point", "e", "n", "u", "host_e", "host_n", "host_u", "doppler"]
+    df = pred.join(posed.select(cols), on=["stamp_ns", "point"], how="inner")
+    without_pose = df.filter(pl.col("e").is_null() | pl.col("host_e").is_null()).height
+    df = df.drop_nulls(["e", "host_e"])
+    res = track_recording(df, p or TracksParams(), float(model.window["length_ms"]))
+    write_parquet(res.tracks, tracks)
+    origin = load_campaign(campaign_dir).ground_station.origin
+    msgs = track_messages(res.tracks, origin, float(model.window["length_ms"]))
+    t0 = int(df["stamp_ns"].min())
+    msgs[OBSTACLE_TOPIC] = [
+        (t0, obstacle_message(res.obstacles.centres, res.obstacles.voxel_m, t0))
+    ]
+    extra = {t: (TOPIC_TYPES[t], MSGDEFS[TOPIC_TYPES[t]], m) for t, m in msgs.items()}
+    counts = {
+        "file": str(tracks),
+        "returns_without_pose": without_pose,
+        "detections": len(res.detections),
+        "confirmed_tracks": int(res.tracks["track_id"].n_unique()),
+        "track_rows": res.tracks.height,
+        "obstacle_voxels": len(res.obstacles),
+        "alerts": {
+            a: int((res.tracks["alert"] == a).sum()) for a in ("advisory", "caution", "warning")
+        },
+    }
+    return extra, counts
 
 
 def follow(
@@ -177,6 +238,12 @@ def follow(
             "max": float(max(lat)) if lat else float("nan"),
         },
     }
+
+
+def _tracks_params(path: Path):
+    from pipeline.core.params import TracksParams, load_params
+
+    return load_params(path).tracks if path.is_file() else TracksParams()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -214,6 +281,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--val-all", default=paths.WINDOWS_VAL_ALL)
     ap.add_argument("--labeled-points", default=paths.LABELED_POINTS)
+    ap.add_argument(
+        "--tracks",
+        default=None,
+        help="also track the hazards into this Parquet file and add them to OUT.mcap "
+        "(needs --campaign; parameters: the `tracks:` section of --params)",
+    )
+    ap.add_argument("--params", type=Path, default=Path("params.yaml"))
     ap.add_argument("--no-progress", action="store_true")
     add_debug(ap)
     args = ap.parse_args(argv)
@@ -251,6 +325,8 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.no_progress,
             radar=radar,
             campaign_dir=args.campaign,
+            tracks=args.tracks,
+            tracks_params=_tracks_params(args.params) if args.tracks else None,
         )
         if args.check_evaluate:
             ref = evaluate_labels(model, args.val_all, args.labeled_points, summary["recording"])

@@ -121,12 +121,15 @@ def write_labelled_mcap(
     confidence: np.ndarray,
     metadata: dict[str, str],
     progress: bool = True,
+    extra: dict[str, tuple[str, str, list[tuple[int, dict]]]] | None = None,
 ) -> dict[str, int]:
     """Copy every record of the recording unchanged into ``dst`` (file order, same schemas,
     channels, bytes, log/publish times and sequence numbers; metadata and attachments too)
     and add ``label_topic``: one labelled PointCloud2 per radar message, same times.
 
-    ``label``/``confidence``: per return in the reader's message order."""
+    ``label``/``confidence``: per return in the reader's message order. ``extra``: more
+    ROS 2 topics to add, topic -> (type name, ros2msg definition, [(log time ns, message
+    dict)]), e.g. the tracks of `predict --tracks` (core.outputs.track_scene)."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
     from mcap_ros2._dynamic import serialize_dynamic
@@ -232,6 +235,8 @@ def write_labelled_mcap(
                 n_labelled += 1
                 points_out += b - a
                 k += 1
+            for topic, (type_name, msgdef, msgs) in (extra or {}).items():
+                write_ros2_topic(writer, topic, type_name, msgdef, msgs)
             for m in reader.iter_metadata():
                 writer.add_metadata(m.name, dict(m.metadata))
             for att in reader.iter_attachments():
@@ -241,3 +246,16 @@ def write_labelled_mcap(
             writer.add_metadata("radar-hazard-seg/predict", metadata)
             writer.finish()
     return {"messages_copied": n_in, "label_messages": n_labelled, "label_points": points_out}
+
+
+def write_ros2_topic(writer, topic: str, type_name: str, msgdef: str, msgs) -> None:
+    """Register a ROS 2 (CDR) topic on an mcap Writer and write its messages."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from pipeline.core.foxglove import qos_profiles
+
+    sid = writer.register_schema(type_name, "ros2msg", msgdef.encode())
+    cid = writer.register_channel(topic, "cdr", sid, {"offered_qos_profiles": qos_profiles()})
+    enc = serialize_dynamic(type_name, msgdef)[type_name]
+    for seq, (t_ns, msg) in enumerate(msgs):
+        writer.add_message(cid, int(t_ns), enc(msg), int(t_ns), seq)

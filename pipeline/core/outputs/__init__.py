@@ -1,0 +1,1 @@
+"""Recordings out, review exports and live serving (Foxglove)."""
