@@ -2,11 +2,15 @@
 
     python -m pipeline.predict RECORDING.mcap --model models/pointnet --out OUT.mcap
     python -m pipeline.predict RECORDING.mcap --model models/pointnet --follow
+    python -m pipeline.predict RECORDING.mcap --model models/pointnet --follow --serve [--port 8765]
 
 ``--follow`` labels the recording while it is being written (or, if complete, as fast as it
 reads): one line per 200 ms window as soon as the next window's first frame arrives, with
 the end-to-end latency (closing frame read -> labels ready: decode, clean, pack, infer); at
 the end a JSON summary with the latency percentiles. Labels equal the batch mode's.
+``--serve`` also serves each window's labelled points, tracks and alerts over the Foxglove
+WebSocket protocol on 127.0.0.1 (pipeline/core/outputs/live.py; the latency then includes
+tracking and publishing): open Foxglove, "Open connection", ws://127.0.0.1:8765.
 
 Reads a radar recording in the contract's format (DATA_FORMATS.md, "Radar"; no flight logs
 needed), cuts it into the model's windows, packs every window with the dataset's own packing
@@ -207,27 +211,61 @@ def track_hazards(rec: Recording, pred: pl.DataFrame, model: Model, campaign_dir
 
 
 def follow(
-    recording_path: str | Path, model: Model, topic: str = "/radar/points", idle_s: float = 2.0
+    recording_path: str | Path,
+    model: Model,
+    topic: str = "/radar/points",
+    idle_s: float = 2.0,
+    serve: int | None = None,
+    tracks_params=None,
 ) -> dict[str, Any]:
-    """--follow: print one line per window as it closes; returns the latency summary."""
+    """--follow: print one line per window as it closes; returns the latency summary.
+    With ``serve`` (a port): the window's points, tracks and alerts are served over the
+    Foxglove WebSocket protocol on 127.0.0.1 (core.outputs.live); the latency then runs to
+    the window's messages published."""
+    import time
+
     import numpy as np
 
     from pipeline.core.follow import follow_recording
     from pipeline.core.ingestion import points_table
 
-    lat, returns, n = [], 0, 0
-    for w in follow_recording(recording_path, model, points_table, topic, idle_s):
-        counts = " ".join(f"{c}={k}" for c, k in w.label_counts.items() if k)
-        print(
-            f"window {w.window:5d}: {w.returns:4d} returns in {w.frames} frames, "
-            f"{w.latency_ms:6.2f} ms  {counts}",
-            flush=True,
-        )
-        lat.append(w.latency_ms)
-        returns += w.returns
-        n += 1
+    server = tracker = None
+    if serve is not None:
+        from pipeline.core.outputs.live import LiveServer, LiveTracker
+        from pipeline.core.params import TracksParams
+
+        server = LiveServer(port=serve)
+        tracker = LiveTracker(tracks_params or TracksParams())
+        served_port = server.port
+        print(f"serving on ws://127.0.0.1:{served_port} (Foxglove: open a connection)", flush=True)
+    lat, returns, n, alerts = [], 0, 0, 0
+    try:
+        for w in follow_recording(recording_path, model, points_table, topic, idle_s):
+            t_start = time.perf_counter()
+            extra = ""
+            if server is not None:
+                pts = _window_returns(w)
+                t_ns = int(pts["stamp_ns"].max()) if pts.height else 0
+                tracks = tracker.step(w.window, t_ns, pts)
+                server.publish(w.window, t_ns, pts, tracks)
+                k = int((tracks["alert"] != "none").sum()) if tracks.height else 0
+                alerts += k
+                extra = f"  tracks={tracks.height} alerts={k}"
+            latency = w.latency_ms + 1e3 * (time.perf_counter() - t_start)
+            counts = " ".join(f"{c}={k}" for c, k in w.label_counts.items() if k)
+            print(
+                f"window {w.window:5d}: {w.returns:4d} returns in {w.frames} frames, "
+                f"{latency:6.2f} ms  {counts}{extra}",
+                flush=True,
+            )
+            lat.append(latency)
+            returns += w.returns
+            n += 1
+    finally:
+        if server is not None:
+            server.close()
     q = np.percentile(lat, [50, 90, 99]) if lat else [float("nan")] * 3
-    return {
+    out = {
         "recording": Path(recording_path).stem,
         "windows": n,
         "returns_classified": returns,
@@ -238,6 +276,20 @@ def follow(
             "max": float(max(lat)) if lat else float("nan"),
         },
     }
+    if server is not None:
+        out["served"] = {"port": served_port, "alerts": alerts}
+    return out
+
+
+def _window_returns(w) -> pl.DataFrame:
+    """A --follow window's returns with their predictions (x y z doppler + label ...)."""
+    if w.points is None or not w.returns:
+        return pl.DataFrame(
+            schema={"stamp_ns": pl.Int64, "x": pl.Float32, "y": pl.Float32, "z": pl.Float32,
+                    "doppler": pl.Float32, "label": pl.Int8, "confidence": pl.Float32}
+        )  # fmt: skip
+    cols = ["stamp_ns", "point", "x", "y", "z", "doppler"]
+    return w.labels.join(w.points.select(cols), on=["stamp_ns", "point"], how="inner")
 
 
 def _tracks_params(path: Path):
@@ -287,6 +339,13 @@ def main(argv: list[str] | None = None) -> int:
         help="also track the hazards into this Parquet file and add them to OUT.mcap "
         "(needs --campaign; parameters: the `tracks:` section of --params)",
     )
+    ap.add_argument(
+        "--serve",
+        action="store_true",
+        help="--follow: serve points, tracks and alerts over the Foxglove WebSocket protocol "
+        "on 127.0.0.1",
+    )
+    ap.add_argument("--port", type=int, default=8765, help="--serve: port (default 8765)")
     ap.add_argument("--params", type=Path, default=Path("params.yaml"))
     ap.add_argument("--no-progress", action="store_true")
     add_debug(ap)
@@ -311,8 +370,18 @@ def main(argv: list[str] | None = None) -> int:
                     "--follow reads the contract's default field names; a campaign with a "
                     "radar preset or field mapping needs the batch mode (drop --follow)"
                 )
-            print(json.dumps(follow(args.recording, model, topic, args.idle_s), indent=2))
+            summary = follow(
+                args.recording,
+                model,
+                topic,
+                args.idle_s,
+                serve=args.port if args.serve else None,
+                tracks_params=_tracks_params(args.params) if args.serve else None,
+            )
+            print(json.dumps(summary, indent=2))
             return
+        if args.serve:
+            raise PredictInputError("--serve needs --follow")
         if not args.out:
             raise PredictInputError("--out is required (or pass --follow)")
         summary = run(

@@ -82,3 +82,18 @@ def test_predict_tracks_writes_the_table_and_foxglove_topics(tmp_path, monkeypat
     assert gps[0][2].latitude == pytest.approx(52.0, abs=0.01)
     assert by_topic["/tracks/obstacles"][0][0] == "foxglove_msgs/msg/SceneUpdate"
     assert len(by_topic["/radar/points/labels"]) == 60  # the labelled clouds as before
+
+
+def test_predict_follow_serve_tracks_and_publishes_every_window(tmp_path, capsys):
+    import socket
+
+    rec = write_recording(tmp_path / "rec-01.mcap", frames())
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    summary = P.follow(rec, BlobModel(), idle_s=0.2, serve=port)
+    out = capsys.readouterr().out
+    assert f"serving on ws://127.0.0.1:{port}" in out
+    assert summary["windows"] == 15 and summary["served"]["port"] == port
+    assert "tracks=1" in out.splitlines()[-1]  # the creeping target, confirmed
+    assert summary["latency_ms"]["p99"] < 1000

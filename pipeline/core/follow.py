@@ -144,6 +144,7 @@ class WindowLabels:
     labels: pl.DataFrame  # predict_returns' columns for this window's returns
     latency_ms: float  # closing frame read -> labels ready
     label_counts: dict[str, int]
+    points: pl.DataFrame | None = None  # the window's cleaned returns (x y z doppler ...)
 
 
 class FollowLabeller:
@@ -193,6 +194,7 @@ class FollowLabeller:
             labels=pred,
             latency_ms=1e3 * (t_ready - t0),
             label_counts={c: int((lab == i).sum()) for i, c in enumerate(names)},
+            points=points,
         )
 
     def add(self, frame: Frame) -> list[WindowLabels]:
