@@ -144,6 +144,7 @@ tracks:
   confirm_m: 3
   confirm_n: 5
   delete_misses: 5
+  max_gap_s: 2.0
   match_m: 10.0
   cpa_min_lead_s: 3.0
   cpa_max_lead_s: 10.0

@@ -25,7 +25,8 @@ samples equal evaluate's), classifies every return and writes
   + confidence + ``prob_<class>`` per class, sorted by key.
 - ``--tracks FILE.parquet`` (needs ``--campaign``: the host's flight log puts the returns in
   ENU): the hazards tracked (pipeline/core/tracking, params.yaml ``tracks:``), one row per
-  confirmed track and window, and in OUT.mcap ``/tracks/scene`` (SceneUpdate: box, velocity
+  confirmed track and window (its obstacle map beside it, FILE.obstacles.parquet), and in
+  OUT.mcap ``/tracks/scene`` (SceneUpdate: box, velocity
   arrow, text with class, range and CPA), ``/tracks/gps`` (a LocationFix per track) and
   ``/tracks/obstacles`` (the obstacle map's voxels).
 
@@ -189,6 +190,11 @@ def track_hazards(rec: Recording, pred: pl.DataFrame, model: Model, campaign_dir
     df = df.drop_nulls(["e", "host_e"])
     res = track_recording(df, p or TracksParams(), float(model.window["length_ms"]))
     write_parquet(res.tracks, tracks)
+    c = res.obstacles.centres
+    obstacles = pl.DataFrame(
+        {"e": c[:, 0], "n": c[:, 1], "u": c[:, 2], "returns": res.obstacles.count}
+    )
+    write_parquet(obstacles, tracks.with_suffix(".obstacles.parquet"))
     origin = load_campaign(campaign_dir).ground_station.origin
     msgs = track_messages(res.tracks, origin, float(model.window["length_ms"]))
     t0 = int(df["stamp_ns"].min())

@@ -60,6 +60,7 @@ def run(
     queue_dir: str | Path | None = None,
     threshold: float = 0.6,
     interval_s: float = 2.0,
+    tracks: str | Path | None = None,
 ) -> dict:
     out = Path(out)
     if out.suffix != ".mcap":
@@ -73,6 +74,12 @@ def run(
     inp = review.load_inputs(recording, campaign, root, pred, name)
     if model is not None:
         inp.predictions, inp.model_name = _predict(inp.points, inp.recording, model)
+    if tracks is not None:  # issue 37: stage track's or predict --tracks' table
+        tracks = Path(tracks)
+        inp.tracks = pl.read_parquet(tracks)
+        obstacles = tracks.with_suffix(".obstacles.parquet")
+        if obstacles.is_file():
+            inp.obstacles = pl.read_parquet(obstacles)
     summary = review.write_review(inp, out, threshold)
     has_truth = "/review/truth" in summary["messages"]
     lay = review.review_layout(summary, inp.campaign, inp.predictions is not None, has_truth)
@@ -105,6 +112,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--queue-dir", default=None, help="default ROOT/reports/review")
     ap.add_argument("--threshold", type=float, default=0.6, help="low-confidence threshold")
     ap.add_argument("--interval-s", type=float, default=2.0, help="review-queue interval")
+    ap.add_argument(
+        "--tracks",
+        default=None,
+        help="a tracks table (processed/tracks/<rec>.parquet or predict --tracks): adds "
+        "/tracks/scene, /tracks/gps and /tracks/obstacles",
+    )
     args = ap.parse_args(argv)
     if args.model and args.predictions:
         ap.error("give --model or --predictions, not both")
@@ -120,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             args.queue_dir,
             args.threshold,
             args.interval_s,
+            args.tracks,
         )
     except (
         review.ReviewInputError,

@@ -72,7 +72,7 @@ def test_object_metrics_on_a_synthetic_recording():
     mini = s["per_class"]["mini"]
     assert mini["cpa_scored_windows"] > 0 and mini["cpa_error_m"] < 5.0
     first, cpa = ev.tables()
-    assert set(first["object"]) == {"mini", "airplane"}
+    assert set(first["object"]) == {"mini@0", "airplane@0"}  # object @ sequence
 
 
 def test_false_tracks_counted():

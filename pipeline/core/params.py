@@ -436,6 +436,9 @@ class TracksParams(_Section):
     confirm_m: int = Field(default=3, ge=1)
     confirm_n: int = Field(default=5, ge=1)
     delete_misses: int = Field(default=5, ge=1)
+    # a gap between windows longer than this (validation blocks) ends every track, and the
+    # evaluation scores the stretches on either side as separate sequences
+    max_gap_s: float = Field(default=2.0, gt=0.0)
     # evaluation against the truth: a track or detection matches a true object within match_m;
     # the CPA error is scored at windows match_lead_s before the true closest approach
     match_m: float = Field(default=10.0, gt=0.0)

@@ -44,6 +44,7 @@ from pipeline.core import geo, paths
 from pipeline.core.boxes import Box, box_files, load_boxes
 from pipeline.core.campaign import Campaign, load_campaign
 from pipeline.core.io import atomic_file, read_table, write_text
+from pipeline.core.outputs import track_scene as ts
 from pipeline.core.radar_mcap import POINTCLOUD2, pointcloud2_message
 from pipeline.core.regions import Region, load_regions
 from pipeline.core.schema import (
@@ -91,6 +92,11 @@ class ReviewInputs:
     boxes: list[Box] = field(default_factory=list)
     model_name: str | None = None
     frames_in_file: int | None = None  # radar messages in the MCAP (empty/duplicate ones too)
+    # issue 37: a tracks table (stage track / predict --tracks; t_ns on the radar clock) and
+    # its obstacle map (e n u voxel centres), shown as /tracks/scene, /tracks/gps, obstacles
+    tracks: pl.DataFrame | None = None
+    obstacles: pl.DataFrame | None = None
+    obstacle_voxel_m: float = 5.0
 
 
 def _gather(points: pl.DataFrame, table: pl.DataFrame | None, cols: dict[str, str]):
@@ -402,6 +408,21 @@ def _f32(df: pl.DataFrame, c: str) -> np.ndarray:
     return df[c].cast(pl.Float32).fill_null(np.nan).to_numpy()
 
 
+def _add_tracks(inp: ReviewInputs, stamp: np.ndarray, t_utc: np.ndarray, t0: int, add) -> None:
+    """The tracks (their radar-clock times moved to UTC by the returns' own offset) and the
+    obstacle map as events of the review MCAP."""
+    offset = int(np.median(t_utc - stamp))
+    if inp.tracks is not None and inp.tracks.height:
+        tracks = inp.tracks.with_columns(pl.col("t_ns") + offset)
+        origin = inp.campaign.ground_station.origin
+        for topic, msgs in ts.track_messages(tracks, origin).items():
+            for t, msg in msgs:
+                add(t, topic, msg)
+    if inp.obstacles is not None and inp.obstacles.height:
+        centres = inp.obstacles.select("e", "n", "u").to_numpy()
+        add(t0, ts.OBSTACLE_TOPIC, ts.obstacle_message(centres, inp.obstacle_voxel_m, t0))
+
+
 def write_review(
     inp: ReviewInputs, out: Path, threshold: float = 0.6, library: str = "radar-hazard-seg"
 ) -> dict:
@@ -513,6 +534,8 @@ def write_review(
                         "pose": fx.pose((e[k], n[k], u[k]), q[k]),
                     },
                 )
+    if inp.tracks is not None or inp.obstacles is not None:
+        _add_tracks(inp, stamp, t_utc, t0, add)
     events.sort(key=lambda ev: (ev[0], ev[1]))
 
     counts: dict[str, int] = {}
@@ -536,6 +559,10 @@ def write_review(
                     w.channel(topic, fx.POSE_STAMPED)
                 elif topic.startswith("/review/rates/"):
                     w.channel(topic, CLASS_RATES, msgdef=CLASS_RATES_MSGDEF)
+                elif topic == ts.GPS_TOPIC:
+                    w.channel(topic, fx.LOCATION_FIX)
+                elif topic == ts.SCENE_TOPIC:
+                    w.channel(topic, fx.SCENE_UPDATE)
                 elif topic == "/review/regions_geojson":
                     w.channel(topic, fx.GEOJSON, fx.qos_profiles("transient_local", 1))
                 else:

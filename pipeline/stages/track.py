@@ -53,7 +53,9 @@ def run(ctx: StageContext) -> None:
         [pred, points.select(pl.all().gather(pred["point_index"].to_numpy()))], how="horizontal"
     )
     del points
-    ev = ObjectEvaluation(list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s)
+    ev = ObjectEvaluation(
+        list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s, p.max_gap_s
+    )
     counts: dict = {"recordings": {}}
     have_truth = False
     with ExitStack() as stack:

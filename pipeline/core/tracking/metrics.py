@@ -90,6 +90,7 @@ class ObjectEvaluation:
     match_m: float
     cpa_min_lead_s: float
     cpa_max_lead_s: float
+    max_gap_s: float = 2.0  # windows further apart start a new sequence (object ids anew)
     det_counts: dict = field(default_factory=dict)
     accs: dict = field(default_factory=dict)
     first: list = field(default_factory=list)
@@ -123,8 +124,17 @@ class ObjectEvaluation:
         self.duration_s += float(host.t_ns[-1] - host.t_ns[0]) / 1e9 if host.t_ns.size else 0.0
         hpos = {int(w): host.position[i] for i, w in enumerate(host.window)}
         htime = {int(w): int(host.t_ns[i]) for i, w in enumerate(host.window)}
+        # sequences: stretches of windows without a gap > max_gap_s (validation blocks); an
+        # object is scored per sequence, so a new track id after a gap is no identity switch
+        gap = np.diff(host.t_ns) > self.max_gap_s * 1e9
+        seq_of = dict(zip(host.window.tolist(), np.r_[0, np.cumsum(gap)].tolist()))
         truth = truth.with_columns(
-            pl.col("class").replace_strict(CLASS_IDS, return_dtype=pl.Int64).alias("class_id")
+            pl.col("class").replace_strict(CLASS_IDS, return_dtype=pl.Int64).alias("class_id"),
+            (
+                pl.col("object")
+                + "@"
+                + pl.col("window").replace_strict(seq_of, return_dtype=pl.Int64).cast(pl.String)
+            ).alias("object"),
         )
         tw = truth["window"].to_numpy()
         tp_ = truth.select("e", "n", "u").to_numpy()

@@ -141,6 +141,7 @@ def tracker_config(p) -> TrackerConfig:
         confirm_m=p.confirm_m,
         confirm_n=p.confirm_n,
         delete_misses=p.delete_misses,
+        max_gap_s=p.max_gap_s,
     )
 
 
