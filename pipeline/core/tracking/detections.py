@@ -108,6 +108,18 @@ def proba_from_confidence(label: np.ndarray, confidence: np.ndarray) -> np.ndarr
     return p
 
 
+def hazard_class(
+    proba: np.ndarray, hazard_classes: list[str] | tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The most probable hazard class of each row of (n, C) probabilities and its share of
+    the hazard classes' probability: a detection or track is one of them by construction."""
+    ids = np.array([CLASS_IDS[c] for c in hazard_classes], dtype=np.int64)
+    ph = np.asarray(proba, dtype=np.float64)[:, ids]
+    k = ph.argmax(axis=1)
+    share = ph[np.arange(ph.shape[0]), k] / np.maximum(ph.sum(axis=1), 1e-12)
+    return ids[k], share
+
+
 def hazard_mask(proba: np.ndarray, hazard_classes: list[str] | tuple[str, ...]) -> np.ndarray:
     ids = np.array([CLASS_IDS[c] for c in hazard_classes], dtype=np.int64)
     return np.isin(np.asarray(proba).argmax(axis=1), ids)

@@ -29,7 +29,7 @@ import polars as pl
 from scipy.optimize import linear_sum_assignment
 
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES
-from pipeline.core.tracking.detections import Detections
+from pipeline.core.tracking.detections import Detections, hazard_class
 from pipeline.core.tracking.recording import HostTrack
 
 MOT_METRICS = ["mota", "motp", "idf1", "num_switches", "num_fragmentations"]
@@ -151,7 +151,7 @@ class ObjectEvaluation:
         kcpa = tracks["cpa_m"].to_numpy()
         near_any = np.zeros(tracks.height, dtype=bool)  # a track row near some hazard object
         matched_track = {}  # (object, window) -> track row matched (same class)
-        dl = det.label
+        dl = hazard_class(det.proba, self.hazard_classes)[0]
         for w in host.window:
             w = int(w)
             ti = np.flatnonzero(tw == w)

@@ -17,7 +17,12 @@ import polars as pl
 
 from pipeline.core.schema import CLASS_IDS, CLASS_NAMES
 from pipeline.core.tracking.cpa import ALERT_LEVELS, alert_level, closest_approach
-from pipeline.core.tracking.detections import Detections, detect, proba_from_confidence
+from pipeline.core.tracking.detections import (
+    Detections,
+    detect,
+    hazard_class,
+    proba_from_confidence,
+)
 from pipeline.core.tracking.obstacle_map import ObstacleMap, obstacle_map
 from pipeline.core.tracking.tracker import Tracker, TrackerConfig
 
@@ -183,13 +188,13 @@ def window_rows(st, sel: np.ndarray, d: Detections, host: HostTrack, k: int, p) 
     n = int(sel.sum())
     det_idx = st.detection[sel]
     n_ret = np.where(det_idx >= 0, d.n_returns[np.maximum(det_idx, 0)] if len(d) else 0, 0)
-    proba = st.proba[sel]
+    cls, share = hazard_class(st.proba[sel], p.hazard_classes)
     return {
         "track_id": st.id[sel],
         "window": np.full(n, host.window[k]),
         "t_ns": np.full(n, host.t_ns[k]),
-        "class_id": proba.argmax(axis=1),
-        "probability": proba.max(axis=1),
+        "class_id": cls,
+        "probability": share,
         "x": x,
         "cov": st.p[sel].reshape(n, 36),
         "updated": st.updated[sel],
