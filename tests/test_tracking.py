@@ -291,3 +291,29 @@ def test_track_recording_end_to_end_cpa():
     assert last["alert"] in ("caution", "warning")
     assert tr["cov"].dtype == pl.Array(pl.Float64, 36)
     assert NUM_CLASSES == 5
+
+
+@pytest.mark.parametrize(
+    "tracks, message",
+    [
+        ({"eps_mm": 1.0}, "`tracks.eps_mm`: Extra inputs are not permitted"),
+        ({"hazard_classes": ["ground"]}, "`tracks.hazard_classes`: expected distinct moving"),
+        ({"confirm_m": 6, "confirm_n": 5}, "`confirm_m` (6) must be <= `confirm_n` (5)"),
+        ({"alert": {"warning_cpa_m": 80.0}}, "`warning_cpa_m` (80.0) must be <= `caution_cpa_m`"),
+        ({"model": "svm"}, "`tracks.model`: expected one of"),
+        ({"gate_chi2": -1}, "`tracks.gate_chi2`: Input should be greater than 0"),
+    ],
+)
+def test_tracks_params_one_clear_error_per_bad_key(tracks, message):
+    import yaml
+
+    from pipeline.core.params import ParamsError, parse_params
+
+    from pathlib import Path
+
+    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    assert parse_params(raw).tracks == TracksParams()  # params.yaml holds the defaults
+    raw["tracks"] = {**raw["tracks"], **tracks}
+    with pytest.raises(ParamsError) as e:
+        parse_params(raw)
+    assert message in str(e.value)
