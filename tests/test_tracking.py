@@ -305,11 +305,11 @@ def test_track_recording_end_to_end_cpa():
     ],
 )
 def test_tracks_params_one_clear_error_per_bad_key(tracks, message):
+    from pathlib import Path
+
     import yaml
 
     from pipeline.core.params import ParamsError, parse_params
-
-    from pathlib import Path
 
     raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
     assert parse_params(raw).tracks == TracksParams()  # params.yaml holds the defaults
