@@ -148,6 +148,7 @@ tracks:
   match_m: 10.0
   cpa_min_lead_s: 3.0
   cpa_max_lead_s: 10.0
+  range_bins_m: [0, 25, 50, 75, 100, 150, 200, 300]
   alert:
     warning_cpa_m: 20.0
     warning_tcpa_s: 10.0

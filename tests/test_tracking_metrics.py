@@ -6,6 +6,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import polars as pl
 import pytest
 
 from pipeline.core.params import TracksParams
@@ -71,6 +72,11 @@ def test_object_metrics_on_a_synthetic_recording():
     # the mini flies head-on: true CPA ~2 m ahead of the last window; scored 3-10 s before
     mini = s["per_class"]["mini"]
     assert mini["cpa_scored_windows"] > 0 and mini["cpa_error_m"] < 5.0
+    rr = ev.recall_by_range([0, 50, 100, 200])
+    assert rr.height == 9 and rr.filter(pl.col("class") == "mini")["object_windows"].sum() == 50
+    assert rr.filter((pl.col("class") == "mini") & (pl.col("range_hi_m") == 200))["recall_within"][
+        0
+    ] == pytest.approx(s["per_class"]["mini"]["recall"])
     first, cpa = ev.tables()
     assert set(first["object"]) == {"mini@0", "airplane@0"}  # object @ sequence
 
@@ -78,8 +84,6 @@ def test_object_metrics_on_a_synthetic_recording():
 def test_false_tracks_counted():
     pts = synthetic_points(n_windows=30)
     # relabel the building as 'm300' predictions: a static false hazard, confirmed and false
-    import polars as pl
-
     prob = [f"prob_{c}" for c in ("ground", "m300", "airplane", "mini", "infrastructure")]
     b = pl.col("object") == "hangar-1"
     pts = pts.with_columns(

@@ -118,7 +118,8 @@ def test_track_stage_writes_tracks_reports_and_metrics(tmp_path, monkeypatch):
         assert pc["recall"] > 0.9 and pc["idf1"] > 0.9 and pc["id_switches"] == 0
     assert m["false_tracks_per_hour"] == 0
     rep = root / paths.TRACKS_REPORTS
-    for f in ("per_class.csv", "tracks.md", "first_confirmation.png", "bev_rec_a.png"):
+    for f in ("per_class.csv", "tracks.md", "first_confirmation.png", "bev_rec_a.png",
+              "recall_by_range.csv", "cpa_error.csv", "first_confirmation.csv"):  # fmt: skip
         assert (rep / f).is_file(), f
     assert (rep / "_manifest.json").is_file()
 

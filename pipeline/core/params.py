@@ -444,6 +444,8 @@ class TracksParams(_Section):
     match_m: float = Field(default=10.0, gt=0.0)
     cpa_min_lead_s: float = Field(default=3.0, ge=0.0)
     cpa_max_lead_s: float = Field(default=10.0, gt=0.0)
+    # detection recall per host-object range bin (reports/tracks/recall_by_range.csv)
+    range_bins_m: list[float] = [0, 25, 50, 75, 100, 150, 200, 300]
     alert: TrackAlertParams = TrackAlertParams()
 
     @field_validator("hazard_classes")
@@ -454,6 +456,13 @@ class TracksParams(_Section):
             raise ValueError(
                 f"expected distinct moving classes of {list(CLASS_NAMES[1:4])}, got {v}"
             )
+        return v
+
+    @field_validator("range_bins_m")
+    @classmethod
+    def _range_bins(cls, v: list[float]) -> list[float]:
+        if len(v) < 2 or v[0] < 0 or any(b <= a for a, b in zip(v, v[1:])):
+            raise ValueError(f"expected at least 2 increasing range edges >= 0 (m), got {v}")
         return v
 
     @field_validator("model")

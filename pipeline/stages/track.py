@@ -10,7 +10,7 @@ has truth, the tracks are scored as objects against it.
 Outputs: processed/tracks/<recording>.parquet (one row per confirmed track and window) and
 <recording>.obstacles.parquet (occupied voxels); reports/tracks/: metrics.json (copied into
 reports/metrics.json `tracks` by evaluate), per_class.csv, tracks.md, first_confirmation.csv,
-cpa_error.csv, bev_<recording>.png, first_confirmation.png.
+cpa_error.csv, recall_by_range.csv, bev_<recording>.png, first_confirmation.png.
 """
 
 from __future__ import annotations
@@ -115,6 +115,9 @@ def run(ctx: StageContext) -> None:
             per_class_frame(summary).write_csv(rep / "per_class.csv", float_precision=6)
             first.write_csv(rep / "first_confirmation.csv", float_precision=3)
             cpa.write_csv(rep / "cpa_error.csv", float_precision=3)
+            ev.recall_by_range(p.range_bins_m).write_csv(
+                rep / "recall_by_range.csv", float_precision=4
+            )
             plot_first_confirmation(first, rep / "first_confirmation.png")
             figures.insert(0, "first_confirmation.png")
             write_text(tracks_markdown(summary, figures), rep / "tracks.md")

@@ -101,6 +101,7 @@ class ObjectEvaluation:
     frame_offset: int = 0  # frames and track ids of later recordings follow earlier ones
     track_offset: int = 0
     object_ids: dict = field(default_factory=dict)  # (recording, object) -> int (motmetrics)
+    range_rows: list = field(default_factory=list)  # (class id, range, detected) per window
 
     def __post_init__(self):
         import motmetrics as mm
@@ -170,6 +171,11 @@ class ObjectEvaluation:
                 cnt["detections"] += dic.size
                 r, _ = _match(_dist(tp_[tic], det.position[dic]), self.match_m)
                 cnt["tp"] += r.size
+                if tic.size:
+                    found = np.zeros(tic.size, dtype=bool)
+                    found[r] = True
+                    rng_o = np.linalg.norm(tp_[tic] - hpos[w], axis=1)
+                    self.range_rows.append((np.full(tic.size, cid), rng_o, found))
                 d = _dist(tp_[tic], kp[kic])
                 r, cc = _match(d, self.match_m)
                 for a, b in zip(r, cc):
@@ -273,6 +279,38 @@ class ObjectEvaluation:
             "false_tracks_per_hour": self.false_tracks / hours if hours > 0 else None,
             "match_m": self.match_m,
         }
+
+    def recall_by_range(self, edges: list[float]) -> pl.DataFrame:
+        """Detection recall per class and host-object range bin [lo, hi) (object windows);
+        `recall_within` counts every object window closer than the bin's upper edge."""
+        rows = []
+        if self.range_rows:
+            cid = np.concatenate([a for a, _, _ in self.range_rows])
+            rng = np.concatenate([b for _, b, _ in self.range_rows])
+            found = np.concatenate([f for _, _, f in self.range_rows])
+        else:
+            cid = rng = found = np.zeros(0)
+        for c in self.hazard_classes:
+            k = cid == CLASS_IDS[c]
+            for lo, hi in zip(edges[:-1], edges[1:]):
+                b = k & (rng >= lo) & (rng < hi)
+                w = k & (rng < hi)
+                rows.append(
+                    {
+                        "class": c,
+                        "range_lo_m": float(lo),
+                        "range_hi_m": float(hi),
+                        "object_windows": int(b.sum()),
+                        "recall": float(found[b].mean()) if b.any() else None,
+                        "recall_within": float(found[w].mean()) if w.any() else None,
+                    }
+                )
+        return pl.DataFrame(
+            rows,
+            schema={"class": pl.String, "range_lo_m": pl.Float64, "range_hi_m": pl.Float64,
+                    "object_windows": pl.Int64, "recall": pl.Float64,
+                    "recall_within": pl.Float64},
+        )  # fmt: skip
 
     def tables(self) -> tuple[pl.DataFrame, pl.DataFrame]:
         return (
