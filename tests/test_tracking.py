@@ -317,3 +317,13 @@ def test_tracks_params_one_clear_error_per_bad_key(tracks, message):
     with pytest.raises(ParamsError) as e:
         parse_params(raw)
     assert message in str(e.value)
+
+
+def test_host_velocity_is_differenced_within_each_stretch():
+    from pipeline.core.tracking.recording import host_track
+
+    t = np.r_[np.arange(5) * 0.2, 10 + np.arange(5) * 0.2]  # two blocks 9 s apart
+    stamp = (t * 1e9).astype(np.int64)
+    host = np.column_stack([3.0 * t, np.where(t < 5, 0.0, 100.0), np.zeros(10)])
+    h = host_track(np.arange(10), stamp, host, max_gap_s=2.0)
+    np.testing.assert_allclose(h.velocity, np.tile([3.0, 0, 0], (10, 1)), atol=1e-9)

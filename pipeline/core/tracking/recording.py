@@ -5,7 +5,8 @@ Input: one row per return with `stamp_ns`, ENU `e n u`, `doppler`, the host's sy
 `host_e host_n host_u`, and either `prob_<class>` per class or `label` + `confidence`;
 `window` if the caller has it (else counted from the first return in `window_ms` steps).
 The host track per window: the mean host position of the window's returns at their mean
-time; its velocity by central differences over the windows (np.gradient).
+time; its velocity by central differences over the windows (np.gradient) of each stretch
+without a gap longer than `tracks.max_gap_s`.
 """
 
 from __future__ import annotations
@@ -87,7 +88,9 @@ def window_index(points: pl.DataFrame, window_ms: float) -> np.ndarray:
     return (s - s.min()) // int(round(window_ms * 1e6))
 
 
-def host_track(window: np.ndarray, stamp_ns: np.ndarray, host: np.ndarray) -> HostTrack:
+def host_track(
+    window: np.ndarray, stamp_ns: np.ndarray, host: np.ndarray, max_gap_s: float = 2.0
+) -> HostTrack:
     w, inv = np.unique(window, return_inverse=True)
     n = np.bincount(inv)
     t = np.bincount(inv, weights=(stamp_ns - stamp_ns.min()).astype(np.float64)) / n
@@ -99,10 +102,12 @@ def host_track(window: np.ndarray, stamp_ns: np.ndarray, host: np.ndarray) -> Ho
         )
         / np.maximum(nk, 1)[:, None]
     )
-    if w.size >= 2:
-        vel = np.gradient(pos, t / 1e9, axis=0)
-    else:
-        vel = np.zeros_like(pos)
+    vel = np.zeros_like(pos)
+    # central differences within each stretch without a gap (validation blocks are apart)
+    cut = np.flatnonzero(np.diff(t) > max_gap_s * 1e9) + 1
+    for a, b in zip(np.r_[0, cut], np.r_[cut, w.size]):
+        if b - a >= 2:
+            vel[a:b] = np.gradient(pos[a:b], t[a:b] / 1e9, axis=0)
     return HostTrack(w, stamp_ns.min() + np.round(t).astype(np.int64), pos, vel)
 
 
@@ -117,7 +122,7 @@ def track_recording(points: pl.DataFrame, p, window_ms: float = 200.0) -> Tracki
     host_enu = points.select("host_e", "host_n", "host_u").to_numpy().astype(np.float64)
     doppler = points["doppler"].to_numpy().astype(np.float64)
     proba = point_proba(points)
-    host = host_track(window, stamp, host_enu)
+    host = host_track(window, stamp, host_enu, p.max_gap_s)
     t_s = (stamp - stamp.min()) / 1e9
     det = detect(
         window,
