@@ -143,3 +143,22 @@ def test_evaluate_copies_the_tracks_block_and_links_it(tmp_path, monkeypatch):
     assert set(block["per_class"]["mini"]) == set(TRACKS_CLASS_KEYS)
     md = tracks_markdown_link(block)
     assert "[tracks/tracks.md](tracks/tracks.md)" in md and "| mini |" in md
+
+
+def test_returns_without_a_host_pose_are_counted_not_tracked():
+    from pipeline.core.tracking.inputs import recording_returns
+
+    pred = pl.DataFrame(
+        {"stamp_ns": [1, 2, 3], "point": [0, 0, 0], "e": [1.0, 2.0, None], "n": [0.0] * 3,
+         "u": [0.0] * 3, "doppler": [0.0] * 3}
+    )  # fmt: skip
+    sync = pl.DataFrame(
+        {"stamp_ns": [1, 2, 3], "point": [0, 0, 0], "host_e": [0.0, None, 0.0],
+         "host_n": [0.0] * 3, "host_u": [0.0] * 3}
+    )  # fmt: skip
+    df, without = recording_returns(pred, sync, None)
+    assert df["stamp_ns"].to_list() == [1] and without == 2
+    import pytest
+
+    with pytest.raises(ValueError, match="no row in processed/sync/points"):
+        recording_returns(pred, sync.head(2), None)

@@ -68,7 +68,7 @@ def run(ctx: StageContext) -> None:
                 columns=["stamp_ns", "point", "host_e", "host_n", "host_u"],
             )
             truth = load_truth_objects(ctx.campaign / "truth" / f"{rec}.parquet")
-            df = recording_returns(rp, sync, truth)
+            df, without_pose = recording_returns(rp, sync, truth)
             res = track_recording(df, p, meta.length_ms)
             write_parquet(res.tracks, out / f"{rec}.parquet")
             write_parquet(
@@ -97,6 +97,7 @@ def run(ctx: StageContext) -> None:
                 ev.add(rec, res.tracks, res.detections, tobj, res.host)
             counts["recordings"][rec] = {
                 "returns": df.height,
+                "returns_without_pose": without_pose,
                 "windows": int(res.host.window.size),
                 "detections": len(res.detections),
                 "confirmed_tracks": int(res.tracks["track_id"].n_unique()),

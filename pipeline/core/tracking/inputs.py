@@ -61,15 +61,22 @@ def load_truth_objects(path: Path) -> pl.DataFrame | None:
 
 def recording_returns(
     pred: pl.DataFrame, sync: pl.DataFrame, truth: pl.DataFrame | None
-) -> pl.DataFrame:
-    """One recording's tracker input. `pred`: its rows of predicted_returns with the labelled
-    points' `stamp_ns`, `point`, `e n u`, `doppler` gathered in; `sync`: its
-    processed/sync/points (key + host_e/n/u); every predicted return must have its host."""
-    df = pred.join(sync.select("stamp_ns", "point", *HOST_COLUMNS), on=["stamp_ns", "point"],
-                   how="left")  # fmt: skip
-    missing = df.filter(pl.col("host_e").is_null()).height
+) -> tuple[pl.DataFrame, int]:
+    """One recording's tracker input and the number of its returns left out for want of a
+    host pose (sync keeps them, with null poses; they are counted, not tracked). `pred`: its
+    rows of predicted_returns with the labelled points' `stamp_ns`, `point`, `e n u`,
+    `doppler` gathered in; `sync`: its processed/sync/points (key + host_e/n/u); a predicted
+    return without a row there is an error."""
+    s = sync.select("stamp_ns", "point", *HOST_COLUMNS).with_columns(_in_sync=pl.lit(True))
+    df = pred.join(s, on=["stamp_ns", "point"], how="left")
+    missing = df.filter(pl.col("_in_sync").is_null()).height
     if missing:
         raise ValueError(f"{missing} predicted returns have no row in processed/sync/points")
+    posed = pl.all_horizontal(
+        [pl.col(c).is_not_null() & pl.col(c).is_not_nan() for c in (*HOST_COLUMNS, "e", "n", "u")]
+    )
+    n_all = df.height
+    df = df.filter(posed).drop("_in_sync")
     if truth is not None:
         df = df.join(truth, on=["stamp_ns", "point"], how="left")
-    return df
+    return df, n_all - df.height
