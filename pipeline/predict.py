@@ -244,7 +244,7 @@ def follow(
         tracker = LiveTracker(tracks_params or TracksParams())
         served_port = server.port
         print(f"serving on ws://127.0.0.1:{served_port} (Foxglove: open a connection)", flush=True)
-    lat, returns, n, alerts = [], 0, 0, 0
+    lat, returns, n, alerts, served_ms = [], 0, 0, 0, []
     try:
         for w in follow_recording(recording_path, model, points_table, topic, idle_s):
             t_start = time.perf_counter()
@@ -257,7 +257,10 @@ def follow(
                 k = int((tracks["alert"] != "none").sum()) if tracks.height else 0
                 alerts += k
                 extra = f"  tracks={tracks.height} alerts={k}"
-            latency = w.latency_ms + 1e3 * (time.perf_counter() - t_start)
+            serve_ms = 1e3 * (time.perf_counter() - t_start)
+            latency = w.latency_ms + serve_ms
+            if server is not None:
+                served_ms.append(serve_ms)
             counts = " ".join(f"{c}={k}" for c, k in w.label_counts.items() if k)
             print(
                 f"window {w.window:5d}: {w.returns:4d} returns in {w.frames} frames, "
@@ -283,7 +286,13 @@ def follow(
         },
     }
     if server is not None:
-        out["served"] = {"port": served_port, "alerts": alerts}
+        sq = np.percentile(served_ms, [50, 99]) if served_ms else [float("nan")] * 2
+        # the share of the latency that tracking, CPA and publishing add per window
+        out["served"] = {
+            "port": served_port,
+            "alerts": alerts,
+            "track_and_publish_ms": {"p50": float(sq[0]), "p99": float(sq[1])},
+        }
     return out
 
 

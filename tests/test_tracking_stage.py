@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import polars as pl
+import pytest
 
 from pipeline.core import paths
 from pipeline.core.io import write_manifest
@@ -158,7 +159,5 @@ def test_returns_without_a_host_pose_are_counted_not_tracked():
     )  # fmt: skip
     df, without = recording_returns(pred, sync, None)
     assert df["stamp_ns"].to_list() == [1] and without == 2
-    import pytest
-
     with pytest.raises(ValueError, match="no row in processed/sync/points"):
         recording_returns(pred, sync.head(2), None)
