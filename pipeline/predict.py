@@ -254,9 +254,9 @@ def follow(
                 t_ns = int(pts["stamp_ns"].max()) if pts.height else 0
                 tracks = tracker.step(w.window, t_ns, pts)
                 server.publish(w.window, t_ns, pts, tracks)
-                k = int((tracks["alert"] != "none").sum()) if tracks.height else 0
+                k = sum(r["alert"] != "none" for r in tracks)
                 alerts += k
-                extra = f"  tracks={tracks.height} alerts={k}"
+                extra = f"  tracks={len(tracks)} alerts={k}"
             serve_ms = 1e3 * (time.perf_counter() - t_start)
             latency = w.latency_ms + serve_ms
             if server is not None:

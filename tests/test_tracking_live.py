@@ -126,3 +126,13 @@ def test_live_server_serves_points_tracks_and_alerts_to_a_websocket_client():
     last = json.loads(got[live.ALERTS_TOPIC][-1][1])
     assert last["window"] == n - 1 and last["alerts"][0]["level"] == "warning"
     assert last["alerts"][0]["text"].startswith("warning: mini, CPA")
+
+
+def test_arrow_quaternion_turns_x_onto_the_velocity():
+    from scipy.spatial.transform import Rotation
+
+    for v in ([3.0, 0, 0], [0, 2.0, 0], [1.0, -2.0, 0.5], [-1.0, 0, 0], [0, 0, 0]):
+        r = Rotation.from_quat(live.quat_xyzw(v))
+        n = np.linalg.norm(v)
+        want = np.asarray(v) / n if n else np.array([1.0, 0, 0])
+        np.testing.assert_allclose(r.apply([1.0, 0, 0]), want, atol=1e-9)

@@ -27,10 +27,8 @@ from pipeline.core.tracking.cpa import ALERT_LEVELS, alert_text
 from pipeline.core.tracking.detections import detect
 from pipeline.core.tracking.recording import (
     HostTrack,
-    empty_tracks,
     point_proba,
     tracker_config,
-    tracks_frame,
     window_rows,
 )
 from pipeline.core.tracking.tracker import Tracker
@@ -65,7 +63,7 @@ ALERT_SCHEMA = {
 
 class LiveTracker:
     """Per window of `--follow` (its returns, radar frame, and their predictions): the
-    tracker's confirmed tracks as rows of the tracks table."""
+    tracker's confirmed tracks, one dict per track (track_dicts)."""
 
     def __init__(self, p):
         self.p = p
@@ -96,11 +94,58 @@ class LiveTracker:
             det = empty_detections()
         st = self.tracker.step(t_s, det, self.zero, self.zero)
         if not st.confirmed.any():
-            return empty_tracks()
+            return []
         host = HostTrack(
             np.array([window]), np.array([int(t_ns)]), np.zeros((1, 3)), np.zeros((1, 3))
         )
-        return tracks_frame(window_rows(st, st.confirmed, det, host, 0, self.p))
+        return track_dicts(window_rows(st, st.confirmed, det, host, 0, self.p))
+
+
+def track_dicts(c: dict[str, np.ndarray]) -> list[dict]:
+    """window_rows' columns as one dict per track (the tracks table's names, no cov): the
+    live path builds its messages from these, no DataFrame per window."""
+    x = c["x"].tolist()
+    return [
+        {
+            "track_id": tid,
+            "window": w,
+            "t_ns": t,
+            "class": CLASS_NAMES[k],
+            "probability": pr,
+            "e": xi[0],
+            "n": xi[1],
+            "u": xi[2],
+            "ve": xi[3],
+            "vn": xi[4],
+            "vu": xi[5],
+            "updated": up,
+            "n_returns": nr,
+            "range_m": rg,
+            "bearing_deg": b,
+            "elevation_deg": el,
+            "closing_mps": cl,
+            "cpa_m": cp,
+            "tcpa_s": tc,
+            "alert": ALERT_LEVELS[a],
+        }
+        for tid, w, t, k, pr, xi, up, nr, rg, b, el, cl, cp, tc, a in zip(
+            c["track_id"].tolist(),
+            c["window"].tolist(),
+            c["t_ns"].tolist(),
+            c["class_id"].tolist(),
+            c["probability"].tolist(),
+            x,
+            c["updated"].tolist(),
+            c["n_returns"].tolist(),
+            c["range_m"].tolist(),
+            c["bearing_deg"].tolist(),
+            c["elevation_deg"].tolist(),
+            c["closing_mps"].tolist(),
+            c["cpa_m"].tolist(),
+            c["tcpa_s"].tolist(),
+            c["alert_level"].tolist(),
+        )
+    ]
 
 
 def _ts(t_ns: int):
@@ -117,19 +162,27 @@ def _colour(name: str, a: float):
     return Color(r=r / 255, g=g / 255, b=b / 255, a=a)
 
 
-def _quat(v: np.ndarray):
+def quat_xyzw(v) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) turning +x onto the direction of v, identity for 0
+    (scalar arithmetic: this runs per track and window): the rotation about x cross v,
+    axis (0, -dz, dy), w = 1 + dx, normalised."""
+    vx, vy, vz = (float(a) for a in v)
+    s = (vx * vx + vy * vy + vz * vz) ** 0.5
+    if s < 1e-9:
+        return 0.0, 0.0, 0.0, 1.0
+    dx, dy, dz = vx / s, vy / s, vz / s
+    w = 1.0 + dx
+    if w < 1e-9:
+        return 0.0, 0.0, 1.0, 0.0
+    norm = (dz * dz + dy * dy + w * w) ** 0.5
+    return 0.0, -dz / norm, dy / norm, w / norm
+
+
+def _quat(v):
     from foxglove.messages import Quaternion
 
-    s = float(np.linalg.norm(v))
-    if s < 1e-9:
-        return Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-    d = v / s
-    w = 1.0 + d[0]
-    if w < 1e-9:
-        return Quaternion(x=0.0, y=0.0, z=1.0, w=0.0)
-    q = np.r_[np.cross([1.0, 0.0, 0.0], d), w]
-    q /= np.linalg.norm(q)
-    return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+    x, y, z, w = quat_xyzw(v)
+    return Quaternion(x=x, y=y, z=z, w=w)
 
 
 def point_cloud(t_ns: int, points: pl.DataFrame):
@@ -171,7 +224,7 @@ def point_cloud(t_ns: int, points: pl.DataFrame):
     )
 
 
-def scene_update(t_ns: int, tracks: pl.DataFrame, lifetime_ns: int = 400_000_000):
+def scene_update(t_ns: int, tracks: list[dict], lifetime_ns: int = 400_000_000):
     from foxglove.messages import (
         ArrowPrimitive,
         CubePrimitive,
@@ -188,10 +241,10 @@ def scene_update(t_ns: int, tracks: pl.DataFrame, lifetime_ns: int = 400_000_000
     from pipeline.core.outputs.track_scene import label_text
 
     ents = []
-    for r in tracks.to_dicts():
+    for r in tracks:
         p = Vector3(x=r["e"], y=r["n"], z=r["u"])
         ident = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-        v = np.array([r["ve"], r["vn"], r["vu"]])
+        v = (r["ve"], r["vn"], r["vu"])
         col = _colour(r["class"], 0.6)
         ents.append(
             SceneEntity(
@@ -209,7 +262,7 @@ def scene_update(t_ns: int, tracks: pl.DataFrame, lifetime_ns: int = 400_000_000
                 arrows=[
                     ArrowPrimitive(
                         pose=Pose(position=p, orientation=_quat(v)),
-                        shaft_length=max(float(np.linalg.norm(v)), 0.1),
+                        shaft_length=max(sum(a * a for a in v) ** 0.5, 0.1),
                         shaft_diameter=0.3,
                         head_length=0.8,
                         head_diameter=0.8,
@@ -234,9 +287,9 @@ def scene_update(t_ns: int, tracks: pl.DataFrame, lifetime_ns: int = 400_000_000
     return SceneUpdate(entities=ents)
 
 
-def alerts_message(window: int, t_ns: int, tracks: pl.DataFrame) -> dict:
+def alerts_message(window: int, t_ns: int, tracks: list[dict]) -> dict:
     out = []
-    for r in tracks.filter(pl.col("alert") != "none").to_dicts():
+    for r in (r for r in tracks if r["alert"] != "none"):
         out.append(
             {
                 "track_id": int(r["track_id"]),
@@ -276,7 +329,7 @@ class LiveServer:
     def port(self) -> int:
         return int(self.server.port)
 
-    def publish(self, window: int, t_ns: int, points: pl.DataFrame, tracks: pl.DataFrame):
+    def publish(self, window: int, t_ns: int, points: pl.DataFrame, tracks: list[dict]):
         self.points.log(point_cloud(t_ns, points), log_time=int(t_ns))
         self.tracks.log(scene_update(t_ns, tracks), log_time=int(t_ns))
         self.alerts.log(json.dumps(alerts_message(window, t_ns, tracks)).encode(),
