@@ -575,6 +575,58 @@ stages:
       - models/random_forest
       - models/xgboost
 
+  # Tracked hazards: tracks.model's predictions on every validation return (the
+  # returns evaluate scores), clustered into detections, tracked (EKF), closest approach and
+  # alerts; scored as objects against the truth (its digest: processed/ingest/inputs, since a
+  # campaign may have no truth folder). evaluate copies reports/tracks/metrics.json into
+  # reports/metrics.json `tracks`.
+  track:
+    cmd: python -m pipeline.stages.track
+    deps:
+      - pipeline/core/base/cli.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/names.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/dataset/packing.py
+      - pipeline/core/dataset/points.py
+      - pipeline/core/dataset/samples.py
+      - pipeline/core/dataset/shards.py
+      - pipeline/core/figures/track.py
+      - pipeline/core/learning/deploy.py
+      - pipeline/core/learning/model.py
+      - pipeline/core/learning/model_io.py
+      - pipeline/core/learning/runtime.py
+      - pipeline/core/tracking/cpa.py
+      - pipeline/core/tracking/detections.py
+      - pipeline/core/tracking/inputs.py
+      - pipeline/core/tracking/metrics.py
+      - pipeline/core/tracking/obstacle_map.py
+      - pipeline/core/tracking/recording.py
+      - pipeline/core/tracking/report.py
+      - pipeline/core/tracking/tracker.py
+      - pipeline/stages/track.py
+      - reports/checks/inputs.json
+      - models/pointnet
+      - models/random_forest
+      - models/xgboost
+      - processed/windows
+      - processed/packed
+      - processed/labeled/points
+      - processed/sync/points
+      - processed/ingest/inputs
+    params:
+      - data
+      - tracks
+    outs:
+      - processed/tracks
+      - reports/tracks:
+          cache: false
+
   evaluate:
     cmd: python -m pipeline.stages.evaluate
     deps:
@@ -611,6 +663,7 @@ stages:
       - reports/labels/dataset.md
       - reports/labels/quality.md
       - reports/generalisation/metrics.json
+      - reports/tracks/metrics.json
     params:
       - evaluate
     outs:

@@ -1,9 +1,9 @@
 """Label a new radar recording with a trained model: ``python -m pipeline.tools.predict``.
 
-    python -m pipeline.tools.predict RECORDING.mcap --model models/pointnet --out OUT.mcap
-    python -m pipeline.tools.predict RECORDING.mcap --model models/pointnet --follow
-    python -m pipeline.tools.predict R.mcap --preset smartmicro_umrr --model models/pointnet --out
-    O.mcap
+    radar-hazard predict RECORDING.mcap --model models/pointnet --out OUT.mcap
+    radar-hazard predict RECORDING.mcap --model models/pointnet --follow
+    radar-hazard predict RECORDING.mcap --model models/pointnet --follow --serve [--port 8765]
+    radar-hazard predict R.mcap --preset smartmicro_umrr --model models/pointnet --out O.mcap
 
 A bare recording needs no campaign.yaml: ``--preset`` / ``--fields`` / ``--power-kind`` give
 its layout (DATA_FORMATS.md, "Radar field mapping"). A model with pose inputs (the default's
@@ -18,6 +18,9 @@ and written into the summary and the MCAP's metadata (``input_warnings``).
 reads): one line per 200 ms window as soon as the next window's first frame arrives, with
 the end-to-end latency (closing frame read -> labels ready: decode, clean, pack, infer); at
 the end a JSON summary with the latency percentiles. Labels equal the batch mode's.
+``--serve`` also serves each window's labelled points, tracks and alerts over the Foxglove
+WebSocket protocol on 127.0.0.1 (pipeline/core/outputs/live.py; the latency then includes
+tracking and publishing): open Foxglove, "Open connection", ws://127.0.0.1:8765.
 
 Reads a radar recording in the contract's format (DATA_FORMATS.md, "Radar"; no flight logs
 needed), cuts it into the model's windows, packs every window with the dataset's own packing
@@ -30,6 +33,12 @@ samples equal evaluate's), classifies every return and writes
   topic ``<topic>/labels``, "Color by" ``label``.
 - OUT.parquet (``--parquet``): key (recording, stamp_ns, point) + window + label (int8)
   + confidence + ``prob_<class>`` per class, sorted by key.
+- ``--tracks FILE.parquet`` (needs ``--campaign``: the host's flight log puts the returns in
+  ENU): the hazards tracked (pipeline/core/tracking, params.yaml ``tracks:``), one row per
+  confirmed track and window (its obstacle map beside it, FILE.obstacles.parquet), and in
+  OUT.mcap ``/tracks/scene`` (SceneUpdate: box, velocity
+  arrow, text with class, range and CPA), ``/tracks/gps`` (a LocationFix per track) and
+  ``/tracks/obstacles`` (the obstacle map's voxels).
 
 Windows with more than ``points`` returns are split over several packed samples
 (``pack_all``), so every return is classified; a return that appears more than once
@@ -153,6 +162,8 @@ def run(
     radar=None,
     campaign_dir: str | Path | None = None,
     fallback: str | Path | None = None,
+    tracks: str | Path | None = None,
+    tracks_params=None,
 ) -> dict[str, Any]:
     """Read, classify, write the labelled MCAP and the Parquet; returns the summary.
 
@@ -233,7 +244,12 @@ def run(
         summary["fallback_from"] = fallback_from
     meta = {k: v if isinstance(v, str) else json.dumps(v) for k, v in summary.items()}
     meta["class_names"] = ",".join(model.class_names)
-    written = write_labelled_mcap(rec, out, label_topic, label, conf, meta, progress)
+    extra = None
+    if tracks is not None:
+        extra, summary["tracks"] = track_hazards(
+            rec, pred, model, campaign_dir, Path(tracks), tracks_params
+        )
+    written = write_labelled_mcap(rec, out, label_topic, label, conf, meta, progress, extra)
     write_parquet(pred, parquet)
     _say(progress, f"predict: wrote {out} ({eta(time.monotonic() - t_start, 0, None)})")
     return {
@@ -268,28 +284,119 @@ def guard_inputs(inputs: pl.DataFrame, model: Model, predicted, data_kind: str) 
     return out + [w["message"] for w in found]
 
 
+def track_hazards(rec: Recording, pred: pl.DataFrame, model: Model, campaign_dir, tracks: Path, p):
+    """--tracks: the recording's returns in ENU (its campaign's host flight log, as sync
+    computes them), tracked; writes the tracks table and returns the MCAP topics and counts."""
+    from pipeline.core.base.params import TracksParams
+    from pipeline.core.dataset.pose_features import host_pose_columns
+    from pipeline.core.outputs.foxglove import MSGDEFS
+    from pipeline.core.outputs.track_scene import (
+        OBSTACLE_TOPIC,
+        TOPIC_TYPES,
+        obstacle_message,
+        track_messages,
+    )
+    from pipeline.core.tracking.recording import track_recording
+
+    if campaign_dir is None:
+        raise PredictInputError(
+            "--tracks needs --campaign DIR: the host's flight log puts the returns in ENU"
+        )
+    try:
+        posed = host_pose_columns(rec.points, campaign_dir, rec.recording)
+    except PoseNeededError as exc:
+        raise PredictInputError(str(exc)) from None
+    cols = ["stamp_ns", "point", "e", "n", "u", "host_e", "host_n", "host_u", "doppler"]
+    df = pred.join(posed.select(cols), on=["stamp_ns", "point"], how="inner")
+    without_pose = df.filter(pl.col("e").is_null() | pl.col("host_e").is_null()).height
+    df = df.drop_nulls(["e", "host_e"])
+    res = track_recording(df, p or TracksParams(), float(model.window["length_ms"]))
+    write_parquet(res.tracks, tracks)
+    c = res.obstacles.centres
+    obstacles = pl.DataFrame(
+        {"e": c[:, 0], "n": c[:, 1], "u": c[:, 2], "returns": res.obstacles.count}
+    )
+    write_parquet(obstacles, tracks.with_suffix(".obstacles.parquet"))
+    origin = load_campaign(campaign_dir).ground_station.origin
+    msgs = track_messages(res.tracks, origin, float(model.window["length_ms"]))
+    t0 = int(df["stamp_ns"].min())
+    msgs[OBSTACLE_TOPIC] = [
+        (t0, obstacle_message(res.obstacles.centres, res.obstacles.voxel_m, t0))
+    ]
+    extra = {t: (TOPIC_TYPES[t], MSGDEFS[TOPIC_TYPES[t]], m) for t, m in msgs.items()}
+    counts = {
+        "file": str(tracks),
+        "returns_without_pose": without_pose,
+        "detections": len(res.detections),
+        "confirmed_tracks": int(res.tracks["track_id"].n_unique()),
+        "track_rows": res.tracks.height,
+        "obstacle_voxels": len(res.obstacles),
+        "alerts": {
+            a: int((res.tracks["alert"] == a).sum()) for a in ("advisory", "caution", "warning")
+        },
+    }
+    return extra, counts
+
+
 def follow(
-    recording_path: str | Path, model: Model, topic: str = "/radar/points", idle_s: float = 2.0
+    recording_path: str | Path,
+    model: Model,
+    topic: str = "/radar/points",
+    idle_s: float = 2.0,
+    serve: int | None = None,
+    tracks_params=None,
 ) -> dict[str, Any]:
-    """--follow: print one line per window as it closes; returns the latency summary."""
+    """--follow: print one line per window as it closes; returns the latency summary.
+    With ``serve`` (a port): the window's points, tracks and alerts are served over the
+    Foxglove WebSocket protocol on 127.0.0.1 (core.outputs.live); the latency then runs to
+    the window's messages published."""
+    import time
+
     import numpy as np
 
     from pipeline.core.inputs.ingest import points_table
     from pipeline.core.outputs.follow import follow_recording
 
-    lat, returns, n = [], 0, 0
-    for w in follow_recording(recording_path, model, points_table, topic, idle_s):
-        counts = " ".join(f"{c}={k}" for c, k in w.label_counts.items() if k)
-        print(
-            f"window {w.window:5d}: {w.returns:4d} returns in {w.frames} frames, "
-            f"{w.latency_ms:6.2f} ms  {counts}",
-            flush=True,
-        )
-        lat.append(w.latency_ms)
-        returns += w.returns
-        n += 1
+    server = tracker = None
+    if serve is not None:
+        from pipeline.core.base.params import TracksParams
+        from pipeline.core.outputs.live import LiveServer, LiveTracker
+
+        server = LiveServer(port=serve)
+        tracker = LiveTracker(tracks_params or TracksParams())
+        served_port = server.port
+        print(f"serving on ws://127.0.0.1:{served_port} (Foxglove: open a connection)", flush=True)
+    lat, returns, n, alerts, served_ms = [], 0, 0, 0, []
+    try:
+        for w in follow_recording(recording_path, model, points_table, topic, idle_s):
+            t_start = time.perf_counter()
+            extra = ""
+            if server is not None:
+                pts = _window_returns(w)
+                t_ns = int(pts["stamp_ns"].max()) if pts.height else 0
+                tracks = tracker.step(w.window, t_ns, pts)
+                server.publish(w.window, t_ns, pts, tracks)
+                k = sum(r["alert"] != "none" for r in tracks)
+                alerts += k
+                extra = f"  tracks={len(tracks)} alerts={k}"
+            serve_ms = 1e3 * (time.perf_counter() - t_start)
+            latency = w.latency_ms + serve_ms
+            if server is not None:
+                served_ms.append(serve_ms)
+            counts = " ".join(f"{c}={k}" for c, k in w.label_counts.items() if k)
+            print(
+                f"window {w.window:5d}: {w.returns:4d} returns in {w.frames} frames, "
+                f"{latency:6.2f} ms  {counts}{extra}",
+                flush=True,
+            )
+            lat.append(latency)
+            returns += w.returns
+            n += 1
+    finally:
+        if server is not None:
+            server.close()
     q = np.percentile(lat, [50, 90, 99]) if lat else [float("nan")] * 3
-    return {
+    out = {
         "recording": Path(recording_path).stem,
         "windows": n,
         "returns_classified": returns,
@@ -300,6 +407,32 @@ def follow(
             "max": float(max(lat)) if lat else float("nan"),
         },
     }
+    if server is not None:
+        sq = np.percentile(served_ms, [50, 99]) if served_ms else [float("nan")] * 2
+        # the share of the latency that tracking, CPA and publishing add per window
+        out["served"] = {
+            "port": served_port,
+            "alerts": alerts,
+            "track_and_publish_ms": {"p50": float(sq[0]), "p99": float(sq[1])},
+        }
+    return out
+
+
+def _window_returns(w) -> pl.DataFrame:
+    """A --follow window's returns with their predictions (x y z doppler + label ...)."""
+    if w.points is None or not w.returns:
+        return pl.DataFrame(
+            schema={"stamp_ns": pl.Int64, "x": pl.Float32, "y": pl.Float32, "z": pl.Float32,
+                    "doppler": pl.Float32, "label": pl.Int8, "confidence": pl.Float32}
+        )  # fmt: skip
+    cols = ["stamp_ns", "point", "x", "y", "z", "doppler"]
+    return w.labels.join(w.points.select(cols), on=["stamp_ns", "point"], how="inner")
+
+
+def _tracks_params(path: Path):
+    from pipeline.core.base.params import TracksParams, load_params
+
+    return load_params(path).tracks if path.is_file() else TracksParams()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -361,6 +494,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--val-all", default=paths.WINDOWS_VAL_ALL)
     ap.add_argument("--labeled-points", default=paths.LABELED_POINTS)
+    ap.add_argument(
+        "--tracks",
+        default=None,
+        help="also track the hazards into this Parquet file and add them to OUT.mcap "
+        "(needs --campaign; parameters: the `tracks:` section of --params)",
+    )
+    ap.add_argument(
+        "--serve",
+        action="store_true",
+        help="--follow: serve points, tracks and alerts over the Foxglove WebSocket protocol "
+        "on 127.0.0.1",
+    )
+    ap.add_argument("--port", type=int, default=8765, help="--serve: port (default 8765)")
+    ap.add_argument("--params", type=Path, default=Path("params.yaml"))
     ap.add_argument("--no-progress", action="store_true")
     add_debug(ap)
     args = ap.parse_args(argv)
@@ -393,8 +540,18 @@ def main(argv: list[str] | None = None) -> int:
                     "--follow reads the contract's default field names; a campaign with a "
                     "radar preset or field mapping needs the batch mode (drop --follow)"
                 )
-            print(json.dumps(follow(args.recording, model, topic, args.idle_s), indent=2))
+            summary = follow(
+                args.recording,
+                model,
+                topic,
+                args.idle_s,
+                serve=args.port if args.serve else None,
+                tracks_params=_tracks_params(args.params) if args.serve else None,
+            )
+            print(json.dumps(summary, indent=2))
             return
+        if args.serve:
+            raise PredictInputError("--serve needs --follow")
         if not args.out:
             raise PredictInputError("--out is required (or pass --follow)")
         summary = run(
@@ -408,6 +565,8 @@ def main(argv: list[str] | None = None) -> int:
             radar=radar,
             campaign_dir=args.campaign,
             fallback=fallback_dir(args.model, model, args.fallback_model),
+            tracks=args.tracks,
+            tracks_params=_tracks_params(args.params) if args.tracks else None,
         )
         if args.check_evaluate:
             ref = evaluate_labels(model, args.val_all, args.labeled_points, summary["recording"])
