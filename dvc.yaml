@@ -80,9 +80,14 @@ stages:
     params:
       - data
       - evaluate
+      - generalise.seeds
+      - generalise.campaigns
+      - simulate.out
     outs:
       - reports/checks/inputs.json:
           cache: false
+          # persist: a refused check leaves the tracked record (DVC would delete it first)
+          persist: true
 
   # What each per-recording stage runs with: processed/code/<stage>.json, the sha256 of every
   # module in the import closure of its command (pipeline/core/code_digest.py) and the values

@@ -122,7 +122,12 @@ evaluate:
   range_min_support: 20
   confusion_plot_max_rows: 20000
 generalise:
+  # The simulated unseen-flight protocol: campaigns simulated with these seeds (only for a
+  # simulated data.campaign: `python -m pipeline.recordings --write --campaign DIR` empties
+  # it for any other). [] with no campaigns below turns generalise off.
   seeds:
   - 1
   - 2
   duration_scale: 0.25
+  # Your own unseen campaigns (e.g. [raw/other-day]), each scored against its labels.
+  campaigns: []

@@ -22,7 +22,7 @@ from pipeline.core.cli import StageContext, stage_main
 from pipeline.core.cpu_dispatch import numpy_dispatch
 from pipeline.core.io import write_json
 from pipeline.core.params import SCHEMA_VERSION
-from pipeline.core.recordings import check_recording_stages
+from pipeline.core.recordings import check_generalise_fits, check_recording_stages
 
 PARAMS_OK = paths.CHECK_PARAMS
 INPUTS_OK = paths.CHECK_INPUTS
@@ -38,6 +38,7 @@ def run(ctx: StageContext) -> None:
         listed = list(ctx.params.data.recordings)
         check_against_campaign(ctx.campaign, ctx.params.evaluate.bev_recording, listed)
         check_recording_stages(ctx.root, listed, str(ctx.params.data.campaign))
+        check_generalise_fits(ctx.campaign, ctx.params.generalise, ctx.params.simulate.out)
         out = ctx.path(INPUTS_OK)
         write_json({"check": "params.yaml + campaign", **record}, out)
     print(f"check_params: ok -> {out}")

@@ -9,9 +9,14 @@ removing a recording, or editing the template:
     python -m pipeline.recordings           # print the differences (exit 1 when there are any)
     python -m pipeline.recordings --write   # set data.recordings from the campaign, then write
                                             # recordings/<rec>/dvc.yaml (remove the gone ones)
+    python -m pipeline.recordings --write --campaign raw/<name>
+        # switch to another campaign: data.campaign too, and (not a simulated campaign)
+        # generalise.seeds: [] (the simulated unseen-flight protocol is the simulator's)
 
---write changes only the `data.recordings` lines of params.yaml, and in recordings/ only the
-dvc.yaml (and a removed recording's dvc.lock) that are out of step.
+--write changes only the `data.recordings` lines of params.yaml (with --campaign also
+`data.campaign` and `generalise.seeds`), and in recordings/ only the dvc.yaml (and a removed
+recording's dvc.lock) that are out of step. Afterwards `dvc repro` and `dvc exp run -S
+data.campaign=<the same folder>` both pass check_inputs.
 """
 
 from __future__ import annotations
@@ -24,7 +29,9 @@ from pipeline.core.io import write_text
 from pipeline.core.recordings import (
     campaign_recordings,
     check_names,
+    is_simulated,
     recording_stages_diff,
+    set_param_text,
     set_recordings_text,
     write_recording_stages,
 )
@@ -40,18 +47,31 @@ def run(ctx: StageContext) -> None:
         print(f"  + {n}")
     for n in gone:
         print(f"  - {n}")
+    campaign = str(ctx.campaign).rstrip("/")
+    switch = campaign != str(ctx.params.data.campaign).rstrip("/")
     if ctx.args.write:
         text = ctx.args.params.read_text()
         out = set_recordings_text(text, found)
+        if switch:
+            out = set_param_text(out, "data", "campaign", campaign)
+            print(f"recordings: data.campaign {ctx.params.data.campaign} -> {campaign}")
+        seeds = list(ctx.params.generalise.seeds)
+        if seeds and not is_simulated(campaign, ctx.params.simulate.out):
+            out = set_param_text(out, "generalise", "seeds", [])
+            print(
+                f"recordings: generalise.seeds {seeds} -> [] ({campaign} is not simulated: the "
+                "simulated unseen-flight protocol would score another radar at another site; "
+                "name your own unseen campaigns in generalise.campaigns)"
+            )
         if out != text:
             write_text(out, ctx.args.params)
             print(f"recordings: wrote data.recordings ({len(found)}) to {ctx.args.params}")
         else:
             print(f"recordings: {ctx.args.params} already up to date")
-        changed = write_recording_stages(ctx.root, found, str(ctx.params.data.campaign))
+        changed = write_recording_stages(ctx.root, found, campaign)
         _print_stages(changed, {"missing": "wrote", "stale": "rewrote", "extra": "removed"})
         return
-    stages = recording_stages_diff(ctx.root, listed, str(ctx.params.data.campaign))
+    stages = recording_stages_diff(ctx.root, listed, campaign)
     _print_stages(stages, {"missing": "no", "stale": "out of date", "extra": "not listed:"})
     if found != listed or any(stages.values()):
         print("recordings: run with --write to update them", file=sys.stderr)

@@ -226,6 +226,8 @@ def run(ctx: StageContext) -> None:
         f"copies; {report['samples']} samples; packed airplane fraction in train "
         f"{report['packed_airplane_fraction_train']:.4f}"
     )
+    if over_report["decision"]:
+        print(f"window: {over_report['decision']} (recorded in {paths.OVERSAMPLE_REPORT})")
 
 
 def _training_returns(

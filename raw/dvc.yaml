@@ -27,6 +27,8 @@ stages:
     outs:
       - reports/checks/params.json:
           cache: false
+          # persist: a refused check leaves the tracked record (DVC would delete it first)
+          persist: true
 
   simulate:
     wdir: ..

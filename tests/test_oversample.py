@@ -87,6 +87,13 @@ def test_impossible_target_is_loud():
     wins = make_windows()
     with pytest.raises(ValueError, match="cannot reach"):
         oversample(wins, P.model_copy(update={"airplane_fraction": 0.5}))
-    no_air = wins.with_columns(pl.lit(0, pl.Int32).alias("n_airplane"))
-    with pytest.raises(ValueError, match="no training window holds airplane"):
-        oversample(no_air, P)
+
+
+def test_a_campaign_without_airplanes_is_not_oversampled_and_says_why():
+    """Issue 35: a class the campaign does not have is absent, not a failure of `window`."""
+    no_air = make_windows().with_columns(pl.lit(0, pl.Int32).alias("n_airplane"))
+    samples, report = oversample(no_air, P)
+    assert report["airplane_present"] is False and report["copies_added"] == 0
+    assert "not present" in report["decision"] and "airplane_fraction" in report["decision"]
+    assert samples.height == no_air.filter(pl.col("split") == "train").height
+    assert (samples["copy"] == 0).all()

@@ -123,7 +123,11 @@ def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_
     assert proc.returncode == 1 and "+ rec_a" in proc.stdout
     proc = go("--write")
     assert proc.returncode == 0, proc.stderr
-    assert params.read_text() == f"data:\n  campaign: {c}\n  recordings:\n  - rec_a\n  - rec_b\n"
+    # not a simulated campaign: the simulated unseen-flight protocol is turned off, saying so
+    assert params.read_text() == (
+        f"data:\n  campaign: {c}\n  recordings:\n  - rec_a\n  - rec_b\ngeneralise:\n  seeds: []\n"
+    )
+    assert "generalise.seeds [1, 2] -> []" in proc.stdout
     assert "wrote recordings/<rec>/dvc.yaml for ['rec_a', 'rec_b']" in proc.stdout
     assert go().returncode == 0
     # A recording taken away: its folder goes; a template edit: every file is out of date.
@@ -226,3 +230,40 @@ def test_reports_from_summed_counts_equal_the_whole_campaigns(seed):
     assert label_report.quality_markdown(q) == label_report.quality_markdown(
         label_report.quality_summary(df)
     )
+
+
+def test_write_with_campaign_switches_data_campaign_and_check_inputs_then_passes(tmp_path):
+    """Issue 35: `--write --campaign DIR` sets data.campaign, data.recordings and
+    generalise.seeds: [] in place (every other line kept), writes the stages for DIR, and
+    the input check (what `dvc repro` / `dvc exp run -S data.campaign=DIR` run first) passes."""
+    from pipeline.core.params import load_params
+    from pipeline.core.recordings import check_generalise_fits, check_recordings
+
+    root = _repo_with_template(tmp_path)
+    c = _campaign(tmp_path, ["rec_a"])
+    (c / "campaign.yaml").write_text("{}\n")
+    params = tmp_path / "params.yaml"
+    text = (ROOT / "params.yaml").read_text()
+    params.write_text(text)
+    env = {"PYTHONPATH": str(ROOT), "PATH": str(Path(sys.executable).parent)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline.recordings", "--params", str(params), "--write"]
+        + ["--campaign", str(c)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=root,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert f"data.campaign raw/simulated -> {c}" in proc.stdout
+    p = load_params(params)
+    assert p.data.campaign == str(c) and list(p.data.recordings) == ["rec_a"]
+    assert list(p.generalise.seeds) == [] and p.generalise.duration_scale == 0.25
+    check_recordings(list(p.data.recordings), c)
+    check_recording_stages(root, ["rec_a"], str(c))
+    check_generalise_fits(c, p.generalise, p.simulate.out)
+    # the comments of params.yaml stay
+    assert params.read_text().count("#") == text.count("#")
+    # the simulated protocol with a real campaign is refused, naming the fix
+    with pytest.raises(ParamsError, match=r"generalise.seeds.*--campaign"):
+        check_generalise_fits(c, load_params(ROOT / "params.yaml").generalise, "raw/simulated")

@@ -165,6 +165,8 @@ def quality_from_counts(counts: dict) -> dict:
 def _table_rows(t: dict) -> list[str]:
     rows = [
         f"| {CLASS_DISPLAY[n]} | {v['id']} | {v['returns']} | {v['percent']:.2f} |"
+        if v["returns"]
+        else f"| {CLASS_DISPLAY[n]} | {v['id']} | not present | - |"
         for n, v in t["classes"].items()
     ]
     rows.append(f"| Total | | {t['returns']} | 100 |")

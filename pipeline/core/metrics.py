@@ -113,23 +113,35 @@ def normalise_rows(cm: np.ndarray) -> np.ndarray:
 
 
 def headline(m: ClassMetrics, class_names: tuple[str, ...] | list[str]) -> dict:
-    """The metrics.json block of one model: headline numbers plus per-class P/R/F1/IoU."""
-    return {
+    """The metrics.json block of one model: headline numbers plus per-class P/R/F1/IoU.
+
+    A class absent from the truth is not present: its scores are null with `present: false`
+    (its precision would read 0 wherever the model predicted it), never a 0 that reads as a
+    failure, and `classes_not_present` names it."""
+    absent = [name for i, name in enumerate(class_names) if m.support[i] == 0]
+    block = {
         "accuracy": m.overall_accuracy,
         "macro_precision": m.macro_precision,
         "macro_recall": m.macro_recall,
         "macro_f1": m.macro_f1,
         "miou": m.miou,
         "per_class": {
-            name: {
-                "precision": float(m.precision[i]),
-                "recall": float(m.recall[i]),
-                "f1": float(m.f1[i]),
-                "iou": float(m.iou[i]),
-            }
+            name: (
+                {
+                    "precision": float(m.precision[i]),
+                    "recall": float(m.recall[i]),
+                    "f1": float(m.f1[i]),
+                    "iou": float(m.iou[i]),
+                }
+                if name not in absent
+                else {"precision": None, "recall": None, "f1": None, "iou": None, "present": False}
+            )
             for i, name in enumerate(class_names)
         },
     }
+    if absent:
+        block["classes_not_present"] = absent
+    return block
 
 
 def recall_by_bin(

@@ -5,7 +5,9 @@ validation). Airplane windows whose airplane share exceeds the target (copying t
 would lower the fraction) get copies round-robin in a seeded order until airplane returns
 are at least `oversample.airplane_fraction` of the training returns (counted before packing:
 a copy adds all of its window's returns). The fewest copies that reach the target are used.
-Copies (copy >= 1) carry the augmentation parameters the `window` stage applies.
+Copies (copy >= 1) carry the augmentation parameters the `window` stage applies. A campaign
+without airplane returns in training is not refused: nothing is replicated and the report's
+`decision` says why (the window stage prints it once).
 
 The table (one row per training sample to pack) goes to processed/windows/train_samples.parquet,
 the report to reports/data/oversample.json.
@@ -33,12 +35,15 @@ def oversample(windows: pl.DataFrame, p) -> tuple[pl.DataFrame, dict]:
     # a copy of a window whose airplane share is below the target lowers the fraction: skip
     candidates = np.flatnonzero((a > 0) & (a > target * n))
     copies_of = np.zeros(train.height, dtype=np.int64)
-    if air / total < target:
-        if not (a > 0).any():
-            raise ValueError(
-                f"{paths.SPLIT_DIR}: no training window holds airplane returns; "
-                f"cannot reach oversample.airplane_fraction={target}"
-            )
+    decision = None
+    if air == 0 and target > 0:
+        # a class the campaign does not have: nothing to oversample (not a failure)
+        decision = (
+            "the campaign's training windows hold no airplane returns: airplane is not "
+            f"present, oversample.airplane_fraction={target} applies to nothing and no "
+            "window is replicated"
+        )
+    elif air / total < target:
         if candidates.size == 0:
             raise ValueError(
                 f"no training window has an airplane share above "
@@ -88,6 +93,8 @@ def oversample(windows: pl.DataFrame, p) -> tuple[pl.DataFrame, dict]:
     after_air = int(samples[CLASS_COL].sum())
     val = windows.filter(pl.col("split") == "val")
     report = {
+        "airplane_present": air > 0,
+        "decision": decision,
         "target_airplane_fraction": target,
         "airplane_fraction_before": air / total,
         "airplane_fraction_after": after_air / after_total,

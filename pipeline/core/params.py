@@ -6,6 +6,7 @@ errors (a typo in a sweep must not silently fall back to a default).
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Literal
 
@@ -383,9 +384,18 @@ class EvaluateParams(_Section):
 
 class GeneraliseParams(_Section):
     """Unseen flights: the trained models scored, without retraining, on campaigns simulated
-    with these seeds (same `simulate` profile and settings, flight time scaled)."""
+    with these seeds (same `simulate` profile and settings, flight time scaled), and on the
+    unseen campaigns of `campaigns` (the user's own, scored against their labels).
 
-    seeds: list[int] = Field(default=[1, 2], min_length=1)
+    The simulated protocol is about the simulator's radar and site: it runs only for a
+    simulated `data.campaign` (check_inputs refuses seeds with any other campaign;
+    `python -m pipeline.recordings --write --campaign DIR` empties them). Both lists empty:
+    generalise is off (reports/generalisation says so, metrics.json holds no such scores)."""
+
+    seeds: list[int] = Field(default=[1, 2])
+    # Unseen campaigns of the user's (folders like data.campaign, e.g. raw/other-day), each
+    # labelled by the training chain's stage modules and scored against its own labels.
+    campaigns: list[str] = Field(default_factory=list)
     # Scales the unseen campaigns' flight time on top of simulate.duration_scale (cost bound).
     duration_scale: float = Field(default=0.25, gt=0.0)
 
@@ -395,6 +405,17 @@ class GeneraliseParams(_Section):
         if any(s < 0 for s in v) or len(set(v)) != len(v):
             raise ValueError(f"expected distinct seeds >= 0, got {v}")
         return v
+
+    @field_validator("campaigns")
+    @classmethod
+    def _campaigns(cls, v: list[str]) -> list[str]:
+        plain = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._/-]*$")
+        bad = [c for c in v if not plain.match(c) or ".." in c.split("/")]
+        if bad or len(set(v)) != len(v):
+            raise ValueError(
+                f"expected distinct plain campaign folders (e.g. raw/other-day), got {v}"
+            )
+        return [c.rstrip("/") for c in v]
 
 
 class Params(_Section):

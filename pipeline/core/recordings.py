@@ -60,7 +60,8 @@ def check_recordings(listed: list[str], campaign_dir: str | Path) -> list[str]:
         raise ParamsError(
             f"params.yaml: `data.recordings` disagrees with the campaign {campaign_dir}: "
             + "; ".join(parts)
-            + f". Run `{FIX_COMMAND}` to set the list from the campaign"
+            + f". Run `{FIX_COMMAND} --campaign {campaign_dir}` to set the list from the "
+            "campaign (and data.campaign; then `dvc repro` or `dvc exp run` as before)"
         )
     if list(listed) != found:
         raise ParamsError(
@@ -121,6 +122,77 @@ def set_recordings_text(text: str, names: list[str]) -> str:
         raise ParamsError(
             "params.yaml: could not rewrite `data.recordings` in place; edit it by hand"
         )
+    return result
+
+
+def is_simulated(campaign_dir: str | Path, simulate_out: str | Path) -> bool:
+    """A campaign the simulator wrote: `simulate.out` itself, or a folder holding the
+    simulator's simulation.json (a copy of a simulated campaign)."""
+    c = Path(campaign_dir)
+    return c == Path(simulate_out) or (c / "simulation.json").is_file()
+
+
+def check_generalise_fits(campaign_dir: str | Path, g, simulate_out: str) -> None:
+    """Refuse the simulated unseen-flight protocol for a campaign the simulator did not write:
+    it would score the user's model on another radar's simulated flights at another site."""
+    if g.seeds and not is_simulated(campaign_dir, simulate_out):
+        raise ParamsError(
+            f"params.yaml: `generalise.seeds` {list(g.seeds)} simulate unseen flights of the "
+            f"simulator's radar and site; they say nothing about {campaign_dir}. Set "
+            "`generalise.seeds: []` (`python -m pipeline.recordings --write --campaign "
+            f"{campaign_dir}` does), and name your own unseen campaigns in "
+            "`generalise.campaigns` (e.g. [raw/other-day]) to score the model on them"
+        )
+    if str(campaign_dir).rstrip("/") in g.campaigns:
+        raise ParamsError(
+            f"params.yaml: `generalise.campaigns` holds data.campaign ({campaign_dir}): the "
+            "training campaign is not unseen"
+        )
+    for c in g.campaigns:
+        if not Path(c, "campaign.yaml").is_file():
+            raise ParamsError(
+                f"params.yaml: `generalise.campaigns`: {c}/campaign.yaml not found (an unseen "
+                "campaign is a folder like data.campaign; `dvc add` it)"
+            )
+
+
+def set_param_text(text: str, section: str, key: str, value) -> str:
+    """params.yaml text with top-level ``section``'s ``key`` set to ``value`` (written as a
+    one-line YAML flow value); every other line unchanged, checked by parsing both."""
+    lines = text.splitlines(keepends=True)
+    if lines and not lines[-1].endswith("\n"):
+        lines[-1] += "\n"
+    flow = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    if flow.endswith("\n...") or flow.endswith("..."):
+        flow = flow.removesuffix("...").strip()
+    head = next(
+        (i for i, s in enumerate(lines) if re.match(rf"^{re.escape(section)}:\s*(#.*)?$", s)),
+        None,
+    )
+    if head is None:
+        out = lines + [f"{section}:\n", f"  {key}: {flow}\n"]
+    else:
+        end = _block_end(lines, head, 1)
+        body = [s for s in lines[head + 1 : end] if s.strip() and not s.lstrip().startswith("#")]
+        ind = min((len(s) - len(s.lstrip(" ")) for s in body), default=2) or 2
+        pad = " " * ind
+        at = next(
+            (i for i in range(head + 1, end) if re.match(rf"^{pad}{re.escape(key)}:", lines[i])),
+            None,
+        )
+        new = [f"{pad}{key}: {flow}\n"]
+        if at is None:
+            out = lines[:end] + new + lines[end:]
+        else:
+            stop = _block_end(lines, at, ind)
+            out = lines[:at] + new + lines[stop:]
+    result = "".join(out)
+    want = yaml.safe_load(text) or {}
+    if not isinstance(want.get(section), dict):
+        want[section] = {}
+    want[section][key] = value
+    if yaml.safe_load(result) != want:
+        raise ParamsError(f"params.yaml: could not set `{section}.{key}` in place; edit it by hand")
     return result
 
 

@@ -56,6 +56,9 @@ def per_class_markdown_table(df: pl.DataFrame) -> str:
     ]
     for r in df.iter_rows(named=True):
         label = "**Combined**" if r["class"] == "combined" else CLASS_DISPLAY[r["class"]]
+        if r["class"] != "combined" and r["support"] == 0:
+            lines.append(f"| {label} | " + "not present | " * 5 + "0 |")
+            continue
         lines.append(
             f"| {label} | {_fmt(r['precision'])} | {_fmt(r['recall'])} | {_fmt(r['f1'])} | "
             f"{_fmt(r['accuracy'])} | {_fmt(r['iou'])} | {r['support']} |"
