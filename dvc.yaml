@@ -473,6 +473,9 @@ stages:
     metrics:
       - dvclive/train/metrics.json:
           cache: false
+      # train as its preset resolved it (model, features, schedule): a column in dvc exp show
+      - reports/train_config.json:
+          cache: false
     plots:
       - dvclive/train/plots/metrics:
           x: step
@@ -563,6 +566,9 @@ stages:
           cache: false
     metrics:
       - reports/metrics.json:
+          cache: false
+      # the headline (accuracy, macro F1, mIoU per model, and unseen macro F1): `dvc exp show`
+      - reports/headline.json:
           cache: false
 
   # Unseen flights (README "Unseen flights"): per seed of generalise.seeds, a campaign
@@ -750,6 +756,161 @@ stages:
         - processed/generalise/seed${item}/reports/labels/dataset.json
         - processed/generalise/seed${item}/reports/labels/quality.md
         - processed/generalise/seed${item}/reports/labels/quality.json
+
+  # The user's own unseen campaigns (generalise.campaigns, e.g. raw/other-day): the same
+  # labelling chain, each under processed/generalise/<campaign>, scored by generalise
+  # against its own labels.
+  generalise_campaign_ingest:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.ingest --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/boxes.py
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/doctor.py
+        - pipeline/core/features.py
+        - pipeline/core/flightlog.py
+        - pipeline/core/geo.py
+        - pipeline/core/ingestion.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/radar_mcap.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/ingest.py
+        - reports/checks/inputs.json
+        - ${item}
+      params:
+        - data
+        - ingest
+      outs:
+        - processed/generalise/${item}/processed/ingest/points
+        - processed/generalise/${item}/processed/ingest/poses
+        - processed/generalise/${item}/reports/data/ingest.json
+
+  generalise_campaign_sync:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.sync --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/gate.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/progress.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/core/synchronise.py
+        - pipeline/sync.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/ingest/points
+        - processed/generalise/${item}/processed/ingest/poses
+        - ${item}/campaign.yaml
+      params:
+        - data
+        - sync
+        - gate
+      outs:
+        - processed/generalise/${item}/processed/sync/points
+        - processed/generalise/${item}/reports/data/sync.json
+
+  generalise_campaign_label_gps:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.label_gps --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/gate.py
+        - pipeline/core/gps_labels.py
+        - pipeline/core/io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_gps.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/sync/points
+        - processed/generalise/${item}/processed/ingest/poses
+        - ${item}/campaign.yaml
+      params:
+        - data
+        - gate
+      outs:
+        - processed/generalise/${item}/processed/labels/gps.parquet
+        - processed/generalise/${item}/reports/labels/gps.json
+
+  generalise_campaign_label_region:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.label_region --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/campaign.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/geo.py
+        - pipeline/core/io.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/radar_layouts.py
+        - pipeline/core/regions.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/label_region.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/sync/points
+        - ${item}
+      params:
+        - data
+      outs:
+        - processed/generalise/${item}/processed/labels/region.parquet
+        - processed/generalise/${item}/reports/labels/region.json
+
+  generalise_campaign_merge_labels:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.merge_labels --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/boxes.py
+        - pipeline/core/cli.py
+        - pipeline/core/features.py
+        - pipeline/core/io.py
+        - pipeline/core/label_report.py
+        - pipeline/core/labels_io.py
+        - pipeline/core/merge.py
+        - pipeline/core/params.py
+        - pipeline/core/paths.py
+        - pipeline/core/registry.py
+        - pipeline/core/schema.py
+        - pipeline/merge_labels.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/ingest/points
+        - processed/generalise/${item}/processed/sync/points
+        - processed/generalise/${item}/processed/labels/gps.parquet
+        - processed/generalise/${item}/processed/labels/region.parquet
+        - ${item}
+      params:
+        - data
+        - merge_labels
+      outs:
+        - processed/generalise/${item}/processed/labeled/points
+        - processed/generalise/${item}/reports/labels/dataset.md
+        - processed/generalise/${item}/reports/labels/dataset.json
+        - processed/generalise/${item}/reports/labels/quality.md
+        - processed/generalise/${item}/reports/labels/quality.json
 
   generalise:
     cmd: python -m pipeline.generalise

@@ -26,6 +26,7 @@ from pipeline.core.evaluation import (
     confusion_plot_frame,
     evaluate,
     generalisation_blocks,
+    headline_json,
     metrics_json,
     mini_reach_m,
     point_table,
@@ -105,7 +106,9 @@ def _write_outputs(
         + "\n",
         root / "comparison.md",
     )
-    write_json(metrics_json(results, generalisation), root / "metrics.json")
+    full = metrics_json(results, generalisation)
+    write_json(full, root / "metrics.json")
+    write_json(headline_json(full), root / Path(paths.HEADLINE_METRICS).name)
     counts = dict(results.counts)
     counts["mini_reach_m"] = {
         n: mini_reach_m(r.range_table, p.range_min_support) for n, r in results.models.items()

@@ -4,11 +4,15 @@
 
 Writes an ONNX model (opset 18) of the deployment forward (InferencePointNet: eval-mode
 BatchNorm folded into the Linear layers, biases of max-pooled layers applied after the max;
-checked equal to the trained module) that takes ``features`` (batch, points, 5) float32, already
-scaled (raw / scale, order x, y, z, power, doppler) and returns ``logits`` (batch, points,
-classes); the batch axis is dynamic. Beside it, ``<out>.json`` holds what an onboard runtime
-needs to feed it (features, scale, window, class names) plus the check against PyTorch that
-the export ran (max |logit difference|, argmax agreement) on random windows.
+checked equal to the trained module) that takes ``features`` (batch, points, C) float32, C the
+model's inputs (meta.json ``features``: the paper's x, y, z, power, doppler, then any derived
+ones such as ``height`` and ``revisits``: 7 for the default), already scaled (raw / scale),
+and returns ``logits`` (batch, points, classes); the batch axis is dynamic. Beside it,
+``<out>.json`` holds what an onboard runtime needs to feed it: ``input_contract`` (every
+input's name, index, scale, unit, whether it needs the host's pose and how to compute it;
+the reference implementation to call on board is
+``pipeline.core.features.derived_features``), window, class names, plus the check against
+PyTorch that the export ran (max |logit difference|, argmax agreement) on random windows.
 
 Only PointNet variants export. The point-wise baselines (random forest, XGBoost) would need
 skl2onnx / onnxmltools, which this project does not install: they are refused with a clear
@@ -37,8 +41,10 @@ from pipeline.core.deploy import (  # noqa: F401  (re-exported: export's public 
     onnx_session,
     random_windows,
 )
+from pipeline.core.features import input_contract
 from pipeline.core.io import atomic_file, write_json
 from pipeline.core.registry import BASELINES
+from pipeline.core.schema import FEATURES
 
 OPSET = 18
 INPUT_NAME, OUTPUT_NAME = "features", "logits"
@@ -160,6 +166,9 @@ def run(
         },
         "features": meta.get("features"),
         "scale": meta.get("scale"),
+        "input_contract": input_contract(
+            meta.get("features") or list(FEATURES), meta.get("scale") or [1.0] * in_channels
+        ),
         "window": meta.get("window"),
         "class_names": meta.get("class_names"),
         "check_random_windows": check,

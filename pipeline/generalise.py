@@ -26,6 +26,7 @@ from pipeline.core.generalisation import (
     POOLED,
     campaign_key,
     metrics_dict,
+    off_markdown,
     per_class_table,
     pooled_cm,
     report_markdown,
@@ -41,6 +42,14 @@ from pipeline.core.samples import load_window_meta
 def run(ctx: StageContext) -> None:
     g = ctx.params.generalise
     profile = ctx.params.simulate.profile
+    if not g.seeds and not g.campaigns:
+        why = "generalise.seeds and generalise.campaigns are empty (generalise is off)"
+        with output_dir(ctx.path(paths.GENERALISATION), "generalise") as out:
+            off = {"protocol": "generalisation", "run": False, "why": why}
+            write_json({**off, "seeds": [], "campaigns": [], "models": {}}, out / "metrics.json")
+            write_text(off_markdown(why), out / "report.md")
+        print(f"generalise: not run: {why}")
+        return
     meta = load_window_meta(output_file(ctx.path(paths.WINDOWS_META), "window"))
     models, hashes = {}, {}
     for name in EVALUATED_MODELS:
@@ -51,7 +60,8 @@ def run(ctx: StageContext) -> None:
     # scaled by the training scale (processed/windows/extra_meta.json)
     campaigns = score_unseen(
         models,
-        {seed: ctx.path(paths.generalise_root(seed)) for seed in g.seeds},
+        {seed: ctx.path(paths.generalise_root(seed)) for seed in g.seeds}
+        | {c: ctx.path(paths.unseen_root(c)) for c in g.campaigns},
         meta,
         ctx.path(paths.WINDOWS_EXTRA_META),
     )
@@ -67,7 +77,9 @@ def run(ctx: StageContext) -> None:
             cms[POOLED] = pooled_cm(campaigns, name)
             for key, cm in cms.items():
                 rel = f"figures/confusion_{name}_{key}.png"
-                label = f"unseen {key}" if key != POOLED else f"unseen, pooled {g.seeds}"
+                label = (
+                    f"unseen {key}" if key != POOLED else f"unseen, pooled {g.seeds + g.campaigns}"
+                )
                 plot_confusion(result_for_figure(name, kind, cm, label), out / rel, protocol=label)
                 figures[(name, key)] = rel
         write_json(metrics_dict(campaigns, kinds, hashes, meta, setup), out / "metrics.json")

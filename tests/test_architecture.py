@@ -242,7 +242,11 @@ PATH_VALUES |= {f(m) for m in EVALUATED_MODELS for f in (paths.model_dir, paths.
 PATH_VALUES |= {paths.generalise_campaign("{recording}")} | {
     f"{paths.generalise_campaign('{recording}')}/campaign.yaml"
 }
-PATH_VALUES |= {f"{paths.generalise_root('{recording}')}/{v}" for v in PATH_VALUES}
+_UNSEEN = {paths.unseen_root("{recording}")}  # generalise_campaign_*: generalise.campaigns
+PATH_VALUES |= {
+    f"{root}/{v}" for root in [paths.generalise_root("{recording}"), *_UNSEEN] for v in PATH_VALUES
+}
+PATH_VALUES |= {"{recording}", "{recording}/campaign.yaml"}  # the unseen campaign itself
 PATH_VALUES |= {paths.code_digest(s) for s in PER_RECORDING}
 
 

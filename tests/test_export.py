@@ -60,6 +60,23 @@ def test_onnx_has_a_dynamic_batch_axis(exported):
     assert info["check_random_windows"]["max_abs_logit_diff"] <= 1e-4
 
 
+def test_export_writes_the_input_contract_with_a_reference_implementation(exported):
+    """Issue 35: names, order, scales and how to compute each input, beside the model."""
+    from pipeline.core.features import FEATURE_HOW, input_contract
+
+    path, _ = exported
+    c = json.loads(path.with_suffix(".json").read_text())["input_contract"]
+    assert c["order"] == list(FEATURES) and [i["index"] for i in c["inputs"]] == list(range(5))
+    assert [i["scale"] for i in c["inputs"]] == SCALE and not c["needs_pose"]
+    assert "derived_features" in c["reference_implementation"]
+    seven = input_contract(list(FEATURES) + ["height", "revisits"], [1.0] * 7)
+    assert seven["needs_pose"] and [i["name"] for i in seven["inputs"]][5:] == [
+        "height",
+        "revisits",
+    ]
+    assert all(i["how"] != "?" for i in seven["inputs"]) and set(FEATURE_HOW) >= set(seven["order"])
+
+
 @pytest.mark.parametrize("batch", [1, 5, 64])
 def test_onnxruntime_matches_pytorch_on_random_windows(exported, batch):
     path, module = exported

@@ -350,6 +350,20 @@ def metrics_json(results: Results, generalisation: dict | None = None) -> dict:
     return out
 
 
+HEADLINE_KEYS = ("accuracy", "macro_f1", "miou")
+
+
+def headline_json(metrics: dict) -> dict:
+    """reports/headline.json: per model the all_returns accuracy, macro F1 and mIoU (and the
+    unseen macro F1 where generalise scored it): the short set `dvc exp show` fits."""
+    out = {}
+    for name, block in metrics.items():
+        out[name] = {k: block[k] for k in HEADLINE_KEYS}
+        if "generalisation" in block:
+            out[name]["unseen_macro_f1"] = block["generalisation"]["macro_f1"]
+    return out
+
+
 def _round(obj):
     if isinstance(obj, dict):
         return {k: _round(v) for k, v in obj.items()}

@@ -268,6 +268,76 @@ def derived_features(
 # --------------------------------------------------------------------------- model inputs
 
 
+# How each input is computed, for a runtime that feeds an exported model (pipeline.export
+# writes these into the model's input contract, in the model's order).
+_PAPER_HOW = "the radar's own field, radar frame, unscaled (DATA_FORMATS.md)"
+FEATURE_HOW: dict[str, dict[str, str]] = {
+    "x": {"unit": "m", "how": _PAPER_HOW},
+    "y": {"unit": "m", "how": _PAPER_HOW},
+    "z": {"unit": "m", "how": _PAPER_HOW},
+    "power": {"unit": "dB (the campaign's power_kind)", "how": _PAPER_HOW},
+    "doppler": {"unit": "m/s, positive when the range grows", "how": _PAPER_HOW},
+    "height": {
+        "unit": "m",
+        "how": "u (ENU up) of the return above the ground station: the host's synchronised "
+        "pose (flight log at the frame time) applied to x, y, z through the radar mount; 0 "
+        "without a pose",
+    },
+    "ego_doppler": {
+        "unit": "m/s",
+        "how": "doppler + v . r_hat, v the host's ENU velocity at the frame (central "
+        "differences of its track), r_hat the unit vector host -> return",
+    },
+    "range": {"unit": "m", "how": "sqrt(x^2 + y^2 + z^2), radar frame"},
+    "time_in_window": {
+        "unit": "s",
+        "how": "stamp minus the start of the return's window (windows of window.length_ms "
+        "counted from the recording's first stamp)",
+    },
+    "height_above_terrain": {
+        "unit": "m",
+        "how": f"u above the median-of-medians terrain of {TERRAIN_CELL_M:g} m ENU cells "
+        f"holding >= {TERRAIN_MIN_RETURNS} returns (the return's cell and its 8 neighbours)",
+    },
+    "revisits": {
+        "unit": "count",
+        "how": f"returns of the same recording within {REVISIT_BOX_M:g} m (each ENU axis) of "
+        f"this one in the {REVISIT_PAST_S:g} s before its frame, its own frame left out "
+        "(causal: past frames only)",
+    },
+}
+REFERENCE = (
+    "pipeline.core.features.derived_features(points, length_ms): every derived input of a "
+    "table of returns (recording, stamp_ns, x, y, z, doppler and, for the pose inputs, "
+    "t_utc_ns, host_e, host_n, host_u, e, n, u: the returns placed with the host's pose as "
+    "pipeline.core.pose_features does from a flight log); then divide each column by scale"
+)
+
+
+def input_contract(features, scale) -> dict:
+    """The inputs an exported model takes, in order: name, index, scale (divide the raw value
+    by it), unit, whether it needs the host's pose, how to compute it, and the reference
+    implementation a runtime can call."""
+    features = list(features)
+    if len(scale) != len(features):
+        raise ValueError(f"{len(features)} features but {len(scale)} scales")
+    return {
+        "order": features,
+        "inputs": [
+            {
+                "index": i,
+                "name": f,
+                "scale": float(s),
+                "needs_pose": f in POSE_FEATURES,
+                **FEATURE_HOW.get(f, {"unit": "?", "how": "?"}),
+            }
+            for i, (f, s) in enumerate(zip(features, scale))
+        ],
+        "needs_pose": any(f in POSE_FEATURES for f in features),
+        "reference_implementation": REFERENCE,
+    }
+
+
 def load_extra_meta(path: str | Path) -> dict | None:
     path = Path(path)
     if not path.is_file():

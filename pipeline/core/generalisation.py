@@ -28,6 +28,7 @@ from pipeline.core.extra_inputs import extras_by_recording
 from pipeline.core.features import load_extra_meta
 from pipeline.core.inference import pack_recording
 from pipeline.core.points import read_labeled_points, recording_slices
+from pipeline.core.progress import progress
 from pipeline.core.report_tables import (
     confusion_markdown,
     model_title,
@@ -48,8 +49,9 @@ PROTOCOL = "generalisation"
 POOLED = "pooled"
 
 
-def campaign_key(seed: int) -> str:
-    return f"seed{seed}"
+def campaign_key(seed: int | str) -> str:
+    """seed<N> for a simulated unseen campaign, the folder (raw/other-day) for a user's."""
+    return f"seed{seed}" if isinstance(seed, int) else str(seed)
 
 
 def all_returns_windows(
@@ -142,7 +144,7 @@ def coverage(w: Windows, n_points: int, where: str) -> dict:
 
 @dataclass
 class CampaignScores:
-    seed: int
+    seed: int | str  # a simulated campaign's seed, or a user's unseen campaign folder
     counts: dict
     scored: dict[str, Scored]  # model name -> scores on every return
 
@@ -161,7 +163,7 @@ def score_campaign(
     w = all_returns_windows(points, meta, where, extra)
     counts = coverage(w, points.height, where)
     scored = {}
-    for name, model in models.items():
+    for name, model in progress(list(models.items()), desc=f"generalise {where}", unit="model"):
         # the model's own scale and window = the meta's
         check_model(model, meta, name, extra_meta)
         pred = predict_labels(model, w.inputs(model.features), f"{name} on {where}")
@@ -171,7 +173,7 @@ def score_campaign(
 
 def score_unseen(
     models: dict[str, Model],
-    seed_roots: dict[int, Path],
+    seed_roots: dict[int | str, Path],
     meta: WindowMeta,
     extra_meta_path: Path,
     log=print,
@@ -190,7 +192,7 @@ def score_unseen(
                 f"{extra_meta_path}: missing; models {beyond} need it (rerun window)"
             )
     campaigns = []
-    for seed, root in seed_roots.items():
+    for seed, root in progress(list(seed_roots.items()), desc="generalise", unit="campaign"):
         lp = Path(root) / paths.LABELED_POINTS
         keys = ["point"] if extra_meta else []
         cols = list(dict.fromkeys(["label", "doppler", *keys, *meta.features]))
@@ -200,8 +202,8 @@ def score_unseen(
         if ingested != points.height:
             raise ValueError(
                 f"{lp}: {points.height} labelled returns, but {ingest_report} ingested "
-                f"{ingested}: rerun the chain of seed {seed} (dvc repro generalise_ingest@{seed} "
-                "... generalise_merge_labels)"
+                f"{ingested}: rerun the chain of {campaign_key(seed)} (dvc repro "
+                "generalise_ingest / generalise_campaign_ingest ... merge_labels)"
             )
         extra = None
         if extra_meta:
@@ -214,8 +216,8 @@ def score_unseen(
             c.counts["without_pose"] = without_pose
         campaigns.append(c)
         log(
-            f"generalise: seed {seed}: {c.counts['scored']} of {points.height} returns scored "
-            "once; "
+            f"generalise: {campaign_key(seed)}: {c.counts['scored']} of {points.height} returns "
+            "scored once; "
             + ", ".join(
                 f"{n} accuracy {s.metrics.overall_accuracy:.4f} macro F1 {s.metrics.macro_f1:.4f}"
                 for n, s in c.scored.items()
@@ -251,7 +253,8 @@ def metrics_dict(
     """reports/generalisation/metrics.json: per model, pooled and per seed (with confusion)."""
     out: dict = {
         "protocol": PROTOCOL,
-        "seeds": [c.seed for c in campaigns],
+        "seeds": [c.seed for c in campaigns if isinstance(c.seed, int)],
+        "campaigns": [c.seed for c in campaigns if not isinstance(c.seed, int)],
         **setup,
         "window": meta.window(),
         "scale": [float(s) for s in meta.scale],
@@ -296,6 +299,21 @@ def _fmt(v) -> str:
     return "n/a" if v is None or not np.isfinite(v) else f"{v:.3f}"
 
 
+def data_line(campaigns: list[CampaignScores]) -> str:
+    """The sentence under each table of report.md: which data it is about."""
+    keys = [campaign_key(c.seed) for c in campaigns]
+    return f"Data: the unseen campaigns {keys} (not the training campaign), every return."
+
+
+def off_markdown(why: str) -> str:
+    """reports/generalisation/report.md when no unseen campaign is scored."""
+    return (
+        "# Unseen flights (protocol `generalisation`)\n\n"
+        f"Not run: {why}. Name your own unseen campaigns in `generalise.campaigns` (e.g. "
+        "[raw/other-day]) to score the models on them against their labels.\n"
+    )
+
+
 def report_markdown(
     campaigns: list[CampaignScores],
     kinds: dict[str, str],
@@ -306,13 +324,22 @@ def report_markdown(
     """reports/generalisation/report.md (the validation numbers beside these are in
     reports/report.md, which evaluate writes after this stage)."""
     seeds = [c.seed for c in campaigns]
+    sim = [s for s in seeds if isinstance(s, int)]
+    own = [s for s in seeds if not isinstance(s, int)]
+    what = []
+    if sim:
+        what.append(
+            f"{len(sim)} campaign(s) simulated with seeds {sim} (profile `{setup['profile']}`, "
+            f"flight time x{setup['duration_scale']:g} of the profile: new tracks, new clutter)"
+        )
+    if own:
+        what.append(f"your unseen campaign(s) {own}, each scored against its own labels")
+    data = data_line(campaigns)
     lines = [
         "# Unseen flights (protocol `generalisation`)",
         "",
-        f"The trained models scored, without retraining, on {len(seeds)} campaign(s) simulated "
-        f"with seeds {seeds} (profile `{setup['profile']}`, flight time x"
-        f"{setup['duration_scale']:g} of the profile: new tracks, new clutter), labelled by the "
-        "same chain as the training campaign (ingest, sync, label_gps, label_region, "
+        f"The trained models scored, without retraining, on {' and '.join(what)}, labelled by "
+        "the same chain as the training campaign (ingest, sync, label_gps, label_region, "
         "merge_labels). Every return of every unseen campaign is scored exactly once "
         "(all_returns packing, as `val_all`), with the window parameters "
         f"({meta.length_ms:g} ms, {meta.points} points, seed {meta.seed}) and the feature "
@@ -322,6 +349,8 @@ def report_markdown(
         "seeds.",
         "",
         "## Headline (pooled)",
+        "",
+        data,
         "",
         "| Model | Accuracy | Precision (macro) | Recall (macro) | F1 (macro) | mIoU | Returns |",
         "|---|---:|---:|---:|---:|---:|---:|",
@@ -338,6 +367,8 @@ def report_markdown(
     lines += [
         "",
         "## Per seed",
+        "",
+        data,
         "",
         "| Model | Campaign | Accuracy | F1 (macro) | mIoU | "
         + " | ".join(f"F1 {c}" for c in CLASS_NAMES)
@@ -357,6 +388,8 @@ def report_markdown(
         "",
         "## Returns scored (each exactly once)",
         "",
+        data,
+        "",
         "| Campaign | Labelled returns | Windows | Samples | Scored | Never scored | "
         "Scored twice | Repeats (not scored) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
@@ -368,7 +401,7 @@ def report_markdown(
             f"{k['samples']} | {k['scored']} | {k['never_scored']} | "
             f"{k['scored_twice_or_more']} | {k['repeats_not_scored']} |"
         )
-    lines += ["", "## Per class (pooled)", ""]
+    lines += ["", "## Per class (pooled)", "", data, ""]
     for name, kind in kinds.items():
         cm = pooled_cm(campaigns, name)
         r = result_for_figure(name, kind, cm, POOLED)

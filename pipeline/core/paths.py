@@ -121,6 +121,10 @@ EVALUATE_REPORT = "reports/data/evaluate.json"
 FIGURES = "reports/figures"
 PLOTS = "reports/plots"
 REPORT_MD = "reports/report.md"
+# issue 35: a few headline numbers per model for `dvc exp show` (metrics.json has them all),
+# and the train section as the preset resolved it (what ran: model, inputs, schedule)
+HEADLINE_METRICS = "reports/headline.json"
+TRAIN_CONFIG = "reports/train_config.json"
 SWEEP_DIR = "reports/sweep"
 # unseen flights (stages generalise_*): campaigns simulated with generalise.seeds, each run
 # through the labelling chain with --campaign generalise_campaign(seed) and --out-root
@@ -153,6 +157,12 @@ def generalise_campaign(seed: int | str) -> str:
 def generalise_root(seed: int | str) -> str:
     """processed/generalise/seed<N>: the --out-root of seed N's labelling chain."""
     return f"{GENERALISE_DIR}/seed{seed}"
+
+
+def unseen_root(campaign: str) -> str:
+    """processed/generalise/<campaign>: the --out-root of the labelling chain of one of the
+    user's unseen campaigns (generalise.campaigns, e.g. raw/other-day)."""
+    return f"{GENERALISE_DIR}/{campaign}"
 
 
 # The per-recording stage that runs each per-recording shell (`python -m pipeline.<shell>

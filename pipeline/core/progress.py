@@ -86,9 +86,15 @@ class progress:  # noqa: N801 - used like tqdm: `for x in progress(xs, desc=...)
             now = time.monotonic()
             if now - last >= self.interval_s:
                 last = now
-                self._line(f"({now - start:.0f} s)")
+                self._line(f"({now - start:.0f} s{self._eta(now - start)})")
         if self.leave:
             self._line(f"done in {time.monotonic() - start:.1f} s")
+
+    def _eta(self, elapsed: float) -> str:
+        """ ", ETA <s> s" from the mean time per item so far, where the total is known."""
+        if not self.total or not self.n or self.n >= self.total:
+            return ""
+        return f", ETA {elapsed / self.n * (self.total - self.n):.0f} s"
 
     def _line(self, when: str) -> None:
         of = f"/{self.total}" if self.total else ""
