@@ -544,6 +544,7 @@ stages:
       - reports/labels/quality.md
       - reports/generalisation/metrics.json
     params:
+      - data.campaign
       - evaluate
     outs:
       - reports/comparison.md:

@@ -56,7 +56,11 @@ PROTOCOL_FILES = {"all_returns": paths.WINDOWS_VAL_ALL, "sampled": paths.WINDOWS
 
 
 def write_outputs(
-    results: Results, p: EvaluateParams, root: Path, generalisation: dict | None = None
+    results: Results,
+    p: EvaluateParams,
+    root: Path,
+    generalisation: dict | None = None,
+    campaign: str | None = None,
 ) -> None:
     """Every report folder is written beside its final name and renamed into place at the end
     (core.io.output_dir); figures/ and plots/ carry no manifest (DVC renders them as plots)."""
@@ -64,7 +68,7 @@ def write_outputs(
         figures_dir = stack.enter_context(output_dir(root / "figures", "evaluate", manifest=False))
         plots_dir = stack.enter_context(output_dir(root / "plots", "evaluate", manifest=False))
         dirs = {n: stack.enter_context(output_dir(root / n, "evaluate")) for n in results.models}
-        _write_outputs(results, p, root, figures_dir, plots_dir, dirs, generalisation)
+        _write_outputs(results, p, root, figures_dir, plots_dir, dirs, generalisation, campaign)
 
 
 def _write_outputs(
@@ -75,6 +79,7 @@ def _write_outputs(
     plots_dir: Path,
     dirs: dict[str, Path],
     generalisation: dict | None = None,
+    campaign: str | None = None,
 ) -> None:
     figures: list[str] = []
     comparison = comparison_frame(results)
@@ -115,7 +120,9 @@ def _write_outputs(
     }
     write_json(counts, root / "data" / "evaluate.json")
     write_text(
-        report_markdown(results, comparison, p, root / "labels", sorted(figures), generalisation),
+        report_markdown(
+            results, comparison, p, root / "labels", sorted(figures), generalisation, campaign
+        ),
         root / "report.md",
     )
 
@@ -145,7 +152,7 @@ def run(ctx: StageContext) -> None:
     del points
     extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
     results = evaluate(models, windows, table, p, meta, extra_meta)
-    write_outputs(results, p, ctx.path(paths.REPORTS), generalisation)
+    write_outputs(results, p, ctx.path(paths.REPORTS), generalisation, ctx.params.data.campaign)
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics
         print(

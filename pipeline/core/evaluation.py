@@ -324,6 +324,8 @@ def generalisation_blocks(path: Path, model_hashes: dict[str, str]) -> dict | No
             pooled = entry["pooled"]
             blocks[name] = {k: pooled[k] for k in GENERALISATION_KEYS}
             blocks[name]["seeds"] = list(g["seeds"])
+            if g.get("campaigns"):
+                blocks[name]["campaigns"] = list(g["campaigns"])
     except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"{path}: not the generalise stage's metrics.json ({exc!r})") from None
     return blocks

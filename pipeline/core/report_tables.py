@@ -154,12 +154,16 @@ def report_markdown(
     labels_dir: Path,
     figures: list[str],
     generalisation: dict | None = None,
+    campaign: str | None = None,
 ) -> str:
+    where = f"`{campaign}`" if campaign else "the training campaign"
+    val = f"Data: the validation split of {where}"
     parts = [
         "# Results",
         "",
-        "Start here. Every number below is on the validation split, which `split` keeps apart "
-        "from training in whole time blocks, before any oversampling.",
+        f"Start here. Every number below is on the validation split of {where}, which `split` "
+        "keeps apart from training in whole time blocks, before any oversampling, except the "
+        "section on unseen flights (other campaigns, named there).",
         "",
         "## Protocols",
         "",
@@ -177,6 +181,8 @@ def report_markdown(
         "",
         "## Model comparison (the paper's Fig. 6)",
         "",
+        f"{val}: every return once (`all_returns`), then the sampled windows (`sampled`).",
+        "",
         comparison_markdown(comparison, "all_returns"),
         "",
         "Protocol `sampled`:",
@@ -189,7 +195,7 @@ def report_markdown(
     if "figures/model_comparison.png" in figures:
         parts += ["![model comparison](figures/model_comparison.png)", ""]
     parts += generalisation_markdown(results, generalisation)
-    parts += ["## Per-class performance", ""]
+    parts += ["## Per-class performance", "", f"{val}, protocol `all_returns`.", ""]
     for name, r in results.models.items():
         parts += [
             f"### {model_title(r)}",
@@ -206,7 +212,7 @@ def report_markdown(
         fig = f"figures/confusion_{name}.png"
         if fig in figures:
             parts += [f"![{name} confusion]({fig})", ""]
-    parts += ["## Where does the model stop seeing the Mini?", ""]
+    parts += ["## Where does the model stop seeing the Mini?", "", f"{val}.", ""]
     data_reach = None
     for name, r in results.models.items():
         reach = mini_reach_m(r.range_table, p.range_min_support)
@@ -237,7 +243,12 @@ def report_markdown(
         for fig in figures:
             if fig.startswith("figures/bev_"):
                 parts += [f"![bird's-eye view]({fig})", ""]
-    parts += ["## Dataset and labels", ""]
+    parts += [
+        "## Dataset and labels",
+        "",
+        f"Data: every labelled return of {where} (training and validation).",
+        "",
+    ]
     for fname, title in (("dataset.md", "Dataset"), ("quality.md", "Label quality")):
         f = labels_dir / fname
         if f.is_file():
@@ -273,11 +284,20 @@ def generalisation_markdown(results: Results, generalisation: dict | None) -> li
             "models on campaigns simulated with other seeds.",
             "",
         ]
-    seeds = next(iter(generalisation.values()))["seeds"]
+    first = next(iter(generalisation.values()))
+    seeds, own = first["seeds"], first.get("campaigns", [])
+    what = []
+    if seeds:
+        what.append(f"campaigns simulated with seeds {seeds} (new tracks, new clutter)")
+    if own:
+        what.append(f"your unseen campaigns {own}, scored against their own labels")
     parts += [
-        f"The same models, not retrained, on every return of campaigns simulated with seeds "
-        f"{seeds} (new tracks, new clutter), pooled over the seeds. Per seed, per class and "
-        "the confusion matrices: [generalisation/report.md](generalisation/report.md).",
+        f"The same models, not retrained, on every return of {' and '.join(what)}, pooled. "
+        "Per campaign, per class and the confusion matrices: "
+        "[generalisation/report.md](generalisation/report.md).",
+        "",
+        "Data: validation columns as above; unseen columns: the unseen campaigns "
+        f"{[f'seed{s}' for s in seeds] + list(own)}, not the training campaign.",
         "",
         "| Model | Accuracy (validation) | Accuracy (unseen) | F1 macro (validation) | "
         "F1 macro (unseen) | mIoU (unseen) | Returns (unseen) |",
