@@ -226,6 +226,11 @@ def run(ctx: StageContext) -> None:
         f"copies; {report['samples']} samples; packed airplane fraction in train "
         f"{report['packed_airplane_fraction_train']:.4f}"
     )
+    if split_report.get("absent_classes"):
+        print(
+            f"window: not present in this campaign: {split_report['absent_classes']} (reported "
+            f"as not present, never scored 0; recorded in {paths.SPLIT_REPORT})"
+        )
     if over_report["decision"]:
         print(f"window: {over_report['decision']} (recorded in {paths.OVERSAMPLE_REPORT})")
 

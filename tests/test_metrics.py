@@ -79,3 +79,25 @@ def test_recall_by_bin():
     assert np.isnan(rec[1, 0]) and rec[1, 1] == 0.5 and rec[2, 1] == 0.0
     with pytest.raises(ValueError, match="increasing"):
         M.recall_by_bin(y, p, r, np.array([0, 0, 1]), 2)
+
+
+def test_a_class_the_truth_lacks_is_not_present_never_zero():
+    """Issue 35: an absent class (no airplane flew) reads "not present", not a failing 0."""
+    import polars as pl
+
+    from pipeline.core.report_tables import per_class_frame, per_class_markdown_table
+
+    cm = np.array([[5, 0, 1], [0, 4, 0], [0, 0, 0]])  # class 2 absent, predicted once
+    h = M.headline(M.class_metrics(cm), ["a", "b", "c"])
+    assert h["classes_not_present"] == ["c"]
+    assert h["per_class"]["c"] == {
+        "precision": None,
+        "recall": None,
+        "f1": None,
+        "iou": None,
+        "present": False,
+    }
+    assert "present" not in h["per_class"]["a"]
+    df = per_class_frame(M.class_metrics(np.pad(cm, ((0, 2), (0, 2)))), "all_returns")
+    md = per_class_markdown_table(df)
+    assert isinstance(df, pl.DataFrame) and md.count("not present") == 3 * 5
