@@ -453,3 +453,26 @@ def test_direct_runs_score_the_unseen_campaigns_as_the_stage(gen, tiny_windows, 
     capsys.readouterr()
     assert sweep_report.main([str(a) for a in argv]) == 2  # no labelled unseen campaign
     assert "generalise_merge_labels" in capsys.readouterr().err
+
+
+def test_generalise_can_be_turned_off_and_names_the_users_unseen_campaigns(tmp_path):
+    """Issue 35: `generalise.seeds: []` (with no campaigns) is accepted and the stage writes
+    a report saying it did not run; evaluate then copies nothing into metrics.json."""
+    from pipeline import generalise as stage
+    from pipeline.core.evaluation import generalisation_blocks
+
+    off = parse_params({"generalise": {"seeds": []}})
+    assert off.generalise.seeds == [] and off.generalise.campaigns == []
+    got = parse_params({"generalise": {"campaigns": ["raw/other-day/"]}}).generalise.campaigns
+    assert got == ["raw/other-day"]
+    for bad in (["../x"], ["raw/a", "raw/a"], ["raw/a b"]):
+        with pytest.raises(ParamsError, match="campaign folders"):
+            parse_params({"generalise": {"campaigns": bad}})
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"generalise": {"seeds": []}}))
+    stage.main(["--params", str(params), "--out-root", str(tmp_path)])
+    out = tmp_path / "reports/generalisation"
+    mj = json.loads((out / "metrics.json").read_text())
+    assert mj["run"] is False and mj["models"] == {} and "off" in mj["why"]
+    assert "Not run" in (out / "report.md").read_text()
+    assert generalisation_blocks(out / "metrics.json", {"pointnet": "x"}) == {}
