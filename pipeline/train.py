@@ -27,6 +27,7 @@ from dvclive import Live
 from pipeline.core import distributed, paths
 from pipeline.core.checkpoint import Checkpoint, run_key
 from pipeline.core.cli import StageContext, stage_main
+from pipeline.core.features import feature_set_name
 from pipeline.core.io import check_complete, write_json
 from pipeline.core.model_io import save_pointnet
 from pipeline.core.runtime import resolve_precision, select_device
@@ -137,7 +138,7 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
     )
     # the effective configuration (the preset filled in), shown by `dvc exp show` as metrics
     resolved = {k: getattr(p, k) for k in ("preset", "model", "lr_schedule", "class_weights")}
-    resolved |= {"max_epochs": p.max_epochs, "features": ",".join(features)}
+    resolved |= {"max_epochs": p.max_epochs, "features": feature_set_name(features)}
     write_json(resolved, ctx.path(paths.TRAIN_CONFIG))
     ckpt.remove()  # the model is written: nothing to resume
     print(

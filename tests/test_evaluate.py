@@ -356,3 +356,26 @@ def test_confusion_plot_rows_one_per_return_or_thinned_in_proportion():
     np.testing.assert_allclose(thin[0] / thin[0].sum(), cm[0] / cm[0].sum(), atol=2e-3)
     assert E.confusion_plot_frame(s, 1000).height == 1000
     assert (thin_counts(cm, 10**6) == cm).all()
+
+
+def test_headline_is_a_short_set_with_names_no_other_metrics_file_uses():
+    """Issue 35: reports/headline.json, the few numbers `dvc exp show` fits in 120 columns."""
+    from pipeline.core.evaluation import headline_json
+
+    full = {
+        "pointnet": {
+            "accuracy": 0.9,
+            "macro_f1": 0.8,
+            "miou": 0.7,
+            "generalisation": {"macro_f1": 0.5},
+        },
+        "xgboost": {"accuracy": 0.85, "macro_f1": 0.75, "miou": 0.65},
+    }
+    h = headline_json(full)
+    assert h == {
+        "acc": {"pointnet": 0.9, "xgboost": 0.85},
+        "f1": {"pointnet": 0.8, "xgboost": 0.75},
+        "miou": {"pointnet": 0.7, "xgboost": 0.65},
+        "unseen_f1": {"pointnet": 0.5},
+    }
+    assert not set(h) & set(full)  # no name shared with metrics.json: shown unqualified

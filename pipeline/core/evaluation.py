@@ -352,18 +352,21 @@ def metrics_json(results: Results, generalisation: dict | None = None) -> dict:
     return out
 
 
-HEADLINE_KEYS = ("accuracy", "macro_f1", "miou")
+HEADLINE_KEYS = {"acc": "accuracy", "f1": "macro_f1", "miou": "miou"}
 
 
 def headline_json(metrics: dict) -> dict:
     """reports/headline.json: per model the all_returns accuracy, macro F1 and mIoU (and the
-    unseen macro F1 where generalise scored it): the short set `dvc exp show` fits."""
-    out = {}
+    unseen macro F1 where generalise scored it), keyed `<short>.<model>` (f1.pointnet): names
+    that no other metrics file uses, so `dvc exp show` prints them short (a name two files
+    share is shown with its file) and the set fits 120 columns."""
+    out: dict = {short: {} for short in [*HEADLINE_KEYS, "unseen_f1"]}
     for name, block in metrics.items():
-        out[name] = {k: block[k] for k in HEADLINE_KEYS}
+        for short, key in HEADLINE_KEYS.items():
+            out[short][name] = block[key]
         if "generalisation" in block:
-            out[name]["unseen_macro_f1"] = block["generalisation"]["macro_f1"]
-    return out
+            out["unseen_f1"][name] = block["generalisation"]["macro_f1"]
+    return {k: v for k, v in out.items() if v}
 
 
 def _round(obj):

@@ -314,6 +314,13 @@ REFERENCE = (
 )
 
 
+def feature_set_name(features) -> str:
+    """The FEATURE_SETS name of an input list (paper+height+revisits), else the list joined."""
+    features = tuple(features)
+    named = [k for k, v in FEATURE_SETS.items() if v == features]
+    return named[0] if named else ",".join(features)
+
+
 def input_contract(features, scale) -> dict:
     """The inputs an exported model takes, in order: name, index, scale (divide the raw value
     by it), unit, whether it needs the host's pose, how to compute it, and the reference
