@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from pipeline.core import paths
 from pipeline.core.checks import check_against_campaign
 from pipeline.core.params import ParamsError, parse_params
 
@@ -250,3 +251,15 @@ def test_every_stage_depends_on_the_checks():
     raw = yaml.safe_load((ROOT / "raw/dvc.yaml").read_text())["stages"]
     assert raw["check_params"]["params"] == [{"params.yaml": None}]
     assert "reports/checks/params.json" in raw["simulate"]["deps"]
+
+
+def test_a_refused_check_deletes_nothing():
+    """Issue 35: DVC deletes a stage's outputs before it runs it; the check records are
+    `persist` outputs, so a refused check leaves the tracked reports/checks/*.json in place
+    (tests/test_own_campaign.py refuses one through `dvc exp run` and looks)."""
+    root = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    raw = yaml.safe_load((ROOT / "raw/dvc.yaml").read_text())["stages"]
+    checks = ((root["check_inputs"], paths.CHECK_INPUTS), (raw["check_params"], paths.CHECK_PARAMS))
+    for stage, out in checks:
+        (entry,) = [o[out] for o in stage["outs"] if isinstance(o, dict) and out in o]
+        assert entry == {"cache": False, "persist": True}
