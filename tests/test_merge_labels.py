@@ -123,6 +123,7 @@ def test_dataset_and_quality_reports():
     }
     md = label_report.dataset_markdown({**ds, **stats})
     assert "| DJI M300 RTK | 1 | 2 | 16.67 |" in md and "| b | 6 | 6 (100.0 %) |" in md
+    assert "| Airplane | 2 | not present | - |" in md  # a class the campaign lacks (issue 35)
     q = label_report.quality_summary(df)
     assert q["auto_gps"]["m300"]["precision"] == 1.0
     assert q["auto_gps"]["m300"]["recall"] == 0.5
