@@ -278,6 +278,13 @@ def report_markdown(
 def generalisation_markdown(results: Results, generalisation: dict | None) -> list[str]:
     """report.md's section on unseen flights: validation beside the pooled unseen numbers."""
     parts = ["## Unseen flights (protocol `generalisation`)", ""]
+    if generalisation == {}:
+        return parts + [
+            "Not run: `generalise.seeds` and `generalise.campaigns` are empty (see "
+            "[generalisation/report.md](generalisation/report.md)); name your own unseen "
+            "campaigns in `generalise.campaigns` to score the models on them.",
+            "",
+        ]
     if not generalisation:
         return parts + [
             "Not run here (no generalisation/metrics.json): `dvc repro generalise` scores the "
