@@ -221,6 +221,12 @@ def test_the_readme_recipe_runs_verbatim_on_a_real_layout_campaign(realdata, tmp
     metrics = json.loads((root / "reports/metrics.json").read_text())
     assert set(metrics) >= {"pointnet", "random_forest", "xgboost"}
     assert "generalisation" not in metrics["pointnet"]
+    headline = json.loads((root / "reports/headline.json").read_text())
+    assert set(headline["f1"]) == {"pointnet", "random_forest", "xgboost"}
+    resolved = json.loads((root / "reports/train_config.json").read_text())
+    assert resolved["model"] and resolved["features"]  # the preset filled in, as it ran
+    report = (root / "reports/report.md").read_text()
+    assert f"Data: the validation split of `raw/{NAME}`" in report
     g = json.loads((root / "reports/generalisation/metrics.json").read_text())
     assert g["run"] is False and g["models"] == {}
     ingest = json.loads((root / "reports/data/ingest.json").read_text())
