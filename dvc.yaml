@@ -82,9 +82,14 @@ stages:
     params:
       - data
       - evaluate
+      - generalise.seeds
+      - generalise.campaigns
+      - simulate.out
     outs:
       - reports/checks/inputs.json:
           cache: false
+          # persist: a refused check leaves the tracked record (DVC would delete it first)
+          persist: true
 
   # What each per-recording stage runs with: processed/code/<stage>.json, the sha256 of every
   # module in the import closure of its command (pipeline/core/base/code_digests.py) and the values
@@ -493,6 +498,9 @@ stages:
     metrics:
       - dvclive/train/metrics.json:
           cache: false
+      # train as its preset resolved it (model, features, schedule): a column in dvc exp show
+      - reports/train_config.json:
+          cache: false
     plots:
       - dvclive/train/plots/metrics:
           x: step
@@ -665,6 +673,7 @@ stages:
       - reports/generalisation/metrics.json
       - reports/tracks/metrics.json
     params:
+      - data.campaign
       - evaluate
     outs:
       - reports/comparison.md:
@@ -687,6 +696,9 @@ stages:
           cache: false
     metrics:
       - reports/metrics.json:
+          cache: false
+      # the headline (accuracy, macro F1, mIoU per model, and unseen macro F1): `dvc exp show`
+      - reports/headline.json:
           cache: false
 
   # Unseen flights (docs/GUIDE.md "Unseen flights"): per seed of generalise.seeds, a campaign
@@ -890,6 +902,171 @@ stages:
         - processed/generalise/seed${item}/reports/labels/dataset.json
         - processed/generalise/seed${item}/reports/labels/quality.md
         - processed/generalise/seed${item}/reports/labels/quality.json
+
+  # The user's own unseen campaigns (generalise.campaigns, e.g. raw/other-day): the same
+  # labelling chain, each under processed/generalise/<campaign>, scored by generalise
+  # against its own labels.
+  generalise_campaign_ingest:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.stages.ingest --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/doctor.py
+        - pipeline/core/inputs/flightlog.py
+        - pipeline/core/inputs/ingest.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/inputs/radar_mcap.py
+        - pipeline/stages/ingest.py
+        - reports/checks/inputs.json
+        - ${item}
+      params:
+        - data
+        - ingest
+      outs:
+        - processed/generalise/${item}/processed/ingest/points
+        - processed/generalise/${item}/processed/ingest/poses
+        - processed/generalise/${item}/reports/data/ingest.json
+
+  generalise_campaign_sync:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.stages.sync --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/gate.py
+        - pipeline/core/labelling/sync.py
+        - pipeline/stages/sync.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/ingest/points
+        - processed/generalise/${item}/processed/ingest/poses
+        - ${item}/campaign.yaml
+      params:
+        - data
+        - sync
+        - gate
+      outs:
+        - processed/generalise/${item}/processed/sync/points
+        - processed/generalise/${item}/reports/data/sync.json
+
+  generalise_campaign_label_gps:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.stages.label_gps --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/gate.py
+        - pipeline/core/labelling/label_gps.py
+        - pipeline/stages/label_gps.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/sync/points
+        - processed/generalise/${item}/processed/ingest/poses
+        - ${item}/campaign.yaml
+      params:
+        - data
+        - gate
+      outs:
+        - processed/generalise/${item}/processed/labels/gps.parquet
+        - processed/generalise/${item}/reports/labels/gps.json
+
+  generalise_campaign_label_region:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.stages.label_region --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/label_region.py
+        - pipeline/stages/label_region.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/sync/points
+        - ${item}
+      params:
+        - data
+      outs:
+        - processed/generalise/${item}/processed/labels/region.parquet
+        - processed/generalise/${item}/reports/labels/region.json
+
+  generalise_campaign_merge_labels:
+    foreach: ${generalise.campaigns}
+    do:
+      cmd: python -m pipeline.stages.merge_labels --campaign ${item} --out-root processed/generalise/${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/dataset/features.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/labelling/label_report.py
+        - pipeline/core/labelling/merge_labels.py
+        - pipeline/stages/merge_labels.py
+        - reports/checks/inputs.json
+        - processed/generalise/${item}/processed/ingest/points
+        - processed/generalise/${item}/processed/sync/points
+        - processed/generalise/${item}/processed/labels/gps.parquet
+        - processed/generalise/${item}/processed/labels/region.parquet
+        - ${item}
+      params:
+        - data
+        - merge_labels
+      outs:
+        - processed/generalise/${item}/processed/labeled/points
+        - processed/generalise/${item}/reports/labels/dataset.md
+        - processed/generalise/${item}/reports/labels/dataset.json
+        - processed/generalise/${item}/reports/labels/quality.md
+        - processed/generalise/${item}/reports/labels/quality.json
 
   generalise:
     cmd: python -m pipeline.stages.generalise

@@ -32,6 +32,7 @@ from pipeline.core.evaluation.evaluate import (
     confusion_plot_frame,
     evaluate,
     generalisation_blocks,
+    headline_json,
     metrics_json,
     mini_reach_m,
     point_table,
@@ -62,6 +63,7 @@ def write_outputs(
     root: Path,
     generalisation: dict | None = None,
     tracks: dict | None = None,
+    campaign: str | None = None,
 ) -> None:
     """Every report folder is written beside its final name and renamed into place at the end
     (core.base.files.output_dir); figures/ and plots/ carry no manifest (DVC renders them as
@@ -70,7 +72,9 @@ def write_outputs(
         figures_dir = stack.enter_context(output_dir(root / "figures", "evaluate", manifest=False))
         plots_dir = stack.enter_context(output_dir(root / "plots", "evaluate", manifest=False))
         dirs = {n: stack.enter_context(output_dir(root / n, "evaluate")) for n in results.models}
-        _write_outputs(results, p, root, figures_dir, plots_dir, dirs, generalisation, tracks)
+        _write_outputs(
+            results, p, root, figures_dir, plots_dir, dirs, generalisation, tracks, campaign
+        )
 
 
 def _write_outputs(
@@ -82,6 +86,7 @@ def _write_outputs(
     dirs: dict[str, Path],
     generalisation: dict | None = None,
     tracks: dict | None = None,
+    campaign: str | None = None,
 ) -> None:
     figures: list[str] = []
     comparison = comparison_frame(results)
@@ -113,17 +118,20 @@ def _write_outputs(
         + "\n",
         root / "comparison.md",
     )
-    mj = metrics_json(results, generalisation)
+    full = metrics_json(results, generalisation)
     if tracks is not None:  # stage track: reports/tracks/metrics.json
-        mj["tracks"] = tracks
-    write_json(mj, root / "metrics.json")
+        full["tracks"] = tracks
+    write_json(full, root / "metrics.json")
+    write_json(headline_json(full), root / Path(paths.HEADLINE_METRICS).name)
     counts = dict(results.counts)
     counts["mini_reach_m"] = {
         n: mini_reach_m(r.range_table, p.range_min_support) for n, r in results.models.items()
     }
     write_json(counts, root / "data" / "evaluate.json")
     write_text(
-        report_markdown(results, comparison, p, root / "labels", sorted(figures), generalisation)
+        report_markdown(
+            results, comparison, p, root / "labels", sorted(figures), generalisation, campaign
+        )
         + tracks_markdown_link(tracks),
         root / "report.md",
     )
@@ -155,7 +163,9 @@ def run(ctx: StageContext) -> None:
     extra_meta = load_extra_meta(ctx.path(paths.WINDOWS_EXTRA_META))
     results = evaluate(models, windows, table, p, meta, extra_meta)
     tracks = tracks_block(ctx.path(paths.TRACKS_METRICS))
-    write_outputs(results, p, ctx.path(paths.REPORTS), generalisation, tracks)
+    write_outputs(
+        results, p, ctx.path(paths.REPORTS), generalisation, tracks, ctx.params.data.campaign
+    )
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics
         print(

@@ -40,7 +40,7 @@ from pipeline.core.base import paths
 from pipeline.core.base.cli import StageContext, stage_main
 from pipeline.core.base.files import check_complete, write_json
 from pipeline.core.base.schema import CLASS_NAMES
-from pipeline.core.dataset.features import needs_pose, resolve_features
+from pipeline.core.dataset.features import feature_set_name, needs_pose, resolve_features
 from pipeline.core.dataset.features import pose_free as pose_free_inputs
 from pipeline.core.dataset.samples import load_training_samples, load_window_meta
 from pipeline.core.learning import distributed
@@ -181,6 +181,10 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
         },
         ctx.path(out["log"]),
     )
+    # the effective configuration (the preset filled in), shown by `dvc exp show` as metrics
+    resolved = {k: getattr(p, k) for k in ("preset", "model", "lr_schedule", "class_weights")}
+    resolved |= {"max_epochs": p.max_epochs, "features": feature_set_name(features)}
+    write_json(resolved, ctx.path(paths.TRAIN_CONFIG))
     ckpt.remove()  # the model is written: nothing to resume
     print(
         f"train: best epoch {result.best_epoch} of {len(result.history)}: "

@@ -5,11 +5,15 @@
 
 Writes an ONNX model (opset 18) of the deployment forward (InferencePointNet: eval-mode
 BatchNorm folded into the Linear layers, biases of max-pooled layers applied after the max;
-checked equal to the trained module) that takes ``features`` (batch, points, 5) float32, already
-scaled (raw / scale, order x, y, z, power, doppler) and returns ``logits`` (batch, points,
-classes); the batch axis is dynamic. Beside it, ``<out>.json`` holds what an onboard runtime
-needs to feed it (features, scale, window, class names) plus the check against PyTorch that
-the export ran (max |logit difference|, argmax agreement) on random windows.
+checked equal to the trained module) that takes ``features`` (batch, points, C) float32, C the
+model's inputs (meta.json ``features``: the paper's x, y, z, power, doppler, then any derived
+ones such as ``height`` and ``revisits``: 7 for the default), already scaled (raw / scale),
+and returns ``logits`` (batch, points, classes); the batch axis is dynamic. Beside it,
+``<out>.json`` holds what an onboard runtime needs to feed it: ``input_contract`` (every
+input's name, index, scale, unit, whether it needs the host's pose and how to compute it;
+the reference implementation to call on board is
+``pipeline.core.dataset.features.derived_features``), window, class names, plus the check against
+PyTorch that the export ran (max |logit difference|, argmax agreement) on random windows.
 
 Only PointNet variants export. The point-wise baselines (random forest, XGBoost) would need
 skl2onnx / onnxmltools, which this project does not install: they are refused with a clear
@@ -32,6 +36,8 @@ import torch
 from pipeline.core.base.cli import add_debug, debug_enabled, parser, run_guarded
 from pipeline.core.base.files import atomic_file, write_json
 from pipeline.core.base.registry import BASELINES
+from pipeline.core.base.schema import FEATURES
+from pipeline.core.dataset.features import input_contract
 from pipeline.core.learning.deploy import (  # noqa: F401  (re-exported: export's public names)
     InferencePointNet,
     _folded,
@@ -173,6 +179,9 @@ def run(
         },
         "features": meta.get("features"),
         "scale": meta.get("scale"),
+        "input_contract": input_contract(
+            meta.get("features") or list(FEATURES), meta.get("scale") or [1.0] * in_channels
+        ),
         "window": meta.get("window"),
         "class_names": meta.get("class_names"),
         "check_random_windows": check,

@@ -131,6 +131,10 @@ EVALUATE_REPORT = "reports/data/evaluate.json"
 FIGURES = "reports/figures"
 PLOTS = "reports/plots"
 REPORT_MD = "reports/report.md"
+# a few headline numbers per model for `dvc exp show` (metrics.json has them all),
+# and the train section as the preset resolved it (what ran: model, inputs, schedule)
+HEADLINE_METRICS = "reports/headline.json"
+TRAIN_CONFIG = "reports/train_config.json"
 # studies (tools, not DVC stages) write under reports/studies/; the committed records there
 # have descriptive names and a CARD.md each (reports/studies/README.md is the index)
 SWEEP_DIR = "reports/studies/sweep"
@@ -170,6 +174,12 @@ def generalise_campaign(seed: int | str) -> str:
 def generalise_root(seed: int | str) -> str:
     """processed/generalise/seed<N>: the --out-root of seed N's labelling chain."""
     return f"{GENERALISE_DIR}/seed{seed}"
+
+
+def unseen_root(campaign: str) -> str:
+    """processed/generalise/<campaign>: the --out-root of the labelling chain of one of the
+    user's unseen campaigns (generalise.campaigns, e.g. raw/other-day)."""
+    return f"{GENERALISE_DIR}/{campaign}"
 
 
 # The per-recording stage that runs each per-recording shell (`python -m pipeline.<shell>

@@ -324,6 +324,8 @@ def generalisation_blocks(path: Path, model_hashes: dict[str, str]) -> dict | No
             pooled = entry["pooled"]
             blocks[name] = {k: pooled[k] for k in GENERALISATION_KEYS}
             blocks[name]["seeds"] = list(g["seeds"])
+            if g.get("campaigns"):
+                blocks[name]["campaigns"] = list(g["campaigns"])
     except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"{path}: not the generalise stage's metrics.json ({exc!r})") from None
     return blocks
@@ -381,6 +383,23 @@ def metrics_json(results: Results, generalisation: dict | None = None) -> dict:
             block["generalisation"] = generalisation[name]
         out[name] = _round(block)
     return out
+
+
+HEADLINE_KEYS = {"acc": "accuracy", "f1": "macro_f1", "miou": "miou"}
+
+
+def headline_json(metrics: dict) -> dict:
+    """reports/headline.json: per model the all_returns accuracy, macro F1 and mIoU (and the
+    unseen macro F1 where generalise scored it), keyed `<short>.<model>` (f1.pointnet): names
+    that no other metrics file uses, so `dvc exp show` prints them short (a name two files
+    share is shown with its file) and the set fits 120 columns."""
+    out: dict = {short: {} for short in [*HEADLINE_KEYS, "unseen_f1"]}
+    for name, block in metrics.items():
+        for short, key in HEADLINE_KEYS.items():
+            out[short][name] = block[key]
+        if "generalisation" in block:
+            out["unseen_f1"][name] = block["generalisation"]["macro_f1"]
+    return {k: v for k, v in out.items() if v}
 
 
 def _round(obj):
