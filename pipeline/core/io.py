@@ -95,7 +95,9 @@ _ROOTS: list[Path] = []
 
 def set_output_roots(*roots: str | Path) -> None:
     """Confine this module's writes to ``roots`` (resolved); no roots: no confinement."""
-    _ROOTS[:] = [Path(r).resolve() for r in roots]
+    resolved = [Path(r).resolve() for r in roots]
+    # a folder output named as a root is written into its temporary sibling first
+    _ROOTS[:] = resolved + [s for r in resolved for s in _siblings(r)]
 
 
 def check_under_root(path: str | Path) -> Path:
