@@ -1,7 +1,7 @@
 """An EAGLE-like 4D imaging radar on the host drone: what it detects, frame by frame.
 
-Every candidate scatterer (ground cell, infrastructure scatterer, target scatterer, false
-alarm) goes through the same radar equation:
+Every candidate scatterer (diffuse ground cell, persistent ground discrete, infrastructure
+scatterer, target scatterer, false alarm) goes through the same radar equation:
 
     SNR_dB = P0 + RCS_dB + G(az, el) - 40 log10(R) + F,     detected when SNR_dB > 0,
 
@@ -10,6 +10,10 @@ view's edges (about 120 deg horizontal, 30 deg vertical), and a log-normal fluct
 Reported values carry range/angle noise; Doppler is the radial velocity relative to the
 (moving) host, positive when the range increases, quantised; power is the return strength in
 dB (SNR with part of the range loss compensated, as the sensor reports it).
+
+The ground has two parts (docs/SIMULATOR.md): a diffuse continuum redrawn every frame and
+discrete scatterers fixed in the world (scenario.ground_discretes), re-detected frame after
+frame with a Swerling 1 fluctuation.
 
 All of it is vectorised over the frames of one recording; frame poses come from the host
 track and pipeline.core.geo's radar <-> ENU rotation (yaw, pitch and roll as the logs say).
@@ -23,7 +27,14 @@ import numpy as np
 
 from pipeline.core.geo import radar_to_enu_matrix
 from pipeline.core.schema import CLASS_IDS
-from pipeline.core.simulator.scenario import Target, ground_texture_db, infra_scatterers, terrain_u
+from pipeline.core.simulator.scenario import (
+    DISCRETE_CELL_M,
+    Target,
+    ground_discretes,
+    ground_texture_db,
+    infra_scatterers,
+    terrain_u,
+)
 
 
 @dataclass(frozen=True)
@@ -42,10 +53,19 @@ class RadarModel:
     doppler_sigma_mps: float = 0.008
     power_comp_db_per_decade: float = 20.0  # part of the 40 dB/decade loss the sensor removes
     power_offset_db: float = -60.0
-    # Ground: constant-gamma clutter with a grazing-angle law and a spatial texture.
-    ground_gamma_db: float = -40.0
+    # Ground, diffuse part: the clutter continuum that changes from frame to frame (rays at
+    # random angles through the footprint, constant-gamma with a grazing-angle law and the
+    # spatial texture). docs/SIMULATOR.md.
+    ground_gamma_db: float = -43.0
     ground_rays_per_deg2: float = 0.1
     ground_range_max_m: float = 160.0
+    # Ground, persistent part: discrete scatterers fixed in the world (scenario.
+    # ground_discretes: density, Weibull tail amplitude), constant-gamma sigma0 = gamma sin(psi)
+    # times each one's cell area, re-detected frame after frame through the same threshold
+    # with a Swerling 1 fluctuation (exponential power per frame) and a scattering centre that
+    # wanders a little with aspect.
+    ground_discrete_gamma_db: float = -21.0
+    ground_discrete_jitter_m: float = 0.10
     # False alarms, mostly at long range.
     false_alarms_per_frame: float = 0.005
 
@@ -247,6 +267,92 @@ class Radar:
             + ground_texture_db(pe, pn)
             + 15.0 * np.log10(graz)
             + 20.0 * np.log10(tr)
+        )
+        zeros = np.zeros(fi.size)
+        return self._measure(
+            fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground
+        )
+
+    def _ground_el_hi(self, fp: FramePoses) -> np.ndarray:
+        """Per frame, the highest radar elevation (deg) whose ray meets the terrain in range."""
+        m = self.m
+        agl = fp.u - terrain_u(fp.e, fp.n)
+        tilt = np.degrees(np.arccos(np.clip(fp.rot[:, 2, 2], -1, 1)))
+        return np.minimum(
+            m.el_half_deg,
+            -np.degrees(np.arcsin(np.clip(agl / m.ground_range_max_m, 0, 1))) + tilt + 0.5,
+        )
+
+    def ground_discretes(self, fp: FramePoses, obj_ground: int) -> Returns:
+        """The persistent ground: fixed discrete scatterers (scenario.ground_discretes) in view.
+
+        Candidates are the (frame, cell) pairs of the DISCRETE_CELL_M grid around the host
+        whose cell centre can be in the field of view and in range, expanded to the cells'
+        scatterers; each goes through the radar equation with its own Weibull amplitude, the
+        constant-gamma grazing law and a per-frame Swerling 1 draw."""
+        m, rng = self.m, self.rng
+        ge, gn, gu, gw, cell_of, starts, counts, (i0, j0, ni, nj) = ground_discretes()
+        el_hi = self._ground_el_hi(fp)
+        frames = np.flatnonzero(el_hi > -m.el_half_deg)
+        if frames.size == 0 or ge.size == 0:
+            none = np.zeros(0)
+            return self._measure(
+                fp, np.zeros(0, np.int64), *(none,) * 7, CLASS_IDS["ground"], obj_ground
+            )
+        c = DISCRETE_CELL_M
+        reach = int(np.ceil(m.ground_range_max_m / c)) + 1
+        off = np.arange(-reach, reach + 1)
+        di, dj = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))
+        hi = np.floor(fp.e[frames] / c).astype(np.int64) - i0
+        hj = np.floor(fp.n[frames] / c).astype(np.int64) - j0
+        ff = np.repeat(frames, di.size)
+        ci = np.repeat(hi, di.size) + np.tile(di, frames.size)
+        cj = np.repeat(hj, di.size) + np.tile(dj, frames.size)
+        ok = (ci >= 0) & (ci < ni) & (cj >= 0) & (cj < nj)
+        ff, ci, cj = ff[ok], ci[ok], cj[ok]
+        ce = (ci + i0 + 0.5) * c
+        cn = (cj + j0 + 0.5) * c
+        x, y, z = _to_radar(fp, ff, ce, cn, terrain_u(ce, cn))
+        rr = np.sqrt(x * x + y * y + z * z)
+        half_diag = c / np.sqrt(2.0)
+        half = np.degrees(np.arctan2(half_diag, np.maximum(rr - half_diag, 1.0)))
+        az = np.degrees(np.arctan2(y, x))
+        el = np.degrees(np.arctan2(z, np.hypot(x, y)))
+        keep = (
+            (rr < m.ground_range_max_m + half_diag)
+            & (np.abs(az) < m.az_half_deg + half + 1.0)
+            & (el < el_hi[ff] + half + 1.0)
+            & (el > -m.el_half_deg - half - 1.0)
+        )
+        ff, cell = ff[keep], (ci * nj + cj)[keep]
+        cnt = counts[cell]
+        fi = np.repeat(ff, cnt)
+        pair_start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+        si = np.repeat(starts[cell], cnt) + (np.arange(fi.size) - pair_start)
+        jit = m.ground_discrete_jitter_m
+        k = si.size
+        pe = ge[si] + jit * rng.standard_normal(k)
+        pn = gn[si] + jit * rng.standard_normal(k)
+        pu = gu[si] + 0.5 * jit * rng.standard_normal(k)
+        de, dn, du = fp.e[fi] - pe, fp.n[fi] - pn, fp.u[fi] - pu
+        dist = np.sqrt(de * de + dn * dn + du * du)
+        sin_graz = du / np.maximum(dist, 1e-6)
+        seen = (sin_graz > 0.0) & (dist < m.ground_range_max_m)
+        fi, pe, pn, pu, si, sin_graz = (
+            fi[seen],
+            pe[seen],
+            pn[seen],
+            pu[seen],
+            si[seen],
+            sin_graz[seen],
+        )
+        swerling = 10.0 * np.log10(np.maximum(rng.exponential(1.0, fi.size), 1e-12))
+        rcs = (
+            m.ground_discrete_gamma_db
+            + ground_texture_db(pe, pn)
+            + 10.0 * np.log10(sin_graz)
+            + gw[si]
+            + swerling
         )
         zeros = np.zeros(fi.size)
         return self._measure(

@@ -43,6 +43,60 @@ def ground_texture_db(e, n):
     return t - 4.0 * runway  # the mown runway strip reflects less
 
 
+# Persistent ground clutter (docs/SIMULATOR.md): the terrain is a field of clutter cells, one
+# per 1 / DISCRETE_CELL_DENSITY_M2 square metres, each with a Weibull-distributed power
+# (shape DISCRETE_WEIBULL_SHAPE on power, i.e. 2x that on amplitude, unit mean). The cells of
+# the distribution's tail (power above DISCRETE_TAIL_POWER times the mean: tussocks, stones,
+# drain covers, ruts, runway lights) are the discrete scatterers the radar re-detects frame
+# after frame; the rest of the distribution is the diffuse clutter (radar.Radar.ground).
+DISCRETE_CELL_DENSITY_M2 = 0.25
+DISCRETE_WEIBULL_SHAPE = 0.6
+DISCRETE_TAIL_POWER = 4.0
+DISCRETE_CELL_M = 40.0  # the lookup grid the radar culls by (not a physical scale)
+DISCRETE_EXTENT_M = ((-720.0, 720.0), (-600.0, 600.0))  # e, n: where the ground is modelled
+DISCRETE_SEED = 20240615
+
+
+def _weibull_unit_mean_scale(k: float) -> float:
+    from math import gamma
+
+    return 1.0 / gamma(1.0 + 1.0 / k)
+
+
+@lru_cache(maxsize=2)
+def ground_discretes(
+    density_m2: float = DISCRETE_CELL_DENSITY_M2,
+    shape: float = DISCRETE_WEIBULL_SHAPE,
+    tail: float = DISCRETE_TAIL_POWER,
+    seed: int = DISCRETE_SEED,
+):
+    """The fixed discrete ground scatterers, sorted by lookup cell.
+
+    Returns (e, n, u, area_weight_db, cell_of, starts, counts, (i0, j0, ni, nj)):
+    area_weight_db is 10 log10(cell area x Weibull power) of each scatterer (the RCS is
+    sigma0 = gamma sin(psi) times that); cell_of the lookup cell (i * nj + j) of each,
+    starts/counts the slice of each lookup cell in the sorted arrays.
+    """
+    rng = np.random.default_rng(seed)
+    (e0, e1), (n0, n1) = DISCRETE_EXTENT_M
+    c = DISCRETE_CELL_M
+    i0, j0 = int(np.floor(e0 / c)), int(np.floor(n0 / c))
+    ni, nj = int(np.ceil(e1 / c)) - i0, int(np.ceil(n1 / c)) - j0
+    lam = _weibull_unit_mean_scale(shape)
+    p_tail = float(np.exp(-((tail / lam) ** shape)))
+    counts = rng.poisson(density_m2 * p_tail * c * c, ni * nj)
+    cell = np.repeat(np.arange(ni * nj), counts)
+    k = cell.size
+    e = (cell // nj + i0 + rng.random(k)) * c
+    n = (cell % nj + j0 + rng.random(k)) * c
+    # the tail of the Weibull: P(w > x | w > tail) = exp(-((x/lam)^k - (tail/lam)^k))
+    w = lam * ((tail / lam) ** shape + rng.exponential(1.0, k)) ** (1.0 / shape)
+    weight_db = 10.0 * np.log10(w / density_m2)
+    u = terrain_u(e, n) + rng.uniform(0.0, 0.3, k)  # grass tussocks to stones and kerbs
+    starts = np.cumsum(counts) - counts
+    return e, n, u, weight_db, cell, starts, counts, (i0, j0, ni, nj)
+
+
 @dataclass(frozen=True)
 class InfraObject:
     name: str

@@ -205,7 +205,12 @@ def simulate_recording(
     radar = Radar(radar_model, rng)
     infra_names = [o.name for o in sc.AIRFIELD]
     objects = ["ground", "clutter"] + infra_names
-    parts = [radar.ground(fp, 0), radar.infrastructure(fp, 2), radar.false_alarms(fp, 1)]
+    parts = [
+        radar.ground(fp, 0),
+        radar.ground_discretes(fp, 0),
+        radar.infrastructure(fp, 2),
+        radar.false_alarms(fp, 1),
+    ]
     for tg in scene.targets:
         if tg.obj not in objects:
             objects.append(tg.obj)

@@ -1,0 +1,106 @@
+"""The simulator's persistent ground clutter (docs/SIMULATOR.md), checked from its outputs."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pipeline.core.simulator import scenario as sc
+from pipeline.core.simulator.radar import Radar, RadarModel, frame_poses
+
+
+def _hover(e: float, n: float, agl: float, yaw: float, frames: int = 200, hz: float = 20.0):
+    t = np.arange(frames) / hz
+    z = np.zeros(frames)
+    host = {
+        "e": np.full(frames, e),
+        "n": np.full(frames, n),
+        "u": np.full(frames, float(sc.terrain_u(e, n)) + agl),
+        "ve": z,
+        "vn": z,
+        "vu": z,
+        "yaw": np.full(frames, yaw),
+        "pitch": z,
+        "roll": z,
+    }
+    return frame_poses(host, t)
+
+
+def _world(fp, ret):
+    rot = fp.rot[ret.frame]
+    v = np.einsum("nij,nj->ni", rot, np.column_stack([ret.x, ret.y, ret.z]))
+    return v + np.column_stack([fp.e[ret.frame], fp.n[ret.frame], fp.u[ret.frame]])
+
+
+def test_discretes_fixed_in_the_world_with_a_weibull_tail():
+    a = sc.ground_discretes()
+    b = sc.ground_discretes.__wrapped__()  # drawn again, not the cached arrays
+    for x, y in zip(a[:7], b[:7]):
+        assert np.array_equal(x, y)
+    e, n, u, w_db, cell, starts, counts, (i0, j0, ni, nj) = a
+    (e0, e1), (n0, n1) = sc.DISCRETE_EXTENT_M
+    area = (e1 - e0) * (n1 - n0)
+    lam = sc._weibull_unit_mean_scale(sc.DISCRETE_WEIBULL_SHAPE)
+    p_tail = np.exp(-((sc.DISCRETE_TAIL_POWER / lam) ** sc.DISCRETE_WEIBULL_SHAPE))
+    expect = sc.DISCRETE_CELL_DENSITY_M2 * p_tail * area
+    assert abs(e.size - expect) < 5 * np.sqrt(expect)
+    # every one is from the tail: power >= DISCRETE_TAIL_POWER x the mean, on its cell area
+    floor = 10 * np.log10(sc.DISCRETE_TAIL_POWER / sc.DISCRETE_CELL_DENSITY_M2)
+    assert w_db.min() >= floor - 1e-9
+    # heavy tailed: the strongest few percent are far above the median
+    assert np.percentile(w_db, 99) - np.median(w_db) > 4.0
+    # on the terrain (0-0.3 m above it) and sorted by lookup cell
+    dz = u - sc.terrain_u(e, n)
+    assert dz.min() >= 0.0 and dz.max() <= 0.3
+    assert np.all(np.diff(cell) >= 0) and counts.sum() == e.size
+    c = sc.DISCRETE_CELL_M
+    assert np.array_equal(cell, (np.floor(e / c) - i0) * nj + (np.floor(n / c) - j0))
+
+
+def test_a_low_hover_re_detects_the_same_discretes_with_swerling_fluctuation():
+    fp = _hover(-100.0, -20.0, 8.0, 45.0)
+    ret = Radar(RadarModel(), np.random.default_rng(1)).ground_discretes(fp, 0)
+    assert ret.frame.size > 200 * 5
+    e, n, u = sc.ground_discretes()[:3]
+    d, idx = cKDTree(np.column_stack([e, n, u])).query(_world(fp, ret))
+    # every return is one of the fixed scatterers, within the wander (0.1 m) and the angle
+    # noise (0.3 deg azimuth, 0.4 deg elevation: ~0.009 x range, 1 sigma)
+    assert np.mean(d < 0.3 + 0.025 * ret.range_m) > 0.95
+    hits = np.bincount(idx)
+    hits = hits[hits > 0]
+    # the same few scatterers again and again, not a new draw per frame ...
+    assert hits.size < ret.frame.size / 10
+    # ... but not every frame: Swerling 1 takes a weak one under the threshold now and then
+    assert np.mean(hits < 200) > 0.3
+    # power of the strongest re-detected one fluctuates frame to frame (exponential: ~5.6 dB)
+    top = np.argmax(np.bincount(idx))
+    assert np.std(ret.power[idx == top]) > 3.0
+
+
+def test_host_at_altitude_sees_little_or_no_ground():
+    radar = Radar(RadarModel(), np.random.default_rng(2))
+    fp = _hover(-300.0, 100.0, 50.0, 300.0)
+    assert radar.ground_discretes(fp, 0).frame.size == 0
+    assert radar.ground(fp, 0).frame.size == 0
+    low = _hover(-300.0, 100.0, 10.0, 300.0)
+    assert radar.ground_discretes(low, 0).frame.size > 100
+
+
+def _with_past(fp, ret, r_m=0.5, past_s=2.0):
+    """Whether each return has a return of an earlier frame within r_m in the past_s before."""
+    pairs = cKDTree(_world(fp, ret)).query_pairs(r_m, output_type="ndarray")
+    dt = np.abs(fp.t[ret.frame[pairs[:, 0]]] - fp.t[ret.frame[pairs[:, 1]]])
+    pairs = pairs[(dt > 1e-3) & (dt <= past_s)]
+    later = np.where(ret.frame[pairs[:, 0]] > ret.frame[pairs[:, 1]], pairs[:, 0], pairs[:, 1])
+    out = np.zeros(ret.frame.size, bool)
+    out[later] = True
+    return out
+
+
+def test_diffuse_ground_changes_from_frame_to_frame():
+    fp = _hover(-100.0, -20.0, 8.0, 45.0)
+    radar = Radar(RadarModel(), np.random.default_rng(3))
+    diffuse = _with_past(fp, radar.ground(fp, 0)).mean()
+    discrete = _with_past(fp, radar.ground_discretes(fp, 0)).mean()
+    # the persistent part is re-detected where it was; the diffuse part mostly is not
+    assert discrete > 0.8 and diffuse < discrete - 0.3
