@@ -95,6 +95,10 @@ train:
   devices: 1
   nodes: 1
 baselines:
+  # the same inputs as the default PointNet (train.preset tuned: the paper's five, height,
+  # revisits), so that the comparison measures the model, not the inputs (issue 34); the
+  # paper's own baselines: -S baselines.features=paper
+  features: paper+height+revisits
   random_forest:
     n_estimators: 100
     max_depth: 20

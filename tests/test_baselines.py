@@ -112,3 +112,17 @@ def test_stage_main(tmp_path, monkeypatch):
     rf_meta = json.loads((tmp_path / "models/random_forest/meta.json").read_text())
     assert rf_meta["training_rows"]["rows_used"] == 200
     assert load_model(tmp_path / "models/xgboost").predict_proba(f[:1]).shape == (1, 16, 5)
+
+
+def test_default_baselines_see_the_default_pointnet_s_inputs():
+    """params.yaml: the baselines train on what the default PointNet trains on (issue 34)."""
+    from pathlib import Path
+
+    import yaml
+
+    from pipeline.core.features import resolve_features
+    from pipeline.core.params import preset_filled
+
+    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    pointnet = resolve_features(preset_filled(raw["train"])["features"])
+    assert resolve_features(raw["baselines"]["features"]) == pointnet
