@@ -787,3 +787,32 @@ stages:
     outs:
       - reports/generalisation:
           cache: false
+
+  # What a model could learn without learning radar (issue 34, pipeline/core/shortcuts.py):
+  # per class the distribution of each input, each input's AUC alone for infrastructure
+  # against ground, and a nearest-neighbour memoriser of the training campaign's labelled
+  # positions scored on each unseen campaign of `generalise`.
+  shortcuts:
+    cmd: python -m pipeline.shortcuts
+    deps:
+      - pipeline/core/cli.py
+      - pipeline/core/features.py
+      - pipeline/core/io.py
+      - pipeline/core/params.py
+      - pipeline/core/paths.py
+      - pipeline/core/registry.py
+      - pipeline/core/schema.py
+      - pipeline/core/shortcuts.py
+      - pipeline/shortcuts.py
+      - reports/checks/inputs.json
+      - processed/labeled/points
+      - processed/extra_inputs/_manifest.json
+      - processed/generalise
+    params:
+      - data.recordings
+      - generalise.seeds
+    outs:
+      - reports/data/shortcuts.md:
+          cache: false
+      - reports/data/shortcuts.json:
+          cache: false

@@ -84,6 +84,8 @@ SPLIT_STATS = "processed/stats/split"
 SPLIT_STATS_FILE = "processed/stats/split/{recording}.json"
 SPLIT_REPORT = "reports/data/split.json"
 OVERSAMPLE_REPORT = "reports/data/oversample.json"
+SHORTCUTS_JSON = "reports/data/shortcuts.json"  # stage shortcuts (issue 34)
+SHORTCUTS_MD = "reports/data/shortcuts.md"
 # per recording: its samples (train copy 0, val, val_all), raw inputs, its own row numbers
 PACKED = "processed/packed"
 PACKED_DIR = "processed/packed/{recording}"
