@@ -104,3 +104,17 @@ def test_diffuse_ground_changes_from_frame_to_frame():
     discrete = _with_past(fp, radar.ground_discretes(fp, 0)).mean()
     # the persistent part is re-detected where it was; the diffuse part mostly is not
     assert discrete > 0.8 and diffuse < discrete - 0.3
+
+
+def test_vegetation_is_ground_with_a_wind_doppler_spread():
+    fp = _hover(150.0, 20.0, 5.0, 350.0, frames=200)  # looking north at tree-7 and tree-8
+    ret = Radar(RadarModel(), np.random.default_rng(6)).vegetation(fp, 0)
+    assert ret.frame.size > 100 and np.all(ret.label == 0)
+    assert 0.05 < np.mean(ret.doppler != 0.0) < 0.9  # mostly small, not all zero
+
+
+def test_parked_vehicles_change_between_recordings_and_are_infrastructure():
+    a = sc.parked_vehicles(np.random.default_rng(0))
+    b = sc.parked_vehicles(np.random.default_rng(1))
+    assert {v.name for v in a} != {v.name for v in b}
+    assert all(v.name.startswith("vehicle-") and v.kind == "box" for v in a + b)

@@ -28,12 +28,15 @@ import numpy as np
 from pipeline.core.geo import radar_to_enu_matrix
 from pipeline.core.schema import CLASS_IDS
 from pipeline.core.simulator.scenario import (
+    AIRFIELD,
     DISCRETE_CELL_M,
+    VEGETATION,
     Target,
     ground_discretes,
     ground_texture_db,
     infra_scatterers,
     terrain_u,
+    vegetation_scatterers,
 )
 
 
@@ -66,6 +69,10 @@ class RadarModel:
     # wanders a little with aspect.
     ground_discrete_gamma_db: float = -21.0
     ground_discrete_jitter_m: float = 0.10
+    # Vegetation (trees, hedges): scattering-centre wander (m) and wind speed of the leaves
+    # (m/s, each horizontal axis; half that vertically).
+    vegetation_jitter_m: float = 0.30
+    vegetation_wind_mps: float = 0.12
     # False alarms, mostly at long range.
     false_alarms_per_frame: float = 0.005
 
@@ -359,9 +366,32 @@ class Radar:
             fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground
         )
 
-    def infrastructure(self, fp: FramePoses, obj_offset: int) -> Returns:
+    def infrastructure(self, fp: FramePoses, obj_offset: int, objects=AIRFIELD) -> Returns:
+        """The man-made static objects (buildings, furniture, fences, parked vehicles)."""
+        return self._static(
+            fp, infra_scatterers(objects), CLASS_IDS["infrastructure"], obj_offset, 0.15, 0.0
+        )
+
+    def vegetation(self, fp: FramePoses, obj_offset: int, objects=VEGETATION) -> Returns:
+        """Trees and hedges: fixed scatterers through their crowns, labelled ground (natural
+        clutter, not man-made: docs/SIMULATOR.md), whose leaves and twigs move in the wind: a
+        scattering centre that wanders more than a wall's and a small Doppler spread."""
+        m = self.m
+        return self._static(
+            fp,
+            vegetation_scatterers(objects),
+            CLASS_IDS["ground"],
+            obj_offset,
+            m.vegetation_jitter_m,
+            m.vegetation_wind_mps,
+        )
+
+    def _static(self, fp: FramePoses, scatterers, label: int, obj_offset: int, jit, wind):
+        """Fixed scatterers (object index, e, n, u, normal e, normal n, rcs dB) through the
+        radar equation in every frame that can see them, with a position wander of ``jit``
+        (m, each axis) and a velocity of ``wind`` (m/s, each axis) per return."""
         m, rng = self.m, self.rng
-        oi, se, sn, su, ne, nn, srcs = infra_scatterers()
+        oi, se, sn, su, ne, nn, srcs = scatterers
         # coarse culling on 25 m clusters of scatterers (long fences are many clusters):
         # (frame, cluster) pairs whose centre is plausibly in view
         cell = np.stack([oi, np.floor(se / 25.0), np.floor(sn / 25.0)], axis=1)
@@ -397,7 +427,6 @@ class Radar:
         pair_start = np.repeat(np.cumsum(cnt) - cnt, cnt)
         within = np.arange(fi.size) - pair_start
         si = order[np.repeat(starts[kk], cnt) + within]
-        jit = 0.15
         pe = se[si] + jit * rng.standard_normal(si.size)
         pn = sn[si] + jit * rng.standard_normal(si.size)
         pu = su[si] + jit * rng.standard_normal(si.size)
@@ -409,20 +438,12 @@ class Radar:
         vis = iso | (cos_inc > 0.05)
         rcs = srcs[si] + np.where(iso, 0.0, 10.0 * np.log10(np.clip(cos_inc, 0.05, 1.0)))
         fi, pe, pn, pu, rcs, si = fi[vis], pe[vis], pn[vis], pu[vis], rcs[vis], si[vis]
-        zeros = np.zeros(fi.size)
-        return self._measure(
-            fp,
-            fi,
-            pe,
-            pn,
-            pu,
-            zeros,
-            zeros,
-            zeros,
-            rcs,
-            CLASS_IDS["infrastructure"],
-            obj_offset + oi[si],
-        )
+        if wind > 0:
+            v = wind * rng.standard_normal((3, fi.size))
+            v[2] *= 0.5  # leaves sway more than they bob
+        else:
+            v = np.zeros((3, fi.size))
+        return self._measure(fp, fi, pe, pn, pu, v[0], v[1], v[2], rcs, label, obj_offset + oi[si])
 
     def target(self, fp: FramePoses, tg: Target, obj_index: int) -> Returns:
         m, rng = self.m, self.rng
@@ -450,19 +471,10 @@ class Radar:
         pn = rep(st["n"]) + ol * np.cos(yaw) + ow * np.sin(yaw)
         pu = rep(st["u"]) + oh
         rcs = rcs_db + 1.5 * rng.standard_normal(n)
+        ve, vn, vu = rep(st["ve"]), rep(st["vn"]), rep(st["vu"])
+        fov = TARGET_FOV_DEG[tg.cls]
         return self._measure(
-            fp,
-            fi,
-            pe,
-            pn,
-            pu,
-            rep(st["ve"]),
-            rep(st["vn"]),
-            rep(st["vu"]),
-            rcs,
-            CLASS_IDS[tg.cls],
-            obj_index,
-            fov_deg=TARGET_FOV_DEG[tg.cls],
+            fp, fi, pe, pn, pu, ve, vn, vu, rcs, CLASS_IDS[tg.cls], obj_index, fov_deg=fov
         )
 
     def false_alarms(self, fp: FramePoses, obj_clutter: int) -> Returns:

@@ -223,6 +223,99 @@ def infra_scatterers(objects=AIRFIELD):
     return (cat[0].astype(np.int32), *[c.astype(np.float64) for c in cat[1:]])
 
 
+# Vegetation: natural static clutter, labelled ground (docs/SIMULATOR.md). tree: a crown of
+# radius r on a trunk (e, n, (r, 0, crown-centre height)); hedge: a line (e, n, (length,
+# width, height), heading).
+@dataclass(frozen=True)
+class Vegetation:
+    name: str
+    kind: str  # tree | hedge
+    e: float
+    n: float
+    size: tuple[float, float, float]
+    heading_deg: float = 0.0
+    rcs_db: float = -21.0  # per scatterer
+    density_m2: float = 0.3  # scatterers per m2 of crown / hedge face
+
+
+VEGETATION: tuple[Vegetation, ...] = (
+    Vegetation("hedge-north", "hedge", 0.0, 128.0, (300.0, 1.5, 2.2), 90.0),
+    Vegetation("hedge-west", "hedge", -178.0, 140.0, (120.0, 1.5, 2.5), 0.0),
+    Vegetation("hedge-south", "hedge", 40.0, -175.0, (420.0, 1.2, 1.8), 90.0),
+    Vegetation("tree-1", "tree", -75.0, 95.0, (3.5, 0.0, 6.0)),
+    Vegetation("tree-2", "tree", -88.0, 88.0, (4.0, 0.0, 7.0)),
+    Vegetation("tree-3", "tree", 25.0, 120.0, (3.0, 0.0, 5.5)),
+    Vegetation("tree-4", "tree", 105.0, 122.0, (4.5, 0.0, 8.0)),
+    Vegetation("tree-5", "tree", -130.0, 150.0, (5.0, 0.0, 9.0)),
+    Vegetation("tree-6", "tree", -150.0, 118.0, (4.0, 0.0, 7.5)),
+    Vegetation("tree-7", "tree", 175.0, 48.0, (3.5, 0.0, 6.5)),
+    Vegetation("tree-8", "tree", 190.0, 75.0, (4.0, 0.0, 7.0)),
+    Vegetation("tree-9", "tree", -140.0, -60.0, (3.0, 0.0, 5.0)),
+)
+
+
+@lru_cache(maxsize=2)
+def vegetation_scatterers(objects=VEGETATION, seed: int = 20240616):
+    """Fixed scatterers of the vegetation, in infra_scatterers' layout (object index, e, n,
+    u, normal e, normal n = 0: isotropic, rcs dB): points on each crown's surface and on
+    both faces and the top of each hedge, at the object's density, each with its own
+    reflectivity (log-normal, 4 dB)."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for k, ob in enumerate(objects):
+        if ob.kind == "tree":
+            r, _, hc = ob.size
+            m = max(int(round(4.0 * np.pi * r * r * ob.density_m2)), 1)
+            v = rng.standard_normal((m, 3))
+            v /= np.linalg.norm(v, axis=1, keepdims=True)
+            depth = r * (1.0 - 0.3 * rng.random(m))  # leaves a little inside the envelope
+            pe, pn = ob.e + depth * v[:, 0], ob.n + depth * v[:, 1]
+            pu = float(terrain_u(ob.e, ob.n)) + hc + depth * v[:, 2]
+        else:
+            length, width, h = ob.size
+            m = max(int(round(length * (2.0 * h + width) * ob.density_m2)), 1)
+            hd = np.radians(ob.heading_deg)
+            s = (rng.random(m) - 0.5) * length
+            face = rng.random(m) * (2.0 * h + width)
+            top = face > 2.0 * h
+            across = np.where(
+                top, (face - 2.0 * h) - width / 2, np.where(face < h, -width / 2, width / 2)
+            )
+            z = np.where(top, h, np.mod(face, h))
+            pe = ob.e + s * np.sin(hd) - across * np.cos(hd)
+            pn = ob.n + s * np.cos(hd) + across * np.sin(hd)
+            pu = terrain_u(pe, pn) + z
+        parts.append((np.full(m, k), pe, pn, pu, np.full(m, ob.rcs_db)))
+    oi, pe, pn, pu, rcs = (np.concatenate([p[i] for p in parts]) for i in range(5))
+    rcs = rcs + 4.0 * rng.standard_normal(rcs.size)
+    z = np.zeros(oi.size)
+    return oi.astype(np.int32), pe, pn, pu, z, z.copy(), rcs
+
+
+# Parked vehicles: man-made, static while the radar sees them, so infrastructure (the paper's
+# man-made airfield objects, docs/SIMULATOR.md); which bays are taken changes from recording
+# to recording. Bays: (e, n, heading) of the car park by the clubhouse and of the apron.
+PARKING_BAYS: tuple[tuple[float, float, float], ...] = tuple(
+    [(-30.0 + 3.0 * i, 58.0, 0.0) for i in range(8)]
+    + [(80.0 + 3.2 * i, 66.0, 0.0) for i in range(5)]
+    + [(-135.0, 50.0 - 5.5 * i, 90.0) for i in range(4)]
+)
+PARKING_OCCUPANCY = 0.6
+
+
+def parked_vehicles(rng: np.random.Generator) -> tuple[InfraObject, ...]:
+    """The vehicles of one recording: each bay taken with PARKING_OCCUPANCY, a car or a van."""
+    taken = rng.random(len(PARKING_BAYS)) < PARKING_OCCUPANCY
+    van = rng.random(len(PARKING_BAYS)) < 0.25
+    turn = rng.normal(0.0, 4.0, len(PARKING_BAYS))
+    out = []
+    for i, (e, n, hd) in enumerate(PARKING_BAYS):
+        if taken[i]:
+            size = (5.2, 2.0, 2.3) if van[i] else (4.5, 1.8, 1.5)
+            out.append(InfraObject(f"vehicle-{i + 1}", "box", e, n, size, hd + turn[i], -34.0, 1.5))
+    return tuple(out)
+
+
 # ---------------------------------------------------------------------------------------------
 # Tracks
 

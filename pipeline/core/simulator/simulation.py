@@ -203,12 +203,16 @@ def simulate_recording(
     host_at = scene.host.at(t)
     fp: FramePoses = frame_poses(host_at, t)
     radar = Radar(radar_model, rng)
-    infra_names = [o.name for o in sc.AIRFIELD]
-    objects = ["ground", "clutter"] + infra_names
+    # objects (truth's `object`): the ground, false alarms, the static objects, the targets
+    static = sc.AIRFIELD + sc.parked_vehicles(rng)
+    objects = ["ground", "clutter"] + [o.name for o in static]
+    veg0 = len(objects)
+    objects += [o.name for o in sc.VEGETATION]
     parts = [
         radar.ground(fp, 0),
         radar.ground_discretes(fp, 0),
-        radar.infrastructure(fp, 2),
+        radar.infrastructure(fp, 2, static),
+        radar.vegetation(fp, veg0),
         radar.false_alarms(fp, 1),
     ]
     for tg in scene.targets:
