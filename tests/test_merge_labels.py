@@ -239,13 +239,19 @@ def test_load_truth(tmp_path):
     (tmp_path / "truth").mkdir()
     pl.DataFrame(
         {
-            "stamp_ns": [0],
-            "point": pl.Series([0], dtype=pl.Int32),
-            "label": ["airplane"],
-            "object": ["airplane"],
+            "stamp_ns": [0, 1, 2, 3],
+            "point": pl.Series([0, 1, 2, 3], dtype=pl.Int32),
+            "label": ["airplane", "ground", "ground", "ground"],
+            "object": ["airplane", "ground", "ghost-multipath-m300", "ghost-sidelobe"],
         }
     ).write_parquet(tmp_path / "truth" / "a.parquet")
-    assert load_truth(tmp_path).rows() == [("a", 0, 0, 2)]
+    # the last column: the ghost kind of the simulator's truth (GHOST_KINDS index + 1)
+    assert load_truth(tmp_path).rows() == [
+        ("a", 0, 0, 2, 0),
+        ("a", 1, 1, 0, 0),
+        ("a", 2, 2, 0, 1),
+        ("a", 3, 3, 0, 2),
+    ]
 
 
 def test_attach_positions_aligned_and_shuffled():
@@ -261,3 +267,25 @@ def test_attach_positions_aligned_and_shuffled():
     assert got["e"].to_list() == [0, 1, 2, 3, 4, None, 6, 7, 8, 9, 10, 11]
     with pytest.raises(LabelFileError, match="match no ingested return"):
         attach_positions(pts, sync.with_columns(pl.lit(777, pl.Int64).alias("stamp_ns")))
+
+
+def test_quality_report_counts_ghosts_by_the_label_they_got():
+    from pipeline.core import label_report
+
+    df = pl.DataFrame(
+        {
+            "truth": pl.Series([0, 0, 0, 1], dtype=pl.Int8),
+            "label": pl.Series([0, 1, 0, 1], dtype=pl.Int8),
+            "truth_ghost": pl.Series([1, 1, 2, 0], dtype=pl.Int8),
+            **{f"label_{s}": pl.Series([None] * 4, dtype=pl.Int8) for s in label_report.LABELLERS},
+        }
+    )
+    direct = label_report.quality_summary(df)["ghosts"]
+    summed = label_report.quality_from_counts(label_report.quality_counts(df))["ghosts"]
+    assert direct == summed
+    # a multipath image inside the M300's gate got m300; the others ground
+    assert direct["multipath"]["returns"] == 2 and direct["multipath"]["labelled_m300"] == 1
+    assert direct["sidelobe"] == {"returns": 1, "labelled_ground": 1} | {
+        f"labelled_{c}": 0 for c in ("m300", "airplane", "mini", "infrastructure")
+    }
+    assert "## Ghosts" in label_report.quality_markdown(direct and label_report.quality_summary(df))

@@ -6,7 +6,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pipeline.core.simulator import scenario as sc
-from pipeline.core.simulator.radar import Radar, RadarModel, frame_poses
+from pipeline.core.simulator.radar import Radar, RadarModel, Returns, frame_poses
 
 
 def _hover(e: float, n: float, agl: float, yaw: float, frames: int = 200, hz: float = 20.0):
@@ -104,6 +104,61 @@ def test_diffuse_ground_changes_from_frame_to_frame():
     discrete = _with_past(fp, radar.ground_discretes(fp, 0)).mean()
     # the persistent part is re-detected where it was; the diffuse part mostly is not
     assert discrete > 0.8 and diffuse < discrete - 0.3
+
+
+def _straight(e0, n0, u0, ve, vn, vu, seconds=10.0):
+    t = np.arange(0.0, seconds + 1e-9, sc.DT)
+    pos = np.column_stack([e0 + ve * t, n0 + vn * t, u0 + vu * t])
+    vel = np.tile([ve, vn, vu], (t.size, 1))
+    yaw = np.full(t.size, np.degrees(np.arctan2(ve, vn)))
+    z = np.zeros(t.size)
+    return sc.Track(t, pos, vel, yaw, z, z)
+
+
+def test_multipath_images_mirrored_below_the_ground_with_the_geometry_s_doppler():
+    # host low over the runway looking east; an airplane low over the runway, climbing
+    fp = _hover(-200.0, sc.RUNWAY_N, 3.0, 90.0, frames=200)
+    g0 = float(sc.terrain_u(-80.0, sc.RUNWAY_N))
+    tg = sc.Target(
+        "airplane", "airplane", _straight(-80.0, sc.RUNWAY_N, g0 + 6.0, 25, 0, 1.5), [(0.0, 10.0)]
+    )
+    ret = Radar(RadarModel(), np.random.default_rng(4)).target(fp, tg, 5, 6)
+    ghost = ret.obj == 6
+    assert ghost.sum() > 20 and (ret.obj == 5).sum() > ghost.sum()
+    assert np.all(ret.label[ghost] == 0)  # ground: no object of the scene is there
+    w = _world(fp, ret)
+    below = w[ghost, 2] - sc.terrain_u(w[ghost, 0], w[ghost, 1])
+    assert np.median(below) < -3.0  # under the ground plane, as deep as the plane is high
+    # the direct path closes at the plane's speed; the image's radial velocity is the
+    # mirrored velocity's (climbing plane: image descending), so it differs a little
+    direct = ret.obj == 5
+    assert np.median(ret.doppler[direct]) > 20.0 and np.median(ret.doppler[ghost]) > 20.0
+    # attenuated: two reflections
+    assert np.median(ret.power[ghost]) < np.median(ret.power[direct]) - 3.0
+
+
+def test_sidelobes_beside_strong_returns_same_range_and_doppler():
+    m = RadarModel()
+    fp = _hover(-100.0, -20.0, 8.0, 45.0, frames=100)
+    radar = Radar(m, np.random.default_rng(5))
+    # an M300 hovering 6 m in front: strong enough for its sidelobes to clear the threshold
+    u = float(sc.terrain_u(-100.0, -20.0)) + 8.0
+    tg = sc.Target(
+        "m300", "m300", _straight(-100.0 + 4.2, -20.0 + 4.2, u, 0.0, 0.0, 0.0), [(0.0, 10.0)]
+    )
+    base = Returns.concat([radar.target(fp, tg, 5), radar.ground_discretes(fp, 0)])
+    side = radar.sidelobes(base, 99)
+    assert side.frame.size > 0 and np.all(side.obj == 99) and np.all(side.label == 0)
+    snr = base.power - m.power_comp_db_per_decade * np.log10(base.range_m) - m.power_offset_db
+    # each sits at the range and Doppler of a strong return of its frame, 2-5 deg away
+    strong = snr > m.sidelobe_level_db - 3 * m.fluct_db
+    for f in np.unique(side.frame)[:20]:
+        src = np.flatnonzero((base.frame == f) & strong)
+        for k in np.flatnonzero(side.frame == f):
+            j = src[np.argmin(np.abs(base.range_m[src] - side.range_m[k]))]
+            assert base.range_m[j] == side.range_m[k] and base.doppler[j] == side.doppler[k]
+            assert 2.0 <= abs(side.az_deg[k] - base.az_deg[j]) <= 5.0
+    assert side.frame.size < strong.sum() * 2
 
 
 def test_vegetation_is_ground_with_a_wind_doppler_spread():

@@ -13,6 +13,31 @@ import polars as pl
 from pipeline.core.schema import CLASS_DISPLAY, CLASS_NAMES, LABEL_SOURCES, NUM_CLASSES
 
 LABELLERS = tuple(s for s in LABEL_SOURCES if s != "default")
+GHOST_KINDS: tuple[str, ...] = ("multipath", "sidelobe")  # = core.merge.GHOST_KINDS
+
+
+def ghost_counts(df: pl.DataFrame) -> dict | None:
+    """Per ghost kind of the truth (`truth_ghost`), its returns by final label (a list per
+    class id); None when the table has no ghost column."""
+    if "truth_ghost" not in df.columns:
+        return None
+    g = df["truth_ghost"].to_numpy().astype(np.int64)
+    final = df["label"].to_numpy().astype(np.int64)
+    return {
+        kind: np.bincount(final[g == i + 1], minlength=NUM_CLASSES).tolist()
+        for i, kind in enumerate(GHOST_KINDS)
+    }
+
+
+def ghost_summary(counts: dict | None) -> dict:
+    """quality.json's `ghosts`: per kind, the returns and how many the labelling put in each
+    class (the class a real campaign's labels would give them)."""
+    if counts is None:
+        return {}
+    return {
+        kind: {"returns": int(sum(v)), **{f"labelled_{c}": int(n) for c, n in zip(CLASS_NAMES, v)}}
+        for kind, v in counts.items()
+    }
 
 
 def _class_table(labels: np.ndarray, weights: np.ndarray | None = None) -> dict:
@@ -109,6 +134,9 @@ def quality_counts(df: pl.DataFrame) -> dict:
     conf = np.zeros((NUM_CLASSES, NUM_CLASSES), dtype=np.int64)
     np.add.at(conf, (truth, final), 1)
     out["final"] = conf.tolist()
+    ghosts = ghost_counts(df)
+    if ghosts is not None:
+        out["ghosts"] = ghosts
     return out
 
 
@@ -159,6 +187,8 @@ def quality_from_counts(counts: dict) -> dict:
         },
     }
     out["confusion"] = {"classes": list(CLASS_NAMES), "rows_truth_cols_final": conf.tolist()}
+    if "ghosts" in counts:
+        out["ghosts"] = ghost_summary(counts["ghosts"])
     return out
 
 
@@ -274,6 +304,9 @@ def quality_summary(df: pl.DataFrame) -> dict:
     }
     # Rows are the truth, columns the final label; a list so `dvc exp show` keeps one column.
     out["confusion"] = {"classes": list(CLASS_NAMES), "rows_truth_cols_final": conf.tolist()}
+    ghosts = ghost_counts(df)
+    if ghosts is not None:
+        out["ghosts"] = ghost_summary(ghosts)
     return out
 
 
@@ -321,4 +354,18 @@ def quality_markdown(q: dict) -> str:
     ]
     for name, row in zip(CLASS_NAMES, q["confusion"]["rows_truth_cols_final"]):
         lines.append(f"| {name} | " + " | ".join(str(v) for v in row) + " |")
+    if q.get("ghosts"):
+        lines += [
+            "",
+            "## Ghosts (the simulator's multipath and sidelobe returns, truth: ground)",
+            "",
+            "Labelled as real data would be: outside every gate and box they are ground; inside",
+            "the GPS gate or the airplane region they take the target's class.",
+            "",
+            "| ghost | returns | " + " | ".join(CLASS_NAMES) + " |",
+            "|---|---:|" + "---:|" * NUM_CLASSES,
+        ]
+        for kind, g in q["ghosts"].items():
+            cells = " | ".join(str(g[f"labelled_{c}"]) for c in CLASS_NAMES)
+            lines.append(f"| {kind} | {g['returns']} | {cells} |")
     return "\n".join(lines) + "\n"

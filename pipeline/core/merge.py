@@ -149,6 +149,11 @@ def load_manual_labels(
     return pl.concat(frames, how="vertical_relaxed").drop("line"), stats
 
 
+# Kinds of simulated ghost return the truth's `object` names (ghost-<kind>-...; the
+# simulator's docs/SIMULATOR.md): they carry the class a real labelling would give them.
+GHOST_KINDS: tuple[str, ...] = ("multipath", "sidelobe")
+
+
 def truth_files(campaign_dir: str | Path) -> list[Path]:
     folder = Path(campaign_dir, "truth")
     return sorted(folder.glob("*.parquet")) if folder.is_dir() else []
@@ -164,10 +169,21 @@ def load_truth(campaign_dir: str | Path, only: set[str] | None = None) -> pl.Dat
     if only is not None:
         files = [f for f in files if f.stem in only]
         if not files:
-            return pl.DataFrame(schema={**KEY_DTYPES, "truth": pl.Int8})
+            return pl.DataFrame(schema={**KEY_DTYPES, "truth": pl.Int8, "truth_ghost": pl.Int8})
     frames = []
     for path in files:
+        cols = pl.read_parquet_schema(path)
         t = pl.read_parquet(path, columns=["stamp_ns", "point", "label"])
+        # a simulator's ghosts (object `ghost-<kind>-...`): GHOST_KINDS index + 1, else 0
+        obj = (
+            pl.read_parquet(path, columns=["object"])["object"]
+            if "object" in cols
+            else pl.Series("object", [""] * t.height)
+        )
+        ghost = np.zeros(t.height, np.int8)
+        for i, kind in enumerate(GHOST_KINDS):
+            ghost[obj.str.starts_with(f"ghost-{kind}").to_numpy()] = i + 1
+        t = t.with_columns(pl.Series("truth_ghost", ghost, dtype=pl.Int8))
         bad = np.flatnonzero(~t["label"].is_in(list(CLASS_NAMES)).to_numpy())
         if bad.size:
             raise LabelFileError(
@@ -180,6 +196,7 @@ def load_truth(campaign_dir: str | Path, only: set[str] | None = None) -> pl.Dat
                 "stamp_ns",
                 "point",
                 pl.col("label").replace_strict(CLASS_IDS, return_dtype=pl.Int8).alias("truth"),
+                "truth_ghost",
             ).cast(KEY_DTYPES)
         )
     return pl.concat(frames)
@@ -245,6 +262,10 @@ def merge_labels(
         t = np.full(df.height, -1, dtype=np.int8)
         t[rows[rows >= 0]] = truth["truth"].to_numpy()[rows >= 0]
         cols.append(_nullable("truth", t))
+        if "truth_ghost" in truth.columns:  # not an output column: the quality report's
+            g = np.zeros(df.height, dtype=np.int8)
+            g[rows[rows >= 0]] = truth["truth_ghost"].to_numpy()[rows >= 0]
+            cols.append(pl.Series("truth_ghost", g, dtype=pl.Int8))
     df = df.with_columns(cols)
 
     conflicts, agreements = {}, {}

@@ -30,6 +30,8 @@ from pipeline.core.schema import CLASS_IDS
 from pipeline.core.simulator.scenario import (
     AIRFIELD,
     DISCRETE_CELL_M,
+    RUNWAY_HALF,
+    RUNWAY_N,
     VEGETATION,
     Target,
     ground_discretes,
@@ -73,6 +75,17 @@ class RadarModel:
     # (m/s, each horizontal axis; half that vertically).
     vegetation_jitter_m: float = 0.30
     vegetation_wind_mps: float = 0.12
+    # Multipath (ground-bounce images of targets): W-band wavelength, the specular Fresnel
+    # magnitude at low grazing and the rms height of each surface (Ament roughness factor).
+    wavelength_m: float = 0.0039
+    multipath_gamma_tarmac: float = 0.7
+    multipath_gamma_grass: float = 0.35
+    multipath_rough_tarmac_m: float = 0.0015
+    multipath_rough_grass_m: float = 0.003
+    # Azimuth sidelobes of the MIMO array beside strong returns: level (dB below the main
+    # lobe) and the offset range (deg) of the first sidelobes.
+    sidelobe_level_db: float = 32.0
+    sidelobe_offset_deg: tuple[float, float] = (2.0, 5.0)
     # False alarms, mostly at long range.
     false_alarms_per_frame: float = 0.005
 
@@ -445,7 +458,11 @@ class Radar:
             v = np.zeros((3, fi.size))
         return self._measure(fp, fi, pe, pn, pu, v[0], v[1], v[2], rcs, label, obj_offset + oi[si])
 
-    def target(self, fp: FramePoses, tg: Target, obj_index: int) -> Returns:
+    def target(
+        self, fp: FramePoses, tg: Target, obj_index: int, obj_ghost: int | None = None
+    ) -> Returns:
+        """A target's scatterers; with ``obj_ghost``, also their ground-bounce images
+        (label ground, object ``obj_ghost``: docs/SIMULATOR.md)."""
         m, rng = self.m, self.rng
         k_sc, rcs_db, (l, w, h) = TARGET_MODELS[tg.cls]
         active = np.zeros(fp.t.size, bool)
@@ -473,8 +490,77 @@ class Radar:
         rcs = rcs_db + 1.5 * rng.standard_normal(n)
         ve, vn, vu = rep(st["ve"]), rep(st["vn"]), rep(st["vu"])
         fov = TARGET_FOV_DEG[tg.cls]
-        return self._measure(
+        direct = self._measure(
             fp, fi, pe, pn, pu, ve, vn, vu, rcs, CLASS_IDS[tg.cls], obj_index, fov_deg=fov
+        )
+        if obj_ghost is None:
+            return direct
+        # Ground-bounce image (the host -> ground -> target -> ground -> host path): the
+        # scatterer mirrored in the ground plane under it, its vertical velocity reversed, two
+        # specular reflections at the point between host and target where the path meets
+        # the ground (Fresnel magnitude x the Ament roughness factor of that surface).
+        g = terrain_u(pe, pn)
+        h_t = np.maximum(pu - g, 0.0)
+        h_h = np.maximum(fp.u[fi] - terrain_u(fp.e[fi], fp.n[fi]), 0.0)
+        frac = h_h / np.maximum(h_h + h_t, 1e-6)
+        se_, sn_ = fp.e[fi] + frac * (pe - fp.e[fi]), fp.n[fi] + frac * (pn - fp.n[fi])
+        iu = g - h_t
+        d = np.sqrt((pe - fp.e[fi]) ** 2 + (pn - fp.n[fi]) ** 2 + (fp.u[fi] - iu) ** 2)
+        sin_graz = (h_h + h_t) / np.maximum(d, 1e-6)
+        tarmac = (np.abs(sn_ - RUNWAY_N) < 12.0) & (np.abs(se_) < RUNWAY_HALF)
+        gamma0 = np.where(tarmac, m.multipath_gamma_tarmac, m.multipath_gamma_grass)
+        sigma_h = np.where(tarmac, m.multipath_rough_tarmac_m, m.multipath_rough_grass_m)
+        k = 2.0 * np.pi * sigma_h * sin_graz / m.wavelength_m
+        refl = gamma0 * np.exp(-2.0 * k * k)
+        loss_db = 40.0 * np.log10(np.maximum(refl, 1e-6))
+        cand = loss_db > -40.0  # weaker than that never clears the threshold
+        ci = np.flatnonzero(cand)
+        ghost = self._measure(
+            fp,
+            fi[ci],
+            pe[ci],
+            pn[ci],
+            iu[ci],
+            ve[ci],
+            vn[ci],
+            -vu[ci],
+            rcs[ci] + loss_db[ci],
+            CLASS_IDS["ground"],
+            obj_ghost,
+            fov_deg=fov,
+        )
+        return Returns.concat([direct, ghost])
+
+    def sidelobes(self, ret: Returns, obj_ghost: int) -> Returns:
+        """Azimuth sidelobe detections beside strong returns: the same range and Doppler
+        cell, an azimuth offset of a sidelobe of the array (docs/SIMULATOR.md), the return's
+        SNR less the sidelobe level; kept where that still clears the threshold. Label
+        ground, object ``obj_ghost``."""
+        m, rng = self.m, self.rng
+        snr = ret.power - m.power_comp_db_per_decade * np.log10(ret.range_m) - m.power_offset_db
+        src = np.flatnonzero(snr > m.sidelobe_level_db - 3.0 * m.fluct_db)
+        src = np.repeat(src, 2)
+        side = np.tile([-1.0, 1.0], src.size // 2)
+        k = src.size
+        off = side * rng.uniform(*m.sidelobe_offset_deg, k)
+        s_snr = snr[src] - m.sidelobe_level_db + m.fluct_db * rng.standard_normal(k)
+        az = ret.az_deg[src] + off
+        ok = (s_snr > 0.0) & (np.abs(az) <= m.az_half_deg)
+        src, az, s_snr = src[ok], az[ok], s_snr[ok]
+        r, el = ret.range_m[src], ret.el_deg[src]
+        a, b = np.radians(az), np.radians(el)
+        return Returns(
+            ret.frame[src],
+            r * np.cos(b) * np.cos(a),
+            r * np.cos(b) * np.sin(a),
+            r * np.sin(b),
+            ret.doppler[src],
+            s_snr + m.power_comp_db_per_decade * np.log10(r) + m.power_offset_db,
+            r,
+            az,
+            el,
+            np.full(src.size, CLASS_IDS["ground"], np.int8),
+            np.full(src.size, obj_ghost, np.int32),
         )
 
     def false_alarms(self, fp: FramePoses, obj_clutter: int) -> Returns:

@@ -203,7 +203,8 @@ def simulate_recording(
     host_at = scene.host.at(t)
     fp: FramePoses = frame_poses(host_at, t)
     radar = Radar(radar_model, rng)
-    # objects (truth's `object`): the ground, false alarms, the static objects, the targets
+    # objects (truth's `object`): the ground, false alarms, the static objects, the
+    # targets, and the ghosts (`ghost-*`: label ground, docs/SIMULATOR.md)
     static = sc.AIRFIELD + sc.parked_vehicles(rng)
     objects = ["ground", "clutter"] + [o.name for o in static]
     veg0 = len(objects)
@@ -218,8 +219,13 @@ def simulate_recording(
     for tg in scene.targets:
         if tg.obj not in objects:
             objects.append(tg.obj)
-        parts.append(radar.target(fp, tg, objects.index(tg.obj)))
-    ret: Returns = Returns.concat(parts)
+        ghost = f"ghost-multipath-{tg.obj}"
+        if ghost not in objects:
+            objects.append(ghost)
+        parts.append(radar.target(fp, tg, objects.index(tg.obj), objects.index(ghost)))
+    objects.append("ghost-sidelobe")
+    real = Returns.concat(parts)
+    ret: Returns = Returns.concat([real, radar.sidelobes(real, len(objects) - 1)])
     order = np.lexsort((ret.range_m, ret.frame))
     ret = ret.take(order)
     bounds = np.searchsorted(ret.frame, np.arange(t.size + 1))
@@ -286,6 +292,10 @@ def simulate_recording(
         )
         log_rows[drone] = len(cols_log["time(millisecond)"])
     counts = {c: int((ret.label == i).sum()) for i, c in enumerate(CLASS_NAMES)}
+    kind_of = np.array(
+        [o.split("-")[1] if o.startswith("ghost-") else "" for o in objects], dtype=object
+    )
+    ghosts = {g: int((kind_of[ret.obj] == g).sum()) for g in ("multipath", "sidelobe")}
     win = (stamp - stamp_frames[0]) // 200_000_000
     true_range = {}
     for c in ("m300", "mini", "airplane"):
@@ -307,6 +317,7 @@ def simulate_recording(
         "frames": int(t.size),
         "returns": int(ret.frame.size),
         "counts": counts,
+        "ghosts": ghosts,
         "windows_nonempty": int(np.unique(win).size),
         "manual_rows": int(hit.sum()),
         "manual_missed": n_manual - int(hit.sum()),
@@ -396,6 +407,7 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
         "recordings": recs,
         "returns": total,
         "counts": counts,
+        "ghosts": {g: sum(r["ghosts"][g] for r in recs) for g in ("multipath", "sidelobe")},
         "shares_pct": {c: 100.0 * v / max(total, 1) for c, v in counts.items()},
         "flight_s": sum(r["duration_s"] for r in recs),
         "windows_nonempty": sum(r["windows_nonempty"] for r in recs),
