@@ -1111,3 +1111,34 @@ stages:
     outs:
       - reports/generalisation:
           cache: false
+
+  # What a model could learn without learning radar (pipeline/core/evaluation/shortcuts.py):
+  # per class the distribution of each input, each input's AUC alone for infrastructure
+  # against ground, and a nearest-neighbour memoriser of the training campaign's labelled
+  # positions scored on each unseen campaign of `generalise`.
+  shortcuts:
+    cmd: python -m pipeline.stages.shortcuts
+    deps:
+      - pipeline/core/base/cli.py
+      - pipeline/core/base/files.py
+      - pipeline/core/base/names.py
+      - pipeline/core/base/params.py
+      - pipeline/core/base/paths.py
+      - pipeline/core/base/registry.py
+      - pipeline/core/base/schema.py
+      - pipeline/core/base/yaml_safe.py
+      - pipeline/core/dataset/features.py
+      - pipeline/core/evaluation/shortcuts.py
+      - pipeline/stages/shortcuts.py
+      - reports/checks/inputs.json
+      - processed/labeled/points
+      - processed/extra_inputs/_manifest.json
+      - processed/generalise
+    params:
+      - data.recordings
+      - generalise.seeds
+    outs:
+      - reports/data/shortcuts.md:
+          cache: false
+      - reports/data/shortcuts.json:
+          cache: false

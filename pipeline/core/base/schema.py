@@ -43,6 +43,9 @@ def class_rgb(name: str) -> tuple[int, int, int]:
 LABEL_SOURCES: tuple[str, ...] = ("default", "auto_gps", "region", "manual", "manual_box")
 
 # The key that identifies every point from ingest to report.
+# The simulator's ghost returns, by kind: truth `object` `ghost-<kind>[-<target>]`
+# (docs/SIMULATOR.md); labelling treats them as real data, the label-quality report counts them.
+GHOST_KINDS: tuple[str, ...] = ("multipath", "sidelobe")
 KEY: tuple[str, ...] = ("recording", "stamp_ns", "point")
 KEY_DTYPES: dict[str, pl.DataType] = {
     "recording": pl.String,

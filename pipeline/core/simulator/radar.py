@@ -1,7 +1,7 @@
 """An EAGLE-like 4D imaging radar on the host drone: what it detects, frame by frame.
 
-Every candidate scatterer (ground cell, infrastructure scatterer, target scatterer, false
-alarm) goes through the same radar equation:
+Every candidate scatterer (diffuse ground cell, persistent ground discrete, infrastructure
+scatterer, target scatterer, false alarm) goes through the same radar equation:
 
     SNR_dB = P0 + RCS_dB + G(az, el) - 40 log10(R) + F,     detected when SNR_dB > 0,
 
@@ -10,6 +10,10 @@ view's edges (about 120 deg horizontal, 30 deg vertical), and a log-normal fluct
 Reported values carry range/angle noise; Doppler is the radial velocity relative to the
 (moving) host, positive when the range increases, quantised; power is the return strength in
 dB (SNR with part of the range loss compensated, as the sensor reports it).
+
+The ground has two parts (docs/SIMULATOR.md): a diffuse continuum redrawn every frame and
+discrete scatterers fixed in the world (scenario.ground_discretes), re-detected frame after
+frame with a Swerling 1 fluctuation.
 
 All of it is vectorised over the frames of one recording; frame poses come from the host
 track and pipeline.core.base.geo's radar <-> ENU rotation (yaw, pitch and roll as the logs say).
@@ -23,7 +27,19 @@ import numpy as np
 
 from pipeline.core.base.geo import radar_to_enu_matrix
 from pipeline.core.base.schema import CLASS_IDS
-from pipeline.core.simulator.scenario import Target, ground_texture_db, infra_scatterers, terrain_u
+from pipeline.core.simulator.scenario import (
+    AIRFIELD,
+    DISCRETE_CELL_M,
+    RUNWAY_HALF,
+    RUNWAY_N,
+    VEGETATION,
+    Target,
+    ground_discretes,
+    ground_texture_db,
+    infra_scatterers,
+    terrain_u,
+    vegetation_scatterers,
+)
 
 
 @dataclass(frozen=True)
@@ -42,10 +58,34 @@ class RadarModel:
     doppler_sigma_mps: float = 0.008
     power_comp_db_per_decade: float = 20.0  # part of the 40 dB/decade loss the sensor removes
     power_offset_db: float = -60.0
-    # Ground: constant-gamma clutter with a grazing-angle law and a spatial texture.
-    ground_gamma_db: float = -40.0
+    # Ground, diffuse part: the clutter continuum that changes from frame to frame (rays at
+    # random angles through the footprint, constant-gamma with a grazing-angle law and the
+    # spatial texture). docs/SIMULATOR.md.
+    ground_gamma_db: float = -43.0
     ground_rays_per_deg2: float = 0.1
     ground_range_max_m: float = 160.0
+    # Ground, persistent part: discrete scatterers fixed in the world (scenario.
+    # ground_discretes: density, Weibull tail amplitude), constant-gamma sigma0 = gamma sin(psi)
+    # times each one's cell area, re-detected frame after frame through the same threshold
+    # with a Swerling 1 fluctuation (exponential power per frame) and a scattering centre that
+    # wanders a little with aspect.
+    ground_discrete_gamma_db: float = -21.0
+    ground_discrete_jitter_m: float = 0.10
+    # Vegetation (trees, hedges): scattering-centre wander (m) and wind speed of the leaves
+    # (m/s, each horizontal axis; half that vertically).
+    vegetation_jitter_m: float = 0.30
+    vegetation_wind_mps: float = 0.12
+    # Multipath (ground-bounce images of targets): W-band wavelength, the specular Fresnel
+    # magnitude at low grazing and the rms height of each surface (Ament roughness factor).
+    wavelength_m: float = 0.0039
+    multipath_gamma_tarmac: float = 0.7
+    multipath_gamma_grass: float = 0.35
+    multipath_rough_tarmac_m: float = 0.0015
+    multipath_rough_grass_m: float = 0.003
+    # Azimuth sidelobes of the MIMO array beside strong returns: level (dB below the main
+    # lobe) and the offset range (deg) of the first sidelobes.
+    sidelobe_level_db: float = 32.0
+    sidelobe_offset_deg: tuple[float, float] = (2.0, 5.0)
     # False alarms, mostly at long range.
     false_alarms_per_frame: float = 0.005
 
@@ -253,9 +293,118 @@ class Radar:
             fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground
         )
 
-    def infrastructure(self, fp: FramePoses, obj_offset: int) -> Returns:
+    def _ground_el_hi(self, fp: FramePoses) -> np.ndarray:
+        """Per frame, the highest radar elevation (deg) whose ray meets the terrain in range."""
+        m = self.m
+        agl = fp.u - terrain_u(fp.e, fp.n)
+        tilt = np.degrees(np.arccos(np.clip(fp.rot[:, 2, 2], -1, 1)))
+        return np.minimum(
+            m.el_half_deg,
+            -np.degrees(np.arcsin(np.clip(agl / m.ground_range_max_m, 0, 1))) + tilt + 0.5,
+        )
+
+    def ground_discretes(self, fp: FramePoses, obj_ground: int) -> Returns:
+        """The persistent ground: fixed discrete scatterers (scenario.ground_discretes) in view.
+
+        Candidates are the (frame, cell) pairs of the DISCRETE_CELL_M grid around the host
+        whose cell centre can be in the field of view and in range, expanded to the cells'
+        scatterers; each goes through the radar equation with its own Weibull amplitude, the
+        constant-gamma grazing law and a per-frame Swerling 1 draw."""
         m, rng = self.m, self.rng
-        oi, se, sn, su, ne, nn, srcs = infra_scatterers()
+        ge, gn, gu, gw, cell_of, starts, counts, (i0, j0, ni, nj) = ground_discretes()
+        el_hi = self._ground_el_hi(fp)
+        frames = np.flatnonzero(el_hi > -m.el_half_deg)
+        if frames.size == 0 or ge.size == 0:
+            none = np.zeros(0)
+            return self._measure(
+                fp, np.zeros(0, np.int64), *(none,) * 7, CLASS_IDS["ground"], obj_ground
+            )
+        c = DISCRETE_CELL_M
+        reach = int(np.ceil(m.ground_range_max_m / c)) + 1
+        off = np.arange(-reach, reach + 1)
+        di, dj = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))
+        hi = np.floor(fp.e[frames] / c).astype(np.int64) - i0
+        hj = np.floor(fp.n[frames] / c).astype(np.int64) - j0
+        ff = np.repeat(frames, di.size)
+        ci = np.repeat(hi, di.size) + np.tile(di, frames.size)
+        cj = np.repeat(hj, di.size) + np.tile(dj, frames.size)
+        ok = (ci >= 0) & (ci < ni) & (cj >= 0) & (cj < nj)
+        ff, ci, cj = ff[ok], ci[ok], cj[ok]
+        ce = (ci + i0 + 0.5) * c
+        cn = (cj + j0 + 0.5) * c
+        x, y, z = _to_radar(fp, ff, ce, cn, terrain_u(ce, cn))
+        rr = np.sqrt(x * x + y * y + z * z)
+        half_diag = c / np.sqrt(2.0)
+        half = np.degrees(np.arctan2(half_diag, np.maximum(rr - half_diag, 1.0)))
+        az = np.degrees(np.arctan2(y, x))
+        el = np.degrees(np.arctan2(z, np.hypot(x, y)))
+        keep = (
+            (rr < m.ground_range_max_m + half_diag)
+            & (np.abs(az) < m.az_half_deg + half + 1.0)
+            & (el < el_hi[ff] + half + 1.0)
+            & (el > -m.el_half_deg - half - 1.0)
+        )
+        ff, cell = ff[keep], (ci * nj + cj)[keep]
+        cnt = counts[cell]
+        fi = np.repeat(ff, cnt)
+        pair_start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+        si = np.repeat(starts[cell], cnt) + (np.arange(fi.size) - pair_start)
+        jit = m.ground_discrete_jitter_m
+        k = si.size
+        pe = ge[si] + jit * rng.standard_normal(k)
+        pn = gn[si] + jit * rng.standard_normal(k)
+        pu = gu[si] + 0.5 * jit * rng.standard_normal(k)
+        de, dn, du = fp.e[fi] - pe, fp.n[fi] - pn, fp.u[fi] - pu
+        dist = np.sqrt(de * de + dn * dn + du * du)
+        sin_graz = du / np.maximum(dist, 1e-6)
+        seen = (sin_graz > 0.0) & (dist < m.ground_range_max_m)
+        fi, pe, pn, pu, si, sin_graz = (
+            fi[seen],
+            pe[seen],
+            pn[seen],
+            pu[seen],
+            si[seen],
+            sin_graz[seen],
+        )
+        swerling = 10.0 * np.log10(np.maximum(rng.exponential(1.0, fi.size), 1e-12))
+        rcs = (
+            m.ground_discrete_gamma_db
+            + ground_texture_db(pe, pn)
+            + 10.0 * np.log10(sin_graz)
+            + gw[si]
+            + swerling
+        )
+        zeros = np.zeros(fi.size)
+        return self._measure(
+            fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground
+        )
+
+    def infrastructure(self, fp: FramePoses, obj_offset: int, objects=AIRFIELD) -> Returns:
+        """The man-made static objects (buildings, furniture, fences, parked vehicles)."""
+        return self._static(
+            fp, infra_scatterers(objects), CLASS_IDS["infrastructure"], obj_offset, 0.15, 0.0
+        )
+
+    def vegetation(self, fp: FramePoses, obj_offset: int, objects=VEGETATION) -> Returns:
+        """Trees and hedges: fixed scatterers through their crowns, labelled ground (natural
+        clutter, not man-made: docs/SIMULATOR.md), whose leaves and twigs move in the wind: a
+        scattering centre that wanders more than a wall's and a small Doppler spread."""
+        m = self.m
+        return self._static(
+            fp,
+            vegetation_scatterers(objects),
+            CLASS_IDS["ground"],
+            obj_offset,
+            m.vegetation_jitter_m,
+            m.vegetation_wind_mps,
+        )
+
+    def _static(self, fp: FramePoses, scatterers, label: int, obj_offset: int, jit, wind):
+        """Fixed scatterers (object index, e, n, u, normal e, normal n, rcs dB) through the
+        radar equation in every frame that can see them, with a position wander of ``jit``
+        (m, each axis) and a velocity of ``wind`` (m/s, each axis) per return."""
+        m, rng = self.m, self.rng
+        oi, se, sn, su, ne, nn, srcs = scatterers
         # coarse culling on 25 m clusters of scatterers (long fences are many clusters):
         # (frame, cluster) pairs whose centre is plausibly in view
         cell = np.stack([oi, np.floor(se / 25.0), np.floor(sn / 25.0)], axis=1)
@@ -291,7 +440,6 @@ class Radar:
         pair_start = np.repeat(np.cumsum(cnt) - cnt, cnt)
         within = np.arange(fi.size) - pair_start
         si = order[np.repeat(starts[kk], cnt) + within]
-        jit = 0.15
         pe = se[si] + jit * rng.standard_normal(si.size)
         pn = sn[si] + jit * rng.standard_normal(si.size)
         pu = su[si] + jit * rng.standard_normal(si.size)
@@ -303,22 +451,18 @@ class Radar:
         vis = iso | (cos_inc > 0.05)
         rcs = srcs[si] + np.where(iso, 0.0, 10.0 * np.log10(np.clip(cos_inc, 0.05, 1.0)))
         fi, pe, pn, pu, rcs, si = fi[vis], pe[vis], pn[vis], pu[vis], rcs[vis], si[vis]
-        zeros = np.zeros(fi.size)
-        return self._measure(
-            fp,
-            fi,
-            pe,
-            pn,
-            pu,
-            zeros,
-            zeros,
-            zeros,
-            rcs,
-            CLASS_IDS["infrastructure"],
-            obj_offset + oi[si],
-        )
+        if wind > 0:
+            v = wind * rng.standard_normal((3, fi.size))
+            v[2] *= 0.5  # leaves sway more than they bob
+        else:
+            v = np.zeros((3, fi.size))
+        return self._measure(fp, fi, pe, pn, pu, v[0], v[1], v[2], rcs, label, obj_offset + oi[si])
 
-    def target(self, fp: FramePoses, tg: Target, obj_index: int) -> Returns:
+    def target(
+        self, fp: FramePoses, tg: Target, obj_index: int, obj_ghost: int | None = None
+    ) -> Returns:
+        """A target's scatterers; with ``obj_ghost``, also their ground-bounce images
+        (label ground, object ``obj_ghost``: docs/SIMULATOR.md)."""
         m, rng = self.m, self.rng
         k_sc, rcs_db, (l, w, h) = TARGET_MODELS[tg.cls]
         active = np.zeros(fp.t.size, bool)
@@ -344,19 +488,79 @@ class Radar:
         pn = rep(st["n"]) + ol * np.cos(yaw) + ow * np.sin(yaw)
         pu = rep(st["u"]) + oh
         rcs = rcs_db + 1.5 * rng.standard_normal(n)
-        return self._measure(
+        ve, vn, vu = rep(st["ve"]), rep(st["vn"]), rep(st["vu"])
+        fov = TARGET_FOV_DEG[tg.cls]
+        direct = self._measure(
+            fp, fi, pe, pn, pu, ve, vn, vu, rcs, CLASS_IDS[tg.cls], obj_index, fov_deg=fov
+        )
+        if obj_ghost is None:
+            return direct
+        # Ground-bounce image (the host -> ground -> target -> ground -> host path): the
+        # scatterer mirrored in the ground plane under it, its vertical velocity reversed, two
+        # specular reflections at the point between host and target where the path meets
+        # the ground (Fresnel magnitude x the Ament roughness factor of that surface).
+        g = terrain_u(pe, pn)
+        h_t = np.maximum(pu - g, 0.0)
+        h_h = np.maximum(fp.u[fi] - terrain_u(fp.e[fi], fp.n[fi]), 0.0)
+        frac = h_h / np.maximum(h_h + h_t, 1e-6)
+        se_, sn_ = fp.e[fi] + frac * (pe - fp.e[fi]), fp.n[fi] + frac * (pn - fp.n[fi])
+        iu = g - h_t
+        d = np.sqrt((pe - fp.e[fi]) ** 2 + (pn - fp.n[fi]) ** 2 + (fp.u[fi] - iu) ** 2)
+        sin_graz = (h_h + h_t) / np.maximum(d, 1e-6)
+        tarmac = (np.abs(sn_ - RUNWAY_N) < 12.0) & (np.abs(se_) < RUNWAY_HALF)
+        gamma0 = np.where(tarmac, m.multipath_gamma_tarmac, m.multipath_gamma_grass)
+        sigma_h = np.where(tarmac, m.multipath_rough_tarmac_m, m.multipath_rough_grass_m)
+        k = 2.0 * np.pi * sigma_h * sin_graz / m.wavelength_m
+        refl = gamma0 * np.exp(-2.0 * k * k)
+        loss_db = 40.0 * np.log10(np.maximum(refl, 1e-6))
+        cand = loss_db > -40.0  # weaker than that never clears the threshold
+        ci = np.flatnonzero(cand)
+        ghost = self._measure(
             fp,
-            fi,
-            pe,
-            pn,
-            pu,
-            rep(st["ve"]),
-            rep(st["vn"]),
-            rep(st["vu"]),
-            rcs,
-            CLASS_IDS[tg.cls],
-            obj_index,
-            fov_deg=TARGET_FOV_DEG[tg.cls],
+            fi[ci],
+            pe[ci],
+            pn[ci],
+            iu[ci],
+            ve[ci],
+            vn[ci],
+            -vu[ci],
+            rcs[ci] + loss_db[ci],
+            CLASS_IDS["ground"],
+            obj_ghost,
+            fov_deg=fov,
+        )
+        return Returns.concat([direct, ghost])
+
+    def sidelobes(self, ret: Returns, obj_ghost: int) -> Returns:
+        """Azimuth sidelobe detections beside strong returns: the same range and Doppler
+        cell, an azimuth offset of a sidelobe of the array (docs/SIMULATOR.md), the return's
+        SNR less the sidelobe level; kept where that still clears the threshold. Label
+        ground, object ``obj_ghost``."""
+        m, rng = self.m, self.rng
+        snr = ret.power - m.power_comp_db_per_decade * np.log10(ret.range_m) - m.power_offset_db
+        src = np.flatnonzero(snr > m.sidelobe_level_db - 3.0 * m.fluct_db)
+        src = np.repeat(src, 2)
+        side = np.tile([-1.0, 1.0], src.size // 2)
+        k = src.size
+        off = side * rng.uniform(*m.sidelobe_offset_deg, k)
+        s_snr = snr[src] - m.sidelobe_level_db + m.fluct_db * rng.standard_normal(k)
+        az = ret.az_deg[src] + off
+        ok = (s_snr > 0.0) & (np.abs(az) <= m.az_half_deg)
+        src, az, s_snr = src[ok], az[ok], s_snr[ok]
+        r, el = ret.range_m[src], ret.el_deg[src]
+        a, b = np.radians(az), np.radians(el)
+        return Returns(
+            ret.frame[src],
+            r * np.cos(b) * np.cos(a),
+            r * np.cos(b) * np.sin(a),
+            r * np.sin(b),
+            ret.doppler[src],
+            s_snr + m.power_comp_db_per_decade * np.log10(r) + m.power_offset_db,
+            r,
+            az,
+            el,
+            np.full(src.size, CLASS_IDS["ground"], np.int8),
+            np.full(src.size, obj_ghost, np.int32),
         )
 
     def false_alarms(self, fp: FramePoses, obj_clutter: int) -> Returns:
