@@ -62,6 +62,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/core/base/cli.py
       - pipeline/core/base/cpu_dispatch.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -69,7 +70,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/input_checks.py
       - pipeline/core/inputs/radar_layouts.py
@@ -128,6 +128,7 @@ stages:
     cmd: python -m pipeline.stages.ingest --logs
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -137,7 +138,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/boxes.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/doctor.py
@@ -161,6 +161,7 @@ stages:
     cmd: python -m pipeline.stages.ingest --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -170,7 +171,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/boxes.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/doctor.py
@@ -196,6 +196,7 @@ stages:
     cmd: python -m pipeline.stages.sync --offsets
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -205,7 +206,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
@@ -228,6 +228,7 @@ stages:
     cmd: python -m pipeline.stages.sync --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -237,7 +238,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
@@ -260,6 +260,7 @@ stages:
     cmd: python -m pipeline.stages.label_gps --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -267,7 +268,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
@@ -290,6 +290,7 @@ stages:
     cmd: python -m pipeline.stages.label_region --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -298,7 +299,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/label_files.py
       - pipeline/core/inputs/radar_layouts.py
@@ -319,6 +319,7 @@ stages:
     cmd: python -m pipeline.stages.merge_labels --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -326,7 +327,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/boxes.py
       - pipeline/core/inputs/label_files.py
       - pipeline/core/labelling/label_report.py
@@ -359,6 +359,7 @@ stages:
     cmd: python -m pipeline.stages.extra_inputs --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -384,6 +385,7 @@ stages:
     cmd: python -m pipeline.stages.characterise
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -392,7 +394,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/dataset/points.py
       - pipeline/core/evaluation/characterise.py
       - pipeline/core/figures/characterise.py
@@ -419,6 +420,7 @@ stages:
     cmd: python -m pipeline.stages.window
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -463,6 +465,7 @@ stages:
     cmd: python -m pipeline.stages.train
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -512,6 +515,7 @@ stages:
     cmd: python -m pipeline.stages.train --pose-free
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -556,6 +560,7 @@ stages:
     cmd: python -m pipeline.stages.train_baselines
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -592,6 +597,7 @@ stages:
     cmd: python -m pipeline.stages.track
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -639,6 +645,7 @@ stages:
     cmd: python -m pipeline.stages.evaluate
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -711,6 +718,7 @@ stages:
       cmd: python -m pipeline.stages.generalise_simulate --seed ${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -720,7 +728,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/inputs/radar_mcap.py
         - pipeline/core/simulator/profiles.py
@@ -747,6 +754,7 @@ stages:
       cmd: python -m pipeline.stages.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -756,7 +764,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/doctor.py
@@ -782,6 +789,7 @@ stages:
       cmd: python -m pipeline.stages.sync --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -791,7 +799,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
@@ -815,6 +822,7 @@ stages:
       cmd: python -m pipeline.stages.label_gps --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -822,7 +830,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
@@ -845,6 +852,7 @@ stages:
       cmd: python -m pipeline.stages.label_region --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -853,7 +861,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/inputs/radar_layouts.py
@@ -874,6 +881,7 @@ stages:
       cmd: python -m pipeline.stages.merge_labels --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -881,7 +889,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/labelling/label_report.py
@@ -912,6 +919,7 @@ stages:
       cmd: python -m pipeline.stages.ingest --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -921,7 +929,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/doctor.py
@@ -947,6 +954,7 @@ stages:
       cmd: python -m pipeline.stages.sync --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -956,7 +964,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
@@ -980,6 +987,7 @@ stages:
       cmd: python -m pipeline.stages.label_gps --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -987,7 +995,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
@@ -1010,6 +1017,7 @@ stages:
       cmd: python -m pipeline.stages.label_region --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -1018,7 +1026,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/inputs/radar_layouts.py
@@ -1039,6 +1046,7 @@ stages:
       cmd: python -m pipeline.stages.merge_labels --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -1046,7 +1054,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/labelling/label_report.py
@@ -1072,6 +1079,7 @@ stages:
     cmd: python -m pipeline.stages.generalise
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -1120,6 +1128,7 @@ stages:
     cmd: python -m pipeline.stages.shortcuts
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -1127,7 +1136,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/evaluation/shortcuts.py
       - pipeline/stages/shortcuts.py
       - reports/checks/inputs.json

@@ -11,6 +11,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/core/base/cli.py
       - pipeline/core/base/cpu_dispatch.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -18,7 +19,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/input_checks.py
       - pipeline/core/inputs/radar_layouts.py
@@ -37,6 +37,7 @@ stages:
     cmd: python -m pipeline.stages.simulate
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -46,7 +47,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/inputs/radar_mcap.py
       - pipeline/core/simulator/profiles.py

@@ -311,3 +311,57 @@ def test_dvc_params_are_the_sections_the_stage_reads(stage):
     listed = {p.split(".")[0] for p in declared}
     read = set().union(*(_sections_read(m) for m in _stage_modules(st)))
     assert listed == read, f"dvc.yaml stage {stage}: params {sorted(listed)}, reads {sorted(read)}"
+
+
+# The core's domains, lowest first: a package imports only packages below it (and itself).
+# base: names, params, paths, files; inputs: the campaign as it comes; labelling; dataset;
+# learning and tracking; evaluation; figures and outputs (recordings out, review, live) at
+# the top. The simulator writes a campaign in the input formats and sits beside labelling.
+CORE_LAYERS = {
+    "base": 0,
+    "inputs": 1,
+    "labelling": 2,
+    "simulator": 2,
+    "dataset": 3,
+    "learning": 4,
+    "tracking": 4,
+    "evaluation": 5,
+    "figures": 6,
+    "outputs": 6,
+}
+
+
+def _core_package(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 and parts[:2] == ["pipeline", "core"] else None
+
+
+def test_every_core_module_sits_in_a_domain_package():
+    loose = [
+        n
+        for n, p in MODULES.items()
+        if n.startswith("pipeline.core.") and _core_package(n) not in CORE_LAYERS
+    ]
+    assert not loose, f"core modules outside the domain packages {sorted(CORE_LAYERS)}: {loose}"
+
+
+def test_core_packages_import_only_the_layers_below_them():
+    for name in MODULES:
+        own = _core_package(name)
+        if own is None:
+            continue
+        upward = sorted(
+            m
+            for m in imports_of(name)
+            if (pkg := _core_package(m)) not in (None, own) and CORE_LAYERS[pkg] >= CORE_LAYERS[own]
+        )
+        assert not upward, f"{name} ({own}) imports from its layer or above: {upward}"
+
+
+def test_stages_and_tools_stay_apart():
+    for name in STAGES:
+        tools = sorted(m for m in imports_of(name) if m in TOOLS)
+        assert not tools, f"stage {name} imports tool(s) {tools}"
+    for name in TOOLS:
+        stages = sorted(m for m in imports_of(name) if m in STAGES)
+        assert not stages, f"tool {name} imports stage module(s) {stages}: share them via core"

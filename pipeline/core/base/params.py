@@ -19,6 +19,7 @@ from pydantic import (
     model_validator,
 )
 
+from pipeline.core.base.feature_names import resolve_features
 from pipeline.core.base.names import name_problem
 from pipeline.core.base.registry import EVALUATED_MODELS, POINTNET_VARIANTS
 from pipeline.core.base.schema import CLASS_NAMES, LABEL_SOURCES
@@ -241,8 +242,8 @@ class TrainParams(_Section):
     compile: bool = True
     # Options beyond the paper (each class default = the paper's behaviour; params.yaml's
     # preset picks the tuned one; pipeline.core.dataset.features / augment):
-    # model inputs: a set name (features.FEATURE_SETS: paper, paper+height, paper+revisits,
-    # paper+height+revisits, all, ...) or a list of names from features.ALL_FEATURES
+    # model inputs: a set name (feature_names.FEATURE_SETS: paper, paper+height, paper+revisits,
+    # paper+height+revisits, all, ...) or a list of names from feature_names.ALL_FEATURES
     features: str | list[str] = _PAPER["features"]
     # class-balanced sampling of samples: each epoch draws N samples with replacement,
     # P(sample) ~ mean class weight of its returns (none: every sample once, shuffled)
@@ -271,15 +272,11 @@ class TrainParams(_Section):
     @field_validator("features")
     @classmethod
     def _known_features(cls, v):
-        from pipeline.core.dataset.features import resolve_features
-
         resolve_features(v)
         return v
 
     @model_validator(mode="after")
     def _rotation_needs_paper_xy(self) -> TrainParams:
-        from pipeline.core.dataset.features import resolve_features
-
         feats = resolve_features(self.features)
         if self.aug_rotate_deg > 0 and not {"x", "y"} <= set(feats):
             raise ValueError("`aug_rotate_deg` > 0 rotates x and y: `features` must include both")
@@ -358,8 +355,6 @@ class BaselinesParams(_Section):
     @field_validator("features")
     @classmethod
     def _known_features(cls, v):
-        from pipeline.core.dataset.features import resolve_features
-
         resolve_features(v)
         return v
 

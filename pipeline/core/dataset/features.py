@@ -45,63 +45,23 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from pipeline.core.base.feature_names import (  # noqa: F401 - the names, re-exported here
+    ALL_FEATURES,
+    EXTRA_FEATURES,
+    FEATURE_SETS,
+    POSE_FEATURES,
+    resolve_features,
+)
 from pipeline.core.base.schema import FEATURES
 
-EXTRA_FEATURES: tuple[str, ...] = (
-    "height",
-    "ego_doppler",
-    "range",
-    "time_in_window",
-    "height_above_terrain",
-    "revisits",
-)
-POSE_FEATURES: frozenset[str] = frozenset(
-    {"height", "ego_doppler", "height_above_terrain", "revisits"}
-)
 # the terrain estimate of `height_above_terrain`: cell size (m) and the returns a cell needs
 TERRAIN_CELL_M = 20.0
 TERRAIN_MIN_RETURNS = 20
 # `revisits`: half-width of the box around a return (m, each ENU axis) and how far back (s)
 REVISIT_BOX_M = 0.5
 REVISIT_PAST_S = 2.0
-ALL_FEATURES: tuple[str, ...] = FEATURES + EXTRA_FEATURES
 # Columns of processed/sync/points the pose features need.
 POSE_COLUMNS: tuple[str, ...] = ("t_utc_ns", "host_e", "host_n", "host_u", "e", "n", "u")
-
-FEATURE_SETS: dict[str, tuple[str, ...]] = {
-    "paper": FEATURES,
-    "paper+height": FEATURES + ("height",),
-    "paper+ego_doppler": FEATURES + ("ego_doppler",),
-    "paper+range": FEATURES + ("range",),
-    "paper+time": FEATURES + ("time_in_window",),
-    "paper+terrain": FEATURES + ("height_above_terrain",),
-    "paper+height+terrain": FEATURES + ("height", "height_above_terrain"),
-    "paper+revisits": FEATURES + ("revisits",),
-    "paper+height+revisits": FEATURES + ("height", "revisits"),
-    "paper+height+terrain+revisits": FEATURES + ("height", "height_above_terrain", "revisits"),
-    "all": ALL_FEATURES,
-}
-
-
-def resolve_features(spec: str | list[str] | tuple[str, ...]) -> tuple[str, ...]:
-    """A set name (FEATURE_SETS) or a list of feature names -> the ordered feature tuple."""
-    if isinstance(spec, str):
-        if spec not in FEATURE_SETS:
-            raise ValueError(
-                f"train.features: unknown feature set {spec!r}; expected one of "
-                f"{list(FEATURE_SETS)} or a list of names from {list(ALL_FEATURES)}"
-            )
-        return FEATURE_SETS[spec]
-    names = tuple(spec)
-    unknown = [n for n in names if n not in ALL_FEATURES]
-    if unknown or not names:
-        raise ValueError(
-            f"train.features: unknown feature names {unknown} (or an empty list); "
-            f"expected names from {list(ALL_FEATURES)}"
-        )
-    if len(set(names)) != len(names):
-        raise ValueError(f"train.features: {list(names)} names a feature twice")
-    return names
 
 
 def needs_pose(features) -> list[str]:
