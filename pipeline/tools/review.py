@@ -48,7 +48,8 @@ def _predict(points: pl.DataFrame, recording: str, model_dir: str) -> tuple[pl.D
         cols, _ = derived_features(points, float(model.window["length_ms"]))
         points = points.with_columns([pl.Series(f, cols[f]) for f in extra])
     feats = points.select("recording", "stamp_ns", "point", *model.features)
-    return predict_returns(feats, recording, model, progress=False), model.name
+    # the long part of a review: progress lines with elapsed time and ETA, as predict prints
+    return predict_returns(feats, recording, model, progress=True), model.name
 
 
 def run(
