@@ -92,8 +92,8 @@ class ReviewInputs:
     boxes: list[Box] = field(default_factory=list)
     model_name: str | None = None
     frames_in_file: int | None = None  # radar messages in the MCAP (empty/duplicate ones too)
-    # issue 37: a tracks table (stage track / predict --tracks; t_ns on the radar clock) and
-    # its obstacle map (e n u voxel centres), shown as /tracks/scene, /tracks/gps, obstacles
+    # a tracks table (stage track / predict --tracks; t_ns on the radar clock) and its
+    # obstacle map (e n u voxel centres), shown as /tracks/scene, /tracks/gps, obstacles
     tracks: pl.DataFrame | None = None
     obstacles: pl.DataFrame | None = None
     obstacle_voxel_m: float = 5.0
@@ -424,6 +424,291 @@ def _add_tracks(inp: ReviewInputs, stamp: np.ndarray, t_utc: np.ndarray, t0: int
         add(t0, ts.OBSTACLE_TOPIC, ts.obstacle_message(centres, inp.obstacle_voxel_m, t0))
 
 
+@dataclass
+class _Layers:
+    """The per-return columns of every cloud the review writes, and which clouds it writes."""
+
+    xyz: dict[str, np.ndarray]
+    doppler: np.ndarray
+    power: np.ndarray
+    source: np.ndarray
+    label: np.ndarray
+    rgb_label: np.ndarray
+    pred: np.ndarray | None
+    rgb_pred: np.ndarray | None
+    conf: np.ndarray | None
+    truth: np.ndarray | None
+    has_truth: bool
+    rgb_truth: np.ndarray | None
+    reason: np.ndarray
+    dis: np.ndarray
+    show_dis: bool
+    rgb_dis: np.ndarray | None
+
+
+def _layers(pts: pl.DataFrame, r: dict[str, np.ndarray]) -> _Layers:
+    label = r["label"].astype(np.uint8)
+    rgb_label = fx.rgb_float(CLASS_RGB[label])
+    pred = r["pred"]
+    rgb_pred = fx.rgb_float(CLASS_RGB[pred]) if pred is not None else None
+    truth = r["truth"]
+    has_truth = truth is not None and bool((truth >= 0).any())
+    show_dis = pred is not None or has_truth
+    return _Layers(
+        xyz={c: _f32(pts, c) for c in ("x", "y", "z")},
+        doppler=_f32(pts, "doppler"),
+        power=_f32(pts, "power"),
+        source=pts["label_source"]
+        .replace_strict({s: i for i, s in enumerate(LABEL_SOURCES)}, return_dtype=pl.UInt8)
+        .to_numpy(),
+        label=label,
+        rgb_label=rgb_label,
+        pred=pred,
+        rgb_pred=rgb_pred,
+        conf=r["conf"],
+        truth=truth,
+        has_truth=has_truth,
+        rgb_truth=fx.rgb_float(CLASS_RGB[np.maximum(truth, 0)]) if has_truth else None,
+        reason=r["reason"],
+        dis=r["reason"] > 0,
+        show_dis=show_dis,
+        rgb_dis=rgb_pred if pred is not None else (rgb_label if show_dis else None),
+    )
+
+
+@dataclass
+class _Frames:
+    """The radar frames (runs of one stamp in the key-sorted returns) and the host pose at
+    each (sync's interpolation, from processed/sync/points)."""
+
+    starts: np.ndarray
+    ends: np.ndarray
+    t_utc: np.ndarray  # the first return's UTC time
+    host: dict[str, np.ndarray]
+    valid: np.ndarray  # a host position and yaw at this frame
+    q_host: np.ndarray
+
+
+def _frames(pts: pl.DataFrame, stamp: np.ndarray, t_utc: np.ndarray) -> _Frames:
+    starts = np.flatnonzero(np.r_[True, stamp[1:] != stamp[:-1]])
+    host = {
+        c: pts[f"host_{c}"].cast(pl.Float64).to_numpy()[starts]
+        for c in ("e", "n", "u", "yaw_deg", "pitch_deg", "roll_deg")
+    }
+    rot = geo.radar_to_enu_matrix(
+        np.nan_to_num(host["yaw_deg"]),
+        np.nan_to_num(host["pitch_deg"]),
+        np.nan_to_num(host["roll_deg"]),
+    )
+    return _Frames(
+        starts=starts,
+        ends=np.r_[starts[1:], len(stamp)],
+        t_utc=t_utc[starts],
+        host=host,
+        valid=np.isfinite(host["e"]) & np.isfinite(host["yaw_deg"]),
+        q_host=fx.quaternion(rot),
+    )
+
+
+class _Events:
+    """Everything that is not per radar frame, kept in time order (ties in the order added)
+    to be merged into the frame loop."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[int, int, str, dict]] = []
+
+    def add(self, t: int, topic: str, msg: dict) -> None:
+        self.items.append((int(t), len(self.items), topic, msg))
+
+    def sorted(self) -> list[tuple[int, int, str, dict]]:
+        return sorted(self.items, key=lambda ev: (ev[0], ev[1]))
+
+
+def _add_gps(inp: ReviewInputs, t0: int, t1: int, add) -> list[str]:
+    """Every flight-log row near the recording as /gps/<drone> and /pose/<drone>, on UTC by
+    the drone's applied offset; returns the drones shown."""
+    drones: list[str] = []
+    if inp.poses is None or not inp.poses.height:
+        return drones
+    for drone in sorted(inp.poses["drone"].unique().to_list()):
+        p = inp.poses.filter(pl.col("drone") == drone).sort("t_utc_ns")
+        off = int(round(inp.offsets_s.get(drone, 0.0) * NS))
+        t = p["t_utc_ns"].to_numpy().astype(np.int64) + off
+        keep = (t >= t0 - GPS_MARGIN_S * NS) & (t <= t1 + GPS_MARGIN_S * NS)
+        if not keep.any():
+            continue
+        p, t = p.filter(pl.Series(keep)), t[keep]
+        drones.append(drone)
+        yaw, pitch, roll = (
+            p[c].cast(pl.Float64).fill_null(0.0).to_numpy()
+            for c in ("yaw_deg", "pitch_deg", "roll_deg")
+        )
+        q = fx.quaternion(geo.radar_to_enu_matrix(yaw, pitch, roll))
+        lat, lon, alt = (p[c].to_numpy() for c in ("lat_deg", "lon_deg", "alt_m"))
+        e, n, u = (p[c].to_numpy() for c in ("e", "n", "u"))
+        for k in range(p.height):
+            add(
+                int(t[k]),
+                f"/gps/{drone}",
+                {
+                    "timestamp": fx.stamp(int(t[k])),
+                    "frame_id": drone,
+                    "latitude": float(lat[k]),
+                    "longitude": float(lon[k]),
+                    "altitude": float(alt[k]),
+                    "position_covariance": [0.0] * 9,
+                    "position_covariance_type": 0,
+                },
+            )
+            add(
+                int(t[k]),
+                f"/pose/{drone}",
+                {
+                    "header": {"stamp": fx.stamp(int(t[k])), "frame_id": MAP},
+                    "pose": fx.pose((e[k], n[k], u[k]), q[k]),
+                },
+            )
+    return drones
+
+
+def _events(
+    inp: ReviewInputs, r: dict, stamp: np.ndarray, t_utc: np.ndarray, t0: int
+) -> tuple[list[tuple[int, int, str, dict]], list[str]]:
+    """The mount, regions, boxes, class rates, GPS tracks and tracks, in time order; and the
+    drones whose tracks are shown."""
+    t1 = int(t_utc[-1])
+    ev = _Events()
+    q_mount = fx.quaternion(body_to_radar(inp.campaign.radar.mount.ypr))
+    ev.add(t0, "/tf_static", {"transforms": [_transform(t0, BODY, RADAR, (0, 0, 0), q_mount)]})
+    if inp.regions:
+        ev.add(
+            t0,
+            "/review/regions",
+            {"deletions": [], "entities": region_entities(inp.regions, inp.campaign, t0)},
+        )
+        ev.add(t0, "/review/regions_geojson", {"geojson": regions_geojson(inp.regions)})
+    for box in inp.boxes:
+        if box.t_end_ns >= t0 and box.t_start_ns <= t1:
+            t, msg = box_entity(box, t0)
+            ev.add(t, "/review/boxes", msg)
+    for t, msg in _rates(t_utc, r["label"]):
+        ev.add(t, "/review/rates/labels", msg)
+    if r["pred"] is not None:
+        for t, msg in _rates(t_utc, r["pred"]):
+            ev.add(t, "/review/rates/predictions", msg)
+    gps_drones = _add_gps(inp, t0, t1, ev.add)
+    if inp.tracks is not None or inp.obstacles is not None:
+        _add_tracks(inp, stamp, t_utc, t0, ev.add)
+    return ev.sorted(), gps_drones
+
+
+def _open_channels(w: fx.Ros2McapWriter, lay: _Layers, event_topics: set[str]) -> None:
+    w.channel("/radar/points", POINTCLOUD2)
+    w.channel("/review/labels", POINTCLOUD2)
+    if lay.pred is not None:
+        w.channel("/review/predictions", POINTCLOUD2)
+    if lay.has_truth:
+        w.channel("/review/truth", POINTCLOUD2)
+    if lay.show_dis:
+        w.channel("/review/disagreement", POINTCLOUD2)
+    w.channel("/tf", fx.TF_MESSAGE, fx.qos_profiles(depth=100))
+    w.channel("/tf_static", fx.TF_MESSAGE, fx.qos_profiles("transient_local", 1))
+    for topic in sorted(event_topics - {"/tf_static"}):
+        if topic.startswith("/gps/"):
+            w.channel(topic, fx.LOCATION_FIX)
+        elif topic.startswith("/pose/"):
+            w.channel(topic, fx.POSE_STAMPED)
+        elif topic.startswith("/review/rates/"):
+            w.channel(topic, CLASS_RATES, msgdef=CLASS_RATES_MSGDEF)
+        elif topic == ts.GPS_TOPIC:
+            w.channel(topic, fx.LOCATION_FIX)
+        elif topic == ts.SCENE_TOPIC:
+            w.channel(topic, fx.SCENE_UPDATE)
+        elif topic == "/review/regions_geojson":
+            w.channel(topic, fx.GEOJSON, fx.qos_profiles("transient_local", 1))
+        else:
+            w.channel(topic, fx.SCENE_UPDATE, fx.qos_profiles("transient_local", 1))
+
+
+def _frame_clouds(lay: _Layers, tf: int, a: int, b: int):
+    """One radar frame's clouds, (topic, PointCloud2 message), in the order they are written."""
+    base = {c: lay.xyz[c][a:b] for c in ("x", "y", "z")}
+    yield (
+        "/radar/points",
+        pointcloud2_message(
+            tf, {**base, "doppler": lay.doppler[a:b], "power": lay.power[a:b]}, frame_id=RADAR
+        ),
+    )
+    yield (
+        "/review/labels",
+        pointcloud2_message(
+            tf,
+            {
+                **base,
+                "rgb": lay.rgb_label[a:b],
+                "label": lay.label[a:b],
+                "source": lay.source[a:b],
+            },
+            frame_id=RADAR,
+        ),
+    )
+    if lay.pred is not None:
+        yield (
+            "/review/predictions",
+            pointcloud2_message(
+                tf,
+                {
+                    **base,
+                    "rgb": lay.rgb_pred[a:b],
+                    "label": lay.pred[a:b].astype(np.uint8),
+                    "confidence": lay.conf[a:b],
+                },
+                frame_id=RADAR,
+            ),
+        )
+    if lay.has_truth:
+        yield (
+            "/review/truth",
+            pointcloud2_message(
+                tf,
+                {
+                    **base,
+                    "rgb": lay.rgb_truth[a:b],
+                    "label": np.maximum(lay.truth[a:b], 0).astype(np.uint8),
+                },
+                frame_id=RADAR,
+            ),
+        )
+    if lay.show_dis:
+        m = lay.dis[a:b]
+        cols = {c: v[m] for c, v in base.items()}
+        cols["rgb"] = lay.rgb_dis[a:b][m]
+        cols["label"] = lay.label[a:b][m]
+        if lay.pred is not None:
+            cols["prediction"] = lay.pred[a:b][m].astype(np.uint8)
+            cols["confidence"] = lay.conf[a:b][m]
+        cols["reason"] = lay.reason[a:b][m]
+        yield "/review/disagreement", pointcloud2_message(tf, cols, frame_id=RADAR)
+
+
+def _write_messages(lay: _Layers, fr: _Frames, events: list, emit) -> None:
+    """The frames in order, each preceded by the events up to its time, then the events after
+    the last frame."""
+    k_ev = 0
+    for f, (a, b) in enumerate(zip(fr.starts.tolist(), fr.ends.tolist())):
+        tf = int(fr.t_utc[f])
+        while k_ev < len(events) and events[k_ev][0] <= tf:
+            emit(events[k_ev][2], events[k_ev][3], events[k_ev][0])
+            k_ev += 1
+        if fr.valid[f]:
+            pos = (fr.host["e"][f], fr.host["n"][f], fr.host["u"][f])
+            emit("/tf", {"transforms": [_transform(tf, MAP, BODY, pos, fr.q_host[f])]}, tf)
+        for topic, msg in _frame_clouds(lay, tf, a, b):
+            emit(topic, msg, tf)
+    for t, _, topic, msg in events[k_ev:]:
+        emit(topic, msg, t)
+
+
 def write_review(
     inp: ReviewInputs, out: Path, threshold: float = 0.6, library: str = "radar-hazard-seg"
 ) -> dict:
@@ -434,217 +719,21 @@ def write_review(
     r = per_return(inp, threshold)
     stamp = pts["stamp_ns"].to_numpy()
     t_utc = pts["t_utc_ns"].to_numpy().astype(np.int64)
-    starts = np.flatnonzero(np.r_[True, stamp[1:] != stamp[:-1]])
-    ends = np.r_[starts[1:], len(stamp)]
-    t_frame = t_utc[starts]
-    xyz = {c: _f32(pts, c) for c in ("x", "y", "z")}
-    doppler, power = _f32(pts, "doppler"), _f32(pts, "power")
-    src_code = (
-        pts["label_source"]
-        .replace_strict({s: i for i, s in enumerate(LABEL_SOURCES)}, return_dtype=pl.UInt8)
-        .to_numpy()
-    )
-    label = r["label"].astype(np.uint8)
-    rgb_label = fx.rgb_float(CLASS_RGB[label])
-    pred = r["pred"]
-    rgb_pred = fx.rgb_float(CLASS_RGB[pred]) if pred is not None else None
-    truth = r["truth"]
-    has_truth = truth is not None and bool((truth >= 0).any())
-    rgb_truth = fx.rgb_float(CLASS_RGB[np.maximum(truth, 0)]) if has_truth else None
-    dis = r["reason"] > 0
-    show_dis = pred is not None or has_truth
-    rgb_dis = rgb_pred if pred is not None else (rgb_label if show_dis else None)
-
-    # Host pose at each frame (sync's interpolation, from processed/sync/points).
-    host = {
-        c: pts[f"host_{c}"].cast(pl.Float64).to_numpy()[starts]
-        for c in ("e", "n", "u", "yaw_deg", "pitch_deg", "roll_deg")
-    }
-    valid = np.isfinite(host["e"]) & np.isfinite(host["yaw_deg"])
-    rot = geo.radar_to_enu_matrix(
-        np.nan_to_num(host["yaw_deg"]),
-        np.nan_to_num(host["pitch_deg"]),
-        np.nan_to_num(host["roll_deg"]),
-    )
-    q_host = fx.quaternion(rot)
-    mount = inp.campaign.radar.mount.ypr
-    q_mount = fx.quaternion(body_to_radar(mount))
-
-    # Everything that is not per radar frame, merged into the frame loop in time order.
-    events: list[tuple[int, int, str, dict]] = []
-    t0 = int(t_frame[0])
-    t1 = int(t_utc[-1])
-
-    def add(t: int, topic: str, msg: dict) -> None:
-        events.append((int(t), len(events), topic, msg))
-
-    add(t0, "/tf_static", {"transforms": [_transform(t0, BODY, RADAR, (0, 0, 0), q_mount)]})
-    if inp.regions:
-        add(
-            t0,
-            "/review/regions",
-            {"deletions": [], "entities": region_entities(inp.regions, inp.campaign, t0)},
-        )
-        add(t0, "/review/regions_geojson", {"geojson": regions_geojson(inp.regions)})
-    for box in inp.boxes:
-        if box.t_end_ns >= t0 and box.t_start_ns <= t1:
-            t, msg = box_entity(box, t0)
-            add(t, "/review/boxes", msg)
-    for t, msg in _rates(t_utc, r["label"]):
-        add(t, "/review/rates/labels", msg)
-    if pred is not None:
-        for t, msg in _rates(t_utc, pred):
-            add(t, "/review/rates/predictions", msg)
-    gps_topics = []
-    if inp.poses is not None and inp.poses.height:
-        for drone in sorted(inp.poses["drone"].unique().to_list()):
-            p = inp.poses.filter(pl.col("drone") == drone).sort("t_utc_ns")
-            off = int(round(inp.offsets_s.get(drone, 0.0) * NS))
-            t = p["t_utc_ns"].to_numpy().astype(np.int64) + off
-            keep = (t >= t0 - GPS_MARGIN_S * NS) & (t <= t1 + GPS_MARGIN_S * NS)
-            if not keep.any():
-                continue
-            p, t = p.filter(pl.Series(keep)), t[keep]
-            gps_topics.append(drone)
-            yaw, pitch, roll = (
-                p[c].cast(pl.Float64).fill_null(0.0).to_numpy()
-                for c in ("yaw_deg", "pitch_deg", "roll_deg")
-            )
-            q = fx.quaternion(geo.radar_to_enu_matrix(yaw, pitch, roll))
-            lat, lon, alt = (p[c].to_numpy() for c in ("lat_deg", "lon_deg", "alt_m"))
-            e, n, u = (p[c].to_numpy() for c in ("e", "n", "u"))
-            for k in range(p.height):
-                add(
-                    int(t[k]),
-                    f"/gps/{drone}",
-                    {
-                        "timestamp": fx.stamp(int(t[k])),
-                        "frame_id": drone,
-                        "latitude": float(lat[k]),
-                        "longitude": float(lon[k]),
-                        "altitude": float(alt[k]),
-                        "position_covariance": [0.0] * 9,
-                        "position_covariance_type": 0,
-                    },
-                )
-                add(
-                    int(t[k]),
-                    f"/pose/{drone}",
-                    {
-                        "header": {"stamp": fx.stamp(int(t[k])), "frame_id": MAP},
-                        "pose": fx.pose((e[k], n[k], u[k]), q[k]),
-                    },
-                )
-    if inp.tracks is not None or inp.obstacles is not None:
-        _add_tracks(inp, stamp, t_utc, t0, add)
-    events.sort(key=lambda ev: (ev[0], ev[1]))
+    lay = _layers(pts, r)
+    fr = _frames(pts, stamp, t_utc)
+    events, gps_drones = _events(inp, r, stamp, t_utc, int(fr.t_utc[0]))
 
     counts: dict[str, int] = {}
     with atomic_file(out) as tmp:
         with tmp.open("wb") as fh:
             w = fx.Ros2McapWriter(fh, library)
-            w.channel("/radar/points", POINTCLOUD2)
-            w.channel("/review/labels", POINTCLOUD2)
-            if pred is not None:
-                w.channel("/review/predictions", POINTCLOUD2)
-            if has_truth:
-                w.channel("/review/truth", POINTCLOUD2)
-            if show_dis:
-                w.channel("/review/disagreement", POINTCLOUD2)
-            w.channel("/tf", fx.TF_MESSAGE, fx.qos_profiles(depth=100))
-            w.channel("/tf_static", fx.TF_MESSAGE, fx.qos_profiles("transient_local", 1))
-            for topic in sorted({ev[2] for ev in events} - {"/tf_static"}):
-                if topic.startswith("/gps/"):
-                    w.channel(topic, fx.LOCATION_FIX)
-                elif topic.startswith("/pose/"):
-                    w.channel(topic, fx.POSE_STAMPED)
-                elif topic.startswith("/review/rates/"):
-                    w.channel(topic, CLASS_RATES, msgdef=CLASS_RATES_MSGDEF)
-                elif topic == ts.GPS_TOPIC:
-                    w.channel(topic, fx.LOCATION_FIX)
-                elif topic == ts.SCENE_TOPIC:
-                    w.channel(topic, fx.SCENE_UPDATE)
-                elif topic == "/review/regions_geojson":
-                    w.channel(topic, fx.GEOJSON, fx.qos_profiles("transient_local", 1))
-                else:
-                    w.channel(topic, fx.SCENE_UPDATE, fx.qos_profiles("transient_local", 1))
+            _open_channels(w, lay, {ev[2] for ev in events})
 
             def emit(topic: str, msg: dict, t: int) -> None:
                 w.write(topic, msg, t)
                 counts[topic] = counts.get(topic, 0) + 1
 
-            k_ev = 0
-            for f, (a, b) in enumerate(zip(starts.tolist(), ends.tolist())):
-                tf = int(t_frame[f])
-                while k_ev < len(events) and events[k_ev][0] <= tf:
-                    emit(events[k_ev][2], events[k_ev][3], events[k_ev][0])
-                    k_ev += 1
-                if valid[f]:
-                    pos = (host["e"][f], host["n"][f], host["u"][f])
-                    emit("/tf", {"transforms": [_transform(tf, MAP, BODY, pos, q_host[f])]}, tf)
-                base = {c: xyz[c][a:b] for c in ("x", "y", "z")}
-                emit(
-                    "/radar/points",
-                    pointcloud2_message(
-                        tf, {**base, "doppler": doppler[a:b], "power": power[a:b]}, frame_id=RADAR
-                    ),
-                    tf,
-                )
-                emit(
-                    "/review/labels",
-                    pointcloud2_message(
-                        tf,
-                        {
-                            **base,
-                            "rgb": rgb_label[a:b],
-                            "label": label[a:b],
-                            "source": src_code[a:b],
-                        },
-                        frame_id=RADAR,
-                    ),
-                    tf,
-                )
-                if pred is not None:
-                    emit(
-                        "/review/predictions",
-                        pointcloud2_message(
-                            tf,
-                            {
-                                **base,
-                                "rgb": rgb_pred[a:b],
-                                "label": pred[a:b].astype(np.uint8),
-                                "confidence": r["conf"][a:b],
-                            },
-                            frame_id=RADAR,
-                        ),
-                        tf,
-                    )
-                if has_truth:
-                    emit(
-                        "/review/truth",
-                        pointcloud2_message(
-                            tf,
-                            {
-                                **base,
-                                "rgb": rgb_truth[a:b],
-                                "label": np.maximum(truth[a:b], 0).astype(np.uint8),
-                            },
-                            frame_id=RADAR,
-                        ),
-                        tf,
-                    )
-                if show_dis:
-                    m = dis[a:b]
-                    cols = {c: v[m] for c, v in base.items()}
-                    cols["rgb"] = rgb_dis[a:b][m]
-                    cols["label"] = label[a:b][m]
-                    if pred is not None:
-                        cols["prediction"] = pred[a:b][m].astype(np.uint8)
-                        cols["confidence"] = r["conf"][a:b][m]
-                    cols["reason"] = r["reason"][a:b][m]
-                    emit("/review/disagreement", pointcloud2_message(tf, cols, frame_id=RADAR), tf)
-            for t, _, topic, msg in events[k_ev:]:
-                emit(topic, msg, t)
+            _write_messages(lay, fr, events, emit)
             w.add_metadata(
                 "radar-hazard-seg/review",
                 {
@@ -658,14 +747,14 @@ def write_review(
             w.finish()
     return {
         "recording": inp.recording,
-        "frames": int(len(starts)),
+        "frames": int(len(fr.starts)),
         "frames_in_file": inp.frames_in_file,
-        "frames_without_host_pose": int((~valid).sum()),
+        "frames_without_host_pose": int((~fr.valid).sum()),
         "returns": int(pts.height),
-        "labels_per_class": {c: int((label == i).sum()) for i, c in enumerate(CLASS_NAMES)},
-        "disagreements": int(dis.sum()),
+        "labels_per_class": {c: int((lay.label == i).sum()) for i, c in enumerate(CLASS_NAMES)},
+        "disagreements": int(lay.dis.sum()),
         "messages": dict(sorted(counts.items())),
-        "gps_drones": gps_topics,
+        "gps_drones": gps_drones,
         "out": str(out),
     }
 
