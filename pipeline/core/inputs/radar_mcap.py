@@ -379,11 +379,67 @@ def read_radar_mcap(
     path = Path(path)
     preset = getattr(radar, "preset", None)
     fields_map = getattr(radar, "fields", None)
-    want = wanted_names(preset, fields_map)
     doppler_sign = int(getattr(radar, "doppler_sign", 1))
     stamp_mode = getattr(radar, "stamp", "header")
     buf = path.read_bytes()
     _check_container(path, buf)
+    reader, expected_count, ros2_decode = _open_topic(path, buf, topic)
+    msgs = _read_messages(path, reader, topic, ros2_decode, wanted_names(preset, fields_map))
+    if expected_count is not None and expected_count != len(msgs.stamps):
+        raise RadarFileError(
+            f"{path}: read {len(msgs.stamps)} messages on {topic!r} but the summary "
+            f"says {expected_count}: corrupt or truncated recording"
+        )
+
+    stamp_arr = np.asarray(msgs.stamps, dtype=np.int64)
+    log_arr = np.asarray(msgs.log_times, dtype=np.int64)
+    if stamp_mode == "log_time":
+        check_stamps(path, log_arr, log_arr, max_stamp_skew_s)  # 0 / pre-2010 recorder times
+        stamp_arr = log_arr.copy()
+    else:
+        check_stamps(path, stamp_arr, log_arr, max_stamp_skew_s)
+    count_arr = np.asarray(msgs.counts, dtype=np.int64)
+    lid_arr = np.asarray(msgs.layout_ids, dtype=np.int64)
+    columns = _assemble_columns(msgs, count_arr, lid_arr)
+    if doppler_sign == -1:
+        np.negative(columns["doppler"], out=columns["doppler"])
+    field_names = {}
+    for r in msgs.resolved:
+        for want, (found, _, _) in r.items():
+            field_names.setdefault(want, found)
+    found = [
+        {
+            "point_step": layout.point_step,
+            "fields": layout_description(layout),
+            "frames": int((lid_arr == lid).sum()),
+        }
+        for layout, lid in msgs.layouts.items()
+    ]
+    mapping = Mapping(
+        fields=field_names,
+        preset=preset,
+        power_kind=effective_power_kind(preset, fields_map, getattr(radar, "power_kind", None)),
+        doppler_sign=doppler_sign,
+        stamp=stamp_mode,
+    )
+    return RadarRecording(
+        path=path,
+        stamp_ns=stamp_arr,
+        n_points=count_arr,
+        columns=columns,
+        field_names=field_names,
+        layouts=len(msgs.layouts),
+        summary_message_count=expected_count,
+        log_time_ns=log_arr,
+        layouts_found=found,
+        mapping=mapping.as_dict(),
+    )
+
+
+def _open_topic(path: Path, buf: bytes, topic: str):
+    """The reader, the message count the summary claims for the topic (None without one)
+    and the ROS 2 decoder of its schema; loud on a corrupt summary, a missing topic, a
+    message type other than PointCloud2 in CDR or a schema that does not parse."""
     try:
         reader = make_reader(
             io.BytesIO(buf), validate_crcs=True, decoder_factories=[DecoderFactory()]
@@ -422,56 +478,76 @@ def read_radar_mcap(
             f"{path}: the schema of topic {topic!r} is not a valid ROS 2 message definition "
             f"(corrupt file?): {type(exc).__name__}: {exc}"
         ) from None
+    return reader, expected_count, ros2_decode
 
+
+@dataclass
+class _Messages:
+    """The topic's messages as read: per message its stamp, log time, point count, layout id
+    and packed point bytes; the distinct layouts and each one's resolved fields."""
+
+    stamps: list[int] = field(default_factory=list)
+    log_times: list[int] = field(default_factory=list)
+    counts: list[int] = field(default_factory=list)
+    layout_ids: list[int] = field(default_factory=list)
+    chunks: list[bytes] = field(default_factory=list)
+    layouts: dict[Layout, int] = field(default_factory=dict)
+    resolved: list[dict] = field(default_factory=list)
+
+
+def _decode(fast: _FastDecoder, ros2_decode, raw: bytes, path: Path, index: int, log_time: int):
+    """One message as (stamp, height, width, layout, row_step, data): the fast CDR path, or
+    the reference decoder where the fast one does not apply."""
+    try:
+        dec = fast.decode(raw)
+    except (struct.error, ValueError, UnicodeDecodeError):
+        dec = None
+    if dec is None:  # not plain CDR, or malformed for the fast path: the reference decoder
+        try:
+            dec = _decoded_to_tuple(ros2_decode(raw))
+        except Exception as exc:  # noqa: BLE001 - any decoder failure is a corrupt message
+            raise RadarFileError(
+                f"{path}: message {index} (log_time {log_time}) "
+                f"is not a decodable PointCloud2: {exc}"
+            ) from None
+    return dec
+
+
+def _read_messages(path: Path, reader, topic: str, ros2_decode, want) -> _Messages:
+    """Every message on ``topic``, each checked against its header's claims; a new layout is
+    checked once against the reference decoder and its fields resolved."""
     fast = _FastDecoder()
     last_layout, last_lid = None, None
-    stamps: list[int] = []
-    log_times: list[int] = []
-    counts: list[int] = []
-    layout_ids: list[int] = []
-    chunks: list[bytes] = []
-    layouts: dict[Layout, int] = {}
-    resolved: list[dict] = []
+    m = _Messages()
     total = 0
     try:
         for _, _, message in reader.iter_messages(topics=[topic], log_time_order=False):
             raw = message.data
-            try:
-                dec = fast.decode(raw)
-            except (struct.error, ValueError, UnicodeDecodeError):
-                dec = None
-            if dec is None:  # not plain CDR, or malformed for the fast path: the reference decoder
-                try:
-                    dec = _decoded_to_tuple(ros2_decode(raw))
-                except Exception as exc:  # noqa: BLE001 - any decoder failure is a corrupt message
-                    raise RadarFileError(
-                        f"{path}: message {len(stamps)} (log_time {message.log_time}) "
-                        f"is not a decodable PointCloud2: {exc}"
-                    ) from None
+            dec = _decode(fast, ros2_decode, raw, path, len(m.stamps), message.log_time)
             stamp, height, width, layout, row_step, data = dec
             # The fast decoder hands back the same Layout object while the layout repeats.
-            lid = last_lid if layout is last_layout else layouts.get(layout)
+            lid = last_lid if layout is last_layout else m.layouts.get(layout)
             if lid is None:
                 ref = _decoded_to_tuple(ros2_decode(raw))
                 if ref[:5] != dec[:5] or ref[5] != bytes(data):
                     raise RadarFileError(
                         f"{path}: fast CDR decode disagrees with mcap_ros2 at stamp {stamp}"
                     )
-                resolved.append(_resolve_fields(layout, path, stamp, want))
-                lid = layouts[layout] = len(layouts)
+                m.resolved.append(_resolve_fields(layout, path, stamp, want))
+                lid = m.layouts[layout] = len(m.layouts)
             last_layout, last_lid = layout, lid
             n = height * width
             problem = cloud_header_problem(height, width, layout.point_step, row_step, len(data))
             if problem:
                 raise RadarFileError(
-                    f"{path}: PointCloud2 {len(stamps)} at stamp {stamp}: {problem}: "
+                    f"{path}: PointCloud2 {len(m.stamps)} at stamp {stamp}: {problem}: "
                     "corrupt message"
                 )
             total += n
             if total > MAX_RETURNS_PER_RECORDING:
                 raise RadarFileError(
                     f"{path}: more than {MAX_RETURNS_PER_RECORDING} returns by message "
-                    f"{len(stamps)} (the per-recording limit): split the recording"
+                    f"{len(m.stamps)} (the per-recording limit): split the recording"
                 )
             if n and row_step != width * layout.point_step:
                 # Rows padded beyond width * point_step: keep each row's points only.
@@ -480,45 +556,37 @@ def read_radar_mcap(
                 data = rows[:, :row_bytes].tobytes()
             elif not n:
                 data = b""
-            stamps.append(stamp)
-            log_times.append(message.log_time)
-            counts.append(n)
-            layout_ids.append(lid)
-            chunks.append(data)
+            m.stamps.append(stamp)
+            m.log_times.append(message.log_time)
+            m.counts.append(n)
+            m.layout_ids.append(lid)
+            m.chunks.append(data)
     except RadarFileError:
         raise
     except (McapError, struct.error, ValueError, EOFError, KeyError) as exc:
         raise RadarFileError(
-            f"{path}: corrupt MCAP after {len(stamps)} messages: {type(exc).__name__}: {exc}"
+            f"{path}: corrupt MCAP after {len(m.stamps)} messages: {type(exc).__name__}: {exc}"
         ) from None
     except Exception as exc:  # zstd/lz4 decompression errors have library-specific types
         raise RadarFileError(
-            f"{path}: corrupt MCAP after {len(stamps)} messages: {type(exc).__name__}: {exc}"
+            f"{path}: corrupt MCAP after {len(m.stamps)} messages: {type(exc).__name__}: {exc}"
         ) from None
-    if expected_count is not None and expected_count != len(stamps):
-        raise RadarFileError(
-            f"{path}: read {len(stamps)} messages on {topic!r} but the summary "
-            f"says {expected_count}: corrupt or truncated recording"
-        )
+    return m
 
-    stamp_arr = np.asarray(stamps, dtype=np.int64)
-    log_arr = np.asarray(log_times, dtype=np.int64)
-    if stamp_mode == "log_time":
-        check_stamps(path, log_arr, log_arr, max_stamp_skew_s)  # 0 / pre-2010 recorder times
-        stamp_arr = log_arr.copy()
-    else:
-        check_stamps(path, stamp_arr, log_arr, max_stamp_skew_s)
-    count_arr = np.asarray(counts, dtype=np.int64)
-    lid_arr = np.asarray(layout_ids, dtype=np.int64)
+
+def _assemble_columns(
+    m: _Messages, count_arr: np.ndarray, lid_arr: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The float32 columns of every message's points, in message order, one view per layout."""
     total = int(count_arr.sum())
     columns = {name: np.empty(total, dtype=np.float32) for name in RADAR_FIELDS}
     starts = np.concatenate([[0], np.cumsum(count_arr)[:-1]]) if len(count_arr) else count_arr
-    for layout, lid in layouts.items():
+    for layout, lid in m.layouts.items():
         members = np.flatnonzero(lid_arr == lid)
-        blob = b"".join([chunks[i] for i in members])
-        view = np.frombuffer(blob, dtype=_struct_dtype(layout, resolved[lid]))
+        blob = b"".join([m.chunks[i] for i in members])
+        view = np.frombuffer(blob, dtype=_struct_dtype(layout, m.resolved[lid]))
         # Destination rows of this layout's points, in message order.
-        if len(layouts) == 1:
+        if len(m.layouts) == 1:
             dest = slice(None)
         else:
             c = count_arr[members]
@@ -527,39 +595,7 @@ def read_radar_mcap(
             ) + np.arange(int(c.sum()))
         for name in RADAR_FIELDS:
             columns[name][dest] = view[name]  # any numeric PointField type -> float32
-    if doppler_sign == -1:
-        np.negative(columns["doppler"], out=columns["doppler"])
-    field_names = {}
-    for r in resolved:
-        for want, (found, _, _) in r.items():
-            field_names.setdefault(want, found)
-    found = [
-        {
-            "point_step": layout.point_step,
-            "fields": layout_description(layout),
-            "frames": int((lid_arr == lid).sum()),
-        }
-        for layout, lid in layouts.items()
-    ]
-    mapping = Mapping(
-        fields=field_names,
-        preset=preset,
-        power_kind=effective_power_kind(preset, fields_map, getattr(radar, "power_kind", None)),
-        doppler_sign=doppler_sign,
-        stamp=stamp_mode,
-    )
-    return RadarRecording(
-        path=path,
-        stamp_ns=stamp_arr,
-        n_points=count_arr,
-        columns=columns,
-        field_names=field_names,
-        layouts=len(layouts),
-        summary_message_count=expected_count,
-        log_time_ns=log_arr,
-        layouts_found=found,
-        mapping=mapping.as_dict(),
-    )
+    return columns
 
 
 def pointcloud2_message(
