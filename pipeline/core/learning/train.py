@@ -108,26 +108,67 @@ class TrainResult:
     stopped_early: bool
 
 
-def fit(
+@dataclass
+class _Run:
+    """Everything one training run holds from its setup to its last epoch."""
+
+    model: nn.Module
+    opt: torch.optim.Optimizer
+    weight: torch.Tensor
+    val_loss_fn: nn.Module
+    gen: torch.Generator
+    batches: object  # augment.make_batches or distributed.ShardedEpochBatches
+    augment: Augment
+    scheduler: object | None
+    step: TrainStep
+    device: torch.device
+    stateful: dict  # everything with a state_dict a checkpoint saves
+
+
+@dataclass
+class _Loop:
+    """The early-stopping state carried from epoch to epoch (and through a checkpoint)."""
+
+    history: list[dict[str, float]]
+    best_loss: float = math.inf
+    best_epoch: int = 0
+    best_state: dict | None = None
+    bad_epochs: int = 0
+    stop: bool = False
+    stopped_early: bool = False
+
+    def as_dict(self) -> dict:
+        return {
+            "history": self.history,
+            "best_loss": self.best_loss,
+            "best_epoch": self.best_epoch,
+            "best_state": self.best_state,
+            "bad_epochs": self.bad_epochs,
+            "stop": self.stop,
+            "stopped_early": self.stopped_early,
+        }
+
+    def update(self, model: nn.Module, epoch: int, val_loss: float, p: TrainParams) -> None:
+        """Keep the best epoch's weights; stop after ``p.patience`` epochs without a better
+        validation loss."""
+        if val_loss < self.best_loss:
+            self.best_loss, self.best_epoch, self.bad_epochs = val_loss, epoch, 0
+            self.best_state = copy.deepcopy(model.state_dict())
+        else:
+            self.bad_epochs += 1
+        self.stop = self.bad_epochs >= p.patience
+        self.stopped_early = self.stop and epoch < p.max_epochs
+
+
+def _setup(
     train: Samples,
-    val: Samples,
     p: TrainParams,
-    on_epoch: Callable[[dict[str, float]], None] | None = None,
-    device: torch.device | None = None,
-    progress: bool = True,
-    checkpoint: Checkpoint | None = None,
-    replica: distributed.Replica | None = None,
-) -> TrainResult:
-    """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O but the
-    checkpoint's (core.learning.checkpoint: resumed from when it matches, written every epoch).
-
-    `replica`: this rank of a distributed run (core.learning.distributed), None for one process;
-    `on_epoch` is called for every epoch, restored ones included."""
-    from pipeline.core.base.progress import progress as progress_bar
-    from pipeline.core.base.progress import write as progress_write
-
-    device = device or (replica.device if replica else select_device())
-    progress = progress and (replica is None or replica.is_main)
+    device: torch.device,
+    progress: bool,
+    replica: distributed.Replica | None,
+) -> _Run:
+    """The model, optimiser, loss, batches, augmentation, schedule and step of a run (in this
+    order: each draws from the seeded generators)."""
     setup_torch(distributed.thread_share(p.threads), p.seed)
     precision = resolve_precision(p.precision, device)
     model = build(p.model, in_channels=train.features.shape[2], num_classes=NUM_CLASSES).to(device)
@@ -169,118 +210,170 @@ def fit(
         )
     net = model if replica is None else distributed.DataParallelNet(model, replica)
     step = TrainStep(net, opt, loss_fn, precision, batches.bs, compile=use_compile)
-    history: list[dict[str, float]] = []
-    best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
-    stopped_early = stop = False
     stateful = {"model": model, "optimizer": opt}  # everything else with a state_dict too
     if scheduler is not None:
         stateful["scheduler"] = scheduler
     if augment.active:
         stateful["augment"] = augment  # its generator: a resumed run draws what it would have
-    loop = resume(checkpoint, replica, stateful, gen)
-    if loop is not None:
-        history, best_loss, best_epoch = loop["history"], loop["best_loss"], loop["best_epoch"]
-        best_state, bad_epochs, stop = loop["best_state"], loop["bad_epochs"], loop["stop"]
-        stopped_early = loop["stopped_early"]
-        if progress:
+    return _Run(
+        model=model,
+        opt=opt,
+        weight=weight,
+        val_loss_fn=val_loss_fn,
+        gen=gen,
+        batches=batches,
+        augment=augment,
+        scheduler=scheduler,
+        step=step,
+        device=device,
+        stateful=stateful,
+    )
+
+
+def _resume(
+    run: _Run,
+    checkpoint: Checkpoint | None,
+    replica: distributed.Replica | None,
+    on_epoch: Callable[[dict[str, float]], None] | None,
+    progress: bool,
+) -> _Loop:
+    """The loop state a matching checkpoint restores (its epochs replayed to ``on_epoch``), or
+    a fresh one."""
+    state = resume(checkpoint, replica, run.stateful, run.gen)
+    if state is None:
+        if checkpoint is not None and progress:
             print(f"train: {checkpoint.note}")
-        for row in history:
-            if on_epoch:
-                on_epoch(row)
-    elif checkpoint is not None and progress:
+        return _Loop(history=[])
+    loop = _Loop(**{k: state[k] for k in _Loop(history=[]).as_dict()})
+    if progress:
         print(f"train: {checkpoint.note}")
-    for epoch in range(len(history) + 1, p.max_epochs + 1):
-        if stop:
-            break
-        model.train()
-        t0 = time.perf_counter()
-        total = torch.zeros((), dtype=torch.float64)
-        seen = 0
-        bar = progress_bar(
-            batches.epoch(),
-            total=len(batches),
-            desc=f"epoch {epoch}/{p.max_epochs}",
-            unit="batch",
-            enabled=progress,
-            leave=False,
+    for row in loop.history:
+        if on_epoch:
+            on_epoch(row)
+    return loop
+
+
+def _train_epoch(run: _Run, epoch: int, p: TrainParams, progress: bool):
+    """One pass over the training batches; returns the summed loss (float64 tensor, weighted
+    by batch size) and the samples seen."""
+    from pipeline.core.base.progress import progress as progress_bar
+
+    run.model.train()
+    total = torch.zeros((), dtype=torch.float64)
+    seen = 0
+    bar = progress_bar(
+        run.batches.epoch(),
+        total=len(run.batches),
+        desc=f"epoch {epoch}/{p.max_epochs}",
+        unit="batch",
+        enabled=progress,
+        leave=False,
+    )
+    for i, (x, y) in enumerate(bar):
+        x, y = run.augment(x, y)
+        loss = run.step(x, y)
+        if run.scheduler is not None:
+            run.scheduler.step()
+        total += loss.double() * x.shape[0]
+        seen += x.shape[0]
+        if progress and i % 20 == 0:
+            bar.set_postfix(loss=f"{float(total) / seen:.4f}")
+    return total, seen
+
+
+def _validate(
+    run: _Run,
+    val: Samples,
+    p: TrainParams,
+    replica: distributed.Replica | None,
+    total: torch.Tensor,
+    seen: int,
+    t0: float,
+):
+    """The epoch's train loss over all ranks, its training time and the validation metrics."""
+    if replica is None:
+        total = float(total)
+        train_s = time.perf_counter() - t0
+        # in training-sized batches: runtime.keep_freed_memory keeps the heap the step
+        # grew, and larger validation batches would grow it further (measured +0.7 GB
+        # on paper at 128), never handed back
+        v = evaluate_split(run.model, val, run.val_loss_fn, run.device, p.precision, p.batch_size)
+    else:  # global train loss; BatchNorm statistics averaged; validation in shards
+        total, seen = distributed.all_sum([float(total), seen], replica)
+        train_s = time.perf_counter() - t0
+        distributed.sync_buffers(run.model, replica)
+        v = distributed.evaluate_sharded(
+            run.model,
+            val.features,
+            val.labels,
+            run.weight,
+            replica,
+            p.precision,
+            predict_logits,
+            NUM_CLASSES,
+            run.batches.bs,  # this rank's training batch (see evaluate_split above)
         )
-        for i, (x, y) in enumerate(bar):
-            x, y = augment(x, y)
-            loss = step(x, y)
-            if scheduler is not None:
-                scheduler.step()
-            total += loss.double() * x.shape[0]
-            seen += x.shape[0]
-            if progress and i % 20 == 0:
-                bar.set_postfix(loss=f"{float(total) / seen:.4f}")
-        if replica is None:
-            total = float(total)
-            train_s = time.perf_counter() - t0
-            # in training-sized batches: runtime.keep_freed_memory keeps the heap the step
-            # grew, and larger validation batches would grow it further (measured +0.7 GB
-            # on paper at 128), never handed back
-            v = evaluate_split(model, val, val_loss_fn, device, p.precision, p.batch_size)
-        else:  # global train loss; BatchNorm statistics averaged; validation in shards
-            total, seen = distributed.all_sum([float(total), seen], replica)
-            train_s = time.perf_counter() - t0
-            distributed.sync_buffers(model, replica)
-            v = distributed.evaluate_sharded(
-                model,
-                val.features,
-                val.labels,
-                weight,
-                replica,
-                p.precision,
-                predict_logits,
-                NUM_CLASSES,
-                batches.bs,  # this rank's training batch (see evaluate_split above)
-            )
+    return total / max(seen, 1), train_s, v
+
+
+def _report_epoch(row: dict[str, float], step: TrainStep) -> None:
+    from pipeline.core.base.progress import write as progress_write
+
+    epoch = row["epoch"]
+    progress_write(
+        f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {row['val_loss']:.4f} "
+        f"val_acc {row['val_accuracy']:.4f} val_macro_f1 {row['val_macro_f1']:.4f} "
+        f"({row['epoch_s']:.1f} s"
+        + (f", compile {step.compile_s:.1f} s" if epoch == 1 and step.compiled else "")
+        + ")"
+    )
+
+
+def fit(
+    train: Samples,
+    val: Samples,
+    p: TrainParams,
+    on_epoch: Callable[[dict[str, float]], None] | None = None,
+    device: torch.device | None = None,
+    progress: bool = True,
+    checkpoint: Checkpoint | None = None,
+    replica: distributed.Replica | None = None,
+) -> TrainResult:
+    """Pure core: train p.model on `train`, early-stop on `val` loss; no file I/O but the
+    checkpoint's (core.learning.checkpoint: resumed from when it matches, written every epoch).
+
+    `replica`: this rank of a distributed run (core.learning.distributed), None for one process;
+    `on_epoch` is called for every epoch, restored ones included."""
+    device = device or (replica.device if replica else select_device())
+    progress = progress and (replica is None or replica.is_main)
+    run = _setup(train, p, device, progress, replica)
+    loop = _resume(run, checkpoint, replica, on_epoch, progress)
+    for epoch in range(len(loop.history) + 1, p.max_epochs + 1):
+        if loop.stop:
+            break
+        t0 = time.perf_counter()
+        total, seen = _train_epoch(run, epoch, p, progress)
+        train_loss, train_s, v = _validate(run, val, p, replica, total, seen, t0)
         row = {
             "epoch": epoch,
-            "train_loss": total / max(seen, 1),
+            "train_loss": train_loss,
             "val_loss": v["loss"],
             "val_accuracy": v["accuracy"],
             "val_macro_f1": v["macro_f1"],
             "epoch_s": time.perf_counter() - t0,
             "train_s": train_s,
-            "compile_s": step.compile_s if epoch == 1 else 0.0,  # included in epoch_s
-            "compiled": float(step.compiled),
+            "compile_s": run.step.compile_s if epoch == 1 else 0.0,  # included in epoch_s
+            "compiled": float(run.step.compiled),
         }
-        history.append(row)
+        loop.history.append(row)
         if progress:
-            progress_write(
-                f"epoch {epoch}: loss {row['train_loss']:.4f} val_loss {v['loss']:.4f} "
-                f"val_acc {v['accuracy']:.4f} val_macro_f1 {v['macro_f1']:.4f} "
-                f"({row['epoch_s']:.1f} s"
-                + (f", compile {step.compile_s:.1f} s" if epoch == 1 and step.compiled else "")
-                + ")"
-            )
+            _report_epoch(row, run.step)
         if on_epoch:
             on_epoch(row)
-        if v["loss"] < best_loss:
-            best_loss, best_epoch, bad_epochs = v["loss"], epoch, 0
-            best_state = copy.deepcopy(model.state_dict())
-        else:
-            bad_epochs += 1
-        stop = bad_epochs >= p.patience
-        stopped_early = stop and epoch < p.max_epochs
-        save_epoch(
-            checkpoint,
-            replica,
-            epoch,
-            stateful,
-            gen,
-            {
-                "history": history,
-                "best_loss": best_loss,
-                "best_epoch": best_epoch,
-                "best_state": best_state,
-                "bad_epochs": bad_epochs,
-                "stop": stop,
-                "stopped_early": stopped_early,
-            },
-        )
-    if best_state is not None:
-        model.load_state_dict(best_state)
+        loop.update(run.model, epoch, v["loss"], p)
+        save_epoch(checkpoint, replica, epoch, run.stateful, run.gen, loop.as_dict())
+    model = run.model
+    if loop.best_state is not None:
+        model.load_state_dict(loop.best_state)
     model.eval()
-    return TrainResult(model.cpu(), history, best_epoch, stopped_early)
+    return TrainResult(model.cpu(), loop.history, loop.best_epoch, loop.stopped_early)
