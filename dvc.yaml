@@ -205,6 +205,7 @@ stages:
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
+      - pipeline/core/labelling/sync_files.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/ingest/points
@@ -237,6 +238,7 @@ stages:
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
+      - pipeline/core/labelling/sync_files.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/stats/sync
@@ -784,6 +786,7 @@ stages:
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
         - pipeline/core/labelling/sync.py
+        - pipeline/core/labelling/sync_files.py
         - pipeline/stages/sync.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/ingest/points

@@ -21,8 +21,8 @@ from pipeline.core.labelling.sync import (
     interp_position,
     returns_enu,
 )
+from pipeline.core.labelling.sync_files import run_sync
 from pipeline.stages.ingest import run_ingest
-from pipeline.stages.sync import run_sync
 
 T0 = 1_781_431_200_000_000_000
 NS = 1_000_000_000
@@ -407,9 +407,9 @@ def test_estimate_offset_recovers_injected_offset_on_simulated_campaign(
     per-flight fix latency; a constant latency is indistinguishable from a clock offset, so the
     estimate must find (offset - latency) within 20 ms."""
     from pipeline.core.base.params import parse_params
+    from pipeline.core.labelling.sync_files import run_sync
     from pipeline.core.simulator.simulation import simulate
     from pipeline.stages.ingest import run_ingest
-    from pipeline.stages.sync import run_sync
 
     p = parse_params(
         {
