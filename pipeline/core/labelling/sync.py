@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import polars as pl
@@ -237,6 +238,52 @@ def _soft_count(
     return float(w.sum()), int((ok & (d2 <= g2)).sum())
 
 
+def _near_track(t_s, e, n, u, g, tt_s, track: Track, centre_s: float, search_s: float):
+    """The returns that can fall in the gate at some offset of the search window, and the
+    track's top speed: within any offset of the window the target stays within
+    v_max * (search_s + step) of where it is at the centre offset (clamped at the log ends)."""
+    dt = np.diff(tt_s)
+    seg = np.sqrt(np.diff(track.e) ** 2 + np.diff(track.n) ** 2 + np.diff(track.u) ** 2)
+    v_max = float(np.max(seg / np.maximum(dt, 1e-6))) if len(dt) else 0.0
+    q = t_s - centre_s
+    d0 = np.sqrt(
+        (np.interp(q, tt_s, track.e) - e) ** 2
+        + (np.interp(q, tt_s, track.n) - n) ** 2
+        + (np.interp(q, tt_s, track.u) - u) ** 2
+    )
+    return d0 <= g + v_max * (search_s + COARSE_STEP_S), v_max
+
+
+def _scores_on(grid: np.ndarray, args: tuple) -> np.ndarray:
+    return np.array([_soft_count(float(tau), *args)[0] for tau in grid])
+
+
+def _coarse_peak(args: tuple, centre_s: float, search_s: float) -> tuple[float, float, float]:
+    """The best offset on the 20 ms grid, the width of its peak (s) and its contrast.
+
+    The width is the contiguous stretch around the best offset scoring >= 90 % of it: a
+    hovering or slow target gives a plateau as wide as the search, no information."""
+    coarse = centre_s + np.arange(-search_s, search_s + COARSE_STEP_S / 2, COARSE_STEP_S)
+    sc = _scores_on(coarse, args)
+    k = int(np.argmax(sc))
+    high = sc >= 0.9 * sc[k]
+    lo_k = k - int(np.argmin(high[k::-1])) + 1 if not high[: k + 1].all() else 0
+    hi_k = k + int(np.argmin(high[k:])) if not high[k:].all() else len(sc)
+    width = (hi_k - lo_k) * COARSE_STEP_S
+    contrast = float((sc[k] - sc.min()) / sc[k]) if sc[k] > 0 else 0.0
+    return float(coarse[k]), width, contrast
+
+
+def _refine(best: float, args: tuple, centre_s: float, search_s: float) -> float:
+    """+-2 coarse steps at 4 ms, then +-4 ms at 0.5 ms, within the search window."""
+    for half, step in ((2 * COARSE_STEP_S, 0.004), (0.004, 0.0005)):
+        lo = max(centre_s - search_s, best - half)
+        hi = min(centre_s + search_s, best + half)
+        grid = np.arange(lo, hi + step / 2, step)
+        best = float(grid[int(np.argmax(_scores_on(grid, args)))])
+    return best
+
+
 def estimate_offset(
     t_ns: np.ndarray,
     e: np.ndarray,
@@ -270,18 +317,7 @@ def estimate_offset(
         gate_p.elevation_accuracy_deg,
         gate_p.epsilon_m,
     )
-    # Prefilter: within any offset of the window the target stays within v_max * (search_s + step)
-    # of where it is at the centre offset (clamped at the log ends).
-    dt = np.diff(tt_s)
-    seg = np.sqrt(np.diff(track.e) ** 2 + np.diff(track.n) ** 2 + np.diff(track.u) ** 2)
-    v_max = float(np.max(seg / np.maximum(dt, 1e-6))) if len(dt) else 0.0
-    q = t_s - centre_s
-    d0 = np.sqrt(
-        (np.interp(q, tt_s, track.e) - e) ** 2
-        + (np.interp(q, tt_s, track.n) - n) ** 2
-        + (np.interp(q, tt_s, track.u) - u) ** 2
-    )
-    near = d0 <= g + v_max * (search_s + COARSE_STEP_S)
+    near, v_max = _near_track(t_s, e, n, u, g, tt_s, track, centre_s, search_s)
     out["candidate_returns"] = int(near.sum())
     out["track_speed_max_mps"] = v_max
     if not near.any():
@@ -295,29 +331,10 @@ def estimate_offset(
         stride = max(1, int(near.sum()) // limit)
         return tuple(a[::stride] for a in args[:5]) + args[5:]
 
-    coarse_args, refine_args = subsample(COARSE_MAX_RETURNS), subsample(REFINE_MAX_RETURNS)
-
-    def scores_on(grid: np.ndarray, a=args) -> np.ndarray:
-        return np.array([_soft_count(float(tau), *a)[0] for tau in grid])
-
-    coarse = centre_s + np.arange(-search_s, search_s + COARSE_STEP_S / 2, COARSE_STEP_S)
-    sc = scores_on(coarse, coarse_args)
-    k = int(np.argmax(sc))
-    best = float(coarse[k])
-    # Peak width: the contiguous stretch around the best offset scoring >= 90 % of it. A
-    # hovering or slow target gives a plateau as wide as the search: no information.
-    high = sc >= 0.9 * sc[k]
-    lo_k = k - int(np.argmin(high[k::-1])) + 1 if not high[: k + 1].all() else 0
-    hi_k = k + int(np.argmin(high[k:])) if not high[k:].all() else len(sc)
-    width = (hi_k - lo_k) * COARSE_STEP_S
+    best, width, contrast = _coarse_peak(subsample(COARSE_MAX_RETURNS), centre_s, search_s)
     out["peak_width_s"] = round(width, 4)
-    out["coarse_contrast"] = float((sc[k] - sc.min()) / sc[k]) if sc[k] > 0 else 0.0
-    # Refine: +-2 coarse steps at 4 ms, then +-4 ms at 0.5 ms.
-    for half, step in ((2 * COARSE_STEP_S, 0.004), (0.004, 0.0005)):
-        lo = max(centre_s - search_s, best - half)
-        hi = min(centre_s + search_s, best + half)
-        grid = np.arange(lo, hi + step / 2, step)
-        best = float(grid[int(np.argmax(scores_on(grid, refine_args)))])
+    out["coarse_contrast"] = contrast
+    best = _refine(best, subsample(REFINE_MAX_RETURNS), centre_s, search_s)
     score, in_gate = _soft_count(best, *args)
     score_centre, in_gate_centre = _soft_count(centre_s, *args)
     out.update(
@@ -339,6 +356,155 @@ def estimate_offset(
     out["offset_s"] = round(best, 4)
     out["at_search_edge"] = bool(at_edge)
     return out
+
+
+class _HostPass(NamedTuple):
+    """One recording after the first pass: its points, frame times and host pose, and each
+    return's frame and ENU position (kept in memory for the offset search)."""
+
+    pts: pl.DataFrame
+    t_frame: np.ndarray  # UTC, per frame
+    fidx: np.ndarray  # each return's frame
+    per_frame: np.ndarray  # returns per frame
+    hp_f: dict[str, np.ndarray]  # host pose per frame
+    valid: np.ndarray  # per return: a host pose
+    enu: tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+# The sync table's columns, in order; each target's <drone>_e/_n/_u follow.
+SYNC_COLUMNS = (
+    "recording",
+    "stamp_ns",
+    "point",
+    "t_utc_ns",
+    "host_e",
+    "host_n",
+    "host_u",
+    "host_yaw_deg",
+    "host_pitch_deg",
+    "host_roll_deg",
+    "e",
+    "n",
+    "u",
+    "range_m",
+    "doppler",
+)
+
+
+def _host_pass(
+    pts: pl.DataFrame,
+    host: Track,
+    radar_off_ns: int,
+    host_off_ns: int,
+    max_gap_ns: int,
+    t_ref: int,
+    mount,
+) -> tuple[_HostPass, dict]:
+    """A recording's host pose and return positions, and its report entry so far."""
+    # Every return of a frame shares its instant: interpolate once per frame, then gather.
+    frames, fidx, per_frame = frames_of(pts["stamp_ns"].to_numpy())
+    t_frame = frames + radar_off_ns
+    hp_f, valid_f, why = host_pose(host, t_frame, host_off_ns, max_gap_ns, t_ref, per_frame)
+    e, n, u = returns_enu(pts, hp_f, mount, fidx)
+    valid = valid_f[fidx]
+    entry = {
+        "returns": pts.height,
+        "with_host_pose": int(valid.sum()),
+        "host_coverage": round(float(valid.mean()), 6) if pts.height else 0.0,
+        "without_host_pose": why,
+        "targets": {},
+    }
+    return _HostPass(pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u)), entry
+
+
+def _target_offsets(
+    campaign: Campaign,
+    tracks: dict[str, Track],
+    per_rec: dict[str, _HostPass],
+    p: SyncParams,
+    gate_p: GateParams,
+    offsets: dict[str, dict] | None,
+) -> tuple[dict[str, dict], dict[str, int]]:
+    """Each target's offset report and the offset applied (ns): given, configured, or
+    estimated over all recordings."""
+    report, applied = {}, {}
+    for drone, spec in campaign.targets.items():
+        if offsets is not None:
+            report[drone] = offsets[drone]
+            applied[drone] = int(round(offsets[drone]["applied_s"] * NS))
+            continue
+        info: dict = {"configured_s": spec.clock_offset_s, "estimate_enabled": p.estimate_offset}
+        offset_s = spec.clock_offset_s
+        if p.estimate_offset:
+            sel = [
+                (
+                    r.t_frame[r.fidx][r.valid],
+                    r.enu[0][r.valid],
+                    r.enu[1][r.valid],
+                    r.enu[2][r.valid],
+                    r.pts["range_m"].to_numpy()[r.valid],
+                )
+                for r in per_rec.values()
+            ]
+            cat = [np.concatenate([s[i] for s in sel]) for i in range(5)]
+            est = estimate_offset(
+                *cat,
+                track=tracks[drone],
+                dims_lwh_m=(spec.dims_m.l, spec.dims_m.w, spec.dims_m.h),
+                gate_p=gate_p,
+                centre_s=spec.clock_offset_s,
+                search_s=p.offset_search_s,
+                max_gap_s=p.max_gap_s,
+            )
+            info["estimate"] = est
+            if est["offset_s"] is not None:
+                offset_s = est["offset_s"]
+        info["applied_s"] = offset_s
+        applied[drone] = int(round(offset_s * NS))
+        report[drone] = info
+    return report, applied
+
+
+def _sync_table(
+    r: _HostPass,
+    tracks: dict[str, Track],
+    targets: list[str],
+    applied: dict[str, int],
+    max_gap_ns: int,
+    t_ref: int,
+) -> tuple[pl.DataFrame, dict[str, dict]]:
+    """A recording's sync table, in ingest row order, and its per-target report."""
+    pts, fidx, per_frame = r.pts, r.fidx, r.per_frame
+    cols = {"t_utc_ns": r.t_frame[fidx]}
+    cols.update({k: v[fidx] for k, v in r.hp_f.items()})
+    e, n, u = r.enu
+    cols.update(e=e, n=n, u=u)
+    for name in ("e", "n", "u"):
+        cols[name] = np.where(r.valid, cols[name], np.nan)
+    report = {}
+    for drone in targets:
+        (te, tn, tu), tvalid, why = interp_position(
+            tracks[drone], r.t_frame, applied[drone], max_gap_ns, t_ref, per_frame
+        )
+        cols.update({f"{drone}_e": te[fidx], f"{drone}_n": tn[fidx], f"{drone}_u": tu[fidx]})
+        n_with = int(per_frame[tvalid].sum())
+        report[drone] = {
+            "with_pose": n_with,
+            "without_pose": why,
+            "coverage": round(n_with / pts.height, 6) if pts.height else 0.0,
+        }
+    df = (
+        pts.select("recording", "stamp_ns", "point")
+        .with_columns(
+            [
+                pl.Series(k, v, nan_to_null=True) if v.dtype.kind == "f" else pl.Series(k, v)
+                for k, v in cols.items()
+            ]
+        )
+        .with_columns(pts["range_m"], pts["doppler"])
+    )
+    order = [*SYNC_COLUMNS, *(f"{d}_{c}" for d in targets for c in ("e", "n", "u"))]
+    return df.select(order), report
 
 
 def synchronise(
@@ -363,13 +529,10 @@ def synchronise(
     max_gap_ns = int(round(p.max_gap_s * NS))
     radar_off_ns = int(round(campaign.radar.clock_offset_s * NS))
     host_off_ns = int(round(campaign.drones[host].clock_offset_s * NS))
-    mount = campaign.radar.mount.ypr
     t_ref = int(tracks[host].t_ns[0]) if len(tracks[host]) else 0
     if t_ref_ns is not None:
         t_ref = t_ref_ns
 
-    # Pass 1: host pose and return ENU per recording (kept in memory for the offset search).
-    per_rec = {}
     report: dict = {
         "recordings": {},
         "offsets": {},
@@ -378,105 +541,25 @@ def synchronise(
         "max_gap_s": p.max_gap_s,
         "radar_clock_offset_s": campaign.radar.clock_offset_s,
     }
+    # Pass 1: host pose and return ENU per recording.
+    per_rec = {}
     for name in progress(sorted(recordings), desc="sync host", unit="rec"):
-        pts = recordings[name]
-        # Every return of a frame shares its instant: interpolate once per frame, then gather.
-        frames, fidx, per_frame = frames_of(pts["stamp_ns"].to_numpy())
-        t_frame = frames + radar_off_ns
-        hp_f, valid_f, why = host_pose(
-            tracks[host], t_frame, host_off_ns, max_gap_ns, t_ref, per_frame
+        per_rec[name], report["recordings"][name] = _host_pass(
+            recordings[name],
+            tracks[host],
+            radar_off_ns,
+            host_off_ns,
+            max_gap_ns,
+            t_ref,
+            campaign.radar.mount.ypr,
         )
-        e, n, u = returns_enu(pts, hp_f, mount, fidx)
-        valid = valid_f[fidx]
-        per_rec[name] = (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u))
-        report["recordings"][name] = {
-            "returns": pts.height,
-            "with_host_pose": int(valid.sum()),
-            "host_coverage": round(float(valid.mean()), 6) if pts.height else 0.0,
-            "without_host_pose": why,
-            "targets": {},
-        }
-
-    # Offsets: configured, or estimated over all recordings.
-    applied = {}
-    for drone, spec in targets.items():
-        if offsets is not None:
-            report["offsets"][drone] = offsets[drone]
-            applied[drone] = int(round(offsets[drone]["applied_s"] * NS))
-            continue
-        info: dict = {"configured_s": spec.clock_offset_s, "estimate_enabled": p.estimate_offset}
-        offset_s = spec.clock_offset_s
-        if p.estimate_offset:
-            sel = [
-                (t[fidx][v], enu[0][v], enu[1][v], enu[2][v], pts["range_m"].to_numpy()[v])
-                for pts, t, fidx, _, _, v, enu in per_rec.values()
-            ]
-            cat = [np.concatenate([s[i] for s in sel]) for i in range(5)]
-            est = estimate_offset(
-                *cat,
-                track=tracks[drone],
-                dims_lwh_m=(spec.dims_m.l, spec.dims_m.w, spec.dims_m.h),
-                gate_p=gate_p,
-                centre_s=spec.clock_offset_s,
-                search_s=p.offset_search_s,
-                max_gap_s=p.max_gap_s,
-            )
-            info["estimate"] = est
-            if est["offset_s"] is not None:
-                offset_s = est["offset_s"]
-        info["applied_s"] = offset_s
-        applied[drone] = int(round(offset_s * NS))
-        report["offsets"][drone] = info
-
-    # Pass 2: target positions and the output tables, in ingest row order.
-    for rec, (pts, t_frame, fidx, per_frame, hp_f, valid, (e, n, u)) in progress(
-        per_rec.items(), desc="sync targets", unit="rec"
-    ):
-        cols = {"t_utc_ns": t_frame[fidx]}
-        cols.update({k: v[fidx] for k, v in hp_f.items()})
-        cols.update(e=e, n=n, u=u)
-        for name in ("e", "n", "u"):
-            cols[name] = np.where(valid, cols[name], np.nan)
-        for drone in targets:
-            (te, tn, tu), tvalid, why = interp_position(
-                tracks[drone], t_frame, applied[drone], max_gap_ns, t_ref, per_frame
-            )
-            cols.update({f"{drone}_e": te[fidx], f"{drone}_n": tn[fidx], f"{drone}_u": tu[fidx]})
-            n_with = int(per_frame[tvalid].sum())
-            report["recordings"][rec]["targets"][drone] = {
-                "with_pose": n_with,
-                "without_pose": why,
-                "coverage": round(n_with / pts.height, 6) if pts.height else 0.0,
-            }
-        df = (
-            pts.select("recording", "stamp_ns", "point")
-            .with_columns(
-                [
-                    pl.Series(k, v, nan_to_null=True) if v.dtype.kind == "f" else pl.Series(k, v)
-                    for k, v in cols.items()
-                ]
-            )
-            .with_columns(pts["range_m"], pts["doppler"])
+    report["offsets"], applied = _target_offsets(campaign, tracks, per_rec, p, gate_p, offsets)
+    # Pass 2: target positions and the output tables.
+    for rec, r in progress(per_rec.items(), desc="sync targets", unit="rec"):
+        table, report["recordings"][rec]["targets"] = _sync_table(
+            r, tracks, list(targets), applied, max_gap_ns, t_ref
         )
-        order = [
-            "recording",
-            "stamp_ns",
-            "point",
-            "t_utc_ns",
-            "host_e",
-            "host_n",
-            "host_u",
-            "host_yaw_deg",
-            "host_pitch_deg",
-            "host_roll_deg",
-            "e",
-            "n",
-            "u",
-            "range_m",
-            "doppler",
-        ]
-        order += [f"{d}_{c}" for d in targets for c in ("e", "n", "u")]
-        emit(rec, df.select(order))
+        emit(rec, table)
 
     report["totals"] = sync_totals(report["recordings"], list(targets))
     return report
