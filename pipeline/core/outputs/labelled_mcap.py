@@ -114,6 +114,85 @@ def labelled_cloud(msg: Any, label: np.ndarray, confidence: np.ndarray) -> dict:
     }
 
 
+def _register(
+    writer,
+    schemas: dict,
+    channels: dict,
+    rec: Recording,
+    label_topic: str,
+    metadata: dict[str, str],
+) -> tuple[dict[int, int], int | None]:
+    """Every schema and channel of the source on ``writer`` (same ids order, same metadata),
+    and the label channel beside the radar topic's; returns the channel map (source id ->
+    written id) and the label channel's id."""
+    schema_map: dict[int, int] = {}
+    for sid, sc in sorted(schemas.items()):
+        schema_map[sid] = writer.register_schema(sc.name, sc.encoding, sc.data)
+    chan_map: dict[int, int] = {}
+    label_channel = None
+    for cid, ch in sorted(channels.items()):
+        chan_map[cid] = writer.register_channel(
+            ch.topic,
+            ch.message_encoding,
+            schema_map.get(ch.schema_id, 0),
+            dict(ch.metadata),
+        )
+        if ch.topic == rec.topic:
+            label_channel = writer.register_channel(
+                label_topic,
+                "cdr",
+                schema_map[ch.schema_id],
+                {
+                    "source_topic": rec.topic,
+                    "added_fields": "label,confidence",
+                    "label_names": metadata.get("class_names", ""),
+                },
+            )
+    return chan_map, label_channel
+
+
+class _Labeller:
+    """The labelled PointCloud2 of each radar message, in the reader's message order."""
+
+    def __init__(self, rec: Recording, label: np.ndarray, confidence: np.ndarray) -> None:
+        self.rec, self.label, self.confidence = rec, label, confidence
+        self.fast = LabelledCloudEncoder(labelled_layout)
+        self.offsets = np.r_[0, np.cumsum(rec.counts)]
+        self.decode: dict[int, Any] = {}
+        self.encode: dict[int, Any] = {}
+
+    def __call__(self, schema, channel, message, k: int) -> tuple[bytes, int]:
+        """Message ``k``'s labelled CDR payload and its number of returns."""
+        from mcap_ros2._dynamic import serialize_dynamic
+        from mcap_ros2.decoder import DecoderFactory
+
+        if schema.id not in self.decode:
+            self.decode[schema.id] = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            self.encode[schema.id] = serialize_dynamic(schema.name, schema.data.decode())[
+                schema.name
+            ]
+        a, b = int(self.offsets[k]), int(self.offsets[k + 1])
+        label, confidence = self.label[a:b], self.confidence[a:b]
+        # Fast path: the labelled CDR written directly (same bytes); else decode,
+        # build the cloud and encode it with mcap_ros2 (the reference path).
+        payload = self.fast.encode(message.data, label, confidence)
+        if payload is not None:
+            (sec, nsec) = struct.unpack_from("<iI", message.data, 4)
+            stamp, count = sec * 1_000_000_000 + nsec, b - a
+        else:
+            msg = self.decode[schema.id](message.data)
+            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            count = int(msg.width) * int(msg.height)
+            if count == b - a:
+                payload = self.encode[schema.id](labelled_cloud(msg, label, confidence))
+        if stamp != self.rec.stamps_ns[k] or b - a != count:
+            raise RuntimeError(
+                f"{self.rec.path}: radar message {k} differs between the read and "
+                f"the write pass (file changed?)"
+            )
+        return payload, b - a
+
+
 def write_labelled_mcap(
     rec: Recording,
     dst: Path,
@@ -133,12 +212,9 @@ def write_labelled_mcap(
     dict)]), e.g. the tracks of `predict --tracks` (core.outputs.track_scene)."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
-    from mcap_ros2._dynamic import serialize_dynamic
-    from mcap_ros2.decoder import DecoderFactory
 
-    fast = LabelledCloudEncoder(labelled_layout)
     src = rec.path
-    offsets = np.r_[0, np.cumsum(rec.counts)]
+    labelled = _Labeller(rec, label, confidence)
     n_in = n_labelled = points_out = 0
     with atomic_file(dst) as tmp:
         with src.open("rb") as fin, tmp.open("wb") as fout:
@@ -158,31 +234,9 @@ def write_labelled_mcap(
                 profile=reader.get_header().profile,
                 library="radar-hazard-seg pipeline.tools.predict",
             )
-            schema_map: dict[int, int] = {}
-            for sid, sc in sorted(schemas.items()):
-                schema_map[sid] = writer.register_schema(sc.name, sc.encoding, sc.data)
-            chan_map: dict[int, int] = {}
-            label_channel = None
-            for cid, ch in sorted(channels.items()):
-                chan_map[cid] = writer.register_channel(
-                    ch.topic,
-                    ch.message_encoding,
-                    schema_map.get(ch.schema_id, 0),
-                    dict(ch.metadata),
-                )
-                if ch.topic == rec.topic:
-                    label_channel = writer.register_channel(
-                        label_topic,
-                        "cdr",
-                        schema_map[ch.schema_id],
-                        {
-                            "source_topic": rec.topic,
-                            "added_fields": "label,confidence",
-                            "label_names": metadata.get("class_names", ""),
-                        },
-                    )
-            decode: dict[int, Any] = {}
-            encode: dict[int, Any] = {}
+            chan_map, label_channel = _register(
+                writer, schemas, channels, rec, label_topic, metadata
+            )
             stats = summary.statistics if summary is not None else None
             total = stats.message_count if stats else None
             k = 0  # radar message counter: same order as read_radar_mcap (file order)
@@ -203,35 +257,7 @@ def write_labelled_mcap(
                 n_in += 1
                 if channel.topic != rec.topic:
                     continue
-                if schema.id not in decode:
-                    decode[schema.id] = DecoderFactory().decoder_for(
-                        channel.message_encoding, schema
-                    )
-                    encode[schema.id] = serialize_dynamic(schema.name, schema.data.decode())[
-                        schema.name
-                    ]
-                a, b = int(offsets[k]), int(offsets[k + 1])
-                # Fast path: the labelled CDR written directly (same bytes); else decode,
-                # build the cloud and encode it with mcap_ros2 (the reference path).
-                payload = fast.encode(message.data, label[a:b], confidence[a:b])
-                if payload is not None:
-                    (sec, nsec) = struct.unpack_from("<iI", message.data, 4)
-                    stamp, count = sec * 1_000_000_000 + nsec, b - a
-                else:
-                    msg = decode[schema.id](message.data)
-                    stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(
-                        msg.header.stamp.nanosec
-                    )
-                    count = int(msg.width) * int(msg.height)
-                    if count == b - a:
-                        payload = encode[schema.id](
-                            labelled_cloud(msg, label[a:b], confidence[a:b])
-                        )
-                if stamp != rec.stamps_ns[k] or b - a != count:
-                    raise RuntimeError(
-                        f"{src}: radar message {k} differs between the read and "
-                        f"the write pass (file changed?)"
-                    )
+                payload, count = labelled(schema, channel, message, k)
                 writer.add_message(
                     label_channel,
                     message.log_time,
@@ -240,7 +266,7 @@ def write_labelled_mcap(
                     message.sequence,
                 )
                 n_labelled += 1
-                points_out += b - a
+                points_out += count
                 k += 1
             for topic, (type_name, msgdef, msgs) in (extra or {}).items():
                 write_ros2_topic(writer, topic, type_name, msgdef, msgs)
