@@ -176,70 +176,22 @@ def run(
     the MCAP's metadata (`input_warnings`)."""
     t_start = time.monotonic()
     recording_path, out = Path(recording_path), Path(out)
-    if out.suffix != ".mcap":
-        raise PredictInputError(f"{out}: --out must name an .mcap file")
-    if out.exists() and out.resolve() == recording_path.resolve():
-        raise PredictInputError(f"{out}: --out must differ from the input recording")
     label_topic = label_topic or f"{topic.rstrip('/')}/labels"
-    parquet = Path(parquet) if parquet else out.with_suffix(".parquet")
-    for name, p in (("--parquet", parquet),):
-        same = p.resolve() == recording_path.resolve() or (
-            p.exists() and recording_path.exists() and p.samefile(recording_path)
-        )
-        if same:
-            raise PredictInputError(f"{p}: {name} must differ from the input recording")
-    if parquet.resolve() == out.resolve():
-        raise PredictInputError(f"{parquet}: --parquet must differ from --out")
+    parquet = _check_outputs(recording_path, out, parquet)
     rec = read_recording(recording_path, topic, radar)
     _say(
         progress,
         f"predict: read {rec.recording}: {int(rec.counts.size)} frames, "
         f"{rec.points.height} returns ({eta(time.monotonic() - t_start, 0, None)})",
     )
-    # a model trained with train.features beyond the paper's: derive them (pose features from
-    # the campaign's host flight log; without one, the pose-free fallback model, or a
-    # PredictInputError saying the model needs one)
-    fallback_from = None
-    try:
-        inputs = add_model_inputs(rec.points, rec.recording, model, campaign_dir)
-    except PoseNeededError as exc:
-        if fallback is None or not Path(fallback).is_dir():
-            hint = f" (its fallback {fallback} is missing: run `dvc repro`)" if fallback else ""
-            raise PredictInputError(f"{exc}{hint}") from None
-        pose = needs_pose(model.features)
-        fallback_from = {"model": model.name, "pose_inputs": pose, "reason": str(exc)}
-        model = load_model_checked(fallback)
-        print(
-            f"predict: {fallback_from['model']} needs the host's flight log for its inputs "
-            f"{pose}, which this recording does not have; "
-            f"labelling with {fallback} (trained on the inputs that need no pose: "
-            f"{list(model.features)})",
-            file=sys.stderr,
-            flush=True,
-        )
-        inputs = add_model_inputs(rec.points, rec.recording, model, campaign_dir)
+    inputs, model, fallback_from = _model_inputs(rec, model, campaign_dir, fallback)
     pred = predict_returns(inputs, rec.recording, model, batch_samples=256, progress=progress)
     data_kind = radar.effective_power_kind if radar else "power_db"
     input_warnings = guard_inputs(inputs, model, pred["label"].to_numpy(), data_kind)
     for w in input_warnings:
         print(f"predict: warning: {w}", file=sys.stderr, flush=True)
     label, conf, unclassified = labels_in_message_order(rec.stamps_ns, rec.counts, pred)
-    summary = {
-        "recording": rec.recording,
-        "model": model.name,
-        "frames": int(rec.counts.size),
-        "frames_empty": int((rec.counts == 0).sum()),
-        "returns_in_file": int(rec.counts.sum()),
-        "returns_classified": pred.height,
-        "returns_unclassified_nonfinite": unclassified,
-        "returns_in_duplicate_frames": int(rec.stats["dropped"]["duplicate_frame"]),
-        "windows": int(pred["window"].n_unique()),
-        "label_counts": {
-            c: int((pred["label"] == i).sum()) for i, c in enumerate(model.class_names)
-        },
-        "model_features": list(model.features),
-        "input_warnings": input_warnings,
-    }
+    summary = _summary(rec, model, pred, unclassified, input_warnings)
     if fallback_from is not None:
         summary["fallback_from"] = fallback_from
     meta = {k: v if isinstance(v, str) else json.dumps(v) for k, v in summary.items()}
@@ -258,6 +210,74 @@ def run(
         "out": str(out),
         "parquet": str(parquet),
         "label_topic": label_topic,
+    }
+
+
+def _check_outputs(recording_path: Path, out: Path, parquet: str | Path | None) -> Path:
+    """The Parquet path (default: beside ``out``); loud when an output would overwrite the
+    recording or the two outputs are one file."""
+    if out.suffix != ".mcap":
+        raise PredictInputError(f"{out}: --out must name an .mcap file")
+    if out.exists() and out.resolve() == recording_path.resolve():
+        raise PredictInputError(f"{out}: --out must differ from the input recording")
+    parquet = Path(parquet) if parquet else out.with_suffix(".parquet")
+    for name, p in (("--parquet", parquet),):
+        same = p.resolve() == recording_path.resolve() or (
+            p.exists() and recording_path.exists() and p.samefile(recording_path)
+        )
+        if same:
+            raise PredictInputError(f"{p}: {name} must differ from the input recording")
+    if parquet.resolve() == out.resolve():
+        raise PredictInputError(f"{parquet}: --parquet must differ from --out")
+    return parquet
+
+
+def _model_inputs(rec: Recording, model: Model, campaign_dir, fallback):
+    """The model's inputs for the recording, the model that labels it, and why it is the
+    fallback (None when it is ``model``).
+
+    A model trained with train.features beyond the paper's: derive them (pose features from
+    the campaign's host flight log; without one, the pose-free fallback model, or a
+    PredictInputError saying the model needs one)."""
+    try:
+        return add_model_inputs(rec.points, rec.recording, model, campaign_dir), model, None
+    except PoseNeededError as exc:
+        if fallback is None or not Path(fallback).is_dir():
+            hint = f" (its fallback {fallback} is missing: run `dvc repro`)" if fallback else ""
+            raise PredictInputError(f"{exc}{hint}") from None
+        pose = needs_pose(model.features)
+        fallback_from = {"model": model.name, "pose_inputs": pose, "reason": str(exc)}
+        model = load_model_checked(fallback)
+        print(
+            f"predict: {fallback_from['model']} needs the host's flight log for its inputs "
+            f"{pose}, which this recording does not have; "
+            f"labelling with {fallback} (trained on the inputs that need no pose: "
+            f"{list(model.features)})",
+            file=sys.stderr,
+            flush=True,
+        )
+        inputs = add_model_inputs(rec.points, rec.recording, model, campaign_dir)
+        return inputs, model, fallback_from
+
+
+def _summary(
+    rec: Recording, model: Model, pred: pl.DataFrame, unclassified: int, input_warnings: list
+) -> dict[str, Any]:
+    return {
+        "recording": rec.recording,
+        "model": model.name,
+        "frames": int(rec.counts.size),
+        "frames_empty": int((rec.counts == 0).sum()),
+        "returns_in_file": int(rec.counts.sum()),
+        "returns_classified": pred.height,
+        "returns_unclassified_nonfinite": unclassified,
+        "returns_in_duplicate_frames": int(rec.stats["dropped"]["duplicate_frame"]),
+        "windows": int(pred["window"].n_unique()),
+        "label_counts": {
+            c: int((pred["label"] == i).sum()) for i, c in enumerate(model.class_names)
+        },
+        "model_features": list(model.features),
+        "input_warnings": input_warnings,
     }
 
 
@@ -435,7 +455,7 @@ def _tracks_params(path: Path):
     return load_params(path).tracks if path.is_file() else TracksParams()
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser():
     ap = parser("pipeline.tools.predict", __doc__)
     ap.add_argument("recording", help="radar recording (.mcap, PointCloud2 in CDR)")
     ap.add_argument("--model", required=True, help="model directory, e.g. models/pointnet")
@@ -510,68 +530,79 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--params", type=Path, default=Path("params.yaml"))
     ap.add_argument("--no-progress", action="store_true")
     add_debug(ap)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _follow(args, model: Model, radar, topic: str) -> None:
+    """--follow: the checks of what it supports, then one line per window and the summary."""
+    data_kind = radar.effective_power_kind if radar else "power_db"
+    fb = fallback_dir(args.model, model, args.fallback_model)
+    if needs_pose(model.features) and fb is not None and fb.is_dir():
+        print(
+            f"predict: --follow reads no flight log and {model.name} needs one for "
+            f"{needs_pose(model.features)}; labelling with {fb}",
+            file=sys.stderr,
+        )
+        model = load_model_checked(fb)
+    warning = power_kind_mismatch(getattr(model, "meta", {}).get("power_kind"), data_kind)
+    if warning:
+        print(f"predict: warning: {warning}", file=sys.stderr)
+    if list(model.features) != list(FEATURES):
+        raise PredictInputError(
+            f"--follow supports models on the paper's features {list(FEATURES)}; "
+            f"this one uses {list(model.features)} (drop --follow)"
+        )
+    if radar is not None and (radar.preset or radar.fields):
+        raise PredictInputError(
+            "--follow reads the contract's default field names; a campaign with a "
+            "radar preset or field mapping needs the batch mode (drop --follow)"
+        )
+    summary = follow(
+        args.recording,
+        model,
+        topic,
+        args.idle_s,
+        serve=args.port if args.serve else None,
+        tracks_params=_tracks_params(args.params) if args.serve else None,
+    )
+    print(json.dumps(summary, indent=2))
+
+
+def _batch(args, model: Model, radar, topic: str) -> None:
+    """The whole recording: the labelled MCAP and Parquet, the summary printed."""
+    if args.serve:
+        raise PredictInputError("--serve needs --follow")
+    if not args.out:
+        raise PredictInputError("--out is required (or pass --follow)")
+    summary = run(
+        args.recording,
+        model,
+        args.out,
+        topic,
+        args.label_topic,
+        args.parquet,
+        progress=not args.no_progress,
+        radar=radar,
+        campaign_dir=args.campaign,
+        fallback=fallback_dir(args.model, model, args.fallback_model),
+        tracks=args.tracks,
+        tracks_params=_tracks_params(args.params) if args.tracks else None,
+    )
+    if args.check_evaluate:
+        ref = evaluate_labels(model, args.val_all, args.labeled_points, summary["recording"])
+        summary["agreement_with_evaluate"] = agreement(pl.read_parquet(summary["parquet"]), ref)
+    print(json.dumps(summary, indent=2, sort_keys=True))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
 
     def go() -> None:
         model = load_model_checked(args.model)
         radar = load_campaign(args.campaign).radar if args.campaign else None
         radar = radar_mapping(radar, args.preset, args.fields, args.power_kind, args.topic)
         topic = args.topic or (radar.topic if radar else "/radar/points")
-        data_kind = radar.effective_power_kind if radar else "power_db"
-        if args.follow:
-            fb = fallback_dir(args.model, model, args.fallback_model)
-            if needs_pose(model.features) and fb is not None and fb.is_dir():
-                print(
-                    f"predict: --follow reads no flight log and {model.name} needs one for "
-                    f"{needs_pose(model.features)}; labelling with {fb}",
-                    file=sys.stderr,
-                )
-                model = load_model_checked(fb)
-            warning = power_kind_mismatch(getattr(model, "meta", {}).get("power_kind"), data_kind)
-            if warning:
-                print(f"predict: warning: {warning}", file=sys.stderr)
-            if list(model.features) != list(FEATURES):
-                raise PredictInputError(
-                    f"--follow supports models on the paper's features {list(FEATURES)}; "
-                    f"this one uses {list(model.features)} (drop --follow)"
-                )
-            if radar is not None and (radar.preset or radar.fields):
-                raise PredictInputError(
-                    "--follow reads the contract's default field names; a campaign with a "
-                    "radar preset or field mapping needs the batch mode (drop --follow)"
-                )
-            summary = follow(
-                args.recording,
-                model,
-                topic,
-                args.idle_s,
-                serve=args.port if args.serve else None,
-                tracks_params=_tracks_params(args.params) if args.serve else None,
-            )
-            print(json.dumps(summary, indent=2))
-            return
-        if args.serve:
-            raise PredictInputError("--serve needs --follow")
-        if not args.out:
-            raise PredictInputError("--out is required (or pass --follow)")
-        summary = run(
-            args.recording,
-            model,
-            args.out,
-            topic,
-            args.label_topic,
-            args.parquet,
-            progress=not args.no_progress,
-            radar=radar,
-            campaign_dir=args.campaign,
-            fallback=fallback_dir(args.model, model, args.fallback_model),
-            tracks=args.tracks,
-            tracks_params=_tracks_params(args.params) if args.tracks else None,
-        )
-        if args.check_evaluate:
-            ref = evaluate_labels(model, args.val_all, args.labeled_points, summary["recording"])
-            summary["agreement_with_evaluate"] = agreement(pl.read_parquet(summary["parquet"]), ref)
-        print(json.dumps(summary, indent=2, sort_keys=True))
+        (_follow if args.follow else _batch)(args, model, radar, topic)
 
     return run_guarded("predict", go, debug_enabled(args))
 
