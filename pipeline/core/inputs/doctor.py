@@ -650,12 +650,24 @@ def check_plausibility(ex: Examination) -> None:
     """Altitudes in feet, a ground station far from the flights, swapped latitude and longitude,
     a target log that is the host's, jumps faster than a drone flies, altitudes below any
     terrain or above the ceiling. Each finding names the file, the row and the likely fix."""
-    c = ex.campaign
-    gs = c.ground_station
-    cy = ex.campaign_dir / "campaign.yaml"
     logs = [(d, log) for d, ls in ex.logs.items() for log in ls if log.table.height]
     if not logs:
         return
+    swapped = _check_swapped(ex, logs)
+    feet = _check_feet_slope(ex, logs)
+    feet, feet_logs = _check_feet_levels(ex, logs, feet)
+    _check_station_near_flights(ex, logs, swapped)
+    for k, (_, log) in enumerate(logs):
+        _check_jumps(ex, log)
+        if not (feet or k in feet_logs):
+            _check_altitudes(ex, log)
+    _check_targets_are_not_the_host(ex, logs)
+
+
+def _check_swapped(ex: Examination, logs) -> dict[int, str]:
+    """Latitude and longitude swapped, in the ground station (every log far from it and near
+    it swapped) or in a log; returns the swapped logs (index -> why)."""
+    gs = ex.campaign.ground_station
     swapped: dict[int, str] = {}
     for k, (_, log) in enumerate(logs):
         lat, lon = _arr(log, "lat_deg"), _arr(log, "lon_deg")
@@ -670,7 +682,7 @@ def check_plausibility(ex: Examination) -> None:
     if len(logs) > 1 and len(swapped) == len(logs):  # every log: the station is swapped
         ex.add(
             "error",
-            f"{cy} ground_station",
+            f"{ex.campaign_dir / 'campaign.yaml'} ground_station",
             f"latitude and longitude look swapped: every flight log lies far from lat_deg "
             f"{gs.lat_deg:g}, lon_deg {gs.lon_deg:g} and near it swapped ({swapped[0]} in "
             f"{logs[0][1].path.name}): swap ground_station lat_deg and lon_deg",
@@ -684,8 +696,12 @@ def check_plausibility(ex: Examination) -> None:
                 f"latitude and longitude look swapped ({_row(log, 0)} on: {why}): swap the "
                 "two columns of this log",
             )
-    # ground station altitude in feet / a log's altitudes in feet
-    takeoffs = {k: _takeoff_alt(log) for k, (_, log) in enumerate(logs)}
+    return swapped
+
+
+def _check_feet_slope(ex: Examination, logs) -> bool:
+    """A log's altitude or height above take-off in feet: altitude grows 1/0.3048 (or 0.3048)
+    m per metre of height. True when one is."""
     feet = False
     for _, log in logs:
         alt, hgt = _arr(log, "alt_m"), _arr(log, "height_m")
@@ -702,6 +718,16 @@ def check_plausibility(ex: Examination) -> None:
                         f"m per metre of height ({_row(log, 0)} on); export the log in metric "
                         "units, or name the unit in its header (`(feet)`, DATA_FORMATS.md)",
                     )
+    return feet
+
+
+def _check_feet_levels(ex: Examination, logs, feet: bool) -> tuple[bool, set[int]]:
+    """The ground station's altitude in feet against the host's ground level, else a log's
+    ground level in feet against the station's; returns whether any is in feet (``feet``
+    included) and the logs that are."""
+    c = ex.campaign
+    gs = c.ground_station
+    takeoffs = {k: _takeoff_alt(log) for k, (_, log) in enumerate(logs)}
 
     def level_of(k: int, drone: str, log: FlightLog) -> float | None:
         """The log's ground level: its take-off altitude, else the host's lowest altitude."""
@@ -722,7 +748,7 @@ def check_plausibility(ex: Examination) -> None:
         )
         ex.add(
             "error",
-            f"{cy} ground_station.alt_m",
+            f"{ex.campaign_dir / 'campaign.yaml'} ground_station.alt_m",
             f"{gs.alt_m:g} looks like feet: {what} is {ref:.1f} m and {gs.alt_m:g} ft = "
             f"{gs.alt_m * 0.3048:.1f} m; write the altitude in metres (every height above the "
             "station and every region's heights depend on it)",
@@ -739,7 +765,12 @@ def check_plausibility(ex: Examination) -> None:
             f"station's {gs.alt_m:g} m ({_row(log, 0)} on); export the log in metric units or "
             "name the unit in its header (`(feet)`, DATA_FORMATS.md)",
         )
-    # the ground station far from every flight
+    return feet, feet_logs
+
+
+def _check_station_near_flights(ex: Examination, logs, swapped: dict[int, str]) -> None:
+    """The ground station far from every flight-log position (the swapped logs aside)."""
+    gs = ex.campaign.ground_station
     best = None
     for k, (drone, log) in enumerate(logs):
         if k in swapped:
@@ -752,68 +783,75 @@ def check_plausibility(ex: Examination) -> None:
         dist, drone, log, i = best
         ex.add(
             "error" if dist > FAR_ERROR_M else "warning",
-            f"{cy} ground_station",
+            f"{ex.campaign_dir / 'campaign.yaml'} ground_station",
             f"{dist / 1000:.1f} km from the nearest flight-log position ({drone} "
             f"{log.path.name} {_row(log, i)}): the station is the origin of the ENU frame and "
             "of every height; check lat_deg / lon_deg (a typo, a swapped pair, the wrong site)",
         )
-    # jumps faster than a drone flies; altitudes below any terrain or above the ceiling
-    for k, (_, log) in enumerate(logs):
-        t = log.table["t_utc_ns"].to_numpy().astype(np.float64) / NS
-        lat, lon, alt = _arr(log, "lat_deg"), _arr(log, "lon_deg"), _arr(log, "alt_m")
-        if t.size >= 2:
-            dh = _dist_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
-            dt = np.maximum(np.diff(t), 0.1)
-            fast = (dh / dt > MAX_SPEED_MPS) & (dh > 5.0)
-            vfast = (np.abs(np.diff(alt)) / dt > MAX_VSPEED_MPS) & (np.abs(np.diff(alt)) > 5.0)
-            if fast.any():
-                i = int(np.argmax(fast))
-                big = float(np.nanmax(np.where(fast, dh, 0.0)))
-                ex.add(
-                    "error" if big > JUMP_ERROR_M else "warning",
-                    log.path,
-                    f"{int(fast.sum())} position jump(s) faster than {MAX_SPEED_MPS:g} m/s, the "
-                    f"first {dh[i]:.0f} m in {np.diff(t)[i]:.2f} s at {_row(log, i + 1)}, the "
-                    f"largest {big:.0f} m: remove the bad rows (GPS glitch, an edited or "
-                    "merged log)",
-                )
-            if vfast.any():
-                i = int(np.argmax(vfast))
-                ex.add(
-                    "warning",
-                    log.path,
-                    f"{int(vfast.sum())} altitude jump(s) faster than {MAX_VSPEED_MPS:g} m/s, "
-                    f"the first {np.diff(alt)[i]:+.0f} m at {_row(log, i + 1)}: remove the bad "
-                    "rows or check the altitude column",
-                )
-        if feet or k in feet_logs:
-            continue
-        rel = alt - gs.alt_m
-        checks = (
-            ("error", alt < LOWEST_LAND_M, f"below {LOWEST_LAND_M:g} m, lower than any land"),
-            (
-                "warning",
-                (alt >= LOWEST_LAND_M) & (rel < -BELOW_STATION_WARN_M),
-                f"more than {BELOW_STATION_WARN_M:g} m below the ground station",
-            ),
-            ("error", alt > CEILING_MSL_M, f"above the drone's {CEILING_MSL_M:g} m ceiling"),
-            (
-                "warning",
-                (alt <= CEILING_MSL_M) & (rel > MAX_HEIGHT_ABOVE_STATION_M),
-                f"more than {MAX_HEIGHT_ABOVE_STATION_M:g} m above the ground station",
-            ),
+
+
+def _check_jumps(ex: Examination, log: FlightLog) -> None:
+    """Position or altitude jumps faster than a drone flies."""
+    t = log.table["t_utc_ns"].to_numpy().astype(np.float64) / NS
+    if t.size < 2:
+        return
+    lat, lon, alt = _arr(log, "lat_deg"), _arr(log, "lon_deg"), _arr(log, "alt_m")
+    dh = _dist_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
+    dt = np.maximum(np.diff(t), 0.1)
+    fast = (dh / dt > MAX_SPEED_MPS) & (dh > 5.0)
+    vfast = (np.abs(np.diff(alt)) / dt > MAX_VSPEED_MPS) & (np.abs(np.diff(alt)) > 5.0)
+    if fast.any():
+        i = int(np.argmax(fast))
+        big = float(np.nanmax(np.where(fast, dh, 0.0)))
+        ex.add(
+            "error" if big > JUMP_ERROR_M else "warning",
+            log.path,
+            f"{int(fast.sum())} position jump(s) faster than {MAX_SPEED_MPS:g} m/s, the "
+            f"first {dh[i]:.0f} m in {np.diff(t)[i]:.2f} s at {_row(log, i + 1)}, the "
+            f"largest {big:.0f} m: remove the bad rows (GPS glitch, an edited or "
+            "merged log)",
         )
-        for level, bad, why in checks:
-            if bad.any():
-                i = int(np.argmax(bad))
-                ex.add(
-                    level,
-                    log.path,
-                    f"{int(bad.sum())} row(s) with an altitude {why}, the first {alt[i]:.1f} m "
-                    f"at {_row(log, i)}: check the altitude column and its datum "
-                    f"(altitude_datum {c.altitude_datum}), the units, and ground_station.alt_m",
-                )
-    _check_targets_are_not_the_host(ex, logs)
+    if vfast.any():
+        i = int(np.argmax(vfast))
+        ex.add(
+            "warning",
+            log.path,
+            f"{int(vfast.sum())} altitude jump(s) faster than {MAX_VSPEED_MPS:g} m/s, "
+            f"the first {np.diff(alt)[i]:+.0f} m at {_row(log, i + 1)}: remove the bad "
+            "rows or check the altitude column",
+        )
+
+
+def _check_altitudes(ex: Examination, log: FlightLog) -> None:
+    """Altitudes below any land or above the ceiling (errors), far below or above the ground
+    station (warnings)."""
+    c = ex.campaign
+    alt = _arr(log, "alt_m")
+    rel = alt - c.ground_station.alt_m
+    checks = (
+        ("error", alt < LOWEST_LAND_M, f"below {LOWEST_LAND_M:g} m, lower than any land"),
+        (
+            "warning",
+            (alt >= LOWEST_LAND_M) & (rel < -BELOW_STATION_WARN_M),
+            f"more than {BELOW_STATION_WARN_M:g} m below the ground station",
+        ),
+        ("error", alt > CEILING_MSL_M, f"above the drone's {CEILING_MSL_M:g} m ceiling"),
+        (
+            "warning",
+            (alt <= CEILING_MSL_M) & (rel > MAX_HEIGHT_ABOVE_STATION_M),
+            f"more than {MAX_HEIGHT_ABOVE_STATION_M:g} m above the ground station",
+        ),
+    )
+    for level, bad, why in checks:
+        if bad.any():
+            i = int(np.argmax(bad))
+            ex.add(
+                level,
+                log.path,
+                f"{int(bad.sum())} row(s) with an altitude {why}, the first {alt[i]:.1f} m "
+                f"at {_row(log, i)}: check the altitude column and its datum "
+                f"(altitude_datum {c.altitude_datum}), the units, and ground_station.alt_m",
+            )
 
 
 def _check_targets_are_not_the_host(ex: Examination, logs) -> None:
