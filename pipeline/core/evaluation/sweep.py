@@ -62,6 +62,95 @@ def _get(d: dict, *keys):
 FINISHED_STATES = ("success", "baseline")
 
 
+def _run_row(
+    entry: dict,
+    baseline: str,
+    state: str,
+    counts: dict,
+    model: str,
+    metrics_file: str,
+    group_of,
+    seed_of,
+) -> dict | None:
+    """One experiment's row (None: outside every group, counted as `other_experiments`);
+    its state and a missing result counted in ``counts``."""
+    data = entry.get("data") or {}
+    params = _get(data, "params", "params.yaml", "data") or {}
+    block = _get(data, "metrics", metrics_file, "data", model)
+    counts["states"][state] = counts["states"].get(state, 0) + 1
+    row = {
+        "name": entry.get("name") or entry.get("rev", "")[:7],
+        "rev": entry.get("rev", ""),
+        "baseline": baseline,
+        "timestamp": data.get("timestamp") or "",
+        "state": state,
+        "variant": train_preset_value(params.get("train") or {}, "model"),
+        "seed": seed_of(params) if seed_of else _get(params, "train", "seed"),
+    }
+    row["group"] = row["variant"] if group_of is None else group_of(row["name"], params)
+    if row["group"] is None:
+        counts["other_experiments"] = counts.get("other_experiments", 0) + 1
+        return None
+
+    def num(*keys):
+        v = _get(block, *keys)
+        return float(v) if isinstance(v, (int, float)) else None
+
+    # A running or queued experiment shows its baseline commit's metrics in `dvc exp show`
+    # (its own are not written yet): only a finished one's are its result.
+    if state not in FINISHED_STATES:
+        block = None
+    for m in METRICS:
+        row[m] = num(m)
+    for c, col in zip(CLASS_NAMES, CLASS_F1):
+        row[col] = num("per_class", c, "f1")
+    row["unseen_accuracy"] = num("generalisation", "accuracy")
+    row["unseen_macro_f1"] = num("generalisation", "macro_f1")
+    if row["accuracy"] is None:
+        counts["without_metrics"] += 1
+    return row
+
+
+RUN_SCHEMA = {
+    "name": pl.String,
+    "rev": pl.String,
+    "baseline": pl.String,
+    "timestamp": pl.String,
+    "state": pl.String,
+    "variant": pl.String,
+    "group": pl.String,
+    "seed": pl.Int64,
+    **{m: pl.Float64 for m in SUMMARY_METRICS},
+}
+
+
+def _finished_runs(rows: list[dict], counts: dict, order: list[str] | None) -> pl.DataFrame:
+    """The runs with a result, one per (baseline, group, seed), in ``order`` of groups."""
+    runs = pl.DataFrame(rows, schema=RUN_SCHEMA)
+    done = runs.filter(pl.col("accuracy").is_not_null())
+    missing_variant = done.filter(pl.col("variant").is_null())
+    if missing_variant.height:
+        raise ValueError(
+            f"experiments without train.model in params.yaml: "
+            f"{missing_variant['name'].to_list()[:5]}"
+        )
+    # A (variant, seed) run twice on the same baseline counts once (the newest).
+    dedup = done.sort("timestamp", descending=True).unique(
+        ["baseline", "group", "seed"], keep="first", maintain_order=True
+    )
+    counts["duplicates_dropped"] = done.height - dedup.height
+    rank = {v: i for i, v in enumerate(order or POINTNET_VARIANTS)}
+    return (
+        dedup.with_columns(
+            pl.col("group")
+            .replace_strict(rank, default=len(rank), return_dtype=pl.Int64)
+            .alias("_order")
+        )
+        .sort(["_order", "group", "seed", "name"])
+        .drop("_order")
+    )
+
+
 def collect_runs(
     exp_show: list,
     model: str = "pointnet",
@@ -85,41 +174,9 @@ def collect_runs(
     counts = {"experiments": 0, "without_metrics": 0, "states": {}}
 
     def add(entry: dict, baseline: str, state: str) -> None:
-        data = entry.get("data") or {}
-        params = _get(data, "params", "params.yaml", "data") or {}
-        block = _get(data, "metrics", metrics_file, "data", model)
-        counts["states"][state] = counts["states"].get(state, 0) + 1
-        row = {
-            "name": entry.get("name") or entry.get("rev", "")[:7],
-            "rev": entry.get("rev", ""),
-            "baseline": baseline,
-            "timestamp": data.get("timestamp") or "",
-            "state": state,
-            "variant": train_preset_value(params.get("train") or {}, "model"),
-            "seed": seed_of(params) if seed_of else _get(params, "train", "seed"),
-        }
-        row["group"] = row["variant"] if group_of is None else group_of(row["name"], params)
-        if row["group"] is None:
-            counts["other_experiments"] = counts.get("other_experiments", 0) + 1
-            return
-
-        def num(*keys):
-            v = _get(block, *keys)
-            return float(v) if isinstance(v, (int, float)) else None
-
-        # A running or queued experiment shows its baseline commit's metrics in `dvc exp show`
-        # (its own are not written yet): only a finished one's are its result.
-        if state not in FINISHED_STATES:
-            block = None
-        for m in METRICS:
-            row[m] = num(m)
-        for c, col in zip(CLASS_NAMES, CLASS_F1):
-            row[col] = num("per_class", c, "f1")
-        row["unseen_accuracy"] = num("generalisation", "accuracy")
-        row["unseen_macro_f1"] = num("generalisation", "macro_f1")
-        if row["accuracy"] is None:
-            counts["without_metrics"] += 1
-        rows.append(row)
+        row = _run_row(entry, baseline, state, counts, model, metrics_file, group_of, seed_of)
+        if row is not None:
+            rows.append(row)
 
     for commit in exp_show:
         if commit.get("rev") == "workspace":
@@ -132,43 +189,9 @@ def collect_runs(
             for rev in group.get("revs") or []:
                 counts["experiments"] += 1
                 add(rev, baseline, state if not rev.get("error") else "failed")
-
-    schema = {
-        "name": pl.String,
-        "rev": pl.String,
-        "baseline": pl.String,
-        "timestamp": pl.String,
-        "state": pl.String,
-        "variant": pl.String,
-        "group": pl.String,
-        "seed": pl.Int64,
-        **{m: pl.Float64 for m in SUMMARY_METRICS},
-    }
-    runs = pl.DataFrame(rows, schema=schema)
-    done = runs.filter(pl.col("accuracy").is_not_null())
-    missing_variant = done.filter(pl.col("variant").is_null())
-    if missing_variant.height:
-        raise ValueError(
-            f"experiments without train.model in params.yaml: "
-            f"{missing_variant['name'].to_list()[:5]}"
-        )
-    # A (variant, seed) run twice on the same baseline counts once (the newest).
-    dedup = done.sort("timestamp", descending=True).unique(
-        ["baseline", "group", "seed"], keep="first", maintain_order=True
-    )
-    counts["duplicates_dropped"] = done.height - dedup.height
-    order = {v: i for i, v in enumerate(order or POINTNET_VARIANTS)}
-    dedup = (
-        dedup.with_columns(
-            pl.col("group")
-            .replace_strict(order, default=len(order), return_dtype=pl.Int64)
-            .alias("_order")
-        )
-        .sort(["_order", "group", "seed", "name"])
-        .drop("_order")
-    )
-    counts["runs"] = dedup.height
-    return dedup, counts
+    runs = _finished_runs(rows, counts, order)
+    counts["runs"] = runs.height
+    return runs, counts
 
 
 def summarise(runs: pl.DataFrame, label: str = "variant") -> pl.DataFrame:
