@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import polars as pl
@@ -81,6 +82,16 @@ def _match(d: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
     return r[ok], c[ok]
 
 
+class _Rows(NamedTuple):
+    """Truth objects or track rows of a recording: window, ENU position, class id, and the
+    object name or track id."""
+
+    window: np.ndarray
+    pos: np.ndarray
+    cls: np.ndarray
+    id: np.ndarray
+
+
 @dataclass
 class ObjectEvaluation:
     """Accumulates recordings (`add`), then `summary()` (the metrics.json block) and
@@ -125,11 +136,49 @@ class ObjectEvaluation:
         self.duration_s += float(host.t_ns[-1] - host.t_ns[0]) / 1e9 if host.t_ns.size else 0.0
         hpos = {int(w): host.position[i] for i, w in enumerate(host.window)}
         htime = {int(w): int(host.t_ns[i]) for i, w in enumerate(host.window)}
-        # sequences: stretches of windows without a gap > max_gap_s (validation blocks); an
-        # object is scored per sequence, so a new track id after a gap is no identity switch
+        truth = self._objects_per_sequence(truth, host)
+        obj = _Rows(
+            truth["window"].to_numpy(),
+            truth.select("e", "n", "u").to_numpy(),
+            truth["class_id"].to_numpy(),
+            truth["object"].to_numpy(),
+        )
+        trk = _Rows(
+            tracks["window"].to_numpy(),
+            tracks.select("e", "n", "u").to_numpy(),
+            (
+                tracks["class"].replace_strict(CLASS_IDS, return_dtype=pl.Int64).to_numpy()
+                if tracks.height
+                else np.zeros(0, np.int64)
+            ),
+            tracks["track_id"].to_numpy(),
+        )
+        near_any = np.zeros(tracks.height, dtype=bool)  # a track row near some hazard object
+        matched_track = {}  # (object, window) -> track row matched (same class)
+        dl = hazard_class(det.proba, self.hazard_classes)[0]
+        for w in host.window:
+            self._score_window(recording, int(w), obj, trk, det, dl, hpos, near_any, matched_track)
+        self.frame_offset += int(host.window.max()) + 1 if host.window.size else 0
+        self.track_offset += int(trk.id.max()) + 1 if trk.id.size else 0
+        # false tracks
+        if tracks.height:
+            per = (
+                pl.DataFrame({"id": trk.id, "near": near_any})
+                .group_by("id")
+                .agg(pl.col("near").mean())
+            )
+            self.tracks_confirmed += per.height
+            self.false_tracks += int((per["near"] < 0.5).sum())
+        self._score_objects(recording, obj, matched_track, hpos, htime, tracks["cpa_m"].to_numpy())
+
+    def _objects_per_sequence(self, truth: pl.DataFrame, host: HostTrack) -> pl.DataFrame:
+        """The truth with its class id, each object named per sequence (`object@k`).
+
+        Sequences: stretches of windows without a gap > max_gap_s (validation blocks); an
+        object is scored per sequence, so a new track id after a gap is no identity switch."""
         gap = np.diff(host.t_ns) > self.max_gap_s * 1e9
         seq_of = dict(zip(host.window.tolist(), np.r_[0, np.cumsum(gap)].tolist()))
-        truth = truth.with_columns(
+        return truth.with_columns(
             pl.col("class").replace_strict(CLASS_IDS, return_dtype=pl.Int64).alias("class_id"),
             (
                 pl.col("object")
@@ -137,74 +186,72 @@ class ObjectEvaluation:
                 + pl.col("window").replace_strict(seq_of, return_dtype=pl.Int64).cast(pl.String)
             ).alias("object"),
         )
-        tw = truth["window"].to_numpy()
-        tp_ = truth.select("e", "n", "u").to_numpy()
-        tc = truth["class_id"].to_numpy()
-        to = truth["object"].to_numpy()
-        kw = tracks["window"].to_numpy()
-        kp = tracks.select("e", "n", "u").to_numpy()
-        kc = (
-            tracks["class"].replace_strict(CLASS_IDS, return_dtype=pl.Int64).to_numpy()
-            if tracks.height
-            else np.zeros(0, np.int64)
-        )
-        kid = tracks["track_id"].to_numpy()
-        kcpa = tracks["cpa_m"].to_numpy()
-        near_any = np.zeros(tracks.height, dtype=bool)  # a track row near some hazard object
-        matched_track = {}  # (object, window) -> track row matched (same class)
-        dl = hazard_class(det.proba, self.hazard_classes)[0]
-        for w in host.window:
-            w = int(w)
-            ti = np.flatnonzero(tw == w)
-            ki = np.flatnonzero(kw == w)
-            di = np.flatnonzero(det.window == w)
-            if ki.size and ti.size:
-                near_any[ki] = (_dist(kp[ki], tp_[ti]) <= self.match_m).any(axis=1)
-            frame = self.frame_offset + w
-            for c in self.hazard_classes:
-                cid = CLASS_IDS[c]
-                tic = ti[tc[ti] == cid]
-                kic = ki[kc[ki] == cid]
-                dic = di[dl[di] == cid]
-                cnt = self.det_counts[c]
-                cnt["objects"] += tic.size
-                cnt["detections"] += dic.size
-                r, _ = _match(_dist(tp_[tic], det.position[dic]), self.match_m)
-                cnt["tp"] += r.size
-                if tic.size:
-                    found = np.zeros(tic.size, dtype=bool)
-                    found[r] = True
-                    rng_o = np.linalg.norm(tp_[tic] - hpos[w], axis=1)
-                    self.range_rows.append((np.full(tic.size, cid), rng_o, found))
-                d = _dist(tp_[tic], kp[kic])
-                r, cc = _match(d, self.match_m)
-                for a, b in zip(r, cc):
-                    matched_track[(to[tic[a]], w)] = kic[b]
-                dm = np.where(d <= self.match_m, d, np.nan)
-                self.accs[c].update(
-                    [self._object_id(recording, o) for o in to[tic]],
-                    (self.track_offset + kid[kic]).tolist(),
-                    dm,
-                    frameid=frame,
-                )
-        self.frame_offset += int(host.window.max()) + 1 if host.window.size else 0
-        self.track_offset += int(kid.max()) + 1 if kid.size else 0
-        # false tracks
-        if tracks.height:
-            per = (
-                pl.DataFrame({"id": kid, "near": near_any})
-                .group_by("id")
-                .agg(pl.col("near").mean())
+
+    def _score_window(
+        self,
+        recording: str,
+        w: int,
+        obj: _Rows,
+        trk: _Rows,
+        det: Detections,
+        dl: np.ndarray,
+        hpos: dict,
+        near_any: np.ndarray,
+        matched_track: dict,
+    ) -> None:
+        """One window, per hazard class: the detections and the tracks matched to the objects
+        (detection counts, detected ranges, the MOT accumulators); marks the track rows near
+        an object and records each object's matched track row."""
+        ti = np.flatnonzero(obj.window == w)
+        ki = np.flatnonzero(trk.window == w)
+        di = np.flatnonzero(det.window == w)
+        if ki.size and ti.size:
+            near_any[ki] = (_dist(trk.pos[ki], obj.pos[ti]) <= self.match_m).any(axis=1)
+        frame = self.frame_offset + w
+        for c in self.hazard_classes:
+            cid = CLASS_IDS[c]
+            tic = ti[obj.cls[ti] == cid]
+            kic = ki[trk.cls[ki] == cid]
+            dic = di[dl[di] == cid]
+            cnt = self.det_counts[c]
+            cnt["objects"] += tic.size
+            cnt["detections"] += dic.size
+            r, _ = _match(_dist(obj.pos[tic], det.position[dic]), self.match_m)
+            cnt["tp"] += r.size
+            if tic.size:
+                found = np.zeros(tic.size, dtype=bool)
+                found[r] = True
+                rng_o = np.linalg.norm(obj.pos[tic] - hpos[w], axis=1)
+                self.range_rows.append((np.full(tic.size, cid), rng_o, found))
+            d = _dist(obj.pos[tic], trk.pos[kic])
+            r, cc = _match(d, self.match_m)
+            for a, b in zip(r, cc):
+                matched_track[(obj.id[tic[a]], w)] = kic[b]
+            dm = np.where(d <= self.match_m, d, np.nan)
+            self.accs[c].update(
+                [self._object_id(recording, o) for o in obj.id[tic]],
+                (self.track_offset + trk.id[kic]).tolist(),
+                dm,
+                frameid=frame,
             )
-            self.tracks_confirmed += per.height
-            self.false_tracks += int((per["near"] < 0.5).sum())
-        # first confirmation and CPA error, per object
-        for o in np.unique(to):
-            rows = np.flatnonzero(to == o)
-            cls = CLASS_NAMES[int(np.bincount(tc[rows]).argmax())]
-            ws = tw[rows]
+
+    def _score_objects(
+        self,
+        recording: str,
+        obj: _Rows,
+        matched_track: dict,
+        hpos: dict,
+        htime: dict,
+        kcpa: np.ndarray,
+    ) -> None:
+        """Per object: its first-confirmation range, and the CPA error of its matched tracks
+        between cpa_min_lead_s and cpa_max_lead_s before its closest approach."""
+        for o in np.unique(obj.id):
+            rows = np.flatnonzero(obj.id == o)
+            cls = CLASS_NAMES[int(np.bincount(obj.cls[rows]).argmax())]
+            ws = obj.window[rows]
             hp = np.stack([hpos[int(w)] for w in ws])
-            rng = np.linalg.norm(tp_[rows] - hp, axis=1)
+            rng = np.linalg.norm(obj.pos[rows] - hp, axis=1)
             hit = [k for k, w in enumerate(ws) if (o, int(w)) in matched_track]
             self.first.append(
                 {
