@@ -244,15 +244,11 @@ def fit_subsecond_offset(datetime_s_ns: np.ndarray, time_ms_ns: np.ndarray) -> t
     }
 
 
-def normalise(
-    raw: pl.DataFrame,
-    fmt: str,
-    path: Path,
-    columns: dict[str, str],
-    factors: dict[str, float],
-    role: str = "host",
-) -> tuple[pl.DataFrame, dict]:
-    """Raw string columns (canonical names) -> the normalised table and its stats. No I/O."""
+def _numeric_columns(
+    raw: pl.DataFrame, path: Path, columns: dict[str, str], factors: dict[str, float]
+) -> dict[str, pl.Series]:
+    """The numeric columns in SI units (absent ones null); the speed from vx, vy when the
+    log has no speed."""
     n_total = raw.height
     cols: dict[str, pl.Series] = {}
     for canon in NUMERIC:
@@ -264,6 +260,12 @@ def normalise(
         vx = _to_float(raw, "vx_mps", columns["vx_mps"], path)
         vy = _to_float(raw, "vy_mps", columns["vy_mps"], path)
         cols["speed_mps"] = (vx**2 + vy**2).sqrt().alias("speed_mps")
+    return cols
+
+
+def _log_times(raw: pl.DataFrame, fmt: str, path: Path, columns: dict[str, str]):
+    """Each row's datetime (ns), its time_ms (airdata; else None) and whether its time is
+    usable."""
     if fmt == "airdata":
         dt_ns = _parse_datetime(
             raw["datetime"],
@@ -283,15 +285,12 @@ def normalise(
         dt_ns = _parse_datetime(raw["datetime"], _DJI_DATETIME_FORMATS, columns["datetime"], path)
         tms = None
         time_ok = dt_ns.is_not_null() & (dt_ns >= MIN_LOG_TIME_NS).fill_null(False)
-    df = pl.DataFrame(cols).with_columns(
-        log_row=pl.int_range(n_total, dtype=pl.Int32),
-        _time_ok=time_ok,
-        _dt_ns=dt_ns,
-        _tms_ns=(tms * 1e6).round().cast(pl.Int64, strict=False)
-        if tms is not None
-        else pl.lit(None, pl.Int64),
-    )
+    return dt_ns, tms, time_ok
 
+
+def _drop_reason(role: str) -> pl.Expr:
+    """Why a row is dropped (null: kept); the first matching reason wins, in DROP_REASONS
+    order."""
     lat, lon = pl.col("lat_deg"), pl.col("lon_deg")
     finite = pl.all_horizontal(
         [
@@ -299,8 +298,7 @@ def normalise(
             for c in ("lat_deg", "lon_deg", "alt_m", "yaw_deg", "pitch_deg", "roll_deg")
         ]
     )
-    # First matching reason wins, in DROP_REASONS order.
-    reason = (
+    return (
         pl.when(~pl.col("_time_ok"))
         .then(pl.lit("no_time"))
         .when(lat.is_null() | lon.is_null() | ((lat == 0) & (lon == 0)))
@@ -315,7 +313,42 @@ def normalise(
         .then(pl.lit("no_heading"))
         .otherwise(pl.lit(None, pl.String))
     )
-    df = df.with_columns(_reason=reason)
+
+
+def _with_utc(kept: pl.DataFrame, fmt: str, stats: dict) -> pl.DataFrame:
+    """The kept rows' UTC time: airdata's time_ms on the whole seconds of its datetime (the
+    sub-second fit in ``stats``), a DJI log's datetime."""
+    if fmt != "airdata":
+        return kept.with_columns(t_utc_ns=pl.col("_dt_ns"))
+    if not kept.height:
+        return kept.with_columns(t_utc_ns=pl.lit(None, pl.Int64))
+    # Whole seconds of datetime(utc) as ns; the fit recovers the sub-second part.
+    t0, fit = fit_subsecond_offset(kept["_dt_ns"].to_numpy(), kept["_tms_ns"].to_numpy())
+    stats["subsecond_fit"] = fit
+    return kept.with_columns(t_utc_ns=pl.col("_tms_ns") + t0)
+
+
+def normalise(
+    raw: pl.DataFrame,
+    fmt: str,
+    path: Path,
+    columns: dict[str, str],
+    factors: dict[str, float],
+    role: str = "host",
+) -> tuple[pl.DataFrame, dict]:
+    """Raw string columns (canonical names) -> the normalised table and its stats. No I/O."""
+    n_total = raw.height
+    cols = _numeric_columns(raw, path, columns, factors)
+    dt_ns, tms, time_ok = _log_times(raw, fmt, path, columns)
+    df = pl.DataFrame(cols).with_columns(
+        log_row=pl.int_range(n_total, dtype=pl.Int32),
+        _time_ok=time_ok,
+        _dt_ns=dt_ns,
+        _tms_ns=(tms * 1e6).round().cast(pl.Int64, strict=False)
+        if tms is not None
+        else pl.lit(None, pl.Int64),
+    )
+    df = df.with_columns(_reason=_drop_reason(role))
     dropped = {r: 0 for r in DROP_REASONS}
     for r, n in df["_reason"].drop_nulls().value_counts().iter_rows():
         dropped[r] = int(n)
@@ -323,16 +356,7 @@ def normalise(
 
     stats: dict = {"format": fmt, "rows": n_total}
     stats["units"] = "imperial" if factors.get("alt_m") == FEET_TO_M else "metric"
-    if fmt == "airdata":
-        if kept.height:
-            # Whole seconds of datetime(utc) as ns; the fit recovers the sub-second part.
-            t0, fit = fit_subsecond_offset(kept["_dt_ns"].to_numpy(), kept["_tms_ns"].to_numpy())
-            stats["subsecond_fit"] = fit
-            kept = kept.with_columns(t_utc_ns=pl.col("_tms_ns") + t0)
-        else:
-            kept = kept.with_columns(t_utc_ns=pl.lit(None, pl.Int64))
-    else:
-        kept = kept.with_columns(t_utc_ns=pl.col("_dt_ns"))
+    kept = _with_utc(kept, fmt, stats)
 
     t = kept["t_utc_ns"].to_numpy()
     stats["non_monotonic_rows"] = int((np.diff(t) < 0).sum()) if len(t) > 1 else 0
