@@ -151,20 +151,19 @@ def power_rose_figure(
     plt.close(fig)
 
 
-def recording_figure(
+def _birds_eye(
+    ax,
     rec: str,
     pts: pl.DataFrame,
     host: pl.DataFrame,
     targets: dict[str, pl.DataFrame],
     p: CharacteriseParams,
-    path: Path,
-) -> dict:
-    """Bird's-eye view (top) and returns/s by class with the targets' GPS range (bottom)."""
-    t = pts["t_utc_ns"].to_numpy()
-    t0, t1 = int(t.min()), int(t.max())
+    t0: int,
+    t1: int,
+) -> None:
+    """The labelled returns in ENU by class, the host's and the targets' GPS tracks."""
     lab = pts["label"].to_numpy()
     e, n = pts["e"].to_numpy(), pts["n"].to_numpy()
-    fig, (ax, axt) = plt.subplots(2, 1, figsize=(9, 10.5), gridspec_kw={"height_ratios": [1.5, 1]})
     for i, c in enumerate(CLASS_NAMES):
         sel = np.flatnonzero((lab == i) & np.isfinite(e))
         if sel.size == 0:
@@ -219,6 +218,20 @@ def recording_figure(
     _legend(ax, fontsize=7, loc="upper right")
     ax.set_title(f"{rec}: bird's-eye view of the labelled returns")
 
+
+def _rates_and_range(
+    axt,
+    rec: str,
+    pts: pl.DataFrame,
+    host: pl.DataFrame,
+    targets: dict[str, pl.DataFrame],
+    t0: int,
+    t1: int,
+) -> dict[str, int]:
+    """Returns per second by class (log scale) and each target's GPS range (right axis);
+    returns each class's peak returns per second."""
+    t = pts["t_utc_ns"].to_numpy()
+    lab = pts["label"].to_numpy()
     sec = (t - t0) / 1e9
     nbins = max(1, int(np.ceil((t1 - t0) / 1e9)))
     edges = np.arange(nbins + 1, dtype=np.float64)
@@ -255,6 +268,23 @@ def recording_figure(
     lines2 = axr.get_legend_handles_labels()
     axt.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="upper right")
     axt.set_title(f"{rec}: returns per second by label, and the GPS target range")
+    return rates
+
+
+def recording_figure(
+    rec: str,
+    pts: pl.DataFrame,
+    host: pl.DataFrame,
+    targets: dict[str, pl.DataFrame],
+    p: CharacteriseParams,
+    path: Path,
+) -> dict:
+    """Bird's-eye view (top) and returns/s by class with the targets' GPS range (bottom)."""
+    t = pts["t_utc_ns"].to_numpy()
+    t0, t1 = int(t.min()), int(t.max())
+    fig, (ax, axt) = plt.subplots(2, 1, figsize=(9, 10.5), gridspec_kw={"height_ratios": [1.5, 1]})
+    _birds_eye(ax, rec, pts, host, targets, p, t0, t1)
+    rates = _rates_and_range(axt, rec, pts, host, targets, t0, t1)
     fig.subplots_adjust(left=0.1, right=0.9, bottom=0.06, top=0.96, hspace=0.22)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
