@@ -445,52 +445,22 @@ def read_direct(path: Path) -> list:
     return data
 
 
-def run_direct(
-    root: Path, params_path: Path, runs: list[DirectRun], out_json: Path, unseen: bool = False
-) -> list:
-    """Train and score each run on ROOT's windows; the results, in `dvc exp show --json`'s
-    shape, are rewritten to ``out_json`` after every run, and runs already there (same
-    name and overrides) are not run again: a study that is stopped goes on where it was.
-    ``unseen``: also score every model on the unseen campaigns of `generalise.seeds` under
-    ROOT (the generalise stage's protocol, `<model>.generalisation`), which the generalise
-    chain must have labelled (`dvc repro generalise_merge_labels`)."""
-    import tempfile
+class _Scorer:
+    """Scores a saved model as evaluate does (all_returns) and, with ``unseen``, as generalise
+    does on the unseen campaigns of `generalise.seeds` under ROOT."""
 
-    from pipeline.core.base.metrics import headline
-    from pipeline.core.base.params import load_params
-    from pipeline.core.base.schema import CLASS_NAMES
-    from pipeline.core.dataset.samples import (
-        load_samples,
-        load_training_samples,
-        load_window_meta,
-        load_windows,
-        predict_labels,
-    )
-    from pipeline.core.evaluation.evaluate import score
-    from pipeline.core.evaluation.generalise import pooled_headline, score_unseen
-    from pipeline.core.learning.model_io import load_model, save_baseline, save_pointnet
-    from pipeline.core.learning.train import fit
-    from pipeline.core.learning.train_baselines import fit_baselines
+    def __init__(self, root: Path, params, unseen: bool) -> None:
+        from pipeline.core.dataset.samples import load_window_meta, load_windows
 
-    root, out_json = Path(root), Path(out_json)
-    params = load_params(params_path)
-    meta = load_window_meta(root / paths.WINDOWS_META)
-    val_all = load_windows(root / paths.WINDOWS_VAL_ALL, "all_returns")
-    commits = read_direct(out_json) or [
-        {"rev": "direct", "name": f"direct:{root.resolve()}", "data": {}, "experiments": []}
-    ]
-    experiments = commits[0]["experiments"]
-    done = {e["name"]: e["revs"][0]["data"].get("direct", {}).get("overrides") for e in experiments}
+        self.root, self.unseen = root, unseen
+        self.meta = load_window_meta(root / paths.WINDOWS_META)
+        self.val_all = load_windows(root / paths.WINDOWS_VAL_ALL, "all_returns")
+        self.seed_roots = {s: root / paths.generalise_root(s) for s in params.generalise.seeds}
 
-    def save() -> None:
-        out_json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out_json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(commits, indent=1))
-        tmp.replace(out_json)
-
-    seed_roots = {s: root / paths.generalise_root(s) for s in params.generalise.seeds}
-    if unseen:
-        missing = [str(r / paths.LABELED_POINTS) for r in seed_roots.values()]
+    def check_unseen(self) -> None:
+        if not self.unseen:
+            return
+        missing = [str(r / paths.LABELED_POINTS) for r in self.seed_roots.values()]
         missing = [m for m in missing if not Path(m).exists()]
         if missing:
             raise FileNotFoundError(
@@ -498,17 +468,23 @@ def run_direct(
                 "(dvc repro generalise_merge_labels)"
             )
 
-    def score_saved(name: str, loaded, where: str, extra: dict) -> dict:
+    def __call__(self, name: str, loaded, where: str, extra: dict) -> dict:
         """A model scored from its saved files, as evaluate (all_returns) and, with
         ``unseen``, as generalise score models/<name>."""
-        pred = predict_labels(loaded, val_all.inputs(tuple(loaded.features)), where)
-        block = headline(score(val_all, pred).metrics, CLASS_NAMES)
-        if unseen:
+        from pipeline.core.base.metrics import headline
+        from pipeline.core.base.schema import CLASS_NAMES
+        from pipeline.core.dataset.samples import predict_labels
+        from pipeline.core.evaluation.evaluate import score
+        from pipeline.core.evaluation.generalise import pooled_headline, score_unseen
+
+        pred = predict_labels(loaded, self.val_all.inputs(tuple(loaded.features)), where)
+        block = headline(score(self.val_all, pred).metrics, CLASS_NAMES)
+        if self.unseen:
             campaigns = score_unseen(
                 {name: loaded},
-                seed_roots,
-                meta,
-                root / paths.WINDOWS_EXTRA_META,
+                self.seed_roots,
+                self.meta,
+                self.root / paths.WINDOWS_EXTRA_META,
                 log=lambda m: None,
             )
             extra.setdefault("unseen_accuracy", {}).update(
@@ -520,6 +496,101 @@ def run_direct(
             block["generalisation"] = pooled_headline(campaigns, name)
         return block
 
+
+def _direct_pointnet(run: DirectRun, p_train, scorer: _Scorer, extra: dict):
+    """Train PointNet on ROOT's windows, save and score it; its metrics and summary line."""
+    import tempfile
+
+    from pipeline.core.dataset.samples import load_training_samples
+    from pipeline.core.learning.model_io import load_model, save_pointnet
+    from pipeline.core.learning.train import fit
+
+    meta = scorer.meta
+    train, val, feats, scale = load_training_samples(scorer.root, meta, p_train.features)
+    result = fit(train, val, p_train, progress=False)
+    del train, val
+    with tempfile.TemporaryDirectory() as tmp:
+        save_pointnet(result.model, p_train, meta, tmp, {}, features=feats, scale=scale)
+        loaded = load_model(tmp)
+    metrics = {"pointnet": scorer("pointnet", loaded, f"pointnet {run.name}", extra)}
+    del loaded
+    extra |= {
+        "epochs_run": len(result.history),
+        "best_epoch": result.best_epoch,
+        "stopped_early": result.stopped_early,
+        "history": result.history,
+    }
+    summary = (
+        f"accuracy {metrics['pointnet']['accuracy']:.4f} macro_f1 "
+        f"{metrics['pointnet']['macro_f1']:.4f}, epochs {len(result.history)} "
+        f"(best {result.best_epoch})"
+    )
+    if scorer.unseen:
+        g = metrics["pointnet"]["generalisation"]
+        summary += f"; unseen accuracy {g['accuracy']:.4f} macro_f1 {g['macro_f1']:.4f}"
+    return metrics, summary
+
+
+def _direct_baselines(run: DirectRun, p_base, scorer: _Scorer, extra: dict):
+    """Fit the point-wise baselines on ROOT's windows, save and score each; their metrics
+    and summary line."""
+    import tempfile
+
+    from pipeline.core.dataset.samples import load_samples
+    from pipeline.core.learning.model_io import load_model, save_baseline
+    from pipeline.core.learning.train_baselines import fit_baselines
+
+    root = scorer.root
+    metrics, parts = {}, []
+    fits = fit_baselines(
+        load_samples(root / paths.WINDOWS_TRAIN),
+        scorer.meta,
+        p_base,
+        root / paths.WINDOWS_EXTRA_META,
+        str(root / paths.WINDOWS_TRAIN),
+        log=lambda m: None,
+    )
+    for name, model, meta_b in fits:
+        with tempfile.TemporaryDirectory() as tmp:
+            save_baseline(name, model, meta_b, tmp)
+            del model
+            loaded = load_model(tmp)
+        metrics[name] = scorer(name, loaded, f"{name} {run.name}", extra)
+        del loaded
+        parts.append(
+            f"{name} accuracy {metrics[name]['accuracy']:.4f} "
+            f"macro_f1 {metrics[name]['macro_f1']:.4f}"
+        )
+    return metrics, "; ".join(parts)
+
+
+def _save_direct(commits: list, out_json: Path) -> None:
+    out_json.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_json.with_suffix(".tmp")
+    tmp.write_text(json.dumps(commits, indent=1))
+    tmp.replace(out_json)
+
+
+def run_direct(
+    root: Path, params_path: Path, runs: list[DirectRun], out_json: Path, unseen: bool = False
+) -> list:
+    """Train and score each run on ROOT's windows; the results, in `dvc exp show --json`'s
+    shape, are rewritten to ``out_json`` after every run, and runs already there (same
+    name and overrides) are not run again: a study that is stopped goes on where it was.
+    ``unseen``: also score every model on the unseen campaigns of `generalise.seeds` under
+    ROOT (the generalise stage's protocol, `<model>.generalisation`), which the generalise
+    chain must have labelled (`dvc repro generalise_merge_labels`)."""
+    from pipeline.core.base.params import load_params
+
+    root, out_json = Path(root), Path(out_json)
+    params = load_params(params_path)
+    scorer = _Scorer(root, params, unseen)
+    commits = read_direct(out_json) or [
+        {"rev": "direct", "name": f"direct:{root.resolve()}", "data": {}, "experiments": []}
+    ]
+    experiments = commits[0]["experiments"]
+    done = {e["name"]: e["revs"][0]["data"].get("direct", {}).get("overrides") for e in experiments}
+    scorer.check_unseen()
     for k, run in enumerate(runs, start=1):
         overrides = {key: run.overrides[key] for key in sorted(run.overrides)}
         if run.name in done:
@@ -534,50 +605,9 @@ def run_direct(
         t_wall, t_cpu = time.perf_counter(), time.process_time()
         extra: dict = {"overrides": overrides, "trains": run.trains}
         if run.trains == "pointnet":
-            train, val, feats, scale = load_training_samples(root, meta, p_train.features)
-            result = fit(train, val, p_train, progress=False)
-            del train, val
-            with tempfile.TemporaryDirectory() as tmp:
-                save_pointnet(result.model, p_train, meta, tmp, {}, features=feats, scale=scale)
-                loaded = load_model(tmp)
-            metrics = {"pointnet": score_saved("pointnet", loaded, f"pointnet {run.name}", extra)}
-            del loaded
-            extra |= {
-                "epochs_run": len(result.history),
-                "best_epoch": result.best_epoch,
-                "stopped_early": result.stopped_early,
-                "history": result.history,
-            }
-            summary = (
-                f"accuracy {metrics['pointnet']['accuracy']:.4f} macro_f1 "
-                f"{metrics['pointnet']['macro_f1']:.4f}, epochs {len(result.history)} "
-                f"(best {result.best_epoch})"
-            )
-            if unseen:
-                g = metrics["pointnet"]["generalisation"]
-                summary += f"; unseen accuracy {g['accuracy']:.4f} macro_f1 {g['macro_f1']:.4f}"
+            metrics, summary = _direct_pointnet(run, p_train, scorer, extra)
         elif run.trains == "baselines":
-            metrics, parts = {}, []
-            fits = fit_baselines(
-                load_samples(root / paths.WINDOWS_TRAIN),
-                meta,
-                p_base,
-                root / paths.WINDOWS_EXTRA_META,
-                str(root / paths.WINDOWS_TRAIN),
-                log=lambda m: None,
-            )
-            for name, model, meta_b in fits:
-                with tempfile.TemporaryDirectory() as tmp:
-                    save_baseline(name, model, meta_b, tmp)
-                    del model
-                    loaded = load_model(tmp)
-                metrics[name] = score_saved(name, loaded, f"{name} {run.name}", extra)
-                del loaded
-                parts.append(
-                    f"{name} accuracy {metrics[name]['accuracy']:.4f} "
-                    f"macro_f1 {metrics[name]['macro_f1']:.4f}"
-                )
-            summary = "; ".join(parts)
+            metrics, summary = _direct_baselines(run, p_base, scorer, extra)
         else:
             raise ValueError(f"direct run {run.name!r}: trains {run.trains!r}?")
         extra |= {
@@ -586,11 +616,11 @@ def run_direct(
         }
         experiments.append(_exp_entry(run.name, p_train, p_base, metrics, extra))
         done[run.name] = overrides
-        save()
+        _save_direct(commits, out_json)
         print(
             f"[{k}/{len(runs)}] {run.name}: {summary}; {extra['wall_s']:.0f} s wall, "
             f"{extra['cpu_s']:.0f} s CPU",
             flush=True,
         )
-    save()
+    _save_direct(commits, out_json)
     return commits
