@@ -210,6 +210,7 @@ stages:
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
+      - pipeline/core/labelling/sync_files.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/ingest/points
@@ -242,6 +243,7 @@ stages:
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
+      - pipeline/core/labelling/sync_files.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/stats/sync
@@ -803,6 +805,7 @@ stages:
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
         - pipeline/core/labelling/sync.py
+        - pipeline/core/labelling/sync_files.py
         - pipeline/stages/sync.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/ingest/points
@@ -968,6 +971,7 @@ stages:
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
         - pipeline/core/labelling/sync.py
+        - pipeline/core/labelling/sync_files.py
         - pipeline/stages/sync.py
         - reports/checks/inputs.json
         - processed/generalise/${item}/processed/ingest/points
