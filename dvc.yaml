@@ -62,6 +62,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/core/base/cli.py
       - pipeline/core/base/cpu_dispatch.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -69,7 +70,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/input_checks.py
       - pipeline/core/inputs/radar_layouts.py
@@ -128,6 +128,7 @@ stages:
     cmd: python -m pipeline.stages.ingest --logs
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -137,7 +138,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/boxes.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/doctor.py
@@ -161,6 +161,7 @@ stages:
     cmd: python -m pipeline.stages.ingest --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -170,7 +171,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/boxes.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/doctor.py
@@ -196,6 +196,7 @@ stages:
     cmd: python -m pipeline.stages.sync --offsets
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -205,11 +206,11 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
+      - pipeline/core/labelling/sync_files.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/ingest/points
@@ -228,6 +229,7 @@ stages:
     cmd: python -m pipeline.stages.sync --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -237,11 +239,11 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
       - pipeline/core/labelling/sync.py
+      - pipeline/core/labelling/sync_files.py
       - pipeline/stages/sync.py
       - reports/checks/inputs.json
       - processed/stats/sync
@@ -260,6 +262,7 @@ stages:
     cmd: python -m pipeline.stages.label_gps --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -267,7 +270,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/labelling/gate.py
@@ -290,6 +292,7 @@ stages:
     cmd: python -m pipeline.stages.label_region --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/geo.py
       - pipeline/core/base/names.py
@@ -298,7 +301,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/campaign.py
       - pipeline/core/inputs/label_files.py
       - pipeline/core/inputs/radar_layouts.py
@@ -319,6 +321,7 @@ stages:
     cmd: python -m pipeline.stages.merge_labels --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -326,7 +329,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/inputs/boxes.py
       - pipeline/core/inputs/label_files.py
       - pipeline/core/labelling/label_report.py
@@ -359,6 +361,7 @@ stages:
     cmd: python -m pipeline.stages.extra_inputs --report
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -384,6 +387,7 @@ stages:
     cmd: python -m pipeline.stages.characterise
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -392,7 +396,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/dataset/points.py
       - pipeline/core/evaluation/characterise.py
       - pipeline/core/figures/characterise.py
@@ -419,6 +422,7 @@ stages:
     cmd: python -m pipeline.stages.window
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -463,6 +467,7 @@ stages:
     cmd: python -m pipeline.stages.train
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -512,6 +517,7 @@ stages:
     cmd: python -m pipeline.stages.train --pose-free
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -556,6 +562,7 @@ stages:
     cmd: python -m pipeline.stages.train_baselines
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -592,6 +599,7 @@ stages:
     cmd: python -m pipeline.stages.track
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -639,6 +647,7 @@ stages:
     cmd: python -m pipeline.stages.evaluate
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -711,6 +720,7 @@ stages:
       cmd: python -m pipeline.stages.generalise_simulate --seed ${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -720,7 +730,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/inputs/radar_mcap.py
         - pipeline/core/simulator/profiles.py
@@ -747,6 +756,7 @@ stages:
       cmd: python -m pipeline.stages.ingest --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -756,7 +766,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/doctor.py
@@ -782,6 +791,7 @@ stages:
       cmd: python -m pipeline.stages.sync --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -791,11 +801,11 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
         - pipeline/core/labelling/sync.py
+        - pipeline/core/labelling/sync_files.py
         - pipeline/stages/sync.py
         - reports/checks/inputs.json
         - processed/generalise/seed${item}/processed/ingest/points
@@ -815,6 +825,7 @@ stages:
       cmd: python -m pipeline.stages.label_gps --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -822,7 +833,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
@@ -845,6 +855,7 @@ stages:
       cmd: python -m pipeline.stages.label_region --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -853,7 +864,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/inputs/radar_layouts.py
@@ -874,6 +884,7 @@ stages:
       cmd: python -m pipeline.stages.merge_labels --campaign raw/generalise/seed${item} --out-root processed/generalise/seed${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -881,7 +892,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/labelling/label_report.py
@@ -912,6 +922,7 @@ stages:
       cmd: python -m pipeline.stages.ingest --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -921,7 +932,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/doctor.py
@@ -947,6 +957,7 @@ stages:
       cmd: python -m pipeline.stages.sync --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -956,11 +967,11 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
         - pipeline/core/labelling/sync.py
+        - pipeline/core/labelling/sync_files.py
         - pipeline/stages/sync.py
         - reports/checks/inputs.json
         - processed/generalise/${item}/processed/ingest/points
@@ -980,6 +991,7 @@ stages:
       cmd: python -m pipeline.stages.label_gps --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -987,7 +999,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/radar_layouts.py
         - pipeline/core/labelling/gate.py
@@ -1010,6 +1021,7 @@ stages:
       cmd: python -m pipeline.stages.label_region --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/geo.py
         - pipeline/core/base/names.py
@@ -1018,7 +1030,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/campaign.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/inputs/radar_layouts.py
@@ -1039,6 +1050,7 @@ stages:
       cmd: python -m pipeline.stages.merge_labels --campaign ${item} --out-root processed/generalise/${item}
       deps:
         - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
         - pipeline/core/base/files.py
         - pipeline/core/base/names.py
         - pipeline/core/base/params.py
@@ -1046,7 +1058,6 @@ stages:
         - pipeline/core/base/registry.py
         - pipeline/core/base/schema.py
         - pipeline/core/base/yaml_safe.py
-        - pipeline/core/dataset/features.py
         - pipeline/core/inputs/boxes.py
         - pipeline/core/inputs/label_files.py
         - pipeline/core/labelling/label_report.py
@@ -1072,6 +1083,7 @@ stages:
     cmd: python -m pipeline.stages.generalise
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/metrics.py
       - pipeline/core/base/names.py
@@ -1120,6 +1132,7 @@ stages:
     cmd: python -m pipeline.stages.shortcuts
     deps:
       - pipeline/core/base/cli.py
+      - pipeline/core/base/feature_names.py
       - pipeline/core/base/files.py
       - pipeline/core/base/names.py
       - pipeline/core/base/params.py
@@ -1127,7 +1140,6 @@ stages:
       - pipeline/core/base/registry.py
       - pipeline/core/base/schema.py
       - pipeline/core/base/yaml_safe.py
-      - pipeline/core/dataset/features.py
       - pipeline/core/evaluation/shortcuts.py
       - pipeline/stages/shortcuts.py
       - reports/checks/inputs.json
