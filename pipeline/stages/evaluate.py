@@ -119,10 +119,11 @@ def _write_outputs(
         root / "comparison.md",
     )
     full = metrics_json(results, generalisation)
+    # the headline is per model: taken before the tracks' block joins the models' ones
+    write_json(headline_json(full), root / Path(paths.HEADLINE_METRICS).name)
     if tracks is not None:  # stage track: reports/tracks/metrics.json
         full["tracks"] = tracks
     write_json(full, root / "metrics.json")
-    write_json(headline_json(full), root / Path(paths.HEADLINE_METRICS).name)
     counts = dict(results.counts)
     counts["mini_reach_m"] = {
         n: mini_reach_m(r.range_table, p.range_min_support) for n, r in results.models.items()
