@@ -8,17 +8,14 @@ size), class probabilities as a model gives them (5 % misclassified). Per window
 live path runs it: core.tracking.detections.detect on the window's returns, Tracker.step,
 closest_approach + alert_level on the confirmed tracks. Printed: median / p90 / p99 ms per
 window of each part and of the sum, beside one_tnet's batch-1 forward on a 256 x 5 window
-(core.learning.deploy.InferencePointNet, fp32, random weights: the model's own time per window), the
-CPU and its flags. Writes bench/results/tracking.json. Issue 37's budget: <= 2 ms per window
-for detections + tracking + CPA.
+(core.learning.deploy.InferencePointNet, fp32, random weights: the model's own time per
+window), with the machine and the matmul peak of the same run (bench/_common.py). Writes
+bench/results/bench_tracking.json. The budget: <= 2 ms per window for detections + tracking
++ CPA.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -26,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import _common  # noqa: E402
 
-from pipeline.core.base.cpu_dispatch import numpy_dispatch  # noqa: E402
 from pipeline.core.base.params import TracksParams  # noqa: E402
 from pipeline.core.base.schema import CLASS_IDS  # noqa: E402
 from pipeline.core.tracking.cpa import alert_level, closest_approach  # noqa: E402
@@ -36,7 +33,6 @@ from pipeline.core.tracking.recording import tracker_config  # noqa: E402
 from pipeline.core.tracking.tracker import Tracker  # noqa: E402
 
 POINTS = 256
-OUT = Path(__file__).resolve().parent / "results" / "tracking.json"
 
 
 def scene(n_windows: int, n_targets: int, seed: int = 0):
@@ -75,7 +71,7 @@ def scene(n_windows: int, n_targets: int, seed: int = 0):
     return out
 
 
-def model_ms(repeats: int = 200) -> float | None:
+def model_batch1_ms(repeats: int = 200) -> float | None:
     try:
         import torch
 
@@ -97,35 +93,13 @@ def model_ms(repeats: int = 200) -> float | None:
     return float(np.median(times))
 
 
-def cpu_info() -> dict:
-    flags, model = [], platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name") and not model:
-                model = line.split(":", 1)[1].strip()
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-            if line.startswith("flags"):
-                flags = line.split(":", 1)[1].split()
-                break
-    except OSError:
-        pass
-    keep = ("avx2", "fma", "avx512f", "avx512_bf16", "avx512_vnni", "amx_tile", "amx_bf16")
-    return {
-        "model": model,
-        "cores": os.cpu_count(),
-        "flags": [f for f in keep if f in flags],
-        "numpy_dispatch": numpy_dispatch()["enabled"],
-    }
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap = _common.parser("bench_tracking", __doc__)
     ap.add_argument("--windows", type=int, default=500)
     ap.add_argument("--targets", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1, help="torch threads for the model")
-    ap.add_argument("--json", type=Path, default=OUT)
     args = ap.parse_args(argv)
+    run = _common.Run("bench_tracking", args)
     try:
         import torch
 
@@ -179,29 +153,36 @@ def main(argv=None) -> int:
         x = np.asarray(x)
         return {f"p{n}": float(np.percentile(x, n)) for n in (50, 90, 99)}
 
-    res = {
-        "windows": len(total),
-        "returns_per_window": POINTS,
-        "targets": args.targets,
-        "confirmed_tracks_mean": float(np.mean(confirmed)),
-        "ms_per_window": {**{k: q(v) for k, v in parts.items()}, "total": q(total)},
-        "model_one_tnet_batch1_fp32_ms": model_ms(),
-        "torch_threads": args.threads,
-        "cpu": cpu_info(),
-        "python": platform.python_version(),
-        "budget_ms": 2.0,
-    }
-    print(f"CPU: {res['cpu']['model']} ({res['cpu']['cores']} cores) flags {res['cpu']['flags']}")
+    model_ms = model_batch1_ms() or float("nan")
+    per_window = {**{k: q(v) for k, v in parts.items()}, "total": q(total)}
     print(
-        f"{res['windows']} windows of {POINTS} returns, {args.targets} targets, "
-        f"{res['confirmed_tracks_mean']:.1f} confirmed tracks on average"
+        f"{len(total)} windows of {POINTS} returns, {args.targets} targets, "
+        f"{float(np.mean(confirmed)):.1f} confirmed tracks on average"
     )
-    for k, v in res["ms_per_window"].items():
+    for k, v in per_window.items():
         print(f"  {k:7s} p50 {v['p50']:.3f} ms  p90 {v['p90']:.3f} ms  p99 {v['p99']:.3f} ms")
-    print(f"  model (one_tnet, batch 1, fp32): {res['model_one_tnet_batch1_fp32_ms']:.3f} ms")
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(res, indent=2, sort_keys=True) + "\n")
-    print(f"wrote {args.json}")
+        run.row(
+            part=k,
+            p50_ms=v["p50"],
+            p90_ms=v["p90"],
+            p99_ms=v["p99"],
+            targets=args.targets,
+            confirmed_tracks=float(np.mean(confirmed)),
+        )
+    print(f"  model (one_tnet, batch 1, fp32): {model_ms:.3f} ms")
+    run.row(part="model one_tnet batch 1 fp32", p50_ms=model_ms, targets=args.targets)
+    run.finish(
+        {
+            "part": "per window",
+            "p50_ms": "p50 ms",
+            "p90_ms": "p90 ms",
+            "p99_ms": "p99 ms",
+            "targets": "targets",
+            "confirmed_tracks": "confirmed tracks",
+        },
+        note=f"{len(total)} windows of {POINTS} returns; budget 2 ms a window for "
+        f"detections + tracking + CPA; torch threads {args.threads}",
+    )
     return 0
 
 

@@ -207,6 +207,7 @@ def test_two_gloo_processes_match_one_process(tiny_windows, tmp_path):
     # rank 0 alone wrote the outputs; no checkpoint is left behind
     assert sorted(p.name for p in (roots["two"] / paths.POINTNET_DIR).iterdir()) == [
         "_manifest.json",
+        "input_ranges.json",
         "meta.json",
         "model.pt",
     ]

@@ -42,7 +42,9 @@ POINTS = 64
 
 
 def _main(module: str, *argv) -> None:
-    importlib.import_module(f"pipeline.stages.{module}").main([str(a) for a in argv])
+    """A stage's main, or a tool's (`tools.crossval`)."""
+    name = module if "." in module else f"stages.{module}"
+    importlib.import_module(f"pipeline.{name}").main([str(a) for a in argv])
 
 
 def _models(root: Path) -> None:
@@ -389,9 +391,9 @@ def test_crossval_runs_two_folds_on_tiny(tiny_run, tmp_path):
         argv += ["--set", s]
     # tiny has two flights; only the circuit holds the airplane: refused before any training
     with pytest.raises(SystemExit) as e:
-        _main("crossval", *argv)
+        _main("tools.crossval", *argv)
     assert e.value.code == 2 and not work.exists()
-    _main("crossval", *argv, "--allow-missing-classes")
+    _main("tools.crossval", *argv, "--allow-missing-classes")
     check_complete(out, "crossval")
     runs = pl.read_csv(out / "runs.csv")
     assert runs.height == 2 * len(EVALUATED_MODELS)

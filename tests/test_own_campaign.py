@@ -178,7 +178,9 @@ def test_the_readme_recipe_runs_verbatim_on_a_real_layout_campaign(realdata, tmp
     sim_params.write_text(
         yaml.safe_dump({"simulate": {"profile": "tiny", "out": str(tmp_path / "sim")}})
     )
-    _e2e.run([sys.executable, "-m", "pipeline.stages.simulate", "--params", str(sim_params)], root)
+    # written outside the repository copy, as a user's card is: that folder is its output root
+    simulate = [sys.executable, "-m", "pipeline.stages.simulate", "--params", str(sim_params)]
+    _e2e.run([*simulate, "--out-root", str(tmp_path)], root)
     user = build_campaign(realdata, tmp_path / "sim", tmp_path / "card" / NAME)
     _e2e.set_params(root / "params.yaml", SMALL)
     _e2e.run(["git", "init", "-q", "-b", "main"], root)

@@ -8,12 +8,12 @@ import warnings
 import numpy as np
 import polars as pl
 import pytest
+from test_tracking import synthetic_points
 
 from pipeline.core.base.params import TracksParams
 from pipeline.core.base.schema import CLASS_IDS
 from pipeline.core.tracking.metrics import ObjectEvaluation, truth_objects
 from pipeline.core.tracking.recording import track_recording, window_index
-from tests.test_tracking import synthetic_points
 
 mm = pytest.importorskip("motmetrics")
 

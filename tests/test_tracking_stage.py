@@ -7,6 +7,8 @@ import json
 import numpy as np
 import polars as pl
 import pytest
+from conftest import window_meta
+from test_tracking import synthetic_points
 
 from pipeline.core.base import paths
 from pipeline.core.base.files import write_manifest
@@ -14,8 +16,6 @@ from pipeline.core.base.schema import CLASS_NAMES, NUM_CLASSES
 from pipeline.core.dataset.shards import write_split
 from pipeline.core.tracking.recording import PROB_COLUMNS
 from pipeline.stages import track as T
-from tests.conftest import window_meta
-from tests.test_tracking import synthetic_points
 
 P = 32
 
