@@ -181,10 +181,12 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
         },
         ctx.path(out["log"]),
     )
-    # the effective configuration (the preset filled in), shown by `dvc exp show` as metrics
-    resolved = {k: getattr(p, k) for k in ("preset", "model", "lr_schedule", "class_weights")}
-    resolved |= {"max_epochs": p.max_epochs, "features": feature_set_name(features)}
-    write_json(resolved, ctx.path(paths.TRAIN_CONFIG))
+    # the effective configuration (the preset filled in), shown by `dvc exp show` as metrics;
+    # the train stage's alone (train_pose_free is the same training on fewer inputs)
+    if not pose_free:
+        resolved = {k: getattr(p, k) for k in ("preset", "model", "lr_schedule", "class_weights")}
+        resolved |= {"max_epochs": p.max_epochs, "features": feature_set_name(features)}
+        write_json(resolved, ctx.path(paths.TRAIN_CONFIG))
     ckpt.remove()  # the model is written: nothing to resume
     print(
         f"train: best epoch {result.best_epoch} of {len(result.history)}: "
