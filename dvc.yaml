@@ -736,6 +736,7 @@ stages:
         - pipeline/core/simulator/radar.py
         - pipeline/core/simulator/scenario.py
         - pipeline/core/simulator/simulation.py
+        - pipeline/core/simulator/site.py
         - pipeline/core/simulator/writers.py
         - pipeline/stages/generalise_simulate.py
         - reports/checks/inputs.json

@@ -16,6 +16,8 @@ data:
 simulate:
   profile: paper
   seed: 0
+  # 0: Strathaven; any other number: another airfield drawn from it (docs/SIMULATOR.md)
+  site: 0
   out: raw/simulated
   manual_miss_rate: 0.01
   radar_clock_offset_s: 0.0

@@ -42,6 +42,7 @@ from pipeline.core.labelling.label_region import RegionError, load_regions
 from pipeline.core.labelling.merge_labels import KeyIndex, LabelFileError, load_manual_labels
 from pipeline.core.learning.model_io import ModelDirError, load_model
 from pipeline.core.simulator.simulation import region_features
+from pipeline.core.simulator.site import STRATHAVEN
 from pipeline.core.simulator.writers import write_geojson
 
 N_PER_READER = 120  # 11 readers x 120 = 1320 cases
@@ -51,7 +52,6 @@ REPO = Path(__file__).resolve().parents[1]
 # Outcomes to print without failing the test (a reader's known gap while it is being fixed);
 # empty: a ragged last row of a flight log is dropped and counted like any other bad row.
 KNOWN_OPEN: set[str] = set()  # every outcome must be a result or a domain error
-ORIGIN = (55.6806, -4.1040, 190.0)
 DOMAIN_ERRORS = (
     RadarFileError,
     FlightLogError,
@@ -216,7 +216,7 @@ def _dji_make(path: Path) -> None:
 
 
 def _geojson_make(path: Path) -> None:
-    write_geojson(path, region_features(ORIGIN))
+    write_geojson(path, region_features(STRATHAVEN))
 
 
 def _geojson_read(path: Path):

@@ -434,10 +434,11 @@ def test_cli_warns_when_the_campaign_power_kind_differs_from_the_model(recording
     reports an SNR must say that the power feature means something else."""
     from pipeline.core.base.params import SimulateParams
     from pipeline.core.simulator.simulation import campaign_dict
+    from pipeline.core.simulator.site import STRATHAVEN
 
     path, frames = recording
     model_dir = save_pointnet_dir(tmp_path / "models" / "m", "no_tnet", FakeModel().scale, POINTS)
-    camp = campaign_dict(SimulateParams())
+    camp = campaign_dict(SimulateParams(), STRATHAVEN)
     camp["radar"]["topic"] = TOPIC
     camp["radar"]["power_kind"] = "snr_db"
     (tmp_path / "camp").mkdir()

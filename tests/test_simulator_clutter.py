@@ -6,7 +6,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pipeline.core.simulator import scenario as sc
+from pipeline.core.simulator import site
 from pipeline.core.simulator.radar import Radar, RadarModel, Returns, frame_poses
+
+S0 = site.STRATHAVEN
 
 
 def _hover(e: float, n: float, agl: float, yaw: float, frames: int = 200, hz: float = 20.0):
@@ -15,7 +18,7 @@ def _hover(e: float, n: float, agl: float, yaw: float, frames: int = 200, hz: fl
     host = {
         "e": np.full(frames, e),
         "n": np.full(frames, n),
-        "u": np.full(frames, float(sc.terrain_u(e, n)) + agl),
+        "u": np.full(frames, float(S0.terrain_u(e, n)) + agl),
         "ve": z,
         "vn": z,
         "vu": z,
@@ -33,27 +36,27 @@ def _world(fp, ret):
 
 
 def test_discretes_fixed_in_the_world_with_a_weibull_tail():
-    a = sc.ground_discretes()
-    b = sc.ground_discretes.__wrapped__()  # drawn again, not the cached arrays
+    a = site.ground_discretes(S0)
+    b = site.ground_discretes.__wrapped__(S0)  # drawn again, not the cached arrays
     for x, y in zip(a[:7], b[:7]):
         assert np.array_equal(x, y)
     e, n, u, w_db, cell, starts, counts, (i0, j0, ni, nj) = a
-    (e0, e1), (n0, n1) = sc.DISCRETE_EXTENT_M
+    (e0, e1), (n0, n1) = site.DISCRETE_EXTENT_M
     area = (e1 - e0) * (n1 - n0)
-    lam = sc._weibull_unit_mean_scale(sc.DISCRETE_WEIBULL_SHAPE)
-    p_tail = np.exp(-((sc.DISCRETE_TAIL_POWER / lam) ** sc.DISCRETE_WEIBULL_SHAPE))
-    expect = sc.DISCRETE_CELL_DENSITY_M2 * p_tail * area
+    lam = site._weibull_unit_mean_scale(site.DISCRETE_WEIBULL_SHAPE)
+    p_tail = np.exp(-((site.DISCRETE_TAIL_POWER / lam) ** site.DISCRETE_WEIBULL_SHAPE))
+    expect = site.DISCRETE_CELL_DENSITY_M2 * p_tail * area
     assert abs(e.size - expect) < 5 * np.sqrt(expect)
     # every one is from the tail: power >= DISCRETE_TAIL_POWER x the mean, on its cell area
-    floor = 10 * np.log10(sc.DISCRETE_TAIL_POWER / sc.DISCRETE_CELL_DENSITY_M2)
+    floor = 10 * np.log10(site.DISCRETE_TAIL_POWER / site.DISCRETE_CELL_DENSITY_M2)
     assert w_db.min() >= floor - 1e-9
     # heavy tailed: the strongest few percent are far above the median
     assert np.percentile(w_db, 99) - np.median(w_db) > 4.0
     # on the terrain (0-0.3 m above it) and sorted by lookup cell
-    dz = u - sc.terrain_u(e, n)
+    dz = u - S0.terrain_u(e, n)
     assert dz.min() >= 0.0 and dz.max() <= 0.3
     assert np.all(np.diff(cell) >= 0) and counts.sum() == e.size
-    c = sc.DISCRETE_CELL_M
+    c = site.DISCRETE_CELL_M
     assert np.array_equal(cell, (np.floor(e / c) - i0) * nj + (np.floor(n / c) - j0))
 
 
@@ -61,7 +64,7 @@ def test_a_low_hover_re_detects_the_same_discretes_with_swerling_fluctuation():
     fp = _hover(-100.0, -20.0, 8.0, 45.0)
     ret = Radar(RadarModel(), np.random.default_rng(1)).ground_discretes(fp, 0)
     assert ret.frame.size > 200 * 5
-    e, n, u = sc.ground_discretes()[:3]
+    e, n, u = site.ground_discretes(S0)[:3]
     d, idx = cKDTree(np.column_stack([e, n, u])).query(_world(fp, ret))
     # every return is one of the fixed scatterers, within the wander (0.1 m) and the angle
     # noise (0.3 deg azimuth, 0.4 deg elevation: ~0.009 x range, 1 sigma)
@@ -117,17 +120,20 @@ def _straight(e0, n0, u0, ve, vn, vu, seconds=10.0):
 
 def test_multipath_images_mirrored_below_the_ground_with_the_geometry_s_doppler():
     # host low over the runway looking east; an airplane low over the runway, climbing
-    fp = _hover(-200.0, sc.RUNWAY_N, 3.0, 90.0, frames=200)
-    g0 = float(sc.terrain_u(-80.0, sc.RUNWAY_N))
+    fp = _hover(-200.0, S0.runway_across_m, 3.0, 90.0, frames=200)
+    g0 = float(S0.terrain_u(-80.0, S0.runway_across_m))
     tg = sc.Target(
-        "airplane", "airplane", _straight(-80.0, sc.RUNWAY_N, g0 + 6.0, 25, 0, 1.5), [(0.0, 10.0)]
+        "airplane",
+        "airplane",
+        _straight(-80.0, S0.runway_across_m, g0 + 6.0, 25, 0, 1.5),
+        [(0.0, 10.0)],
     )
     ret = Radar(RadarModel(), np.random.default_rng(4)).target(fp, tg, 5, 6)
     ghost = ret.obj == 6
     assert ghost.sum() > 20 and (ret.obj == 5).sum() > ghost.sum()
     assert np.all(ret.label[ghost] == 0)  # ground: no object of the scene is there
     w = _world(fp, ret)
-    below = w[ghost, 2] - sc.terrain_u(w[ghost, 0], w[ghost, 1])
+    below = w[ghost, 2] - S0.terrain_u(w[ghost, 0], w[ghost, 1])
     assert np.median(below) < -3.0  # under the ground plane, as deep as the plane is high
     # the direct path closes at the plane's speed; the image's radial velocity is the
     # mirrored velocity's (climbing plane: image descending), so it differs a little
@@ -142,7 +148,7 @@ def test_sidelobes_beside_strong_returns_same_range_and_doppler():
     fp = _hover(-100.0, -20.0, 8.0, 45.0, frames=100)
     radar = Radar(m, np.random.default_rng(5))
     # an M300 hovering 6 m in front: strong enough for its sidelobes to clear the threshold
-    u = float(sc.terrain_u(-100.0, -20.0)) + 8.0
+    u = float(S0.terrain_u(-100.0, -20.0)) + 8.0
     tg = sc.Target(
         "m300", "m300", _straight(-100.0 + 4.2, -20.0 + 4.2, u, 0.0, 0.0, 0.0), [(0.0, 10.0)]
     )
@@ -169,7 +175,7 @@ def test_vegetation_is_ground_with_a_wind_doppler_spread():
 
 
 def test_parked_vehicles_change_between_recordings_and_are_infrastructure():
-    a = sc.parked_vehicles(np.random.default_rng(0))
-    b = sc.parked_vehicles(np.random.default_rng(1))
+    a = site.parked_vehicles(S0, np.random.default_rng(0))
+    b = site.parked_vehicles(S0, np.random.default_rng(1))
     assert {v.name for v in a} != {v.name for v in b}
     assert all(v.name.startswith("vehicle-") and v.kind == "box" for v in a + b)

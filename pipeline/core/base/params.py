@@ -59,7 +59,10 @@ class DataParams(_Section):
 
 class SimulateParams(_Section):
     profile: Literal["paper", "tiny", "x10"] = "paper"
+    # The flights (tracks, timings, clutter draws) and the airfield they fly at: site 0 is
+    # Strathaven, every other number draws another airfield (pipeline.core.simulator.site).
     seed: int = Field(default=0, ge=0)
+    site: int = Field(default=0, ge=0, le=1_000_000)
     out: str = "raw/simulated"
     # Fraction of Mini / infrastructure points a careful human labeller misses.
     manual_miss_rate: float = Field(default=0.01, ge=0.0, le=1.0)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.core.simulator import scenario as sc
+from pipeline.core.simulator.site import Site
 
 
 @dataclass(frozen=True)
@@ -75,170 +76,201 @@ PRE_S = 30.0  # log time before the recording starts (take-off, climb)
 POST_S = 10.0
 
 
-def _host_pose(variant):
+def _host_pose(variant, place):
     e, n, agl, yaw = variant["host"]
-    return float(e), float(n), float(agl), float(yaw)
+    e, n, yaw = place(float(e), float(n), float(yaw))
+    return e, n, float(agl), yaw
 
 
-def build_scene(plan: RecordingPlan, duration: float, rng: np.random.Generator) -> sc.Scene:
+def build_scene(
+    plan: RecordingPlan, duration: float, rng: np.random.Generator, site: Site
+) -> sc.Scene:
+    """The scene of one recording at a site: its host's spots and routes (written in the
+    site's runway frame, placed by Site.spot_frame) and its targets' tracks."""
+    builders = {
+        "m300": _m300_scene,
+        "mini": _mini_scene,
+        "low": _low_scene,
+        "circuit": _circuit_scene,
+        "mixed": _mixed_scene,
+    }
+    if plan.kind not in builders:
+        raise ValueError(f"unknown scene kind {plan.kind!r} in recording {plan.name}")
+    return builders[plan.kind](plan, duration, rng, site, site.spot_frame(plan.name))
+
+
+def _m300_scene(plan, duration, rng, site, place) -> sc.Scene:
     v = plan.variant
-    kind = plan.kind
-    if kind == "m300":
-        e, n, agl, yaw = _host_pose(v)
-        spots = [(0.0, e, n, agl, yaw)]
-        # the host holds its spot, now and then re-positions (incursions/exits of the volume)
-        t = 0.0
-        while t < duration:
-            t_next = t + float(rng.uniform(150.0, 260.0))
-            if t_next >= duration:
-                break
-            spots.append((t_next, *spots[-1][1:]))
-            de, dn = rng.uniform(-15, 15, 2)
-            spots.append(
-                (
-                    t_next + 12.0,
-                    e + de,
-                    n + dn,
-                    agl + float(rng.uniform(-5, 5)),
-                    yaw + float(rng.uniform(-20, 20)),
-                )
+    e, n, agl, yaw = _host_pose(v, place)
+    spots = [(0.0, e, n, agl, yaw)]
+    # the host holds its spot, now and then re-positions (incursions/exits of the volume)
+    t = 0.0
+    while t < duration:
+        t_next = t + float(rng.uniform(150.0, 260.0))
+        if t_next >= duration:
+            break
+        spots.append((t_next, *spots[-1][1:]))
+        de, dn = rng.uniform(-15, 15, 2)
+        spots.append(
+            (
+                t_next + 12.0,
+                e + de,
+                n + dn,
+                agl + float(rng.uniform(-5, 5)),
+                yaw + float(rng.uniform(-20, 20)),
             )
-            t = t_next + 12.0
-        host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S)
-        hu = float(sc.terrain_u(e, n)) + agl
-        wps = sc.m300_mission(
-            rng,
-            (e, n, hu, yaw),
-            0.0,
-            duration,
-            v["pattern"],
-            PRE_S,
-            r_max=float(v.get("m300_r_max", 150.0)),
-            min_agl=8.0,
         )
-        m300 = sc.track_from_waypoints(
-            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0
-        )
-        return sc.Scene(
-            plan.name,
-            kind,
-            duration,
-            host,
-            [sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True)],
-            PRE_S,
-            POST_S,
-        )
-    if kind == "mini":
-        e, n, agl, yaw = _host_pose(v)
-        spots = [(0.0, e, n, agl, yaw)]
-        t = 0.0
-        while True:  # the pilot turns the host to keep the Mini in view now and then
-            t += float(rng.uniform(40.0, 90.0))
-            if t >= duration:
-                break
-            spots.append((t, *spots[-1][1:]))
-            # the host drifts to a new spot to follow the Mini: static returns get
-            # ego-motion Doppler
-            de, dn = rng.uniform(-10, 10, 2)
-            move = float(rng.uniform(5.0, 12.0))
-            spots.append(
-                (
-                    t + move,
-                    e + de,
-                    n + dn,
-                    agl + float(rng.uniform(-3, 3)),
-                    yaw + float(rng.uniform(-25, 25)),
-                )
-            )
-            t += move
-        host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S)
-        hu = float(sc.terrain_u(e, n)) + agl
-        wps = sc.mini_flight(rng, (e, n, hu, yaw), 0.0, duration + POST_S)
-        mini = sc.track_from_waypoints(
-            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
-        )
-        return sc.Scene(
-            plan.name,
-            kind,
-            duration,
-            host,
-            [sc.Target("mini", "mini", mini, [(0.0, duration)])],
-            PRE_S,
-            POST_S,
-        )
-    if kind == "low":
-        host = sc.host_hover_track(
-            rng,
-            duration,
-            _low_route(rng, duration, v["route"]),
-            PRE_S,
-            POST_S,
-            pad=(-60.0, 0.0),
-            smooth_s=1.5,
-        )
-        return sc.Scene(plan.name, kind, duration, host, [], PRE_S, POST_S)
-    if kind == "circuit":
-        e, n, agl, yaw = _host_pose(v)
-        spots = [(0.0, e, n, agl, yaw)]
-        host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S, pad=(e + 10.0, n + 40.0))
-        targets = []
-        t = float(v.get("first_pass_s", rng.uniform(-10.0, 40.0)))
-        k = 0
-        while t < duration:
-            wps, t_end = sc.airplane_pass(rng, t, int(v["direction"]))
-            tr = sc.track_from_waypoints(
-                wps[0][0], wps[-1][0], wps, rng, smooth_s=1.5, wander_m=0.0, aircraft=True
-            )
-            targets.append(sc.Target("airplane", "airplane", tr, [(wps[0][0], wps[-1][0])]))
-            k += 1
-            t = t_end + float(rng.uniform(60.0, 100.0))  # downwind and base legs, out of view
-        return sc.Scene(plan.name, kind, duration, host, targets, PRE_S, POST_S)
-    if kind == "mixed":
-        e, n, agl, yaw = _host_pose(v)
-        spots = [
-            (0.0, e, n, agl, yaw),
-            (duration * 0.5, e, n, agl, yaw),
-            (duration * 0.5 + 6.0, e + 5.0, n + 3.0, agl + 1.5, yaw - 10.0),
-        ]
-        host = sc.host_hover_track(rng, duration, spots, PRE_S, POST_S, pad=(e - 20.0, n - 10.0))
-        hu = float(sc.terrain_u(e, n)) + agl
-        r_max = float(v.get("m300_r_max", 60.0))
-        wps = sc.m300_mission(
-            rng,
-            (e, n, hu, yaw),
-            -8.0,
-            duration,
-            "radial",
-            PRE_S,
-            r_max=r_max,
-            min_agl=9.0,
-            lead_s=2.0,
-            hold_s=None,
-        )
-        m300 = sc.track_from_waypoints(
-            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0
-        )
-        wps = sc.mini_flight(rng, (e, n, hu, yaw + 25.0), -5.0, duration + POST_S, r_hi=36.0)
-        mini = sc.track_from_waypoints(
-            -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
-        )
-        return sc.Scene(
-            plan.name,
-            kind,
-            duration,
-            host,
-            [
-                sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True),
-                sc.Target("mini", "mini", mini, [(0.0, duration)]),
-            ],
-            PRE_S,
-            POST_S,
-        )
-    raise ValueError(f"unknown scene kind {kind!r} in recording {plan.name}")
+        t = t_next + 12.0
+    host = sc.host_hover_track(site, rng, duration, spots, PRE_S, POST_S, place(-300.0, 30.0)[:2])
+    hu = float(site.terrain_u(e, n)) + agl
+    wps = sc.m300_mission(
+        site,
+        rng,
+        (e, n, hu, yaw),
+        0.0,
+        duration,
+        v["pattern"],
+        PRE_S,
+        r_max=float(v.get("m300_r_max", 150.0)),
+        min_agl=8.0,
+    )
+    m300 = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0)
+    return sc.Scene(
+        plan.name,
+        plan.kind,
+        duration,
+        host,
+        [sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True)],
+        PRE_S,
+        POST_S,
+    )
 
 
-def _low_route(rng, duration, route):
-    """Low flying at the buildings / airfield furniture: slow legs, hovers, looking north/east."""
+def _mini_scene(plan, duration, rng, site, place) -> sc.Scene:
+    e, n, agl, yaw = _host_pose(plan.variant, place)
+    spots = [(0.0, e, n, agl, yaw)]
+    t = 0.0
+    while True:  # the pilot turns the host to keep the Mini in view now and then
+        t += float(rng.uniform(40.0, 90.0))
+        if t >= duration:
+            break
+        spots.append((t, *spots[-1][1:]))
+        # the host drifts to a new spot to follow the Mini: static returns get
+        # ego-motion Doppler
+        de, dn = rng.uniform(-10, 10, 2)
+        move = float(rng.uniform(5.0, 12.0))
+        spots.append(
+            (
+                t + move,
+                e + de,
+                n + dn,
+                agl + float(rng.uniform(-3, 3)),
+                yaw + float(rng.uniform(-25, 25)),
+            )
+        )
+        t += move
+    host = sc.host_hover_track(site, rng, duration, spots, PRE_S, POST_S, place(-300.0, 30.0)[:2])
+    hu = float(site.terrain_u(e, n)) + agl
+    wps = sc.mini_flight(site, rng, (e, n, hu, yaw), 0.0, duration + POST_S)
+    mini = sc.track_from_waypoints(
+        -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
+    )
+    return sc.Scene(
+        plan.name,
+        plan.kind,
+        duration,
+        host,
+        [sc.Target("mini", "mini", mini, [(0.0, duration)])],
+        PRE_S,
+        POST_S,
+    )
+
+
+def _low_scene(plan, duration, rng, site, place) -> sc.Scene:
+    host = sc.host_hover_track(
+        site,
+        rng,
+        duration,
+        _low_route(rng, duration, plan.variant["route"], place),
+        PRE_S,
+        POST_S,
+        pad=place(-60.0, 0.0)[:2],
+        smooth_s=1.5,
+    )
+    return sc.Scene(plan.name, plan.kind, duration, host, [], PRE_S, POST_S)
+
+
+def _circuit_scene(plan, duration, rng, site, place) -> sc.Scene:
+    v = plan.variant
+    e0, n0 = (float(x) for x in v["host"][:2])
+    e, n, agl, yaw = _host_pose(v, place)
+    spots = [(0.0, e, n, agl, yaw)]
+    host = sc.host_hover_track(
+        site, rng, duration, spots, PRE_S, POST_S, pad=place(e0 + 10.0, n0 + 40.0)[:2]
+    )
+    targets = []
+    t = float(v.get("first_pass_s", rng.uniform(-10.0, 40.0)))
+    while t < duration:
+        wps, t_end = sc.airplane_pass(site, rng, t, int(v["direction"]))
+        tr = sc.track_from_waypoints(
+            wps[0][0], wps[-1][0], wps, rng, smooth_s=1.5, wander_m=0.0, aircraft=True
+        )
+        targets.append(sc.Target("airplane", "airplane", tr, [(wps[0][0], wps[-1][0])]))
+        t = t_end + float(rng.uniform(60.0, 100.0))  # downwind and base legs, out of view
+    return sc.Scene(plan.name, plan.kind, duration, host, targets, PRE_S, POST_S)
+
+
+def _mixed_scene(plan, duration, rng, site, place) -> sc.Scene:
+    v = plan.variant
+    e0, n0 = (float(x) for x in v["host"][:2])
+    e, n, agl, yaw = _host_pose(v, place)
+    # the second spot is 5 m ahead-right of the first in the runway frame
+    e2, n2, yaw2 = place(e0 + 5.0, n0 + 3.0, float(v["host"][3]) - 10.0)
+    spots = [
+        (0.0, e, n, agl, yaw),
+        (duration * 0.5, e, n, agl, yaw),
+        (duration * 0.5 + 6.0, e2, n2, agl + 1.5, yaw2),
+    ]
+    host = sc.host_hover_track(
+        site, rng, duration, spots, PRE_S, POST_S, pad=place(e0 - 20.0, n0 - 10.0)[:2]
+    )
+    hu = float(site.terrain_u(e, n)) + agl
+    r_max = float(v.get("m300_r_max", 60.0))
+    wps = sc.m300_mission(
+        site,
+        rng,
+        (e, n, hu, yaw),
+        -8.0,
+        duration,
+        "radial",
+        PRE_S,
+        r_max=r_max,
+        min_agl=9.0,
+        lead_s=2.0,
+        hold_s=None,
+    )
+    m300 = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0)
+    wps = sc.mini_flight(site, rng, (e, n, hu, yaw + 25.0), -5.0, duration + POST_S, r_hi=36.0)
+    mini = sc.track_from_waypoints(
+        -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
+    )
+    return sc.Scene(
+        plan.name,
+        plan.kind,
+        duration,
+        host,
+        [
+            sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True),
+            sc.Target("mini", "mini", mini, [(0.0, duration)]),
+        ],
+        PRE_S,
+        POST_S,
+    )
+
+
+def _low_route(rng, duration, route, place):
+    """Low flying at the buildings / airfield furniture: slow legs, hovers, looking north/east
+    (at Strathaven; the runway frame's left and along elsewhere)."""
     if route == "a":
         legs = [
             (-60, 5, 8, 30),
@@ -273,6 +305,7 @@ def _low_route(rng, duration, route):
         e += float(rng.uniform(-5, 5))
         n += float(rng.uniform(-5, 5))
         agl = max(2.5, agl + float(rng.uniform(-1.0, 1.0)))
+        e, n, yaw = place(float(e), float(n), float(yaw))
         if spots:
             pe, pn = spots[-1][1], spots[-1][2]
             t += float(np.hypot(e - pe, n - pn)) / float(rng.uniform(1.0, 3.0))

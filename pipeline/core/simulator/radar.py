@@ -12,7 +12,7 @@ Reported values carry range/angle noise; Doppler is the radial velocity relative
 dB (SNR with part of the range loss compensated, as the sensor reports it).
 
 The ground has two parts (docs/SIMULATOR.md): a diffuse continuum redrawn every frame and
-discrete scatterers fixed in the world (scenario.ground_discretes), re-detected frame after
+discrete scatterers fixed in the world (site.ground_discretes), re-detected frame after
 frame with a Swerling 1 fluctuation.
 
 All of it is vectorised over the frames of one recording; frame poses come from the host
@@ -27,17 +27,14 @@ import numpy as np
 
 from pipeline.core.base.geo import radar_to_enu_matrix
 from pipeline.core.base.schema import CLASS_IDS
-from pipeline.core.simulator.scenario import (
-    AIRFIELD,
+from pipeline.core.simulator.scenario import Target
+from pipeline.core.simulator.site import (
     DISCRETE_CELL_M,
-    RUNWAY_HALF,
-    RUNWAY_N,
-    VEGETATION,
-    Target,
+    STRATHAVEN,
+    InfraObject,
+    Site,
     ground_discretes,
-    ground_texture_db,
     infra_scatterers,
-    terrain_u,
     vegetation_scatterers,
 )
 
@@ -64,7 +61,7 @@ class RadarModel:
     ground_gamma_db: float = -43.0
     ground_rays_per_deg2: float = 0.1
     ground_range_max_m: float = 160.0
-    # Ground, persistent part: discrete scatterers fixed in the world (scenario.
+    # Ground, persistent part: discrete scatterers fixed in the world (site.
     # ground_discretes: density, Weibull tail amplitude), constant-gamma sigma0 = gamma sin(psi)
     # times each one's cell area, re-detected frame after frame through the same threshold
     # with a Swerling 1 fluctuation (exponential power per frame) and a scattering centre that
@@ -171,9 +168,10 @@ def _to_radar(fp: FramePoses, fi, pe, pn, pu):
 
 
 class Radar:
-    def __init__(self, model: RadarModel, rng: np.random.Generator):
+    def __init__(self, model: RadarModel, rng: np.random.Generator, site: Site = STRATHAVEN):
         self.m = model
         self.rng = rng
+        self.site = site
 
     def gain_db(self, az, el):
         m = self.m
@@ -250,7 +248,7 @@ class Radar:
         """Ground cells hit by the beam: rays through the part of the FoV that meets the terrain."""
         m, rng = self.m, self.rng
         nf = fp.t.size
-        agl = fp.u - terrain_u(fp.e, fp.n)
+        agl = fp.u - self.site.terrain_u(fp.e, fp.n)
         # radar elevations that can reach the ground within range: below -asin(h/Rmax) + tilt
         tilt = np.degrees(np.arccos(np.clip(fp.rot[:, 2, 2], -1, 1)))
         el_hi = np.minimum(
@@ -274,17 +272,17 @@ class Radar:
         down = du < -1e-3
         fi, de, dn, du = fi[down], de[down], dn[down], du[down]
         he, hn, hu = fp.e[fi], fp.n[fi], fp.u[fi]
-        tr = (terrain_u(he, hn) - hu) / du
+        tr = (self.site.terrain_u(he, hn) - hu) / du
         for _ in range(2):  # refine the hit on the undulating terrain
-            tr = (terrain_u(he + tr * de, hn + tr * dn) - hu) / du
+            tr = (self.site.terrain_u(he + tr * de, hn + tr * dn) - hu) / du
         ok = (tr > 0.5) & (tr < m.ground_range_max_m)
         fi, tr, de, dn, du = fi[ok], tr[ok], de[ok], dn[ok], du[ok]
         pe, pn = fp.e[fi] + tr * de, fp.n[fi] + tr * dn
-        pu = terrain_u(pe, pn)
+        pu = self.site.terrain_u(pe, pn)
         graz = np.maximum(-du, 0.02)
         rcs = (
             m.ground_gamma_db
-            + ground_texture_db(pe, pn)
+            + self.site.ground_texture_db(pe, pn)
             + 15.0 * np.log10(graz)
             + 20.0 * np.log10(tr)
         )
@@ -296,7 +294,7 @@ class Radar:
     def _ground_el_hi(self, fp: FramePoses) -> np.ndarray:
         """Per frame, the highest radar elevation (deg) whose ray meets the terrain in range."""
         m = self.m
-        agl = fp.u - terrain_u(fp.e, fp.n)
+        agl = fp.u - self.site.terrain_u(fp.e, fp.n)
         tilt = np.degrees(np.arccos(np.clip(fp.rot[:, 2, 2], -1, 1)))
         return np.minimum(
             m.el_half_deg,
@@ -304,14 +302,14 @@ class Radar:
         )
 
     def ground_discretes(self, fp: FramePoses, obj_ground: int) -> Returns:
-        """The persistent ground: fixed discrete scatterers (scenario.ground_discretes) in view.
+        """The persistent ground: fixed discrete scatterers (site.ground_discretes) in view.
 
         Candidates are the (frame, cell) pairs of the DISCRETE_CELL_M grid around the host
         whose cell centre can be in the field of view and in range, expanded to the cells'
         scatterers; each goes through the radar equation with its own Weibull amplitude, the
         constant-gamma grazing law and a per-frame Swerling 1 draw."""
         m, rng = self.m, self.rng
-        ge, gn, gu, gw, cell_of, starts, counts, (i0, j0, ni, nj) = ground_discretes()
+        ge, gn, gu, gw, cell_of, starts, counts, (i0, j0, ni, nj) = ground_discretes(self.site)
         el_hi = self._ground_el_hi(fp)
         frames = np.flatnonzero(el_hi > -m.el_half_deg)
         if frames.size == 0 or ge.size == 0:
@@ -332,7 +330,7 @@ class Radar:
         ff, ci, cj = ff[ok], ci[ok], cj[ok]
         ce = (ci + i0 + 0.5) * c
         cn = (cj + j0 + 0.5) * c
-        x, y, z = _to_radar(fp, ff, ce, cn, terrain_u(ce, cn))
+        x, y, z = _to_radar(fp, ff, ce, cn, self.site.terrain_u(ce, cn))
         rr = np.sqrt(x * x + y * y + z * z)
         half_diag = c / np.sqrt(2.0)
         half = np.degrees(np.arctan2(half_diag, np.maximum(rr - half_diag, 1.0)))
@@ -369,7 +367,7 @@ class Radar:
         swerling = 10.0 * np.log10(np.maximum(rng.exponential(1.0, fi.size), 1e-12))
         rcs = (
             m.ground_discrete_gamma_db
-            + ground_texture_db(pe, pn)
+            + self.site.ground_texture_db(pe, pn)
             + 10.0 * np.log10(sin_graz)
             + gw[si]
             + swerling
@@ -379,20 +377,28 @@ class Radar:
             fp, fi, pe, pn, pu, zeros, zeros, zeros, rcs, CLASS_IDS["ground"], obj_ground
         )
 
-    def infrastructure(self, fp: FramePoses, obj_offset: int, objects=AIRFIELD) -> Returns:
-        """The man-made static objects (buildings, furniture, fences, parked vehicles)."""
+    def infrastructure(
+        self, fp: FramePoses, obj_offset: int, objects: tuple[InfraObject, ...] | None = None
+    ) -> Returns:
+        """The man-made static objects (buildings, furniture, fences, parked vehicles): the
+        site's airfield unless ``objects`` names them."""
         return self._static(
-            fp, infra_scatterers(objects), CLASS_IDS["infrastructure"], obj_offset, 0.15, 0.0
+            fp,
+            infra_scatterers(self.site, objects),
+            CLASS_IDS["infrastructure"],
+            obj_offset,
+            0.15,
+            0.0,
         )
 
-    def vegetation(self, fp: FramePoses, obj_offset: int, objects=VEGETATION) -> Returns:
+    def vegetation(self, fp: FramePoses, obj_offset: int) -> Returns:
         """Trees and hedges: fixed scatterers through their crowns, labelled ground (natural
         clutter, not man-made: docs/SIMULATOR.md), whose leaves and twigs move in the wind: a
         scattering centre that wanders more than a wall's and a small Doppler spread."""
         m = self.m
         return self._static(
             fp,
-            vegetation_scatterers(objects),
+            vegetation_scatterers(self.site),
             CLASS_IDS["ground"],
             obj_offset,
             m.vegetation_jitter_m,
@@ -499,15 +505,15 @@ class Radar:
         # scatterer mirrored in the ground plane under it, its vertical velocity reversed, two
         # specular reflections at the point between host and target where the path meets
         # the ground (Fresnel magnitude x the Ament roughness factor of that surface).
-        g = terrain_u(pe, pn)
+        g = self.site.terrain_u(pe, pn)
         h_t = np.maximum(pu - g, 0.0)
-        h_h = np.maximum(fp.u[fi] - terrain_u(fp.e[fi], fp.n[fi]), 0.0)
+        h_h = np.maximum(fp.u[fi] - self.site.terrain_u(fp.e[fi], fp.n[fi]), 0.0)
         frac = h_h / np.maximum(h_h + h_t, 1e-6)
         se_, sn_ = fp.e[fi] + frac * (pe - fp.e[fi]), fp.n[fi] + frac * (pn - fp.n[fi])
         iu = g - h_t
         d = np.sqrt((pe - fp.e[fi]) ** 2 + (pn - fp.n[fi]) ** 2 + (fp.u[fi] - iu) ** 2)
         sin_graz = (h_h + h_t) / np.maximum(d, 1e-6)
-        tarmac = (np.abs(sn_ - RUNWAY_N) < 12.0) & (np.abs(se_) < RUNWAY_HALF)
+        tarmac = self.site.on_runway(se_, sn_)
         gamma0 = np.where(tarmac, m.multipath_gamma_tarmac, m.multipath_gamma_grass)
         sigma_h = np.where(tarmac, m.multipath_rough_tarmac_m, m.multipath_rough_grass_m)
         k = 2.0 * np.pi * sigma_h * sin_graz / m.wavelength_m

@@ -21,14 +21,18 @@ from pipeline.core.simulator import scenario as sc
 from pipeline.core.simulator import writers
 from pipeline.core.simulator.profiles import PROFILES, RecordingPlan, build_scene
 from pipeline.core.simulator.radar import FramePoses, Radar, RadarModel, Returns, frame_poses
+from pipeline.core.simulator.site import Site, parked_vehicles, site_for_number
 
 TOPIC = "/radar/points"
 CAMPAIGN_START = dt.datetime(2026, 6, 14, 9, 30, 0, tzinfo=dt.UTC)
 GAP_S = 300.0  # between recordings: battery swap, re-positioning
 M300_DIMS = {"l": 0.81, "w": 0.67, "h": 0.43}
+# The region labeller's polygon for the circuit (in the runway frame, site.Site): the
+# runway's length and the approach and climb-out beyond it, from 45 m short of the
+# centreline to 28 m past it.
 AIRPLANE_REGION = dict(
-    e=(-1500.0, 1500.0),
-    n=(sc.RUNWAY_N - 45.0, sc.RUNWAY_N + 28.0),
+    along=(-1500.0, 1500.0),
+    across=(-45.0, 28.0),
     min_height_m=-5.0,
     max_height_m=250.0,
     min_abs_doppler_mps=0.5,
@@ -83,6 +87,7 @@ def flight_log(
     origin,
     clock_offset_s: float,
     battery0: float,
+    site: Site,
     latency_range_s: tuple[float, float] = (0.0, 0.0),
 ) -> dict:
     """Airdata CSV columns of one flight: 10 Hz, RTK, compass noise, dropouts, pre-lock rows."""
@@ -121,7 +126,7 @@ def flight_log(
     dts = [dt.datetime.fromtimestamp(int(s), dt.UTC).strftime("%Y-%m-%d %H:%M:%S") for s in secs]
     takeoff_u = float(st["u"][0])
     height = u - takeoff_u
-    ground = sc.terrain_u(st["e"], st["n"])
+    ground = site.terrain_u(st["e"], st["n"])
     speed = np.sqrt(st["ve"] ** 2 + st["vn"] ** 2)
     dist = np.hypot(st["e"] - st["e"][0], st["n"] - st["n"][0])
     step = np.hypot(np.diff(st["e"], prepend=st["e"][0]), np.diff(st["n"], prepend=st["n"][0]))
@@ -193,23 +198,23 @@ def simulate_recording(
     radar_model: RadarModel,
     rec_start_ns: int,
     out: Path,
-    origin,
+    site: Site,
 ) -> dict:
     rng = np.random.default_rng([p.seed, index])
     duration = plan.duration_s * p.duration_scale
-    scene = build_scene(plan, duration, rng)
+    scene = build_scene(plan, duration, rng, site)
     period = 1.0 / radar_model.frame_hz
     t = np.arange(0.0, duration, period)
     t = t + rng.uniform(-0.0008, 0.0008, t.size)  # radar frame jitter
     host_at = scene.host.at(t)
     fp: FramePoses = frame_poses(host_at, t)
-    radar = Radar(radar_model, rng)
+    radar = Radar(radar_model, rng, site)
     # objects (truth's `object`): the ground, false alarms, the static objects, the
     # targets, and the ghosts (`ghost-*`: label ground, docs/SIMULATOR.md)
-    static = sc.AIRFIELD + sc.parked_vehicles(rng)
+    static = site.airfield + parked_vehicles(site, rng)
     objects = ["ground", "clutter"] + [o.name for o in static]
     veg0 = len(objects)
-    objects += [o.name for o in sc.VEGETATION]
+    objects += [o.name for o in site.vegetation]
     parts = [
         radar.ground(fp, 0),
         radar.ground_discretes(fp, 0),
@@ -281,9 +286,10 @@ def simulate_recording(
             t0,
             t1,
             rng,
-            origin,
+            site.ground_station,
             off,
             float(rng.uniform(90, 100)),
+            site,
             latency_range_s=lat,
         )
         log_latency[drone] = latency_s
@@ -330,17 +336,19 @@ def simulate_recording(
     }
 
 
-def region_features(origin) -> list[dict]:
-    (e0, e1), (n0, n1) = AIRPLANE_REGION["e"], AIRPLANE_REGION["n"]
-    ce = np.array([e0, e1, e1, e0, e0])
-    cn = np.array([n0, n0, n1, n1, n0])
-    lat, lon, _ = enu_to_geodetic(ce, cn, np.zeros(5), origin)
+def region_features(site: Site) -> list[dict]:
+    (a0, a1), (c0, c1) = AIRPLANE_REGION["along"], AIRPLANE_REGION["across"]
+    c0, c1 = site.runway_across_m + c0, site.runway_across_m + c1
+    ce, cn = site.to_enu(np.array([a0, a1, a1, a0, a0]), np.array([c0, c0, c1, c1, c0]))
+    lat, lon, _ = enu_to_geodetic(ce, cn, np.zeros(5), site.ground_station)
     ring = [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lon, lat)]
+    # runway designators: the magnetic-ish heading in tens of degrees, 36 for north
+    ends = [int(round(((site.runway_heading_deg + d) % 360.0) / 10.0)) or 36 for d in (180.0, 0.0)]
     return [
         {
             "type": "Feature",
             "properties": {
-                "name": "circuit-runway-27-09",
+                "name": f"circuit-runway-{ends[0]:02d}-{ends[1]:02d}",
                 "label": "airplane",
                 "min_height_m": AIRPLANE_REGION["min_height_m"],
                 "max_height_m": AIRPLANE_REGION["max_height_m"],
@@ -351,10 +359,10 @@ def region_features(origin) -> list[dict]:
     ]
 
 
-def campaign_dict(p: SimulateParams) -> dict:
-    lat, lon, alt = sc.GROUND_STATION
+def campaign_dict(p: SimulateParams, site: Site) -> dict:
+    lat, lon, alt = site.ground_station
     return {
-        "name": "strathaven-sim",
+        "name": site.name,
         "ground_station": {"lat_deg": lat, "lon_deg": lon, "alt_m": alt},
         "altitude_datum": "msl",
         "radar": {
@@ -385,15 +393,15 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     out = begin_output(final)
     for d in ("radar", "flightlogs/host", "flightlogs/m300", "labels", "regions", "truth"):
         (out / d).mkdir(parents=True, exist_ok=True)
-    origin = sc.GROUND_STATION
-    writers.write_campaign_yaml(out / "campaign.yaml", campaign_dict(p))
-    writers.write_geojson(out / "regions" / "airfield_circuit.geojson", region_features(origin))
+    site = site_for_number(p.site)
+    writers.write_campaign_yaml(out / "campaign.yaml", campaign_dict(p, site))
+    writers.write_geojson(out / "regions" / "airfield_circuit.geojson", region_features(site))
     model = RadarModel()
     start_ns = _utc_ns(CAMPAIGN_START) + 370_000_000
     recs = []
     samples = {"m300": ([], []), "mini": ([], [])}
     for i, plan in enumerate(progress_lines(plans, desc="simulate", unit="rec", enabled=progress)):
-        smp, rec = simulate_recording(plan, i, p, model, start_ns, out, origin)
+        smp, rec = simulate_recording(plan, i, p, model, start_ns, out, site)
         recs.append(rec)
         for c, (r, pw) in smp.items():
             samples[c][0].append(r)
@@ -406,6 +414,8 @@ def simulate(p: SimulateParams, out: Path, progress: bool = True) -> dict:
     report = {
         "profile": p.profile,
         "seed": p.seed,
+        "site": p.site,
+        "site_name": site.name,
         "recordings": recs,
         "returns": total,
         "counts": counts,
