@@ -83,6 +83,7 @@ stages:
       - data
       - evaluate
       - generalise.seeds
+      - generalise.sites
       - generalise.campaigns
       - simulate.out
     outs:
@@ -747,6 +748,7 @@ stages:
         - simulate.target_clock_offset_s
         - simulate.target_log_latency_s
         - simulate.duration_scale
+        - simulate.site
         - generalise.duration_scale
       outs:
         - raw/generalise/seed${item}
@@ -913,6 +915,208 @@ stages:
         - processed/generalise/seed${item}/reports/labels/dataset.json
         - processed/generalise/seed${item}/reports/labels/quality.md
         - processed/generalise/seed${item}/reports/labels/quality.json
+
+  # Other airfields (protocol `unseen_site`, docs/GUIDE.md): per site of generalise.sites,
+  # a campaign simulated at that site with new flights, labelled by the same chain.
+  generalise_site_simulate:
+    foreach: ${generalise.sites}
+    do:
+      cmd: python -m pipeline.stages.generalise_simulate --site ${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/inputs/radar_mcap.py
+        - pipeline/core/simulator/profiles.py
+        - pipeline/core/simulator/radar.py
+        - pipeline/core/simulator/scenario.py
+        - pipeline/core/simulator/simulation.py
+        - pipeline/core/simulator/site.py
+        - pipeline/core/simulator/writers.py
+        - pipeline/stages/generalise_simulate.py
+        - reports/checks/inputs.json
+      params:
+        - simulate.profile
+        - simulate.manual_miss_rate
+        - simulate.radar_clock_offset_s
+        - simulate.target_clock_offset_s
+        - simulate.target_log_latency_s
+        - simulate.duration_scale
+        - generalise.duration_scale
+      outs:
+        - raw/generalise/site${item}
+
+  generalise_site_ingest:
+    foreach: ${generalise.sites}
+    do:
+      cmd: python -m pipeline.stages.ingest --campaign raw/generalise/site${item} --out-root processed/generalise/site${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/doctor.py
+        - pipeline/core/inputs/flightlog.py
+        - pipeline/core/inputs/ingest.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/inputs/radar_mcap.py
+        - pipeline/stages/ingest.py
+        - reports/checks/inputs.json
+        - raw/generalise/site${item}
+      params:
+        - data
+        - ingest
+      outs:
+        - processed/generalise/site${item}/processed/ingest/points
+        - processed/generalise/site${item}/processed/ingest/poses
+        - processed/generalise/site${item}/reports/data/ingest.json
+
+  generalise_site_sync:
+    foreach: ${generalise.sites}
+    do:
+      cmd: python -m pipeline.stages.sync --campaign raw/generalise/site${item} --out-root processed/generalise/site${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/progress.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/gate.py
+        - pipeline/core/labelling/sync.py
+        - pipeline/core/labelling/sync_files.py
+        - pipeline/stages/sync.py
+        - reports/checks/inputs.json
+        - processed/generalise/site${item}/processed/ingest/points
+        - processed/generalise/site${item}/processed/ingest/poses
+        - raw/generalise/site${item}/campaign.yaml
+      params:
+        - data
+        - sync
+        - gate
+      outs:
+        - processed/generalise/site${item}/processed/sync/points
+        - processed/generalise/site${item}/reports/data/sync.json
+
+  generalise_site_label_gps:
+    foreach: ${generalise.sites}
+    do:
+      cmd: python -m pipeline.stages.label_gps --campaign raw/generalise/site${item} --out-root processed/generalise/site${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/gate.py
+        - pipeline/core/labelling/label_gps.py
+        - pipeline/stages/label_gps.py
+        - reports/checks/inputs.json
+        - processed/generalise/site${item}/processed/sync/points
+        - processed/generalise/site${item}/processed/ingest/poses
+        - raw/generalise/site${item}/campaign.yaml
+      params:
+        - data
+        - gate
+      outs:
+        - processed/generalise/site${item}/processed/labels/gps.parquet
+        - processed/generalise/site${item}/reports/labels/gps.json
+
+  generalise_site_label_region:
+    foreach: ${generalise.sites}
+    do:
+      cmd: python -m pipeline.stages.label_region --campaign raw/generalise/site${item} --out-root processed/generalise/site${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/geo.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/inputs/campaign.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/inputs/radar_layouts.py
+        - pipeline/core/labelling/label_region.py
+        - pipeline/stages/label_region.py
+        - reports/checks/inputs.json
+        - processed/generalise/site${item}/processed/sync/points
+        - raw/generalise/site${item}
+      params:
+        - data
+      outs:
+        - processed/generalise/site${item}/processed/labels/region.parquet
+        - processed/generalise/site${item}/reports/labels/region.json
+
+  generalise_site_merge_labels:
+    foreach: ${generalise.sites}
+    do:
+      cmd: python -m pipeline.stages.merge_labels --campaign raw/generalise/site${item} --out-root processed/generalise/site${item}
+      deps:
+        - pipeline/core/base/cli.py
+        - pipeline/core/base/feature_names.py
+        - pipeline/core/base/files.py
+        - pipeline/core/base/names.py
+        - pipeline/core/base/params.py
+        - pipeline/core/base/paths.py
+        - pipeline/core/base/registry.py
+        - pipeline/core/base/schema.py
+        - pipeline/core/base/yaml_safe.py
+        - pipeline/core/inputs/boxes.py
+        - pipeline/core/inputs/label_files.py
+        - pipeline/core/labelling/label_report.py
+        - pipeline/core/labelling/merge_labels.py
+        - pipeline/stages/merge_labels.py
+        - reports/checks/inputs.json
+        - processed/generalise/site${item}/processed/ingest/points
+        - processed/generalise/site${item}/processed/sync/points
+        - processed/generalise/site${item}/processed/labels/gps.parquet
+        - processed/generalise/site${item}/processed/labels/region.parquet
+        - raw/generalise/site${item}
+      params:
+        - data
+        - merge_labels
+      outs:
+        - processed/generalise/site${item}/processed/labeled/points
+        - processed/generalise/site${item}/reports/labels/dataset.md
+        - processed/generalise/site${item}/reports/labels/dataset.json
+        - processed/generalise/site${item}/reports/labels/quality.md
+        - processed/generalise/site${item}/reports/labels/quality.json
 
   # The user's own unseen campaigns (generalise.campaigns, e.g. raw/other-day): the same
   # labelling chain, each under processed/generalise/<campaign>, scored by generalise
@@ -1150,6 +1354,7 @@ stages:
     params:
       - data.recordings
       - generalise.seeds
+      - generalise.sites
     outs:
       - reports/data/shortcuts.md:
           cache: false

@@ -128,10 +128,15 @@ evaluate:
   range_min_support: 20
   confusion_plot_max_rows: 20000
 generalise:
-  # The simulated unseen-flight protocol: campaigns simulated with these seeds (only for a
-  # simulated data.campaign: `python -m pipeline.tools.recordings --write --campaign DIR` empties
+  # The simulated unseen-flight protocol: campaigns simulated with these seeds at the same
+  # airfield (only for a simulated data.campaign: `python -m pipeline.tools.recordings --write --campaign DIR` empties
   # it for any other). [] with no campaigns below turns generalise off.
   seeds:
+  - 1
+  - 2
+  # Other airfields (protocol unseen_site): a campaign simulated at each of these sites
+  # (simulate.site), with new flights; emptied like seeds for a campaign of your own.
+  sites:
   - 1
   - 2
   duration_scale: 0.25

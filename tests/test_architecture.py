@@ -244,13 +244,12 @@ PATH_VALUES = {v for k, v in vars(paths).items() if k.isupper() and isinstance(v
 PATH_VALUES |= {f(m) for m in EVALUATED_MODELS for f in (paths.model_dir, paths.model_report_dir)}
 # the generalise_* foreach stages (over generalise.seeds): the unseen campaign, and the paths
 # above under its root (`${item}` reads as `{recording}` in the check below)
-PATH_VALUES |= {paths.generalise_campaign("{recording}")} | {
-    f"{paths.generalise_campaign('{recording}')}/campaign.yaml"
-}
+# (and the generalise_site_* ones over generalise.sites)
+_SIMULATED = [paths.generalise_campaign("{recording}"), paths.site_campaign("{recording}")]
+PATH_VALUES |= set(_SIMULATED) | {f"{c}/campaign.yaml" for c in _SIMULATED}
 _UNSEEN = {paths.unseen_root("{recording}")}  # generalise_campaign_*: generalise.campaigns
-PATH_VALUES |= {
-    f"{root}/{v}" for root in [paths.generalise_root("{recording}"), *_UNSEEN] for v in PATH_VALUES
-}
+_ROOTS = [paths.generalise_root("{recording}"), paths.site_root("{recording}"), *_UNSEEN]
+PATH_VALUES |= {f"{root}/{v}" for root in _ROOTS for v in PATH_VALUES}
 PATH_VALUES |= {"{recording}", "{recording}/campaign.yaml"}  # the unseen campaign itself
 PATH_VALUES |= {paths.code_digest(s) for s in PER_RECORDING}
 

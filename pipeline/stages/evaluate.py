@@ -45,6 +45,7 @@ from pipeline.core.evaluation.report_tables import (
     per_class_markdown,
     report_markdown,
     tracks_markdown_link,
+    unseen_site_markdown,
 )
 from pipeline.core.figures.evaluate import (
     plot_bev,
@@ -64,6 +65,7 @@ def write_outputs(
     generalisation: dict | None = None,
     tracks: dict | None = None,
     campaign: str | None = None,
+    unseen_site: dict | None = None,
 ) -> None:
     """Every report folder is written beside its final name and renamed into place at the end
     (core.base.files.output_dir); figures/ and plots/ carry no manifest (DVC renders them as
@@ -73,7 +75,16 @@ def write_outputs(
         plots_dir = stack.enter_context(output_dir(root / "plots", "evaluate", manifest=False))
         dirs = {n: stack.enter_context(output_dir(root / n, "evaluate")) for n in results.models}
         _write_outputs(
-            results, p, root, figures_dir, plots_dir, dirs, generalisation, tracks, campaign
+            results,
+            p,
+            root,
+            figures_dir,
+            plots_dir,
+            dirs,
+            generalisation,
+            tracks,
+            campaign,
+            unseen_site,
         )
 
 
@@ -87,6 +98,7 @@ def _write_outputs(
     generalisation: dict | None = None,
     tracks: dict | None = None,
     campaign: str | None = None,
+    unseen_site: dict | None = None,
 ) -> None:
     figures: list[str] = []
     comparison = comparison_frame(results)
@@ -118,7 +130,7 @@ def _write_outputs(
         + "\n",
         root / "comparison.md",
     )
-    full = metrics_json(results, generalisation)
+    full = metrics_json(results, generalisation, unseen_site)
     # the headline is per model: taken before the tracks' block joins the models' ones
     write_json(headline_json(full), root / Path(paths.HEADLINE_METRICS).name)
     if tracks is not None:  # stage track: reports/tracks/metrics.json
@@ -133,6 +145,7 @@ def _write_outputs(
         report_markdown(
             results, comparison, p, root / "labels", sorted(figures), generalisation, campaign
         )
+        + unseen_site_markdown(results, unseen_site)
         + tracks_markdown_link(tracks),
         root / "report.md",
     )
@@ -153,6 +166,10 @@ def run(ctx: StageContext) -> None:
     hashes = {n: check_complete(d)["content_sha256"] for n, d in model_dirs.items()}
     # protocol `generalisation` (stage generalise: unseen campaigns), when it has run
     generalisation = generalisation_blocks(ctx.path(paths.GENERALISATION_METRICS), hashes)
+    # protocol `unseen_site` (the same stage: other airfields)
+    unseen_site = generalisation_blocks(
+        ctx.path(paths.GENERALISATION_METRICS), hashes, pool="unseen_site"
+    )
     models = LazyModels(model_dirs)  # loaded one at a time as they are scored
     # The same reader as the window stage: its row order defines point_index. Only what
     # scoring needs is kept (point_table), the table itself is freed before any model loads.
@@ -165,7 +182,13 @@ def run(ctx: StageContext) -> None:
     results = evaluate(models, windows, table, p, meta, extra_meta)
     tracks = tracks_block(ctx.path(paths.TRACKS_METRICS))
     write_outputs(
-        results, p, ctx.path(paths.REPORTS), generalisation, tracks, ctx.params.data.campaign
+        results,
+        p,
+        ctx.path(paths.REPORTS),
+        generalisation,
+        tracks,
+        ctx.params.data.campaign,
+        unseen_site,
     )
     for name, r in results.models.items():
         m = r.protocols["all_returns"].metrics

@@ -1,20 +1,26 @@
-"""Stage `generalise`: the trained models scored, without retraining, on unseen flights.
+"""Stage `generalise`: the trained models scored, without retraining, on unseen flights and
+unseen airfields.
 
-For every seed of `generalise.seeds`, the campaign `generalise_simulate` wrote to
-raw/generalise/seed<N> and the labelling chain labelled under processed/generalise/seed<N>
-(the stage modules ingest .. merge_labels run with --campaign / --out-root) is cut into the
+For every seed of `generalise.seeds` (and every site of `generalise.sites`), the campaign
+`generalise_simulate` wrote to raw/generalise/seed<N> (site<N>) and the labelling chain
+labelled under processed/generalise/seed<N> (site<N>; the stage modules ingest ..
+merge_labels run with --campaign / --out-root), and every campaign of
+`generalise.campaigns` labelled under processed/generalise/<folder>, is cut into the
 models' windows and every one of its returns is scored exactly once (all_returns packing,
 as val_all), with the window parameters and the feature scale of
 processed/windows/meta.json (= every model's meta.json, checked): nothing is refitted on the
 unseen data. A model trained on more than the paper's inputs (`train.features`) gets the
 extras computed from the unseen campaign's own synchronised flight log
 (processed/generalise/seed<N>/processed/sync/points), scaled by extra_meta.json.
-Per model: per seed and pooled (one confusion matrix summed over the seeds).
+Per model: per campaign, and pooled per protocol (one confusion matrix summed over its
+campaigns): `pooled` over the unseen flights and the user's campaigns (protocol
+`generalisation`), `unseen_site` over the other airfields.
 
-Outputs (reports/generalisation/): report.md, metrics.json (per model pooled and per seed,
-with the confusion matrices, the counts and each model's content hash), per_class.csv,
-figures/confusion_<model>_<seed<N>|pooled>.png. evaluate copies the pooled headline into
-reports/metrics.json as `<model>.generalisation`.
+Outputs (reports/generalisation/): report.md, metrics.json (per model pooled and per
+campaign, with the confusion matrices, the counts and each model's content hash),
+per_class.csv, figures/confusion_<model>_<seed<N>|site<N>|pooled|unseen_site>.png. evaluate
+copies the pooled headlines into reports/metrics.json as `<model>.generalisation` and
+`<model>.unseen_site`.
 """
 
 from __future__ import annotations
@@ -25,12 +31,11 @@ from pipeline.core.base.files import check_complete, output_dir, output_file, wr
 from pipeline.core.base.registry import EVALUATED_MODELS
 from pipeline.core.dataset.samples import load_window_meta
 from pipeline.core.evaluation.generalise import (
-    POOLED,
-    campaign_key,
     metrics_dict,
     off_markdown,
     per_class_table,
     pooled_cm,
+    protocol_groups,
     report_markdown,
     result_for_figure,
     score_unseen,
@@ -42,11 +47,15 @@ from pipeline.core.learning.model_io import load_model
 def run(ctx: StageContext) -> None:
     g = ctx.params.generalise
     profile = ctx.params.simulate.profile
-    if not g.seeds and not g.campaigns:
-        why = "generalise.seeds and generalise.campaigns are empty (generalise is off)"
+    if not g.seeds and not g.sites and not g.campaigns:
+        why = (
+            "generalise.seeds, generalise.sites and generalise.campaigns are empty "
+            "(generalise is off)"
+        )
         with output_dir(ctx.path(paths.GENERALISATION), "generalise") as out:
             off = {"protocol": "generalisation", "run": False, "why": why}
-            write_json({**off, "seeds": [], "campaigns": [], "models": {}}, out / "metrics.json")
+            empty = {"seeds": [], "sites": [], "campaigns": [], "models": {}}
+            write_json({**off, **empty}, out / "metrics.json")
             write_text(off_markdown(why), out / "report.md")
         print(f"generalise: not run: {why}")
         return
@@ -64,8 +73,10 @@ def run(ctx: StageContext) -> None:
         | {c: ctx.path(paths.unseen_root(c)) for c in g.campaigns},
         meta,
         ctx.path(paths.WINDOWS_EXTRA_META),
+        site_roots={site: ctx.path(paths.site_root(site)) for site in g.sites},
     )
     kinds = {n: m.kind for n, m in models.items()}
+    groups = protocol_groups(campaigns)
     setup = {
         "profile": profile,
         "duration_scale": ctx.params.simulate.duration_scale * g.duration_scale,
@@ -73,22 +84,21 @@ def run(ctx: StageContext) -> None:
     with output_dir(ctx.path(paths.GENERALISATION), "generalise") as out:
         figures = {}
         for name, kind in kinds.items():
-            cms = {campaign_key(c.seed): c.scored[name].cm for c in campaigns}
-            cms[POOLED] = pooled_cm(campaigns, name)
-            for key, cm in cms.items():
+            cms = {c.key: (c.scored[name].cm, f"unseen {c.key}") for c in campaigns}
+            for key, members in groups.items():
+                cms[key] = (pooled_cm(members, name), f"{key} {[c.key for c in members]}")
+            for key, (cm, label) in cms.items():
                 rel = f"figures/confusion_{name}_{key}.png"
-                label = (
-                    f"unseen {key}" if key != POOLED else f"unseen, pooled {g.seeds + g.campaigns}"
-                )
                 plot_confusion(result_for_figure(name, kind, cm, label), out / rel, protocol=label)
                 figures[(name, key)] = rel
         write_json(metrics_dict(campaigns, kinds, hashes, meta, setup), out / "metrics.json")
         per_class_table(campaigns, list(kinds)).write_csv(out / "per_class.csv", float_precision=6)
         write_text(report_markdown(campaigns, kinds, setup, meta, figures), out / "report.md")
-    for name in kinds:
-        cm = pooled_cm(campaigns, name)
-        tp, total = int(cm.trace()), int(cm.sum())
-        print(f"generalise: {name} pooled accuracy {tp / total:.4f} ({total} returns)")
+    for key, members in groups.items():
+        for name in kinds:
+            cm = pooled_cm(members, name)
+            tp, total = int(cm.trace()), int(cm.sum())
+            print(f"generalise: {name} {key} accuracy {tp / total:.4f} ({total} returns)")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -2,7 +2,9 @@
 
 Reads the campaign's labelled returns (processed/labeled/points) and their derived inputs
 (processed/extra_inputs), and the labelled returns of every unseen campaign of `generalise`
-(processed/generalise/seed<N>/processed/labeled/points).
+(processed/generalise/seed<N>/processed/labeled/points: other flights at the training
+airfield; processed/generalise/site<N>/...: other airfields, where the memoriser should do
+no better than the class prior).
 
 Outputs: reports/data/shortcuts.json and reports/data/shortcuts.md.
 """
@@ -49,13 +51,15 @@ def run(ctx: StageContext) -> None:
     enu = pts.filter(pl.Series(pose)).select("e", "n", "u").to_numpy()
     train_labels = labels[pose]
     mem = {}
-    for seed in ctx.params.generalise.seeds:
-        root = ctx.path(paths.generalise_root(seed))
-        folder = root / paths.LABELED_POINTS
+    g = ctx.params.generalise
+    unseen_roots = {f"seed{s}": paths.generalise_root(s) for s in g.seeds}
+    unseen_roots |= {f"site{s}": paths.site_root(s) for s in g.sites}
+    for key, root in unseen_roots.items():
+        folder = ctx.path(root) / paths.LABELED_POINTS
         files = sorted(folder.glob("*.parquet"))
         unseen = pl.concat([pl.read_parquet(f, columns=["e", "n", "u", "label"]) for f in files])
         unseen = unseen.drop_nulls(["e", "n", "u"])
-        mem[f"seed{seed}"] = memoriser(
+        mem[key] = memoriser(
             enu,
             train_labels,
             unseen.select("e", "n", "u").to_numpy(),

@@ -13,11 +13,12 @@ removing a recording, or editing the template:
                                             # recordings/<rec>/dvc.yaml (remove the gone ones)
     python -m pipeline.tools.recordings --write --campaign raw/<name>
         # switch to another campaign: data.campaign too, and (not a simulated campaign)
-        # generalise.seeds: [] (the simulated unseen-flight protocol is the simulator's)
+        # generalise.seeds and generalise.sites: [] (those protocols are the simulator's)
 
 --write changes only the `data.recordings` lines of params.yaml (with --campaign also
-`data.campaign` and `generalise.seeds`), and in recordings/ only the dvc.yaml (and a removed
-recording's dvc.lock) that are out of step. Afterwards `dvc repro` and `dvc exp run -S
+`data.campaign`, `generalise.seeds` and `generalise.sites`), and in recordings/ only the
+dvc.yaml (and a removed recording's dvc.lock) that are out of step. Afterwards `dvc repro` and `dvc
+exp run -S
 data.campaign=<the same folder>` both pass check_inputs.
 """
 
@@ -57,14 +58,16 @@ def run(ctx: StageContext) -> None:
         if switch:
             out = set_param_text(out, "data", "campaign", campaign)
             print(f"recordings: data.campaign {ctx.params.data.campaign} -> {campaign}")
-        seeds = list(ctx.params.generalise.seeds)
-        if seeds and not is_simulated(campaign, ctx.params.simulate.out):
-            out = set_param_text(out, "generalise", "seeds", [])
-            print(
-                f"recordings: generalise.seeds {seeds} -> [] ({campaign} is not simulated: the "
-                "simulated unseen-flight protocol would score another radar at another site; "
-                "name your own unseen campaigns in generalise.campaigns)"
-            )
+        for key in ("seeds", "sites"):
+            values = list(getattr(ctx.params.generalise, key))
+            if values and not is_simulated(campaign, ctx.params.simulate.out):
+                out = set_param_text(out, "generalise", key, [])
+                print(
+                    f"recordings: generalise.{key} {values} -> [] ({campaign} is not "
+                    "simulated: the simulated unseen-flight and unseen-site protocols would "
+                    "score another radar; name your own unseen campaigns in "
+                    "generalise.campaigns)"
+                )
         if out != text:
             write_text(out, ctx.args.params)
             print(f"recordings: wrote data.recordings ({len(found)}) to {ctx.args.params}")

@@ -389,17 +389,27 @@ class EvaluateParams(_Section):
         return v
 
 
-class GeneraliseParams(_Section):
-    """Unseen flights: the trained models scored, without retraining, on campaigns simulated
-    with these seeds (same `simulate` profile and settings, flight time scaled), and on the
-    unseen campaigns of `campaigns` (the user's own, scored against their labels).
+# The flights of the unseen-site campaigns: seed SITE_FLIGHT_SEED_BASE + site, apart from
+# the training seed and generalise.seeds (new airfield, new flights).
+SITE_FLIGHT_SEED_BASE = 1000
 
-    The simulated protocol is about the simulator's radar and site: it runs only for a
-    simulated `data.campaign` (check_inputs refuses seeds with any other campaign;
-    `python -m pipeline.tools.recordings --write --campaign DIR` empties them). Both lists empty:
-    generalise is off (reports/generalisation says so, metrics.json holds no such scores)."""
+
+class GeneraliseParams(_Section):
+    """Unseen flights and airfields: the trained models scored, without retraining, on
+    campaigns simulated with these seeds (same `simulate` profile, settings and site, flight
+    time scaled), on campaigns simulated at these other sites (`simulate.site` = each, new
+    flights: seed SITE_FLIGHT_SEED_BASE + site), and on the unseen campaigns of `campaigns`
+    (the user's own, scored against their labels).
+
+    The simulated protocols are about the simulator's radar and world: they run only for a
+    simulated `data.campaign` (check_inputs refuses seeds and sites with any other campaign;
+    `python -m pipeline.tools.recordings --write --campaign DIR` empties them). All three
+    lists empty: generalise is off (reports/generalisation says so, metrics.json holds no
+    such scores)."""
 
     seeds: list[int] = Field(default=[1, 2])
+    # Other airfields (protocol `unseen_site`): a campaign simulated at each site number.
+    sites: list[int] = Field(default=[1, 2])
     # Unseen campaigns of the user's (folders like data.campaign, e.g. raw/other-day), each
     # labelled by the training chain's stage modules and scored against its own labels.
     campaigns: list[str] = Field(default_factory=list)
@@ -411,6 +421,13 @@ class GeneraliseParams(_Section):
     def _seeds(cls, v: list[int]) -> list[int]:
         if any(s < 0 for s in v) or len(set(v)) != len(v):
             raise ValueError(f"expected distinct seeds >= 0, got {v}")
+        return v
+
+    @field_validator("sites")
+    @classmethod
+    def _sites(cls, v: list[int]) -> list[int]:
+        if any(s < 0 or s > 1_000_000 for s in v) or len(set(v)) != len(v):
+            raise ValueError(f"expected distinct site numbers 0 .. 1000000, got {v}")
         return v
 
     @field_validator("campaigns")
@@ -532,6 +549,12 @@ class Params(_Section):
                 f"`generalise.seeds` {self.generalise.seeds} holds `simulate.seed` "
                 f"({self.simulate.seed}): that campaign is the training campaign, not an "
                 "unseen one; pick other seeds"
+            )
+        if self.simulate.site in self.generalise.sites:
+            raise ValueError(
+                f"`generalise.sites` {self.generalise.sites} holds `simulate.site` "
+                f"({self.simulate.site}): the training airfield is not an unseen one; pick "
+                "other sites"
             )
         return self
 

@@ -140,9 +140,10 @@ TRAIN_CONFIG = "reports/train_config.json"
 # studies (tools, not DVC stages) write under reports/studies/; the committed records there
 # have descriptive names and a CARD.md each (reports/studies/README.md is the index)
 SWEEP_DIR = "reports/studies/sweep"
-# unseen flights (stages generalise_*): campaigns simulated with generalise.seeds, each run
-# through the labelling chain with --campaign generalise_campaign(seed) and --out-root
-# generalise_root(seed) (so its outputs are generalise_root(seed)/<the paths above>)
+# unseen flights and sites (stages generalise_*): campaigns simulated with generalise.seeds
+# (and at generalise.sites), each run through the labelling chain with --campaign
+# generalise_campaign(seed) and --out-root generalise_root(seed) (site_campaign(site),
+# site_root(site)), so its outputs are generalise_root(seed)/<the paths above>
 GENERALISE_RAW = "raw/generalise"
 GENERALISE_DIR = "processed/generalise"
 GENERALISATION = "reports/generalisation"
@@ -176,6 +177,16 @@ def generalise_campaign(seed: int | str) -> str:
 def generalise_root(seed: int | str) -> str:
     """processed/generalise/seed<N>: the --out-root of seed N's labelling chain."""
     return f"{GENERALISE_DIR}/seed{seed}"
+
+
+def site_campaign(site: int) -> str:
+    """raw/generalise/site<N>: the unseen campaign simulated at site N (generalise.sites)."""
+    return f"{GENERALISE_RAW}/site{site}"
+
+
+def site_root(site: int) -> str:
+    """processed/generalise/site<N>: the --out-root of site N's labelling chain."""
+    return f"{GENERALISE_DIR}/site{site}"
 
 
 def unseen_root(campaign: str) -> str:

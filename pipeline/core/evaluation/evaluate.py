@@ -302,10 +302,14 @@ def confusion_plot_frame(s: Scored, max_rows: int | None = None) -> pl.DataFrame
 GENERALISATION_KEYS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou", "returns")
 
 
-def generalisation_blocks(path: Path, model_hashes: dict[str, str]) -> dict | None:
-    """Per model, the pooled headline of the `generalise` stage's metrics.json (protocol
-    `generalisation`: unseen campaigns), or None where the file is absent. Numbers of other
-    models (a model directory's content hash differs) are refused, never mixed in."""
+def generalisation_blocks(
+    path: Path, model_hashes: dict[str, str], pool: str = "pooled"
+) -> dict | None:
+    """Per model, a pooled headline of the `generalise` stage's metrics.json, or None where
+    the file is absent: ``pool`` `pooled` (protocol `generalisation`: unseen flights and the
+    user's campaigns) or `unseen_site` (the other airfields, with the per-class scores).
+    Numbers of other models (a model directory's content hash differs) are refused, never
+    mixed in."""
     if not path.is_file():
         return None
     try:
@@ -313,7 +317,7 @@ def generalisation_blocks(path: Path, model_hashes: dict[str, str]) -> dict | No
         blocks = {}
         for name, want in model_hashes.items():
             entry = g["models"].get(name)
-            if entry is None:
+            if entry is None or pool not in entry:
                 continue
             if entry["model_sha256"] != want:
                 raise ValueError(
@@ -321,11 +325,15 @@ def generalisation_blocks(path: Path, model_hashes: dict[str, str]) -> dict | No
                     f"{entry['model_sha256'][:12]}, the model now has {want[:12]}: rerun "
                     "`generalise` (dvc repro) before evaluate"
                 )
-            pooled = entry["pooled"]
+            pooled = entry[pool]
             blocks[name] = {k: pooled[k] for k in GENERALISATION_KEYS}
-            blocks[name]["seeds"] = list(g["seeds"])
-            if g.get("campaigns"):
-                blocks[name]["campaigns"] = list(g["campaigns"])
+            if pool == "pooled":
+                blocks[name]["seeds"] = list(g["seeds"])
+                if g.get("campaigns"):
+                    blocks[name]["campaigns"] = list(g["campaigns"])
+            else:
+                blocks[name]["per_class"] = pooled["per_class"]
+                blocks[name]["sites"] = list(g["sites"])
     except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"{path}: not the generalise stage's metrics.json ({exc!r})") from None
     return blocks
@@ -364,7 +372,9 @@ def tracks_block(path: Path) -> dict | None:
         raise ValueError(f"{path}: not the track stage's metrics.json ({exc!r})") from None
 
 
-def metrics_json(results: Results, generalisation: dict | None = None) -> dict:
+def metrics_json(
+    results: Results, generalisation: dict | None = None, unseen_site: dict | None = None
+) -> dict:
     out = {}
     for name, r in results.models.items():
         block = M.headline(r.protocols["all_returns"].metrics, CLASS_NAMES)
@@ -381,6 +391,8 @@ def metrics_json(results: Results, generalisation: dict | None = None) -> dict:
             }
         if generalisation and name in generalisation:
             block["generalisation"] = generalisation[name]
+        if unseen_site and name in unseen_site:
+            block["unseen_site"] = unseen_site[name]
         out[name] = _round(block)
     return out
 
@@ -390,15 +402,18 @@ HEADLINE_KEYS = {"acc": "accuracy", "f1": "macro_f1", "miou": "miou"}
 
 def headline_json(metrics: dict) -> dict:
     """reports/headline.json: per model the all_returns accuracy, macro F1 and mIoU (and the
-    unseen macro F1 where generalise scored it), keyed `<short>.<model>` (f1.pointnet): names
-    that no other metrics file uses, so `dvc exp show` prints them short (a name two files
+    unseen-flight and unseen-site macro F1 where generalise scored them), keyed
+    `<short>.<model>` (f1.pointnet): names that no other metrics file uses, so `dvc exp show`
+    prints them short (a name two files
     share is shown with its file) and the set fits 120 columns."""
-    out: dict = {short: {} for short in [*HEADLINE_KEYS, "unseen_f1"]}
+    out: dict = {short: {} for short in [*HEADLINE_KEYS, "unseen_f1", "site_f1"]}
     for name, block in metrics.items():
         for short, key in HEADLINE_KEYS.items():
             out[short][name] = block[key]
         if "generalisation" in block:
             out["unseen_f1"][name] = block["generalisation"]["macro_f1"]
+        if "unseen_site" in block:
+            out["site_f1"][name] = block["unseen_site"]["macro_f1"]
     return {k: v for k, v in out.items() if v}
 
 

@@ -1,15 +1,20 @@
-"""Unseen flights: the trained models scored, without retraining, on other campaigns.
+"""Unseen flights and airfields: the trained models scored, without retraining, on other
+campaigns.
 
 The `generalise` stage's core. Each unseen campaign (simulated with one of
-`generalise.seeds`, labelled by the unchanged chain ingest .. merge_labels) is cut into the
+`generalise.seeds` at the training airfield, or at one of the other airfields of
+`generalise.sites`, or one of the user's `generalise.campaigns`; labelled by the unchanged
+chain ingest .. merge_labels) is cut into the
 model's windows and packed exactly as the window stage packs `val_all` (core.learning.inference's
 `pack_recording`: same RNG per window, same Algorithm-1 order and chunking), with the window
 parameters and the feature scale of processed/windows/meta.json, which every model directory
 carries too (checked equal). Nothing is refitted on the unseen campaign. Every return of
 the campaign is scored exactly once (the `valid` mask); the counts are checked and reported.
 
-Pooled numbers are one confusion matrix summed over the seeds (every return of every unseen
-campaign counted once), not a mean of per-seed metrics.
+Pooled numbers are one confusion matrix summed over the campaigns of a protocol (every
+return of every unseen campaign counted once), not a mean of per-campaign metrics:
+`pooled` (protocol `generalisation`) over the unseen flights and the user's campaigns,
+`unseen_site` over the other airfields.
 """
 
 from __future__ import annotations
@@ -47,10 +52,17 @@ from pipeline.core.learning.inference import pack_recording
 
 PROTOCOL = "generalisation"
 POOLED = "pooled"
+UNSEEN_SITE = "unseen_site"  # the other airfields' pooled block and protocol
+# what an unseen campaign is: flights at the training airfield (generalise.seeds), another
+# airfield (generalise.sites), or one of the user's campaigns (generalise.campaigns)
+FLIGHTS, SITE, CAMPAIGN = "flights", "site", "campaign"
 
 
-def campaign_key(seed: int | str) -> str:
-    """seed<N> for a simulated unseen campaign, the folder (raw/other-day) for a user's."""
+def campaign_key(seed: int | str, group: str | None = None) -> str:
+    """seed<N> for a simulated unseen campaign, site<N> for one at another airfield, the
+    folder (raw/other-day) for a user's."""
+    if group == SITE:
+        return f"site{seed}"
     return f"seed{seed}" if isinstance(seed, int) else str(seed)
 
 
@@ -144,19 +156,35 @@ def coverage(w: Windows, n_points: int, where: str) -> dict:
 
 @dataclass
 class CampaignScores:
-    seed: int | str  # a simulated campaign's seed, or a user's unseen campaign folder
+    seed: int | str  # a simulated campaign's seed or site, or a user's campaign folder
     counts: dict
     scored: dict[str, Scored]  # model name -> scores on every return
+    group: str = FLIGHTS  # FLIGHTS | SITE | CAMPAIGN
+
+    @property
+    def key(self) -> str:
+        return campaign_key(self.seed, self.group)
+
+
+def protocol_groups(campaigns: list[CampaignScores]) -> dict[str, list[CampaignScores]]:
+    """The campaigns pooled together: `pooled` (unseen flights and the user's campaigns) and
+    `unseen_site` (the other airfields), each only where it has a campaign."""
+    groups = {
+        POOLED: [c for c in campaigns if c.group != SITE],
+        UNSEEN_SITE: [c for c in campaigns if c.group == SITE],
+    }
+    return {k: v for k, v in groups.items() if v}
 
 
 def score_campaign(
     models: dict[str, Model],
     points: pl.DataFrame,
     meta: WindowMeta,
-    seed: int,
+    seed: int | str,
     where: str,
     extra: np.ndarray | None = None,
     extra_meta: dict | None = None,
+    group: str = FLIGHTS,
 ) -> CampaignScores:
     """Pack every return of one unseen campaign and score every model on it (``extra``,
     ``extra_meta``: the campaign's extra inputs and their scale, see unseen_extras)."""
@@ -168,7 +196,7 @@ def score_campaign(
         check_model(model, meta, name, extra_meta)
         pred = predict_labels(model, w.inputs(model.features), f"{name} on {where}")
         scored[name] = score(w, pred)
-    return CampaignScores(seed, counts, scored)
+    return CampaignScores(seed, counts, scored, group)
 
 
 def score_unseen(
@@ -177,9 +205,11 @@ def score_unseen(
     meta: WindowMeta,
     extra_meta_path: Path,
     log=print,
+    site_roots: dict[int, Path] | None = None,
 ) -> list[CampaignScores]:
-    """Score every model on every return of each unseen campaign (seed -> the folder that
-    holds its processed/ chain: paths.generalise_root). Models on more than the paper's
+    """Score every model on every return of each unseen campaign (seed, or a user's campaign
+    folder -> the folder that holds its processed/ chain: paths.generalise_root,
+    paths.unseen_root; ``site_roots``: site -> paths.site_root). Models on more than the paper's
     inputs get the extras from each campaign's own flight log, scaled by ``extra_meta_path``
     (processed/windows/extra_meta.json). The generalise stage's loop and the direct
     runner's (core.evaluation.sweep)."""
@@ -191,8 +221,10 @@ def score_unseen(
             raise FileNotFoundError(
                 f"{extra_meta_path}: missing; models {beyond} need it (rerun window)"
             )
+    unseen = [(s, FLIGHTS if isinstance(s, int) else CAMPAIGN, r) for s, r in seed_roots.items()]
+    unseen += [(s, SITE, r) for s, r in (site_roots or {}).items()]
     campaigns = []
-    for seed, root in progress(list(seed_roots.items()), desc="generalise", unit="campaign"):
+    for seed, group, root in progress(unseen, desc="generalise", unit="campaign"):
         lp = Path(root) / paths.LABELED_POINTS
         keys = ["point"] if extra_meta else []
         cols = list(dict.fromkeys(["label", "doppler", *keys, *meta.features]))
@@ -202,21 +234,22 @@ def score_unseen(
         if ingested != points.height:
             raise ValueError(
                 f"{lp}: {points.height} labelled returns, but {ingest_report} ingested "
-                f"{ingested}: rerun the chain of {campaign_key(seed)} (dvc repro "
-                "generalise_ingest / generalise_campaign_ingest ... merge_labels)"
+                f"{ingested}: rerun the chain of {campaign_key(seed, group)} (dvc repro "
+                "generalise_ingest / generalise_site_ingest / generalise_campaign_ingest ... "
+                "merge_labels)"
             )
         extra = None
         if extra_meta:
             extra, without_pose = unseen_extras(
                 points, Path(root) / paths.SYNC_POINTS, meta.length_ms, extra_meta
             )
-        c = score_campaign(models, points, meta, seed, str(lp), extra, extra_meta)
+        c = score_campaign(models, points, meta, seed, str(lp), extra, extra_meta, group)
         c.counts["ingested_returns"] = int(ingested)
         if extra_meta:
             c.counts["without_pose"] = without_pose
         campaigns.append(c)
         log(
-            f"generalise: {campaign_key(seed)}: {c.counts['scored']} of {points.height} returns "
+            f"generalise: {c.key}: {c.counts['scored']} of {points.height} returns "
             "scored once; "
             + ", ".join(
                 f"{n} accuracy {s.metrics.overall_accuracy:.4f} macro F1 {s.metrics.macro_f1:.4f}"
@@ -250,33 +283,39 @@ def metrics_dict(
     meta: WindowMeta,
     setup: dict,
 ) -> dict:
-    """reports/generalisation/metrics.json: per model, pooled and per seed (with confusion)."""
+    """reports/generalisation/metrics.json: per model, pooled per protocol (`pooled`:
+    unseen flights and the user's campaigns; `unseen_site`: the other airfields) and per
+    campaign (with confusion)."""
     out: dict = {
         "protocol": PROTOCOL,
-        "seeds": [c.seed for c in campaigns if isinstance(c.seed, int)],
-        "campaigns": [c.seed for c in campaigns if not isinstance(c.seed, int)],
+        "seeds": [c.seed for c in campaigns if c.group == FLIGHTS],
+        "sites": [c.seed for c in campaigns if c.group == SITE],
+        "campaigns": [c.seed for c in campaigns if c.group == CAMPAIGN],
         **setup,
         "window": meta.window(),
         "scale": [float(s) for s in meta.scale],
-        "counts": {campaign_key(c.seed): c.counts for c in campaigns},
+        "counts": {c.key: c.counts for c in campaigns},
         "models": {},
     }
+    groups = protocol_groups(campaigns)
     for name in kinds:
         entry: dict = {"kind": kinds[name], "model_sha256": model_hashes[name]}
-        entry[POOLED] = pooled_headline(campaigns, name)
+        for key, members in groups.items():
+            entry[key] = pooled_headline(members, name)
         for c in campaigns:
             s = c.scored[name]
-            entry[campaign_key(c.seed)] = _block(s.metrics, s.cm)
+            entry[c.key] = _block(s.metrics, s.cm)
         out["models"][name] = entry
     return _round(out)
 
 
 def per_class_table(campaigns: list[CampaignScores], names: list[str]) -> pl.DataFrame:
-    """model, campaign (seed<N> | pooled) + the per-class table with its Combined row."""
+    """model, campaign (seed<N> | site<N> | a folder | pooled | unseen_site) + the per-class
+    table with its Combined row."""
     parts = []
     for name in names:
-        cms = [(campaign_key(c.seed), c.scored[name].cm) for c in campaigns]
-        cms.append((POOLED, pooled_cm(campaigns, name)))
+        cms = [(c.key, c.scored[name].cm) for c in campaigns]
+        cms += [(k, pooled_cm(v, name)) for k, v in protocol_groups(campaigns).items()]
         for key, cm in cms:
             df = per_class_frame(M.class_metrics(cm), PROTOCOL)
             parts.append(
@@ -301,17 +340,100 @@ def _fmt(v) -> str:
 
 def data_line(campaigns: list[CampaignScores]) -> str:
     """The sentence under each table of report.md: which data it is about."""
-    keys = [campaign_key(c.seed) for c in campaigns]
+    keys = [c.key for c in campaigns]
     return f"Data: the unseen campaigns {keys} (not the training campaign), every return."
 
 
 def off_markdown(why: str) -> str:
     """reports/generalisation/report.md when no unseen campaign is scored."""
     return (
-        "# Unseen flights (protocol `generalisation`)\n\n"
+        "# Unseen flights and airfields (protocols `generalisation`, `unseen_site`)\n\n"
         f"Not run: {why}. Name your own unseen campaigns in `generalise.campaigns` (e.g. "
         "[raw/other-day]) to score the models on them against their labels.\n"
     )
+
+
+POOL_TITLES = {
+    POOLED: "unseen flights and your campaigns, pooled (protocol `generalisation`)",
+    UNSEEN_SITE: "other airfields, pooled (protocol `unseen_site`)",
+}
+
+
+def _what(campaigns: list[CampaignScores], setup: dict) -> str:
+    sim = [c.seed for c in campaigns if c.group == FLIGHTS]
+    sites = [c.seed for c in campaigns if c.group == SITE]
+    own = [c.seed for c in campaigns if c.group == CAMPAIGN]
+    scale = f"flight time x{setup['duration_scale']:g} of the profile `{setup['profile']}`"
+    what = []
+    if sim:
+        what.append(
+            f"{len(sim)} campaign(s) simulated with seeds {sim} at the training airfield "
+            f"({scale}: new tracks, new clutter)"
+        )
+    if sites:
+        what.append(
+            f"{len(sites)} campaign(s) simulated at other airfields, sites {sites} (another "
+            "terrain, runway, buildings, vegetation and host spots, and new flights; "
+            f"{scale})"
+        )
+    if own:
+        what.append(f"your unseen campaign(s) {own}, each scored against its own labels")
+    return " and ".join(what)
+
+
+def _headline_rows(members: list[CampaignScores], kinds: dict[str, str], key: str) -> list[str]:
+    rows = [
+        "| Model | Accuracy | Precision (macro) | Recall (macro) | F1 (macro) | mIoU | "
+        + " | ".join(f"F1 {c}" for c in CLASS_NAMES)
+        + " | Returns |",
+        "|---|---:|---:|---:|---:|---:|" + "---:|" * NUM_CLASSES + "---:|",
+    ]
+    for name, kind in kinds.items():
+        cm = pooled_cm(members, name)
+        m = M.class_metrics(cm)
+        title = model_title(result_for_figure(name, kind, cm, key))
+        rows.append(
+            f"| {title} | {_fmt(m.overall_accuracy)} | {_fmt(m.macro_precision)} | "
+            f"{_fmt(m.macro_recall)} | {_fmt(m.macro_f1)} | {_fmt(m.miou)} | "
+            + " | ".join(_fmt(float(v)) for v in m.f1)
+            + f" | {m.total} |"
+        )
+    return rows
+
+
+def _per_campaign_rows(campaigns: list[CampaignScores], kinds: dict[str, str]) -> list[str]:
+    rows = [
+        "| Model | Campaign | Accuracy | F1 (macro) | mIoU | "
+        + " | ".join(f"F1 {c}" for c in CLASS_NAMES)
+        + " | Returns |",
+        "|---|---|---:|---:|---:|" + "---:|" * NUM_CLASSES + "---:|",
+    ]
+    for name in kinds:
+        for c in campaigns:
+            m = c.scored[name].metrics
+            rows.append(
+                f"| {name} | {c.key} | {_fmt(m.overall_accuracy)} | "
+                f"{_fmt(m.macro_f1)} | {_fmt(m.miou)} | "
+                + " | ".join(_fmt(float(v)) for v in m.f1)
+                + f" | {m.total} |"
+            )
+    return rows
+
+
+def _coverage_rows(campaigns: list[CampaignScores]) -> list[str]:
+    rows = [
+        "| Campaign | Labelled returns | Windows | Samples | Scored | Never scored | "
+        "Scored twice | Repeats (not scored) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for c in campaigns:
+        k = c.counts
+        rows.append(
+            f"| {c.key} | {k['labeled_points']} | {k['windows']} | "
+            f"{k['samples']} | {k['scored']} | {k['never_scored']} | "
+            f"{k['scored_twice_or_more']} | {k['repeats_not_scored']} |"
+        )
+    return rows
 
 
 def report_markdown(
@@ -323,104 +445,49 @@ def report_markdown(
 ) -> str:
     """reports/generalisation/report.md (the validation numbers beside these are in
     reports/report.md, which evaluate writes after this stage)."""
-    seeds = [c.seed for c in campaigns]
-    sim = [s for s in seeds if isinstance(s, int)]
-    own = [s for s in seeds if not isinstance(s, int)]
-    what = []
-    if sim:
-        what.append(
-            f"{len(sim)} campaign(s) simulated with seeds {sim} (profile `{setup['profile']}`, "
-            f"flight time x{setup['duration_scale']:g} of the profile: new tracks, new clutter)"
-        )
-    if own:
-        what.append(f"your unseen campaign(s) {own}, each scored against its own labels")
-    data = data_line(campaigns)
+    groups = protocol_groups(campaigns)
     lines = [
-        "# Unseen flights (protocol `generalisation`)",
+        "# Unseen flights and airfields (protocols `generalisation`, `unseen_site`)",
         "",
-        f"The trained models scored, without retraining, on {' and '.join(what)}, labelled by "
-        "the same chain as the training campaign (ingest, sync, label_gps, label_region, "
-        "merge_labels). Every return of every unseen campaign is scored exactly once "
-        "(all_returns packing, as `val_all`), with the window parameters "
+        f"The trained models scored, without retraining, on {_what(campaigns, setup)}, "
+        "labelled by the same chain as the training campaign (ingest, sync, label_gps, "
+        "label_region, merge_labels). Every return of every unseen campaign is scored exactly "
+        "once (all_returns packing, as `val_all`), with the window parameters "
         f"({meta.length_ms:g} ms, {meta.points} points, seed {meta.seed}) and the feature "
         f"scale ({', '.join(f'{f} {s:.4g}' for f, s in zip(meta.features, meta.scale))}) "
         "the models were trained with (processed/windows/meta.json = each model's meta.json); "
         "nothing is refitted on the unseen data. Pooled = one confusion matrix summed over the "
-        "seeds.",
+        "campaigns of a protocol.",
         "",
-        "## Headline (pooled)",
-        "",
-        data,
-        "",
-        "| Model | Accuracy | Precision (macro) | Recall (macro) | F1 (macro) | mIoU | Returns |",
-        "|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, kind in kinds.items():
-        cm = pooled_cm(campaigns, name)
-        m = M.class_metrics(cm)
-        title = model_title(result_for_figure(name, kind, cm, POOLED))
-        row = (
-            f"| {title} | {_fmt(m.overall_accuracy)} | {_fmt(m.macro_precision)} | "
-            f"{_fmt(m.macro_recall)} | {_fmt(m.macro_f1)} | {_fmt(m.miou)} | {m.total} |"
-        )
-        lines.append(row)
+    for key, members in groups.items():
+        lines += [f"## Headline: {POOL_TITLES[key]}", "", data_line(members), ""]
+        lines += _headline_rows(members, kinds, key) + [""]
+    lines += ["## Per campaign", "", data_line(campaigns), ""]
+    lines += _per_campaign_rows(campaigns, kinds)
+    lines += ["", "## Returns scored (each exactly once)", "", data_line(campaigns), ""]
+    lines += _coverage_rows(campaigns)
+    for key, members in groups.items():
+        lines += ["", f"## Per class: {POOL_TITLES[key]}", "", data_line(members), ""]
+        for name, kind in kinds.items():
+            cm = pooled_cm(members, name)
+            r = result_for_figure(name, kind, cm, key)
+            lines += [
+                f"### {model_title(r)}",
+                "",
+                per_class_markdown_table(per_class_frame(M.class_metrics(cm), PROTOCOL)),
+                "",
+                "Confusion matrix (returns, pooled):",
+                "",
+                confusion_markdown(cm),
+                "",
+            ]
+            for fig_key in [key] + [c.key for c in members]:
+                fig = figures.get((name, fig_key))
+                if fig:
+                    lines += [f"![{name} {fig_key}]({fig})", ""]
     lines += [
-        "",
-        "## Per seed",
-        "",
-        data,
-        "",
-        "| Model | Campaign | Accuracy | F1 (macro) | mIoU | "
-        + " | ".join(f"F1 {c}" for c in CLASS_NAMES)
-        + " | Returns |",
-        "|---|---|---:|---:|---:|" + "---:|" * NUM_CLASSES + "---:|",
-    ]
-    for name in kinds:
-        for c in campaigns:
-            m = c.scored[name].metrics
-            lines.append(
-                f"| {name} | {campaign_key(c.seed)} | {_fmt(m.overall_accuracy)} | "
-                f"{_fmt(m.macro_f1)} | {_fmt(m.miou)} | "
-                + " | ".join(_fmt(float(v)) for v in m.f1)
-                + f" | {m.total} |"
-            )
-    lines += [
-        "",
-        "## Returns scored (each exactly once)",
-        "",
-        data,
-        "",
-        "| Campaign | Labelled returns | Windows | Samples | Scored | Never scored | "
-        "Scored twice | Repeats (not scored) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for c in campaigns:
-        k = c.counts
-        lines.append(
-            f"| {campaign_key(c.seed)} | {k['labeled_points']} | {k['windows']} | "
-            f"{k['samples']} | {k['scored']} | {k['never_scored']} | "
-            f"{k['scored_twice_or_more']} | {k['repeats_not_scored']} |"
-        )
-    lines += ["", "## Per class (pooled)", "", data, ""]
-    for name, kind in kinds.items():
-        cm = pooled_cm(campaigns, name)
-        r = result_for_figure(name, kind, cm, POOLED)
-        lines += [
-            f"### {model_title(r)}",
-            "",
-            per_class_markdown_table(per_class_frame(M.class_metrics(cm), PROTOCOL)),
-            "",
-            "Confusion matrix (returns, pooled):",
-            "",
-            confusion_markdown(cm),
-            "",
-        ]
-        for key in [POOLED] + [campaign_key(s) for s in seeds]:
-            fig = figures.get((name, key))
-            if fig:
-                lines += [f"![{name} {key}]({fig})", ""]
-    lines += [
-        "Tables: [per_class.csv](per_class.csv) (every model x seed and pooled), "
+        "Tables: [per_class.csv](per_class.csv) (every model x campaign and pooled), "
         "[metrics.json](metrics.json) (with the confusion matrices).",
         "",
     ]

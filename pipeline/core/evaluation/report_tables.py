@@ -349,3 +349,42 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.3f}" if abs(v) < 100 else f"{v:.0f}"
     return str(v)
+
+
+def unseen_site_markdown(results: Results, unseen_site: dict | None) -> str:
+    """report.md's section on the other airfields (protocol `unseen_site`): validation beside
+    the pooled numbers at sites the models never saw, per class."""
+    if not unseen_site:
+        return ""
+    sites = next(iter(unseen_site.values()))["sites"]
+    lines = [
+        "",
+        "## Other airfields (protocol `unseen_site`)",
+        "",
+        f"The same models, not retrained, on every return of campaigns simulated at the "
+        f"airfields {sites} (simulate.site: another terrain, runway, buildings, vegetation "
+        "and host spots, new flights), pooled. Per campaign and the confusion matrices: "
+        "[generalisation/report.md](generalisation/report.md).",
+        "",
+        f"Data: validation columns: the training airfield's validation returns; site columns: "
+        f"the campaigns {[f'site{s}' for s in sites]}, not the training campaign.",
+        "",
+        "| Model | Accuracy (validation) | Accuracy (sites) | F1 macro (validation) | "
+        "F1 macro (sites) | "
+        + " | ".join(f"F1 {c} (sites)" for c in CLASS_NAMES)
+        + " | Returns (sites) |",
+        "|---|---:|---:|---:|---:|" + "---:|" * len(CLASS_NAMES) + "---:|",
+    ]
+    for name, r in results.models.items():
+        g = unseen_site.get(name)
+        if g is None:
+            continue
+        m = r.protocols["all_returns"].metrics
+        f1 = [g["per_class"][c]["f1"] for c in CLASS_NAMES]
+        lines.append(
+            f"| {model_title(r)} | {_fmt(m.overall_accuracy)} | {_fmt(g['accuracy'])} | "
+            f"{_fmt(m.macro_f1)} | {_fmt(g['macro_f1'])} | "
+            + " | ".join(_fmt(v) for v in f1)
+            + f" | {g['returns']} |"
+        )
+    return "\n".join(lines) + "\n"

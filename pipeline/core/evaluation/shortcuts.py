@@ -10,7 +10,8 @@
   radar at all. Scored on each unseen campaign against its labels: accuracy, and accuracy on
   its ground and infrastructure returns, beside the class prior (the share of the commonest
   class) of the same returns. Where the memoriser beats the prior, the unseen campaign shares
-  the training campaign's layout, and a score there can be memorisation.
+  the training campaign's layout, and a score there can be memorisation: at the training
+  airfield (seed<N>) it does; at another airfield (site<N>) it must not.
 """
 
 from __future__ import annotations
@@ -109,7 +110,10 @@ def markdown(rep: dict) -> str:
         "",
         "## Nearest-neighbour memoriser on the unseen campaigns",
         "",
-        "Each unseen return labelled as the nearest training return in ENU position.",
+        "Each unseen return labelled as the nearest training return in ENU position. "
+        "`seed<N>`: other flights at the training airfield (a memoriser above the prior "
+        "there is what a model can learn of the layout); `site<N>`: other airfields, where "
+        "it should do no better than the class prior.",
         "",
         "| campaign | returns | accuracy | class prior | ground+infra accuracy | "
         "ground+infra prior | infrastructure recall |",

@@ -39,11 +39,11 @@ BOX_METRICS = {
     "macro_f1": "F1-Score",
 }
 METRICS_FILE = paths.METRICS
-# Per run also: each class's F1 and the unseen-flight headline (`<model>.generalisation`:
-# the generalise stage's pooled block in a DVC experiment, the direct runner's `--unseen`);
-# empty where a run has none.
+# Per run also: each class's F1 and the unseen-flight and unseen-site headlines
+# (`<model>.generalisation`, `<model>.unseen_site`: the generalise stage's pooled blocks in a
+# DVC experiment, the direct runner's `--unseen`); empty where a run has none.
 CLASS_F1 = tuple(f"f1_{c}" for c in CLASS_NAMES)
-UNSEEN = ("unseen_accuracy", "unseen_macro_f1")
+UNSEEN = ("unseen_accuracy", "unseen_macro_f1", "site_accuracy", "site_macro_f1")
 SUMMARY_METRICS = (*METRICS, *CLASS_F1, *UNSEEN)
 
 
@@ -106,6 +106,8 @@ def _run_row(
         row[col] = num("per_class", c, "f1")
     row["unseen_accuracy"] = num("generalisation", "accuracy")
     row["unseen_macro_f1"] = num("generalisation", "macro_f1")
+    row["site_accuracy"] = num("unseen_site", "accuracy")
+    row["site_macro_f1"] = num("unseen_site", "macro_f1")
     if row["accuracy"] is None:
         counts["without_metrics"] += 1
     return row
@@ -261,7 +263,8 @@ def summary_markdown(
             lines += [
                 "",
                 "unseen: every return of the campaigns simulated with `generalise.seeds`, "
-                "pooled, no retraining (the generalise protocol).",
+                "pooled, no retraining (the generalise protocol); site: the same at the "
+                "airfields of `generalise.sites` (protocol unseen_site).",
             ]
     other = {k: v for k, v in counts["states"].items() if k not in ("success", "baseline")}
     lines += [
@@ -447,7 +450,7 @@ def read_direct(path: Path) -> list:
 
 class _Scorer:
     """Scores a saved model as evaluate does (all_returns) and, with ``unseen``, as generalise
-    does on the unseen campaigns of `generalise.seeds` under ROOT."""
+    does on the unseen campaigns of `generalise.seeds` and `generalise.sites` under ROOT."""
 
     def __init__(self, root: Path, params, unseen: bool) -> None:
         from pipeline.core.dataset.samples import load_window_meta, load_windows
@@ -456,16 +459,18 @@ class _Scorer:
         self.meta = load_window_meta(root / paths.WINDOWS_META)
         self.val_all = load_windows(root / paths.WINDOWS_VAL_ALL, "all_returns")
         self.seed_roots = {s: root / paths.generalise_root(s) for s in params.generalise.seeds}
+        self.site_roots = {s: root / paths.site_root(s) for s in params.generalise.sites}
 
     def check_unseen(self) -> None:
         if not self.unseen:
             return
-        missing = [str(r / paths.LABELED_POINTS) for r in self.seed_roots.values()]
+        roots = [*self.seed_roots.values(), *self.site_roots.values()]
+        missing = [str(r / paths.LABELED_POINTS) for r in roots]
         missing = [m for m in missing if not Path(m).exists()]
         if missing:
             raise FileNotFoundError(
                 f"--unseen: {missing} missing: label the unseen campaigns first "
-                "(dvc repro generalise_merge_labels)"
+                "(dvc repro generalise_merge_labels generalise_site_merge_labels)"
             )
 
     def __call__(self, name: str, loaded, where: str, extra: dict) -> dict:
@@ -475,7 +480,12 @@ class _Scorer:
         from pipeline.core.base.schema import CLASS_NAMES
         from pipeline.core.dataset.samples import predict_labels
         from pipeline.core.evaluation.evaluate import score
-        from pipeline.core.evaluation.generalise import pooled_headline, score_unseen
+        from pipeline.core.evaluation.generalise import (
+            UNSEEN_SITE,
+            pooled_headline,
+            protocol_groups,
+            score_unseen,
+        )
 
         pred = predict_labels(loaded, self.val_all.inputs(tuple(loaded.features)), where)
         block = headline(score(self.val_all, pred).metrics, CLASS_NAMES)
@@ -486,14 +496,19 @@ class _Scorer:
                 self.meta,
                 self.root / paths.WINDOWS_EXTRA_META,
                 log=lambda m: None,
+                site_roots=self.site_roots,
             )
             extra.setdefault("unseen_accuracy", {}).update(
                 {
-                    f"{name}/seed{c.seed}": round(c.scored[name].metrics.overall_accuracy, 6)
+                    f"{name}/{c.key}": round(c.scored[name].metrics.overall_accuracy, 6)
                     for c in campaigns
                 }
             )
-            block["generalisation"] = pooled_headline(campaigns, name)
+            groups = protocol_groups(campaigns)
+            if "pooled" in groups:
+                block["generalisation"] = pooled_headline(groups["pooled"], name)
+            if UNSEEN_SITE in groups:
+                block[UNSEEN_SITE] = pooled_headline(groups[UNSEEN_SITE], name)
         return block
 
 
@@ -525,9 +540,10 @@ def _direct_pointnet(run: DirectRun, p_train, scorer: _Scorer, extra: dict):
         f"{metrics['pointnet']['macro_f1']:.4f}, epochs {len(result.history)} "
         f"(best {result.best_epoch})"
     )
-    if scorer.unseen:
-        g = metrics["pointnet"]["generalisation"]
-        summary += f"; unseen accuracy {g['accuracy']:.4f} macro_f1 {g['macro_f1']:.4f}"
+    for key, what in (("generalisation", "unseen"), ("unseen_site", "unseen site")):
+        g = metrics["pointnet"].get(key)
+        if g:
+            summary += f"; {what} accuracy {g['accuracy']:.4f} macro_f1 {g['macro_f1']:.4f}"
     return metrics, summary
 
 

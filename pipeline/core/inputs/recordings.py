@@ -133,16 +133,19 @@ def is_simulated(campaign_dir: str | Path, simulate_out: str | Path) -> bool:
 
 
 def check_generalise_fits(campaign_dir: str | Path, g, simulate_out: str) -> None:
-    """Refuse the simulated unseen-flight protocol for a campaign the simulator did not write:
-    it would score the user's model on another radar's simulated flights at another site."""
-    if g.seeds and not is_simulated(campaign_dir, simulate_out):
-        raise ParamsError(
-            f"params.yaml: `generalise.seeds` {list(g.seeds)} simulate unseen flights of the "
-            f"simulator's radar and site; they say nothing about {campaign_dir}. Set "
-            "`generalise.seeds: []` (`python -m pipeline.tools.recordings --write --campaign "
-            f"{campaign_dir}` does), and name your own unseen campaigns in "
-            "`generalise.campaigns` (e.g. [raw/other-day]) to score the model on them"
-        )
+    """Refuse the simulated unseen-flight and unseen-site protocols for a campaign the
+    simulator did not write: they would score the user's model on another radar's simulated
+    flights."""
+    for key in ("seeds", "sites"):
+        values = list(getattr(g, key))
+        if values and not is_simulated(campaign_dir, simulate_out):
+            raise ParamsError(
+                f"params.yaml: `generalise.{key}` {values} simulate unseen campaigns of the "
+                f"simulator's radar; they say nothing about {campaign_dir}. Set "
+                f"`generalise.{key}: []` (`python -m pipeline.tools.recordings --write "
+                f"--campaign {campaign_dir}` does), and name your own unseen campaigns in "
+                "`generalise.campaigns` (e.g. [raw/other-day]) to score the model on them"
+            )
     if str(campaign_dir).rstrip("/") in g.campaigns:
         raise ParamsError(
             f"params.yaml: `generalise.campaigns` holds data.campaign ({campaign_dir}): the "
