@@ -22,7 +22,8 @@ ARTIFACTS = SRC / ".ci-artifacts"
 # The tiny profile and a short training: the point is the plumbing, but enough steps
 # (~200 samples = 7 steps an epoch, 12 epochs) that the CI log shows a PointNet that learnt
 # something. split keeps its defaults: it shortens its blocks itself when a campaign is this
-# short. One unseen campaign (the protocol's pooling over seeds is tests/test_generalise.py's).
+# short. One unseen campaign per protocol: seed 1 at the training airfield and one other
+# airfield (the pooling over several is tests/test_generalise.py's).
 TINY_PARAMS = {
     ("simulate", "profile"): "tiny",
     ("train", "max_epochs"): 12,
@@ -34,6 +35,7 @@ TINY_PARAMS = {
     # the unseen campaigns (generalise_*) at the tiny profile's full length: every class
     ("generalise", "duration_scale"): 1.0,
     ("generalise", "seeds"): [1],
+    ("generalise", "sites"): [4],
 }
 REPRO_TIMEOUT_S = 1200
 

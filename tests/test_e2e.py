@@ -81,6 +81,25 @@ def test_repro_scores_the_unseen_flights(repo):
     assert "generalisation/report.md" in (root / "reports/report.md").read_text()
 
 
+def test_repro_scores_another_airfield(repo):
+    """Protocol `unseen_site`: a campaign simulated at each site of generalise.sites, pooled
+    apart from the unseen flights, in reports/metrics.json with its per-class F1, and the
+    shortcut report's memoriser scored on it."""
+    root = repo.root
+    sites = yaml.safe_load((root / "params.yaml").read_text())["generalise"]["sites"]
+    gm = json.loads((root / "reports/generalisation/metrics.json").read_text())
+    assert gm["sites"] == sites
+    mj = json.loads((root / "reports/metrics.json").read_text())
+    for m in MODELS:
+        s = mj[m]["unseen_site"]
+        assert s["sites"] == sites
+        assert s["returns"] == sum(gm["counts"][f"site{x}"]["scored"] for x in sites) > 0
+        assert set(s["per_class"]) >= {"ground", "infrastructure"}
+    assert "## Other airfields" in (root / "reports/report.md").read_text()
+    shortcuts = json.loads((root / "reports/data/shortcuts.json").read_text())
+    assert {f"site{x}" for x in sites} <= set(shortcuts["memoriser"])
+
+
 def test_status_is_clean_after_repro(repo):
     out = dvc("status", cwd=repo.root).stdout
     assert "up to date" in out, out

@@ -17,7 +17,12 @@ from conftest import LABEL_STAGES, REPO, save_pointnet_dir, window_meta
 from pipeline.core.base import metrics as M
 from pipeline.core.base import paths
 from pipeline.core.base.files import check_complete, write_manifest
-from pipeline.core.base.params import BaselinesParams, ParamsError, parse_params
+from pipeline.core.base.params import (
+    SITE_FLIGHT_SEED_BASE,
+    BaselinesParams,
+    ParamsError,
+    parse_params,
+)
 from pipeline.core.base.registry import EVALUATED_MODELS
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
 from pipeline.core.dataset.points import read_labeled_points
@@ -30,12 +35,13 @@ from pipeline.core.evaluation.crossval import (
     missing_training_classes,
     read_groups,
 )
-from pipeline.core.evaluation.evaluate import generalisation_blocks, metrics_json
+from pipeline.core.evaluation.evaluate import generalisation_blocks, headline_json, metrics_json
 from pipeline.core.evaluation.generalise import all_returns_windows, coverage
 from pipeline.core.learning.model_io import save_baseline
 from pipeline.core.learning.train_baselines import FITTERS, baseline_meta
 
 SEEDS = (1, 2)
+SITES = (3,)  # an unseen airfield (protocol unseen_site)
 # A scale no unseen campaign would fit: the test sees it used, not refitted.
 SCALE = (111.0, 55.0, 22.0, 33.0, 7.5)
 POINTS = 64
@@ -77,22 +83,25 @@ def _models(root: Path) -> None:
 
 @pytest.fixture(scope="module")
 def gen(tmp_path_factory):
-    """The generalise chain for seeds 1 and 2 of the tiny profile, then the generalise stage."""
+    """The generalise chain for seeds 1 and 2 and site 3 of the tiny profile, then the
+    generalise stage."""
     root = tmp_path_factory.mktemp("generalise")
     params = yaml.safe_load((REPO / "params.yaml").read_text())
     params["simulate"]["profile"] = "tiny"
-    params["generalise"] = {"seeds": list(SEEDS), "duration_scale": 0.5}
+    params["generalise"] = {"seeds": list(SEEDS), "sites": list(SITES), "duration_scale": 0.5}
     pfile = root / "params.yaml"
     pfile.write_text(yaml.safe_dump(params, sort_keys=False))
-    for seed in SEEDS:
-        _main("generalise_simulate", "--seed", seed, "--params", pfile, "--out-root", root)
+    unseen = [("--seed", s, paths.generalise_campaign(s), paths.generalise_root(s)) for s in SEEDS]
+    unseen += [("--site", s, paths.site_campaign(s), paths.site_root(s)) for s in SITES]
+    for flag, value, campaign, out_root in unseen:
+        _main("generalise_simulate", flag, value, "--params", pfile, "--out-root", root)
         for stage in LABEL_STAGES:
             _main(
                 stage,
                 "--campaign",
-                root / paths.generalise_campaign(seed),
+                root / campaign,
                 "--out-root",
-                root / paths.generalise_root(seed),
+                root / out_root,
                 "--params",
                 pfile,
             )
@@ -115,6 +124,34 @@ def test_unseen_campaigns_are_new_flights_of_the_same_profile(gen):
     assert recs_a == ["tiny01_mixed.mcap", "tiny02_circuit.mcap"]
     assert (a / "radar" / recs_a[0]).read_bytes() != (b / "radar" / recs_a[0]).read_bytes()
     assert mj["seeds"] == list(SEEDS) and mj["profile"] == "tiny" and mj["duration_scale"] == 0.5
+    assert mj["sites"] == list(SITES)
+
+
+def test_an_unseen_site_is_another_airfield_with_new_flights_pooled_apart(gen):
+    """The site campaign: the same recordings at another airfield (campaign.yaml's ground
+    station and name), flights of their own; pooled as `unseen_site`, never into `pooled`."""
+    root, _, mj = gen
+    site = root / paths.site_campaign(SITES[0])
+    home = root / paths.generalise_campaign(SEEDS[0])
+    sim = json.loads((site / "simulation.json").read_text())
+    assert sim["site"] == SITES[0] and sim["seed"] == SITE_FLIGHT_SEED_BASE + SITES[0]
+    camp = yaml.safe_load((site / "campaign.yaml").read_text())
+    assert camp["name"] == f"site{SITES[0]}-sim"
+    assert (
+        camp["ground_station"]
+        != yaml.safe_load((home / "campaign.yaml").read_text())["ground_station"]
+    )
+    assert sorted(p.name for p in (site / "radar").glob("*.mcap")) == sorted(
+        p.name for p in (home / "radar").glob("*.mcap")
+    )
+    for name, entry in mj["models"].items():
+        seeds = sum(entry[f"seed{s}"]["returns"] for s in SEEDS)
+        sites = sum(entry[f"site{s}"]["returns"] for s in SITES)
+        assert entry["pooled"]["returns"] == seeds, name
+        assert entry["unseen_site"]["returns"] == sites, name
+        cm = np.sum([entry[f"site{s}"]["confusion"] for s in SITES], axis=0)
+        assert entry["unseen_site"]["confusion"] == cm.tolist()
+        assert set(entry["unseen_site"]["per_class"]) == set(CLASS_NAMES)
 
 
 def test_every_return_of_each_unseen_campaign_is_scored_exactly_once(gen):
@@ -271,8 +308,10 @@ def test_report_links_and_evaluate_takes_the_pooled_block(gen):
     for target in re.findall(r"\]\(([^)#]+)\)", report):
         assert (out / target).is_file(), target
     for name in EVALUATED_MODELS:
-        for key in ("pooled", *[f"seed{s}" for s in SEEDS]):
+        keys = ("pooled", "unseen_site", *[f"seed{s}" for s in SEEDS], *[f"site{s}" for s in SITES])
+        for key in keys:
             assert (out / f"figures/confusion_{name}_{key}.png").stat().st_size > 10_000
+    assert "## Headline: other airfields" in report
     hashes = {n: check_complete(root / paths.model_dir(n))["content_sha256"] for n in mj["models"]}
     blocks = generalisation_blocks(root / paths.GENERALISATION_METRICS, hashes)
     assert blocks["pointnet"]["accuracy"] == mj["models"]["pointnet"]["pooled"]["accuracy"]
@@ -287,11 +326,16 @@ def test_report_links_and_evaluate_takes_the_pooled_block(gen):
 
     m = M.class_metrics(np.eye(NUM_CLASSES, dtype=np.int64))
     results = type("Res", (), {"models": {n: _R(m) for n in EVALUATED_MODELS}})()
-    mj2 = metrics_json(results, blocks)
+    sites = generalisation_blocks(root / paths.GENERALISATION_METRICS, hashes, "unseen_site")
+    assert sites["pointnet"]["sites"] == list(SITES)
+    assert sites["pointnet"]["per_class"] == mj["models"]["pointnet"]["unseen_site"]["per_class"]
+    mj2 = metrics_json(results, blocks, sites)
     assert (
         mj2["pointnet"]["generalisation"]["returns"]
         == mj["models"]["pointnet"]["pooled"]["returns"]
     )
+    assert mj2["pointnet"]["unseen_site"]["per_class"]["ground"]["f1"] is not None
+    assert headline_json(mj2)["site_f1"]["pointnet"] == sites["pointnet"]["macro_f1"]
 
 
 def test_rerun_gives_the_same_bytes(gen):
@@ -312,13 +356,19 @@ def test_params_refuse_the_training_seed_and_duplicates():
     with pytest.raises(ParamsError, match="duration_scale"):
         parse_params({"generalise": {"duration_scale": 0}})
     assert parse_params({}).generalise.seeds == [1, 2]
+    assert parse_params({}).generalise.sites == [1, 2]
+    with pytest.raises(ParamsError, match="simulate.site"):
+        parse_params({"simulate": {"site": 2}, "generalise": {"sites": [1, 2]}})
+    with pytest.raises(ParamsError, match="distinct site"):
+        parse_params({"generalise": {"sites": [3, 3]}})
 
 
 def test_simulate_refuses_a_seed_not_in_the_params(tmp_path):
-    with pytest.raises(SystemExit) as e:
-        _main("generalise_simulate", "--seed", 7, "--out-root", tmp_path)
-    assert e.value.code == 2
-    assert not (tmp_path / "raw").exists()
+    for flag in ("--seed", "--site"):
+        with pytest.raises(SystemExit) as e:
+            _main("generalise_simulate", flag, 7, "--out-root", tmp_path)
+        assert e.value.code == 2
+        assert not (tmp_path / "raw").exists()
 
 
 # --------------------------------------------------------------------------- crossval folds
@@ -458,12 +508,12 @@ def test_direct_runs_score_the_unseen_campaigns_as_the_stage(gen, tiny_windows, 
 
 
 def test_generalise_can_be_turned_off_and_names_the_users_unseen_campaigns(tmp_path):
-    """Issue 35: `generalise.seeds: []` (with no campaigns) is accepted and the stage writes
+    """`generalise.seeds: []` (with no campaigns) is accepted and the stage writes
     a report saying it did not run; evaluate then copies nothing into metrics.json."""
     from pipeline.core.evaluation.evaluate import generalisation_blocks
     from pipeline.stages import generalise as stage
 
-    off = parse_params({"generalise": {"seeds": []}})
+    off = parse_params({"generalise": {"seeds": [], "sites": []}})
     assert off.generalise.seeds == [] and off.generalise.campaigns == []
     got = parse_params({"generalise": {"campaigns": ["raw/other-day/"]}}).generalise.campaigns
     assert got == ["raw/other-day"]
@@ -471,7 +521,7 @@ def test_generalise_can_be_turned_off_and_names_the_users_unseen_campaigns(tmp_p
         with pytest.raises(ParamsError, match="campaign folders"):
             parse_params({"generalise": {"campaigns": bad}})
     params = tmp_path / "params.yaml"
-    params.write_text(yaml.safe_dump({"generalise": {"seeds": []}}))
+    params.write_text(yaml.safe_dump({"generalise": {"seeds": [], "sites": []}}))
     stage.main(["--params", str(params), "--out-root", str(tmp_path)])
     out = tmp_path / "reports/generalisation"
     mj = json.loads((out / "metrics.json").read_text())
