@@ -127,6 +127,7 @@ def test_the_command_writes_the_campaigns_list_and_each_recordings_dvc_yaml(tmp_
     # not a simulated campaign: the simulated unseen-flight protocol is turned off, saying so
     assert params.read_text() == (
         f"data:\n  campaign: {c}\n  recordings:\n  - rec_a\n  - rec_b\ngeneralise:\n  seeds: []\n"
+        "  sites: []\n"
     )
     assert "generalise.seeds [1, 2] -> []" in proc.stdout
     assert "wrote recordings/<rec>/dvc.yaml for ['rec_a', 'rec_b']" in proc.stdout
@@ -234,8 +235,8 @@ def test_reports_from_summed_counts_equal_the_whole_campaigns(seed):
 
 
 def test_write_with_campaign_switches_data_campaign_and_check_inputs_then_passes(tmp_path):
-    """Issue 35: `--write --campaign DIR` sets data.campaign, data.recordings and
-    generalise.seeds: [] in place (every other line kept), writes the stages for DIR, and
+    """`--write --campaign DIR` sets data.campaign, data.recordings,
+    generalise.seeds: [] and generalise.sites: [] in place (every other line kept), writes the stages for DIR, and
     the input check (what `dvc repro` / `dvc exp run -S data.campaign=DIR` run first) passes."""
     from pipeline.core.base.params import load_params
     from pipeline.core.inputs.recordings import check_generalise_fits, check_recordings
@@ -260,6 +261,7 @@ def test_write_with_campaign_switches_data_campaign_and_check_inputs_then_passes
     p = load_params(params)
     assert p.data.campaign == str(c) and list(p.data.recordings) == ["rec_a"]
     assert list(p.generalise.seeds) == [] and p.generalise.duration_scale == 0.25
+    assert list(p.generalise.sites) == []
     check_recordings(list(p.data.recordings), c)
     check_recording_stages(root, ["rec_a"], str(c))
     check_generalise_fits(c, p.generalise, p.simulate.out)

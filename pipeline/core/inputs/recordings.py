@@ -188,6 +188,11 @@ def set_param_text(text: str, section: str, key: str, value) -> str:
             out = lines[:end] + new + lines[end:]
         else:
             stop = _block_end(lines, at, ind)
+            # the comment lines at the block's end are the next key's: they stay
+            while stop > at + 1 and (
+                not lines[stop - 1].strip() or lines[stop - 1].lstrip().startswith("#")
+            ):
+                stop -= 1
             out = lines[:at] + new + lines[stop:]
     result = "".join(out)
     want = yaml.safe_load(text) or {}
