@@ -85,7 +85,7 @@ def run_guarded(name: str, fn: Callable[[], int | None], debug: bool) -> int:
     """Run fn; a domain error or a disk fault (full, read-only, no permission) prints one
     line `name: message` (exit 2), Ctrl-C exits 130. Folder outputs begun and not committed
     are abandoned (their temporary siblings removed) on every exit path."""
-    from pipeline.core.base.files import abandon_open_outputs, as_disk_fault
+    from pipeline.core.base.files import abandon_open_outputs, fault_of_run
 
     try:
         rc = fn()
@@ -98,7 +98,7 @@ def run_guarded(name: str, fn: Callable[[], int | None], debug: bool) -> int:
         print(f"{name}: {_one_line(exc)}", file=sys.stderr)
         return EXIT_DOMAIN_ERROR
     except Exception as exc:
-        fault = as_disk_fault(exc, getattr(exc, "filename", None) or ".")
+        fault = fault_of_run(exc)  # names the output being written, before it is abandoned
         if debug or fault is None:
             raise
         print(f"{name}: {_one_line(fault)}", file=sys.stderr)

@@ -40,6 +40,11 @@ class DiskFaultError(ValueError):
     """A write refused by the file system (full, read-only, no permission): the message
     names the path and the free space left there."""
 
+    def __init__(self, message: str, error: OSError | None = None, path: Path | None = None):
+        super().__init__(message)
+        self.error = error  # what the file system said, to restate it with more detail
+        self.path = path
+
 
 def free_bytes(path: str | Path) -> int | None:
     """Free bytes on the file system that holds ``path`` (its nearest existing parent)."""
@@ -52,14 +57,45 @@ def free_bytes(path: str | Path) -> int | None:
         return None
 
 
-def disk_fault(exc: OSError, path: str | Path, need: int | None = None) -> DiskFaultError:
-    """The one-line error of a disk fault ``exc`` while writing ``path``."""
-    where = exc.filename or path
-    what = os.strerror(exc.errno) if exc.errno else str(exc)
+# A temporary name (a folder output's `.<name>.tmp` sibling, a file's `.<name>.<pid>-<hex>.tmp`)
+# and the output it becomes: a fault names the output, not the temporary.
+_TMP_PART = re.compile(r"^\.(?P<name>.+?)(?:\.\d+-[0-9a-f]{8})?\.tmp$")
+
+
+def output_path(path: str | Path) -> Path:
+    """``path`` with each temporary component replaced by the output it is written for."""
+    parts = [m["name"] if (m := _TMP_PART.match(part)) else part for part in Path(path).parts]
+    return Path(*parts) if parts else Path(path)
+
+
+def _tree_bytes(path: Path) -> int:
+    if path.is_file():
+        return path.stat().st_size
+    total = 0
+    for p in path.rglob("*") if path.is_dir() else ():
+        try:
+            total += p.stat().st_size if p.is_file() else 0
+        except OSError:
+            pass
+    return total
+
+
+def disk_fault(
+    exc: OSError, path: str | Path, need: int | None = None, written: int | None = None
+) -> DiskFaultError:
+    """The one-line error of a disk fault ``exc`` while writing ``path``: it names the
+    output (not its temporary), the free space there and what was needed: ``need`` bytes,
+    or more than the ``written`` bytes the output held when the fault came."""
+    where = Path(path)
     free = free_bytes(where)
+    what = (os.strerror(exc.errno) if exc.errno else str(exc)).lower()
+    if exc.filename and output_path(exc.filename) != output_path(where):
+        what += f" at {output_path(exc.filename)}"
     extra = f"; {free / 1e6:.1f} MB free there" if free is not None else ""
     if need is not None:
         extra += f", {need / 1e6:.1f} MB needed"
+    elif written:
+        extra += f", {written / 1e6:.1f} MB written before the fault (more needed)"
     hint = {
         errno.ENOSPC: "free some space (or point --out-root elsewhere) and rerun",
         errno.EDQUOT: "free some of your quota and rerun",
@@ -67,23 +103,27 @@ def disk_fault(exc: OSError, path: str | Path, need: int | None = None) -> DiskF
         errno.EACCES: "no permission to write there",
         errno.EPERM: "no permission to write there",
     }.get(exc.errno, "rerun once fixed")
-    return DiskFaultError(f"{where}: {what.lower()} while writing {path}{extra}; {hint}")
+    return DiskFaultError(
+        f"{output_path(where)}: {what} while writing it{extra}; {hint}", exc, where
+    )
 
 
-def as_disk_fault(exc: BaseException, path: str | Path) -> DiskFaultError | None:
+def as_disk_fault(
+    exc: BaseException, path: str | Path, written: int | None = None
+) -> DiskFaultError | None:
     """``exc`` as a DiskFaultError when it is a disk fault: an OSError with a fault errno,
     or a library's wrapper of one (polars: `ComputeError: ... (os error 28)`)."""
     if isinstance(exc, DiskFaultError):
         return exc
     if isinstance(exc, OSError) and exc.errno in FAULT_ERRNOS:
-        return disk_fault(exc, path)
+        return disk_fault(exc, path, written=written)
     msg = str(exc)
     m = re.search(r"os error (\d+)|\[Errno (\d+)\]", msg)
     code = int(m.group(1) or m.group(2)) if m else None
     if code is None:
         code = next((e for e in FAULT_ERRNOS if os.strerror(e) in msg), None)
     if code in FAULT_ERRNOS:
-        return disk_fault(OSError(code, os.strerror(code)), path)
+        return disk_fault(OSError(code, os.strerror(code)), path, written=written)
     return None
 
 
@@ -197,7 +237,9 @@ def write_parquet(df: pl.DataFrame, path: str | Path) -> None:
         with atomic_file(path) as tmp:
             df.write_parquet(tmp, compression="zstd", compression_level=3, statistics=True)
     except DiskFaultError as exc:  # the table's size in memory bounds what the file needs
-        raise DiskFaultError(f"{exc} (up to {df.estimated_size() / 1e6:.1f} MB needed)") from None
+        if exc.error is None or exc.path is None:
+            raise
+        raise disk_fault(exc.error, exc.path, need=df.estimated_size()) from None
 
 
 def write_json(obj: Any, path: str | Path) -> None:
@@ -242,6 +284,7 @@ OUTPUT_STAGES: dict[str, str] = {
     paths.SPLIT_DIR: "window",
     paths.WINDOWS_DIR: "window",
     paths.POINTNET_DIR: "train",
+    paths.POINTNET_POSE_FREE_DIR: "train_pose_free",
     paths.RANDOM_FOREST_DIR: "train_baselines",
     paths.XGBOOST_DIR: "train_baselines",
     "raw/simulated": "simulate",
@@ -515,7 +558,8 @@ def begin_output(path: str | Path) -> Path:
         if exc.errno in FAULT_ERRNOS:
             raise disk_fault(exc, path) from None
         raise
-    _OPEN_OUTPUTS.add(path)
+    _OPEN_OUTPUTS.pop(path, None)
+    _OPEN_OUTPUTS[path] = None  # last begun last: the one a fault without a file name hit
     return tmp
 
 
@@ -539,19 +583,32 @@ def commit_output(path: str | Path, stage: str, manifest: bool = True) -> None:
         if exc.errno in FAULT_ERRNOS:
             raise disk_fault(exc, path) from None
         raise
-    _OPEN_OUTPUTS.discard(path)
+    _OPEN_OUTPUTS.pop(path, None)
 
 
 def abandon_output(path: str | Path) -> None:
     """Remove the temporary sibling of `path` (the old output stays)."""
-    _OPEN_OUTPUTS.discard(Path(path))
+    _OPEN_OUTPUTS.pop(Path(path), None)
     _clear(_siblings(Path(path))[0])
 
 
 # Folder outputs begun and neither committed nor abandoned: core.base.cli abandons them on every
 # exit path of a stage (an error, Ctrl-C), and at interpreter exit, so no `.tmp` folder is
 # left to fill the disk; a SIGKILLed run's is cleared by the next `begin_output`.
-_OPEN_OUTPUTS: set[Path] = set()
+_OPEN_OUTPUTS: dict[Path, None] = {}
+
+
+def fault_of_run(exc: BaseException) -> DiskFaultError | None:
+    """``exc`` as the disk fault of a stage's run, or None. A fault that names no file (a
+    library's write, `ComputeError ... (os error 28)`) is put on the folder output begun
+    last and not committed: the one being written."""
+    filename = getattr(exc, "filename", None)
+    if filename:
+        return as_disk_fault(exc, filename)
+    if _OPEN_OUTPUTS:
+        path = next(reversed(_OPEN_OUTPUTS))
+        return as_disk_fault(exc, path, written=_tree_bytes(_siblings(path)[0]))
+    return as_disk_fault(exc, ".")
 
 
 def abandon_open_outputs() -> list[Path]:
@@ -577,8 +634,10 @@ def output_dir(path: str | Path, stage: str, manifest: bool = True) -> Iterator[
         yield tmp
         commit_output(path, stage, manifest)
     except BaseException as exc:
+        fault = None
+        if isinstance(exc, Exception):  # measured before the temporary goes
+            fault = as_disk_fault(exc, path, written=_tree_bytes(tmp))
         abandon_output(path)
-        fault = as_disk_fault(exc, path) if isinstance(exc, Exception) else None
         if fault is not None and fault is not exc:
             raise fault from None
         raise
