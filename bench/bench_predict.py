@@ -68,7 +68,7 @@ def write_recording(path: Path, stamps, counts, cols) -> None:
 
 
 def model_dir(path: Path, variant: str) -> Path:
-    from pipeline.core.base.files import write_json
+    from pipeline.core.base.files import write_json, write_manifest
     from pipeline.core.base.schema import CLASS_NAMES, FEATURES
 
     torch.manual_seed(0)
@@ -95,6 +95,7 @@ def model_dir(path: Path, variant: str) -> Path:
         },
         path / "meta.json",
     )
+    write_manifest(path, "train")  # as the train stage leaves it: readers check it
     return path
 
 

@@ -61,7 +61,8 @@ def save_pointnet_dir(
     tnet_head_std: float | None = None,
     features: tuple[str, ...] = FEATURES,
 ) -> Path:
-    """A model directory as the train stage writes it (model.pt + meta.json): random weights
+    """A model directory as the train stage writes it (model.pt, meta.json and the manifest
+    every reader checks them against; a test that edits a file rewrites it): random weights
     with non-trivial BatchNorm statistics (and TNet heads moved off the identity if asked),
     taking `features` (one scale each)."""
     import torch
@@ -104,6 +105,7 @@ def save_pointnet_dir(
         },
         path / "meta.json",
     )
+    write_manifest(path, "train")
     return path
 
 

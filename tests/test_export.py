@@ -12,6 +12,7 @@ import pytest
 import torch
 from conftest import save_pointnet_dir
 
+from pipeline.core.base.files import write_manifest
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES
 from pipeline.core.dataset.shards import ShardedInputs, SplitShards
 from pipeline.core.learning.model import build
@@ -130,6 +131,7 @@ def test_baselines_and_non_models_are_refused_clearly(tmp_path, capsys):
             }
         )
     )
+    write_manifest(rf, "train_baselines")
     with pytest.raises(E.ExportError, match="PointNet variants only"):
         E.run(rf)
     assert E.main(["--model", str(tmp_path / "nowhere")]) == 2

@@ -455,6 +455,15 @@ def _model_read(path: Path):
     return m.name, dict(m.window), m.predict_proba(PROBE).tobytes()
 
 
+def _model_resealed_read(path: Path):
+    """The loader's own checks: the edit comes with a manifest rewritten to match it (what
+    an attacker who edits the folder can do; a reader refuses a folder without one)."""
+    from pipeline.core.base.files import write_manifest
+
+    write_manifest(path.parent, "train")
+    return _model_read(path)
+
+
 def _no_rows(got, raw: bytes) -> str | None:
     return None
 
@@ -543,7 +552,7 @@ CASES = [
         "models/pointnet/meta.json",
         True,
         _model_make,
-        _model_read,
+        _model_resealed_read,
         lambda got: got,
         _no_rows,
         hostile=hostile_json,
@@ -553,7 +562,7 @@ CASES = [
         "models/pointnet/model.pt",
         False,
         _model_make,
-        _model_read,
+        _model_resealed_read,
         lambda got: got,
         _no_rows,
     ),

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from conftest import save_pointnet_dir, window_meta
 
+from pipeline.core.base.files import MANIFEST, write_manifest
 from pipeline.core.base.params import RandomForestParams
 from pipeline.core.learning.model_io import LazyModels, ModelDirError, load_model, save_baseline
 from pipeline.core.learning.train_baselines import baseline_meta, fit_random_forest
@@ -85,7 +86,7 @@ def test_pickle_payload_in_a_random_forest_file_is_refused_and_not_run(tmp_path)
     (d / "model.skops").write_bytes(pickle.dumps(Payload(marker)))
     with pytest.raises(ModelDirError, match=r"changed: \['model.skops'\]"):
         load_model(d)  # the manifest's sha256 refuses it first
-    (d / "_manifest.json").unlink()  # a hand-made directory: the loader itself refuses it
+    write_manifest(d, "train_baselines")  # a manifest that matches: the loader still refuses
     with pytest.raises(ModelDirError, match="not a skops model file"):
         load_model(d)
     assert not marker.exists()
@@ -96,7 +97,7 @@ def test_skops_file_with_an_unexpected_type_is_refused(tmp_path):
 
     d = _rf_dir(tmp_path)
     sio.dump({"model": Payload(tmp_path / "ran")}, d / "model.skops")
-    (d / "_manifest.json").unlink()  # past the manifest: the loader's own allowlist
+    write_manifest(d, "train_baselines")  # past the manifest: the loader's own allowlist
     with pytest.raises(ModelDirError, match="refuses to load types"):
         load_model(d)
     assert not (tmp_path / "ran").exists()
@@ -106,6 +107,36 @@ def test_pickle_payload_in_a_pointnet_checkpoint_is_refused_and_not_run(tmp_path
     d = save_pointnet_dir(tmp_path / "pointnet", "no_tnet", [1.0] * 5, 8)
     marker = tmp_path / "ran"
     (d / "model.pt").write_bytes(pickle.dumps(Payload(marker)))
+    write_manifest(d, "train")  # past the manifest: the weights-only load refuses it
     with pytest.raises(ModelDirError, match="weights-only load refused"):
         load_model(d)
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("kind", ["pointnet", "random_forest"])
+def test_a_same_size_edit_of_the_weights_or_no_manifest_is_refused(tmp_path, kind):
+    from pipeline.core.learning.model_io import read_meta
+
+    if kind == "pointnet":
+        d, weights = (
+            save_pointnet_dir(tmp_path / "models" / "pointnet", "no_tnet", [1.0] * 5, 8),
+            "model.pt",
+        )
+    else:
+        d, weights = _rf_dir(tmp_path), "model.skops"
+    f = d / weights
+    b = bytearray(f.read_bytes())
+    b[len(b) // 2] ^= 0x01  # one bit, the same size
+    f.write_bytes(bytes(b))
+    with pytest.raises(ModelDirError, match=rf"{d}: does not match .*changed: \['{weights}'\]"):
+        load_model(d)
+    with pytest.raises(ModelDirError, match=rf"changed: \['{weights}'\].*restore_outputs"):
+        read_meta(d)  # export and LazyModels (evaluate) read through it
+    (d / MANIFEST).unlink()
+    with pytest.raises(ModelDirError) as e:
+        load_model(d)
+    msg = str(e.value)
+    assert msg.startswith(f"{d}: no {MANIFEST}") and "\n" not in msg
+    assert "dvc repro" in msg and "restore_outputs" in msg
+    if kind == "pointnet":
+        assert "`dvc repro train`" in msg  # models/pointnet: its stage named

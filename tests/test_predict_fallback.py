@@ -20,6 +20,7 @@ from mcap.reader import make_reader
 from test_radar_layouts import _recording
 
 from pipeline.core.base import paths
+from pipeline.core.base.files import write_manifest
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES
 from pipeline.core.dataset.features import FEATURE_SETS, pose_free
 from pipeline.core.learning.input_ranges import check_inputs, input_ranges
@@ -226,6 +227,7 @@ def test_predict_warns_and_records_inputs_outside_the_training_ranges(
         x[None] / scale, np.zeros((1, x.shape[0]), int), FEATURES, scale, CLASS_NAMES
     )
     (model / paths.INPUT_RANGES_FILE).write_text(json.dumps(ranges))
+    write_manifest(model, "train")  # as train leaves it
     out = tmp_path / "o.mcap"
     base = [str(umrr), "--model", str(model), "--out", str(out), "--preset", "smartmicro_umrr"]
     assert P.main(base) == 0
@@ -234,6 +236,7 @@ def test_predict_warns_and_records_inputs_outside_the_training_ranges(
     # trained on a power 1000 dB lower: the recording's power is outside
     ranges["per_feature"]["power"] = [v - 1000.0 for v in ranges["per_feature"]["power"]]
     (model / paths.INPUT_RANGES_FILE).write_text(json.dumps(ranges))
+    write_manifest(model, "train")  # as train leaves it
     assert P.main(base) == 0
     cap = capsys.readouterr()
     summary = json.loads(cap.out)

@@ -19,7 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.core.base.files import MANIFEST, atomic_file, check_complete, output_dir, write_json
+from pipeline.core.base.files import (
+    MANIFEST,
+    atomic_file,
+    check_complete,
+    output_dir,
+    stage_for,
+    write_json,
+)
 from pipeline.core.base.names import name_problem
 from pipeline.core.base.params import TrainParams, train_params_dump
 from pipeline.core.base.paths import INPUT_RANGES_FILE
@@ -66,20 +73,38 @@ class LoadedModel:
         return proba.reshape(n, p, len(self.class_names)).astype(np.float32, copy=False)
 
 
+def _remake_hint(path: Path) -> str:
+    stage = stage_for(path) or "train` or `train_baselines"
+    return (
+        f"retrain it (`dvc repro {stage}`) or put back the trained one "
+        "(`python -m pipeline.tools.restore_outputs`)"
+    )
+
+
 def read_meta(path: Path) -> dict:
+    """The checked meta.json of model directory ``path``; refused (ModelDirError naming the
+    file) unless its manifest lists every file with its sha256."""
     if not path.is_dir():
         raise ModelDirError(f"{path}: not a model directory (no such directory)")
-    if (path / MANIFEST).is_file():  # a stage's output: refuse it unless every file matches
-        try:
-            check_complete(path)
-        except ValueError as exc:
-            raise ModelDirError(str(exc)) from None
     mp = path / "meta.json"
     if not mp.is_file():
         raise ModelDirError(
             f"{path}: not a model directory (no meta.json; expected the output "
             "of the train or train_baselines stage, e.g. models/pointnet)"
         )
+    # Only the manifest proves the weights are the ones the stage wrote (sha256 of every
+    # file): a folder without one (interrupted, hand-made, copied without it) is refused.
+    if not (path / MANIFEST).is_file():
+        raise ModelDirError(
+            f"{path}: no {MANIFEST}, so its weights cannot be checked: not a complete model "
+            f"directory; {_remake_hint(path)}"
+        )
+    try:
+        check_complete(path)
+    except ValueError as exc:
+        raise ModelDirError(
+            f"{exc}, or put back the trained one (`python -m pipeline.tools.restore_outputs`)"
+        ) from None
     try:
         meta = loads_json(mp.read_bytes(), str(mp))
     except ValueError as exc:
