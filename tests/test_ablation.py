@@ -23,6 +23,19 @@ def test_commands_queue_one_named_experiment_per_row_and_seed():
     assert A.row_of("exp-1234") is None and A.row_of("abl-nonsense-s0") is None
 
 
+def test_an_experiment_name_git_would_refuse_is_the_tools_one_line_error(monkeypatch, capsys):
+    monkeypatch.setitem(A.ROWS, "a b", ({"train.lr": 0.01}, "a row whose name has a space"))
+    monkeypatch.setitem(A.ROWS, "x..y", ({"train.lr": 0.01}, "a row whose name has '..'"))
+    for row in ("a b", "x..y"):
+        assert A.main(["queue", "--rows", row, "--seeds", "0", "--dry-run"]) == 2
+        out, err = capsys.readouterr()
+        assert out == ""  # refused before any command is printed or run
+        assert err.startswith(
+            f"ablation: --rows '{row}', --seeds 0: experiment name 'abl-{row}-s0'"
+        )
+        assert err.count("\n") == 1
+
+
 def test_every_row_is_valid_params():
     from pipeline.core.evaluation.sweep import _apply_overrides
 

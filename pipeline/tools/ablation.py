@@ -38,6 +38,7 @@ from pathlib import Path
 
 from pipeline.core.base import paths
 from pipeline.core.base.cli import add_debug, debug_enabled, parser, run_guarded
+from pipeline.core.base.names import check_name
 
 # row -> (overrides, what it tests)
 ROWS: dict[str, tuple[dict[str, object], str]] = {
@@ -79,7 +80,8 @@ NAME_RE = re.compile(r"^abl-(?P<row>[a-z0-9_]+)-s(?P<seed>\d+)$")
 
 
 def experiment_name(row: str, seed: int) -> str:
-    return f"{PREFIX}{row}-s{seed}"
+    """`abl-<row>-s<seed>`, checked: `dvc exp run -n` makes it a git ref."""
+    return check_name(f"{PREFIX}{row}-s{seed}", "experiment", f"--rows {row!r}, --seeds {seed}")
 
 
 def row_of(name: str, params: dict | None = None) -> str | None:

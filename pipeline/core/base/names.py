@@ -9,6 +9,9 @@ outputs' temporary siblings use those) nor with `_` (pyarrow datasets and the ma
 else (a separator, `..`, an absolute path, a control character, a space) is refused with the
 file and key that named it, before it reaches a path.
 
+An experiment's name is also a git ref (`experiment_problem`: no `..`, no trailing `.` or
+`.lock`).
+
 `inside(path, root)` checks a path resolved (symlinks followed) stays under its root.
 """
 
@@ -48,12 +51,25 @@ def name_problem(name: object, *, leading_underscore: bool = False) -> str | Non
     return None
 
 
+def experiment_problem(name: object) -> str | None:
+    """Why ``name`` cannot name an experiment (None: it can). An experiment's name becomes a
+    git ref (`dvc exp run -n`: refs/exps/...) and a results key: a plain name that
+    `git check-ref-format` also accepts (no `..`, not ending in `.` or `.lock`)."""
+    problem = name_problem(name)
+    if problem is None and ".." in name:  # type: ignore[operator]
+        problem = "contains '..' (not allowed in a git ref)"
+    if problem is None and name.endswith((".", ".lock")):  # type: ignore[union-attr]
+        problem = "ends in '.' or '.lock' (not allowed in a git ref)"
+    return problem
+
+
 def check_name(name: object, what: str, source: str | Path, key: str | None = None, **kw) -> str:
     """``name`` if it is a plain file-name component; NameError_ naming the source otherwise.
 
-    ``what`` says what it names ("recording", "drone", ...), ``source`` the file (or flag)
-    and ``key`` the key that gave it."""
-    problem = name_problem(name, **kw)
+    ``what`` says what it names ("recording", "drone", ...; "experiment" adds the git-ref
+    rules of `experiment_problem`), ``source`` the file (or flag) and ``key`` the key that
+    gave it."""
+    problem = experiment_problem(name) if what == "experiment" else name_problem(name, **kw)
     if problem:
         where = f"{source}" + (f": `{key}`" if key else "")
         raise NameError_(f"{where}: {what} name {name!r} {problem}")
@@ -78,4 +94,12 @@ def check_inside(path: str | Path, root: str | Path, what: str = "path") -> Path
     return Path(path)
 
 
-__all__ = ["MAX_LEN", "NameError_", "check_inside", "check_name", "inside", "name_problem"]
+__all__ = [
+    "MAX_LEN",
+    "NameError_",
+    "check_inside",
+    "check_name",
+    "experiment_problem",
+    "inside",
+    "name_problem",
+]

@@ -21,6 +21,7 @@ import polars as pl  # noqa: E402
 
 from pipeline.core.base import paths  # noqa: E402
 from pipeline.core.base.files import write_json, write_text  # noqa: E402
+from pipeline.core.base.names import check_name  # noqa: E402
 from pipeline.core.base.params import train_preset_value  # noqa: E402
 from pipeline.core.base.registry import (  # noqa: E402
     BASELINES,
@@ -367,6 +368,10 @@ class DirectRun:
     name: str
     overrides: dict = field(default_factory=dict)
     trains: str = "pointnet"  # or "baselines"
+
+    def __post_init__(self) -> None:
+        # the results file keys its runs by name, and `report` reads them as experiments
+        check_name(self.name, "experiment", "direct run")
 
 
 def parse_sets(sets: list[str]) -> dict:
