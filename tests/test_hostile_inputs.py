@@ -139,6 +139,23 @@ def test_plain_names_pass():
     assert name_problem("_x", leading_underscore=True) is None
 
 
+@pytest.mark.parametrize(
+    "name",
+    ["a/b", "a\\b", ".hidden", "abl run", "abl\tx", "a..b", "x.", "x.lock", "a~1", "a^b",
+     "a:b", "a?b", "a*b", "a[b", "@{1}", "-n", "", "\u00e9t\u00e9"],
+)  # fmt: skip
+def test_experiment_names_that_git_or_a_path_would_refuse_are_refused(name):
+    from pipeline.core.base.names import experiment_problem
+
+    assert experiment_problem(name)
+    with pytest.raises(NameError_, match=r"^direct run: experiment name "):
+        from pipeline.core.evaluation.sweep import DirectRun
+
+        DirectRun(name)
+    for ok in ("abl-paper-s0", "sweep-one_tnet-s2", "baselines-s1", "v1.2"):
+        assert experiment_problem(ok) is None
+
+
 def test_a_drone_name_with_dots_is_refused_with_the_file(tmp_path):
     text = CAMPAIGN_YAML.replace("  m300:\n", "  ../../../../ESCAPE_m300:\n")
     (tmp_path / "campaign.yaml").write_text(text)
@@ -191,10 +208,12 @@ def test_a_model_name_that_escapes_exports_is_refused(tmp_path):
     meta = json.loads((d / "meta.json").read_text())
     meta["name"] = "../../ESCAPED_export"
     (d / "meta.json").write_text(json.dumps(meta))
+    pio.write_manifest(d, "train")  # past the manifest: meta.json's own checks
     with pytest.raises(ModelDirError, match=r"meta\.json: `name`: model name '\.\./\.\./ESC"):
         read_meta(d)
     meta["name"], meta["window"]["points"] = "m", 0
     (d / "meta.json").write_text(json.dumps(meta))
+    pio.write_manifest(d, "train")
     with pytest.raises(ModelDirError, match=r"`window`: expected points"):
         read_meta(d)
 
@@ -208,6 +227,7 @@ def test_export_of_a_pickled_model_is_one_line_exit_2(tmp_path, capsys):
 
     d = save_pointnet_dir(tmp_path / "m", "no_tnet", [1.0] * 5, 8)
     (d / "model.pt").write_bytes(pickle.dumps({"x": print}))
+    pio.write_manifest(d, "train")  # past the manifest: the weights-only load refuses it
     assert export.main(["--model", str(d), "--out", str(tmp_path / "o.onnx")]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]  # after torch's own warning
     assert err.startswith("export: ") and "model.pt" in err and "not run" in err
@@ -428,6 +448,86 @@ def test_a_polars_wrapped_enospc_and_a_read_only_folder_end_as_exit_2(tmp_path, 
 
     assert run_guarded("sync", ro, False) == 2
     assert "read-only" in capsys.readouterr().err
+
+
+def test_a_full_disk_names_the_output_being_written_not_its_temporary(
+    tmp_path, monkeypatch, capsys
+):
+    from polars.exceptions import ComputeError
+
+    monkeypatch.chdir(tmp_path)
+    points = Path("processed") / "ingest" / "points"
+
+    def library_write():  # ingest's begin/commit pair; the library's error names no file
+        d = pio.begin_output(points)
+        (d / "r1.parquet").write_bytes(b"\0" * 1000)
+        raise ComputeError("parquet: underlying IO error: No space left on device (os error 28)")
+
+    assert run_guarded("ingest", library_write, False) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"ingest: {points}: no space left on device") and err.count("\n") == 1
+    assert "MB free there" in err and "0.0 MB written before the fault" in err
+    assert not list(points.parent.iterdir())  # the .points.tmp sibling removed
+
+    monkeypatch.setattr(pl.DataFrame, "write_parquet", _enospc)
+
+    def file_in_folder():
+        d = pio.begin_output(points)
+        pio.write_parquet(pl.DataFrame({"a": [1.0]}), d / "r1.parquet")
+
+    assert run_guarded("ingest", file_in_folder, False) == 2
+    err = capsys.readouterr().err
+    assert f"ingest: {points / 'r1.parquet'}: no space left" in err and ".tmp" not in err
+    assert "MB free there" in err and "MB needed" in err
+    assert not list(points.parent.iterdir())
+
+
+def test_a_full_tmpfs_during_ingest_is_one_line_naming_the_output(tmp_path):
+    """For real: a 300 KB tmpfs (in a user namespace, where the kernel allows one)."""
+    if shutil.which("unshare") is None:
+        pytest.skip("no unshare")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = [
+        "unshare",
+        "-rm",
+        "sh",
+        "-c",
+        f'mount -t tmpfs -o size=300k tmpfs {disk} && exec "$0" "$@"',
+    ]
+    if subprocess.run([*mount, "true"], capture_output=True).returncode:
+        pytest.skip("no user namespace or tmpfs mount here")
+    campaign = tmp_path / "campaign"
+    (campaign / "radar").mkdir(parents=True)
+    (campaign / "campaign.yaml").write_text(CAMPAIGN_YAML)
+    rng = np.random.default_rng(0)
+    msgs = [
+        pointcloud2_message(
+            T0 + i * 50_000_000,
+            {
+                k: rng.normal(size=2000).astype(np.float32)
+                for k in ("x", "y", "z", "doppler", "power")
+            },
+        )
+        for i in range(20)
+    ]  # about 0.8 MB of points: more than the disk holds
+    write_pointcloud2_mcap(campaign / "radar" / "r1.mcap", msgs)
+    code = (
+        "import sys; from pathlib import Path; from pipeline.core.base.cli import run_guarded;"
+        "from pipeline.core.inputs.ingest import ingest_one;"
+        "sys.exit(run_guarded('ingest', lambda: ingest_one("
+        f"Path({str(campaign)!r}), Path({str(disk)!r}), 'r1', 1.0) and None, False))"
+    )
+    r = subprocess.run(
+        [*mount, sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+    )
+    want = disk / "processed" / "ingest" / "points" / "r1.parquet"
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.startswith(f"ingest: {want}: no space left on device"), r.stderr
+    assert r.stderr.count("\n") == 1 and "MB free there" in r.stderr
 
 
 def test_begun_outputs_are_abandoned_on_every_exit_path(tmp_path):
