@@ -6,7 +6,7 @@ import json
 
 import polars as pl
 import pytest
-from test_sweep import exp
+from builders.tools import exp_show_entry
 
 from pipeline.tools import ablation as A
 
@@ -46,11 +46,15 @@ def test_direct_refuses_overrides_outside_train_and_baselines():
 
 def ablation_show():
     rows = [
-        exp("abl-paper-s0", "one_tnet", 0, 0.90, "2026-01-01T00:00:01"),
-        exp("abl-paper-s1", "one_tnet", 1, 0.80, "2026-01-01T00:00:02"),
-        exp("abl-height-s0", "one_tnet", 0, 0.95, "2026-01-01T00:00:03"),  # same model + seed
-        exp("abl-height-s1", "one_tnet", 1, None, "", state="queued", metrics=False),
-        exp("other-exp", "no_tnet", 0, 0.5, "2026-01-01T00:00:04"),  # not an ablation run
+        exp_show_entry("abl-paper-s0", "one_tnet", 0, 0.90, "2026-01-01T00:00:01"),
+        exp_show_entry("abl-paper-s1", "one_tnet", 1, 0.80, "2026-01-01T00:00:02"),
+        exp_show_entry(
+            "abl-height-s0", "one_tnet", 0, 0.95, "2026-01-01T00:00:03"
+        ),  # same model + seed
+        exp_show_entry("abl-height-s1", "one_tnet", 1, None, "", state="queued", metrics=False),
+        exp_show_entry(
+            "other-exp", "no_tnet", 0, 0.5, "2026-01-01T00:00:04"
+        ),  # not an ablation run
     ]
     return [{"rev": "b" * 40, "name": "main", "data": {}, "experiments": rows}]
 

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 import yaml
-from conftest import window_meta
+from builders.windows import window_meta
 
 from pipeline.core.base import paths
 from pipeline.core.base.files import write_manifest

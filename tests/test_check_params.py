@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from builders.campaign import minimal_campaign
 
 from pipeline.core.base import paths
 from pipeline.core.base.params import ParamsError, parse_params
@@ -173,25 +174,8 @@ def test_a_model_meta_dump_is_the_resolved_keys():
     assert {k: dump[k] for k in TRAIN_PRESETS["tuned"]} == TRAIN_PRESETS["tuned"]
 
 
-def _campaign(tmp_path: Path) -> Path:
-    c = tmp_path / "camp"
-    (c / "radar").mkdir(parents=True)
-    (c / "radar" / "rec_a.mcap").write_bytes(b"")
-    (c / "campaign.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "name": "t",
-                "ground_station": {"lat_deg": 55.0, "lon_deg": -4.0, "alt_m": 100.0},
-                "radar": {"topic": "/radar"},
-                "drones": {"h": {"role": "host", "format": "airdata"}},
-            }
-        )
-    )
-    return c
-
-
 def test_bev_recording_must_name_a_recording(tmp_path):
-    c = _campaign(tmp_path)
+    c = minimal_campaign(tmp_path)
     assert check_against_campaign(c, "rec_a")["recordings"] == 1
     assert check_against_campaign(c, None)["campaign"] == "t"
     with pytest.raises(ParamsError, match="rec_b.*rec_a"):
@@ -203,7 +187,7 @@ def test_bev_recording_must_name_a_recording(tmp_path):
 def test_bad_campaign_yaml_fails(tmp_path):
     from pipeline.core.inputs.campaign import CampaignError
 
-    c = _campaign(tmp_path)
+    c = minimal_campaign(tmp_path)
     (c / "campaign.yaml").write_text("name: t\n")
     with pytest.raises(CampaignError, match="campaign.yaml"):
         check_against_campaign(c)

@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
-from conftest import REPO, write_window_subset
+from builders import REPO
+from builders.windows import write_window_subset
 
 from pipeline.core.base import paths
 from pipeline.core.learning.checkpoint import Checkpoint, rng_state, run_key, set_rng_state

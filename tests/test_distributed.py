@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from conftest import REPO, write_window_subset
+from builders import REPO
+from builders.windows import write_window_subset
 
 from pipeline.core.base import paths
 from pipeline.core.base.params import ParamsError, parse_params

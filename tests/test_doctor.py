@@ -11,9 +11,10 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO
-from test_ingest import CAMPAIGN, T0, _frames, _write_campaign
-from test_radar_layouts import _recording
+from builders import REPO
+from builders.campaign import CAMPAIGN, T0, random_frames, write_campaign
+from builders.radar_layouts import layout_recording
+from builders.tools import run_doctor
 
 from pipeline.core.base.params import Params
 from pipeline.core.inputs.campaign import CampaignError
@@ -23,24 +24,13 @@ from pipeline.core.inputs.radar_layouts import power_kind_mismatch, power_kind_o
 from pipeline.core.labelling.doctor_offsets import estimate_offsets
 
 
-def _doctor(*args):
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(
-        [sys.executable, "-m", "pipeline.tools.doctor", *map(str, args)],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=REPO,
-    )
-
-
 def _levels(ex):
     return [(f.level, f.where.rsplit("/", 1)[-1]) for f in ex.findings if f.level != "ok"]
 
 
 def test_good_campaign_prints_one_page_and_exits_0(tmp_path):
-    camp = _write_campaign(tmp_path)
-    proc = _doctor(camp)
+    camp = write_campaign(tmp_path)
+    proc = run_doctor(camp)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     out = proc.stdout
     for want in (
@@ -55,7 +45,7 @@ def test_good_campaign_prints_one_page_and_exits_0(tmp_path):
         "0 error(s)",
     ):
         assert want in out, want
-    js = json.loads(_doctor(camp, "--json").stdout)
+    js = json.loads(run_doctor(camp, "--json").stdout)
     assert js["status"] in ("ok", "warning") and js["counts"]["error"] == 0
     assert js["recordings"]["rec_a"]["frames"] == 6
     assert js["recordings"]["rec_a"]["mapping"]["power_kind"] == "power_db"
@@ -64,12 +54,12 @@ def test_good_campaign_prints_one_page_and_exits_0(tmp_path):
 
 
 def test_errors_exit_1_and_ingest_fails_with_the_doctors_message(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     (camp / "flightlogs/host/host.csv").write_text(
         "time(millisecond),datetime(utc),latitude,longitude,altitude_above_seaLevel(feet),"
         "compass_heading(degrees)\n"
     )
-    proc = _doctor(camp)
+    proc = run_doctor(camp)
     assert proc.returncode == 1
     assert "[ERROR  ]" in proc.stdout and "host.csv: header-only log" in proc.stdout
     with pytest.raises(CampaignError, match=r"(?s)campaign doctor found 1 error.*header-only log"):
@@ -78,7 +68,7 @@ def test_errors_exit_1_and_ingest_fails_with_the_doctors_message(tmp_path):
 
 
 def test_header_only_target_log_is_a_warning_printed_by_ingest(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     (camp / "flightlogs/m300/extra.csv").write_text(
         "CUSTOM.dateTime,OSD.latitude,OSD.longitude,OSD.altitude\n"
     )
@@ -107,9 +97,9 @@ def test_header_only_target_log_is_a_warning_printed_by_ingest(tmp_path):
 
 
 def test_declared_drone_without_logs_warning_printed(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     shutil.rmtree(camp / "flightlogs/m300")
-    proc = _doctor(camp)
+    proc = run_doctor(camp)
     assert proc.returncode == 0
     assert (
         "[WARNING] " in proc.stdout
@@ -118,11 +108,11 @@ def test_declared_drone_without_logs_warning_printed(tmp_path):
     report = run_ingest(camp, tmp_path / "out")
     assert any("'m300' (target) has no *.csv logs" in w for w in report["warnings"])
     shutil.rmtree(camp / "flightlogs/host")
-    assert _doctor(camp).returncode == 1  # the host: an error
+    assert run_doctor(camp).returncode == 1  # the host: an error
 
 
 def test_binary_log_and_bad_label_and_region_files_are_errors(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     (camp / "flightlogs/m300/photo.csv").write_bytes(b"\xff\xd8\xff\xe0\x00\x10JFIF")
     (camp / "labels").mkdir()
     (camp / "labels/rec_a.csv").write_text("stamp_ns,point,label\n1,0,drone\n")
@@ -135,12 +125,12 @@ def test_binary_log_and_bad_label_and_region_files_are_errors(tmp_path):
     assert "unknown class" in errors["rec_a.csv"]
     assert "no recording radar/nope.mcap" in errors["nope.csv"]
     assert "Polygon" in errors["r.geojson"]
-    assert _doctor(camp).returncode == 1
+    assert run_doctor(camp).returncode == 1
 
 
 def test_bad_recording_is_an_error_naming_it(tmp_path):
-    camp = _write_campaign(tmp_path)
-    msgs, _ = _frames(2, names=("x", "y", "z", "v", "RCS"))
+    camp = write_campaign(tmp_path)
+    msgs, _ = random_frames(2, names=("x", "y", "z", "v", "RCS"))
     from pipeline.core.inputs.radar_mcap import write_pointcloud2_mcap
 
     write_pointcloud2_mcap(camp / "radar/rec_b.mcap", msgs)
@@ -151,7 +141,7 @@ def test_bad_recording_is_an_error_naming_it(tmp_path):
 
 
 def test_no_overlap_with_the_host_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     cfg = yaml.safe_load((camp / "campaign.yaml").read_text())
     cfg["drones"]["host"]["clock_offset_s"] = 3600.0
     (camp / "campaign.yaml").write_text(yaml.safe_dump(cfg))
@@ -160,21 +150,21 @@ def test_no_overlap_with_the_host_is_an_error(tmp_path):
 
 
 def test_estimate_offsets_reports_what_sync_would_estimate(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     ex = examine(camp)
     estimate_offsets(ex, Params())
     assert set(ex.offsets) == {"m300"} and "estimate" in ex.offsets["m300"]
-    proc = _doctor(camp, "--estimate-offsets")
+    proc = run_doctor(camp, "--estimate-offsets")
     assert "clock offsets the sync stage would estimate" in proc.stdout
 
 
 def test_init_scaffold_detects_topic_preset_and_formats(tmp_path):
     camp = tmp_path / "newcamp"
     (camp / "radar").mkdir(parents=True)
-    _recording("continental_ars548_upo", camp / "radar/flight1.mcap")
-    src = _write_campaign(tmp_path)
+    layout_recording("continental_ars548_upo", camp / "radar/flight1.mcap")
+    src = write_campaign(tmp_path)
     shutil.copytree(src / "flightlogs", camp / "flightlogs")
-    proc = _doctor("--init", camp)
+    proc = run_doctor("--init", camp)
     assert proc.returncode == 0, proc.stderr
     assert "preset continental_ars548" in proc.stdout
     text = (camp / "campaign.yaml").read_text()
@@ -185,11 +175,11 @@ def test_init_scaffold_detects_topic_preset_and_formats(tmp_path):
     assert cfg["drones"]["m300"]["format"] == "dji-log-parser"
     assert cfg["ground_station"]["lat_deg"] == PLACEHOLDER
     # The doctor refuses the placeholders, naming the keys.
-    proc = _doctor(camp)
+    proc = run_doctor(camp)
     assert proc.returncode == 1 and "still hold the scaffold's placeholder FILL_ME" in proc.stdout
     assert "ground_station.lat_deg" in proc.stdout and "drones.host.role" in proc.stdout
     # Not overwritten without --force.
-    assert _doctor("--init", camp).returncode == 2
+    assert run_doctor("--init", camp).returncode == 2
     # Filled in, the campaign is valid and ingests.
     cfg["ground_station"] = CAMPAIGN["ground_station"]
     cfg["drones"]["host"] = {"role": "host", "format": "airdata"}
@@ -197,7 +187,7 @@ def test_init_scaffold_detects_topic_preset_and_formats(tmp_path):
         role="target", **{"class": "m300"}, dims_m={"l": 1, "w": 1, "h": 1}
     )
     (camp / "campaign.yaml").write_text(yaml.safe_dump(cfg))
-    assert _doctor(camp).returncode == 0
+    assert run_doctor(camp).returncode == 0
     report = run_ingest(camp, tmp_path / "out")
     assert report["power_kind"] == "rcs_dbsm"
 
@@ -205,7 +195,7 @@ def test_init_scaffold_detects_topic_preset_and_formats(tmp_path):
 def test_scaffold_without_a_fitting_preset_asks_for_fields(tmp_path):
     camp = tmp_path / "c"
     (camp / "radar").mkdir(parents=True)
-    msgs, _ = _frames(2, names=("x", "y", "z", "vel", "amp"))
+    msgs, _ = random_frames(2, names=("x", "y", "z", "vel", "amp"))
     from pipeline.core.inputs.radar_mcap import write_pointcloud2_mcap
 
     write_pointcloud2_mcap(camp / "radar/a.mcap", msgs)
@@ -216,7 +206,7 @@ def test_scaffold_without_a_fitting_preset_asks_for_fields(tmp_path):
 
 
 def test_power_kind_hook_for_model_meta(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     run_ingest(camp, tmp_path / "out")
     kind = power_kind_of(tmp_path / "out/reports/data/ingest.json")
     assert kind == "power_db"
@@ -226,7 +216,7 @@ def test_power_kind_hook_for_model_meta(tmp_path):
 
 
 def test_simulated_style_campaign_has_no_findings_but_ok(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     ex = examine(camp)
     assert not ex.errors
     assert np.isclose(ex.recording_info["rec_a"]["duration_s"], 0.25, atol=0.01)

@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 import yaml
-from test_ingest import CAMPAIGN, T0, _dji_csv, _write_campaign
+from builders.campaign import CAMPAIGN, T0, dji_csv, write_campaign
 
 from pipeline.core.inputs.campaign import CampaignError
 from pipeline.core.inputs.doctor import examine, preflight
@@ -79,14 +79,14 @@ def _plausibility(ex):
 
 
 def test_the_builders_campaign_is_plausible(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     _write_host(camp, _host(camp))
     ex = examine(camp)
     assert not ex.errors and not _plausibility(ex), [f.line() for f in ex.findings]
 
 
 def test_ground_station_altitude_in_feet_is_an_error_and_stops_ingest(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     _set_campaign(camp, **{"ground_station.alt_m": round(GS["alt_m"] / 0.3048, 1)})
     ex = examine(camp)
     (f,) = _found(ex, "error", "looks like feet")
@@ -97,7 +97,7 @@ def test_ground_station_altitude_in_feet_is_an_error_and_stops_ingest(tmp_path):
 
 
 def test_log_altitude_in_feet_labelled_metres_is_an_error_naming_the_row(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     i = np.arange(80)
     height = i * 0.8  # a climb of 64 m
     track = _host(camp, n=80, height=height, alt=(GS["alt_m"] + height) / 0.3048)
@@ -108,7 +108,7 @@ def test_log_altitude_in_feet_labelled_metres_is_an_error_naming_the_row(tmp_pat
 
 
 def test_log_altitude_and_height_both_in_feet_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     _write_host(camp, {**track, "alt": track["alt"] / 0.3048, "height": track["height"] / 0.3048})
     ex = examine(camp)
@@ -117,7 +117,7 @@ def test_log_altitude_and_height_both_in_feet_is_an_error(tmp_path):
 
 
 def test_ground_station_far_from_every_flight_is_a_warning(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     _set_campaign(camp, **{"ground_station.lat_deg": GS["lat_deg"] + 0.05})  # 5.5 km north
     ex = examine(camp)
     (f,) = _found(ex, "warning", "km from the nearest flight-log position")
@@ -126,13 +126,13 @@ def test_ground_station_far_from_every_flight_is_a_warning(tmp_path):
 
 
 def test_ground_station_on_another_continent_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     _set_campaign(camp, **{"ground_station.lon_deg": 10.0})
     assert _found(examine(camp), "error", "km from the nearest flight-log position")
 
 
 def test_swapped_latitude_and_longitude_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     _write_host(camp, {**track, "lat": track["lon"], "lon": track["lat"]})
     ex = examine(camp)
@@ -143,7 +143,7 @@ def test_swapped_latitude_and_longitude_is_an_error(tmp_path):
 
 
 def test_position_jump_of_1000_km_is_an_error_naming_the_row(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     track["lat"] = track["lat"].copy()
     track["lat"][20:30] += 9.0  # 1 000 km north for ten rows
@@ -156,7 +156,7 @@ def test_position_jump_of_1000_km_is_an_error_naming_the_row(tmp_path):
 
 
 def test_a_short_gps_glitch_is_a_warning(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     track["lon"] = track["lon"].copy()
     track["lon"][30] += 0.0015  # ~95 m east for one row
@@ -167,7 +167,7 @@ def test_a_short_gps_glitch_is_a_warning(tmp_path):
 
 
 def test_altitude_below_any_land_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     track["alt"] = track["alt"].copy()
     track["alt"][40:] = -1000.0
@@ -178,7 +178,7 @@ def test_altitude_below_any_land_is_an_error(tmp_path):
 
 
 def test_altitude_far_below_the_station_is_a_warning(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     _write_host(camp, {**track, "alt": track["alt"] - 200.0})
     ex = examine(camp)
@@ -186,7 +186,7 @@ def test_altitude_far_below_the_station_is_a_warning(tmp_path):
 
 
 def test_altitude_above_the_ceiling_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     track["alt"] = track["alt"].copy()
     track["alt"][-5:] = 9000.0
@@ -197,7 +197,7 @@ def test_altitude_above_the_ceiling_is_an_error(tmp_path):
 
 
 def test_target_log_identical_to_the_host_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     _set_campaign(camp, **{"drones.m300.format": "airdata"})
     (camp / "flightlogs/m300/m300.csv").unlink()
     shutil.copyfile(camp / "flightlogs/host/host.csv", camp / "flightlogs/m300/copy.csv")
@@ -207,20 +207,20 @@ def test_target_log_identical_to_the_host_is_an_error(tmp_path):
 
 
 def test_target_log_following_the_host_track_is_an_error(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     rows = [
         (T0 - 2 * 10**9 + i * 100_000_000, track["lat"][i], track["lon"][i], track["alt"][i], 0.0)
         for i in range(60)
     ]
-    _dji_csv(camp / "flightlogs/m300/m300.csv", rows)
+    dji_csv(camp / "flightlogs/m300/m300.csv", rows)
     ex = examine(camp)
     (f,) = _found(ex, "error", "follows the host's track")
     assert "median distance 0.1" in f.message and "s of overlap from data row" in f.message
 
 
 def test_target_log_partly_on_the_host_track_is_a_warning(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     track = _host(camp)
     rows = [
         (
@@ -232,7 +232,7 @@ def test_target_log_partly_on_the_host_track_is_a_warning(tmp_path):
         )
         for i in range(60)
     ]
-    _dji_csv(camp / "flightlogs/m300/m300.csv", rows)
+    dji_csv(camp / "flightlogs/m300/m300.csv", rows)
     ex = examine(camp)
     (f,) = _found(ex, "warning", "m of the host (host.csv) for")
     assert "data row 30 (line 32)" in f.message and "15 of" in f.message
@@ -253,7 +253,7 @@ def _box(**kw):
 
 
 def test_boxes_files_are_checked_like_the_other_label_files(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     labels = camp / "labels"
     labels.mkdir()
     (labels / "rec_a.boxes.yaml").write_text(yaml.safe_dump([_box()]))
@@ -346,9 +346,9 @@ def test_real_campaign_mistakes_are_found(tmp_path, realdata):
 
 
 def test_the_doctor_prints_the_finding_and_exits_1(tmp_path):
-    from test_doctor import _doctor
+    from builders.tools import run_doctor
 
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     _set_campaign(
         camp,
         **{
@@ -356,7 +356,7 @@ def test_the_doctor_prints_the_finding_and_exits_1(tmp_path):
             "ground_station.lon_deg": GS["lat_deg"],
         },
     )
-    proc = _doctor(camp)
+    proc = run_doctor(camp)
     assert proc.returncode == 1
     out = proc.stdout
     assert "[ERROR  ]" in out and "campaign.yaml ground_station: latitude and longitude" in out

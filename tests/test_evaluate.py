@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
-from conftest import window_meta
+from builders.windows import window_meta
 
 from pipeline.core.base import paths
 from pipeline.core.base.files import write_manifest

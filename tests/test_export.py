@@ -10,7 +10,7 @@ import numpy as np
 import onnx
 import pytest
 import torch
-from conftest import save_pointnet_dir
+from builders.models import save_pointnet_dir
 
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES
 from pipeline.core.dataset.shards import ShardedInputs, SplitShards

@@ -336,7 +336,7 @@ def test_model_io_on_distinct_points_equals_the_module_on_the_packed_sample(tmp_
     """model_io runs each packed sample on its distinct points (Algorithm 1 repeats returns
     to fill 256): the probabilities of every point equal the plain module's on the whole
     packed sample (fp32, 1e-5), for repeated and all-distinct samples alike."""
-    from conftest import save_pointnet_dir
+    from builders.models import save_pointnet_dir
 
     from pipeline.core.learning.model_io import load_model, load_pointnet_module
 
@@ -358,7 +358,7 @@ def test_model_io_on_distinct_points_equals_the_module_on_the_packed_sample(tmp_
 def test_baseline_predicts_each_distinct_row_once_with_the_same_probabilities(tmp_path, name):
     """The point-wise baselines predict each distinct row of a packed batch once and gather
     the result back: the same probabilities, bit for bit, as the model on every slot."""
-    from conftest import window_meta
+    from builders.windows import window_meta
 
     from pipeline.core.base.params import BaselinesParams
     from pipeline.core.learning.model_io import load_model, save_baseline

@@ -245,7 +245,7 @@ def test_select_inputs_and_scales():
 
 
 def test_window_extras_follow_point_index_and_scale_on_train():
-    from test_window import make_points
+    from builders.windows import labeled_points
 
     from pipeline.core.base.params import OversampleParams, SplitParams
     from pipeline.core.dataset.extra_inputs import extra_raw
@@ -253,7 +253,7 @@ def test_window_extras_follow_point_index_and_scale_on_train():
     from pipeline.core.dataset.split import split_windows, window_table
     from pipeline.core.dataset.window import build_windows
 
-    pts = make_points(seconds=20.0)
+    pts = labeled_points(seconds=20.0)
     wins, _ = split_windows(window_table(pts, 200.0), SplitParams(block_s=4.0, seed=0), 200.0)
     samples, _ = oversample(wins, OversampleParams(airplane_fraction=0.03, seed=0))
     arrays, _, _ = build_windows(pts, wins, samples, 200.0, 32, 0, 99.0)
@@ -292,7 +292,7 @@ def test_window_extras_follow_point_index_and_scale_on_train():
 
 def _campaign_with_host_log(tmp_path):
     import yaml
-    from test_sync import ORIGIN, _dji_csv, host_state
+    from builders.campaign import ORIGIN, dji_csv_from_state, host_state
 
     from pipeline.core.inputs.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
 
@@ -309,7 +309,9 @@ def _campaign_with_host_log(tmp_path):
             }
         )
     )
-    _dji_csv(camp / "flightlogs/host/h.csv", np.round(np.arange(0, 20, 0.1), 3), host_state)
+    dji_csv_from_state(
+        camp / "flightlogs/host/h.csv", np.round(np.arange(0, 20, 0.1), 3), host_state
+    )
     g = np.random.default_rng(0)
     msgs = []
     for i in range(40):

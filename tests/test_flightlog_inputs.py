@@ -11,7 +11,7 @@ import csv
 import numpy as np
 import polars as pl
 import pytest
-from conftest import FIXTURES
+from builders import FIXTURES
 
 from pipeline.core.inputs.flightlog import FEET_TO_M, MPH_TO_MPS, FlightLogError, read_flightlog
 

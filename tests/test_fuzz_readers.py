@@ -26,7 +26,16 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
-from test_ingest import T0, TOPIC, _airdata_csv, _dji_csv, _frames
+from builders.campaign import (
+    BOXES_YAML,
+    CAMPAIGN_YAML,
+    T0,
+    TOPIC,
+    airdata_csv,
+    dji_csv,
+    random_frames,
+    yaml_bomb,
+)
 
 from pipeline.core.base.params import ParamsError, load_params
 from pipeline.core.base.yaml_safe import YamlError
@@ -153,7 +162,7 @@ def _counted(stats: dict) -> int:
 
 
 def _mcap_make(path: Path) -> None:
-    msgs, _ = _frames(12, seed=3)
+    msgs, _ = random_frames(12, seed=3)
     write_pointcloud2_mcap(path, msgs)
 
 
@@ -205,14 +214,14 @@ def _log_summary(log) -> object:
 
 
 def _airdata_make(path: Path) -> None:
-    _airdata_csv(path, T0, n=30, seed=1)
+    airdata_csv(path, T0, n=30, seed=1)
 
 
 def _dji_make(path: Path) -> None:
     rows = [
         (T0 + i * 100_000_000, 55.68 + i * 1e-6, -4.10, 230.0 + i, (i * 7) % 360) for i in range(30)
     ]
-    _dji_csv(path, rows)
+    dji_csv(path, rows)
 
 
 def _geojson_make(path: Path) -> None:
@@ -286,21 +295,13 @@ NONFINITE = [b".nan", b".inf", b"-.inf", b"1e999", b"nan", b"inf", b"-Infinity",
 ESCAPES = ["../../ESCAPE", "/tmp/ESCAPE", "_hidden", ".hidden", "a/b", "..", "x\\\\y", ""]
 
 
-def _yaml_bomb(is_list: bool) -> bytes:
-    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
-    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
-    if is_list:
-        return b"\n- " + "\n  ".join(lines).encode() + b"\n"
-    return b"\nbomb:\n  " + "\n  ".join(lines).encode() + b"\n"
-
-
 def hostile_yaml(data: bytes, rng: np.random.Generator) -> tuple[str, bytes]:
     """A hostile value in a YAML config: what an attacker writes, not what bad luck does."""
     op = str(rng.choice(["alias_bomb", "nonfinite", "dup_key", "python_tag", "deep_nest"]))
     lines = _lines(data)
     is_list = any(x.lstrip().startswith(b"- ") for x in lines[:3] if not x.startswith(b"#"))
     if op == "alias_bomb":
-        return op, data.rstrip(b"\n") + _yaml_bomb(is_list)
+        return op, data.rstrip(b"\n") + yaml_bomb(is_list)
     if op == "nonfinite":
         nums = list(_NUMBER.finditer(data))
         if nums:
@@ -353,7 +354,7 @@ def hostile_json(data: bytes, rng: np.random.Generator) -> tuple[str, bytes]:
 def hostile_mcap(data: bytes, rng: np.random.Generator) -> tuple[str, bytes]:
     """A PointCloud2 whose header claims what its data does not hold (2^32-1 rows ...)."""
     big = [0, 1, 2, 3, 7, 2**16, 2**31 - 1, 2**32 - 1]
-    msgs, _ = _frames(12, seed=3)  # the valid recording's frames, one of them lying
+    msgs, _ = random_frames(12, seed=3)  # the valid recording's frames, one of them lying
     k = int(rng.integers(0, len(msgs)))
     m = dict(msgs[k])
     which = str(rng.choice(["height", "width", "row_step", "data", "point_step", "all"]))
@@ -376,46 +377,6 @@ def hostile_mcap(data: bytes, rng: np.random.Generator) -> tuple[str, bytes]:
 
 # ------------------------------------------------------------------------ more readers
 
-CAMPAIGN_YAML = """\
-name: strathaven-sim
-ground_station: {lat_deg: 55.6806, lon_deg: -4.1040, alt_m: 190.0}
-altitude_datum: msl
-radar:
-  topic: /radar/points
-  mount: {yaw_deg: 0.0, pitch_deg: 0.0, roll_deg: 0.0}
-  clock_offset_s: 0.25
-drones:
-  host:
-    role: host
-    format: airdata
-    clock_offset_s: 0.0
-  m300:
-    role: target
-    class: m300
-    format: airdata
-    clock_offset_s: 1.5
-    dims_m: {l: 0.81, w: 0.67, h: 0.43}
-"""
-
-BOXES_YAML = """\
-- class: mini
-  t_start: "2026-06-14T10:00:03.5Z"
-  t_end: "2026-06-14T10:00:09Z"
-  frame: enu
-  center: [12.0, 40.5, 18.0]
-  size: [4.0, 3.0, 2.0]
-  yaw_deg: 30.0
-  min_abs_doppler_mps: 0.3
-  name: mini-pass-1
-- class: airplane
-  t_start: "2026-06-14T10:01:00Z"
-  t_end: "2026-06-14T10:01:30.25Z"
-  frame: radar
-  center: [150.0, -3.5, 20.0]
-  size: [30.0, 30.0, 10.0]
-  yaw_deg: 0.0
-"""
-
 
 def _campaign_make(path: Path) -> None:
     path.write_text(CAMPAIGN_YAML)
@@ -437,7 +398,7 @@ PROBE = np.random.default_rng(5).normal(size=(2, 8, 5)).astype(np.float32)
 
 
 def _model_make(path: Path) -> None:
-    from conftest import save_pointnet_dir
+    from builders.models import save_pointnet_dir
 
     path.parent.rmdir()  # save_pointnet_dir makes the folder
     save_pointnet_dir(path.parent, "no_tnet", [20.0, 20.0, 10.0, 40.0, 5.0], 8)

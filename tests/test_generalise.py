@@ -12,7 +12,10 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
-from conftest import LABEL_STAGES, REPO, save_pointnet_dir, window_meta
+from builders import REPO
+from builders.models import save_pointnet_dir
+from builders.tiny import LABEL_STAGES
+from builders.windows import window_meta
 
 from pipeline.core.base import metrics as M
 from pipeline.core.base import paths

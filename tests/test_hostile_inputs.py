@@ -16,8 +16,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
-from test_fuzz_readers import BOXES_YAML, CAMPAIGN_YAML, _yaml_bomb
-from test_ingest import T0, TOPIC, _frames
+from builders.campaign import BOXES_YAML, CAMPAIGN_YAML, T0, TOPIC, random_frames, yaml_bomb
 
 from pipeline.core.base import files as pio
 from pipeline.core.base.cli import run_guarded
@@ -43,12 +42,12 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize("kind", ["campaign", "params", "boxes"])
 def test_a_1kb_alias_bomb_is_refused_at_once(kind, tmp_path):
     if kind == "boxes":
-        f, text = tmp_path / "labels" / "r.boxes.yaml", BOXES_YAML + _yaml_bomb(True).decode()
+        f, text = tmp_path / "labels" / "r.boxes.yaml", BOXES_YAML + yaml_bomb(True).decode()
     elif kind == "params":
         f, text = tmp_path / "params.yaml", (REPO / "params.yaml").read_text()
-        text += _yaml_bomb(False).decode()
+        text += yaml_bomb(False).decode()
     else:
-        f, text = tmp_path / "campaign.yaml", CAMPAIGN_YAML + _yaml_bomb(False).decode()
+        f, text = tmp_path / "campaign.yaml", CAMPAIGN_YAML + yaml_bomb(False).decode()
     f.parent.mkdir(parents=True, exist_ok=True)
     f.write_text(text)
     t = time.perf_counter()
@@ -151,7 +150,7 @@ def test_a_recording_named_with_a_leading_dot_or_underscore_is_a_doctor_error(tm
 
     (tmp_path / "campaign.yaml").write_text(CAMPAIGN_YAML)
     (tmp_path / "radar").mkdir()
-    msgs, _ = _frames(3)
+    msgs, _ = random_frames(3)
     for n in ("_x", ".x", "good"):
         write_pointcloud2_mcap(tmp_path / "radar" / f"{n}.mcap", msgs)
     ex = examine(tmp_path, read_recordings=False)
@@ -185,7 +184,7 @@ def test_stage_flag_recording_outside_the_campaign_is_one_line_exit_2(tmp_path, 
 
 
 def test_a_model_name_that_escapes_exports_is_refused(tmp_path):
-    from conftest import save_pointnet_dir
+    from builders.models import save_pointnet_dir
 
     d = save_pointnet_dir(tmp_path / "m", "no_tnet", [1.0] * 5, 8)
     meta = json.loads((d / "meta.json").read_text())
@@ -202,7 +201,7 @@ def test_a_model_name_that_escapes_exports_is_refused(tmp_path):
 def test_export_of_a_pickled_model_is_one_line_exit_2(tmp_path, capsys):
     import pickle
 
-    from conftest import save_pointnet_dir
+    from builders.models import save_pointnet_dir
 
     from pipeline.tools import export
 
@@ -243,14 +242,14 @@ def test_writes_stay_under_the_output_root(tmp_path):
 
 
 def _recording(tmp_path: Path) -> Path:
-    msgs, _ = _frames(6, seed=2)
+    msgs, _ = random_frames(6, seed=2)
     p = tmp_path / "r.mcap"
     write_pointcloud2_mcap(p, msgs)
     return p
 
 
 def test_predict_refuses_an_output_that_is_its_input(tmp_path):
-    from test_predict import FakeModel
+    from builders.models import FakeLoadedModel
 
     from pipeline.core.learning.inference import PredictInputError
     from pipeline.tools import predict as P
@@ -258,22 +257,24 @@ def test_predict_refuses_an_output_that_is_its_input(tmp_path):
     rec = _recording(tmp_path)
     before = rec.read_bytes()
     with pytest.raises(PredictInputError, match=r"--parquet must differ from the input"):
-        P.run(rec, FakeModel(), tmp_path / "o.mcap", topic=TOPIC, parquet=rec, progress=False)
+        P.run(rec, FakeLoadedModel(), tmp_path / "o.mcap", topic=TOPIC, parquet=rec, progress=False)
     with pytest.raises(PredictInputError, match=r"--parquet must differ from --out"):
-        P.run(rec, FakeModel(), tmp_path / "o.mcap", parquet=tmp_path / "o.mcap", progress=False)
+        P.run(
+            rec, FakeLoadedModel(), tmp_path / "o.mcap", parquet=tmp_path / "o.mcap", progress=False
+        )
     assert rec.read_bytes() == before
 
 
 def test_predict_labels_an_mcap_without_an_index(tmp_path):
+    from builders.models import FakeLoadedModel
     from mcap.writer import IndexType, Writer
     from mcap_ros2._dynamic import serialize_dynamic
-    from test_predict import FakeModel
 
     from pipeline.core.inputs.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
     from pipeline.tools import predict as P
 
     enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
-    msgs, _ = _frames(6, seed=4)
+    msgs, _ = random_frames(6, seed=4)
     p = tmp_path / "noindex.mcap"
     with open(p, "wb") as fh:
         w = Writer(fh, index_types=IndexType.NONE, use_chunking=False, use_statistics=False)
@@ -284,7 +285,7 @@ def test_predict_labels_an_mcap_without_an_index(tmp_path):
             t = m["header"]["stamp"]["sec"] * 10**9 + m["header"]["stamp"]["nanosec"]
             w.add_message(cid, t, enc(m), t)
         w.finish()
-    out = P.run(p, FakeModel(), tmp_path / "o.mcap", topic=TOPIC, progress=False)
+    out = P.run(p, FakeLoadedModel(), tmp_path / "o.mcap", topic=TOPIC, progress=False)
     assert out["frames"] == 6 and (tmp_path / "o.mcap").is_file()
 
 

@@ -8,12 +8,19 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
+from builders.campaign import (
+    CAMPAIGN,
+    T0,
+    TOPIC,
+    airdata_csv,
+    dji_csv,
+    random_frames,
+    write_campaign,
+)
 
 from pipeline.core.base.files import read_table
 from pipeline.core.inputs.campaign import CampaignError
 from pipeline.core.inputs.flightlog import (
-    FEET_TO_M,
-    MPH_TO_MPS,
     FlightLogError,
     fit_subsecond_offset,
     read_flightlog,
@@ -27,41 +34,6 @@ from pipeline.core.inputs.radar_mcap import (
     read_radar_mcap,
     write_pointcloud2_mcap,
 )
-
-T0 = 1_781_431_200_000_000_000  # 2026-06-14T10:00:00Z
-TOPIC = "/radar/points"
-CAMPAIGN = {
-    "name": "test",
-    "ground_station": {"lat_deg": 55.6806, "lon_deg": -4.1040, "alt_m": 190.0},
-    "altitude_datum": "msl",
-    "radar": {
-        "topic": TOPIC,
-        "mount": {"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0},
-        "clock_offset_s": 0.0,
-    },
-    "drones": {
-        "host": {"role": "host", "format": "airdata", "clock_offset_s": 0.0},
-        "m300": {
-            "role": "target",
-            "class": "m300",
-            "format": "dji-log-parser",
-            "clock_offset_s": 0.0,
-            "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
-        },
-    },
-}
-
-
-def _frames(n_frames=5, seed=0, names=("x", "y", "z", "doppler", "power"), **kw):
-    rng = np.random.default_rng(seed)
-    msgs, truth = [], []
-    for i in range(n_frames):
-        k = int(rng.integers(0, 7))
-        pts = {nm: rng.normal(size=k).astype(np.float32) * 20 for nm in names}
-        stamp = T0 + i * 50_000_000 + int(rng.integers(0, 1000))
-        msgs.append(pointcloud2_message(stamp, pts, **kw))
-        truth.append((stamp, pts))
-    return msgs, truth
 
 
 def _truth_frame(truth, alias=None):
@@ -89,7 +61,7 @@ def test_padded_layout_with_alias_spellings_is_read_exactly(tmp_path):
     # Oculii-style: capitalised Doppler/Power, extra fields, EIGEN_ALIGN16-like padding (step 48).
     names = ("x", "y", "z", "Doppler", "Power")
     offsets = {"x": 0, "y": 4, "z": 8, "Doppler": 20, "Power": 28}
-    msgs, truth = _frames(
+    msgs, truth = random_frames(
         8,
         names=names,
         offsets=offsets,
@@ -111,8 +83,8 @@ def test_padded_layout_with_alias_spellings_is_read_exactly(tmp_path):
 
 
 def test_layout_change_mid_recording(tmp_path):
-    a, ta = _frames(4, seed=1)
-    b, tb = _frames(
+    a, ta = random_frames(4, seed=1)
+    b, tb = random_frames(
         4, seed=2, offsets={"x": 8, "y": 0, "z": 4, "doppler": 12, "power": 16}, point_step=24
     )
     for m in b:  # later in time than a
@@ -180,7 +152,7 @@ def test_mcap_without_summary_section_is_read(tmp_path):
     from pipeline.core.inputs.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
 
     enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
-    msgs, truth = _frames(5, seed=7)
+    msgs, truth = random_frames(5, seed=7)
     with open(tmp_path / "r.mcap", "wb") as fh:
         w = Writer(
             fh,
@@ -227,7 +199,7 @@ def test_fast_decoder_agrees_with_mcap_ros2():
 
 
 def test_accounting_rows_equal_points_in_files(tmp_path):
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     report = run_ingest(camp, tmp_path / "out")
     pts = read_table(tmp_path / "out/processed/ingest/points")
     total = 0
@@ -277,7 +249,7 @@ def test_campaign_missing_key(tmp_path):
 
 
 def test_missing_topic_lists_topics_present(tmp_path):
-    msgs, _ = _frames(2)
+    msgs, _ = random_frames(2)
     write_pointcloud2_mcap(
         tmp_path / "r.mcap", msgs, topic="/oculii/points", extra_topics=("/other",)
     )
@@ -288,14 +260,14 @@ def test_missing_topic_lists_topics_present(tmp_path):
 
 
 def test_missing_field_lists_fields_present(tmp_path):
-    msgs, _ = _frames(2, names=("x", "y", "z", "power", "velocity"))
+    msgs, _ = random_frames(2, names=("x", "y", "z", "power", "velocity"))
     write_pointcloud2_mcap(tmp_path / "r.mcap", msgs)
     with pytest.raises(RadarFileError, match=r"no field 'doppler'.*fields present.*velocity"):
         read_radar_mcap(tmp_path / "r.mcap", TOPIC)
 
 
 def test_truncated_mcap_is_an_error_naming_the_file(tmp_path):
-    msgs, _ = _frames(40)
+    msgs, _ = random_frames(40)
     write_pointcloud2_mcap(tmp_path / "r.mcap", msgs)
     data = (tmp_path / "r.mcap").read_bytes()
     for cut in (len(data) // 2, len(data) - 3):
@@ -305,7 +277,7 @@ def test_truncated_mcap_is_an_error_naming_the_file(tmp_path):
 
 
 def test_corrupt_mcap_is_an_error_naming_the_file(tmp_path):
-    msgs, _ = _frames(40)
+    msgs, _ = random_frames(40)
     write_pointcloud2_mcap(tmp_path / "r.mcap", msgs)
     data = bytearray((tmp_path / "r.mcap").read_bytes())
     mid = len(data) // 3
@@ -320,7 +292,7 @@ def test_nonfinite_coordinates_dropped_and_counted(tmp_path):
     pts["x"][1] = np.nan
     pts["z"][3] = np.inf
     pts["power"][5] = np.nan
-    camp = _write_campaign(tmp_path, radar={"rec": [pointcloud2_message(T0, pts)]})
+    camp = write_campaign(tmp_path, radar={"rec": [pointcloud2_message(T0, pts)]})
     report = run_ingest(camp, tmp_path / "out")
     out = read_table(tmp_path / "out/processed/ingest/points")
     assert out["point"].to_list() == [0, 2, 4]  # keys keep the message index
@@ -336,8 +308,8 @@ def test_nonfinite_coordinates_dropped_and_counted(tmp_path):
 def test_duplicate_stamps_exact_repeat_dropped_differing_is_error(tmp_path):
     # Decision: an exact repeat of a frame is dropped and counted; different points under one
     # stamp are an error (the key could not tell them apart).
-    msgs, _ = _frames(3, seed=5)
-    camp = _write_campaign(tmp_path, radar={"rec": [msgs[0], msgs[1], msgs[1], msgs[2]]})
+    msgs, _ = random_frames(3, seed=5)
+    camp = write_campaign(tmp_path, radar={"rec": [msgs[0], msgs[1], msgs[1], msgs[2]]})
     report = run_ingest(camp, tmp_path / "out")
     stats = report["recordings"]["rec"]
     assert stats["frames"] == 4 and stats["frames_duplicate_dropped"] == 1
@@ -355,68 +327,10 @@ def test_duplicate_stamps_exact_repeat_dropped_differing_is_error(tmp_path):
 # ---------------------------------------------------------------- flight logs
 
 
-def _airdata_csv(path, t0_ns, n=50, imperial=False, jitter_ms=0, seed=0, leading_rows_no_fix=0):
-    rng = np.random.default_rng(seed)
-    unit = "feet" if imperial else "meters"
-    spd = "mph" if imperial else "m/s"
-    lines = [
-        f"time(millisecond),datetime(utc), latitude, longitude,height_above_takeoff({unit}),"
-        f"altitude_above_seaLevel({unit}), speed({spd}), compass_heading(degrees), pitch(degrees),"
-        f" roll(degrees),isPhoto"
-    ]
-    tms = np.arange(n) * 100 + (rng.integers(-jitter_ms, jitter_ms + 1, n) if jitter_ms else 0)
-    tms = np.maximum.accumulate(np.maximum(tms, 0))
-    truth = []
-    for i, ms in enumerate(tms):
-        t = t0_ns + int(ms) * 1_000_000
-        dt = (
-            np.datetime64(t // 10**9 * 10**9, "ns")
-            .astype("datetime64[s]")
-            .item()
-            .strftime("%Y-%m-%d %H:%M:%S")
-        )
-        lat, lon, alt, hgt, v = (
-            55.6806 + i * 1e-6,
-            -4.104 + i * 2e-6,
-            230.0 + i * 0.1,
-            40.0 + i * 0.1,
-            5.0,
-        )
-        if i < leading_rows_no_fix:
-            lines.append(f"{ms},{dt},{'' if i % 2 else 0},{'' if i % 2 else 0},0,,0,0,0,0,0")
-            continue
-        k = (1 / FEET_TO_M) if imperial else 1.0
-        kv = (1 / MPH_TO_MPS) if imperial else 1.0
-        lines.append(
-            f"{ms},{dt},{lat:.8f},{lon:.8f},{hgt * k:.4f},{alt * k:.4f},{v * kv:.4f},"
-            f"{(350 + i) % 360},1.5,-2.0,0"
-        )
-        truth.append((t, lat, lon, alt, hgt, v, (350 + i) % 360))
-    path.write_text("\n".join(lines) + "\n")
-    return truth
-
-
-def _dji_csv(path, rows, legacy=False):
-    lat_name = "OSD.lalitude" if legacy else "OSD.latitude"
-    lines = [
-        f"CUSTOM.dateTime,{lat_name},OSD.longitude,OSD.height,OSD.altitude,OSD.yaw,OSD.pitch,OSD.roll"
-    ]
-    for t, lat, lon, alt, yaw in rows:
-        iso = (
-            np.datetime64(t, "ns")
-            .astype("datetime64[ms]")
-            .item()
-            .strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3]
-            + "Z"
-        )
-        lines.append(f"{iso},{lat},{lon},{alt - 190:.3f},{alt:.3f},{yaw},0.5,0.25")
-    path.write_text("\n".join(lines) + "\n")
-
-
 @pytest.mark.parametrize("imperial", [False, True])
 def test_airdata_metric_and_imperial(tmp_path, imperial):
     t0 = T0 + 437_000_000
-    truth = _airdata_csv(
+    truth = airdata_csv(
         tmp_path / "a.csv", t0, n=40, imperial=imperial, jitter_ms=7, seed=1, leading_rows_no_fix=4
     )
     log = read_flightlog(tmp_path / "a.csv", "airdata")
@@ -451,7 +365,7 @@ def test_dji_log_parser_and_legacy_header(tmp_path):
         for i in range(20)
     ]
     for legacy in (False, True):
-        _dji_csv(tmp_path / "d.csv", rows, legacy=legacy)
+        dji_csv(tmp_path / "d.csv", rows, legacy=legacy)
         log = read_flightlog(tmp_path / "d.csv", "dji-log-parser")
         assert log.table["t_utc_ns"].to_list() == [r[0] for r in rows]  # ms precision kept
         assert np.allclose(log.table["lat_deg"].to_numpy(), [r[1] for r in rows])
@@ -469,7 +383,7 @@ def test_csv_in_neither_format_lists_expected_headers(tmp_path):
         read_flightlog(tmp_path / "x.csv", "airdata")
     with pytest.raises(FlightLogError, match=r"custom\.datetime"):
         read_flightlog(tmp_path / "x.csv", "dji-log-parser")
-    _dji_csv(tmp_path / "d.csv", [(T0, 55.68, -4.1, 230.0, 10.0)])
+    dji_csv(tmp_path / "d.csv", [(T0, 55.68, -4.1, 230.0, 10.0)])
     with pytest.raises(FlightLogError, match="looks like a 'dji-log-parser' export"):
         read_flightlog(tmp_path / "d.csv", "airdata")
 
@@ -485,7 +399,7 @@ def test_unknown_format_and_empty_log_are_errors(tmp_path):
 def test_non_monotonic_log_times_sorted_and_reported(tmp_path):
     rows = [(T0 + i * 100_000_000, 55.68 + i * 1e-6, -4.1, 230.0, 0.0) for i in range(10)]
     shuffled = rows[:3] + [rows[5], rows[3], rows[4]] + rows[6:] + [rows[9]]  # plus one duplicate
-    _dji_csv(tmp_path / "d.csv", shuffled)
+    dji_csv(tmp_path / "d.csv", shuffled)
     log = read_flightlog(tmp_path / "d.csv", "dji-log-parser")
     assert log.stats["non_monotonic_rows"] == 1  # one backward step (5 -> 3)
     assert log.stats["dropped"]["duplicate_time"] == 1
@@ -494,7 +408,7 @@ def test_non_monotonic_log_times_sorted_and_reported(tmp_path):
 
 def test_log_rows_without_fix_or_nonfinite_dropped_by_reason(tmp_path):
     rows = [(T0 + i * 100_000_000, 55.68, -4.1, 230.0, 0.0) for i in range(6)]
-    _dji_csv(tmp_path / "d.csv", rows)
+    dji_csv(tmp_path / "d.csv", rows)
     text = (tmp_path / "d.csv").read_text().splitlines()
     text[1] = text[1].replace("55.68,-4.1", "0,0")
     text[2] = text[2].replace("55.68,-4.1", ",")
@@ -512,21 +426,3 @@ def test_log_rows_without_fix_or_nonfinite_dropped_by_reason(tmp_path):
 
 
 # ---------------------------------------------------------------- helpers
-
-
-def _write_campaign(tmp_path, radar=None):
-    camp = tmp_path / "camp"
-    (camp / "radar").mkdir(parents=True, exist_ok=True)
-    (camp / "campaign.yaml").write_text(yaml.safe_dump(CAMPAIGN))
-    if radar is None:
-        radar = {"rec_a": _frames(6, seed=10)[0], "rec_b": _frames(4, seed=11)[0]}
-    for name, msgs in radar.items():
-        write_pointcloud2_mcap(camp / "radar" / f"{name}.mcap", msgs)
-    for drone in ("host", "m300"):
-        (camp / "flightlogs" / drone).mkdir(parents=True, exist_ok=True)
-    _airdata_csv(camp / "flightlogs/host/host.csv", T0 - 2 * 10**9, n=60, leading_rows_no_fix=2)
-    _dji_csv(
-        camp / "flightlogs/m300/m300.csv",
-        [(T0 + i * 100_000_000, 55.681 + i * 1e-6, -4.103, 220.0, 90.0) for i in range(30)],
-    )
-    return camp

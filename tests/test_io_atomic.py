@@ -157,18 +157,18 @@ def test_output_stages_match_dvc_yaml():
 
 
 def test_ingest_on_a_truncated_mcap_leaves_the_old_points_or_none(tmp_path):
-    from test_ingest import _frames, _write_campaign
+    from builders.campaign import random_frames, write_campaign
 
     from pipeline.core.inputs.radar_mcap import RadarFileError, write_pointcloud2_mcap
     from pipeline.stages.ingest import run_ingest
 
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     out = tmp_path / "out"
     run_ingest(camp, out)
     points = out / "processed/ingest/points"
     before = {p.name: p.read_bytes() for p in points.iterdir()}
     assert "_manifest.json" in before and (out / "processed/ingest/poses" / MANIFEST).is_file()
-    write_pointcloud2_mcap(camp / "radar/rec_c.mcap", _frames(8, seed=12)[0])
+    write_pointcloud2_mcap(camp / "radar/rec_c.mcap", random_frames(8, seed=12)[0])
     data = (camp / "radar/rec_c.mcap").read_bytes()
     (camp / "radar/rec_c.mcap").write_bytes(data[: len(data) // 2])
     with pytest.raises(RadarFileError, match="rec_c.mcap"):

@@ -106,13 +106,13 @@ def test_label_gps_report_names_unlabelled_targets(tiny_run, tmp_path, capsys):
     import json
 
     import yaml
-    from test_per_recording import _params
+    from builders.campaign import campaign_params
 
     from pipeline.core.base import paths
     from pipeline.stages import label_gps as stage
 
     run = tiny_run.copy(tmp_path)
-    params_path = _params(tmp_path, run.campaign)
+    params_path = campaign_params(tmp_path, run.campaign)
     params = yaml.safe_load(params_path.read_text())
     params["gate"] = dict.fromkeys(params["gate"], 0.0)  # with a tiny drone: a gate of ~0 m
     params_path.write_text(yaml.safe_dump(params, sort_keys=False))

@@ -4,7 +4,8 @@ import pickle
 
 import numpy as np
 import pytest
-from conftest import save_pointnet_dir, window_meta
+from builders.models import save_pointnet_dir
+from builders.windows import window_meta
 
 from pipeline.core.base.params import RandomForestParams
 from pipeline.core.learning.model_io import LazyModels, ModelDirError, load_model, save_baseline

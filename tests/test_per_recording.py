@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import REPO
+from builders.campaign import campaign_params
 
-from pipeline.core.inputs.recordings import campaign_recordings, set_recordings_text
+from pipeline.core.inputs.recordings import campaign_recordings
 
 PARTS = {  # stage -> the commands of dvc.yaml, in DAG order (`{}`: each recording)
     "ingest": [["--logs"], ["--recording", "{}"], ["--report"]],
@@ -33,17 +33,6 @@ PER_RECORDING_ONLY = (
     "processed/labels/gps/",
     "processed/labels/region/",
 )
-
-
-def _params(tmp_path: Path, campaign: Path, **sync) -> Path:
-    text = (REPO / "params.yaml").read_text()
-    text = set_recordings_text(text, campaign_recordings(campaign))
-    params = yaml.safe_load(text)
-    params["data"]["campaign"] = str(campaign)
-    params["sync"].update(sync)
-    out = tmp_path / "params.yaml"
-    out.write_text(yaml.safe_dump(params, sort_keys=False))
-    return out
 
 
 def _run(stage: str, args: list[str], campaign: Path, root: Path, params: Path) -> None:
@@ -72,7 +61,7 @@ def _digests(root: Path) -> dict[str, str]:
 
 
 def test_per_recording_parts_give_the_whole_campaigns_bytes(tiny_run, tmp_path):
-    params = _params(tmp_path, tiny_run.campaign)
+    params = campaign_params(tmp_path, tiny_run.campaign)
     root = tmp_path / "out"
     _per_recording(tiny_run.campaign, root, params)
     want, got = _digests(tiny_run.root), _digests(root)
@@ -84,7 +73,7 @@ def test_per_recording_parts_give_the_whole_campaigns_bytes(tiny_run, tmp_path):
 
 @pytest.mark.parametrize("estimate", [True])
 def test_sync_with_estimated_offsets_matches_the_whole_campaign(tiny_run, tmp_path, estimate):
-    params = _params(tmp_path, tiny_run.campaign, estimate_offset=estimate)
+    params = campaign_params(tmp_path, tiny_run.campaign, estimate_offset=estimate)
     whole, parts = tmp_path / "whole", tmp_path / "parts"
     _run("ingest", [], tiny_run.campaign, whole, params)
     _run("sync", [], tiny_run.campaign, whole, params)
@@ -98,7 +87,7 @@ def test_sync_with_estimated_offsets_matches_the_whole_campaign(tiny_run, tmp_pa
 
 
 def test_a_recording_taken_off_the_list_is_pruned_from_the_folders(tiny_run, tmp_path):
-    params = _params(tmp_path, tiny_run.campaign)
+    params = campaign_params(tmp_path, tiny_run.campaign)
     root = tmp_path / "out"
     _per_recording(tiny_run.campaign, root, params)
     recs = campaign_recordings(tiny_run.campaign)
@@ -107,7 +96,7 @@ def test_a_recording_taken_off_the_list_is_pruned_from_the_folders(tiny_run, tmp
 
     shutil.copytree(tiny_run.campaign, camp)
     (camp / "radar" / f"{recs[-1]}.mcap").unlink()
-    params = _params(tmp_path, camp)
+    params = campaign_params(tmp_path, camp)
     for stage in PARTS:
         _run(stage, ["--report"], camp, root, params)
     for folder in (

@@ -9,60 +9,14 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
-from conftest import save_pointnet_dir
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from mcap_ros2.writer import Writer as Ros2Writer
+from builders.campaign import TOPIC
+from builders.models import LENGTH_MS, POINTS, FakeLoadedModel, save_pointnet_dir
+from builders.recordings import FIELDS, POINT_DTYPE, read_messages, write_recording
 
-from pipeline.core.base.schema import CLASS_NAMES, FEATURES, KEY
+from pipeline.core.base.schema import CLASS_NAMES, KEY
 from pipeline.core.inputs.radar_mcap import POINTCLOUD2_MSGDEF, RadarFileError
 from pipeline.core.learning.inference import UNCLASSIFIED_LABEL, pack_recording
 from pipeline.tools import predict as P
-
-TOPIC = "/radar/points"
-POINTS = 16  # small packed samples so that windows overflow and are split
-LENGTH_MS = 200.0
-
-# A padded driver layout (PCL EIGEN_ALIGN16 style) with the Oculii spellings Doppler/Power.
-POINT_DTYPE = np.dtype(
-    {
-        "names": ["x", "y", "z", "Doppler", "Power", "flags"],
-        "formats": ["<f4", "<f4", "<f4", "<f4", "<f4", "<u2"],
-        "offsets": [0, 4, 8, 16, 20, 24],
-        "itemsize": 32,
-    }
-)
-FIELDS = [
-    {"name": "x", "offset": 0, "datatype": 7, "count": 1},
-    {"name": "y", "offset": 4, "datatype": 7, "count": 1},
-    {"name": "z", "offset": 8, "datatype": 7, "count": 1},
-    {"name": "Doppler", "offset": 16, "datatype": 7, "count": 1},
-    {"name": "Power", "offset": 20, "datatype": 7, "count": 1},
-    {"name": "flags", "offset": 24, "datatype": 4, "count": 1},
-]
-
-
-class FakeModel:
-    """LoadedModel stand-in whose per-point output depends on the whole sample (like
-    PointNet's global feature), so a different packing would give different labels."""
-
-    name, kind = "fake", "one_tnet"
-    class_names = list(CLASS_NAMES)
-    features = list(FEATURES)
-
-    def __init__(self, scale=(20.0, 20.0, 10.0, 40.0, 5.0), points=POINTS):
-        self.scale = np.asarray(scale, np.float32)
-        self.window = {"length_ms": LENGTH_MS, "points": points, "seed": 0}
-        rng = np.random.default_rng(7)
-        self.w_point = rng.normal(size=(5, 5)).astype(np.float32)
-        self.w_global = rng.normal(size=(5, 5)).astype(np.float32)
-        self.calls = 0
-
-    def predict_proba(self, x: np.ndarray) -> np.ndarray:
-        self.calls += 1
-        z = x @ self.w_point + (x.max(axis=1, keepdims=True) @ self.w_global)
-        z = np.exp(z - z.max(axis=-1, keepdims=True))
-        return (z / z.sum(axis=-1, keepdims=True)).astype(np.float32)
 
 
 def make_frames(seed: int = 0, n_frames: int = 30, t0_ns: int = 1_686_744_000_000_000_000):
@@ -84,48 +38,6 @@ def make_frames(seed: int = 0, n_frames: int = 30, t0_ns: int = 1_686_744_000_00
     return frames
 
 
-def write_recording(path: Path, frames, fields=FIELDS, topic=TOPIC, other_topic=True) -> Path:
-    with path.open("wb") as fh:
-        w = Ros2Writer(fh)
-        schema = w.register_msgdef("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)
-        other = w.register_msgdef("std_msgs/msg/String", "string data") if other_topic else None
-        for i, (stamp, pts) in enumerate(frames):
-            msg = {
-                "header": {
-                    "stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
-                    "frame_id": "radar",
-                },
-                "height": 1,
-                "width": len(pts),
-                "fields": fields,
-                "is_bigendian": False,
-                "point_step": pts.dtype.itemsize,
-                "row_step": pts.dtype.itemsize * len(pts),
-                "data": pts.tobytes(),
-                "is_dense": True,
-            }
-            # log time a little after the stamp, publish time a little before: both kept
-            w.write_message(
-                topic, schema, msg, log_time=stamp + 1000 + i, publish_time=stamp - 7, sequence=i
-            )
-            if other is not None and i % 10 == 0:
-                w.write_message("/status", other, {"data": f"frame {i}"}, log_time=stamp + 5)
-        w.finish()
-    return path
-
-
-def read_all(path: Path):
-    """(topic, schema name, log_time, publish_time, sequence, data, decoded) in file order."""
-    dec = DecoderFactory()
-    out = []
-    with path.open("rb") as fh:
-        r = make_reader(fh)
-        for schema, ch, m in r.iter_messages(log_time_order=False):
-            d = dec.decoder_for(ch.message_encoding, schema)(m.data)
-            out.append((ch.topic, schema.name, m.log_time, m.publish_time, m.sequence, m.data, d))
-    return out
-
-
 @pytest.fixture
 def recording(tmp_path: Path) -> tuple[Path, list]:
     frames = make_frames()
@@ -137,7 +49,7 @@ def recording(tmp_path: Path) -> tuple[Path, list]:
 
 def test_predict_writes_labelled_mcap_and_parquet(recording, tmp_path):
     path, frames = recording
-    model = FakeModel()
+    model = FakeLoadedModel()
     summary = P.run(path, model, tmp_path / "out.mcap", progress=False)
     n_in = sum(len(p) for _, p in frames)
     assert summary["returns_in_file"] == n_in
@@ -146,7 +58,7 @@ def test_predict_writes_labelled_mcap_and_parquet(recording, tmp_path):
     assert summary["returns_in_duplicate_frames"] == len(frames[6][1])
     assert summary["returns_classified"] == n_in - 1 - len(frames[6][1])
 
-    src, out = read_all(path), read_all(tmp_path / "out.mcap")
+    src, out = read_messages(path), read_messages(tmp_path / "out.mcap")
     copied = [m for m in out if m[0] != f"{TOPIC}/labels"]
     # every input record unchanged: topic, schema, times, sequence, bytes, order
     assert [m[:6] for m in copied] == [m[:6] for m in src]
@@ -246,7 +158,7 @@ def test_predict_agrees_with_evaluate_on_validation_returns(recording, tmp_path)
     path, _ = recording
     rec = P.read_recording(path)
     scale, n_val = _dataset_from_recording(rec, tmp_path)
-    model = FakeModel(scale=scale)
+    model = FakeLoadedModel(scale=scale)
     pred = P.predict_returns(rec.points, rec.recording, model, batch_samples=3, progress=False)
     ref = P.evaluate_labels(model, tmp_path / "val_all", tmp_path / "labeled", rec.recording)
     assert ref.height == n_val
@@ -292,7 +204,7 @@ def test_a_different_seed_changes_the_packing(recording):
 
 
 def test_clear_errors_for_bad_recordings(tmp_path):
-    model = FakeModel()
+    model = FakeLoadedModel()
     txt = tmp_path / "notes.mcap"
     txt.write_text("not a recording\n")
     with pytest.raises(RadarFileError, match="not an MCAP file"):
@@ -333,7 +245,7 @@ def test_clear_error_for_a_directory_that_is_not_a_model(tmp_path, capsys):
 def test_cli_with_a_saved_pointnet(recording, tmp_path, capsys):
     path, frames = recording
     model_dir = save_pointnet_dir(
-        tmp_path / "models" / "tiny", "no_tnet", FakeModel().scale, POINTS
+        tmp_path / "models" / "tiny", "no_tnet", FakeLoadedModel().scale, POINTS
     )
     out = tmp_path / "labelled" / "rec-01.labels.mcap"
     rc = P.main([str(path), "--model", str(model_dir), "--out", str(out), "--no-progress"])
@@ -351,7 +263,7 @@ def test_follow_labels_equal_batch_labels(recording, tmp_path):
     from pipeline.core.outputs.follow import follow_recording
 
     path, _ = recording
-    model = FakeModel()
+    model = FakeLoadedModel()
     batch = P.run(path, model, tmp_path / "out.mcap", progress=False)
     ref = pl.read_parquet(batch["parquet"]).sort(*KEY)
     wins = list(follow_recording(path, model, points_table, idle_s=0.2))
@@ -365,7 +277,7 @@ def test_follow_labels_equal_batch_labels(recording, tmp_path):
 def test_cli_follow_prints_a_line_per_window(recording, tmp_path, capsys):
     path, _ = recording
     model_dir = save_pointnet_dir(
-        tmp_path / "models" / "tiny", "no_tnet", FakeModel().scale, POINTS
+        tmp_path / "models" / "tiny", "no_tnet", FakeLoadedModel().scale, POINTS
     )
     rc = P.main([str(path), "--model", str(model_dir), "--follow", "--idle-s", "0.2"])
     assert rc == 0
@@ -420,7 +332,7 @@ def test_follow_labels_a_growing_file_before_it_is_finished(tmp_path):
     th = threading.Thread(target=record)
     th.start()
     seen = []
-    for w in follow_recording(path, FakeModel(), points_table, idle_s=1.0):
+    for w in follow_recording(path, FakeLoadedModel(), points_table, idle_s=1.0):
         seen.append((w.window, time.perf_counter()))
     th.join()
     # windows were labelled while the file grew (not all at the end)
@@ -436,7 +348,9 @@ def test_cli_warns_when_the_campaign_power_kind_differs_from_the_model(recording
     from pipeline.core.simulator.simulation import campaign_dict
 
     path, frames = recording
-    model_dir = save_pointnet_dir(tmp_path / "models" / "m", "no_tnet", FakeModel().scale, POINTS)
+    model_dir = save_pointnet_dir(
+        tmp_path / "models" / "m", "no_tnet", FakeLoadedModel().scale, POINTS
+    )
     camp = campaign_dict(SimulateParams())
     camp["radar"]["topic"] = TOPIC
     camp["radar"]["power_kind"] = "snr_db"

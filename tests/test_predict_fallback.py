@@ -15,9 +15,11 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
-from conftest import REPO, save_pointnet_dir, write_window_subset
+from builders import REPO
+from builders.models import save_pointnet_dir
+from builders.radar_layouts import layout_recording
+from builders.windows import write_window_subset
 from mcap.reader import make_reader
-from test_radar_layouts import _recording
 
 from pipeline.core.base import paths
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES
@@ -44,7 +46,7 @@ def umrr(tmp_path) -> Path:
     """A lone MCAP in the smartmicro UMRR driver layout (radial_speed, power, rcs, snr)."""
     path = tmp_path / "bare" / "umrr.mcap"
     path.parent.mkdir()
-    _recording("smartmicro_umrr", path, n_frames=12)
+    layout_recording("smartmicro_umrr", path, n_frames=12)
     return path
 
 
@@ -251,7 +253,7 @@ def test_bare_recordings_in_every_real_driver_layout(realdata, tmp_path, capsys)
     """A lone MCAP in each layout of ../shared/realdata/radar_layouts.json (the drivers'
     own field names and offsets) is labelled with --preset and no campaign.yaml; the power
     kind of the preset reaches the guard (a model trained on power in dB warns on the others)."""
-    from test_radar_layouts import NP, POWER_KIND, PRESET_OF
+    from builders.radar_layouts import NP, POWER_KIND, PRESET_OF
 
     from pipeline.core.inputs.radar_mcap import pointcloud2_from_layout, write_pointcloud2_mcap
 

@@ -17,8 +17,9 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from conftest import FIXTURES, REPO
-from test_ingest import CAMPAIGN, T0, TOPIC, _write_campaign
+from builders import REPO
+from builders.campaign import CAMPAIGN, T0, TOPIC, write_campaign
+from builders.radar_layouts import LAYOUTS, NP, POWER_KIND, PRESET_OF, layout_recording
 
 from pipeline.core.base.files import read_table
 from pipeline.core.inputs.campaign import CampaignError
@@ -32,56 +33,10 @@ from pipeline.core.inputs.radar_mcap import (
 )
 from pipeline.core.inputs.recordings import write_recording_stages
 
-LAYOUTS = json.loads((FIXTURES / "realdata/radar_layouts.json").read_text())
-# radar_layouts.json key -> preset (the official TI layout has none: it is refused).
-PRESET_OF = {
-    "oculii_eagle_pcl": "oculii_eagle",
-    "continental_ars548_upo": "continental_ars548",
-    "smartmicro_umrr": "smartmicro_umrr",
-    "provizio": "provizio",
-    "ti_mmwave_ibcn_radarpoint": "ti_mmwave_radarpoint",
-}
-POWER_KIND = {
-    "oculii_eagle": "power_db",
-    "continental_ars548": "rcs_dbsm",
-    "smartmicro_umrr": "power_db",
-    "provizio": "snr_db",
-    "ti_mmwave_radarpoint": "snr_db",
-}
-NP = {1: np.int8, 2: np.uint8, 3: np.int16, 4: np.uint16, 5: np.int32, 6: np.uint32}
-
-
-def _fields(key):
-    return [(f["name"], f["offset"], f["datatype"]) for f in LAYOUTS[key]["fields"]]
-
-
-def _values(key, n, rng):
-    """Random values for every field of a layout, exactly representable in its datatype."""
-    out = {}
-    for name, _, dt in _fields(key):
-        if dt in NP:
-            info = np.iinfo(NP[dt])
-            out[name] = rng.integers(max(info.min, -100), min(info.max, 100), n).astype(NP[dt])
-        else:
-            out[name] = (rng.normal(size=n) * 30).astype(np.float32 if dt == 7 else np.float64)
-    return out
-
-
-def _recording(key, path, n_frames=6, seed=0):
-    rng = np.random.default_rng(seed)
-    msgs, frames = [], []
-    for i in range(n_frames):
-        vals = _values(key, int(rng.integers(1, 9)), rng)
-        stamp = T0 + i * 50_000_000
-        msgs.append(pointcloud2_from_layout(stamp, _fields(key), LAYOUTS[key]["point_step"], vals))
-        frames.append((stamp, vals))
-    write_pointcloud2_mcap(path, msgs)
-    return frames
-
 
 def _campaign(tmp_path, key, radar_extra):
-    camp = _write_campaign(tmp_path, radar={})
-    frames = _recording(key, camp / "radar/rec.mcap")
+    camp = write_campaign(tmp_path, radar={})
+    frames = layout_recording(key, camp / "radar/rec.mcap")
     cfg = json.loads(json.dumps(CAMPAIGN))
     cfg["radar"].update(radar_extra)
     (camp / "campaign.yaml").write_text(yaml.safe_dump(cfg))
@@ -130,7 +85,7 @@ def test_driver_layout_with_an_explicit_fields_mapping(tmp_path, key):
 
 
 def test_ars548_int8_rcs_is_read_as_float32(tmp_path):
-    frames = _recording("continental_ars548_upo", tmp_path / "r.mcap")
+    frames = layout_recording("continental_ars548_upo", tmp_path / "r.mcap")
     cfg = yaml.safe_load(yaml.safe_dump(CAMPAIGN["radar"]))
     from pipeline.core.inputs.campaign import Radar
 
@@ -167,7 +122,7 @@ def test_official_ti_layout_refused_saying_why(tmp_path):
 
 @pytest.mark.parametrize("key", ["continental_ars548_upo", "provizio", "smartmicro_umrr"])
 def test_missing_field_error_suggests_the_fitting_preset(tmp_path, key):
-    _recording(key, tmp_path / "r.mcap")
+    layout_recording(key, tmp_path / "r.mcap")
     with pytest.raises(RadarFileError) as err:
         read_radar_mcap(tmp_path / "r.mcap", TOPIC)
     msg = str(err.value)

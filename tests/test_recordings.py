@@ -59,9 +59,9 @@ def test_a_recording_name_must_be_a_plain_name(tmp_path):
 
 
 def test_check_inputs_checks_the_list(tmp_path):
-    from test_check_params import _campaign as campaign_with_rec_a
+    from builders.campaign import minimal_campaign
 
-    c = campaign_with_rec_a(tmp_path)
+    c = minimal_campaign(tmp_path)
     check_against_campaign(c, None, ["rec_a"])
     with pytest.raises(ParamsError, match="rec_b"):
         check_against_campaign(c, None, ["rec_a", "rec_b"])

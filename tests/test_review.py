@@ -3,28 +3,25 @@
 from __future__ import annotations
 
 import json
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 import polars as pl
 import pytest
-from conftest import save_pointnet_dir
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
+from builders.models import save_pointnet_dir
+from builders.recordings import read_decoded
+from builders.tiny import TINY_REC
 
 from pipeline.core.base.schema import CLASS_IDS, CLASS_NAMES, class_rgb
 from pipeline.core.outputs import foxglove as fx
 from pipeline.core.outputs import review as CR
 from pipeline.tools import review as R
 
-REC = "tiny01_mixed"
-
 
 def fake_predictions(run) -> pl.DataFrame:
     """Predictions = the final labels with every 7th return flipped, and low confidence on
     every 11th: a known set of disagreements."""
-    lab = pl.read_parquet(run.root / "processed/labeled/points" / f"{REC}.parquet").sort(
+    lab = pl.read_parquet(run.root / "processed/labeled/points" / f"{TINY_REC}.parquet").sort(
         "recording", "stamp_ns", "point"
     )
     i = np.arange(lab.height)
@@ -34,18 +31,6 @@ def fake_predictions(run) -> pl.DataFrame:
     return lab.select("recording", "stamp_ns", "point").with_columns(
         pl.Series("label", pred), pl.Series("confidence", conf)
     )
-
-
-def read_back(path: Path):
-    """Every message decoded, per topic in file order; channels and schemas."""
-    with path.open("rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        summary = reader.get_summary()
-        header = reader.get_header()
-        msgs = defaultdict(list)
-        for _schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
-            msgs[channel.topic].append((message.log_time, decoded))
-    return header, summary, msgs
 
 
 def cloud(msg) -> dict[str, np.ndarray]:
@@ -74,9 +59,9 @@ def written(tiny_run, tmp_path_factory):
     pred = fake_predictions(tiny_run)
     pred_file = out_dir / "pred.parquet"
     pred.write_parquet(pred_file)
-    out = out_dir / f"{REC}.review.mcap"
+    out = out_dir / f"{TINY_REC}.review.mcap"
     summary = R.run(
-        tiny_run.campaign / "radar" / f"{REC}.mcap",
+        tiny_run.campaign / "radar" / f"{TINY_REC}.mcap",
         out,
         tiny_run.campaign,
         tiny_run.root,
@@ -88,7 +73,7 @@ def written(tiny_run, tmp_path_factory):
 
 def test_round_trip_tf_colours_counts(tiny_run, written):
     out, summary, pred = written
-    header, info, msgs = read_back(out)
+    header, info, msgs = read_decoded(out)
     assert header.profile == "ros2"
     assert all(s.encoding == "ros2msg" for s in info.schemas.values())
     for ch in info.channels.values():
@@ -103,7 +88,7 @@ def test_round_trip_tf_colours_counts(tiny_run, written):
     for t in ("/radar/points", "/review/labels", "/review/predictions", "/review/truth"):
         assert topics[t] == "sensor_msgs/msg/PointCloud2"
 
-    lab = pl.read_parquet(tiny_run.root / "processed/labeled/points" / f"{REC}.parquet").sort(
+    lab = pl.read_parquet(tiny_run.root / "processed/labeled/points" / f"{TINY_REC}.parquet").sort(
         "stamp_ns", "point"
     )
     frames = lab["stamp_ns"].unique(maintain_order=True)
@@ -147,7 +132,7 @@ def test_round_trip_tf_colours_counts(tiny_run, written):
         elif topic == "/review/predictions":
             want = np.bincount(pred["label"].to_numpy(), minlength=len(CLASS_NAMES))
         else:
-            truth = pl.read_parquet(tiny_run.campaign / "truth" / f"{REC}.parquet")
+            truth = pl.read_parquet(tiny_run.campaign / "truth" / f"{TINY_REC}.parquet")
             want = np.bincount(
                 truth.join(lab, on=["stamp_ns", "point"])["label"]
                 .replace_strict(CLASS_IDS)
@@ -200,7 +185,7 @@ def test_review_queue_files(written):
     assert {"label_vs_model", "gps_vs_model", "low_confidence", "label_vs_truth"} <= set(q.columns)
     assert q["score"][0] == q["label_vs_model"][0] + q["gps_vs_model"][0] + q["low_confidence"][0]
     assert "label/model" in q["classes"][0]
-    assert md.read_text().startswith(f"# Review queue: {REC}")
+    assert md.read_text().startswith(f"# Review queue: {TINY_REC}")
 
 
 def test_review_queue_ranks_intervals():
@@ -226,7 +211,7 @@ def test_same_inputs_same_bytes(tiny_run, written, tmp_path):
     out, _, _ = written
     again = tmp_path / "again.mcap"
     R.run(
-        tiny_run.campaign / "radar" / f"{REC}.mcap",
+        tiny_run.campaign / "radar" / f"{TINY_REC}.mcap",
         again,
         tiny_run.campaign,
         tiny_run.root,
@@ -288,8 +273,8 @@ def test_cli_with_a_model_and_clear_errors(tiny_run, tmp_path, capsys):
     )
     assert rc == 0
     capsys.readouterr()
-    a = [bytes(m.data) for _, m in read_back(out)[2]["/review/predictions"]]
-    b = [bytes(m.data) for _, m in read_back(via_parquet)[2]["/review/predictions"]]
+    a = [bytes(m.data) for _, m in read_decoded(out)[2]["/review/predictions"]]
+    b = [bytes(m.data) for _, m in read_decoded(via_parquet)[2]["/review/predictions"]]
     assert a == b
     # No pipeline outputs under --root: one line naming the missing table.
     rc = R.main([*args, "--campaign", str(tiny_run.campaign), "--root", str(tmp_path / "none")])

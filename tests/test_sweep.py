@@ -9,36 +9,9 @@ from pathlib import Path
 import polars as pl
 import pytest
 from _e2e import E2ERepo, dvc, e2e_repo, private_copy
+from builders.tools import exp_show_entry
 
 from pipeline.tools import sweep_report as S
-
-
-def exp(name, model, seed, acc, ts, state="success", metrics=True):
-    data = {
-        "rev": name * 4,
-        "timestamp": ts,
-        "params": {"params.yaml": {"data": {"train": {"model": model, "seed": seed}}}},
-        "metrics": {},
-    }
-    if metrics:
-        data["metrics"] = {
-            "reports/metrics.json": {
-                "data": {
-                    "pointnet": {
-                        "accuracy": acc,
-                        "macro_precision": acc - 0.1,
-                        "macro_recall": acc - 0.2,
-                        "macro_f1": acc - 0.15,
-                        "miou": acc - 0.3,
-                    }
-                }
-            }
-        }
-    return {
-        "revs": [{"rev": name * 4, "name": name, "data": data, "error": None}],
-        "executor": {"state": state},
-        "name": name,
-    }
 
 
 def test_a_running_experiment_shows_its_baselines_metrics_and_is_not_a_run():
@@ -50,8 +23,8 @@ def test_a_running_experiment_shows_its_baselines_metrics_and_is_not_a_run():
             "name": "main",
             "data": {},
             "experiments": [
-                exp("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
-                exp("r", "one_tnet", 1, 0.99, "2026-01-01T00:00:02", state="running"),
+                exp_show_entry("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
+                exp_show_entry("r", "one_tnet", 1, 0.99, "2026-01-01T00:00:02", state="running"),
             ],
         }
     ]
@@ -66,12 +39,14 @@ def exp_show():
         "name": "main",
         "data": {"params": {}, "metrics": {}},
         "experiments": [
-            exp("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
-            exp("b", "one_tnet", 1, 0.8, "2026-01-01T00:00:02"),
-            exp("c", "no_tnet", 0, 0.7, "2026-01-01T00:00:03"),
-            exp("d", "no_tnet", 0, 0.75, "2026-01-01T00:00:04"),  # rerun of c: newest wins
-            exp("e", "pointnet", 0, 0.6, "2026-01-01T00:00:05"),
-            exp("f", "pointnet", 1, None, "", state="queued", metrics=False),
+            exp_show_entry("a", "one_tnet", 0, 0.9, "2026-01-01T00:00:01"),
+            exp_show_entry("b", "one_tnet", 1, 0.8, "2026-01-01T00:00:02"),
+            exp_show_entry("c", "no_tnet", 0, 0.7, "2026-01-01T00:00:03"),
+            exp_show_entry(
+                "d", "no_tnet", 0, 0.75, "2026-01-01T00:00:04"
+            ),  # rerun of c: newest wins
+            exp_show_entry("e", "pointnet", 0, 0.6, "2026-01-01T00:00:05"),
+            exp_show_entry("f", "pointnet", 1, None, "", state="queued", metrics=False),
         ],
     }
     return [{"rev": "workspace", "name": None, "data": {}, "experiments": None}, base]
@@ -109,7 +84,7 @@ def test_main_fails_clearly_without_finished_experiments(tmp_path, capsys):
 def test_baseline_runs_are_grouped_per_model_with_their_own_seed(tmp_path):
     data = exp_show()
     for seed, acc in ((0, 0.5), (1, 0.6)):
-        e = exp(f"baselines-s{seed}", "one_tnet", 0, 0.95, f"2026-01-02T00:00:0{seed}")
+        e = exp_show_entry(f"baselines-s{seed}", "one_tnet", 0, 0.95, f"2026-01-02T00:00:0{seed}")
         d = e["revs"][0]["data"]
         d["params"]["params.yaml"]["data"]["baselines"] = {
             b: {"seed": seed} for b in ("random_forest", "xgboost")

@@ -8,6 +8,7 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
+from builders.campaign import ORIGIN, dji_csv_from_state, host_state
 
 from pipeline.core.base import geo
 from pipeline.core.base.files import read_table
@@ -26,20 +27,8 @@ from pipeline.stages.ingest import run_ingest
 
 T0 = 1_781_431_200_000_000_000
 NS = 1_000_000_000
-ORIGIN = (55.6806, -4.1040, 190.0)
 DIMS = (0.81, 0.67, 0.43)
 MOUNT = (10.0, -5.0, 0.0)
-
-
-def host_state(t):
-    return {
-        "e": 10 * np.cos(0.05 * t),
-        "n": 10 * np.sin(0.05 * t),
-        "u": 40 + np.sin(0.2 * t),
-        "yaw": np.mod(350 + 3 * t, 360),
-        "pitch": 3 * np.sin(0.3 * t),
-        "roll": 2 * np.cos(0.2 * t),
-    }
 
 
 def target_state(t):
@@ -226,31 +215,6 @@ def test_estimate_offset_hovering_target_is_not_observable():
 # ---------------------------------------------------------------- end to end (ingest + sync)
 
 
-def _dji_csv(path, t_log_s, state, yaw=None):
-    s = state(t_log_s)
-    lat, lon, alt = geo.enu_to_geodetic(s["e"], s["n"], s["u"], ORIGIN)
-    iso = [
-        np.datetime64(T0 + int(round(t * 1000)) * 1_000_000, "ns")
-        .astype("datetime64[ms]")
-        .item()
-        .strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3]
-        + "Z"
-        for t in t_log_s
-    ]
-    df = pl.DataFrame(
-        {
-            "CUSTOM.dateTime": iso,
-            "OSD.latitude": lat,
-            "OSD.longitude": lon,
-            "OSD.altitude": alt,
-            "OSD.yaw": s.get("yaw", np.zeros_like(t_log_s)),
-            "OSD.pitch": s.get("pitch", np.zeros_like(t_log_s)),
-            "OSD.roll": s.get("roll", np.zeros_like(t_log_s)),
-        }
-    )
-    df.write_csv(path, float_precision=10)
-
-
 def _campaign(tmp_path, injected_s):
     camp = tmp_path / "camp"
     for d in ("radar", "flightlogs/host", "flightlogs/m300"):
@@ -281,9 +245,9 @@ def _campaign(tmp_path, injected_s):
     # Host log with a 3 s hole (20..23 s); the radar runs 2 s past the end of the host log.
     t_host = np.round(np.arange(0, 40, 0.1), 3)
     t_host = t_host[(t_host < 20) | (t_host >= 23)]
-    _dji_csv(camp / "flightlogs/host/h.csv", t_host, host_state)
+    dji_csv_from_state(camp / "flightlogs/host/h.csv", t_host, host_state)
     t_tg = np.round(np.arange(0, 42, 0.1), 3)
-    _dji_csv(camp / "flightlogs/m300/t.csv", t_tg, lambda t: target_state(t + injected_s))
+    dji_csv_from_state(camp / "flightlogs/m300/t.csv", t_tg, lambda t: target_state(t + injected_s))
     frames = scene(duration_s=42, seed=3)
     # radar stamps: UTC = stamp + 0.25 s
     msgs = [

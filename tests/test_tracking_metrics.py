@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import polars as pl
 import pytest
-from test_tracking import synthetic_points
+from builders.tracking import synthetic_points
 
 from pipeline.core.base.params import TracksParams
 from pipeline.core.base.schema import CLASS_IDS

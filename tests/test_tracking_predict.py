@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import polars as pl
 import pytest
-from test_predict import POINT_DTYPE, read_all, write_recording
+from builders.recordings import POINT_DTYPE, read_messages, write_recording
 
 from pipeline.core.base.schema import CLASS_IDS, CLASS_NAMES, FEATURES, NUM_CLASSES
 from pipeline.core.dataset import pose_features
@@ -68,7 +68,7 @@ def test_predict_tracks_writes_the_table_and_foxglove_topics(tmp_path, monkeypat
     assert set(t["class"]) == {"mini"}
     last = t.sort("t_ns").row(-1, named=True)
     assert abs(last["ve"] - 1.0) < 0.5 and abs(last["e"] - 30 - 0.05 * 59) < 1.5
-    msgs = read_all(out)
+    msgs = read_messages(out)
     by_topic = {}
     for topic, schema, log_time, *_, d in msgs:
         by_topic.setdefault(topic, []).append((schema, log_time, d))

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 import polars as pl
-from test_review import REC, read_back
+from builders.recordings import read_decoded
+from builders.tiny import TINY_REC
 
 from pipeline.core.tracking.recording import tracks_frame
 from pipeline.tools import review as R
 
 
 def test_review_mcap_holds_the_tracks_and_obstacles(tiny_run, tmp_path):
-    lab = pl.read_parquet(tiny_run.root / "processed/labeled/points" / f"{REC}.parquet")
+    lab = pl.read_parquet(tiny_run.root / "processed/labeled/points" / f"{TINY_REC}.parquet")
     stamps = np.unique(lab["stamp_ns"].to_numpy())[[10, 20]]
     n = 2
     tracks = tracks_frame(
@@ -41,9 +42,9 @@ def test_review_mcap_holds_the_tracks_and_obstacles(tiny_run, tmp_path):
         tmp_path / "t.obstacles.parquet"
     )
     out = tmp_path / "r.mcap"
-    R.run(tiny_run.campaign / "radar" / f"{REC}.mcap", out, tiny_run.campaign, tiny_run.root,
+    R.run(tiny_run.campaign / "radar" / f"{TINY_REC}.mcap", out, tiny_run.campaign, tiny_run.root,
           queue_dir=tmp_path / "q", tracks=f)  # fmt: skip
-    _, summary, msgs = read_back(out)
+    _, summary, msgs = read_decoded(out)
     types = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
     assert types["/tracks/scene"] == "foxglove_msgs/msg/SceneUpdate"
     assert types["/tracks/gps"] == "foxglove_msgs/msg/LocationFix"

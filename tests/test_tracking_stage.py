@@ -7,8 +7,8 @@ import json
 import numpy as np
 import polars as pl
 import pytest
-from conftest import window_meta
-from test_tracking import synthetic_points
+from builders.tracking import synthetic_points
+from builders.windows import window_meta
 
 from pipeline.core.base import paths
 from pipeline.core.base.files import write_manifest

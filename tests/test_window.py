@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+from builders.windows import labeled_points
 
 from pipeline.core.base.files import write_manifest
 from pipeline.core.base.params import OversampleParams, SplitParams
@@ -125,46 +126,9 @@ def test_window_index_per_recording():
 # --------------------------------------------------------------------------- the stage core
 
 
-def make_points(n_rec: int = 2, seconds: float = 60.0, seed: int = 0) -> pl.DataFrame:
-    """Labeled points: 20 Hz frames, variable counts, every class, sorted by key."""
-    rng = np.random.default_rng(seed)
-    frames = []
-    for r in range(n_rec):
-        n_frames = int(seconds * 20)
-        stamps = 10**18 + r * 10**12 + np.arange(n_frames) * 50_000_000
-        lam = np.repeat(
-            rng.choice([0, 3, 40, 150], n_frames // 10 + 1, p=[0.3, 0.3, 0.3, 0.1]), 10
-        )[:n_frames]  # scenes of 0.5 s
-        counts = rng.poisson(lam)
-        f = np.repeat(np.arange(n_frames), counts)
-        k = f.size
-        label = rng.choice([0, 1, 3, 4], k, p=[0.6, 0.15, 0.1, 0.15]).astype(np.int8)
-        label[(lam[f] == 3) & (rng.random(k) < 0.1)] = 2  # airplane: sparse frames only
-        frames.append(
-            pl.DataFrame(
-                {
-                    "recording": [f"rec_{r}"] * k,
-                    "stamp_ns": stamps[f],
-                    "point": (np.arange(k) - np.repeat(np.cumsum(counts) - counts, counts)).astype(
-                        np.int32
-                    ),
-                    "x": rng.normal(30, 10, k).astype(np.float32),
-                    "y": rng.normal(0, 10, k).astype(np.float32),
-                    "z": rng.normal(0, 3, k).astype(np.float32),
-                    "doppler": np.where(rng.random(k) < 0.3, rng.normal(0, 4, k), 0).astype(
-                        np.float32
-                    ),
-                    "power": rng.normal(15, 5, k).astype(np.float32),
-                    "label": label,
-                }
-            )
-        )
-    return pl.concat(frames)
-
-
 @pytest.fixture(scope="module")
 def dataset():
-    pts = make_points()
+    pts = labeled_points()
     sp = SplitParams(block_s=4.0, seed=0, search_candidates=512)
     wins, _ = split_windows(window_table(pts, 200.0), sp, 200.0)
     op = OversampleParams(airplane_fraction=0.03, seed=0, jitter_m=0.1, power_jitter_db=0.5)
@@ -283,7 +247,7 @@ def test_rebuild_is_identical(dataset):
 
 
 def test_read_labeled_points_checks_order_and_labels(tmp_path):
-    pts = make_points(n_rec=2, seconds=2.0)
+    pts = labeled_points(n_rec=2, seconds=2.0)
     d = tmp_path / "points"
     d.mkdir()
     for rec, part in pts.partition_by("recording", as_dict=True).items():

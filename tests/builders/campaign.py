@@ -1,0 +1,247 @@
+"""Raw campaigns: campaign.yaml, PointCloud2 frames and flight-log CSVs (airdata, DJI)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import yaml
+
+from builders import REPO
+from pipeline.core.base import geo
+from pipeline.core.inputs.flightlog import FEET_TO_M, MPH_TO_MPS
+from pipeline.core.inputs.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
+from pipeline.core.inputs.recordings import campaign_recordings, set_recordings_text
+
+T0 = 1_781_431_200_000_000_000  # 2026-06-14T10:00:00Z
+
+
+TOPIC = "/radar/points"
+
+
+CAMPAIGN = {
+    "name": "test",
+    "ground_station": {"lat_deg": 55.6806, "lon_deg": -4.1040, "alt_m": 190.0},
+    "altitude_datum": "msl",
+    "radar": {
+        "topic": TOPIC,
+        "mount": {"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0},
+        "clock_offset_s": 0.0,
+    },
+    "drones": {
+        "host": {"role": "host", "format": "airdata", "clock_offset_s": 0.0},
+        "m300": {
+            "role": "target",
+            "class": "m300",
+            "format": "dji-log-parser",
+            "clock_offset_s": 0.0,
+            "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
+        },
+    },
+}
+
+
+ORIGIN = (55.6806, -4.1040, 190.0)
+
+
+CAMPAIGN_YAML = """\
+name: strathaven-sim
+ground_station: {lat_deg: 55.6806, lon_deg: -4.1040, alt_m: 190.0}
+altitude_datum: msl
+radar:
+  topic: /radar/points
+  mount: {yaw_deg: 0.0, pitch_deg: 0.0, roll_deg: 0.0}
+  clock_offset_s: 0.25
+drones:
+  host:
+    role: host
+    format: airdata
+    clock_offset_s: 0.0
+  m300:
+    role: target
+    class: m300
+    format: airdata
+    clock_offset_s: 1.5
+    dims_m: {l: 0.81, w: 0.67, h: 0.43}
+"""
+
+
+BOXES_YAML = """\
+- class: mini
+  t_start: "2026-06-14T10:00:03.5Z"
+  t_end: "2026-06-14T10:00:09Z"
+  frame: enu
+  center: [12.0, 40.5, 18.0]
+  size: [4.0, 3.0, 2.0]
+  yaw_deg: 30.0
+  min_abs_doppler_mps: 0.3
+  name: mini-pass-1
+- class: airplane
+  t_start: "2026-06-14T10:01:00Z"
+  t_end: "2026-06-14T10:01:30.25Z"
+  frame: radar
+  center: [150.0, -3.5, 20.0]
+  size: [30.0, 30.0, 10.0]
+  yaw_deg: 0.0
+"""
+
+
+def random_frames(n_frames=5, seed=0, names=("x", "y", "z", "doppler", "power"), **kw):
+    rng = np.random.default_rng(seed)
+    msgs, truth = [], []
+    for i in range(n_frames):
+        k = int(rng.integers(0, 7))
+        pts = {nm: rng.normal(size=k).astype(np.float32) * 20 for nm in names}
+        stamp = T0 + i * 50_000_000 + int(rng.integers(0, 1000))
+        msgs.append(pointcloud2_message(stamp, pts, **kw))
+        truth.append((stamp, pts))
+    return msgs, truth
+
+
+def airdata_csv(path, t0_ns, n=50, imperial=False, jitter_ms=0, seed=0, leading_rows_no_fix=0):
+    rng = np.random.default_rng(seed)
+    unit = "feet" if imperial else "meters"
+    spd = "mph" if imperial else "m/s"
+    lines = [
+        f"time(millisecond),datetime(utc), latitude, longitude,height_above_takeoff({unit}),"
+        f"altitude_above_seaLevel({unit}), speed({spd}), compass_heading(degrees), pitch(degrees),"
+        f" roll(degrees),isPhoto"
+    ]
+    tms = np.arange(n) * 100 + (rng.integers(-jitter_ms, jitter_ms + 1, n) if jitter_ms else 0)
+    tms = np.maximum.accumulate(np.maximum(tms, 0))
+    truth = []
+    for i, ms in enumerate(tms):
+        t = t0_ns + int(ms) * 1_000_000
+        dt = (
+            np.datetime64(t // 10**9 * 10**9, "ns")
+            .astype("datetime64[s]")
+            .item()
+            .strftime("%Y-%m-%d %H:%M:%S")
+        )
+        lat, lon, alt, hgt, v = (
+            55.6806 + i * 1e-6,
+            -4.104 + i * 2e-6,
+            230.0 + i * 0.1,
+            40.0 + i * 0.1,
+            5.0,
+        )
+        if i < leading_rows_no_fix:
+            lines.append(f"{ms},{dt},{'' if i % 2 else 0},{'' if i % 2 else 0},0,,0,0,0,0,0")
+            continue
+        k = (1 / FEET_TO_M) if imperial else 1.0
+        kv = (1 / MPH_TO_MPS) if imperial else 1.0
+        lines.append(
+            f"{ms},{dt},{lat:.8f},{lon:.8f},{hgt * k:.4f},{alt * k:.4f},{v * kv:.4f},"
+            f"{(350 + i) % 360},1.5,-2.0,0"
+        )
+        truth.append((t, lat, lon, alt, hgt, v, (350 + i) % 360))
+    path.write_text("\n".join(lines) + "\n")
+    return truth
+
+
+def dji_csv(path, rows, legacy=False):
+    lat_name = "OSD.lalitude" if legacy else "OSD.latitude"
+    lines = [
+        f"CUSTOM.dateTime,{lat_name},OSD.longitude,OSD.height,OSD.altitude,OSD.yaw,OSD.pitch,OSD.roll"
+    ]
+    for t, lat, lon, alt, yaw in rows:
+        iso = (
+            np.datetime64(t, "ns")
+            .astype("datetime64[ms]")
+            .item()
+            .strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3]
+            + "Z"
+        )
+        lines.append(f"{iso},{lat},{lon},{alt - 190:.3f},{alt:.3f},{yaw},0.5,0.25")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def write_campaign(tmp_path, radar=None):
+    camp = tmp_path / "camp"
+    (camp / "radar").mkdir(parents=True, exist_ok=True)
+    (camp / "campaign.yaml").write_text(yaml.safe_dump(CAMPAIGN))
+    if radar is None:
+        radar = {"rec_a": random_frames(6, seed=10)[0], "rec_b": random_frames(4, seed=11)[0]}
+    for name, msgs in radar.items():
+        write_pointcloud2_mcap(camp / "radar" / f"{name}.mcap", msgs)
+    for drone in ("host", "m300"):
+        (camp / "flightlogs" / drone).mkdir(parents=True, exist_ok=True)
+    airdata_csv(camp / "flightlogs/host/host.csv", T0 - 2 * 10**9, n=60, leading_rows_no_fix=2)
+    dji_csv(
+        camp / "flightlogs/m300/m300.csv",
+        [(T0 + i * 100_000_000, 55.681 + i * 1e-6, -4.103, 220.0, 90.0) for i in range(30)],
+    )
+    return camp
+
+
+def minimal_campaign(tmp_path: Path) -> Path:
+    c = tmp_path / "camp"
+    (c / "radar").mkdir(parents=True)
+    (c / "radar" / "rec_a.mcap").write_bytes(b"")
+    (c / "campaign.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "name": "t",
+                "ground_station": {"lat_deg": 55.0, "lon_deg": -4.0, "alt_m": 100.0},
+                "radar": {"topic": "/radar"},
+                "drones": {"h": {"role": "host", "format": "airdata"}},
+            }
+        )
+    )
+    return c
+
+
+def campaign_params(tmp_path: Path, campaign: Path, **sync) -> Path:
+    text = (REPO / "params.yaml").read_text()
+    text = set_recordings_text(text, campaign_recordings(campaign))
+    params = yaml.safe_load(text)
+    params["data"]["campaign"] = str(campaign)
+    params["sync"].update(sync)
+    out = tmp_path / "params.yaml"
+    out.write_text(yaml.safe_dump(params, sort_keys=False))
+    return out
+
+
+def host_state(t):
+    return {
+        "e": 10 * np.cos(0.05 * t),
+        "n": 10 * np.sin(0.05 * t),
+        "u": 40 + np.sin(0.2 * t),
+        "yaw": np.mod(350 + 3 * t, 360),
+        "pitch": 3 * np.sin(0.3 * t),
+        "roll": 2 * np.cos(0.2 * t),
+    }
+
+
+def dji_csv_from_state(path, t_log_s, state, yaw=None):
+    s = state(t_log_s)
+    lat, lon, alt = geo.enu_to_geodetic(s["e"], s["n"], s["u"], ORIGIN)
+    iso = [
+        np.datetime64(T0 + int(round(t * 1000)) * 1_000_000, "ns")
+        .astype("datetime64[ms]")
+        .item()
+        .strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3]
+        + "Z"
+        for t in t_log_s
+    ]
+    df = pl.DataFrame(
+        {
+            "CUSTOM.dateTime": iso,
+            "OSD.latitude": lat,
+            "OSD.longitude": lon,
+            "OSD.altitude": alt,
+            "OSD.yaw": s.get("yaw", np.zeros_like(t_log_s)),
+            "OSD.pitch": s.get("pitch", np.zeros_like(t_log_s)),
+            "OSD.roll": s.get("roll", np.zeros_like(t_log_s)),
+        }
+    )
+    df.write_csv(path, float_precision=10)
+
+
+def yaml_bomb(is_list: bool) -> bytes:
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
+    if is_list:
+        return b"\n- " + "\n  ".join(lines).encode() + b"\n"
+    return b"\nbomb:\n  " + "\n  ".join(lines).encode() + b"\n"
