@@ -299,7 +299,7 @@ FIELDS = [
 
 @pytest.mark.parametrize("n,frame_id,step", [(5, "radar", 32), (0, "radar", 32), (3, "r", 26)])
 def test_labelled_cloud_cdr_equals_mcap_ros2_encoding(n, frame_id, step):
-    from pipeline.core.outputs import labelled_mcap as P
+    from pipeline.core.outputs import labelled_mcap
 
     enc = serialize_dynamic("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)[
         "sensor_msgs/msg/PointCloud2"
@@ -326,8 +326,8 @@ def test_labelled_cloud_cdr_equals_mcap_ros2_encoding(n, frame_id, step):
         data = POINTCLOUD2_MSGDEF.encode()
 
     decoded = DecoderFactory().decoder_for("cdr", _Schema())(raw)
-    want = enc(P.labelled_cloud(decoded, label, conf))
-    got = LabelledCloudEncoder(P.labelled_layout).encode(raw, label, conf)
+    want = enc(labelled_mcap.labelled_cloud(decoded, label, conf))
+    got = LabelledCloudEncoder(labelled_mcap.labelled_layout).encode(raw, label, conf)
     assert got == want
 
 

@@ -18,7 +18,7 @@ import polars as pl
 import pytest
 from builders.campaign import BOXES_YAML, CAMPAIGN_YAML, T0, TOPIC, random_frames, yaml_bomb
 
-from pipeline.core.base import files as pio
+from pipeline.core.base import files
 from pipeline.core.base.cli import run_guarded
 from pipeline.core.base.names import NameError_, check_name, name_problem
 from pipeline.core.base.params import ParamsError, load_params
@@ -229,15 +229,15 @@ def test_a_link_out_of_the_campaign_is_refused(tmp_path):
 
 
 def test_writes_stay_under_the_output_root(tmp_path):
-    pio.set_output_roots(tmp_path / "out")
+    files.set_output_roots(tmp_path / "out")
     try:
-        pio.write_json({"a": 1}, tmp_path / "out" / "x" / "ok.json")
+        files.write_json({"a": 1}, tmp_path / "out" / "x" / "ok.json")
         with pytest.raises(ValueError, match="outside the output root"):
-            pio.write_json({"a": 1}, tmp_path / "out" / ".." / "ESCAPE.json")
+            files.write_json({"a": 1}, tmp_path / "out" / ".." / "ESCAPE.json")
         with pytest.raises(ValueError, match="outside the output root"):
-            pio.begin_output(tmp_path / "elsewhere" / "points")
+            files.begin_output(tmp_path / "elsewhere" / "points")
     finally:
-        pio.set_output_roots()
+        files.set_output_roots()
     assert not (tmp_path / "ESCAPE.json").exists()
 
 
@@ -340,14 +340,14 @@ def test_the_per_recording_limit_on_returns(tmp_path, monkeypatch):
 
 def test_a_same_size_edit_is_refused_naming_the_file_and_the_stage(tmp_path):
     out = tmp_path / "processed" / "sync" / "points"
-    with pio.output_dir(out, "sync_report") as d:
-        pio.write_parquet(pl.DataFrame({"a": [1.0, 2.0, 3.0]}), d / "rec1.parquet")
+    with files.output_dir(out, "sync_report") as d:
+        files.write_parquet(pl.DataFrame({"a": [1.0, 2.0, 3.0]}), d / "rec1.parquet")
     f = out / "rec1.parquet"
     b = bytearray(f.read_bytes())
     b[len(b) // 2] ^= 0x01
     f.write_bytes(bytes(b))
-    with pytest.raises(pio.IncompleteOutputError) as e:
-        pio.read_table(out)
+    with pytest.raises(files.IncompleteOutputError) as e:
+        files.read_table(out)
     assert "changed: ['rec1.parquet']" in str(e.value) and "`sync_report`" in str(e.value)
 
 
@@ -402,15 +402,15 @@ def test_a_full_disk_is_one_line_naming_the_path_and_no_tmp_is_left(tmp_path, mo
     monkeypatch.setattr(pl.DataFrame, "write_parquet", _enospc)
     target = tmp_path / "out" / "x.parquet"
     with pytest.raises(
-        pio.DiskFaultError, match=r"no space left on device.*MB free.*MB needed"
+        files.DiskFaultError, match=r"no space left on device.*MB free.*MB needed"
     ) as e:
-        pio.write_parquet(pl.DataFrame({"a": [1]}), target)
+        files.write_parquet(pl.DataFrame({"a": [1]}), target)
     assert str(target) in str(e.value)
     assert not [p for p in target.parent.iterdir()]  # no temporary left
     folder = tmp_path / "processed" / "ingest" / "points"
-    with pytest.raises(pio.DiskFaultError):
-        with pio.output_dir(folder, "ingest_report") as d:
-            pio.write_parquet(pl.DataFrame({"a": [1]}), d / "r.parquet")
+    with pytest.raises(files.DiskFaultError):
+        with files.output_dir(folder, "ingest_report") as d:
+            files.write_parquet(pl.DataFrame({"a": [1]}), d / "r.parquet")
     assert not list(folder.parent.iterdir())  # the .points.tmp sibling removed
 
 
@@ -435,7 +435,7 @@ def test_begun_outputs_are_abandoned_on_every_exit_path(tmp_path):
     folder = tmp_path / "processed" / "sync" / "points"
 
     def killed_midway():
-        pio.begin_output(folder)  # ingest's begin/commit pair, interrupted
+        files.begin_output(folder)  # ingest's begin/commit pair, interrupted
         raise ValueError("bad input")
 
     assert run_guarded("sync", killed_midway, False) == 2
@@ -450,5 +450,5 @@ def test_a_stale_temporary_of_a_killed_writer_is_cleaned_by_the_next(tmp_path):
     stale.write_bytes(b"\0" * 1000)
     live = tmp_path / f".y.json.{os.getpid()}-0123abcd.tmp"
     live.write_bytes(b"")
-    pio.write_json({"a": 1}, tmp_path / "z.json")
+    files.write_json({"a": 1}, tmp_path / "z.json")
     assert not stale.exists() and live.exists()

@@ -13,7 +13,7 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.core.base import files as io
+from pipeline.core.base import files
 from pipeline.core.base.files import (
     MANIFEST,
     IncompleteOutputError,
@@ -151,9 +151,9 @@ def test_output_stages_match_dvc_yaml():
         for name, stage in yaml.safe_load(dvcfile.read_text())["stages"].items():
             for o in stage.get("outs", []):
                 outs[o if isinstance(o, str) else next(iter(o))] = name
-    for path, stage in io.OUTPUT_STAGES.items():
+    for path, stage in files.OUTPUT_STAGES.items():
         # a folder of per-recording files: the stage that writes its manifest (its *_report)
-        assert outs.get(path, outs.get(f"{path}/{io.MANIFEST}")) == stage, path
+        assert outs.get(path, outs.get(f"{path}/{files.MANIFEST}")) == stage, path
 
 
 def test_ingest_on_a_truncated_mcap_leaves_the_old_points_or_none(tmp_path):

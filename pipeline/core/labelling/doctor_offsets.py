@@ -5,7 +5,7 @@ that ingest, which runs the doctor's other checks, does not depend on the sync c
 
 from __future__ import annotations
 
-from pipeline.core.inputs import ingest as ingestion
+from pipeline.core.inputs import ingest
 from pipeline.core.inputs.doctor import Examination
 from pipeline.core.labelling.sync import Track, synchronise
 
@@ -19,9 +19,9 @@ def estimate_offsets(ex: Examination, params) -> None:
     origin = c.ground_station.origin
     tracks = {}
     for drone, logs in ex.logs.items():
-        df, _ = ingestion.poses_table(drone, [(lg.path.name, lg.table) for lg in logs], origin)
+        df, _ = ingest.poses_table(drone, [(lg.path.name, lg.table) for lg in logs], origin)
         tracks[drone] = Track.from_poses(df)
-    tables = {name: ingestion.points_table(name, rec)[0] for name, rec in ex.recordings.items()}
+    tables = {name: ingest.points_table(name, rec)[0] for name, rec in ex.recordings.items()}
     p = params.sync.model_copy(update={"estimate_offset": True})
     rep = synchronise(c, tracks, tables, p, params.gate, lambda *_: None)
     ex.offsets = rep["offsets"]
