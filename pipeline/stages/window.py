@@ -82,8 +82,61 @@ def run(ctx: StageContext) -> None:
     params = ctx.params
     p = params.window
     recordings, offsets, n_rows = labelled_recordings(ctx)
+    split_stats, tables, split_all, split_report = _check_split(ctx, recordings)
+    packed = _check_packed(ctx, recordings, split_stats, n_rows)
+    _prune_packed(ctx, set(recordings))
 
-    # the split, checked as a whole
+    # oversampling: the copies of airplane windows, packed from their recordings
+    samples, over_report = oversample(split_all, params.oversample)
+    ts = training_samples_of(samples, split_all)
+    copies_tab = ts.filter(pl.col("copy") > 0)
+    copies, train_keys, distinct_train = _pack_copies(ctx, recordings, copies_tab, packed)
+    augmented = jitter_copies(copies, copies_tab, p.points) if copies is not None else 0
+
+    # the scale: fitted on the (unique) training returns, applied as the shards are read
+    scale, extra_scale, fitted_on = _fit_scales(ctx, recordings, tables)
+    extra_meta = _extra_meta(ctx, recordings, extra_scale, fitted_on)
+
+    report = window_report(
+        packed,
+        class_counts(copies["labels"]) if copies is not None else dict.fromkeys(CLASS_NAMES, 0),
+        int(copies_tab.height),
+        int((copies_tab["n_returns"].to_numpy() > p.points).sum()),
+        augmented,
+        distinct_train,
+        p.points,
+        p.length_ms,
+    )
+    report["extra_features"] = {
+        k: extra_meta[k]
+        for k in ("features", "returns", "without_pose", "without_terrain", "scale")
+    }
+    _write_windows(
+        ctx,
+        recordings,
+        offsets,
+        copies,
+        train_keys,
+        samples,
+        scale,
+        extra_scale,
+        extra_meta,
+        fitted_on,
+        report,
+    )
+    write_json(split_report, ctx.path(paths.SPLIT_REPORT))
+    write_json(over_report, ctx.path(paths.OVERSAMPLE_REPORT))
+    write_json(report, ctx.path(paths.WINDOW_REPORT))
+    _print_summary(recordings, split_report, over_report, report)
+
+
+def _check_split(
+    ctx: StageContext, recordings: list[str]
+) -> tuple[dict, dict[str, pl.DataFrame], pl.DataFrame, dict]:
+    """The campaign's split, checked as a whole: each recording's split stats, its window
+    table, all of them concatenated and the campaign's split report. Completes
+    processed/split (its manifest) on the way."""
+    params = ctx.params
     split_stats = read_stats(ctx.root, paths.SPLIT_STATS_FILE, recordings, "split")
     finish_folder(
         ctx.root,
@@ -93,15 +146,21 @@ def run(ctx: StageContext) -> None:
         "window",
         {r: s["file"] for r, s in split_stats.items()},
     )
-    tables = {r: split_table(ctx.root, r, p.length_ms) for r in recordings}
+    tables = {r: split_table(ctx.root, r, params.window.length_ms) for r in recordings}
     split_all = pl.concat(list(tables.values()))
     split_report = campaign_split(
         split_all, {r: s["summary"] for r, s in split_stats.items()}, params.split
     )
     if not (split_all["split"] == "train").any() or not (split_all["split"] == "val").any():
         raise ValueError(f"{paths.SPLIT_DIR}: both splits need windows")
+    return split_stats, tables, split_all, split_report
 
-    # every recording's packed samples, of this split
+
+def _check_packed(
+    ctx: StageContext, recordings: list[str], split_stats: dict, n_rows: dict[str, int]
+) -> dict:
+    """Every recording's pack stats, once its packed samples are checked to be those of this
+    split and of its labelled rows."""
     packed = read_stats(ctx.root, paths.WINDOW_STATS_FILE, recordings, "pack")
     for r in recordings:
         d = ctx.path(paths.per_recording(paths.PACKED_DIR, r))
@@ -120,12 +179,16 @@ def run(ctx: StageContext) -> None:
                 f"{d}: packed from {packed[r]['rows']} labelled rows, {paths.LABELED_POINTS} "
                 f"has {n_rows[r]}; rerun `dvc repro {paths.recording_stage('pack', r)}`"
             )
-    _prune_packed(ctx, set(recordings))
+    return packed
 
-    # oversampling: the copies of airplane windows, packed from their recordings
-    samples, over_report = oversample(split_all, params.oversample)
-    ts = training_samples_of(samples, split_all)
-    copies_tab = ts.filter(pl.col("copy") > 0)
+
+def _pack_copies(
+    ctx: StageContext, recordings: list[str], copies_tab: pl.DataFrame, packed: dict
+) -> tuple[dict | None, dict[str, list], int]:
+    """The oversampled copies packed from their recordings (None without any), the training
+    samples' (recording, window, copy) keys of each recording's packed split and the distinct
+    returns of the training samples, copies included."""
+    p = ctx.params.window
     copy_parts, distinct_train = [], 0
     train_keys = {"recording": [], "window": [], "copy": []}
     for r in recordings:
@@ -145,38 +208,51 @@ def run(ctx: StageContext) -> None:
         if copy_parts
         else None
     )
-    augmented = jitter_copies(copies, copies_tab, p.points) if copies is not None else 0
+    return copies, train_keys, distinct_train
 
-    # the scale: fitted on the (unique) training returns, applied as the shards are read
+
+def _fit_scales(
+    ctx: StageContext, recordings: list[str], tables: dict[str, pl.DataFrame]
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The scale of the paper's inputs and of the extra ones, and the training returns they
+    were fitted on."""
+    percentile = ctx.params.window.scale_percentile
     raw, raw_extra = _training_returns(ctx, recordings, tables)
-    scale = fit_scale(raw, p.scale_percentile)
-    extra_scale = fit_scale(raw_extra, p.scale_percentile)
-    fitted_on = int(raw.shape[0])
-    del raw, raw_extra
+    return fit_scale(raw, percentile), fit_scale(raw_extra, percentile), int(raw.shape[0])
+
+
+def _extra_meta(
+    ctx: StageContext, recordings: list[str], extra_scale: np.ndarray, fitted_on: int
+) -> dict:
+    """processed/windows/extra_meta.json: the extra inputs, their scale and counts."""
     extra_stats = read_stats(ctx.root, paths.EXTRA_INPUTS_STATS_FILE, recordings, "extra_inputs")
-    extra_meta = {
+    return {
         "features": list(EXTRA_FEATURES),
         "scale": [float(s) for s in extra_scale],
-        "percentile": p.scale_percentile,
+        "percentile": ctx.params.window.scale_percentile,
         "fitted_on_returns": fitted_on,
         **{k: sum(int(s[k]) for s in extra_stats.values()) for k in EXTRA_COUNTS},
     }
-    index_scale = {"features": scale.tolist(), "extra": extra_scale.tolist()}
 
-    report = window_report(
-        packed,
-        class_counts(copies["labels"]) if copies is not None else dict.fromkeys(CLASS_NAMES, 0),
-        int(copies_tab.height),
-        int((copies_tab["n_returns"].to_numpy() > p.points).sum()),
-        augmented,
-        distinct_train,
-        p.points,
-        p.length_ms,
-    )
-    report["extra_features"] = {
-        k: extra_meta[k]
-        for k in ("features", "returns", "without_pose", "without_terrain", "scale")
-    }
+
+def _write_windows(
+    ctx: StageContext,
+    recordings: list[str],
+    offsets: dict[str, int],
+    copies: dict | None,
+    train_keys: dict[str, list],
+    samples: pl.DataFrame,
+    scale: np.ndarray,
+    extra_scale: np.ndarray,
+    extra_meta: dict,
+    fitted_on: int,
+    report: dict,
+) -> None:
+    """processed/windows: the copies' shards, each split's index over every recording's
+    shards, the training samples, meta.json and extra_meta.json. Adds the shard counts to
+    `report`."""
+    p = ctx.params.window
+    index_scale = {"features": scale.tolist(), "extra": extra_scale.tolist()}
     with output_dir(ctx.path(paths.WINDOWS_DIR), "window") as out:
         parts = {
             name: [ctx.path(paths.per_recording(paths.PACKED_DIR, r)) / name for r in recordings]
@@ -210,9 +286,11 @@ def run(ctx: StageContext) -> None:
             power_kind=power_kind_of(ctx.path(paths.INGEST_REPORT)),
         )
         write_window_meta(meta, out / Path(paths.WINDOWS_META).name)
-    write_json(split_report, ctx.path(paths.SPLIT_REPORT))
-    write_json(over_report, ctx.path(paths.OVERSAMPLE_REPORT))
-    write_json(report, ctx.path(paths.WINDOW_REPORT))
+
+
+def _print_summary(
+    recordings: list[str], split_report: dict, over_report: dict, report: dict
+) -> None:
     shares = {
         k: (round(x, 3) if x is not None else None)
         for k, x in split_report["val_share_per_class"].items()
