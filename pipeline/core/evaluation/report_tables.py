@@ -158,6 +158,19 @@ def report_markdown(
 ) -> str:
     where = f"`{campaign}`" if campaign else "the training campaign"
     val = f"Data: the validation split of {where}"
+    parts = _protocols_section(results, where)
+    parts += _comparison_section(comparison, figures, val)
+    parts += generalisation_markdown(results, generalisation)
+    parts += _per_class_section(results, figures, val)
+    parts += _mini_reach_section(results, p, figures, val)
+    parts += _bev_section(results, figures)
+    parts += _dataset_section(labels_dir, where)
+    parts += _more_section()
+    return "\n".join(parts)
+
+
+def _protocols_section(results: Results, where: str) -> list[str]:
+    """report.md's opening: what the numbers are on, and each protocol's counts."""
     parts = [
         "# Results",
         "",
@@ -177,7 +190,12 @@ def report_markdown(
                 f"samples of {c['slots'] // max(c['samples'], 1)} points, "
                 f"{c['scored']} returns scored."
             )
-    parts += [
+    return parts
+
+
+def _comparison_section(comparison: pl.DataFrame, figures: list[str], val: str) -> list[str]:
+    """report.md's model comparison (the paper's Fig. 6), both protocols."""
+    parts = [
         "",
         "## Model comparison (the paper's Fig. 6)",
         "",
@@ -194,8 +212,12 @@ def report_markdown(
     ]
     if "figures/model_comparison.png" in figures:
         parts += ["![model comparison](figures/model_comparison.png)", ""]
-    parts += generalisation_markdown(results, generalisation)
-    parts += ["## Per-class performance", "", f"{val}, protocol `all_returns`.", ""]
+    return parts
+
+
+def _per_class_section(results: Results, figures: list[str], val: str) -> list[str]:
+    """report.md's per-class tables, one per model, protocol `all_returns`."""
+    parts = ["## Per-class performance", "", f"{val}, protocol `all_returns`.", ""]
     for name, r in results.models.items():
         parts += [
             f"### {model_title(r)}",
@@ -212,7 +234,14 @@ def report_markdown(
         fig = f"figures/confusion_{name}.png"
         if fig in figures:
             parts += [f"![{name} confusion]({fig})", ""]
-    parts += ["## Where does the model stop seeing the Mini?", "", f"{val}.", ""]
+    return parts
+
+
+def _mini_reach_section(
+    results: Results, p: EvaluateParams, figures: list[str], val: str
+) -> list[str]:
+    """report.md's section on how far out each model still recalls the Mini."""
+    parts = ["## Where does the model stop seeing the Mini?", "", f"{val}.", ""]
     data_reach = None
     for name, r in results.models.items():
         reach = mini_reach_m(r.range_table, p.range_min_support)
@@ -238,12 +267,23 @@ def report_markdown(
     ]
     if "figures/range_recall_pointnet.png" in figures:
         parts += ["![recall by range](figures/range_recall_pointnet.png)", ""]
+    return parts
+
+
+def _bev_section(results: Results, figures: list[str]) -> list[str]:
+    """report.md's bird's-eye views (the paper's Fig. 10), where a recording was drawn."""
+    parts = []
     if results.bev_recording is not None:
         parts += ["## Bird's-eye view (the paper's Fig. 10)", ""]
         for fig in figures:
             if fig.startswith("figures/bev_"):
                 parts += [f"![bird's-eye view]({fig})", ""]
-    parts += [
+    return parts
+
+
+def _dataset_section(labels_dir: Path, where: str) -> list[str]:
+    """report.md's dataset and label-quality pages (reports/labels/), included."""
+    parts = [
         "## Dataset and labels",
         "",
         f"Data: every labelled return of {where} (training and validation).",
@@ -258,7 +298,12 @@ def report_markdown(
             parts += [f"### {title} ([labels/{fname}](labels/{fname}))", "", body, ""]
         else:
             parts += [f"- {title}: labels/{fname} not present.", ""]
-    parts += [
+    return parts
+
+
+def _more_section() -> list[str]:
+    """report.md's links to the other reports."""
+    return [
         "## More",
         "",
         "- Sensor characterisation: [characterisation/README.md](characterisation/README.md)",
@@ -270,7 +315,6 @@ def report_markdown(
         "- Confusion plots for `dvc plots show` / `dvc plots diff main`: [plots/](plots/)",
         "",
     ]
-    return "\n".join(parts)
 
 
 def generalisation_markdown(results: Results, generalisation: dict | None) -> list[str]:
