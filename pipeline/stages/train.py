@@ -114,9 +114,41 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
         )
     key = run_key({**p.model_dump(), **({"pose_free": True} if pose_free else {})}, inputs, world)
     ckpt = Checkpoint(ctx.path(out["checkpoint"]), key)
+    result = _fit_logged(ctx.path(out["live"]), train, val, p, device, ckpt, replica)
+    if not main:
+        return  # only rank 0 writes
+    best = result.history[result.best_epoch - 1]
+    out_dir = ctx.path(out["model"])
+    _save_model(out_dir, result, p, meta, train, val, features, scale, pose_free)
+    write_json(
+        {
+            "device": str(device),
+            "processes": world,
+            "threads": threads,
+            "checkpoint": ckpt.note,
+            "history": result.history,
+        },
+        ctx.path(out["log"]),
+    )
+    # the effective configuration (the preset filled in), shown by `dvc exp show` as metrics;
+    # the train stage's alone (train_pose_free is the same training on fewer inputs)
+    if not pose_free:
+        resolved = {k: getattr(p, k) for k in ("preset", "model", "lr_schedule", "class_weights")}
+        resolved |= {"max_epochs": p.max_epochs, "features": feature_set_name(features)}
+        write_json(resolved, ctx.path(paths.TRAIN_CONFIG))
+    ckpt.remove()  # the model is written: nothing to resume
+    print(
+        f"train: best epoch {result.best_epoch} of {len(result.history)}: "
+        f"val_loss {best['val_loss']:.4f} val_acc {best['val_accuracy']:.4f} "
+        f"val_macro_f1 {best['val_macro_f1']:.4f} -> {out_dir}"
+    )
+
+
+def _fit_logged(live_dir: Path, train, val, p, device, ckpt: Checkpoint, replica):
+    """fit(), each epoch's metrics and the best epoch's logged to dvclive by rank 0."""
+    main = replica is None or replica.is_main
     # dvcyaml=None: dvc.yaml declares the metrics and plots; dvclive must not rewrite it.
     # No wall-clock figure goes to dvclive: its files are tracked outputs (dvc.lock).
-    live_dir = ctx.path(out["live"])
     live_ctx = (
         Live(dir=str(live_dir), dvcyaml=None, save_dvc_exp=False, report=None)
         if main
@@ -140,14 +172,21 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
             checkpoint=ckpt,
             replica=replica,
         )
-        if not main:
-            return
-        best = result.history[result.best_epoch - 1]
-        for k in BEST_KEYS:
-            live.log_metric(f"best/{k}", best[k], plot=False)
-        live.log_metric("best/epoch", result.best_epoch, plot=False)
-        live.log_metric("epochs_run", len(result.history), plot=False)
-    out_dir = ctx.path(out["model"])
+        if main:
+            best = result.history[result.best_epoch - 1]
+            for k in BEST_KEYS:
+                live.log_metric(f"best/{k}", best[k], plot=False)
+            live.log_metric("best/epoch", result.best_epoch, plot=False)
+            live.log_metric("epochs_run", len(result.history), plot=False)
+    return result
+
+
+def _save_model(
+    out_dir: Path, result, p, meta, train, val, features, scale, pose_free: bool
+) -> None:
+    """The model directory: weights, meta.json (the best epoch's figures, what the model needs
+    and the pose-free model to fall back to) and the training inputs' ranges."""
+    best = result.history[result.best_epoch - 1]
     ranges = input_ranges(train.features, train.labels, features, scale, CLASS_NAMES)
     fallback = None
     if needs_pose(features) and not pose_free:
@@ -170,28 +209,6 @@ def _run(ctx: StageContext, replica: distributed.Replica | None) -> None:
         name=out_dir.name,
         input_ranges=ranges,
         fallback=fallback,
-    )
-    write_json(
-        {
-            "device": str(device),
-            "processes": world,
-            "threads": threads,
-            "checkpoint": ckpt.note,
-            "history": result.history,
-        },
-        ctx.path(out["log"]),
-    )
-    # the effective configuration (the preset filled in), shown by `dvc exp show` as metrics;
-    # the train stage's alone (train_pose_free is the same training on fewer inputs)
-    if not pose_free:
-        resolved = {k: getattr(p, k) for k in ("preset", "model", "lr_schedule", "class_weights")}
-        resolved |= {"max_epochs": p.max_epochs, "features": feature_set_name(features)}
-        write_json(resolved, ctx.path(paths.TRAIN_CONFIG))
-    ckpt.remove()  # the model is written: nothing to resume
-    print(
-        f"train: best epoch {result.best_epoch} of {len(result.history)}: "
-        f"val_loss {best['val_loss']:.4f} val_acc {best['val_accuracy']:.4f} "
-        f"val_macro_f1 {best['val_macro_f1']:.4f} -> {out_dir}"
     )
 
 
