@@ -20,7 +20,6 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 
-
 FIXTURES = REPO / "tests" / "fixtures"  # small copies of real files (tests/fixtures/realdata)
 
 

@@ -16,9 +16,7 @@ from pipeline.core.inputs.recordings import campaign_recordings, set_recordings_
 
 T0 = 1_781_431_200_000_000_000  # 2026-06-14T10:00:00Z
 
-
 TOPIC = "/radar/points"
-
 
 CAMPAIGN = {
     "name": "test",
@@ -43,7 +41,6 @@ CAMPAIGN = {
 
 
 ORIGIN = (55.6806, -4.1040, 190.0)
-
 
 CAMPAIGN_YAML = """\
 name: strathaven-sim
@@ -88,6 +85,8 @@ BOXES_YAML = """\
 
 
 def random_frames(n_frames=5, seed=0, names=("x", "y", "z", "doppler", "power"), **kw):
+    """Random PointCloud2 messages 50 ms apart from T0 (0 to 6 returns each), and the
+    (stamp, {field: values}) of each."""
     rng = np.random.default_rng(seed)
     msgs, truth = [], []
     for i in range(n_frames):
@@ -100,6 +99,7 @@ def random_frames(n_frames=5, seed=0, names=("x", "y", "z", "doppler", "power"),
 
 
 def airdata_csv(path, t0_ns, n=50, imperial=False, jitter_ms=0, seed=0, leading_rows_no_fix=0):
+    """An Airdata flight-log CSV at `path` (metric or imperial units); the fixes it holds."""
     rng = np.random.default_rng(seed)
     unit = "feet" if imperial else "meters"
     spd = "mph" if imperial else "m/s"
@@ -141,6 +141,7 @@ def airdata_csv(path, t0_ns, n=50, imperial=False, jitter_ms=0, seed=0, leading_
 
 
 def dji_csv(path, rows, legacy=False):
+    """A dji-log-parser CSV at `path` of (t_ns, lat, lon, alt, yaw) rows."""
     lat_name = "OSD.lalitude" if legacy else "OSD.latitude"
     lines = [
         f"CUSTOM.dateTime,{lat_name},OSD.longitude,OSD.height,OSD.altitude,OSD.yaw,OSD.pitch,OSD.roll"
@@ -158,6 +159,8 @@ def dji_csv(path, rows, legacy=False):
 
 
 def write_campaign(tmp_path, radar=None):
+    """A raw campaign in tmp_path/camp: CAMPAIGN, two recordings (or `radar`: name ->
+    messages), a host and an M300 flight log."""
     camp = tmp_path / "camp"
     (camp / "radar").mkdir(parents=True, exist_ok=True)
     (camp / "campaign.yaml").write_text(yaml.safe_dump(CAMPAIGN))
@@ -176,6 +179,7 @@ def write_campaign(tmp_path, radar=None):
 
 
 def minimal_campaign(tmp_path: Path) -> Path:
+    """The smallest campaign folder the parameter checks accept (one empty recording)."""
     c = tmp_path / "camp"
     (c / "radar").mkdir(parents=True)
     (c / "radar" / "rec_a.mcap").write_bytes(b"")
@@ -193,6 +197,7 @@ def minimal_campaign(tmp_path: Path) -> Path:
 
 
 def campaign_params(tmp_path: Path, campaign: Path, **sync) -> Path:
+    """The repository's params.yaml for `campaign` (its recordings listed), sync changed."""
     text = (REPO / "params.yaml").read_text()
     text = set_recordings_text(text, campaign_recordings(campaign))
     params = yaml.safe_load(text)
@@ -204,6 +209,7 @@ def campaign_params(tmp_path: Path, campaign: Path, **sync) -> Path:
 
 
 def host_state(t):
+    """The host drone on a circle at time t (s): ENU position and attitude."""
     return {
         "e": 10 * np.cos(0.05 * t),
         "n": 10 * np.sin(0.05 * t),
@@ -215,6 +221,7 @@ def host_state(t):
 
 
 def dji_csv_from_state(path, t_log_s, state, yaw=None):
+    """A dji-log-parser CSV at `path` of a drone's `state` at log times t_log_s."""
     s = state(t_log_s)
     lat, lon, alt = geo.enu_to_geodetic(s["e"], s["n"], s["u"], ORIGIN)
     iso = [
@@ -240,6 +247,7 @@ def dji_csv_from_state(path, t_log_s, state, yaw=None):
 
 
 def yaml_bomb(is_list: bool) -> bytes:
+    """A YAML alias bomb (10**9 nodes once expanded), as a list item or under a key."""
     lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
     lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" for i in range(1, 9)]
     if is_list:

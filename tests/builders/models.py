@@ -11,7 +11,6 @@ from pipeline.core.base.schema import CLASS_NAMES, FEATURES
 
 POINTS = 16  # small packed samples so that windows overflow and are split
 
-
 LENGTH_MS = 200.0
 
 

@@ -12,7 +12,6 @@ from pipeline.core.inputs.radar_mcap import pointcloud2_from_layout, write_point
 
 LAYOUTS = json.loads((FIXTURES / "realdata/radar_layouts.json").read_text())
 
-
 # radar_layouts.json key -> preset (the official TI layout has none: it is refused).
 PRESET_OF = {
     "oculii_eagle_pcl": "oculii_eagle",
@@ -52,6 +51,7 @@ def _values(key, n, rng):
 
 
 def layout_recording(key, path, n_frames=6, seed=0):
+    """A recording at `path` in the layout LAYOUTS[key]; the values of each frame."""
     rng = np.random.default_rng(seed)
     msgs, frames = [], []
     for i in range(n_frames):

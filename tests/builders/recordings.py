@@ -35,6 +35,8 @@ FIELDS = [
 
 
 def write_recording(path: Path, frames, fields=FIELDS, topic=TOPIC, other_topic=True) -> Path:
+    """A ROS 2 MCAP recording of PointCloud2 `frames` ((stamp, points)), a /status topic
+    beside it."""
     with path.open("wb") as fh:
         w = Ros2Writer(fh)
         schema = w.register_msgdef("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)

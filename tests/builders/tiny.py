@@ -10,9 +10,7 @@ from builders import REPO
 
 LABEL_STAGES = ("ingest", "sync", "label_gps", "label_region", "merge_labels")
 
-
 WINDOW_STAGES = ("split", "pack", "window")
-
 
 TINY_REC = "tiny01_mixed"
 

@@ -10,6 +10,7 @@ from builders import REPO
 
 
 def run_doctor(*args):
+    """The campaign doctor run as a user runs it (python -m pipeline.tools.doctor)."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.run(
         [sys.executable, "-m", "pipeline.tools.doctor", *map(str, args)],
@@ -21,6 +22,7 @@ def run_doctor(*args):
 
 
 def exp_show_entry(name, model, seed, acc, ts, state="success", metrics=True):
+    """One experiment as `dvc exp show --json` lists it."""
     data = {
         "rev": name * 4,
         "timestamp": ts,
