@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
-from test_fuzz_readers import BOXES_YAML, CAMPAIGN_YAML, _yaml_bomb
-from test_ingest import T0, TOPIC, _frames
+from builders.campaign import BOXES_YAML, CAMPAIGN_YAML, T0, TOPIC, random_frames, yaml_bomb
 
-from pipeline.core.base import files as pio
+from pipeline.core.base import files
 from pipeline.core.base.cli import run_guarded
 from pipeline.core.base.names import NameError_, check_name, name_problem
 from pipeline.core.base.params import ParamsError, load_params
@@ -43,12 +42,12 @@ REPO = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize("kind", ["campaign", "params", "boxes"])
 def test_a_1kb_alias_bomb_is_refused_at_once(kind, tmp_path):
     if kind == "boxes":
-        f, text = tmp_path / "labels" / "r.boxes.yaml", BOXES_YAML + _yaml_bomb(True).decode()
+        f, text = tmp_path / "labels" / "r.boxes.yaml", BOXES_YAML + yaml_bomb(True).decode()
     elif kind == "params":
         f, text = tmp_path / "params.yaml", (REPO / "params.yaml").read_text()
-        text += _yaml_bomb(False).decode()
+        text += yaml_bomb(False).decode()
     else:
-        f, text = tmp_path / "campaign.yaml", CAMPAIGN_YAML + _yaml_bomb(False).decode()
+        f, text = tmp_path / "campaign.yaml", CAMPAIGN_YAML + yaml_bomb(False).decode()
     f.parent.mkdir(parents=True, exist_ok=True)
     f.write_text(text)
     t = time.perf_counter()
@@ -168,7 +167,7 @@ def test_a_recording_named_with_a_leading_dot_or_underscore_is_a_doctor_error(tm
 
     (tmp_path / "campaign.yaml").write_text(CAMPAIGN_YAML)
     (tmp_path / "radar").mkdir()
-    msgs, _ = _frames(3)
+    msgs, _ = random_frames(3)
     for n in ("_x", ".x", "good"):
         write_pointcloud2_mcap(tmp_path / "radar" / f"{n}.mcap", msgs)
     ex = examine(tmp_path, read_recordings=False)
@@ -202,18 +201,18 @@ def test_stage_flag_recording_outside_the_campaign_is_one_line_exit_2(tmp_path, 
 
 
 def test_a_model_name_that_escapes_exports_is_refused(tmp_path):
-    from conftest import save_pointnet_dir
+    from builders.models import save_pointnet_dir
 
     d = save_pointnet_dir(tmp_path / "m", "no_tnet", [1.0] * 5, 8)
     meta = json.loads((d / "meta.json").read_text())
     meta["name"] = "../../ESCAPED_export"
     (d / "meta.json").write_text(json.dumps(meta))
-    pio.write_manifest(d, "train")  # past the manifest: meta.json's own checks
+    files.write_manifest(d, "train")  # past the manifest: meta.json's own checks
     with pytest.raises(ModelDirError, match=r"meta\.json: `name`: model name '\.\./\.\./ESC"):
         read_meta(d)
     meta["name"], meta["window"]["points"] = "m", 0
     (d / "meta.json").write_text(json.dumps(meta))
-    pio.write_manifest(d, "train")
+    files.write_manifest(d, "train")
     with pytest.raises(ModelDirError, match=r"`window`: expected points"):
         read_meta(d)
 
@@ -221,13 +220,13 @@ def test_a_model_name_that_escapes_exports_is_refused(tmp_path):
 def test_export_of_a_pickled_model_is_one_line_exit_2(tmp_path, capsys):
     import pickle
 
-    from conftest import save_pointnet_dir
+    from builders.models import save_pointnet_dir
 
     from pipeline.tools import export
 
     d = save_pointnet_dir(tmp_path / "m", "no_tnet", [1.0] * 5, 8)
     (d / "model.pt").write_bytes(pickle.dumps({"x": print}))
-    pio.write_manifest(d, "train")  # past the manifest: the weights-only load refuses it
+    files.write_manifest(d, "train")  # past the manifest: the weights-only load refuses it
     assert export.main(["--model", str(d), "--out", str(tmp_path / "o.onnx")]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]  # after torch's own warning
     assert err.startswith("export: ") and "model.pt" in err and "not run" in err
@@ -250,27 +249,27 @@ def test_a_link_out_of_the_campaign_is_refused(tmp_path):
 
 
 def test_writes_stay_under_the_output_root(tmp_path):
-    pio.set_output_roots(tmp_path / "out")
+    files.set_output_roots(tmp_path / "out")
     try:
-        pio.write_json({"a": 1}, tmp_path / "out" / "x" / "ok.json")
+        files.write_json({"a": 1}, tmp_path / "out" / "x" / "ok.json")
         with pytest.raises(ValueError, match="outside the output root"):
-            pio.write_json({"a": 1}, tmp_path / "out" / ".." / "ESCAPE.json")
+            files.write_json({"a": 1}, tmp_path / "out" / ".." / "ESCAPE.json")
         with pytest.raises(ValueError, match="outside the output root"):
-            pio.begin_output(tmp_path / "elsewhere" / "points")
+            files.begin_output(tmp_path / "elsewhere" / "points")
     finally:
-        pio.set_output_roots()
+        files.set_output_roots()
     assert not (tmp_path / "ESCAPE.json").exists()
 
 
 def _recording(tmp_path: Path) -> Path:
-    msgs, _ = _frames(6, seed=2)
+    msgs, _ = random_frames(6, seed=2)
     p = tmp_path / "r.mcap"
     write_pointcloud2_mcap(p, msgs)
     return p
 
 
 def test_predict_refuses_an_output_that_is_its_input(tmp_path):
-    from test_predict import FakeModel
+    from builders.models import FakeLoadedModel
 
     from pipeline.core.learning.inference import PredictInputError
     from pipeline.tools import predict as P
@@ -278,22 +277,24 @@ def test_predict_refuses_an_output_that_is_its_input(tmp_path):
     rec = _recording(tmp_path)
     before = rec.read_bytes()
     with pytest.raises(PredictInputError, match=r"--parquet must differ from the input"):
-        P.run(rec, FakeModel(), tmp_path / "o.mcap", topic=TOPIC, parquet=rec, progress=False)
+        P.run(rec, FakeLoadedModel(), tmp_path / "o.mcap", topic=TOPIC, parquet=rec, progress=False)
     with pytest.raises(PredictInputError, match=r"--parquet must differ from --out"):
-        P.run(rec, FakeModel(), tmp_path / "o.mcap", parquet=tmp_path / "o.mcap", progress=False)
+        P.run(
+            rec, FakeLoadedModel(), tmp_path / "o.mcap", parquet=tmp_path / "o.mcap", progress=False
+        )
     assert rec.read_bytes() == before
 
 
 def test_predict_labels_an_mcap_without_an_index(tmp_path):
+    from builders.models import FakeLoadedModel
     from mcap.writer import IndexType, Writer
     from mcap_ros2._dynamic import serialize_dynamic
-    from test_predict import FakeModel
 
     from pipeline.core.inputs.radar_mcap import POINTCLOUD2, POINTCLOUD2_MSGDEF
     from pipeline.tools import predict as P
 
     enc = serialize_dynamic(POINTCLOUD2, POINTCLOUD2_MSGDEF)[POINTCLOUD2]
-    msgs, _ = _frames(6, seed=4)
+    msgs, _ = random_frames(6, seed=4)
     p = tmp_path / "noindex.mcap"
     with open(p, "wb") as fh:
         w = Writer(fh, index_types=IndexType.NONE, use_chunking=False, use_statistics=False)
@@ -304,7 +305,7 @@ def test_predict_labels_an_mcap_without_an_index(tmp_path):
             t = m["header"]["stamp"]["sec"] * 10**9 + m["header"]["stamp"]["nanosec"]
             w.add_message(cid, t, enc(m), t)
         w.finish()
-    out = P.run(p, FakeModel(), tmp_path / "o.mcap", topic=TOPIC, progress=False)
+    out = P.run(p, FakeLoadedModel(), tmp_path / "o.mcap", topic=TOPIC, progress=False)
     assert out["frames"] == 6 and (tmp_path / "o.mcap").is_file()
 
 
@@ -359,14 +360,14 @@ def test_the_per_recording_limit_on_returns(tmp_path, monkeypatch):
 
 def test_a_same_size_edit_is_refused_naming_the_file_and_the_stage(tmp_path):
     out = tmp_path / "processed" / "sync" / "points"
-    with pio.output_dir(out, "sync_report") as d:
-        pio.write_parquet(pl.DataFrame({"a": [1.0, 2.0, 3.0]}), d / "rec1.parquet")
+    with files.output_dir(out, "sync_report") as d:
+        files.write_parquet(pl.DataFrame({"a": [1.0, 2.0, 3.0]}), d / "rec1.parquet")
     f = out / "rec1.parquet"
     b = bytearray(f.read_bytes())
     b[len(b) // 2] ^= 0x01
     f.write_bytes(bytes(b))
-    with pytest.raises(pio.IncompleteOutputError) as e:
-        pio.read_table(out)
+    with pytest.raises(files.IncompleteOutputError) as e:
+        files.read_table(out)
     assert "changed: ['rec1.parquet']" in str(e.value) and "`sync_report`" in str(e.value)
 
 
@@ -421,15 +422,15 @@ def test_a_full_disk_is_one_line_naming_the_path_and_no_tmp_is_left(tmp_path, mo
     monkeypatch.setattr(pl.DataFrame, "write_parquet", _enospc)
     target = tmp_path / "out" / "x.parquet"
     with pytest.raises(
-        pio.DiskFaultError, match=r"no space left on device.*MB free.*MB needed"
+        files.DiskFaultError, match=r"no space left on device.*MB free.*MB needed"
     ) as e:
-        pio.write_parquet(pl.DataFrame({"a": [1]}), target)
+        files.write_parquet(pl.DataFrame({"a": [1]}), target)
     assert str(target) in str(e.value)
     assert not [p for p in target.parent.iterdir()]  # no temporary left
     folder = tmp_path / "processed" / "ingest" / "points"
-    with pytest.raises(pio.DiskFaultError):
-        with pio.output_dir(folder, "ingest_report") as d:
-            pio.write_parquet(pl.DataFrame({"a": [1]}), d / "r.parquet")
+    with pytest.raises(files.DiskFaultError):
+        with files.output_dir(folder, "ingest_report") as d:
+            files.write_parquet(pl.DataFrame({"a": [1]}), d / "r.parquet")
     assert not list(folder.parent.iterdir())  # the .points.tmp sibling removed
 
 
@@ -459,7 +460,7 @@ def test_a_full_disk_names_the_output_being_written_not_its_temporary(
     points = Path("processed") / "ingest" / "points"
 
     def library_write():  # ingest's begin/commit pair; the library's error names no file
-        d = pio.begin_output(points)
+        d = files.begin_output(points)
         (d / "r1.parquet").write_bytes(b"\0" * 1000)
         raise ComputeError("parquet: underlying IO error: No space left on device (os error 28)")
 
@@ -472,8 +473,8 @@ def test_a_full_disk_names_the_output_being_written_not_its_temporary(
     monkeypatch.setattr(pl.DataFrame, "write_parquet", _enospc)
 
     def file_in_folder():
-        d = pio.begin_output(points)
-        pio.write_parquet(pl.DataFrame({"a": [1.0]}), d / "r1.parquet")
+        d = files.begin_output(points)
+        files.write_parquet(pl.DataFrame({"a": [1.0]}), d / "r1.parquet")
 
     assert run_guarded("ingest", file_in_folder, False) == 2
     err = capsys.readouterr().err
@@ -534,7 +535,7 @@ def test_begun_outputs_are_abandoned_on_every_exit_path(tmp_path):
     folder = tmp_path / "processed" / "sync" / "points"
 
     def killed_midway():
-        pio.begin_output(folder)  # ingest's begin/commit pair, interrupted
+        files.begin_output(folder)  # ingest's begin/commit pair, interrupted
         raise ValueError("bad input")
 
     assert run_guarded("sync", killed_midway, False) == 2
@@ -549,5 +550,5 @@ def test_a_stale_temporary_of_a_killed_writer_is_cleaned_by_the_next(tmp_path):
     stale.write_bytes(b"\0" * 1000)
     live = tmp_path / f".y.json.{os.getpid()}-0123abcd.tmp"
     live.write_bytes(b"")
-    pio.write_json({"a": 1}, tmp_path / "z.json")
+    files.write_json({"a": 1}, tmp_path / "z.json")
     assert not stale.exists() and live.exists()

@@ -59,9 +59,9 @@ def test_a_recording_name_must_be_a_plain_name(tmp_path):
 
 
 def test_check_inputs_checks_the_list(tmp_path):
-    from test_check_params import _campaign as campaign_with_rec_a
+    from builders.campaign import minimal_campaign
 
-    c = campaign_with_rec_a(tmp_path)
+    c = minimal_campaign(tmp_path)
     check_against_campaign(c, None, ["rec_a"])
     with pytest.raises(ParamsError, match="rec_b"):
         check_against_campaign(c, None, ["rec_a", "rec_b"])
@@ -236,7 +236,8 @@ def test_reports_from_summed_counts_equal_the_whole_campaigns(seed):
 
 def test_write_with_campaign_switches_data_campaign_and_check_inputs_then_passes(tmp_path):
     """`--write --campaign DIR` sets data.campaign, data.recordings,
-    generalise.seeds: [] and generalise.sites: [] in place (every other line kept), writes the stages for DIR, and
+    generalise.seeds: [] and generalise.sites: [] in place (every other line kept), writes the
+    stages for DIR, and
     the input check (what `dvc repro` / `dvc exp run -S data.campaign=DIR` run first) passes."""
     from pipeline.core.base.params import load_params
     from pipeline.core.inputs.recordings import check_generalise_fits, check_recordings
