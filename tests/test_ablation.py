@@ -6,7 +6,7 @@ import json
 
 import polars as pl
 import pytest
-from test_sweep import exp
+from builders.tools import exp_show_entry
 
 from pipeline.tools import ablation as A
 
@@ -21,6 +21,19 @@ def test_commands_queue_one_named_experiment_per_row_and_seed():
     assert "train.max_epochs=2" in height and height[-2:] == ["-S", "train.max_epochs=2"]
     assert all(A.row_of(n) for n in names)
     assert A.row_of("exp-1234") is None and A.row_of("abl-nonsense-s0") is None
+
+
+def test_an_experiment_name_git_would_refuse_is_the_tools_one_line_error(monkeypatch, capsys):
+    monkeypatch.setitem(A.ROWS, "a b", ({"train.lr": 0.01}, "a row whose name has a space"))
+    monkeypatch.setitem(A.ROWS, "x..y", ({"train.lr": 0.01}, "a row whose name has '..'"))
+    for row in ("a b", "x..y"):
+        assert A.main(["queue", "--rows", row, "--seeds", "0", "--dry-run"]) == 2
+        out, err = capsys.readouterr()
+        assert out == ""  # refused before any command is printed or run
+        assert err.startswith(
+            f"ablation: --rows '{row}', --seeds 0: experiment name 'abl-{row}-s0'"
+        )
+        assert err.count("\n") == 1
 
 
 def test_every_row_is_valid_params():
@@ -46,11 +59,15 @@ def test_direct_refuses_overrides_outside_train_and_baselines():
 
 def ablation_show():
     rows = [
-        exp("abl-paper-s0", "one_tnet", 0, 0.90, "2026-01-01T00:00:01"),
-        exp("abl-paper-s1", "one_tnet", 1, 0.80, "2026-01-01T00:00:02"),
-        exp("abl-height-s0", "one_tnet", 0, 0.95, "2026-01-01T00:00:03"),  # same model + seed
-        exp("abl-height-s1", "one_tnet", 1, None, "", state="queued", metrics=False),
-        exp("other-exp", "no_tnet", 0, 0.5, "2026-01-01T00:00:04"),  # not an ablation run
+        exp_show_entry("abl-paper-s0", "one_tnet", 0, 0.90, "2026-01-01T00:00:01"),
+        exp_show_entry("abl-paper-s1", "one_tnet", 1, 0.80, "2026-01-01T00:00:02"),
+        exp_show_entry(
+            "abl-height-s0", "one_tnet", 0, 0.95, "2026-01-01T00:00:03"
+        ),  # same model + seed
+        exp_show_entry("abl-height-s1", "one_tnet", 1, None, "", state="queued", metrics=False),
+        exp_show_entry(
+            "other-exp", "no_tnet", 0, 0.5, "2026-01-01T00:00:04"
+        ),  # not an ablation run
     ]
     return [{"rev": "b" * 40, "name": "main", "data": {}, "experiments": rows}]
 

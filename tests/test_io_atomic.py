@@ -13,7 +13,7 @@ import polars as pl
 import pytest
 import yaml
 
-from pipeline.core.base import files as io
+from pipeline.core.base import files
 from pipeline.core.base.files import (
     MANIFEST,
     IncompleteOutputError,
@@ -151,24 +151,24 @@ def test_output_stages_match_dvc_yaml():
         for name, stage in yaml.safe_load(dvcfile.read_text())["stages"].items():
             for o in stage.get("outs", []):
                 outs[o if isinstance(o, str) else next(iter(o))] = name
-    for path, stage in io.OUTPUT_STAGES.items():
+    for path, stage in files.OUTPUT_STAGES.items():
         # a folder of per-recording files: the stage that writes its manifest (its *_report)
-        assert outs.get(path, outs.get(f"{path}/{io.MANIFEST}")) == stage, path
+        assert outs.get(path, outs.get(f"{path}/{files.MANIFEST}")) == stage, path
 
 
 def test_ingest_on_a_truncated_mcap_leaves_the_old_points_or_none(tmp_path):
-    from test_ingest import _frames, _write_campaign
+    from builders.campaign import random_frames, write_campaign
 
     from pipeline.core.inputs.radar_mcap import RadarFileError, write_pointcloud2_mcap
     from pipeline.stages.ingest import run_ingest
 
-    camp = _write_campaign(tmp_path)
+    camp = write_campaign(tmp_path)
     out = tmp_path / "out"
     run_ingest(camp, out)
     points = out / "processed/ingest/points"
     before = {p.name: p.read_bytes() for p in points.iterdir()}
     assert "_manifest.json" in before and (out / "processed/ingest/poses" / MANIFEST).is_file()
-    write_pointcloud2_mcap(camp / "radar/rec_c.mcap", _frames(8, seed=12)[0])
+    write_pointcloud2_mcap(camp / "radar/rec_c.mcap", random_frames(8, seed=12)[0])
     data = (camp / "radar/rec_c.mcap").read_bytes()
     (camp / "radar/rec_c.mcap").write_bytes(data[: len(data) // 2])
     with pytest.raises(RadarFileError, match="rec_c.mcap"):
