@@ -9,8 +9,9 @@ model directories) in one place, so that no test module imports another.
     builders.tracking       a synthetic scene of tracked returns
     builders.tiny           the tiny simulated campaign run through the stages (conftest's fixtures)
     builders.tools          the user tools' command lines and outputs
+    builders.e2e            the tiny-profile dvc repro in a git copy, shared by tests/e2e/
 
-tests/ is on sys.path (pytest's rootdir conftest), so tests import `from builders.x import y`.
+tests/ is on sys.path (pyproject's pytest pythonpath), so tests import `from builders.x import y`.
 """
 
 from __future__ import annotations

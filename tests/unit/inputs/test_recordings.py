@@ -13,6 +13,7 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
+from builders import REPO
 
 from pipeline.core.base import paths
 from pipeline.core.base.params import ParamsError
@@ -28,7 +29,7 @@ from pipeline.core.inputs.recordings import (
 )
 from pipeline.core.labelling import label_report
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO
 
 
 def _campaign(tmp_path: Path, names: list[str]) -> Path:

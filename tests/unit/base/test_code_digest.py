@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from builders import REPO
 
 from pipeline.core.base.code_digests import (
     import_closure,
@@ -20,8 +21,6 @@ from pipeline.core.base.code_digests import (
     stage_modules,
     stage_params,
 )
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _package(root: Path) -> Path:

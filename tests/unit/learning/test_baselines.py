@@ -3,6 +3,7 @@ import json
 import numpy as np
 import pytest
 import yaml
+from builders import REPO
 from builders.windows import window_meta
 
 from pipeline.core.base import paths
@@ -116,13 +117,12 @@ def test_stage_main(tmp_path, monkeypatch):
 
 def test_default_baselines_see_the_default_pointnet_s_inputs():
     """params.yaml: the baselines train on what the default PointNet trains on."""
-    from pathlib import Path
 
     import yaml
 
     from pipeline.core.base.params import preset_filled
     from pipeline.core.dataset.features import resolve_features
 
-    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
     pointnet = resolve_features(preset_filled(raw["train"])["features"])
     assert resolve_features(raw["baselines"]["features"]) == pointnet

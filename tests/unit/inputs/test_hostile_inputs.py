@@ -1,6 +1,6 @@
 """Hostile and broken input: no write escapes its folder, no tiny file exhausts
 the machine, no edit or full disk goes unnoticed. The seeded suite over every reader is
-tests/test_fuzz_readers.py; these are the issue's own cases, one by one."""
+tests/unit/inputs/test_fuzz_readers.py; these are the issue's own cases, one by one."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+from builders import REPO
 from builders.campaign import BOXES_YAML, CAMPAIGN_YAML, T0, TOPIC, random_frames, yaml_bomb
 
 from pipeline.core.base import files
@@ -32,9 +33,6 @@ from pipeline.core.inputs.radar_mcap import (
     write_pointcloud2_mcap,
 )
 from pipeline.core.learning.model_io import ModelDirError, read_meta
-
-REPO = Path(__file__).resolve().parents[1]
-
 
 # ------------------------------------------------------------------ bounded YAML
 

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from builders import REPO
 
 from pipeline.tools import main as command
 
-REPO = Path(__file__).resolve().parents[1]
 TOOL_MODULES = sorted(
     p.stem for p in (REPO / "pipeline" / "tools").glob("*.py") if p.stem not in ("__init__", "main")
 )

@@ -2,7 +2,7 @@
 tiny profile, adding one recording reruns only that recording's per-recording stages and the
 campaign-wide steps; removing it again gives back the reports of before, byte for byte.
 
-Runs in a copy of the tiny end-to-end repository (tests/_e2e.py, built once per session).
+Runs in a copy of the tiny end-to-end repository (tests/builders/e2e.py, built once per session).
 There the campaign is made a DVC-tracked folder (`dvc add`), as a real campaign is:
 raw/dvc.yaml's `simulate` would otherwise rewrite it. docs/GUIDE.md's "Adding a flight" is the
 recipe followed here.
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, private_copy, run
+from builders.e2e import REPRO_TIMEOUT_S, dvc, e2e_repo, private_copy, run
 
 pytestmark = pytest.mark.slow
 

@@ -1,6 +1,6 @@
 """The per-recording parts of the data stages (dvc.yaml's foreach stages and their *_report
 stages) give the same bytes as the whole-campaign runs, on the tiny
-simulated campaign; with sync.estimate_offset too. No DVC here: tests/test_incremental.py
+simulated campaign; with sync.estimate_offset too. No DVC here: tests/e2e/test_incremental.py
 runs the same through `dvc repro`."""
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+from builders import REPO
 from builders.windows import labeled_points
 
 from pipeline.core.base.files import write_manifest
@@ -361,7 +362,6 @@ def test_the_stages_read_back_as_the_whole_campaign_packed_at_once(tiny_windows)
     from pipeline.core.dataset.samples import load_window_meta
 
     root = tiny_windows
-    REPO = Path(__file__).resolve().parents[1]
     params = load_params(REPO / "params.yaml")
     pts = read_labeled_points(root / paths.LABELED_POINTS, ["label", *FEATURES])
     wins, _ = split_windows(window_table(pts, 200.0), params.split, 200.0)
@@ -436,7 +436,6 @@ def test_window_refuses_a_recording_packed_from_another_split(tiny_windows, tmp_
     d = json.loads(stats.read_text())
     d["split_sha256"] = "0" * 64
     stats.write_text(json.dumps(d))
-    REPO = Path(__file__).resolve().parents[1]
     with pytest.raises(SystemExit) as exc:
         window.main(["--out-root", str(root), "--params", str(REPO / "params.yaml")])
     assert exc.value.code == 2

@@ -7,9 +7,10 @@ import re
 import subprocess
 import sys
 import tomllib
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from builders import REPO
+
+ROOT = REPO
 
 
 def test_ci_runs_pytest_without_extra_quiet_flags():

@@ -5,17 +5,17 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import yaml
+from builders import REPO
 from builders.campaign import minimal_campaign
 
 from pipeline.core.base import paths
 from pipeline.core.base.params import ParamsError, parse_params
 from pipeline.core.inputs.input_checks import check_against_campaign
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO
 
 
 def _params(**sections) -> dict:
@@ -240,7 +240,7 @@ def test_every_stage_depends_on_the_checks():
 def test_a_refused_check_deletes_nothing():
     """Issue 35: DVC deletes a stage's outputs before it runs it; the check records are
     `persist` outputs, so a refused check leaves the tracked reports/checks/*.json in place
-    (tests/test_own_campaign.py refuses one through `dvc exp run` and looks)."""
+    (tests/e2e/test_own_campaign.py refuses one through `dvc exp run` and looks)."""
     root = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
     raw = yaml.safe_load((ROOT / "raw/dvc.yaml").read_text())["stages"]
     checks = ((root["check_inputs"], paths.CHECK_INPUTS), (raw["check_params"], paths.CHECK_PARAMS))

@@ -6,9 +6,9 @@ import os
 import platform
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from builders import REPO
 
 import pipeline
 
@@ -25,9 +25,6 @@ x = np.linspace(-500.0, 500.0, 200_003)
 y = np.stack([np.sin(x), np.cos(x), np.exp(x / 100), np.log1p(np.abs(x)), np.arctan2(x, 7.0)])
 print(feats["X86_V4"], hashlib.md5(y.tobytes()).hexdigest())
 """
-
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def env_with(value: str | None) -> dict:

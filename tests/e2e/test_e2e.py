@@ -10,7 +10,7 @@ import sys
 import polars as pl
 import pytest
 import yaml
-from _e2e import ARTIFACTS, dvc, e2e_repo, lock_stages, run
+from builders.e2e import ARTIFACTS, dvc, e2e_repo, lock_stages, run
 
 # One worker runs them all (pytest-xdist): several run dvc in the shared repository.
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("e2e_root")]

@@ -12,6 +12,7 @@ from pathlib import Path
 import polars as pl
 import pytest
 import yaml
+from builders import REPO
 
 from pipeline.core.base import files
 from pipeline.core.base.files import (
@@ -24,7 +25,7 @@ from pipeline.core.base.files import (
     write_parquet,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO
 
 
 def _frame(n: int) -> pl.DataFrame:

@@ -13,6 +13,7 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
+from builders import REPO
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -20,8 +21,6 @@ from pipeline.core.base.params import ParamsError, SimulateParams, parse_params
 from pipeline.core.base.schema import CLASS_NAMES
 from pipeline.core.inputs.campaign import load_campaign
 from pipeline.core.simulator.simulation import simulate
-
-REPO = Path(__file__).resolve().parents[1]
 
 # The Airdata UAV CSV export header (metric units), as Airdata writes it: some names carry a
 # leading space. Spelled out here independently of the simulator's writer.

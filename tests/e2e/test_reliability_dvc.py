@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _e2e import dvc, e2e_repo, private_copy
+from builders.e2e import dvc, e2e_repo, private_copy
 
 pytestmark = pytest.mark.slow
 
@@ -17,7 +17,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> Path:
     """A git copy of the repository with every output built and committed: the tiny
-    end-to-end repository (tests/_e2e.py, built once per session; tests copy it).
+    end-to-end repository (tests/builders/e2e.py, built once per session; tests copy it).
 
     RADAR_RELIABILITY_REPO=<such a repository> uses that one instead."""
     import os
@@ -100,7 +100,7 @@ def _python(repo: Path, code: str):
     import subprocess
     import sys
 
-    from _e2e import env
+    from builders.e2e import env
 
     return subprocess.run(
         [sys.executable, "-c", code], cwd=repo, env=env(), capture_output=True, text=True

@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import importlib.util
 import json
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+from builders import REPO
 
 
 def _report():

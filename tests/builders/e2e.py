@@ -1,5 +1,5 @@
 """One `dvc repro` of the tiny profile in a temporary git copy of this repository, shared by
-tests/test_e2e.py and tests/test_sweep.py (built once per pytest session).
+tests/e2e/test_e2e.py and tests/e2e/test_sweep.py (built once per pytest session).
 
 The copy holds what a fresh clone would: git-tracked files plus files git does not ignore
 (so the test also works before new modules are committed), minus local report outputs.
@@ -16,14 +16,16 @@ from pathlib import Path
 
 import yaml
 
-SRC = Path(__file__).resolve().parents[1]
+from builders import REPO
+
+SRC = REPO  # the repository the tests run in
 ARTIFACTS = SRC / ".ci-artifacts"
 
 # The tiny profile and a short training: the point is the plumbing, but enough steps
 # (~200 samples = 7 steps an epoch, 12 epochs) that the CI log shows a PointNet that learnt
 # something. split keeps its defaults: it shortens its blocks itself when a campaign is this
 # short. One unseen campaign per protocol: seed 1 at the training airfield and one other
-# airfield (the pooling over several is tests/test_generalise.py's).
+# airfield (the pooling over several is tests/unit/evaluation/test_generalise.py's).
 TINY_PARAMS = {
     ("simulate", "profile"): "tiny",
     ("train", "max_epochs"): 12,
@@ -168,7 +170,7 @@ def e2e_repo(tmp_path_factory) -> E2ERepo:
     Under pytest-xdist (pyproject's addopts) each worker is its own process: the first to get
     here builds under a lock in the folder the workers share, the others wait for it and use
     the same repository. Tests read it (or `git clone` it); a test that runs dvc in it works
-    on a `private_copy`, except tests/test_e2e.py's, which share one worker (xdist_group)."""
+    on a `private_copy`, except tests/e2e/test_e2e.py's, which share one worker (xdist_group)."""
     if "repo" not in _CACHE:
         try:
             _CACHE["repo"] = _shared_build(tmp_path_factory)

@@ -8,7 +8,7 @@ Every case must end in the correct result (`same`), a changed result whose rows 
 accounted for (`changed`: handled and counted), or a domain error naming the file (`error`);
 never an unhandled exception, never fewer rows without a count, never a case past
 CASE_TIME_S, a write outside the case's folder or memory beyond MEMORY_LIMIT_B.
-`pytest tests/test_fuzz_readers.py -s` prints the counts by outcome.
+`pytest tests/unit/inputs/test_fuzz_readers.py -s` prints the counts by outcome.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 import pytest
+from builders import REPO
 from builders.campaign import (
     BOXES_YAML,
     CAMPAIGN_YAML,
@@ -57,7 +58,6 @@ from pipeline.core.simulator.writers import write_geojson
 N_PER_READER = 120  # 11 readers x 120 = 1320 cases
 CASE_TIME_S = 10  # one case past this is a hang
 MEMORY_LIMIT_B = 3 << 30  # address space a case may add (RLIMIT_AS while the cases run)
-REPO = Path(__file__).resolve().parents[1]
 # Outcomes to print without failing the test (a reader's known gap while it is being fixed);
 # empty: a ragged last row of a flight log is dropped and counted like any other bad row.
 KNOWN_OPEN: set[str] = set()  # every outcome must be a result or a domain error

@@ -4,11 +4,11 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import polars as pl
 import pytest
-from _e2e import E2ERepo, dvc, e2e_repo, private_copy
+from builders import REPO
+from builders.e2e import E2ERepo, dvc, e2e_repo, private_copy
 from builders.tools import exp_show_entry
 
 from pipeline.tools import sweep_report as S
@@ -207,7 +207,7 @@ def test_the_committed_study_is_what_its_experiments_give(tmp_path):
     """reports/studies/architecture/ is built from the `dvc exp show --json` committed beside
     it: the four variants and both baselines over seeds 0-2, each a finished queued
     experiment."""
-    sweep = Path(__file__).resolve().parents[1] / "reports/studies/architecture"
+    sweep = REPO / "reports/studies/architecture"
     assert S.main(["--json", str(sweep / "exp_show.json"), "--out", str(tmp_path)]) == 0
     for f in ("runs.csv", "summary.csv"):
         assert (tmp_path / f).read_bytes() == (sweep / f).read_bytes(), f

@@ -22,10 +22,10 @@ import sys
 import textwrap
 from pathlib import Path
 
-import _e2e
 import numpy as np
 import pytest
 import yaml
+from builders import e2e as _e2e
 
 pytestmark = pytest.mark.slow
 

@@ -9,10 +9,9 @@ from pathlib import Path
 
 import polars as pl
 import pytest
+from builders import REPO
 
 from pipeline.core.base.executor import Job, run_jobs
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def test_local_jobs_share_the_cores_and_report_in_order(tmp_path):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 import pytest
+from builders import REPO
 from builders.tracking import synthetic_points
 
 from pipeline.core.base.params import TracksParams
@@ -252,13 +253,12 @@ def test_track_recording_end_to_end_cpa():
     ],
 )
 def test_tracks_params_one_clear_error_per_bad_key(tracks, message):
-    from pathlib import Path
 
     import yaml
 
     from pipeline.core.base.params import ParamsError, parse_params
 
-    raw = yaml.safe_load((Path(__file__).resolve().parents[1] / "params.yaml").read_text())
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
     assert parse_params(raw).tracks == TracksParams()  # params.yaml holds the defaults
     raw["tracks"] = {**raw["tracks"], **tracks}
     with pytest.raises(ParamsError) as e:

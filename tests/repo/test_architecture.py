@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+from builders import REPO
 
 from pipeline.core.base import paths
 from pipeline.core.base.registry import EVALUATED_MODELS
 
-REPO = Path(__file__).resolve().parents[1]
 PKG = REPO / "pipeline"
 CORE = PKG / "core"
 
@@ -297,7 +297,7 @@ def _sections_read(name: str) -> set[str]:
 
 
 # raw/dvc.yaml's check_params tracks every key of params.yaml (`- params.yaml:`): its job is
-# to fail on any bad or unknown key before a stage runs (tests/test_check_params.py).
+# to fail on any bad or unknown key before a stage runs (tests/unit/inputs/test_check_params.py).
 @pytest.mark.parametrize("stage", sorted(set(DVC_STAGES) - {"simulate", "check_params"}))
 def test_dvc_params_are_the_sections_the_stage_reads(stage):
     st = DVC_STAGES[stage]
