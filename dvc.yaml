@@ -440,6 +440,7 @@ stages:
       - pipeline/core/dataset/shards.py
       - pipeline/core/dataset/split.py
       - pipeline/core/dataset/window.py
+      - pipeline/core/dataset/windowing.py
       - pipeline/core/inputs/radar_layouts.py
       - pipeline/stages/window.py
       - reports/checks/inputs.json
