@@ -90,7 +90,25 @@ def flight_log(
     site: Site,
     latency_range_s: tuple[float, float] = (0.0, 0.0),
 ) -> dict:
-    """Airdata CSV columns of one flight: 10 Hz, RTK, compass noise, dropouts, pre-lock rows."""
+    """Airdata CSV columns of one flight: 10 Hz, RTK, compass noise, dropouts, pre-lock rows.
+
+    The steps draw from `rng` in a fixed order (log times, latency, pose noise, lock, the
+    columns' own noise, the pre-lock satellites): the simulated files depend on it."""
+    t = _log_times(rng, t0, t1)
+    # The logged fix lags the true position by an unknown, per-flight latency (GNSS solution
+    # age plus OSD pipeline): the error the paper's epsilon margin absorbs.
+    latency_s = float(rng.uniform(*latency_range_s))
+    st = track.at(t - latency_s)
+    pose = _logged_pose(st, t, rng, origin)
+    lock = int(rng.integers(25, 45))  # rows before GPS lock
+    cols = _airdata_columns(st, t, t0, pose, rng, rec_start_ns, clock_offset_s, battery0, site)
+    cols.update(_airdata_constants(t.size, cols["voltage(v)"]))
+    _before_gps_lock(cols, lock, rng)
+    return cols, latency_s
+
+
+def _log_times(rng: np.random.Generator, t0: float, t1: float) -> np.ndarray:
+    """The log's sample times in [t0, t1), with a few short dropouts of the stream."""
     # DJI OSD frames come about every 100 ms but the intervals wander (90-110 ms), so the
     # sample phase drifts across each second: that is what lets a reader pin the sub-second
     # UTC from time(millisecond) and the whole-second datetime(utc) to a few ms. A fixed 100 ms
@@ -100,14 +118,15 @@ def flight_log(
     t = t[t < t1]
     n = t.size
     keep = np.ones(n, bool)
-    for _ in range(int(rng.integers(0, 3))):  # short dropouts of the log stream
+    for _ in range(int(rng.integers(0, 3))):
         a = int(rng.integers(int(n * 0.1), int(n * 0.95)))
         keep[a : a + int(rng.integers(2, 6))] = False
-    t = t[keep]
-    # The logged fix lags the true position by an unknown, per-flight latency (GNSS solution
-    # age plus OSD pipeline): the error the paper's epsilon margin absorbs.
-    latency_s = float(rng.uniform(*latency_range_s))
-    st = track.at(t - latency_s)
+    return t[keep]
+
+
+def _logged_pose(st: dict, t: np.ndarray, rng: np.random.Generator, origin) -> dict:
+    """The pose the log records: RTK position noise, geodetic coordinates, compass heading
+    (slow drift plus noise), pitch and roll."""
     e = st["e"] + 0.012 * rng.standard_normal(t.size)
     nn = st["n"] + 0.012 * rng.standard_normal(t.size)
     u = st["u"] + 0.02 * rng.standard_normal(t.size)
@@ -118,6 +137,32 @@ def flight_log(
     )
     pitch = st["pitch"] + 0.08 * rng.standard_normal(t.size)
     roll = st["roll"] + 0.08 * rng.standard_normal(t.size)
+    return {
+        "u": u,
+        "lat": lat,
+        "lon": lon,
+        "alt": alt,
+        "heading": heading,
+        "pitch": pitch,
+        "roll": roll,
+        "origin": origin,
+    }
+
+
+def _airdata_columns(
+    st: dict,
+    t: np.ndarray,
+    t0: float,
+    pose: dict,
+    rng: np.random.Generator,
+    rec_start_ns: int,
+    clock_offset_s: float,
+    battery0: float,
+    site: Site,
+) -> dict:
+    """The columns that follow the flight: times on the log's own clock, position, motion,
+    battery (draws the satellites, then the current)."""
+    u, heading, origin = pose["u"], pose["heading"], pose["origin"]
     # the log's own clock: UTC = log clock + clock_offset_s
     utc_ns = rec_start_ns + np.round(t * 1e9).astype(np.int64)
     log_ns = utc_ns - int(round(clock_offset_s * 1e9))
@@ -131,19 +176,18 @@ def flight_log(
     dist = np.hypot(st["e"] - st["e"][0], st["n"] - st["n"][0])
     step = np.hypot(np.diff(st["e"], prepend=st["e"][0]), np.diff(st["n"], prepend=st["n"][0]))
     mileage = np.cumsum(step)
-    lock = int(rng.integers(25, 45))  # rows before GPS lock
     frac = np.arange(t.size) / max(t.size - 1, 1)
     batt = np.round(battery0 - 35.0 * frac).astype(np.int64)
     volt = np.round(52.0 - 6.0 * frac, 2)
-    cols: dict = {
+    return {
         "time(millisecond)": ms,
         "datetime(utc)": dts,
-        "latitude": np.round(lat, 9),
-        "longitude": np.round(lon, 9),
+        "latitude": np.round(pose["lat"], 9),
+        "longitude": np.round(pose["lon"], 9),
         "height_above_takeoff(meters)": np.round(height, 3),
         "height_above_ground_at_drone_location(meters)": np.round(u - ground, 2),
         "ground_elevation_at_drone_location(meters)": np.round(origin[2] + ground, 2),
-        "altitude_above_seaLevel(meters)": np.round(alt, 3),
+        "altitude_above_seaLevel(meters)": np.round(pose["alt"], 3),
         "height_sonar(meters)": np.where(u - ground < 10, np.round(u - ground, 1), 0.0),
         "speed(m/s)": np.round(speed, 2),
         "distance(meters)": np.round(dist, 2),
@@ -159,8 +203,8 @@ def flight_log(
         " ySpeed(m/s)": np.round(st["ve"], 2),
         " zSpeed(m/s)": np.round(-st["vu"], 2),
         " compass_heading(degrees)": np.mod(np.round(heading, 2), 360.0),
-        " pitch(degrees)": np.round(pitch, 2),
-        " roll(degrees)": np.round(roll, 2),
+        " pitch(degrees)": np.round(pose["pitch"], 2),
+        " roll(degrees)": np.round(pose["roll"], 2),
         "isPhoto": np.zeros(t.size, np.int64),
         "isVideo": np.ones(t.size, np.int64),
         "gimbal_heading(degrees)": np.round(heading, 1),
@@ -174,12 +218,22 @@ def flight_log(
         "flycStateRaw": np.full(t.size, 6),
         "flycState": ["P-GPS"] * t.size,
     }
+
+
+def _airdata_constants(n: int, volt: np.ndarray) -> dict:
+    """The columns a hovering log leaves flat: sticks centred, cells sharing the voltage."""
+    cols: dict = {}
     for c in ("rc_elevator", "rc_aileron", "rc_throttle", "rc_rudder"):
-        cols[c] = np.full(t.size, 1024)
-        cols[c + "(percent)"] = np.zeros(t.size)
+        cols[c] = np.full(n, 1024)
+        cols[c + "(percent)"] = np.zeros(n)
     for i in range(6):
         cols[f"voltageCell{i + 1}"] = np.round(volt / 12.0, 3)
-    # before GPS lock: blank position, then a few zeros
+    return cols
+
+
+def _before_gps_lock(cols: dict, lock: int, rng: np.random.Generator) -> None:
+    """The first `lock` rows as before GPS lock: blank position, then a few zeros, few
+    satellites, Atti mode."""
     for c in ("latitude", "longitude", "altitude_above_seaLevel(meters)"):
         v = cols[c].astype(object)
         v[:lock] = None
@@ -187,8 +241,7 @@ def flight_log(
         cols[c] = [None if x is None else float(x) + 0.0 for x in v.tolist()]
     cols["satellites"][:lock] = rng.integers(4, 9, lock)
     cols["gpslevel"][:lock] = 0
-    cols["flycState"] = ["Atti"] * lock + ["P-GPS"] * (t.size - lock)
-    return cols, latency_s
+    cols["flycState"] = ["Atti"] * lock + ["P-GPS"] * (cols["satellites"].size - lock)
 
 
 def simulate_recording(
@@ -200,12 +253,56 @@ def simulate_recording(
     out: Path,
     site: Site,
 ) -> dict:
+    """One recording's files (radar MCAP, truth, manual labels, flight logs) and its report.
+
+    One RNG per recording, drawn in a fixed order (scene, frame jitter, returns, labeller's
+    misses, flight logs): the simulated files depend on it."""
     rng = np.random.default_rng([p.seed, index])
     duration = plan.duration_s * p.duration_scale
     scene = build_scene(plan, duration, rng, site)
     period = 1.0 / radar_model.frame_hz
     t = np.arange(0.0, duration, period)
     t = t + rng.uniform(-0.0008, 0.0008, t.size)  # radar frame jitter
+    ret, objects = _scene_returns(scene, t, radar_model, rng, site)
+    utc_ns = rec_start_ns + np.round(t * 1e9).astype(np.int64)
+    stamp_frames = utc_ns - int(round(p.radar_clock_offset_s * 1e9))
+    stamp, point, label_names = _write_radar_and_truth(
+        out, plan.name, ret, objects, t.size, stamp_frames
+    )
+    # manual labels: what a careful labeller marks for the Mini and infrastructure, minus misses
+    manual = np.isin(label_names, ["mini", "infrastructure"])
+    hit = manual & (rng.random(manual.size) >= p.manual_miss_rate)
+    if hit.any():  # labels are optional per recording: no file rather than a header-only one
+        writers.write_labels_csv(
+            out / "labels" / f"{plan.name}.csv", stamp[hit], point[hit], label_names[hit]
+        )
+    log_rows, log_latency = _write_flight_logs(out, scene, duration, p, rng, rec_start_ns, site)
+    samples = {
+        c: (ret.range_m[label_names == c], ret.power[label_names == c]) for c in ("m300", "mini")
+    }
+    report = {
+        "recording": plan.name,
+        "kind": plan.kind,
+        "duration_s": duration,
+        "frames": int(t.size),
+        "returns": int(ret.frame.size),
+        **_return_stats(ret, objects, label_names, stamp, stamp_frames),
+        "manual_rows": int(hit.sum()),
+        "manual_missed": int(manual.sum()) - int(hit.sum()),
+        "range_p99_m": _range_p99(ret, label_names),
+        "median_power_db": _median_power(ret, label_names),
+        "log_rows": log_rows,
+        "log_latency_s": log_latency,
+        "start_utc": dt.datetime.fromtimestamp(rec_start_ns / 1e9, dt.UTC).isoformat(),
+    }
+    return samples, report
+
+
+def _scene_returns(
+    scene, t: np.ndarray, radar_model: RadarModel, rng: np.random.Generator, site: Site
+) -> tuple[Returns, list[str]]:
+    """Every return of the recording, sorted by frame then range, and the object names its
+    `obj` indexes."""
     host_at = scene.host.at(t)
     fp: FramePoses = frame_poses(host_at, t)
     radar = Radar(radar_model, rng, site)
@@ -233,11 +330,21 @@ def simulate_recording(
     real = Returns.concat(parts)
     ret: Returns = Returns.concat([real, radar.sidelobes(real, len(objects) - 1)])
     order = np.lexsort((ret.range_m, ret.frame))
-    ret = ret.take(order)
-    bounds = np.searchsorted(ret.frame, np.arange(t.size + 1))
+    return ret.take(order), objects
+
+
+def _write_radar_and_truth(
+    out: Path,
+    name: str,
+    ret: Returns,
+    objects: list[str],
+    n_frames: int,
+    stamp_frames: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """radar/<name>.mcap and truth/<name>.parquet; each return's stamp, point number within
+    its frame and class name."""
+    bounds = np.searchsorted(ret.frame, np.arange(n_frames + 1))
     point = (np.arange(ret.frame.size) - bounds[ret.frame]).astype(np.int32)
-    utc_ns = rec_start_ns + np.round(t * 1e9).astype(np.int64)
-    stamp_frames = utc_ns - int(round(p.radar_clock_offset_s * 1e9))
     stamp = stamp_frames[ret.frame]
     cols = {
         "x": ret.x,
@@ -249,27 +356,30 @@ def simulate_recording(
         "alpha": ret.az_deg,
         "beta": ret.el_deg,
     }
-    writers.write_radar_mcap(
-        out / "radar" / f"{plan.name}.mcap", TOPIC, stamp_frames, ret.frame, cols
-    )
+    writers.write_radar_mcap(out / "radar" / f"{name}.mcap", TOPIC, stamp_frames, ret.frame, cols)
     label_names = np.array(CLASS_NAMES, dtype=object)[ret.label]
     obj_names = np.array(objects, dtype=object)[ret.obj]
     writers.write_truth(
-        out / "truth" / f"{plan.name}.parquet",
+        out / "truth" / f"{name}.parquet",
         stamp,
         point,
         label_names.tolist(),
         obj_names.tolist(),
     )
-    # manual labels: what a careful labeller marks for the Mini and infrastructure, minus misses
-    manual = np.isin(label_names, ["mini", "infrastructure"])
-    hit = manual & (rng.random(manual.size) >= p.manual_miss_rate)
-    n_manual = int(manual.sum())
-    if hit.any():  # labels are optional per recording: no file rather than a header-only one
-        writers.write_labels_csv(
-            out / "labels" / f"{plan.name}.csv", stamp[hit], point[hit], label_names[hit]
-        )
-    # flight logs: the host always, the M300 when it flies (with the injected clock offset)
+    return stamp, point, label_names
+
+
+def _write_flight_logs(
+    out: Path,
+    scene,
+    duration: float,
+    p: SimulateParams,
+    rng: np.random.Generator,
+    rec_start_ns: int,
+    site: Site,
+) -> tuple[dict[str, int], dict[str, float]]:
+    """flightlogs/<drone>/: the host always, a target when it flies logged (with the injected
+    clock offset); each log's rows and latency."""
     t0, t1 = -scene.log_pre_s, duration + scene.log_post_s
     logs = {"host": (scene.host, 0.0)}
     for tg in scene.targets:
@@ -298,41 +408,40 @@ def simulate_recording(
             out / "flightlogs" / drone / _airdata_name(log_start_ns), cols_log
         )
         log_rows[drone] = len(cols_log["time(millisecond)"])
+    return log_rows, log_latency
+
+
+def _return_stats(
+    ret: Returns,
+    objects: list[str],
+    label_names: np.ndarray,
+    stamp: np.ndarray,
+    stamp_frames: np.ndarray,
+) -> dict:
+    """The report's counts per class and per ghost kind, and the non-empty 200 ms windows."""
     counts = {c: int((ret.label == i).sum()) for i, c in enumerate(CLASS_NAMES)}
     kind_of = np.array(
         [o.split("-")[1] if o.startswith("ghost-") else "" for o in objects], dtype=object
     )
     ghosts = {g: int((kind_of[ret.obj] == g).sum()) for g in ("multipath", "sidelobe")}
     win = (stamp - stamp_frames[0]) // 200_000_000
+    return {"counts": counts, "ghosts": ghosts, "windows_nonempty": int(np.unique(win).size)}
+
+
+def _range_p99(ret: Returns, label_names: np.ndarray) -> dict:
     true_range = {}
     for c in ("m300", "mini", "airplane"):
         m = label_names == c
         if m.any():
             true_range[c] = report_stat(np.percentile(ret.range_m[m], 99))
-    med_power = {
+    return true_range
+
+
+def _median_power(ret: Returns, label_names: np.ndarray) -> dict:
+    return {
         c: report_stat(np.median(ret.power[label_names == c]))
         for c in CLASS_NAMES
         if (label_names == c).any()
-    }
-    samples = {
-        c: (ret.range_m[label_names == c], ret.power[label_names == c]) for c in ("m300", "mini")
-    }
-    return samples, {
-        "recording": plan.name,
-        "kind": plan.kind,
-        "duration_s": duration,
-        "frames": int(t.size),
-        "returns": int(ret.frame.size),
-        "counts": counts,
-        "ghosts": ghosts,
-        "windows_nonempty": int(np.unique(win).size),
-        "manual_rows": int(hit.sum()),
-        "manual_missed": n_manual - int(hit.sum()),
-        "range_p99_m": true_range,
-        "median_power_db": med_power,
-        "log_rows": log_rows,
-        "log_latency_s": log_latency,
-        "start_utc": dt.datetime.fromtimestamp(rec_start_ns / 1e9, dt.UTC).isoformat(),
     }
 
 
