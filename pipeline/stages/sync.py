@@ -23,34 +23,29 @@ configured offsets and reads no points. Without a flag: all at once, the same by
 from __future__ import annotations
 
 from pipeline.core.base.cli import StageContext, add_part_arguments, stage_main
-from pipeline.core.labelling.sync_files import run_sync, run_sync_offsets, run_sync_report, sync_one
+from pipeline.core.labelling.sync_files import (
+    offsets_line,
+    recording_line,
+    report_line,
+    run_sync,
+    run_sync_offsets,
+    run_sync_report,
+    sync_one,
+)
 
 
 def run(ctx: StageContext) -> None:
     args, p, gate_p = ctx.args, ctx.params.sync, ctx.params.gate
+    recordings = list(ctx.params.data.recordings)
     if args.offsets:
-        recordings = list(ctx.params.data.recordings)
-        head = run_sync_offsets(ctx.campaign, ctx.root, p, gate_p, recordings)
-        print(
-            "sync_offsets: "
-            + ", ".join(f"{d}={o['applied_s']:+.4f}s" for d, o in head["offsets"].items())
-        )
-        return
-    if args.recording:
-        s = sync_one(ctx.campaign, ctx.root, args.recording, p, gate_p)
-        print(
-            f"sync@{args.recording}: {s['returns']} returns, {s['with_host_pose']} with host pose"
-        )
-        return
-    if args.report:
-        report = run_sync_report(ctx.campaign, ctx.root, list(ctx.params.data.recordings))
+        print(offsets_line(run_sync_offsets(ctx.campaign, ctx.root, p, gate_p, recordings)))
+    elif args.recording:
+        stats = sync_one(ctx.campaign, ctx.root, args.recording, p, gate_p)
+        print(recording_line(args.recording, stats))
+    elif args.report:
+        print(report_line(run_sync_report(ctx.campaign, ctx.root, recordings)))
     else:
-        report = run_sync(ctx.campaign, ctx.root, p, gate_p)
-    t = report["totals"]
-    print(
-        f"sync: {t['returns']} returns, {t['without_host_pose']} without host pose; offsets "
-        + ", ".join(f"{d}={o['applied_s']:+.4f}s" for d, o in report["offsets"].items())
-    )
+        print(report_line(run_sync(ctx.campaign, ctx.root, p, gate_p)))
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -168,3 +168,28 @@ def run_sync_report(campaign_dir: Path, root: Path, recordings: list[str]) -> di
     report["totals"] = sync_totals(report["recordings"], list(campaign.targets))
     write_json(report, root / paths.SYNC_REPORT)
     return report
+
+
+# The stage's one-line summaries, beside the reports they read.
+def offsets_line(head: dict) -> str:
+    """sync_offsets' line: each drone's applied clock offset."""
+    return "sync_offsets: " + _offsets(head)
+
+
+def recording_line(rec: str, stats: dict) -> str:
+    """sync@<rec>'s line: its returns and how many have a host pose."""
+    return f"sync@{rec}: {stats['returns']} returns, {stats['with_host_pose']} with host pose"
+
+
+def report_line(report: dict) -> str:
+    """sync's (or sync_report's) line: the campaign's returns, those without a host pose, the
+    offsets."""
+    t = report["totals"]
+    return (
+        f"sync: {t['returns']} returns, {t['without_host_pose']} without host pose; offsets "
+        + _offsets(report)
+    )
+
+
+def _offsets(report: dict) -> str:
+    return ", ".join(f"{d}={o['applied_s']:+.4f}s" for d, o in report["offsets"].items())
