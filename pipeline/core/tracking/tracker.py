@@ -13,7 +13,7 @@ class from the accumulated class probabilities of its detections.
 A hand-written EKF rather than Stone Soup's: the filter is batched over tracks in numpy
 (a predict and the gating of all pairs in a few einsum calls), which the 2 ms per window
 budget of issue 37 needs; Stone Soup runs one Python object graph per track and update.
-tests/unit/tracking/test_tracking.py checks the update against a plain Kalman filter where the
+tests/test_tracking.py checks the update against a plain Kalman filter where the
 measurement is linear and against a numerical Jacobian.
 """
 
