@@ -18,6 +18,9 @@ once for the campaign and cheap beside them:
   (recording, window, copy). So adding a flight packs only its own samples: the others'
   shards stay as they are while the scale and the oversampling move.
 
+The work is pipeline.core.dataset.windowing, over the per-recording pieces of
+pipeline.core.dataset.window.
+
 Outputs: processed/windows/ (train/, val/, val_all/, copies/, train_samples.parquet,
 meta.json, extra_meta.json), processed/split/_manifest.json, reports/data/{split,oversample,
 window}.json.
