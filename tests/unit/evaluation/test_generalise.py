@@ -119,6 +119,11 @@ def _points(root: Path, seed: int) -> pl.DataFrame:
     return read_labeled_points(lp, ["label", *FEATURES])
 
 
+def _site_points(root: Path, site: int) -> pl.DataFrame:
+    lp = root / paths.site_root(site) / paths.LABELED_POINTS
+    return read_labeled_points(lp, ["label", *FEATURES])
+
+
 def test_unseen_campaigns_are_new_flights_of_the_same_profile(gen):
     root, _, mj = gen
     a, b = (root / paths.generalise_campaign(s) for s in SEEDS)
@@ -498,9 +503,15 @@ def test_direct_runs_score_the_unseen_campaigns_as_the_stage(gen, tiny_windows, 
             assert g["returns"] == cm.sum() == n_unseen, (e["name"], name)
             assert g["accuracy"] == pytest.approx(cm.trace() / cm.sum(), abs=1e-6)
             per_seed = [k for k in data["direct"]["unseen_accuracy"] if k.startswith(name)]
-            assert per_seed == [f"{name}/seed{s}" for s in SEEDS]
+            assert per_seed == [f"{name}/seed{s}" for s in SEEDS] + [
+                f"{name}/site{s}" for s in SITES
+            ]
+            s = block["unseen_site"]
+            assert s["returns"] == sum(np.asarray(s["confusion"]).ravel())
+            assert s["returns"] == sum(_site_points(gen_root, x).height for x in SITES)
     runs = pl.read_csv(tmp_path / "sweep/runs.csv")
     assert runs["unseen_accuracy"].is_not_null().all() and runs["f1_ground"].is_not_null().all()
+    assert runs["site_accuracy"].is_not_null().all()
     md = (tmp_path / "sweep/summary.md").read_text()
     assert "unseen accuracy" in md and "F1 infrastructure" in md
     (root / "processed/generalise").unlink()

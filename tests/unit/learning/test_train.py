@@ -168,6 +168,9 @@ def test_load_model_rejects_non_model_dirs(tmp_path):
     with pytest.raises(ModelDirError, match="no such directory"):
         load_model(tmp_path / "nope")
     (tmp_path / "meta.json").write_text(json.dumps({"name": "x"}))
+    with pytest.raises(ModelDirError, match="no _manifest.json"):
+        load_model(tmp_path)
+    write_manifest(tmp_path, "train")  # past the manifest: meta.json's own check
     with pytest.raises(ModelDirError, match="missing keys"):
         load_model(tmp_path)
 
