@@ -76,7 +76,7 @@ def run(
     inp = review.load_inputs(recording, campaign, root, pred, name)
     if model is not None:
         inp.predictions, inp.model_name = _predict(inp.points, inp.recording, model)
-    if tracks is not None:  # issue 37: stage track's or predict --tracks' table
+    if tracks is not None:  # stage track's or predict --tracks' table
         tracks = Path(tracks)
         inp.tracks = pl.read_parquet(tracks)
         obstacles = tracks.with_suffix(".obstacles.parquet")

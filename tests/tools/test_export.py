@@ -63,7 +63,7 @@ def test_onnx_has_a_dynamic_batch_axis(exported):
 
 
 def test_export_writes_the_input_contract_with_a_reference_implementation(exported):
-    """Issue 35: names, order, scales and how to compute each input, beside the model."""
+    """names, order, scales and how to compute each input, beside the model."""
     from pipeline.core.dataset.features import FEATURE_HOW, input_contract
 
     path, _ = exported

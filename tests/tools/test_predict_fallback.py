@@ -1,4 +1,4 @@
-"""Issue 35, item 4: predict on what a user has.
+"""predict on what a user has.
 
 A bare MCAP with --preset / --fields (no campaign.yaml); the default model's pose-free
 fallback (stage train_pose_free: `python -m pipeline.stages.train --pose-free`) for a recording

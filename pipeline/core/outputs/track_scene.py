@@ -1,5 +1,5 @@
 """Tracks and the obstacle map as Foxglove messages (foxglove_msgs, ROS 2 dicts for
-core.outputs.foxglove's writers; issue 37): per window one SceneUpdate on /tracks/scene with one
+core.outputs.foxglove's writers): per window one SceneUpdate on /tracks/scene with one
 entity per confirmed track (a cube in its class colour, a velocity arrow, a text
 'class p | range | CPA in TCPA | alert'), one LocationFix per track and window on /tracks/gps
 (frame_id `track/<id>`), and the obstacle map as one SceneUpdate of voxel cubes on

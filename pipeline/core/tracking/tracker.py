@@ -11,9 +11,9 @@ pairs beyond `gate_chi2` forbidden, solved as one assignment problem
 class from the accumulated class probabilities of its detections.
 
 A hand-written EKF rather than Stone Soup's: the filter is batched over tracks in numpy
-(a predict and the gating of all pairs in a few einsum calls), which the 2 ms per window
-budget of issue 37 needs; Stone Soup runs one Python object graph per track and update.
-tests/test_tracking.py checks the update against a plain Kalman filter where the
+(a predict and the gating of all pairs in a few einsum calls), which a 2 ms per window
+budget needs; Stone Soup runs one Python object graph per track and update.
+tests/unit/tracking/test_tracking.py checks the update against a plain Kalman filter where the
 measurement is linear and against a numerical Jacobian.
 """
 

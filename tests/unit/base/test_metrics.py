@@ -82,7 +82,7 @@ def test_recall_by_bin():
 
 
 def test_a_class_the_truth_lacks_is_not_present_never_zero():
-    """Issue 35: an absent class (no airplane flew) reads "not present", not a failing 0."""
+    """an absent class (no airplane flew) reads "not present", not a failing 0."""
     import polars as pl
 
     from pipeline.core.evaluation.report_tables import per_class_frame, per_class_markdown_table

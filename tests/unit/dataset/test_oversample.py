@@ -90,7 +90,7 @@ def test_impossible_target_is_loud():
 
 
 def test_a_campaign_without_airplanes_is_not_oversampled_and_says_why():
-    """Issue 35: a class the campaign does not have is absent, not a failure of `window`."""
+    """a class the campaign does not have is absent, not a failure of `window`."""
     no_air = make_windows().with_columns(pl.lit(0, pl.Int32).alias("n_airplane"))
     samples, report = oversample(no_air, P)
     assert report["airplane_present"] is False and report["copies_added"] == 0

@@ -357,7 +357,7 @@ def test_confusion_plot_rows_one_per_return_or_thinned_in_proportion():
 
 
 def test_headline_is_a_short_set_with_names_no_other_metrics_file_uses():
-    """Issue 35: reports/headline.json, the few numbers `dvc exp show` fits in 120 columns."""
+    """reports/headline.json, the few numbers `dvc exp show` fits in 120 columns."""
     from pipeline.core.evaluation.evaluate import headline_json
 
     full = {

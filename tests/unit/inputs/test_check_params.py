@@ -238,7 +238,7 @@ def test_every_stage_depends_on_the_checks():
 
 
 def test_a_refused_check_deletes_nothing():
-    """Issue 35: DVC deletes a stage's outputs before it runs it; the check records are
+    """DVC deletes a stage's outputs before it runs it; the check records are
     `persist` outputs, so a refused check leaves the tracked reports/checks/*.json in place
     (tests/e2e/test_own_campaign.py refuses one through `dvc exp run` and looks)."""
     root = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]

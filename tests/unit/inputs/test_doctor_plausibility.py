@@ -1,4 +1,4 @@
-"""Issue 35, item 5: the doctor's plausibility checks, one test per check, on campaigns built in
+"""The doctor's plausibility checks, one test per check, on campaigns built in
 tmp dirs (the builders of tests/unit/inputs/test_ingest.py), one from ../shared/realdata files."""
 
 from __future__ import annotations

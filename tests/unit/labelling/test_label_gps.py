@@ -87,7 +87,7 @@ def test_target_without_logs_names_it():
 
 
 def test_a_target_overlapping_a_recording_without_a_label_is_reported():
-    """Issue 35: a declared target whose log covers a recording's returns but labels none."""
+    """a declared target whose log covers a recording's returns but labels none."""
     far = frame([50.0, 60.0])  # the target has a pose at every return, none is within its gate
     near = frame([0.0]).with_columns(pl.lit("s").alias("recording"))
     _, stats = label_gps(pl.concat([far, near]), [M300], P)

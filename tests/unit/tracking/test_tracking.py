@@ -1,4 +1,4 @@
-"""Issue 37 core: DBSCAN detections, obstacle map, EKF tracker, CPA and alerts on synthetic
+"""Tracking core: DBSCAN detections, obstacle map, EKF tracker, CPA and alerts on synthetic
 scenes (two targets crossing, a target with misses, clutter). Each test runs in well under a
 second."""
 

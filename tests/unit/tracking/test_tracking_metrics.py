@@ -1,4 +1,4 @@
-"""Issue 37 evaluation: motmetrics reproduces its published example (and the CLEAR MOT
+"""Tracks as objects: motmetrics reproduces its published example (and the CLEAR MOT
 definitions by hand), and the object metrics on a synthetic recording."""
 
 from __future__ import annotations
