@@ -288,7 +288,7 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
     params["data"]["campaign"] = "camp"
     params["data"]["recordings"] = ["rec"]  # what `radar-hazard recordings --write` sets
     # and these, for a campaign the simulator did not write
-    params["generalise"]["seeds"] = params["generalise"]["sites"] = []
+    params["generalise"]["seeds"], params["generalise"]["sites"] = [], []  # no YAML alias
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     write_recording_stages(repo, ["rec"], "camp")  # and recordings/rec/dvc.yaml (the paper's go)
     env = _env()
