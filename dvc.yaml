@@ -49,6 +49,38 @@ plots:
         reports/plots/confusion_xgboost.csv: actual
       x_label: predicted class
       y_label: true class
+  - confusion_random_forest_paper:
+      template: confusion
+      title: Random Forest (paper's five inputs) confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_random_forest_paper.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_random_forest_paper_normalized:
+      template: confusion_normalized
+      title: Random Forest (paper's five inputs) confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_random_forest_paper.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_xgboost_paper:
+      template: confusion
+      title: XGBoost (paper's five inputs) confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_xgboost_paper.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_xgboost_paper_normalized:
+      template: confusion_normalized
+      title: XGBoost (paper's five inputs) confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_xgboost_paper.csv: actual
+      x_label: predicted class
+      y_label: true class
   - reports/figures
 
 stages:
@@ -590,6 +622,8 @@ stages:
     outs:
       - models/random_forest
       - models/xgboost
+      - models/random_forest_paper
+      - models/xgboost_paper
 
   # Tracked hazards: tracks.model's predictions on every validation return (the
   # returns evaluate scores), clustered into detections, tracked (EKF), closest approach and
@@ -631,6 +665,8 @@ stages:
       - models/pointnet
       - models/random_forest
       - models/xgboost
+      - models/random_forest_paper
+      - models/xgboost_paper
       - processed/windows
       - processed/packed
       - processed/labeled/points
@@ -675,6 +711,8 @@ stages:
       - models/pointnet
       - models/random_forest
       - models/xgboost
+      - models/random_forest_paper
+      - models/xgboost_paper
       - processed/windows
       - processed/packed
       - processed/labeled/points
@@ -697,6 +735,10 @@ stages:
       - reports/random_forest:
           cache: false
       - reports/xgboost:
+          cache: false
+      - reports/random_forest_paper:
+          cache: false
+      - reports/xgboost_paper:
           cache: false
       - reports/figures:
           cache: false
@@ -1318,6 +1360,8 @@ stages:
       - models/pointnet
       - models/random_forest
       - models/xgboost
+      - models/random_forest_paper
+      - models/xgboost_paper
       - processed/windows/meta.json
       - processed/windows/extra_meta.json
       - processed/generalise

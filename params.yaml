@@ -98,8 +98,8 @@ train:
   nodes: 1
 baselines:
   # the same inputs as the default PointNet (train.preset tuned: the paper's five, height,
-  # revisits), so that the comparison measures the model, not the inputs; the
-  # paper's own baselines: -S baselines.features=paper
+  # revisits), so that the comparison measures the model, not the inputs; train_baselines
+  # also trains the same two on the paper's five (models/<kind>_paper: the second row)
   features: paper+height+revisits
   random_forest:
     n_estimators: 100

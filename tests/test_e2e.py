@@ -12,10 +12,13 @@ import pytest
 import yaml
 from _e2e import ARTIFACTS, dvc, e2e_repo, lock_stages, run
 
+from pipeline.core.base.registry import EVALUATED_MODELS
+
 # One worker runs them all (pytest-xdist): several run dvc in the shared repository.
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("e2e_root")]
 
-MODELS = ("pointnet", "random_forest", "xgboost")
+# every model evaluate and generalise score, the baselines' paper row too
+MODELS = EVALUATED_MODELS
 CLASSES = ("ground", "m300", "airplane", "mini", "infrastructure")
 
 

@@ -26,7 +26,7 @@ from pipeline.core.base.params import (
     ParamsError,
     parse_params,
 )
-from pipeline.core.base.registry import EVALUATED_MODELS
+from pipeline.core.base.registry import BASELINE_KIND, EVALUATED_MODELS
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES, NUM_CLASSES
 from pipeline.core.dataset.points import read_labeled_points
 from pipeline.core.dataset.samples import write_window_meta
@@ -57,7 +57,7 @@ def _main(module: str, *argv) -> None:
 
 
 def _models(root: Path) -> None:
-    """processed/windows/meta.json and the three model directories, all with SCALE."""
+    """processed/windows/meta.json and every evaluated model directory, all with SCALE."""
     meta = window_meta(points=POINTS, scale=SCALE)
     wdir = root / paths.WINDOWS_DIR
     wdir.mkdir(parents=True)
@@ -74,12 +74,12 @@ def _models(root: Path) -> None:
             "xgboost": BaselinesParams().xgboost.model_copy(update={"n_estimators": 3}),
         }
     )
-    for name in ("random_forest", "xgboost"):
-        sub = getattr(bp, name)
+    for name, kind in BASELINE_KIND.items():  # both rows (here on the same five inputs)
+        sub = getattr(bp, kind)
         save_baseline(
             name,
-            FITTERS[name](x, y, sub),
-            baseline_meta(name, meta, sub.model_dump(), {}),
+            FITTERS[kind](x, y, sub),
+            baseline_meta(name, meta, sub.model_dump(), {}, kind=kind),
             root / paths.model_dir(name),
         )
 

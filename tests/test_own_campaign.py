@@ -27,6 +27,8 @@ import numpy as np
 import pytest
 import yaml
 
+from pipeline.core.base.registry import EVALUATED_MODELS
+
 pytestmark = pytest.mark.slow
 
 README = _e2e.SRC / "README.md"
@@ -224,7 +226,7 @@ def test_the_readme_recipe_runs_verbatim_on_a_real_layout_campaign(realdata, tmp
     assert set(metrics) >= {"pointnet", "random_forest", "xgboost"}
     assert "generalisation" not in metrics["pointnet"]
     headline = json.loads((root / "reports/headline.json").read_text())
-    assert set(headline["f1"]) == {"pointnet", "random_forest", "xgboost"}
+    assert set(headline["f1"]) == set(EVALUATED_MODELS)  # the baselines' paper row too
     resolved = json.loads((root / "reports/train_config.json").read_text())
     assert resolved["model"] and resolved["features"]  # the preset filled in, as it ran
     report = (root / "reports/report.md").read_text()

@@ -1,13 +1,14 @@
 """Stage `train_baselines`: the paper's point-wise baselines, Random Forest and XGBoost.
 
-Both see each return's own 5 features (x, y, z, power, doppler, scaled as for PointNet; or
-`baselines.features`, as train.features) and nothing of its window; training rows are the
-returns of the packed training samples, each counted once per sample
-(pipeline.core.learning.train_baselines). Models are saved in formats that run no code on load: the
-Random
-Forest with skops, XGBoost as UBJSON.
+Both see each return's own inputs (`baselines.features`, as train.features: by default the
+default PointNet's) and nothing of its window; and again, as a second row, on the paper's five
+(x, y, z, power, doppler), so that a comparison can tell the model from its inputs. Training
+rows are the returns of the packed training samples, each counted once per sample
+(pipeline.core.learning.train_baselines). Models are saved in formats that run no code on load:
+the Random Forest with skops, XGBoost as UBJSON.
 
-Outputs: models/random_forest/{model.skops, meta.json}, models/xgboost/{model.ubj, meta.json}.
+Outputs: models/random_forest/{model.skops, meta.json}, models/xgboost/{model.ubj, meta.json},
+and the paper row's models/random_forest_paper, models/xgboost_paper (the same files).
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ def run(ctx: StageContext) -> None:
     check_complete(ctx.path(paths.WINDOWS_DIR), "window")
     meta = load_window_meta(ctx.path(paths.WINDOWS_META))
     train_path = ctx.path(paths.WINDOWS_TRAIN)
-    # baselines.features (default the paper's five, as before; pipeline.core.dataset.features)
     train = load_samples(train_path)
     fits = fit_baselines(
         train,
@@ -33,18 +33,21 @@ def run(ctx: StageContext) -> None:
         ctx.params.baselines,
         ctx.path(paths.WINDOWS_EXTRA_META),
         str(train_path),
+        paper_row=True,
     )
-    ranges = None  # the training inputs' quantiles and per-class ranges (predict's guard)
+    # the training inputs' quantiles and per-class ranges (predict's guard), per input set
+    ranges: dict[tuple, dict] = {}
     for name, model, model_meta in fits:
-        if ranges is None:
-            ranges = input_ranges(
+        key = tuple(model_meta["features"])
+        if key not in ranges:
+            ranges[key] = input_ranges(
                 train.features,
                 train.labels,
                 model_meta["features"],
                 model_meta["scale"],
                 model_meta["class_names"],
             )
-        save_baseline(name, model, model_meta, ctx.path(paths.model_dir(name)), ranges)
+        save_baseline(name, model, model_meta, ctx.path(paths.model_dir(name)), ranges[key])
         del model
 
 

@@ -28,7 +28,7 @@ import polars as pl
 import pyarrow.dataset as pads
 
 from pipeline.core.base import paths
-from pipeline.core.base.registry import EVALUATED_MODELS
+from pipeline.core.base.registry import BASELINE_KIND, EVALUATED_MODELS
 
 # Disk faults: one line naming the path and the free space, exit 2 (core.base.cli).
 FAULT_ERRNOS = frozenset(
@@ -285,8 +285,7 @@ OUTPUT_STAGES: dict[str, str] = {
     paths.WINDOWS_DIR: "window",
     paths.POINTNET_DIR: "train",
     paths.POINTNET_POSE_FREE_DIR: "train_pose_free",
-    paths.RANDOM_FOREST_DIR: "train_baselines",
-    paths.XGBOOST_DIR: "train_baselines",
+    **{paths.model_dir(m): "train_baselines" for m in BASELINE_KIND},
     "raw/simulated": "simulate",
     paths.CHARACTERISATION: "characterise",
     paths.FIGURES: "evaluate",

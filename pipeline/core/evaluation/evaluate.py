@@ -21,7 +21,7 @@ from pipeline.core.base import metrics as M
 from pipeline.core.base import paths
 from pipeline.core.base.params import EvaluateParams
 from pipeline.core.base.progress import progress
-from pipeline.core.base.registry import BASELINES
+from pipeline.core.base.registry import BASELINE_KIND
 from pipeline.core.base.schema import CLASS_NAMES, NUM_CLASSES
 from pipeline.core.dataset.samples import Model, WindowMeta, Windows, check_model, predict_labels
 
@@ -191,7 +191,8 @@ def evaluate(
     # runtime keeps what it allocated (the heap runtime.keep_freed_memory does not trim; in
     # bf16, oneDNN's primitive cache too), so in this order the peak is the larger of the
     # two rather than their sum (x10, bf16 inference: 3.03 -> 2.65 GB, measured).
-    order = [n for n in models if n in BASELINES] + [n for n in models if n not in BASELINES]
+    order = [n for n in models if n in BASELINE_KIND]
+    order += [n for n in models if n not in BASELINE_KIND]
     results: dict[str, ModelResult] = {}
     for name in progress(order, desc="evaluate", unit="model"):
         model = models[name]

@@ -13,7 +13,7 @@ import polars as pl
 
 from pipeline.core.base import metrics as M
 from pipeline.core.base.params import EvaluateParams
-from pipeline.core.base.registry import MODEL_DISPLAY
+from pipeline.core.base.registry import BASELINE_KIND, MODEL_DISPLAY
 from pipeline.core.base.schema import CLASS_DISPLAY, CLASS_NAMES, NUM_CLASSES
 from pipeline.core.dataset.samples import PROTOCOLS
 from pipeline.core.evaluation.evaluate import ModelResult, Results, mini_reach_m
@@ -74,9 +74,17 @@ def confusion_markdown(cm: np.ndarray) -> str:
     return "\n".join(lines)
 
 
+def display_title(name: str, kind: str | None) -> str:
+    """A model's display name, with its kind where the name does not say it (a PointNet
+    variant under another name; a baseline's display name says its kind already)."""
+    base = MODEL_DISPLAY.get(name, name)
+    if not kind or kind in (name, "baseline", BASELINE_KIND.get(name)):
+        return base
+    return f"{base} ({kind})"
+
+
 def model_title(r: ModelResult) -> str:
-    base = MODEL_DISPLAY.get(r.name, r.name)
-    return f"{base} ({r.kind})" if r.kind and r.kind not in (r.name, "baseline") else base
+    return display_title(r.name, r.kind)
 
 
 def per_class_markdown(r: ModelResult) -> str:
@@ -136,9 +144,7 @@ def comparison_markdown(df: pl.DataFrame, protocol: str) -> str:
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in df.filter(pl.col("protocol") == protocol).iter_rows(named=True):
-        title = MODEL_DISPLAY.get(r["model"], r["model"])
-        if r["kind"] and r["kind"] not in (r["model"], "baseline"):
-            title += f" ({r['kind']})"
+        title = display_title(r["model"], r["kind"])
         lines.append(
             f"| {title} | {_fmt(r['accuracy'])} | {_fmt(r['macro_precision'])} | "
             f"{_fmt(r['macro_recall'])} | {_fmt(r['macro_f1'])} | {_fmt(r['miou'])} | "

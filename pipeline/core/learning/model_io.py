@@ -30,7 +30,7 @@ from pipeline.core.base.files import (
 from pipeline.core.base.names import name_problem
 from pipeline.core.base.params import TrainParams, train_params_dump
 from pipeline.core.base.paths import INPUT_RANGES_FILE
-from pipeline.core.base.registry import BASELINES, POINTNET_VARIANTS, WEIGHTS_FILE
+from pipeline.core.base.registry import BASELINE_KIND, POINTNET_VARIANTS, WEIGHTS_FILE
 from pipeline.core.base.schema import CLASS_NAMES, FEATURES
 from pipeline.core.base.yaml_safe import loads_json
 from pipeline.core.dataset.features import inputs_needed, resolve_features
@@ -217,12 +217,16 @@ def save_baseline(
     name: str, model, meta: dict, out_dir: str | Path, input_ranges: dict | None = None
 ) -> None:
     """Write models/<baseline>: the weights (skops or UBJSON: no pickle) and meta.json (with
-    `needs`, the inputs it needs), and input_ranges.json (core.learning.input_ranges) when given."""
-    if name not in BASELINES:
-        raise ValueError(f"unknown baseline {name!r}; expected one of {list(BASELINES)}")
+    `needs`, the inputs it needs), and input_ranges.json (core.learning.input_ranges) when given.
+    The weights' format follows meta.json's `kind` (random_forest_paper is a random_forest)."""
+    if name not in BASELINE_KIND:
+        raise ValueError(f"unknown baseline {name!r}; expected one of {list(BASELINE_KIND)}")
+    kind = meta.get("kind", name)
+    if kind != BASELINE_KIND[name]:
+        raise ValueError(f"baseline {name!r} is a {BASELINE_KIND[name]!r}, meta.json says {kind!r}")
     with output_dir(out_dir, "train_baselines") as out:
-        weights = out / WEIGHTS_FILE[name]
-        if name == "random_forest":
+        weights = out / WEIGHTS_FILE[kind]
+        if kind == "random_forest":
             import skops.io as sio
 
             sio.dump(model, weights)

@@ -1,8 +1,9 @@
 """The paper's point-wise baselines, Random Forest and XGBoost (stage `train_baselines`).
 
-Both see each return's own 5 features (x, y, z, power, doppler, scaled as for PointNet) and
-nothing of its window. Training rows are the returns of the packed training samples
-(processed/windows/train), each counted once per sample it is packed in:
+Both see each return's own inputs (`baselines.features`, default the default PointNet's; and,
+as a second row named PAPER_BASELINES, the paper's five: x, y, z, power, doppler), scaled as
+for PointNet, and nothing of its window. Training rows are the returns of the packed training
+samples (processed/windows/train), each counted once per sample it is packed in:
 - a return repeated inside one sample by Algorithm 1's cyclic padding counts once, because that
   repetition is an artefact of the fixed tensor size (a lone return in a sparse window would
   otherwise weigh 256 times as much as a return in a full window);
@@ -95,12 +96,14 @@ def baseline_meta(
     counts: dict,
     features: tuple[str, ...] = FEATURES,
     scale: list[float] | None = None,
+    kind: str | None = None,
 ) -> dict:
     """meta.json of a baseline model directory (window and scale copied from the windows;
-    `baselines.features` beyond the paper's: their names and scales)."""
+    `baselines.features` beyond the paper's: their names and scales). ``kind``: the
+    baseline's kind where the name is not it (the paper row: random_forest_paper)."""
     return {
         "name": name,
-        "kind": name,
+        "kind": kind or name,
         "class_names": list(CLASS_NAMES),
         "features": list(features),
         "scale": [float(s) for s in (meta.scale if scale is None else scale)],
@@ -115,36 +118,52 @@ def baseline_meta(
 FITTERS = {"random_forest": fit_random_forest, "xgboost": fit_xgboost}
 
 
-def fit_baselines(train, meta: WindowMeta, p, extra_meta_path, where: str, log=print):
+def fit_baselines(
+    train, meta: WindowMeta, p, extra_meta_path, where: str, log=print, paper_row: bool = False
+):
     """The train_baselines stage's fits, in BASELINES order: yields (name, fitted model,
     its meta.json dict). ``train``: the packed training samples (core.dataset.samples.load_samples
     of processed/windows/train, with their point_index); `baselines.features` (``p``)
     beyond the paper's five are selected with the campaign's scale (``extra_meta_path``).
+    ``paper_row``: then the same kinds again on the paper's five inputs, named
+    PAPER_BASELINES (the stage's second row; the studies' runs skip it).
     The stage saves each model; the direct runner (core.evaluation.sweep) saves and scores it."""
     import time
 
-    from pipeline.core.base.registry import BASELINES
+    from pipeline.core.base.registry import BASELINES, PAPER_BASELINES, PAPER_ROW_FEATURES
     from pipeline.core.dataset.features import input_scale, load_extra_meta, resolve_features
 
     if not train.shards.has("point_index"):
         raise ValueError(f"{where}: no `point_index` array (rerun the window stage)")
-    features = resolve_features(p.features)
-    scale = None
-    if features != FEATURES:
-        extra_meta = load_extra_meta(extra_meta_path)
-        scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
-        train.select(features, scale)
-    for name in BASELINES:
-        sub = getattr(p, name)
-        x, y, counts = training_points(
-            train.features,
-            train.labels,
-            train.shards.column("point_index"),
-            sub.max_train_points,
-            sub.seed,
-        )
-        t0 = time.perf_counter()
-        model = FITTERS[name](x, y, sub)
-        log(f"train_baselines: {name} fitted on {y.size} rows in {time.perf_counter() - t0:.1f} s")
-        del x, y
-        yield name, model, baseline_meta(name, meta, sub.model_dump(), counts, features, scale)
+    rows = [(p.features, BASELINES)]
+    if paper_row:
+        rows.append((PAPER_ROW_FEATURES, PAPER_BASELINES))
+    for spec, names in rows:
+        features = resolve_features(spec)
+        scale = None
+        if features != FEATURES:
+            extra_meta = load_extra_meta(extra_meta_path)
+            scale = input_scale(meta.scale, (extra_meta or {}).get("scale"), features)
+            train.select(features, scale)
+        elif tuple(train.names) != FEATURES:
+            # back to the paper's five after a row on more inputs
+            train.select(FEATURES, meta.scale)
+        for kind, name in zip(BASELINES, names):
+            sub = getattr(p, kind)
+            x, y, counts = training_points(
+                train.features,
+                train.labels,
+                train.shards.column("point_index"),
+                sub.max_train_points,
+                sub.seed,
+            )
+            t0 = time.perf_counter()
+            model = FITTERS[kind](x, y, sub)
+            took = time.perf_counter() - t0
+            log(f"train_baselines: {name} fitted on {y.size} rows of {features} in {took:.1f} s")
+            del x, y
+            yield (
+                name,
+                model,
+                baseline_meta(name, meta, sub.model_dump(), counts, features, scale, kind),
+            )
