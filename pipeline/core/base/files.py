@@ -271,7 +271,7 @@ MANIFEST = "_manifest.json"
 MANIFEST_VERSION = 1
 
 # The stage that writes each folder output (path relative to the output root): named in the
-# message when a reader finds the folder incomplete. tests/test_io_atomic.py checks it
+# message when a reader finds the folder incomplete. tests/unit/base/test_io_atomic.py checks it
 # against dvc.yaml.
 # A folder of per-recording files (recordings/<rec>/dvc.yaml's stages) is complete once its *_report
 # stage wrote the manifest: that stage is named.

@@ -1,7 +1,7 @@
 """Every path the pipeline reads or writes, named once, relative to the run's root.
 
 Stages join them to their root (``ctx.path(paths.LABELED_POINTS)``); dvc.yaml spells the same
-strings, and tests/test_architecture.py checks that each stage's `outs` in dvc.yaml are exactly
+strings, and tests/repo/test_architecture.py checks that each stage's `outs` in dvc.yaml are exactly
 STAGE_OUTPUTS[stage] and its data `deps` exactly STAGE_INPUTS[stage] (plus the campaign).
 """
 

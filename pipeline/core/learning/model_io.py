@@ -310,7 +310,7 @@ def _pointnet_predict(
                 # of 256 in a typical window). PointNet's outputs are per point plus a max over
                 # the points, and a max over a multiset equals the max over its set, so the
                 # distinct points give every point's logits exactly: the same function on a
-                # ~2.7x smaller matrix (tests/test_fast_paths.py checks it).
+                # ~2.7x smaller matrix (tests/unit/learning/test_fast_paths.py checks it).
                 u, inv = np.unique(x[i], axis=0, return_inverse=True)
                 logits = deploy(torch.from_numpy(np.ascontiguousarray(u))[None])[0]
                 out[i] = torch.softmax(logits, dim=-1).numpy()[inv.reshape(-1)]
