@@ -5,8 +5,9 @@ draws another airfield from that number (`simulate.site`, docs/SIMULATOR.md "Oth
 airfields"): its ground station, terrain relief and texture, runway heading, length and
 offset, buildings (footprints, heights, positions), masts and fences, trees and hedges, car
 parks, and where the host hovers and flies. A generated layout is drawn in its runway frame
-(`along` the runway's heading, `across` to its left, from the ground station), the frame in
-which Strathaven's layout and the profiles' host spots are written (its runway runs east:
+(`along` the runway's heading, `across` to its left; Strathaven's ground station at its
+origin, a generated field's anywhere on the field), the frame in which Strathaven's layout and the
+profiles' host spots are written (its runway runs east:
 along = east, across = north), and turned into ENU once, here.
 
 Positions are local ENU metres about the site's ground station (pipeline.core.base.geo); the
@@ -125,7 +126,7 @@ class Site:
     name: str = "strathaven-sim"
     ground_station: tuple[float, float, float] = (55.6806, -4.1040, 190.0)  # lat, lon, alt MSL
     # Runway: compass heading of its `along` axis, centreline `across` offset (m, left of
-    # `along` seen from the ground station) and half length (m).
+    # `along` from the runway frame's origin) and half length (m).
     runway_heading_deg: float = 90.0
     runway_across_m: float = -140.0
     runway_half_m: float = 330.0
@@ -152,6 +153,10 @@ class Site:
     # spot_turn_deg (0 at Strathaven).
     spot_shift_m: float = 0.0
     spot_turn_deg: float = 0.0
+    # Where the ground station (the ENU origin) stands in the runway frame (along, across).
+    # A team sets its base station up wherever it likes, so at other airfields the layout and
+    # the flights do not sit where Strathaven's do relative to it (0, 0 at Strathaven).
+    station_runway_m: tuple[float, float] = (0.0, 0.0)
     # Seeds of the fixed scatterers (ground discretes, each scatterer's reflectivity).
     discrete_seed: int = 20240615
     infra_seed: int = 20240614
@@ -165,18 +170,20 @@ class Site:
         return round(float(np.sin(h)), 12), round(float(np.cos(h)), 12)
 
     def to_enu(self, along, across):
-        """Runway-frame positions -> ENU (e, n)."""
+        """Runway-frame positions -> ENU (e, n) about the ground station."""
         s, c = self._axes()
-        along = np.asarray(along, np.float64)
-        across = np.asarray(across, np.float64)
+        sa, sc = self.station_runway_m
+        along = np.asarray(along, np.float64) - sa
+        across = np.asarray(across, np.float64) - sc
         return along * s - across * c, along * c + across * s
 
     def to_runway(self, e, n):
-        """ENU (e, n) -> runway frame (along, across)."""
+        """ENU (e, n) about the ground station -> runway frame (along, across)."""
         s, c = self._axes()
+        sa, sc = self.station_runway_m
         e = np.asarray(e, np.float64)
         n = np.asarray(n, np.float64)
-        return e * s + n * c, n * s - e * c
+        return e * s + n * c + sa, n * s - e * c + sc
 
     def turn_deg(self) -> float:
         """Compass turn from the runway frame to ENU (0 at Strathaven, whose runway runs east)."""
@@ -288,6 +295,20 @@ def _generate(number: int) -> Site:
         discrete_seed=int(rng.integers(1 << 31)),
         infra_seed=int(rng.integers(1 << 31)),
         vegetation_seed=int(rng.integers(1 << 31)),
+    )
+    # Drawn from a stream of their own so that the rest of the airfield stays as it was
+    # drawn: which way the runway frame faces (a runway is used both ways, and the buildings
+    # may stand on either side) and where the ground station stands on the field.
+    place = np.random.default_rng([20261224, number, 1])
+    flip = 180.0 if place.random() < 0.5 else 0.0
+    station = (
+        round(float(place.uniform(-200.0, 200.0)), 2),
+        round(float(place.uniform(-60.0, 120.0)), 2),
+    )
+    base = replace(
+        base,
+        runway_heading_deg=round((heading + flip) % 360.0, 3),
+        station_runway_m=station,
     )
     layout = _Layout(rng, base)
     return replace(

@@ -47,6 +47,22 @@ def test_runway_frame_round_trips_and_terrain_is_zero_at_the_ground_station(numb
     assert np.isfinite(u).all() and np.abs(u).max() < 30.0
 
 
+def test_the_ground_station_stands_anywhere_on_a_generated_field():
+    assert st.STRATHAVEN.station_runway_m == (0.0, 0.0)
+    sites = [st.site_for_number(n) for n in range(1, 41)]
+    along, across = np.array([s.station_runway_m for s in sites]).T
+    assert (np.abs(along) <= 200.0).all() and ((across >= -60.0) & (across <= 120.0)).all()
+    assert np.ptp(along) > 200.0 and np.ptp(across) > 90.0
+    # the station keeps clear of the runway, and the frame faces either way
+    assert all(abs(s.station_runway_m[1] - s.runway_across_m) > 50.0 for s in sites)
+    headings = np.array([s.runway_heading_deg for s in sites])
+    assert (headings >= 180.0).any() and (headings < 180.0).any()
+    # the ground station is the ENU origin: its place in the runway frame maps to (0, 0)
+    for s in sites[:5]:
+        e, n = s.to_enu(*s.station_runway_m)
+        assert abs(float(e)) < 1e-9 and abs(float(n)) < 1e-9
+
+
 @pytest.mark.parametrize("number", [1, 2, 3, 5])
 def test_generated_buildings_stay_off_the_runway_and_apart(number):
     s = st.site_for_number(number)
