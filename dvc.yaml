@@ -49,6 +49,22 @@ plots:
         reports/plots/confusion_xgboost.csv: actual
       x_label: predicted class
       y_label: true class
+  - confusion_pointnet_pose_free:
+      template: confusion
+      title: PointNet without the host pose confusion (all_returns, counts)
+      x: predicted
+      y:
+        reports/plots/confusion_pointnet_pose_free.csv: actual
+      x_label: predicted class
+      y_label: true class
+  - confusion_pointnet_pose_free_normalized:
+      template: confusion_normalized
+      title: PointNet without the host pose confusion (all_returns, row-normalised)
+      x: predicted
+      y:
+        reports/plots/confusion_pointnet_pose_free.csv: actual
+      x_label: predicted class
+      y_label: true class
   - confusion_random_forest_paper:
       template: confusion
       title: Random Forest (paper's five inputs) confusion (all_returns, counts)
@@ -664,6 +680,7 @@ stages:
       - pipeline/stages/track.py
       - reports/checks/inputs.json
       - models/pointnet
+      - models/pointnet_pose_free
       - models/random_forest
       - models/xgboost
       - models/random_forest_paper
@@ -710,6 +727,7 @@ stages:
       - pipeline/stages/evaluate.py
       - reports/checks/inputs.json
       - models/pointnet
+      - models/pointnet_pose_free
       - models/random_forest
       - models/xgboost
       - models/random_forest_paper
@@ -736,6 +754,8 @@ stages:
       - reports/random_forest:
           cache: false
       - reports/xgboost:
+          cache: false
+      - reports/pointnet_pose_free:
           cache: false
       - reports/random_forest_paper:
           cache: false
@@ -1359,6 +1379,7 @@ stages:
       - pipeline/stages/generalise.py
       - reports/checks/inputs.json
       - models/pointnet
+      - models/pointnet_pose_free
       - models/random_forest
       - models/xgboost
       - models/random_forest_paper

@@ -3,7 +3,8 @@
 k folds over recording groups (each recording whole in one fold, or the groups of a
 `--groups` YAML file, `group: [recording, ...]`, e.g. one group per day or site); fold i
 trains on the other folds and scores every return of its own recordings. Each fold runs the
-unchanged stage modules (pack, window, train, train_baselines, evaluate) as subprocesses with
+unchanged stage modules (pack, window, train, train_pose_free, train_baselines, evaluate) as
+subprocesses with
 `--out-root processed/crossval/fold<i>` and the fold's params (params.yaml plus `--set`
 overrides, `split.require_stratified: false`: whole flights cannot be stratified); the
 fold's per-recording split tables replace the `split` stages (whole flights on each side, so
@@ -57,7 +58,9 @@ from pipeline.core.evaluation.crossval import (
     summary_markdown,
 )
 
-FOLD_STAGES = ("pack", "window", "train", "train_baselines", "evaluate")
+FOLD_STAGES = ("pack", "window", "train", "train_pose_free", "train_baselines", "evaluate")
+# stages whose module is another's, run with extra arguments (as dvc.yaml's cmd)
+STAGE_MODULES: dict[str, tuple[str, list[str]]] = {"train_pose_free": ("train", ["--pose-free"])}
 
 
 class CrossvalError(ValueError):
@@ -78,7 +81,8 @@ def _set(params: dict, assignment: str) -> None:
 
 
 def _run_stage(stage: str, root: Path, params_file: Path) -> None:
-    cmd = [sys.executable, "-m", f"pipeline.stages.{stage}", "--out-root", str(root)]
+    module, extra = STAGE_MODULES.get(stage, (stage, []))
+    cmd = [sys.executable, "-m", f"pipeline.stages.{module}", *extra, "--out-root", str(root)]
     cmd += ["--params", str(params_file)]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env)

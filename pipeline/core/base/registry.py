@@ -27,9 +27,13 @@ BASELINE_KIND: dict[str, str] = {
     **dict(zip(PAPER_BASELINES, BASELINES)),
 }
 # Model directories (models/<name>) that evaluate scores, in report order.
-EVALUATED_MODELS: tuple[str, ...] = ("pointnet", *BASELINES, *PAPER_BASELINES)
+# pointnet_pose_free is predict's fallback for a recording without a flight log: scored so
+# that a user knows what labelling without the host's log costs.
+POSE_FREE_MODEL = "pointnet_pose_free"
+EVALUATED_MODELS: tuple[str, ...] = ("pointnet", POSE_FREE_MODEL, *BASELINES, *PAPER_BASELINES)
 MODEL_DISPLAY: dict[str, str] = {
     "pointnet": "PointNet",
+    POSE_FREE_MODEL: "PointNet without the host pose (predict's fallback)",
     "random_forest": "Random Forest",
     "xgboost": "XGBoost",
     "random_forest_paper": "Random Forest (paper's five inputs)",

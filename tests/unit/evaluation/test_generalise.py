@@ -65,6 +65,8 @@ def _models(root: Path) -> None:
     write_manifest(wdir, "window")
     d = save_pointnet_dir(root / paths.POINTNET_DIR, "one_tnet", SCALE, POINTS)
     write_manifest(d, "train")
+    d = save_pointnet_dir(root / paths.POINTNET_POSE_FREE_DIR, "one_tnet", SCALE, POINTS, seed=1)
+    write_manifest(d, "train_pose_free")
     rng = np.random.default_rng(0)
     x = rng.normal(size=(400, 5)).astype(np.float32)
     y = np.arange(400) % NUM_CLASSES

@@ -144,6 +144,8 @@ def test_paper_row_is_trained_on_exactly_the_paper_s_five_inputs(trained):
 def test_evaluate_scores_the_paper_row(trained, monkeypatch):
     save_pointnet_dir(trained / paths.POINTNET_DIR, "one_tnet", SCALE, P)
     write_manifest(trained / paths.POINTNET_DIR, "train")
+    save_pointnet_dir(trained / paths.POINTNET_POSE_FREE_DIR, "one_tnet", SCALE, P, seed=1)
+    write_manifest(trained / paths.POINTNET_POSE_FREE_DIR, "train_pose_free")
     monkeypatch.chdir(trained)
     E.main([])
     mj = json.loads((trained / "reports/metrics.json").read_text())
