@@ -5,6 +5,11 @@ so every script measures the matmul peak in the same run (a shared or throttled 
 as a low peak, and the fraction of the peak compares across machines) and writes its figures
 with both to ``bench/results/<name>.json``; ``python bench/report.py`` turns those files into
 the tables of docs/BENCHMARKS.md.
+
+Importing it also puts the repository and tests/ on sys.path: the scripts import the project
+as ``pipeline`` and the synthetic inputs they share with the tests (campaigns, recordings,
+command lines) as ``builders``, from tests/builders/, the one home of that code (its
+docstring says why there).
 """
 
 from __future__ import annotations
@@ -22,8 +27,10 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results"
-if str(REPO) not in sys.path:  # the scripts run as `python bench/<name>.py` from anywhere
-    sys.path.insert(0, str(REPO))
+# the scripts run as `python bench/<name>.py` from anywhere
+for _path in (REPO / "tests", REPO):
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
 
 # the CPU features that decide which kernels run: AVX2 and AVX-512 for numpy and fp32 torch,
 # AVX512-BF16 and AMX for native bf16 (train.precision: auto trains in bf16 only with them)

@@ -19,33 +19,22 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import _common
-import yaml
+from builders.tools import stage_command, write_train_params
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def run(root: Path, train: dict) -> dict:
-    params = yaml.safe_load((REPO / "params.yaml").read_text())
-    params["train"].update(train)
-    (root / "params.yaml").write_text(yaml.safe_dump(params))
+    write_train_params(root, train)
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     t0 = time.monotonic()
     subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline.stages.train",
-            "--params",
-            "params.yaml",
-            "--out-root",
-            ".",
-        ],
+        stage_command("train", "--params", "params.yaml", "--out-root", "."),
         cwd=root,
         env=env,
         check=True,

@@ -27,6 +27,8 @@ import numpy as np
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import yaml
+from builders.campaign import ORIGIN, airdata_campaign
+from builders.tools import stage_command
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -50,7 +52,6 @@ def make_synthetic(
     if (dest / "campaign.yaml").is_file():
         return dest
     rng = np.random.default_rng(0)
-    origin = (55.6806, -4.1040, 190.0)
     t0 = 1_781_431_200_000_000_000
     n_frames = int(hours * 3600 * rate_hz)
     per_frame = rng.poisson(points / n_frames, n_frames)
@@ -84,7 +85,7 @@ def make_synthetic(
             50 * np.sin(0.013 * t + phase),
             40 + 5 * np.sin(0.02 * t),
         )
-        lat, lon, alt = geo.enu_to_geodetic(e, n, u, origin)
+        lat, lon, alt = geo.enu_to_geodetic(e, n, u, ORIGIN)
         ms = np.round((t - t[0]) * 1000).astype(np.int64)
         secs = (t0 + np.round(t * 1e9).astype(np.int64)) // 1_000_000_000
         dts = np.datetime_as_string(secs.astype("datetime64[s]"), unit="s")
@@ -98,24 +99,7 @@ def make_synthetic(
                     f"{row[0]},{row[1].replace('T', ' ')},{row[2]:.9f},{row[3]:.9f},{row[4]:.3f},"
                     f"{row[5]:.2f},{row[6]:.2f},{row[7]:.2f}\n"
                 )
-    (dest / "campaign.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "name": "bench-synthetic",
-                "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), origin)),
-                "radar": {"topic": "/radar/points"},
-                "drones": {
-                    "host": {"role": "host", "format": "airdata"},
-                    "m300": {
-                        "role": "target",
-                        "class": "m300",
-                        "format": "airdata",
-                        "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
-                    },
-                },
-            }
-        )
-    )
+    (dest / "campaign.yaml").write_text(yaml.safe_dump(airdata_campaign("bench-synthetic")))
     return dest
 
 
@@ -231,15 +215,7 @@ def main() -> None:
             for stage in ("ingest", "sync"):
                 t = time.perf_counter()
                 subprocess.run(
-                    [
-                        sys.executable,
-                        "-m",
-                        f"pipeline.stages.{stage}",
-                        "--campaign",
-                        str(campaign),
-                        "--out-root",
-                        str(out),
-                    ],
+                    stage_command(stage, "--campaign", campaign, "--out-root", out),
                     check=True,
                     cwd=ROOT,
                     env=env,

@@ -27,14 +27,14 @@ import _common
 import numpy as np
 import polars as pl
 import yaml
+from builders.campaign import airdata_campaign, write_circuit_region, write_ingest_poses
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from pipeline.core.base.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar  # noqa: E402
+from pipeline.core.base.geo import cartesian_to_polar, enu_to_radar  # noqa: E402
 
 STAGES = ("label_gps", "label_region", "merge_labels")
-ORIGIN = (55.6806, -4.1040, 190.0)
 T0 = 1_781_438_400_000_000_000
 
 
@@ -42,53 +42,12 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
     """A paper-size campaign in processed/ form: ~70 % ground, 14 % M300, 1.6 % Mini, etc."""
     rng = np.random.default_rng(0)
     camp = root / "raw" / "bench"
-    for d in ("regions", "labels", "truth"):
+    for d in ("labels", "truth"):
         (camp / d).mkdir(parents=True, exist_ok=True)
-    for d in ("ingest/points", "ingest/poses", "sync/points"):
+    for d in ("ingest/points", "sync/points"):
         (root / "processed" / d).mkdir(parents=True, exist_ok=True)
-    (camp / "campaign.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "name": "bench",
-                "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
-                "radar": {"topic": "/radar/points"},
-                "drones": {
-                    "host": {"role": "host", "format": "airdata"},
-                    "m300": {
-                        "role": "target",
-                        "class": "m300",
-                        "format": "airdata",
-                        "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
-                    },
-                },
-            }
-        )
-    )
-    e_ring = np.array([-800, 800, 800, -800, -800.0])
-    n_ring = np.array([300, 300, 700, 700, 300.0])
-    la, lo, _ = enu_to_geodetic(e_ring, n_ring, np.zeros(5), ORIGIN)
-    (camp / "regions" / "circuit.geojson").write_text(
-        json.dumps(
-            {
-                "type": "FeatureCollection",
-                "features": [
-                    {
-                        "type": "Feature",
-                        "geometry": {
-                            "type": "Polygon",
-                            "coordinates": [list(map(list, zip(lo, la)))],
-                        },
-                        "properties": {
-                            "label": "airplane",
-                            "min_height_m": 30,
-                            "max_height_m": 400,
-                            "min_abs_doppler_mps": 5,
-                        },
-                    }
-                ],
-            }
-        )
-    )
+    (camp / "campaign.yaml").write_text(yaml.safe_dump(airdata_campaign("bench")))
+    write_circuit_region(camp, e=(-800, 800), n=(300, 700), heights_m=(30, 400))
     poses = []
     for k in range(n_recordings):
         rec = f"rec{k:02d}"
@@ -180,17 +139,12 @@ def build_synthetic(root: Path, n_recordings: int = 12, per_recording: int = 100
                 }
             ),
         ]
-    poses = pl.concat(poses)
-    lat, lon, alt = enu_to_geodetic(poses["e"], poses["n"], poses["u"], ORIGIN)
-    poses.with_columns(
-        lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0
-    ).write_parquet(root / "processed/ingest/poses/poses.parquet")
+    write_ingest_poses(root, pl.concat(poses))
     (root / "params.yaml").write_text(yaml.safe_dump({"data": {"campaign": "raw/bench"}}))
     # the stages refuse a folder without its manifest (a complete output), as ingest writes it
     from pipeline.core.base.files import write_manifest
 
-    for d, stage in (("ingest/points", "ingest"), ("ingest/poses", "ingest_logs")):
-        write_manifest(root / "processed" / d, stage)
+    write_manifest(root / "processed/ingest/points", "ingest")
     write_manifest(root / "processed/sync/points", "sync")
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import _common
 import numpy as np
 import torch
+from builders.recordings import cloud_message
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -186,20 +187,7 @@ def bench_follow(stamps, counts, cols, model, tmp: Path, follow_s: float) -> lis
                 for name in POINT_DTYPE.names:
                     pts[name] = cols[name][starts[k] : starts[k + 1]]
                 stamp = int(stamps[k])
-                msg = {
-                    "header": {
-                        "stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
-                        "frame_id": "radar",
-                    },
-                    "height": 1,
-                    "width": len(pts),
-                    "fields": fields,
-                    "is_bigendian": False,
-                    "point_step": POINT_DTYPE.itemsize,
-                    "row_step": POINT_DTYPE.itemsize * len(pts),
-                    "data": pts.tobytes(),
-                    "is_dense": True,
-                }
+                msg = cloud_message(stamp, pts, fields)
                 # the radar's pace: frame k leaves the sensor at t_start + k * 50 ms
                 time.sleep(max(0.0, t_start + k * FRAME_NS / 1e9 - time.perf_counter()))
                 w.add_message(ch, log_time=stamp, data=encode(msg), publish_time=stamp)

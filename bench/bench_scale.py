@@ -34,6 +34,7 @@ from pathlib import Path
 
 import _common
 import yaml
+from builders import repo_files
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -113,15 +114,8 @@ def dvc(*args: str) -> list[str]:
 
 
 def copy_repo(dst: Path) -> Path:
-    files = subprocess.run(
-        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split("\0")
-    for f in files:
-        if f and (REPO / f).is_file() and not f.startswith(("reports/", ".ci-artifacts/")):
+    for f in repo_files(REPO):
+        if not f.startswith(("reports/", ".ci-artifacts/")):
             (dst / f).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / f, dst / f)
     return dst

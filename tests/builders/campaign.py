@@ -1,7 +1,9 @@
-"""Raw campaigns: campaign.yaml, PointCloud2 frames and flight-log CSVs (airdata, DJI)."""
+"""Raw campaigns: campaign.yaml, PointCloud2 frames, flight-log CSVs (airdata, DJI), label
+boxes and regions; and the poses ingest_logs makes of the logs."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +12,7 @@ import yaml
 
 from builders import REPO
 from pipeline.core.base import geo
+from pipeline.core.base.files import write_manifest
 from pipeline.core.inputs.flightlog import FEET_TO_M, MPH_TO_MPS
 from pipeline.core.inputs.radar_mcap import pointcloud2_message, write_pointcloud2_mcap
 from pipeline.core.inputs.recordings import campaign_recordings, set_recordings_text
@@ -41,6 +44,65 @@ CAMPAIGN = {
 
 
 ORIGIN = (55.6806, -4.1040, 190.0)
+
+
+def airdata_campaign(name: str) -> dict:
+    """A campaign.yaml with the defaults but for the radar's topic (TOPIC), the ground station
+    at ORIGIN, a host and an M300 target that both fly Airdata logs."""
+    return {
+        "name": name,
+        "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
+        "radar": {"topic": TOPIC},
+        "drones": {
+            "host": {"role": "host", "format": "airdata"},
+            "m300": {
+                "role": "target",
+                "class": "m300",
+                "format": "airdata",
+                "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
+            },
+        },
+    }
+
+
+def write_circuit_region(camp: Path, e: tuple, n: tuple, heights_m: tuple) -> Path:
+    """camp/regions/circuit.geojson: the airplane circuit, an ENU rectangle `e` x `n` (m from
+    ORIGIN) between `heights_m`, for returns moving at 5 m/s or more."""
+    lat, lon, _ = geo.enu_to_geodetic(
+        np.array([e[0], e[1], e[1], e[0], e[0]], float),
+        np.array([n[0], n[0], n[1], n[1], n[0]], float),
+        np.zeros(5),
+        ORIGIN,
+    )
+    properties = {
+        "label": "airplane",
+        "min_height_m": heights_m[0],
+        "max_height_m": heights_m[1],
+        "min_abs_doppler_mps": 5,
+    }
+    feature = {
+        "type": "Feature",
+        "geometry": {"type": "Polygon", "coordinates": [list(map(list, zip(lon, lat)))]},
+        "properties": properties,
+    }
+    path = camp / "regions" / "circuit.geojson"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": [feature]}))
+    return path
+
+
+def write_ingest_poses(root: Path, poses: pl.DataFrame, stage: str = "ingest_logs") -> Path:
+    """processed/ingest/poses under `root` as ingest_logs leaves it, from `poses` (drone,
+    t_utc_ns and e, n, u from ORIGIN): geodetic positions added, attitudes level."""
+    lat, lon, alt = geo.enu_to_geodetic(poses["e"], poses["n"], poses["u"], ORIGIN)
+    out = root / "processed" / "ingest" / "poses"
+    out.mkdir(parents=True, exist_ok=True)
+    poses.with_columns(
+        lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0
+    ).write_parquet(out / "poses.parquet")
+    write_manifest(out, stage)
+    return out
+
 
 CAMPAIGN_YAML = """\
 name: strathaven-sim
@@ -82,6 +144,21 @@ BOXES_YAML = """\
   size: [30.0, 30.0, 10.0]
   yaw_deg: 0.0
 """
+
+
+def box(t_start: str, t_end: str, **kw) -> dict:
+    """One box of a labels/<recording>.boxes.yaml from `t_start` to `t_end` (RFC 3339): a
+    mini, 4 x 2 x 2 m at the ENU origin and unrotated, but for what `kw` changes."""
+    return {
+        "class": "mini",
+        "t_start": t_start,
+        "t_end": t_end,
+        "frame": "enu",
+        "center": [0.0, 0.0, 0.0],
+        "size": [4.0, 2.0, 2.0],
+        "yaw_deg": 0.0,
+        **kw,
+    }
 
 
 def random_frames(n_frames=5, seed=0, names=("x", "y", "z", "doppler", "power"), **kw):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import yaml
 
-from builders import REPO
+from builders import REPO, repo_files
 
 SRC = REPO  # the repository the tests run in
 ARTIFACTS = SRC / ".ci-artifacts"
@@ -79,26 +79,17 @@ def dvc(*args: str, cwd: Path, timeout: float = 600, check: bool = True):
 
 
 def source_files() -> list[str]:
-    out = subprocess.run(
-        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-        cwd=SRC,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
     tracked = set(
         subprocess.run(
             ["git", "ls-files", "-z"], cwd=SRC, capture_output=True, text=True, check=True
         ).stdout.split("\0")
     )
-    files = []
-    for f in sorted(set(out.split("\0")) - {""}):
-        if not (SRC / f).is_file():
-            continue  # deleted in the work tree
-        if f not in tracked and f.startswith(("reports/", ".ci-artifacts/")):
-            continue  # local outputs a fresh clone would not have
-        files.append(f)
-    return files
+    # untracked reports/ and .ci-artifacts/: local outputs a fresh clone would not have
+    return [
+        f
+        for f in repo_files(SRC)
+        if f in tracked or not f.startswith(("reports/", ".ci-artifacts/"))
+    ]
 
 
 REQUIRED = {("simulate", "profile"), ("train", "max_epochs")}

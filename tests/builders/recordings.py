@@ -34,6 +34,25 @@ FIELDS = [
 ]
 
 
+def cloud_message(stamp: int, pts: np.ndarray, fields=FIELDS) -> dict:
+    """The PointCloud2 message (a dict for mcap_ros2's encoder) of `pts`, a structured array
+    in the driver's layout that `fields` declares, stamped `stamp` (ns)."""
+    return {
+        "header": {
+            "stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
+            "frame_id": "radar",
+        },
+        "height": 1,
+        "width": len(pts),
+        "fields": fields,
+        "is_bigendian": False,
+        "point_step": pts.dtype.itemsize,
+        "row_step": pts.dtype.itemsize * len(pts),
+        "data": pts.tobytes(),
+        "is_dense": True,
+    }
+
+
 def write_recording(path: Path, frames, fields=FIELDS, topic=TOPIC, other_topic=True) -> Path:
     """A ROS 2 MCAP recording of PointCloud2 `frames` ((stamp, points)), a /status topic
     beside it."""
@@ -42,20 +61,7 @@ def write_recording(path: Path, frames, fields=FIELDS, topic=TOPIC, other_topic=
         schema = w.register_msgdef("sensor_msgs/msg/PointCloud2", POINTCLOUD2_MSGDEF)
         other = w.register_msgdef("std_msgs/msg/String", "string data") if other_topic else None
         for i, (stamp, pts) in enumerate(frames):
-            msg = {
-                "header": {
-                    "stamp": {"sec": stamp // 10**9, "nanosec": stamp % 10**9},
-                    "frame_id": "radar",
-                },
-                "height": 1,
-                "width": len(pts),
-                "fields": fields,
-                "is_bigendian": False,
-                "point_step": pts.dtype.itemsize,
-                "row_step": pts.dtype.itemsize * len(pts),
-                "data": pts.tobytes(),
-                "is_dense": True,
-            }
+            msg = cloud_message(stamp, pts, fields)
             # log time a little after the stamp, publish time a little before: both kept
             w.write_message(
                 topic, schema, msg, log_time=stamp + 1000 + i, publish_time=stamp - 7, sequence=i

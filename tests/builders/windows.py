@@ -13,6 +13,19 @@ from pipeline.core.base.files import write_manifest
 from pipeline.core.base.schema import FEATURES
 from pipeline.core.dataset.samples import WindowMeta, write_window_meta
 
+# a fixed linear map of the 5 features: a toy point's class is the argmax of its image
+TOY_MIX = np.random.default_rng(123).standard_normal((5, 5))
+
+
+def toy_windows(n: int, p: int = 32, seed: int = 0):
+    """Point-wise separable toy samples, n of p points with 5 features each: (features,
+    labels (int8), point_index (each point its own return))."""
+    rng = np.random.default_rng(seed)
+    f = rng.standard_normal((n, p, 5)).astype(np.float32)
+    y = (f @ TOY_MIX).argmax(-1).astype(np.int8)
+    pi = np.arange(n * p, dtype=np.int64).reshape(n, p)
+    return f, y, pi
+
 
 def window_meta(points: int = 32, scale=(1.0,) * 5, length_ms: float = 200.0) -> WindowMeta:
     """The meta.json the window stage writes, for samples cut with these settings."""

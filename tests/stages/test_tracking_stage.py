@@ -96,7 +96,8 @@ def build_run(root, campaign):
     return pts
 
 
-def test_track_stage_writes_tracks_reports_and_metrics(tmp_path, monkeypatch):
+def run_track_stage(tmp_path, monkeypatch):
+    """The stage's main() on build_run's run under tmp_path/run, FakeModel its model."""
     root, campaign = tmp_path / "run", tmp_path / "campaign"
     root.mkdir()
     build_run(root, campaign)
@@ -106,6 +107,11 @@ def test_track_stage_writes_tracks_reports_and_metrics(tmp_path, monkeypatch):
         T.main(["--campaign", str(campaign)])
     except SystemExit as e:
         assert e.code in (0, None)
+    return root
+
+
+def test_track_stage_writes_tracks_reports_and_metrics(tmp_path, monkeypatch):
+    root = run_track_stage(tmp_path, monkeypatch)
     tracks = pl.read_parquet(root / paths.TRACKS_DIR / "rec_a.parquet")
     assert set(tracks["class"]) == {"mini", "airplane"}
     assert {"track_id", "t_ns", "probability", "cov", "cpa_m", "tcpa_s", "alert"} <= set(
@@ -130,15 +136,7 @@ def test_evaluate_copies_the_tracks_block_and_links_it(tmp_path, monkeypatch):
     from pipeline.core.evaluation.report_tables import tracks_markdown_link
 
     assert tracks_block(tmp_path / "absent.json") is None
-    root, campaign = tmp_path / "run", tmp_path / "campaign"
-    root.mkdir()
-    build_run(root, campaign)
-    monkeypatch.setattr(T, "load_model", lambda d: FakeModel())
-    monkeypatch.chdir(root)
-    try:
-        T.main(["--campaign", str(campaign)])
-    except SystemExit as e:
-        assert e.code in (0, None)
+    root = run_track_stage(tmp_path, monkeypatch)
     block = tracks_block(root / paths.TRACKS_METRICS)
     assert set(block) == {"per_class", "false_tracks_per_hour", "model"}
     assert set(block["per_class"]["mini"]) == set(TRACKS_CLASS_KEYS)

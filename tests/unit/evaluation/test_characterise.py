@@ -8,9 +8,10 @@ import numpy as np
 import polars as pl
 import pytest
 import yaml
+from builders.campaign import airdata_campaign, write_circuit_region, write_ingest_poses
 
 from pipeline.core.base.files import write_manifest
-from pipeline.core.base.geo import cartesian_to_polar, enu_to_geodetic, enu_to_radar
+from pipeline.core.base.geo import cartesian_to_polar, enu_to_radar
 from pipeline.core.base.params import CharacteriseParams
 from pipeline.core.evaluation.characterise import (
     boundary,
@@ -95,33 +96,14 @@ def test_track_range_nan_in_gaps():
 
 # ------------------------------------------------------------------ end to end
 
-ORIGIN = (55.6806, -4.1040, 190.0)
 T0 = 1_781_438_400_000_000_000
 
 
 def build_campaign(root, with_target_logs=True):
     camp = root / "raw" / "c"
-    (camp / "regions").mkdir(parents=True)
-    (camp / "labels").mkdir()
+    (camp / "labels").mkdir(parents=True)
     (camp / "truth").mkdir()
-    (camp / "campaign.yaml").write_text(
-        yaml.safe_dump(
-            {
-                "name": "t",
-                "ground_station": dict(zip(("lat_deg", "lon_deg", "alt_m"), ORIGIN)),
-                "radar": {"topic": "/radar/points"},
-                "drones": {
-                    "host": {"role": "host", "format": "airdata"},
-                    "m300": {
-                        "role": "target",
-                        "class": "m300",
-                        "format": "airdata",
-                        "dims_m": {"l": 0.81, "w": 0.67, "h": 0.43},
-                    },
-                },
-            }
-        )
-    )
+    (camp / "campaign.yaml").write_text(yaml.safe_dump(airdata_campaign("t")))
     rng = np.random.default_rng(0)
     nf = 100  # 10 s at 10 Hz
     t = T0 + np.arange(nf, dtype=np.int64) * 100_000_000
@@ -198,40 +180,9 @@ def build_campaign(root, with_target_logs=True):
                 {"drone": "m300", "t_utc_ns": t, "e": m300[:, 0], "n": m300[:, 1], "u": m300[:, 2]}
             )
         )
-    poses = pl.concat(poses)
-    lat, lon, alt = enu_to_geodetic(poses["e"], poses["n"], poses["u"], ORIGIN)
-    poses = poses.with_columns(
-        lat_deg=lat, lon_deg=lon, alt_m=alt, yaw_deg=0.0, pitch_deg=0.0, roll_deg=0.0
-    )
-    (root / "processed" / "ingest" / "poses").mkdir(parents=True)
-    poses.write_parquet(root / "processed/ingest/poses/poses.parquet")
-    write_manifest(root / "processed/ingest/poses", "ingest")
+    write_ingest_poses(root, pl.concat(poses), stage="ingest")
     # the airplane circuit: a box around the plane's straight pass, above 50 m, moving
-    e_ring = np.array([-350, 350, 350, -350, -350.0])
-    n_ring = np.array([350, 350, 450, 450, 350.0])
-    la, lo, _ = enu_to_geodetic(e_ring, n_ring, np.zeros(5), ORIGIN)
-    (camp / "regions" / "circuit.geojson").write_text(
-        json.dumps(
-            {
-                "type": "FeatureCollection",
-                "features": [
-                    {
-                        "type": "Feature",
-                        "geometry": {
-                            "type": "Polygon",
-                            "coordinates": [list(map(list, zip(lo, la)))],
-                        },
-                        "properties": {
-                            "label": "airplane",
-                            "min_height_m": 50,
-                            "max_height_m": 300,
-                            "min_abs_doppler_mps": 5,
-                        },
-                    }
-                ],
-            }
-        )
-    )
+    write_circuit_region(camp, e=(-350, 350), n=(350, 450), heights_m=(50, 300))
     mini = pts.filter(pl.col("truth") == "mini")
     (camp / "labels" / "rec1.csv").write_text(
         "stamp_ns,point,label\n"

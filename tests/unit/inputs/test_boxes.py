@@ -7,6 +7,7 @@ import json
 import numpy as np
 import polars as pl
 import pytest
+from builders.campaign import box as campaign_box
 
 from pipeline.core.base.schema import CLASS_IDS
 from pipeline.core.inputs import boxes as B
@@ -14,18 +15,8 @@ from pipeline.core.inputs import boxes as B
 T0 = 1_781_429_400_000_000_000  # 2026-06-14T09:30:00Z
 
 
-def box(**kw) -> dict:
-    d = {
-        "class": "mini",
-        "t_start": "2026-06-14T09:30:00Z",
-        "t_end": "2026-06-14T09:30:10.5Z",
-        "frame": "enu",
-        "center": [0.0, 0.0, 0.0],
-        "size": [4.0, 2.0, 2.0],
-        "yaw_deg": 0.0,
-    }
-    d.update(kw)
-    return d
+def box(t_start="2026-06-14T09:30:00Z", t_end="2026-06-14T09:30:10.5Z", **kw) -> dict:
+    return campaign_box(t_start, t_end, **kw)
 
 
 def test_rfc3339_times():

@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import yaml
-from builders import REPO
 from builders.campaign import CAMPAIGN, T0, random_frames, write_campaign
 from builders.radar_layouts import layout_recording
-from builders.tools import run_doctor
+from builders.tools import run_doctor, run_ingest_stage
 
 from pipeline.core.base.params import Params
 from pipeline.core.inputs.campaign import CampaignError
@@ -74,22 +70,7 @@ def test_header_only_target_log_is_a_warning_printed_by_ingest(tmp_path):
     )
     ex = examine(camp)
     assert ("warning", "extra.csv") in _levels(ex) and not ex.errors
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline.stages.ingest",
-            "--campaign",
-            str(camp),
-            "--out-root",
-            str(tmp_path / "o"),
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=REPO,
-    )
+    proc = run_ingest_stage(camp, tmp_path / "o")
     assert proc.returncode == 0, proc.stderr
     assert "ingest: warnings:" in proc.stderr and "extra.csv: header-only log" in proc.stderr
     report = json.loads((tmp_path / "o/reports/data/ingest.json").read_text())

@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 import yaml
-from builders.campaign import CAMPAIGN, T0, dji_csv, write_campaign
+from builders.campaign import CAMPAIGN, T0, box, dji_csv, write_campaign
 
 from pipeline.core.inputs.campaign import CampaignError
 from pipeline.core.inputs.doctor import examine, preflight
@@ -239,17 +239,9 @@ def test_target_log_partly_on_the_host_track_is_a_warning(tmp_path):
     assert not _found(ex, "error", "follows the host")
 
 
-def _box(**kw):
-    box = {
-        "class": "mini",
-        "t_start": "2026-06-14T10:00:00Z",
-        "t_end": "2026-06-14T10:00:01Z",
-        "frame": "radar",
-        "center": [1.0, 2.0, 3.0],
-        "size": [1.0, 1.0, 1.0],
-        "yaw_deg": 0.0,
-    }
-    return {**box, **kw}
+def _box(t_start="2026-06-14T10:00:00Z", t_end="2026-06-14T10:00:01Z", **kw):
+    kw = {"frame": "radar", "center": [1.0, 2.0, 3.0], "size": [1.0, 1.0, 1.0], **kw}
+    return box(t_start, t_end, **kw)
 
 
 def test_boxes_files_are_checked_like_the_other_label_files(tmp_path):

@@ -17,9 +17,10 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from builders import REPO
+from builders import REPO, repo_files
 from builders.campaign import CAMPAIGN, T0, TOPIC, write_campaign
 from builders.radar_layouts import LAYOUTS, NP, POWER_KIND, PRESET_OF, layout_recording
+from builders.tools import run_ingest_stage
 
 from pipeline.core.base.files import read_table
 from pipeline.core.inputs.campaign import CampaignError
@@ -246,21 +247,7 @@ def _env():
 
 def test_ingest_command_line_on_an_ars548_campaign(tmp_path):
     camp, frames = _campaign(tmp_path, "continental_ars548_upo", {"preset": "continental_ars548"})
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline.stages.ingest",
-            "--campaign",
-            str(camp),
-            "--out-root",
-            str(tmp_path / "o"),
-        ],
-        capture_output=True,
-        text=True,
-        env=_env(),
-        cwd=REPO,
-    )
+    proc = run_ingest_stage(camp, tmp_path / "o")
     assert proc.returncode == 0, proc.stderr
     assert "power_kind rcs_dbsm" in proc.stdout
     _check(tmp_path / "o", frames, PRESETS["continental_ars548"].fields)
@@ -270,15 +257,8 @@ def test_dvc_repro_ingest_on_a_smartmicro_campaign(tmp_path):
     """`dvc repro ingest_report` in a temporary copy of the repository (git-tracked files only)."""
     pytest.importorskip("dvc")
     repo = tmp_path / "repo"
-    files = subprocess.run(
-        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split("\0")
-    for f in files:
-        if f and f.startswith(
+    for f in repo_files():
+        if f.startswith(
             ("pipeline/", "dvc.yaml", "raw/dvc.yaml", "params.yaml", "pyproject", "recordings/")
         ):
             (repo / f).parent.mkdir(parents=True, exist_ok=True)

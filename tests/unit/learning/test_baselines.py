@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import yaml
 from builders import REPO
-from builders.windows import window_meta
+from builders.windows import toy_windows, window_meta
 
 from pipeline.core.base import paths
 from pipeline.core.base.files import write_manifest
@@ -20,16 +20,6 @@ from pipeline.core.learning.train_baselines import (
     training_points,
 )
 from pipeline.stages import train_baselines as B
-
-MIX = np.random.default_rng(123).standard_normal((5, 5))
-
-
-def toy(n=40, p=32, seed=0):
-    rng = np.random.default_rng(seed)
-    f = rng.standard_normal((n, p, 5)).astype(np.float32)
-    y = (f @ MIX).argmax(-1).astype(np.int8)
-    pi = np.arange(n * p, dtype=np.int64).reshape(n, p)
-    return f, y, pi
 
 
 def test_sample_unique_mask_marks_first_occurrence_per_sample():
@@ -54,7 +44,7 @@ def test_training_points_counts_padding_once_and_copies_per_copy():
 
 @pytest.mark.parametrize("kind", ["random_forest", "xgboost"])
 def test_fit_save_load_predict(tmp_path, kind):
-    f, lab, pi = toy()
+    f, lab, pi = toy_windows(40)
     x, y, counts = training_points(f, lab, pi, 10_000, 0)
     if kind == "random_forest":
         model = fit_random_forest(x, y, RandomForestParams(n_estimators=20, max_depth=10))
@@ -64,7 +54,7 @@ def test_fit_save_load_predict(tmp_path, kind):
     assert not list((tmp_path / "m").glob("*.joblib"))  # nothing that unpickles
     m = load_model(tmp_path / "m")
     assert m.kind == kind and m.name == kind
-    ft, lt, _ = toy(10, 32, 1)
+    ft, lt, _ = toy_windows(10, 32, 1)
     proba = m.predict_proba(ft)
     assert proba.shape == (10, 32, 5) and proba.dtype == np.float32
     assert np.allclose(proba.sum(-1), 1.0, atol=1e-5)
@@ -72,7 +62,7 @@ def test_fit_save_load_predict(tmp_path, kind):
 
 
 def test_absent_training_class_keeps_its_column(tmp_path):
-    f, lab, pi = toy()
+    f, lab, pi = toy_windows(40)
     keep = lab.ravel() != 3
     x = f.reshape(-1, 5)[keep]
     y = lab.ravel()[keep].astype(np.int64)
@@ -89,7 +79,7 @@ def test_absent_training_class_keeps_its_column(tmp_path):
 def test_stage_main(tmp_path, monkeypatch):
     d = tmp_path / "processed" / "windows"
     d.mkdir(parents=True)
-    f, lab, pi = toy(30, 16)
+    f, lab, pi = toy_windows(30, 16)
     write_split(d / "train", {"features": f, "labels": lab, "point_index": pi}, 7)
     write_window_meta(window_meta(16, (2.0,) * 5), tmp_path / paths.WINDOWS_META)
     write_manifest(d, "window")  # what the window stage leaves: a complete folder output

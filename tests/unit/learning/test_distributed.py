@@ -15,6 +15,7 @@ import pytest
 import torch
 import yaml
 from builders import REPO
+from builders.tools import stage_command, write_train_params
 from builders.windows import write_window_subset
 
 from pipeline.core.base import paths
@@ -145,20 +146,10 @@ def env() -> dict:
 
 
 def train_in(root: Path, train: dict) -> float:
-    params = yaml.safe_load((REPO / "params.yaml").read_text())
-    params["train"].update(train)
-    (root / "params.yaml").write_text(yaml.safe_dump(params))
+    write_train_params(root, train)
     t0 = time.monotonic()
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline.stages.train",
-            "--params",
-            "params.yaml",
-            "--out-root",
-            ".",
-        ],
+        stage_command("train", "--params", "params.yaml", "--out-root", "."),
         cwd=root,
         env=env(),
         capture_output=True,

@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from builders.recordings import FIELDS
 from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
@@ -51,15 +52,21 @@ def _trained_like(model: torch.nn.Module, seed: int = 0) -> torch.nn.Module:
     return model.eval()
 
 
+def _model_and_windows(variant: str, samples: int, points: int, seed: int):
+    """A trained-like `variant` built after torch.manual_seed(seed), and random windows
+    (seed + 1) for it."""
+    torch.manual_seed(seed)
+    model = _trained_like(build(variant))
+    return model, torch.from_numpy(random_windows(samples, points, seed=seed + 1))
+
+
 # ----------------------------------------------------------------------------- model
 
 
 @pytest.mark.parametrize("variant", ["pointnet", "one_tnet"])
 def test_pooling_without_grad_equals_pooling_with_grad(variant):
     """amax (no grad) and max (grad) give the same global feature: identical logits."""
-    torch.manual_seed(0)
-    model = _trained_like(build(variant))
-    x = torch.from_numpy(random_windows(2, 32, seed=1))
+    model, x = _model_and_windows(variant, 2, 32, seed=0)
     with torch.no_grad():
         fast = model(x)
     slow = model(x).detach()  # grad enabled: the max(dim=1) path
@@ -86,9 +93,7 @@ def test_global_half_of_first_head_layer_runs_once_per_sample():
 
 @pytest.mark.parametrize("variant", ["pointnet", "one_tnet", "no_tnet"])
 def test_deployment_forward_equals_module(variant):
-    torch.manual_seed(1)
-    model = _trained_like(build(variant))
-    x = torch.from_numpy(random_windows(5, 48, seed=2))
+    model, x = _model_and_windows(variant, 5, 48, seed=1)
     with torch.inference_mode():
         ref = model(x)
         for chunk in (None, 1, 2):
@@ -286,15 +291,6 @@ def test_compiled_step_equals_eager_step():
 
 
 # ----------------------------------------------------------------------------- predict I/O
-
-FIELDS = [
-    {"name": "x", "offset": 0, "datatype": 7, "count": 1},
-    {"name": "y", "offset": 4, "datatype": 7, "count": 1},
-    {"name": "z", "offset": 8, "datatype": 7, "count": 1},
-    {"name": "Doppler", "offset": 16, "datatype": 7, "count": 1},
-    {"name": "Power", "offset": 20, "datatype": 7, "count": 1},
-    {"name": "flags", "offset": 24, "datatype": 4, "count": 1},
-]
 
 
 @pytest.mark.parametrize("n,frame_id,step", [(5, "radar", 32), (0, "radar", 32), (3, "r", 26)])

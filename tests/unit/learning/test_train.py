@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from builders.windows import window_meta
+from builders.windows import toy_windows, window_meta
 
 from pipeline.core.base import paths
 from pipeline.core.base.files import write_manifest
@@ -16,20 +16,9 @@ from pipeline.core.learning.model_io import ModelDirError, load_model, save_poin
 from pipeline.core.learning.train import class_weights
 from pipeline.stages import train as T
 
-MIX = np.random.default_rng(123).standard_normal((5, 5))
 
-
-def toy(n=48, p=32, seed=0):
-    """Point-wise separable toy samples: each point's class is argmax of a fixed linear map."""
-    rng = np.random.default_rng(seed)
-    f = rng.standard_normal((n, p, 5)).astype(np.float32)
-    y = (f @ MIX).argmax(-1).astype(np.int8)
-    pi = np.arange(n * p, dtype=np.int64).reshape(n, p)
-    return f, y, pi
-
-
-def samples(seed=0, **kw):
-    f, y, _ = toy(seed=seed, **kw)
+def samples(seed=0, n=48, p=32):
+    f, y, _ = toy_windows(n, p, seed)
     return Samples(f, y.astype(np.int64))
 
 
@@ -97,7 +86,7 @@ def write_windows(root, n_train=40, n_val=12, p=32):
     d = root / "processed" / "windows"
     d.mkdir(parents=True)
     for name, n, seed in (("train", n_train, 0), ("val", n_val, 1)):
-        f, y, pi = toy(n, p, seed)
+        f, y, pi = toy_windows(n, p, seed)
         write_split(
             d / name,
             dict(
@@ -147,7 +136,7 @@ def test_stage_main_writes_model_dir_and_dvclive_without_touching_dvc_yaml(tmp_p
     m = load_model(tmp_path / "models/pointnet", precision="fp32")
     assert (m.name, m.kind, m.window["points"]) == ("pointnet", "one_tnet", 32)
     assert m.scale.shape == (5,)
-    f, _, _ = toy(5, 32, 7)
+    f, _, _ = toy_windows(5, 32, 7)
     proba = m.predict_proba(f)
     assert proba.shape == (5, 32, 5) and proba.dtype == np.float32
     assert np.allclose(proba.sum(-1), 1.0, atol=1e-5)
@@ -219,7 +208,7 @@ def test_predict_proba_does_not_depend_on_batching(tmp_path, precision):
     m = load_model(tmp_path / "m", precision=precision, batch_size=8)
     assert m.module is not None and m.meta["precision"] == precision
     assert m._predict.precision == precision
-    f, _, _ = toy(11, 16, 3)
+    f, _, _ = toy_windows(11, 16, 3)
     whole = m.predict_proba(f)
     parts = np.concatenate([m.predict_proba(f[i : i + 3]) for i in range(0, 11, 3)])
     assert np.array_equal(whole, parts)
@@ -246,7 +235,7 @@ def test_training_streamed_from_shards_equals_training_in_memory(tmp_path, sampl
     feats = ("x", "y", "z", "power", "doppler", "height")
     sets = {}
     for name, n, seed in (("train", 40, 0), ("val", 12, 1)):
-        f, y, pi = toy(n, 16, seed)
+        f, y, pi = toy_windows(n, 16, seed)
         extra = np.random.default_rng(seed + 7).standard_normal((n, 16, 4)).astype(np.float32)
         rec = np.array(["a"] * (n // 2) + ["b"] * (n - n // 2))
         write_split(
