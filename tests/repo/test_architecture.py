@@ -15,6 +15,7 @@ import yaml
 from builders import REPO
 
 from pipeline.core.base import paths
+from pipeline.core.base.code_digests import _imports, import_closure
 from pipeline.core.base.registry import EVALUATED_MODELS
 
 PKG = REPO / "pipeline"
@@ -25,15 +26,6 @@ def module_name(path: Path) -> str:
     rel = path.relative_to(REPO).with_suffix("")
     parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
     return ".".join(parts)
-
-
-def module_file(name: str) -> Path | None:
-    base = REPO / Path(*name.split("."))
-    if base.with_suffix(".py").is_file():
-        return base.with_suffix(".py")
-    if (base / "__init__.py").is_file():
-        return base / "__init__.py"
-    return None
 
 
 MODULES = {module_name(p): p for p in PKG.rglob("*.py")}
@@ -47,45 +39,15 @@ TOOLS = sorted(
 
 def imports_of(name: str) -> set[str]:
     """Project modules imported anywhere in a module (functions included)."""
-    path = MODULES[name]
-    tree = ast.parse(path.read_text())
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    found: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            targets = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - node.level + 1]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
-            # `from pipeline.core import paths` imports the module pipeline.core.base.paths
-            targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
-        else:
-            continue
-        for t in targets:
-            if t.startswith("pipeline") and t in MODULES:
-                found.add(t)
-    found.discard(name)
-    return found
+    # the walker that stage code_digests digests by, so that these rules and the digests
+    # read the same imports
+    return _imports(REPO, name, MODULES[name]) - {name}
 
 
-def closure(name: str) -> set[str]:
-    seen, todo = set(), [name]
-    while todo:
-        m = todo.pop()
-        if m in seen:
-            continue
-        seen.add(m)
-        todo.extend(imports_of(m))
-    return seen
-
-
-def code_files(modules: set[str]) -> set[str]:
-    """Files of the modules; a package's __init__ holds no code (checked below)."""
-    return {str(MODULES[m].relative_to(REPO)) for m in modules if MODULES[m].name != "__init__.py"}
+def closure_files(modules: list[str]) -> set[str]:
+    """Files of the modules and of every project module they import, directly or not; a
+    package's __init__ holds no code (checked below)."""
+    return {f for m in modules for f in import_closure(m, REPO)}
 
 
 # pipeline/__init__.py holds numpy's dispatch cap, which must run before a stage imports
@@ -111,7 +73,7 @@ def test_package_inits_hold_no_code():
 def test_the_code_in_the_package_init_is_tracked_by_the_check_stages():
     for stage in CHECK_STAGES:
         assert TRACKED_INIT in DVC_STAGES[stage]["deps"], f"{stage}: does not track it"
-    assert "pipeline.core.base.cpu_dispatch" in closure("pipeline.stages.check_params")
+    assert "pipeline/core/base/cpu_dispatch.py" in closure_files(["pipeline.stages.check_params"])
 
 
 def test_core_never_imports_a_stage():
@@ -214,7 +176,7 @@ def _expand(deps: list[str]) -> set[str]:
 @pytest.mark.parametrize("stage", sorted(DVC_STAGES))
 def test_dvc_deps_list_exactly_the_stage_import_closure(stage):
     st = DVC_STAGES[stage]
-    want = code_files(set().union(*(closure(m) for m in _stage_modules(st))))
+    want = closure_files(_stage_modules(st))
     if st["per_recording"]:
         # its code is its digest (stage code_digests), which must name exactly the closure
         from pipeline.core.base.code_digests import stage_digest
