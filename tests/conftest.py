@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 from builders import REPO, realdata_dir
-from builders.tiny import LABEL_STAGES, WINDOW_STAGES, TinyRun
+from builders.tiny import WINDOW_STAGES, TinyRun, labelled_tiny
 
 
 @pytest.fixture
@@ -29,15 +29,8 @@ def realdata() -> Path:
 def tiny_run(tmp_path_factory) -> TinyRun:
     """simulate(profile=tiny), then ingest, sync, label_gps, label_region, merge_labels,
     extra_inputs."""
-    from pipeline.core.base.params import SimulateParams
-    from pipeline.core.simulator.simulation import simulate
-
     base = tmp_path_factory.mktemp("tiny_run")
-    campaign = base / "campaign"
-    simulate(SimulateParams(profile="tiny", out=str(campaign)), campaign, progress=False)
-    run = TinyRun(campaign, base / "out")
-    for s in LABEL_STAGES:
-        run.stage(s)
+    run = labelled_tiny(base / "campaign", base / "out")
     run.stage("extra_inputs")  # the pose-based inputs the window stage packs
     return run
 

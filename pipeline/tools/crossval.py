@@ -1,4 +1,4 @@
-"""Leave-flights-out cross-validation of the configuration in params.yaml (not a DVC stage).
+"""Leave-flights-out or leave-sites-out cross-validation of params.yaml (not a DVC stage).
 
 k folds over recording groups (each recording whole in one fold, or the groups of a
 `--groups` YAML file, `group: [recording, ...]`, e.g. one group per day or site); fold i
@@ -10,12 +10,21 @@ overrides, `split.require_stratified: false`: whole flights cannot be stratified
 fold's per-recording split tables replace the `split` stages (whole flights on each side, so
 no guard is needed). Needs processed/labeled/points (`dvc repro merge_labels`).
 
+`--sites` leaves whole sites (airfields) out instead: the training campaign (site
+`simulate.site`) pooled with the labelled campaigns simulated at `generalise.sites`
+(processed/generalise/site<N>, `dvc repro generalise_site_merge_labels`), each recording
+renamed `site<N>_<recording>` and its extra inputs derived under `--work`/pooled; one fold
+per site (k = the number of sites, in the order simulate.site, then generalise.sites), fold i
+trains on the other sites' recordings and scores every return of site i's.
+
     python -m pipeline.tools.crossval --folds 4                       # the chosen configuration
     python -m pipeline.tools.crossval --folds 2 --set train.max_epochs=1   # a quick look
+    python -m pipeline.tools.crossval --sites                         # one fold per airfield
 
 Writes reports/studies/crossval/: runs.csv (one row per fold and model: headline and per-class F1),
 summary.csv and summary.md (mean, sample standard deviation, min, max over folds),
-folds.json (recording -> fold). Each fold trains a model: on the paper profile that is k
+folds.json (recording -> fold; with --sites also recording -> site and each site's fold and
+campaign). Each fold trains a model: on the paper profile that is k
 times the `train` stage's time (docs/GUIDE.md "Unseen flights and cross-validation").
 """
 
@@ -51,8 +60,11 @@ from pipeline.core.evaluation.crossval import (
     assign_folds,
     fold_split,
     missing_training_classes,
+    pool_sites,
     read_groups,
     run_rows,
+    site_folds,
+    site_problem,
     split_report,
     summary,
     summary_markdown,
@@ -91,25 +103,60 @@ def _run_stage(stage: str, root: Path, params_file: Path) -> None:
         raise CrossvalError(f"crossval: `{' '.join(cmd)}` failed ({proc.returncode}):\n{tail}")
 
 
+def _site_roots(ctx: StageContext, params) -> dict[int, tuple[Path, str]]:
+    """site -> (the --out-root of its labelling chain, the command that makes it)."""
+    roots = {params.simulate.site: (ctx.root, "dvc repro merge_labels_report")}
+    for site in params.generalise.sites:
+        make = f"dvc repro generalise_site_merge_labels@{site}"
+        roots[site] = (ctx.path(paths.site_root(site)), make)
+    return roots
+
+
 def run(ctx: StageContext) -> None:
     a = ctx.args
+    if a.sites and (a.folds is not None or a.groups):
+        raise CrossvalError("crossval: --sites makes one fold per site: drop --folds / --groups")
     raw = load_yaml(a.params) or {}
     for s in a.set or []:
         _set(raw, s)
     params = parse_params(raw, f"{a.params} with --set {a.set or []}")  # fails before training
-    if params.window.length_ms != ctx.params.window.length_ms:
-        # time_in_window of processed/extra_inputs was derived with params.yaml's windows
-        raise CrossvalError(
-            f"crossval: --set window.length_ms={params.window.length_ms} differs from "
-            f"{a.params}'s {ctx.params.window.length_ms}, which processed/extra_inputs was "
-            "derived with: set it in params.yaml and `dvc repro window` first"
-        )
-    labeled = ctx.path(paths.LABELED_POINTS)
+    work = ctx.path(a.work)
+    site_of = sites = None
+    if a.sites:
+        roots = _site_roots(ctx, params)
+        sites = list(roots)
+        if len(sites) < 2:
+            raise CrossvalError(
+                f"crossval --sites: generalise.sites is empty in {a.params}: no other site to "
+                "leave out (set it, e.g. [1, 2], and `dvc repro generalise_site_merge_labels`)"
+            )
+        problems = [p for s, (r, make) in roots.items() if (p := site_problem(s, r, make))]
+        if problems:
+            raise CrossvalError(problems[0])
+        # the extra inputs are derived here, with the fold's window length
+        source = reset_dir(work / "pooled")
+        site_of = pool_sites({s: r for s, (r, _) in roots.items()}, source, params.window.length_ms)
+    else:
+        source = ctx.root
+        if params.window.length_ms != ctx.params.window.length_ms:
+            # time_in_window of processed/extra_inputs was derived with params.yaml's windows
+            raise CrossvalError(
+                f"crossval: --set window.length_ms={params.window.length_ms} differs from "
+                f"{a.params}'s {ctx.params.window.length_ms}, which processed/extra_inputs was "
+                "derived with: set it in params.yaml and `dvc repro window` first"
+            )
+    labeled = source / paths.LABELED_POINTS
     points = read_labeled_points(labeled, ["label"])
     windows = window_table(points, params.window.length_ms)
     recordings = sorted(windows["recording"].unique().to_list())
-    groups = read_groups(a.groups, recordings) if a.groups else None
-    folds = assign_folds(windows, a.folds, groups)
+    if site_of is not None:
+        groups = {r: f"site{site_of[r]}" for r in recordings}
+        folds = site_folds(site_of, sites)
+        k = len(sites)
+    else:
+        groups = read_groups(a.groups, recordings) if a.groups else None
+        k = 4 if a.folds is None else a.folds
+        folds = assign_folds(windows, k, groups)
     missing = {f: c for f, c in missing_training_classes(windows, folds).items() if c}
     if missing and not a.allow_missing_classes:
         raise CrossvalError(
@@ -118,24 +165,24 @@ def run(ctx: StageContext) -> None:
                 f"fold {f} (validation {[r for r, k in folds.items() if k == f]}): {c}"
                 for f, c in missing.items()
             )
-            + ": use fewer folds or --groups, or --allow-missing-classes (with "
+            + (": " if a.sites else ": use fewer folds or --groups, or ")
+            + "--allow-missing-classes (with "
             "--set oversample.airplane_fraction=0 when airplane is the one missing)"
         )
-    work = ctx.path(a.work)
     rows = []
     t_all = time.monotonic()
-    for fold in range(a.folds):
+    for fold in range(k):
         t0 = time.monotonic()
+        site = sites[fold] if sites else None
         root = reset_dir(work / f"fold{fold}")
         (root / paths.LABELED_POINTS).parent.mkdir(parents=True)
         os.symlink(labeled.resolve(), root / paths.LABELED_POINTS, target_is_directory=True)
         # the window stage also reads the extra inputs, stage extra_inputs' files and counts
         for folder in (paths.EXTRA_INPUTS, paths.EXTRA_INPUTS_STATS):
             (root / folder).parent.mkdir(parents=True, exist_ok=True)
-            os.symlink(ctx.path(folder).resolve(), root / folder, target_is_directory=True)
-        ingest_report = ctx.path(paths.INGEST_REPORT)
+            os.symlink((source / folder).resolve(), root / folder, target_is_directory=True)
         (root / paths.INGEST_REPORT).parent.mkdir(parents=True)
-        shutil.copyfile(ingest_report, root / paths.INGEST_REPORT)  # power_kind, for window
+        shutil.copyfile(source / paths.INGEST_REPORT, root / paths.INGEST_REPORT)  # power_kind
         pfile = root / "params.yaml"
         fold_raw = {**raw, "split": {**(raw.get("split") or {}), "require_stratified": False}}
         pfile.write_text(yaml.safe_dump(fold_raw, sort_keys=False))
@@ -144,14 +191,15 @@ def run(ctx: StageContext) -> None:
             pl.lit(params.window.length_ms, pl.Float64).alias("window_length_ms"),
         )
         write_fold_split(root, table)
-        rep = split_report(table, fold, folds)
+        rep = split_report(table, fold, folds, site)
         for stage in FOLD_STAGES:
             _run_stage(stage, root, pfile)
         write_json(rep, root / paths.SPLIT_REPORT)  # the fold's, over the window stage's
         metrics = json.loads((root / paths.METRICS).read_text())
-        rows += run_rows(fold, rep["val"]["recordings"], metrics)
+        rows += run_rows(fold, rep["val"]["recordings"], metrics, site)
+        left_out = f"site {site}" if sites else f"validation {rep['val']['recordings']}"
         print(
-            f"crossval: fold {fold + 1}/{a.folds} (validation {rep['val']['recordings']}) "
+            f"crossval: fold {fold + 1}/{k} ({left_out}) "
             f"done in {time.monotonic() - t0:.0f} s: "
             + ", ".join(f"{r['model']} accuracy {r['accuracy']:.4f}" for r in rows[-3:]),
             flush=True,
@@ -159,12 +207,22 @@ def run(ctx: StageContext) -> None:
     runs = pl.DataFrame(rows)
     s = summary(runs)
     setup = f"params {a.params}" + (f" with {' '.join(a.set)}" if a.set else "")
+    folds_json: dict = {"folds": folds, "groups": groups}
+    if sites:
+        folds_json["sites"] = {
+            str(site): {
+                "fold": i,
+                "root": str(roots[site][0]),
+                "recordings": sorted(r for r, x in site_of.items() if x == site),
+            }
+            for i, site in enumerate(sites)
+        }
     with output_dir(ctx.path(a.out), "crossval") as out:
         runs.write_csv(out / "runs.csv", float_precision=6)
         s.write_csv(out / "summary.csv", float_precision=6)
-        write_text(summary_markdown(s, runs, a.folds, setup), out / "summary.md")
-        write_json({"folds": folds, "groups": groups}, out / "folds.json")
-    print(f"crossval: {a.folds} folds in {time.monotonic() - t_all:.0f} s -> {ctx.path(a.out)}")
+        write_text(summary_markdown(s, runs, k, setup), out / "summary.md")
+        write_json(folds_json, out / "folds.json")
+    print(f"crossval: {k} folds in {time.monotonic() - t_all:.0f} s -> {ctx.path(a.out)}")
 
 
 def write_fold_split(root: Path, table: pl.DataFrame) -> None:
@@ -192,7 +250,13 @@ def write_fold_split(root: Path, table: pl.DataFrame) -> None:
 
 
 def _args(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("--folds", type=int, default=4, help="k (default 4)")
+    ap.add_argument(
+        "--sites",
+        action="store_true",
+        help="leave whole sites (airfields) out: the training campaign and those of "
+        "generalise.sites pooled, one fold per site (no --folds / --groups)",
+    )
+    ap.add_argument("--folds", type=int, default=None, help="k (default 4)")
     ap.add_argument(
         "--set", action="append", metavar="KEY=VALUE", help="override a param (repeatable)"
     )

@@ -34,3 +34,16 @@ class TinyRun:
         shutil.copytree(self.campaign, dst / "campaign")
         shutil.copytree(self.root, dst / "out")
         return TinyRun(dst / "campaign", dst / "out")
+
+
+def labelled_tiny(campaign: Path, root: Path, site: int = 0) -> TinyRun:
+    """The tiny profile simulated at airfield ``site`` into ``campaign`` and run through
+    LABEL_STAGES with --out-root ``root`` (a site campaign, as generalise_site_* label it)."""
+    from pipeline.core.base.params import SimulateParams
+    from pipeline.core.simulator.simulation import simulate
+
+    simulate(SimulateParams(profile="tiny", site=site, out=str(campaign)), campaign, progress=False)
+    run = TinyRun(campaign, root)
+    for s in LABEL_STAGES:
+        run.stage(s)
+    return run

@@ -1,4 +1,4 @@
-"""Leave-flights-out cross-validation: folds over recording groups, each scored by the stages.
+"""Cross-validation leaving flights or sites out: folds of recordings, scored by the stages.
 
 The core of `python -m pipeline.tools.crossval`. Each recording (or each group of recordings a
 groups file names) goes whole into one of k folds; fold i trains on the other folds and is
@@ -7,6 +7,11 @@ balanced greedily and deterministically: groups in order of how much of the camp
 classes they hold, each into the fold where it least raises the sum over classes of the
 squared fold shares (so every fold gets an even share of every class as far as whole
 flights allow; the first k groups open the k folds).
+
+Leave-sites-out (`--sites`): the training campaign and the labelled campaigns simulated at
+the other airfields of `generalise.sites` pooled into one campaign (pool_sites: each
+recording renamed `site<N>_<recording>`, its extra inputs derived as stage extra_inputs
+derives them), one fold per site (site_folds).
 """
 
 from __future__ import annotations
@@ -16,8 +21,20 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from pipeline.core.base import paths
+from pipeline.core.base.files import (
+    IncompleteOutputError,
+    check_complete,
+    file_entry,
+    write_json,
+    write_manifest,
+    write_parquet,
+)
+from pipeline.core.base.schema import KEY
 from pipeline.core.base.yaml_safe import load_yaml
+from pipeline.core.dataset.extra_inputs import EXTRA_COUNTS, extras_table, recording_extras
 from pipeline.core.dataset.split import COUNT_COLS
+from pipeline.core.inputs.radar_layouts import power_kind_of
 
 RUN_METRICS = ("accuracy", "macro_precision", "macro_recall", "macro_f1", "miou")
 
@@ -105,9 +122,15 @@ def fold_split(windows: pl.DataFrame, folds: dict[str, int], fold: int) -> pl.Da
     )
 
 
-def split_report(table: pl.DataFrame, fold: int, folds: dict[str, int]) -> dict:
-    """reports/data/split.json of a fold (what the split stage reports, in brief)."""
-    rep: dict = {"method": "leave_flights_out", "fold": fold, "folds": folds}
+def split_report(
+    table: pl.DataFrame, fold: int, folds: dict[str, int], site: int | None = None
+) -> dict:
+    """reports/data/split.json of a fold (what the split stage reports, in brief); with
+    ``site``, the site the fold leaves out (method leave_sites_out)."""
+    method = "leave_flights_out" if site is None else "leave_sites_out"
+    rep: dict = {"method": method, "fold": fold, "folds": folds}
+    if site is not None:
+        rep["site"] = site
     for s in ("train", "val"):
         sub = table.filter(pl.col("split") == s)
         rep[s] = {
@@ -120,13 +143,19 @@ def split_report(table: pl.DataFrame, fold: int, folds: dict[str, int]) -> dict:
     return rep
 
 
-def run_rows(fold: int, val_recordings: list[str], metrics: dict) -> list[dict]:
-    """runs.csv rows of one fold: one per model (headline + per-class F1, all_returns)."""
+def run_rows(
+    fold: int, val_recordings: list[str], metrics: dict, site: int | None = None
+) -> list[dict]:
+    """runs.csv rows of one fold: one per model (headline + per-class F1, all_returns); with
+    ``site``, a `val_site` column (the site the fold leaves out)."""
     rows = []
     for model, m in metrics.items():
         if not isinstance(m, dict) or "accuracy" not in m:
             continue
-        row = {"fold": fold, "val_recordings": " ".join(val_recordings), "model": model}
+        row: dict = {"fold": fold}
+        if site is not None:
+            row["val_site"] = site
+        row.update({"val_recordings": " ".join(val_recordings), "model": model})
         row.update({k: m.get(k) for k in RUN_METRICS})
         row.update({f"f1_{c}": (m.get("per_class", {}).get(c) or {}).get("f1") for c in _classes()})
         row["returns"] = m.get("returns")
@@ -164,11 +193,25 @@ def summary_markdown(s: pl.DataFrame, runs: pl.DataFrame, k: int, setup: str) ->
     def f(v):
         return "n/a" if v is None else f"{v:.3f}"
 
+    by_site = "val_site" in runs.columns
+    if by_site:
+        head = [
+            "# Leave-sites-out cross-validation",
+            "",
+            f"{k} folds, one per site (airfield: the training campaign's and those of "
+            f"generalise.sites; {setup}); fold i trains on the other sites' recordings and "
+            "scores every return of its own site's (protocol all_returns).",
+        ]
+    else:
+        head = [
+            "# Leave-flights-out cross-validation",
+            "",
+            f"{k} folds over recording groups ({setup}); fold i trains on the other folds' "
+            "recordings and scores every return of its own (protocol all_returns).",
+        ]
     lines = [
-        "# Leave-flights-out cross-validation",
-        "",
-        f"{k} folds over recording groups ({setup}); fold i trains on the other folds' "
-        "recordings and scores every return of its own (protocol all_returns). Mean, sample "
+        *head[:-1],
+        head[-1] + " Mean, sample "
         "standard deviation, min and max over the folds; a class absent from a fold's "
         "validation recordings is left out of that fold's mean (`folds` counts the rest).",
         "",
@@ -180,11 +223,111 @@ def summary_markdown(s: pl.DataFrame, runs: pl.DataFrame, k: int, setup: str) ->
             f"| {r['model']} | {r['metric']} | {r['folds']} | {f(r['mean'])} | {f(r['std'])} "
             f"| {f(r['min'])} | {f(r['max'])} |"
         )
-    lines += ["", "## Folds", "", "| Fold | Validation recordings | Returns |", "|---:|---|---:|"]
+    lines += ["", "## Folds", ""]
+    if by_site:
+        lines += [
+            "| Fold | Left-out site | Validation recordings | Returns |",
+            "|---:|---:|---|---:|",
+        ]
+    else:
+        lines += ["| Fold | Validation recordings | Returns |", "|---:|---|---:|"]
     seen = set()
     for r in runs.iter_rows(named=True):
         if r["fold"] in seen:
             continue
         seen.add(r["fold"])
-        lines.append(f"| {r['fold']} | {r['val_recordings']} | {r['returns']} |")
+        site = f" {r['val_site']} |" if by_site else ""
+        lines.append(f"| {r['fold']} |{site} {r['val_recordings']} | {r['returns']} |")
     return "\n".join(lines) + "\n\nEvery run: [runs.csv](runs.csv).\n"
+
+
+# --------------------------------------------------------------------------- leave sites out
+
+
+def site_recording(site: int, recording: str) -> str:
+    """A recording's name in the pooled campaign: the site campaigns reuse the training
+    campaign's names, so the site number makes them unique (and sorts them by site)."""
+    return f"site{site}_{recording}"
+
+
+def site_problem(site: int, root: Path, make: str) -> str | None:
+    """What a site's labelled campaign under ``root`` lacks for pool_sites, in one line
+    naming the command ``make`` that makes it; None when it is complete."""
+    for rel in (paths.LABELED_POINTS, paths.SYNC_POINTS, paths.INGEST_REPORT):
+        p = root / rel
+        try:
+            if rel == paths.INGEST_REPORT:
+                if not p.is_file():
+                    raise FileNotFoundError(p)
+            else:  # the hashes are checked as pool_sites reads the files
+                check_complete(p, verify_hashes=False)
+        except (FileNotFoundError, IncompleteOutputError):
+            state = "missing" if not p.exists() else "incomplete"
+            return (
+                f"crossval --sites: site {site}'s labelled campaign lacks {p} ({state}): "
+                f"`{make}` makes it"
+            )
+    return None
+
+
+def site_folds(site_of: dict[str, int], sites: list[int]) -> dict[str, int]:
+    """recording -> fold: fold i holds the recordings of ``sites[i]``."""
+    fold_of = {s: i for i, s in enumerate(sites)}
+    return {r: fold_of[site_of[r]] for r in sorted(site_of)}
+
+
+def pool_sites(site_roots: dict[int, Path], out_root: Path, length_ms: float) -> dict[str, int]:
+    """The campaigns of ``site_roots`` (site -> the --out-root of its labelling chain) as one
+    campaign under ``out_root``: what a fold's stages read, for every recording renamed
+    site_recording(site, name).
+
+    Labelled points (processed/labeled/points with its manifest), the extra inputs and their
+    stats (derived per recording from the site's own labelled points and sync file, as stage
+    extra_inputs derives them: their keys hold no recording name) and an ingest report giving
+    the campaigns' power_kind (all sites must share it). Returns pooled recording -> site."""
+    kinds = {s: power_kind_of(r / paths.INGEST_REPORT) for s, r in site_roots.items()}
+    if len(set(kinds.values())) > 1:
+        raise ValueError(f"crossval --sites: the sites' power_kind differ ({kinds})")
+    site_of: dict[str, int] = {}
+    points_entries: dict[str, dict] = {}
+    extra_entries: dict[str, dict] = {}
+    counts_of: dict[str, dict] = {}
+    returns: dict[int, int] = {}
+    for site, root in site_roots.items():
+        manifest = check_complete(root / paths.LABELED_POINTS)
+        returns[site] = 0
+        for fname in sorted(manifest["files"]):
+            rec = Path(fname).stem
+            name = site_recording(site, rec)
+            src = root / paths.per_recording(paths.LABELED_POINTS_FILE, rec)
+            points = pl.read_parquet(src)
+            others = points.filter(pl.col("recording") != rec).height
+            if others:
+                raise ValueError(f"{src}: {others} returns of another recording than {rec!r}")
+            pose = root / paths.per_recording(paths.SYNC_POINTS_FILE, rec)
+            cols = [*KEY, "x", "y", "z", "doppler"]
+            raw, counts = recording_extras(points.select(cols), pose, length_ms)
+            out = out_root / paths.per_recording(paths.LABELED_POINTS_FILE, name)
+            write_parquet(points.with_columns(pl.lit(name, pl.String).alias("recording")), out)
+            points_entries[f"{name}.parquet"] = file_entry(out)
+            out = out_root / paths.per_recording(paths.EXTRA_INPUTS_FILE, name)
+            write_parquet(extras_table(points, raw), out)
+            extra_entries[f"{name}.parquet"] = file_entry(out)
+            counts_of[name] = {k: int(counts[k]) for k in EXTRA_COUNTS}
+            write_json(
+                {**counts_of[name], "file": extra_entries[f"{name}.parquet"]},
+                out_root / paths.per_recording(paths.EXTRA_INPUTS_STATS_FILE, name),
+            )
+            site_of[name] = site
+            returns[site] += points.height
+    write_manifest(out_root / paths.LABELED_POINTS, "merge_labels_report", points_entries)
+    write_manifest(out_root / paths.EXTRA_INPUTS, "extra_inputs_report", extra_entries)
+    report = {
+        "power_kind": next(iter(kinds.values())),
+        "sites": {str(s): {"root": str(r), "returns": returns[s]} for s, r in site_roots.items()},
+        "totals": {"points": sum(returns.values())},
+    }
+    write_json(report, out_root / paths.INGEST_REPORT)  # power_kind, for the window stage
+    totals = {k: sum(c[k] for c in counts_of.values()) for k in EXTRA_COUNTS}
+    write_json({"recordings": counts_of, **totals}, out_root / paths.EXTRA_INPUTS_REPORT)
+    return site_of
