@@ -4,11 +4,10 @@ k folds over recording groups (each recording whole in one fold, or the groups o
 `--groups` YAML file, `group: [recording, ...]`, e.g. one group per day or site); fold i
 trains on the other folds and scores every return of its own recordings. Each fold runs the
 unchanged stage modules (pack, window, train, train_pose_free, train_baselines, evaluate) as
-subprocesses with
-`--out-root processed/crossval/fold<i>` and the fold's params (params.yaml plus `--set`
-overrides, `split.require_stratified: false`: whole flights cannot be stratified); the
-fold's per-recording split tables replace the `split` stages (whole flights on each side, so
-no guard is needed). Needs processed/labeled/points (`dvc repro merge_labels`).
+subprocesses with `--out-root processed/crossval/fold<i>` and the fold's params (params.yaml
+plus `--set` overrides, `split.require_stratified: false`: whole flights cannot be
+stratified); the fold's per-recording split tables replace the `split` stages (whole flights
+on each side, so no guard is needed). Needs processed/labeled/points (`dvc repro merge_labels`).
 
 `--sites` leaves whole sites (airfields) out instead: the training campaign (site
 `simulate.site`) pooled with the labelled campaigns simulated at `generalise.sites`
