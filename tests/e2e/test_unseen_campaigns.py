@@ -30,7 +30,9 @@ def named(tmp_path_factory):
     shutil.copytree(root / f"raw/generalise/seed{seed}", root / CAMPAIGN)
     params["generalise"]["campaigns"] = [CAMPAIGN]
     (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    proc = dvc("repro", cwd=root, timeout=1200)
+    # generalise and what reads it; `shortcuts` (the memoriser over every unseen campaign,
+    # the slowest step here) is left to the shared e2e run
+    proc = dvc("repro", "generalise", "evaluate", cwd=root, timeout=1200)
     return root, seed, proc.stdout
 
 
@@ -39,7 +41,9 @@ def test_its_labelling_chain_runs_as_dvc_stages(named):
     for stage in ("ingest", "sync", "label_gps", "label_region", "merge_labels"):
         assert f"generalise_campaign_{stage}@{CAMPAIGN}" in log, stage
     assert (root / f"processed/generalise/{CAMPAIGN}/processed/labeled/points").is_dir()
-    assert "up to date" in dvc("status", cwd=root).stdout
+    # what is left is what `dvc repro` would run next: the shortcut report over the campaigns
+    stale = [ln for ln in dvc("status", cwd=root).stdout.splitlines() if ln[:1].isalnum()]
+    assert stale == ["shortcuts:"], stale
 
 
 def test_it_is_scored_like_the_seed_it_was_copied_from(named):
