@@ -74,11 +74,11 @@ train:
   # preset: tuned | paper (pipeline.core.base.params.TRAIN_PRESETS). It fills model, features,
   # lr_schedule, max_epochs and class_weights where they are null here; a value set here or
   # with -S wins.
-  #   tuned: the default (reports/studies/default_seeds, 3 seeds): the
-  #     half-width one-TNet, two inputs more than the paper's (the height above the ground
-  #     station and `revisits`, the returns seen near each one in the 2 s before it), a
-  #     cosine learning-rate schedule over 5 epochs, the loss weighted per class by the
-  #     inverse square root of its share of the training samples' points.
+  #   tuned: the default (reports/studies/ablation_inputs_sites, 3 seeds, scored at other
+  #     airfields): the half-width one-TNet, one input more than the paper's (`revisits`,
+  #     the returns seen near each one in the 2 s before it), a cosine learning-rate
+  #     schedule over 5 epochs, the loss weighted per class by the inverse square root of
+  #     its share of the training samples' points.
   #   paper: the paper's configuration (one_tnet, the five paper inputs, constant rate,
   #     4 epochs, unweighted loss): dvc exp run -S train.preset=paper
   preset: tuned
@@ -97,10 +97,10 @@ train:
   devices: 1
   nodes: 1
 baselines:
-  # the same inputs as the default PointNet (train.preset tuned: the paper's five, height,
+  # the same inputs as the default PointNet (train.preset tuned: the paper's five and
   # revisits), so that the comparison measures the model, not the inputs; train_baselines
   # also trains the same two on the paper's five (models/<kind>_paper: the second row)
-  features: paper+height+revisits
+  features: paper+revisits
   random_forest:
     n_estimators: 100
     max_depth: 20

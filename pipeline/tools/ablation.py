@@ -6,8 +6,8 @@
 
 Each row changes one thing against the params.yaml of the commit the experiments are based
 on, params.yaml being the reference (the `paper` row pins the paper's five inputs:
-params.yaml's default adds the height and `revisits`; the `height` row is
-the default without `revisits`). Experiments are named
+params.yaml's default adds `revisits`, as the `revisits` row does; `height_revisits` is the
+former default, with the height above the ground station as well). Experiments are named
 ``abl-<row>-s<seed>``; the report groups them by that name, so rows that share
 train.model and train.seed are told apart. `--rows` picks rows, `-S key=value` adds an
 override to every row (e.g. a smaller setting: ``-S simulate.duration_scale=0.2``).
@@ -42,7 +42,7 @@ from pipeline.core.base.names import check_name
 
 # row -> (overrides, what it tests)
 ROWS: dict[str, tuple[dict[str, object], str]] = {
-    # pins the paper's inputs (params.yaml's default, the reference, adds height, revisits)
+    # pins the paper's inputs (params.yaml's default, the reference, adds revisits)
     "paper": ({"train.features": "paper"}, "the paper's five inputs only"),
     "height": ({"train.features": "paper+height"}, "+ height above the ground station"),
     "ego_doppler": ({"train.features": "paper+ego_doppler"}, "+ ego-motion-compensated Doppler"),

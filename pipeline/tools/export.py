@@ -7,7 +7,7 @@ Writes an ONNX model (opset 18) of the deployment forward (InferencePointNet: ev
 BatchNorm folded into the Linear layers, biases of max-pooled layers applied after the max;
 checked equal to the trained module) that takes ``features`` (batch, points, C) float32, C the
 model's inputs (meta.json ``features``: the paper's x, y, z, power, doppler, then any derived
-ones such as ``height`` and ``revisits``: 7 for the default), already scaled (raw / scale),
+ones such as ``revisits``: 6 for the default), already scaled (raw / scale),
 and returns ``logits`` (batch, points, classes); the batch axis is dynamic. Beside it,
 ``<out>.json`` holds what an onboard runtime needs to feed it: ``input_contract`` (every
 input's name, index, scale, unit, whether it needs the host's pose and how to compute it;

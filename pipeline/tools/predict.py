@@ -7,7 +7,7 @@
 
 A bare recording needs no campaign.yaml: ``--preset`` / ``--fields`` / ``--power-kind`` give
 its layout (DATA_FORMATS.md, "Radar field mapping"). A model with pose inputs (the default's
-height and revisits) needs the host's flight log (``--campaign``); without one, predict says so
+revisits) needs the host's flight log (``--campaign``); without one, predict says so
 in one line and labels with the pose-free model the model's meta.json ``fallback`` names
 (models/pointnet_pose_free, stage train_pose_free), or ``--fallback-model``. The recording's
 inputs are checked against the model's training ranges (input_ranges.json): a feature outside

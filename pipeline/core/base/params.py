@@ -203,7 +203,7 @@ TRAIN_PRESETS: dict[str, dict[str, object]] = {
     },
     "tuned": {
         "model": "one_tnet_half",
-        "features": "paper+height+revisits",
+        "features": "paper+revisits",
         "lr_schedule": "cosine",
         "max_epochs": 5,
         "class_weights": "inverse_sqrt",

@@ -32,7 +32,7 @@ from pipeline.stages import train_baselines as B
 
 P = 8
 SCALE = (10.0, 10.0, 10.0, 1.0, 1.0)
-DEFAULT_ROW = "paper+height+revisits"
+DEFAULT_ROW = "paper+revisits"
 
 
 def _split(labels: np.ndarray, recording: str, seed: int) -> dict:
@@ -59,7 +59,7 @@ def _split(labels: np.ndarray, recording: str, seed: int) -> dict:
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """processed/windows (train, val, val_all with extra inputs) and the labelled points,
-    then the train_baselines stage with the default row on paper+height+revisits."""
+    then the train_baselines stage with the default row on paper+revisits."""
     root = tmp_path_factory.mktemp("paper_row")
     labels = np.arange(40 * P) % NUM_CLASSES
     d = root / paths.WINDOWS_DIR
