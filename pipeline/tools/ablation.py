@@ -171,9 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     q.add_argument("--dry-run", action="store_true", help="print the commands only")
     d = sub.add_parser("direct", help="train + score each row here, without DVC")
     d.add_argument("--root", type=Path, default=Path("."), help="holds processed/windows")
-    d.add_argument("--params", type=Path, default=Path("params.yaml"))
-    d.add_argument("--rows", default=",".join(ROWS))
-    d.add_argument("--seeds", default="0")
+    d.add_argument(
+        "--params", type=Path, default=Path("params.yaml"), help="the params each row changes"
+    )
+    d.add_argument("--rows", default=",".join(ROWS), help="comma-separated rows (default all)")
+    d.add_argument("--seeds", default="0", help="comma-separated train.seed values (default 0)")
     d.add_argument("-S", dest="sets", action="append", default=[], help="extra train.* override")
     d.add_argument("--json", type=Path, required=True, help="write (and resume) the results here")
     d.add_argument(
@@ -182,10 +184,14 @@ def main(argv: list[str] | None = None) -> int:
         help="also score on the unseen campaigns (dvc repro generalise_merge_labels first)",
     )
     r = sub.add_parser("report", help="write reports/studies/ablation from `dvc exp show --json`")
-    r.add_argument("--json", type=Path, help="read this `dvc exp show --json` output instead")
-    r.add_argument("--out", type=Path, default=Path(paths.ABLATION_DIR))
+    r.add_argument(
+        "--json",
+        type=Path,
+        help="read this `dvc exp show --json` output (or a `direct` run's --json) instead",
+    )
+    r.add_argument("--out", type=Path, default=Path(paths.ABLATION_DIR), help="the report's folder")
     r.add_argument("--note", default="", help="a sentence under the title (the setting)")
-    r.add_argument("-A", "--all-commits", action="store_true")
+    r.add_argument("-A", "--all-commits", action="store_true", help="experiments of every commit")
     add_debug(ap)
     args = ap.parse_args(argv)
 
