@@ -665,6 +665,8 @@ stages:
       - pipeline/core/dataset/samples.py
       - pipeline/core/dataset/shards.py
       - pipeline/core/figures/track.py
+      - pipeline/core/inputs/campaign.py
+      - pipeline/core/inputs/radar_layouts.py
       - pipeline/core/learning/deploy.py
       - pipeline/core/learning/model.py
       - pipeline/core/learning/model_io.py
@@ -688,6 +690,7 @@ stages:
       - processed/windows
       - processed/packed
       - processed/labeled/points
+      - processed/labels/gps
       - processed/sync/points
       - processed/ingest/inputs
     params:

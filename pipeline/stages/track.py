@@ -4,8 +4,10 @@ The model of `tracks.model` classifies every validation return once (val_all's s
 slots: the returns evaluate scores, with the same shards, scale and model checks), the
 returns predicted as a hazard class are clustered into detections per window, infrastructure
 returns into an obstacle map, and the EKF tracker turns the detections into tracks with
-closest approach and alerts relative to the host (pipeline/core/tracking). Where the campaign
-has truth, the tracks are scored as objects against it.
+closest approach and alerts relative to the host (pipeline/core/tracking). The tracks are
+scored as objects against the simulator's truth (truth/<recording>.parquet) where the
+campaign has one, and otherwise against the GPS logs of its cooperative targets (role: target
+in campaign.yaml; only the classes they have are scored).
 
 Outputs: processed/tracks/<recording>.parquet (one row per confirmed track and window) and
 <recording>.obstacles.parquet (occupied voxels); reports/tracks/: metrics.json (copied into
@@ -29,13 +31,26 @@ from pipeline.core.base.files import (
     write_parquet,
     write_text,
 )
+from pipeline.core.base.schema import CLASS_NAMES
 from pipeline.core.dataset.features import load_extra_meta
 from pipeline.core.dataset.points import read_labeled_points
 from pipeline.core.dataset.samples import check_model, load_window_meta, load_windows
 from pipeline.core.figures.track import plot_first_confirmation, plot_tracks_bev
+from pipeline.core.inputs.campaign import load_campaign
 from pipeline.core.learning.model_io import load_model
-from pipeline.core.tracking.inputs import load_truth_objects, predicted_returns, recording_returns
-from pipeline.core.tracking.metrics import ObjectEvaluation, truth_objects
+from pipeline.core.tracking.detections import hazard_class
+from pipeline.core.tracking.inputs import (
+    gps_truth_objects,
+    load_truth_objects,
+    predicted_returns,
+    recording_returns,
+    target_columns,
+)
+from pipeline.core.tracking.metrics import (
+    PAPER_DETECTION_RANGE_M,
+    ObjectEvaluation,
+    truth_objects,
+)
 from pipeline.core.tracking.recording import track_recording
 from pipeline.core.tracking.report import per_class_frame, tracks_markdown
 
@@ -59,11 +74,12 @@ def run(ctx: StageContext) -> None:
         [pred, points.select(pl.all().gather(pred["point_index"].to_numpy()))], how="horizontal"
     )
     del points
-    ev = ObjectEvaluation(
-        list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s, p.max_gap_s
-    )
+    targets = {d: t.class_ for d, t in load_campaign(ctx.campaign).targets.items()}
+    source = truth_source(ctx.campaign, targets, p.hazard_classes)
+    scored = [c for c in p.hazard_classes if source == "simulator" or c in targets.values()]
+    ev = ObjectEvaluation(scored, p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s, p.max_gap_s)
+    sync_columns = target_columns(targets) if source == "gps" else ()
     counts: dict = {"recordings": {}}
-    have_truth = False
     with ExitStack() as stack:
         out = stack.enter_context(output_dir(ctx.path(paths.TRACKS_DIR), "track"))
         rep = stack.enter_context(output_dir(ctx.path(paths.TRACKS_REPORTS), "track"))
@@ -71,10 +87,10 @@ def run(ctx: StageContext) -> None:
         for (rec,), rp in pred.group_by("recording", maintain_order=True):
             sync = pl.read_parquet(
                 ctx.path(paths.SYNC_POINTS_FILE.format(recording=rec)),
-                columns=["stamp_ns", "point", "host_e", "host_n", "host_u"],
+                columns=["stamp_ns", "point", "host_e", "host_n", "host_u", *sync_columns],
             )
             truth = load_truth_objects(ctx.campaign / "truth" / f"{rec}.parquet")
-            df, without_pose = recording_returns(rp, sync, truth)
+            df, without_pose = recording_returns(rp, sync, truth, sync_columns)
             res = track_recording(df, p, meta.length_ms)
             write_parquet(res.tracks, out / f"{rec}.parquet")
             write_parquet(
@@ -89,8 +105,7 @@ def run(ctx: StageContext) -> None:
                 out / f"{rec}.obstacles.parquet",
             )
             tobj = None
-            if truth is not None:
-                have_truth = True
+            if source == "simulator" and truth is not None:
                 s = df.sort("stamp_ns")
                 tobj = truth_objects(
                     s["window"].to_numpy(),
@@ -101,6 +116,20 @@ def run(ctx: StageContext) -> None:
                     p.hazard_classes,
                 )
                 ev.add(rec, res.tracks, res.detections, tobj, res.host)
+            elif source == "gps":
+                gps = ctx.path(paths.GPS_LABELS_FILE.format(recording=rec))
+                tobj = gps_truth_objects(
+                    df, pl.read_parquet(gps) if gps.is_file() else _NO_LABELS, targets, scored
+                )
+                # tracks and detections of a class no target logs are neither hits nor false
+                dl = np.array(CLASS_NAMES)[hazard_class(res.detections.proba, p.hazard_classes)[0]]
+                ev.add(
+                    rec,
+                    res.tracks.filter(pl.col("class").is_in(scored)),
+                    res.detections.take(np.flatnonzero(np.isin(dl, scored))),
+                    tobj,
+                    res.host,
+                )
             counts["recordings"][rec] = {
                 "returns": df.height,
                 "returns_without_pose": without_pose,
@@ -113,11 +142,15 @@ def run(ctx: StageContext) -> None:
             name = f"bev_{rec}.png"
             plot_tracks_bev(res.tracks, tobj, res.host.position, f"{rec}: tracks", rep / name)
             figures.append(name)
-        summary = ev.summary() if have_truth else {"per_class": {}, "truth": False}
+        summary = ev.summary() if source else {"per_class": {}}
+        summary["truth"] = source or False
+        if source == "gps":
+            summary["gps_targets"] = targets
+            summary["unscored_classes"] = [c for c in p.hazard_classes if c not in scored]
         summary["counts"] = counts
         summary["model"] = p.model
         write_json(_round(summary), rep / "metrics.json")
-        if have_truth:
+        if source:
             first, cpa = ev.tables()
             per_class_frame(summary).write_csv(rep / "per_class.csv", float_precision=6)
             first.write_csv(rep / "first_confirmation.csv", float_precision=3)
@@ -125,12 +158,26 @@ def run(ctx: StageContext) -> None:
             ev.recall_by_range(p.range_bins_m).write_csv(
                 rep / "recall_by_range.csv", float_precision=4
             )
-            plot_first_confirmation(first, rep / "first_confirmation.png")
+            plot_first_confirmation(first, rep / "first_confirmation.png",
+                                    PAPER_DETECTION_RANGE_M)  # fmt: skip
             figures.insert(0, "first_confirmation.png")
             write_text(tracks_markdown(summary, figures), rep / "tracks.md")
         else:
             write_text("# Tracks\n\nNo truth in this campaign: tracks not scored.\n",
                        rep / "tracks.md")  # fmt: skip
+
+
+_NO_LABELS = pl.DataFrame(schema={"stamp_ns": pl.Int64, "point": pl.Int32, "label": pl.Int8})
+
+
+def truth_source(campaign, targets: dict[str, str], hazard_classes) -> str | None:
+    """What the tracks are scored against: "simulator" (the campaign has truth/), "gps" (a
+    cooperative target of a hazard class has a log), or None (nothing to score against)."""
+    if (campaign / "truth").is_dir():
+        return "simulator"
+    if any(c in hazard_classes for c in targets.values()):
+        return "gps"
+    return None
 
 
 def _round(obj):

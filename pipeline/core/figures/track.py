@@ -44,11 +44,17 @@ def plot_tracks_bev(
     plt.close(fig)
 
 
-def plot_first_confirmation(first: pl.DataFrame, path: Path) -> None:
-    """Per class: each object's first-confirmation range and the farthest range it was seen."""
+def plot_first_confirmation(
+    first: pl.DataFrame, path: Path, ceilings: dict[str, float] | None = None
+) -> None:
+    """Per class: each object's first-confirmation range and the farthest range it was seen;
+    `ceilings` (class -> m, e.g. the paper's Fig. 4 detection ranges) as a dashed bar."""
     classes = first["class"].unique().sort().to_list()
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, c in enumerate(classes):
+        if ceilings and c in ceilings:
+            ax.hlines(ceilings[c], i - 0.3, i + 0.3, colors=CLASS_COLOURS[c], linestyles="--",
+                      lw=1.2, label=f"paper's Fig. 4: {CLASS_DISPLAY[c]}")  # fmt: skip
         f = first.filter(pl.col("class") == c)
         x = np.full(f.height, i) + np.linspace(-0.15, 0.15, max(f.height, 1))[: f.height]
         ax.scatter(x, f["max_range_m"], marker="_", c="grey", s=60, label=None)
@@ -58,6 +64,8 @@ def plot_first_confirmation(first: pl.DataFrame, path: Path) -> None:
     ax.set_xticks(range(len(classes)), [CLASS_DISPLAY[c] for c in classes])
     ax.set_ylabel("range (m)")
     ax.set_title("first confirmation range (dots; x: never confirmed; -: farthest seen)")
+    if ceilings and any(c in ceilings for c in classes):
+        ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

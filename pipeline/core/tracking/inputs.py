@@ -1,7 +1,9 @@
 """The tracker's input on the validation recordings (stage `track`): every validation
 return scored once (val_all's `valid` slots, the returns evaluate scores) with the model's
 class probabilities, its window, ENU position, Doppler, the host's synchronised position and,
-for a simulated campaign, the truth's `object` and class."""
+for a simulated campaign, the truth's `object` and class; for a real one, the cooperative
+targets' synchronised GPS positions and the GPS labels, from which gps_truth_objects makes
+the truth objects."""
 
 from __future__ import annotations
 
@@ -60,14 +62,19 @@ def load_truth_objects(path: Path) -> pl.DataFrame | None:
 
 
 def recording_returns(
-    pred: pl.DataFrame, sync: pl.DataFrame, truth: pl.DataFrame | None
+    pred: pl.DataFrame,
+    sync: pl.DataFrame,
+    truth: pl.DataFrame | None,
+    sync_columns: tuple[str, ...] = (),
 ) -> tuple[pl.DataFrame, int]:
     """One recording's tracker input and the number of its returns left out for want of a
     host pose (sync keeps them, with null poses; they are counted, not tracked). `pred`: its
     rows of predicted_returns with the labelled points' `stamp_ns`, `point`, `e n u`,
-    `doppler` gathered in; `sync`: its processed/sync/points (key + host_e/n/u); a predicted
-    return without a row there is an error."""
-    s = sync.select("stamp_ns", "point", *HOST_COLUMNS).with_columns(_in_sync=pl.lit(True))
+    `doppler` gathered in; `sync`: its processed/sync/points (key + host_e/n/u and the
+    `sync_columns` carried along); a predicted return without a row there is an error."""
+    s = sync.select("stamp_ns", "point", *HOST_COLUMNS, *sync_columns).with_columns(
+        _in_sync=pl.lit(True)
+    )
     df = pred.join(s, on=["stamp_ns", "point"], how="left")
     missing = df.filter(pl.col("_in_sync").is_null()).height
     if missing:
@@ -80,3 +87,83 @@ def recording_returns(
     if truth is not None:
         df = df.join(truth, on=["stamp_ns", "point"], how="left")
     return df, n_all - df.height
+
+
+def target_columns(targets: dict[str, str]) -> tuple[str, ...]:
+    """sync's columns of the targets' synchronised GPS positions (`<drone>_e/_n/_u`)."""
+    return tuple(f"{d}_{c}" for d in targets for c in "enu")
+
+
+def gps_truth_objects(
+    df: pl.DataFrame,
+    gps_labels: pl.DataFrame,
+    targets: dict[str, str],
+    hazard_classes: list[str] | tuple[str, ...],
+) -> pl.DataFrame:
+    """Truth objects of a campaign without simulator truth, from its cooperative targets
+    (`targets`: drone -> class, the role: target drones of campaign.yaml): per window, each
+    target whose GPS gate labelled at least one of the window's returns (label_gps, the
+    paper's inequality (1)), at the target's own logged position there (the mean over those
+    returns of its synchronised `<drone>_e/_n/_u`, sync's interpolation of its log). A return
+    labelled with a class that two targets share goes to the nearer one. Columns as
+    metrics.truth_objects (`window`, `object` = the drone, `class`, `e n u`, `t_ns`,
+    `returns`).
+
+    `df`: the tracker input (recording_returns, with target_columns carried from sync);
+    `gps_labels`: processed/labels/gps/<recording>.parquet (key + class id)."""
+    out_schema = {"window": pl.Int64, "object": pl.String, "class": pl.String,
+                  "e": pl.Float64, "n": pl.Float64, "u": pl.Float64, "t_ns": pl.Int64,
+                  "returns": pl.UInt32}  # fmt: skip
+    drones = [d for d, c in targets.items() if c in hazard_classes]
+    lab = df.join(
+        gps_labels.select(
+            pl.col("stamp_ns").cast(KEY_DTYPES["stamp_ns"]),
+            pl.col("point").cast(KEY_DTYPES["point"]),
+            pl.col("label").cast(pl.Int64).alias("_gps"),
+        ),
+        on=["stamp_ns", "point"],
+        how="inner",
+    )
+    if not drones or lab.height == 0:
+        return pl.DataFrame(schema=out_schema)
+    enu = lab.select("e", "n", "u").to_numpy()
+    label = lab["_gps"].to_numpy()
+    dist = np.full((lab.height, len(drones)), np.inf)
+    for k, d in enumerate(drones):
+        tpos = lab.select(f"{d}_e", f"{d}_n", f"{d}_u").to_numpy().astype(np.float64)
+        with np.errstate(invalid="ignore"):
+            dk = np.linalg.norm(enu - tpos, axis=1)
+        ok = (label == CLASS_IDS[targets[d]]) & np.isfinite(dk)
+        dist[ok, k] = dk[ok]
+    has = np.isfinite(dist).any(axis=1)
+    best = dist.argmin(axis=1)
+    pos = np.full((lab.height, 3), np.nan)
+    for k, d in enumerate(drones):
+        sel = has & (best == k)
+        pos[sel] = lab.filter(pl.Series(sel)).select(f"{d}_e", f"{d}_n", f"{d}_u").to_numpy()
+    sel = pl.Series(has)
+    return (
+        pl.DataFrame(
+            {
+                "window": lab["window"].cast(pl.Int64),
+                "t_ns": lab["stamp_ns"].cast(pl.Int64),
+                "object": np.array(drones, dtype=object)[best].astype(str),
+                "e": pos[:, 0],
+                "n": pos[:, 1],
+                "u": pos[:, 2],
+            }
+        )
+        .filter(sel)
+        .with_columns(
+            pl.col("object").replace_strict(targets, return_dtype=pl.String).alias("class")
+        )
+        .group_by("window", "object")
+        .agg(
+            pl.col("class").first(),
+            pl.col("e", "n", "u").mean(),
+            pl.col("t_ns").mean().round().cast(pl.Int64),
+            pl.len().alias("returns"),
+        )
+        .sort("window", "object")
+        .select(list(out_schema))
+    )

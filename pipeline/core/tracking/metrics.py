@@ -1,8 +1,11 @@
-"""Tracks and detections scored as objects against the simulator's truth.
+"""Tracks and detections scored as objects against the truth.
 
-Truth objects per window: the returns of each simulated object (`truth/<rec>.parquet`'s
-`object` column) of a hazard class, their ENU centroid (the object's position as the radar
-sees it). A track or detection matches an object within `match_m` (Euclidean, ENU).
+Truth objects per window: in a simulated campaign, the returns of each simulated object
+(`truth/<rec>.parquet`'s `object` column) of a hazard class, their ENU centroid (the
+object's position as the radar sees it, `truth_objects`); in a real one, each cooperative
+target whose GPS gate labelled returns there, at its logged position
+(tracking.inputs.gps_truth_objects). A track or detection matches an object within
+`match_m` (Euclidean, ENU).
 
 - detection precision / recall per class: per window, the detections whose most probable
   class is c against the objects of class c, matched one to one (linear_sum_assignment);
@@ -12,7 +15,8 @@ sees it). A track or detection matches an object within `match_m` (Euclidean, EN
 - false tracks: confirmed tracks within `match_m` of some hazard object (of any class) in
   fewer than half of their windows, per hour of flight (the recordings' durations);
 - first-confirmation range: per object, the host-object range at the first window where a
-  confirmed track of its class matches it;
+  confirmed track of its class matches it; beside it the detection recall inside the range
+  to which the paper's Fig. 4 saw the class (PAPER_DETECTION_RANGE_M);
 - CPA error: per object, the true closest approach (the minimum host-object distance over
   its windows, when that minimum is not at its last window: a genuine approach), and at every
   window between `cpa_min_lead_s` and `cpa_max_lead_s` before it where a confirmed track of
@@ -34,6 +38,10 @@ from pipeline.core.tracking.detections import Detections, hazard_class
 from pipeline.core.tracking.recording import HostTrack
 
 MOT_METRICS = ["mota", "motp", "idf1", "num_switches", "num_fragmentations"]
+
+# The farthest the paper's detection-coverage flights (its Fig. 4) saw each target: the M300
+# "up to almost 90 m", the Mini "below 40 m". The airplane was not characterised there.
+PAPER_DETECTION_RANGE_M = {"m300": 90.0, "mini": 40.0}
 
 
 def truth_objects(
@@ -311,12 +319,15 @@ class ObjectEvaluation:
                 "id_switches": mot[c]["num_switches"],
                 "fragmentations": mot[c]["num_fragmentations"],
                 "first_confirmed_range_m": float(fc.median()) if fc.len() else None,
+                "first_confirmed_max_m": float(fc.max()) if fc.len() else None,
                 "cpa_error_m": float(ce.median()) if ce.len() else None,
                 "object_windows": cnt["objects"],
                 "objects": int((first["class"] == c).sum()),
                 "objects_confirmed": int(fc.len()),
                 "cpa_scored_windows": int(ce.len()),
             }
+        for c, v in self._recall_in_paper_range().items():
+            per_class[c].update(v)
         hours = self.duration_s / 3600.0
         return {
             "per_class": per_class,
@@ -327,16 +338,37 @@ class ObjectEvaluation:
             "match_m": self.match_m,
         }
 
+    def _range_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Class id, host-object range and detected flag of every object window."""
+        if not self.range_rows:
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool)
+        return (
+            np.concatenate([a for a, _, _ in self.range_rows]),
+            np.concatenate([b for _, b, _ in self.range_rows]),
+            np.concatenate([f for _, _, f in self.range_rows]),
+        )
+
+    def _recall_in_paper_range(self) -> dict[str, dict]:
+        """Per hazard class: `paper_range_m` and the detection recall of the object windows
+        closer than it (`recall_in_paper_range`, `object_windows_in_paper_range`); None for a
+        class the paper did not characterise."""
+        cid, rng, found = self._range_arrays()
+        out = {}
+        for c in self.hazard_classes:
+            ceiling = PAPER_DETECTION_RANGE_M.get(c)
+            k = (cid == CLASS_IDS[c]) & (rng < ceiling) if ceiling else np.zeros(0, bool)
+            out[c] = {
+                "paper_range_m": ceiling,
+                "recall_in_paper_range": float(found[k].mean()) if k.any() else None,
+                "object_windows_in_paper_range": int(k.sum()),
+            }
+        return out
+
     def recall_by_range(self, edges: list[float]) -> pl.DataFrame:
         """Detection recall per class and host-object range bin [lo, hi) (object windows);
         `recall_within` counts every object window closer than the bin's upper edge."""
         rows = []
-        if self.range_rows:
-            cid = np.concatenate([a for a, _, _ in self.range_rows])
-            rng = np.concatenate([b for _, b, _ in self.range_rows])
-            found = np.concatenate([f for _, _, f in self.range_rows])
-        else:
-            cid = rng = found = np.zeros(0)
+        cid, rng, found = self._range_arrays()
         for c in self.hazard_classes:
             k = cid == CLASS_IDS[c]
             for lo, hi in zip(edges[:-1], edges[1:]):

@@ -95,3 +95,36 @@ def test_false_tracks_counted():
     assert s["false_tracks"] == 1 and s["false_tracks_per_hour"] > 0
     assert s["per_class"]["m300"]["precision"] == 0.0
     assert CLASS_IDS["m300"] == 1
+
+
+def test_gps_truth_objects_place_each_logged_target_where_its_log_says():
+    """Two logged M300s and a logged Mini; a window's GPS-labelled M300 returns go to the
+    nearer M300, and each object sits at its log's position, not at its returns."""
+    from pipeline.core.tracking.inputs import gps_truth_objects
+
+    df = pl.DataFrame(
+        {
+            "stamp_ns": [1, 2, 3, 4, 5, 6],
+            "point": [0] * 6,
+            "window": [0, 0, 0, 0, 1, 1],
+            "e": [0.5, 99.5, 10.0, 55.0, 1.0, 40.0],
+            "n": [0.0] * 6,
+            "u": [0.0] * 6,
+            "a_e": [0.0] * 6, "a_n": [0.0] * 6, "a_u": [0.0] * 6,
+            "b_e": [100.0] * 6, "b_n": [0.0] * 6, "b_u": [0.0] * 6,
+            "c_e": [None, None, None, None, None, 41.0], "c_n": [0.0] * 6, "c_u": [0.0] * 6,
+        }
+    )  # fmt: skip
+    m300, mini = CLASS_IDS["m300"], CLASS_IDS["mini"]
+    gps = pl.DataFrame(
+        {"stamp_ns": [1, 2, 5, 6], "point": [0] * 4, "label": [m300, m300, m300, mini]},
+        schema={"stamp_ns": pl.Int64, "point": pl.Int32, "label": pl.Int8},
+    )
+    t = gps_truth_objects(df, gps, {"a": "m300", "b": "m300", "c": "mini"}, ["m300", "mini"])
+    rows = {(r["window"], r["object"]): r for r in t.iter_rows(named=True)}
+    assert set(rows) == {(0, "a"), (0, "b"), (1, "a"), (1, "c")}
+    assert rows[(0, "a")]["e"] == 0.0 and rows[(0, "b")]["e"] == 100.0
+    assert rows[(1, "c")]["class"] == "mini" and rows[(1, "c")]["e"] == 41.0
+    assert all(r["returns"] == 1 for r in rows.values())
+    # a class that is not scored (no hazard) gives no objects
+    assert gps_truth_objects(df, gps, {"c": "mini"}, ["m300"]).height == 0
