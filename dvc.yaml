@@ -636,6 +636,8 @@ stages:
       - processed/packed
     params:
       - baselines
+      - train.preset
+      - train.features
     outs:
       - models/random_forest
       - models/xgboost

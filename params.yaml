@@ -97,10 +97,10 @@ train:
   devices: 1
   nodes: 1
 baselines:
-  # the same inputs as the default PointNet (train.preset tuned: the paper's five and
-  # revisits), so that the comparison measures the model, not the inputs; train_baselines
-  # also trains the same two on the paper's five (models/<kind>_paper: the second row)
-  features: paper+revisits
+  # null: the same inputs as the PointNet (train.features as train.preset fills it), so that
+  # the comparison measures the model, not the inputs; train_baselines also trains the same
+  # two on the paper's five (models/<kind>_paper: the second row)
+  features: null
   random_forest:
     n_estimators: 100
     max_depth: 20

@@ -352,14 +352,22 @@ class XGBoostParams(_Section):
 class BaselinesParams(_Section):
     random_forest: RandomForestParams = RandomForestParams()
     xgboost: XGBoostParams = XGBoostParams()
-    # the baselines' inputs (as train.features): the paper's five unless set
-    features: str | list[str] = "paper"
+    # the baselines' inputs (values as train.features); null: the PointNet's (baseline_features)
+    features: str | list[str] | None = None
 
     @field_validator("features")
     @classmethod
     def _known_features(cls, v):
-        resolve_features(v)
+        if v is not None:
+            resolve_features(v)
         return v
+
+
+def baseline_features(baselines: BaselinesParams, train: TrainParams) -> str | list[str]:
+    """The baselines' inputs: `baselines.features`, or where it is null the PointNet's own
+    (train.features as its preset fills it), so that the comparison measures the model and
+    not the inputs."""
+    return train.features if baselines.features is None else baselines.features
 
 
 class EvaluateParams(_Section):

@@ -408,10 +408,11 @@ def _apply_overrides(params_path: Path, overrides: dict):
                 f"direct run: override {k!r} cannot run without DVC (expected train.<key> or "
                 f"baselines.<{'|'.join(BASELINES)}>.<key>)"
             )
-    from pipeline.core.base.params import BaselinesParams, TrainParams
+    from pipeline.core.base.params import BaselinesParams, TrainParams, baseline_features
 
-    return TrainParams(**train), BaselinesParams(
-        **{b: base[b] for b in BASELINES}, features=params.baselines.features
+    tp = TrainParams(**train)
+    return tp, BaselinesParams(
+        **{b: base[b] for b in BASELINES}, features=baseline_features(params.baselines, tp)
     )
 
 

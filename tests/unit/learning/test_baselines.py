@@ -106,13 +106,25 @@ def test_stage_main(tmp_path, monkeypatch):
 
 
 def test_default_baselines_see_the_default_pointnet_s_inputs():
-    """params.yaml: the baselines train on what the default PointNet trains on."""
-
-    import yaml
-
-    from pipeline.core.base.params import preset_filled
+    """params.yaml: the baselines train on what the PointNet trains on, whatever the preset;
+    a set baselines.features wins."""
+    from pipeline.core.base.params import baseline_features, load_params
     from pipeline.core.dataset.features import resolve_features
 
-    raw = yaml.safe_load((REPO / "params.yaml").read_text())
-    pointnet = resolve_features(preset_filled(raw["train"])["features"])
-    assert resolve_features(raw["baselines"]["features"]) == pointnet
+    p = load_params(REPO / "params.yaml")
+    assert p.baselines.features is None
+    assert resolve_features(baseline_features(p.baselines, p.train)) == resolve_features(
+        p.train.features
+    )
+    paper = p.train.model_copy(update={"features": "paper"})
+    assert baseline_features(p.baselines, paper) == "paper"
+    mine = p.baselines.model_copy(update={"features": "paper+height"})
+    assert baseline_features(mine, p.train) == "paper+height"
+
+
+def test_train_baselines_reruns_when_the_pointnet_s_inputs_change():
+    """dvc.yaml: the stage depends on the train keys that decide the PointNet's inputs."""
+    import yaml
+
+    st = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["train_baselines"]
+    assert {"baselines", "train.preset", "train.features"} <= set(st["params"])
