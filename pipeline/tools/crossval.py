@@ -120,38 +120,80 @@ def run(ctx: StageContext) -> None:
         _set(raw, s)
     params = parse_params(raw, f"{a.params} with --set {a.set or []}")  # fails before training
     work = ctx.path(a.work)
-    site_of = sites = None
-    if a.sites:
-        roots = _site_roots(ctx, params)
-        sites = list(roots)
-        if len(sites) < 2:
-            raise CrossvalError(
-                f"crossval --sites: generalise.sites is empty in {a.params}: no other site to "
-                "leave out (set it, e.g. [1, 2], and `dvc repro generalise_site_merge_labels`)"
-            )
-        problems = [p for s, (r, make) in roots.items() if (p := site_problem(s, r, make))]
-        if problems:
-            raise CrossvalError(problems[0])
-        # the extra inputs are derived here, with the fold's window length
-        source = reset_dir(work / "pooled")
-        site_of = pool_sites({s: r for s, (r, _) in roots.items()}, source, params.window.length_ms)
-    else:
-        source = ctx.root
+    source, roots, site_of = _fold_source(ctx, params, work)
+    sites = list(roots) if roots else None
+    labeled = source / paths.LABELED_POINTS
+    windows = window_table(read_labeled_points(labeled, ["label"]), params.window.length_ms)
+    folds, groups, k = _assign(a, windows, site_of, sites)
+    rows = []
+    t_all = time.monotonic()
+    for fold in range(k):
+        t0 = time.monotonic()
+        site = sites[fold] if sites else None
+        root = _fold_root(work / f"fold{fold}", source, raw, params, windows, folds, fold)
+        rep = split_report(fold_table(windows, folds, fold, params), fold, folds, site)
+        for stage in FOLD_STAGES:
+            _run_stage(stage, root, root / "params.yaml")
+        write_json(rep, root / paths.SPLIT_REPORT)  # the fold's, over the window stage's
+        metrics = json.loads((root / paths.METRICS).read_text())
+        rows += run_rows(fold, rep["val"]["recordings"], metrics, site)
+        left_out = f"site {site}" if sites else f"validation {rep['val']['recordings']}"
+        print(
+            f"crossval: fold {fold + 1}/{k} ({left_out}) "
+            f"done in {time.monotonic() - t0:.0f} s: "
+            + ", ".join(f"{r['model']} accuracy {r['accuracy']:.4f}" for r in rows[-3:]),
+            flush=True,
+        )
+    folds_json: dict = {"folds": folds, "groups": groups}
+    if sites:
+        folds_json["sites"] = {
+            str(site): {
+                "fold": i,
+                "root": str(roots[site][0]),
+                "recordings": sorted(r for r, x in site_of.items() if x == site),
+            }
+            for i, site in enumerate(sites)
+        }
+    setup = f"params {a.params}" + (f" with {' '.join(a.set)}" if a.set else "")
+    _write_report(ctx.path(a.out), pl.DataFrame(rows), k, setup, folds_json)
+    print(f"crossval: {k} folds in {time.monotonic() - t_all:.0f} s -> {ctx.path(a.out)}")
+
+
+def _fold_source(ctx: StageContext, params, work: Path) -> tuple[Path, dict | None, dict | None]:
+    """The root whose labelled points the folds share: this run's (`ctx.root`), or with
+    --sites the training campaign's and generalise.sites' pooled under work/pooled; then
+    also the sites' roots and each recording's site."""
+    if not ctx.args.sites:
         if params.window.length_ms != ctx.params.window.length_ms:
             # time_in_window of processed/extra_inputs was derived with params.yaml's windows
             raise CrossvalError(
                 f"crossval: --set window.length_ms={params.window.length_ms} differs from "
-                f"{a.params}'s {ctx.params.window.length_ms}, which processed/extra_inputs was "
-                "derived with: set it in params.yaml and `dvc repro window` first"
+                f"{ctx.args.params}'s {ctx.params.window.length_ms}, which "
+                "processed/extra_inputs was derived with: set it in params.yaml and "
+                "`dvc repro window` first"
             )
-    labeled = source / paths.LABELED_POINTS
-    points = read_labeled_points(labeled, ["label"])
-    windows = window_table(points, params.window.length_ms)
+        return ctx.root, None, None
+    roots = _site_roots(ctx, params)
+    if len(roots) < 2:
+        raise CrossvalError(
+            f"crossval --sites: generalise.sites is empty in {ctx.args.params}: no other site "
+            "to leave out (set it, e.g. [1, 2], and `dvc repro generalise_site_merge_labels`)"
+        )
+    problems = [p for s, (r, make) in roots.items() if (p := site_problem(s, r, make))]
+    if problems:
+        raise CrossvalError(problems[0])
+    # the extra inputs are derived here, with the fold's window length
+    source = reset_dir(work / "pooled")
+    site_of = pool_sites({s: r for s, (r, _) in roots.items()}, source, params.window.length_ms)
+    return source, roots, site_of
+
+
+def _assign(a, windows: pl.DataFrame, site_of, sites) -> tuple[dict, dict | None, int]:
+    """Recording -> fold, the groups, k; refuses folds whose training lacks a class."""
     recordings = sorted(windows["recording"].unique().to_list())
     if site_of is not None:
         groups = {r: f"site{site_of[r]}" for r in recordings}
-        folds = site_folds(site_of, sites)
-        k = len(sites)
+        folds, k = site_folds(site_of, sites), len(sites)
     else:
         groups = read_groups(a.groups, recordings) if a.groups else None
         k = 4 if a.folds is None else a.folds
@@ -168,60 +210,45 @@ def run(ctx: StageContext) -> None:
             + "--allow-missing-classes (with "
             "--set oversample.airplane_fraction=0 when airplane is the one missing)"
         )
-    rows = []
-    t_all = time.monotonic()
-    for fold in range(k):
-        t0 = time.monotonic()
-        site = sites[fold] if sites else None
-        root = reset_dir(work / f"fold{fold}")
-        (root / paths.LABELED_POINTS).parent.mkdir(parents=True)
-        os.symlink(labeled.resolve(), root / paths.LABELED_POINTS, target_is_directory=True)
-        # the window stage also reads the extra inputs, stage extra_inputs' files and counts
-        for folder in (paths.EXTRA_INPUTS, paths.EXTRA_INPUTS_STATS):
-            (root / folder).parent.mkdir(parents=True, exist_ok=True)
-            os.symlink((source / folder).resolve(), root / folder, target_is_directory=True)
-        (root / paths.INGEST_REPORT).parent.mkdir(parents=True)
-        shutil.copyfile(source / paths.INGEST_REPORT, root / paths.INGEST_REPORT)  # power_kind
-        pfile = root / "params.yaml"
-        fold_raw = {**raw, "split": {**(raw.get("split") or {}), "require_stratified": False}}
-        pfile.write_text(yaml.safe_dump(fold_raw, sort_keys=False))
-        table = fold_split(windows, folds, fold).with_columns(
-            pl.lit(0, pl.Int64).alias("block"),
-            pl.lit(params.window.length_ms, pl.Float64).alias("window_length_ms"),
-        )
-        write_fold_split(root, table)
-        rep = split_report(table, fold, folds, site)
-        for stage in FOLD_STAGES:
-            _run_stage(stage, root, pfile)
-        write_json(rep, root / paths.SPLIT_REPORT)  # the fold's, over the window stage's
-        metrics = json.loads((root / paths.METRICS).read_text())
-        rows += run_rows(fold, rep["val"]["recordings"], metrics, site)
-        left_out = f"site {site}" if sites else f"validation {rep['val']['recordings']}"
-        print(
-            f"crossval: fold {fold + 1}/{k} ({left_out}) "
-            f"done in {time.monotonic() - t0:.0f} s: "
-            + ", ".join(f"{r['model']} accuracy {r['accuracy']:.4f}" for r in rows[-3:]),
-            flush=True,
-        )
-    runs = pl.DataFrame(rows)
+    return folds, groups, k
+
+
+def fold_table(windows: pl.DataFrame, folds: dict, fold: int, params) -> pl.DataFrame:
+    """The fold's split table: its validation recordings, every recording one block."""
+    return fold_split(windows, folds, fold).with_columns(
+        pl.lit(0, pl.Int64).alias("block"),
+        pl.lit(params.window.length_ms, pl.Float64).alias("window_length_ms"),
+    )
+
+
+def _fold_root(
+    root: Path, source: Path, raw: dict, params, windows: pl.DataFrame, folds: dict, fold: int
+) -> Path:
+    """A fresh run root for one fold: the source's labelled points, extra inputs and ingest
+    report linked in, its params.yaml and split written; the fold stages run in it."""
+    root = reset_dir(root)
+    (root / paths.LABELED_POINTS).parent.mkdir(parents=True)
+    labeled = (source / paths.LABELED_POINTS).resolve()
+    os.symlink(labeled, root / paths.LABELED_POINTS, target_is_directory=True)
+    # the window stage also reads the extra inputs, stage extra_inputs' files and counts
+    for folder in (paths.EXTRA_INPUTS, paths.EXTRA_INPUTS_STATS):
+        (root / folder).parent.mkdir(parents=True, exist_ok=True)
+        os.symlink((source / folder).resolve(), root / folder, target_is_directory=True)
+    (root / paths.INGEST_REPORT).parent.mkdir(parents=True)
+    shutil.copyfile(source / paths.INGEST_REPORT, root / paths.INGEST_REPORT)  # power_kind
+    fold_raw = {**raw, "split": {**(raw.get("split") or {}), "require_stratified": False}}
+    (root / "params.yaml").write_text(yaml.safe_dump(fold_raw, sort_keys=False))
+    write_fold_split(root, fold_table(windows, folds, fold, params))
+    return root
+
+
+def _write_report(out_dir: Path, runs: pl.DataFrame, k: int, setup: str, folds: dict) -> None:
     s = summary(runs)
-    setup = f"params {a.params}" + (f" with {' '.join(a.set)}" if a.set else "")
-    folds_json: dict = {"folds": folds, "groups": groups}
-    if sites:
-        folds_json["sites"] = {
-            str(site): {
-                "fold": i,
-                "root": str(roots[site][0]),
-                "recordings": sorted(r for r, x in site_of.items() if x == site),
-            }
-            for i, site in enumerate(sites)
-        }
-    with output_dir(ctx.path(a.out), "crossval") as out:
+    with output_dir(out_dir, "crossval") as out:
         runs.write_csv(out / "runs.csv", float_precision=6)
         s.write_csv(out / "summary.csv", float_precision=6)
         write_text(summary_markdown(s, runs, k, setup), out / "summary.md")
-        write_json(folds_json, out / "folds.json")
-    print(f"crossval: {k} folds in {time.monotonic() - t_all:.0f} s -> {ctx.path(a.out)}")
+        write_json(folds, out / "folds.json")
 
 
 def write_fold_split(root: Path, table: pl.DataFrame) -> None:
