@@ -82,6 +82,9 @@ def main() -> None:
         d = out / name.replace(" ", "_").replace(",", "").replace("+", "p")
         (d / "processed").mkdir(parents=True)
         shutil.copytree(args.root / "processed/windows", d / "processed/windows")
+        packed = args.root / "processed/packed"
+        if packed.is_dir():  # the windows index their returns in packed/, read in place
+            (d / "processed/packed").symlink_to(packed.resolve(), target_is_directory=True)
         res[name] = run(d, {**base, **extra})
         res[name]["weights"] = weights(d)
         h = res[name]["log"]["history"]
