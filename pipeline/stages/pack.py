@@ -22,6 +22,7 @@ import argparse
 from pipeline.core.base import paths
 from pipeline.core.base.cli import StageContext, stage_main
 from pipeline.core.base.files import check_complete, file_entry, output_dir, write_json
+from pipeline.core.dataset.points import labelled_recordings
 from pipeline.core.dataset.shards import write_split
 from pipeline.core.dataset.window import (
     SPLITS,
@@ -60,11 +61,8 @@ def run(ctx: StageContext) -> None:
     if ctx.args.recording:
         run_recording(ctx, ctx.args.recording)
         return
-    labelled = check_complete(
-        ctx.path(paths.LABELED_POINTS), "merge_labels_report", verify_hashes=False
-    )["files"]  # the names only: each recording's stage reads its own file
-    for f in sorted(labelled):
-        run_recording(ctx, f.rsplit("/", 1)[-1].removesuffix(".parquet"))
+    for rec in labelled_recordings(ctx.path(paths.LABELED_POINTS)):
+        run_recording(ctx, rec)
 
 
 def _args(ap: argparse.ArgumentParser) -> None:

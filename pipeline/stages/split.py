@@ -18,8 +18,8 @@ import argparse
 
 from pipeline.core.base import paths
 from pipeline.core.base.cli import StageContext, stage_main
-from pipeline.core.base.files import check_complete, file_entry, write_json, write_parquet
-from pipeline.core.dataset.points import read_recording_points
+from pipeline.core.base.files import file_entry, write_json, write_parquet
+from pipeline.core.dataset.points import labelled_recordings, read_recording_points
 from pipeline.core.dataset.split import split_recording, window_table
 
 
@@ -48,11 +48,8 @@ def run(ctx: StageContext) -> None:
     if ctx.args.recording:
         run_recording(ctx, ctx.args.recording)
         return
-    labelled = check_complete(
-        ctx.path(paths.LABELED_POINTS), "merge_labels_report", verify_hashes=False
-    )["files"]  # the names only: each recording's stage reads its own file
-    for f in sorted(labelled):
-        run_recording(ctx, f.rsplit("/", 1)[-1].removesuffix(".parquet"))
+    for rec in labelled_recordings(ctx.path(paths.LABELED_POINTS)):
+        run_recording(ctx, rec)
 
 
 def _args(ap: argparse.ArgumentParser) -> None:

@@ -29,6 +29,13 @@ def labeled_point_files(path: str | Path) -> list[str]:
     return files
 
 
+def labelled_recordings(path: str | Path) -> list[str]:
+    """The recordings of processed/labeled/points by its manifest, in file-name order: the
+    names only (each recording's stage reads its own file)."""
+    files = check_complete(path, "merge_labels_report", verify_hashes=False)["files"]
+    return [f.rsplit("/", 1)[-1].removesuffix(".parquet") for f in sorted(files)]
+
+
 def read_labeled_points(path: str | Path, columns: list[str]) -> pl.DataFrame:
     """Read processed/labeled/points (global row order = point_index) and check its order."""
     files = labeled_point_files(path)
