@@ -45,10 +45,7 @@ def run_recording(ctx: StageContext, rec: str) -> None:
 
 
 def run(ctx: StageContext) -> None:
-    if ctx.args.recording:
-        run_recording(ctx, ctx.args.recording)
-        return
-    for rec in labelled_recordings(ctx.path(paths.LABELED_POINTS)):
+    for rec in labelled_recordings(ctx.path(paths.LABELED_POINTS), ctx.args.recording):
         run_recording(ctx, rec)
 
 

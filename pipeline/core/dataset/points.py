@@ -29,9 +29,11 @@ def labeled_point_files(path: str | Path) -> list[str]:
     return files
 
 
-def labelled_recordings(path: str | Path) -> list[str]:
-    """The recordings of processed/labeled/points by its manifest, in file-name order: the
-    names only (each recording's stage reads its own file)."""
+def labelled_recordings(path: str | Path, only: str | None = None) -> list[str]:
+    """`[only]` when given, else the recordings of processed/labeled/points by its manifest, in
+    file-name order: the names only (each recording's stage reads its own file)."""
+    if only:
+        return [only]
     files = check_complete(path, "merge_labels_report", verify_hashes=False)["files"]
     return [f.rsplit("/", 1)[-1].removesuffix(".parquet") for f in sorted(files)]
 
