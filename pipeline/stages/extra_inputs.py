@@ -27,8 +27,7 @@ from pipeline.core.base.cli import StageContext, add_part_arguments, stage_main
 from pipeline.core.base.files import (
     check_complete,
     file_entry,
-    finish_folder,
-    read_stats,
+    finish_recordings,
     write_json,
     write_parquet,
 )
@@ -60,14 +59,13 @@ def run_recording(ctx: StageContext, rec: str) -> None:
 
 def run_report(ctx: StageContext) -> None:
     recordings = labelled_recordings(ctx)
-    per = read_stats(ctx.root, paths.EXTRA_INPUTS_STATS_FILE, recordings, "extra_inputs")
-    finish_folder(
+    per = finish_recordings(
         ctx.root,
         paths.EXTRA_INPUTS,
         paths.EXTRA_INPUTS_STATS,
+        paths.EXTRA_INPUTS_STATS_FILE,
         recordings,
         "extra_inputs",
-        {r: s["file"] for r, s in per.items()},
     )
     report = {
         "recordings": {r: {k: s[k] for k in EXTRA_COUNTS} for r, s in per.items()},

@@ -30,9 +30,8 @@ from pipeline.core.base import paths
 from pipeline.core.base.cli import StageContext, add_part_arguments, stage_main
 from pipeline.core.base.files import (
     file_entry,
-    finish_folder,
+    finish_recordings,
     output_dir,
-    read_stats,
     read_table,
     write_json,
     write_parquet,
@@ -159,14 +158,13 @@ def run_one(ctx: StageContext, rec: str) -> None:
 def run_report(ctx: StageContext) -> None:
     """merge_labels_report: dataset.{md,json}, quality.{md,json} and the folder's manifest."""
     recordings = list(ctx.params.data.recordings)
-    per = read_stats(ctx.root, paths.MERGE_STATS_FILE, recordings, "merge_labels")
-    finish_folder(
+    per = finish_recordings(
         ctx.root,
         paths.LABELED_POINTS,
         paths.MERGE_STATS,
+        paths.MERGE_STATS_FILE,
         recordings,
         "merge_labels",
-        {r: s["file"] for r, s in per.items()},
     )
     unlisted = unlisted_label_files(ctx.campaign, recordings)
     has_truth = bool(truth_files(ctx.campaign))

@@ -422,6 +422,18 @@ def finish_folder(
     write_manifest(out_root / folder, stage, {f"{r}.parquet": e for r, e in entries.items()})
 
 
+def finish_recordings(
+    out_root: Path, folder: str, stats_folder: str, template: str, recordings: list[str], stage: str
+) -> dict:
+    """A per-recording stage's report side: each recording's stats (read_stats), then its
+    folder finished (finish_folder) with the file entries those stats hold."""
+    per = read_stats(out_root, template, recordings, stage)
+    finish_folder(
+        out_root, folder, stats_folder, recordings, stage, {r: s["file"] for r, s in per.items()}
+    )
+    return per
+
+
 # sha256 of the files this process has verified, keyed on what an edit changes (size, inode,
 # mtime and ctime: `touch -r` can restore an mtime, not a ctime): each file is hashed once a
 # process however many readers check it. sha256 (SHA-NI) ran at 1.06 GB/s on this project's

@@ -27,9 +27,8 @@ from pipeline.core.base.files import (
     begin_output,
     commit_output,
     file_entry,
-    finish_folder,
+    finish_recordings,
     output_dir,
-    read_stats,
     write_json,
     write_parquet,
 )
@@ -362,14 +361,13 @@ def ingest_one(campaign_dir: Path, out_root: Path, recording: str, max_stamp_ske
 def run_ingest_report(campaign_dir: Path, out_root: Path, recordings: list[str]) -> dict:
     """Stage ingest_report: reports/data/ingest.json and the points folder's manifest."""
     campaign = load_campaign(campaign_dir)
-    per = read_stats(out_root, paths.INGEST_STATS_FILE, recordings, "ingest")
-    finish_folder(
+    per = finish_recordings(
         out_root,
         paths.INGEST_POINTS,
         paths.INGEST_STATS,
+        paths.INGEST_STATS_FILE,
         recordings,
         "ingest",
-        {r: s["file"] for r, s in per.items()},
     )
     logs_part = json.loads((out_root / paths.INGEST_LOGS_REPORT).read_text())
     report = assemble_report(campaign, {r: s["stats"] for r, s in per.items()}, logs_part)

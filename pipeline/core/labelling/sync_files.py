@@ -17,9 +17,8 @@ from pipeline.core.base.files import (
     check_complete,
     commit_output,
     file_entry,
-    finish_folder,
+    finish_recordings,
     output_dir,
-    read_stats,
     read_table,
     write_json,
     write_parquet,
@@ -154,14 +153,8 @@ def sync_one(
 def run_sync_report(campaign_dir: Path, root: Path, recordings: list[str]) -> dict:
     """Stage sync_report: reports/data/sync.json and the points folder's manifest."""
     campaign = load_campaign(campaign_dir)
-    per = read_stats(root, paths.SYNC_STATS_FILE, recordings, "sync")
-    finish_folder(
-        root,
-        paths.SYNC_POINTS,
-        paths.SYNC_STATS,
-        recordings,
-        "sync",
-        {r: s["file"] for r, s in per.items()},
+    per = finish_recordings(
+        root, paths.SYNC_POINTS, paths.SYNC_STATS, paths.SYNC_STATS_FILE, recordings, "sync"
     )
     report = json.loads((root / paths.SYNC_OFFSETS).read_text())
     report["recordings"] = {r: s["stats"] for r, s in per.items()}
