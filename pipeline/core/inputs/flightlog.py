@@ -83,18 +83,7 @@ NUMERIC = (
     "roll_deg",
     "speed_mps",
 )
-OUTPUT_COLUMNS = (
-    "t_utc_ns",
-    "lat_deg",
-    "lon_deg",
-    "alt_m",
-    "height_m",
-    "yaw_deg",
-    "pitch_deg",
-    "roll_deg",
-    "speed_mps",
-    "log_row",
-)
+OUTPUT_COLUMNS = ("t_utc_ns", *NUMERIC, "log_row")
 DROP_REASONS = (
     "no_time",
     "no_gps_fix",

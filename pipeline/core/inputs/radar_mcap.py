@@ -650,6 +650,14 @@ def pointcloud2_message(
     ]
     fields += [{"name": nm, "offset": o, "datatype": dt, "count": 1} for nm, o, dt in extra_fields]
     fields.sort(key=lambda f: f["offset"])
+    return _pointcloud2_dict(stamp_ns, frame_id, fields, step, rec)
+
+
+def _pointcloud2_dict(
+    stamp_ns: int, frame_id: str, fields: list[dict], step: int, rec: np.ndarray
+) -> dict:
+    """The PointCloud2 message dict of the packed records ``rec`` (one row, dense)."""
+    n = len(rec)
     return {
         "header": {
             "stamp": {
@@ -714,20 +722,5 @@ def pointcloud2_from_layout(
     rec = np.zeros(n, dtype=dt)
     for name, v in values.items():
         rec[name] = v
-    return {
-        "header": {
-            "stamp": {
-                "sec": int(stamp_ns // 1_000_000_000),
-                "nanosec": int(stamp_ns % 1_000_000_000),
-            },
-            "frame_id": frame_id,
-        },
-        "height": 1,
-        "width": int(n),
-        "fields": [{"name": f[0], "offset": f[1], "datatype": f[2], "count": 1} for f in fields],
-        "is_bigendian": False,
-        "point_step": int(point_step),
-        "row_step": int(point_step * n),
-        "data": rec.tobytes(),
-        "is_dense": True,
-    }
+    declared = [{"name": f[0], "offset": f[1], "datatype": f[2], "count": 1} for f in fields]
+    return _pointcloud2_dict(stamp_ns, frame_id, declared, point_step, rec)
