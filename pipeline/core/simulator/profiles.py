@@ -99,6 +99,20 @@ def build_scene(
     return builders[plan.kind](plan, duration, rng, site, site.spot_frame(plan.name))
 
 
+def _m300_target(wps, duration, rng) -> sc.Target:
+    """The M300 flying its mission from before the recording to after it, logged."""
+    m300 = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0)
+    return sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True)
+
+
+def _mini_target(wps, duration, rng) -> sc.Target:
+    """The Mini flying over the recording, not logged."""
+    mini = sc.track_from_waypoints(
+        -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
+    )
+    return sc.Target("mini", "mini", mini, [(0.0, duration)])
+
+
 def _m300_scene(plan, duration, rng, site, place) -> sc.Scene:
     v = plan.variant
     e, n, agl, yaw = _host_pose(v, place)
@@ -134,16 +148,8 @@ def _m300_scene(plan, duration, rng, site, place) -> sc.Scene:
         r_max=float(v.get("m300_r_max", 150.0)),
         min_agl=8.0,
     )
-    m300 = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0)
-    return sc.Scene(
-        plan.name,
-        plan.kind,
-        duration,
-        host,
-        [sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True)],
-        PRE_S,
-        POST_S,
-    )
+    m300 = _m300_target(wps, duration, rng)
+    return sc.Scene(plan.name, plan.kind, duration, host, [m300], PRE_S, POST_S)
 
 
 def _mini_scene(plan, duration, rng, site, place) -> sc.Scene:
@@ -172,18 +178,8 @@ def _mini_scene(plan, duration, rng, site, place) -> sc.Scene:
     host = sc.host_hover_track(site, rng, duration, spots, PRE_S, POST_S, place(-300.0, 30.0)[:2])
     hu = float(site.terrain_u(e, n)) + agl
     wps = sc.mini_flight(site, rng, (e, n, hu, yaw), 0.0, duration + POST_S)
-    mini = sc.track_from_waypoints(
-        -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
-    )
-    return sc.Scene(
-        plan.name,
-        plan.kind,
-        duration,
-        host,
-        [sc.Target("mini", "mini", mini, [(0.0, duration)])],
-        PRE_S,
-        POST_S,
-    )
+    mini = _mini_target(wps, duration, rng)
+    return sc.Scene(plan.name, plan.kind, duration, host, [mini], PRE_S, POST_S)
 
 
 def _low_scene(plan, duration, rng, site, place) -> sc.Scene:
@@ -249,23 +245,10 @@ def _mixed_scene(plan, duration, rng, site, place) -> sc.Scene:
         lead_s=2.0,
         hold_s=None,
     )
-    m300 = sc.track_from_waypoints(-PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=1.0)
+    m300 = _m300_target(wps, duration, rng)
     wps = sc.mini_flight(site, rng, (e, n, hu, yaw + 25.0), -5.0, duration + POST_S, r_hi=36.0)
-    mini = sc.track_from_waypoints(
-        -PRE_S - 5.0, duration + POST_S + 1.0, wps, rng, smooth_s=0.6, wander_m=0.05
-    )
-    return sc.Scene(
-        plan.name,
-        plan.kind,
-        duration,
-        host,
-        [
-            sc.Target("m300", "m300", m300, [(-PRE_S, duration + POST_S)], logged=True),
-            sc.Target("mini", "mini", mini, [(0.0, duration)]),
-        ],
-        PRE_S,
-        POST_S,
-    )
+    mini = _mini_target(wps, duration, rng)
+    return sc.Scene(plan.name, plan.kind, duration, host, [m300, mini], PRE_S, POST_S)
 
 
 def _low_route(rng, duration, route, place):
