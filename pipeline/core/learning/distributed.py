@@ -252,12 +252,7 @@ class ShardedEpochBatches(EpochBatches):
                 continue
             self.left_out += k - per * w
             idx = order[b0 + r * per : b0 + (r + 1) * per]
-            xb, yb = self._xb[:per], self._yb[:per]
-            self.gather(idx, xb, yb)
-            if self.device.type != "cpu":
-                yield xb.to(self.device, non_blocking=True), yb.to(self.device, non_blocking=True)
-            else:
-                yield xb, yb
+            yield self.batch(idx, per)
 
 
 # ----------------------------------------------------------------------------- model

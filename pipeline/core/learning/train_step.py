@@ -64,12 +64,15 @@ class EpochBatches:
             k = idx.numel()
             if k < self.min_batch:
                 continue
-            xb, yb = self._xb[:k], self._yb[:k]
-            self.gather(idx, xb, yb)
-            if self.device.type != "cpu":
-                yield xb.to(self.device, non_blocking=True), yb.to(self.device, non_blocking=True)
-            else:
-                yield xb, yb
+            yield self.batch(idx, k)
+
+    def batch(self, idx: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Samples ``idx`` (``k`` of them) gathered into the buffers, on the device."""
+        xb, yb = self._xb[:k], self._yb[:k]
+        self.gather(idx, xb, yb)
+        if self.device.type != "cpu":
+            return xb.to(self.device, non_blocking=True), yb.to(self.device, non_blocking=True)
+        return xb, yb
 
     def gather(self, idx: torch.Tensor, xb: torch.Tensor, yb: torch.Tensor) -> None:
         """Samples ``idx`` into the batch buffers."""
