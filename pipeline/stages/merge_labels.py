@@ -69,6 +69,20 @@ def _sources(ctx: StageContext, points, sync, index, only: set[str] | None, gps,
     return sources, manual_stats, box_stats, box_warnings
 
 
+def _inputs(ctx: StageContext, read, only: set[str] | None):
+    """The ingested returns sorted by key with their positions, their index, the label sources
+    and the label files' stats (_sources); ``read(folder, file, columns)`` reads a table: the
+    campaign's folder or one recording's file."""
+    points, index = sort_by_key(
+        read(paths.INGEST_POINTS, paths.INGEST_POINTS_FILE, [*KEY, *CARRIED])
+    )
+    sync = read(paths.SYNC_POINTS, paths.SYNC_POINTS_FILE, [*KEY, "t_utc_ns", "e", "n", "u"])
+    points = attach_positions(points, sync, index)
+    gps = read(paths.GPS_LABELS, paths.GPS_LABELS_FILE, None)
+    region = read(paths.REGION_LABELS, paths.REGION_LABELS_FILE, None)
+    return points, index, *_sources(ctx, points, sync, index, only, gps, region)
+
+
 def _write_reports(ctx: StageContext, dataset: dict, quality: dict) -> None:
     write_json(dataset, ctx.path(paths.DATASET_JSON))
     write_text(label_report.dataset_markdown(dataset), ctx.path(paths.DATASET_MD))
@@ -78,18 +92,11 @@ def _write_reports(ctx: StageContext, dataset: dict, quality: dict) -> None:
 
 def run_all(ctx: StageContext) -> None:
     params, campaign_dir = ctx.params, str(ctx.campaign)
-    points, index = sort_by_key(read_table(ctx.path(paths.INGEST_POINTS), columns=[*KEY, *CARRIED]))
-    sync = read_table(ctx.path(paths.SYNC_POINTS), columns=[*KEY, "t_utc_ns", "e", "n", "u"])
-    points = attach_positions(points, sync, index)
-    sources, manual_stats, box_stats, box_warnings = _sources(
-        ctx,
-        points,
-        sync,
-        index,
-        None,
-        read_table(ctx.path(paths.GPS_LABELS)),
-        read_table(ctx.path(paths.REGION_LABELS)),
-    )
+
+    def read(folder: str, _file: str, columns: list[str] | None) -> pl.DataFrame:
+        return read_table(ctx.path(folder), columns=columns)
+
+    points, index, sources, manual_stats, box_stats, box_warnings = _inputs(ctx, read, None)
     truth = load_truth(campaign_dir)
     df, merge_stats = merge_labels(points, sources, params.merge_labels, truth, index)
 
@@ -122,20 +129,10 @@ def run_one(ctx: StageContext, rec: str) -> None:
             raise FileNotFoundError(f"{f}: missing; rerun `dvc repro` (its recording: {rec})")
         return f
 
-    points, index = sort_by_key(
-        pl.read_parquet(own(paths.INGEST_POINTS_FILE), columns=[*KEY, *CARRIED])
-    )
-    sync = pl.read_parquet(own(paths.SYNC_POINTS_FILE), columns=[*KEY, "t_utc_ns", "e", "n", "u"])
-    points = attach_positions(points, sync, index)
-    sources, manual_stats, box_stats, box_warnings = _sources(
-        ctx,
-        points,
-        sync,
-        index,
-        {rec},
-        pl.read_parquet(own(paths.GPS_LABELS_FILE)),
-        pl.read_parquet(own(paths.REGION_LABELS_FILE)),
-    )
+    def read(_folder: str, file: str, columns: list[str] | None) -> pl.DataFrame:
+        return pl.read_parquet(own(file), columns=columns)
+
+    points, index, sources, manual_stats, box_stats, box_warnings = _inputs(ctx, read, {rec})
     truth = load_truth(campaign_dir, {rec})
     df, merge_stats = merge_labels(points, sources, ctx.params.merge_labels, truth, index)
     out = ctx.path(paths.per_recording(paths.LABELED_POINTS_FILE, rec))
