@@ -136,18 +136,16 @@ def markdown(note: str = ""):
 
 
 def report(exp_show: list, out: Path, note: str = "") -> int:
-    from pipeline.core.evaluation.sweep import DIRECT_SOURCE, collect_runs, is_direct, write_report
+    from pipeline.core.evaluation.sweep import collect_runs, report_ready, write_report
 
     runs, counts = collect_runs(exp_show, group_of=row_of, order=list(ROWS))
-    if is_direct(exp_show):
-        counts["source"] = DIRECT_SOURCE
-    if runs.height == 0:
-        print(
-            f"no finished ablation experiments (abl-<row>-s<seed>) with {paths.METRICS} "
-            f"metrics (seen {counts['experiments']}: {counts['states']}); queue them first "
-            "(python -m pipeline.tools.ablation queue; dvc queue start)",
-            file=sys.stderr,
-        )
+    if not report_ready(
+        exp_show,
+        runs,
+        counts,
+        "ablation experiments (abl-<row>-s<seed>)",
+        "queue them first (python -m pipeline.tools.ablation queue; dvc queue start)",
+    ):
         return 1
     write_report(
         runs,

@@ -43,6 +43,7 @@ from pipeline.core.evaluation.sweep import (  # noqa: F401 - the report's API, r
     exp_show_json,
     is_direct,
     plot_boxes,
+    report_ready,
     summarise,
     summary_markdown,
     write_report,
@@ -161,15 +162,13 @@ def _report(args) -> int:
         run_direct(args.root, args.params, runs, args.json, unseen=args.unseen)
     data = json.loads(args.json.read_text()) if args.json else exp_show_json(args.all_commits)
     runs, counts = collect_with_baselines(data, args.model, args.include_baseline)
-    if is_direct(data):
-        counts["source"] = DIRECT_SOURCE
-    if runs.height == 0:
-        print(
-            f"no finished experiments with {METRICS_FILE} metrics "
-            f"(seen {counts['experiments']}: {counts['states']}); run the sweep first "
-            "(README.md, 'Experiments and sweeps')",
-            file=sys.stderr,
-        )
+    if not report_ready(
+        data,
+        runs,
+        counts,
+        "experiments",
+        "run the sweep first (README.md, 'Experiments and sweeps')",
+    ):
         return 1
     markdown = None
     if args.note:

@@ -442,6 +442,21 @@ def is_direct(exp_show: list) -> bool:
     return any(str(c.get("name", "")).startswith("direct:") for c in exp_show)
 
 
+def report_ready(exp_show: list, runs: pl.DataFrame, counts: dict, what: str, hint: str) -> bool:
+    """Whether any run finished, to report on: a direct runner's counts are marked with their
+    source; with none, a line on stderr says what was seen and ``hint`` what to do."""
+    if is_direct(exp_show):
+        counts["source"] = DIRECT_SOURCE
+    if runs.height:
+        return True
+    print(
+        f"no finished {what} with {METRICS_FILE} metrics "
+        f"(seen {counts['experiments']}: {counts['states']}); {hint}",
+        file=sys.stderr,
+    )
+    return False
+
+
 def read_direct(path: Path) -> list:
     """A direct runner's JSON (`dvc exp show --json`'s shape); [] when absent."""
     path = Path(path)
