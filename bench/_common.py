@@ -21,7 +21,7 @@ import os
 import platform
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -208,3 +208,39 @@ def simulated_campaign(out: Path, profile: str = "tiny", seed: int = 0, **params
     from pipeline.core.simulator.simulation import simulate
 
     return simulate(SimulateParams(profile=profile, seed=seed, **params), out, progress=False)
+
+
+def paced_mcap(
+    dst: Path,
+    schema: tuple[str, str, bytes],
+    channel: tuple[str, str],
+    messages: Iterable[tuple[int, bytes]],
+    speed: float = 1.0,
+    library: str = "bench",
+    on_write: Callable[[int], None] | None = None,
+) -> dict[str, float]:
+    """Write ``messages`` ((log time ns, data), in order) into a new MCAP at ``dst`` as a
+    sensor would: each at its log time relative to the first (``speed`` times real time),
+    unchunked and flushed, so that a reader tailing the file sees it at once (predict
+    --follow's input). ``schema``: (name, encoding, data); ``channel``: (topic, message
+    encoding); ``on_write(log_time)`` after each message. Returns frames and wall seconds."""
+    from mcap.writer import Writer
+
+    n, t_first, t0 = 0, None, time.perf_counter()
+    with dst.open("wb") as fh:
+        w = Writer(fh, use_chunking=False)
+        w.start(profile="ros2", library=library)
+        ch = w.register_channel(channel[0], channel[1], w.register_schema(*schema))
+        for log_time, data in messages:
+            if t_first is None:
+                t_first = log_time
+            delay = t0 + (log_time - t_first) / 1e9 / speed - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            w.add_message(ch, log_time=log_time, data=data, publish_time=log_time)
+            fh.flush()
+            if on_write is not None:
+                on_write(log_time)
+            n += 1
+        w.finish()
+    return {"frames": n, "wall_s": time.perf_counter() - t0}

@@ -158,7 +158,6 @@ def bench_batch(rec_path: Path, mdir: Path, out: Path) -> dict:
 
 
 def bench_follow(stamps, counts, cols, model, tmp: Path, follow_s: float) -> list[float]:
-    from mcap.writer import Writer
     from mcap_ros2._dynamic import serialize_dynamic
 
     from pipeline.core.inputs.ingest import points_table
@@ -173,27 +172,25 @@ def bench_follow(stamps, counts, cols, model, tmp: Path, follow_s: float) -> lis
         for n in POINT_DTYPE.names
     ]
 
+    def frames():
+        name = "sensor_msgs/msg/PointCloud2"
+        encode = serialize_dynamic(name, POINTCLOUD2_MSGDEF)[name]
+        for k in range(n_frames):  # frame k leaves the sensor k * 50 ms after the first
+            pts = np.zeros(int(counts[k]), POINT_DTYPE)
+            for name in POINT_DTYPE.names:
+                pts[name] = cols[name][starts[k] : starts[k + 1]]
+            stamp = int(stamps[k])
+            yield stamp, encode(cloud_message(stamp, pts, fields))
+
     def writer():
-        with path.open("wb") as fh:
-            name = "sensor_msgs/msg/PointCloud2"
-            encode = serialize_dynamic(name, POINTCLOUD2_MSGDEF)[name]
-            w = Writer(fh, use_chunking=False)  # every record reaches the file at once
-            w.start(profile="ros2", library="bench_predict")
-            sid = w.register_schema(name, "ros2msg", POINTCLOUD2_MSGDEF.encode())
-            ch = w.register_channel(TOPIC, "cdr", sid)
-            t_start = time.perf_counter()
-            for k in range(n_frames):
-                pts = np.zeros(int(counts[k]), POINT_DTYPE)
-                for name in POINT_DTYPE.names:
-                    pts[name] = cols[name][starts[k] : starts[k + 1]]
-                stamp = int(stamps[k])
-                msg = cloud_message(stamp, pts, fields)
-                # the radar's pace: frame k leaves the sensor at t_start + k * 50 ms
-                time.sleep(max(0.0, t_start + k * FRAME_NS / 1e9 - time.perf_counter()))
-                w.add_message(ch, log_time=stamp, data=encode(msg), publish_time=stamp)
-                fh.flush()
-                written_at[stamp] = time.perf_counter()
-            w.finish()
+        _common.paced_mcap(
+            path,
+            ("sensor_msgs/msg/PointCloud2", "ros2msg", POINTCLOUD2_MSGDEF.encode()),
+            (TOPIC, "cdr"),
+            frames(),
+            library="bench_predict",
+            on_write=lambda stamp: written_at.__setitem__(stamp, time.perf_counter()),
+        )
 
     th = threading.Thread(target=writer, daemon=True)
     th.start()

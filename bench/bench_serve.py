@@ -39,30 +39,27 @@ TOPIC = "/radar/points"
 def record(src: Path, dst: Path, seconds: float, speed: float, start: threading.Event) -> dict:
     """Copy ``src``'s radar messages of the first ``seconds`` into ``dst`` at their pace."""
     from mcap.reader import make_reader
-    from mcap.writer import Writer
 
     start.wait()
-    n, t_first, t0 = 0, None, time.perf_counter()
-    with src.open("rb") as fin, dst.open("wb") as fout:
-        w = Writer(fout, use_chunking=False)
-        w.start(profile="ros2", library="bench_serve")
-        channel = None
-        for schema, ch, msg in make_reader(fin).iter_messages(topics=[TOPIC]):
-            if channel is None:
-                sid = w.register_schema(schema.name, schema.encoding, schema.data)
-                channel = w.register_channel(ch.topic, ch.message_encoding, sid)
-                t_first = msg.log_time
-            rel = (msg.log_time - t_first) / 1e9
-            if rel > seconds:
-                break
-            delay = t0 + rel / speed - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            w.add_message(channel, log_time=msg.log_time, data=msg.data, publish_time=msg.log_time)
-            fout.flush()
-            n += 1
-        w.finish()
-    return {"frames": n, "wall_s": time.perf_counter() - t0}
+    with src.open("rb") as fin:
+        it = make_reader(fin).iter_messages(topics=[TOPIC])
+        schema, ch, first = next(it)
+
+        def messages():
+            yield first.log_time, first.data
+            for _, _, msg in it:
+                if (msg.log_time - first.log_time) / 1e9 > seconds:
+                    return
+                yield msg.log_time, msg.data
+
+        return _common.paced_mcap(
+            dst,
+            (schema.name, schema.encoding, schema.data),
+            (ch.topic, ch.message_encoding),
+            messages(),
+            speed,
+            library="bench_serve",
+        )
 
 
 async def _subscribe_and_count(port: int, subscribed: threading.Event, stop: threading.Event):
