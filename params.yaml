@@ -149,7 +149,12 @@ tracks:
   hazard_classes: [m300, airplane, mini]
   eps_m: 4.0
   doppler_scale_s: 0.5
-  min_returns: 2
+  # a single return makes a detection, but an airplane's needs two: lone returns the model
+  # calls airplane are mostly far clutter (on the default run's validation recordings its
+  # detection precision fell from 0.96 to 0.46 with one), while the Mini is often seen with
+  # a single return (a third of its missed windows inside 40 m needed two)
+  min_returns: 1
+  min_returns_by_class: {airplane: 2}
   obstacle_voxel_m: 5.0
   obstacle_min_returns: 3
   accel_sigma_mps2: 3.0

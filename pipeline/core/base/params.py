@@ -476,7 +476,10 @@ class TracksParams(_Section):
     # DBSCAN on (e, n, u, doppler_scale_s * doppler): eps in metres, core points
     eps_m: float = Field(default=4.0, gt=0.0)
     doppler_scale_s: float = Field(default=0.5, ge=0.0)
-    min_returns: int = Field(default=2, ge=1)
+    min_returns: int = Field(default=1, ge=1)
+    # class -> returns, for a class whose detections must hold more (or may hold fewer): lone
+    # returns the model calls airplane are mostly far clutter
+    min_returns_by_class: dict[str, int] = {"airplane": 2}
     # obstacle map: voxels of infrastructure returns
     obstacle_voxel_m: float = Field(default=5.0, gt=0.0)
     obstacle_min_returns: int = Field(default=3, ge=1)
@@ -527,6 +530,13 @@ class TracksParams(_Section):
 
     @model_validator(mode="after")
     def _bounds(self) -> TracksParams:
+        bad = {c: k for c, k in self.min_returns_by_class.items()
+               if c not in self.hazard_classes or k < 1}  # fmt: skip
+        if bad:
+            raise ValueError(
+                f"`min_returns_by_class`: expected hazard classes of {self.hazard_classes} "
+                f"mapped to at least 1 return, got {bad}"
+            )
         _min_le_max("confirm_m", self.confirm_m, "confirm_n", self.confirm_n)
         _min_le_max("cpa_min_lead_s", self.cpa_min_lead_s, "cpa_max_lead_s", self.cpa_max_lead_s)
         return self

@@ -87,6 +87,7 @@ class LiveTracker:
                 eps_m=self.p.eps_m,
                 doppler_scale_s=self.p.doppler_scale_s,
                 min_returns=self.p.min_returns,
+                min_returns_by_class=self.p.min_returns_by_class,
             )
         else:
             from pipeline.core.tracking.detections import empty_detections

@@ -136,10 +136,15 @@ def detect(
     eps_m: float,
     doppler_scale_s: float,
     min_returns: int,
+    min_returns_by_class: dict[str, int] | None = None,
 ) -> Detections:
     """Detections of every window from per-return arrays (n,): window index, time (s), ENU
     position (n, 3), Doppler (m/s), class probabilities (n, C). Only returns whose most
-    probable class is a hazard class take part."""
+    probable class is a hazard class take part. `min_returns_by_class` (class -> returns)
+    overrides `min_returns` for the detections of that class: DBSCAN runs with the smallest,
+    and a detection with fewer returns than its class asks is dropped."""
+    by_class = min_returns_by_class or {}
+    need_min = min([min_returns, *by_class.values()])
     keep = hazard_mask(proba, hazard_classes) & np.isfinite(enu).all(axis=1)
     if not keep.any():
         return empty_detections()
@@ -149,7 +154,7 @@ def detect(
     d = np.asarray(doppler, dtype=np.float64)[keep]
     pr = np.asarray(proba, dtype=np.float64)[keep]
     feats = np.column_stack([p, doppler_scale_s * d])
-    lab = dbscan(feats, eps_m, min_returns, group=w)
+    lab = dbscan(feats, eps_m, need_min, group=w)
     ok = lab >= 0
     if not ok.any():
         return empty_detections()
@@ -162,4 +167,11 @@ def detect(
     proba_c = mean(pr)
     proba_c /= proba_c.sum(axis=1, keepdims=True)
     extent = np.maximum.reduceat(p, start, axis=0) - np.minimum.reduceat(p, start, axis=0)
-    return Detections(w[start], mean(t), mean(p), extent, mean(d), proba_c, n.astype(np.int64))
+    det = Detections(w[start], mean(t), mean(p), extent, mean(d), proba_c, n.astype(np.int64))
+    if need_min == min_returns and not by_class:
+        return det
+    cls = hazard_class(proba_c, hazard_classes)[0]
+    need = np.full(len(det), min_returns, dtype=np.int64)
+    for c, k in by_class.items():
+        need[cls == CLASS_IDS[c]] = k
+    return det.take(np.flatnonzero(n >= need))

@@ -134,6 +134,7 @@ def track_recording(points: pl.DataFrame, p, window_ms: float = 200.0) -> Tracki
         eps_m=p.eps_m,
         doppler_scale_s=p.doppler_scale_s,
         min_returns=p.min_returns,
+        min_returns_by_class=p.min_returns_by_class,
     )
     infra = proba.argmax(axis=1) == CLASS_IDS["infrastructure"]
     obstacles = obstacle_map(enu[infra], p.obstacle_voxel_m, p.obstacle_min_returns)

@@ -67,6 +67,24 @@ def test_detect_centroid_extent_proba_and_counts():
     np.testing.assert_allclose(d.doppler, [2.0, -1.0])
 
 
+def test_detect_min_returns_per_class():
+    """A lone Mini return is a detection, a lone airplane return is not (airplane: 2)."""
+    pos = np.array([[10, 0, 5], [80, 0, 5], [0, 30, 5], [0.5, 30, 5]], dtype=float)
+    label = np.array([CLASS_IDS["mini"], CLASS_IDS["airplane"]] + [CLASS_IDS["airplane"]] * 2)
+    kw = dict(hazard_classes=["m300", "airplane", "mini"], eps_m=2.0, doppler_scale_s=0.5)
+    d = detect(np.zeros(4, int), np.zeros(4), pos, np.zeros(4), _proba(label), min_returns=1,
+               min_returns_by_class={"airplane": 2}, **kw)  # fmt: skip
+    assert sorted(zip(d.label.tolist(), d.n_returns.tolist())) == sorted(
+        [(CLASS_IDS["mini"], 1), (CLASS_IDS["airplane"], 2)]
+    )
+    d1 = detect(np.zeros(4, int), np.zeros(4), pos, np.zeros(4), _proba(label), min_returns=1,
+                **kw)  # fmt: skip
+    assert len(d1) == 3
+    d2 = detect(np.zeros(4, int), np.zeros(4), pos, np.zeros(4), _proba(label), min_returns=2,
+                **kw)  # fmt: skip
+    assert d2.n_returns.tolist() == [2]
+
+
 def test_detect_ignores_ground_and_infrastructure_and_splits_by_doppler():
     pos = np.zeros((6, 3))
     label = np.array([CLASS_IDS["ground"]] * 2 + [CLASS_IDS["mini"]] * 4)
@@ -250,6 +268,7 @@ def test_track_recording_end_to_end_cpa():
         ({"alert": {"warning_cpa_m": 80.0}}, "`warning_cpa_m` (80.0) must be <= `caution_cpa_m`"),
         ({"model": "svm"}, "`tracks.model`: expected one of"),
         ({"gate_chi2": -1}, "`tracks.gate_chi2`: Input should be greater than 0"),
+        ({"min_returns_by_class": {"ground": 2}}, "`min_returns_by_class`: expected hazard"),
     ],
 )
 def test_tracks_params_one_clear_error_per_bad_key(tracks, message):
