@@ -106,30 +106,14 @@ def run(ctx: StageContext) -> None:
             )
             tobj = None
             if source == "simulator" and truth is not None:
-                s = df.sort("stamp_ns")
-                tobj = truth_objects(
-                    s["window"].to_numpy(),
-                    s["stamp_ns"].to_numpy(),
-                    s.select("e", "n", "u").to_numpy(),
-                    s["object"].fill_null("").to_numpy(),
-                    s["truth"].fill_null(0).to_numpy(),
-                    p.hazard_classes,
-                )
+                tobj = _simulator_truth(df, p.hazard_classes)
                 ev.add(rec, res.tracks, res.detections, tobj, res.host)
             elif source == "gps":
                 gps = ctx.path(paths.GPS_LABELS_FILE.format(recording=rec))
                 tobj = gps_truth_objects(
                     df, pl.read_parquet(gps) if gps.is_file() else _NO_LABELS, targets, scored
                 )
-                # tracks and detections of a class no target logs are neither hits nor false
-                dl = np.array(CLASS_NAMES)[hazard_class(res.detections.proba, p.hazard_classes)[0]]
-                ev.add(
-                    rec,
-                    res.tracks.filter(pl.col("class").is_in(scored)),
-                    res.detections.take(np.flatnonzero(np.isin(dl, scored))),
-                    tobj,
-                    res.host,
-                )
+                _add_scored_classes(ev, rec, res, tobj, scored, p.hazard_classes)
             counts["recordings"][rec] = {
                 "returns": df.height,
                 "returns_without_pose": without_pose,
@@ -151,20 +135,46 @@ def run(ctx: StageContext) -> None:
         summary["model"] = p.model
         write_json(_round(summary), rep / "metrics.json")
         if source:
-            first, cpa = ev.tables()
-            per_class_frame(summary).write_csv(rep / "per_class.csv", float_precision=6)
-            first.write_csv(rep / "first_confirmation.csv", float_precision=3)
-            cpa.write_csv(rep / "cpa_error.csv", float_precision=3)
-            ev.recall_by_range(p.range_bins_m).write_csv(
-                rep / "recall_by_range.csv", float_precision=4
-            )
-            plot_first_confirmation(first, rep / "first_confirmation.png",
-                                    PAPER_DETECTION_RANGE_M)  # fmt: skip
-            figures.insert(0, "first_confirmation.png")
-            write_text(tracks_markdown(summary, figures), rep / "tracks.md")
+            _write_object_reports(rep, ev, summary, figures, p.range_bins_m)
         else:
             write_text("# Tracks\n\nNo truth in this campaign: tracks not scored.\n",
                        rep / "tracks.md")  # fmt: skip
+
+
+def _simulator_truth(df: pl.DataFrame, hazard_classes) -> pl.DataFrame:
+    s = df.sort("stamp_ns")
+    return truth_objects(
+        s["window"].to_numpy(),
+        s["stamp_ns"].to_numpy(),
+        s.select("e", "n", "u").to_numpy(),
+        s["object"].fill_null("").to_numpy(),
+        s["truth"].fill_null(0).to_numpy(),
+        hazard_classes,
+    )
+
+
+def _add_scored_classes(ev, rec, res, tobj, scored: list[str], hazard_classes) -> None:
+    """One recording against the targets' GPS logs: tracks and detections of a class no
+    target logs are neither hits nor false, so they are left out."""
+    dl = np.array(CLASS_NAMES)[hazard_class(res.detections.proba, hazard_classes)[0]]
+    ev.add(
+        rec,
+        res.tracks.filter(pl.col("class").is_in(scored)),
+        res.detections.take(np.flatnonzero(np.isin(dl, scored))),
+        tobj,
+        res.host,
+    )
+
+
+def _write_object_reports(rep, ev, summary: dict, figures: list[str], range_bins_m) -> None:
+    first, cpa = ev.tables()
+    per_class_frame(summary).write_csv(rep / "per_class.csv", float_precision=6)
+    first.write_csv(rep / "first_confirmation.csv", float_precision=3)
+    cpa.write_csv(rep / "cpa_error.csv", float_precision=3)
+    ev.recall_by_range(range_bins_m).write_csv(rep / "recall_by_range.csv", float_precision=4)
+    plot_first_confirmation(first, rep / "first_confirmation.png", PAPER_DETECTION_RANGE_M)
+    figures.insert(0, "first_confirmation.png")
+    write_text(tracks_markdown(summary, figures), rep / "tracks.md")
 
 
 _NO_LABELS = pl.DataFrame(schema={"stamp_ns": pl.Int64, "point": pl.Int32, "label": pl.Int8})
