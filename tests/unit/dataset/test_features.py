@@ -214,9 +214,12 @@ def test_feature_sets_and_params():
         "precision", "threads", "compile",
     }  # fmt: skip
     assert train_params_dump(TrainParams(features="all"))["features"] == "all"
-    from pipeline.core.base.params import BaselinesParams
+    from pipeline.core.base.params import BaselinesParams, baseline_features
 
-    assert BaselinesParams().features == "paper"  # the baselines stay on the paper's inputs
+    # unset, the baselines follow the PointNet's inputs (the paper's five by default)
+    assert BaselinesParams().features is None
+    assert baseline_features(BaselinesParams(), TrainParams()) == "paper"
+    assert baseline_features(BaselinesParams(), TrainParams(features="all")) == "all"
     with pytest.raises(ValueError, match="unknown feature set"):
         BaselinesParams(features="bogus")
 
