@@ -31,14 +31,12 @@ from pipeline.core.base.files import (
     write_parquet,
     write_text,
 )
-from pipeline.core.base.schema import CLASS_NAMES
 from pipeline.core.dataset.features import load_extra_meta
 from pipeline.core.dataset.points import read_labeled_points
 from pipeline.core.dataset.samples import check_model, load_window_meta, load_windows
 from pipeline.core.figures.track import plot_first_confirmation, plot_tracks_bev
 from pipeline.core.inputs.campaign import load_campaign
 from pipeline.core.learning.model_io import load_model
-from pipeline.core.tracking.detections import hazard_class
 from pipeline.core.tracking.inputs import (
     gps_truth_objects,
     load_truth_objects,
@@ -77,7 +75,10 @@ def run(ctx: StageContext) -> None:
     targets = {d: t.class_ for d, t in load_campaign(ctx.campaign).targets.items()}
     source = truth_source(ctx.campaign, targets, p.hazard_classes)
     scored = [c for c in p.hazard_classes if source == "simulator" or c in targets.values()]
-    ev = ObjectEvaluation(scored, p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s, p.max_gap_s)
+    ev = ObjectEvaluation(
+        list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s, p.max_gap_s,
+        scored_classes=scored,
+    )  # fmt: skip
     sync_columns = target_columns(targets) if source == "gps" else ()
     counts: dict = {"recordings": {}}
     with ExitStack() as stack:
@@ -107,13 +108,13 @@ def run(ctx: StageContext) -> None:
             tobj = None
             if source == "simulator" and truth is not None:
                 tobj = _simulator_truth(df, p.hazard_classes)
-                ev.add(rec, res.tracks, res.detections, tobj, res.host)
             elif source == "gps":
                 gps = ctx.path(paths.GPS_LABELS_FILE.format(recording=rec))
                 tobj = gps_truth_objects(
                     df, pl.read_parquet(gps) if gps.is_file() else _NO_LABELS, targets, scored
                 )
-                _add_scored_classes(ev, rec, res, tobj, scored, p.hazard_classes)
+            if tobj is not None:
+                ev.add(rec, res.tracks, res.detections, tobj, res.host)
             counts["recordings"][rec] = {
                 "returns": df.height,
                 "returns_without_pose": without_pose,
@@ -150,19 +151,6 @@ def _simulator_truth(df: pl.DataFrame, hazard_classes) -> pl.DataFrame:
         s["object"].fill_null("").to_numpy(),
         s["truth"].fill_null(0).to_numpy(),
         hazard_classes,
-    )
-
-
-def _add_scored_classes(ev, rec, res, tobj, scored: list[str], hazard_classes) -> None:
-    """One recording against the targets' GPS logs: tracks and detections of a class no
-    target logs are neither hits nor false, so they are left out."""
-    dl = np.array(CLASS_NAMES)[hazard_class(res.detections.proba, hazard_classes)[0]]
-    ev.add(
-        rec,
-        res.tracks.filter(pl.col("class").is_in(scored)),
-        res.detections.take(np.flatnonzero(np.isin(dl, scored))),
-        tobj,
-        res.host,
     )
 
 

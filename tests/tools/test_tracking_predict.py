@@ -97,3 +97,38 @@ def test_predict_follow_serve_tracks_and_publishes_every_window(tmp_path, capsys
     assert summary["windows"] == 15 and summary["served"]["port"] == port
     assert "tracks=1" in out.splitlines()[-1]  # the creeping target, confirmed
     assert summary["latency_ms"]["p99"] < 1000
+
+
+class LoneAirplaneModel(BlobModel):
+    """Returns near x = 30 m are an 'airplane', the rest 'ground'."""
+
+    def predict_proba(self, x):
+        cls = np.where(np.abs(x[..., 0] - 30) < 3, CLASS_IDS["airplane"], CLASS_IDS["ground"])
+        return (np.eye(NUM_CLASSES)[cls] * 0.875 + 0.025).astype(np.float32)
+
+
+@pytest.mark.parametrize("by_class, confirmed", [({"airplane": 2}, 0), ({}, 1)])
+def test_follow_serve_applies_the_per_class_detection_threshold(tmp_path, capsys, by_class,
+                                                                 confirmed):  # fmt: skip
+    """One airplane return per window (in the first of its four scans): the default
+    `min_returns_by_class: {airplane: 2}` keeps it from becoming a track on the live path as
+    in the batch one; without the override (min_returns 1) it is confirmed."""
+    import socket
+
+    from pipeline.core.base.params import TracksParams
+
+    lone = []
+    for i, (t, pts) in enumerate(frames()):
+        if i % 4:
+            pts["x"][:5] = 60 + pts["x"][:5]  # ground, beyond the blob
+        else:
+            pts["x"][1:5] = 60 + pts["x"][1:5]
+        lone.append((t, pts))
+    rec = write_recording(tmp_path / "rec-01.mcap", lone)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    p = TracksParams(min_returns=1, min_returns_by_class=by_class)
+    summary = P.follow(rec, LoneAirplaneModel(), idle_s=0.2, serve=port, tracks_params=p)
+    assert summary["windows"] == 15
+    assert f"tracks={confirmed}" in capsys.readouterr().out.splitlines()[-1]

@@ -15,6 +15,7 @@ import polars as pl
 from pipeline.core.base.schema import CLASS_IDS, CLASS_NAMES, KEY_DTYPES, NUM_CLASSES
 from pipeline.core.dataset.samples import Model, Windows
 from pipeline.core.dataset.shards import iter_input_shards
+from pipeline.core.tracking.metrics import objects_per_window
 from pipeline.core.tracking.recording import PROB_COLUMNS
 
 HOST_COLUMNS = ("host_e", "host_n", "host_u")
@@ -128,42 +129,27 @@ def gps_truth_objects(
         return pl.DataFrame(schema=out_schema)
     enu = lab.select("e", "n", "u").to_numpy()
     label = lab["_gps"].to_numpy()
+    tpos = [lab.select(f"{d}_e", f"{d}_n", f"{d}_u").to_numpy().astype(np.float64) for d in drones]
     dist = np.full((lab.height, len(drones)), np.inf)
     for k, d in enumerate(drones):
-        tpos = lab.select(f"{d}_e", f"{d}_n", f"{d}_u").to_numpy().astype(np.float64)
         with np.errstate(invalid="ignore"):
-            dk = np.linalg.norm(enu - tpos, axis=1)
+            dk = np.linalg.norm(enu - tpos[k], axis=1)
         ok = (label == CLASS_IDS[targets[d]]) & np.isfinite(dk)
         dist[ok, k] = dk[ok]
     has = np.isfinite(dist).any(axis=1)
     best = dist.argmin(axis=1)
-    pos = np.full((lab.height, 3), np.nan)
-    for k, d in enumerate(drones):
-        sel = has & (best == k)
-        pos[sel] = lab.filter(pl.Series(sel)).select(f"{d}_e", f"{d}_n", f"{d}_u").to_numpy()
-    sel = pl.Series(has)
-    return (
-        pl.DataFrame(
-            {
-                "window": lab["window"].cast(pl.Int64),
-                "t_ns": lab["stamp_ns"].cast(pl.Int64),
-                "object": np.array(drones, dtype=object)[best].astype(str),
-                "e": pos[:, 0],
-                "n": pos[:, 1],
-                "u": pos[:, 2],
-            }
-        )
-        .filter(sel)
-        .with_columns(
-            pl.col("object").replace_strict(targets, return_dtype=pl.String).alias("class")
-        )
-        .group_by("window", "object")
-        .agg(
-            pl.col("class").first(),
-            pl.col("e", "n", "u").mean(),
-            pl.col("t_ns").mean().round().cast(pl.Int64),
-            pl.len().alias("returns"),
-        )
-        .sort("window", "object")
-        .select(list(out_schema))
+    pos = np.stack(tpos)[best, np.arange(lab.height)]  # each return's nearest target
+    returns = pl.DataFrame(
+        {
+            "window": lab["window"].cast(pl.Int64),
+            "t_ns": lab["stamp_ns"].cast(pl.Int64),
+            "object": np.array(drones, dtype=object)[best].astype(str),
+            "e": pos[:, 0],
+            "n": pos[:, 1],
+            "u": pos[:, 2],
+        }
+    ).filter(pl.Series(has))
+    returns = returns.with_columns(
+        pl.col("object").replace_strict(targets, return_dtype=pl.String).alias("class")
     )
+    return objects_per_window(returns).select(list(out_schema))

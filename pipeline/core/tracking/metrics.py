@@ -65,8 +65,15 @@ def truth_objects(
             "class": np.array(CLASS_NAMES)[np.asarray(truth_label, dtype=np.int64)],
         }
     ).filter(pl.col("class").is_in(list(hazard_classes)))
+    return objects_per_window(df)
+
+
+def objects_per_window(returns: pl.DataFrame) -> pl.DataFrame:
+    """Returns of known objects (`window`, `t_ns`, `object`, `class`, `e n u`) as one row per
+    (window, object): the most frequent class, the ENU centroid, the mean time, the number of
+    returns; sorted by window and object."""
     return (
-        df.group_by("window", "object")
+        returns.group_by("window", "object")
         .agg(
             pl.col("class").mode().first(),
             pl.col("e", "n", "u").mean(),
@@ -103,13 +110,19 @@ class _Rows(NamedTuple):
 @dataclass
 class ObjectEvaluation:
     """Accumulates recordings (`add`), then `summary()` (the metrics.json block) and
-    `tables()`; motmetrics keeps one accumulator per class over all recordings."""
+    `tables()`; motmetrics keeps one accumulator per class over all recordings.
+
+    `hazard_classes`: the tracker's (a detection's class is its most probable of these);
+    `scored_classes`: those the truth covers, all of them unless given (a real campaign's
+    cooperative targets may log only some). Tracks and detections of an unscored class are
+    left out: they count neither as hits nor as false tracks."""
 
     hazard_classes: list[str]
     match_m: float
     cpa_min_lead_s: float
     cpa_max_lead_s: float
     max_gap_s: float = 2.0  # windows further apart start a new sequence (object ids anew)
+    scored_classes: list[str] | None = None
     det_counts: dict = field(default_factory=dict)
     accs: dict = field(default_factory=dict)
     first: list = field(default_factory=list)
@@ -126,7 +139,12 @@ class ObjectEvaluation:
         import motmetrics as mm
 
         self._mm = mm
-        for c in self.hazard_classes:
+        if self.scored_classes is None:
+            self.scored_classes = list(self.hazard_classes)
+        unknown = set(self.scored_classes) - set(self.hazard_classes)
+        if unknown:
+            raise ValueError(f"scored classes {sorted(unknown)} are not hazard classes")
+        for c in self.scored_classes:
             self.det_counts[c] = {"tp": 0, "detections": 0, "objects": 0}
             self.accs[c] = mm.MOTAccumulator(auto_id=False)
 
@@ -142,6 +160,11 @@ class ObjectEvaluation:
         host: HostTrack,
     ) -> None:
         self.duration_s += float(host.t_ns[-1] - host.t_ns[0]) / 1e9 if host.t_ns.size else 0.0
+        dl = hazard_class(det.proba, self.hazard_classes)[0]
+        if len(self.scored_classes) < len(self.hazard_classes):
+            keep = np.isin(dl, [CLASS_IDS[c] for c in self.scored_classes])
+            det, dl = det.take(np.flatnonzero(keep)), dl[keep]
+            tracks = tracks.filter(pl.col("class").is_in(self.scored_classes))
         hpos = {int(w): host.position[i] for i, w in enumerate(host.window)}
         htime = {int(w): int(host.t_ns[i]) for i, w in enumerate(host.window)}
         truth = self._objects_per_sequence(truth, host)
@@ -163,7 +186,6 @@ class ObjectEvaluation:
         )
         near_any = np.zeros(tracks.height, dtype=bool)  # a track row near some hazard object
         matched_track = {}  # (object, window) -> track row matched (same class)
-        dl = hazard_class(det.proba, self.hazard_classes)[0]
         for w in host.window:
             self._score_window(recording, int(w), obj, trk, det, dl, hpos, near_any, matched_track)
         self.frame_offset += int(host.window.max()) + 1 if host.window.size else 0
@@ -216,7 +238,7 @@ class ObjectEvaluation:
         if ki.size and ti.size:
             near_any[ki] = (_dist(trk.pos[ki], obj.pos[ti]) <= self.match_m).any(axis=1)
         frame = self.frame_offset + w
-        for c in self.hazard_classes:
+        for c in self.scored_classes:
             cid = CLASS_IDS[c]
             tic = ti[obj.cls[ti] == cid]
             kic = ki[trk.cls[ki] == cid]
@@ -306,7 +328,7 @@ class ObjectEvaluation:
         first = pl.DataFrame(self.first, schema=_FIRST_SCHEMA)
         cpa = pl.DataFrame(self.cpa_rows, schema=_CPA_SCHEMA)
         per_class = {}
-        for c in self.hazard_classes:
+        for c in self.scored_classes:
             cnt = self.det_counts[c]
             fc = first.filter(pl.col("class") == c)["first_confirmed_range_m"].drop_nulls()
             ce = cpa.filter(pl.col("class") == c)["error_m"]
@@ -354,7 +376,7 @@ class ObjectEvaluation:
         class the paper did not characterise."""
         cid, rng, found = self._range_arrays()
         out = {}
-        for c in self.hazard_classes:
+        for c in self.scored_classes:
             ceiling = PAPER_DETECTION_RANGE_M.get(c)
             k = (cid == CLASS_IDS[c]) & (rng < ceiling) if ceiling else np.zeros(0, bool)
             out[c] = {
@@ -369,7 +391,7 @@ class ObjectEvaluation:
         `recall_within` counts every object window closer than the bin's upper edge."""
         rows = []
         cid, rng, found = self._range_arrays()
-        for c in self.hazard_classes:
+        for c in self.scored_classes:
             k = cid == CLASS_IDS[c]
             for lo, hi in zip(edges[:-1], edges[1:]):
                 b = k & (rng >= lo) & (rng < hi)

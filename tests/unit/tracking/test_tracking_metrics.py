@@ -128,3 +128,34 @@ def test_gps_truth_objects_place_each_logged_target_where_its_log_says():
     assert all(r["returns"] == 1 for r in rows.values())
     # a class that is not scored (no hazard) gives no objects
     assert gps_truth_objects(df, gps, {"c": "mini"}, ["m300"]).height == 0
+
+
+def test_tracks_of_an_unscored_class_are_neither_hits_nor_false():
+    """Truth for the Mini only (a campaign whose one cooperative target is a Mini): the
+    airplane's confirmed track and its detections are left out, not counted as false."""
+    p = TracksParams()
+    pts = synthetic_points().sort("stamp_ns")
+    res = track_recording(pts, p)
+    assert "airplane" in set(res.tracks["class"])
+    truth = truth_objects(
+        window_index(pts, 200.0),
+        pts["stamp_ns"].to_numpy(),
+        pts.select("e", "n", "u").to_numpy(),
+        pts["object"].to_numpy(),
+        pts["label"].to_numpy(),
+        ["mini"],
+    )
+    ev = ObjectEvaluation(
+        list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s,
+        scored_classes=["mini"],
+    )  # fmt: skip
+    ev.add("rec", res.tracks, res.detections, truth, res.host)
+    s = ev.summary()
+    assert set(s["per_class"]) == {"mini"}
+    assert s["per_class"]["mini"]["precision"] > 0.95 and s["per_class"]["mini"]["idf1"] > 0.9
+    assert s["false_tracks"] == 0
+    assert (
+        s["confirmed_tracks"] == res.tracks.filter(pl.col("class") == "mini")["track_id"].n_unique()
+    )
+    with pytest.raises(ValueError, match="not hazard classes"):
+        ObjectEvaluation(["mini"], 5.0, 3.0, 10.0, scored_classes=["ground"])
