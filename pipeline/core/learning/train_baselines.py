@@ -133,6 +133,11 @@ def fit_baselines(
     from pipeline.core.base.registry import BASELINES, PAPER_BASELINES, PAPER_ROW_FEATURES
     from pipeline.core.dataset.features import input_scale, load_extra_meta, resolve_features
 
+    if p.features is None:
+        raise ValueError(
+            "baselines.features is unset (null: the PointNet's inputs); resolve it with "
+            "params.baseline_features(baselines, train) before fitting"
+        )
     if not train.shards.has("point_index"):
         raise ValueError(f"{where}: no `point_index` array (rerun the window stage)")
     rows = [(p.features, BASELINES)]

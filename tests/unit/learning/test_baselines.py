@@ -122,6 +122,16 @@ def test_default_baselines_see_the_default_pointnet_s_inputs():
     assert baseline_features(mine, p.train) == "paper+height"
 
 
+def test_fit_baselines_refuses_unresolved_inputs_with_a_clear_error():
+    """`baselines.features: null` means the PointNet's inputs, which only the caller knows
+    (its train section): fit_baselines says so instead of failing inside feature lookup."""
+    from pipeline.core.base.params import BaselinesParams
+    from pipeline.core.learning.train_baselines import fit_baselines
+
+    with pytest.raises(ValueError, match="baselines.features is unset.*baseline_features"):
+        next(fit_baselines(None, None, BaselinesParams(), None, "train"))
+
+
 def test_train_baselines_reruns_when_the_pointnet_s_inputs_change():
     """dvc.yaml: the stage depends on the train keys that decide the PointNet's inputs."""
     import yaml
