@@ -21,6 +21,10 @@ target whose GPS gate labelled returns there, at its logged position
   its windows, when that minimum is not at its last window: a genuine approach), and at every
   window between `cpa_min_lead_s` and `cpa_max_lead_s` before it where a confirmed track of
   the object's class matches it, |predicted cpa_m - true CPA|; the median per class.
+  A straight-line prediction cannot foresee a turn made after it, so beside it the CPA
+  estimate error: |cpa_m - the closest approach of the truth's own motion at that window|
+  (its velocity fitted over TRUTH_VELOCITY_HALF_S either side, relative to the host's), which
+  measures the tracker alone; their difference is the target's manoeuvre.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import polars as pl
 from scipy.optimize import linear_sum_assignment
 
 from pipeline.core.base.schema import CLASS_IDS, CLASS_NAMES
+from pipeline.core.tracking.cpa import closest_approach
 from pipeline.core.tracking.detections import Detections, hazard_class
 from pipeline.core.tracking.recording import HostTrack
 
@@ -42,6 +47,10 @@ MOT_METRICS = ["mota", "motp", "idf1", "num_switches", "num_fragmentations"]
 # The farthest the paper's detection-coverage flights (its Fig. 4) saw each target: the M300
 # "up to almost 90 m", the Mini "below 40 m". The airplane was not characterised there.
 PAPER_DETECTION_RANGE_M = {"m300": 90.0, "mini": 40.0}
+
+# The truth's velocity at a window: a least-squares fit of its positions this many seconds
+# either side (a return centroid jitters by about a metre from one 200 ms window to the next).
+TRUTH_VELOCITY_HALF_S = 1.0
 
 
 def truth_objects(
@@ -199,7 +208,9 @@ class ObjectEvaluation:
             )
             self.tracks_confirmed += per.height
             self.false_tracks += int((per["near"] < 0.5).sum())
-        self._score_objects(recording, obj, matched_track, hpos, htime, tracks["cpa_m"].to_numpy())
+        hvel = {int(w): host.velocity[i] for i, w in enumerate(host.window)}
+        kcpa = tracks["cpa_m"].to_numpy()
+        self._score_objects(recording, obj, matched_track, hpos, hvel, htime, kcpa)
 
     def _objects_per_sequence(self, truth: pl.DataFrame, host: HostTrack) -> pl.DataFrame:
         """The truth with its class id, each object named per sequence (`object@k`).
@@ -271,10 +282,11 @@ class ObjectEvaluation:
         obj: _Rows,
         matched_track: dict,
         hpos: dict,
+        hvel: dict,
         htime: dict,
         kcpa: np.ndarray,
     ) -> None:
-        """Per object: its first-confirmation range, and the CPA error of its matched tracks
+        """Per object: its first-confirmation range, and the CPA errors of its matched tracks
         between cpa_min_lead_s and cpa_max_lead_s before its closest approach."""
         for o in np.unique(obj.id):
             rows = np.flatnonzero(obj.id == o)
@@ -296,22 +308,29 @@ class ObjectEvaluation:
             k_star = int(rng.argmin())
             if k_star == ws.size - 1 or not hit:
                 continue
-            t_star = htime[int(ws[k_star])]
-            for k in hit:
-                lead = (t_star - htime[int(ws[k])]) / 1e9
-                if self.cpa_min_lead_s <= lead <= self.cpa_max_lead_s:
-                    row = matched_track[(o, int(ws[k]))]
-                    self.cpa_rows.append(
-                        {
-                            "recording": recording,
-                            "object": str(o),
-                            "class": cls,
-                            "lead_s": lead,
-                            "true_cpa_m": float(rng[k_star]),
-                            "cpa_m": float(kcpa[row]),
-                            "error_m": abs(float(kcpa[row]) - float(rng[k_star])),
-                        }
-                    )
+            t_ns = np.array([htime[int(w)] for w in ws], dtype=np.int64)
+            lead, t_s = (t_ns[k_star] - t_ns) / 1e9, (t_ns - t_ns[0]) / 1e9
+            scored = [k for k in hit if self.cpa_min_lead_s <= lead[k] <= self.cpa_max_lead_s]
+            if not scored:
+                continue
+            vel = _fitted_velocity(t_s, obj.pos[rows], np.array(scored))
+            hv = np.stack([hvel[int(ws[k])] for k in scored])
+            motion = closest_approach(obj.pos[rows][scored] - hp[scored], vel - hv).cpa_m
+            for k, m in zip(scored, motion):
+                predicted = float(kcpa[matched_track[(o, int(ws[k]))]])
+                self.cpa_rows.append(
+                    {
+                        "recording": recording,
+                        "object": str(o),
+                        "class": cls,
+                        "lead_s": float(lead[k]),
+                        "true_cpa_m": float(rng[k_star]),
+                        "cpa_m": predicted,
+                        "error_m": abs(predicted - float(rng[k_star])),
+                        "motion_cpa_m": float(m),
+                        "estimate_error_m": abs(predicted - float(m)),
+                    }
+                )
 
     def mot(self) -> dict[str, dict]:
         mh = self._mm.metrics.create()
@@ -332,6 +351,7 @@ class ObjectEvaluation:
             cnt = self.det_counts[c]
             fc = first.filter(pl.col("class") == c)["first_confirmed_range_m"].drop_nulls()
             ce = cpa.filter(pl.col("class") == c)["error_m"]
+            ee = cpa.filter(pl.col("class") == c)["estimate_error_m"]
             per_class[c] = {
                 "precision": cnt["tp"] / cnt["detections"] if cnt["detections"] else None,
                 "recall": cnt["tp"] / cnt["objects"] if cnt["objects"] else None,
@@ -343,6 +363,7 @@ class ObjectEvaluation:
                 "first_confirmed_range_m": float(fc.median()) if fc.len() else None,
                 "first_confirmed_max_m": float(fc.max()) if fc.len() else None,
                 "cpa_error_m": float(ce.median()) if ce.len() else None,
+                "cpa_estimate_error_m": float(ee.median()) if ee.len() else None,
                 "object_windows": cnt["objects"],
                 "objects": int((first["class"] == c).sum()),
                 "objects_confirmed": int(fc.len()),
@@ -358,6 +379,7 @@ class ObjectEvaluation:
             "flight_hours": hours,
             "false_tracks_per_hour": self.false_tracks / hours if hours > 0 else None,
             "match_m": self.match_m,
+            "cpa_lead_s": [self.cpa_min_lead_s, self.cpa_max_lead_s],
         }
 
     def _range_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -436,7 +458,22 @@ _CPA_SCHEMA = {
     "true_cpa_m": pl.Float64,
     "cpa_m": pl.Float64,
     "error_m": pl.Float64,
+    "motion_cpa_m": pl.Float64,
+    "estimate_error_m": pl.Float64,
 }
+
+
+def _fitted_velocity(t_s: np.ndarray, pos: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(len(at), 3): at each row `at` of one object's windows (times `t_s`, positions `pos`),
+    the least-squares velocity of the positions within TRUTH_VELOCITY_HALF_S of it."""
+    out = np.zeros((at.size, 3))
+    for i, k in enumerate(at):
+        m = np.abs(t_s - t_s[k]) <= TRUTH_VELOCITY_HALF_S
+        dt = t_s[m] - t_s[m].mean()
+        den = float(dt @ dt)
+        if den > 0:
+            out[i] = dt @ (pos[m] - pos[m].mean(axis=0)) / den
+    return out
 
 
 def _num(v, integer: bool = False):

@@ -14,6 +14,7 @@ PER_CLASS_KEYS = (
     "fragmentations",
     "first_confirmed_range_m",
     "cpa_error_m",
+    "cpa_estimate_error_m",
     "objects",
     "objects_confirmed",
     "object_windows",
@@ -89,6 +90,15 @@ def tracks_markdown(summary: dict, figures: list[str]) -> str:
             "counts above.",
             "",
         ]
+    lead = "-".join(f"{v:g}" for v in summary.get("cpa_lead_s", ())) or "some"
+    lines += [
+        f"`cpa_error_m`: the predicted closest approach against the one that happened, "
+        f"{lead} s before it; `cpa_estimate_error_m`: against the closest "
+        "approach of the target's own motion at that moment. A straight-line prediction "
+        "cannot foresee a turn made later: the gap between the two is the targets' "
+        "manoeuvres, not the tracker (cpa_error.csv: `true_cpa_m`, `motion_cpa_m` per window).",
+        "",
+    ]
     lines += paper_range_markdown(summary)
     lines += [f"![{f}]({f})" for f in figures]
     return "\n".join(lines) + "\n"

@@ -159,3 +159,55 @@ def test_tracks_of_an_unscored_class_are_neither_hits_nor_false():
     )
     with pytest.raises(ValueError, match="not hazard classes"):
         ObjectEvaluation(["mini"], 5.0, 3.0, 10.0, scored_classes=["ground"])
+
+
+def _turning_mini(seed: int = 0) -> pl.DataFrame:
+    """A hovering host at (0, 0, 30); a Mini flying south at 10 m/s straight at it (2 m
+    abeam) that turns east 20 m short of it at t = 8 s: the closest approach is the turn."""
+    from pipeline.core.tracking.detections import proba_from_confidence
+    from pipeline.core.tracking.recording import PROB_COLUMNS
+
+    rng = np.random.default_rng(seed)
+    frames = []
+    for k in range(60):
+        t = 0.2 * k
+        if t <= 8.0:
+            p, v = np.array([2.0, 100 - 10 * t, 30]), np.array([0.0, -10, 0])
+        else:
+            p, v = np.array([2.0 + 10 * (t - 8), 20, 30]), np.array([10.0, 0, 0])
+        pts = p + rng.normal(0, 0.4, (6, 3))
+        r = pts - [0, 0, 30]
+        lab = np.full(6, CLASS_IDS["mini"])
+        proba = proba_from_confidence(lab, np.full(6, 0.9))
+        frames.append(
+            pl.DataFrame(
+                {
+                    "stamp_ns": np.int64(1e18 + t * 1e9) + np.arange(6, dtype=np.int64),
+                    "e": pts[:, 0],
+                    "n": pts[:, 1],
+                    "u": pts[:, 2],
+                    "doppler": (r @ v) / np.linalg.norm(r, axis=1),
+                    "host_e": np.zeros(6),
+                    "host_n": np.zeros(6),
+                    "host_u": np.full(6, 30.0),
+                    "label": lab.astype(np.int8),
+                    "object": ["mini"] * 6,
+                    **{c: proba[:, i] for i, c in enumerate(PROB_COLUMNS)},
+                }
+            )  # fmt: skip
+        )
+    return pl.concat(frames)
+
+
+def test_cpa_estimate_error_separates_the_tracker_from_the_target_s_turn():
+    """Straight at the host until it turns 20 m short: every prediction 3-10 s before says
+    about 2 m, 18 m off what happened (cpa_error_m), yet right about the motion flown then
+    (cpa_estimate_error_m)."""
+    ev, _ = _evaluate(_turning_mini())
+    mini = ev.summary()["per_class"]["mini"]
+    assert mini["cpa_scored_windows"] > 10
+    assert mini["cpa_error_m"] > 15.0
+    assert mini["cpa_estimate_error_m"] < 2.0
+    _, cpa = ev.tables()
+    assert cpa["true_cpa_m"].to_list() == pytest.approx([20.1] * cpa.height, abs=1.0)
+    assert cpa["motion_cpa_m"].max() < 4.0 and cpa["lead_s"].min() >= 3.0
