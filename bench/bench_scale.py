@@ -133,10 +133,9 @@ def set_param(root: Path, dotted: str, value) -> None:
 
 
 def refresh_recording_list(root: Path) -> None:
-    """Per-recording stages iterate over params.yaml's recording list: refresh it from the
-    campaign when the pipeline has one (pipeline/tools/recordings.py)."""
-    if (root / "pipeline" / "recordings.py").is_file():
-        run([sys.executable, "-m", "pipeline.tools.recordings", "--write"], root)
+    """Per-recording stages iterate over params.yaml's recording list: set it from the
+    campaign (each profile names its recordings differently)."""
+    run([sys.executable, "-m", "pipeline.tools.recordings", "--write"], root)
 
 
 def commit(root: Path, message: str) -> None:
