@@ -10,29 +10,6 @@ import pytest
 from builders import REPO, realdata_dir
 from builders.tiny import WINDOW_STAGES, TinyRun, labelled_tiny
 
-# Modules whose tests wait for the shared tiny `dvc repro` (builders.e2e.e2e_repo).
-WAIT_FOR_THE_BUILD = ("test_incremental.py", "test_reliability_dvc.py", "test_sweep.py",
-                      "test_unseen_campaigns.py")  # fmt: skip
-
-
-def pytest_collection_modifyitems(items):
-    """Run order, longest first and no worker waiting: test_e2e.py (whose worker builds the
-    shared repro), the other modules with slow tests that do not need it (they keep the
-    second worker busy meanwhile), the modules that need it, then the rest as collected. A
-    stable sort of whole modules, so module-scoped fixtures are built once per worker. xdist
-    hands out test_e2e.py's group first and the rest in this order."""
-    slow = {item.path for item in items if item.get_closest_marker("slow")}
-
-    def rank(item) -> int:
-        name = item.path.name
-        if name == "test_e2e.py":
-            return 0
-        if name in WAIT_FOR_THE_BUILD:
-            return 2
-        return 1 if item.path in slow else 3
-
-    items.sort(key=rank)
-
 
 @pytest.fixture
 def realdata() -> Path:
