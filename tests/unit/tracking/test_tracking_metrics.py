@@ -41,7 +41,9 @@ def test_motmetrics_readme_example_on_numpy_2():
     assert d[0, 0] == pytest.approx(0.25) and np.isnan(d[1, 0])
 
 
-def _evaluate(pts, p=None):
+def _evaluate(pts, p=None, scored=None):
+    """Track `pts` and score the tracks against the truth of the `scored` classes (all the
+    hazard classes unless given)."""
     p = p or TracksParams()
     res = track_recording(pts, p)
     pts = pts.sort("stamp_ns")
@@ -51,9 +53,12 @@ def _evaluate(pts, p=None):
         pts.select("e", "n", "u").to_numpy(),
         pts["object"].to_numpy(),
         pts["label"].to_numpy(),
-        p.hazard_classes,
+        scored or p.hazard_classes,
     )
-    ev = ObjectEvaluation(list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s)
+    ev = ObjectEvaluation(
+        list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s,
+        scored_classes=scored,
+    )  # fmt: skip
     ev.add("rec", res.tracks, res.detections, truth, res.host)
     return ev, res
 
@@ -133,23 +138,8 @@ def test_gps_truth_objects_place_each_logged_target_where_its_log_says():
 def test_tracks_of_an_unscored_class_are_neither_hits_nor_false():
     """Truth for the Mini only (a campaign whose one cooperative target is a Mini): the
     airplane's confirmed track and its detections are left out, not counted as false."""
-    p = TracksParams()
-    pts = synthetic_points().sort("stamp_ns")
-    res = track_recording(pts, p)
+    ev, res = _evaluate(synthetic_points(), scored=["mini"])
     assert "airplane" in set(res.tracks["class"])
-    truth = truth_objects(
-        window_index(pts, 200.0),
-        pts["stamp_ns"].to_numpy(),
-        pts.select("e", "n", "u").to_numpy(),
-        pts["object"].to_numpy(),
-        pts["label"].to_numpy(),
-        ["mini"],
-    )
-    ev = ObjectEvaluation(
-        list(p.hazard_classes), p.match_m, p.cpa_min_lead_s, p.cpa_max_lead_s,
-        scored_classes=["mini"],
-    )  # fmt: skip
-    ev.add("rec", res.tracks, res.detections, truth, res.host)
     s = ev.summary()
     assert set(s["per_class"]) == {"mini"}
     assert s["per_class"]["mini"]["precision"] > 0.95 and s["per_class"]["mini"]["idf1"] > 0.9
